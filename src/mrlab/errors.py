@@ -1,0 +1,150 @@
+"""One root error for mrlab; each subclass formats its own message.
+
+The API maps every `MrlabError` to an RFC 9457 problem-details body in one place
+(`mrlab.api.problems`); the CLI prints `str(err)` and exits non-zero.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class MrlabError(Exception):
+    """Root of every error mrlab raises on purpose."""
+
+    status: int = 400
+    title: str = "mrlab error"
+    type_slug: str = "error"
+
+    def __init__(self, detail: str, **context: Any) -> None:
+        super().__init__(detail)
+        self.detail = detail
+        self.context = {k: v for k, v in context.items() if v is not None}
+
+    def problem(self) -> dict[str, Any]:
+        """Problem-details fields (RFC 9457) plus the context (file, row, column...)."""
+        body: dict[str, Any] = {
+            "type": f"https://mrlab.invalid/problems/{self.type_slug}",
+            "title": self.title,
+            "status": self.status,
+            "detail": self.detail,
+        }
+        body.update(self.context)
+        return body
+
+
+class BadUpload(MrlabError):
+    """An uploaded file that cannot become a run: names file, row, column and reason."""
+
+    status = 422
+    title = "Bad upload"
+    type_slug = "bad-upload"
+
+    def __init__(
+        self,
+        reason: str,
+        *,
+        file: str | None = None,
+        row: int | None = None,
+        column: str | None = None,
+        field: str | None = None,
+    ) -> None:
+        where = []
+        if file:
+            where.append(f"file {file!r}")
+        if row is not None:
+            where.append(f"row {row}")
+        if column:
+            where.append(f"column {column!r}")
+        if field:
+            where.append(f"field {field!r}")
+        detail = f"{', '.join(where)}: {reason}" if where else reason
+        super().__init__(detail, file=file, row=row, column=column, field=field, reason=reason)
+        self.reason = reason
+
+
+class UnsupportedMedia(BadUpload):
+    """The upload's content type or format is not one mrlab ingests."""
+
+    status = 415
+    title = "Unsupported media type"
+    type_slug = "unsupported-media"
+
+
+class PayloadTooLarge(BadUpload):
+    """The upload is larger than the configured limit."""
+
+    status = 413
+    title = "Payload too large"
+    type_slug = "payload-too-large"
+
+
+class NotFound(MrlabError):
+    """A run, job, topic, token or report that does not exist."""
+
+    status = 404
+    title = "Not found"
+    type_slug = "not-found"
+
+
+class Conflict(MrlabError):
+    """The request conflicts with the current state (e.g. a session already stopped)."""
+
+    status = 409
+    title = "Conflict"
+    type_slug = "conflict"
+
+
+class Unauthorized(MrlabError):
+    """Missing or unknown bearer token."""
+
+    status = 401
+    title = "Unauthorized"
+    type_slug = "unauthorized"
+
+
+class Forbidden(MrlabError):
+    """A valid token without the scope the route needs."""
+
+    status = 403
+    title = "Forbidden"
+    type_slug = "forbidden"
+
+
+class CorruptMcap(BadUpload):
+    """An MCAP file that cannot be read (bad magic, truncated records, bad CRC...)."""
+
+    title = "Corrupt MCAP"
+    type_slug = "corrupt-mcap"
+
+
+class SpecError(MrlabError):
+    """A spec file that is malformed or cites an unknown SPECS.md ID."""
+
+    status = 422
+    title = "Bad spec"
+    type_slug = "bad-spec"
+
+
+class Unreachable(MrlabError):
+    """A kinematic target outside the robot's workspace; names the nearest reachable pose."""
+
+    status = 422
+    title = "Unreachable pose"
+    type_slug = "unreachable"
+
+
+class DeviceFault(MrlabError):
+    """A device adapter that failed to configure, activate, read or write."""
+
+    status = 503
+    title = "Device fault"
+    type_slug = "device-fault"
+
+
+class CommandRefused(MrlabError):
+    """A live command refused by a safety limit (stroke, velocity, pressure)."""
+
+    status = 422
+    title = "Command refused"
+    type_slug = "command-refused"

@@ -1,0 +1,89 @@
+"""One Settings object: `MRLAB_*` environment variables, then an optional TOML file, then
+defaults. Built by `get_settings()` and handed in through dependencies, never at import."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Service configuration. Embedded defaults: SQLite catalog and run files in
+    `./data`, simulator adapter, bound to 127.0.0.1."""
+
+    model_config = SettingsConfigDict(env_prefix="MRLAB_", extra="ignore")
+
+    data_dir: Path = Field(default=Path("data"), description="Local data folder (runs, catalog, uploads).")
+    database_url: str | None = Field(default=None, description="SQLAlchemy URL; default sqlite in data_dir.")
+    store_url: str | None = Field(default=None, description="Run file store; default the data folder.")
+    host: str = "127.0.0.1"
+    port: int = 8000
+    max_upload_bytes: int = 2 * 1024**3
+    background_ingest_bytes: int = 64 * 1024**2
+    adapter: str = "sim"
+    spec_version: str | None = None
+    config_file: Path | None = None
+    auto_validate: bool = True
+    scheduler: bool = False
+
+    @field_validator("port")
+    @classmethod
+    def _port(cls, v: int) -> int:
+        if not 0 < v < 65536:
+            raise ValueError(f"port must be 1..65535, got {v}")
+        return v
+
+    @property
+    def catalog_url(self) -> str:
+        return self.database_url or f"sqlite:///{(self.data_dir / 'catalog.sqlite').resolve()}"
+
+    @property
+    def runs_dir(self) -> Path:
+        return self.data_dir / "runs"
+
+    @property
+    def uploads_dir(self) -> Path:
+        return self.data_dir / "uploads"
+
+    @property
+    def tmp_dir(self) -> Path:
+        return self.data_dir / "tmp"
+
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: PydanticBaseSettingsSource,
+        env_settings: PydanticBaseSettingsSource,
+        dotenv_settings: PydanticBaseSettingsSource,
+        file_secret_settings: PydanticBaseSettingsSource,
+    ) -> tuple[PydanticBaseSettingsSource, ...]:
+        return (init_settings, env_settings, _TomlSource(settings_cls, env_settings))
+
+
+class _TomlSource(PydanticBaseSettingsSource):
+    """Values from the TOML file named by MRLAB_CONFIG_FILE (lowest precedence but defaults)."""
+
+    def __init__(self, settings_cls: type[BaseSettings], env: PydanticBaseSettingsSource) -> None:
+        super().__init__(settings_cls)
+        self._env = env
+
+    def get_field_value(self, field: Any, field_name: str) -> tuple[Any, str, bool]:
+        return None, field_name, False
+
+    def __call__(self) -> dict[str, Any]:
+        import os
+
+        path = os.environ.get("MRLAB_CONFIG_FILE")
+        if not path:
+            return {}
+        return tomllib.loads(Path(path).read_text()).get("mrlab", {})
+
+
+def get_settings(**overrides: Any) -> Settings:
+    """Settings from the environment (and config file), with explicit overrides on top."""
+    return Settings(**overrides)

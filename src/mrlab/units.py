@@ -1,0 +1,93 @@
+"""Unit conversion at the edges: rigs and people speak mm, psi, deg, ft; mrlab keeps SI.
+
+`to_si(values, unit)` returns values in the SI unit of the same dimension. The SI unit
+of each schema field is its name suffix (`q1_m`, `line1_pa`, `force_n`, `theta_rad`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# unit token (lower-case) -> (SI unit token, factor to SI, offset)
+_UNITS: dict[str, tuple[str, float]] = {
+    # length
+    "m": ("m", 1.0),
+    "mm": ("m", 1e-3),
+    "cm": ("m", 1e-2),
+    "um": ("m", 1e-6),
+    "in": ("m", 0.0254),
+    "ft": ("m", 0.3048),
+    # pressure
+    "pa": ("pa", 1.0),
+    "kpa": ("pa", 1e3),
+    "mpa": ("pa", 1e6),
+    "bar": ("pa", 1e5),
+    "mbar": ("pa", 1e2),
+    "psi": ("pa", 6894.757293168361),
+    # force
+    "n": ("n", 1.0),
+    "mn": ("n", 1e-3),
+    "kn": ("n", 1e3),
+    "lbf": ("n", 4.4482216152605),
+    # angle
+    "rad": ("rad", 1.0),
+    "mrad": ("rad", 1e-3),
+    "deg": ("rad", np.pi / 180.0),
+    # time
+    "s": ("s", 1.0),
+    "ms": ("s", 1e-3),
+    "us": ("s", 1e-6),
+    "ns": ("s", 1e-9),
+    # velocity
+    "m_s": ("m_s", 1.0),
+    "mm_s": ("m_s", 1e-3),
+    # frequency
+    "hz": ("hz", 1.0),
+    # dimensionless
+    "1": ("1", 1.0),
+    "pct": ("pct", 1.0),
+}
+
+SI_UNITS = frozenset(si for si, _ in _UNITS.values())
+
+
+def known(unit: str) -> bool:
+    """True if `unit` (case-insensitive) is a unit token mrlab converts."""
+    return unit.lower() in _UNITS
+
+
+def si_of(unit: str) -> str:
+    """The SI unit token of `unit`'s dimension (e.g. 'psi' -> 'pa')."""
+    try:
+        return _UNITS[unit.lower()][0]
+    except KeyError:
+        raise ValueError(f"unknown unit {unit!r}; known: {sorted(_UNITS)}") from None
+
+
+def factor(unit: str, si_unit: str | None = None) -> float:
+    """Multiplier from `unit` to SI; checks the dimension when `si_unit` is given."""
+    u = unit.lower()
+    if u not in _UNITS:
+        raise ValueError(f"unknown unit {unit!r}; known: {sorted(_UNITS)}")
+    si, f = _UNITS[u]
+    if si_unit is not None and si != si_unit.lower():
+        raise ValueError(f"unit {unit!r} is a {si!r} quantity, expected {si_unit!r}")
+    return f
+
+
+def to_si(values: np.ndarray, unit: str, si_unit: str | None = None) -> np.ndarray:
+    """`values` in `unit` converted to SI (float64)."""
+    f = factor(unit, si_unit)
+    arr = np.asarray(values, dtype=np.float64)
+    return arr if f == 1.0 else arr * f
+
+
+def from_si(values: np.ndarray, unit: str) -> np.ndarray:
+    """SI `values` converted to `unit` (for display and CSV export)."""
+    return np.asarray(values, dtype=np.float64) / factor(unit)
+
+
+PSI_PA = _UNITS["psi"][1]
+FT_M = _UNITS["ft"][1]
+MM_M = 1e-3
+DEG_RAD = np.pi / 180.0
