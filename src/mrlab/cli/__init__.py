@@ -1,0 +1,1 @@
+"""The `mrlab` command line: one module per command group, each with `register(sub)`."""
