@@ -1,0 +1,1 @@
+"""Spec validation: versioned spec files, pure checks over run columns, traceable verdicts."""

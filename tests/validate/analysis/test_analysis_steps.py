@@ -1,0 +1,57 @@
+"""Plateau and staircase segmentation on synthetic staircases with known steps."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import synth
+from mrlab.validate.analysis import detect_plateaus, nonfinite_fraction, saturation, segment_staircase
+
+FS = 1000.0
+
+
+def test_staircase_segmentation_counts_steps_and_reversals():
+    t, x = synth.staircase(FS, step_m=1e-3, n_steps=40, cycles=1)
+    x = x + np.random.default_rng(0).normal(0, 2e-5, x.size)
+    st_ = segment_staircase(t, x, min_step=0.5e-3, speed_tol=2e-3, min_hold_s=0.3)
+    assert len(st_.plateaus) == 81
+    assert len(st_.steps) == 80
+    assert [r.direction for r in st_.runs] == [1, -1]
+    assert st_.reversals == [40]
+    np.testing.assert_allclose(np.diff(st_.levels)[:40], 1e-3, atol=2e-5)  # 5 x noise/sqrt(n)
+
+
+@settings(max_examples=15, deadline=None)
+@given(step_mm=st.sampled_from([0.2, 0.5, 1.0, 2.0]), n=st.integers(3, 12))
+def test_plateau_levels_recovered(step_mm, n):
+    t, x = synth.staircase(FS, step_m=step_mm * 1e-3, n_steps=n, hold_s=0.6, ramp_s=0.05)
+    st_ = segment_staircase(t, x, min_step=step_mm * 0.5e-3, speed_tol=step_mm * 1e-3, min_hold_s=0.2)
+    assert len(st_.plateaus) == 2 * n + 1
+    assert len(st_.reversals) == 1
+
+
+def test_no_plateaus_in_a_sine():
+    t = np.arange(0, 10, 1 / FS)
+    x = 0.01 * np.sin(2 * np.pi * 0.5 * t)
+    assert detect_plateaus(t, x, speed_tol=1e-3, min_duration_s=0.5) == []
+
+
+def test_saturation_flat_top_detected_only_on_noisy_signal():
+    t = np.arange(0, 10, 1 / FS)
+    rng = np.random.default_rng(0)
+    x = np.sin(2 * np.pi * 0.2 * t) + rng.normal(0, 0.01, t.size)
+    clipped = np.minimum(x, 0.8)
+    s = saturation(clipped)
+    assert s.saturated and s.level == pytest.approx(0.8)
+    assert s.fraction == pytest.approx(np.mean(clipped == 0.8), rel=0.05)
+    assert not saturation(x).saturated
+    _, held = synth.staircase(FS, n_steps=5)  # noise-free simulated holds: not saturation
+    assert not saturation(held).saturated
+
+
+def test_nonfinite_fraction():
+    x = np.ones(100)
+    x[:3] = np.nan
+    x[3] = np.inf
+    assert nonfinite_fraction(x) == pytest.approx(0.04)
