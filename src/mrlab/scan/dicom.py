@@ -1,0 +1,293 @@
+"""DICOM edge: read single files, folders and zip archives into `ScanImage`s with pydicom.
+
+Files are recognised by content, not extension (Siemens writes .IMA): the 'DICM' magic at
+byte 128, or a forced pydicom parse of a preamble-less file that yields image elements.
+Zip members are read and decoded one at a time. Every failure becomes a `BadUpload`
+naming the file (or "archive.zip:member") and the reason.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import zipfile
+from pathlib import Path
+from typing import BinaryIO, Iterator
+
+import numpy as np
+import pydicom
+from pydicom.errors import InvalidDicomError
+
+from mrlab.errors import BadUpload
+from mrlab.scan.protocol import Protocol
+from mrlab.scan.series import ScanImage
+
+DICM_OFFSET = 128
+MAX_MEMBER_BYTES = 512 * 1024 * 1024
+_SKIP_NAMES = ("__MACOSX/", ".DS_Store", "Thumbs.db")
+_MIN_HEAD = 132
+
+
+def is_dicom_bytes(head: bytes) -> bool:
+    """True when the first 132 bytes carry the DICOM preamble magic 'DICM'."""
+    return len(head) >= _MIN_HEAD and head[DICM_OFFSET:_MIN_HEAD] == b"DICM"
+
+
+def load_dicom(source: str | os.PathLike | bytes | BinaryIO, *, name: str | None = None,
+               require_modality: str | None = "MR", strict: bool = True) -> list[ScanImage]:
+    """Every image in a DICOM file, folder (recursive) or zip archive.
+
+    source: a path, the raw bytes of an upload, or a binary file object; `name` labels it
+    in errors. With strict=True any non-DICOM file is an error; with strict=False it is
+    skipped (hidden files and DICOMDIR-like datasets without pixels are always skipped).
+    Raises BadUpload when nothing decodable is found, a pixel block is truncated, or a
+    modality differs from `require_modality`.
+    """
+    images: list[ScanImage] = []
+    for label, data in _members(source, name):
+        images.extend(_decode(label, data, require_modality, strict))
+    if not images:
+        raise BadUpload("no DICOM image found in the upload", file=name or _label_of(source))
+    return images
+
+
+def _label_of(source: object) -> str:
+    if isinstance(source, (str, os.PathLike)):
+        return os.fspath(source)
+    return getattr(source, "name", None) or "upload"
+
+
+def _members(source: str | os.PathLike | bytes | BinaryIO, name: str | None) -> Iterator[tuple[str, bytes | Path]]:
+    """(label, bytes or path) for every candidate file; zips are opened member by member."""
+    label = name or _label_of(source)
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        yield from _from_stream(label, io.BytesIO(bytes(source)))
+        return
+    if hasattr(source, "read"):
+        stream = source if source.seekable() else io.BytesIO(source.read())
+        yield from _from_stream(label, stream)
+        return
+    path = Path(source)
+    if path.is_dir():
+        files = sorted(p for p in path.rglob("*") if p.is_file() and not p.name.startswith("."))
+        for p in files:
+            rel = str(p.relative_to(path))
+            if zipfile.is_zipfile(p):
+                with open(p, "rb") as fh:
+                    yield from _from_zip(f"{name or path.name}/{rel}", fh)
+            else:
+                yield f"{name or path.name}/{rel}", p
+        return
+    if not path.exists():
+        raise BadUpload("no such file or folder", file=label)
+    if zipfile.is_zipfile(path):
+        with open(path, "rb") as fh:
+            yield from _from_zip(label, fh)
+        return
+    yield label, path
+
+
+def _from_stream(label: str, stream: BinaryIO) -> Iterator[tuple[str, bytes | Path]]:
+    if zipfile.is_zipfile(stream):
+        stream.seek(0)
+        yield from _from_zip(label, stream)
+        return
+    stream.seek(0)
+    yield label, stream.read()
+
+
+def _from_zip(label: str, stream: BinaryIO) -> Iterator[tuple[str, bytes]]:
+    try:
+        zf = zipfile.ZipFile(stream)
+    except zipfile.BadZipFile as exc:
+        raise BadUpload(f"corrupt zip archive: {exc}", file=label) from exc
+    with zf:
+        for info in sorted(zf.infolist(), key=lambda i: i.filename):
+            if info.is_dir() or any(s in info.filename for s in _SKIP_NAMES) \
+                    or Path(info.filename).name.startswith("."):
+                continue
+            where = f"{label}:{info.filename}"
+            if info.file_size > MAX_MEMBER_BYTES:
+                raise BadUpload(f"member is {info.file_size} bytes, above the {MAX_MEMBER_BYTES} byte limit",
+                                file=where)
+            try:
+                with zf.open(info) as fh:
+                    data = fh.read(MAX_MEMBER_BYTES + 1)
+            except (zipfile.BadZipFile, OSError, EOFError) as exc:  # CRC error, truncated member
+                raise BadUpload(f"cannot read zip member: {exc}", file=where) from exc
+            yield where, data
+
+
+def _read_dataset(label: str, data: bytes | Path) -> pydicom.Dataset | None:
+    """Parse one candidate; None when it is not DICOM."""
+    if isinstance(data, Path):
+        with open(data, "rb") as fh:
+            head = fh.read(_MIN_HEAD)
+    else:
+        head = data[:_MIN_HEAD]
+    src = data if isinstance(data, Path) else io.BytesIO(data)
+    try:
+        if is_dicom_bytes(head):
+            return pydicom.dcmread(src)
+        ds = pydicom.dcmread(src, force=True)
+        # A forced parse of arbitrary bytes "succeeds" with junk tags: accept it only when
+        # the expected image-level elements are present.
+        if "SOPClassUID" in ds or ("Modality" in ds and "PixelData" in ds):
+            return ds
+        return None
+    except (InvalidDicomError, EOFError, OSError, ValueError, KeyError, TypeError, OverflowError) as exc:
+        if is_dicom_bytes(head):
+            raise BadUpload(f"DICOM header cannot be parsed: {exc}", file=label) from exc
+        return None
+
+
+def _decode(label: str, data: bytes | Path, require_modality: str | None, strict: bool) -> list[ScanImage]:
+    ds = _read_dataset(label, data)
+    if ds is None:
+        if strict:
+            raise BadUpload("not a DICOM file (no 'DICM' magic at byte 128 and no DICOM image "
+                            "elements when parsed without it)", file=label)
+        return []
+    if "PixelData" not in ds and "FloatPixelData" not in ds and "DoubleFloatPixelData" not in ds:
+        return []  # DICOMDIR, structured reports, presentation states: nothing to measure
+    modality = str(ds.get("Modality", "")).strip()
+    if require_modality is not None and modality.upper() != require_modality.upper():
+        raise BadUpload(f"modality is {modality or 'missing'!r}, {require_modality} images are required",
+                        file=label, field="Modality")
+    try:
+        arr = ds.pixel_array
+    except ValueError as exc:
+        msg = str(exc)
+        reason = ("truncated pixel data: " if "less than expected" in msg else "pixel data cannot be decoded: ")
+        raise BadUpload(reason + msg.split(" - ")[0], file=label, field="PixelData") from exc
+    except (NotImplementedError, RuntimeError, AttributeError, TypeError) as exc:
+        tsuid = getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", "unknown")
+        raise BadUpload(f"pixel data cannot be decoded (transfer syntax {tsuid}): {exc}",
+                        file=label, field="PixelData") from exc
+    if int(ds.get("SamplesPerPixel", 1)) != 1:
+        raise BadUpload("colour images are not MR magnitude images", file=label, field="SamplesPerPixel")
+    frames = arr if arr.ndim == 3 else arr[None]
+    frames = _rescale(frames, ds)
+    protocol = protocol_from_dataset(ds)
+    iop = _floats(ds.get("ImageOrientationPatient"), 6)
+    ipp = _floats(ds.get("ImagePositionPatient"), 3)
+    out = []
+    for k, frame in enumerate(frames):
+        pos = ipp
+        if len(frames) > 1:
+            pos = _frame_position(ds, k) or ipp
+        out.append(ScanImage(
+            pixels=np.ascontiguousarray(frame), protocol=protocol,
+            source=label if len(frames) == 1 else f"{label}#frame{k + 1}",
+            series_uid=str(ds.get("SeriesInstanceUID", "") or f"unknown-series:{label}"),
+            study_uid=str(ds.get("StudyInstanceUID", "")),
+            sop_uid=str(ds.get("SOPInstanceUID", "")),
+            series_number=_int(ds.get("SeriesNumber")),
+            instance_number=(_int(ds.get("InstanceNumber")) or 0) * max(len(frames), 1) + k if len(frames) > 1
+            else _int(ds.get("InstanceNumber")),
+            description=str(ds.get("SeriesDescription", "")),
+            orientation_cosines=tuple(iop) if iop else (),
+            position_m=tuple(x * 1e-3 for x in pos) if pos else None,
+        ))
+    return out
+
+
+def _rescale(frames: np.ndarray, ds: pydicom.Dataset) -> np.ndarray:
+    """Modality LUT: value = stored x RescaleSlope + RescaleIntercept; integers kept if identity."""
+    slope = _float(ds.get("RescaleSlope"), 1.0)
+    intercept = _float(ds.get("RescaleIntercept"), 0.0)
+    native = frames.astype(frames.dtype.newbyteorder("=")) if frames.dtype.byteorder == ">" else frames
+    if slope == 1.0 and intercept == 0.0:
+        return native
+    return native.astype(np.float64) * slope + intercept
+
+
+def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
+    """The protocol fields in SI; absent numeric fields become NaN (checked later, never guessed)."""
+    shared = _shared_group(ds)
+    spacing = _floats(ds.get("PixelSpacing") or _nested(shared, "PixelMeasuresSequence", "PixelSpacing"), 2)
+    thickness = ds.get("SliceThickness") or _nested(shared, "PixelMeasuresSequence", "SliceThickness")
+    iop = _floats(ds.get("ImageOrientationPatient"), 6)
+    return Protocol(
+        modality=str(ds.get("Modality", "")).strip(),
+        manufacturer=str(ds.get("Manufacturer", "")).strip(),
+        model=str(ds.get("ManufacturerModelName", "")).strip(),
+        field_strength_t=_float(ds.get("MagneticFieldStrength")),
+        scanning_sequence=_strings(ds.get("ScanningSequence")),
+        sequence_variant=_strings(ds.get("SequenceVariant")),
+        tr_s=_float(ds.get("RepetitionTime")) * 1e-3,
+        te_s=_float(ds.get("EchoTime")) * 1e-3,
+        flip_rad=math.radians(_float(ds.get("FlipAngle"))),
+        rows=int(ds.get("Rows", 0)),
+        cols=int(ds.get("Columns", 0)),
+        pixel_spacing_m=(spacing[0] * 1e-3, spacing[1] * 1e-3) if spacing else (math.nan, math.nan),
+        slice_thickness_m=_float(thickness) * 1e-3,
+        bandwidth_hz_per_px=_float(ds.get("PixelBandwidth")),
+        nsa=_float(ds.get("NumberOfAverages")),
+        orientation=orientation_name(iop),
+    )
+
+
+def orientation_name(iop: list[float] | None) -> str:
+    """'transverse', 'sagittal', 'coronal' from the slice normal, 'oblique' if none dominates."""
+    if not iop:
+        return "unknown"
+    c = np.asarray(iop)
+    normal = np.abs(np.cross(c[:3], c[3:]))
+    k = int(np.argmax(normal))
+    if normal[k] < 0.8:
+        return "oblique"
+    return ("sagittal", "coronal", "transverse")[k]
+
+
+def _shared_group(ds: pydicom.Dataset) -> pydicom.Dataset | None:
+    seq = ds.get("SharedFunctionalGroupsSequence")
+    return seq[0] if seq else None
+
+
+def _nested(group: pydicom.Dataset | None, seq_name: str, attr: str):
+    if group is None or seq_name not in group or not group[seq_name].value:
+        return None
+    return group[seq_name].value[0].get(attr)
+
+
+def _frame_position(ds: pydicom.Dataset, k: int) -> list[float] | None:
+    seq = ds.get("PerFrameFunctionalGroupsSequence")
+    if not seq or k >= len(seq):
+        return None
+    return _floats(_nested(seq[k], "PlanePositionSequence", "ImagePositionPatient"), 3)
+
+
+def _float(v, default: float = math.nan) -> float:
+    if v is None or v == "":
+        return default
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return default
+
+
+def _int(v) -> int | None:
+    try:
+        return int(v) if v not in (None, "") else None
+    except (TypeError, ValueError):
+        return None
+
+
+def _floats(v, n: int) -> list[float] | None:
+    if v is None:
+        return None
+    try:
+        vals = [float(x) for x in v]
+    except (TypeError, ValueError):
+        return None
+    return vals if len(vals) == n and all(math.isfinite(x) for x in vals) else None
+
+
+def _strings(v) -> tuple[str, ...]:
+    if v is None:
+        return ()
+    if isinstance(v, str):
+        return tuple(s for s in v.split("\\") if s)
+    return tuple(str(s) for s in v)

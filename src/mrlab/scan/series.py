@@ -1,0 +1,226 @@
+"""Images, series and per-configuration analysis of an MR phantom scan (pure).
+
+`ScanImage`/`ScanSeries` are filled by the DICOM edge (`mrlab.scan.dicom`); everything
+here works on their numpy pixels and SI protocol. `analyse_scan` turns the series of one
+robot configuration into SNR by every applicable method plus the phantom geometry.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from mrlab.errors import BadUpload
+from mrlab.scan.distortion import PhantomGeometry, measure_geometry
+from mrlab.scan.phantom import Phantom, PhantomShape, Roi, shape_for_orientation
+from mrlab.scan.protocol import Protocol, protocol_differences
+from mrlab.scan.snr import (SnrResult, auto_rois, normalisation_factor, snr_single_image,
+                            snr_smoothed, snr_subtraction)
+
+CONFIGURATIONS: tuple[str, ...] = ("baseline", "bedside", "in_bore", "actuating")
+
+
+@dataclass(frozen=True, eq=False)
+class ScanImage:
+    """One decoded 2-D image (rescaled pixels) with its protocol and identity."""
+
+    pixels: np.ndarray
+    protocol: Protocol
+    source: str  # file name, or "archive.zip:member"
+    series_uid: str
+    study_uid: str
+    sop_uid: str
+    series_number: int | None
+    instance_number: int | None
+    description: str
+    orientation_cosines: tuple[float, ...]
+    position_m: tuple[float, float, float] | None
+
+    def slice_location_m(self) -> float:
+        """Position along the slice normal (m); NaN when the header has no position."""
+        if self.position_m is None or len(self.orientation_cosines) != 6:
+            return math.nan
+        c = np.asarray(self.orientation_cosines)
+        return float(np.dot(np.cross(c[:3], c[3:]), self.position_m))
+
+
+@dataclass(frozen=True, eq=False)
+class ScanSeries:
+    """The images of one DICOM series, sorted by slice position then instance number."""
+
+    series_uid: str
+    study_uid: str
+    series_number: int | None
+    description: str
+    protocol: Protocol
+    images: tuple[ScanImage, ...]
+
+    @property
+    def stack(self) -> np.ndarray:
+        """Pixels as (slices, rows, cols)."""
+        return np.stack([im.pixels for im in self.images])
+
+    @property
+    def sources(self) -> tuple[str, ...]:
+        return tuple(im.source for im in self.images)
+
+
+def group_series(images: Iterable[ScanImage]) -> list[ScanSeries]:
+    """Group images by SeriesInstanceUID; every image of a series must share its protocol."""
+    by_uid: dict[str, list[ScanImage]] = defaultdict(list)
+    for im in images:
+        by_uid[im.series_uid].append(im)
+    if not by_uid:
+        raise BadUpload("no DICOM image in the upload")
+    out = []
+    for uid, ims in by_uid.items():
+        ims.sort(key=lambda im: (_nan_last(im.slice_location_m()), im.instance_number or 0, im.source))
+        first = ims[0]
+        for im in ims[1:]:
+            diff = protocol_differences(first.protocol, im.protocol)
+            if diff:
+                raise BadUpload(f"images of series {uid} differ in protocol from {first.source}: "
+                                + "; ".join(diff), file=im.source)
+            if im.pixels.shape != first.pixels.shape:
+                raise BadUpload(f"image size {im.pixels.shape} differs from {first.pixels.shape} "
+                                f"of {first.source} in the same series", file=im.source)
+        out.append(ScanSeries(uid, first.study_uid, first.series_number, first.description,
+                              first.protocol, tuple(ims)))
+    out.sort(key=lambda s: (s.series_number if s.series_number is not None else 1 << 30, s.sources[0]))
+    return out
+
+
+def _nan_last(x: float) -> float:
+    return math.inf if math.isnan(x) else x
+
+
+def ensure_same_protocol(a: ScanSeries, b: ScanSeries, what: str = "series") -> None:
+    """BadUpload naming both files when two series were acquired with different protocols."""
+    diff = protocol_differences(a.protocol, b.protocol)
+    if diff:
+        raise BadUpload(f"{what} protocols differ from {a.sources[0]}: " + "; ".join(diff),
+                        file=b.sources[0])
+
+
+def subtraction_pair(series: Sequence[ScanSeries]) -> tuple[ScanSeries, ScanSeries]:
+    """The two repeated acquisitions for the subtraction method.
+
+    Either two series with the same protocol and slice count (first = signal, by series
+    number as hazen's sorted file order), or one series holding every slice twice.
+    """
+    if len(series) == 2:
+        a, b = series
+        ensure_same_protocol(a, b, "repeated acquisitions' ")
+        if len(a.images) != len(b.images):
+            raise BadUpload(f"the repeated acquisitions have {len(a.images)} and {len(b.images)} slices",
+                            file=b.sources[0])
+        return a, b
+    if len(series) == 1:
+        s = series[0]
+        locs = np.array([im.slice_location_m() for im in s.images])
+        n = len(s.images)
+        if n >= 2 and n % 2 == 0 and np.isfinite(locs).all():
+            first, second = s.images[0::2], s.images[1::2]
+            if np.allclose(locs[0::2], locs[1::2], atol=1e-6):
+                mk = lambda ims: ScanSeries(s.series_uid, s.study_uid, s.series_number, s.description,
+                                            s.protocol, tuple(ims))
+                return mk(first), mk(second)
+        raise BadUpload(f"the subtraction method needs a pair of repeated acquisitions; got one series "
+                        f"of {n} image(s) with no repeated slice", file=s.sources[0])
+    raise BadUpload(f"the subtraction method needs exactly two repeated series, got {len(series)}",
+                    file=series[0].sources[0] if series else None)
+
+
+@dataclass(frozen=True, eq=False)
+class ScanAnalysis:
+    """SNR by every applicable method and the phantom geometry for one configuration."""
+
+    configuration: str
+    series: tuple[ScanSeries, ...]
+    protocol: Protocol
+    slice_index: int
+    phantom: Phantom
+    snr: dict[str, SnrResult]
+    geometry: PhantomGeometry | None
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def image(self) -> np.ndarray:
+        return self.series[0].images[self.slice_index].pixels
+
+
+def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: PhantomShape | None = None,
+                 rois: Sequence[Roi] | None = None, slice_index: int | None = None,
+                 kernel_px: int = 9) -> ScanAnalysis:
+    """Analyse one configuration: subtraction SNR if a pair is present, smoothed and
+    single-image SNR of the first image, all normalised, and the phantom geometry.
+
+    `series` is what `group_series` returned for that configuration's upload. Errors in
+    the input (non-MR, protocol mismatch, no phantom) raise BadUpload naming the file.
+    """
+    if configuration not in CONFIGURATIONS:
+        raise ValueError(f"configuration must be one of {CONFIGURATIONS}, got {configuration!r}")
+    if not series:
+        raise BadUpload(f"no image series for configuration {configuration!r}")
+    for s in series:
+        if s.protocol.modality.upper() != "MR":
+            raise BadUpload(f"modality is {s.protocol.modality!r}, not MR", file=s.sources[0])
+    notes: list[str] = []
+    pair: tuple[ScanSeries, ScanSeries] | None
+    try:
+        pair = subtraction_pair(series)
+    except BadUpload as exc:
+        if len(series) > 1:
+            raise
+        pair = None
+        notes.append(f"subtraction SNR not computed: {exc.reason}")
+    first = pair[0] if pair else series[0]
+    proto = first.protocol
+    idx = len(first.images) // 2 if slice_index is None else slice_index
+    if not 0 <= idx < len(first.images):
+        raise ValueError(f"slice_index must be in [0, {len(first.images)}), got {slice_index}")
+    img1 = first.images[idx]
+    try:
+        shp = shape or shape_for_orientation(proto.orientation)
+    except ValueError:
+        shp = "circle"
+        notes.append(f"oblique orientation: phantom treated as a circle")
+    try:
+        phantom, auto = auto_rois(img1.pixels, shp)
+    except ValueError as exc:
+        raise BadUpload(f"phantom not found: {exc}", file=img1.source) from exc
+    use = list(rois) if rois is not None else auto
+    try:
+        factor = normalisation_factor(bandwidth_hz_per_px=proto.bandwidth_hz_per_px, rows=proto.rows,
+                                      cols=proto.cols, pixel_spacing_m=proto.pixel_spacing_m,
+                                      slice_thickness_m=proto.slice_thickness_m, nsa=proto.nsa, tr_s=proto.tr_s)
+    except ValueError as exc:
+        factor = math.nan
+        notes.append(f"normalised SNR not computed: {exc}")
+    results: dict[str, SnrResult] = {}
+
+    def put(name: str, fn) -> None:
+        try:
+            r = fn()
+        except ValueError as exc:
+            notes.append(f"{name} SNR not computed: {exc}")
+            return
+        results[name] = r.normalised(factor) if math.isfinite(factor) else r
+
+    if pair:
+        put("subtraction", lambda: snr_subtraction(img1.pixels, pair[1].images[idx].pixels, use))
+    put("smoothed_subtraction", lambda: snr_smoothed(img1.pixels, use, kernel_px))
+    put("single_image", lambda: snr_single_image(img1.pixels, use, phantom_mask=phantom.mask))
+    if not results:
+        raise BadUpload("no SNR method applies: " + "; ".join(notes), file=img1.source)
+    try:
+        geometry = measure_geometry(img1.pixels, phantom, proto.pixel_spacing_m, img1.orientation_cosines)
+    except ValueError as exc:
+        geometry = None
+        notes.append(f"geometry not measured: {exc}")
+    return ScanAnalysis(configuration, tuple(pair) if pair else (first,), proto, idx, phantom,
+                        results, geometry, tuple(notes))
