@@ -1,0 +1,82 @@
+"""Integrity check and recovery of MCAP files: interrupted ingests and killed live
+sessions. `check` names the first thing wrong; `recover` keeps every record before it
+and writes a complete, indexed file."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.opcode import Opcode
+
+from mrlab.errors import CorruptMcap
+from mrlab.store.mcap.reader import McapFile
+from mrlab.store.mcap.scan import ScanError, Scanner
+from mrlab.store.mcap.transfer import transfer
+from mrlab.store.mcap.writer import RunMcapWriter
+
+
+@dataclass(frozen=True)
+class RecoveryReport:
+    """`reason` is None when the source was whole; `bytes_dropped` counts the source bytes
+    from the first bad record to the end (a lost summary is rebuilt, not lost)."""
+
+    messages: int
+    channels: int
+    last_log_time_ns: int | None
+    bytes_dropped: int
+    reason: str | None
+    attachments: int = 0
+    metadata: int = 0
+
+
+def check(path: str | os.PathLike) -> None:
+    """Raise CorruptMcap(reason, file=...) for bad magic, a truncated record (at byte N),
+    a chunk/attachment/data-section/summary CRC mismatch, a missing summary or bad
+    indexes; return None for a sound file. Reads the whole file."""
+    p = Path(path)
+    with open(p, "rb") as f:
+        scanner = Scanner(f, os.fstat(f.fileno()).st_size, validate_crcs=True)
+        try:
+            for at, opcode, obj in scanner:
+                if opcode == Opcode.CHUNK:
+                    scanner.open_chunk(obj, at)
+        except ScanError as exc:
+            raise CorruptMcap(exc.reason, file=p.name) from None
+    with McapFile(p) as mf:  # summary present, CRC, index records where they say
+        for ci in mf.summary.chunk_indexes:
+            head = mf._pread(ci.chunk_start_offset, 1)
+            if head[0] != Opcode.CHUNK:
+                raise CorruptMcap(f"chunk index points at byte {ci.chunk_start_offset}, which is not a Chunk", file=p.name)
+            for cid in ci.message_index_offsets:
+                mf.message_index(ci, cid)
+
+
+def recover(src: str | os.PathLike, dst: str | os.PathLike, *, compression: str = "zstd") -> RecoveryReport:
+    """Write to `dst` a valid indexed MCAP holding everything of `src` before its first
+    bad or truncated record. CorruptMcap if not even the magic and header are sound."""
+    src, dst = Path(src), Path(dst)
+    size = src.stat().st_size
+    with open(dst, "wb") as out:
+        writer = RunMcapWriter(out, compression=compression)
+        t = transfer(src, writer, stop_at_error=True)
+        if t.header_profile is None:
+            reason = t.error.reason if t.error else "no Header record"
+            out.close()
+            dst.unlink(missing_ok=True)
+            raise CorruptMcap(f"nothing to recover: {reason}", file=src.name)
+        writer.finish(fsync=True)
+    if t.error is None:
+        dropped, reason = 0, None
+    else:
+        dropped, reason = size - t.error.offset, t.error.reason
+    return RecoveryReport(
+        messages=t.messages,
+        channels=len(t.channels),
+        last_log_time_ns=t.last_log_time_ns,
+        bytes_dropped=dropped,
+        reason=reason,
+        attachments=t.attachments,
+        metadata=t.metadata,
+    )
