@@ -87,8 +87,8 @@ def snr_subtraction(image1: np.ndarray, image2: np.ndarray, rois: Sequence[Roi],
 def smoothed_noise(image: np.ndarray, kernel_px: int = 9) -> np.ndarray:
     """image - box_k(image) over the last two axes (zero padding, as hazen).
 
-    Integer images are filtered in integers (scipy rounds the box mean), which is what
-    hazen does; float images in float.
+    Integer images are filtered in integers (scipy casts the box mean to int, dropping the
+    fraction), which is what hazen does; float images in float.
     """
     if not (isinstance(kernel_px, (int, np.integer)) and kernel_px >= 3 and kernel_px % 2 == 1):
         raise ValueError(f"kernel_px must be an odd integer >= 3, got {kernel_px!r}")

@@ -1,0 +1,186 @@
+"""Image-quality checks (M1 protocol, M2 SNR change, M3 distortion) as Verdict-shaped dicts.
+
+Pure. Thresholds are parameters (the spec files own the numbers); each result carries
+check_id, spec_ids, status (pass|fail|inconclusive), value, threshold, unit, margin
+(threshold - |value|, > 0 passes), window_start_s/window_end_s (None: a scan has no time
+window), reason, spec_version and details, so the validation engine can wrap it.
+A check says "inconclusive" when it cannot decide, e.g. when the measurement's own
+uncertainty (k x standard error from the ROI spread) is larger than the limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from mrlab.scan.distortion import distortion_pct
+from mrlab.scan.protocol import ProtocolSpec, protocol_conformance
+from mrlab.scan.series import CONFIGURATIONS, ScanAnalysis, ensure_same_protocol
+from mrlab.scan.snr import SnrResult
+
+# M3 quotes (sagittal, axial): the anatomical sagittal axis is antero-posterior and the
+# axial (longitudinal, along the bore) axis is superior-inferior. Overridable.
+DEFAULT_M3_AXES: Mapping[str, str] = {"sagittal": "AP", "axial": "SI"}
+
+
+@dataclass(frozen=True)
+class ImageQualityThresholds:
+    """Limits per robot configuration: |SNR change| (M2, %) and |distortion| per axis (M3, %)."""
+
+    snr_change_pct_max: Mapping[str, float]
+    distortion_pct_max: Mapping[str, Mapping[str, float]]
+    m3_axes: Mapping[str, str] = field(default_factory=lambda: dict(DEFAULT_M3_AXES))
+    snr_method: str = "subtraction"
+    coverage_k: float = 2.0
+    require_resolvable: bool = True
+    snr_spec_id: str = "M2"
+    distortion_spec_id: str = "M3"
+    spec_version: str = ""
+
+    def __post_init__(self) -> None:
+        for cfg, lim in self.snr_change_pct_max.items():
+            _check_cfg(cfg, "snr_change_pct_max")
+            if not (lim >= 0 and math.isfinite(lim)):
+                raise ValueError(f"snr_change_pct_max[{cfg!r}] must be finite and >= 0, got {lim!r}")
+        for cfg, per_axis in self.distortion_pct_max.items():
+            _check_cfg(cfg, "distortion_pct_max")
+            for ax, lim in per_axis.items():
+                if ax not in self.m3_axes:
+                    raise ValueError(f"distortion_pct_max[{cfg!r}] axis {ax!r} is not in m3_axes {sorted(self.m3_axes)}")
+                if not (lim >= 0 and math.isfinite(lim)):
+                    raise ValueError(f"distortion_pct_max[{cfg!r}][{ax!r}] must be finite and >= 0, got {lim!r}")
+        if not self.coverage_k > 0:
+            raise ValueError(f"coverage_k must be > 0, got {self.coverage_k}")
+
+
+def _check_cfg(cfg: str, name: str) -> None:
+    if cfg not in CONFIGURATIONS or cfg == "baseline":
+        raise ValueError(f"{name}: configuration {cfg!r} must be one of {CONFIGURATIONS[1:]}")
+
+
+def snr_change_pct(baseline: SnrResult, robot: SnrResult) -> tuple[float, float]:
+    """(change %, its standard error %) of robot SNR vs baseline.
+
+    With the same ROI count the ROIs are paired (per-ROI ratios), which cancels the coil's
+    spatial sensitivity; otherwise the two standard errors add in quadrature.
+    """
+    if not baseline.snr > 0:
+        raise ValueError(f"baseline SNR must be > 0, got {baseline.snr}")
+    change = 100.0 * (robot.snr - baseline.snr) / baseline.snr
+    b, r = np.asarray(baseline.snr_per_roi), np.asarray(robot.snr_per_roi)
+    if b.size == r.size and b.size > 1:
+        ratios = 100.0 * (r / b - 1.0)
+        se = float(ratios.std(ddof=1) / math.sqrt(ratios.size))
+    else:
+        se = 100.0 * math.hypot(baseline.sem / baseline.snr, robot.sem / robot.snr) * (robot.snr / baseline.snr)
+    return change, se
+
+
+def _verdict(check_id: str, spec_ids: list[str], status: str, value: float | None, threshold: float | None,
+             unit: str, reason: str, spec_version: str, details: dict[str, Any]) -> dict[str, Any]:
+    margin = None
+    if value is not None and threshold is not None and math.isfinite(value):
+        margin = threshold - abs(value)
+    return dict(check_id=check_id, spec_ids=spec_ids, status=status, value=value, threshold=threshold,
+                unit=unit, margin=margin, window_start_s=None, window_end_s=None, reason=reason,
+                spec_version=spec_version, details=details)
+
+
+def _decide(value: float, se: float, limit: float, k: float, require_resolvable: bool) -> tuple[str, str]:
+    """pass/fail on |value| <= limit; inconclusive when k*se straddles the limit and is wider than it."""
+    u = k * se if math.isfinite(se) else math.nan
+    if require_resolvable and math.isfinite(u) and abs(abs(value) - limit) < u:
+        return "inconclusive", (f"|{value:.3g}| vs limit {limit:.3g} is within the measurement "
+                                f"uncertainty +-{u:.3g} (k={k:g}): the data cannot decide")
+    if abs(value) <= limit:
+        return "pass", f"|{value:.3g}| <= {limit:.3g}"
+    return "fail", f"|{value:.3g}| > {limit:.3g}"
+
+
+def scan_checks(baseline: ScanAnalysis, robot: ScanAnalysis, thresholds: ImageQualityThresholds) -> list[dict[str, Any]]:
+    """M2 (SNR change) and M3 (distortion per axis) of one robot configuration vs baseline.
+
+    Raises BadUpload when the two scans' protocols differ (the comparison would be void).
+    """
+    if baseline.configuration != "baseline":
+        raise ValueError(f"baseline must be the 'baseline' configuration, got {baseline.configuration!r}")
+    cfg = robot.configuration
+    if cfg == "baseline":
+        raise ValueError("robot must be a robot configuration (bedside, in_bore, actuating), got 'baseline'")
+    ensure_same_protocol(baseline.series[0], robot.series[0], f"baseline and {cfg}")
+    t = thresholds
+    out: list[dict[str, Any]] = []
+    # M2 -------------------------------------------------------------------------------
+    check_id = f"scan.snr_change.{cfg}"
+    limit = t.snr_change_pct_max.get(cfg)
+    method = t.snr_method
+    if method not in baseline.snr or method not in robot.snr:
+        missing = "baseline" if method not in baseline.snr else cfg
+        why = [n for n in (baseline if missing == "baseline" else robot).notes if method in n]
+        out.append(_verdict(check_id, [t.snr_spec_id], "inconclusive", None, limit, "pct",
+                            f"{method} SNR is not available for {missing}" + (f": {why[0]}" if why else ""),
+                            t.spec_version, {"configuration": cfg, "method": method}))
+    else:
+        b, r = baseline.snr[method], robot.snr[method]
+        change, se = snr_change_pct(b, r)
+        details = {"configuration": cfg, "method": method, "snr_baseline": b.snr, "snr_robot": r.snr,
+                   "standard_error_pct": se, "coverage_k": t.coverage_k}
+        if limit is None:
+            out.append(_verdict(check_id, [t.snr_spec_id], "inconclusive", change, None, "pct",
+                                f"no {t.snr_spec_id} limit given for configuration {cfg!r}", t.spec_version, details))
+        else:
+            status, why = _decide(change, se, limit, t.coverage_k, t.require_resolvable)
+            out.append(_verdict(check_id, [t.snr_spec_id], status, change, limit, "pct",
+                                f"SNR change {cfg} vs baseline ({method}): {why}", t.spec_version, details))
+    # M3 -------------------------------------------------------------------------------
+    limits = t.distortion_pct_max.get(cfg, {})
+    dist: dict[str, float] = {}
+    geometry_note = ""
+    if baseline.geometry is None or robot.geometry is None:
+        geometry_note = "phantom geometry not measured for " + ("baseline" if baseline.geometry is None else cfg)
+    else:
+        try:
+            dist = distortion_pct(robot.geometry, baseline.geometry)
+        except ValueError as exc:
+            geometry_note = str(exc)
+    for name, patient_axis in t.m3_axes.items():
+        check_id = f"scan.distortion_{name}.{cfg}"
+        limit = limits.get(name)
+        details = {"configuration": cfg, "axis": name, "patient_axis": patient_axis,
+                   "distortion_pct_by_axis": dist}
+        if patient_axis not in dist:
+            reason = geometry_note or (f"the {patient_axis} axis ({name}) is not in the image plane "
+                                       f"({robot.protocol.orientation} images show "
+                                       f"{'/'.join(robot.geometry.extent_m)})")
+            out.append(_verdict(check_id, [t.distortion_spec_id], "inconclusive", None, limit, "pct",
+                                reason, t.spec_version, details))
+            continue
+        value = dist[patient_axis]
+        if limit is None:
+            out.append(_verdict(check_id, [t.distortion_spec_id], "inconclusive", value, None, "pct",
+                                f"no {t.distortion_spec_id} {name} limit given for {cfg!r}", t.spec_version, details))
+            continue
+        status = "pass" if abs(value) <= limit else "fail"
+        out.append(_verdict(check_id, [t.distortion_spec_id], status, value, limit, "pct",
+                            f"{name} ({patient_axis}) distortion {cfg} vs baseline: |{value:.3g}| "
+                            f"{'<=' if status == 'pass' else '>'} {limit:.3g} %", t.spec_version, details))
+    return out
+
+
+def protocol_checks(analysis: ScanAnalysis, spec: ProtocolSpec) -> list[dict[str, Any]]:
+    """M1: one Verdict-shaped dict per protocol field of the analysed series."""
+    out = []
+    for row in protocol_conformance(analysis.protocol, spec):
+        value = row["value"]
+        out.append(dict(
+            check_id=f"scan.protocol.{row['field']}.{analysis.configuration}", spec_ids=[spec.spec_id],
+            status=row["status"], value=value, threshold=row["required"], unit=row["unit"],
+            margin=row.get("margin"), window_start_s=None, window_end_s=None, reason=row["reason"],
+            spec_version=spec.spec_version,
+            details={"configuration": analysis.configuration, "tolerance": row["tolerance"],
+                     "series_uid": analysis.series[0].series_uid},
+        ))
+    return out

@@ -1,0 +1,94 @@
+"""hazen 2.0.0 agreement on the shared GE and Siemens MagNET pairs (../shared/data/mr_snr).
+
+The brief's tolerance is 2 %; the implementation follows hazen's conventions exactly, so
+the measured values also agree to hazen's 2-decimal rounding (checked at 0.006).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mrlab.scan.dicom import load_dicom
+from mrlab.scan.series import analyse_scan, group_series
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mr_snr"
+pytestmark = pytest.mark.skipif(not (DATA / "hazen_results.json").is_file(), reason="../shared/data/mr_snr absent")
+
+
+@pytest.fixture(scope="module")
+def hazen() -> dict:
+    return json.loads((DATA / "hazen_results.json").read_text())["results"]
+
+
+@pytest.fixture(scope="module", params=["GE", "Siemens"])
+def vendor(request, hazen):
+    name = request.param
+    series = group_series(load_dicom(DATA / name))
+    return name, hazen[name], series, analyse_scan(series, "baseline")
+
+
+def test_files_are_recognised_by_content(vendor):
+    name, ref, series, _ = vendor
+    assert len(series) == 2  # each repeat is its own DICOM series
+    assert [s.sources[0].split("/", 1)[1] for s in series] == [f.split("/", 1)[1] for f in ref["files"]]
+
+
+def test_object_centre_matches_hazen(vendor):
+    _, ref, _, a = vendor
+    row, col = a.phantom.centre_px
+    assert [col, row] == ref["object_centre_col_row"]
+
+
+def test_normalisation_factor_matches_hazen(vendor):
+    _, ref, _, a = vendor
+    assert a.snr["subtraction"].normalisation_factor == pytest.approx(ref["normalisation_factor"], rel=1e-12)
+
+
+def test_subtraction_snr_within_2pct_of_hazen(vendor):
+    _, ref, _, a = vendor
+    s = a.snr["subtraction"]
+    for ours, theirs in [(s.snr, ref["summary"]["subtraction_measured"]),
+                         (s.snr_normalised, ref["summary"]["subtraction_normalised"])]:
+        assert ours == pytest.approx(theirs, rel=0.02)
+        assert ours == pytest.approx(theirs, abs=0.006)  # hazen rounds to 2 decimals
+
+
+def test_smoothed_snr_of_each_image_within_2pct_of_hazen(vendor):
+    from mrlab.scan.snr import auto_rois, snr_smoothed
+    from mrlab.scan.phantom import shape_for_orientation
+    _, ref, series, _ = vendor
+    for s, desc in zip(series, ref["image_descriptions"]):
+        img = s.images[0].pixels
+        _, rois = auto_rois(img, shape_for_orientation(s.protocol.orientation))
+        r = snr_smoothed(img, rois).normalised(ref["normalisation_factor"])
+        assert r.snr == pytest.approx(ref["summary"]["smoothing_measured"][desc], rel=0.02, abs=0)
+        assert r.snr == pytest.approx(ref["summary"]["smoothing_measured"][desc], abs=0.006)
+        assert r.snr_normalised == pytest.approx(ref["summary"]["smoothing_normalised"][desc], rel=0.02)
+
+
+def test_within_hazen_upstream_windows(vendor):
+    """hazen's own test windows (MATLAB reference +-2 % / +-10 %) hold for us too."""
+    _, ref, _, a = vendor
+    lo, hi = ref["upstream_test_expectation"]["subtraction_window"]
+    assert lo <= a.snr["subtraction"].snr_normalised <= hi
+    lo, hi = ref["upstream_test_expectation"]["smoothed_window"]
+    assert lo <= a.snr["smoothed_subtraction"].snr_normalised <= hi
+
+
+def test_hazen_data_is_not_the_m1_protocol(vendor):
+    """The hazen scans use TR 1000 / TE 30 ms: M1 says so field by field, without crashing."""
+    import math
+    from mrlab.scan.checks import protocol_checks
+    from mrlab.scan.protocol import ProtocolSpec
+    _, _, _, a = vendor
+    spec = ProtocolSpec("M1", True, 0.5, 0.02, math.pi / 2, (0.25, 0.25), (0.98e-3, 0.98e-3), spec_version="t")
+    by = {v["check_id"].split(".")[2]: v for v in protocol_checks(a, spec)}
+    assert by["tr_s"]["status"] == "fail" and "1 s" in by["tr_s"]["reason"] and "0.5" in by["tr_s"]["reason"]
+    assert by["te_s"]["status"] == "fail"
+    assert by["sequence"]["status"] == "pass"
+    assert by["flip_rad"]["status"] == "pass"
+    assert by["fov_rows_m"]["status"] == "pass"  # 256 x 0.9766 mm = 250 mm
+    assert all(v["spec_ids"] == ["M1"] for v in by.values())
