@@ -148,3 +148,14 @@ class CommandRefused(MrlabError):
     status = 422
     title = "Command refused"
     type_slug = "command-refused"
+
+
+class InvalidRequest(MrlabError):
+    """A request parameter that is out of range or malformed; names the field."""
+
+    status = 422
+    title = "Invalid request"
+    type_slug = "invalid-request"
+
+    def __init__(self, reason: str, *, field: str | None = None) -> None:
+        super().__init__(f"{field}: {reason}" if field else reason, field=field, reason=reason)

@@ -9,7 +9,11 @@ import sys
 from mrlab.errors import MrlabError
 
 # Each module defines `register(subparsers)`, adding parsers whose `func(args) -> int` runs.
-COMMAND_MODULES: list[str] = []
+COMMAND_MODULES: list[str] = [
+    "mrlab.cli.serve",
+    "mrlab.cli.runs",
+    "mrlab.cli.tokens",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

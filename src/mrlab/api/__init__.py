@@ -1,0 +1,1 @@
+"""The REST edge: FastAPI app, dependencies, problem details and thin routes."""

@@ -1,0 +1,49 @@
+"""The FastAPI application, built by `create_app(settings)`; no globals at import."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+
+from fastapi import FastAPI
+
+from mrlab import __version__
+from mrlab.api import problems
+from mrlab.api.routes import health, jobs, runs, tokens
+from mrlab.service import Services
+from mrlab.settings import Settings, get_settings
+
+log = logging.getLogger(__name__)
+
+DESCRIPTION = """Lab data system of the MR-safe hydrostatic master-slave needle robot.
+
+Every route except `/health` needs `Authorization: Bearer <token>`; tokens carry scopes
+read, upload, drive, admin (admin holds all). Errors are RFC 9457 problem details.
+Units are SI (m, s, Pa, N, rad) unless a field name says otherwise."""
+
+
+def create_app(settings: Settings | None = None, services: Services | None = None) -> FastAPI:
+    """The app over `services` (built from `settings` if not given) with all routes."""
+    settings = settings or (services.settings if services else get_settings())
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI):
+        own = app.state.services is None
+        if own:
+            app.state.services = Services(settings)
+        svc: Services = app.state.services
+        report = svc.startup()
+        if report["cleaned"] or report["resumed_jobs"]:
+            log.warning("start-up recovery: %s", report)
+        try:
+            yield
+        finally:
+            if own:
+                svc.shutdown()
+
+    app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app.state.services = services
+    problems.install(app)
+    for module in (health, runs, jobs, tokens):
+        app.include_router(module.router)
+    return app

@@ -1,0 +1,39 @@
+"""Typed dependencies: the services, the caller's token, and scope guards."""
+
+from __future__ import annotations
+
+from typing import Annotated, Callable
+
+from fastapi import Depends, Header, Request
+
+from mrlab.service import Services
+from mrlab.store.catalog.models import Token
+from mrlab.store.catalog.tokens import authenticate, require
+
+
+def get_services(request: Request) -> Services:
+    return request.app.state.services
+
+
+ServicesDep = Annotated[Services, Depends(get_services)]
+
+
+def get_token(services: ServicesDep, authorization: Annotated[str | None, Header()] = None) -> Token:
+    return authenticate(services.catalog, authorization)
+
+
+def scope(name: str) -> Callable[..., Token]:
+    """A dependency that admits tokens holding `name` (or admin)."""
+
+    def guard(token: Annotated[Token, Depends(get_token)]) -> Token:
+        require(token, name)
+        return token
+
+    guard.__name__ = f"require_{name}"
+    return guard
+
+
+ReadToken = Annotated[Token, Depends(scope("read"))]
+UploadToken = Annotated[Token, Depends(scope("upload"))]
+DriveToken = Annotated[Token, Depends(scope("drive"))]
+AdminToken = Annotated[Token, Depends(scope("admin"))]

@@ -1,0 +1,130 @@
+"""REST response models. Times: `*_ns` Unix nanoseconds, `*_s` seconds; lengths in m."""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime
+
+from pydantic import BaseModel, Field
+
+from mrlab.store.catalog.models import Job, Run
+
+
+class ChannelOut(BaseModel):
+    topic: str
+    schema_name: str
+    message_encoding: str
+    message_count: int
+    start_ns: int | None
+    end_ns: int | None
+
+
+class RunOut(BaseModel):
+    id: str
+    source: str = Field(description="upload | simulation | session | scan")
+    rig: str
+    kind: str | None
+    kind_detected: bool
+    tubing_length_m: float | None
+    fluid: str | None
+    operator: str | None
+    notes: str | None
+    tags: list[str]
+    simulated: bool
+    recovered: bool
+    start_ns: int | None
+    end_ns: int | None
+    duration_s: float | None
+    message_count: int
+    mcap_bytes: int
+    verdict: str | None = Field(description="Latest overall verdict: pass | fail | inconclusive")
+    spec_version: str | None
+    created_at: datetime
+    metadata: dict[str, str]
+    channels: list[ChannelOut]
+    links: dict[str, str]
+
+    @classmethod
+    def of(cls, run: Run) -> "RunOut":
+        base = f"/api/v1/runs/{run.id}"
+        dur = (run.end_ns - run.start_ns) / 1e9 if run.start_ns is not None and run.end_ns is not None else None
+        return cls(
+            id=run.id, source=run.source, rig=run.rig, kind=run.kind, kind_detected=run.kind_detected,
+            tubing_length_m=run.tubing_length_m, fluid=run.fluid, operator=run.operator, notes=run.notes,
+            tags=sorted(t.tag for t in run.tags), simulated=run.simulated, recovered=run.recovered,
+            start_ns=run.start_ns, end_ns=run.end_ns, duration_s=dur, message_count=run.message_count,
+            mcap_bytes=run.mcap_bytes, verdict=run.verdict, spec_version=run.spec_version,
+            created_at=run.created_at, metadata=json.loads(run.metadata_json or "{}"),
+            channels=[ChannelOut(topic=c.topic, schema_name=c.schema_name, message_encoding=c.message_encoding,
+                                 message_count=c.message_count, start_ns=c.start_ns, end_ns=c.end_ns)
+                      for c in run.channels],
+            links={"self": base, "mcap": f"{base}/mcap", "verdicts": f"{base}/verdicts",
+                   "topics": f"{base}/topics/{{topic}}", "viewer": f"{base}/viewer", "rrd": f"{base}/rrd"},
+        )
+
+
+class RunPage(BaseModel):
+    items: list[RunOut]
+    total: int
+    limit: int
+    offset: int
+    next: str | None
+
+
+class IngestOut(BaseModel):
+    run: RunOut
+    created: bool = Field(description="False when the same file was uploaded before: the existing run is returned")
+    warnings: list[str]
+
+
+class JobOut(BaseModel):
+    id: str
+    kind: str
+    status: str = Field(description="queued | running | done | failed")
+    run_id: str | None
+    problem: dict | None
+    created_at: datetime
+    updated_at: datetime
+    links: dict[str, str]
+
+    @classmethod
+    def of(cls, job: Job) -> "JobOut":
+        links = {"self": f"/api/v1/jobs/{job.id}"}
+        if job.run_id:
+            links["run"] = f"/api/v1/runs/{job.run_id}"
+        return cls(id=job.id, kind=job.kind, status=job.status, run_id=job.run_id,
+                   problem=json.loads(job.problem_json) if job.problem_json else None,
+                   created_at=job.created_at, updated_at=job.updated_at, links=links)
+
+
+class TokenIn(BaseModel):
+    name: str = Field(min_length=1, max_length=128, description="Rig or person the token is for.")
+    scopes: list[str] = Field(min_length=1, description="Any of read, upload, drive, admin.")
+
+
+class TokenOut(BaseModel):
+    id: str
+    name: str
+    scopes: list[str]
+    created_at: datetime
+    revoked_at: datetime | None
+    token: str | None = Field(default=None, description="The bearer secret: shown once, at creation.")
+
+
+class TopicData(BaseModel):
+    run_id: str
+    topic: str
+    start_s: float | None
+    end_s: float | None
+    count: int = Field(description="Samples returned")
+    total: int = Field(description="Samples in the window before decimation")
+    decimation: str | None = Field(description="minmax | lttb when decimated to max_points")
+    t_s: list[float] = Field(description="Seconds since the run's first sample")
+    columns: dict[str, list] = Field(description="Field name (unit suffix) -> values, SI")
+
+
+class Health(BaseModel):
+    status: str
+    version: str
+    catalog: str
+    adapter: str

@@ -1,0 +1,70 @@
+"""Every error leaves the API as RFC 9457 problem details (application/problem+json)."""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from mrlab.errors import MrlabError
+
+log = logging.getLogger(__name__)
+MEDIA = "application/problem+json"
+
+
+def problem_response(body: dict, headers: dict | None = None) -> JSONResponse:
+    return JSONResponse(body, status_code=int(body.get("status", 500)), media_type=MEDIA, headers=headers)
+
+
+def install(app: FastAPI) -> None:
+    """Map mrlab errors, request validation errors and HTTP errors to problem details."""
+
+    @app.exception_handler(MrlabError)
+    async def _mrlab(request: Request, exc: MrlabError):
+        body = exc.problem() | {"instance": str(request.url.path)}
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+        return problem_response(body, headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError):
+        errors = exc.errors()
+        first = errors[0] if errors else {}
+        loc = [str(p) for p in first.get("loc", ())]
+        field = ".".join(p for p in loc if p not in ("body", "query", "path", "header")) or None
+        body = {
+            "type": "https://mrlab.invalid/problems/invalid-request",
+            "title": "Invalid request",
+            "status": 422,
+            "detail": f"{field or 'request'}: {first.get('msg', 'invalid')}",
+            "field": field,
+            "reason": first.get("msg"),
+            "errors": [{"loc": list(map(str, e.get("loc", ()))), "msg": e.get("msg")} for e in errors],
+            "instance": str(request.url.path),
+        }
+        return problem_response(body)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        body = {
+            "type": "about:blank",
+            "title": str(exc.detail) if isinstance(exc.detail, str) else "HTTP error",
+            "status": exc.status_code,
+            "detail": str(exc.detail),
+            "instance": str(request.url.path),
+        }
+        return problem_response(body, getattr(exc, "headers", None))
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception):
+        log.exception("unhandled error on %s", request.url.path)
+        body = {
+            "type": "https://mrlab.invalid/problems/internal",
+            "title": "Internal error",
+            "status": 500,
+            "detail": f"{type(exc).__name__}: the error was logged; nothing already stored was changed",
+            "instance": str(request.url.path),
+        }
+        return problem_response(body)

@@ -1,0 +1,191 @@
+"""Runs: upload (multipart, streamed to disk), list, show, download, windowed topic reads."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query, Request, status
+from fastapi.responses import FileResponse, JSONResponse, Response
+from pydantic import ValidationError
+
+from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
+from mrlab.api.models import IngestOut, JobOut, RunOut, RunPage, TopicData
+from mrlab.api.upload import receive_multipart
+from mrlab.errors import BadUpload, InvalidRequest, NotFound
+from mrlab.ingest.columns import Profile
+from mrlab.ingest.meta import RunMeta
+from mrlab.store.catalog.runs import RunFilter, get_run, list_runs
+from mrlab.store.topics import TopicWindow, read_window
+
+router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
+
+META_FIELDS = set(RunMeta.model_fields)
+
+UPLOAD_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["file", "rig"],
+                    "properties": {
+                        "file": {"type": "string", "format": "binary",
+                                 "description": "CSV, Parquet, JSON Lines, .mat, MCAP or DICOM (single, zip)"},
+                        "profile": {"type": "string", "format": "binary",
+                                    "description": "Rig profile (TOML/JSON) mapping other column names"},
+                        "rig": {"type": "string"},
+                        "kind": {"type": "string"},
+                        "tubing_length_m": {"type": "number"},
+                        "tubing_length_ft": {"type": "number"},
+                        "fluid": {"type": "string"},
+                        "operator": {"type": "string"},
+                        "notes": {"type": "string"},
+                        "tags": {"type": "string", "description": "comma-separated"},
+                        "clock_epoch": {"type": "string", "description": "Unix ns, Unix s or ISO 8601 time of t = 0"},
+                        "configuration": {"type": "string"},
+                        "baseline_run": {"type": "string"},
+                        "recover": {"type": "boolean", "description": "Ingest the readable part of a truncated MCAP"},
+                    },
+                }
+            }
+        },
+    }
+}
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=IngestOut,
+    responses={200: {"model": IngestOut, "description": "Same file uploaded before"},
+               202: {"model": JobOut, "description": "Large upload: ingest runs as a background job"}},
+    openapi_extra=UPLOAD_BODY,
+)
+async def upload_run(request: Request, services: ServicesDep, _: UploadToken) -> Response:
+    settings = services.settings
+    form = await receive_multipart(request.headers.get("content-type"), request.stream(),
+                                   tmp_factory=lambda: services.store.temp_path(".part"),
+                                   max_bytes=settings.max_upload_bytes)
+    try:
+        if "file" not in form.files:
+            raise BadUpload("multipart body has no 'file' part", field="file")
+        meta = _meta(form.fields)
+        profile = None
+        if "profile" in form.files:
+            pf = form.files["profile"]
+            profile = Profile.parse(pf.path.read_bytes(), pf.filename)
+        recover = form.fields.get("recover", "false").lower() in ("1", "true", "yes")
+        f = form.files["file"]
+        existing = services.ingestor.existing_run(f.sha256)
+        if existing:
+            return _run_response(services, existing, created=False, warnings=[], code=200)
+        if f.size_bytes == 0:
+            raise BadUpload("empty file", file=f.filename)
+        up = services.ingestor.accept(f.path, filename=f.filename, content_type=f.content_type, sha256=f.sha256)
+    finally:
+        form.cleanup()
+    if up.size_bytes > settings.background_ingest_bytes:
+        job_id = services.ingest_later(up, meta, profile, recover=recover)
+        body = JobOut.of(services.job(job_id)).model_dump(mode="json")
+        return JSONResponse(body, status_code=202, headers={"Location": f"/api/v1/jobs/{job_id}"})
+    from starlette.concurrency import run_in_threadpool
+
+    result = await run_in_threadpool(services.ingest_now, up, meta, profile, recover=recover)
+    return _run_response(services, result.run_id, created=result.created, warnings=result.warnings,
+                         code=201 if result.created else 200)
+
+
+def _meta(fields: dict[str, str]) -> RunMeta:
+    data: dict = {k: v for k, v in fields.items() if k in META_FIELDS and v != ""}
+    if "clock_epoch" in fields and fields["clock_epoch"]:
+        data["clock_epoch_ns"] = fields["clock_epoch"]
+    unknown = set(fields) - META_FIELDS - {"clock_epoch", "recover"}
+    if unknown:
+        raise BadUpload(f"unknown form field; known: {', '.join(sorted(META_FIELDS | {'clock_epoch', 'recover'}))}",
+                        field=sorted(unknown)[0])
+    try:
+        return RunMeta(**data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise BadUpload(err["msg"], field=".".join(map(str, err["loc"])) or None) from None
+
+
+def _run_response(services, run_id: str, *, created: bool, warnings: list[str], code: int) -> JSONResponse:
+    with services.catalog.session() as s:
+        run = RunOut.of(get_run(s, run_id))
+    body = IngestOut(run=run, created=created, warnings=warnings).model_dump(mode="json")
+    return JSONResponse(body, status_code=code, headers={"Location": f"/api/v1/runs/{run_id}"})
+
+
+@router.get("", response_model=RunPage)
+def runs(
+    services: ServicesDep,
+    _: ReadToken,
+    rig: str | None = None,
+    kind: str | None = None,
+    tag: str | None = None,
+    verdict: Literal["pass", "fail", "inconclusive"] | None = None,
+    source: str | None = None,
+    start_after_ns: int | None = Query(None, description="Runs starting at or after this Unix ns"),
+    start_before_ns: int | None = Query(None, description="Runs starting before this Unix ns"),
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> RunPage:
+    f = RunFilter(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source,
+                  start_after_ns=start_after_ns, start_before_ns=start_before_ns)
+    with services.catalog.session() as s:
+        rows, total = list_runs(s, f, limit=limit, offset=offset)
+        items = [RunOut.of(r) for r in rows]
+    nxt = None
+    if offset + limit < total:
+        params = {k: v for k, v in dict(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source).items() if v}
+        params.update(limit=limit, offset=offset + limit)
+        nxt = "/api/v1/runs?" + "&".join(f"{k}={v}" for k, v in params.items())
+    return RunPage(items=items, total=total, limit=limit, offset=offset, next=nxt)
+
+
+@router.get("/{run_id}", response_model=RunOut)
+def run(run_id: str, services: ServicesDep, _: ReadToken) -> RunOut:
+    with services.catalog.session() as s:
+        return RunOut.of(get_run(s, run_id))
+
+
+@router.get("/{run_id}/mcap", response_class=FileResponse,
+            responses={200: {"content": {"application/x-mcap": {}}}, 206: {"description": "Partial content (Range)"}})
+def download(run_id: str, services: ServicesDep, _: ReadToken) -> FileResponse:
+    with services.catalog.session() as s:
+        run = get_run(s, run_id)
+    path = services.store.data_dir / run.mcap_path
+    return FileResponse(path, media_type="application/x-mcap", filename=f"{run_id}.mcap")
+
+
+@router.get("/{run_id}/topics/{topic:path}", response_model=TopicData,
+            responses={200: {"content": {"text/csv": {}, "application/vnd.apache.arrow.stream": {}}}})
+def topic_window(
+    run_id: str,
+    topic: str,
+    services: ServicesDep,
+    _: ReadToken,
+    start: float | None = Query(None, description="Window start, s since the run's first sample"),
+    end: float | None = Query(None, description="Window end (exclusive), s since the run's first sample"),
+    max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
+    decimation: Literal["minmax", "lttb"] = "minmax",
+    format: Literal["json", "csv", "arrow"] = "json",
+) -> Response:
+    if start is not None and end is not None and end <= start:
+        raise InvalidRequest("end must be after start", field="end")
+    topic = "/" + topic.lstrip("/")
+    with services.catalog.session() as s:
+        run = get_run(s, run_id)
+        if topic not in {c.topic for c in run.channels}:
+            raise NotFound(f"run {run_id!r} has no topic {topic!r}; topics: {', '.join(c.topic for c in run.channels)}")
+    w: TopicWindow = read_window(services.store.data_dir / run.mcap_path, topic, run_start_ns=run.start_ns or 0,
+                                 start_s=start, end_s=end, max_points=max_points, method=decimation)
+    if format == "csv":
+        return Response(w.to_csv(), media_type="text/csv")
+    if format == "arrow":
+        return Response(w.to_arrow(), media_type="application/vnd.apache.arrow.stream")
+    return JSONResponse(TopicData(run_id=run_id, topic=topic, start_s=start, end_s=end, count=w.count, total=w.total,
+                                  decimation=w.method, t_s=w.t_s.tolist(),
+                                  columns={k: v.tolist() for k, v in w.columns.items()}).model_dump(mode="json"))

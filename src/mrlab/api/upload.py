@@ -1,0 +1,132 @@
+"""Streaming multipart receiver: the upload goes to disk as it arrives (hashed on the
+way, size-limited), never whole in memory. Small form fields are collected as text."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import AsyncIterator
+
+from python_multipart.multipart import MultipartParseError, MultipartParser, parse_options_header
+
+from mrlab.errors import BadUpload, PayloadTooLarge, UnsupportedMedia
+
+FIELD_LIMIT = 64 * 1024
+FILE_FIELDS = ("file", "profile")
+
+
+@dataclass
+class ReceivedFile:
+    path: Path
+    filename: str
+    content_type: str | None
+    sha256: str
+    size_bytes: int
+
+
+@dataclass
+class ReceivedForm:
+    fields: dict[str, str] = field(default_factory=dict)
+    files: dict[str, ReceivedFile] = field(default_factory=dict)
+
+    def cleanup(self) -> None:
+        for f in self.files.values():
+            f.path.unlink(missing_ok=True)
+
+
+async def receive_multipart(
+    content_type: str | None,
+    stream: AsyncIterator[bytes],
+    *,
+    tmp_factory,
+    max_bytes: int,
+) -> ReceivedForm:
+    """Parse a multipart/form-data body from `stream`, writing file parts to temp files."""
+    ctype, params = parse_options_header(content_type or "")
+    if ctype != b"multipart/form-data" or b"boundary" not in params:
+        raise UnsupportedMedia(
+            f"expected multipart/form-data with a 'file' part, got {content_type or 'no content type'!r}"
+        )
+    form = ReceivedForm()
+    state: dict = {"headers": {}, "hname": b"", "hval": b"", "name": None, "fh": None, "buf": None, "total": 0}
+
+    def on_part_begin() -> None:
+        state["headers"] = {}
+
+    def on_header_field(data: bytes, start: int, end: int) -> None:
+        state["hname"] += data[start:end]
+
+    def on_header_value(data: bytes, start: int, end: int) -> None:
+        state["hval"] += data[start:end]
+
+    def on_header_end() -> None:
+        state["headers"][state["hname"].decode("latin-1").lower()] = state["hval"].decode("utf-8", "replace")
+        state["hname"], state["hval"] = b"", b""
+
+    def on_headers_finished() -> None:
+        disp, dparams = parse_options_header(state["headers"].get("content-disposition", ""))
+        name = dparams.get(b"name", b"").decode("utf-8", "replace")
+        filename = dparams.get(b"filename")
+        state["name"] = name
+        if filename is not None or name in FILE_FIELDS:
+            path = tmp_factory()
+            state["fh"] = open(path, "wb")
+            state["hash"] = hashlib.sha256()
+            state["size"] = 0
+            fname = (filename or b"").decode("utf-8", "replace") or name
+            state["file"] = (path, Path(fname).name, state["headers"].get("content-type"))
+        else:
+            state["buf"] = bytearray()
+
+    def on_part_data(data: bytes, start: int, end: int) -> None:
+        chunk = data[start:end]
+        state["total"] += len(chunk)
+        if state["total"] > max_bytes:
+            raise PayloadTooLarge(f"upload exceeds the {max_bytes} byte limit")
+        if state["fh"] is not None:
+            state["fh"].write(chunk)
+            state["hash"].update(chunk)
+            state["size"] += len(chunk)
+        else:
+            state["buf"] += chunk
+            if len(state["buf"]) > FIELD_LIMIT:
+                raise BadUpload(f"form field exceeds {FIELD_LIMIT} bytes", field=state["name"])
+
+    def on_part_end() -> None:
+        if state["fh"] is not None:
+            state["fh"].close()
+            path, fname, ctype_ = state["file"]
+            form.files[state["name"]] = ReceivedFile(path, fname, ctype_, state["hash"].hexdigest(), state["size"])
+            state["fh"] = None
+        elif state["buf"] is not None:
+            form.fields[state["name"]] = state["buf"].decode("utf-8", "replace")
+            state["buf"] = None
+
+    parser = MultipartParser(params[b"boundary"], {
+        "on_part_begin": on_part_begin,
+        "on_header_field": on_header_field,
+        "on_header_value": on_header_value,
+        "on_header_end": on_header_end,
+        "on_headers_finished": on_headers_finished,
+        "on_part_data": on_part_data,
+        "on_part_end": on_part_end,
+    })
+    try:
+        async for chunk in stream:
+            parser.write(chunk)
+        parser.finalize()
+    except MultipartParseError as exc:
+        _abort(state, form)
+        raise BadUpload(f"malformed multipart body: {exc}") from None
+    except BaseException:
+        _abort(state, form)
+        raise
+    return form
+
+
+def _abort(state: dict, form: ReceivedForm) -> None:
+    if state.get("fh") is not None:
+        state["fh"].close()
+        state["file"][0].unlink(missing_ok=True)
+    form.cleanup()

@@ -1,0 +1,134 @@
+"""`mrlab ingest FILE`, `mrlab runs ls|show|export`: the same code path as REST."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from mrlab.errors import BadUpload
+from mrlab.settings import get_settings
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("ingest", help="ingest a log file into a run")
+    p.add_argument("file", type=Path)
+    p.add_argument("--rig", required=True)
+    p.add_argument("--kind")
+    p.add_argument("--tubing-m", type=float, dest="tubing_length_m")
+    p.add_argument("--tubing-ft", type=float, dest="tubing_length_ft")
+    p.add_argument("--fluid")
+    p.add_argument("--operator")
+    p.add_argument("--notes")
+    p.add_argument("--tags", default="")
+    p.add_argument("--clock-epoch", dest="clock_epoch_ns", help="Unix ns, Unix s or ISO 8601 of t = 0")
+    p.add_argument("--configuration")
+    p.add_argument("--baseline-run")
+    p.add_argument("--profile", type=Path, help="rig profile (TOML/JSON) mapping column names")
+    p.add_argument("--recover", action="store_true", help="ingest the readable part of a truncated MCAP")
+    p.set_defaults(func=ingest)
+
+    r = sub.add_parser("runs", help="list, show and export runs")
+    rs = r.add_subparsers(dest="runs_cmd", required=True)
+    ls = rs.add_parser("ls", help="list runs")
+    for flag in ("rig", "kind", "tag", "verdict", "source"):
+        ls.add_argument(f"--{flag}")
+    ls.add_argument("--limit", type=int, default=50)
+    ls.add_argument("--json", action="store_true")
+    ls.set_defaults(func=runs_ls)
+    show = rs.add_parser("show", help="show one run")
+    show.add_argument("run_id")
+    show.set_defaults(func=runs_show)
+    ex = rs.add_parser("export", help="export a run's MCAP or a topic as CSV")
+    ex.add_argument("run_id")
+    ex.add_argument("--out", type=Path, required=True)
+    ex.add_argument("--topic", help="export this topic as CSV instead of the MCAP")
+    ex.add_argument("--start", type=float)
+    ex.add_argument("--end", type=float)
+    ex.set_defaults(func=runs_export)
+
+
+def _services():
+    from mrlab.service import Services
+
+    return Services(get_settings())
+
+
+def ingest(args: argparse.Namespace) -> int:
+    from mrlab.ingest.columns import Profile
+    from mrlab.ingest.meta import RunMeta
+
+    if not args.file.is_file():
+        raise BadUpload("no such file", file=str(args.file))
+    fields = {k: getattr(args, k) for k in ("rig", "kind", "tubing_length_m", "tubing_length_ft", "fluid", "operator",
+                                             "notes", "tags", "clock_epoch_ns", "configuration", "baseline_run")}
+    try:
+        meta = RunMeta(**{k: v for k, v in fields.items() if v not in (None, "")})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise BadUpload(err["msg"], field=".".join(map(str, err["loc"]))) from None
+    profile = Profile.load(args.profile) if args.profile else None
+    svc = _services()
+    try:
+        up = svc.ingestor.accept_path(args.file)
+        result = svc.ingest_now(up, meta, profile, recover=args.recover)
+    finally:
+        svc.shutdown()
+    print(json.dumps({"run_id": result.run_id, "created": result.created, "warnings": result.warnings}))
+    return 0
+
+
+def runs_ls(args: argparse.Namespace) -> int:
+    from mrlab.api.models import RunOut
+    from mrlab.store.catalog.runs import RunFilter, list_runs
+
+    svc = _services()
+    f = RunFilter(rig=args.rig, kind=args.kind, tag=args.tag, verdict=args.verdict, source=args.source)
+    with svc.catalog.session() as s:
+        rows, total = list_runs(s, f, limit=args.limit)
+        items = [RunOut.of(r) for r in rows]
+    svc.shutdown()
+    if args.json:
+        print(json.dumps([i.model_dump(mode="json") for i in items], indent=2))
+        return 0
+    print(f"{'id':26} {'rig':12} {'kind':18} {'source':10} {'duration_s':>10} {'verdict':12}")
+    for i in items:
+        dur = f"{i.duration_s:.1f}" if i.duration_s is not None else "-"
+        print(f"{i.id:26} {i.rig[:12]:12} {(i.kind or '-'):18} {i.source:10} {dur:>10} {i.verdict or '-':12}")
+    print(f"({len(items)} of {total})")
+    return 0
+
+
+def runs_show(args: argparse.Namespace) -> int:
+    from mrlab.api.models import RunOut
+    from mrlab.store.catalog.runs import get_run
+
+    svc = _services()
+    with svc.catalog.session() as s:
+        out = RunOut.of(get_run(s, args.run_id))
+    svc.shutdown()
+    print(json.dumps(out.model_dump(mode="json"), indent=2))
+    return 0
+
+
+def runs_export(args: argparse.Namespace) -> int:
+    from mrlab.store.catalog.runs import get_run
+    from mrlab.store.topics import read_window
+
+    svc = _services()
+    with svc.catalog.session() as s:
+        run = get_run(s, args.run_id)
+    path = svc.store.data_dir / run.mcap_path
+    if args.topic:
+        w = read_window(path, "/" + args.topic.lstrip("/"), run_start_ns=run.start_ns or 0,
+                        start_s=args.start, end_s=args.end)
+        args.out.write_text(w.to_csv())
+    else:
+        shutil.copyfile(path, args.out)
+    svc.shutdown()
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0

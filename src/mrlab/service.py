@@ -1,0 +1,153 @@
+"""The service wiring: catalog, run store, ingestor and background jobs, built from
+Settings. Shared by the REST app and the CLI so both take the same code path."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import threading
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable
+
+from sqlalchemy import select
+
+from mrlab.errors import MrlabError, NotFound
+from mrlab.ingest.columns import Profile
+from mrlab.ingest.meta import RunMeta
+from mrlab.ingest.pipeline import AcceptedUpload, IngestResult, Ingestor
+from mrlab.settings import Settings
+from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.models import Job, Upload
+from mrlab.store.catalog.tokens import create_token, list_tokens
+from mrlab.store.files import LocalStore
+
+log = logging.getLogger(__name__)
+
+
+class Services:
+    """Everything a request or a command needs, created once per process."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.store = LocalStore(settings.data_dir)
+        self.catalog = Catalog(settings.catalog_url)
+        self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest)
+        self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
+        self._lock = threading.Lock()
+        self.post_ingest: list[Callable[[str], None]] = []
+
+    # -- life cycle --------------------------------------------------------------
+
+    def startup(self) -> dict:
+        """Clean partial files of an interrupted process and resume accepted jobs."""
+        removed = self.store.clean_tmp()
+        if removed:
+            self._record_recovery({"event": "cleaned_partial_files", "files": removed,
+                                   "why": "left by an interrupted ingest or session (never catalogued)"})
+        resumed = []
+        with self.catalog.session() as s:
+            pending = s.scalars(select(Job).where(Job.status.in_(("queued", "running")), Job.kind == "ingest")).all()
+            for job in pending:
+                job.status = "queued"
+                resumed.append(job.id)
+        for jid in resumed:
+            self._jobs.submit(self._run_ingest_job, jid)
+        return {"cleaned": removed, "resumed_jobs": resumed}
+
+    def shutdown(self) -> None:
+        self._jobs.shutdown(wait=True, cancel_futures=False)
+        self.catalog.dispose()
+
+    def _record_recovery(self, entry: dict) -> None:
+        entry = {"at": datetime.now(timezone.utc).isoformat(), **entry}
+        with open(self.settings.data_dir / "recovery.log", "a") as fh:
+            fh.write(json.dumps(entry) + "\n")
+        log.warning("recovery: %s", entry)
+
+    def ensure_admin_token(self) -> Path | None:
+        """On a fresh catalog, create one admin token and write it to data/admin-token (0600)."""
+        if list_tokens(self.catalog):
+            return None
+        bearer, _ = create_token(self.catalog, "admin", ["admin"])
+        path = self.settings.data_dir / "admin-token"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(bearer + "\n")
+        os.chmod(path, 0o600)
+        return path
+
+    # -- ingest ------------------------------------------------------------------
+
+    def _after_ingest(self, run_id: str) -> None:
+        for hook in self.post_ingest:
+            hook(run_id)
+
+    def ingest_now(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> IngestResult:
+        """Ingest in this thread; on a bad upload the upload is discarded and the error raised."""
+        try:
+            return self.ingestor.ingest(up, meta, profile=profile, recover=recover)
+        except MrlabError:
+            self.ingestor.discard(up)
+            raise
+
+    def ingest_later(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> str:
+        """Record the upload and a queued job (both durable), then ingest in the background."""
+        job_id = f"job_{uuid.uuid4().hex[:16]}"
+        params = {"meta": meta.model_dump(mode="json"), "recover": recover, "fmt": up.fmt,
+                  "profile": None if profile is None else {"name": profile.name, "columns": profile.columns, "ignore": sorted(profile.ignore)}}
+        with self.catalog.session() as s:
+            upload = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
+            if upload is None:
+                upload = Upload(id=f"up_{up.sha256[:20]}", sha256=up.sha256, filename=up.filename,
+                                content_type=up.content_type, size_bytes=up.size_bytes,
+                                path=str(up.path.relative_to(self.store.data_dir)))
+                s.add(upload)
+            s.add(Job(id=job_id, kind="ingest", status="queued", upload_id=upload.id, params_json=json.dumps(params)))
+        self._jobs.submit(self._run_ingest_job, job_id)
+        return job_id
+
+    def _run_ingest_job(self, job_id: str) -> None:
+        with self.catalog.session() as s:
+            job = s.get(Job, job_id)
+            upload = s.get(Upload, job.upload_id)
+            job.status = "running"
+            job.updated_at = datetime.now(timezone.utc)
+            params = json.loads(job.params_json)
+        up = AcceptedUpload(self.store.data_dir / upload.path, upload.filename, upload.content_type,
+                            upload.sha256, upload.size_bytes, params["fmt"])
+        prof = params.get("profile")
+        profile = Profile(prof["name"], prof["columns"], frozenset(prof["ignore"])) if prof else None
+        status, run_id, problem = "done", None, None
+        try:
+            result = self.ingestor.ingest(up, RunMeta(**params["meta"]), profile=profile, recover=params["recover"])
+            run_id = result.run_id
+        except MrlabError as exc:
+            status, problem = "failed", exc.problem()
+        except Exception as exc:  # a job must end with a status, whatever happened
+            log.exception("ingest job %s crashed", job_id)
+            status, problem = "failed", {"title": "Internal error", "status": 500, "detail": f"{type(exc).__name__}: {exc}"}
+        with self.catalog.session() as s:
+            job = s.get(Job, job_id)
+            job.status, job.run_id = status, run_id
+            job.problem_json = json.dumps(problem) if problem else None
+            job.updated_at = datetime.now(timezone.utc)
+            if status == "failed" and run_id is None:
+                upload = s.get(Upload, job.upload_id)
+                still_used = s.scalar(select(Job).where(Job.upload_id == upload.id, Job.status != "failed", Job.id != job_id))
+                from mrlab.store.catalog.models import Run
+
+                has_run = s.scalar(select(Run).where(Run.upload_id == upload.id))
+                if not still_used and not has_run:
+                    (self.store.data_dir / upload.path).unlink(missing_ok=True)
+                    s.delete(upload)
+
+    def job(self, job_id: str) -> Job:
+        with self.catalog.session() as s:
+            job = s.get(Job, job_id)
+            if job is None:
+                raise NotFound(f"no job {job_id!r}")
+            return job

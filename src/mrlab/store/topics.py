@@ -1,0 +1,87 @@
+"""Windowed, decimated reads of one topic of a run, for plots and exports.
+
+The window is in seconds since the run's first sample; the MCAP chunk index limits the
+read to the chunks that overlap it. Decimation (min/max or LTTB) keeps plots honest."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mrlab.store.mcap.reader import read_topic
+
+
+@dataclass
+class TopicWindow:
+    t_s: np.ndarray
+    columns: dict[str, np.ndarray]
+    total: int
+    method: str | None
+
+    @property
+    def count(self) -> int:
+        return int(self.t_s.shape[0])
+
+    def to_csv(self) -> str:
+        import pandas as pd
+
+        df = pd.DataFrame({"t_s": self.t_s, **self.columns})
+        return df.to_csv(index=False, float_format="%.9g")
+
+    def to_arrow(self) -> bytes:
+        import pyarrow as pa
+
+        table = pa.table({"t_s": self.t_s, **self.columns})
+        sink = io.BytesIO()
+        with pa.ipc.new_stream(sink, table.schema) as w:
+            w.write_table(table)
+        return sink.getvalue()
+
+
+def read_window(
+    path: Path,
+    topic: str,
+    *,
+    run_start_ns: int,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    max_points: int | None = None,
+    method: str = "minmax",
+) -> TopicWindow:
+    """Samples of `topic` in [start_s, end_s), decimated to at most `max_points` per column."""
+    start_ns = None if start_s is None else run_start_ns + int(round(start_s * 1e9))
+    end_ns = None if end_s is None else run_start_ns + int(round(end_s * 1e9))
+    frame = read_topic(path, topic, start_ns=start_ns, end_ns=end_ns)
+    t_s = (frame.t_ns - run_start_ns) / 1e9
+    total = len(frame)
+    numeric = {k: np.asarray(v) for k, v in frame.columns.items()}
+    if max_points is None or total <= max_points:
+        return TopicWindow(t_s, numeric, total, None)
+    floats = {k: v.astype(np.float64) for k, v in numeric.items() if np.issubdtype(v.dtype, np.number)}
+    if not floats:
+        idx = np.linspace(0, total - 1, max_points).round().astype(np.int64)
+        return TopicWindow(t_s[idx], {k: v[idx] for k, v in numeric.items()}, total, "stride")
+    # one index set for all columns: the union of each column's picks, capped to max_points
+    picks = []
+    per = max(2, max_points // max(1, len(floats)))
+    from mrlab.store.decimate import lttb, minmax
+
+    fn = minmax if method == "minmax" else lttb
+    for v in floats.values():
+        picks.append(_indices(fn, t_s, v, per))
+    idx = np.unique(np.concatenate(picks))
+    if idx.size > max_points:
+        idx = idx[np.linspace(0, idx.size - 1, max_points).round().astype(np.int64)]
+    return TopicWindow(t_s[idx], {k: v[idx] for k, v in floats.items()}, total, method)
+
+
+def _indices(fn, t: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
+    """Indices picked by a decimator: it returns either indices or (t, y) pairs."""
+    out = fn(t, y, n)
+    if isinstance(out, tuple):
+        tt = out[0]
+        return np.searchsorted(t, tt)
+    return np.asarray(out, dtype=np.int64)
