@@ -1,0 +1,179 @@
+"""RunMcapWriter: files the `mcap` package reads back, indexed and in log-time order;
+vectorised frames, single messages, metadata, streamed attachments, bounded memory."""
+
+from __future__ import annotations
+
+import io
+import os
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from mrlab.schemas import registry
+from mrlab.signals import TopicFrame
+from mrlab.store.mcap.reader import read_topic
+from mrlab.store.mcap.writer import RunMcapWriter
+
+from tests.store.mcap.mcap_samples import T0_NS, ramp_frames
+
+
+def _mcap(path: Path):
+    return make_reader(open(path, "rb"), validate_crcs=True)
+
+
+def test_file_is_valid_indexed_and_decodes_with_protobuf(write_run) -> None:
+    path = write_run(ramp_frames(5000), chunk_size=1 << 14)
+    reader = _mcap(path)
+    summary = reader.get_summary()
+    assert summary.statistics.message_count == 10_000
+    assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 1
+    assert all(len(ci.message_index_offsets) == 2 for ci in summary.chunk_indexes)
+    assert {c.topic for c in summary.channels.values()} == {"/slave/actuators", "/lines/pressure"}
+    assert {s.name for s in summary.schemas.values()} == {"mrlab.ActuatorState", "mrlab.LinePressures"}
+    # payloads are real protobuf: the registry's classes parse them to the written values
+    cls = registry().message_class("mrlab.ActuatorState")
+    msgs = list(reader.iter_messages(topics=["/slave/actuators"], log_time_order=True))
+    assert len(msgs) == 5000
+    for i in (0, 1234, 4999):
+        m = cls.FromString(msgs[i][2].data)
+        assert (m.q1_m, m.q2_m, m.z_m) == (i, i + 0.1, i + 0.2)
+        assert msgs[i][2].log_time == msgs[i][2].publish_time == T0_NS + i * 1_000_000
+        assert msgs[i][2].sequence == i
+
+
+def test_topics_on_one_time_base_are_interleaved_in_file_order(write_run) -> None:
+    path = write_run(ramp_frames(3000), chunk_size=1 << 13)
+    times = [m.log_time for _, _, m in _mcap(path).iter_messages(log_time_order=False)]
+    assert times == sorted(times)
+    assert len(times) == 6000
+
+
+def test_different_time_bases_merge_in_log_time_order(write_run) -> None:
+    fast = T0_NS + np.arange(4000, dtype=np.int64) * 1_000_000  # 1 kHz
+    slow = T0_NS + 500_000 + np.arange(400, dtype=np.int64) * 10_000_000  # 100 Hz, offset
+    frames = {
+        "/slave/actuators": TopicFrame(fast, {"q1_m": np.arange(4000.0)}),
+        "/needle/load": TopicFrame(slow, {"force_n": np.arange(400.0), "deflection_m": np.zeros(400)}),
+    }
+    path = write_run(frames, chunk_size=1 << 12, block_samples=1000)
+    times = [m.log_time for _, _, m in _mcap(path).iter_messages(log_time_order=False)]
+    assert times == sorted(times) and len(times) == 4400
+    back = read_topic(path, "/needle/load")
+    np.testing.assert_array_equal(back.t_ns, slow)
+    np.testing.assert_array_equal(back.columns["force_n"], np.arange(400.0))
+    back = read_topic(path, "/slave/actuators")
+    np.testing.assert_array_equal(back.columns["q1_m"], np.arange(4000.0))
+    np.testing.assert_array_equal(back.columns["z_m"], np.zeros(4000))  # missing field -> 0
+
+
+def test_write_message_metadata_and_attachment_from_path(tmp_path: Path) -> None:
+    upload = tmp_path / "upload.csv"
+    payload = os.urandom(3 * (1 << 20) + 17)  # several streaming pieces, odd tail
+    upload.write_bytes(payload)
+    path = tmp_path / "run.mcap"
+    with open(path, "wb") as f:
+        w = RunMcapWriter(f)
+        ev = w.register_topic("/events")
+        Event = registry().message_class("mrlab.Event")
+        w.write_message(ev, T0_NS + 5, Event(kind="annotation", text="start").SerializeToString())
+        raw = w.add_channel("/rig/json", message_encoding="json", schema_name="", schema_encoding="", schema_data=b"")
+        w.write_message(raw, T0_NS + 7, b'{"x": 1}', publish_time_ns=T0_NS + 6, sequence=42)
+        w.add_metadata("run", {"rig": "bench-a", "kind": "staircase"})
+        w.add_attachment("upload.csv", "text/csv", upload, log_time_ns=T0_NS, create_time_ns=T0_NS - 1)
+        w.finish()
+    reader = _mcap(path)
+    msgs = {ch.topic: m for _, ch, m in reader.iter_messages()}
+    assert Event.FromString(msgs["/events"].data).text == "start"
+    assert (msgs["/rig/json"].data, msgs["/rig/json"].publish_time, msgs["/rig/json"].sequence) == (b'{"x": 1}', T0_NS + 6, 42)
+    assert reader.get_summary().channels[raw].schema_id == 0
+    [meta] = list(reader.iter_metadata())
+    assert (meta.name, meta.metadata) == ("run", {"rig": "bench-a", "kind": "staircase"})
+    [att] = list(reader.iter_attachments())
+    assert (att.name, att.media_type, att.log_time, att.create_time) == ("upload.csv", "text/csv", T0_NS, T0_NS - 1)
+    assert att.data == payload
+
+
+def test_attachment_from_path_is_streamed_not_loaded(tmp_path: Path) -> None:
+    big = tmp_path / "big.bin"
+    with open(big, "wb") as f:
+        for _ in range(16):
+            f.write(os.urandom(1 << 20))
+    with open(os.devnull, "wb") as sink:
+        w = RunMcapWriter(sink)
+        tracemalloc.start()
+        w.add_attachment("big.bin", "application/octet-stream", big)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+    # 16 MiB attached; pieces are 1 MiB, so a few MiB at most are live at once
+    assert peak < 4 * (1 << 20), peak
+
+
+def test_memory_stays_bounded_for_an_hour_at_1khz() -> None:
+    """3.6 M samples in 1 s blocks: traced memory at the end is what it was early on."""
+    block = 1000 * 60  # one minute per call
+    i = np.arange(block, dtype=np.float64)
+    with open(os.devnull, "wb") as sink:
+        w = RunMcapWriter(sink, compression="")
+        tracemalloc.start()
+        peaks = []
+        for minute in range(60):
+            t = T0_NS + (minute * block + np.arange(block, dtype=np.int64)) * 1_000_000
+            w.write_frames({"/slave/actuators": TopicFrame(t, {"q1_m": i, "q2_m": i, "z_m": i})})
+            peaks.append(tracemalloc.get_traced_memory()[0])
+        tracemalloc.stop()
+        w.finish()
+    # live memory after a block: one pending partial chunk (<1 MiB) plus the chunk index
+    # list (~100 B per chunk, ~200 chunks): no growth with the run's length beyond that
+    assert max(peaks) < 4 * (1 << 20), peaks
+    assert peaks[-1] - peaks[5] < 256 * 1024, (peaks[5], peaks[-1])
+
+
+def test_flush_writes_the_open_chunk(tmp_path: Path) -> None:
+    path = tmp_path / "live.mcap"
+    f = open(path, "wb")
+    w = RunMcapWriter(f, chunk_size=1 << 20, compression="")
+    w.write_frames(ramp_frames(100))
+    before = path.stat().st_size
+    w.flush(fsync=True)
+    assert path.stat().st_size > before + 100 * 2 * 31  # uncompressed: all 200 records went out
+    w.finish()
+    f.close()
+
+
+@pytest.mark.parametrize(
+    "frames, match",
+    [
+        ({"/nope": TopicFrame(np.arange(3), {})}, "not in the registry"),
+        ({"/slave/actuators": TopicFrame(np.arange(3), {"q9_m": np.zeros(3)})}, "unknown field 'q9_m'"),
+        ({"/events": TopicFrame(np.arange(3), {})}, "no fixed layout"),
+        ({"/slave/actuators": TopicFrame(np.arange(3) - 1, {"q1_m": np.zeros(3)})}, "negative"),
+    ],
+)
+def test_bad_frames_are_refused_with_the_reason(frames, match) -> None:
+    w = RunMcapWriter(io.BytesIO())
+    with pytest.raises(ValueError, match=match):
+        w.write_frames(frames)
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="compression"):
+        RunMcapWriter(io.BytesIO(), compression="gzip")
+    w = RunMcapWriter(io.BytesIO())
+    with pytest.raises(ValueError, match="channel_id 7"):
+        w.write_message(7, 0, b"")
+    with pytest.raises(ValueError, match="must be str"):
+        w.add_metadata("m", {"a": 1})
+    w.finish()
+    with pytest.raises(ValueError, match="finished"):
+        w.write_frames(ramp_frames(2))
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
+def test_every_compression_reads_back(write_run, compression: str) -> None:
+    path = write_run(ramp_frames(2000), compression=compression, chunk_size=1 << 14)
+    assert {ci.compression for ci in _mcap(path).get_summary().chunk_indexes} == {compression}
+    back = read_topic(path, "/lines/pressure")
+    np.testing.assert_array_equal(back.columns["line2_pa"], -np.arange(2000.0) - 1)
