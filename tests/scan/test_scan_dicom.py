@@ -1,0 +1,177 @@
+"""The DICOM edge: files, folders, zips and bytes recognised by content; clear BadUploads."""
+
+from __future__ import annotations
+
+import io
+import shutil
+import zipfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pydicom
+import pytest
+from pydicom.data import get_testdata_file
+
+from mrlab.errors import BadUpload
+from mrlab.scan.dicom import is_dicom_bytes, load_dicom
+from mrlab.scan.series import analyse_scan, ensure_same_protocol, group_series, subtraction_pair
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mr_snr"
+needs_shared = pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data/mr_snr absent")
+
+
+def local(name: str) -> str:
+    """A pydicom test file shipped in the wheel (never one that would be downloaded)."""
+    path = get_testdata_file(name, download=False)
+    if path is None:
+        pytest.skip(f"pydicom test file {name} not installed")
+    return path
+
+
+def test_mr_small_protocol_in_si():
+    [im] = load_dicom(local("MR_small.dcm"))
+    ds = pydicom.dcmread(local("MR_small.dcm"))
+    p = im.protocol
+    assert im.pixels.shape == (64, 64)
+    assert np.array_equal(im.pixels, ds.pixel_array)
+    assert p.modality == "MR" and p.rows == 64 and p.cols == 64
+    assert p.tr_s == pytest.approx(float(ds.RepetitionTime) / 1000)
+    assert p.te_s == pytest.approx(float(ds.EchoTime) / 1000)
+    assert p.flip_rad == pytest.approx(np.deg2rad(float(ds.FlipAngle)))
+    assert p.pixel_spacing_m == pytest.approx(tuple(float(x) / 1000 for x in ds.PixelSpacing))
+    assert p.slice_thickness_m == pytest.approx(float(ds.SliceThickness) / 1000)
+    assert im.series_uid == ds.SeriesInstanceUID
+
+
+@pytest.mark.filterwarnings("ignore:The pixel data is .* excess padding")
+@pytest.mark.parametrize("variant", ["MR_small_bigendian.dcm", "MR_small_RLE.dcm", "MR_small_implicit.dcm",
+                                     "MR_small_padded.dcm"])
+def test_encodings_decode_to_the_same_pixels(variant):
+    [ref] = load_dicom(local("MR_small.dcm"))
+    [im] = load_dicom(local(variant))
+    assert im.pixels.dtype.isnative
+    assert np.array_equal(im.pixels, ref.pixels)
+
+
+def test_truncated_pixel_data_is_a_clear_error():
+    with pytest.raises(BadUpload) as ei:
+        load_dicom(local("MR_truncated.dcm"))
+    assert "truncated pixel data" in ei.value.reason
+    assert ei.value.context["file"].endswith("MR_truncated.dcm")
+    assert ei.value.context["field"] == "PixelData"
+
+
+def test_non_mr_modality_is_refused():
+    with pytest.raises(BadUpload, match="modality is 'CT'") as ei:
+        load_dicom(local("CT_small.dcm"))
+    assert ei.value.context["field"] == "Modality"
+    assert load_dicom(local("CT_small.dcm"), require_modality=None)[0].protocol.modality == "CT"
+
+
+def test_non_dicom_content_is_refused(tmp_path):
+    f = tmp_path / "scan.dcm"  # a DICOM extension does not make it DICOM
+    f.write_bytes(b"this is a text file, not an image\n" * 10)
+    with pytest.raises(BadUpload, match="not a DICOM file") as ei:
+        load_dicom(f)
+    assert ei.value.context["file"] == str(f)
+    with pytest.raises(BadUpload, match="no DICOM image"):
+        load_dicom(b"", name="empty.bin")
+
+
+def test_preamble_less_file_is_read_by_content(tmp_path):
+    ds = pydicom.dcmread(local("MR_small.dcm"))
+    buf = io.BytesIO()
+    ds.preamble = None
+    pydicom.dcmwrite(buf, ds, enforce_file_format=False)
+    raw = buf.getvalue()
+    assert not is_dicom_bytes(raw)
+    (tmp_path / "IMAGE0001").write_bytes(raw)  # no extension, no preamble
+    [im] = load_dicom(tmp_path / "IMAGE0001")
+    assert im.pixels.shape == (64, 64)
+
+
+def test_non_strict_folder_skips_non_dicom(tmp_path):
+    shutil.copy(local("MR_small.dcm"), tmp_path / "a.IMA")
+    (tmp_path / "notes.txt").write_text("phantom scan, robot in bore")
+    with pytest.raises(BadUpload, match="not a DICOM"):
+        load_dicom(tmp_path)
+    assert len(load_dicom(tmp_path, strict=False)) == 1
+
+
+def test_zip_bytes_and_file_object(tmp_path):
+    z = tmp_path / "upload.zip"
+    with zipfile.ZipFile(z, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(local("MR_small.dcm"), "study/series/IM1")
+        zf.writestr("__MACOSX/._IM1", b"junk")
+        zf.writestr("study/", b"")
+    for src in (z, z.read_bytes(), open(z, "rb")):
+        [im] = load_dicom(src, name="upload.zip")
+        assert im.source == "upload.zip:study/series/IM1"
+
+
+def test_zip_member_errors_name_the_member(tmp_path):
+    z = tmp_path / "upload.zip"
+    with zipfile.ZipFile(z, "w") as zf:
+        zf.write(local("MR_small.dcm"), "ok.dcm")
+        zf.write(local("MR_truncated.dcm"), "bad.dcm")
+    with pytest.raises(BadUpload) as ei:
+        load_dicom(z)
+    assert ei.value.context["file"].endswith("upload.zip:bad.dcm")
+
+
+def test_rescale_slope_intercept_applied(tmp_path):
+    ds = pydicom.dcmread(local("MR_small.dcm"))
+    ds.RescaleSlope, ds.RescaleIntercept = 2.0, -5.0
+    ds.save_as(tmp_path / "r.dcm")
+    [im] = load_dicom(tmp_path / "r.dcm")
+    assert np.allclose(im.pixels, ds.pixel_array * 2.0 - 5.0)
+
+
+@needs_shared
+def test_siemens_ima_recognised_and_zipped_folder(tmp_path):
+    z = tmp_path / "siemens.zip"
+    with zipfile.ZipFile(z, "w", zipfile.ZIP_DEFLATED) as zf:
+        for f in sorted((DATA / "Siemens").iterdir()):
+            zf.write(f, f"Siemens/{f.name}")
+    series = group_series(load_dicom(z, name="siemens.zip"))
+    assert [s.sources[0] for s in series] == ["siemens.zip:Siemens/tra_250_2meas_1.IMA",
+                                              "siemens.zip:Siemens/tra_250_2meas_2.IMA"]
+    assert series[0].protocol.orientation == "transverse"
+    assert series[0].protocol.tr_s == pytest.approx(1.0)
+
+
+@needs_shared
+def test_single_image_where_a_pair_is_needed():
+    series = group_series(load_dicom(DATA / "GE" / "IM-0003-0001.dcm"))
+    with pytest.raises(BadUpload, match="pair of repeated acquisitions") as ei:
+        subtraction_pair(series)
+    assert ei.value.context["file"].endswith("IM-0003-0001.dcm")
+    # the analysis still gives the single-image methods and says why subtraction is missing
+    a = analyse_scan(series, "baseline")
+    assert "subtraction" not in a.snr and "smoothed_subtraction" in a.snr
+    assert any("pair" in n for n in a.notes)
+
+
+@needs_shared
+def test_protocols_differing_between_baseline_and_robot(tmp_path):
+    ds = pydicom.dcmread(DATA / "GE" / "IM-0003-0001.dcm")
+    ds.RepetitionTime = 500
+    ds.SeriesInstanceUID = ds.SeriesInstanceUID + ".9"
+    ds.save_as(tmp_path / "robot.dcm")
+    [base] = group_series(load_dicom(DATA / "GE" / "IM-0003-0001.dcm"))
+    [robot] = group_series(load_dicom(tmp_path / "robot.dcm"))
+    with pytest.raises(BadUpload, match="tr_s: 1.0 vs 0.5") as ei:
+        ensure_same_protocol(base, robot, "baseline and in_bore")
+    assert ei.value.context["file"].endswith("robot.dcm")
+    # and a "pair" whose halves differ in protocol is refused too
+    with pytest.raises(BadUpload, match="protocols differ"):
+        subtraction_pair([base, robot])
+
+
+def test_series_with_mixed_protocols_refused():
+    [im] = load_dicom(local("MR_small.dcm"))
+    other = replace(im, protocol=replace(im.protocol, te_s=im.protocol.te_s * 2), source="other.dcm")
+    with pytest.raises(BadUpload, match="te_s") as ei:
+        group_series([im, other])
+    assert ei.value.context["file"] == "other.dcm"
