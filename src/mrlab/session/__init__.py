@@ -1,0 +1,1 @@
+"""Live sessions: the control loop, modes, safety, recording and the session service."""

@@ -1,0 +1,378 @@
+"""One live session: the control loop thread (read, mode law, safety, write, ring
+buffer push; nothing else), fed by commands queued from other threads, recorded by the
+`Recorder` thread and streamed to subscribers. Stops on its duration, on the end of its
+protocol, on request, e-stop, the watchdog, or a device fault; then finishes the MCAP and
+calls `on_finished(session_id, mcap_path, metadata)`."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import AsyncIterator, Callable
+
+from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
+from mrlab.errors import CommandRefused, Conflict, DeviceFault
+from mrlab.session import safety
+from mrlab.session.models import Command, LoopFigures, ModeSpec, SessionInfo, SessionRequest
+from mrlab.session.modes import ModeController, Reference
+from mrlab.session.recorder import COLUMNS, EventRecord, Recorder, SampleRing
+from mrlab.session.ticker import Ticker
+
+log = logging.getLogger(__name__)
+NAN = float("nan")
+OnFinished = Callable[[str, Path, dict[str, str]], None]
+
+
+class Session:
+    """A running session. Public methods are thread-safe; they validate and queue, the
+    loop applies. Time inside is the session clock: seconds since the loop started."""
+
+    def __init__(self, sid: str, request: SessionRequest, adapter: DeviceAdapter, *, simulated: bool,
+                 fallback_reason: str | None, sessions_dir: Path, reference: Reference,
+                 limits: safety.Limits, metadata: dict[str, str], kinematics=None,
+                 pose_input: SensorInput | None = None, on_finished: OnFinished | None = None,
+                 flush_s: float = 0.5) -> None:  # fmt: skip
+        self.id = sid
+        self.request = request
+        self.adapter = adapter
+        self.simulated = simulated
+        self.fallback_reason = fallback_reason
+        self.limits = limits
+        self.reference = reference
+        self.pose_input = pose_input
+        self.on_finished = on_finished
+        self.rate_hz = request.rate_hz
+        self.dt_s = 1.0 / self.rate_hz
+        dur = request.duration_s
+        if dur is None and request.protocol is not None:
+            dur = reference.n / self.rate_hz
+        self.duration_s = dur
+        self.n_cycles = None if dur is None else int(round(dur * self.rate_hz))
+        self.status = "starting"
+        self.stop_reason: str | None = None
+        self.events: list[EventRecord] = []
+        self.ring = SampleRing()
+        self.ticker = Ticker(self.rate_hz)
+        self.mode = request.mode
+        self.controller = ModeController(request.mode, limits, reference, rate_hz=self.rate_hz,
+                                         emit=self._emit, kinematics=kinematics)  # fmt: skip
+        self.watchdog = safety.Watchdog(
+            safety.WatchdogPolicy(request.heartbeat_timeout_s, request.watchdog_action, request.watchdog_stop_after_s)
+        )
+        self.started_at_ns = time.time_ns()
+        self._t0_perf = 0
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._estop = threading.Event()
+        self._finished = threading.Event()
+        self.sessions_dir = Path(sessions_dir)
+        self.partial_path = self.sessions_dir / f"{sid}.mcap.partial"
+        self.mcap_path = self.sessions_dir / f"{sid}.mcap"
+        self.metadata = dict(metadata)
+        self.metadata["clock_epoch_ns"] = str(self.started_at_ns)
+        sensors = set(adapter.capabilities.sensors) | (set(pose_input.signals) if pose_input else set())
+        from mrlab.schemas import registry
+
+        reg = registry()
+        topics = {reg.signals[s][0].topic for s in sensors} | {"/commands/setpoints", "/controller/state"}
+        self.signals = tuple(c for c in COLUMNS if reg.signals[c][0].topic in topics)
+        self.recorder = Recorder(self.partial_path, self.ring, self.events, self.metadata, flush_s=flush_s,
+                                 topics=topics)  # fmt: skip
+        self._thread = threading.Thread(target=self._run, name=f"session-{sid}", daemon=True)
+        self.final_metadata: dict[str, str] = {}
+
+    # ---------------------------------------------------------------- control (any thread)
+    def start(self) -> None:
+        self.recorder.start()
+        self._thread.start()
+
+    def now_s(self) -> float:
+        return (time.perf_counter_ns() - self._t0_perf) * 1e-9 if self._t0_perf else 0.0
+
+    def heartbeat(self) -> None:
+        self._check_live()
+        self.watchdog.beat(self.now_s())
+
+    def command(self, cmd: Command) -> None:
+        """Validate against the limits (CommandRefused with the reason, logged as an event),
+        then queue for the loop."""
+        self._check_live()
+        try:
+            if self.watchdog.state == "hold":
+                raise CommandRefused("session is holding: the operator heartbeat is late", limit="watchdog")
+            targets = [(i, v) for i, v in enumerate((cmd.q1_m, cmd.q2_m, cmd.z_m)) if v is not None]
+            for i, v in targets:
+                safety.check_target(self.limits, i, v, cmd.speed_m_s)
+            if cmd.speed_m_s is not None and not targets:
+                safety.check_target(self.limits, 0, 0.0, cmd.speed_m_s)
+            pressures = [(i, v) for i, v in enumerate((cmd.line1_pa, cmd.line2_pa, cmd.line3_pa)) if v is not None]
+            for i, v in pressures:
+                safety.check_pressure(self.limits, i + 1, v)
+            if cmd.angle_feedback and self.controller.af is None:
+                raise CommandRefused("angle feedback compensation needs mrlab.kinematics", limit="mode")
+        except CommandRefused as err:
+            self._emit("refused", "warning", f"command refused: {err.detail}")
+            self.controller.fault |= safety.FAULT_LIMIT
+            raise
+
+        def apply() -> None:
+            c = self.controller
+            for i, v in targets:
+                c.set_target(i, v, cmd.speed_m_s)
+            for i, v in pressures:
+                c.set_pressure(i, v)
+            if cmd.angle_feedback is not None:
+                c.set_angle_feedback(cmd.angle_feedback, self._loop_t_s)
+            if cmd.clear_fault:
+                c.clear_fault()
+                self._emit("mode", "info", "virtual fixture fault cleared by the operator")
+
+        self._inbox.put(apply)
+
+    def set_mode(self, spec: ModeSpec) -> None:
+        self._check_live()
+        ModeController(spec, self.limits, self.reference, rate_hz=self.rate_hz, emit=lambda *a: None,
+                       kinematics=self.controller.kin)  # fmt: skip  # validates (raises ValueError)
+
+        def apply() -> None:
+            self.controller.apply(spec)
+            self.mode = spec
+            self._emit("mode", "info", f"mode {spec.mode} (sources {dict(zip(('q1', 'q2', 'z'), spec.axis_sources()))})")
+
+        self._inbox.put(apply)
+
+    def stop(self, reason: str = "stopped by request") -> None:
+        if self._finished.is_set():
+            raise Conflict(f"session {self.id} has already ended ({self.status})", session_id=self.id)
+        if self.stop_reason is None:
+            self.stop_reason = reason
+        self._stop.set()
+
+    def estop(self) -> None:
+        """Emergency stop: the next cycle commands the motors to stop (e-stop flag), then
+        the session ends as 'estopped'. Accepted in any live state, including holding."""
+        if self._finished.is_set():
+            raise Conflict(f"session {self.id} has already ended ({self.status})", session_id=self.id)
+        self._estop.set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the session has ended and its file is finished."""
+        return self._finished.wait(timeout)
+
+    @property
+    def ended(self) -> bool:
+        return self._finished.is_set()
+
+    def _check_live(self) -> None:
+        if self._finished.is_set() or self._stop.is_set() or self._estop.is_set():
+            raise Conflict(f"session {self.id} is not running ({self.status})", session_id=self.id)
+
+    _loop_t_s = 0.0
+
+    def _emit(self, kind: str, severity: str, text: str) -> None:
+        t_ns = self.started_at_ns + int(self._loop_t_s * 1e9)
+        self.events.append(EventRecord(t_ns, kind, severity, text))
+
+    # ---------------------------------------------------------------- the loop thread
+    def _run(self) -> None:
+        status = "stopped"
+        try:
+            status = self._loop()
+        except DeviceFault as err:
+            status = "failed"
+            self.stop_reason = self.stop_reason or f"device fault: {err.detail}"
+            self._emit("fault", "error", self.stop_reason)
+            self.adapter.on_error(err.detail)
+        except Exception as err:  # noqa: BLE001 - the file must still be finished
+            status = "failed"
+            self.stop_reason = self.stop_reason or f"session error: {err!r}"
+            self._emit("fault", "error", self.stop_reason)
+            log.exception("session %s failed", self.id)
+        finally:
+            self.status = status
+            self._finish()
+
+    def _loop(self) -> str:
+        ad, ctrl, ring, tick, wd = self.adapter, self.controller, self.ring, self.ticker, self.watchdog
+        cmd = DeviceCommand()
+        dt = self.dt_s
+        inbox = self._inbox
+        stop, estop = self._stop, self._estop
+        pose = self.pose_input
+        overrides: dict[str, float] = {}
+        pose_every = max(1, int(round(self.rate_hz / 100.0)))
+        n_cycles = self.n_cycles
+        epoch = self.started_at_ns
+        meas = COLUMNS[:21]
+        use_ref_end = self.request.protocol is not None and self.request.duration_s is None
+        for t_s, text in self.reference.markers:
+            self.events.append(EventRecord(epoch + int(t_s * 1e9), "protocol", "info", text))
+        self.status = "running"
+        tick.start()
+        self._t0_perf = tick._t0
+        wd.beat(0.0)
+        k_prev = -1
+        while True:
+            k, t_ns = tick.wait()
+            t_s = t_ns * 1e-9
+            self._loop_t_s = t_s
+            step_dt = dt if k_prev < 0 else (k - k_prev) * dt
+            k_prev = k
+            while not inbox.empty():
+                inbox.get_nowait()()
+            if estop.is_set():
+                cmd.estop = True
+                ad.write(t_s, step_dt, cmd)
+                ctrl.fault |= safety.FAULT_ESTOP
+                self.stop_reason = "emergency stop"
+                self._emit("estop", "error", f"emergency stop at {t_s:.3f} s")
+                self._push(epoch + t_ns, ad.read(t_s, step_dt), cmd, meas)
+                return "estopped"
+            sample = ad.read(t_s, step_dt)
+            if pose is not None:
+                if k % pose_every == 0:
+                    got = pose.poll(t_s)
+                    if got:
+                        overrides = dict(got)
+                if overrides:
+                    sample = {**sample, **overrides}
+            w = wd.check(t_s)
+            if w != "ok":
+                if w == "stop":
+                    ctrl.fault |= safety.FAULT_WATCHDOG
+                    self.stop_reason = f"watchdog: no heartbeat for {t_s - wd.last_s:.2f} s"
+                    self._emit("watchdog", "error", self.stop_reason)
+                    ctrl.hold = True
+                    ctrl.step(k, t_s, step_dt, sample, cmd)
+                    ad.write(t_s, step_dt, cmd)
+                    self._push(epoch + t_ns, sample, cmd, meas)
+                    return "stopped"
+                if not ctrl.hold:
+                    ctrl.hold = True
+                    ctrl.fault |= safety.FAULT_WATCHDOG
+                    self.status = "holding"
+                    self._emit("watchdog", "warning", f"heartbeat late by {t_s - wd.last_s:.2f} s: holding")
+            elif ctrl.hold:
+                ctrl.hold = False
+                ctrl.fault &= ~safety.FAULT_WATCHDOG
+                self.status = "running"
+                self._emit("watchdog", "info", f"heartbeat back at {t_s:.3f} s: resuming")
+            ctrl.step(k, t_s, step_dt, sample, cmd)
+            ad.write(t_s, step_dt, cmd)
+            self._push(epoch + t_ns, sample, cmd, meas)
+            tick.done()
+            if stop.is_set():
+                return "stopped"
+            if n_cycles is not None and k + 1 >= n_cycles:
+                self.stop_reason = self.stop_reason or "duration reached"
+                return "stopped"
+            if use_ref_end and ctrl.finished():
+                self.stop_reason = self.stop_reason or "protocol complete"
+                return "stopped"
+
+    def _push(self, t_ns: int, s: dict, cmd: DeviceCommand, meas: tuple[str, ...]) -> None:
+        ctrl = self.controller
+        row = [s.get(name, NAN) for name in meas]
+        row += (cmd.q1_m, cmd.q2_m, cmd.z_m, cmd.line1_pa, cmd.line2_pa, cmd.line3_pa,
+                ctrl.mode_code, ctrl.fault, cmd.pressure_loop, 1 if ctrl.angle_feedback else 0)  # fmt: skip
+        self.ring.push(t_ns, row)
+
+    def _finish(self) -> None:
+        for fn in (self.adapter.deactivate, self.adapter.shutdown):
+            try:
+                fn()
+            except DeviceFault as err:
+                self._emit("fault", "warning", f"adapter {fn.__name__}: {err.detail}")
+        if self.pose_input is not None:
+            try:
+                self.pose_input.close()
+            except Exception as err:  # noqa: BLE001
+                self._emit("fault", "warning", f"pose input close: {err}")
+        st = self.ticker.stats()
+        self.final_metadata = {
+            "status": self.status,
+            "stop_reason": self.stop_reason or "",
+            "loop_cycles": str(st.cycles),
+            "loop_late_p50_s": f"{st.late_p50_s:.6g}",
+            "loop_late_p99_s": f"{st.late_p99_s:.6g}",
+            "loop_late_max_s": f"{st.late_max_s:.6g}",
+            "loop_overruns": str(st.overruns),
+            "loop_skipped": str(st.skipped),
+            "samples_lost": str(self.recorder.lost),
+            "events": str(len(self.events)),
+            "duration_s": f"{st.cycles / self.rate_hz:.6g}",
+        }
+        try:
+            path = self.recorder.finish(self.mcap_path, self.final_metadata)
+        except Exception:
+            log.exception("session %s: finishing the recording failed; %s stays for recovery", self.id, self.partial_path)
+            self._finished.set()
+            return
+        self._finished.set()
+        if self.on_finished is not None:
+            try:
+                self.on_finished(self.id, path, {**self.metadata, **self.final_metadata})
+            except Exception:  # noqa: BLE001 - the run file is safe; the catalog can retry
+                log.exception("session %s: on_finished failed", self.id)
+
+    # ---------------------------------------------------------------- views
+    def info(self) -> SessionInfo:
+        st = self.ticker.stats()
+        return SessionInfo(
+            id=self.id,
+            status=self.status,  # type: ignore[arg-type]
+            adapter=self.request.adapter if not self.simulated or self.request.adapter == "sim" else "sim",
+            simulated=self.simulated,
+            fallback_reason=self.fallback_reason,
+            mode=self.mode,
+            protocol=self.request.protocol,
+            rate_hz=self.rate_hz,
+            started_at_ns=self.started_at_ns,
+            elapsed_s=self.ticker.cycles / self.rate_hz,
+            duration_s=self.duration_s,
+            fault=self.controller.fault,
+            loop=LoopFigures(**st.as_dict()),
+            mcap_path=str(self.mcap_path if self.ended else self.partial_path),
+            events=len(self.events),
+            stop_reason=self.stop_reason,
+        )
+
+    async def stream(self, rate_hz: float = 20.0, points_hz: float = 100.0) -> AsyncIterator[dict]:
+        """Live samples for display: every 1/rate_hz s, the rows since the last message
+        decimated to about points_hz, NaN as None, plus new events and the status; ends
+        with a message of type 'end' carrying the session info."""
+        if not (0 < rate_hz <= 100 and 0 < points_hz <= self.rate_hz):
+            raise ValueError(f"rate_hz must be in (0, 100] and points_hz in (0, {self.rate_hz}]")
+        stride = max(1, int(round(self.rate_hz / points_hz)))
+        nxt = self.ring.count
+        ev = 0
+        cols = [COLUMNS.index(s) for s in self.signals]
+        while True:
+            ended = self._finished.is_set()
+            b = self.ring.count
+            t_ns, vals, a = self.ring.read(nxt, b, stride)
+            nxt = a + stride * len(t_ns)
+            new_events = self.events[ev:]
+            ev += len(new_events)
+            if len(t_ns) or new_events:
+                yield {
+                    "type": "samples",
+                    "t_s": [(int(t) - self.started_at_ns) * 1e-9 for t in t_ns],
+                    "signals": {
+                        name: [None if not math.isfinite(x) else x for x in vals[:, j].tolist()]
+                        for name, j in zip(self.signals, cols)
+                    },
+                    "events": [{"t_s": (e.t_ns - self.started_at_ns) * 1e-9, "kind": e.kind, "severity": e.severity,
+                                "text": e.text} for e in new_events],  # fmt: skip
+                    "status": self.status,
+                    "fault": self.controller.fault,
+                }
+            if ended:
+                yield {"type": "end", "info": self.info().model_dump(mode="json")}
+                return
+            await asyncio.sleep(1.0 / rate_hz)

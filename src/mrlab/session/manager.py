@@ -1,0 +1,242 @@
+"""The live-session service the API routes and the CLI call: start sessions (choosing
+the adapter, falling back to the simulator only where allowed), find them, command them,
+stream them, stop them; recover files that a killed process left behind."""
+
+from __future__ import annotations
+
+import secrets
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import AsyncIterator
+
+from mrlab.devices.port import DeviceAdapter, SensorInput
+from mrlab.errors import CommandRefused, Conflict, DeviceFault, NotFound
+from mrlab.session import safety
+from mrlab.session.engine import OnFinished, Session
+from mrlab.session.models import Command, ModeSpec, SessionInfo, SessionRequest
+from mrlab.session.recorder import RecoveredSession, recover_orphans, write_sidecar
+from mrlab.session.reference import build_reference
+
+
+def make_adapter(spec: str, request: SessionRequest) -> DeviceAdapter:
+    """'sim' | 'serial:PORT[@BAUD]' | 'udp:HOST:PORT' -> an unconfigured adapter."""
+    kind, _, rest = spec.partition(":")
+    if kind == "sim":
+        from mrlab.devices.sim import SimAdapter
+
+        return SimAdapter(tubing_length_m=request.tubing_length_m, seed=request.seed)
+    if kind == "serial":
+        from mrlab.devices.serial_link import SerialAdapter
+
+        port, _, baud = rest.partition("@")
+        return SerialAdapter(port, baudrate=int(baud)) if baud else SerialAdapter(port)
+    if kind == "udp":
+        from mrlab.devices.udp_link import UdpAdapter
+
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit():
+            raise ValueError(f"adapter {spec!r}: expected 'udp:HOST:PORT'")
+        return UdpAdapter(host, int(port))
+    raise ValueError(f"adapter {spec!r}: unknown kind {kind!r} (sim, serial, udp)")
+
+
+def make_pose_input(spec: str) -> SensorInput:
+    """'HOST:PORT[/DEVICE]' -> an OpenIGTLink needle pose input."""
+    from mrlab.devices.igtl import IgtlPoseInput
+
+    where, _, device = spec.partition("/")
+    host, _, port = where.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"igtl {spec!r}: expected 'HOST:PORT[/DEVICE]'")
+    return IgtlPoseInput(host, int(port), device_name=device or "Needle")
+
+
+def _kinematics():
+    """The kinematics the C3 compensation needs (forward angles and Jacobian), or None."""
+    try:
+        from mrlab.session.kin import SessionKinematics
+
+        return SessionKinematics()
+    except ImportError:
+        return None
+
+
+class SessionManager:
+    """All live sessions of this process. `runs_dir/sessions/` holds their files;
+    `on_finished(session_id, mcap_path, metadata)` is called (from the session's thread)
+    once each finished file is in place. `max_active`: sessions at once (one robot)."""
+
+    def __init__(self, runs_dir: Path, on_finished: OnFinished | None = None, *, limits: safety.Limits | None = None,
+                 max_active: int = 1, flush_s: float = 0.5, tune_gil: bool = True) -> None:  # fmt: skip
+        self.sessions_dir = Path(runs_dir) / "sessions"
+        self.sessions_dir.mkdir(parents=True, exist_ok=True)
+        self.on_finished = on_finished
+        self.limits = limits or safety.Limits()
+        self.max_active = max_active
+        self.flush_s = flush_s
+        self.tune_gil = tune_gil
+        self._sessions: dict[str, Session] = {}
+        self._lock = threading.Lock()
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self, request: SessionRequest) -> SessionInfo:
+        """Open the adapter, activate it (fallback to the simulator if it does not answer
+        and the request allows it), check the protocol against the limits, start the loop.
+        DeviceFault if the device fails and no fallback; CommandRefused if the protocol
+        leaves the limits; Conflict if a session is already running."""
+        with self._lock:
+            active = [s for s in self._sessions.values() if not s.ended]
+            if len(active) >= self.max_active:
+                raise Conflict(f"session {active[0].id} is running; stop it first", session_id=active[0].id)
+            sid = time.strftime("%Y%m%dT%H%M%S") + "-" + secrets.token_hex(3)
+            reference = build_reference(request, self.limits)
+            adapter, simulated, reason = self._activate(request)
+            pose = None
+            try:
+                if request.igtl:
+                    pose = make_pose_input(request.igtl)
+                    pose.start(0.0)
+                meta = self._metadata(request, simulated, adapter)
+                session = Session(sid, request, adapter, simulated=simulated, fallback_reason=reason,
+                                  sessions_dir=self.sessions_dir, reference=reference, limits=self.limits,
+                                  metadata=meta, kinematics=_kinematics(), pose_input=pose,
+                                  on_finished=self.on_finished, flush_s=self.flush_s)  # fmt: skip
+            except BaseException:
+                adapter.shutdown()
+                if pose is not None:
+                    pose.close()
+                raise
+            write_sidecar(self.sessions_dir / f"{sid}.session.json",
+                          {"id": sid, "request": request.model_dump(mode="json"), "metadata": meta,
+                           "status": "running"})  # fmt: skip
+            if request.rerun_url:
+                from mrlab.session.live import rerun_sink
+
+                try:
+                    session.recorder.sinks.append(rerun_sink(request.rerun_url, sid, session.signals))
+                except Exception as exc:  # noqa: BLE001 - the viewer is optional
+                    session._emit("stream", "warning", f"Rerun viewer at {request.rerun_url} unavailable: {exc}")
+            if reason:
+                session._emit("fallback", "warning", reason)
+            if self.tune_gil:
+                # The loop thread must get the GIL back within a fraction of a cycle: the
+                # default 5 ms switch interval would let any other thread delay a cycle by 5.
+                sys.setswitchinterval(min(sys.getswitchinterval(), 0.2 / request.rate_hz))
+            self._sessions[sid] = session
+            session.start()
+            return session.info()
+
+    def _activate(self, request: SessionRequest) -> tuple[DeviceAdapter, bool, str | None]:
+        adapter = make_adapter(request.adapter, request)
+        try:
+            adapter.configure()
+            adapter.activate(0.0)
+            return adapter, adapter.capabilities.simulated, None
+        except DeviceFault as err:
+            adapter.shutdown()
+            if not request.allow_sim_fallback or request.adapter == "sim":
+                raise
+            sim = make_adapter("sim", request)
+            sim.configure()
+            sim.activate(0.0)
+            return sim, True, f"adapter {request.adapter} did not answer ({err.detail}); running on the simulator"
+
+    @staticmethod
+    def _metadata(request: SessionRequest, simulated: bool, adapter: DeviceAdapter) -> dict[str, str]:
+        meta = {str(k): str(v) for k, v in request.metadata.items()}
+        meta.setdefault("kind", _kind_of(request))
+        meta["simulated"] = "true" if simulated else "false"
+        meta["adapter"] = adapter.name
+        meta["mode"] = request.mode.mode
+        meta["tubing_length_m"] = meta.get("tubing_length_m", str(request.tubing_length_m))
+        meta.setdefault("fluid", "water")
+        meta["rate_hz"] = str(request.rate_hz)
+        if request.protocol:
+            meta["protocol"] = request.protocol
+        if request.operator:
+            meta["operator"] = request.operator
+        meta["source"] = "session"
+        return meta
+
+    # ------------------------------------------------------------------ per session
+    def get(self, session_id: str) -> SessionInfo:
+        return self._get(session_id).info()
+
+    def list(self) -> list[SessionInfo]:
+        return [s.info() for s in self._sessions.values()]
+
+    def set_mode(self, session_id: str, mode: ModeSpec) -> SessionInfo:
+        s = self._get(session_id)
+        try:
+            s.set_mode(mode)
+        except ValueError as err:
+            raise CommandRefused(str(err), limit="mode") from err
+        return s.info()
+
+    def command(self, session_id: str, command: Command) -> None:
+        self._get(session_id).command(command)
+
+    def heartbeat(self, session_id: str) -> None:
+        self._get(session_id).heartbeat()
+
+    def stop(self, session_id: str, *, wait_s: float | None = 10.0) -> SessionInfo:
+        s = self._get(session_id)
+        s.stop()
+        if wait_s:
+            s.wait(wait_s)
+        return s.info()
+
+    def estop(self, session_id: str, *, wait_s: float | None = 10.0) -> SessionInfo:
+        s = self._get(session_id)
+        s.estop()
+        if wait_s:
+            s.wait(wait_s)
+        return s.info()
+
+    def wait(self, session_id: str, timeout_s: float | None = None) -> SessionInfo:
+        s = self._get(session_id)
+        s.wait(timeout_s)
+        return s.info()
+
+    def stream(self, session_id: str, *, rate_hz: float = 20.0, points_hz: float = 100.0) -> AsyncIterator[dict]:
+        """Async iterator of live messages (see `Session.stream`) for the WebSocket."""
+        return self._get(session_id).stream(rate_hz=rate_hz, points_hz=points_hz)
+
+    def recover_orphans(self) -> list[RecoveredSession]:
+        """Restore `.mcap.partial` files of sessions not running here (call at start-up)."""
+        active = {sid for sid, s in self._sessions.items() if not s.ended}
+        return recover_orphans(self.sessions_dir, active)
+
+    def shutdown(self, wait_s: float = 10.0) -> None:
+        """Stop every running session (service shutdown)."""
+        for s in list(self._sessions.values()):
+            if not s.ended:
+                try:
+                    s.stop("service shutdown")
+                except Conflict:
+                    pass
+                s.wait(wait_s)
+
+    def _get(self, session_id: str) -> Session:
+        s = self._sessions.get(session_id)
+        if s is None:
+            raise NotFound(f"no session {session_id!r}", session_id=session_id)
+        return s
+
+
+def _kind_of(request: SessionRequest) -> str:
+    from mrlab.kinds import KINDS
+
+    if request.protocol and request.protocol in KINDS:
+        return request.protocol
+    co = request.mode.collaborative
+    if request.mode.mode == "collaborative":
+        if co.penetration_hz:
+            return "penetration"
+        if co.virtual_fixture:
+            return "virtual_fixture"
+        if co.angle_feedback_at_s is not None:
+            return "angle_compensation"
+    return "free"

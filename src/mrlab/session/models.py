@@ -1,0 +1,142 @@
+"""Request and response models of the live-session service (pydantic, so the API routes
+take and return them as they are). SI units; names carry the unit."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+ModeName = Literal["manual", "digital", "hybrid", "collaborative"]
+Source = Literal["human", "motor", "both"]
+MODE_CODES: dict[str, int] = {"manual": 0, "digital": 1, "hybrid": 2, "collaborative": 3}
+AXIS_NAMES = ("q1", "q2", "z")
+
+
+class Collaborative(BaseModel):
+    """Collaborative features (C1-C3); each off unless set."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    penetration_hz: float | None = Field(None, ge=0, le=50, description="C1: motor oscillation frequency on z (Hz).")
+    penetration_amplitude_m: float = Field(0.5e-3, gt=0, le=5e-3, description="C1: oscillation amplitude (m).")
+    virtual_fixture: bool = Field(False, description="C2: |P| > sigma switches motor servos to 0-gauge pressure loop.")
+    sigma_pa: float = Field(3 * 6894.757293168361, gt=0, description="C2: fault threshold (Pa), 3 psi.")
+    angle_feedback_at_s: float | None = Field(
+        None, ge=0, description="C3: switch angle feedback compensation on at this session time (s)."
+    )
+    angle_gain_p: float = Field(0.4, ge=0, description="C3: proportional gain of the angle-domain PI (1).")
+    angle_gain_i_hz: float = Field(2.0, ge=0, description="C3: integral gain of the angle-domain PI (1/s).")
+
+
+class ModeSpec(BaseModel):
+    """A control mode. `sources` (hybrid) gives each axis's driver; collaborative drives
+    every axis from both masters."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    mode: ModeName = "digital"
+    sources: dict[str, Source] | None = Field(None, description="hybrid: {'q1': 'motor', 'q2': 'human', 'z': 'human'}")
+    collaborative: Collaborative = Field(default_factory=Collaborative)
+
+    @model_validator(mode="after")
+    def _sources(self) -> "ModeSpec":
+        if self.mode == "hybrid":
+            if not self.sources:
+                raise ValueError("hybrid mode needs sources: one of human/motor per axis q1, q2, z")
+            bad = set(self.sources) - set(AXIS_NAMES)
+            if bad:
+                raise ValueError(f"sources names unknown axes {sorted(bad)}; axes are q1, q2, z")
+        return self
+
+    def axis_sources(self) -> tuple[str, str, str]:
+        """The driver of each axis (q1, q2, z) in this mode."""
+        if self.mode == "manual":
+            return ("human",) * 3  # type: ignore[return-value]
+        if self.mode == "digital":
+            return ("motor",) * 3  # type: ignore[return-value]
+        if self.mode == "collaborative":
+            return ("both",) * 3  # type: ignore[return-value]
+        s = self.sources or {}
+        return tuple(s.get(a, "human") for a in AXIS_NAMES)  # type: ignore[return-value]
+
+
+class SessionRequest(BaseModel):
+    """POST /api/v1/sessions body. `protocol` None: a manual session driven by commands."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    adapter: str = Field("sim", description="'sim', 'serial:/dev/ttyUSB0', 'udp:HOST:PORT'.")
+    mode: ModeSpec = Field(default_factory=ModeSpec)
+    protocol: str | None = Field(None, description="Protocol name (mrlab.protocols); None = manual commands.")
+    protocol_options: dict[str, float] = Field(default_factory=dict)
+    allow_sim_fallback: bool = False
+    rate_hz: float = Field(1000.0, gt=0, le=5000)
+    duration_s: float | None = Field(None, gt=0, description="Stop after this; default the protocol's duration.")
+    tubing_length_m: float = Field(6.1, ge=4.6, le=13.7, description="G4 (simulator).")
+    seed: int = 0
+    igtl: str | None = Field(None, description="Needle pose input 'HOST:PORT[/DEVICE]' (OpenIGTLink).")
+    heartbeat_timeout_s: float | None = Field(None, gt=0, description="Watchdog: None = no heartbeat needed.")
+    watchdog_action: Literal["hold", "stop"] = "hold"
+    watchdog_stop_after_s: float | None = Field(5.0, gt=0)
+    rerun_url: str | None = Field(None, description="Stream live to a Rerun viewer (gRPC URL), off the loop thread.")
+    metadata: dict[str, str] = Field(default_factory=dict, description="Run metadata (kinds.META_KEYS).")
+    operator: str | None = None
+
+    @field_validator("adapter")
+    @classmethod
+    def _adapter(cls, v: str) -> str:
+        kind = v.split(":", 1)[0]
+        if kind not in ("sim", "serial", "udp"):
+            raise ValueError(f"adapter must be 'sim', 'serial:PORT' or 'udp:HOST:PORT', got {v!r}")
+        return v
+
+
+class Command(BaseModel):
+    """An operator command: motor master position targets (m) reached at `speed_m_s`,
+    and/or pressure setpoints (Pa) for axes in the pressure loop. Omitted fields keep
+    their current value."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    q1_m: float | None = None
+    q2_m: float | None = None
+    z_m: float | None = None
+    speed_m_s: float | None = Field(None, description="Move speed; default 10 mm/s.")
+    line1_pa: float | None = None
+    line2_pa: float | None = None
+    line3_pa: float | None = None
+    angle_feedback: bool | None = Field(None, description="C3: switch angle feedback on/off now.")
+    clear_fault: bool = Field(False, description="C2: leave the virtual fixture's pressure loop.")
+
+
+class LoopFigures(BaseModel):
+    cycles: int
+    rate_hz: float
+    late_p50_s: float
+    late_p99_s: float
+    late_max_s: float
+    work_p99_s: float
+    overruns: int
+    skipped: int
+
+
+class SessionInfo(BaseModel):
+    """What the service says about a session."""
+
+    id: str
+    status: Literal["starting", "running", "holding", "stopped", "estopped", "failed"]
+    adapter: str
+    simulated: bool
+    fallback_reason: str | None = None
+    mode: ModeSpec
+    protocol: str | None
+    rate_hz: float
+    started_at_ns: int
+    elapsed_s: float
+    duration_s: float | None
+    fault: int
+    loop: LoopFigures
+    mcap_path: str
+    events: int
+    stop_reason: str | None = None

@@ -1,0 +1,237 @@
+"""The per-cycle control law of each mode: who drives each axis (the human master, the
+motorized master, or both), the collaborative features (C1 assisted penetration, C2
+fault-driven virtual fixture, C3 angle feedback compensation) and the setpoints that go
+to the device. Pure: the engine passes time, the sample and the reference in."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+from mrlab.devices.port import DeviceCommand, Sample
+from mrlab.session import safety
+from mrlab.session.models import MODE_CODES, ModeSpec
+
+NAN = float("nan")
+DEFAULT_SPEED_M_S = 10e-3
+
+
+@dataclass
+class Reference:
+    """Reference inputs at the loop rate, index k = cycle: `master[i]` is the driving
+    master's position on axis i (None: no reference, the operator's target rules),
+    `assist[i]` what the motor master superposes in collaborative mode, `force` the
+    simulated operator's push (N). `angles` (theta, phi) targets for C3 if the protocol
+    has them; `switch_at_s` a protocol's own C3 switch time; `markers` (t_s, text)."""
+
+    n: int
+    master: list[list[float] | None] = field(default_factory=lambda: [None, None, None])
+    assist: list[list[float] | None] = field(default_factory=lambda: [None, None, None])
+    force: list[float] | None = None
+    angles: tuple[list[float], list[float]] | None = None
+    switch_at_s: float | None = None
+    markers: list[tuple[float, str]] = field(default_factory=list)
+
+    def at(self, series: list[float] | None, k: int) -> float:
+        if series is None:
+            return NAN
+        return series[k if k < self.n else self.n - 1]
+
+
+class AngleFeedback:
+    """C3: a PI controller per angle (theta, phi) on the IMU/MR angle error, mapped to
+    motor master displacements through the kinematics Jacobian (dq = J^-1 du, the
+    linearised inverse kinematics). Runs at the angle sensor's rate."""
+
+    def __init__(self, kin, kp: float, ki_hz: float, limit_rad: float = math.radians(10)) -> None:
+        self.kin, self.kp, self.ki = kin, kp, ki_hz
+        self.limit = limit_rad
+        self.i_theta = self.i_phi = 0.0
+        self.dq = (0.0, 0.0)
+
+    def reset(self) -> None:
+        self.i_theta = self.i_phi = 0.0
+        self.dq = (0.0, 0.0)
+
+    def update(self, dt_s: float, q_ref: tuple[float, float], angle_ref: tuple[float, float] | None,
+               theta_rad: float, phi_rad: float) -> tuple[float, float]:  # fmt: skip
+        intended, j = self.kin.angles_and_jacobian(q_ref[0], q_ref[1])
+        if angle_ref is None or not (angle_ref[0] == angle_ref[0] and angle_ref[1] == angle_ref[1]):
+            angle_ref = intended
+        e_t = _wrap(angle_ref[0] - theta_rad)
+        e_p = _wrap(angle_ref[1] - phi_rad)
+        if not (math.isfinite(e_t) and math.isfinite(e_p)):
+            return self.dq
+        lim = self.limit
+        self.i_theta = max(-lim, min(lim, self.i_theta + e_t * dt_s))
+        self.i_phi = max(-lim, min(lim, self.i_phi + e_p * dt_s))
+        u_t = self.kp * e_t + self.ki * self.i_theta
+        u_p = self.kp * e_p + self.ki * self.i_phi
+        a, b, c, d = float(j[0][0]), float(j[0][1]), float(j[1][0]), float(j[1][1])
+        det = a * d - b * c
+        if abs(det) < 1e-12:
+            return self.dq  # singular: keep the last correction
+        self.dq = ((d * u_t - b * u_p) / det, (-c * u_t + a * u_p) / det)
+        return self.dq
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class ModeController:
+    """Fills one `DeviceCommand` per cycle. Operator targets (`set_target`) are checked
+    against the limits by the caller; here every setpoint passes the slew limiter."""
+
+    def __init__(self, spec: ModeSpec, limits: safety.Limits, reference: Reference, *, rate_hz: float,
+                 emit: Callable[[str, str, str], None], kinematics=None, angle_rate_hz: float = 100.0) -> None:  # fmt: skip
+        self.limits = limits
+        self.ref = reference
+        self.emit = emit
+        self.kin = kinematics
+        self.rate_hz = rate_hz
+        self.angle_every = max(1, int(round(rate_hz / angle_rate_hz)))
+        self.slew = safety.SlewLimiter(limits)
+        self.target = [0.0, 0.0, 0.0]  # operator motor targets
+        self.pressure_set = [0.0, 0.0, 0.0]
+        self.pressure_loop = 0
+        self.fault = 0
+        self.fixture_latched = False
+        self.angle_feedback = False
+        self.af: AngleFeedback | None = None
+        self.hold = False
+        self.kr = 0  # reference index: advances only while not holding
+        self._last_human = [NAN, NAN, NAN]
+        self.apply(spec)
+
+    def apply(self, spec: ModeSpec) -> None:
+        """Switch mode (bumpless: setpoints continue from where they are)."""
+        self.spec = spec
+        self.sources = spec.axis_sources()
+        self.mode_code = MODE_CODES[spec.mode]
+        co = spec.collaborative
+        self.collab = spec.mode == "collaborative"
+        self.osc_hz = co.penetration_hz if self.collab and co.penetration_hz else 0.0
+        self.osc_amp = co.penetration_amplitude_m
+        self.fixture = self.collab and co.virtual_fixture
+        self.sigma_pa = co.sigma_pa
+        self.af_at_s = co.angle_feedback_at_s if self.collab else None
+        if self.af_at_s is None and self.collab and self.ref.switch_at_s is not None:
+            self.af_at_s = self.ref.switch_at_s
+        if self.collab and (self.af_at_s is not None) and self.kin is None:
+            raise ValueError("angle feedback compensation needs the kinematics module (mrlab.kinematics)")
+        if self.kin is not None and self.af is None:
+            self.af = AngleFeedback(self.kin, co.angle_gain_p, co.angle_gain_i_hz)
+        if not self.fixture and self.fixture_latched:
+            self.clear_fault()
+
+    def set_target(self, axis: int, position_m: float, speed_m_s: float | None) -> None:
+        self.target[axis] = position_m
+        self.slew.speed[axis] = speed_m_s or DEFAULT_SPEED_M_S
+
+    def set_pressure(self, line: int, pressure_pa: float) -> None:
+        self.pressure_set[line] = pressure_pa
+
+    def set_angle_feedback(self, on: bool, t_s: float) -> None:
+        if on and self.af is None:
+            raise ValueError("angle feedback compensation needs the kinematics module (mrlab.kinematics)")
+        if on != self.angle_feedback:
+            self.angle_feedback = on
+            if self.af is not None:
+                self.af.reset()
+            self.emit("mode", "info", f"angle feedback compensation {'on' if on else 'off'} at {t_s:.3f} s")
+
+    def clear_fault(self) -> None:
+        self.fixture_latched = False
+        self.fault &= ~(safety.FAULT_LINE[0] | safety.FAULT_LINE[1] | safety.FAULT_LINE[2])
+        self.pressure_loop = 0
+        self._resync = True
+
+    _resync = False
+
+    def step(self, k: int, t_s: float, dt_s: float, s: Sample, cmd: DeviceCommand) -> None:
+        ref = self.ref
+        kr = self.kr
+        if self._resync:  # leaving a pressure loop: continue from where the motors are
+            self._resync = False
+            for i, name in enumerate(("motor_q1", "motor_q2", "motor_z")):
+                v = s.get(name)
+                if v is not None and math.isfinite(v):
+                    self.slew.reset(i, v)
+                    self.target[i] = v
+        # C2: fault-driven virtual fixture
+        if self.fixture and not self.fixture_latched:
+            for i, name in enumerate(("line1", "line2", "line3")):
+                p = s.get(name, 0.0)
+                if abs(p) > self.sigma_pa:
+                    self.fixture_latched = True
+                    self.fault |= safety.FAULT_LINE[i]
+                    self.pressure_loop = 0b111
+                    self.emit("fault", "warning",
+                              f"line{i + 1} |P| = {abs(p) / 6894.757:.2f} psi > sigma = {self.sigma_pa / 6894.757:.2f} psi "
+                              f"at {t_s:.3f} s: motor servos to pressure loop at 0 gauge")  # fmt: skip
+                    break
+        # C3: switch angle feedback on at its time
+        if self.af_at_s is not None and not self.angle_feedback and t_s >= self.af_at_s:
+            self.set_angle_feedback(True, t_s)
+            self.af_at_s = None
+        if self.angle_feedback and self.af is not None and k % self.angle_every == self.angle_every // 2:
+            q_ref = (self._intended(0, kr), self._intended(1, kr))
+            angles = None if ref.angles is None else (ref.at(ref.angles[0], kr), ref.at(ref.angles[1], kr))
+            self.af.update(self.angle_every / self.rate_hz, q_ref, angles,
+                           s.get("imu_theta", NAN), s.get("imu_phi", NAN))  # fmt: skip
+        human = [NAN, NAN, NAN]
+        for i in range(3):
+            src = self.sources[i]
+            master = ref.at(ref.master[i], kr)
+            if self.hold:
+                goal = self.slew.pos[i]
+                human[i] = self._last_human[i]
+            elif src == "human":
+                human[i] = master
+                goal = self.target[i]
+            elif src == "motor":
+                goal = master if master == master else self.target[i]  # NaN check
+            else:  # both: the human follows the reference, the motor assists
+                human[i] = master
+                assist = ref.at(ref.assist[i], kr)
+                goal = self.target[i] + (assist if assist == assist else 0.0)
+                if i == 2 and self.osc_hz:
+                    goal += self.osc_amp * math.sin(2 * math.pi * self.osc_hz * t_s)
+                if i < 2 and self.angle_feedback and self.af is not None:
+                    goal += self.af.dq[i]
+            if self.pressure_loop >> i & 1:
+                m = s.get(("motor_q1", "motor_q2", "motor_z")[i])
+                if m is not None and math.isfinite(m):
+                    self.slew.reset(i, m)  # track the motor so leaving the loop is bumpless
+                setpoint = self.slew.pos[i]
+            else:
+                setpoint = self.slew.step(i, goal, dt_s)
+            if i == 0:
+                cmd.q1_m = setpoint
+            elif i == 1:
+                cmd.q2_m = setpoint
+            else:
+                cmd.z_m = setpoint
+        self._last_human = human
+        cmd.human_q1_m, cmd.human_q2_m, cmd.human_z_m = human
+        cmd.human_force_n = NAN if self.hold else ref.at(ref.force, kr)
+        if self.fixture_latched:
+            cmd.line1_pa = cmd.line2_pa = cmd.line3_pa = 0.0
+        else:
+            cmd.line1_pa, cmd.line2_pa, cmd.line3_pa = self.pressure_set
+        cmd.pressure_loop = self.pressure_loop
+        if not self.hold:
+            self.kr = kr + 1
+
+    def _intended(self, i: int, kr: int) -> float:
+        """The axis position the masters together intend (reference plus motor target)."""
+        m = self.ref.at(self.ref.master[i], kr)
+        base = m if m == m else 0.0
+        if self.sources[i] == "motor":
+            return base if m == m else self.target[i]
+        return base + self.target[i]
+
+    def finished(self) -> bool:
+        return self.kr >= self.ref.n
