@@ -326,7 +326,9 @@ class McapFile:
                         inner = rec.parse(buf[off], memoryview(buf)[off + 9 : off + 9 + struct.unpack_from("<Q", buf, off + 1)[0]])
                         (self._schemas if buf[off] == Opcode.SCHEMA else self._raw_channels)[inner.id] = inner
         except ScanError as exc:
-            raise self._corrupt(exc.reason) from None
+            if not exc.reason.startswith("truncated"):
+                raise self._corrupt(exc.reason) from None
+            # an unfinished file (a live session still writing, or killed): use what is whole
         counts, bounds = self._scanned_counts()
         infos = {cid: self._info(ch, counts.get(cid, 0), bounds.get(cid)) for cid, ch in self._raw_channels.items()}
         return McapSummary(header.profile if header else "", header.library if header else "", infos, self._schemas, metadata, attachments, None, [], has_summary=False)
@@ -418,8 +420,8 @@ class McapFile:
                     if (channel_ids is None or cid in channel_ids) and lo <= t < hi:
                         yield cid, t, data
         except ScanError as exc:
-            if scanner.footer is None and exc.reason.startswith("truncated: file ends"):
-                return  # a file without DataEnd/Footer (killed writer): what is there is readable
+            if exc.reason.startswith("truncated"):
+                return  # an unfinished file (live or killed writer): the whole records are readable
             raise self._corrupt(exc.reason) from None
 
 
