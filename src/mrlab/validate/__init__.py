@@ -1,1 +1,19 @@
-"""Spec validation: versioned spec files, pure checks over run columns, traceable verdicts."""
+"""Spec validation: versioned spec files, pure checks over run columns, traceable verdicts.
+
+    spec = load_spec()                      # latest specs/v<N>.toml
+    result = validate_run(run, spec)        # kind from metadata, else recognised
+    for v in result.verdicts: v.to_dict()   # mrlab.Verdict fields + details
+"""
+
+from mrlab.errors import SpecError
+from mrlab.validate.checks import CHECKS
+from mrlab.validate.detect import detect_kind
+from mrlab.validate.engine import resolve_kind, validate_run
+from mrlab.validate.spec import Group, Rule, Spec, load_spec, parse_spec, spec_versions, specs_dir
+from mrlab.validate.spec_ids import KNOWN_SPEC_IDS
+from mrlab.validate.verdict import ValidationResult, Verdict
+
+__all__ = [
+    "CHECKS", "Group", "KNOWN_SPEC_IDS", "Rule", "Spec", "SpecError", "ValidationResult", "Verdict",
+    "detect_kind", "load_spec", "parse_spec", "resolve_kind", "spec_versions", "specs_dir", "validate_run",
+]

@@ -19,7 +19,7 @@ def nonfinite_fraction(x: np.ndarray) -> float:
 class Saturation:
     """Samples stuck at the column's extreme value in runs of at least `min_run`;
     `saturated` only when the rest of the signal moves (a noise-free simulated hold at its
-    maximum is not a clipped sensor)."""
+    maximum is not a clipped sensor, and a constant column is not judged)."""
 
     saturated: bool
     fraction: float  # samples in flat runs at an extreme / all samples
@@ -35,7 +35,7 @@ def saturation(x: np.ndarray, *, min_run: int = 20, max_still_fraction: float = 
     if min_run < 2:
         raise ValueError(f"min_run must be >= 2, got {min_run}")
     v = v[np.isfinite(v)]
-    if v.size < min_run:
+    if v.size < min_run or v.max() == v.min():  # a constant column says nothing about clipping
         return Saturation(False, 0.0, float("nan"), 0, float("nan"))
     best = (0.0, float("nan"), 0)
     stuck = np.zeros(v.size, dtype=bool)

@@ -1,0 +1,175 @@
+"""What a check function receives and how it emits verdicts.
+
+A check is `fn(ctx) -> None` that reads columns from `ctx.run` (pure RunSignals),
+measures, and appends verdicts through `ctx.judge` / `ctx.inconclusive`; the rule of each
+verdict (threshold, tolerance, unit, spec IDs) comes from the spec group, so changing a
+threshold is a new spec version, never a code change.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from mrlab.signals import RunSignals
+from mrlab.validate.spec import Group, Spec
+from mrlab.validate.verdict import Verdict
+
+NAN = float("nan")
+Window = tuple[float, float]
+
+
+@dataclass
+class Context:
+    """One check group's view of the run being validated."""
+
+    run: RunSignals
+    group: Group
+    spec: Spec
+    kind: str
+    baseline: RunSignals | None = None
+    out: list[Verdict] = field(default_factory=list)
+
+    # -- signals -----------------------------------------------------------------------
+    def has(self, *signals: str) -> bool:
+        return all(self.run.has(s) for s in signals)
+
+    def missing(self, *signals: str) -> list[str]:
+        return [s for s in signals if not self.run.has(s)]
+
+    def sig(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        return self.run.signal(name)
+
+    def param(self, key: str) -> Any:
+        return self.group.param(key)
+
+    def span(self) -> Window:
+        """Whole-run time window (over every topic)."""
+        lo, hi = math.inf, -math.inf
+        for fr in self.run.topics.values():
+            if len(fr):
+                lo = min(lo, (fr.t_ns[0] - self.run.t0_ns) / 1e9)
+                hi = max(hi, (fr.t_ns[-1] - self.run.t0_ns) / 1e9)
+        return (lo, hi) if lo <= hi else (NAN, NAN)
+
+    # -- verdicts ----------------------------------------------------------------------
+    def wants(self, name: str) -> bool:
+        return name in self.group.rules
+
+    def judge(
+        self,
+        name: str,
+        value: float,
+        window: Window,
+        *,
+        details: dict[str, Any] | None = None,
+        reason: str = "",
+        suffix: str = "",
+    ) -> Verdict | None:
+        """Compare `value` with the rule `name`; a non-finite value is inconclusive.
+        `suffix` qualifies the check id (e.g. '@/slave/actuators' for a per-topic check)."""
+        rule = self.group.rules.get(name)
+        if rule is None:
+            return None
+        value = float(value)
+        det = {"nominal": rule.nominal, "tolerance": rule.tolerance, **(details or {})}
+        if not math.isfinite(value):
+            return self.inconclusive(name, reason or "no finite value could be measured", window, details=details, suffix=suffix)
+        status, thr, margin = rule.judge(value)
+        if status == "fail" and not reason:
+            side = "below" if thr == rule.lo - rule.tolerance else "above"
+            u = "" if rule.unit == "1" else f" {rule.unit}"
+            ids = f" ({', '.join(rule.spec_ids)})" if rule.spec_ids else ""
+            reason = f"{value:.4g}{u} is {side} the limit {thr:.4g}{u}{ids}"
+        v = Verdict(
+            rule.check_id + suffix, rule.spec_ids, status, value, thr, rule.unit, margin,
+            window[0], window[1], reason, self.spec.version, det,
+        )
+        self.out.append(v)
+        return v
+
+    def emit(
+        self,
+        name: str,
+        status: str,
+        value: float,
+        window: Window,
+        reason: str,
+        *,
+        details: dict[str, Any] | None = None,
+        suffix: str = "",
+    ) -> Verdict | None:
+        """A verdict whose status the check decides itself (e.g. fail: a fault that was
+        never raised); threshold and unit still come from the rule."""
+        rule = self.group.rules.get(name)
+        if rule is None:
+            return None
+        thr = rule.lo - rule.tolerance if rule.limit == "min" else rule.hi + rule.tolerance
+        v = Verdict(
+            rule.check_id + suffix, rule.spec_ids, status, value, thr, rule.unit, NAN,  # type: ignore[arg-type]
+            window[0], window[1], reason, self.spec.version, dict(details or {}),
+        )
+        self.out.append(v)
+        return v
+
+    def inconclusive(
+        self,
+        name: str,
+        reason: str,
+        window: Window = (NAN, NAN),
+        *,
+        value: float = NAN,
+        details: dict[str, Any] | None = None,
+        suffix: str = "",
+    ) -> Verdict | None:
+        rule = self.group.rules.get(name)
+        if rule is None:
+            return None
+        thr = rule.lo - rule.tolerance if rule.limit == "min" else rule.hi + rule.tolerance
+        v = Verdict(
+            rule.check_id + suffix, rule.spec_ids, "inconclusive", value, thr, rule.unit, NAN,
+            window[0], window[1], reason, self.spec.version, dict(details or {}),
+        )
+        self.out.append(v)
+        return v
+
+    def inconclusive_all(self, reason: str, window: Window = (NAN, NAN), *, names: list[str] | None = None) -> None:
+        """Every (or the listed) verdict of this group inconclusive for one reason."""
+        for name in names or list(self.group.rules):
+            if not any(v.check_id == f"{self.group.name}.{name}" for v in self.out):
+                self.inconclusive(name, reason, window)
+
+    def require(self, *signals: str, names: list[str] | None = None) -> bool:
+        """True if every signal is present; else all (or `names`) verdicts inconclusive."""
+        miss = self.missing(*signals)
+        if miss:
+            self.inconclusive_all(f"missing signals: {', '.join(miss)}", names=names)
+            return False
+        return True
+
+
+@dataclass(frozen=True)
+class CheckDef:
+    """A registered check group: its function, the verdict names it can emit and the
+    signals it reads (documentation and the report of what each check needs)."""
+
+    fn: Callable[[Context], None]
+    verdicts: frozenset[str]
+    needs: tuple[str, ...]
+    optional: tuple[str, ...] = ()
+
+
+def pick_axis(ctx: Context, prefix: str = "master_", axes: tuple[str, ...] = ("q1", "q2")) -> str | None:
+    """The angulation axis whose `prefix` signal moves the most (None if none present)."""
+    best, best_range = None, -1.0
+    for ax in axes:
+        if ctx.has(prefix + ax):
+            _, x = ctx.sig(prefix + ax)
+            x = x[np.isfinite(x)]
+            r = float(np.ptp(x)) if x.size else 0.0
+            if r > best_range:
+                best, best_range = ax, r
+    return best

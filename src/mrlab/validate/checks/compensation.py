@@ -1,0 +1,81 @@
+"""Angle feedback compensation (C3, C4): needle angle error before and after the feedback
+is switched on; the closed loop must improve on the open loop.
+
+Reference (our choice; the paper's joystick reference is not logged): the angle the human
+master commands, FK(master_q1, master_q2) - what the needle would do through a perfect
+1:1 transmission. The error is IMU angle minus that reference, sampled on the IMU's clock.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mrlab.validate.analysis import error_stats, rising_edges
+from mrlab.validate.checks.base import CheckDef, Context
+from mrlab.validate.checks.fk import UNAVAILABLE, fk_on, load_forward, wrap_angle
+
+META_SWITCH = "angle_feedback_on_s"
+
+
+def switch_time(ctx: Context) -> tuple[float | None, str]:
+    """Time the angle feedback was switched on: the first 0 -> 1 of ctrl_angle_feedback,
+    else the run metadata `angle_feedback_on_s`."""
+    if ctx.has("ctrl_angle_feedback"):
+        t, fb = ctx.sig("ctrl_angle_feedback")
+        on = rising_edges(fb > 0.5)
+        on = on[on > 0]
+        if on.size:
+            return float(t[on[0]]), "ctrl_angle_feedback"
+    raw = ctx.run.metadata.get(META_SWITCH)
+    if raw is not None:
+        try:
+            return float(raw), f"metadata {META_SWITCH}"
+        except ValueError:
+            return None, f"metadata {META_SWITCH}={raw!r} is not a number"
+    return None, "no 0->1 edge on ctrl_angle_feedback and no angle_feedback_on_s metadata"
+
+
+def check_angle_compensation(ctx: Context) -> None:
+    if not ctx.require("imu_theta", "imu_phi", "master_q1", "master_q2"):
+        return
+    t_on, source = switch_time(ctx)
+    span = ctx.span()
+    if t_on is None:
+        ctx.inconclusive_all(f"feedback switch time unknown: {source}", span)
+        return
+    fk = load_forward()
+    if fk is None:
+        ctx.inconclusive_all(UNAVAILABLE, span)
+        return
+    t, th = ctx.sig("imu_theta")
+    _, ph = ctx.sig("imu_phi")
+    ref_th, ref_ph = fk_on(ctx.run, t, "master_", fk)
+    e_th, e_ph = wrap_angle(th - ref_th), wrap_angle(ph - ref_ph)
+    settle = ctx.param("settle_s")
+    ol = (t >= t[0]) & (t < t_on)
+    cl = t >= t_on + settle
+    min_s = ctx.param("min_window_s")
+    w_ol, w_cl = (float(t[0]), t_on), (t_on + settle, float(t[-1]))
+    if w_ol[1] - w_ol[0] < min_s or w_cl[1] - w_cl[0] < min_s or ol.sum() < 10 or cl.sum() < 10:
+        ctx.inconclusive_all(f"open ({w_ol[1] - w_ol[0]:.3g} s) or closed ({w_cl[1] - w_cl[0]:.3g} s) loop window shorter than {min_s:g} s", span)
+        return
+    for axis, e in (("theta", e_th), ("phi", e_ph)):
+        so, sc = error_stats(e[ol]), error_stats(e[cl])
+        det = {"switch_t_s": t_on, "switch_source": source, "reference": "FK(master_q1, master_q2)",
+               "open_rms_rad": so.rms, "open_max_rad": so.max_abs, "open_mean_rad": so.mean,
+               "closed_rms_rad": sc.rms, "closed_max_rad": sc.max_abs, "closed_mean_rad": sc.mean}
+        whole = (float(t[0]), float(t[-1]))
+        imp = 1.0 - sc.rms / so.rms if so.rms > 0 else float("nan")
+        ctx.judge(f"{axis}_improvement", imp, whole, details=det,
+                  reason="" if np.isfinite(imp) else "zero open-loop error: nothing to improve on")
+        ctx.judge(f"{axis}_rms_closed", sc.rms, w_cl, details=det)
+        ctx.judge(f"{axis}_max_closed", sc.max_abs, w_cl, details=det)
+
+
+CHECK = CheckDef(
+    check_angle_compensation,
+    frozenset({"theta_improvement", "phi_improvement", "theta_rms_closed", "phi_rms_closed",
+               "theta_max_closed", "phi_max_closed"}),
+    needs=("imu_theta", "imu_phi", "master_q1", "master_q2", "mrlab.kinematics"),
+    optional=("ctrl_angle_feedback or metadata angle_feedback_on_s",),
+)

@@ -1,0 +1,37 @@
+"""Forward kinematics for the angle checks, imported lazily from `mrlab.kinematics` so the
+validator works (saying 'inconclusive') where the kinematics module is not installed."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+FkFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+UNAVAILABLE = "kinematics module unavailable"
+
+
+def load_forward() -> FkFn | None:
+    """(q1_m, q2_m) arrays -> (theta_rad, phi_rad) arrays, or None without mrlab.kinematics."""
+    try:
+        from mrlab.kinematics import forward
+    except ImportError:
+        return None
+
+    def fk(q1: np.ndarray, q2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = forward(np.asarray(q1, dtype=np.float64), np.asarray(q2, dtype=np.float64))
+        return np.asarray(r.theta_rad, dtype=np.float64), np.asarray(r.phi_rad, dtype=np.float64)
+
+    return fk
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles (rad) wrapped to [-pi, pi): differences of azimuths stay small."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def fk_on(ctx_run, t_target: np.ndarray, prefix: str, fk: FkFn) -> tuple[np.ndarray, np.ndarray]:
+    """FK of `<prefix>q1`, `<prefix>q2` interpolated at `t_target` (e.g. the IMU's times)."""
+    t1, q1 = ctx_run.signal(prefix + "q1")
+    t2, q2 = ctx_run.signal(prefix + "q2")
+    return fk(np.interp(t_target, t1, q1), np.interp(t_target, t2, q2))

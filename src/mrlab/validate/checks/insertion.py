@@ -1,0 +1,130 @@
+"""Needle insertion axis: motion transmission (N1), servo bandwidth (N2), small-step loss
+(N4) from master/slave z; force transparency by push and pull and by line length (N3) and
+force sensitivity (N5) from the master's force and the needle's load."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mrlab.validate.analysis import align, line_fit, segment_staircase, settled_mean
+from mrlab.validate.checks.base import CheckDef, Context
+from mrlab.validate.checks.frequency import frequency_response
+
+
+def check_insertion_motion(ctx: Context) -> None:
+    if not ctx.require("master_z", "slave_z", names=["motion_ratio", "small_step_loss"]):
+        _bandwidth(ctx)
+        return
+    t, m, s = align(*ctx.sig("master_z"), *ctx.sig("slave_z"))
+    win = (float(t[0]), float(t[-1]))
+    tail = ctx.param("settle_tail")
+    lo, hi = (float(v) for v in ctx.param("small_step_m"))
+    st = segment_staircase(t, m, min_step=lo, speed_tol=ctx.param("speed_tol_m_s"),
+                           min_hold_s=ctx.param("min_hold_s"), smooth_s=ctx.param("smooth_s"))
+    mlev = np.array([settled_mean(m, p, tail=tail) for p in st.plateaus])
+    slev = np.array([settled_mean(s, p, tail=tail) for p in st.plateaus])
+    if len(st.plateaus) >= 5 and np.ptp(mlev) > 0:
+        f, basis = line_fit(mlev, slev), "settled holds"
+    elif np.ptp(m) > 0:
+        f, basis = line_fit(m, s), "all samples"
+    else:
+        f, basis = None, ""
+    if f is None or np.ptp(m) < ctx.param("min_range_m"):
+        ctx.inconclusive("motion_ratio", f"master_z moves only {np.ptp(m) * 1e3:.3g} mm", win)
+    else:
+        ctx.judge("motion_ratio", f.slope, win, details={"basis": basis, "pearson_r": f.r, "intercept_m": f.intercept,
+                                                          "master_range_m": float(np.ptp(m)), "n": f.n})
+    small = [k for k in st.steps if lo <= abs(k.size) <= hi]
+    if not small:
+        ctx.inconclusive("small_step_loss", f"no master_z steps of {lo * 1e3:g}-{hi * 1e3:g} mm found", win)
+    else:
+        dm = np.array([mlev[k.after] - mlev[k.before] for k in small])
+        ds = np.array([slev[k.after] - slev[k.before] for k in small])
+        loss = 1.0 - ds / dm
+        w = (st.plateaus[small[0].before].t_start_s, st.plateaus[small[-1].after].t_end_s)
+        ctx.judge("small_step_loss", float(np.mean(loss)), w,
+                  details={"n_steps": len(small), "median_loss": float(np.median(loss)), "max_loss": float(loss.max()),
+                           "mean_master_step_m": float(np.mean(np.abs(dm)))})
+    _bandwidth(ctx)
+
+
+def _bandwidth(ctx: Context) -> None:
+    """N2 from the insertion setpoint cmd_z (z12r) to the slave z (z_s); the published
+    figure is for one line length, so other lengths are inconclusive."""
+    if not ctx.wants("bandwidth"):
+        return
+    names = ["bandwidth", "coherence", "delay"]
+    if not ctx.require("cmd_z", "slave_z", names=names):
+        return
+    t, r, z = align(*ctx.sig("cmd_z"), *ctx.sig("slave_z"))
+    if np.ptp(r) < ctx.param("min_range_m"):
+        ctx.inconclusive_all("cmd_z does not move: no insertion excitation", (float(t[0]), float(t[-1])), names=names)
+        return
+    length = ctx.run.metadata.get("tubing_length_m")
+    ref, tol = ctx.param("bandwidth_line_length_m"), ctx.param("line_length_tolerance_m")
+    sub = ctx.__class__(ctx.run, ctx.group, ctx.spec, ctx.kind, ctx.baseline)
+    frequency_response(sub, t, r, z, band_key="band_hz")
+    for v in sub.out:
+        if v.check_id.endswith(".bandwidth") and v.status != "inconclusive":
+            if length is None:
+                v.status, v.reason = "inconclusive", f"N2 is stated for a {ref:g} m line; run has no tubing_length_m"
+                v.margin = float("nan")
+            elif abs(float(length) - ref) > tol:
+                v.status = "inconclusive"
+                v.reason = f"N2 is stated for a {ref:g} m line; this run's line is {float(length):g} m"
+                v.margin = float("nan")
+    ctx.out.extend(sub.out)
+
+
+def _through_origin(x: np.ndarray, y: np.ndarray) -> float:
+    return float(x @ y / (x @ x)) if x.size and x @ x > 0 else float("nan")
+
+
+def check_insertion_force(ctx: Context) -> None:
+    if not ctx.require("master_force", "needle_force"):
+        return
+    t, fm, fs = align(*ctx.sig("master_force"), *ctx.sig("needle_force"))
+    win = (float(t[0]), float(t[-1]))
+    fmin = ctx.param("min_force_n")
+    length = ctx.run.metadata.get("tubing_length_m")
+    short = ctx.param("short_line_max_m")
+    for label, sel in (("push", fm >= fmin), ("pull", fm <= -fmin)):
+        n = int(np.count_nonzero(sel))
+        names = [f"transparency_{label}", f"transparency_{label}_long_line"]
+        if n < ctx.param("min_samples"):
+            for nm in names:
+                ctx.inconclusive(nm, f"only {n} samples with {label} force beyond {fmin} N", win)
+            continue
+        ratio = _through_origin(fm[sel], fs[sel])
+        idx = np.flatnonzero(sel)
+        w = (float(t[idx[0]]), float(t[idx[-1]]))
+        det = {"n_samples": n, "mean_master_force_n": float(np.mean(fm[sel])), "mean_needle_force_n": float(np.mean(fs[sel])),
+               "tubing_length_m": None if length is None else float(length), "short_line_max_m": short}
+        if length is None:
+            for nm in names:
+                ctx.inconclusive(nm, "no tubing_length_m metadata: the N3 threshold depends on line length", w,
+                                 value=ratio, details=det)
+        else:
+            ctx.judge(names[0] if float(length) <= short else names[1], ratio, w, details=det)
+    lo, hi = (float(v) for v in ctx.param("sensitivity_band_n"))
+    sel = (np.abs(fm) >= lo) & (np.abs(fm) <= hi)
+    n = int(np.count_nonzero(sel))
+    if n < ctx.param("min_samples"):
+        ctx.inconclusive("sensitivity", f"only {n} samples with |master force| in {lo}-{hi} N", win)
+    else:
+        ctx.judge("sensitivity", _through_origin(fm[sel], fs[sel]), win,
+                  details={"band_n": [lo, hi], "n_samples": n})
+
+
+MOTION = CheckDef(
+    check_insertion_motion,
+    frozenset({"motion_ratio", "small_step_loss", "bandwidth", "coherence", "delay"}),
+    needs=("master_z", "slave_z"),
+    optional=("cmd_z",),
+)
+FORCE = CheckDef(
+    check_insertion_force,
+    frozenset({"transparency_push", "transparency_pull", "transparency_push_long_line",
+               "transparency_pull_long_line", "sensitivity"}),
+    needs=("master_force", "needle_force"),
+)

@@ -1,0 +1,76 @@
+"""Data integrity of every sample topic: sample rate and jitter, gaps, clock
+monotonicity, non-finite values, sensor saturation (flat tops); and the clock offset
+between streams (spread of their start and end times)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mrlab.validate.analysis import clock_stats, nonfinite_fraction, saturation
+from mrlab.validate.checks.base import CheckDef, Context
+
+NO_SATURATION_TOPICS = frozenset({"/controller/state"})  # bit masks, not sensors
+
+
+def check_integrity(ctx: Context) -> None:
+    run = ctx.run
+    gap_factor = ctx.param("gap_factor")
+    starts, ends = {}, {}
+    if not run.topics:
+        ctx.inconclusive_all("run has no sample topics")
+        return
+    for topic, frame in sorted(run.topics.items()):
+        sfx = f"@{topic}"
+        t = (frame.t_ns - run.t0_ns) / 1e9
+        win = (float(t[0]), float(t[-1])) if t.size else (float("nan"), float("nan"))
+        if t.size < 3:
+            for n in ("sample_rate", "jitter", "max_gap", "monotonic"):
+                ctx.inconclusive(n, f"{topic} has {t.size} samples", win, suffix=sfx)
+            continue
+        try:
+            cs = clock_stats(t, gap_factor=gap_factor)
+        except ValueError as exc:
+            ctx.emit("monotonic", "fail", float(t.size), win, f"{topic}: {exc}", suffix=sfx)
+            continue
+        starts[topic], ends[topic] = cs.start_s, cs.end_s
+        det = {"topic": topic, "n": cs.n, "dt_median_s": cs.dt_median_s, "n_gaps": cs.n_gaps}
+        ctx.judge("sample_rate", cs.rate_hz, win, details=det, suffix=sfx)
+        ctx.judge("jitter", cs.jitter, win, details=det, suffix=sfx)
+        if cs.n_gaps:
+            i = int(np.argmax(np.diff(t)))
+            gw = (float(t[i]), float(t[i + 1]))
+        else:
+            gw = win
+        ctx.judge("max_gap", cs.max_gap_s, gw, details=det, suffix=sfx)
+        ctx.judge("monotonic", float(cs.n_nonmonotonic), win, details=det, suffix=sfx)
+        bad = {k: nonfinite_fraction(v) for k, v in frame.columns.items()}
+        worst = max(bad, key=bad.get) if bad else None
+        if worst is not None:
+            ctx.judge("nonfinite", bad[worst], win, details={"topic": topic, "column": worst, "per_column": bad}, suffix=sfx)
+        if topic in NO_SATURATION_TOPICS or not frame.columns:
+            continue
+        sat = {k: saturation(v, min_run=int(ctx.param("saturation_min_run"))) for k, v in frame.columns.items()}
+        flagged = {k: s for k, s in sat.items() if s.saturated}
+        if flagged:
+            k = max(flagged, key=lambda c: flagged[c].fraction)
+            s = flagged[k]
+            ctx.judge("saturation", s.fraction, win, suffix=sfx,
+                      details={"topic": topic, "column": k, "level": s.level, "longest_run": s.longest_run,
+                               "columns": sorted(flagged)})
+        else:
+            ctx.judge("saturation", 0.0, win, suffix=sfx, details={"topic": topic})
+    if len(starts) < 2:
+        ctx.inconclusive("clock_offset", "fewer than two sample streams to compare", ctx.span())
+        return
+    s0, e0 = float(np.median(list(starts.values()))), float(np.median(list(ends.values())))
+    off = {k: max(abs(starts[k] - s0), abs(ends[k] - e0)) for k in starts}
+    k = max(off, key=off.get)
+    ctx.judge("clock_offset", off[k], ctx.span(),
+              details={"worst_topic": k, "start_s": starts, "end_s": ends, "method": "spread of stream start/end times"})
+
+
+CHECK = CheckDef(
+    check_integrity,
+    frozenset({"sample_rate", "jitter", "max_gap", "monotonic", "nonfinite", "saturation", "clock_offset"}),
+    needs=("any sample topic",),
+)

@@ -1,0 +1,90 @@
+"""Kinematic consistency and limits: the IMU's needle angles against FK of the slave
+displacements (residual rms, and the IMU's clock lag); strokes within the rails (G2),
+needle angles within the range (G9), line pressures within the tubing rating (G4)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mrlab.validate.analysis import error_stats, uniform_rate_hz, xcorr_lag
+from mrlab.validate.checks.base import CheckDef, Context
+from mrlab.validate.checks.fk import UNAVAILABLE, fk_on, load_forward, wrap_angle
+
+STROKE_SIGNALS = ("slave_q1", "slave_q2", "master_q1", "master_q2", "motor_q1", "motor_q2")
+
+
+def check_kinematic_consistency(ctx: Context) -> None:
+    if not ctx.require("imu_theta", "imu_phi", "slave_q1", "slave_q2"):
+        return
+    t, th = ctx.sig("imu_theta")
+    _, ph = ctx.sig("imu_phi")
+    win = (float(t[0]), float(t[-1]))
+    fk = load_forward()
+    if fk is None:
+        ctx.inconclusive_all(UNAVAILABLE, win)
+        return
+    fth, fph = fk_on(ctx.run, t, "slave_", fk)
+    det: dict = {}
+    for axis, meas, model in (("theta", th, fth), ("phi", ph, fph)):
+        e = error_stats(wrap_angle(meas - model))
+        det[f"{axis}_mean_rad"] = e.mean
+        det[f"{axis}_max_rad"] = e.max_abs
+        ctx.judge(f"{axis}_residual", e.rms, win, details={"mean_rad": e.mean, "max_abs_rad": e.max_abs})
+    # lag of the IMU behind the FK angle: a clock offset between IMU and actuator streams
+    fs = uniform_rate_hz(t)
+    moving = max(np.ptp(fth), np.ptp(fph))
+    if moving < ctx.param("min_motion_rad"):
+        ctx.inconclusive("imu_lag", f"needle angle moves only {moving:.3g} rad: lag unobservable", win)
+        return
+    x, y = (fth, th) if np.ptp(fth) >= np.ptp(fph) else (fph, ph)
+    lag = xcorr_lag(x, y, fs, max_lag_s=ctx.param("max_lag_s"))
+    ctx.judge("imu_lag", abs(lag.lag_s), win, details={"signed_lag_s": lag.lag_s, "peak_corr": lag.peak_corr, **det})
+
+
+def check_limits(ctx: Context) -> None:
+    span = ctx.span()
+    present = [s for s in STROKE_SIGNALS if ctx.has(s)]
+    half = ctx.spec.constant("rail_length_m") / 2
+    if not present:
+        ctx.inconclusive("stroke", "missing signals: no q1/q2 displacement", span)
+    else:
+        worst = max(((s, float(np.nanmax(np.abs(ctx.sig(s)[1])))) for s in present), key=lambda x: x[1])
+        t, v = ctx.sig(worst[0])
+        i = int(np.nanargmax(np.abs(v)))
+        ctx.judge("stroke", worst[1], (float(t[i]), float(t[i])),
+                  details={"signal": worst[0], "half_rail_m": half, "checked": present})
+    for axis in ("theta", "phi"):
+        name = f"{axis}_range"
+        if not ctx.has(f"imu_{axis}"):
+            ctx.inconclusive(name, f"missing signals: imu_{axis}", span)
+            continue
+        t, a = ctx.sig(f"imu_{axis}")
+        rule = ctx.group.rules.get(name)
+        if rule is None:
+            continue
+        i_lo, i_hi = int(np.nanargmin(a)), int(np.nanargmax(a))
+        # the extreme nearer its bound decides
+        i = i_lo if (a[i_lo] - rule.lo) <= (rule.hi - a[i_hi]) else i_hi
+        ctx.judge(name, float(a[i]), (float(t[i]), float(t[i])),
+                  details={"min_rad": float(a[i_lo]), "max_rad": float(a[i_hi])})
+    lines = [ln for ln in ("line1", "line2", "line3") if ctx.has(ln)]
+    if not lines:
+        ctx.inconclusive("line_pressure", "missing signals: line1, line2, line3", span)
+        return
+    worst = max(((ln, float(np.nanmax(np.abs(ctx.sig(ln)[1])))) for ln in lines), key=lambda x: x[1])
+    t, v = ctx.sig(worst[0])
+    i = int(np.nanargmax(np.abs(v)))
+    ctx.judge("line_pressure", worst[1], (float(t[i]), float(t[i])), details={"line": worst[0]})
+
+
+KINEMATIC = CheckDef(
+    check_kinematic_consistency,
+    frozenset({"theta_residual", "phi_residual", "imu_lag"}),
+    needs=("imu_theta", "imu_phi", "slave_q1", "slave_q2", "mrlab.kinematics"),
+)
+LIMITS = CheckDef(
+    check_limits,
+    frozenset({"stroke", "theta_range", "phi_range", "line_pressure"}),
+    needs=(),
+    optional=STROKE_SIGNALS + ("imu_theta", "imu_phi", "line1", "line2", "line3"),
+)

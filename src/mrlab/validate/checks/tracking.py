@@ -1,0 +1,51 @@
+"""Dynamic tracking (A5): slave vs master on a trapezoid; rms and peak error, and the
+lag of the slave behind the master by cross-correlation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mrlab.validate.analysis import align, error_stats, uniform_rate_hz, xcorr_lag
+from mrlab.validate.checks.base import CheckDef, Context, pick_axis
+from mrlab.validate.checks.motion import LINE_OF_AXIS
+
+
+def check_dynamic_tracking(ctx: Context) -> None:
+    axis = pick_axis(ctx)
+    if axis is None:
+        ctx.inconclusive_all("missing signals: master_q1/master_q2")
+        return
+    if not ctx.require(f"master_{axis}", f"slave_{axis}"):
+        return
+    t, m, s = align(*ctx.sig(f"master_{axis}"), *ctx.sig(f"slave_{axis}"))
+    win = (float(t[0]), float(t[-1]))
+    rng = float(np.ptp(m))
+    if rng < ctx.param("min_range_m"):
+        ctx.inconclusive_all(f"master_{axis} moves only {rng * 1e3:.3g} mm: nothing to track", win)
+        return
+    fs = uniform_rate_hz(t)
+    lag = xcorr_lag(m, s, fs, max_lag_s=ctx.param("max_lag_s"))
+    e = error_stats(s - m)
+    k = int(round(lag.lag_s * fs)) if np.isfinite(lag.lag_s) else 0
+    e_comp = error_stats(s[k:] - m[: m.size - k]) if 0 <= k < m.size // 2 else e
+    det = {"axis": axis, "master_range_m": rng, "mean_error_m": e.mean, "lag_peak_corr": lag.peak_corr,
+           "rms_error_lag_compensated_m": e_comp.rms, "peak_error_lag_compensated_m": e_comp.max_abs}
+    line = LINE_OF_AXIS[axis]
+    if ctx.has(line):
+        _, p = ctx.sig(line)
+        det.update({"line": line, "peak_pressure_pa": float(np.nanmax(np.abs(p)))})
+    ctx.judge("rms_error", e.rms, win, details=det)
+    ctx.judge("peak_error", e.max_abs, win, details=det)
+    if lag.peak_corr < ctx.param("min_lag_corr"):
+        ctx.inconclusive("lag", f"cross-correlation peak {lag.peak_corr:.2f} too weak to read a lag", win,
+                         value=lag.lag_s, details=det)
+    else:
+        ctx.judge("lag", lag.lag_s, win, details=det)
+
+
+CHECK = CheckDef(
+    check_dynamic_tracking,
+    frozenset({"rms_error", "peak_error", "lag"}),
+    needs=("master_q1|master_q2", "slave_q1|slave_q2"),
+    optional=("line1|line2",),
+)

@@ -1,0 +1,216 @@
+"""Versioned spec files: which checks run for which experiment kinds, their thresholds,
+tolerances and analysis parameters, each rule citing the SPECS.md IDs it comes from.
+
+A spec file is TOML (`specs/v<N>.toml`, see specs/README.md). `parse_spec(text)` is pure;
+`load_spec(version)` reads the file (the latest version by default).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from mrlab.errors import SpecError
+from mrlab.kinds import KINDS
+from mrlab.validate.spec_ids import KNOWN_SPEC_IDS
+from mrlab.validate.verdict import Status
+
+Limit = Literal["min", "max", "within"]
+UNITS = frozenset({"m", "s", "hz", "pa", "n", "rad", "1", "pct", "m_s"})
+_VERSION_RE = re.compile(r"^v(\d+)$")
+
+
+def specs_dir() -> Path:
+    """The repository's `specs/` folder (or `MRLAB_SPECS_DIR`)."""
+    return Path(os.environ.get("MRLAB_SPECS_DIR", Path(__file__).resolve().parents[3] / "specs"))
+
+
+@dataclass(frozen=True)
+class Rule:
+    """Pass criterion of one verdict. Accepted: value >= lo - tolerance (min),
+    value <= hi + tolerance (max), or both (within). `nominal` is the published figure."""
+
+    check_id: str
+    spec_ids: tuple[str, ...]
+    unit: str
+    limit: Limit
+    lo: float  # -inf unless min/within
+    hi: float  # +inf unless max/within
+    tolerance: float = 0.0
+    nominal: float = math.nan
+    note: str = ""
+
+    def judge(self, value: float) -> tuple[Status, float, float]:
+        """(status, threshold, margin) of a measured value; the threshold is the
+        tolerance-widened bound nearest to the value, the margin positive inside."""
+        lo, hi = self.lo - self.tolerance, self.hi + self.tolerance
+        if not math.isfinite(value):
+            raise ValueError(f"{self.check_id}: cannot judge a non-finite value {value!r}")
+        m_lo, m_hi = value - lo, hi - value
+        thr, margin = (lo, m_lo) if m_lo <= m_hi else (hi, m_hi)
+        return ("pass" if margin >= 0 else "fail"), thr, margin
+
+
+@dataclass(frozen=True)
+class Group:
+    """One check function's configuration: the kinds it applies to ("*" = every kind),
+    its analysis parameters and the rules of the verdicts it emits."""
+
+    name: str
+    kinds: tuple[str, ...]
+    params: dict[str, Any]
+    rules: dict[str, Rule]  # verdict name -> rule
+
+    def applies_to(self, kind: str) -> bool:
+        return "*" in self.kinds or kind in self.kinds
+
+    def param(self, key: str) -> Any:
+        try:
+            return self.params[key]
+        except KeyError:
+            raise SpecError(f"spec group {self.name!r} has no parameter {key!r}") from None
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A parsed spec file."""
+
+    version: str
+    title: str
+    constants: dict[str, float]
+    groups: dict[str, Group]
+    source: str = ""
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    def constant(self, key: str) -> float:
+        try:
+            return self.constants[key]
+        except KeyError:
+            raise SpecError(f"spec {self.version} has no constant {key!r}") from None
+
+
+def _fail(source: str, where: str, what: str) -> SpecError:
+    return SpecError(f"{source}: {where}: {what}", file=source, field=where)
+
+
+def _rule(source: str, gname: str, vname: str, raw: Any) -> Rule:
+    where = f"groups.{gname}.verdicts.{vname}"
+    if not isinstance(raw, dict):
+        raise _fail(source, where, "must be a table")
+    unknown = set(raw) - {"spec_ids", "unit", "limit", "threshold", "tolerance", "nominal", "note"}
+    if unknown:
+        raise _fail(source, where, f"unknown keys {sorted(unknown)}")
+    ids = raw.get("spec_ids")
+    if not isinstance(ids, list) or not all(isinstance(i, str) for i in ids):
+        raise _fail(source, where, "spec_ids must be a list of SPECS.md IDs")
+    if not ids and not str(raw.get("note", "")).strip():
+        raise _fail(source, where, "a rule citing no SPECS.md ID needs a note saying where it comes from")
+    bad = [i for i in ids if i not in KNOWN_SPEC_IDS]
+    if bad:
+        raise _fail(source, where, f"unknown SPECS.md IDs {bad}")
+    unit = raw.get("unit")
+    if unit not in UNITS:
+        raise _fail(source, where, f"unit must be one of {sorted(UNITS)}, got {unit!r}")
+    limit = raw.get("limit")
+    thr = raw.get("threshold")
+    num = (int, float)
+    if limit in ("min", "max"):
+        if not isinstance(thr, num) or isinstance(thr, bool):
+            raise _fail(source, where, f"threshold of a {limit!r} limit must be a number, got {thr!r}")
+        lo, hi = (float(thr), math.inf) if limit == "min" else (-math.inf, float(thr))
+    elif limit == "within":
+        if not (isinstance(thr, list) and len(thr) == 2 and all(isinstance(x, num) for x in thr)):
+            raise _fail(source, where, f"threshold of a 'within' limit must be [low, high], got {thr!r}")
+        lo, hi = float(thr[0]), float(thr[1])
+        if not lo <= hi:
+            raise _fail(source, where, f"threshold low {lo} > high {hi}")
+    else:
+        raise _fail(source, where, f"limit must be 'min', 'max' or 'within', got {limit!r}")
+    tol = raw.get("tolerance", 0.0)
+    if not isinstance(tol, num) or not math.isfinite(tol) or tol < 0:
+        raise _fail(source, where, f"tolerance must be a number >= 0, got {tol!r}")
+    nominal = raw.get("nominal", math.nan)
+    if not isinstance(nominal, num):
+        raise _fail(source, where, f"nominal must be a number, got {nominal!r}")
+    return Rule(f"{gname}.{vname}", tuple(ids), unit, limit, lo, hi, float(tol), float(nominal), str(raw.get("note", "")))
+
+
+def parse_spec(text: str, *, source: str = "<spec>", known_groups: dict[str, frozenset[str]] | None = None) -> Spec:
+    """Parse and check a spec file's text. `known_groups` (group -> verdict names the
+    code can emit) defaults to the registered checks; unknown names are a SpecError."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{source}: not valid TOML: {exc}", file=source) from exc
+    if known_groups is None:
+        from mrlab.validate.checks import CHECKS
+
+        known_groups = {name: c.verdicts for name, c in CHECKS.items()}
+    version = raw.get("version")
+    if not isinstance(version, str) or not _VERSION_RE.match(version):
+        raise _fail(source, "version", f"must be a string like 'v1', got {version!r}")
+    constants = raw.get("constants", {})
+    if not isinstance(constants, dict) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in constants.values()
+    ):
+        raise _fail(source, "constants", "must be a table of numbers")
+    groups_raw = raw.get("groups")
+    if not isinstance(groups_raw, dict) or not groups_raw:
+        raise _fail(source, "groups", "must be a non-empty table of check groups")
+    groups: dict[str, Group] = {}
+    for gname, g in groups_raw.items():
+        where = f"groups.{gname}"
+        if gname not in known_groups:
+            raise _fail(source, where, f"unknown check group; known: {sorted(known_groups)}")
+        if not isinstance(g, dict):
+            raise _fail(source, where, "must be a table")
+        unknown = set(g) - {"kinds", "params", "verdicts", "note"}
+        if unknown:
+            raise _fail(source, where, f"unknown keys {sorted(unknown)}")
+        kinds = g.get("kinds")
+        if not isinstance(kinds, list) or not kinds:
+            raise _fail(source, where + ".kinds", "must be a non-empty list of experiment kinds or ['*']")
+        bad = [k for k in kinds if k != "*" and k not in KINDS]
+        if bad:
+            raise _fail(source, where + ".kinds", f"unknown kinds {bad}; known: {sorted(KINDS)}")
+        params = g.get("params", {})
+        if not isinstance(params, dict):
+            raise _fail(source, where + ".params", "must be a table")
+        verdicts = g.get("verdicts")
+        if not isinstance(verdicts, dict) or not verdicts:
+            raise _fail(source, where + ".verdicts", "must be a non-empty table")
+        extra = set(verdicts) - known_groups[gname]
+        if extra:
+            raise _fail(source, where + ".verdicts", f"unknown verdicts {sorted(extra)}; known: {sorted(known_groups[gname])}")
+        rules = {v: _rule(source, gname, v, r) for v, r in verdicts.items()}
+        groups[gname] = Group(gname, tuple(kinds), dict(params), rules)
+    return Spec(version, str(raw.get("title", "")), {k: float(v) for k, v in constants.items()}, groups, source)
+
+
+def spec_versions(directory: Path | None = None) -> list[str]:
+    """Versions present in the specs folder, oldest first (v1, v2, ..., v10)."""
+    d = directory or specs_dir()
+    found = [p.stem for p in d.glob("v*.toml") if _VERSION_RE.match(p.stem)]
+    return sorted(found, key=lambda v: int(v[1:]))
+
+
+def load_spec(version: str | None = None, *, directory: Path | None = None) -> Spec:
+    """The spec of `version` (e.g. 'v1'), or the latest one; SpecError if absent or bad."""
+    d = directory or specs_dir()
+    versions = spec_versions(d)
+    if version is None:
+        if not versions:
+            raise SpecError(f"no spec files (v<N>.toml) in {d}", file=str(d))
+        version = versions[-1]
+    if not _VERSION_RE.match(version) or version not in versions:
+        raise SpecError(f"unknown spec version {version!r}; available: {versions}", field="version")
+    path = d / f"{version}.toml"
+    spec = parse_spec(path.read_text(encoding="utf-8"), source=str(path))
+    if spec.version != version:
+        raise SpecError(f"{path}: file declares version {spec.version!r}, name says {version!r}", file=str(path))
+    return spec
