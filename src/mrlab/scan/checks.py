@@ -64,19 +64,24 @@ def _check_cfg(cfg: str, name: str) -> None:
 def snr_change_pct(baseline: SnrResult, robot: SnrResult) -> tuple[float, float]:
     """(change %, its standard error %) of robot SNR vs baseline.
 
-    With the same ROI count the ROIs are paired (per-ROI ratios), which cancels the coil's
-    spatial sensitivity; otherwise the two standard errors add in quadrature.
+    The error is the larger of (a) the spread of per-ROI ratios when both have the same ROI
+    count (pairing cancels the coil's spatial sensitivity) and (b) the sampling error of
+    two independent acquisitions' noise estimates (`SnrResult.sampling_se`). Two scans are
+    independent acquisitions, so (b) applies even when the numbers happen to agree.
     """
     if not baseline.snr > 0:
         raise ValueError(f"baseline SNR must be > 0, got {baseline.snr}")
     change = 100.0 * (robot.snr - baseline.snr) / baseline.snr
     b, r = np.asarray(baseline.snr_per_roi), np.asarray(robot.snr_per_roi)
+    candidates = []
     if b.size == r.size and b.size > 1:
         ratios = 100.0 * (r / b - 1.0)
-        se = float(ratios.std(ddof=1) / math.sqrt(ratios.size))
-    else:
-        se = 100.0 * math.hypot(baseline.sem / baseline.snr, robot.sem / robot.snr) * (robot.snr / baseline.snr)
-    return change, se
+        candidates.append(float(ratios.std(ddof=1) / math.sqrt(ratios.size)))
+    sampling = 100.0 * math.hypot(baseline.sampling_se / baseline.snr, robot.sampling_se / robot.snr) \
+        * (robot.snr / baseline.snr)
+    candidates.append(sampling)
+    finite = [c for c in candidates if math.isfinite(c)]
+    return change, (max(finite) if finite else math.nan)
 
 
 def _verdict(check_id: str, spec_ids: list[str], status: str, value: float | None, threshold: float | None,

@@ -53,6 +53,20 @@ class SnrResult:
         v = np.asarray(self.snr_per_roi)
         return float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else math.nan
 
+    @property
+    def sampling_se(self) -> float:
+        """Standard error of `snr` from estimating each noise SD with a finite number of
+        pixels (relative SE 1/sqrt(2(n-1)) for white noise): a floor the ROI spread can
+        understate with five ROIs. NaN when the ROIs are unknown."""
+        if not self.rois or len(self.rois) != len(self.snr_per_roi):
+            return math.nan
+        per = np.asarray(self.snr_per_roi)
+        if self.noise_rois:  # one noise estimate shared by every ROI
+            n = sum(r.height * r.width for r in self.noise_rois) / len(self.noise_rois)
+            return float(abs(per.mean()) / math.sqrt(2 * (n - 1) * len(self.noise_rois)))
+        n = np.array([r.height * r.width for r in self.rois], dtype=np.float64)
+        return float(np.sqrt(np.sum((per / np.sqrt(2 * (n - 1))) ** 2)) / per.size)
+
     def normalised(self, factor: float) -> "SnrResult":
         if not (factor > 0 and math.isfinite(factor)):
             raise ValueError(f"factor must be finite and > 0, got {factor}")
