@@ -1,0 +1,113 @@
+"""Protocols as data: a name, an experiment kind, parameters, and a function that makes
+the reference inputs on a time base. Independent of the simulator: the live-session
+engine drives hardware from the same `Reference`."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from mrlab.kinds import check_kind
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A protocol event on /events: `kind` "protocol" (phase, trial) or "setup"."""
+
+    t_s: float
+    text: str
+    duration_s: float = 0.0
+    kind: str = "protocol"
+
+
+@dataclass(frozen=True)
+class SetupChange:
+    """A change on the bench at `t_s`, e.g. a fresh skin phantom with its surface at z."""
+
+    t_s: float
+    what: str
+    value: float
+
+
+@dataclass
+class Reference:
+    """Reference inputs on a uniform time base, per axis (q1, q2, z).
+
+    human (n, 3): bedside master input, m, or N on the axes where `human_force` is True.
+    motor_m (n, 3): motorised master position setpoints; pressure_pa (n, 3) and
+    pressure_loop (n, 3) the pressure-loop setpoints and selection (C2). angle_ref_rad
+    (n, 2): digital joystick reference (theta, phi) for angle compensation (C3), or None.
+    """
+
+    t_s: np.ndarray
+    human: np.ndarray
+    human_force: tuple[bool, bool, bool]
+    motor_m: np.ndarray
+    pressure_pa: np.ndarray
+    pressure_loop: np.ndarray
+    markers: list[Marker] = field(default_factory=list)
+    setup_changes: list[SetupChange] = field(default_factory=list)
+    angle_ref_rad: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = self.t_s.shape[0]
+        for name in ("human", "motor_m", "pressure_pa", "pressure_loop"):
+            a = getattr(self, name)
+            if a.shape != (n, 3):
+                raise ValueError(f"Reference.{name}: need shape ({n}, 3), got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"Reference.{name}: non-finite values")
+        if self.angle_ref_rad is not None and self.angle_ref_rad.shape != (n, 2):
+            raise ValueError(f"Reference.angle_ref_rad: need shape ({n}, 2), got {self.angle_ref_rad.shape}")
+
+    @classmethod
+    def zeros(cls, t_s: np.ndarray, human_force=(False, False, False)) -> "Reference":
+        n = len(t_s)
+        z = np.zeros((n, 3))
+        return cls(np.asarray(t_s, float), z.copy(), tuple(human_force), z.copy(), z.copy(), z.copy())
+
+
+Builder = Callable[[np.ndarray, Mapping[str, Any]], Reference]
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A named experiment: kind (kinds.KINDS), the SPECS IDs it serves, duration,
+    parameters (SI, overridable), the bench `setup` it needs, `supervision` (closed-loop
+    features the runner or session engine must provide: fault sigma, angle feedback
+    switch time), and the builder of its reference inputs."""
+
+    name: str
+    kind: str
+    description: str
+    spec_ids: tuple[str, ...]
+    duration_s: float
+    params: Mapping[str, Any]
+    builder: Builder = field(repr=False)
+    setup: Mapping[str, Any] = field(default_factory=dict)
+    supervision: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_kind(self.kind)
+        if not self.duration_s > 0:
+            raise ValueError(f"protocol {self.name}: duration_s must be > 0")
+
+    def reference(self, rate_hz: float = 1000.0) -> Reference:
+        """Reference inputs at `rate_hz` over the protocol's duration."""
+        if not (np.isfinite(rate_hz) and 10.0 <= rate_hz <= 100_000.0):
+            raise ValueError(f"rate_hz must be in [10, 100000], got {rate_hz!r}")
+        n = int(round(self.duration_s * rate_hz))
+        t = np.arange(1, n + 1) / rate_hz
+        return self.builder(t, self.params)
+
+    def with_params(self, **overrides: Any) -> "Protocol":
+        """A copy with some parameters changed; unknown names raise ValueError."""
+        unknown = set(overrides) - set(self.params)
+        if unknown:
+            raise ValueError(f"protocol {self.name}: unknown parameters {sorted(unknown)}; known: {sorted(self.params)}")
+        params = {**self.params, **overrides}
+        duration = params.get("duration_s", self.duration_s)
+        return dataclasses.replace(self, params=params, duration_s=float(duration))
