@@ -1,0 +1,114 @@
+"""check() names what is wrong with a file; recover() keeps everything before the first
+bad record and writes a complete, indexed file the `mcap` reader accepts."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from mrlab.errors import CorruptMcap
+from mrlab.store.mcap.reader import McapFile, read_summary, read_topic
+from mrlab.store.mcap.recover import check, recover
+from mrlab.store.mcap.writer import RunMcapWriter
+from tests.store.mcap.mcap_samples import T0_NS, ramp_frames
+
+MS = 1_000_000
+
+
+def _all_messages(path: Path) -> list:
+    with open(path, "rb") as f:
+        return list(make_reader(f, validate_crcs=True).iter_messages())
+
+
+def test_a_sound_file_passes(write_run) -> None:
+    check(write_run(ramp_frames(2000), chunk_size=1 << 13))
+
+
+def test_bad_magic(tmp_path: Path) -> None:
+    p = tmp_path / "x.mcap"
+    p.write_bytes(b"PK\x03\x04 not an mcap at all")
+    with pytest.raises(CorruptMcap, match="bad magic"):
+        check(p)
+    with pytest.raises(CorruptMcap, match="nothing to recover.*bad magic"):
+        recover(p, tmp_path / "out.mcap")
+    assert not (tmp_path / "out.mcap").exists()
+
+
+def test_truncation_names_the_byte(write_run, tmp_path: Path) -> None:
+    src = write_run(ramp_frames(2000), chunk_size=1 << 13)
+    data = src.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CorruptMcap, match=r"truncated \w+ record at byte \d+") as err:
+        check(cut)
+    assert err.value.problem()["file"] == "cut.mcap"
+
+
+def test_crc_mismatch_in_a_chunk_is_found_and_recovery_stops_before_it(write_run, tmp_path: Path) -> None:
+    src = write_run(ramp_frames(4000), chunk_size=1 << 13, compression="")
+    chunks = read_summary(src).chunk_indexes
+    bad = chunks[3]
+    data = bytearray(src.read_bytes())
+    data[bad.chunk_start_offset + bad.chunk_length - 5] ^= 0xFF  # a payload byte of chunk 3
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(bytes(data))
+    with pytest.raises(CorruptMcap, match=f"chunk CRC mismatch at byte {bad.chunk_start_offset}"):
+        check(broken)
+    out = tmp_path / "fixed.mcap"
+    report = recover(broken, out)
+    with McapFile(src) as mf:  # messages of the three chunks before the bad one
+        expected = sum(len(mf.message_index(ci, cid)) for ci in chunks[:3] for cid in ci.message_index_offsets)
+    assert report.messages == expected == len(_all_messages(out))
+    assert "CRC mismatch" in report.reason
+    assert report.bytes_dropped == len(data) - bad.chunk_start_offset
+    assert report.last_log_time_ns == chunks[2].message_end_time
+    check(out)
+
+
+def test_a_killed_live_session_is_recovered_up_to_its_last_flush(tmp_path: Path) -> None:
+    live = tmp_path / "live.mcap"
+    f = open(live, "wb")
+    w = RunMcapWriter(f)
+    w.add_metadata("run", {"rig": "bench-a"})
+    frames = ramp_frames(3000)
+    w.write_frames({k: v for k, v in frames.items()})
+    w.flush(fsync=True)
+    # the process dies here: copy the bytes on disk, as a crash would leave them
+    w.write_frames(ramp_frames(10, t0_ns=T0_NS + 10**10))  # never flushed
+    snapshot = tmp_path / "snapshot.mcap"
+    shutil.copyfile(live, snapshot)
+    with pytest.raises(CorruptMcap):
+        check(snapshot)
+    out = tmp_path / "recovered.mcap"
+    report = recover(snapshot, out)
+    assert report.messages == 6000 and report.channels == 2
+    assert report.last_log_time_ns == T0_NS + 2999 * MS
+    assert report.bytes_dropped == 0 and report.reason.startswith("truncated: file ends")
+    check(out)
+    back = read_topic(out, "/slave/actuators")
+    np.testing.assert_array_equal(back.columns["q1_m"], np.arange(3000.0))
+    assert read_summary(out).metadata == [("run", {"rig": "bench-a"})]
+    f.close()
+
+
+def test_recovering_a_whole_file_keeps_everything(write_run, tmp_path: Path) -> None:
+    src = write_run(ramp_frames(500))
+    report = recover(src, tmp_path / "copy.mcap")
+    assert (report.messages, report.reason, report.bytes_dropped) == (1000, None, 0)
+    assert len(_all_messages(tmp_path / "copy.mcap")) == 1000
+
+
+def test_summary_crc_mismatch(write_run, tmp_path: Path) -> None:
+    src = write_run(ramp_frames(500))
+    data = bytearray(src.read_bytes())
+    data[-8 - 29 - 10] ^= 0x01  # inside the summary offsets
+    p = tmp_path / "x.mcap"
+    p.write_bytes(bytes(data))
+    with pytest.raises(CorruptMcap, match="summary CRC mismatch"):
+        read_summary(p)
+    report = recover(p, tmp_path / "y.mcap")  # data section intact: all messages kept
+    assert report.messages == 1000
