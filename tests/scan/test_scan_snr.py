@@ -133,3 +133,20 @@ def test_normalisation_factor_hand_computed():
     with pytest.raises(ValueError, match="tr_s"):
         normalisation_factor(bandwidth_hz_per_px=130, rows=256, cols=256, pixel_spacing_m=(1e-3, 1e-3),
                              slice_thickness_m=5e-3, nsa=1, tr_s=math.nan)
+
+
+def test_stack_matches_the_per_image_functions(pair):
+    from mrlab.scan.snr import snr_stack
+    _, a, b = pair
+    rng = np.random.default_rng(9)
+    s1 = np.stack([a, a + rng.normal(0, 1, a.shape)])
+    s2 = np.stack([b, b])
+    st = snr_stack(s1, s2, "circle")
+    for k in range(2):
+        _, rois = auto_rois(s1[k], "circle")
+        assert st.subtraction[k] == pytest.approx(snr_subtraction(s1[k], s2[k], rois).snr, rel=1e-12)
+        assert st.smoothed_subtraction[k] == pytest.approx(snr_smoothed(s1[k], rois).snr, rel=1e-12)
+    with pytest.raises(ValueError, match="stack2 shape"):
+        snr_stack(s1, s2[:1], "circle")
+    blank = snr_stack(np.zeros((1, 64, 64)), None, "circle")  # no phantom: NaN and a note, not a pass
+    assert np.isnan(blank.smoothed_subtraction[0]) and "slice 0" in blank.notes[0]

@@ -14,9 +14,7 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
-from scipy import ndimage
-
-from mrlab.scan.phantom import Phantom
+from mrlab.scan.phantom import Phantom, dilate, erode
 
 PATIENT_AXES = ("LR", "AP", "SI")
 
@@ -78,8 +76,8 @@ def measure_geometry(image: np.ndarray, phantom: Phantom, pixel_spacing_m: tuple
     if not 0 < level < 1:
         raise ValueError(f"level must be in (0, 1), got {level}")
     horizontal, vertical = axis_names(orientation_cosines)
-    inner = ndimage.binary_erosion(phantom.mask, iterations=5)
-    outer = ndimage.binary_dilation(phantom.mask, iterations=5)
+    inner = erode(phantom.mask, 5)
+    outer = dilate(phantom.mask, 5)
     if not inner.any() or outer.all():
         raise ValueError("the phantom mask is too small or fills the image: no plateau or no air")
     plateau, air = float(np.median(img[inner])), float(np.median(img[~outer]))

@@ -141,7 +141,7 @@ def find_phantom(image: np.ndarray, shape: PhantomShape) -> Phantom:
     if shape not in ("circle", "rectangle"):
         raise ValueError(f"shape must be 'circle' or 'rectangle', got {shape!r}")
     mask, thr = phantom_mask(image)
-    edge = mask & ~ndimage.binary_erosion(mask, border_value=0)
+    edge = mask & ~erode(mask, 1)
     pts = np.argwhere(edge).astype(np.float64)[:, ::-1]  # (x=col, y=row)
     try:
         hull = pts[ConvexHull(pts).vertices]
@@ -226,7 +226,7 @@ def background_rois(shape: tuple[int, int], mask: np.ndarray, size_px: int = 20,
                     margin_px: int = 5, clearance_px: int = 10) -> list[Roi]:
     """Corner ROIs in air for the single-image method, clear of the (dilated) phantom."""
     rows, cols = shape
-    far = ndimage.binary_dilation(mask, iterations=clearance_px)
+    far = dilate(mask, clearance_px)
     candidates = [
         Roi(margin_px, margin_px, size_px, size_px),
         Roi(margin_px, cols - margin_px - size_px, size_px, size_px),
@@ -234,6 +234,16 @@ def background_rois(shape: tuple[int, int], mask: np.ndarray, size_px: int = 20,
         Roi(rows - margin_px - size_px, cols - margin_px - size_px, size_px, size_px),
     ]
     return [roi for roi in candidates if roi.within(shape) and not roi.take(far).any()]
+
+
+def dilate(mask: np.ndarray, radius_px: int) -> np.ndarray:
+    """Dilation by a (2r+1)-px square: separable max filters, O(1) per pixel in r."""
+    return ndimage.maximum_filter(mask.astype(np.uint8), size=2 * radius_px + 1, mode="constant", cval=0) > 0
+
+
+def erode(mask: np.ndarray, radius_px: int) -> np.ndarray:
+    """Erosion by a (2r+1)-px square; outside the image counts as background."""
+    return ndimage.minimum_filter(mask.astype(np.uint8), size=2 * radius_px + 1, mode="constant", cval=0) > 0
 
 
 def _as_image(image: np.ndarray, name: str) -> np.ndarray:

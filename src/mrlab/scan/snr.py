@@ -202,3 +202,54 @@ def _check_rois(rois: Sequence[Roi], shape: tuple[int, ...], name: str) -> None:
         if not r.within(shape):
             raise ValueError(f"{name}[{i}] {r} lies outside the {shape[-2]}x{shape[-1]} image "
                              "or is smaller than 2x2 px")
+
+
+@dataclass(frozen=True)
+class StackSnr:
+    """Per-slice SNR of a multi-slice series (NaN where a method does not apply to a slice)."""
+
+    subtraction: np.ndarray
+    smoothed_subtraction: np.ndarray
+    single_image: np.ndarray
+    centres_px: np.ndarray  # (slices, 2) row, col
+    notes: tuple[str, ...]
+
+
+def snr_stack(stack1: np.ndarray, stack2: np.ndarray | None, shape: PhantomShape,
+              kernel_px: int = 9) -> StackSnr:
+    """SNR of every slice of (slices, rows, cols) stacks: one box filter and one difference
+    over the whole stack, phantom detection and ROI statistics per slice."""
+    s1 = np.asarray(stack1)
+    if s1.ndim != 3 or s1.shape[0] == 0:
+        raise ValueError(f"stack1 must be (slices, rows, cols), got shape {s1.shape}")
+    if stack2 is not None and np.shape(stack2) != s1.shape:
+        raise ValueError(f"stack2 shape {np.shape(stack2)} must equal stack1 shape {s1.shape}")
+    n = s1.shape[0]
+    smooth_noise = smoothed_noise(s1, kernel_px)
+    diff = None if stack2 is None else s1.astype(np.float64) - np.asarray(stack2, dtype=np.float64)
+    sub = np.full(n, np.nan)
+    smo = np.full(n, np.nan)
+    single = np.full(n, np.nan)
+    centres = np.full((n, 2), -1, dtype=np.int64)
+    notes = []
+    for k in range(n):
+        img = s1[k].astype(np.float64)
+        try:
+            phantom, rois = auto_rois(img, shape)
+        except ValueError as exc:
+            notes.append(f"slice {k}: {exc}")
+            continue
+        centres[k] = phantom.centre_px
+        sig = np.array([r.take(img).mean() for r in rois])
+        sd = np.array([r.take(smooth_noise[k]).std(ddof=1) for r in rois])
+        if (sd > 0).all():
+            smo[k] = float(np.mean(sig / sd))
+        if diff is not None:
+            dsd = np.array([r.take(diff[k]).std(ddof=1) for r in rois]) / math.sqrt(2)
+            if (dsd > 0).all():
+                sub[k] = float(np.mean(sig / dsd))
+        try:
+            single[k] = snr_single_image(img, rois, phantom_mask=phantom.mask).snr
+        except ValueError as exc:
+            notes.append(f"slice {k}: single image: {exc}")
+    return StackSnr(sub, smo, single, centres, tuple(notes))
