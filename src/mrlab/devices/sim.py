@@ -5,8 +5,10 @@ last written command and returns the sensors at `now`; `write` stores the next c
 Per cycle the adapter calls the kernel directly with preallocated arrays (~8 us) and
 reads the non-IMU sensors with a scalar copy of `SensorModel.measure` (same formulas and
 noise stream source), because the array path costs ~110 us per single sample; the IMU
-uses the simulator's own model at its 100 Hz rate. `tests/devices/test_sim_adapter.py`
-checks the result equals `Robot.step` exactly with noise off."""
+is the simulator's `needle_pose` (forward kinematics) tabulated once at activation on a
+0.5 mm grid and interpolated (quaternion, then the angles from it): one scalar FK costs
+300-900 us, too much for one cycle. `tests/devices/test_sim_adapter.py` checks both paths
+against `Robot.step` / `needle_pose`."""
 
 from __future__ import annotations
 
@@ -15,9 +17,47 @@ from typing import Mapping
 
 import numpy as np
 
+from mrlab.errors import DeviceFault
 from mrlab.devices.port import MEASURED_SIGNALS, Capabilities, CommandMode, DeviceAdapter, DeviceCommand, Sample
 
 _NOISE_BLOCK = 1024
+_GRID_M = 0.5e-3
+
+
+class ImuTable:
+    """`needle_pose` (quaternion w, x, y, z) on a regular (q1, q2) grid over the strokes;
+    `pose(q1, q2)` interpolates bilinearly, renormalises, and derives theta and phi from
+    the needle axis as `mrlab.kinematics.forward` does (theta = atan2(R13, -R23),
+    phi = atan2(hypot(R13, R23), R33))."""
+
+    def __init__(self, half_range_m: float, step_m: float = _GRID_M) -> None:
+        from mrlab.sim.sensors import needle_pose
+
+        n = int(math.ceil(2 * half_range_m / step_m)) + 1
+        self.lo = -half_range_m
+        self.step = step_m
+        self.n = n
+        g = self.lo + step_m * np.arange(n)
+        q1, q2 = np.meshgrid(g, g, indexing="ij")
+        pose = needle_pose(q1, q2)
+        self.q = np.stack([pose[k] for k in ("imu_qw", "imu_qx", "imu_qy", "imu_qz")], axis=-1).tolist()
+
+    def pose(self, q1_m: float, q2_m: float) -> tuple[float, float, float, float, float, float]:
+        fx = (q1_m - self.lo) / self.step
+        fy = (q2_m - self.lo) / self.step
+        i = min(max(int(fx), 0), self.n - 2)
+        j = min(max(int(fy), 0), self.n - 2)
+        ax, ay = min(max(fx - i, 0.0), 1.0), min(max(fy - j, 0.0), 1.0)
+        q = self.q
+        a, b, c, d = q[i][j], q[i + 1][j], q[i][j + 1], q[i + 1][j + 1]
+        w00, w10, w01, w11 = (1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay
+        w, x, y, z = (w00 * a[k] + w10 * b[k] + w01 * c[k] + w11 * d[k] for k in range(4))
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        r13 = 2 * (x * z + w * y)
+        r23 = 2 * (y * z - w * x)
+        r33 = 1 - 2 * (x * x + y * y)
+        return w, x, y, z, math.atan2(r13, -r23), math.atan2(math.hypot(r13, r23), r33)
 
 
 class SimAdapter(DeviceAdapter):
@@ -27,13 +67,15 @@ class SimAdapter(DeviceAdapter):
     name = "sim"
 
     def __init__(self, *, tubing_length_m: float | tuple[float, float, float] = 6.1, seed: int = 0,
-                 params=None, setup=None) -> None:  # fmt: skip
+                 params=None, setup=None, setup_changes=()) -> None:  # fmt: skip
         super().__init__()
+        self.setup_changes = sorted(setup_changes)  # (t_s, what, value): bench events of a protocol
         self.tubing_length_m = tubing_length_m
         self.seed = seed
         self.params = params
         self.setup = setup
         self.robot = None
+        self._imu_table: ImuTable | None = None
         self.capabilities = Capabilities(
             command_modes=frozenset({CommandMode.POSITION, CommandMode.PRESSURE, CommandMode.HUMAN}),
             simulated=True,
@@ -64,17 +106,31 @@ class SimAdapter(DeviceAdapter):
         self._out = np.zeros((1, 3, K.NO))
         self._human_last = [0.0, 0.0, 0.0]
         self._estopped = False
+        self._next_change = 0
+        for _, what, _v in self.setup_changes:
+            if what != "membrane_x0_m":
+                raise DeviceFault(f"sim: unsupported setup change {what!r}", adapter=self.name)
         sens = r.sensors
         self._enc = sens.encoder_m
-        self._noise = np.empty((0, 8))
+        self._noise = np.empty((0, 10))
         self._gi = 0
         self._imu_next_s = 0.0
-        self._imu: dict[str, float] | None = None
+        self._imu_bias = [float(b) for b in sens.imu_bias_rad]
+        if getattr(self, "_imu_table", None) is None:
+            from mrlab.kinematics import stroke_limits
+
+            lo, hi = stroke_limits()
+            self._imu_table = ImuTable(0.5 * (hi - lo))
         self._sample: Sample = {k: 0.0 for k in MEASURED_SIGNALS}
         self._fill(r.t_s)
 
     def read(self, now_s: float, dt_s: float) -> Sample:
         r = self.robot
+        while self._next_change < len(self.setup_changes) and self.setup_changes[self._next_change][0] <= now_s:
+            _, what, value = self.setup_changes[self._next_change]
+            if what == "membrane_x0_m":
+                r.new_membrane(value)  # a fresh skin phantom (C1 trial)
+            self._next_change += 1
         r.advance(dt_s, self._hum, self._hmode, self._mref, self._pref, self._ploop, self._out)
         self._fill(r.t_s)
         return self._sample
@@ -114,7 +170,7 @@ class SimAdapter(DeviceAdapter):
         K = self._K
         sens = self.robot.sensors
         if self._gi >= self._noise.shape[0]:
-            self._noise = sens.rng.standard_normal((_NOISE_BLOCK, 8))
+            self._noise = sens.rng.standard_normal((_NOISE_BLOCK, 10))
             self._gi = 0
         g = self._noise[self._gi].tolist()
         self._gi += 1
@@ -131,8 +187,11 @@ class SimAdapter(DeviceAdapter):
         s["needle_force"] = o[2][K.O_FLOAD] + fnz * g[6]
         s["needle_deflection"] = o[2][K.O_DEFL]
         s["master_force"] = o[2][K.O_FH] + fnz * g[7]
-        if self._imu is None or t_s + 1e-12 >= self._imu_next_s:
-            pose = sens.imu(np.asarray(o[0][K.O_XS]), np.asarray(o[1][K.O_XS]))
-            self._imu = {k: float(v) for k, v in pose.items()}
+        if t_s + 1e-12 >= self._imu_next_s:
+            qw, qx, qy, qz, th, ph = self._imu_table.pose(o[0][K.O_XS], o[1][K.O_XS])
+            nz = sens.imu_noise_rad
+            bias = self._imu_bias
+            s["imu_qw"], s["imu_qx"], s["imu_qy"], s["imu_qz"] = qw, qx, qy, qz
+            s["imu_theta"] = th + bias[0] + nz * g[8]
+            s["imu_phi"] = ph + bias[1] + nz * g[9]
             self._imu_next_s = (math.floor(t_s * sens.imu_rate_hz + 1e-9) + 1) / sens.imu_rate_hz
-        s.update(self._imu)

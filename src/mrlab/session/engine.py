@@ -210,8 +210,9 @@ class Session:
         epoch = self.started_at_ns
         meas = COLUMNS[:21]
         use_ref_end = self.request.protocol is not None and self.request.duration_s is None
-        for t_s, text in self.reference.markers:
-            self.events.append(EventRecord(epoch + int(t_s * 1e9), "protocol", "info", text))
+        for t_s, text, extent_s in self.reference.markers:
+            self.events.append(EventRecord(epoch + int(t_s * 1e9), "protocol", "info", text, duration_s=extent_s))
+        self._realtime()
         self.status = "running"
         tick.start()
         self._t0_perf = tick._t0
@@ -274,6 +275,21 @@ class Session:
             if use_ref_end and ctrl.finished():
                 self.stop_reason = self.stop_reason or "protocol complete"
                 return "stopped"
+
+    def _realtime(self) -> None:
+        """Ask for SCHED_FIFO on this thread only (Linux: pid 0 = the calling thread), so
+        other processes on a loaded machine cannot take the loop's core for whole time
+        slices. Refused (no privilege) is an event, not a failure."""
+        prio = self.request.realtime_priority
+        if prio is None:
+            return
+        import os
+
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            self._emit("realtime", "info", f"loop thread SCHED_FIFO priority {prio}")
+        except (AttributeError, OSError) as exc:
+            self._emit("realtime", "warning", f"SCHED_FIFO priority {prio} refused ({exc}); running unprivileged")
 
     def _push(self, t_ns: int, s: dict, cmd: DeviceCommand, meas: tuple[str, ...]) -> None:
         ctrl = self.controller

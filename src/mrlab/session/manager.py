@@ -17,16 +17,19 @@ from mrlab.session import safety
 from mrlab.session.engine import OnFinished, Session
 from mrlab.session.models import Command, ModeSpec, SessionInfo, SessionRequest
 from mrlab.session.recorder import RecoveredSession, recover_orphans, write_sidecar
-from mrlab.session.reference import build_reference
+from mrlab.session.reference import build_reference, natural_mode
 
 
-def make_adapter(spec: str, request: SessionRequest) -> DeviceAdapter:
-    """'sim' | 'serial:PORT[@BAUD]' | 'udp:HOST:PORT' -> an unconfigured adapter."""
+def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None) -> DeviceAdapter:
+    """'sim' | 'serial:PORT[@BAUD]' | 'udp:HOST:PORT' -> an unconfigured adapter. The
+    simulator gets the protocol's bench setup (loads) and its timed setup changes."""
     kind, _, rest = spec.partition(":")
     if kind == "sim":
         from mrlab.devices.sim import SimAdapter
 
-        return SimAdapter(tubing_length_m=request.tubing_length_m, seed=request.seed)
+        return SimAdapter(tubing_length_m=request.tubing_length_m, seed=request.seed,
+                          setup=dict(proto.setup) if proto is not None and proto.setup else None,
+                          setup_changes=reference.setup_changes if reference is not None else ())  # fmt: skip
     if kind == "serial":
         from mrlab.devices.serial_link import SerialAdapter
 
@@ -91,8 +94,10 @@ class SessionManager:
             if len(active) >= self.max_active:
                 raise Conflict(f"session {active[0].id} is running; stop it first", session_id=active[0].id)
             sid = time.strftime("%Y%m%dT%H%M%S") + "-" + secrets.token_hex(3)
-            reference = build_reference(request, self.limits)
-            adapter, simulated, reason = self._activate(request)
+            reference, proto = build_reference(request, self.limits)
+            if request.mode is None:
+                request = request.model_copy(update={"mode": natural_mode(proto)})
+            adapter, simulated, reason = self._activate(request, proto, reference)
             pose = None
             try:
                 if request.igtl:
@@ -128,8 +133,8 @@ class SessionManager:
             session.start()
             return session.info()
 
-    def _activate(self, request: SessionRequest) -> tuple[DeviceAdapter, bool, str | None]:
-        adapter = make_adapter(request.adapter, request)
+    def _activate(self, request: SessionRequest, proto, reference) -> tuple[DeviceAdapter, bool, str | None]:
+        adapter = make_adapter(request.adapter, request, proto, reference)
         try:
             adapter.configure()
             adapter.activate(0.0)
@@ -138,7 +143,7 @@ class SessionManager:
             adapter.shutdown()
             if not request.allow_sim_fallback or request.adapter == "sim":
                 raise
-            sim = make_adapter("sim", request)
+            sim = make_adapter("sim", request, proto, reference)
             sim.configure()
             sim.activate(0.0)
             return sim, True, f"adapter {request.adapter} did not answer ({err.detail}); running on the simulator"

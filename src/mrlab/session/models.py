@@ -67,7 +67,7 @@ class SessionRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     adapter: str = Field("sim", description="'sim', 'serial:/dev/ttyUSB0', 'udp:HOST:PORT'.")
-    mode: ModeSpec = Field(default_factory=ModeSpec)
+    mode: ModeSpec | None = Field(None, description="None: the protocol's own mode (digital without a protocol).")
     protocol: str | None = Field(None, description="Protocol name (mrlab.protocols); None = manual commands.")
     protocol_options: dict[str, float] = Field(default_factory=dict)
     allow_sim_fallback: bool = False
@@ -80,6 +80,9 @@ class SessionRequest(BaseModel):
     watchdog_action: Literal["hold", "stop"] = "hold"
     watchdog_stop_after_s: float | None = Field(5.0, gt=0)
     rerun_url: str | None = Field(None, description="Stream live to a Rerun viewer (gRPC URL), off the loop thread.")
+    realtime_priority: int | None = Field(
+        None, ge=1, le=99, description="Run the loop thread SCHED_FIFO at this priority (needs CAP_SYS_NICE)."
+    )
     metadata: dict[str, str] = Field(default_factory=dict, description="Run metadata (kinds.META_KEYS).")
     operator: str | None = None
 

@@ -23,7 +23,7 @@ class Reference:
     master's position on axis i (None: no reference, the operator's target rules),
     `assist[i]` what the motor master superposes in collaborative mode, `force` the
     simulated operator's push (N). `angles` (theta, phi) targets for C3 if the protocol
-    has them; `switch_at_s` a protocol's own C3 switch time; `markers` (t_s, text)."""
+    has them; `switch_at_s` a protocol's own C3 switch time; `markers` (t_s, text, duration_s)."""
 
     n: int
     master: list[list[float] | None] = field(default_factory=lambda: [None, None, None])
@@ -31,7 +31,8 @@ class Reference:
     force: list[float] | None = None
     angles: tuple[list[float], list[float]] | None = None
     switch_at_s: float | None = None
-    markers: list[tuple[float, str]] = field(default_factory=list)
+    markers: list[tuple[float, str, float]] = field(default_factory=list)
+    setup_changes: list[tuple[float, str, float]] = field(default_factory=list)
 
     def at(self, series: list[float] | None, k: int) -> float:
         if series is None:
@@ -188,15 +189,15 @@ class ModeController:
             if self.hold:
                 goal = self.slew.pos[i]
                 human[i] = self._last_human[i]
-            elif src == "human":
-                human[i] = master
-                goal = self.target[i]
-            elif src == "motor":
-                goal = master if master == master else self.target[i]  # NaN check
-            else:  # both: the human follows the reference, the motor assists
-                human[i] = master
+            else:
                 assist = ref.at(ref.assist[i], kr)
-                goal = self.target[i] + (assist if assist == assist else 0.0)
+                assist = assist if assist == assist else 0.0  # NaN: no motor part
+                if src == "motor":  # the motor master executes the master trajectory
+                    goal = (master if master == master else 0.0) + self.target[i] + assist
+                else:  # human (or both): the human follows the reference, the motor adds
+                    human[i] = master
+                    goal = self.target[i] + assist
+            if src == "both" and not self.hold:
                 if i == 2 and self.osc_hz:
                     goal += self.osc_amp * math.sin(2 * math.pi * self.osc_hz * t_s)
                 if i < 2 and self.angle_feedback and self.af is not None:

@@ -64,6 +64,7 @@ class EventRecord:
     severity: str
     text: str
     source: str = "session"
+    duration_s: float = 0.0
 
 
 def topic_layout(columns: tuple[str, ...] = COLUMNS) -> dict[str, list[tuple[str, int]]]:
@@ -151,7 +152,7 @@ class Recorder:
     def _write_events(self) -> None:
         while self._events_written < len(self.events):
             ev: EventRecord = self.events[self._events_written]
-            msg = self._event_cls(kind=ev.kind, severity=ev.severity, text=ev.text, source=ev.source)
+            msg = self._event_cls(kind=ev.kind, severity=ev.severity, text=ev.text, source=ev.source, duration_s=ev.duration_s)
             self.writer.write_message(self._events_channel, max(0, ev.t_ns), msg.SerializeToString())
             self._events_written += 1
 

@@ -8,52 +8,68 @@ import numpy as np
 
 from mrlab.errors import CommandRefused
 from mrlab.session import safety
-from mrlab.session.models import SessionRequest
+from mrlab.session.models import Collaborative, ModeSpec, SessionRequest
+from mrlab.units import PSI_PA
 from mrlab.session.modes import Reference
 
 
-def build_reference(request: SessionRequest, limits: safety.Limits) -> Reference:
+def build_reference(request: SessionRequest, limits: safety.Limits) -> tuple[Reference, object | None]:
+    """(Reference, protocol or None) for a request; ValueError for an unknown protocol,
+    CommandRefused if its reference leaves the limits."""
     if request.protocol is None:
-        return Reference(n=0)
-    try:
-        from mrlab.protocols import get_protocol
-    except ImportError as exc:
-        raise ValueError(f"protocol {request.protocol!r}: mrlab.protocols is not available ({exc})") from exc
-    try:
-        proto = get_protocol(request.protocol, **request.protocol_options)
-    except KeyError as exc:
-        raise ValueError(f"unknown protocol {request.protocol!r}: {exc}") from None
-    return reference_from_inputs(proto, request.rate_hz, limits, request.duration_s)
+        return Reference(n=0), None
+    from mrlab.protocols import get_protocol
+
+    proto = get_protocol(request.protocol)
+    if request.protocol_options:
+        proto = proto.with_params(**request.protocol_options)
+    return reference_from_protocol(proto, request.rate_hz, limits, request.duration_s), proto
 
 
-def reference_from_inputs(proto, rate_hz: float, limits: safety.Limits, duration_s: float | None = None) -> Reference:
-    """Sample a protocol's reference inputs at `rate_hz` (see `_inputs`) into a Reference;
-    CommandRefused if a master trajectory leaves the stroke or velocity limits."""
-    dur = float(duration_s if duration_s is not None else proto.duration_s)
-    n = max(1, int(round(dur * rate_hz)))
-    t = np.arange(n) / rate_hz
-    inp = _inputs(proto, t)
+def reference_from_protocol(proto, rate_hz: float, limits: safety.Limits, duration_s: float | None = None) -> Reference:
+    """Sample a protocol's reference inputs (`mrlab.protocols.Protocol.reference`) at the
+    loop rate into the engine's Reference: the human column is the driving master's
+    trajectory (or the operator's push on force axes), the motor column what the motor
+    master superposes. CommandRefused if a trajectory leaves the stroke or velocity limits."""
+    r = proto.reference(rate_hz)
+    n = r.t_s.shape[0]
+    if duration_s is not None:
+        n = min(n, max(1, int(round(duration_s * rate_hz))))
+    t = r.t_s[:n]
     ref = Reference(n=n)
-    for i, ax in enumerate(("q1", "q2", "z")):
-        m = inp.get(f"master_{ax}")
-        if m is not None:
-            safety.check_trajectory(limits, i, t, m)
-            ref.master[i] = np.asarray(m, dtype=float).tolist()
-        a = inp.get(f"assist_{ax}")
-        if a is not None:
-            ref.assist[i] = np.asarray(a, dtype=float).tolist()
-    if inp.get("force") is not None:
-        ref.force = np.asarray(inp["force"], dtype=float).tolist()
-    if inp.get("theta") is not None and inp.get("phi") is not None:
-        ref.angles = (np.asarray(inp["theta"], float).tolist(), np.asarray(inp["phi"], float).tolist())
-    ref.switch_at_s = inp.get("switch_at_s")
-    ref.markers = list(inp.get("markers", []))
-    if all(x is None for x in ref.master) and ref.force is None:
-        raise CommandRefused(f"protocol {getattr(proto, 'name', proto)!r} gives no master reference", limit="protocol")
+    for i in range(3):
+        if r.human_force[i]:
+            if i != 2:
+                raise CommandRefused(f"protocol {proto.name!r}: a force input is only supported on z", limit="protocol")
+            ref.force = r.human[:n, i].tolist()
+        else:
+            safety.check_trajectory(limits, i, t, r.human[:n, i])
+            ref.master[i] = r.human[:n, i].tolist()
+        if np.any(r.motor_m[:n, i] != 0):
+            safety.check_trajectory(limits, i, t, r.motor_m[:n, i])
+            ref.assist[i] = r.motor_m[:n, i].tolist()
+    if np.any(r.pressure_loop[:n] != 0):
+        raise CommandRefused(f"protocol {proto.name!r}: scheduled pressure loops are not supported live", limit="protocol")
+    if r.angle_ref_rad is not None:
+        ref.angles = (r.angle_ref_rad[:n, 0].tolist(), r.angle_ref_rad[:n, 1].tolist())
+    ref.markers = [(m.t_s, m.text, m.duration_s) for m in r.markers if m.t_s <= t[-1]]
+    ref.setup_changes = [(c.t_s, c.what, c.value) for c in r.setup_changes]
     return ref
 
 
-def _inputs(proto, t: np.ndarray) -> dict:
-    """Protocol -> {'master_q1'.., 'assist_z'.., 'force', 'theta', 'phi', 'switch_at_s',
-    'markers'}; adapts the protocol objects of mrlab.protocols."""
-    return proto.session_inputs(t)
+def natural_mode(proto) -> ModeSpec:
+    """The mode a protocol was designed for: collaborative with its supervision (C1-C3),
+    else manual (the human master drives, on the simulator a simulated operator)."""
+    if proto is None:
+        return ModeSpec(mode="digital")
+    sup = dict(proto.supervision)
+    if proto.kind == "penetration":
+        return ModeSpec(mode="collaborative")
+    if proto.kind == "virtual_fixture" or "fault_sigma_pa" in sup:
+        return ModeSpec(mode="collaborative", collaborative=Collaborative(
+            virtual_fixture=True, sigma_pa=sup.get("fault_sigma_pa", 3 * PSI_PA)))
+    if proto.kind == "angle_compensation" or sup.get("angle_feedback"):
+        return ModeSpec(mode="collaborative", collaborative=Collaborative(
+            angle_feedback_at_s=float(proto.params.get("feedback_on_s", 0.0)),
+            angle_gain_p=sup.get("kp_theta", 0.4), angle_gain_i_hz=sup.get("ki_theta", 2.0)))
+    return ModeSpec(mode="manual")

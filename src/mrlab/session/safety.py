@@ -24,10 +24,11 @@ FAULT_LIMIT = 1 << 5
 class Limits:
     """Command limits, SI. Strokes are +- from mid-stroke: the angulation rail is 10.8 cm
     (G2), so +-50 mm leaves 4 mm at each end; the needle piston +-45 mm covers N1's
-    +-40 mm. Velocity: 60 mm/s is above C1's 45 mm/s insertion. Pressure: 30 psi gauge."""
+    +-40 mm. Velocity: 60 mm/s on the angulation axes; 150 mm/s on z carries C1's 20 Hz,
+    0.8 mm oscillation (peak 100 mm/s). Pressure: 30 psi gauge."""
 
     stroke_m: tuple[float, float, float] = (50 * MM_M, 50 * MM_M, 45 * MM_M)
-    velocity_m_s: tuple[float, float, float] = (60 * MM_M, 60 * MM_M, 60 * MM_M)
+    velocity_m_s: tuple[float, float, float] = (60 * MM_M, 60 * MM_M, 150 * MM_M)
     pressure_pa: float = 30 * PSI_PA
 
     def __post_init__(self) -> None:
