@@ -88,6 +88,11 @@ def check_motion_transmission(ctx: Context) -> None:
     if len(st.steps) < ctx.param("min_steps") or not st.runs:
         ctx.inconclusive_all(f"no staircase on master_{axis}: {len(st.steps)} steps found, need {ctx.param('min_steps')}", win)
         return
+    med_step = float(np.median([abs(k.size) for k in st.steps]))
+    if med_step > ctx.param("max_step_m"):
+        ctx.inconclusive_all(f"no staircase on master_{axis}: steps of {med_step * 1e3:.3g} mm, "
+                             f"more than {ctx.param('max_step_m') * 1e3:g} mm", win)
+        return
     tail = ctx.param("settle_tail")
     mlev = np.array([settled_mean(m, p, tail=tail) for p in st.plateaus])
     slev = np.array([settled_mean(s, p, tail=tail) for p in st.plateaus])
@@ -128,14 +133,16 @@ def check_motion_transmission(ctx: Context) -> None:
     tp, p = ctx.sig(line)
     area = ctx.spec.constant("angulation_piston_area_m2")
     peaks, settled = [], []
-    for pl in st.plateaus:
-        sel = (tp >= pl.t_start_s) & (tp <= pl.t_end_s)
-        if np.count_nonzero(sel) < 3:
+    for i, pl in enumerate(st.plateaus[1:], start=1):
+        # the peak over the move into the hold and the hold; the settled value at its end
+        sel = (tp > st.plateaus[i - 1].t_end_s) & (tp <= pl.t_end_s)
+        hold = (tp >= pl.t_start_s) & (tp <= pl.t_end_s)
+        if np.count_nonzero(hold) < 3:
             continue
-        pp = p[sel]
-        peaks.append(float(np.max(np.abs(pp))))
-        n_tail = max(1, int(pp.size * tail))
-        settled.append(float(abs(np.mean(pp[-n_tail:]))))
+        peaks.append(float(np.max(np.abs(p[sel]))))
+        ph = p[hold]
+        n_tail = max(1, int(ph.size * tail))
+        settled.append(float(abs(np.mean(ph[-n_tail:]))))
     if not peaks:
         ctx.inconclusive_all(f"no {line} samples inside the holds", win, names=names)
         return

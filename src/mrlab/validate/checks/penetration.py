@@ -40,17 +40,26 @@ def measure_penetration(
     the last time before it that the load was below `contact_frac` of the peak. Means are
     over contact..puncture. None when the load never rises (no penetration in the run)."""
     fs = uniform_rate_hz(t_s)
-    f = moving_average(force_n, max(1, int(round(smooth_s * fs))))
+    raw = np.asarray(force_n, dtype=np.float64)
+    n_s = max(1, int(round(smooth_s * fs)))
+    f = moving_average(raw, n_s)
     w = max(1, int(round(drop_window_s * fs)))
     if f.size <= w + 2 or not np.nanmax(f) > 0:
         return None
     drop = f[:-w] - f[w:]
     k = int(np.nanargmax(drop))
-    i_peak = int(np.nanargmax(f[: k + w + 1]))
-    peak = float(np.max(np.asarray(force_n)[max(0, i_peak - w) : i_peak + w + 1]))
+    # the smoothing spreads the fall over n_s samples: the puncture is the sharpest raw
+    # fall (over ~5 ms) near it; the peak is the largest load before it
+    a, b = max(0, k - n_s), min(raw.size, k + w + n_s + 1)
+    m = max(1, int(round(0.005 * fs)))
+    seg = raw[a:b]
+    i_punct = a + int(np.nanargmax(seg[:-m] - seg[m:])) if seg.size > m else k
+    i_peak = int(np.nanargmax(raw[: i_punct + 1]))
+    peak = float(raw[i_peak])
     below = np.flatnonzero(f[:i_peak] < contact_frac * f[i_peak])
     i0 = int(below[-1]) if below.size else 0
-    t0, t1 = float(t_s[i0]), float(t_s[i_peak])
+    t0, t1 = float(t_s[i0]), float(t_s[i_punct])
+    i_peak = i_punct
 
     def mean_in(sig: tuple[np.ndarray, np.ndarray] | None) -> float:
         if sig is None:
@@ -59,7 +68,7 @@ def measure_penetration(
         sel = (ts >= t0) & (ts <= t1)
         return float(np.mean(v[sel])) if np.any(sel) else NAN
 
-    return Penetration(t0, t1, peak, float(np.mean(np.asarray(force_n)[i0 : i_peak + 1])),
+    return Penetration(t0, t1, peak, float(np.mean(raw[i0 : i_peak + 1])),
                        mean_in(pressure_pa), mean_in(deflection_m), float(drop[k]))
 
 

@@ -1,0 +1,65 @@
+"""Insertion axis (N1-N5) on synthetic master/slave z and forces with known ratios."""
+
+import pytest
+from conftest import verdicts_of
+
+import runs
+from mrlab.validate import validate_run
+
+
+def test_motion_ratio_and_small_steps_pass(spec):
+    g = verdicts_of(validate_run(runs.insertion_steps_run(ratio=0.98), spec), "insertion_motion")
+    assert g["motion_ratio"].value == pytest.approx(0.98, abs=1e-3)  # exact scaling, fit on holds
+    assert g["small_step_loss"].value == pytest.approx(0.02, abs=1e-3)
+    assert g["small_step_loss"].details["n_steps"] == 40  # 20 up, 20 down
+    assert g["motion_ratio"].status == g["small_step_loss"].status == "pass"
+    assert g["bandwidth"].status == "inconclusive" and "cmd_z" in g["bandwidth"].reason
+
+
+def test_lossy_insertion_fails(spec):
+    g = verdicts_of(validate_run(runs.insertion_steps_run(ratio=0.9), spec), "insertion_motion")
+    assert g["small_step_loss"].value == pytest.approx(0.10, abs=1e-3)
+    assert g["small_step_loss"].status == "fail" and g["motion_ratio"].status == "fail"
+
+
+def test_insertion_bandwidth_through_15ft_line(spec):
+    g = verdicts_of(validate_run(runs.insertion_bandwidth_run(pole_hz=2.5), spec), "insertion_motion")
+    assert g["bandwidth"].value == pytest.approx(2.5, rel=0.10)
+    assert g["bandwidth"].status == "pass"
+    assert g["motion_ratio"].status == "inconclusive"  # no master_z in this run
+    slow = verdicts_of(validate_run(runs.insertion_bandwidth_run(pole_hz=1.5), spec), "insertion_motion")
+    assert slow["bandwidth"].status == "fail"
+
+
+def test_insertion_bandwidth_other_line_length_inconclusive(spec):
+    for tubing in (13.7, None):
+        g = verdicts_of(validate_run(runs.insertion_bandwidth_run(tubing_m=tubing), spec), "insertion_motion")
+        assert g["bandwidth"].status == "inconclusive" and "m line" in g["bandwidth"].reason
+        assert g["bandwidth"].value == pytest.approx(2.25, rel=0.10)  # still measured and reported
+
+
+def test_force_transparency_push_pull(spec):
+    g = verdicts_of(validate_run(runs.insertion_force_run(push=0.9, pull=0.88), spec), "insertion_force")
+    assert g["transparency_push"].value == pytest.approx(0.9, abs=1e-6)
+    assert g["transparency_pull"].value == pytest.approx(0.88, abs=1e-6)
+    assert g["transparency_push"].status == g["transparency_pull"].status == g["sensitivity"].status == "pass"
+    assert "transparency_push_long_line" not in g  # 6 m line: the short-line rule applies
+
+
+def test_force_transparency_fails_and_long_line_rule(spec):
+    g = verdicts_of(validate_run(runs.insertion_force_run(push=0.7, pull=0.7), spec), "insertion_force")
+    assert g["transparency_push"].status == g["transparency_pull"].status == "fail"
+    long = verdicts_of(validate_run(runs.insertion_force_run(push=0.7, pull=0.7, tubing_m=13.7), spec), "insertion_force")
+    assert long["transparency_push_long_line"].status == "pass"  # 30 % loss allowed over 30 ft
+    assert "transparency_push" not in long
+
+
+def test_force_without_line_length_is_inconclusive(spec):
+    g = verdicts_of(validate_run(runs.insertion_force_run(tubing_m=None), spec), "insertion_force")
+    assert g["transparency_push"].status == "inconclusive" and "tubing_length_m" in g["transparency_push"].reason
+    assert g["transparency_push"].value == pytest.approx(0.9, abs=1e-6)
+
+
+def test_friction_kills_sensitivity(spec):
+    g = verdicts_of(validate_run(runs.insertion_force_run(friction_n=0.45), spec), "insertion_force")
+    assert g["sensitivity"].status == "fail"
