@@ -1,0 +1,315 @@
+"""Forward kinematics: actuator strokes (q1, q2) and arch pose to needle angles and tip.
+
+Closed form, vectorised, no trigonometric round trips inside: the four-bar is solved as
+a circle intersection (the link-1 + coupler body is rigid at the fixed angle varphi_1),
+the pivot arm by the frame-5-to-pivot closure of Table III (frames 5-8). Frames: `o_0`
+is the arch mount (x along the bed, z radially out of the arch); the world is the arch
+frame `o_o` (x along the bed, z up at phi_a = 0), o_0 = D_x(z_a) R_x(phi_a) D_z(R_a).
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from mrlab.kinematics.geometry import Geometry, load_geometry
+
+
+@dataclass(frozen=True)
+class FKResult:
+    """Every configuration variable of the mechanism for a batch of samples (SI, rad).
+
+    Angle arrays have the broadcast shape of the inputs; points have an extra last axis
+    of 3. `theta_rad`, `phi_rad` are azimuth/elevation of the needle axis (SPECS), the
+    needle Euler angles (alpha, beta, gamma0) are XYZ, R = R_x(alpha) R_y(beta) R_z(gamma0),
+    both in the mount frame o_0. `tip_m`, `pivot_m`, `needle_dir` are in the world frame.
+    The joint angles are computed on first access from the stored sines and cosines.
+    """
+
+    q1_m: np.ndarray
+    q2_m: np.ndarray
+    z_a_m: np.ndarray
+    phi_a_rad: np.ndarray
+    insertion_m: np.ndarray
+    theta_rad: np.ndarray
+    phi_rad: np.ndarray
+    slide_m: np.ndarray  # s = p_1 + L_3, handle point to pivot along the needle
+    tip_m: np.ndarray
+    pivot_m: np.ndarray
+    needle_dir: np.ndarray  # unit vector from the pivot towards the tip (world)
+    _parts: dict = field(repr=False, compare=False)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.theta_rad.shape
+
+    @cached_property
+    def _r11_r12(self) -> tuple[np.ndarray, np.ndarray]:
+        p = self._parts
+        return p["cpsi"] * p["c2"], p["cpsi"] * p["s2"] * p["s3"] - p["spsi"] * p["c3"]
+
+    @cached_property
+    def alpha_rad(self) -> np.ndarray:
+        p = self._parts
+        return np.arctan2(-p["r23"], p["r33"])
+
+    @cached_property
+    def beta_rad(self) -> np.ndarray:
+        p = self._parts
+        r11, r12 = self._r11_r12
+        return np.arctan2(p["r13"], np.sqrt(r11 * r11 + r12 * r12))
+
+    @cached_property
+    def gamma0_rad(self) -> np.ndarray:
+        r11, r12 = self._r11_r12
+        return np.arctan2(-r12, r11)
+
+    @cached_property
+    def theta1_rad(self) -> np.ndarray:
+        """Four-bar: link 1 angle at the rail-1 joint (from +x towards +y)."""
+        return np.arctan2(self._parts["u1y"], self._parts["u1x"])
+
+    @cached_property
+    def theta2_rad(self) -> np.ndarray:
+        """Four-bar: link 2 angle at the rail-2 joint (from +x towards -y)."""
+        p = self._parts
+        return np.arctan2(p["geometry"].rail_separation_m - p["vy"], p["vx"] - p["dx"])
+
+    @cached_property
+    def theta3_rad(self) -> np.ndarray:
+        """Four-bar: coupler angle at the link-2 joint, pi - varphi_1 - theta1 - theta2."""
+        t3 = np.pi - self._parts["geometry"].coupler_angle_rad - self.theta1_rad - self.theta2_rad
+        return np.mod(t3 + np.pi, 2 * np.pi) - np.pi
+
+    @cached_property
+    def psi_rad(self) -> np.ndarray:
+        """Heading of the coupler arm (frame 5) = phi_1 of the pivot chain."""
+        return np.arctan2(self._parts["spsi"], self._parts["cpsi"])
+
+    @cached_property
+    def phi2_rad(self) -> np.ndarray:
+        return np.arctan2(self._parts["s2"], self._parts["c2"])
+
+    @cached_property
+    def phi3_rad(self) -> np.ndarray:
+        return np.arctan2(self._parts["s3"], self._parts["c3"])
+
+    @property
+    def gamma0_deg(self) -> np.ndarray:
+        return np.degrees(self.gamma0_rad)
+
+    def rotation(self) -> np.ndarray:
+        """Needle frame in o_0, R_x(alpha) R_y(beta) R_z(gamma0), shape (..., 3, 3)."""
+        return rot_xyz(self.alpha_rad, self.beta_rad, self.gamma0_rad)
+
+
+def rot_xyz(alpha: np.ndarray, beta: np.ndarray, gamma0: np.ndarray) -> np.ndarray:
+    """R_x(alpha) R_y(beta) R_z(gamma0) for arrays of angles, shape (..., 3, 3)."""
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    cb, sb = np.cos(beta), np.sin(beta)
+    cg, sg = np.cos(gamma0), np.sin(gamma0)
+    rows = [
+        [cb * cg, -cb * sg, sb],
+        [sa * sb * cg + ca * sg, -sa * sb * sg + ca * cg, -sa * cb],
+        [-ca * sb * cg + sa * sg, ca * sb * sg + sa * cg, ca * cb],
+    ]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def euler_xyz(r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(alpha, beta, gamma0) of R = R_x(alpha) R_y(beta) R_z(gamma0); r shape (..., 3, 3)."""
+    alpha = np.arctan2(-r[..., 1, 2], r[..., 2, 2])
+    beta = np.arctan2(r[..., 0, 2], np.hypot(r[..., 0, 0], r[..., 0, 1]))
+    gamma0 = np.arctan2(-r[..., 0, 1], r[..., 0, 0])
+    return alpha, beta, gamma0
+
+
+def azimuth_elevation(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, phi) of a needle axis n (..., 3), n = R_z(theta) R_x(phi) e_z.
+
+    These are the SPECS formulas theta = atan2(-R12, R22), phi = atan2(hypot(R13, R23), R33)
+    applied to the spin-free needle frame R_z(theta) R_x(phi): the needle's spin gamma0 is
+    unobservable (paper, IK appendix), so only the axis defines the measured angles.
+    """
+    nx, ny, nz = axis[..., 0], axis[..., 1], axis[..., 2]
+    return np.arctan2(nx, 0.0 - ny), np.arctan2(np.sqrt(nx * nx + ny * ny), nz)
+
+
+def axis_from_angles(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Needle axis (pivot -> handle, o_0) of azimuth theta and elevation phi, shape (..., 3)."""
+    st, ct, sp = np.sin(theta), np.cos(theta), np.sin(phi)
+    return np.stack([st * sp, -ct * sp, np.cos(phi)], axis=-1)
+
+
+def sagittal_axial(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Needle angles w.r.t. gravity (G9) of a tip direction (..., 3) in the world frame.
+
+    Sagittal: projection on the x-z plane (along the bed), positive towards +x; axial:
+    projection on the y-z plane, positive towards +y; zero for a needle pointing down.
+    """
+    dx, dy, dz = direction[..., 0], direction[..., 1], direction[..., 2]
+    return np.arctan2(dx, -dz), np.arctan2(dy, -dz)
+
+
+def _fourbar(q1, q2, g: Geometry):
+    """Link-1 unit vector u1, rail joints B1, B2, joint P2, frame 5 point F (planar, o_0)."""
+    cv, sv = np.cos(g.coupler_angle_rad), np.sin(g.coupler_angle_rad)
+    rho3, rho4 = g.link1_m + g.coupler_m * cv, g.coupler_m * sv
+    r13 = np.hypot(rho3, rho4)
+    half = 0.5 * g.rail_separation_m
+    b1x = q1 - g.rail_offset_m
+    b2x = q2 - g.rail_offset_m
+    dx = q2 - q1
+    dy = g.rail_separation_m
+    d2 = dx * dx + dy * dy
+    # P2 = B1 + a e + h e_perp with e = (dx, dy)/|d| and P2 on the +x side of B1B2.
+    a_over_d = (r13 * r13 - g.link2_m**2 + d2) / (2.0 * d2)
+    h2_over_d2 = (r13 * r13) / d2 - a_over_d * a_over_d
+    h_over_d = np.sqrt(h2_over_d2)
+    vx = a_over_d * dx + h_over_d * dy  # P2 - B1
+    vy = a_over_d * dy - h_over_d * dx
+    # link 1 = (P2 - B1) rotated back by the fixed angle of B1P2 in the link-1 frame
+    cd, sd = rho3 / r13, rho4 / r13
+    u1x = (cd * vx + sd * vy) / r13
+    u1y = (-sd * vx + cd * vy) / r13
+    return u1x, u1y, b1x, b2x, vx, vy, h2_over_d2
+
+
+def _pivot(u1x, u1y, b1x, g: Geometry):
+    """Coupler heading, needle-frame sines/cosines and slide s from the link-1 direction."""
+    cv, sv = np.cos(g.coupler_angle_rad), np.sin(g.coupler_angle_rad)
+    rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
+    rho2 = 0.5 * g.coupler_m * sv - g.coupler_arm_m * cv
+    fx = b1x + rho1 * u1x - rho2 * u1y
+    fy = -0.5 * g.rail_separation_m + rho1 * u1y + rho2 * u1x
+    # heading of the coupler arm: u1 rotated by varphi_1 - 90 deg
+    cpsi = sv * u1x + cv * u1y
+    spsi = -cv * u1x + sv * u1y
+    vx = g.pivot_x_m - fx
+    vy = -fy
+    vz = g.pivot_z_m - g.plane_offset_m
+    px = cpsi * vx + spsi * vy
+    py = -spsi * vx + cpsi * vy
+    lh = g.handle_offset_m
+    s = np.sqrt(px * px + py * py + vz * vz - lh * lh)
+    s3 = py / s
+    c3 = np.sqrt(1.0 - s3 * s3)
+    w = -s * c3
+    den = lh * lh + w * w
+    c2 = (lh * px + w * vz) / den
+    s2 = (w * px - lh * vz) / den
+    return cpsi, spsi, c2, s2, c3, s3, s, fx, fy
+
+
+_PARALLEL_MIN = 1 << 17  # samples; below this one thread is faster
+
+
+def forward(
+    q1_m,
+    q2_m,
+    *,
+    z_a_m=0.0,
+    phi_a_rad=0.0,
+    insertion_m=0.0,
+    geometry: Geometry | None = None,
+    workers: int = 2,
+) -> FKResult:
+    """Needle angles, tip and every joint variable from strokes and arch pose (broadcast).
+
+    Large batches are split over `workers` threads (numpy releases the GIL). Raises
+    ValueError naming the parameter for non-finite input or for strokes at which the
+    four-bar cannot close (outside the assembly region, far beyond the rails).
+    `pivot_m` has the broadcast shape of z_a and phi_a, plus 3.
+    """
+    g = geometry or load_geometry()
+    args = [np.asarray(v, dtype=float) for v in (q1_m, q2_m, z_a_m, phi_a_rad, insertion_m)]
+    for name, arr in zip(("q1_m", "q2_m", "z_a_m", "phi_a_rad", "insertion_m"), args):
+        if not np.isfinite(arr).all():
+            raise ValueError(f"{name} must be finite")
+    shape = np.broadcast_shapes(*(a.shape for a in args))
+    size = math.prod(shape)
+    if workers <= 1 or size < _PARALLEL_MIN or len(shape) == 0:
+        return _forward(*args, shape=shape, g=g)
+    pivot_shape = np.broadcast_shapes(args[2].shape, args[3].shape)
+    flat = [a if a.ndim == 0 else np.broadcast_to(a, shape).reshape(-1) for a in args]
+    pivot_flat = len(pivot_shape) > 0
+    if pivot_flat:  # z_a / phi_a vary per sample: give both the full shape
+        flat[2], flat[3] = (np.broadcast_to(a, shape).reshape(-1) for a in args[2:4])
+    bounds = np.linspace(0, size, workers + 1).astype(int)
+
+    def run(k: int) -> FKResult:
+        sl = slice(bounds[k], bounds[k + 1])
+        part = [a if a.ndim == 0 else a[sl] for a in flat]
+        n = bounds[k + 1] - bounds[k]
+        return _forward(*part, shape=(n,), g=g)
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        chunks = list(pool.map(run, range(workers)))
+
+    def cat(name: str, arrays=None) -> np.ndarray:
+        arrs = arrays if arrays is not None else [getattr(c, name) for c in chunks]
+        out = np.concatenate(arrs)
+        return out.reshape(shape + out.shape[1:])
+
+    parts = {k: (cat(k, [c._parts[k] for c in chunks]) if k != "geometry" else g) for k in chunks[0]._parts}
+    return FKResult(
+        q1_m=np.broadcast_to(args[0], shape), q2_m=np.broadcast_to(args[1], shape),
+        z_a_m=args[2], phi_a_rad=args[3], insertion_m=args[4],
+        theta_rad=cat("theta_rad"), phi_rad=cat("phi_rad"), slide_m=cat("slide_m"),
+        tip_m=cat("tip_m"), pivot_m=cat("pivot_m") if pivot_flat else chunks[0].pivot_m,
+        needle_dir=cat("needle_dir"), _parts=parts,
+    )
+
+
+def _forward(q1, q2, za, pa, ins, *, shape, g: Geometry) -> FKResult:
+    q1, q2 = np.broadcast_to(q1, shape), np.broadcast_to(q2, shape)
+    u1x, u1y, b1x, b2x, vx, vy, h2 = _fourbar(q1, q2, g)
+    if not (h2 >= 0).all():
+        i = int(np.flatnonzero(~(h2 >= 0).ravel())[0])
+        raise ValueError(
+            f"q1_m/q2_m: the four-bar cannot close at sample {i} "
+            f"(q1={q1.ravel()[i]:.4f} m, q2={q2.ravel()[i]:.4f} m)"
+        )
+    cpsi, spsi, c2, s2, c3, s3, s, _, _ = _pivot(u1x, u1y, b1x, g)
+    # needle frame R = R_z(psi) R_y(phi2) R_x(phi3); its third column is the needle axis
+    r13 = cpsi * s2
+    r13 *= c3
+    r13 += spsi * s3
+    r23 = spsi * s2
+    r23 *= c3
+    r23 -= cpsi * s3
+    r33 = c2 * c3
+    theta = np.arctan2(r13, 0.0 - r23)
+    phi = np.arctan2(np.sqrt(r13 * r13 + r23 * r23), r33)
+    parts = {
+        "r13": r13, "r23": r23, "r33": r33, "u1x": u1x, "u1y": u1y, "vx": vx, "vy": vy,
+        "dx": b2x - b1x, "cpsi": cpsi, "spsi": spsi, "c2": c2, "s2": s2, "c3": c3, "s3": s3,
+        "geometry": g,
+    }
+    # world frame: o_0 = D_x(z_a) R_x(phi_a) D_z(R_a); tip = pivot - insertion * n
+    ca, sa = np.cos(pa), np.sin(pa)
+    sz = g.pivot_z_m + g.arch_radius_m
+    pshape = np.broadcast_shapes(za.shape, pa.shape)
+    pivot = np.empty(pshape + (3,))
+    pivot[..., 0] = za + g.pivot_x_m
+    pivot[..., 1] = -sa * sz
+    pivot[..., 2] = ca * sz
+    direction = np.empty(shape + (3,))
+    np.negative(r13, out=direction[..., 0])
+    if pa.ndim == 0 and float(pa) == 0.0:
+        np.negative(r23, out=direction[..., 1])
+        np.negative(r33, out=direction[..., 2])
+    else:
+        direction[..., 1] = sa * r33 - ca * r23
+        direction[..., 2] = -sa * r23 - ca * r33
+    tip = np.multiply(direction, ins[..., None])
+    tip += pivot
+    return FKResult(
+        q1_m=q1, q2_m=q2, z_a_m=za, phi_a_rad=pa, insertion_m=ins,
+        theta_rad=theta, phi_rad=phi, slide_m=s, tip_m=tip, pivot_m=pivot,
+        needle_dir=direction, _parts=parts,
+    )

@@ -1,0 +1,235 @@
+"""Inverse kinematics: needle axis (theta, phi) or (alpha, beta) to strokes (q1, q2).
+
+The needle's spin is the one unknown: for a trial coupler heading psi (or needle spin
+gamma0, Algorithm 1) the pivot-arm chain and the link-1 body are fixed in closed form,
+and rail 1 must then lie at y = -l_{1-2}/2; the residual of that is `e`. The batched
+solver runs a bracketed Newton on psi for all samples at once from a fitted start;
+`inverse_paper` is the paper's Algorithm 1 (BFGS with a Wolfe line search on
+f(gamma0) = e^2), one target at a time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from mrlab.errors import Unreachable
+from mrlab.kinematics.forward import axis_from_angles, azimuth_elevation, forward
+from mrlab.kinematics.geometry import Geometry, load_geometry
+
+_STROKE_TOL_M = 1e-12
+
+
+def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry):
+    """Rail-1 residual e (m) and the strokes for a needle axis n, offset direction x6
+    (unit, normal to n, in the vertical plane of the coupler heading) and heading psi."""
+    cv, sv = math.cos(g.coupler_angle_rad), math.sin(g.coupler_angle_rad)
+    rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
+    rho2 = 0.5 * g.coupler_m * sv - g.coupler_arm_m * cv
+    rho3, rho4 = g.link1_m + g.coupler_m * cv, g.coupler_m * sv
+    lh = g.handle_offset_m
+    s = (g.plane_offset_m - g.pivot_z_m + lh * x6z) / nz
+    fx = g.pivot_x_m + s * nx - lh * x6x
+    fy = s * ny - lh * x6y
+    u1x = sv * cpsi - cv * spsi
+    u1y = cv * cpsi + sv * spsi
+    b1x = fx - rho1 * u1x + rho2 * u1y
+    b1y = fy - rho1 * u1y - rho2 * u1x
+    e = b1y + 0.5 * g.rail_separation_m
+    p2x = b1x + rho3 * u1x - rho4 * u1y
+    p2y = b1y + rho3 * u1y + rho4 * u1x
+    k = g.link2_m**2 - (p2y - 0.5 * g.rail_separation_m) ** 2
+    with np.errstate(invalid="ignore"):
+        b2x = p2x - np.sqrt(k)
+    return e, b1x + g.rail_offset_m, b2x + g.rail_offset_m
+
+
+def _residual_psi(nx, ny, nz, psi, g: Geometry):
+    cpsi, spsi = np.cos(psi), np.sin(psi)
+    ne = nx * cpsi + ny * spsi
+    inv = 1.0 / np.sqrt(nz * nz + ne * ne)
+    return _closure(nx, ny, nz, nz * cpsi * inv, nz * spsi * inv, -ne * inv, cpsi, spsi, g)
+
+
+def residual_gamma0(alpha: float, beta: float, gamma0, geometry: Geometry | None = None):
+    """(e, q1, q2) for needle angles R_x(alpha) R_y(beta) R_z(gamma0): e = 0 on the robot."""
+    g = geometry or load_geometry()
+    ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
+    cg, sg = np.cos(gamma0), np.sin(gamma0)
+    r11, r21, r31 = cb * cg, sa * sb * cg + ca * sg, -ca * sb * cg + sa * sg
+    h = np.sqrt(r11 * r11 + r21 * r21)
+    return _closure(sb, -sa * cb, ca * cb, r11, r21, r31, r11 / h, r21 / h, g)
+
+
+@dataclass(frozen=True)
+class _Start:
+    coef: np.ndarray  # cubic in (alpha, beta) -> psi
+    psi_lo: float
+    psi_hi: float
+    grid_q1: np.ndarray
+    grid_q2: np.ndarray
+    grid_axis: np.ndarray
+
+
+def _poly_terms(a, b):
+    return [np.ones_like(a), a, b, a * a, a * b, b * b, a**3, a * a * b, a * b * b, b**3]
+
+
+@lru_cache(maxsize=8)
+def _start(g: Geometry) -> _Start:
+    """Fitted start for psi, its bracket, and a coarse FK grid for nearest-pose search."""
+    q = np.linspace(g.stroke_min_m, g.stroke_max_m, 81)
+    q1, q2 = (m.ravel() for m in np.meshgrid(q, q, indexing="ij"))
+    fk = forward(q1, q2, geometry=g)
+    terms = np.stack(_poly_terms(fk.alpha_rad, fk.beta_rad), axis=1)
+    coef, *_ = np.linalg.lstsq(terms, fk.psi_rad, rcond=None)
+    margin = 0.35
+    axis = -fk.needle_dir
+    return _Start(coef, float(fk.psi_rad.min() - margin), float(fk.psi_rad.max() + margin), q1, q2, axis)
+
+
+def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 6):
+    """Batched bracketed Newton on psi; returns (q1, q2, converged)."""
+    st = _start(g)
+    alpha = np.arctan2(-ny, nz)
+    beta = np.arctan2(nx, np.sqrt(ny * ny + nz * nz))
+    psi = sum(c * t for c, t in zip(st.coef, _poly_terms(alpha, beta)))
+    psi = np.clip(psi, st.psi_lo, st.psi_hi)
+    h = 1e-7
+    for _ in range(iterations):
+        e0 = _residual_psi(nx, ny, nz, psi, g)[0]
+        e1 = _residual_psi(nx, ny, nz, psi + h, g)[0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            psi = np.clip(psi - e0 * h / (e1 - e0), st.psi_lo, st.psi_hi)
+    e, q1, q2 = _residual_psi(nx, ny, nz, psi, g)
+    bad = ~(np.abs(e) < 1e-12)
+    if bad.any():  # bisection on the bracket for the samples Newton did not settle
+        idx = np.flatnonzero(bad)
+        bx, by, bz = nx[idx], ny[idx], nz[idx]
+        lo = np.full(idx.size, st.psi_lo)
+        hi = np.full(idx.size, st.psi_hi)
+        elo = _residual_psi(bx, by, bz, lo, g)[0]
+        ehi = _residual_psi(bx, by, bz, hi, g)[0]
+        has_root = np.sign(elo) != np.sign(ehi)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            em = _residual_psi(bx, by, bz, mid, g)[0]
+            left = np.sign(em) == np.sign(elo)
+            lo, elo = np.where(left, mid, lo), np.where(left, em, elo)
+            hi = np.where(left, hi, mid)
+        mid = 0.5 * (lo + hi)
+        em, bq1, bq2 = _residual_psi(bx, by, bz, mid, g)
+        ok = has_root & (np.abs(em) < 1e-10)
+        q1[idx] = np.where(ok, bq1, np.nan)
+        q2[idx] = np.where(ok, bq2, np.nan)
+        e[idx] = np.where(ok, em, np.nan)
+    smin, smax = g.stroke_min_m - _STROKE_TOL_M, g.stroke_max_m + _STROKE_TOL_M
+    with np.errstate(invalid="ignore"):
+        reachable = (q1 >= smin) & (q1 <= smax) & (q2 >= smin) & (q2 <= smax)
+    return q1, q2, reachable
+
+
+def nearest_reachable(axis: np.ndarray, geometry: Geometry | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Strokes (q1, q2) inside the box whose needle axis is nearest in angle to `axis` (N, 3).
+
+    Coarse FK grid, then projected Gauss-Newton steps on the axis error with the strokes
+    clipped to the box."""
+    g = geometry or load_geometry()
+    st = _start(g)
+    axis = np.atleast_2d(axis)
+    best = np.argmax(axis @ st.grid_axis.T, axis=1)
+    q1, q2 = st.grid_q1[best].copy(), st.grid_q2[best].copy()
+    h = 1e-7
+    for _ in range(30):
+        n0 = -forward(q1, q2, geometry=g).needle_dir
+        j1 = (-forward(q1 + h, q2, geometry=g).needle_dir - n0) / h
+        j2 = (-forward(q1, q2 + h, geometry=g).needle_dir - n0) / h
+        r = axis - n0
+        jt_j = np.stack([np.stack([(j1 * j1).sum(1), (j1 * j2).sum(1)], 1),
+                         np.stack([(j2 * j1).sum(1), (j2 * j2).sum(1)], 1)], 1)
+        jt_r = np.stack([(j1 * r).sum(1), (j2 * r).sum(1)], 1)
+        step = np.linalg.solve(jt_j, jt_r[..., None])[..., 0]
+        q1 = np.clip(q1 + step[:, 0], g.stroke_min_m, g.stroke_max_m)
+        q2 = np.clip(q2 + step[:, 1], g.stroke_min_m, g.stroke_max_m)
+    return q1, q2
+
+
+def _unreachable(axis: np.ndarray, mask: np.ndarray, g: Geometry, label: str, shape) -> Unreachable:
+    idx = np.flatnonzero(mask)
+    i = int(idx[0])
+    q1, q2 = nearest_reachable(axis[i : i + 1], g)
+    fk = forward(q1, q2, geometry=g)
+    t0, p0 = azimuth_elevation(axis[i])
+    gap = math.degrees(math.acos(min(1.0, float(np.dot(axis[i], -fk.needle_dir[0])))))
+    where = f"sample {np.unravel_index(i, shape) if len(shape) > 1 else i} " if len(shape) else ""
+    return Unreachable(
+        f"{label}: {idx.size} of {mask.size} targets are outside the workspace; {where}"
+        f"(theta={math.degrees(t0):.2f} deg, phi={math.degrees(p0):.2f} deg): nearest reachable "
+        f"pose theta={math.degrees(fk.theta_rad[0]):.2f} deg, phi={math.degrees(fk.phi_rad[0]):.2f} deg "
+        f"at q1={q1[0]:.5f} m, q2={q2[0]:.5f} m, {gap:.2f} deg away",
+        count=int(idx.size),
+        index=i,
+        nearest_theta_rad=float(fk.theta_rad[0]),
+        nearest_phi_rad=float(fk.phi_rad[0]),
+        nearest_q1_m=float(q1[0]),
+        nearest_q2_m=float(q2[0]),
+    )
+
+
+def inverse_axis(axis, *, geometry: Geometry | None = None, on_unreachable: str = "raise", label: str = "axis"):
+    """(q1, q2) for needle axes (..., 3) in the mount frame (pivot -> handle, unit length).
+
+    on_unreachable: 'raise' (Unreachable naming the nearest reachable pose), 'nan', or
+    'clip' (the nearest reachable strokes)."""
+    g = geometry or load_geometry()
+    if on_unreachable not in ("raise", "nan", "clip"):
+        raise ValueError(f"on_unreachable must be 'raise', 'nan' or 'clip', got {on_unreachable!r}")
+    axis = np.asarray(axis, dtype=float)
+    if axis.shape[-1:] != (3,):
+        raise ValueError(f"axis must have shape (..., 3), got {axis.shape}")
+    if not np.isfinite(axis).all():
+        raise ValueError(f"{label} must be finite")
+    shape = axis.shape[:-1]
+    flat = axis.reshape(-1, 3)
+    norm = np.linalg.norm(flat, axis=1)
+    if not (np.abs(norm - 1.0) < 1e-6).all():
+        raise ValueError("axis must be unit vectors")
+    nx, ny, nz = flat[:, 0], flat[:, 1], flat[:, 2]
+    q1 = np.full(nx.shape, np.nan)
+    q2 = np.full(nx.shape, np.nan)
+    up = nz > 1e-3  # a needle at or above horizontal cannot be reached
+    q1[up], q2[up], reach_up = _solve_axis(nx[up], ny[up], nz[up], g)
+    reachable = np.zeros(nx.shape, dtype=bool)
+    reachable[up] = reach_up
+    if not reachable.all():
+        if on_unreachable == "raise":
+            raise _unreachable(flat, ~reachable, g, label, shape)
+        if on_unreachable == "clip":
+            bad = ~reachable
+            q1[bad], q2[bad] = nearest_reachable(flat[bad], g)
+        else:
+            q1[~reachable] = np.nan
+            q2[~reachable] = np.nan
+    return q1.reshape(shape), q2.reshape(shape)
+
+
+def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise"):
+    """Strokes (q1_m, q2_m) for needle azimuth/elevation in the mount frame (broadcast).
+
+    Batched: a fitted start and 6 Newton steps on all samples at once (bisection on the
+    bracket for any that do not settle); |IK(FK(q)) - q| < 1e-9 m over the stroke box."""
+    theta, phi = np.broadcast_arrays(np.asarray(theta_rad, dtype=float), np.asarray(phi_rad, dtype=float))
+    if not (np.isfinite(theta).all() and np.isfinite(phi).all()):
+        raise ValueError("theta_rad and phi_rad must be finite")
+    return inverse_axis(axis_from_angles(theta, phi), geometry=geometry, on_unreachable=on_unreachable,
+                        label="theta_rad/phi_rad")
+
+
+def inverse_euler(alpha_rad, beta_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise"):
+    """Strokes for needle Euler angles (alpha, beta); gamma0 is the mechanism's own."""
+    a, b = np.broadcast_arrays(np.asarray(alpha_rad, dtype=float), np.asarray(beta_rad, dtype=float))
+    axis = np.stack([np.sin(b), -np.sin(a) * np.cos(b), np.cos(a) * np.cos(b)], axis=-1)
+    return inverse_axis(axis, geometry=geometry, on_unreachable=on_unreachable, label="alpha_rad/beta_rad")
