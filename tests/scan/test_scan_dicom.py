@@ -175,3 +175,29 @@ def test_series_with_mixed_protocols_refused():
     with pytest.raises(BadUpload, match="te_s") as ei:
         group_series([im, other])
     assert ei.value.context["file"] == "other.dcm"
+
+
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.binary(min_size=0, max_size=600), st.sampled_from(["head", "junk", "cut", "flip"]))
+def test_arbitrary_bytes_give_images_or_bad_upload(data, mode):
+    """Parser robustness: random, DICM-prefixed random, truncated and byte-corrupted DICOM
+    either decode or raise BadUpload, never another exception."""
+    real = Path(local("MR_small.dcm")).read_bytes()
+    if mode == "head":
+        data = b"\0" * 128 + b"DICM" + data
+    elif mode == "cut":
+        data = real[: max(132, len(data) * 16 % len(real))]
+    elif mode == "flip":  # overwrite header bytes (tags, VRs, lengths) with the drawn bytes
+        buf = bytearray(real)
+        for i, byte in enumerate(data[:60]):
+            buf[132 + (i * 97 + byte) % 1100] = byte
+        data = bytes(buf)
+    try:
+        images = load_dicom(data, name="fuzz.bin")
+    except BadUpload as exc:
+        assert exc.context["file"].startswith("fuzz.bin")
+    else:
+        assert all(im.pixels.ndim == 2 for im in images)

@@ -11,13 +11,14 @@ from __future__ import annotations
 import io
 import math
 import os
+import struct
 import zipfile
 from pathlib import Path
 from typing import BinaryIO, Iterator
 
 import numpy as np
 import pydicom
-from pydicom.errors import InvalidDicomError
+from pydicom.errors import BytesLengthException, InvalidDicomError
 
 from mrlab.errors import BadUpload
 from mrlab.scan.protocol import Protocol
@@ -142,7 +143,23 @@ def _read_dataset(label: str, data: bytes | Path) -> pydicom.Dataset | None:
         return None
 
 
+# What pydicom raises on corrupt content while parsing lazily-read elements.
+_PARSE_ERRORS = (NotImplementedError, ValueError, TypeError, KeyError, IndexError, AttributeError,
+                 OverflowError, UnicodeError, struct.error, EOFError, OSError, BytesLengthException,
+                 InvalidDicomError)
+
+
 def _decode(label: str, data: bytes | Path, require_modality: str | None, strict: bool) -> list[ScanImage]:
+    """One file's images; corrupt content anywhere in it becomes a BadUpload naming it."""
+    try:
+        return _decode_dataset(label, data, require_modality, strict)
+    except BadUpload:
+        raise
+    except _PARSE_ERRORS as exc:
+        raise BadUpload(f"DICOM content cannot be parsed: {type(exc).__name__}: {exc}", file=label) from exc
+
+
+def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None, strict: bool) -> list[ScanImage]:
     ds = _read_dataset(label, data)
     if ds is None:
         if strict:
