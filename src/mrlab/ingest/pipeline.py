@@ -9,12 +9,14 @@ same run (the run id derives from the upload's SHA-256).
 
 from __future__ import annotations
 
+import hashlib
 import logging
-import shutil
+import queue
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator, TypeVar
 
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
@@ -31,8 +33,48 @@ from mrlab.store.files import LocalStore, atomic_publish, sha256_file
 from mrlab.store.mcap.writer import RunMcapWriter
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
+# zstd level 1: on sensor doubles it compresses within a few % of level 3, twice as fast
+COMPRESSION_LEVEL = 1
 SUFFIXES = {"csv": ".csv", "parquet": ".parquet", "jsonl": ".jsonl", "mat": ".mat", "mcap": ".mcap", "dicom": ".dcm", "zip": ".zip"}
+
+
+def prefetch(items: Iterator[T], depth: int = 2) -> Iterator[T]:
+    """Run `items` in a worker thread, `depth` items ahead (bounded memory); errors
+    raised by the producer are re-raised here, in order."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done = object()
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        q.put((True, item), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put((True, done))
+        except BaseException as exc:  # handed to the consumer
+            q.put((False, exc))
+
+    worker = threading.Thread(target=produce, name="mrlab-parse", daemon=True)
+    worker.start()
+    try:
+        while True:
+            ok, item = q.get()
+            if not ok:
+                raise item
+            if item is done:
+                return
+            yield item
+    finally:
+        stop.set()
+        worker.join()
 
 
 def run_id_for(sha256: str) -> str:
@@ -90,9 +132,12 @@ class Ingestor:
     def accept_path(self, path: Path) -> AcceptedUpload:
         """Copy a local file (CLI ingest) into the store, streaming, then accept it."""
         tmp = self.store.temp_path(".part")
+        h = hashlib.sha256()
         with open(path, "rb") as src, open(tmp, "wb") as dst:
-            shutil.copyfileobj(src, dst, 1 << 20)
-        return self.accept(tmp, filename=path.name, content_type=None)
+            while chunk := src.read(1 << 20):
+                h.update(chunk)
+                dst.write(chunk)
+        return self.accept(tmp, filename=path.name, content_type=None, sha256=h.hexdigest())
 
     def discard(self, up: AcceptedUpload) -> None:
         """Forget an upload that was rejected (never catalogued)."""
@@ -147,8 +192,9 @@ class Ingestor:
         tb = TimeBase(meta.clock_epoch_ns, default_epoch_ns=time.time_ns() // 10**9 * 10**9)
         fields: dict[str, set[str]] = {}
         with open(tmp, "wb") as fh:
-            writer = RunMcapWriter(fh)
-            for frames in iter_frames(source, maps, file=up.filename, timebase=tb):
+            writer = RunMcapWriter(fh, compression_level=COMPRESSION_LEVEL)
+            # parse (pyarrow) and encode/compress (numpy, zstd) overlap on two cores
+            for frames in prefetch(iter_frames(source, maps, file=up.filename, timebase=tb), depth=2):
                 for topic, frame in frames.items():
                     writer.register_topic(topic)
                     fields.setdefault(topic, set()).update(frame.columns)

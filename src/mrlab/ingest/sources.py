@@ -159,7 +159,9 @@ def _to_numpy(col, kind: str) -> np.ndarray:
         return col.to_numpy(zero_copy_only=False).astype(np.int64, copy=False)
     if col.type != pa.float64():
         col = pac.cast(col, pa.float64())
-    return col.to_numpy(zero_copy_only=False)  # nulls become NaN
+    if col.null_count:
+        col = col.fill_null(float("nan"))
+    return col.to_numpy(zero_copy_only=True)  # a view of the Arrow buffer: no copy
 
 
 # -- Parquet -----------------------------------------------------------------------
@@ -273,6 +275,8 @@ def _mat(path: Path, filename: str) -> TabularSource:
     cols: dict[str, np.ndarray] = {}
     for k, v in vars_.items():
         arr = np.asarray(v)
+        if arr.ndim == 0 and np.issubdtype(arr.dtype, np.number):
+            arr = arr.reshape(1)  # squeeze_me turns a 1-sample vector into a scalar
         if arr.ndim != 1 or not np.issubdtype(arr.dtype, np.number):
             raise BadUpload(f"variable is not a numeric vector (shape {arr.shape}, {arr.dtype})", file=filename, column=k)
         cols[k] = arr
