@@ -201,3 +201,42 @@ def test_arbitrary_bytes_give_images_or_bad_upload(data, mode):
         assert exc.context["file"].startswith("fuzz.bin")
     else:
         assert all(im.pixels.ndim == 2 for im in images)
+
+
+@needs_shared
+def test_acquisition_time_from_header():
+    ims = load_dicom(DATA / "GE")
+    # GE AcquisitionDate/Time 20180820 112124, no timezone in the header: taken as UTC
+    assert ims[0].acquired_ns == 1534764084 * 10**9
+    assert ims[1].acquired_ns - ims[0].acquired_ns == 300 * 10**9  # the repeat ran 5 min later
+
+
+def test_acquisition_time_with_timezone(tmp_path):
+    ds = pydicom.dcmread(local("MR_small.dcm"))
+    ds.AcquisitionDateTime = "20200102030405.5"
+    ds.TimezoneOffsetFromUTC = "+0100"
+    ds.save_as(tmp_path / "t.dcm")
+    [im] = load_dicom(tmp_path / "t.dcm")
+    assert im.acquired_ns == (1577934245 - 3600) * 10**9 + 500_000_000
+
+
+def test_multiframe_is_split_into_frames(tmp_path):
+    ds = pydicom.dcmread(local("MR_small.dcm"))
+    frames = np.stack([ds.pixel_array + k for k in range(4)]).astype(ds.pixel_array.dtype)
+    ds.NumberOfFrames = 4
+    ds.PixelData = frames.tobytes()
+    ds.save_as(tmp_path / "mf.dcm")
+    ims = load_dicom(tmp_path / "mf.dcm")
+    assert [im.source.rsplit("#", 1)[1] for im in ims] == ["frame1", "frame2", "frame3", "frame4"]
+    assert all(np.array_equal(im.pixels, frames[k]) for k, im in enumerate(ims))
+    [series] = group_series(ims)
+    assert [im.source[-1] for im in series.images] == ["1", "2", "3", "4"]
+    a, b = subtraction_pair([series])  # same slice four times: repeats interleave
+    assert len(a.images) == len(b.images) == 2
+
+
+def test_more_than_two_series_is_refused_with_a_listing():
+    [im] = load_dicom(local("MR_small.dcm"))
+    s = [replace(im, series_uid=f"u{k}", series_number=k, source=f"f{k}.dcm") for k in range(3)]
+    with pytest.raises(BadUpload, match=r"got 3: #0 .*#2"):
+        subtraction_pair(group_series(s))

@@ -2,4 +2,33 @@
 
 Pure cores (`phantom`, `snr`, `distortion`, `protocol`, `series`, `checks`, `summary`)
 work on numpy arrays and dataclasses; `dicom` is the only module that reads files.
+
+Typical use from ingest (one upload per robot configuration)::
+
+    series = group_series(load_dicom(upload_path, name=original_filename))
+    analysis = analyse_scan(series, "in_bore")           # SNR x3 methods + geometry
+    verdicts = scan_checks(baseline_analysis, analysis, thresholds)   # M2, M3
+    verdicts += protocol_checks(analysis, m1_spec)                    # M1
+    summary = summarise(analysis, baseline_analysis)      # -> mrlab.ScanSummary
+    image = raw_image_fields(series[0].images[0].pixels)  # -> foxglove.RawImage
 """
+
+from mrlab.scan.checks import ImageQualityThresholds, protocol_checks, scan_checks, snr_change_pct
+from mrlab.scan.dicom import load_dicom
+from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
+from mrlab.scan.phantom import Phantom, Roi, find_phantom, hazen_rois
+from mrlab.scan.protocol import Protocol, ProtocolSpec, protocol_conformance, protocol_differences
+from mrlab.scan.series import (CONFIGURATIONS, ScanAnalysis, ScanImage, ScanSeries, analyse_scan,
+                               ensure_same_protocol, group_series, subtraction_pair)
+from mrlab.scan.snr import (SnrResult, StackSnr, auto_rois, normalisation_factor, snr_single_image,
+                            snr_smoothed, snr_stack, snr_subtraction)
+from mrlab.scan.summary import ScanSummary, raw_image_fields, summarise
+
+__all__ = [
+    "CONFIGURATIONS", "ImageQualityThresholds", "Phantom", "PhantomGeometry", "Protocol", "ProtocolSpec",
+    "Roi", "ScanAnalysis", "ScanImage", "ScanSeries", "ScanSummary", "SnrResult", "StackSnr", "analyse_scan",
+    "auto_rois", "distortion_pct", "ensure_same_protocol", "find_phantom", "group_series", "hazen_rois",
+    "load_dicom", "measure_geometry", "normalisation_factor", "protocol_checks", "protocol_conformance",
+    "protocol_differences", "raw_image_fields", "scan_checks", "snr_change_pct", "snr_single_image",
+    "snr_smoothed", "snr_stack", "snr_subtraction", "summarise", "subtraction_pair",
+]

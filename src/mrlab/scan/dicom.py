@@ -13,11 +13,13 @@ import math
 import os
 import struct
 import zipfile
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import BinaryIO, Iterator
 
 import numpy as np
 import pydicom
+import pydicom.valuerep
 from pydicom.errors import BytesLengthException, InvalidDicomError
 
 from mrlab.errors import BadUpload
@@ -189,6 +191,7 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
     protocol = protocol_from_dataset(ds)
     iop = _floats(ds.get("ImageOrientationPatient"), 6)
     ipp = _floats(ds.get("ImagePositionPatient"), 3)
+    acquired = acquisition_ns(ds)
     out = []
     for k, frame in enumerate(frames):
         pos = ipp
@@ -206,6 +209,7 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
             description=str(ds.get("SeriesDescription", "")),
             orientation_cosines=tuple(iop) if iop else (),
             position_m=tuple(x * 1e-3 for x in pos) if pos else None,
+            acquired_ns=acquired,
         ))
     return out
 
@@ -244,6 +248,35 @@ def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
         nsa=_float(ds.get("NumberOfAverages")),
         orientation=orientation_name(iop),
     )
+
+
+def acquisition_ns(ds: pydicom.Dataset) -> int | None:
+    """Acquisition (else content, else series) date-time as Unix ns; None when absent.
+
+    DICOM times are the scanner's local time: TimezoneOffsetFromUTC is applied when
+    present, otherwise the time is taken as UTC.
+    """
+    text = str(ds.get("AcquisitionDateTime", "") or "").strip()
+    if not text:
+        for d, t in (("AcquisitionDate", "AcquisitionTime"), ("ContentDate", "ContentTime"),
+                     ("SeriesDate", "SeriesTime")):
+            date, time_ = str(ds.get(d, "") or "").strip(), str(ds.get(t, "") or "").strip()
+            if date:
+                text = date + time_
+                break
+    if not text:
+        return None
+    offset = str(ds.get("TimezoneOffsetFromUTC", "") or "").strip()
+    if offset and not any(c in text[8:] for c in "+-"):
+        text += offset
+    try:
+        dt = pydicom.valuerep.DT(text)
+    except (ValueError, TypeError):
+        return None
+    if dt.tzinfo is None:
+        dt = dt.replace(tzinfo=timezone.utc)
+    delta = dt - datetime(1970, 1, 1, tzinfo=timezone.utc)
+    return (delta.days * 86400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1000
 
 
 def orientation_name(iop: list[float] | None) -> str:

@@ -39,6 +39,7 @@ class ScanImage:
     description: str
     orientation_cosines: tuple[float, ...]
     position_m: tuple[float, float, float] | None
+    acquired_ns: int | None = None  # acquisition time, ns since the Unix epoch (UTC unless the header says)
 
     def slice_location_m(self) -> float:
         """Position along the slice normal (m); NaN when the header has no position."""
@@ -131,7 +132,9 @@ def subtraction_pair(series: Sequence[ScanSeries]) -> tuple[ScanSeries, ScanSeri
                 return mk(first), mk(second)
         raise BadUpload(f"the subtraction method needs a pair of repeated acquisitions; got one series "
                         f"of {n} image(s) with no repeated slice", file=s.sources[0])
-    raise BadUpload(f"the subtraction method needs exactly two repeated series, got {len(series)}",
+    listing = "; ".join(f"#{x.series_number} {x.description!r} ({len(x.images)} image(s))" for x in series)
+    raise BadUpload(f"the subtraction method needs exactly two repeated series, got {len(series)}"
+                    + (f": {listing}; upload each configuration's repeats on their own" if series else ""),
                     file=series[0].sources[0] if series else None)
 
 
