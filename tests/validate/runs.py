@@ -141,3 +141,68 @@ def fixture_run(*, fault_at_psi=3.0, latency_s=0.01, regulate=True, mirror=True,
     return RunSignals.from_flat(t, {"line1": p, "line2": np.zeros_like(t), "ctrl_fault": fault,
                                     "ctrl_pressure_loop": loop, "master_q1": human, "motor_q1": motor},
                                 metadata=meta)
+
+
+def merge(*parts: RunSignals, metadata: dict | None = None) -> RunSignals:
+    """One run from several (topics on different clocks)."""
+    topics = {}
+    for p in parts:
+        topics.update(p.topics)
+    return RunSignals(topics=topics, metadata=dict(metadata or {}))
+
+
+class LinearFK:
+    """A stand-in kinematics: theta = K (q1 - q2), phi = PHI0 + K (q1 + q2) / 2. Known,
+    invertible and cheap, so angle checks can be tested apart from the real geometry."""
+
+    K = 5.0  # rad/m
+    PHI0 = 0.3
+
+    @classmethod
+    def theta_phi(cls, q1, q2):
+        return cls.K * (q1 - q2), cls.PHI0 + cls.K * (q1 + q2) / 2
+
+    @classmethod
+    def q(cls, theta, phi):
+        s = 2 * (phi - cls.PHI0) / cls.K
+        d = theta / cls.K
+        return (s + d) / 2, (s - d) / 2
+
+
+def angle_comp_run(*, ol_deg=(3.81, 2.19), cl_deg=(2.95, 1.17), t_on_s=57.0, dur_s=120.0, signal=True,
+                   kind="angle_compensation") -> RunSignals:
+    """Human master moves q1, q2 (1 kHz); IMU (100 Hz) = FK(master) + a sinusoidal error of
+    the given rms (deg) before and after the feedback switch at t_on_s."""
+    t1 = np.arange(0, dur_s, 1e-3)
+    q1 = 0.004 * np.sin(2 * np.pi * 0.1 * t1)
+    q2 = 0.003 * np.sin(2 * np.pi * 0.07 * t1 + 1.0)
+    fb = (t1 >= t_on_s).astype(float)
+    t2 = np.arange(0, dur_s, 1e-2)
+    th, ph = LinearFK.theta_phi(np.interp(t2, t1, q1), np.interp(t2, t1, q2))
+    shape = np.sin(2 * np.pi * 0.37 * t2) * np.sqrt(2)  # rms 1 over whole periods
+    d = np.pi / 180
+    e_th = np.where(t2 < t_on_s, ol_deg[0], cl_deg[0]) * d * shape
+    e_ph = np.where(t2 < t_on_s, ol_deg[1], cl_deg[1]) * d * shape
+    cols1 = {"master_q1": q1, "master_q2": q2}
+    if signal:
+        cols1["ctrl_angle_feedback"] = fb
+    a = RunSignals.from_flat(t1, cols1)
+    b = RunSignals.from_flat(t2, {"imu_theta": th + e_th, "imu_phi": ph + e_ph})
+    return merge(a, b, metadata={"kind": kind} if kind else {})
+
+
+def kinematic_run(*, offset_deg=0.0, noise_deg=0.2, imu_delay_s=0.0, stroke_m=0.004, dur_s=30.0, seed=0) -> RunSignals:
+    """Slave q1, q2 at 1 kHz; IMU at 100 Hz = FK(slave at t - imu_delay_s) + offset + noise."""
+    t1 = np.arange(0, dur_s, 1e-3)
+    q1 = stroke_m * np.sin(2 * np.pi * 0.2 * t1)
+    q2 = 0.8 * stroke_m * np.sin(2 * np.pi * 0.13 * t1 + 0.5)
+    t2 = np.arange(0, dur_s, 1e-2)
+    td = t2 - imu_delay_s
+    th, ph = LinearFK.theta_phi(np.interp(td, t1, q1), np.interp(td, t1, q2))
+    rng = np.random.default_rng(seed)
+    d = np.pi / 180
+    th = th + offset_deg * d + rng.normal(0, noise_deg * d, t2.size)
+    ph = ph + rng.normal(0, noise_deg * d, t2.size)
+    a = RunSignals.from_flat(t1, {"slave_q1": q1, "slave_q2": q2})
+    b = RunSignals.from_flat(t2, {"imu_theta": th, "imu_phi": ph})
+    return merge(a, b, metadata={"kind": "free"})

@@ -81,3 +81,25 @@ def test_align_different_clocks():
     np.testing.assert_allclose(a, b, atol=1e-4)  # linear interpolation error at 100 Hz
     with pytest.raises(ValueError, match="overlap"):
         align(ta, ta, tb + 100, tb)
+
+
+def test_xcorr_lag_unbiased_on_slow_signals():
+    """Few slow periods: a plain correlation sum drifts to 0 lag; the per-overlap Pearson
+    score does not."""
+    t = np.arange(0, 30, 0.01)
+    x = np.sin(2 * np.pi * 0.13 * t) + 0.5 * np.sin(2 * np.pi * 0.2 * t + 1)
+    y = np.sin(2 * np.pi * 0.13 * (t - 0.05)) + 0.5 * np.sin(2 * np.pi * 0.2 * (t - 0.05) + 1)
+    assert xcorr_lag(x, y, 100.0, max_lag_s=0.5).lag_s == pytest.approx(0.05, abs=1e-3)
+    assert xcorr_lag(x, x, 100.0, max_lag_s=0.5).lag_s == pytest.approx(0.0, abs=1e-9)
+
+
+def test_doctests_of_the_analysis_modules():
+    import doctest
+
+    import mrlab.validate.analysis as pkg
+    from mrlab.validate.analysis import fit, lag, quality, spectral, steps, timebase
+
+    for mod in (fit, lag, quality, spectral, steps, timebase):
+        res = doctest.testmod(mod)
+        assert res.failed == 0, mod.__name__
+    assert pkg.__all__

@@ -25,6 +25,25 @@ def load_forward() -> FkFn | None:
     return fk
 
 
+GravityFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def load_gravity_angles() -> GravityFn | None:
+    """(theta_rad, phi_rad) in the mount frame -> (sagittal_rad, axial_rad) w.r.t. gravity
+    (G9), taking the arch at rest (phi_a = 0: mount and world axes agree); None without
+    mrlab.kinematics. The tip points along minus the needle axis (pivot -> handle)."""
+    try:
+        from mrlab.kinematics import axis_from_angles, sagittal_axial
+    except ImportError:
+        return None
+
+    def gravity(theta: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        sag, ax = sagittal_axial(-axis_from_angles(np.asarray(theta, dtype=np.float64), np.asarray(phi, dtype=np.float64)))
+        return np.asarray(sag, dtype=np.float64), np.asarray(ax, dtype=np.float64)
+
+    return gravity
+
+
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Angles (rad) wrapped to [-pi, pi): differences of azimuths stay small."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi

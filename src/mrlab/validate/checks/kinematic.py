@@ -1,6 +1,6 @@
 """Kinematic consistency and limits: the IMU's needle angles against FK of the slave
 displacements (residual rms, and the IMU's clock lag); strokes within the rails (G2),
-needle angles within the range (G9), line pressures within the tubing rating (G4)."""
+needle angles w.r.t. gravity within the range (G9), line pressures within the tubing rating (G4)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 
 from mrlab.validate.analysis import error_stats, uniform_rate_hz, xcorr_lag
 from mrlab.validate.checks.base import CheckDef, Context
-from mrlab.validate.checks.fk import UNAVAILABLE, fk_on, load_forward, wrap_angle
+from mrlab.validate.checks.fk import UNAVAILABLE, fk_on, load_forward, load_gravity_angles, wrap_angle
 
 STROKE_SIGNALS = ("slave_q1", "slave_q2", "master_q1", "master_q2", "motor_q1", "motor_q2")
 
@@ -53,20 +53,24 @@ def check_limits(ctx: Context) -> None:
         i = int(np.nanargmax(np.abs(v)))
         ctx.judge("stroke", worst[1], (float(t[i]), float(t[i])),
                   details={"signal": worst[0], "half_rail_m": half, "checked": present})
-    for axis in ("theta", "phi"):
-        name = f"{axis}_range"
-        if not ctx.has(f"imu_{axis}"):
-            ctx.inconclusive(name, f"missing signals: imu_{axis}", span)
-            continue
-        t, a = ctx.sig(f"imu_{axis}")
-        rule = ctx.group.rules.get(name)
-        if rule is None:
-            continue
-        i_lo, i_hi = int(np.nanargmin(a)), int(np.nanargmax(a))
-        # the extreme nearer its bound decides
-        i = i_lo if (a[i_lo] - rule.lo) <= (rule.hi - a[i_hi]) else i_hi
-        ctx.judge(name, float(a[i]), (float(t[i]), float(t[i])),
-                  details={"min_rad": float(a[i_lo]), "max_rad": float(a[i_hi])})
+    names = ["sagittal_range", "axial_range"]
+    if ctx.require("imu_theta", "imu_phi", names=names):
+        gravity = load_gravity_angles()
+        if gravity is None:
+            ctx.inconclusive_all(UNAVAILABLE, span, names=names)
+        else:
+            t, th = ctx.sig("imu_theta")
+            _, ph = ctx.sig("imu_phi")
+            sag, ax = gravity(th, ph)
+            for name, a in (("sagittal_range", sag), ("axial_range", ax)):
+                rule = ctx.group.rules.get(name)
+                if rule is None:
+                    continue
+                i_lo, i_hi = int(np.nanargmin(a)), int(np.nanargmax(a))
+                i = i_lo if (a[i_lo] - rule.lo) <= (rule.hi - a[i_hi]) else i_hi  # the extreme nearer its bound
+                ctx.judge(name, float(a[i]), (float(t[i]), float(t[i])),
+                          details={"min_rad": float(a[i_lo]), "max_rad": float(a[i_hi]),
+                                   "frame": "world at arch angle 0, w.r.t. gravity"})
     lines = [ln for ln in ("line1", "line2", "line3") if ctx.has(ln)]
     if not lines:
         ctx.inconclusive("line_pressure", "missing signals: line1, line2, line3", span)
@@ -84,7 +88,7 @@ KINEMATIC = CheckDef(
 )
 LIMITS = CheckDef(
     check_limits,
-    frozenset({"stroke", "theta_range", "phi_range", "line_pressure"}),
+    frozenset({"stroke", "sagittal_range", "axial_range", "line_pressure"}),
     needs=(),
     optional=STROKE_SIGNALS + ("imu_theta", "imu_phi", "line1", "line2", "line3"),
 )
