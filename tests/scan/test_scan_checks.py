@@ -168,3 +168,27 @@ def test_protocol_checks_verdict_shape(baseline):
     vs = protocol_checks(baseline, M1)
     assert all(set(v) == VERDICT_FIELDS and v["spec_ids"] == ["M1"] for v in vs)
     assert all(v["status"] == "pass" for v in vs)  # the synthetic protocol is M1's
+
+
+def test_results_construct_the_validation_engines_verdict(baseline):
+    """Every dict is accepted by mrlab.validate's Verdict as is (NaN, not None, for unknowns)."""
+    verdict = pytest.importorskip("mrlab.validate.verdict")
+    robot = analyse_scan(pair(np.random.default_rng(11), tag="r"), "in_bore")
+    dicts = scan_checks(baseline, robot, THRESHOLDS) + protocol_checks(robot, M1)
+    missing = analyse_scan(list(baseline.series), "actuating")  # no limits: NaN thresholds
+    dicts += scan_checks(baseline, missing, THRESHOLDS)
+    for d in dicts:
+        v = verdict.Verdict(**d)
+        assert v.check_id == d["check_id"] and math.isnan(v.window_start_s)
+    seq = by_id(protocol_checks(robot, M1))["scan.protocol.sequence.in_bore"]
+    assert math.isnan(seq["value"]) and seq["details"]["measured"] == "SE"
+
+
+def test_given_rois_are_validated(baseline):
+    from mrlab.scan.phantom import Roi
+    a = analyse_scan(list(baseline.series), "bedside", rois=[Roi(118, 118, 20, 20)])
+    assert len(a.snr["subtraction"].snr_per_roi) == 1
+    with pytest.raises(ValueError, match=r"rois\[0\]"):
+        analyse_scan(list(baseline.series), "bedside", rois=[Roi(250, 250, 20, 20)])
+    with pytest.raises(ValueError, match="at least one ROI"):
+        analyse_scan(list(baseline.series), "bedside", rois=[])

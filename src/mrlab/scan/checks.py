@@ -2,8 +2,9 @@
 
 Pure. Thresholds are parameters (the spec files own the numbers); each result carries
 check_id, spec_ids, status (pass|fail|inconclusive), value, threshold, unit, margin
-(threshold - |value|, > 0 passes), window_start_s/window_end_s (None: a scan has no time
-window), reason, spec_version and details, so the validation engine can wrap it.
+(threshold - |value|, > 0 passes), window_start_s/window_end_s, reason, spec_version and
+details, so `mrlab.validate.verdict.Verdict(**d)` takes it as is. Numbers not measured
+are NaN (a scan has no time window: NaN), never None.
 A check says "inconclusive" when it cannot decide, e.g. when the measurement's own
 uncertainty (k x standard error from the ROI spread) is larger than the limit.
 """
@@ -86,11 +87,11 @@ def snr_change_pct(baseline: SnrResult, robot: SnrResult) -> tuple[float, float]
 
 def _verdict(check_id: str, spec_ids: list[str], status: str, value: float | None, threshold: float | None,
              unit: str, reason: str, spec_version: str, details: dict[str, Any]) -> dict[str, Any]:
-    margin = None
-    if value is not None and threshold is not None and math.isfinite(value):
-        margin = threshold - abs(value)
-    return dict(check_id=check_id, spec_ids=spec_ids, status=status, value=value, threshold=threshold,
-                unit=unit, margin=margin, window_start_s=None, window_end_s=None, reason=reason,
+    value = math.nan if value is None else float(value)
+    threshold = math.nan if threshold is None else float(threshold)
+    margin = threshold - abs(value)  # NaN when either is unknown
+    return dict(check_id=check_id, spec_ids=list(spec_ids), status=status, value=value, threshold=threshold,
+                unit=unit, margin=margin, window_start_s=math.nan, window_end_s=math.nan, reason=reason,
                 spec_version=spec_version, details=details)
 
 
@@ -179,13 +180,15 @@ def protocol_checks(analysis: ScanAnalysis, spec: ProtocolSpec) -> list[dict[str
     """M1: one Verdict-shaped dict per protocol field of the analysed series."""
     out = []
     for row in protocol_conformance(analysis.protocol, spec):
-        value = row["value"]
-        out.append(dict(
-            check_id=f"scan.protocol.{row['field']}.{analysis.configuration}", spec_ids=[spec.spec_id],
-            status=row["status"], value=value, threshold=row["required"], unit=row["unit"],
-            margin=row.get("margin"), window_start_s=None, window_end_s=None, reason=row["reason"],
-            spec_version=spec.spec_version,
-            details={"configuration": analysis.configuration, "tolerance": row["tolerance"],
-                     "series_uid": analysis.series[0].series_uid},
+        numeric = isinstance(row["required"], (int, float))
+        out.append(_verdict(
+            f"scan.protocol.{row['field']}.{analysis.configuration}", [spec.spec_id], row["status"],
+            row["value"] if numeric else None, row["required"] if numeric else None, row["unit"] or "1",
+            row["reason"], spec.spec_version,
+            {"configuration": analysis.configuration, "tolerance": row["tolerance"],
+             "series_uid": analysis.series[0].series_uid,
+             **({} if numeric else {"measured": row["value"], "required": row["required"]})},
         ))
+        if numeric and row.get("margin") is not None:
+            out[-1]["margin"] = row["margin"]  # tolerance - |deviation from the required value|
     return out

@@ -119,6 +119,8 @@ def _from_zip(label: str, stream: BinaryIO) -> Iterator[tuple[str, bytes]]:
                     data = fh.read(MAX_MEMBER_BYTES + 1)
             except (zipfile.BadZipFile, OSError, EOFError) as exc:  # CRC error, truncated member
                 raise BadUpload(f"cannot read zip member: {exc}", file=where) from exc
+            if len(data) > MAX_MEMBER_BYTES:  # the header's size was a lie (zip bomb)
+                raise BadUpload(f"member inflates past the {MAX_MEMBER_BYTES} byte limit", file=where)
             yield where, data
 
 

@@ -197,6 +197,12 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
     except ValueError as exc:
         raise BadUpload(f"phantom not found: {exc}", file=img1.source) from exc
     use = list(rois) if rois is not None else auto
+    if rois is not None:
+        if not use:
+            raise ValueError("rois: give at least one ROI, or None for automatic placement")
+        for i, r in enumerate(use):
+            if not isinstance(r, Roi) or not r.within(img1.pixels.shape):
+                raise ValueError(f"rois[{i}] {r!r} is not a Roi inside the {img1.pixels.shape} image")
     try:
         factor = normalisation_factor(bandwidth_hz_per_px=proto.bandwidth_hz_per_px, rows=proto.rows,
                                       cols=proto.cols, pixel_spacing_m=proto.pixel_spacing_m,
