@@ -28,6 +28,8 @@ from mrlab.store.mcap.scan import ScanError, Scanner, decompress
 
 EVENT_TOPICS = ("/events", "/validation/verdicts")
 _CACHE_CHUNKS = 8
+_CACHE_SUMMARIES = 32
+_SUMMARIES: OrderedDict = OrderedDict()
 
 
 @dataclass(frozen=True)
@@ -126,13 +128,23 @@ class McapFile:
     """An open MCAP file with its summary; reads channels over time windows.
 
     `require_summary=False` accepts files without a summary section (the summary is then
-    built by a validating scan)."""
+    built by a scan). `channel_times=False` skips the per-channel first/last times (a few
+    message-index reads) when only messages are wanted. Parsed summaries are cached per
+    (path, size, mtime): run files do not change once written."""
 
-    def __init__(self, path: str | os.PathLike, *, require_summary: bool = True) -> None:
+    def __init__(self, path: str | os.PathLike, *, require_summary: bool = True, channel_times: bool = True) -> None:
         self.path = Path(path)
         self.f: BinaryIO = open(self.path, "rb")
-        self.size = os.fstat(self.f.fileno()).st_size
+        st = os.fstat(self.f.fileno())
+        self.size = st.st_size
         self._chunks: OrderedDict[int, bytes] = OrderedDict()
+        self._channel_times = channel_times
+        key = (str(self.path.resolve()), st.st_size, st.st_mtime_ns, channel_times)
+        hit = _SUMMARIES.get(key)
+        if hit is not None:
+            _SUMMARIES.move_to_end(key)
+            self.summary, self._raw_channels, self._schemas, self._stats, self._chunk_list = hit
+            return
         try:
             self.summary = self._read_summary()
         except CorruptMcap as exc:
@@ -140,6 +152,20 @@ class McapFile:
                 self.f.close()
                 raise
             self.summary = self._scan_summary()
+            self._stats = None
+        _SUMMARIES[key] = (self.summary, self._raw_channels, self._schemas, self._stats, self._chunk_list)
+        if len(_SUMMARIES) > _CACHE_SUMMARIES:
+            _SUMMARIES.popitem(last=False)
+
+    def time_range(self) -> tuple[int, int] | None:
+        """(first, last) log time of any message, from statistics or chunk indexes."""
+        st = self._stats
+        if st is not None and st.message_count:
+            return st.message_start_time, st.message_end_time
+        if self._chunk_list:
+            return min(c.message_start_time for c in self._chunk_list), max(c.message_end_time for c in self._chunk_list)
+        lo, hi = self.summary.start_ns, self.summary.end_ns
+        return None if lo is None else (lo, hi)
 
     def close(self) -> None:
         self.f.close()
@@ -223,7 +249,10 @@ class McapFile:
         chunk_indexes.sort(key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))
         self._raw_channels, self._schemas, self._stats = channels, schemas, stats
         self._chunk_list = chunk_indexes
-        if chunk_indexes and all(ci.message_index_offsets for ci in chunk_indexes):
+        if not self._channel_times:
+            counts = dict(stats.channel_message_counts) if stats is not None else {}
+            bounds = {}
+        elif chunk_indexes and all(ci.message_index_offsets for ci in chunk_indexes):
             counts, bounds = self._indexed_counts(channels)
         else:  # no message indexes: counts from statistics, times from a scan
             counts, bounds = self._scanned_counts()
@@ -573,7 +602,7 @@ def read_topic(path: str | os.PathLike, topic: str, start_ns: int | None = None,
     Fixed-layout registry messages decode with numpy; other protobuf messages (rig files'
     own layouts, events) one by one into columns (numbers as float64, strings as objects).
     NotFound if the topic is not in the file."""
-    with McapFile(path, require_summary=False) as mf:
+    with McapFile(path, require_summary=False, channel_times=False) as mf:
         return _topic_frame(mf, _Decoders(mf), topic, start_ns, end_ns)
 
 
@@ -607,7 +636,7 @@ def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, start
     """A run's sample topics (default: every fixed-layout registry topic in the file),
     events from /events and /validation/verdicts as dicts (with `topic` and `t_ns`), and
     the merged metadata; `t0_ns` from the `clock_epoch_ns` metadata key (else 0)."""
-    with McapFile(path, require_summary=False) as mf:
+    with McapFile(path, require_summary=False, channel_times=False) as mf:
         dec = _Decoders(mf)
         return _run_block(mf, dec, _sample_topics(mf, dec, topics), start_ns, end_ns)
 
@@ -637,12 +666,13 @@ def iter_blocks(
     run's length. Empty windows are skipped."""
     if block_ns <= 0:
         raise ValueError(f"block_ns must be positive, got {block_ns}")
-    with McapFile(path, require_summary=False) as mf:
+    with McapFile(path, require_summary=False, channel_times=False) as mf:
         dec = _Decoders(mf)
         names = _sample_topics(mf, dec, topics)
-        first, last = mf.summary.start_ns, mf.summary.end_ns
-        if first is None:
+        span = mf.time_range()
+        if span is None:
             return
+        first, last = span
         lo = max(first, start_ns or 0)
         hi = last + 1 if end_ns is None else min(last + 1, int(end_ns))
         a = lo
@@ -657,7 +687,7 @@ def iter_blocks(
 def read_raw_messages(path: str | os.PathLike, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> Iterator[tuple[int, bytes]]:
     """(log_time_ns, data) of every message on `topic` in [start_ns, end_ns), any
     encoding (passthrough channels), in log-time order within each chunk."""
-    with McapFile(path, require_summary=False) as mf:
+    with McapFile(path, require_summary=False, channel_times=False) as mf:
         ids = [i.id for i in mf.summary.channels_on(topic)]
         if not ids:
             mf.summary.channel(topic)

@@ -252,6 +252,9 @@ def parse(opcode: int, body: bytes | memoryview):
         entries = np.frombuffer(c.take(n, "records"), dtype="<u8").reshape(-1, 2)
         return MessageIndex(channel_id=ch, records=entries)  # type: ignore[arg-type]
     if opcode == Opcode.CHUNK_INDEX:
+        fast = _chunk_index_fast(body)
+        if fast is not None:
+            return fast
         start, end, off, length = c.u64("message_start_time"), c.u64("message_end_time"), c.u64("chunk_start_offset"), c.u64("chunk_length")
         offsets = c.id_map("message_index_offsets")
         mil = c.u64("message_index_length")
@@ -301,6 +304,42 @@ def parse(opcode: int, body: bytes | memoryview):
     if opcode == Opcode.DATA_END:
         return DataEnd(data_section_crc=c.u32("data_section_crc"))
     return None
+
+
+_CI_HEAD = struct.Struct("<QQQQI")
+_CI_TAIL = struct.Struct("<QI")
+_QQ = struct.Struct("<QQ")
+_ID_MAP = np.dtype([("k", "<u2"), ("v", "<u8")])
+
+
+def _chunk_index_fast(body) -> ChunkIndex | None:
+    """ChunkIndex parsed with a few struct calls (summaries hold thousands); None when the
+    record is malformed, so the checked path reports what is wrong."""
+    try:
+        start, end, off, length, n = _CI_HEAD.unpack_from(body, 0)
+        if n % 10:
+            return None
+        ids = np.frombuffer(body, dtype=_ID_MAP, count=n // 10, offset=36)
+        pos = 36 + n
+        mil, clen = _CI_TAIL.unpack_from(body, pos)
+        pos += 12
+        comp = str(body[pos : pos + clen], "utf-8")
+        if len(comp.encode()) != clen:
+            return None
+        csize, usize = _QQ.unpack_from(body, pos + clen)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        return None
+    return ChunkIndex(
+        message_start_time=start,
+        message_end_time=end,
+        chunk_start_offset=off,
+        chunk_length=length,
+        message_index_offsets=dict(zip(ids["k"].tolist(), ids["v"].tolist())),
+        message_index_length=mil,
+        compression=comp,
+        compressed_size=csize,
+        uncompressed_size=usize,
+    )
 
 
 def opcode_name(opcode: int) -> str:

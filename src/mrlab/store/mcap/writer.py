@@ -12,7 +12,10 @@ bytes on disk are a valid prefix that `recover.recover` turns into a complete fi
 from __future__ import annotations
 
 import os
+import threading
 import zlib
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import BinaryIO, Iterable, Mapping
 
@@ -35,6 +38,8 @@ class RunMcapWriter:
     `chunk_size` is the target uncompressed chunk size in bytes; `compression` is "zstd",
     "lz4" or "" (none). `block_samples` bounds how many samples of the densest topic
     `write_frames` turns into records at a time (memory per call stays bounded).
+    `threads` > 1 compresses chunks on that many worker threads (zstd runs without the
+    GIL); chunks are still written in order, at most `threads` in flight.
     """
 
     def __init__(
@@ -47,6 +52,7 @@ class RunMcapWriter:
         compression_level: int = 3,
         block_samples: int = 1 << 16,
         library: str = LIBRARY,
+        threads: int = 1,
     ) -> None:
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
@@ -58,16 +64,12 @@ class RunMcapWriter:
         self.chunk_size = int(chunk_size)
         self.compression = compression
         self.block_samples = int(block_samples)
-        if compression == "zstd":
-            import zstandard
-
-            self._compress = zstandard.ZstdCompressor(level=compression_level).compress
-        elif compression == "lz4":
-            import lz4.frame
-
-            self._compress = lz4.frame.compress
-        else:
-            self._compress = bytes
+        self._level = compression_level
+        self._compress = self._make_compressor()
+        self._threads = max(1, int(threads))
+        self._pool = ThreadPoolExecutor(self._threads, thread_name_prefix="mcap-zstd") if self._threads > 1 and compression else None
+        self._inflight: deque = deque()
+        self._local = threading.local()
         self._pos = 0
         self._crc = 0
         self._schemas: dict[tuple[str, str, bytes], int] = {}
@@ -93,6 +95,17 @@ class RunMcapWriter:
         self._out(rec.header(profile, library))
 
     # ------------------------------------------------------------------ channels
+
+    def _make_compressor(self):
+        if self.compression == "zstd":
+            import zstandard
+
+            return zstandard.ZstdCompressor(level=self._level).compress
+        if self.compression == "lz4":
+            import lz4.frame
+
+            return lz4.frame.compress
+        return bytes
 
     def register_topic(self, topic: str) -> int:
         """Channel id of a registry topic (protobuf, schema from `schemas/`); idempotent."""
@@ -390,12 +403,35 @@ class RunMcapWriter:
             self._pend_bytes = rest.size
 
     def _emit_chunk(self, data: np.ndarray, offs: np.ndarray, ch: np.ndarray, t: np.ndarray) -> None:
+        """Compress (on the worker threads, which zstd/zlib run without the GIL) and write
+        chunks in order; at most `threads` chunks are in flight."""
         raw = data.data if data.flags.c_contiguous else np.ascontiguousarray(data).data
-        crc = zlib.crc32(raw)
-        packed = self._compress(raw)
+        if self._pool is None:
+            self._write_chunk(zlib.crc32(raw), self._compress(raw), data.size, offs, ch, t)
+            return
+        self._inflight.append((self._pool.submit(self._crc_and_compress, raw), data.size, offs, ch, t))
+        while len(self._inflight) > self._threads:
+            self._drain_one()
+
+    def _crc_and_compress(self, raw) -> tuple[int, bytes]:
+        comp = getattr(self._local, "compress", None)
+        if comp is None:
+            comp = self._local.compress = self._make_compressor()
+        return zlib.crc32(raw), comp(raw)
+
+    def _drain_one(self) -> None:
+        fut, size, offs, ch, t = self._inflight.popleft()
+        crc, packed = fut.result()
+        self._write_chunk(crc, packed, size, offs, ch, t)
+
+    def _drain(self) -> None:
+        while self._inflight:
+            self._drain_one()
+
+    def _write_chunk(self, crc: int, packed: bytes, size: int, offs: np.ndarray, ch: np.ndarray, t: np.ndarray) -> None:
         t_lo, t_hi = int(t.min()), int(t.max())
         chunk_start = self._pos
-        self._out(rec.chunk_prefix(t_lo, t_hi, data.size, crc, self.compression, len(packed)))
+        self._out(rec.chunk_prefix(t_lo, t_hi, size, crc, self.compression, len(packed)))
         self._out(packed)
         chunk_length = self._pos - chunk_start
         order = np.lexsort((t, ch))
@@ -422,7 +458,7 @@ class RunMcapWriter:
                 message_index_length=self._pos - index_start,
                 compression=self.compression,
                 compressed_size=len(packed),
-                uncompressed_size=data.size,
+                uncompressed_size=size,
             )
         )
         self._t_min = t_lo if self._t_min is None else min(self._t_min, t_lo)
@@ -506,6 +542,7 @@ class RunMcapWriter:
         file `recover` restores up to here; `fsync=True` also forces it to disk."""
         self._check_open()
         self._cut(final=True)
+        self._drain()
         self._f.flush()
         if fsync:
             os.fsync(self._f.fileno())
@@ -514,6 +551,9 @@ class RunMcapWriter:
         """Write the last chunk, DataEnd, the summary and the footer. Returns the statistics."""
         self._check_open()
         self._cut(final=True)
+        self._drain()
+        if self._pool is not None:
+            self._pool.shutdown()
         self._out(rec.data_end(self._crc))
         stats = Statistics(
             message_count=sum(self._counts.values()),
