@@ -1,0 +1,69 @@
+"""`.rrd` cache: one file per run, keyed by the blueprint version, the exporter options,
+the rerun-sdk version and the MCAP's size and mtime, so a re-written run or a new
+dashboard layout builds afresh and stale files of that run are removed."""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import re
+from pathlib import Path
+from typing import Iterator
+
+import rerun as rr
+
+from mrlab.errors import NotFound
+from mrlab.kinds import check_kind
+from mrlab.replay.blueprints import BLUEPRINT_VERSION
+from mrlab.replay.export import ExportOptions, export_rrd
+
+_RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+
+
+def cache_key(run_id: str, mcap_path: Path, kind: str, options: ExportOptions = ExportOptions()) -> str:
+    st = Path(mcap_path).stat()
+    ident = "|".join(map(str, (run_id, kind, BLUEPRINT_VERSION, rr.__version__, options, st.st_size, st.st_mtime_ns)))
+    return hashlib.sha256(ident.encode()).hexdigest()[:16]
+
+
+@contextlib.contextmanager
+def _locked(lock_path: Path) -> Iterator[None]:
+    with open(lock_path, "a+b") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+def cached_rrd(run_id: str, mcap_path, kind: str, cache_dir, *, options: ExportOptions = ExportOptions()) -> Path:
+    """The run's `.rrd` with the dashboard of `kind`, exported on first request and
+    reused until the MCAP, the blueprint version or rerun-sdk changes. One process
+    exports at a time per run (file lock); others wait and reuse its file."""
+    if not _RUN_ID.match(run_id or ""):
+        raise ValueError(f"run_id must be 1-64 letters, digits, '-' or '_', got {run_id!r}")
+    check_kind(kind)
+    mcap_path = Path(mcap_path)
+    if not mcap_path.is_file():
+        raise NotFound(f"run {run_id} has no MCAP file at {mcap_path}")
+    cache_dir = Path(cache_dir)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    key = cache_key(run_id, mcap_path, kind, options)
+    out = cache_dir / f"{run_id}.{kind}.bp{BLUEPRINT_VERSION}.{key}.rrd"
+    if out.is_file():
+        return out
+    with _locked(cache_dir / f".{run_id}.lock"):
+        if out.is_file():
+            return out
+        from mrlab.replay.scanner import read_scans
+        from mrlab.store.runfile import load_run
+
+        run = load_run(mcap_path)
+        scans = read_scans(mcap_path, run.t0_ns)
+        export_rrd(run, out, kind=kind, recording_id=f"run-{run_id}", blueprint_version=BLUEPRINT_VERSION,
+                   scans=scans, options=options)
+        for old in cache_dir.glob(f"{run_id}.*.rrd"):
+            if old != out and old.name.split(".")[0] == run_id:
+                old.unlink(missing_ok=True)
+    return out

@@ -1,0 +1,410 @@
+"""Run -> Rerun recording. Every sample stream goes out with columnar `send_columns` on a
+`time` duration timeline (seconds since the run's clock epoch), one call per entity; the
+3D robot and the XY cursors are decimated (50 Hz by default). The stream is passed in:
+nothing here creates a global recording."""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import rerun as rr
+
+from mrlab.kinds import check_kind
+from mrlab.replay import entities as E
+from mrlab.replay.scanner import ScanFrame, ScanSummaryRow, as_float
+from mrlab.replay.series import change_index, decimate_index, line_fit, nice_ticks, resample, spread_index
+from mrlab.signals import RunSignals
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """Decimation of the drawn (not plotted) parts: 3D poses and XY cursors per second,
+    and the most points of a static XY cloud."""
+
+    pose_rate_hz: float = 50.0
+    xy_points: int = 5000
+
+
+def _time(t_s: np.ndarray) -> rr.TimeColumn:
+    return rr.TimeColumn(E.TIMELINE, duration=np.asarray(t_s, dtype=np.float64))
+
+
+def _scalars(rec, entity: str, t_s, values: np.ndarray, names: Sequence[str], colors) -> None:
+    """One entity, k series: static styling plus one send_columns of the (N, k) block."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim == 1:
+        v = v[:, None]
+    rec.log(entity, rr.SeriesLines(names=list(names), colors=list(colors)), static=True)
+    rec.send_columns(entity, indexes=[_time(t_s)], columns=rr.Scalars.columns(scalars=v))
+
+
+class _Exporter:
+    def __init__(self, rec: rr.RecordingStream, run: RunSignals, root: str, label: str, options: ExportOptions) -> None:
+        self.rec, self.run, self.root, self.options = rec, run, root, options
+        self.tag = f"{label} " if label else ""
+        self.notes: list[str] = []
+        self.p = lambda *parts: E.path(root, *parts)
+
+    def sig(self, name: str):
+        return self.run.signal(name) if self.run.has(name) else None
+
+    # ------------------------------------------------------------------ time series
+    def positions(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Positions per axis and source (mm); returns axis -> (t, slave, reference) with
+        the reference = human + motor master resampled onto the slave's times: the two
+        masters' volumes add in the network (equal piston areas assumed)."""
+        pairs = {}
+        for axis in E.AXES:
+            for src in E.SOURCES:
+                s = self.sig(src.prefix + axis)
+                if s is not None:
+                    _scalars(self.rec, E.position(self.root, axis, src.key), s[0], s[1] * E.MM,
+                             [f"{self.tag}{src.title} {axis} [mm]"], [src.color])
+            slave = self.sig("slave_" + axis)
+            masters = [m for m in (self.sig("master_" + axis), self.sig("motor_" + axis)) if m is not None]
+            if slave is None or not masters:
+                continue
+            ref = sum(resample(t, v, slave[0]) for t, v in masters)
+            pairs[axis] = (slave[0], slave[1], ref)
+            _scalars(self.rec, E.error(self.root, axis), slave[0], (slave[1] - ref) * E.MM,
+                     [f"{self.tag}slave - master {axis} [mm]"], [(214, 39, 40)])
+        return pairs
+
+    def grouped(self, entity: str, names: Sequence[str], titles: Sequence[str], scale: float, colors) -> bool:
+        """Signals of one topic (one time base) as one entity with k columns."""
+        present = [(n, t, c) for n, t, c in zip(names, titles, colors) if self.run.has(n)]
+        if not present:
+            return False
+        t = self.run.signal(present[0][0])[0]
+        cols = np.column_stack([self.run.signal(n)[1] for n, _, _ in present]) * scale
+        _scalars(self.rec, self.p(entity), t, cols, [self.tag + x for _, x, _ in present], [c for _, _, c in present])
+        return True
+
+    def lines_and_needle(self) -> None:
+        self.grouped(E.PRESSURE, ["line1", "line2", "line3"],
+                     ["line1 (q1) [kPa]", "line2 (q2) [kPa]", "line3 (z) [kPa]"], E.KPA, E.LINE_COLORS)
+        self.grouped(E.PRESSURE_SETPOINT, ["cmd_line1", "cmd_line2", "cmd_line3"],
+                     ["setpoint line1 [kPa]", "setpoint line2 [kPa]", "setpoint line3 [kPa]"], E.KPA,
+                     [(150, 150, 150)] * 3)
+        self.grouped(E.NEEDLE_ANGLE, ["imu_theta", "imu_phi"], ["IMU theta [deg]", "IMU phi [deg]"], E.DEG,
+                     [(31, 119, 180), (255, 127, 14)])
+        self.grouped(E.NEEDLE_FORCE, ["needle_force"], ["needle force [N]"], 1.0, [(31, 119, 180)])
+        self.grouped(E.MASTER_FORCE, ["master_force"], ["master force [N]"], 1.0, [(255, 127, 14)])
+        self.grouped(E.NEEDLE_DEFLECTION, ["needle_deflection"], ["needle deflection [mm]"], E.MM, [(148, 103, 189)])
+
+    def controller(self) -> None:
+        """Mode, faults, pressure loops and angle feedback as state lanes (changes only)."""
+        labels = {
+            "ctrl_mode": ("mode", lambda v: E.CTRL_MODES.get(int(v), f"mode {int(v)}")),
+            "ctrl_fault": ("fault", lambda v: "ok" if int(v) == 0 else f"fault 0x{int(v):02x}"),
+            "ctrl_pressure_loop": ("pressure_loop", lambda v: "position loops" if int(v) == 0 else f"pressure loop 0b{int(v):03b}"),
+            "ctrl_angle_feedback": ("angle_feedback", lambda v: "feedback on" if int(v) else "feedback off"),
+        }
+        for name, (leaf, fmt) in labels.items():
+            s = self.sig(name)
+            if s is None:
+                continue
+            t, v = s
+            idx = change_index(np.nan_to_num(v, nan=-1.0))
+            states = [fmt(x) if x >= 0 else None for x in np.nan_to_num(v[idx], nan=-1.0)]
+            self.rec.send_columns(self.p(E.CONTROLLER, leaf), indexes=[_time(t[idx])],
+                                  columns=rr.StateChange.columns(state=states))
+
+    # ------------------------------------------------------------------ XY panels
+    def xy(self, pairs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
+        """Master (x) against slave (y) with the 1-1 line, the least-squares fit, drawn
+        axes and a cursor at the current time. The 2D view's y grows downwards, so y is
+        drawn negated and the tick labels carry the true values."""
+        panels = {a: (t, ref * E.MM, s * E.MM) for a, (t, s, ref) in pairs.items()}
+        mf, nf = self.sig("master_force"), self.sig("needle_force")
+        if mf is not None and nf is not None:
+            panels["force"] = (nf[0], resample(mf[0], mf[1], nf[0]), nf[1])
+        for name, (t, x, y) in panels.items():
+            self._xy_panel(name, t, x, y)
+
+    def _xy_panel(self, name: str, t: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        xlabel, ylabel, unit = E.XY_PAIRS[name]
+        ok = np.isfinite(x) & np.isfinite(y)
+        if ok.sum() < 2:
+            self.notes.append(f"XY {name}: fewer than two samples with both signals")
+            return
+        rec, xp = self.rec, lambda part: E.xy(self.root, name, part)
+        xs, ys, ts = x[ok], y[ok], t[ok]
+        lo = float(min(xs.min(), ys.min()))
+        hi = float(max(xs.max(), ys.max()))
+        if hi - lo < 1e-9:
+            lo, hi = lo - 1.0, hi + 1.0
+        pad = 0.05 * (hi - lo)
+        lo, hi = lo - pad, hi + pad
+        k = spread_index(xs.size, self.options.xy_points)
+        span = hi - lo
+        radius = 0.004 * span
+        rec.log(xp("samples"), rr.Points2D(np.column_stack([xs[k], -ys[k]]), radii=radius,
+                                           colors=[(31, 119, 180, 110)]), static=True)
+        rec.log(xp("identity"), rr.LineStrips2D([[[lo, -lo], [hi, -hi]]], colors=[(120, 120, 120)],
+                                                labels=["1-1"], radii=0.0015 * span), static=True)
+        fit = line_fit(xs, ys)
+        if fit is None:
+            self.notes.append(f"XY {name}: the reference does not move, no fit")
+        else:
+            fx = np.array([lo, hi])
+            fy = fit.slope * fx + fit.intercept
+            rec.log(xp("fit"), rr.LineStrips2D([np.column_stack([fx, -fy])], colors=[(214, 39, 40)],
+                                               labels=[f"slope {fit.slope:.3f}"], radii=0.002 * span), static=True)
+            self.notes.append(f"XY {self.tag}{name} ({ylabel} against {xlabel}): {fit.label(unit)}")
+        ticks = nice_ticks(lo, hi, target=3)
+        tick_len = 0.015 * span
+        strips = [[[lo, -lo], [hi, -lo]], [[lo, -lo], [lo, -hi]]]
+        strips += [[[v, -lo], [v, -lo + tick_len]] for v in ticks] + [[[lo, -v], [lo - tick_len, -v]] for v in ticks]
+        rec.log(xp("axes"), rr.LineStrips2D(strips, colors=[(90, 90, 90)], radii=0.001 * span), static=True)
+        labels = [f"{v:g}" for v in ticks] * 2
+        pos = [[v, -lo + 3 * tick_len] for v in ticks] + [[lo - 4 * tick_len, -v] for v in ticks]
+        rec.log(xp("labels"), rr.Points2D(pos, labels=labels, radii=0.0, show_labels=True,
+                                          colors=[(200, 200, 200)]), static=True)
+        di = decimate_index(ts, self.options.pose_rate_hz)
+        rec.send_columns(xp("now"), indexes=[_time(ts[di])],
+                         columns=rr.Points2D.columns(positions=np.column_stack([xs[di], -ys[di]])))
+
+    # ------------------------------------------------------------------ 3D robot
+    def robot(self) -> None:
+        q1, q2 = self.sig("slave_q1"), self.sig("slave_q2")
+        if q1 is None or q2 is None:
+            self.notes.append("3D robot: the run has no slave q1 and q2")
+            return
+        try:
+            from mrlab.replay.robot3d import CHAINS, arch_points, robot_poses
+        except ImportError as exc:  # kinematics not installed in this tree
+            self.notes.append(f"3D robot: kinematics unavailable ({exc})")
+            return
+        t = q1[0]
+        di = decimate_index(t, self.options.pose_rate_hz)
+        z = self.sig("slave_z")
+        z_at = None if z is None else resample(z[0], z[1], t[di])
+        try:
+            poses = robot_poses(t[di], q1[1][di], resample(q2[0], q2[1], t[di]), z_at)
+        except ValueError as exc:
+            self.notes.append(f"3D robot: {exc}")
+            return
+        self.notes.extend(poses.notes)
+        rec, rp = self.rec, lambda part: self.p(E.ROBOT, part)
+        rec.log(rp("arch"), rr.LineStrips3D([arch_points()], colors=[(160, 160, 160)], radii=0.002), static=True)
+        n, k = poses.links.shape[:2]
+        if n == 0:
+            return
+        tc = [_time(poses.t_s)]
+        link_cols = rr.LineStrips3D.columns(strips=poses.links.reshape(n * k, -1, 3)).partition(np.full(n, k))
+        rec.log(rp("links"), rr.LineStrips3D.from_fields(colors=[(44, 160, 44)] * k, radii=[0.0025] * k,
+                                                         labels=list(CHAINS)), static=True)
+        rec.send_columns(rp("links"), indexes=tc, columns=link_cols)
+        rec.log(rp("needle"), rr.LineStrips3D.from_fields(colors=[(230, 230, 230)], radii=[0.0012]), static=True)
+        rec.send_columns(rp("needle"), indexes=tc,
+                         columns=rr.LineStrips3D.columns(strips=poses.needle).partition(np.ones(n, dtype=np.int64)))
+        rec.log(rp("pivot"), rr.Points3D.from_fields(colors=[(255, 127, 14)], radii=[0.004], labels=["pivot"]), static=True)
+        rec.send_columns(rp("pivot"), indexes=tc, columns=rr.Points3D.columns(positions=poses.pivot))
+        rec.log(rp("tip"), rr.Points3D.from_fields(colors=[(214, 39, 40)], radii=[0.003], labels=["tip"]), static=True)
+        rec.send_columns(rp("tip"), indexes=tc, columns=rr.Points3D.columns(positions=poses.tip))
+        target = _target_m(self.run.metadata)
+        if target is not None:
+            rec.log(rp("target"), rr.Points3D([target], colors=[(255, 215, 0)], radii=0.005, labels=["target"]), static=True)
+        imu_t, imu_p = self.sig("imu_theta"), self.sig("imu_phi")
+        if imu_t is not None and imu_p is not None:
+            self._angle_error(poses, imu_t, imu_p)
+
+    def _angle_error(self, poses, imu_t, imu_p) -> None:
+        """IMU needle angles against the FK angles of the posed slave (C3/C4 error)."""
+        fk = np.column_stack([poses.theta_rad, poses.phi_rad]) * E.DEG
+        _scalars(self.rec, self.p(E.NEEDLE_ANGLE_FK), poses.t_s, fk, [f"{self.tag}FK theta [deg]", f"{self.tag}FK phi [deg]"],
+                 [(31, 119, 180), (255, 127, 14)])
+        meas = np.column_stack([resample(imu_t[0], imu_t[1], poses.t_s), resample(imu_p[0], imu_p[1], poses.t_s)]) * E.DEG
+        _scalars(self.rec, self.p(E.ANGLE_ERROR), poses.t_s, meas - fk,
+                 [f"{self.tag}IMU - FK theta [deg]", f"{self.tag}IMU - FK phi [deg]"], [(31, 119, 180), (255, 127, 14)])
+
+    # ------------------------------------------------------------------ events, verdicts
+    def events(self) -> None:
+        t0 = self.run.t0_ns
+        ev = [e for e in self.run.events if e.get("topic", "/events") == "/events"]
+        if ev:
+            level = {"error": "ERROR", "warning": "WARN", "warn": "WARN"}
+            texts = [f"[{e.get('kind', '')}] {e.get('source', '')}: {e.get('text', '')}" +
+                     (f" ({as_float(e.get('duration_s')):.3g} s)" if as_float(e.get("duration_s")) > 0 else "") for e in ev]
+            self.rec.send_columns(self.p(E.EVENTS), indexes=[_time([(e["t_ns"] - t0) / 1e9 for e in ev])],
+                                  columns=rr.TextLog.columns(text=texts, level=[level.get(str(e.get("severity", "")).lower(), "INFO") for e in ev]))
+        verdicts = [e for e in self.run.events if e.get("topic") == "/validation/verdicts"]
+        if verdicts:
+            self.verdicts(verdicts)
+
+    def verdicts(self, verdicts: list[dict]) -> None:
+        """Each verdict: a log line at its window start and a state lane (pass, fail,
+        inconclusive) over its evidence window, per check."""
+        t0 = self.run.t0_ns
+        rows, lanes = [], {}
+        for v in verdicts:
+            a, b = as_float(v.get("window_start_s")), as_float(v.get("window_end_s"))
+            if not math.isfinite(a):
+                a = (v["t_ns"] - t0) / 1e9
+            if not math.isfinite(b) or b < a:
+                b = a
+            status = str(v.get("status", "inconclusive"))
+            specs = ",".join(v.get("spec_ids") or [])
+            unit = v.get("unit", "")
+            val, thr, margin = (as_float(v.get(k)) for k in ("value", "threshold", "margin"))
+            text = (f"{status.upper()} {v.get('check_id', '?')} [{specs}] value {val:.4g} {unit} vs {thr:.4g} "
+                    f"(margin {margin:.3g}) window {a:.2f}-{b:.2f} s" + (f": {v['reason']}" if v.get("reason") else ""))
+            rows.append((a, text, {"pass": "INFO", "fail": "ERROR"}.get(status, "WARN")))
+            lanes.setdefault(str(v.get("check_id", "unknown")), []).append((a, b, status))
+        rows.sort(key=lambda r: r[0])
+        self.rec.send_columns(self.p(E.VERDICT_LOG), indexes=[_time([r[0] for r in rows])],
+                              columns=rr.TextLog.columns(text=[r[1] for r in rows], level=[r[2] for r in rows]))
+        for check, windows in lanes.items():
+            entity = self.p(E.VERDICT_WINDOWS, rr.escape_entity_path_part(check))
+            self.rec.log(entity, rr.StateConfiguration(values=list(E.STATUS_COLORS), colors=np.array(list(E.STATUS_COLORS.values()), dtype=np.uint32)), static=True)
+            times, states = _lane(windows)
+            self.rec.send_columns(entity, indexes=[_time(times)], columns=rr.StateChange.columns(state=states))
+
+    # ------------------------------------------------------------------ MR images
+    def scans(self, frames: Sequence[ScanFrame], summaries: Sequence[ScanSummaryRow]) -> None:
+        rec = self.rec
+        for f in frames:  # one image entity: scrubbing time shows the image of that instant
+            rec.set_time(E.TIMELINE, duration=f.t_s)
+            rec.log(self.p(E.SCANNER, "image"), rr.Image(f.pixels))
+            rec.log(self.p(E.SCANNER, "frame"), rr.TextLog(f"image {f.label}", level="INFO"))
+            r = np.asarray(f.rois, dtype=np.float64).reshape(-1, 4)
+            centers = np.column_stack([r[:, 1] + r[:, 3] / 2, r[:, 0] + r[:, 2] / 2])
+            rec.log(self.p(E.SCANNER, "rois"), rr.Boxes2D(centers=centers, half_sizes=r[:, [3, 2]] / 2,
+                                                          labels=[f"ROI {i + 1}" for i in range(len(r))],
+                                                          colors=[(255, 215, 0)]))
+            if f.roi_note:
+                self.notes.append(f"{f.label}: {f.roi_note}")
+        rec.reset_time()
+        if summaries:
+            t = [s.t_s for s in summaries]
+            snr = np.array([[as_float(s.fields.get("snr")), as_float(s.fields.get("snr_normalised"))] for s in summaries])
+            _scalars(rec, self.p(E.SCANNER, "snr"), t, snr, [self.tag + "SNR", self.tag + "SNR normalised"], [(31, 119, 180), (255, 127, 14)])
+            texts = [f"{s.fields.get('configuration', '?')} ({s.fields.get('method', '?')}): SNR {as_float(s.fields.get('snr')):.1f}, "
+                     f"change {as_float(s.fields.get('snr_change_pct')):.2f} %, distortion sagittal "
+                     f"{as_float(s.fields.get('distortion_sagittal_pct')):.2f} % axial {as_float(s.fields.get('distortion_axial_pct')):.2f} %"
+                     for s in summaries]
+            rec.send_columns(self.p(E.SCANNER, "summary"), indexes=[_time(t)],
+                             columns=rr.TextLog.columns(text=texts, level=["INFO"] * len(texts)))
+
+    def flush_notes(self) -> None:
+        if self.notes:
+            self.rec.log(self.p(E.NOTES), rr.TextDocument("\n".join(f"- {n}" for n in self.notes), media_type="text/markdown"), static=True)
+
+
+def _lane(windows: list[tuple[float, float, str]]) -> tuple[list[float], list[str | None]]:
+    """State changes of one check's windows: the status at each start, cleared at each
+    end unless the next window has begun by then."""
+    windows = sorted(windows)
+    times, states = [], []
+    for i, (a, b, status) in enumerate(windows):
+        times.append(a)
+        states.append(status)
+        nxt = windows[i + 1][0] if i + 1 < len(windows) else math.inf
+        if nxt > b:
+            times.append(b)
+            states.append(None)
+    return times, states
+
+
+def _target_m(meta: dict) -> list[float] | None:
+    """Target point from run metadata `target_m` = 'x,y,z' (m, robot world frame)."""
+    raw = meta.get("target_m")
+    if not raw:
+        return None
+    try:
+        xyz = [float(v) for v in str(raw).split(",")]
+    except ValueError:
+        return None
+    return xyz if len(xyz) == 3 and all(math.isfinite(v) for v in xyz) else None
+
+
+def log_run(rec: rr.RecordingStream, run: RunSignals, *, root: str = "", label: str = "",
+            scans: tuple[Sequence[ScanFrame], Sequence[ScanSummaryRow]] = ((), ()),
+            options: ExportOptions = ExportOptions()) -> list[str]:
+    """Send one run's dashboard entities under `root` to `rec`; returns the notes on what
+    could not be drawn (also logged as a text document at log/replay)."""
+    ex = _Exporter(rec, run, root, label, options)
+    pairs = ex.positions()
+    ex.lines_and_needle()
+    ex.controller()
+    ex.xy(pairs)
+    ex.robot()
+    ex.events()
+    ex.scans(*scans)
+    ex.flush_notes()
+    return ex.notes
+
+
+def _open(out_path: Path, recording_id: str, blueprint) -> tuple[rr.RecordingStream, Path]:
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.part")
+    rec = rr.RecordingStream(E.APPLICATION_ID, recording_id=recording_id, send_properties=True)
+    rec.save(tmp, default_blueprint=blueprint)
+    rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # kinematics world: z up
+    return rec, tmp
+
+
+def _close(rec: rr.RecordingStream, tmp: Path, out_path: Path) -> Path:
+    rec.flush()
+    rec.disconnect()
+    os.replace(tmp, out_path)
+    return Path(out_path)
+
+
+def export_rrd(run: RunSignals, out_path, *, kind: str, recording_id: str, blueprint_version: str | None = None,
+               scans: tuple[Sequence[ScanFrame], Sequence[ScanSummaryRow]] = ((), ()),
+               options: ExportOptions = ExportOptions()) -> Path:
+    """Write `run` as an .rrd with the dashboard of `kind` as its default blueprint.
+    `blueprint_version` must match `BLUEPRINT_VERSION` (a cache built for another layout
+    would open with the wrong views); the file appears atomically at `out_path`."""
+    from mrlab.replay.blueprints import BLUEPRINT_VERSION, blueprint_for
+
+    check_kind(kind)
+    if blueprint_version is not None and blueprint_version != BLUEPRINT_VERSION:
+        raise ValueError(f"blueprint_version {blueprint_version!r} is not the current {BLUEPRINT_VERSION!r}")
+    if not recording_id:
+        raise ValueError("recording_id must be a non-empty string")
+    rec, tmp = _open(out_path, recording_id, blueprint_for(kind))
+    try:
+        rec.send_recording_name(run.metadata.get("protocol") or kind)
+        log_run(rec, run, scans=scans, options=options)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    return _close(rec, tmp, out_path)
+
+
+def export_comparison(runs: Sequence[tuple[str, RunSignals]], out_path, kind: str, *, recording_id: str | None = None,
+                      options: ExportOptions = ExportOptions()) -> Path:
+    """Several runs in one recording, each under its label (e.g. 'bench', 'simulation'),
+    on one time axis from each run's own t = 0, with the kind's dashboard overlaying them."""
+    from mrlab.replay.blueprints import blueprint_for
+
+    check_kind(kind)
+    labels = [lab for lab, _ in runs]
+    if len(runs) < 2:
+        raise ValueError(f"runs: a comparison needs at least two runs, got {len(runs)}")
+    for lab in labels:
+        if not lab or lab != rr.escape_entity_path_part(lab) or lab.startswith("_"):
+            raise ValueError(f"runs: label {lab!r} must be a plain entity path part (letters, digits, -, _)")
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"runs: labels must be distinct, got {labels}")
+    rid = recording_id or "compare-" + "-".join(labels)
+    rec, tmp = _open(out_path, rid, blueprint_for(kind, roots=labels))
+    try:
+        rec.send_recording_name(f"{kind}: " + " vs ".join(labels))
+        for lab, run in runs:
+            log_run(rec, run, root=lab, label=lab, options=options)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    return _close(rec, tmp, out_path)
