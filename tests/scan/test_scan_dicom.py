@@ -180,6 +180,7 @@ def test_series_with_mixed_protocols_refused():
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 
+@pytest.mark.filterwarnings("ignore::UserWarning")  # pydicom warns about the corrupted values: expected
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.binary(min_size=0, max_size=600), st.sampled_from(["head", "junk", "cut", "flip"]))
 def test_arbitrary_bytes_give_images_or_bad_upload(data, mode):

@@ -70,3 +70,21 @@ def test_raw_image_choices_and_failures():
     from mrlab.schemas.registry import registry
     msg = registry().message_class("foxglove.RawImage")(**raw_image_fields(np.ones((3, 4), np.uint16)))
     assert (msg.width, msg.height, msg.step) == (4, 3, 8)
+
+
+def test_scan_messages_build_the_registered_messages():
+    from mrlab.scan.summary import scan_messages
+    from mrlab.schemas.registry import registry
+    rng = np.random.default_rng(6)
+    cov = ellipse_coverage(256, (128, 128), (95, 95))
+    s = [series(magnitude_image(cov, 1000, 10, rng).astype(np.uint16), f"s{i}", number=i) for i in (1, 2)]
+    a = analyse_scan(s, "in_bore")
+    msgs = scan_messages(a, fallback_t0_ns=10**18)
+    assert [m[0] for m in msgs] == ["/scanner/image", "/scanner/image", "/scanner/summary"]
+    assert [m[1] for m in msgs] == [10**18, 10**18 + 10**6, 10**18 + 10**6]  # no acquisition time: fallback
+    reg = registry()
+    img = reg.message_class("foxglove.RawImage")(**msgs[0][2])
+    assert (img.width, img.height, img.encoding) == (256, 256, "mono16")
+    assert np.array_equal(np.frombuffer(img.data, "<u2").reshape(256, 256), s[0].images[0].pixels)
+    summ = reg.message_class("mrlab.ScanSummary")(**msgs[2][2])
+    assert summ.configuration == "in_bore" and summ.method == "subtraction" and math.isnan(summ.snr_change_pct)

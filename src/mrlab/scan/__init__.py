@@ -22,7 +22,7 @@ from mrlab.scan.series import (CONFIGURATIONS, ScanAnalysis, ScanImage, ScanSeri
                                ensure_same_protocol, group_series, subtraction_pair)
 from mrlab.scan.snr import (SnrResult, StackSnr, auto_rois, normalisation_factor, snr_single_image,
                             snr_smoothed, snr_stack, snr_subtraction)
-from mrlab.scan.summary import ScanSummary, raw_image_fields, summarise
+from mrlab.scan.summary import ScanSummary, raw_image_fields, scan_messages, summarise
 
 __all__ = [
     "CONFIGURATIONS", "ImageQualityThresholds", "Phantom", "PhantomGeometry", "Protocol", "ProtocolSpec",
@@ -30,5 +30,5 @@ __all__ = [
     "auto_rois", "distortion_pct", "ensure_same_protocol", "find_phantom", "group_series", "hazen_rois",
     "load_dicom", "measure_geometry", "normalisation_factor", "protocol_checks", "protocol_conformance",
     "protocol_differences", "raw_image_fields", "scan_checks", "snr_change_pct", "snr_single_image",
-    "snr_smoothed", "snr_stack", "snr_subtraction", "summarise", "subtraction_pair",
+    "scan_messages", "snr_smoothed", "snr_stack", "snr_subtraction", "summarise", "subtraction_pair",
 ]

@@ -87,3 +87,26 @@ def raw_image_fields(pixels: np.ndarray) -> dict[str, Any]:
     height, width = out.shape
     return dict(width=int(width), height=int(height), encoding=encoding,
                 step=int(width * out.itemsize), data=out.tobytes())
+
+
+def scan_messages(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,
+                  fallback_t0_ns: int = 0, slice_step_ns: int = 1_000_000) -> list[tuple[str, int, dict[str, Any]]]:
+    """(topic, log_time_ns, fields) for every image (/scanner/image, foxglove.RawImage) and
+    the summary (/scanner/summary, mrlab.ScanSummary) of one configuration.
+
+    Times are the images' acquisition times; an image without one gets fallback_t0_ns plus
+    slice_step_ns per image. RawImage's `timestamp` is left to the writer: set it from
+    log_time_ns. The summary is stamped with the last image's time.
+    """
+    out: list[tuple[str, int, dict[str, Any]]] = []
+    k = 0
+    t = fallback_t0_ns
+    for s in analysis.series:
+        for im in s.images:
+            t = im.acquired_ns if im.acquired_ns is not None else fallback_t0_ns + k * slice_step_ns
+            fields = raw_image_fields(im.pixels)
+            fields["frame_id"] = f"scanner/{analysis.configuration}/{s.series_uid}"
+            out.append(("/scanner/image", int(t), fields))
+            k += 1
+    out.append(("/scanner/summary", int(t), summarise(analysis, baseline).as_dict()))
+    return out
