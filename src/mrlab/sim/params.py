@@ -91,7 +91,7 @@ class LineGeometry:
     """Derived hydraulics of one water line of `length_m` (why: these set delay and bandwidth)."""
 
     length_m: float
-    resistance_pa_s_m3: float   # Poiseuille, 128 mu L / (pi d^4)
+    resistance_pa_s_m3: float   # Poiseuille 128 mu L / (pi d^4), times tubing.friction_factor
     inertance_pa_s2_m3: float   # rho L / A_pipe
     compliance_m3_pa: float     # water + tube wall (Korteweg), whole line
     wave_speed_m_s: float
@@ -112,7 +112,7 @@ def line_geometry(params: SimParams, length_m: float) -> LineGeometry:
     c = 1.0 / math.sqrt(fl["density_kg_m3"] * inv_k)
     return LineGeometry(
         length_m=float(length_m),
-        resistance_pa_s_m3=128.0 * fl["viscosity_pa_s"] * length_m / (math.pi * d**4),
+        resistance_pa_s_m3=tb["friction_factor"] * 128.0 * fl["viscosity_pa_s"] * length_m / (math.pi * d**4),
         inertance_pa_s2_m3=fl["density_kg_m3"] * length_m / area,
         compliance_m3_pa=compliance,
         wave_speed_m_s=c,

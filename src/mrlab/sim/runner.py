@@ -17,10 +17,11 @@ from mrlab.sim import kernel as K
 from mrlab.sim.control import AngleController, PressureFaultMonitor, angle_jacobian, angle_to_actuator
 from mrlab.sim.params import SimParams
 from mrlab.sim.robot import Robot
-from mrlab.sim.sensors import STROKE_MID_M
+from mrlab.sim.sensors import STROKE_MID_M, AngleMap
 
 MODE_MANUAL, MODE_DIGITAL, MODE_HYBRID, MODE_COLLABORATIVE = 0, 1, 2, 3
-_FAULT_BLOCK = 250  # samples per block while watching for the C2 fault
+_FAULT_BLOCK = 250
+_IMU_FIELDS = {"imu_qw": "qw", "imu_qx": "qx", "imu_qy": "qy", "imu_qz": "qz", "imu_theta": "theta_rad", "imu_phi": "phi_rad"}  # samples per block while watching for the C2 fault
 
 
 def _event(t_s: float, kind: str, text: str, severity: str = "info", duration_s: float = 0.0) -> dict:
@@ -160,7 +161,9 @@ def simulate(
         "protocol_params": _json(proto.params),
     }
     run = RunSignals.from_flat(ref.t_s, cols, metadata=meta)
-    run.topics["/needle/imu"] = TopicFrame(np.round(imu_t * 1e9).astype(np.int64), imu_cols)
+    run.topics["/needle/imu"] = TopicFrame(
+        np.round(imu_t * 1e9).astype(np.int64), {_IMU_FIELDS[k]: v for k, v in imu_cols.items()}
+    )
     run.events = sorted(events, key=lambda e: e["t_ns"])
     return run
 
@@ -172,7 +175,11 @@ def _json(d) -> str:
 
 
 def _angle_compensation(proto: Protocol, ref: Reference, robot: Robot, rec: _Recorder, arrays, rate_hz: float):
-    """C3: IMU at its rate -> PI in the angle domain -> T^-1 -> motor master setpoints."""
+    """C3: IMU at its rate -> PI in the angle domain on (FK(human master) - IMU) -> T^-1
+    -> motor master setpoints, which add their volume to the human master's.
+
+    Open loop up to the switch time runs as one block; after it, one block per IMU tick.
+    """
     sup = proto.supervision
     on_s = float(proto.params["feedback_on_s"])
     ctl = AngleController((sup["kp_theta"], sup["kp_phi"]), (sup["ki_theta"], sup["ki_phi"]), sup["limit_rad"])
@@ -181,32 +188,27 @@ def _angle_compensation(proto: Protocol, ref: Reference, robot: Robot, rec: _Rec
     idx = sensors.imu_times(ref.t_s)
     mref = arrays[2]
     afb = (ref.t_s >= on_s).astype(float)
-    imu_rows: dict[str, list] = {}
-    bounds = list(idx) + [n]
-    a = 0
+    k_on = int(np.searchsorted(ref.t_s, on_s))
     dt_imu = 1.0 / sensors.imu_rate_hz
     jac = angle_jacobian(STROKE_MID_M, STROKE_MID_M)
+    amap = AngleMap()
+    ticks = idx[idx >= k_on]
+    first = int(ticks[0]) if ticks.size else n
+    rec.run(arrays, 0, min(n, first + 1))
+    bounds = list(ticks) + [n]
     for k0, k1 in zip(bounds[:-1], bounds[1:]):
-        if k0 > a:
-            rec.run(arrays, a, k0)
-            rec.measure(a, k0)
-        # the IMU reads at sample k0 (end of that cycle)
-        rec.run(arrays, k0, k0 + 1)
-        rec.measure(k0, k0 + 1)
         o = rec.out[k0]
-        imu = sensors.imu(np.array([o[0, K.O_XS]]), np.array([o[1, K.O_XS]]))
-        for name, v in imu.items():
-            imu_rows.setdefault(name, []).append(float(v[0]))
-        if ref.t_s[k0] >= on_s:
-            meas = (imu["imu_theta"][0], imu["imu_phi"][0])
-            corr = ctl.update(dt_imu, ref.angle_ref_rad[k0], meas)
-            dq = angle_to_actuator(corr, jac)
-            mref[k0 + 1 : k1, 0] = dq[0]
-            mref[k0 + 1 : k1, 1] = dq[1]
-        a = k0 + 1
-        if k1 > a:
-            rec.run(arrays, a, k1)
-            rec.measure(a, k1)
-        a = k1
-    imu_cols = {k: np.asarray(v) for k, v in imu_rows.items()}
+        meas = sensors.imu_angles(amap, o[0, K.O_XS], o[1, K.O_XS])
+        # reference: the angle the human master commands under 1:1 transmission
+        target = amap(o[0, K.O_XH], o[1, K.O_XH])
+        corr = ctl.update(dt_imu, target, meas)
+        dq = angle_to_actuator(corr, jac)
+        mref[k0 + 1 : k1 + 1, 0] = dq[0]
+        mref[k0 + 1 : k1 + 1, 1] = dq[1]
+        if k1 + 1 > k0 + 1:
+            rec.run(arrays, k0 + 1, min(n, k1 + 1))
+    rec.measure(0, n)
+    # the IMU stream as recorded: FK of the slave at every tick (the controller's own
+    # readings were drawn from the same sensor model)
+    imu_cols = sensors.imu(rec.out[idx, 0, K.O_XS], rec.out[idx, 1, K.O_XS])
     return ref.t_s[idx], imu_cols, afb

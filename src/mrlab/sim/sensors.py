@@ -37,6 +37,31 @@ def needle_pose(slave_q1_m: np.ndarray, slave_q2_m: np.ndarray) -> dict[str, np.
     }
 
 
+class AngleMap:
+    """Needle (theta, phi) from slave displacements by bilinear interpolation of the FK on
+    a 0.5 mm grid over the stroke: ~1e-5 rad from the exact FK, ~100x faster for the
+    one-sample-at-a-time reads of a closed loop."""
+
+    def __init__(self, step_m: float = 5e-4) -> None:
+        lo, hi = _STROKE[0] - STROKE_MID_M, _STROKE[1] - STROKE_MID_M
+        self.lo, self.step = lo, step_m
+        self.n = int(np.ceil((hi - lo) / step_m)) + 1
+        g = lo + step_m * np.arange(self.n)
+        fk = forward(STROKE_MID_M + g[:, None], STROKE_MID_M + g[None, :])
+        self.theta = fk.theta_rad
+        self.phi = fk.phi_rad
+
+    def __call__(self, q1_m: float, q2_m: float) -> tuple[float, float]:
+        u = min(max((q1_m - self.lo) / self.step, 0.0), self.n - 1.000001)
+        v = min(max((q2_m - self.lo) / self.step, 0.0), self.n - 1.000001)
+        i, j = int(u), int(v)
+        a, b = u - i, v - j
+        out = []
+        for tab in (self.theta, self.phi):
+            out.append((1 - a) * ((1 - b) * tab[i, j] + b * tab[i, j + 1]) + a * ((1 - b) * tab[i + 1, j] + b * tab[i + 1, j + 1]))
+        return out[0], out[1]
+
+
 class SensorModel:
     """Noise, quantisation and the IMU's rate and bias for one run (seeded by `rng`)."""
 
@@ -54,6 +79,12 @@ class SensorModel:
         self.rng = np.random.default_rng(rng.integers(2**63))
         self._imu_last: dict[str, float] | None = None
         self._imu_next_s = 0.0
+
+    def imu_angles(self, angle_map: "AngleMap", q1_m: float, q2_m: float) -> tuple[float, float]:
+        """One IMU (theta, phi) reading for a closed loop: FK map + bias + noise."""
+        th, ph = angle_map(q1_m, q2_m)
+        g = self.rng.standard_normal(2)
+        return th + self.imu_bias_rad[0] + self.imu_noise_rad * g[0], ph + self.imu_bias_rad[1] + self.imu_noise_rad * g[1]
 
     def _quant(self, x: np.ndarray) -> np.ndarray:
         return np.round(x / self.encoder_m) * self.encoder_m if self.encoder_m > 0 else x
