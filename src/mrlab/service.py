@@ -24,6 +24,7 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.files import LocalStore
+from mrlab.validation import Validator
 
 log = logging.getLogger(__name__)
 
@@ -38,7 +39,10 @@ class Services:
         self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest)
         self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
         self._lock = threading.Lock()
+        self.validator = Validator(self.catalog, self.store)
         self.post_ingest: list[Callable[[str], None]] = []
+        if settings.auto_validate:
+            self.post_ingest.append(self.auto_validate)
 
     # -- life cycle --------------------------------------------------------------
 
@@ -81,6 +85,13 @@ class Services:
         return path
 
     # -- ingest ------------------------------------------------------------------
+
+    def auto_validate(self, run_id: str) -> None:
+        """Validate a new run under the configured (or latest) spec; never fails the ingest."""
+        try:
+            self.validator.validate(run_id, spec_version=self.settings.spec_version)
+        except MrlabError as exc:
+            log.warning("automatic validation of %s failed: %s", run_id, exc)
 
     def _after_ingest(self, run_id: str) -> None:
         for hook in self.post_ingest:

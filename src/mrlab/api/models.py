@@ -128,3 +128,41 @@ class Health(BaseModel):
     version: str
     catalog: str
     adapter: str
+
+
+class VerdictOut(BaseModel):
+    check_id: str
+    spec_ids: list[str] = Field(description="SPECS.md IDs the check comes from")
+    status: str = Field(description="pass | fail | inconclusive")
+    value: float | None = Field(description="Measured value, in `unit`")
+    threshold: float | None
+    unit: str | None = Field(description="SI unit token of value and threshold")
+    margin: float | None = Field(description="Signed distance to the threshold; positive = inside spec")
+    window_start_s: float | None = Field(description="Evidence window start, s of run time")
+    window_end_s: float | None
+    reason: str | None = Field(description="Why; always given for fail and inconclusive")
+    details: dict = Field(default_factory=dict)
+
+
+class ValidationOut(BaseModel):
+    id: int
+    run_id: str
+    spec_version: str
+    spec_digest: str
+    kind: str | None
+    kind_detected: bool = Field(description="True when the kind was recognised from the signals")
+    detection_reason: str | None
+    status: str
+    counts: dict[str, int]
+    created_at: str
+    cached: bool = False
+    baseline_run: str | None = None
+    verdicts: list[VerdictOut]
+
+
+class VerdictsOut(BaseModel):
+    run_id: str
+    verdict: str | None
+    spec_version: str | None
+    latest: ValidationOut | None
+    history: list[ValidationOut] = Field(description="Every validation, newest first")

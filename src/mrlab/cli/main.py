@@ -13,6 +13,7 @@ COMMAND_MODULES: list[str] = [
     "mrlab.cli.serve",
     "mrlab.cli.runs",
     "mrlab.cli.tokens",
+    "mrlab.cli.validate",
 ]
 
 

@@ -1,0 +1,86 @@
+"""Validation history in the catalog: one Validation per (run, spec version, spec
+digest) with its verdict rows; the run keeps its latest overall verdict. Re-validating
+under a new spec version adds history, never replaces it."""
+
+from __future__ import annotations
+
+import json
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session, selectinload
+
+from mrlab.store.catalog.models import Run, Validation, VerdictRow
+
+
+def save_validation(s: Session, run_id: str, result, spec_digest: str) -> Validation:
+    """Store a `ValidationResult` (mrlab.validate) and update the run's latest verdict."""
+    counts = result.counts()
+    v = Validation(run_id=run_id, spec_version=result.spec_version, spec_digest=spec_digest, kind=result.kind,
+                   kind_detected=result.kind_detected, detection_reason=result.detection_reason,
+                   overall=result.status, n_pass=counts["pass"], n_fail=counts["fail"],
+                   n_inconclusive=counts["inconclusive"])
+    for verdict in result.verdicts:
+        d = verdict.to_dict()
+        v.verdicts.append(VerdictRow(
+            run_id=run_id, check_id=d["check_id"], spec_ids=",".join(d["spec_ids"]), status=d["status"],
+            value=d["value"], threshold=d["threshold"], unit=d["unit"], margin=d["margin"],
+            window_start_s=d["window_start_s"], window_end_s=d["window_end_s"], reason=d["reason"] or None,
+            details_json=json.dumps(d["details"], sort_keys=True)))
+    s.add(v)
+    run = s.get(Run, run_id)
+    run.verdict = result.status
+    run.spec_version = result.spec_version
+    if run.kind is None or run.kind_detected:
+        run.kind, run.kind_detected = result.kind, result.kind_detected
+    return v
+
+
+def cached_validation(s: Session, run_id: str, spec_version: str, spec_digest: str) -> Validation | None:
+    """The newest validation of this run under exactly this spec text, if any."""
+    return s.scalar(
+        select(Validation)
+        .where(Validation.run_id == run_id, Validation.spec_version == spec_version, Validation.spec_digest == spec_digest)
+        .options(selectinload(Validation.verdicts))
+        .order_by(Validation.id.desc())
+        .limit(1)
+    )
+
+
+def history(s: Session, run_id: str, spec_version: str | None = None) -> list[Validation]:
+    """Every validation of a run, newest first."""
+    q = select(Validation).where(Validation.run_id == run_id).options(selectinload(Validation.verdicts))
+    if spec_version:
+        q = q.where(Validation.spec_version == spec_version)
+    return list(s.scalars(q.order_by(Validation.id.desc())).all())
+
+
+def validation_dict(v: Validation) -> dict:
+    """A stored validation as plain JSON (the shape of `ValidationResult.to_dict`)."""
+    return {
+        "id": v.id,
+        "run_id": v.run_id,
+        "spec_version": v.spec_version,
+        "spec_digest": v.spec_digest,
+        "kind": v.kind,
+        "kind_detected": v.kind_detected,
+        "detection_reason": v.detection_reason,
+        "status": v.overall,
+        "counts": {"pass": v.n_pass, "fail": v.n_fail, "inconclusive": v.n_inconclusive},
+        "created_at": v.created_at.isoformat(),
+        "verdicts": [
+            {
+                "check_id": r.check_id,
+                "spec_ids": r.spec_ids.split(",") if r.spec_ids else [],
+                "status": r.status,
+                "value": r.value,
+                "threshold": r.threshold,
+                "unit": r.unit,
+                "margin": r.margin,
+                "window_start_s": r.window_start_s,
+                "window_end_s": r.window_end_s,
+                "reason": r.reason,
+                "details": json.loads(r.details_json or "{}"),
+            }
+            for r in v.verdicts
+        ],
+    }

@@ -1,0 +1,104 @@
+"""Validating stored runs: load the MCAP, find the baseline, run the pure engine
+(`mrlab.validate`), keep the result in the catalog and as verdict events in a sidecar
+MCAP (`runs/<id>.verdicts.mcap`) that dashboards show at their time windows."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+from sqlalchemy import select
+
+from mrlab.errors import NotFound
+from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.models import Run, RunTag
+from mrlab.store.catalog.runs import get_run, run_metadata
+from mrlab.store.files import LocalStore
+from mrlab.store.runfile import load_run
+from mrlab.store.verdicts import cached_validation, save_validation, validation_dict
+
+
+def spec_digest(spec) -> str:
+    """SHA-256 of the spec file text: a verdict is cached per (run, exact spec)."""
+    return hashlib.sha256(Path(spec.source).read_bytes()).hexdigest() if spec.source else spec.version
+
+
+class Validator:
+    """Validates catalogued runs; shared by REST, CLI, ingest hooks and nightly reports."""
+
+    def __init__(self, catalog: Catalog, store: LocalStore) -> None:
+        self.catalog = catalog
+        self.store = store
+
+    def validate(self, run_id: str, *, spec_version: str | None = None, force: bool = False) -> dict:
+        """The run's validation under `spec_version` (latest if None); cached unless `force`."""
+        from mrlab.validate import load_spec, validate_run
+
+        spec = load_spec(spec_version)
+        digest = spec_digest(spec)
+        with self.catalog.session() as s:
+            run = get_run(s, run_id)
+            if not force:
+                hit = cached_validation(s, run_id, spec.version, digest)
+                if hit is not None:
+                    return validation_dict(hit) | {"cached": True}
+            path = self.store.data_dir / run.mcap_path
+            meta = run_metadata(run)
+            kind = run.kind if not run.kind_detected else None
+            baseline_id = self._baseline_id(s, run, meta)
+        signals = load_run(path)
+        signals.metadata.update({k: v for k, v in meta.items() if k not in signals.metadata})
+        baseline = None
+        if baseline_id is not None:
+            with self.catalog.session() as s:
+                bpath = self.store.data_dir / get_run(s, baseline_id).mcap_path
+            baseline = load_run(bpath)
+        result = validate_run(signals, spec, kind=kind, baseline=baseline)
+        self._write_sidecar(run_id, signals.t0_ns, result)
+        with self.catalog.session() as s:
+            v = save_validation(s, run_id, result, digest)
+            s.flush()
+            out = validation_dict(v)
+        out["cached"] = False
+        if baseline_id:
+            out["baseline_run"] = baseline_id
+        return out
+
+    @staticmethod
+    def _baseline_id(s, run: Run, meta: dict[str, str]) -> str | None:
+        """The run named by `baseline_run`, else the newest same-rig, same-kind run tagged 'baseline'."""
+        named = meta.get("baseline_run")
+        if named:
+            if s.get(Run, named) is None:
+                raise NotFound(f"baseline run {named!r} of {run.id!r} does not exist")
+            return named
+        if "baseline" in {t.tag for t in run.tags}:
+            return None
+        return s.scalar(
+            select(Run.id).where(Run.rig == run.rig, Run.kind == run.kind, Run.id != run.id,
+                                 Run.id.in_(select(RunTag.run_id).where(RunTag.tag == "baseline")))
+            .order_by(Run.start_ns.desc()).limit(1)
+        )
+
+    def _write_sidecar(self, run_id: str, t0_ns: int, result) -> Path:
+        """Verdicts as /validation/verdicts messages at their windows' start times."""
+        from mrlab.schemas import registry
+        from mrlab.store.mcap.writer import RunMcapWriter
+
+        reg = registry()
+        cls = reg.message_class("mrlab.Verdict")
+        final = self.store.runs_dir / f"{run_id}.verdicts.mcap"
+        with self.store.writing(final) as fh:
+            w = RunMcapWriter(fh)
+            cid = w.register_topic("/validation/verdicts")
+            rows = []
+            for v in result.verdicts:
+                start = v.window_start_s if math.isfinite(v.window_start_s) else 0.0
+                rows.append((t0_ns + int(round(start * 1e9)), cls(**v.message_fields()).SerializeToString()))
+            for t, data in sorted(rows, key=lambda r: r[0]):
+                w.write_message(cid, t, data)
+            w.add_metadata("mrlab.validation", {"run_id": run_id, "spec_version": result.spec_version,
+                                                "status": result.status})
+            w.finish()
+        return final
