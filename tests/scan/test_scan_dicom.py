@@ -241,3 +241,13 @@ def test_more_than_two_series_is_refused_with_a_listing():
     s = [replace(im, series_uid=f"u{k}", series_number=k, source=f"f{k}.dcm") for k in range(3)]
     with pytest.raises(BadUpload, match=r"got 3: #0 .*#2"):
         subtraction_pair(group_series(s))
+
+
+def test_small_image_gets_a_clear_roi_error_and_given_rois_work():
+    from mrlab.scan.phantom import Roi
+    series = group_series(load_dicom(local("MR_small.dcm")))  # 64x64: the +-50 px layout cannot fit
+    with pytest.raises(BadUpload, match="five-ROI layout .* does not fit"):
+        analyse_scan(series, "baseline")
+    a = analyse_scan(series, "baseline", rois=[Roi(27, 27, 10, 10)])
+    assert "smoothed_subtraction" in a.snr
+    assert any("normalised SNR not computed" in n and "bandwidth" in n for n in a.notes)  # no PixelBandwidth

@@ -16,7 +16,7 @@ import numpy as np
 
 from mrlab.errors import BadUpload
 from mrlab.scan.distortion import PhantomGeometry, measure_geometry
-from mrlab.scan.phantom import Phantom, PhantomShape, Roi, shape_for_orientation
+from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, shape_for_orientation
 from mrlab.scan.protocol import Protocol, protocol_differences
 from mrlab.scan.snr import (SnrResult, auto_rois, normalisation_factor, snr_single_image,
                             snr_smoothed, snr_subtraction)
@@ -191,11 +191,16 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
         shp = shape or shape_for_orientation(proto.orientation)
     except ValueError:
         shp = "circle"
-        notes.append(f"oblique orientation: phantom treated as a circle")
+        notes.append(f"{proto.orientation} orientation: phantom centre taken from its enclosing circle")
     try:
-        phantom, auto = auto_rois(img1.pixels, shp)
+        phantom = find_phantom(img1.pixels, shp)
     except ValueError as exc:
         raise BadUpload(f"phantom not found: {exc}", file=img1.source) from exc
+    if rois is None:
+        try:
+            _, auto = auto_rois(img1.pixels, shp)
+        except ValueError as exc:
+            raise BadUpload(str(exc), file=img1.source) from exc
     use = list(rois) if rois is not None else auto
     if rois is not None:
         if not use:

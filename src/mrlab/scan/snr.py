@@ -77,7 +77,12 @@ def auto_rois(image: np.ndarray, shape: PhantomShape) -> tuple[Phantom, list[Roi
     """Find the phantom and place hazen's five 20x20 px ROIs on it."""
     phantom = find_phantom(image, shape)
     rois = hazen_rois(phantom.centre_px)
-    _check_rois(rois, np.shape(image), "automatic ROIs (phantom too close to the image edge)")
+    try:
+        _check_rois(rois, np.shape(image), "rois")
+    except ValueError as exc:
+        raise ValueError(f"the five-ROI layout (20 px squares at the centre and +-40 px diagonals) does not "
+                         f"fit around the phantom centre {phantom.centre_px} (row, col): {exc}; "
+                         "give the ROIs explicitly") from exc
     return phantom, rois
 
 
