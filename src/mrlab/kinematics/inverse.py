@@ -3,7 +3,7 @@
 The needle's spin is the one unknown: for a trial coupler heading psi (or needle spin
 gamma0, Algorithm 1) the pivot-arm chain and the link-1 body are fixed in closed form,
 and rail 1 must then lie at y = -l_{1-2}/2; the residual of that is `e`. The batched
-solver runs a bracketed Newton on psi for all samples at once from a fitted start;
+solver runs a bracketed Newton on psi for all samples at once from a tabled start;
 `inverse_paper` is the paper's Algorithm 1 (BFGS with a Wolfe line search on
 f(gamma0) = e^2), one target at a time.
 """
@@ -47,6 +47,23 @@ def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry):
     return e, b1x + g.rail_offset_m, b2x + g.rail_offset_m
 
 
+def _e_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
+    """Rail-1 residual only (the Newton iterations' hot path; same algebra as _closure)."""
+    cv, sv = math.cos(g.coupler_angle_rad), math.sin(g.coupler_angle_rad)
+    rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
+    rho2 = 0.5 * g.coupler_m * sv - g.coupler_arm_m * cv
+    lh = g.handle_offset_m
+    cpsi, spsi = np.cos(psi), np.sin(psi)
+    ne = nx * cpsi + ny * spsi
+    inv = lh / np.sqrt(nz * nz + ne * ne)  # lh * |x6| normaliser
+    # s = (Lz - Sz + lh x6z) / nz; fy = s ny - lh x6y; e = fy - rho1 u1y - rho2 u1x + l12/2
+    s = ((g.plane_offset_m - g.pivot_z_m) - ne * inv) * inv_nz
+    e = s * ny - nz * spsi * inv
+    e -= (rho1 * cv + rho2 * sv) * cpsi + (rho1 * sv - rho2 * cv) * spsi
+    e += 0.5 * g.rail_separation_m
+    return e
+
+
 def _residual_psi(nx, ny, nz, psi, g: Geometry):
     cpsi, spsi = np.cos(psi), np.sin(psi)
     ne = nx * cpsi + ny * spsi
@@ -66,7 +83,10 @@ def residual_gamma0(alpha: float, beta: float, gamma0, geometry: Geometry | None
 
 @dataclass(frozen=True)
 class _Start:
-    coef: np.ndarray  # cubic in (alpha, beta) -> psi
+    table: np.ndarray  # psi on a regular (alpha, beta) grid, for a bilinear start
+    alpha0: float
+    beta0: float
+    step: float
     psi_lo: float
     psi_hi: float
     grid_q1: np.ndarray
@@ -74,34 +94,77 @@ class _Start:
     grid_axis: np.ndarray
 
 
-def _poly_terms(a, b):
-    return [np.ones_like(a), a, b, a * a, a * b, b * b, a**3, a * a * b, a * b * b, b**3]
+def _bisect_psi(nx, ny, nz, lo: float, hi: float, g: Geometry, iterations: int = 60):
+    """psi with e(psi) = 0 by plain bisection on [lo, hi]; NaN where e keeps its sign."""
+    inv_nz = 1.0 / nz
+    a = np.full(nx.shape, lo)
+    b = np.full(nx.shape, hi)
+    ea = _e_psi(nx, ny, nz, inv_nz, a, g)
+    eb = _e_psi(nx, ny, nz, inv_nz, b, g)
+    root = np.sign(ea) * np.sign(eb) < 0
+    for _ in range(iterations):
+        m = 0.5 * (a + b)
+        em = _e_psi(nx, ny, nz, inv_nz, m, g)
+        left = np.sign(em) == np.sign(ea)
+        a, ea = np.where(left, m, a), np.where(left, em, ea)
+        b = np.where(left, b, m)
+    return np.where(root, 0.5 * (a + b), np.nan)
 
 
 @lru_cache(maxsize=8)
 def _start(g: Geometry) -> _Start:
-    """Fitted start for psi, its bracket, and a coarse FK grid for nearest-pose search."""
+    """Bracket and start table for psi, and a coarse FK grid for the nearest-pose search.
+
+    The table holds the closure root psi(alpha, beta) on a 1-deg-ish grid covering the
+    workspace with a margin (solved once by bisection); nodes without a root take the
+    nearest node's value, which is only ever a start for Newton."""
     q = np.linspace(g.stroke_min_m, g.stroke_max_m, 81)
     q1, q2 = (m.ravel() for m in np.meshgrid(q, q, indexing="ij"))
     fk = forward(q1, q2, geometry=g)
-    terms = np.stack(_poly_terms(fk.alpha_rad, fk.beta_rad), axis=1)
-    coef, *_ = np.linalg.lstsq(terms, fk.psi_rad, rcond=None)
     margin = 0.35
-    axis = -fk.needle_dir
-    return _Start(coef, float(fk.psi_rad.min() - margin), float(fk.psi_rad.max() + margin), q1, q2, axis)
+    psi_lo, psi_hi = float(fk.psi_rad.min() - margin), float(fk.psi_rad.max() + margin)
+    step = math.radians(1.0)
+    alpha0 = float(fk.alpha_rad.min()) - 0.2
+    beta0 = float(fk.beta_rad.min()) - 0.2
+    na = int((fk.alpha_rad.max() + 0.2 - alpha0) / step) + 2
+    nb = int((fk.beta_rad.max() + 0.2 - beta0) / step) + 2
+    ga, gb = np.meshgrid(alpha0 + step * np.arange(na), beta0 + step * np.arange(nb), indexing="ij")
+    nx, ny, nz = np.sin(gb), -np.sin(ga) * np.cos(gb), np.cos(ga) * np.cos(gb)
+    table = _bisect_psi(nx, ny, nz, psi_lo, psi_hi, g)
+    good = np.isfinite(table)
+    if not good.all():
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(np.stack([ga[good], gb[good]], axis=1))
+        _, nearest = tree.query(np.stack([ga[~good], gb[~good]], axis=1))
+        table[~good] = table[good][nearest]
+    return _Start(table, alpha0, beta0, step, psi_lo, psi_hi, q1, q2, -fk.needle_dir)
 
 
-def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 6):
-    """Batched bracketed Newton on psi; returns (q1, q2, converged)."""
+def _initial_psi(alpha, beta, st: _Start):
+    """Bilinear interpolation in the start table (clamped at its edges)."""
+    na, nb = st.table.shape
+    fa = np.clip((alpha - st.alpha0) / st.step, 0.0, na - 1.000001)
+    fb = np.clip((beta - st.beta0) / st.step, 0.0, nb - 1.000001)
+    ia, ib = fa.astype(np.intp), fb.astype(np.intp)
+    ta, tb = fa - ia, fb - ib
+    flat = st.table.ravel()
+    k = ia * nb + ib
+    p00, p01, p10, p11 = flat[k], flat[k + 1], flat[k + nb], flat[k + nb + 1]
+    return (p00 * (1 - tb) + p01 * tb) * (1 - ta) + (p10 * (1 - tb) + p11 * tb) * ta
+
+
+def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 3):
+    """Batched bracketed Newton on psi; returns (q1, q2, reachable)."""
     st = _start(g)
     alpha = np.arctan2(-ny, nz)
     beta = np.arctan2(nx, np.sqrt(ny * ny + nz * nz))
-    psi = sum(c * t for c, t in zip(st.coef, _poly_terms(alpha, beta)))
-    psi = np.clip(psi, st.psi_lo, st.psi_hi)
+    psi = _initial_psi(alpha, beta, st)
     h = 1e-7
+    inv_nz = 1.0 / nz
     for _ in range(iterations):
-        e0 = _residual_psi(nx, ny, nz, psi, g)[0]
-        e1 = _residual_psi(nx, ny, nz, psi + h, g)[0]
+        e0 = _e_psi(nx, ny, nz, inv_nz, psi, g)
+        e1 = _e_psi(nx, ny, nz, inv_nz, psi + h, g)
         with np.errstate(divide="ignore", invalid="ignore"):
             psi = np.clip(psi - e0 * h / (e1 - e0), st.psi_lo, st.psi_hi)
     e, q1, q2 = _residual_psi(nx, ny, nz, psi, g)
@@ -109,23 +172,11 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 6):
     if bad.any():  # bisection on the bracket for the samples Newton did not settle
         idx = np.flatnonzero(bad)
         bx, by, bz = nx[idx], ny[idx], nz[idx]
-        lo = np.full(idx.size, st.psi_lo)
-        hi = np.full(idx.size, st.psi_hi)
-        elo = _residual_psi(bx, by, bz, lo, g)[0]
-        ehi = _residual_psi(bx, by, bz, hi, g)[0]
-        has_root = np.sign(elo) != np.sign(ehi)
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            em = _residual_psi(bx, by, bz, mid, g)[0]
-            left = np.sign(em) == np.sign(elo)
-            lo, elo = np.where(left, mid, lo), np.where(left, em, elo)
-            hi = np.where(left, hi, mid)
-        mid = 0.5 * (lo + hi)
-        em, bq1, bq2 = _residual_psi(bx, by, bz, mid, g)
-        ok = has_root & (np.abs(em) < 1e-10)
+        root = _bisect_psi(bx, by, bz, st.psi_lo, st.psi_hi, g)
+        em, bq1, bq2 = _residual_psi(bx, by, bz, root, g)
+        ok = np.abs(em) < 1e-10
         q1[idx] = np.where(ok, bq1, np.nan)
         q2[idx] = np.where(ok, bq2, np.nan)
-        e[idx] = np.where(ok, em, np.nan)
     smin, smax = g.stroke_min_m - _STROKE_TOL_M, g.stroke_max_m + _STROKE_TOL_M
     with np.errstate(invalid="ignore"):
         reachable = (q1 >= smin) & (q1 <= smax) & (q2 >= smin) & (q2 <= smax)
@@ -219,7 +270,7 @@ def inverse_axis(axis, *, geometry: Geometry | None = None, on_unreachable: str 
 def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise"):
     """Strokes (q1_m, q2_m) for needle azimuth/elevation in the mount frame (broadcast).
 
-    Batched: a fitted start and 6 Newton steps on all samples at once (bisection on the
+    Batched: a tabled start and 3 Newton steps on all samples at once (bisection on the
     bracket for any that do not settle); |IK(FK(q)) - q| < 1e-9 m over the stroke box."""
     theta, phi = np.broadcast_arrays(np.asarray(theta_rad, dtype=float), np.asarray(phi_rad, dtype=float))
     if not (np.isfinite(theta).all() and np.isfinite(phi).all()):
