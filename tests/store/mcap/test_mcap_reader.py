@@ -230,3 +230,19 @@ def test_files_without_indexes_are_read_by_scan(tmp_path: Path) -> None:
         fr = read_topic(path, "/lines/pressure", T0_NS + 5 * MS, T0_NS + 8 * MS)
         np.testing.assert_array_equal(fr.columns["line1_pa"], [6.0, 7.0, 8.0])
         assert read_summary(path).channel("/lines/pressure").message_count == 30
+
+
+def test_unregistered_protobuf_topic_decodes_with_the_files_own_schema(tmp_path: Path) -> None:
+    reg = registry()
+    cls = reg.message_class("mrlab.NeedleLoad")
+    path = tmp_path / "rig.mcap"
+    with open(path, "wb") as f:
+        w = RunMcapWriter(f)
+        cid = w.add_channel("/rig/extra_load", message_encoding="protobuf", schema_name="mrlab.NeedleLoad",
+                            schema_encoding="protobuf", schema_data=reg.schema_data("mrlab.NeedleLoad"))
+        for i in range(5):
+            w.write_message(cid, T0_NS + i, cls(force_n=i * 0.5).SerializeToString())
+        w.finish()
+    fr = read_topic(path, "/rig/extra_load")
+    np.testing.assert_array_equal(fr.columns["force_n"], np.arange(5) * 0.5)
+    assert fr.columns["deflection_m"].dtype == np.float64

@@ -177,3 +177,17 @@ def test_every_compression_reads_back(write_run, compression: str) -> None:
     assert {ci.compression for ci in _mcap(path).get_summary().chunk_indexes} == {compression}
     back = read_topic(path, "/lines/pressure")
     np.testing.assert_array_equal(back.columns["line2_pa"], -np.arange(2000.0) - 1)
+
+
+def test_threaded_compression_writes_the_same_bytes(tmp_path: Path) -> None:
+    frames = ramp_frames(20_000)
+    out = {}
+    for threads in (1, 2):
+        buf = io.BytesIO()
+        w = RunMcapWriter(buf, chunk_size=1 << 14, threads=threads)
+        w.write_frames(frames)
+        w.flush()
+        w.write_frames(ramp_frames(100, t0_ns=T0_NS + 10**11))
+        w.finish()
+        out[threads] = buf.getvalue()
+    assert out[1] == out[2]

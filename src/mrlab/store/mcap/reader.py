@@ -400,14 +400,21 @@ class McapFile:
         """Per channel, per chunk touched: (log_time u64, records buffer u8, offsets i64)
         of the messages in [start_ns, end_ns), located by message index; only chunks that
         overlap the window and hold one of the channels are decompressed."""
-        lo, hi = _window(start_ns, end_ns)
         want = list(channel_ids)
         out: dict[int, list] = {cid: [] for cid in want}
+        for cid, part in self.iter_gather(want, start_ns, end_ns):
+            out[cid].append(part)
+        return out
+
+    def iter_gather(self, channel_ids: Iterable[int], start_ns: int | None = None, end_ns: int | None = None) -> Iterator[tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+        """`gather`, one chunk at a time: (channel id, (log_time, buffer, offsets))."""
+        lo, hi = _window(start_ns, end_ns)
+        want = list(channel_ids)
         if not self.summary.indexed:
             for cid, t, data in self._scan_messages(set(want), lo, hi):
                 arr = np.frombuffer(data, dtype=np.uint8)
-                out[cid].append((np.asarray([t], dtype=np.uint64), arr, np.zeros(1, dtype=np.int64)))
-            return out
+                yield cid, (np.asarray([t], dtype=np.uint64), arr, np.zeros(1, dtype=np.int64))
+            return
         for ci in self.summary.chunk_indexes:
             if ci.message_end_time < lo or ci.message_start_time >= hi:
                 continue
@@ -426,8 +433,7 @@ class McapFile:
                 offs = entries[:, 1].astype(np.int64)
                 if offs.size and int(offs.max()) + rec.MESSAGE_HEADER > buf.size:
                     raise self._corrupt(f"message index of channel {cid} points past chunk at byte {ci.chunk_start_offset}")
-                out[cid].append((entries[:, 0], buf, offs))
-        return out
+                yield cid, (entries[:, 0], buf, offs)
 
     def _scan_messages(self, channel_ids: set[int] | None, lo: int, hi: int) -> Iterator[tuple[int, int, bytes]]:
         """(channel id, log time, whole Message record) by a sequential scan, file order."""
@@ -686,14 +692,13 @@ def iter_blocks(
 
 def read_raw_messages(path: str | os.PathLike, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> Iterator[tuple[int, bytes]]:
     """(log_time_ns, data) of every message on `topic` in [start_ns, end_ns), any
-    encoding (passthrough channels), in log-time order within each chunk."""
+    encoding (passthrough channels). Streams one chunk at a time; log-time order within
+    each chunk, and overall for files whose chunks do not overlap in time (run files)."""
     with McapFile(path, require_summary=False, channel_times=False) as mf:
         ids = [i.id for i in mf.summary.channels_on(topic)]
         if not ids:
             mf.summary.channel(topic)
-        gathered = mf.gather(ids, start_ns, end_ns)
-        parts = [p for cid in ids for p in gathered[cid]]
-        t, _, msgs = _records_to_arrays(parts, None)
-        order = np.argsort(t, kind="stable")
-        for i in order.tolist():
-            yield int(t[i]), msgs[i]
+        for _, part in mf.iter_gather(ids, start_ns, end_ns):
+            t, _, msgs = _records_to_arrays([part], None)
+            for i in np.argsort(t, kind="stable").tolist():
+                yield int(t[i]), msgs[i]
