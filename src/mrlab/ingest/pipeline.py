@@ -192,7 +192,7 @@ class Ingestor:
         tb = TimeBase(meta.clock_epoch_ns, default_epoch_ns=time.time_ns() // 10**9 * 10**9)
         fields: dict[str, set[str]] = {}
         with open(tmp, "wb") as fh:
-            writer = RunMcapWriter(fh, compression_level=COMPRESSION_LEVEL)
+            writer = RunMcapWriter(fh, compression_level=COMPRESSION_LEVEL, threads=2)
             # parse (pyarrow) and encode/compress (numpy, zstd) overlap on two cores
             for frames in prefetch(iter_frames(source, maps, file=up.filename, timebase=tb), depth=2):
                 for topic, frame in frames.items():
