@@ -150,3 +150,18 @@ def test_stack_matches_the_per_image_functions(pair):
         snr_stack(s1, s2[:1], "circle")
     blank = snr_stack(np.zeros((1, 64, 64)), None, "circle")  # no phantom: NaN and a note, not a pass
     assert np.isnan(blank.smoothed_subtraction[0]) and "slice 0" in blank.notes[0]
+
+
+def test_stack_of_integer_images_matches_analysis_of_each():
+    """Integer stacks take the same (integer) phantom-detection path as single images."""
+    from mrlab.scan.snr import snr_stack
+    rng = np.random.default_rng(4)
+    cov = ellipse_coverage(256, (131.5, 125.2), (92, 92))
+    s1 = np.stack([magnitude_image(cov, 900, 9, rng) for _ in range(3)]).round().astype(np.uint16)
+    s2 = np.stack([magnitude_image(cov, 900, 9, rng) for _ in range(3)]).round().astype(np.uint16)
+    st = snr_stack(s1, s2, "circle")
+    for k in range(3):
+        _, rois = auto_rois(s1[k], "circle")
+        assert tuple(st.centres_px[k]) == (rois[0].row0 + 10, rois[0].col0 + 10)
+        assert st.subtraction[k] == pytest.approx(snr_subtraction(s1[k], s2[k], rois).snr, rel=1e-12)
+        assert st.smoothed_subtraction[k] == pytest.approx(snr_smoothed(s1[k], rois).snr, rel=1e-12)

@@ -89,29 +89,48 @@ def shape_for_orientation(orientation: str) -> PhantomShape:
     raise ValueError(f"orientation must be transverse, sagittal or coronal, got {orientation!r}")
 
 
-def li_threshold(values: np.ndarray, initial: float | None = None) -> float:
-    """Li's iterative minimum cross-entropy threshold (as skimage.filters.threshold_li)."""
+def li_threshold(values: np.ndarray, initial: float | None = None,
+                 initial_quantile: float | None = None) -> float:
+    """Li's iterative minimum cross-entropy threshold (as skimage.filters.threshold_li).
+
+    The start is `initial`, else the `initial_quantile` of the values, else their mean.
+    One sort serves the tolerance (half the smallest gap between distinct values), the
+    quantile and, through cumulative sums, every iteration's class means in O(log n).
+    """
     v = np.asarray(values, dtype=np.float64).ravel()
-    v = v[np.isfinite(v)]
+    v = np.sort(v[np.isfinite(v)])
     if v.size == 0:
         raise ValueError("values: no finite pixels to threshold")
-    uniq = np.unique(v)
-    if uniq.size < 2:
+    gaps = np.diff(v)
+    gaps = gaps[gaps > 0]
+    if gaps.size == 0:
         raise ValueError("values: image is constant, no phantom to find")
-    vmin = uniq[0]
+    vmin = v[0]
     v = v - vmin
-    tol = float(np.min(np.diff(uniq))) / 2
-    t_next = float(np.mean(v)) if initial is None else float(initial) - vmin
+    tol = float(gaps.min()) / 2
+    csum = np.cumsum(v)
+    total, n = csum[-1], v.size
+    if initial is not None:
+        t_next = float(initial) - vmin
+    elif initial_quantile is not None:
+        if not 0 <= initial_quantile <= 1:
+            raise ValueError(f"initial_quantile must be in [0, 1], got {initial_quantile}")
+        pos = initial_quantile * (n - 1)  # numpy's default (linear) quantile
+        lo = int(np.floor(pos))
+        hi = min(lo + 1, n - 1)
+        t_next = float(v[lo] + (pos - lo) * (v[hi] - v[lo]))
+    else:
+        t_next = float(total / n)
     t_curr = -2 * tol
     for _ in range(1000):
         if abs(t_next - t_curr) <= tol:
             break
         t_curr = t_next
-        fore = v > t_curr
-        if not fore.any() or fore.all():
+        k = int(np.searchsorted(v, t_curr, side="right"))  # v[:k] <= t: background
+        if k == 0 or k == n:
             break
-        mean_fore = v[fore].mean()
-        mean_back = v[~fore].mean()
+        mean_back = csum[k - 1] / k
+        mean_fore = (total - csum[k - 1]) / (n - k)
         if mean_back == 0:
             break
         t_next = (mean_back - mean_fore) / (np.log(mean_back) - np.log(mean_fore))
@@ -124,7 +143,9 @@ def phantom_mask(image: np.ndarray) -> tuple[np.ndarray, float]:
     blurred = ndimage.gaussian_filter(
         img, _BLUR_SIGMA_PX, mode="mirror", truncate=_BLUR_RADIUS_PX / _BLUR_SIGMA_PX
     )
-    thr = li_threshold(blurred, initial=float(np.quantile(blurred, 0.5)))
+    if np.issubdtype(np.asarray(image).dtype, np.integer):
+        blurred = np.rint(blurred)  # cv2 blurs integer images into the same integer type
+    thr = li_threshold(blurred, initial_quantile=0.5)  # hazen starts Li at the median
     fore = blurred > thr
     labels, n = ndimage.label(fore)
     if n == 0:

@@ -238,9 +238,10 @@ def snr_stack(stack1: np.ndarray, stack2: np.ndarray | None, shape: PhantomShape
     centres = np.full((n, 2), -1, dtype=np.int64)
     notes = []
     for k in range(n):
-        img = s1[k].astype(np.float64)
+        raw = s1[k]
+        img = raw.astype(np.float64)
         try:
-            phantom, rois = auto_rois(img, shape)
+            phantom, rois = auto_rois(raw, shape)  # raw dtype: integer images blur as hazen's do
         except ValueError as exc:
             notes.append(f"slice {k}: {exc}")
             continue
