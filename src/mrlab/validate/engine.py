@@ -41,10 +41,11 @@ def validate_run(
         raise TypeError(f"run must be RunSignals, got {type(run).__name__}")
     k, detected, reason = resolve_kind(run, kind)
     verdicts = []
+    cache: dict = {}
     for name, group in spec.groups.items():
         if not group.applies_to(k):
             continue
-        ctx = Context(run, group, spec, k, baseline)
+        ctx = Context(run, group, spec, k, baseline, cache=cache)
         try:
             CHECKS[name].fn(ctx)
         except (ValueError, ArithmeticError) as exc:

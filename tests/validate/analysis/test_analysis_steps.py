@@ -48,6 +48,10 @@ def test_saturation_flat_top_detected_only_on_noisy_signal():
     assert not saturation(x).saturated
     _, held = synth.staircase(FS, n_steps=5)  # noise-free simulated holds: not saturation
     assert not saturation(held).saturated
+    trap = synth.trapezoid(t, pk_pk=0.03, period_s=5.0)  # noise-free flat tops: not saturation
+    assert not saturation(trap).saturated
+    assert saturation(trap + rng.normal(0, 1e-5, t.size)).fraction == 0.0  # noisy flats are not exact
+    assert not saturation(np.full(100, 3.0)).saturated
 
 
 def test_nonfinite_fraction():

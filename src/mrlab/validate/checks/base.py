@@ -32,6 +32,7 @@ class Context:
     kind: str
     baseline: RunSignals | None = None
     out: list[Verdict] = field(default_factory=list)
+    cache: dict[str, np.ndarray] = field(default_factory=dict)
 
     # -- signals -----------------------------------------------------------------------
     def has(self, *signals: str) -> bool:
@@ -41,7 +42,19 @@ class Context:
         return [s for s in signals if not self.run.has(s)]
 
     def sig(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        return self.run.signal(name)
+        """(t_s, values) of a signal by flat name; each topic's time column is converted
+        to seconds once and shared through `cache` (one cache for all groups of a run)."""
+        from mrlab.schemas import registry
+
+        hit = registry().signals.get(name)
+        frame = self.run.topics.get(hit[0].topic) if hit else None
+        if hit is None or frame is None or hit[1].name not in frame.columns:
+            return self.run.signal(name)  # raises the KeyError that names what is missing
+        key = "t:" + hit[0].topic
+        t = self.cache.get(key)
+        if t is None:
+            t = self.cache[key] = (frame.t_ns - self.run.t0_ns) / 1e9
+        return t, frame.columns[hit[1].name]
 
     def param(self, key: str) -> Any:
         return self.group.param(key)

@@ -49,7 +49,7 @@ def check_angle_compensation(ctx: Context) -> None:
         return
     t, th = ctx.sig("imu_theta")
     _, ph = ctx.sig("imu_phi")
-    ref_th, ref_ph = fk_on(ctx.run, t, "master_", fk)
+    ref_th, ref_ph = fk_on(ctx, t, "master_", fk)
     e_th, e_ph = wrap_angle(th - ref_th), wrap_angle(ph - ref_ph)
     settle = ctx.param("settle_s")
     ol = (t >= t[0]) & (t < t_on)

@@ -49,8 +49,9 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def fk_on(ctx_run, t_target: np.ndarray, prefix: str, fk: FkFn) -> tuple[np.ndarray, np.ndarray]:
-    """FK of `<prefix>q1`, `<prefix>q2` interpolated at `t_target` (e.g. the IMU's times)."""
-    t1, q1 = ctx_run.signal(prefix + "q1")
-    t2, q2 = ctx_run.signal(prefix + "q2")
+def fk_on(ctx, t_target: np.ndarray, prefix: str, fk: FkFn) -> tuple[np.ndarray, np.ndarray]:
+    """FK of `<prefix>q1`, `<prefix>q2` (signals of the check context `ctx`) interpolated
+    at `t_target` (e.g. the IMU's times)."""
+    t1, q1 = ctx.sig(prefix + "q1")
+    t2, q2 = ctx.sig(prefix + "q2")
     return fk(np.interp(t_target, t1, q1), np.interp(t_target, t2, q2))

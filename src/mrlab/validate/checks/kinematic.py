@@ -23,7 +23,7 @@ def check_kinematic_consistency(ctx: Context) -> None:
     if fk is None:
         ctx.inconclusive_all(UNAVAILABLE, win)
         return
-    fth, fph = fk_on(ctx.run, t, "slave_", fk)
+    fth, fph = fk_on(ctx, t, "slave_", fk)
     det: dict = {}
     for axis, meas, model in (("theta", th, fth), ("phi", ph, fph)):
         e = error_stats(wrap_angle(meas - model))

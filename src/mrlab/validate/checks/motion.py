@@ -133,14 +133,18 @@ def check_motion_transmission(ctx: Context) -> None:
     tp, p = ctx.sig(line)
     area = ctx.spec.constant("angulation_piston_area_m2")
     peaks, settled = [], []
-    for i, pl in enumerate(st.plateaus[1:], start=1):
+    t_prev_end = np.array([q.t_end_s for q in st.plateaus[:-1]])
+    t_start = np.array([q.t_start_s for q in st.plateaus[1:]])
+    t_end = np.array([q.t_end_s for q in st.plateaus[1:]])
+    i_move = np.searchsorted(tp, t_prev_end, side="right")
+    i_hold = np.searchsorted(tp, t_start, side="left")
+    i_end = np.searchsorted(tp, t_end, side="right")
+    for a, h, b in zip(i_move, i_hold, i_end):
         # the peak over the move into the hold and the hold; the settled value at its end
-        sel = (tp > st.plateaus[i - 1].t_end_s) & (tp <= pl.t_end_s)
-        hold = (tp >= pl.t_start_s) & (tp <= pl.t_end_s)
-        if np.count_nonzero(hold) < 3:
+        if b - h < 3:
             continue
-        peaks.append(float(np.max(np.abs(p[sel]))))
-        ph = p[hold]
+        peaks.append(float(np.max(np.abs(p[a:b]))))
+        ph = p[h:b]
         n_tail = max(1, int(ph.size * tail))
         settled.append(float(abs(np.mean(ph[-n_tail:]))))
     if not peaks:
