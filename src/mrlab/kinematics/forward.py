@@ -169,7 +169,8 @@ def _fourbar(q1, q2, g: Geometry):
     # P2 = B1 + a e + h e_perp with e = (dx, dy)/|d| and P2 on the +x side of B1B2.
     a_over_d = (r13 * r13 - g.link2_m**2 + d2) / (2.0 * d2)
     h2_over_d2 = (r13 * r13) / d2 - a_over_d * a_over_d
-    h_over_d = np.sqrt(h2_over_d2)
+    with np.errstate(invalid="ignore"):
+        h_over_d = np.sqrt(h2_over_d2)
     vx = a_over_d * dx + h_over_d * dy  # P2 - B1
     vy = a_over_d * dy - h_over_d * dx
     # link 1 = (P2 - B1) rotated back by the fixed angle of B1P2 in the link-1 frame

@@ -94,11 +94,11 @@ class _Start:
     grid_axis: np.ndarray
 
 
-def _bisect_psi(nx, ny, nz, lo: float, hi: float, g: Geometry, iterations: int = 60):
+def _bisect_psi(nx, ny, nz, lo, hi, g: Geometry, iterations: int = 60):
     """psi with e(psi) = 0 by plain bisection on [lo, hi]; NaN where e keeps its sign."""
     inv_nz = 1.0 / nz
-    a = np.full(nx.shape, lo)
-    b = np.full(nx.shape, hi)
+    a = np.broadcast_to(np.asarray(lo, dtype=float), nx.shape).copy()
+    b = np.broadcast_to(np.asarray(hi, dtype=float), nx.shape).copy()
     ea = _e_psi(nx, ny, nz, inv_nz, a, g)
     eb = _e_psi(nx, ny, nz, inv_nz, b, g)
     root = np.sign(ea) * np.sign(eb) < 0
@@ -172,7 +172,13 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 3):
     if bad.any():  # bisection on the bracket for the samples Newton did not settle
         idx = np.flatnonzero(bad)
         bx, by, bz = nx[idx], ny[idx], nz[idx]
-        root = _bisect_psi(bx, by, bz, st.psi_lo, st.psi_hi, g)
+        # a local bracket around the start first: far from the workspace a second
+        # (mirror) closure root can share the global bracket and cancel its sign change
+        p0 = _initial_psi(alpha[idx], beta[idx], st)
+        root = _bisect_psi(bx, by, bz, p0 - 0.25, p0 + 0.25, g)
+        miss = np.isnan(root)
+        if miss.any():
+            root[miss] = _bisect_psi(bx[miss], by[miss], bz[miss], st.psi_lo, st.psi_hi, g)
         em, bq1, bq2 = _residual_psi(bx, by, bz, root, g)
         ok = np.abs(em) < 1e-10
         q1[idx] = np.where(ok, bq1, np.nan)
@@ -186,26 +192,31 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 3):
 def nearest_reachable(axis: np.ndarray, geometry: Geometry | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Strokes (q1, q2) inside the box whose needle axis is nearest in angle to `axis` (N, 3).
 
-    Coarse FK grid, then projected Gauss-Newton steps on the axis error with the strokes
-    clipped to the box."""
+    Coarse FK grid, then Gauss-Newton steps on |n(q) - axis|^2 with an active set for
+    the stroke bounds (a stroke at its limit whose gradient points outward stays fixed
+    and the other is solved alone), so the optimum along an edge or at a corner is found."""
     g = geometry or load_geometry()
     st = _start(g)
     axis = np.atleast_2d(axis)
     best = np.argmax(axis @ st.grid_axis.T, axis=1)
-    q1, q2 = st.grid_q1[best].copy(), st.grid_q2[best].copy()
+    q = np.stack([st.grid_q1[best], st.grid_q2[best]], axis=1)
+    lo, hi = g.stroke_min_m, g.stroke_max_m
     h = 1e-7
     for _ in range(30):
-        n0 = -forward(q1, q2, geometry=g).needle_dir
-        j1 = (-forward(q1 + h, q2, geometry=g).needle_dir - n0) / h
-        j2 = (-forward(q1, q2 + h, geometry=g).needle_dir - n0) / h
+        n0 = -forward(q[:, 0], q[:, 1], geometry=g).needle_dir
+        j = np.stack([(-forward(q[:, 0] + h, q[:, 1], geometry=g).needle_dir - n0) / h,
+                      (-forward(q[:, 0], q[:, 1] + h, geometry=g).needle_dir - n0) / h], axis=2)
         r = axis - n0
-        jt_j = np.stack([np.stack([(j1 * j1).sum(1), (j1 * j2).sum(1)], 1),
-                         np.stack([(j2 * j1).sum(1), (j2 * j2).sum(1)], 1)], 1)
-        jt_r = np.stack([(j1 * r).sum(1), (j2 * r).sum(1)], 1)
-        step = np.linalg.solve(jt_j, jt_r[..., None])[..., 0]
-        q1 = np.clip(q1 + step[:, 0], g.stroke_min_m, g.stroke_max_m)
-        q2 = np.clip(q2 + step[:, 1], g.stroke_min_m, g.stroke_max_m)
-    return q1, q2
+        jtj = np.einsum("nki,nkj->nij", j, j)
+        grad = np.einsum("nki,nk->ni", j, r)  # descent direction in q
+        active = ((q <= lo) & (grad < 0)) | ((q >= hi) & (grad > 0))
+        step = np.linalg.solve(jtj, grad[..., None])[..., 0]
+        diag = np.stack([jtj[:, 0, 0], jtj[:, 1, 1]], axis=1)
+        one = active[:, ::-1] & ~active  # the other stroke is fixed: 1-D step for this one
+        step = np.where(one, grad / diag, step)
+        step = np.where(active, 0.0, step)
+        q = np.clip(q + step, lo, hi)
+    return q[:, 0], q[:, 1]
 
 
 def _unreachable(axis: np.ndarray, mask: np.ndarray, g: Geometry, label: str, shape) -> Unreachable:
