@@ -156,6 +156,16 @@ class Services:
                     (self.store.data_dir / upload.path).unlink(missing_ok=True)
                     s.delete(upload)
 
+    def simulate(self, protocol: str, *, tubing_length_m: float, seed: int = 0, rate_hz: float = 1000.0,
+                 rig: str = "sim", tags: list[str] | None = None) -> str:
+        """A simulated run of `protocol`, catalogued and (if configured) validated."""
+        from mrlab.simulation import simulate_run
+
+        run_id = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,
+                              rate_hz=rate_hz, rig=rig, tags=tags)
+        self._after_ingest(run_id)
+        return run_id
+
     def job(self, job_id: str) -> Job:
         with self.catalog.session() as s:
             job = s.get(Job, job_id)

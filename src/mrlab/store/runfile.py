@@ -37,3 +37,42 @@ def iter_run_blocks(path: Path, *, block_ns: int = 10_000_000_000):
     """Bounded-memory blocks of the run, each pruned like `load_run`."""
     for block in iter_blocks(path, block_ns=block_ns):
         yield prune(block)
+
+
+EVENT_MESSAGES = {"/events": "mrlab.Event", "/validation/verdicts": "mrlab.Verdict"}
+
+
+def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = None, threads: int = 2) -> int:
+    """Write a run's sample topics, its events (/events, /validation/verdicts) and the
+    `mrlab.run` metadata (with the fields present per topic); returns messages written."""
+    from mrlab.schemas import registry
+    from mrlab.store.mcap.writer import RunMcapWriter
+
+    reg = registry()
+    writer = RunMcapWriter(fileobj, threads=threads)
+    for topic in run.topics:
+        writer.register_topic(topic)
+    n = writer.write_frames(run.topics)
+    for ev in sorted(run.events, key=lambda e: e["t_ns"]):
+        topic = ev.get("topic", "/events")
+        cls = reg.message_class(EVENT_MESSAGES[topic])
+        known = {f.name for f in cls.DESCRIPTOR.fields}
+        msg = cls(**{k: v for k, v in ev.items() if k in known})
+        writer.write_message(writer.register_topic(topic), int(ev["t_ns"]), msg.SerializeToString())
+        n += 1
+    meta = {**run.metadata, **(metadata or {}), "clock_epoch_ns": str(run.t0_ns)}
+    meta.update({FIELDS_KEY + t: ",".join(sorted(f.columns)) for t, f in run.topics.items()})
+    writer.add_metadata("mrlab.run", meta)
+    writer.finish()
+    return n
+
+
+def shift_time(run: RunSignals, t0_ns: int) -> RunSignals:
+    """The same run placed at clock epoch `t0_ns` (simulated runs start at 0)."""
+    delta = t0_ns - run.t0_ns
+    for frame in run.topics.values():
+        frame.t_ns = frame.t_ns + delta
+    for ev in run.events:
+        ev["t_ns"] = int(ev["t_ns"]) + delta
+    run.t0_ns = t0_ns
+    return run

@@ -1,0 +1,46 @@
+"""POST /api/v1/simulations: run a protocol on the simulator and store it as a run."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, status
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field, model_validator
+from starlette.concurrency import run_in_threadpool
+
+from mrlab.api.deps import ServicesDep, UploadToken
+from mrlab.api.models import RunOut
+from mrlab.errors import InvalidRequest
+from mrlab.store.catalog.runs import get_run
+from mrlab.units import FT_M
+
+router = APIRouter(prefix="/api/v1/simulations", tags=["simulations"])
+
+
+class SimulationIn(BaseModel):
+    protocol: str = Field(description="Protocol name, e.g. staircase, chirp, virtual_fixture")
+    tubing_length_m: float | None = Field(default=None, gt=0, lt=100, description="Water line length, m")
+    tubing_length_ft: float | None = Field(default=None, gt=0, lt=330, description="Water line length, ft")
+    seed: int = 0
+    rate_hz: float = Field(default=1000.0, ge=50, le=10000)
+    rig: str = Field(default="sim", min_length=1, max_length=128)
+    tags: list[str] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _length(self) -> "SimulationIn":
+        if self.tubing_length_m is None:
+            self.tubing_length_m = (self.tubing_length_ft if self.tubing_length_ft is not None else 40.0) * FT_M
+        return self
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut)
+async def simulate(body: SimulationIn, services: ServicesDep, _: UploadToken) -> JSONResponse:
+    from mrlab.protocols import PROTOCOLS
+
+    names = [p.name for p in PROTOCOLS]
+    if body.protocol not in names:
+        raise InvalidRequest(f"unknown protocol {body.protocol!r}; protocols: {', '.join(names)}", field="protocol")
+    run_id = await run_in_threadpool(services.simulate, body.protocol, tubing_length_m=body.tubing_length_m,
+                                     seed=body.seed, rate_hz=body.rate_hz, rig=body.rig, tags=body.tags)
+    with services.catalog.session() as s:
+        out = RunOut.of(get_run(s, run_id))
+    return JSONResponse(out.model_dump(mode="json"), status_code=201, headers={"Location": f"/api/v1/runs/{run_id}"})

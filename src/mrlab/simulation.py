@@ -1,0 +1,49 @@
+"""Simulated runs in the catalog: run a protocol on the simulator, write the MCAP
+atomically, catalogue it (source 'simulation', metadata simulated=true) and validate."""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.runs import catalog_run
+from mrlab.store.files import LocalStore
+from mrlab.store.runfile import shift_time, write_run
+
+
+def new_run_id() -> str:
+    return f"run_{uuid.uuid4().hex[:20]}"
+
+
+def simulate_run(
+    catalog: Catalog,
+    store: LocalStore,
+    protocol: str,
+    *,
+    tubing_length_m: float,
+    seed: int = 0,
+    rate_hz: float = 1000.0,
+    rig: str = "sim",
+    tags: list[str] | None = None,
+    clock_epoch_ns: int | None = None,
+) -> str:
+    """Simulate `protocol` and store it as a run; returns the run id."""
+    from mrlab.sim import simulate
+
+    run = simulate(protocol, tubing_length_m=tubing_length_m, seed=seed, rate_hz=rate_hz)
+    shift_time(run, clock_epoch_ns if clock_epoch_ns is not None else time.time_ns() // 10**6 * 10**6)
+    run.metadata.update(rig=rig, simulated="true", tubing_length_m=repr(float(tubing_length_m)))
+    if tags:
+        run.metadata["tags"] = ",".join(tags)
+    run_id = new_run_id()
+    final = store.run_path(run_id)
+    with store.writing(final) as fh:
+        write_run(run, fh)
+    try:
+        with catalog.session() as s:
+            catalog_run(s, run_id, final, meta=run.metadata, source="simulation", data_dir=store.data_dir)
+    except BaseException:
+        final.unlink(missing_ok=True)
+        raise
+    return run_id
