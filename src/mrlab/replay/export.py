@@ -30,8 +30,10 @@ class ExportOptions:
     xy_points: int = 5000
 
 
-def _time(t_s: np.ndarray) -> rr.TimeColumn:
-    return rr.TimeColumn(E.TIMELINE, duration=np.asarray(t_s, dtype=np.float64))
+def _time(t_s) -> rr.TimeColumn:
+    """Seconds as whole nanoseconds, rounded (the SDK would truncate 2.098 to 2.097999999)."""
+    ns = np.round(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64)
+    return rr.TimeColumn(E.TIMELINE, duration=ns.view("timedelta64[ns]"))
 
 
 def _scalars(rec, entity: str, t_s, values: np.ndarray, names: Sequence[str], colors) -> None:
@@ -113,7 +115,7 @@ class _Exporter:
             idx = change_index(np.nan_to_num(v, nan=-1.0))
             states = [fmt(x) if x >= 0 else None for x in np.nan_to_num(v[idx], nan=-1.0)]
             self.rec.send_columns(self.p(E.CONTROLLER, leaf), indexes=[_time(t[idx])],
-                                  columns=rr.StateChange.columns(state=states))
+                                  columns=_state_columns(states))
 
     # ------------------------------------------------------------------ XY panels
     def xy(self, pairs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
@@ -264,7 +266,7 @@ class _Exporter:
             entity = self.p(E.VERDICT_WINDOWS, rr.escape_entity_path_part(check))
             self.rec.log(entity, rr.StateConfiguration(values=list(E.STATUS_COLORS), colors=np.array(list(E.STATUS_COLORS.values()), dtype=np.uint32)), static=True)
             times, states = _lane(windows)
-            self.rec.send_columns(entity, indexes=[_time(times)], columns=rr.StateChange.columns(state=states))
+            self.rec.send_columns(entity, indexes=[_time(times)], columns=_state_columns(states))
 
     # ------------------------------------------------------------------ MR images
     def scans(self, frames: Sequence[ScanFrame], summaries: Sequence[ScanSummaryRow]) -> None:
@@ -295,6 +297,13 @@ class _Exporter:
     def flush_notes(self) -> None:
         if self.notes:
             self.rec.log(self.p(E.NOTES), rr.TextDocument("\n".join(f"- {n}" for n in self.notes), media_type="text/markdown"), static=True)
+
+
+def _state_columns(states: Sequence[str | None]):
+    """StateChange rows; a None row is logged as an empty state batch, which ends the
+    lane (Rerun's "null state"; a null string inside a batch fails `rerun rrd verify`)."""
+    present = [s for s in states if s is not None]
+    return rr.StateChange.columns(state=present).partition([0 if s is None else 1 for s in states])
 
 
 def _lane(windows: list[tuple[float, float, str]]) -> tuple[list[float], list[str | None]]:

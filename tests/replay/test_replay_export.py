@@ -1,0 +1,147 @@
+"""Run -> .rrd export, read back with Rerun's own tooling: entities, row counts, values."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from tests.replay.replay_helpers import rerun_cli, rrd_column, rrd_rows, rrd_static, staircase_signals, with_events
+
+from mrlab.replay import BLUEPRINT_VERSION, ExportOptions, export_comparison, export_rrd
+from mrlab.signals import RunSignals
+
+N = 12_000  # staircase_signals(): 12 s at 1 kHz
+
+
+@pytest.fixture
+def exported(tmp_path, staircase):
+    return export_rrd(staircase, tmp_path / "run.rrd", kind="staircase", recording_id="run-test",
+                      blueprint_version=BLUEPRINT_VERSION)
+
+
+def test_every_sample_stream_has_one_row_per_sample(exported):
+    temporal, static = rrd_rows(exported)
+    for entity in ("/position/q1/slave", "/position/q1/master", "/position/q2/slave", "/pressure/lines",
+                   "/needle/angle", "/error/q1", "/error/q2"):
+        assert temporal[entity] == N, entity
+    # series styling is static, once per entity
+    assert static["/position/q1/slave"] == 1
+    # the run has no z, motor master, setpoints or forces: nothing invented for them
+    for absent in ("/position/z/slave", "/position/q1/motor", "/pressure/setpoint", "/force/needle"):
+        assert temporal[absent] == 0 and static[absent] == 0, absent
+
+
+def test_values_and_time_round_trip(exported, staircase):
+    t, v = rrd_column(exported, "/position/q1/slave", "Scalars:scalars")
+    ts, vs = staircase.signal("slave_q1")
+    np.testing.assert_allclose(t, ts, rtol=0, atol=1e-9)  # ns timeline: exact to 1 ns
+    np.testing.assert_allclose(np.ravel(v), vs * 1e3, rtol=1e-12)  # plotted in mm
+    _, p = rrd_column(exported, "/pressure/lines", "Scalars:scalars")
+    assert np.shape(p) == (N, 3)  # one entity, three columns (line1..3)
+    _, e = rrd_column(exported, "/error/q1", "Scalars:scalars")
+    ms = staircase.signal("master_q1")[1]
+    np.testing.assert_allclose(np.ravel(e), (0.95 * ms - ms) * 1e3, atol=1e-9)  # slave - master, mm
+
+
+def test_decimated_parts_are_50hz(exported):
+    temporal, _ = rrd_rows(exported)
+    # 12 s at 50 Hz = 600 rows: 3D robot, its FK angles, and the XY cursors
+    for entity in ("/robot/links", "/robot/tip", "/robot/pivot", "/needle/angle_fk", "/xy/q1/now", "/xy/q2/now"):
+        assert temporal[entity] == 600, entity
+
+
+def test_xy_fit_line_matches_transmission_gain(exported):
+    from rerun.chunk import RrdReader
+
+    for ch in RrdReader(str(exported)).stream():
+        if ch.entity_path == "/xy/q1/fit":
+            rb = ch.to_record_batch()
+            strip = rb.column("LineStrips2D:strips").to_pylist()[0][0]
+            (x0, y0), (x1, y1) = strip
+            slope = (-y1 + y0) / (x1 - x0)  # y is drawn negated (2D views grow downwards)
+            assert slope == pytest.approx(0.95, rel=1e-6)  # points are stored as float32
+            assert rb.column("LineStrips2D:labels").to_pylist()[0] == ["slope 0.950"]
+            return
+    pytest.fail("no /xy/q1/fit entity")
+
+
+def test_verdicts_as_windows_and_log(exported):
+    t, states = rrd_column(exported, "/verdicts/motion_transmission.dead_zone", "StateChange:state")
+    np.testing.assert_allclose(t, [2.0, 8.0])
+    assert states == [["fail"], []]  # fail over its window, then cleared (an empty state)
+    t, text = rrd_column(exported, "/log/verdicts", "TextLog:text")
+    np.testing.assert_allclose(t, [1.0, 2.0])  # at the window starts, in order
+    assert text[0][0].startswith("PASS motion_transmission.correlation [A1]")
+    assert "FAIL" in text[1][0] and "too wide" in text[1][0]
+    _, levels = rrd_column(exported, "/log/verdicts", "TextLog:level")
+    assert levels == [["INFO"], ["ERROR"]]
+    t, _ = rrd_column(exported, "/log/events", "TextLog:text")
+    np.testing.assert_allclose(t, [0.5])
+
+
+def test_controller_states_only_at_changes(exported):
+    t, states = rrd_column(exported, "/controller/mode", "StateChange:state")
+    np.testing.assert_allclose(t, [0.0, 6.0])
+    assert states == [["manual"], ["digital"]]
+
+
+def test_blueprint_is_embedded_and_file_verifies(exported):
+    temporal, static = rrd_rows(exported, store="blueprint")
+    assert static["/viewport"] + temporal["/viewport"] >= 1  # the kind's dashboard travels with the data
+    res = rerun_cli("rrd", "verify", str(exported))
+    assert res.returncode == 0, res.stderr
+    stats = rerun_cli("rrd", "stats", str(exported))
+    assert stats.returncode == 0 and "/position/q1/slave" in stats.stdout
+
+
+def test_missing_master_gives_no_error_series_and_a_note(tmp_path):
+    t = np.arange(1000) / 1000.0
+    run = RunSignals.from_flat(t, {"slave_q1": 0.01 * t, "line1": 0 * t})
+    out = export_rrd(run, tmp_path / "x.rrd", kind="free", recording_id="r")
+    temporal, static = rrd_rows(out)
+    assert temporal["/position/q1/slave"] == 1000
+    assert temporal["/error/q1"] == 0 and static["/xy/q1/samples"] == 0
+    (doc,) = rrd_static(out, "/log/replay", "TextDocument:text")
+    assert "no slave q1 and q2" in doc[0]
+
+
+def test_comparison_puts_both_runs_under_their_labels(tmp_path):
+    bench = with_events(staircase_signals(duration_s=4.0))
+    sim = staircase_signals(duration_s=3.0, gain=1.0)
+    out = export_comparison([("bench", bench), ("sim", sim)], tmp_path / "cmp.rrd", "staircase")
+    temporal, _ = rrd_rows(out)
+    assert temporal["/bench/position/q1/slave"] == 4000
+    assert temporal["/sim/position/q1/slave"] == 3000
+    assert temporal["/bench/verdicts/motion_transmission.dead_zone"] == 2
+    assert temporal["/sim/xy/q1/now"] == 150  # 3 s at 50 Hz
+    b_temporal, b_static = rrd_rows(out, store="blueprint")
+    assert sum(b_static.values()) + sum(b_temporal.values()) > 0
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"kind": "nope", "recording_id": "r"}, "unknown experiment kind"),
+        ({"kind": "staircase", "recording_id": ""}, "recording_id"),
+        ({"kind": "staircase", "recording_id": "r", "blueprint_version": "0"}, "blueprint_version"),
+    ],
+)
+def test_export_refuses_bad_arguments(tmp_path, staircase, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        export_rrd(staircase, tmp_path / "bad.rrd", **kwargs)
+    assert not list(tmp_path.iterdir())  # nothing half-written left behind
+
+
+def test_comparison_refuses_bad_labels(tmp_path, staircase):
+    with pytest.raises(ValueError, match="at least two"):
+        export_comparison([("a", staircase)], tmp_path / "c.rrd", "staircase")
+    with pytest.raises(ValueError, match="distinct"):
+        export_comparison([("a", staircase), ("a", staircase)], tmp_path / "c.rrd", "staircase")
+    with pytest.raises(ValueError, match="plain entity path part"):
+        export_comparison([("a/b", staircase), ("c", staircase)], tmp_path / "c.rrd", "staircase")
+
+
+def test_pose_rate_option(tmp_path, staircase):
+    out = export_rrd(staircase, tmp_path / "r.rrd", kind="staircase", recording_id="r",
+                     options=ExportOptions(pose_rate_hz=10.0))
+    temporal, _ = rrd_rows(out)
+    assert temporal["/robot/tip"] == 120  # 12 s at 10 Hz
