@@ -7,6 +7,7 @@ The device layer's simulator adapter wraps this class behind its `read(now, dt)`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 from typing import Mapping
 
@@ -30,10 +31,10 @@ AXES = ("q1", "q2", "z")
 
 
 def _triple(name: str, v, kind=float) -> tuple:
-    t = tuple(kind(x) for x in v)
-    if len(t) != 3:
-        raise ValueError(f"{name}: need 3 values (q1, q2, z), got {len(t)}")
-    if kind is float and not all(np.isfinite(t)):
+    if len(v) != 3:
+        raise ValueError(f"{name}: need 3 values (q1, q2, z), got {len(v)}")
+    t = (kind(v[0]), kind(v[1]), kind(v[2]))
+    if kind is float and not (math.isfinite(t[0]) and math.isfinite(t[1]) and math.isfinite(t[2])):
         raise ValueError(f"{name}: values must be finite, got {t}")
     return t
 

@@ -5,6 +5,8 @@ real-time stepping path."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mrlab.kinematics import forward, stroke_limits
@@ -13,6 +15,7 @@ from mrlab.sim.params import SimParams
 
 _STROKE = stroke_limits()
 STROKE_MID_M = 0.5 * (_STROKE[0] + _STROKE[1])  # slave q is measured from mid-stroke (schema)
+_KEYS = tuple((f"slave_{a}", f"master_{a}", f"motor_{a}", f"line{i + 1}") for i, a in enumerate(("q1", "q2", "z")))
 
 
 def rotation_to_quaternion(r: np.ndarray) -> np.ndarray:
@@ -48,18 +51,31 @@ class AngleMap:
         self.n = int(np.ceil((hi - lo) / step_m)) + 1
         g = lo + step_m * np.arange(self.n)
         fk = forward(STROKE_MID_M + g[:, None], STROKE_MID_M + g[None, :])
-        self.theta = fk.theta_rad
-        self.phi = fk.phi_rad
+        quat = rotation_to_quaternion(fk.rotation())
+        # tables as nested lists: scalar indexing of lists is several times faster than numpy's
+        self.tables = [t.tolist() for t in (fk.theta_rad, fk.phi_rad, quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3])]
 
-    def __call__(self, q1_m: float, q2_m: float) -> tuple[float, float]:
+    def _interp(self, q1_m: float, q2_m: float, which: range) -> list[float]:
         u = min(max((q1_m - self.lo) / self.step, 0.0), self.n - 1.000001)
         v = min(max((q2_m - self.lo) / self.step, 0.0), self.n - 1.000001)
         i, j = int(u), int(v)
         a, b = u - i, v - j
         out = []
-        for tab in (self.theta, self.phi):
-            out.append((1 - a) * ((1 - b) * tab[i, j] + b * tab[i, j + 1]) + a * ((1 - b) * tab[i + 1, j] + b * tab[i + 1, j + 1]))
-        return out[0], out[1]
+        for w in which:
+            tab = self.tables[w]
+            r0, r1 = tab[i], tab[i + 1]
+            out.append((1 - a) * ((1 - b) * r0[j] + b * r0[j + 1]) + a * ((1 - b) * r1[j] + b * r1[j + 1]))
+        return out
+
+    def __call__(self, q1_m: float, q2_m: float) -> tuple[float, float]:
+        th, ph = self._interp(q1_m, q2_m, range(2))
+        return th, ph
+
+    def pose(self, q1_m: float, q2_m: float) -> dict[str, float]:
+        """theta, phi and the (renormalised) quaternion at one configuration."""
+        th, ph, w, x, y, z = self._interp(q1_m, q2_m, range(6))
+        nrm = math.sqrt(w * w + x * x + y * y + z * z)
+        return {"imu_qw": w / nrm, "imu_qx": x / nrm, "imu_qy": y / nrm, "imu_qz": z / nrm, "imu_theta": th, "imu_phi": ph}
 
 
 class SensorModel:
@@ -75,9 +91,10 @@ class SensorModel:
         self.imu_noise_rad = s["imu_noise_rad"]
         if not self.imu_rate_hz > 0:
             raise ValueError(f"params: sensors.imu_rate_hz must be > 0, got {self.imu_rate_hz}")
-        self.imu_bias_rad = rng.uniform(-s["imu_bias_rad"], s["imu_bias_rad"], 2)
+        self.imu_bias_rad = [float(b) for b in rng.uniform(-s["imu_bias_rad"], s["imu_bias_rad"], 2)]
         self.rng = np.random.default_rng(rng.integers(2**63))
         self._imu_last: dict[str, float] | None = None
+        self._map: AngleMap | None = None
         self._imu_next_s = 0.0
 
     def imu_angles(self, angle_map: "AngleMap", q1_m: float, q2_m: float) -> tuple[float, float]:
@@ -118,14 +135,30 @@ class SensorModel:
         return np.flatnonzero(np.diff(np.r_[-1.0, tick]) > 0)
 
     def measure_one(self, t_s: float, out_row: np.ndarray) -> dict:
-        """One cycle's readings (scalars) incl. the IMU, which updates at its own rate."""
-        cols = self.measure(out_row[None])
-        vals = {k: float(v[0]) for k, v in cols.items()}
-        fresh = t_s + 1e-12 >= self._imu_next_s or self._imu_last is None
+        """One cycle's readings (Python floats) incl. the IMU, which updates at its own
+        rate; scalar code (the real-time path: tens of microseconds per cycle)."""
+        o = out_row.tolist()
+        g = self.rng.standard_normal(10).tolist()
+        q = self.encoder_m
+        vals: dict = {}
+        for i, (sk, mk, ok, lk) in enumerate(_KEYS):
+            r = o[i]
+            vals[sk] = r[K.O_XS] + self.slave_noise_m * g[i]
+            vals[mk] = round(r[K.O_XH] / q) * q if q > 0 else r[K.O_XH]
+            vals[ok] = round(r[K.O_XM] / q) * q if q > 0 else r[K.O_XM]
+            vals[lk] = r[K.O_PM] + self.pressure_noise_pa * g[3 + i]
+        vals["needle_force"] = o[2][K.O_FLOAD] + self.force_noise_n * g[6]
+        vals["needle_deflection"] = o[2][K.O_DEFL]
+        vals["master_force"] = o[2][K.O_FH] + self.force_noise_n * g[7]
+        fresh = self._imu_last is None or t_s + 1e-12 >= self._imu_next_s
         if fresh:
-            pose = self.imu(out_row[0, K.O_XS], out_row[1, K.O_XS])
-            self._imu_last = {k: float(v) for k, v in pose.items()}
-            self._imu_next_s = (np.floor(t_s * self.imu_rate_hz + 1e-9) + 1) / self.imu_rate_hz
+            if self._map is None:
+                self._map = AngleMap()
+            pose = self._map.pose(o[0][K.O_XS], o[1][K.O_XS])
+            pose["imu_theta"] += self.imu_bias_rad[0] + self.imu_noise_rad * g[8]
+            pose["imu_phi"] += self.imu_bias_rad[1] + self.imu_noise_rad * g[9]
+            self._imu_last = pose
+            self._imu_next_s = (math.floor(t_s * self.imu_rate_hz + 1e-9) + 1) / self.imu_rate_hz
         vals.update(self._imu_last)
         vals["imu_fresh"] = bool(fresh)
         return vals

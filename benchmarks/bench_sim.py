@@ -1,0 +1,88 @@
+"""Simulator speed: real-time factor of one robot (three axes, 0.1 ms internal step) at
+1 kHz output, with and without the MCAP written; the pure-Python step loop on a short
+run as the baseline measured in the same run; the per-cycle `Robot.step` path that the
+device layer uses. Prints RTF, peak RSS and the ratios.
+
+    .venv/bin/python benchmarks/bench_sim.py [--protocol chirp] [--tubing-ft 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+import time
+
+import numpy as np
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--protocol", default="chirp")
+    ap.add_argument("--tubing-ft", type=float, default=40.0)
+    ap.add_argument("--baseline-s", type=float, default=2.0, help="length of the pure-Python baseline run")
+    args = ap.parse_args()
+
+    from mrlab.cli.simulate import write_run_mcap
+    from mrlab.protocols import get_protocol
+    from mrlab.sim import Command, Robot, simulate
+    from mrlab.sim import kernel as K
+
+    length_m = args.tubing_ft * 0.3048
+    proto = get_protocol(args.protocol)
+    t0 = time.perf_counter()
+    simulate(proto.with_params(duration_s=1.0) if "duration_s" in proto.params else proto, tubing_length_m=length_m)
+    warm = time.perf_counter() - t0
+    print(f"numba: {K.HAVE_NUMBA}; warm-up (JIT cache load or compile) {warm:.2f} s")
+
+    t0 = time.perf_counter()
+    run = simulate(proto, tubing_length_m=length_m, seed=1)
+    sim_s = time.perf_counter() - t0
+    dur = proto.duration_s
+    print(f"{proto.name}: {dur:.0f} s simulated at 1 kHz, 3 axes, substep 0.1 ms")
+    print(f"  simulate() only:        {sim_s:7.3f} s   RTF {dur / sim_s:8.1f}x")
+
+    with tempfile.TemporaryFile() as fh:
+        t0 = time.perf_counter()
+        run = simulate(proto, tubing_length_m=length_m, seed=1)
+        n_msgs = write_run_mcap(run, fh)
+        both_s = time.perf_counter() - t0
+        size = fh.tell()
+    print(f"  simulate() + MCAP:      {both_s:7.3f} s   RTF {dur / both_s:8.1f}x   ({n_msgs} messages, {size / 1e6:.1f} MB)")
+
+    # baseline: the same kernel as a plain Python loop, on a short stretch of the protocol
+    robot = Robot(tubing_length_m=length_m, seed=1, setup=proto.setup)
+    ref = proto.reference(1000.0)
+    nb = int(args.baseline_s * 1000)
+    hmode = np.broadcast_to(np.asarray(ref.human_force, float), (nb, 3)).copy()
+    out = np.zeros((nb, 3, K.NO))
+    sub = robot.substeps(1e-3)
+    t0 = time.perf_counter()
+    K.run_block_py(robot.state, robot.lp, robot.lq, robot.p, 1e-3 / sub, sub, ref.human[:nb].copy(), hmode,
+                   ref.motor_m[:nb].copy(), ref.pressure_pa[:nb].copy(), ref.pressure_loop[:nb].astype(float), out)
+    py_s = time.perf_counter() - t0
+    py_rtf = args.baseline_s / py_s
+    print(f"  baseline pure-Python kernel, {args.baseline_s:.0f} s: {py_s:7.3f} s   RTF {py_rtf:8.2f}x")
+
+    # real-time stepping path: one Robot.step per 1 ms cycle
+    robot.reset()
+    cmd = Command()
+    n_step = 20000
+    t0 = time.perf_counter()
+    for k in range(n_step):
+        robot.step(1e-3, Command(human=(float(ref.human[k, 0]), 0.0, 0.0)) if k % 1 == 0 else cmd)
+    step_s = time.perf_counter() - t0
+    print(f"  Robot.step per cycle, {n_step} cycles: {step_s / n_step * 1e6:6.1f} us/cycle   RTF {n_step * 1e-3 / step_s:8.1f}x")
+
+    print(f"ratio simulate()+MCAP vs pure-Python baseline: {(dur / both_s) / py_rtf:.0f}x")
+    print(f"ratio simulate() only vs pure-Python baseline: {(dur / sim_s) / py_rtf:.0f}x")
+    print(f"target >= 50x real time with MCAP: {'met' if dur / both_s >= 50 else 'NOT met'}")
+    print(f"peak RSS: {peak_rss_mb():.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
