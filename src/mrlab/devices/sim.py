@@ -22,6 +22,7 @@ from mrlab.devices.port import MEASURED_SIGNALS, Capabilities, CommandMode, Devi
 
 _NOISE_BLOCK = 1024
 _GRID_M = 0.5e-3
+_MAX_STEP_S = 0.01
 
 
 class ImuTable:
@@ -131,7 +132,12 @@ class SimAdapter(DeviceAdapter):
             if what == "membrane_x0_m":
                 r.new_membrane(value)  # a fresh skin phantom (C1 trial)
             self._next_change += 1
-        r.advance(dt_s, self._hum, self._hmode, self._mref, self._pref, self._ploop, self._out)
+        if dt_s > _MAX_STEP_S:  # a stalled loop: catch the physics up in bounded steps
+            n = int(math.ceil(dt_s / _MAX_STEP_S))
+            for _ in range(n):
+                r.advance(dt_s / n, self._hum, self._hmode, self._mref, self._pref, self._ploop, self._out)
+        else:
+            r.advance(dt_s, self._hum, self._hmode, self._mref, self._pref, self._ploop, self._out)
         self._fill(r.t_s)
         return self._sample
 

@@ -222,7 +222,8 @@ class Session:
             k, t_ns = tick.wait()
             t_s = t_ns * 1e-9
             self._loop_t_s = t_s
-            step_dt = dt if k_prev < 0 else (k - k_prev) * dt
+            cycles = 1 if k_prev < 0 else k - k_prev
+            step_dt = cycles * dt
             k_prev = k
             while not inbox.empty():
                 inbox.get_nowait()()
@@ -263,7 +264,7 @@ class Session:
                 ctrl.fault &= ~safety.FAULT_WATCHDOG
                 self.status = "running"
                 self._emit("watchdog", "info", f"heartbeat back at {t_s:.3f} s: resuming")
-            ctrl.step(k, t_s, step_dt, sample, cmd)
+            ctrl.step(k, t_s, step_dt, sample, cmd, cycles)
             ad.write(t_s, step_dt, cmd)
             self._push(epoch + t_ns, sample, cmd, meas)
             tick.done()

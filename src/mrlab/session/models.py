@@ -27,6 +27,7 @@ class Collaborative(BaseModel):
     )
     angle_gain_p: float = Field(0.4, ge=0, description="C3: proportional gain of the angle-domain PI (1).")
     angle_gain_i_hz: float = Field(2.0, ge=0, description="C3: integral gain of the angle-domain PI (1/s).")
+    angle_limit_rad: float = Field(0.2, gt=0, le=0.5, description="C3: clamp of the angle correction (rad).")
 
 
 class ModeSpec(BaseModel):

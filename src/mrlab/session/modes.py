@@ -12,6 +12,7 @@ from typing import Callable
 from mrlab.devices.port import DeviceCommand, Sample
 from mrlab.session import safety
 from mrlab.session.models import MODE_CODES, ModeSpec
+from mrlab.units import PSI_PA
 
 NAN = float("nan")
 DEFAULT_SPEED_M_S = 10e-3
@@ -41,18 +42,19 @@ class Reference:
 
 
 class AngleFeedback:
-    """C3: a PI controller per angle (theta, phi) on the IMU/MR angle error, mapped to
-    motor master displacements through the kinematics Jacobian (dq = J^-1 du, the
-    linearised inverse kinematics). Runs at the angle sensor's rate."""
+    """C3: the simulator's angle-domain PI (`mrlab.sim.control.AngleController`) on the
+    IMU/MR angle error, mapped to motor master displacements through T^-1 ~ IK, the
+    inverse Jacobian at the intended pose (dq = J^-1 du). Runs at the angle sensor's rate."""
 
-    def __init__(self, kin, kp: float, ki_hz: float, limit_rad: float = math.radians(10)) -> None:
-        self.kin, self.kp, self.ki = kin, kp, ki_hz
-        self.limit = limit_rad
-        self.i_theta = self.i_phi = 0.0
+    def __init__(self, kin, kp: float, ki_hz: float, limit_rad: float = 0.2) -> None:
+        from mrlab.sim.control import AngleController
+
+        self.kin = kin
+        self.pi = AngleController((kp, kp), (ki_hz, ki_hz), limit_rad)
         self.dq = (0.0, 0.0)
 
     def reset(self) -> None:
-        self.i_theta = self.i_phi = 0.0
+        self.pi.reset()
         self.dq = (0.0, 0.0)
 
     def update(self, dt_s: float, q_ref: tuple[float, float], angle_ref: tuple[float, float] | None,
@@ -60,15 +62,11 @@ class AngleFeedback:
         intended, j = self.kin.angles_and_jacobian(q_ref[0], q_ref[1])
         if angle_ref is None or not (angle_ref[0] == angle_ref[0] and angle_ref[1] == angle_ref[1]):
             angle_ref = intended
-        e_t = _wrap(angle_ref[0] - theta_rad)
-        e_p = _wrap(angle_ref[1] - phi_rad)
-        if not (math.isfinite(e_t) and math.isfinite(e_p)):
+        if not (math.isfinite(theta_rad) and math.isfinite(phi_rad)):
             return self.dq
-        lim = self.limit
-        self.i_theta = max(-lim, min(lim, self.i_theta + e_t * dt_s))
-        self.i_phi = max(-lim, min(lim, self.i_phi + e_p * dt_s))
-        u_t = self.kp * e_t + self.ki * self.i_theta
-        u_p = self.kp * e_p + self.ki * self.i_phi
+        # the azimuth wraps at +-pi: measure it on the reference's branch
+        theta_meas = angle_ref[0] - _wrap(angle_ref[0] - theta_rad)
+        u_t, u_p = self.pi.update(dt_s, angle_ref, (theta_meas, phi_rad)).tolist()
         a, b, c, d = float(j[0][0]), float(j[0][1]), float(j[1][0]), float(j[1][1])
         det = a * d - b * c
         if abs(det) < 1e-12:
@@ -117,13 +115,16 @@ class ModeController:
         self.osc_amp = co.penetration_amplitude_m
         self.fixture = self.collab and co.virtual_fixture
         self.sigma_pa = co.sigma_pa
+        from mrlab.sim.control import PressureFaultMonitor
+
+        self.monitor = PressureFaultMonitor(co.sigma_pa)
         self.af_at_s = co.angle_feedback_at_s if self.collab else None
         if self.af_at_s is None and self.collab and self.ref.switch_at_s is not None:
             self.af_at_s = self.ref.switch_at_s
         if self.collab and (self.af_at_s is not None) and self.kin is None:
             raise ValueError("angle feedback compensation needs the kinematics module (mrlab.kinematics)")
         if self.kin is not None and self.af is None:
-            self.af = AngleFeedback(self.kin, co.angle_gain_p, co.angle_gain_i_hz)
+            self.af = AngleFeedback(self.kin, co.angle_gain_p, co.angle_gain_i_hz, co.angle_limit_rad)
         if not self.fixture and self.fixture_latched:
             self.clear_fault()
 
@@ -145,14 +146,20 @@ class ModeController:
 
     def clear_fault(self) -> None:
         self.fixture_latched = False
+        self.monitor.reset()
         self.fault &= ~(safety.FAULT_LINE[0] | safety.FAULT_LINE[1] | safety.FAULT_LINE[2])
         self.pressure_loop = 0
         self._resync = True
 
     _resync = False
 
-    def step(self, k: int, t_s: float, dt_s: float, s: Sample, cmd: DeviceCommand) -> None:
+    def step(self, k: int, t_s: float, dt_s: float, s: Sample, cmd: DeviceCommand, cycles: int = 1) -> None:
+        """One cycle at index k (time t_s, dt_s since the last); `cycles` deadlines have
+        passed since the last call (more than 1 after skipped deadlines): the reference
+        advances with time, not with calls."""
         ref = self.ref
+        if cycles > 1 and not self.hold:
+            self.kr += cycles - 1  # deadlines skipped: the reference moves on with time
         kr = self.kr
         if self._resync:  # leaving a pressure loop: continue from where the motors are
             self._resync = False
@@ -163,20 +170,23 @@ class ModeController:
                     self.target[i] = v
         # C2: fault-driven virtual fixture
         if self.fixture and not self.fixture_latched:
-            for i, name in enumerate(("line1", "line2", "line3")):
-                p = s.get(name, 0.0)
-                if abs(p) > self.sigma_pa:
-                    self.fixture_latched = True
-                    self.fault |= safety.FAULT_LINE[i]
-                    self.pressure_loop = 0b111
-                    self.emit("fault", "warning",
-                              f"line{i + 1} |P| = {abs(p) / 6894.757:.2f} psi > sigma = {self.sigma_pa / 6894.757:.2f} psi "
-                              f"at {t_s:.3f} s: motor servos to pressure loop at 0 gauge")  # fmt: skip
-                    break
+            p = (s.get("line1", 0.0), s.get("line2", 0.0), s.get("line3", 0.0))
+            sig = self.sigma_pa
+            if abs(p[0]) > sig or abs(p[1]) > sig or abs(p[2]) > sig:  # cheap pre-check, 1 kHz
+                mask = self.monitor.update(p)
+                self.fixture_latched = True
+                self.fault |= mask
+                self.pressure_loop = 0b111
+                i = (mask & -mask).bit_length() - 1
+                self.emit("fault", "warning",
+                          f"line{i + 1} |P| = {abs(p[i]) / PSI_PA:.2f} psi > sigma = {sig / PSI_PA:.2f} psi "
+                          f"at {t_s:.3f} s: motor servos to pressure loop at 0 gauge")  # fmt: skip
         # C3: switch angle feedback on at its time
         if self.af_at_s is not None and not self.angle_feedback and t_s >= self.af_at_s:
             self.set_angle_feedback(True, t_s)
             self.af_at_s = None
+        # at the angle sensor's rate, half a period after the simulator's IMU update, so
+        # the two heavier computations never fall in the same cycle
         if self.angle_feedback and self.af is not None and k % self.angle_every == self.angle_every // 2:
             q_ref = (self._intended(0, kr), self._intended(1, kr))
             angles = None if ref.angles is None else (ref.at(ref.angles[0], kr), ref.at(ref.angles[1], kr))
@@ -197,7 +207,7 @@ class ModeController:
                 else:  # human (or both): the human follows the reference, the motor adds
                     human[i] = master
                     goal = self.target[i] + assist
-            if src == "both" and not self.hold:
+            if src == "both" and not self.hold:  # the collaborative features
                 if i == 2 and self.osc_hz:
                     goal += self.osc_amp * math.sin(2 * math.pi * self.osc_hz * t_s)
                 if i < 2 and self.angle_feedback and self.af is not None:

@@ -71,5 +71,6 @@ def natural_mode(proto) -> ModeSpec:
     if proto.kind == "angle_compensation" or sup.get("angle_feedback"):
         return ModeSpec(mode="collaborative", collaborative=Collaborative(
             angle_feedback_at_s=float(proto.params.get("feedback_on_s", 0.0)),
-            angle_gain_p=sup.get("kp_theta", 0.4), angle_gain_i_hz=sup.get("ki_theta", 2.0)))
+            angle_gain_p=sup.get("kp_theta", 0.4), angle_gain_i_hz=sup.get("ki_theta", 2.0),
+            angle_limit_rad=sup.get("limit_rad", 0.2)))
     return ModeSpec(mode="manual")

@@ -1,0 +1,45 @@
+"""Helpers: a SessionManager on a temporary data folder, and reading a finished run back."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mrlab.session.manager import SessionManager
+from mrlab.store.mcap.reader import read_run
+
+
+class Finished(list):
+    def __call__(self, sid, path, meta):
+        self.append((sid, Path(path), meta))
+
+
+@pytest.fixture
+def manager(tmp_path):
+    done = Finished()
+    m = SessionManager(tmp_path / "runs", on_finished=done)
+    m.finished = done
+    yield m
+    m.shutdown()
+
+
+def run_to_end(manager, request, timeout_s: float = 30.0):
+    """Start, wait for the end, return (info, RunSignals of the file)."""
+    info = manager.start(request)
+    info = manager.wait(info.id, timeout_s)
+    assert info.status in ("stopped", "estopped", "failed"), info
+    return info, read_run(info.mcap_path)
+
+
+def sig(run, name: str) -> tuple[np.ndarray, np.ndarray]:
+    return run.signal(name)
+
+
+def steady(t_s: np.ndarray, settle_s: float = 0.05, period_s: float = 1e-3) -> np.ndarray:
+    """Rows not within `settle_s` after a skipped deadline (a stalled machine makes the
+    simulated human's input jump; its master then needs a few ms to catch up)."""
+    gap = np.r_[False, np.diff(t_s) > 1.5 * period_s]
+    last_gap = np.maximum.accumulate(np.where(gap, np.arange(t_s.size), -10**9))
+    return (t_s - np.where(last_gap >= 0, t_s[np.maximum(last_gap, 0)], -np.inf)) > settle_s
