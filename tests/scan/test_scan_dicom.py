@@ -251,3 +251,27 @@ def test_small_image_gets_a_clear_roi_error_and_given_rois_work():
     a = analyse_scan(series, "baseline", rois=[Roi(27, 27, 10, 10)])
     assert "smoothed_subtraction" in a.snr
     assert any("normalised SNR not computed" in n and "bandwidth" in n for n in a.notes)  # no PixelBandwidth
+
+
+def test_dicom_holding_a_zip_signature_is_still_dicom(tmp_path):
+    """Content decides: a DICOM whose pixels end in a zip end-of-directory record is DICOM."""
+    ds = pydicom.dcmread(local("MR_small.dcm"))
+    px = bytearray(ds.PixelData)
+    px[-22:] = b"PK\x05\x06" + b"\0" * 18  # a valid empty-zip end record
+    ds.PixelData = bytes(px)
+    ds.save_as(tmp_path / "x.dcm")
+    assert zipfile.is_zipfile(tmp_path / "x.dcm")
+    [im] = load_dicom(tmp_path / "x.dcm")
+    assert im.pixels.shape == (64, 64)
+
+
+def test_corrupt_zip_member_is_a_clear_error(tmp_path):
+    z = tmp_path / "u.zip"
+    with zipfile.ZipFile(z, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(local("MR_small.dcm"), "a.dcm")
+        zf.write(local("MR_small.dcm"), "b.dcm")
+    raw = z.read_bytes()
+    bad = raw[:40] + b"\xff" * 200 + raw[240:]  # corrupt the first member's compressed data
+    with pytest.raises(BadUpload, match="zip|DICOM") as ei:
+        load_dicom(bad, name="u.zip")
+    assert ei.value.context["file"].startswith("u.zip")

@@ -13,6 +13,7 @@ import math
 import os
 import struct
 import zipfile
+import zlib
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import BinaryIO, Iterator
@@ -75,28 +76,37 @@ def _members(source: str | os.PathLike | bytes | BinaryIO, name: str | None) -> 
     if path.is_dir():
         files = sorted(p for p in path.rglob("*") if p.is_file() and not p.name.startswith("."))
         for p in files:
-            rel = str(p.relative_to(path))
-            if zipfile.is_zipfile(p):
-                with open(p, "rb") as fh:
-                    yield from _from_zip(f"{name or path.name}/{rel}", fh)
-            else:
-                yield f"{name or path.name}/{rel}", p
+            yield from _from_path(f"{name or path.name}/{p.relative_to(path)}", p)
         return
     if not path.exists():
         raise BadUpload("no such file or folder", file=label)
-    if zipfile.is_zipfile(path):
-        with open(path, "rb") as fh:
+    yield from _from_path(label, path)
+
+
+def _is_zip(head: bytes, stream: BinaryIO) -> bool:
+    """A zip, unless the DICOM magic says otherwise (pixel data may hold zip signatures)."""
+    if is_dicom_bytes(head):
+        return False
+    found = zipfile.is_zipfile(stream)
+    stream.seek(0)
+    return found
+
+
+def _from_path(label: str, path: Path) -> Iterator[tuple[str, bytes | Path]]:
+    with open(path, "rb") as fh:
+        if _is_zip(fh.read(_MIN_HEAD), fh):
             yield from _from_zip(label, fh)
-        return
+            return
     yield label, path
 
 
 def _from_stream(label: str, stream: BinaryIO) -> Iterator[tuple[str, bytes | Path]]:
-    if zipfile.is_zipfile(stream):
-        stream.seek(0)
+    stream.seek(0)
+    head = stream.read(_MIN_HEAD)
+    stream.seek(0)
+    if _is_zip(head, stream):
         yield from _from_zip(label, stream)
         return
-    stream.seek(0)
     yield label, stream.read()
 
 
@@ -117,7 +127,8 @@ def _from_zip(label: str, stream: BinaryIO) -> Iterator[tuple[str, bytes]]:
             try:
                 with zf.open(info) as fh:
                     data = fh.read(MAX_MEMBER_BYTES + 1)
-            except (zipfile.BadZipFile, OSError, EOFError) as exc:  # CRC error, truncated member
+            except (zipfile.BadZipFile, zlib.error, OSError, EOFError, NotImplementedError) as exc:
+                # CRC error, corrupt or truncated member, unsupported compression
                 raise BadUpload(f"cannot read zip member: {exc}", file=where) from exc
             if len(data) > MAX_MEMBER_BYTES:  # the header's size was a lie (zip bomb)
                 raise BadUpload(f"member inflates past the {MAX_MEMBER_BYTES} byte limit", file=where)
