@@ -82,11 +82,15 @@ def bench_baseline(frames: dict[str, TopicFrame], path: Path) -> float:
     return time.perf_counter() - t0
 
 
-def bench_writer(frames: dict[str, TopicFrame], path: Path) -> float:
+def bench_writer(frames: dict[str, TopicFrame], path: Path, *, block: int | None = None, threads: int = 1) -> float:
+    """write_frames of the whole run at once, or in blocks of `block` samples (streaming)."""
+    n = len(next(iter(frames.values())))
     t0 = time.perf_counter()
     with open(path, "wb") as f:
-        w = RunMcapWriter(f)
-        w.write_frames(frames)
+        w = RunMcapWriter(f, threads=threads)
+        step = block or n
+        for i in range(0, n, step):
+            w.write_frames({k: TopicFrame(fr.t_ns[i : i + step], {c: v[i : i + step] for c, v in fr.columns.items()}) for k, fr in frames.items()})
         w.finish()
     return time.perf_counter() - t0
 
@@ -120,6 +124,10 @@ def main() -> int:
         print(f"(w) RunMcapWriter.write_frames        : {tw:7.2f} s  {n / tw:12,.0f} samples/s  {msgs / tw:12,.0f} msg/s  "
               f"{ours_path.stat().st_size / 1e6:6.1f} MB  peak RSS {peak_rss_mb():.0f} MB")
         print(f"    ratio (b)/(w) = {tb / tw:.1f}x   (target >= 10x)")
+        tblk = bench_writer(frames, Path(tmp) / "blocks.mcap", block=10_000)
+        print(f"(w) in 10 s blocks (streaming ingest)  : {tblk:7.2f} s  {n / tblk:12,.0f} samples/s  ratio (b)/(w) = {tb / tblk:.1f}x  peak RSS {peak_rss_mb():.0f} MB")
+        tthr = bench_writer(frames, Path(tmp) / "threads.mcap", threads=2)
+        print(f"(w) threads=2 (zstd on 2 workers)      : {tthr:7.2f} s  {n / tthr:12,.0f} samples/s  ratio (b)/(w) = {tb / tthr:.1f}x")
 
         # ---- windowed query: 1 % of the run, one topic, in the middle
         topic = "/slave/actuators"
@@ -127,6 +135,9 @@ def main() -> int:
         cls = reg.message_class(spec.message)
         a = T0_NS + (n // 2) * 1_000_000
         b = a + (n // 100) * 1_000_000
+        t0 = time.perf_counter()
+        read_topic(ours_path, topic, a, b)  # first call: summary parsed (then cached per file)
+        t_cold = time.perf_counter() - t0
         t_read, fr = median_time(lambda: read_topic(ours_path, topic, a, b), args.repeat)
         assert len(fr) == n // 100, len(fr)
         np.testing.assert_array_equal(fr.columns["q1_m"], frames[topic].columns["q1_m"][n // 2 : n // 2 + n // 100])
@@ -146,13 +157,20 @@ def main() -> int:
         t_loop, _ = median_time(decode_loop, args.repeat)
         t_np, _ = median_time(lambda: spec.decode_fixed(blob), args.repeat)
 
-        def mcap_window():
+        def mcap_read(**window):
+            out = {k: [] for k in fields}
             with open(ours_path, "rb") as f:
-                return [cls.FromString(m.data) for _, _, m in make_reader(f).iter_messages(topics=[topic], starting_at=a, ending_before=b, log_time_order=False)]
+                for _, _, m in make_reader(f).iter_messages(topics=[topic], log_time_order=False, **window):
+                    msg = cls.FromString(m.data)
+                    for k in fields:
+                        out[k].append(getattr(msg, k))
+            return {k: np.asarray(v) for k, v in out.items()}
+
+        def mcap_window():
+            return mcap_read(starting_at=a, ending_before=b)["q1_m"]
 
         def mcap_scan():
-            with open(ours_path, "rb") as f:
-                return [cls.FromString(m.data) for _, _, m in make_reader(f).iter_messages(topics=[topic], log_time_order=False)]
+            return mcap_read()["q1_m"]
 
         t_mw, got = median_time(mcap_window, args.repeat)
         assert len(got) == n // 100
@@ -161,8 +179,8 @@ def main() -> int:
         t_full, _ = median_time(lambda: read_topic(ours_path, topic), 3)
         k = n // 100
         print(f"\nwindowed query: {k:,} samples of {topic} (1 % of the run), median of {args.repeat}")
-        print(f"    read_topic (chunk + message index, numpy decode): {t_read * 1e3:8.2f} ms  {k / t_read:12,.0f} samples/s")
-        print(f"(d) decode just the window, protobuf loop, in memory : {t_loop * 1e3:8.2f} ms  read_topic / (d) = {t_read / t_loop:.2f}  (target <= 1.10)")
+        print(f"    read_topic (chunk + message index, numpy decode): {t_read * 1e3:8.2f} ms  {k / t_read:12,.0f} samples/s  (first call {t_cold * 1e3:.2f} ms)")
+        print(f"(d) decode just the window, protobuf loop, in memory : {t_loop * 1e3:8.2f} ms  read_topic / (d) = {t_read / t_loop:.2f}, first call / (d) = {t_cold / t_loop:.2f}  (target <= 1.10)")
         print(f"(n) decode just the window, numpy, in memory         : {t_np * 1e3:8.2f} ms  read_topic / (n) = {t_read / t_np:.1f}")
         print(f"(m) mcap reader windowed iter_messages + protobuf    : {t_mw * 1e3:8.2f} ms  (m) / read_topic = {t_mw / t_read:.1f}x")
         print(f"(s) full-file scan, mcap iter_messages + protobuf    : {t_scan * 1e3:8.2f} ms  (s) / read_topic = {t_scan / t_read:.0f}x")

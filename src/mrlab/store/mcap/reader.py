@@ -463,6 +463,17 @@ class McapFile:
 # ---------------------------------------------------------------------------- decoding
 
 
+def _rows(buf: np.ndarray, offs: np.ndarray, width: int) -> np.ndarray:
+    """(n, width) bytes starting at each offset: a strided view when the records are
+    evenly spaced (fixed-layout topics interleaved on one time base), else a gather."""
+    n = offs.size
+    if n > 1 and int(offs[-1]) + width <= buf.size:
+        step = int(offs[1] - offs[0])
+        if step >= width and offs[-1] - offs[0] == step * (n - 1) and np.all(np.diff(offs) == step):
+            return np.lib.stride_tricks.as_strided(buf[int(offs[0]) :], shape=(n, width), strides=(step, 1), writeable=False)
+    return buf[offs[:, None] + np.arange(width)]
+
+
 def _records_to_arrays(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], payload_size: int | None):
     """Concatenate gathered records: (t int64, fixed payload (n, L) uint8 or None, list of
     variable payloads or None). Fixed when every record's data is `payload_size` bytes."""
@@ -471,26 +482,23 @@ def _records_to_arrays(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], p
     fixed_rows, ts, var = [], [], []
     fixed_ok = payload_size is not None
     for t, buf, offs in parts:
-        lens = buf[(offs + 1)[:, None] + np.arange(8)].copy().view("<u8").ravel()
+        head = _rows(buf, offs, rec.MESSAGE_HEADER)
+        lens = np.ascontiguousarray(head[:, 1:9]).view("<u8").ravel()
+        ts.append(np.ascontiguousarray(head[:, 15:23]).view("<u8").ravel())
         if fixed_ok and np.all(lens == payload_size + rec.MESSAGE_HEADER - rec.RECORD_PREFIX):
-            width = rec.MESSAGE_HEADER + payload_size
-            rows = buf[offs[:, None] + np.arange(width)]
-            fixed_rows.append(rows)
-            ts.append(rows[:, 15:23].copy().view("<u8").ravel())
+            fixed_rows.append(_rows(buf, offs + rec.MESSAGE_HEADER, payload_size))
             var.append(None)
         else:
             fixed_ok = False
-            ts.append(buf[(offs + 15)[:, None] + np.arange(8)].copy().view("<u8").ravel())
             var.append([bytes(buf[o + rec.MESSAGE_HEADER : o + rec.RECORD_PREFIX + int(n)]) for o, n in zip(offs.tolist(), lens.tolist())])
     t_all = np.concatenate(ts).astype(np.int64)
     if fixed_ok:
-        payload = np.concatenate(fixed_rows)[:, rec.MESSAGE_HEADER :] if fixed_rows else None
-        return t_all, payload, None
+        return t_all, (np.concatenate(fixed_rows) if len(fixed_rows) > 1 else np.ascontiguousarray(fixed_rows[0])), None
     msgs: list[bytes] = []
     fi = iter(fixed_rows)
     for v in var:
         if v is None:
-            msgs.extend(bytes(r) for r in next(fi)[:, rec.MESSAGE_HEADER :])
+            msgs.extend(bytes(r) for r in next(fi))
         else:
             msgs.extend(v)
     return t_all, None, msgs
