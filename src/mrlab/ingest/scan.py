@@ -1,0 +1,89 @@
+"""Scanner uploads: DICOM (file or zip) of one robot configuration becomes a scan run.
+
+Images go into the MCAP as `foxglove.RawImage` on /scanner/image, the per-configuration
+SNR and geometry as `mrlab.ScanSummary` on /scanner/summary, the protocol fields as
+metadata. A robot configuration (bedside, in bore, actuating) names its baseline run; the
+SNR change and distortion then come from both scans, which must share one protocol."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from mrlab.errors import BadUpload
+from mrlab.ingest.meta import RunMeta
+from mrlab.store.catalog import Catalog
+
+
+def analyse_upload(path: Path, filename: str, configuration: str):
+    """Load, group and analyse one configuration's DICOM upload (scan.ScanAnalysis)."""
+    from mrlab.scan import analyse_scan, group_series, load_dicom
+
+    return analyse_scan(group_series(load_dicom(path, name=filename)), configuration)
+
+
+def baseline_analysis(catalog: Catalog, baseline_run: str, data_dir: Path):
+    """Re-analyse the baseline run's original upload (kept under uploads/)."""
+    from mrlab.store.catalog.models import Run, Upload
+
+    with catalog.session() as s:
+        run = s.get(Run, baseline_run)
+        if run is None or run.upload_id is None:
+            raise BadUpload(f"baseline run {baseline_run!r} is not a stored scan upload", field="baseline_run")
+        up = s.get(Upload, run.upload_id)
+        meta = json.loads(run.metadata_json or "{}")
+    if meta.get("configuration") != "baseline":
+        raise BadUpload(f"run {baseline_run!r} is a {meta.get('configuration')!r} scan, not a baseline", field="baseline_run")
+    return analyse_upload(data_dir / up.path, up.filename, "baseline")
+
+
+def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catalog: Catalog) -> dict[str, str]:
+    """Analyse the upload and write the scan run MCAP to `tmp`; returns extra metadata."""
+    from mrlab.scan import ensure_same_protocol, scan_messages
+    from mrlab.schemas import registry
+    from mrlab.store.mcap.writer import RunMcapWriter
+
+    configuration = meta.configuration or "baseline"
+    if configuration != "baseline" and not meta.baseline_run:
+        raise BadUpload(f"a {configuration!r} scan needs baseline_run: the run id of the no-robot scan",
+                        field="baseline_run", file=filename)
+    analysis = analyse_upload(path, filename, configuration)
+    baseline = None
+    if configuration != "baseline":
+        baseline = baseline_analysis(catalog, meta.baseline_run, _data_dir(catalog, path))
+        ensure_same_protocol(baseline.series[0], analysis.series[0], what="baseline and robot scan")
+    reg = registry()
+    messages = scan_messages(analysis, baseline, fallback_t0_ns=meta.clock_epoch_ns or time.time_ns())
+    proto = analysis.series[0].protocol
+    extra = {"format": "dicom", "kind": "mr_scan", "configuration": configuration,
+             "clock_epoch_ns": str(min(t for _, t, _ in messages)),
+             "scan_protocol": json.dumps(_plain(proto), sort_keys=True)}
+    with open(tmp, "wb") as fh:
+        w = RunMcapWriter(fh)
+        for topic, t_ns, fields in messages:
+            spec = reg.spec(topic)
+            cls = reg.message_class(spec.message)
+            if topic == "/scanner/image":
+                msg = cls(width=fields["width"], height=fields["height"], encoding=fields["encoding"],
+                          step=fields["step"], data=fields["data"], frame_id=fields.get("frame_id", ""))
+                msg.timestamp.FromNanoseconds(t_ns)
+            else:
+                known = {f.name for f in cls.DESCRIPTOR.fields}
+                msg = cls(**{k: v for k, v in fields.items() if k in known and v is not None})
+            w.write_message(w.register_topic(topic), t_ns, msg.SerializeToString())
+        w.add_metadata("mrlab.run", {**meta.as_metadata(), **extra})
+        w.finish()
+    return extra
+
+
+def _data_dir(catalog: Catalog, upload_path: Path) -> Path:
+    """The data folder: uploads live in <data_dir>/uploads/."""
+    return upload_path.resolve().parent.parent
+
+
+def _plain(obj) -> dict:
+    from dataclasses import asdict, is_dataclass
+
+    d = asdict(obj) if is_dataclass(obj) else dict(obj)
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
