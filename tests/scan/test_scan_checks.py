@@ -192,3 +192,12 @@ def test_given_rois_are_validated(baseline):
         analyse_scan(list(baseline.series), "bedside", rois=[Roi(250, 250, 20, 20)])
     with pytest.raises(ValueError, match="at least one ROI"):
         analyse_scan(list(baseline.series), "bedside", rois=[])
+
+
+def test_repeatability_is_reported_and_small(baseline):
+    """Two repeats of one phantom at SNR 100: extents agree to a few hundredths of a %."""
+    rep = baseline.repeatability_pct()
+    assert set(rep) == {"AP", "SI"} and all(0 <= v < 0.05 for v in rep.values())
+    robot = analyse_scan(pair(np.random.default_rng(11), tag="r"), "in_bore")
+    v = by_id(scan_checks(baseline, robot, THRESHOLDS))["scan.distortion_axial.in_bore"]
+    assert v["details"]["repeatability_pct"]["baseline"] == pytest.approx(rep["SI"])

@@ -155,8 +155,13 @@ def scan_checks(baseline: ScanAnalysis, robot: ScanAnalysis, thresholds: ImageQu
     for name, patient_axis in t.m3_axes.items():
         check_id = f"scan.distortion_{name}.{cfg}"
         limit = limits.get(name)
+        rep_b, rep_r = baseline.repeatability_pct(), robot.repeatability_pct()
         details = {"configuration": cfg, "axis": name, "patient_axis": patient_axis,
-                   "distortion_pct_by_axis": dist}
+                   "distortion_pct_by_axis": dist,
+                   # |difference| between each configuration's two repeats: the scale of
+                   # measurement noise on this axis (one sample each, so indicative only)
+                   "repeatability_pct": {"baseline": rep_b.get(patient_axis, math.nan),
+                                         cfg: rep_r.get(patient_axis, math.nan)}}
         if patient_axis not in dist:
             reason = geometry_note or (f"the {patient_axis} axis ({name}) is not in the image plane "
                                        f"({robot.protocol.orientation} images show "

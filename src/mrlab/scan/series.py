@@ -15,7 +15,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from mrlab.errors import BadUpload
-from mrlab.scan.distortion import PhantomGeometry, measure_geometry
+from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, shape_for_orientation
 from mrlab.scan.protocol import Protocol, protocol_differences
 from mrlab.scan.snr import (SnrResult, auto_rois, normalisation_factor, snr_single_image,
@@ -150,6 +150,13 @@ class ScanAnalysis:
     snr: dict[str, SnrResult]
     geometry: PhantomGeometry | None
     notes: tuple[str, ...] = field(default=())
+    repeat_geometry: PhantomGeometry | None = None  # the pair's second image: repeatability
+
+    def repeatability_pct(self) -> dict[str, float]:
+        """|extent difference| between the two repeats, % per axis (empty without a pair)."""
+        if self.geometry is None or self.repeat_geometry is None:
+            return {}
+        return {a: abs(v) for a, v in distortion_pct(self.repeat_geometry, self.geometry).items()}
 
     @property
     def image(self) -> np.ndarray:
@@ -236,5 +243,13 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
     except ValueError as exc:
         geometry = None
         notes.append(f"geometry not measured: {exc}")
+    repeat = None
+    if pair and geometry is not None:
+        img2 = pair[1].images[idx]
+        try:
+            repeat = measure_geometry(img2.pixels, find_phantom(img2.pixels, shp), proto.pixel_spacing_m,
+                                      img2.orientation_cosines)
+        except ValueError as exc:
+            notes.append(f"repeat geometry not measured: {exc}")
     return ScanAnalysis(configuration, tuple(pair) if pair else (first,), proto, idx, phantom,
-                        results, geometry, tuple(notes))
+                        results, geometry, tuple(notes), repeat)
