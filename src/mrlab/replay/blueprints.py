@@ -1,5 +1,5 @@
 """One Rerun dashboard per experiment kind: functions returning `rrb.Blueprint` values
-over the entity layout of `mrlab.replay.entities`. `python -m mrlab.replay.blueprints DIR`
+over the entity layout of `mrlab.replay.entities`. `python -m mrlab.replay DIR`
 writes them as `<kind>.rbl` files (the repository keeps them in `dashboards/`).
 
 Bump `BLUEPRINT_VERSION` whenever a layout or an entity path changes: cached `.rrd`
@@ -9,7 +9,6 @@ files are keyed by it.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -45,7 +44,8 @@ class _Views:
 
     def xy(self, pair: str) -> rrb.Container | rrb.View:
         ref, resp, _ = E.XY_PAIRS[pair]
-        views = [rrb.Spatial2DView(name=f"{r + ': ' if r else ''}{resp} vs {ref}", origin=E.xy(r, pair)) for r in self.roots]
+        views = [rrb.Spatial2DView(name=f"{r + ': ' if r else ''}{resp} vs {ref}", origin=E.xy(r, pair),
+                                   contents=[E.xy(r, pair) + "/**"]) for r in self.roots]
         return views[0] if len(views) == 1 else rrb.Horizontal(*views)
 
     def robot(self) -> rrb.Spatial3DView:
@@ -180,8 +180,3 @@ def write_dashboards(out_dir) -> dict[str, str]:
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return files
 
-
-if __name__ == "__main__":  # python -m mrlab.replay.blueprints dashboards/
-    target = Path(sys.argv[1] if len(sys.argv) > 1 else "dashboards")
-    for k, f in write_dashboards(target).items():
-        print(f"{k}: {target / f}")
