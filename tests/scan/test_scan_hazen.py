@@ -92,3 +92,33 @@ def test_hazen_data_is_not_the_m1_protocol(vendor):
     assert by["flip_rad"]["status"] == "pass"
     assert by["fov_rows_m"]["status"] == "pass"  # 256 x 0.9766 mm = 250 mm
     assert all(v["spec_ids"] == ["M1"] for v in by.values())
+
+
+def test_ge_baseline_against_siemens_robot_is_refused():
+    """Different scanners/protocols cannot be compared: a clear BadUpload, not a verdict."""
+    from mrlab.errors import BadUpload
+    from mrlab.scan.checks import ImageQualityThresholds, scan_checks
+    base = analyse_scan(group_series(load_dicom(DATA / "GE")), "baseline")
+    robot = analyse_scan(group_series(load_dicom(DATA / "Siemens")), "in_bore")
+    t = ImageQualityThresholds({"in_bore": 0.59}, {"in_bore": {"sagittal": 0.52, "axial": 0.2}})
+    with pytest.raises(BadUpload, match="bandwidth_hz_per_px.*orientation") as ei:
+        scan_checks(base, robot, t)
+    assert "tra_250_2meas_1.IMA" in ei.value.context["file"]
+
+
+def test_ge_repeat_as_robot_configuration():
+    """The GE repeat pair taken as its own 'bedside' scan: geometry agrees to < 0.01 %,
+    and the SNR change (~0.6 % from swapping which image carries the signal) is reported
+    with its uncertainty; at M2's 0.11 % it cannot be decided."""
+    from mrlab.scan.checks import ImageQualityThresholds, scan_checks
+    series = group_series(load_dicom(DATA / "GE"))
+    base = analyse_scan(series, "baseline")
+    robot = analyse_scan(series[::-1], "bedside")
+    t = ImageQualityThresholds({"bedside": 0.11}, {"bedside": {"sagittal": 0.2, "axial": 0.2}})
+    by = {v["check_id"]: v for v in scan_checks(base, robot, t)}
+    assert by["scan.distortion_sagittal.bedside"]["status"] == "pass"
+    assert abs(by["scan.distortion_sagittal.bedside"]["value"]) < 0.01
+    assert by["scan.distortion_axial.bedside"]["status"] == "pass"
+    snr = by["scan.snr_change.bedside"]
+    assert snr["value"] == pytest.approx(100 * (robot.snr["subtraction"].snr / base.snr["subtraction"].snr - 1))
+    assert snr["status"] == "inconclusive"

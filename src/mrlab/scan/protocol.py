@@ -6,7 +6,7 @@ Pure: the DICOM edge (`mrlab.scan.dicom`) fills `Protocol`; nothing here reads f
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -105,7 +105,6 @@ class ProtocolSpec:
     fov_tol_m: float = 1e-3
     pixel_tol_m: float = 5e-6
     spec_version: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -16,7 +16,10 @@ from mrlab.scan.series import ScanAnalysis
 
 @dataclass(frozen=True)
 class ScanSummary:
-    """Field for field the ScanSummary proto message (SI units, pct for percentages)."""
+    """Field for field the ScanSummary proto message (SI units, pct for percentages).
+
+    pixel_spacing_m is the in-plane spacing (the geometric mean if rows and columns differ).
+    """
 
     series_uid: str
     configuration: str
