@@ -256,7 +256,7 @@ class HullCheck:
 def hull_check(theta_rad, phi_rad, *, arch_angle_rad: float = 0.0, needle_m: float = 0.10,
                geometry: Geometry | None = None, tol_m: float = 1e-9) -> HullCheck:
     """K3: project measured needle angles (mount frame) on a `needle_m` needle from the
-    pivot and test each point against the convex hull of the reachable tips."""
+    pivot and test each point against the convex hull of the reachable tips (full needle)."""
     g = geometry or load_geometry()
     theta, phi = np.broadcast_arrays(np.atleast_1d(np.asarray(theta_rad, float)), np.atleast_1d(np.asarray(phi_rad, float)))
     if not (np.isfinite(theta).all() and np.isfinite(phi).all()):
@@ -265,7 +265,7 @@ def hull_check(theta_rad, phi_rad, *, arch_angle_rad: float = 0.0, needle_m: flo
         raise ValueError(f"needle_m must be in (0, {g.needle_length_m}] m, got {needle_m!r}")
     axis = axis_from_angles(theta.ravel(), phi.ravel())
     pts = _pivot_world(g, arch_angle_rad, 0.0) + needle_m * _rotate_x(-axis, arch_angle_rad)
-    hull = ConvexHull(workspace_hull_points(g, arch_angle_rad=arch_angle_rad, depth_m=needle_m))
+    hull = ConvexHull(workspace_hull_points(g, arch_angle_rad=arch_angle_rad))
     # facet equations: normal . x + offset <= 0 inside
     dist = pts @ hull.equations[:, :3].T + hull.equations[:, 3]
     margin = -dist.max(axis=1)
