@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -15,3 +16,27 @@ def shared_dir() -> Path:
     if not SHARED.is_dir():
         pytest.skip("../shared is not present")
     return SHARED
+
+
+@pytest.fixture(scope="session")
+def postgres_admin_url():
+    """Admin URL of a PostgreSQL server for this session (skip when none can be had)."""
+    from tests.pg import postgres_server
+
+    with postgres_server() as url:
+        yield url
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def catalog_url(request, tmp_path):
+    """A fresh, empty catalog database on each backend."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path}/catalog.sqlite"
+    admin = request.getfixturevalue("postgres_admin_url")
+    if admin is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI must run the catalog suite on PostgreSQL: .ci/run installs it")
+        pytest.skip("no PostgreSQL server binaries here (apt-get install postgresql)")
+    from tests.pg import fresh_database
+
+    return fresh_database(admin)
