@@ -107,7 +107,9 @@ def test_collaborative_assisted_penetration_superposes_the_oscillation(manager):
 
 def fixture_run(manager, enabled: bool):
     mode = ModeSpec(mode="collaborative", collaborative=Collaborative(virtual_fixture=enabled))
-    return run_to_end(manager, SessionRequest(adapter="sim", protocol="virtual_fixture", mode=mode, duration_s=6.0,
+    # twice the protocol's amplitude, half its lead-in: the obstacle is hit within 2 s
+    return run_to_end(manager, SessionRequest(adapter="sim", protocol="virtual_fixture", mode=mode, duration_s=3.5,
+                                              protocol_options={"amplitude_m": 0.012, "lead_s": 0.5},
                                               realtime_priority=RT))
 
 
@@ -147,35 +149,34 @@ def test_without_the_fixture_the_same_run_crosses_sigma_and_nothing_switches(man
 def comp_run(manager, at_s):
     mode = ModeSpec(mode="collaborative", collaborative=Collaborative(
         angle_feedback_at_s=at_s, angle_gain_p=0.6, angle_gain_i_hz=1.5))  # fmt: skip
-    return run_to_end(manager, SessionRequest(adapter="sim", protocol="angle_compensation", mode=mode, duration_s=6.0,
+    return run_to_end(manager, SessionRequest(adapter="sim", protocol="angle_compensation", mode=mode, duration_s=4.0,
                                               realtime_priority=RT))
 
 
-def test_angle_feedback_switches_on_at_its_time_and_corrects(manager):
-    info, run = comp_run(manager, 2.0)
+def angle_error_rms(run, ref: np.ndarray, after_s: float) -> float:
+    t, th = sig(run, "imu_theta")
+    _, ph = sig(run, "imu_phi")
+    idx = np.round(t * 1000.0).astype(int)
+    e = np.hypot(np.angle(np.exp(1j * (th - ref[idx, 0]))), ph - ref[idx, 1])[t >= after_s]
+    return float(np.sqrt(np.mean(e**2)))
+
+
+def test_angle_feedback_switches_on_at_its_time_and_reduces_the_error(manager):
+    """Feedback on at 1 s: the switch happens on the first cycle at or after 1 s, the motor
+    master is idle before and corrects after; with the same seed and the same simulated
+    human, the error against the protocol's angle reference over 2-4 s is smaller than
+    with feedback never on (measured ~0.02 rad closed against ~0.05 rad open; the bound
+    0.7 leaves room for a noisy machine)."""
+    ref = get_protocol("angle_compensation").reference(1000.0).angle_ref_rad
+    info, run = comp_run(manager, 1.0)
     t, af = sig(run, "ctrl_angle_feedback")
     k_on = int(np.flatnonzero(af == 1)[0])
-    assert k_on == int(np.flatnonzero(t >= 2.0)[0])  # the first cycle at or after 2 s
+    assert k_on == int(np.flatnonzero(t >= 1.0)[0])
     _, cmd1 = sig(run, "cmd_q1")
     assert np.all(cmd1[:k_on] == 0.0)  # open loop: the motor master does nothing
     assert np.max(np.abs(cmd1[k_on:])) > 1e-5  # closed loop: it corrects
     assert any("angle feedback compensation on" in e["text"] for e in run.events)
-
-
-def test_angle_feedback_reduces_the_angle_error(manager):
-    """Same seed, same human: the error against the protocol's angle reference over
-    2-6 s is smaller with feedback on from 1 s than with it never on (measured with the
-    protocol's gains: ~0.02 rad closed against ~0.045 rad open; the bound 0.7 leaves room
-    for a noisy machine)."""
-    ref = get_protocol("angle_compensation").reference(1000.0).angle_ref_rad
-    errs = []
-    for at in (1.0, None):
-        info, run = comp_run(manager, at)
-        t, th = sig(run, "imu_theta")
-        _, ph = sig(run, "imu_phi")
-        n = len(t)
-        idx = np.round(t * 1000.0).astype(int)
-        e = np.hypot(np.angle(np.exp(1j * (th - ref[idx, 0]))), ph - ref[idx, 1])[t >= 2.0]
-        errs.append(float(np.sqrt(np.mean(e**2))))
-    closed, open_ = errs
-    assert closed < 0.7 * open_, errs
+    closed = angle_error_rms(run, ref, 2.0)
+    _, run_open = comp_run(manager, None)
+    open_ = angle_error_rms(run_open, ref, 2.0)
+    assert closed < 0.7 * open_, (closed, open_)

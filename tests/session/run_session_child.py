@@ -1,0 +1,19 @@
+"""Child process for the kill -9 test: runs a long simulator session in DATA_DIR and
+prints 'started <id>' once the loop runs; the parent kills it mid-way."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from mrlab.session.manager import SessionManager
+from mrlab.session.models import Command, SessionRequest
+
+manager = SessionManager(Path(sys.argv[1]), flush_s=0.5)
+info = manager.start(SessionRequest(adapter="sim", duration_s=60.0, metadata={"operator": "kill-test"}))
+manager.command(info.id, Command(q1_m=0.003, speed_m_s=0.01))
+time.sleep(0.2)
+print("started", info.id, flush=True)
+while True:
+    time.sleep(1)
