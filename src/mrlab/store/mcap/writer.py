@@ -26,6 +26,7 @@ from mcap.records import AttachmentIndex, ChunkIndex, MetadataIndex, Statistics
 from mrlab.schemas import TopicSpec, registry
 from mrlab.signals import TopicFrame
 from mrlab.store.mcap import records as rec
+from mrlab.store.mcap.frames import interleave, sample_rows
 
 LIBRARY = "mrlab"
 COMPRESSIONS = ("zstd", "lz4", "")
@@ -229,73 +230,18 @@ class RunMcapWriter:
                 total += self._write_groups(parts)
         return total
 
-    def _group_rows(self, t: np.ndarray, items: list[tuple[int, TopicSpec, dict]]) -> tuple[np.ndarray, list[int]]:
-        """(n, R) uint8 rows: each row the K message records of one sample back to back."""
-        n = t.size
-        fields: list = []
-        rel: list[int] = []
-        pos = 0
-        for k, (cid, spec, _) in enumerate(items):
-            size = spec.record_size
-            fields += [
-                (f"o{k}", "u1"),
-                (f"l{k}", "<u8"),
-                (f"c{k}", "<u2"),
-                (f"s{k}", "<u4"),
-                (f"t{k}", "<u8"),
-                (f"p{k}", "<u8"),
-                (f"d{k}", "u1", (size,)),
-            ]
-            rel.append(pos)
-            pos += rec.MESSAGE_HEADER + size
-        row = np.empty(n, dtype=np.dtype(fields))
-        for k, (cid, spec, cols) in enumerate(items):
-            row[f"o{k}"] = Opcode.MESSAGE
-            row[f"l{k}"] = rec.MESSAGE_HEADER - rec.RECORD_PREFIX + spec.record_size
-            row[f"c{k}"] = cid
-            row[f"s{k}"] = self._sequences(cid, n)
-            row[f"t{k}"] = t
-            row[f"p{k}"] = t
-            row[f"d{k}"] = spec.encode_columns(cols, n)
-        return row.view(np.uint8).reshape(n, pos), rel
-
     def _sequences(self, cid: int, n: int) -> np.ndarray:
         base = self._seq[cid]
         self._seq[cid] = base + n
         return ((base + np.arange(n, dtype=np.uint64)) & np.uint64(0xFFFFFFFF)).astype(np.uint32)
 
     def _write_groups(self, parts: list[tuple[np.ndarray, list[tuple[int, TopicSpec, dict]]]]) -> int:
-        built = [(t, items, *self._group_rows(t, items)) for t, items in parts]
-        if len(built) == 1:
-            t, items, rows, rel = built[0]
-            n, width = rows.shape
-            buf = rows.reshape(-1)
-            offs = (np.arange(n, dtype=np.int64)[:, None] * width + np.asarray(rel, dtype=np.int64)[None, :]).ravel()
-            ch = np.tile(np.asarray([it[0] for it in items], dtype=np.uint16), n)
-            tt = np.repeat(t.astype(np.uint64), len(items))
-            self._append(buf, offs, ch, tt)
-            return int(offs.size)
-        # several time bases: merge rows (one per sample per group) by log time, stably
-        t_all = np.concatenate([b[0] for b in built])
-        width_all = np.concatenate([np.full(b[0].size, b[2].shape[1], dtype=np.int64) for b in built])
-        order = np.argsort(t_all, kind="stable")
-        starts_sorted = np.concatenate(([0], np.cumsum(width_all[order])[:-1]))
-        row_start = np.empty_like(starts_sorted)
-        row_start[order] = starts_sorted
-        buf = np.empty(int(width_all.sum()), dtype=np.uint8)
-        offs_l, ch_l, t_l = [], [], []
-        base = 0
-        for t, items, rows, rel in built:
-            n, width = rows.shape
-            rs = row_start[base : base + n]
-            base += n
-            buf[rs[:, None] + np.arange(width, dtype=np.int64)[None, :]] = rows
-            offs_l.append((rs[:, None] + np.asarray(rel, dtype=np.int64)[None, :]).ravel())
-            ch_l.append(np.tile(np.asarray([it[0] for it in items], dtype=np.uint16), n))
-            t_l.append(np.repeat(t.astype(np.uint64), len(items)))
-        offs = np.concatenate(offs_l)
-        by_off = np.argsort(offs, kind="stable")
-        self._append(buf, offs[by_off], np.concatenate(ch_l)[by_off], np.concatenate(t_l)[by_off])
+        groups = []
+        for t, items in parts:
+            rows, rel = sample_rows(t, [(cid, spec, cols, self._sequences(cid, t.size)) for cid, spec, cols in items])
+            groups.append((t, [cid for cid, _, _ in items], rows, rel))
+        buf, offs, ch, tt = interleave(groups)
+        self._append(buf, offs, ch, tt)
         return int(offs.size)
 
     def write_message(

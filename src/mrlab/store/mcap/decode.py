@@ -1,0 +1,153 @@
+"""Decoding gathered Message records into columns: fixed registry layouts for all
+records at once with numpy, anything else protobuf one message at a time (the
+registry's class, or one built from the file's own schema)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mrlab.errors import CorruptMcap
+from mrlab.schemas import TopicSpec, registry
+from mrlab.signals import TopicFrame
+from mrlab.store.mcap import records as rec
+from mrlab.store.mcap.mcapfile import McapFile
+from mrlab.store.mcap.summary import ChannelInfo
+
+
+def _rows(buf: np.ndarray, offs: np.ndarray, width: int) -> np.ndarray:
+    """(n, width) bytes starting at each offset: a strided view when the records are
+    evenly spaced (fixed-layout topics interleaved on one time base), else a gather."""
+    n = offs.size
+    if n > 1 and int(offs[-1]) + width <= buf.size:
+        step = int(offs[1] - offs[0])
+        if step >= width and offs[-1] - offs[0] == step * (n - 1) and np.all(np.diff(offs) == step):
+            return np.lib.stride_tricks.as_strided(buf[int(offs[0]) :], shape=(n, width), strides=(step, 1), writeable=False)
+    return buf[offs[:, None] + np.arange(width)]
+
+
+def _records_to_arrays(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], payload_size: int | None):
+    """Concatenate gathered records: (t int64, fixed payload (n, L) uint8 or None, list of
+    variable payloads or None). Fixed when every record's data is `payload_size` bytes."""
+    if not parts:
+        return np.empty(0, dtype=np.int64), (np.empty((0, payload_size), np.uint8) if payload_size else None), None
+    fixed_rows, ts, var = [], [], []
+    fixed_ok = payload_size is not None
+    for t, buf, offs in parts:
+        head = _rows(buf, offs, rec.MESSAGE_HEADER)
+        lens = np.ascontiguousarray(head[:, 1:9]).view("<u8").ravel()
+        ts.append(np.ascontiguousarray(head[:, 15:23]).view("<u8").ravel())
+        if fixed_ok and np.all(lens == payload_size + rec.MESSAGE_HEADER - rec.RECORD_PREFIX):
+            fixed_rows.append(_rows(buf, offs + rec.MESSAGE_HEADER, payload_size))
+            var.append(None)
+        else:
+            fixed_ok = False
+            var.append([bytes(buf[o + rec.MESSAGE_HEADER : o + rec.RECORD_PREFIX + int(n)]) for o, n in zip(offs.tolist(), lens.tolist())])
+    t_all = np.concatenate(ts).astype(np.int64)
+    if fixed_ok:
+        return t_all, (np.concatenate(fixed_rows) if len(fixed_rows) > 1 else np.ascontiguousarray(fixed_rows[0])), None
+    msgs: list[bytes] = []
+    fi = iter(fixed_rows)
+    for v in var:
+        if v is None:
+            msgs.extend(bytes(r) for r in next(fi))
+        else:
+            msgs.extend(v)
+    return t_all, None, msgs
+
+
+def _as_column(values: list) -> np.ndarray:
+    arr = np.asarray(values) if values else np.empty(0, dtype=np.float64)
+    if arr.dtype.kind in "fiub" and arr.ndim == 1:
+        return arr.astype(np.float64) if arr.dtype.kind == "f" or arr.dtype.itemsize <= 4 else arr
+    out = np.empty(len(values), dtype=object)
+    out[:] = values
+    return out
+
+
+def _fixed_columns(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {k: (v.astype(np.float64) if v.dtype.kind == "f" or v.dtype.itemsize <= 4 else v) for k, v in cols.items()}
+
+
+class _Decoders:
+    """Message classes per channel: the registry's when the channel carries the registry's
+    message, else one built from the file's own protobuf schema."""
+
+    def __init__(self, mf: McapFile) -> None:
+        self.mf = mf
+        self._cls: dict[int, Any] = {}
+
+    def spec(self, info: ChannelInfo) -> TopicSpec | None:
+        spec = registry().topics.get(info.topic)
+        if spec is not None and info.message_encoding == "protobuf" and info.schema_name == spec.message:
+            return spec
+        return None
+
+    def cls(self, info: ChannelInfo):
+        if info.id in self._cls:
+            return self._cls[info.id]
+        spec = self.spec(info)
+        if spec is not None:
+            cls = registry().message_class(spec.message)
+        elif info.message_encoding == "protobuf" and info.schema_encoding == "protobuf":
+            from mcap_protobuf.decoder import DecoderFactory
+
+            schema = self.mf.summary.schemas[self.mf._raw_channels[info.id].schema_id]
+            decode = DecoderFactory().decoder_for("protobuf", schema)
+            cls = type(decode(b""))
+        else:
+            raise ValueError(
+                f"topic {info.topic!r} is {info.message_encoding!r} with schema {info.schema_name!r}: not protobuf, "
+                "so it has no columns; read it with read_raw_messages"
+            )
+        self._cls[info.id] = cls
+        return cls
+
+    def columns(self, info: ChannelInfo, msgs: list[bytes]) -> dict[str, np.ndarray]:
+        cls = self.cls(info)
+        try:
+            decoded = [cls.FromString(m) for m in msgs]
+        except Exception as exc:  # protobuf's DecodeError: name the channel, keep the cause
+            raise CorruptMcap(f"topic {info.topic!r}: a message does not decode as {info.schema_name}: {exc}", file=self.mf.path.name) from exc
+        out = {}
+        for fd in cls.DESCRIPTOR.fields:
+            out[fd.name] = _as_column([getattr(m, fd.name) if not _repeated(fd) else list(getattr(m, fd.name)) for m in decoded])
+        return out
+
+
+def _repeated(fd) -> bool:
+    return bool(fd.is_repeated) if hasattr(fd, "is_repeated") else fd.label == fd.LABEL_REPEATED
+
+
+def _frame(mf: McapFile, dec: _Decoders, infos: list[ChannelInfo], gathered: dict[int, list]) -> TopicFrame:
+    """One TopicFrame from the gathered records of a topic's channel(s), in log-time order."""
+    ts, colsets = [], []
+    for info in infos:
+        spec = dec.spec(info)
+        size = spec.record_size if spec is not None and spec.fixed else None
+        t, payload, msgs = _records_to_arrays(gathered.get(info.id, []), size)
+        cols = spec.decode_fixed(payload) if payload is not None else None
+        if cols is not None:
+            cols = _fixed_columns(cols)
+        else:
+            if msgs is None:
+                msgs = [bytes(r) for r in payload] if payload is not None else []
+            cols = dec.columns(info, msgs)
+        ts.append(t)
+        colsets.append(cols)
+    t = np.concatenate(ts) if len(ts) > 1 else ts[0]
+    names = list(colsets[0])
+    cols = {k: (np.concatenate([c[k] for c in colsets]) if len(colsets) > 1 else colsets[0][k]) for k in names if all(k in c for c in colsets)}
+    if t.size > 1 and np.any(t[1:] < t[:-1]):
+        order = np.argsort(t, kind="stable")
+        t = t[order]
+        cols = {k: v[order] for k, v in cols.items()}
+    return TopicFrame(t, cols)
+
+
+def _topic_frame(mf: McapFile, dec: _Decoders, topic: str, start_ns, end_ns) -> TopicFrame:
+    infos = mf.summary.channels_on(topic)
+    if not infos:
+        mf.summary.channel(topic)  # raises NotFound naming the topics
+    return _frame(mf, dec, infos, mf.gather([i.id for i in infos], start_ns, end_ns))

@@ -1,0 +1,75 @@
+"""Message records for many samples at once (pure numpy): one structured row per sample
+holding the records of every topic on that time base, and the log-time merge of rows
+from several time bases into one buffer of records."""
+
+from __future__ import annotations
+
+import numpy as np
+from mcap.opcode import Opcode
+
+from mrlab.schemas import TopicSpec
+from mrlab.store.mcap import records as rec
+
+
+def sample_rows(t: np.ndarray, items: list[tuple[int, TopicSpec, dict, np.ndarray]]) -> tuple[np.ndarray, list[int]]:
+    """(n, R) uint8: row i is the Message records of sample i of each (channel id, spec,
+    columns, sequences) item, back to back; also each record's offset within a row."""
+    n = t.size
+    fields: list = []
+    rel: list[int] = []
+    pos = 0
+    for k, (_, spec, _, _) in enumerate(items):
+        fields += [
+            (f"o{k}", "u1"),
+            (f"l{k}", "<u8"),
+            (f"c{k}", "<u2"),
+            (f"s{k}", "<u4"),
+            (f"t{k}", "<u8"),
+            (f"p{k}", "<u8"),
+            (f"d{k}", "u1", (spec.record_size,)),
+        ]
+        rel.append(pos)
+        pos += rec.MESSAGE_HEADER + spec.record_size
+    row = np.empty(n, dtype=np.dtype(fields))  # packed: structured dtypes are unaligned
+    for k, (cid, spec, cols, seq) in enumerate(items):
+        row[f"o{k}"] = Opcode.MESSAGE
+        row[f"l{k}"] = rec.MESSAGE_HEADER - rec.RECORD_PREFIX + spec.record_size
+        row[f"c{k}"] = cid
+        row[f"s{k}"] = seq
+        row[f"t{k}"] = t
+        row[f"p{k}"] = t
+        row[f"d{k}"] = spec.encode_columns(cols, n)
+    return row.view(np.uint8).reshape(n, pos), rel
+
+
+def interleave(groups: list[tuple[np.ndarray, list[int], np.ndarray, list[int]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Merge the rows of several time bases by log time (stable: ties keep group order).
+
+    `groups`: (t, channel ids, rows, record offsets in a row) per time base. Returns the
+    record buffer and, per record in file order, its offset, channel id and log time."""
+    if len(groups) == 1:
+        t, cids, rows, rel = groups[0]
+        n, width = rows.shape
+        offs = (np.arange(n, dtype=np.int64)[:, None] * width + np.asarray(rel, dtype=np.int64)[None, :]).ravel()
+        ch = np.tile(np.asarray(cids, dtype=np.uint16), n)
+        return rows.reshape(-1), offs, ch, np.repeat(t.astype(np.uint64), len(cids))
+    t_all = np.concatenate([g[0] for g in groups])
+    width_all = np.concatenate([np.full(g[0].size, g[2].shape[1], dtype=np.int64) for g in groups])
+    order = np.argsort(t_all, kind="stable")
+    starts_sorted = np.concatenate(([0], np.cumsum(width_all[order])[:-1]))
+    row_start = np.empty_like(starts_sorted)
+    row_start[order] = starts_sorted
+    buf = np.empty(int(width_all.sum()), dtype=np.uint8)
+    offs_l, ch_l, t_l = [], [], []
+    base = 0
+    for t, cids, rows, rel in groups:
+        n, width = rows.shape
+        rs = row_start[base : base + n]
+        base += n
+        buf[rs[:, None] + np.arange(width, dtype=np.int64)[None, :]] = rows
+        offs_l.append((rs[:, None] + np.asarray(rel, dtype=np.int64)[None, :]).ravel())
+        ch_l.append(np.tile(np.asarray(cids, dtype=np.uint16), n))
+        t_l.append(np.repeat(t.astype(np.uint64), len(cids)))
+    offs = np.concatenate(offs_l)
+    by_off = np.argsort(offs, kind="stable")
+    return buf, offs[by_off], np.concatenate(ch_l)[by_off], np.concatenate(t_l)[by_off]
