@@ -1,0 +1,121 @@
+"""Catalog queries of the nightly report, streamed in pages (keyset on run id) so memory
+stays bounded by the page size, not the catalog: runs lacking a verdict under the
+current spec, the runs a report covers with their verdict rows, and key-metric history."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime
+from typing import Iterator
+
+from sqlalchemy import and_, exists, false, func, or_, select
+
+from mrlab.report.metrics import KeyMetric
+from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.models import Run, Validation, VerdictRow
+from mrlab.store.catalog.report_models import NightlyReport
+
+
+def _current(version: str, digest: str):
+    """Subquery (run_id, vid): the newest validation of each run under exactly this spec."""
+    return (select(Validation.run_id.label("run_id"), func.max(Validation.id).label("vid"))
+            .where(Validation.spec_version == version, Validation.spec_digest == digest)
+            .group_by(Validation.run_id).subquery())
+
+
+def previous_report(catalog: Catalog, date: str) -> NightlyReport | None:
+    """The newest report dated before `date` (YYYY-MM-DD)."""
+    with catalog.session() as s:
+        return s.scalar(select(NightlyReport).where(NightlyReport.date < date)
+                        .order_by(NightlyReport.date.desc()).limit(1))
+
+
+def _stale(version: str, digest: str):
+    return ~exists().where(Validation.run_id == Run.id, Validation.spec_version == version,
+                           Validation.spec_digest == digest)
+
+
+def count_stale(catalog: Catalog, version: str, digest: str) -> int:
+    """How many runs lack a validation under this spec version and digest."""
+    with catalog.session() as s:
+        return int(s.scalar(select(func.count()).select_from(Run).where(_stale(version, digest))) or 0)
+
+
+def iter_stale_run_ids(catalog: Catalog, version: str, digest: str, *, page: int = 200) -> Iterator[str]:
+    """Ids of runs with no validation under this spec version and digest (new runs, and
+    older runs whose spec changed), in id order, one page of ids per query."""
+    stale = _stale(version, digest)
+    after = ""
+    while True:
+        with catalog.session() as s:
+            ids = list(s.scalars(select(Run.id).where(stale, Run.id > after).order_by(Run.id).limit(page)))
+        yield from ids
+        if len(ids) < page:
+            return
+        after = ids[-1]
+
+
+@dataclass
+class RunRows:
+    """One run of a page with its current validation (None: never validated) and verdicts."""
+
+    run_id: str
+    rig: str
+    kind: str | None
+    start_ns: int | None
+    overall: str | None
+    counts: dict[str, int] | None
+    verdicts: list[tuple[str, str, float | None, float | None, str | None, str | None]]  # check, status, value, threshold, unit, reason
+
+
+def iter_report_pages(catalog: Catalog, version: str, digest: str, since: datetime | None, *,
+                      extra_ids: frozenset[str] = frozenset(), page: int = 200) -> Iterator[list[RunRows]]:
+    """Pages of the runs a report covers: catalogued, started or (re)validated at or after
+    `since` (every run when None), plus `extra_ids`; each with its verdict rows."""
+    cur = _current(version, digest)
+    cond = []
+    if since is not None:
+        since_ns = int(since.timestamp() * 1e9)
+        cond = [or_(Run.created_at >= since, Run.start_ns >= since_ns, Validation.created_at >= since,
+                    Run.id.in_(sorted(extra_ids)) if extra_ids else false())]
+    after = ""
+    while True:
+        with catalog.session() as s:
+            q = (select(Run.id, Run.rig, Run.kind, Run.start_ns, Validation.id, Validation.overall,
+                        Validation.n_pass, Validation.n_fail, Validation.n_inconclusive)
+                 .outerjoin(cur, cur.c.run_id == Run.id).outerjoin(Validation, Validation.id == cur.c.vid)
+                 .where(Run.id > after, *cond).order_by(Run.id).limit(page))
+            rows = s.execute(q).all()
+            vids = [r[4] for r in rows if r[4] is not None]
+            by_vid: dict[int, list] = {v: [] for v in vids}
+            if vids:
+                for vid, check, status, value, thr, unit, reason in s.execute(
+                        select(VerdictRow.validation_id, VerdictRow.check_id, VerdictRow.status, VerdictRow.value,
+                               VerdictRow.threshold, VerdictRow.unit, VerdictRow.reason)
+                        .where(VerdictRow.validation_id.in_(vids)).order_by(VerdictRow.id)):
+                    by_vid[vid].append((check, status, value, thr, unit, reason))
+        out = [RunRows(rid, rig, kind, start, overall,
+                       None if vid is None else {"pass": npass, "fail": nfail, "inconclusive": ninc},
+                       by_vid.get(vid, []))
+               for rid, rig, kind, start, vid, overall, npass, nfail, ninc in rows]
+        if out:
+            yield out
+        if len(rows) < page:
+            return
+        after = rows[-1][0]
+
+
+def iter_metric_history(catalog: Catalog, version: str, digest: str, metrics: tuple[KeyMetric, ...],
+                        start_ns: int, end_ns: int, *, batch: int = 2000) -> Iterator[tuple]:
+    """(rig, check_id, start_ns, run_id, value, status, unit, threshold) of key-metric
+    verdicts of runs started in [start_ns, end_ns), ordered by rig, check, start time."""
+    cur = _current(version, digest)
+    match = or_(*[VerdictRow.check_id.startswith(m.check) if m.check.endswith(".") else VerdictRow.check_id == m.check
+                  for m in metrics])
+    q = (select(Run.rig, VerdictRow.check_id, Run.start_ns, Run.id, VerdictRow.value, VerdictRow.status,
+                VerdictRow.unit, VerdictRow.threshold)
+         .join(cur, cur.c.run_id == Run.id).join(VerdictRow, VerdictRow.validation_id == cur.c.vid)
+         .where(and_(match, Run.start_ns >= start_ns, Run.start_ns < end_ns))
+         .order_by(Run.rig, VerdictRow.check_id, Run.start_ns, Run.id))
+    with catalog.session() as s:
+        yield from s.execute(q.execution_options(yield_per=batch))
