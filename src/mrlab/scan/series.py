@@ -18,7 +18,7 @@ from mrlab.errors import BadUpload
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, shape_for_orientation
 from mrlab.scan.protocol import Protocol, protocol_differences
-from mrlab.scan.snr import (SnrResult, auto_rois, normalisation_factor, snr_single_image,
+from mrlab.scan.snr import (SnrResult, normalisation_factor, place_rois, snr_single_image,
                             snr_smoothed, snr_subtraction)
 
 CONFIGURATIONS: tuple[str, ...] = ("baseline", "bedside", "in_bore", "actuating")
@@ -205,7 +205,7 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
         raise BadUpload(f"phantom not found: {exc}", file=img1.source) from exc
     if rois is None:
         try:
-            _, auto = auto_rois(img1.pixels, shp)
+            auto = place_rois(phantom, img1.pixels.shape)
         except ValueError as exc:
             raise BadUpload(str(exc), file=img1.source) from exc
     use = list(rois) if rois is not None else auto

@@ -76,14 +76,19 @@ class SnrResult:
 def auto_rois(image: np.ndarray, shape: PhantomShape) -> tuple[Phantom, list[Roi]]:
     """Find the phantom and place hazen's five 20x20 px ROIs on it."""
     phantom = find_phantom(image, shape)
+    return phantom, place_rois(phantom, np.shape(image))
+
+
+def place_rois(phantom: Phantom, image_shape: tuple[int, ...]) -> list[Roi]:
+    """hazen's five ROIs around a found phantom; ValueError when they leave the image."""
     rois = hazen_rois(phantom.centre_px)
     try:
-        _check_rois(rois, np.shape(image), "rois")
+        _check_rois(rois, image_shape, "rois")
     except ValueError as exc:
         raise ValueError(f"the five-ROI layout (20 px squares at the centre and +-40 px diagonals) does not "
                          f"fit around the phantom centre {phantom.centre_px} (row, col): {exc}; "
                          "give the ROIs explicitly") from exc
-    return phantom, rois
+    return rois
 
 
 def snr_subtraction(image1: np.ndarray, image2: np.ndarray, rois: Sequence[Roi],
