@@ -1,0 +1,83 @@
+"""The simulator adapter's fast per-cycle path against the simulator's own `Robot.step`
+and `needle_pose`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mrlab.devices.port import DeviceCommand, State
+from mrlab.devices.sim import ImuTable, SimAdapter
+from mrlab.sim.robot import Command, Robot
+from mrlab.sim.sensors import needle_pose
+
+QUIET = {"sensors": {"pressure_noise_pa": 0.0, "slave_position_noise_m": 0.0, "force_noise_n": 0.0,
+                     "imu_noise_rad": 0.0, "imu_bias_rad": 0.0}}  # fmt: skip
+
+
+def test_adapter_equals_robot_step_with_noise_off():
+    """read() at cycle k advances the physics under the command written at k - 1, as
+    Robot.step does with that command: every non-IMU signal equal to 1e-12; the IMU
+    (from the table) within 3e-5 rad on phi (IMU noise: 1.5e-3 rad)."""
+    from mrlab.sim.params import SimParams
+
+    robot = Robot(SimParams.load(QUIET), tubing_length_m=6.1)
+    ad = SimAdapter(params=QUIET, tubing_length_m=6.1)
+    ad.configure()
+    ad.activate(0.0)
+    assert ad.state is State.ACTIVE and ad.capabilities.simulated
+    dc = DeviceCommand()
+    last = Command()
+    moved = 0.0
+    for k in range(400):
+        t = k * 1e-3
+        s = ad.read(t, 1e-3)
+        ref = robot.step(1e-3, last).as_dict()
+        for name, v in s.items():
+            if name in ("imu_theta", "imu_qw", "imu_qx", "imu_qy", "imu_qz"):
+                continue
+            tol = 3e-5 if name == "imu_phi" else 1e-12  # table: measured up to 1.1e-5 rad
+            assert v == pytest.approx(ref[name], abs=tol), (k, name)
+        moved = max(moved, abs(s["slave_q1"]))
+        human = 0.004 * np.sin(2 * np.pi * 2 * t)
+        motor = 0.002 if k > 100 else 0.0
+        dc.human_q1_m, dc.q2_m = human, motor
+        ad.write(t, 1e-3, dc)
+        last = Command(human=(human, 0.0, 0.0), motor_m=(0.0, motor, 0.0))
+    assert moved > 1e-3  # the comparison covered real motion
+
+
+def test_imu_table_agrees_with_needle_pose():
+    """Bilinear on a 0.5 mm grid: phi and the quaternion within 1e-5 over the strokes; the
+    azimuth within 2e-4 rad (measured 1.6e-4 at phi = 0.6 deg, where azimuth is ill-posed),
+    both far below the IMU noise of 1.5e-3 rad."""
+    tab = ImuTable(0.052)
+    q = np.random.default_rng(3).uniform(-0.052, 0.052, (500, 2))
+    ref = needle_pose(q[:, 0], q[:, 1])
+    got = np.array([tab.pose(a, b) for a, b in q])
+    for k, name in enumerate(("imu_qw", "imu_qx", "imu_qy", "imu_qz")):
+        np.testing.assert_allclose(got[:, k], ref[name], atol=1e-5)
+    np.testing.assert_allclose(got[:, 5], ref["imu_phi"], atol=1e-5)
+    dth = np.angle(np.exp(1j * (got[:, 4] - ref["imu_theta"])))
+    assert np.max(np.abs(dth)) < 2e-4
+
+
+def test_adapter_estop_freezes_the_motor():
+    ad = SimAdapter()
+    ad.configure()
+    ad.activate(0.0)
+    dc = DeviceCommand(q1_m=0.01)
+    for k in range(200):
+        ad.read(k * 1e-3, 1e-3)
+        ad.write(k * 1e-3, 1e-3, dc)
+    dc.estop = True
+    ad.write(0.2, 1e-3, dc)
+    m0 = ad.read(0.201, 1e-3)["motor_q1"]
+    dc2 = DeviceCommand(q1_m=-0.01)  # commands after the e-stop are ignored
+    for k in range(300):
+        s = ad.read(0.202 + k * 1e-3, 1e-3)
+        ad.write(0.202 + k * 1e-3, 1e-3, dc2)
+    assert 0.0 < m0 < 0.01
+    assert s["motor_q1"] == pytest.approx(m0, abs=2e-5)  # held (servo settles within 20 um)
+    ad.shutdown()
+    assert ad.state is State.FINALIZED
