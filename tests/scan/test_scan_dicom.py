@@ -151,6 +151,8 @@ def test_single_image_where_a_pair_is_needed():
     a = analyse_scan(series, "baseline")
     assert "subtraction" not in a.snr and "smoothed_subtraction" in a.snr
     assert any("pair" in n for n in a.notes)
+    with pytest.raises(BadUpload, match="pair of repeated acquisitions"):
+        analyse_scan(series, "baseline", require_pair=True)
 
 
 @needs_shared

@@ -165,12 +165,14 @@ class ScanAnalysis:
 
 def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: PhantomShape | None = None,
                  rois: Sequence[Roi] | None = None, slice_index: int | None = None,
-                 kernel_px: int = 9) -> ScanAnalysis:
+                 kernel_px: int = 9, require_pair: bool = False) -> ScanAnalysis:
     """Analyse one configuration: subtraction SNR if a pair is present, smoothed and
     single-image SNR of the first image, all normalised, and the phantom geometry.
 
     `series` is what `group_series` returned for that configuration's upload. Errors in
-    the input (non-MR, protocol mismatch, no phantom) raise BadUpload naming the file.
+    the input (non-MR, protocol mismatch, no phantom) raise BadUpload naming the file; so
+    does a single acquisition when `require_pair` (otherwise its notes say why the
+    subtraction method is missing).
     """
     if configuration not in CONFIGURATIONS:
         raise ValueError(f"configuration must be one of {CONFIGURATIONS}, got {configuration!r}")
@@ -184,7 +186,7 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
     try:
         pair = subtraction_pair(series)
     except BadUpload as exc:
-        if len(series) > 1:
+        if len(series) > 1 or require_pair:
             raise
         pair = None
         notes.append(f"subtraction SNR not computed: {exc.reason}")
