@@ -128,7 +128,8 @@ def test_g9_check_fails_for_a_geometry_that_does_not_fit():
 
 def test_broadcasting_shapes_and_world_frame():
     fk = forward(np.full((4, 3), 0.05), 0.06, phi_a_rad=np.array([0.0, 0.1, -0.1]), insertion_m=0.02)
-    assert fk.theta_rad.shape == (4, 3) and fk.tip_m.shape == (4, 3, 3) and fk.pivot_m.shape == (3, 3)
+    assert fk.theta_rad.shape == (4, 3) and fk.tip_m.shape == (4, 3, 3) and fk.pivot_m.shape == (4, 3, 3)
+    assert forward(np.full(5, 0.05), 0.06).pivot_m.shape == (3,)
     np.testing.assert_allclose(np.linalg.norm(fk.needle_dir, axis=-1), 1.0, atol=1e-14)
     np.testing.assert_allclose(fk.tip_m, fk.pivot_m + 0.02 * fk.needle_dir, atol=1e-15)
     # arch rotation about the bed axis adds to the axial angle exactly and keeps the elevation

@@ -22,7 +22,7 @@ from mrlab.kinematics import (
     solve_gamma0,
 )
 from mrlab.kinematics.algorithm1 import wolfe_step
-from mrlab.kinematics.inverse import residual_gamma0
+from mrlab.kinematics.ik import residual_gamma0
 
 G = load_geometry()
 stroke = st.floats(G.stroke_min_m, G.stroke_max_m)

@@ -7,7 +7,7 @@ sagittal/axial angles (G9) are w.r.t. gravity in the world frame.
 
 from mrlab.kinematics.algorithm1 import inverse_paper, solve_gamma0
 from mrlab.kinematics.dh import dh_transform, table3_frames
-from mrlab.kinematics.forward import (
+from mrlab.kinematics.fk import (
     FKResult,
     axis_from_angles,
     azimuth_elevation,
@@ -17,8 +17,8 @@ from mrlab.kinematics.forward import (
     sagittal_axial,
 )
 from mrlab.kinematics.geometry import Geometry, angle_limits, load_geometry, parse_geometry, stroke_limits
-from mrlab.kinematics.inverse import inverse, inverse_axis, inverse_euler, nearest_reachable
-from mrlab.kinematics.jacobian import jacobian, jacobian_inverse, theta_sensitivity
+from mrlab.kinematics.ik import inverse, inverse_axis, inverse_euler, nearest_reachable
+from mrlab.kinematics.sensitivity import jacobian, jacobian_inverse, theta_sensitivity
 from mrlab.kinematics.links import link_points
 
 __all__ = [

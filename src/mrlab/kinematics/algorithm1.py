@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrlab.kinematics.forward import axis_from_angles
+from mrlab.kinematics.fk import axis_from_angles
 from mrlab.kinematics.geometry import Geometry, load_geometry
-from mrlab.kinematics.inverse import _unreachable, residual_gamma0
+from mrlab.kinematics.ik import _unreachable, residual_gamma0
 
 _C1, _C2 = 1e-4, 0.9
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mrlab.kinematics.forward import FKResult
+from mrlab.kinematics.fk import FKResult
 from mrlab.kinematics.geometry import Geometry, load_geometry
 
 _Q = np.pi / 2

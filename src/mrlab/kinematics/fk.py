@@ -27,7 +27,7 @@ class FKResult:
     of 3. `theta_rad`, `phi_rad` are azimuth/elevation of the needle axis (SPECS), the
     needle Euler angles (alpha, beta, gamma0) are XYZ, R = R_x(alpha) R_y(beta) R_z(gamma0),
     both in the mount frame o_0. `tip_m`, `pivot_m`, `needle_dir` are in the world frame.
-    The joint angles are computed on first access from the stored sines and cosines.
+    The joint and Euler angles are computed on first access.
     """
 
     q1_m: np.ndarray
@@ -41,11 +41,24 @@ class FKResult:
     tip_m: np.ndarray
     pivot_m: np.ndarray
     needle_dir: np.ndarray  # unit vector from the pivot towards the tip (world)
-    _parts: dict = field(repr=False, compare=False)
+    geometry: Geometry = field(repr=False, compare=False)
 
     @property
     def shape(self) -> tuple[int, ...]:
         return self.theta_rad.shape
+
+    @cached_property
+    def _parts(self) -> dict:
+        """Sines, cosines and joint vectors of the mechanism, recomputed on first use so
+        that `forward` itself only pays for the angles and points it returns."""
+        g = self.geometry
+        u1x, u1y, b1x, b2x, vx, vy, _ = _fourbar(self.q1_m, self.q2_m, g)
+        cpsi, spsi, c2, s2, c3, s3, _, _, _ = _pivot(u1x, u1y, b1x, g)
+        return {
+            "r13": cpsi * s2 * c3 + spsi * s3, "r23": spsi * s2 * c3 - cpsi * s3, "r33": c2 * c3,
+            "u1x": u1x, "u1y": u1y, "vx": vx, "vy": vy, "dx": b2x - b1x,
+            "cpsi": cpsi, "spsi": spsi, "c2": c2, "s2": s2, "c3": c3, "s3": s3, "geometry": g,
+        }
 
     @cached_property
     def _r11_r12(self) -> tuple[np.ndarray, np.ndarray]:
@@ -97,10 +110,6 @@ class FKResult:
     @cached_property
     def phi3_rad(self) -> np.ndarray:
         return np.arctan2(self._parts["s3"], self._parts["c3"])
-
-    @property
-    def gamma0_deg(self) -> np.ndarray:
-        return np.degrees(self.gamma0_rad)
 
     def rotation(self) -> np.ndarray:
         """Needle frame in o_0, R_x(alpha) R_y(beta) R_z(gamma0), shape (..., 3, 3)."""
@@ -206,7 +215,7 @@ def _pivot(u1x, u1y, b1x, g: Geometry):
     return cpsi, spsi, c2, s2, c3, s3, s, fx, fy
 
 
-_PARALLEL_MIN = 1 << 17  # samples; below this one thread is faster
+_CHUNK = 1 << 14  # samples per block: the temporaries of a block stay in cache
 
 
 def forward(
@@ -221,10 +230,10 @@ def forward(
 ) -> FKResult:
     """Needle angles, tip and every joint variable from strokes and arch pose (broadcast).
 
-    Large batches are split over `workers` threads (numpy releases the GIL). Raises
-    ValueError naming the parameter for non-finite input or for strokes at which the
-    four-bar cannot close (outside the assembly region, far beyond the rails).
-    `pivot_m` has the broadcast shape of z_a and phi_a, plus 3.
+    Large batches run in cache-sized blocks, shared by `workers` threads (numpy releases
+    the GIL). Raises ValueError naming the parameter for non-finite input or for strokes
+    at which the four-bar cannot close (outside the assembly region, far beyond the
+    rails). `pivot_m` is (3,) for scalar z_a and phi_a, else the broadcast shape plus 3.
     """
     g = geometry or load_geometry()
     args = [np.asarray(v, dtype=float) for v in (q1_m, q2_m, z_a_m, phi_a_rad, insertion_m)]
@@ -233,47 +242,60 @@ def forward(
             raise ValueError(f"{name} must be finite")
     shape = np.broadcast_shapes(*(a.shape for a in args))
     size = math.prod(shape)
-    if workers <= 1 or size < _PARALLEL_MIN or len(shape) == 0:
-        return _forward(*args, shape=shape, g=g)
     pivot_shape = np.broadcast_shapes(args[2].shape, args[3].shape)
+    per_sample_pivot = len(pivot_shape) > 0
     flat = [a if a.ndim == 0 else np.broadcast_to(a, shape).reshape(-1) for a in args]
-    pivot_flat = len(pivot_shape) > 0
-    if pivot_flat:  # z_a / phi_a vary per sample: give both the full shape
+    if per_sample_pivot:
         flat[2], flat[3] = (np.broadcast_to(a, shape).reshape(-1) for a in args[2:4])
-    bounds = np.linspace(0, size, workers + 1).astype(int)
+    out = {
+        "theta": np.empty(size), "phi": np.empty(size), "slide": np.empty(size),
+        "tip": np.empty((size, 3)), "dir": np.empty((size, 3)),
+        "pivot": np.empty((size, 3)) if per_sample_pivot else np.empty(3),
+    }
+    if not per_sample_pivot:
+        _pivot_point(flat[2], flat[3], g, out["pivot"])
+    starts = list(range(0, max(size, 1), _CHUNK))
 
-    def run(k: int) -> FKResult:
-        sl = slice(bounds[k], bounds[k + 1])
-        part = [a if a.ndim == 0 else a[sl] for a in flat]
-        n = bounds[k + 1] - bounds[k]
-        return _forward(*part, shape=(n,), g=g)
+    def run(block: list[int]) -> None:
+        for start in block:
+            sl = slice(start, min(start + _CHUNK, size))
+            _forward_block([a if a.ndim == 0 else a[sl] for a in flat], g, out, sl, start)
 
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        chunks = list(pool.map(run, range(workers)))
-
-    def cat(name: str, arrays=None) -> np.ndarray:
-        arrs = arrays if arrays is not None else [getattr(c, name) for c in chunks]
-        out = np.concatenate(arrs)
-        return out.reshape(shape + out.shape[1:])
-
-    parts = {k: (cat(k, [c._parts[k] for c in chunks]) if k != "geometry" else g) for k in chunks[0]._parts}
+    n_workers = max(1, min(workers, len(starts)))
+    if n_workers == 1:
+        run(starts)
+    else:
+        with ThreadPoolExecutor(max_workers=n_workers) as pool:
+            list(pool.map(run, [starts[k::n_workers] for k in range(n_workers)]))
     return FKResult(
         q1_m=np.broadcast_to(args[0], shape), q2_m=np.broadcast_to(args[1], shape),
         z_a_m=args[2], phi_a_rad=args[3], insertion_m=args[4],
-        theta_rad=cat("theta_rad"), phi_rad=cat("phi_rad"), slide_m=cat("slide_m"),
-        tip_m=cat("tip_m"), pivot_m=cat("pivot_m") if pivot_flat else chunks[0].pivot_m,
-        needle_dir=cat("needle_dir"), _parts=parts,
+        theta_rad=out["theta"].reshape(shape), phi_rad=out["phi"].reshape(shape),
+        slide_m=out["slide"].reshape(shape), tip_m=out["tip"].reshape(shape + (3,)),
+        pivot_m=out["pivot"].reshape(shape + (3,)) if per_sample_pivot else out["pivot"].reshape(pivot_shape + (3,)),
+        needle_dir=out["dir"].reshape(shape + (3,)), geometry=g,
     )
 
 
-def _forward(q1, q2, za, pa, ins, *, shape, g: Geometry) -> FKResult:
-    q1, q2 = np.broadcast_to(q1, shape), np.broadcast_to(q2, shape)
-    u1x, u1y, b1x, b2x, vx, vy, h2 = _fourbar(q1, q2, g)
+def _pivot_point(za, pa, g: Geometry, out: np.ndarray) -> None:
+    """World pivot: o_0 = D_x(z_a) R_x(phi_a) D_z(R_a) applied to the pivot in o_0."""
+    sz = g.pivot_z_m + g.arch_radius_m
+    out[..., 0] = za + g.pivot_x_m
+    out[..., 1] = -np.sin(pa) * sz
+    out[..., 2] = np.cos(pa) * sz
+
+
+def _forward_block(args, g: Geometry, out: dict, sl: slice, offset: int) -> None:
+    """FK of one block of flat samples, written into the output arrays at `sl`."""
+    q1, q2, za, pa, ins = args
+    n = sl.stop - sl.start
+    q1, q2 = np.broadcast_to(q1, (n,)), np.broadcast_to(q2, (n,))
+    u1x, u1y, b1x, _, _, _, h2 = _fourbar(q1, q2, g)
     if not (h2 >= 0).all():
-        i = int(np.flatnonzero(~(h2 >= 0).ravel())[0])
+        i = int(np.flatnonzero(~(h2 >= 0))[0])
         raise ValueError(
-            f"q1_m/q2_m: the four-bar cannot close at sample {i} "
-            f"(q1={q1.ravel()[i]:.4f} m, q2={q2.ravel()[i]:.4f} m)"
+            f"q1_m/q2_m: the four-bar cannot close at sample {offset + i} "
+            f"(q1={q1[i]:.4f} m, q2={q2[i]:.4f} m)"
         )
     cpsi, spsi, c2, s2, c3, s3, s, _, _ = _pivot(u1x, u1y, b1x, g)
     # needle frame R = R_z(psi) R_y(phi2) R_x(phi3); its third column is the needle axis
@@ -284,33 +306,23 @@ def _forward(q1, q2, za, pa, ins, *, shape, g: Geometry) -> FKResult:
     r23 *= c3
     r23 -= cpsi * s3
     r33 = c2 * c3
-    theta = np.arctan2(r13, 0.0 - r23)
-    phi = np.arctan2(np.sqrt(r13 * r13 + r23 * r23), r33)
-    parts = {
-        "r13": r13, "r23": r23, "r33": r33, "u1x": u1x, "u1y": u1y, "vx": vx, "vy": vy,
-        "dx": b2x - b1x, "cpsi": cpsi, "spsi": spsi, "c2": c2, "s2": s2, "c3": c3, "s3": s3,
-        "geometry": g,
-    }
-    # world frame: o_0 = D_x(z_a) R_x(phi_a) D_z(R_a); tip = pivot - insertion * n
-    ca, sa = np.cos(pa), np.sin(pa)
-    sz = g.pivot_z_m + g.arch_radius_m
-    pshape = np.broadcast_shapes(za.shape, pa.shape)
-    pivot = np.empty(pshape + (3,))
-    pivot[..., 0] = za + g.pivot_x_m
-    pivot[..., 1] = -sa * sz
-    pivot[..., 2] = ca * sz
-    direction = np.empty(shape + (3,))
-    np.negative(r13, out=direction[..., 0])
+    np.arctan2(r13, 0.0 - r23, out=out["theta"][sl])
+    np.arctan2(np.sqrt(r13 * r13 + r23 * r23), r33, out=out["phi"][sl])
+    out["slide"][sl] = s
+    direction = out["dir"][sl]
+    np.negative(r13, out=direction[:, 0])
     if pa.ndim == 0 and float(pa) == 0.0:
-        np.negative(r23, out=direction[..., 1])
-        np.negative(r33, out=direction[..., 2])
+        np.negative(r23, out=direction[:, 1])
+        np.negative(r33, out=direction[:, 2])
     else:
-        direction[..., 1] = sa * r33 - ca * r23
-        direction[..., 2] = -sa * r23 - ca * r33
-    tip = np.multiply(direction, ins[..., None])
+        ca, sa = np.cos(pa), np.sin(pa)
+        direction[:, 1] = sa * r33 - ca * r23
+        direction[:, 2] = -sa * r23 - ca * r33
+    if out["pivot"].ndim == 2:
+        _pivot_point(za, pa, g, out["pivot"][sl])
+        pivot = out["pivot"][sl]
+    else:
+        pivot = out["pivot"]
+    tip = out["tip"][sl]
+    np.multiply(direction, np.asarray(ins)[..., None], out=tip)
     tip += pivot
-    return FKResult(
-        q1_m=q1, q2_m=q2, z_a_m=za, phi_a_rad=pa, insertion_m=ins,
-        theta_rad=theta, phi_rad=phi, slide_m=s, tip_m=tip, pivot_m=pivot,
-        needle_dir=direction, _parts=parts,
-    )

@@ -11,16 +11,18 @@ f(gamma0) = e^2), one target at a time.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
 from mrlab.errors import Unreachable
-from mrlab.kinematics.forward import axis_from_angles, azimuth_elevation, forward
+from mrlab.kinematics.fk import axis_from_angles, azimuth_elevation, forward
 from mrlab.kinematics.geometry import Geometry, load_geometry
 
 _STROKE_TOL_M = 1e-12
+_BLOCK = 1 << 14  # samples per block: the temporaries stay in cache
 
 
 def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry):
@@ -62,6 +64,26 @@ def _e_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
     e -= (rho1 * cv + rho2 * sv) * cpsi + (rho1 * sv - rho2 * cv) * spsi
     e += 0.5 * g.rail_separation_m
     return e
+
+
+def _e_de_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
+    """e(psi) and de/dpsi in closed form (the derivative of _e_psi's algebra)."""
+    cv, sv = math.cos(g.coupler_angle_rad), math.sin(g.coupler_angle_rad)
+    rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
+    rho2 = 0.5 * g.coupler_m * sv - g.coupler_arm_m * cv
+    a_c, a_s = rho1 * cv + rho2 * sv, rho1 * sv - rho2 * cv
+    lh = g.handle_offset_m
+    cpsi, spsi = np.cos(psi), np.sin(psi)
+    ne = nx * cpsi + ny * spsi
+    dne = ny * cpsi - nx * spsi
+    r2 = nz * nz + ne * ne
+    inv = lh / np.sqrt(r2)
+    dinv = -inv * ne * dne / r2
+    s = ((g.plane_offset_m - g.pivot_z_m) - ne * inv) * inv_nz
+    ds = -(dne * inv + ne * dinv) * inv_nz
+    e = s * ny - nz * spsi * inv - a_c * cpsi - a_s * spsi + 0.5 * g.rail_separation_m
+    de = ds * ny - nz * (cpsi * inv + spsi * dinv) + a_c * spsi - a_s * cpsi
+    return e, de
 
 
 def _residual_psi(nx, ny, nz, psi, g: Geometry):
@@ -160,13 +182,11 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 3):
     alpha = np.arctan2(-ny, nz)
     beta = np.arctan2(nx, np.sqrt(ny * ny + nz * nz))
     psi = _initial_psi(alpha, beta, st)
-    h = 1e-7
     inv_nz = 1.0 / nz
     for _ in range(iterations):
-        e0 = _e_psi(nx, ny, nz, inv_nz, psi, g)
-        e1 = _e_psi(nx, ny, nz, inv_nz, psi + h, g)
+        e0, de = _e_de_psi(nx, ny, nz, inv_nz, psi, g)
         with np.errstate(divide="ignore", invalid="ignore"):
-            psi = np.clip(psi - e0 * h / (e1 - e0), st.psi_lo, st.psi_hi)
+            psi = np.clip(psi - e0 / de, st.psi_lo, st.psi_hi)
     e, q1, q2 = _residual_psi(nx, ny, nz, psi, g)
     bad = ~(np.abs(e) < 1e-12)
     if bad.any():  # bisection on the bracket for the samples Newton did not settle
@@ -241,7 +261,30 @@ def _unreachable(axis: np.ndarray, mask: np.ndarray, g: Geometry, label: str, sh
     )
 
 
-def inverse_axis(axis, *, geometry: Geometry | None = None, on_unreachable: str = "raise", label: str = "axis"):
+def _solve_blocks(nx, ny, nz, g: Geometry, workers: int):
+    """_solve_axis over cache-sized blocks, shared by `workers` threads."""
+    n = nx.size
+    if n <= _BLOCK:
+        return _solve_axis(nx, ny, nz, g)
+    q1, q2, reach = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
+    starts = list(range(0, n, _BLOCK))
+
+    def run(block: list[int]) -> None:
+        for k in block:
+            sl = slice(k, min(k + _BLOCK, n))
+            q1[sl], q2[sl], reach[sl] = _solve_axis(nx[sl], ny[sl], nz[sl], g)
+
+    n_workers = max(1, min(workers, len(starts)))
+    if n_workers == 1:
+        run(starts)
+    else:
+        with ThreadPoolExecutor(max_workers=n_workers) as pool:
+            list(pool.map(run, [starts[k::n_workers] for k in range(n_workers)]))
+    return q1, q2, reach
+
+
+def inverse_axis(axis, *, geometry: Geometry | None = None, on_unreachable: str = "raise", label: str = "axis",
+                 workers: int = 2):
     """(q1, q2) for needle axes (..., 3) in the mount frame (pivot -> handle, unit length).
 
     on_unreachable: 'raise' (Unreachable naming the nearest reachable pose), 'nan', or
@@ -263,7 +306,7 @@ def inverse_axis(axis, *, geometry: Geometry | None = None, on_unreachable: str 
     q1 = np.full(nx.shape, np.nan)
     q2 = np.full(nx.shape, np.nan)
     up = nz > 1e-3  # a needle at or above horizontal cannot be reached
-    q1[up], q2[up], reach_up = _solve_axis(nx[up], ny[up], nz[up], g)
+    q1[up], q2[up], reach_up = _solve_blocks(nx[up], ny[up], nz[up], g, workers)
     reachable = np.zeros(nx.shape, dtype=bool)
     reachable[up] = reach_up
     if not reachable.all():
@@ -278,7 +321,8 @@ def inverse_axis(axis, *, geometry: Geometry | None = None, on_unreachable: str 
     return q1.reshape(shape), q2.reshape(shape)
 
 
-def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise"):
+def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise",
+            workers: int = 2):
     """Strokes (q1_m, q2_m) for needle azimuth/elevation in the mount frame (broadcast).
 
     Batched: a tabled start and 3 Newton steps on all samples at once (bisection on the
@@ -287,7 +331,7 @@ def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreacha
     if not (np.isfinite(theta).all() and np.isfinite(phi).all()):
         raise ValueError("theta_rad and phi_rad must be finite")
     return inverse_axis(axis_from_angles(theta, phi), geometry=geometry, on_unreachable=on_unreachable,
-                        label="theta_rad/phi_rad")
+                        label="theta_rad/phi_rad", workers=workers)
 
 
 def inverse_euler(alpha_rad, beta_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise"):

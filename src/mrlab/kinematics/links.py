@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from mrlab.kinematics.dh import table3_frames
-from mrlab.kinematics.forward import FKResult
+from mrlab.kinematics.fk import FKResult
 from mrlab.kinematics.geometry import Geometry, load_geometry
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mrlab.kinematics.forward import forward
+from mrlab.kinematics.fk import forward
 from mrlab.kinematics.geometry import Geometry, load_geometry
 
 _H_M = 1e-6

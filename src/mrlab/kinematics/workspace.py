@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from mrlab.kinematics.forward import axis_from_angles, forward
+from mrlab.kinematics.fk import axis_from_angles, forward
 from mrlab.kinematics.geometry import Geometry, load_geometry
-from mrlab.kinematics.inverse import inverse_axis
+from mrlab.kinematics.ik import inverse_axis
 
 
 def default_arch_angles(geometry: Geometry | None = None) -> np.ndarray:
