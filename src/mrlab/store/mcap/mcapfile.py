@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import struct
+import threading
 import zlib
 from collections import OrderedDict
 from pathlib import Path
@@ -24,6 +25,7 @@ from mrlab.store.mcap.summary import AttachmentInfo, ChannelInfo, McapSummary
 _CACHE_CHUNKS = 8
 _CACHE_SUMMARIES = 32
 _SUMMARIES: OrderedDict = OrderedDict()
+_SUMMARIES_LOCK = threading.Lock()  # the API reads files from several threads
 
 
 def _window(start_ns: int | None, end_ns: int | None) -> tuple[int, int]:
@@ -50,9 +52,11 @@ class McapFile:
         self._chunks: OrderedDict[int, bytes] = OrderedDict()
         self._channel_times = channel_times
         key = (str(self.path.resolve()), st.st_size, st.st_mtime_ns, channel_times)
-        hit = _SUMMARIES.get(key)
+        with _SUMMARIES_LOCK:
+            hit = _SUMMARIES.get(key)
+            if hit is not None:
+                _SUMMARIES.move_to_end(key)
         if hit is not None:
-            _SUMMARIES.move_to_end(key)
             self.summary, self._raw_channels, self._schemas, self._stats, self._chunk_list = hit
             return
         try:
@@ -63,9 +67,10 @@ class McapFile:
                 raise
             self.summary = self._scan_summary()
             self._stats = None
-        _SUMMARIES[key] = (self.summary, self._raw_channels, self._schemas, self._stats, self._chunk_list)
-        if len(_SUMMARIES) > _CACHE_SUMMARIES:
-            _SUMMARIES.popitem(last=False)
+        with _SUMMARIES_LOCK:
+            _SUMMARIES[key] = (self.summary, self._raw_channels, self._schemas, self._stats, self._chunk_list)
+            if len(_SUMMARIES) > _CACHE_SUMMARIES:
+                _SUMMARIES.popitem(last=False)
 
     def time_range(self) -> tuple[int, int] | None:
         """(first, last) log time of any message, from statistics or chunk indexes."""
