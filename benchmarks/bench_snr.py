@@ -33,13 +33,22 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
 
 
-def best(fn, repeats: int) -> float:
-    times = []
+def interleaved(fns: dict[str, object], repeats: int) -> dict[str, np.ndarray]:
+    """Run each function once per round, round after round, so that a load spike on the
+    shared machine hits them alike; returns the times (s) of every round."""
+    times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: np.array(v) for k, v in times.items()}
+
+
+def report(label: str, t: dict[str, np.ndarray], key: str, base: str = "decode") -> str:
+    """Best time, and the median over rounds of the per-round ratio to the decode time."""
+    ratio = np.median(t[key] / t[base])
+    return f"{label:48s} {t[key].min() * 1e3:9.2f} ms   ratio to decode {ratio:6.2f}"
 
 
 def template() -> pydicom.Dataset:
@@ -101,31 +110,36 @@ def main() -> None:
         s1 = write_series(ds, stack_dir, args.slices, 3, 1)
         s2 = write_series(ds, stack_dir, args.slices, 4, 2)
 
-        print(f"input: {source}, {ds.Rows}x{ds.Columns}; series: 2 x {args.slices} slices; best of {args.repeats}")
+        print(f"input: {source}, {ds.Rows}x{ds.Columns}; series: 2 x {args.slices} slices; "
+              f"{args.repeats} interleaved rounds (pair), {max(1, args.repeats // 2)} (series): best time, median ratio")
         # 256x256 pair ------------------------------------------------------------------
-        a, b = decode(pair)
-        series = group_series(load_dicom(pair_dir if not GE.is_dir() else GE))
-        t_decode = best(lambda: decode(pair), args.repeats)
-        t_load = best(lambda: group_series(load_dicom(GE if GE.is_dir() else pair_dir)), args.repeats)
-        t_snr = best(lambda: analyse_scan(series, "baseline"), args.repeats)
-        print(f"pair   decode only (dcmread + pixel_array)      {t_decode * 1e3:8.2f} ms")
-        print(f"pair   load_dicom + group_series (edge)         {t_load * 1e3:8.2f} ms")
-        print(f"pair   analyse_scan (3 SNR methods + geometry)  {t_snr * 1e3:8.2f} ms   "
-              f"ratio to decode {t_snr / t_decode:6.2f}")
-        print(f"pair   end to end (load + analyse)              {(t_load + t_snr) * 1e3:8.2f} ms   "
-              f"ratio to decode {(t_load + t_snr) / t_decode:6.2f}")
+        folder = GE if GE.is_dir() else pair_dir
+        series = group_series(load_dicom(folder))
+        t = interleaved({
+            "decode": lambda: decode(pair),
+            "load": lambda: group_series(load_dicom(folder)),
+            "analyse": lambda: analyse_scan(series, "baseline"),
+            "end_to_end": lambda: analyse_scan(group_series(load_dicom(folder)), "baseline"),
+        }, args.repeats)
+        print(f"{'pair   decode only (dcmread + pixel_array)':48s} {t['decode'].min() * 1e3:9.2f} ms")
+        print(report("pair   load_dicom + group_series (edge)", t, "load"))
+        print(report("pair   analyse_scan (3 SNR methods + geometry)", t, "analyse"))
+        print(report("pair   end to end (load + analyse)", t, "end_to_end"))
         # 100-slice series ---------------------------------------------------------------
-        t_decode_n = best(lambda: decode(s1 + s2), max(1, args.repeats // 2))
-        stacks = [np.stack(decode(s1)), np.stack(decode(s2))]
-        t_snr_n = best(lambda: snr_stack(stacks[0], stacks[1], "rectangle"), max(1, args.repeats // 2))
-        res = snr_stack(stacks[0], stacks[1], "rectangle")
-        t_load_n = best(lambda: group_series(load_dicom(stack_dir)), max(1, args.repeats // 2))
         n = 2 * args.slices
-        print(f"series decode only, {n} files                    {t_decode_n * 1e3:8.1f} ms "
-              f"({t_decode_n / n * 1e3:.2f} ms/file)")
-        print(f"series load_dicom + group_series, {n} files      {t_load_n * 1e3:8.1f} ms")
-        print(f"series snr_stack ({args.slices} slices, 3 methods)         {t_snr_n * 1e3:8.1f} ms "
-              f"({t_snr_n / args.slices * 1e3:.2f} ms/slice)   ratio to decode {t_snr_n / t_decode_n:6.2f}")
+        stacks = [np.stack(decode(s1)), np.stack(decode(s2))]
+        rounds = max(1, args.repeats // 2)
+        t = interleaved({
+            "decode": lambda: decode(s1 + s2),
+            "snr": lambda: snr_stack(stacks[0], stacks[1], "rectangle"),
+            "load": lambda: group_series(load_dicom(stack_dir)),
+        }, rounds)
+        res = snr_stack(stacks[0], stacks[1], "rectangle")
+        print(f"{f'series decode only, {n} files':48s} {t['decode'].min() * 1e3:9.1f} ms "
+              f"({t['decode'].min() / n * 1e3:.2f} ms/file)")
+        print(report(f"series load_dicom + group_series, {n} files", t, "load"))
+        print(report(f"series snr_stack, {args.slices} slices x 3 methods", t, "snr")
+              + f"   ({t['snr'].min() / args.slices * 1e3:.2f} ms/slice)")
         print(f"series SNR mean over slices: subtraction {np.nanmean(res.subtraction):.1f}, "
               f"smoothed {np.nanmean(res.smoothed_subtraction):.1f}, single {np.nanmean(res.single_image):.1f}; "
               f"slices without phantom: {len(res.notes)}")
