@@ -96,7 +96,7 @@ def _verdict(check_id: str, spec_ids: list[str], status: str, value: float | Non
 
 
 def _decide(value: float, se: float, limit: float, k: float, require_resolvable: bool) -> tuple[str, str]:
-    """pass/fail on |value| <= limit; inconclusive when k*se straddles the limit and is wider than it."""
+    """pass/fail on |value| <= limit; inconclusive when |value| +- k*se contains the limit."""
     u = k * se if math.isfinite(se) else math.nan
     if require_resolvable and math.isfinite(u) and abs(abs(value) - limit) < u:
         return "inconclusive", (f"|{value:.3g}| vs limit {limit:.3g} is within the measurement "
