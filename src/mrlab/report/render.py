@@ -9,6 +9,7 @@ import xml.etree.ElementTree as ET
 from datetime import datetime, timezone
 from html import escape
 
+from mrlab.report.metrics import key_metric
 from mrlab.report.model import Report
 from mrlab.report.svg import trend_svg
 
@@ -39,8 +40,12 @@ def _when(t_ns: int | None) -> str:
     return datetime.fromtimestamp(t_ns / 1e9, tz=timezone.utc).strftime("%Y-%m-%d %H:%M")
 
 
-def _num(v: float | None, unit: str) -> str:
-    return "-" if v is None or not math.isfinite(v) else f"{v:.4g} {escape(unit)}"
+def _num(v: float | None, unit: str, check_id: str = "") -> str:
+    """A value in the key metric's display unit (mm, ms, ...) when it is one, else SI."""
+    if v is None or not math.isfinite(v):
+        return "-"
+    m = key_metric(check_id) if check_id else None
+    return f"{v * m.scale:.4g} {escape(m.display_unit)}" if m else f"{v:.4g} {escape(unit)}"
 
 
 def to_json(report: Report) -> str:
@@ -96,8 +101,8 @@ def to_html(report: Report) -> str:
         for g in report.regressions:
             tag = "<span class='tag new'>new</span>" if g.new else "<span class='tag'>known</span>"
             h.append(f"<tr><td>{tag}</td><td>{escape(g.rig)}</td><td>{link(g.run_id)}</td><td>{_when(g.start_ns)}</td>"
-                     f"<td>{escape(g.check_id)}</td><td>{escape(g.kind)}</td><td>{_num(g.value, g.unit)}</td>"
-                     f"<td>{_num(g.reference, g.unit)}</td><td>{escape(g.reason)}</td></tr>")
+                     f"<td>{escape(g.check_id)}</td><td>{escape(g.kind)}</td><td>{_num(g.value, g.unit, g.check_id)}</td>"
+                     f"<td>{_num(g.reference, g.unit, g.check_id)}</td><td>{escape(g.reason)}</td></tr>")
         h.append("</table>")
     else:
         h.append("<p>None.</p>")
