@@ -84,11 +84,12 @@ class SessionManager:
         self._lock = threading.Lock()
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self, request: SessionRequest) -> SessionInfo:
+    def start(self, request: SessionRequest, *, sinks: tuple = ()) -> SessionInfo:
         """Open the adapter, activate it (fallback to the simulator if it does not answer
         and the request allows it), check the protocol against the limits, start the loop.
         DeviceFault if the device fails and no fallback; CommandRefused if the protocol
-        leaves the limits; Conflict if a session is already running."""
+        leaves the limits; Conflict if a session is already running. `sinks`: extra
+        callables(t_ns, values) fed every recorded block from the recorder thread."""
         with self._lock:
             active = [s for s in self._sessions.values() if not s.ended]
             if len(active) >= self.max_active:
@@ -123,6 +124,7 @@ class SessionManager:
                     session.recorder.sinks.append(rerun_sink(request.rerun_url, sid, session.signals))
                 except Exception as exc:  # noqa: BLE001 - the viewer is optional
                     session._emit("stream", "warning", f"Rerun viewer at {request.rerun_url} unavailable: {exc}")
+            session.recorder.sinks.extend(sinks)
             if reason:
                 session._emit("fallback", "warning", reason)
             if self.tune_gil:

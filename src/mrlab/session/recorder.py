@@ -162,12 +162,23 @@ class Recorder:
         if self._thread.is_alive():
             self._thread.join()
         self.drain()
+        self._close_sinks()
         if extra_metadata:
             self.writer.add_metadata("mrlab.session", extra_metadata)
         self.writer.finish(fsync=True)
         self._file.close()
         os.replace(self.path, final_path)
         return Path(final_path)
+
+    def _close_sinks(self) -> None:
+        for sink in self.sinks:
+            close = getattr(sink, "close", None)
+            if close is not None:
+                try:
+                    close()
+                except Exception as exc:  # noqa: BLE001 - the viewer is optional
+                    self.sink_errors.append(str(exc))
+        self.sinks = []
 
     def abandon(self) -> None:
         """Stop without finishing (the partial file stays for recovery)."""
