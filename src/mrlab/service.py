@@ -23,7 +23,7 @@ from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
-from mrlab.store.files import LocalStore
+from mrlab.store.files import open_store
 from mrlab.validation import Validator
 
 log = logging.getLogger(__name__)
@@ -34,7 +34,7 @@ class Services:
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
-        self.store = LocalStore(settings.data_dir)
+        self.store = open_store(settings.data_dir, settings.store_url)
         self.catalog = Catalog(settings.catalog_url)
         self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest)
         self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
@@ -128,7 +128,7 @@ class Services:
             job.status = "running"
             job.updated_at = datetime.now(timezone.utc)
             params = json.loads(job.params_json)
-        up = AcceptedUpload(self.store.data_dir / upload.path, upload.filename, upload.content_type,
+        up = AcceptedUpload(self.store.local(upload.path), upload.filename, upload.content_type,
                             upload.sha256, upload.size_bytes, params["fmt"])
         prof = params.get("profile")
         profile = Profile(prof["name"], prof["columns"], frozenset(prof["ignore"])) if prof else None
@@ -153,7 +153,7 @@ class Services:
 
                 has_run = s.scalar(select(Run).where(Run.upload_id == upload.id))
                 if not still_used and not has_run:
-                    (self.store.data_dir / upload.path).unlink(missing_ok=True)
+                    self.store.remove(upload.path)
                     s.delete(upload)
 
     def simulate(self, protocol: str, *, tubing_length_m: float, seed: int = 0, rate_hz: float = 1000.0,

@@ -43,7 +43,7 @@ class Validator:
                 hit = cached_validation(s, run_id, spec.version, digest)
                 if hit is not None:
                     return validation_dict(hit) | {"cached": True}
-            path = self.store.data_dir / run.mcap_path
+            path = self.store.local(run.mcap_path)
             meta = run_metadata(run)
             kind = run.kind if not run.kind_detected else None
             baseline_id = self._baseline_id(s, run, meta)
@@ -52,7 +52,7 @@ class Validator:
         baseline = None
         if baseline_id is not None:
             with self.catalog.session() as s:
-                bpath = self.store.data_dir / get_run(s, baseline_id).mcap_path
+                bpath = self.store.local(get_run(s, baseline_id).mcap_path)
             baseline = load_run(bpath)
         result = validate_run(signals, spec, kind=kind, baseline=baseline)
         self._write_sidecar(run_id, signals.t0_ns, result)

@@ -122,7 +122,7 @@ def runs_export(args: argparse.Namespace) -> int:
     svc = _services()
     with svc.catalog.session() as s:
         run = get_run(s, args.run_id)
-    path = svc.store.data_dir / run.mcap_path
+    path = svc.store.local(run.mcap_path)
     if args.topic:
         w = read_window(path, "/" + args.topic.lstrip("/"), run_start_ns=run.start_ns or 0,
                         start_s=args.start, end_s=args.end)

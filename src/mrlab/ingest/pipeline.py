@@ -29,7 +29,7 @@ from mrlab.ingest.tabular import TimeBase, iter_frames
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Run, Upload
 from mrlab.store.catalog.runs import catalog_run
-from mrlab.store.files import LocalStore, atomic_publish, sha256_file
+from mrlab.store.files import LocalStore, sha256_file
 from mrlab.store.mcap.writer import RunMcapWriter
 
 log = logging.getLogger(__name__)
@@ -123,10 +123,10 @@ class Ingestor:
         size = tmp.stat().st_size
         fmt = detect_format(tmp, filename, content_type)
         final = self.store.upload_path(sha, SUFFIXES.get(fmt, ""))
-        if final.exists():
+        if self.store.exists(self.store.key_of(final)):
             tmp.unlink(missing_ok=True)
         else:
-            atomic_publish(tmp, final)
+            self.store.publish(tmp, final)
         return AcceptedUpload(final, filename, content_type, sha, size, fmt)
 
     def accept_path(self, path: Path) -> AcceptedUpload:
@@ -144,7 +144,7 @@ class Ingestor:
         with self.catalog.session() as s:
             known = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
         if known is None:
-            up.path.unlink(missing_ok=True)
+            self.store.remove(self.store.key_of(up.path))
 
     # -- ingesting ---------------------------------------------------------------
 
@@ -165,10 +165,10 @@ class Ingestor:
             elif up.fmt in ("dicom", "zip"):
                 from mrlab.ingest.scan import write_scan_run
 
-                extra = write_scan_run(up.path, up.filename, meta, tmp, catalog=self.catalog)
+                extra = write_scan_run(up.path, up.filename, meta, tmp, catalog=self.catalog, store=self.store)
             else:
                 raise BadUpload(f"format {up.fmt!r} is not ingested", file=up.filename)
-            atomic_publish(tmp, final)
+            self.store.publish(tmp, final)
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
@@ -176,7 +176,7 @@ class Ingestor:
             created = self._commit(rid, up, meta, final, extra)
         except BaseException:
             if not self.existing_run(up.sha256):
-                final.unlink(missing_ok=True)
+                self.store.remove(self.store.key_of(final))
             raise
         if created and self.on_run is not None:
             try:

@@ -23,7 +23,7 @@ def analyse_upload(path: Path, filename: str, configuration: str):
     return analyse_scan(group_series(load_dicom(path, name=filename)), configuration)
 
 
-def baseline_analysis(catalog: Catalog, baseline_run: str, data_dir: Path):
+def baseline_analysis(catalog: Catalog, store, baseline_run: str):
     """Re-analyse the baseline run's original upload (kept under uploads/)."""
     from mrlab.store.catalog.models import Run, Upload
 
@@ -35,10 +35,10 @@ def baseline_analysis(catalog: Catalog, baseline_run: str, data_dir: Path):
         meta = json.loads(run.metadata_json or "{}")
     if meta.get("configuration") != "baseline":
         raise BadUpload(f"run {baseline_run!r} is a {meta.get('configuration')!r} scan, not a baseline", field="baseline_run")
-    return analyse_upload(data_dir / up.path, up.filename, "baseline")
+    return analyse_upload(store.local(up.path), up.filename, "baseline")
 
 
-def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catalog: Catalog) -> dict[str, str]:
+def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catalog: Catalog, store) -> dict[str, str]:
     """Analyse the upload and write the scan run MCAP to `tmp`; returns extra metadata."""
     from mrlab.scan import ensure_same_protocol, scan_messages
     from mrlab.schemas import registry
@@ -51,7 +51,7 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
     analysis = analyse_upload(path, filename, configuration)
     baseline = None
     if configuration != "baseline":
-        baseline = baseline_analysis(catalog, meta.baseline_run, _data_dir(catalog, path))
+        baseline = baseline_analysis(catalog, store, meta.baseline_run)
         ensure_same_protocol(baseline.series[0], analysis.series[0], what="baseline and robot scan")
     reg = registry()
     messages = scan_messages(analysis, baseline, fallback_t0_ns=meta.clock_epoch_ns or time.time_ns())
@@ -75,11 +75,6 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
         w.add_metadata("mrlab.run", {**meta.as_metadata(), **extra})
         w.finish()
     return extra
-
-
-def _data_dir(catalog: Catalog, upload_path: Path) -> Path:
-    """The data folder: uploads live in <data_dir>/uploads/."""
-    return upload_path.resolve().parent.parent
 
 
 def _plain(obj) -> dict:

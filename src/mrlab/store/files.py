@@ -35,7 +35,13 @@ def atomic_publish(tmp: Path, final: Path) -> Path:
 
 
 class LocalStore:
-    """Run files in a local data folder."""
+    """Run files in a local data folder; the default store.
+
+    Files are named by keys relative to the data folder (`runs/<id>.mcap`). `publish`
+    places a finished temp file under its key atomically; `local(key)` is the path to
+    read it from. Other stores (`store.s3.S3Store`) keep the same local layout as
+    staging and read cache, and publish to where the data really lives.
+    """
 
     def __init__(self, data_dir: Path) -> None:
         self.data_dir = Path(data_dir)
@@ -45,17 +51,38 @@ class LocalStore:
         for d in (self.runs_dir, self.uploads_dir, self.tmp_dir):
             d.mkdir(parents=True, exist_ok=True)
 
+    def describe(self) -> str:
+        return f"file://{self.data_dir.resolve()}"
+
+    def key_of(self, path: Path) -> str:
+        """The key of a path inside the data folder."""
+        return Path(path).resolve().relative_to(self.data_dir.resolve()).as_posix()
+
     def temp_path(self, suffix: str = "") -> Path:
         return self.tmp_dir / f"{uuid.uuid4().hex}{suffix}"
+
+    def publish(self, tmp: Path, final: Path) -> Path:
+        """Make `tmp` the file at `final` (inside the data folder), all or nothing."""
+        return atomic_publish(tmp, final)
+
+    def local(self, key: str | Path) -> Path:
+        """A local path holding the file of `key` (a key or a path in the data folder)."""
+        return self.data_dir / key
+
+    def exists(self, key: str | Path) -> bool:
+        return (self.data_dir / key).exists()
+
+    def remove(self, key: str | Path) -> None:
+        (self.data_dir / key).unlink(missing_ok=True)
 
     @contextlib.contextmanager
     def writing(self, final: Path) -> Iterator[BinaryIO]:
         """Write to a temp file; publish atomically to `final` on success, delete on error."""
-        tmp = self.temp_path(final.suffix + ".part")
+        tmp = self.temp_path(Path(final).suffix + ".part")
         try:
             with open(tmp, "wb") as fh:
                 yield fh
-            atomic_publish(tmp, final)
+            self.publish(tmp, Path(final))
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
@@ -77,6 +104,17 @@ class LocalStore:
                 shutil.rmtree(p)
                 removed.append(p.name)
         return removed
+
+
+def open_store(data_dir: Path, store_url: str | None) -> LocalStore:
+    """The store for `MRLAB_STORE_URL`: none or file:// -> local folder; s3://bucket/prefix -> S3."""
+    if not store_url or store_url.startswith("file://"):
+        return LocalStore(Path(store_url[len("file://"):]) if store_url else data_dir)
+    if store_url.startswith("s3://"):
+        from mrlab.store.s3 import S3Store
+
+        return S3Store(data_dir, store_url)
+    raise ValueError(f"MRLAB_STORE_URL must be file://... or s3://bucket/prefix, got {store_url!r}")
 
 
 def sha256_file(path: Path, block: int = 1 << 20) -> str:

@@ -156,7 +156,7 @@ def run(run_id: str, services: ServicesDep, _: ReadToken) -> RunOut:
 def download(run_id: str, services: ServicesDep, _: ReadToken) -> FileResponse:
     with services.catalog.session() as s:
         run = get_run(s, run_id)
-    path = services.store.data_dir / run.mcap_path
+    path = services.store.local(run.mcap_path)
     return FileResponse(path, media_type="application/x-mcap", filename=f"{run_id}.mcap")
 
 
@@ -180,7 +180,7 @@ def topic_window(
         run = get_run(s, run_id)
         if topic not in {c.topic for c in run.channels}:
             raise NotFound(f"run {run_id!r} has no topic {topic!r}; topics: {', '.join(c.topic for c in run.channels)}")
-    w: TopicWindow = read_window(services.store.data_dir / run.mcap_path, topic, run_start_ns=run.start_ns or 0,
+    w: TopicWindow = read_window(services.store.local(run.mcap_path), topic, run_start_ns=run.start_ns or 0,
                                  start_s=start, end_s=end, max_points=max_points, method=decimation)
     if format == "csv":
         return Response(w.to_csv(), media_type="text/csv")
