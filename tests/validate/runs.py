@@ -90,7 +90,7 @@ def insertion_force_run(*, push=0.9, pull=0.88, friction_n=0.0, tubing_m: float 
     fm = 2.0 * sps.sawtooth(2 * np.pi * t / 10, width=0.5)
     mag = np.maximum(np.abs(fm) - friction_n, 0.0)
     fs = np.where(fm >= 0, push, pull) * np.sign(fm) * mag
-    z = np.cumsum(fm) / rate_hz * 1e-3
+    z = np.cumsum(fm) / rate_hz * 1e-5  # against a load cell: z barely moves
     meta = {"kind": kind} if kind else {}
     if tubing_m is not None:
         meta["tubing_length_m"] = str(tubing_m)

@@ -54,18 +54,21 @@ def looks_like_trapezoid(t: np.ndarray, x: np.ndarray) -> tuple[bool, str]:
 
 
 def looks_like_chirp(t: np.ndarray, x: np.ndarray) -> tuple[bool, str]:
-    """Zero crossings whose rate sweeps steadily up (or down) over at least 3x."""
+    """Zero crossings whose rate spans at least 3x and changes smoothly from one
+    half-cycle to the next (one sweep or repeated sweeps; noise and multi-sines jump)."""
     t, x = _decimated(t, x)
     xs = x - moving_average(x, max(3, int(10 * uniform_rate_hz(t))))  # remove drifts slower than ~0.1 Hz
     zc = np.flatnonzero(np.diff(np.signbit(xs)))
     if zc.size < 10:
         return False, f"{zc.size} zero crossings"
     tc = t[zc]
-    f_inst = 0.5 / np.diff(tc)
-    f_inst = moving_average(f_inst, 5)
-    r = float(np.corrcoef(tc[1:], f_inst)[0, 1]) if np.ptp(f_inst) > 0 else 0.0
-    ratio = float(np.percentile(f_inst, 95) / max(np.percentile(f_inst, 5), 1e-9))
-    return abs(r) > 0.8 and ratio > 3, f"zero-crossing rate {np.percentile(f_inst, 5):.2g}-{np.percentile(f_inst, 95):.2g} Hz, r = {r:.2f}"
+    lf = np.log(0.5 / np.diff(tc))
+    lo, hi = np.percentile(lf, [5, 95])
+    ratio = float(np.exp(hi - lo))
+    step = np.abs(np.diff(lf))
+    smooth = float(np.mean(step < 0.15))  # successive half-cycles within 15 % in rate
+    ok = ratio > 3 and smooth > 0.8
+    return ok, f"zero-crossing rate {np.exp(lo):.2g}-{np.exp(hi):.2g} Hz, {smooth:.0%} smooth half-cycle changes"
 
 
 def detect_kind(run: RunSignals) -> tuple[str, str]:
@@ -79,7 +82,8 @@ def detect_kind(run: RunSignals) -> tuple[str, str]:
         return "virtual_fixture", "servos switch to the pressure loop (ctrl_pressure_loop set)"
     if run.has("ctrl_fault") and np.any(run.signal("ctrl_fault")[1].astype(np.int64) & 0b111):
         return "virtual_fixture", "over-pressure fault bits set on ctrl_fault"
-    z_rng = max(_range(run, "master_z"), _range(run, "slave_z"))
+    # the needle's own travel (the master may move more, compressing the line against a load)
+    z_rng = _range(run, "slave_z") if run.has("slave_z") else _range(run, "master_z")
     q_rng = max(_range(run, "master_q1"), _range(run, "master_q2"))
     if run.has("needle_force"):
         t, f = run.signal("needle_force")
@@ -89,12 +93,12 @@ def detect_kind(run: RunSignals) -> tuple[str, str]:
         drop = float(np.nanmax(fs[:-w] - fs[w:])) if fs.size > w else 0.0
         if peak > 0.2 and drop > 0.3 * peak and z_rng > 1e-3:
             return "penetration", f"needle load peaks at {peak:.3g} N then falls by {drop:.3g} N (a puncture)"
-    if run.has("master_force") and z_rng > 1e-3:
-        fm = run.signal("master_force")[1]
-        if np.mean(np.abs(fm) >= 0.5) > 0.05:
-            return "insertion_force", "insertion master force beyond 0.5 N while z moves"
-    if z_rng > 2e-3 and z_rng > q_rng:
+    if z_rng > 5e-3 and z_rng > q_rng:
         return "insertion_steps", f"insertion axis moves {z_rng * 1e3:.3g} mm, more than the angulation axes"
+    if run.has("master_force") and run.has("needle_force"):
+        fm, fn = run.signal("master_force")[1], run.signal("needle_force")[1]
+        if np.mean(np.abs(fm) >= 0.5) > 0.05 and np.mean(np.abs(fn) >= 0.25) > 0.05:
+            return "insertion_force", "insertion master force beyond 0.5 N felt at the needle, z nearly still"
     if q_rng > 5e-3:
         ax = max(("q1", "q2"), key=lambda a: _range(run, f"master_{a}"))
         t, x = run.signal(f"master_{ax}")

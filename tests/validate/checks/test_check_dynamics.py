@@ -20,10 +20,10 @@ def test_trapezoid_lag_and_errors(spec):
 
 
 def test_slow_line_fails_lag(spec):
-    g = verdicts_of(validate_run(runs.trapezoid_run(pole_hz=1.0, delay_s=0.15), spec), "dynamic_tracking")
-    assert g["lag"].value == pytest.approx(0.15 + 1 / (2 * np.pi), abs=0.015)
+    g = verdicts_of(validate_run(runs.trapezoid_run(pole_hz=0.5, delay_s=0.2), spec), "dynamic_tracking")
+    assert g["lag"].value == pytest.approx(0.2 + 1 / (2 * np.pi * 0.5), abs=0.03)  # ramps 1.25 s: lag not fully settled
     assert g["lag"].status == "fail"
-    assert g["peak_error"].status == "fail"  # 24 mm/s x 0.31 s = 7.4 mm > 7 mm
+    assert g["peak_error"].status == "fail"  # 24 mm/s x 0.52 s = 12 mm > 10.5 mm
 
 
 def test_still_master_is_inconclusive(spec):

@@ -17,47 +17,66 @@ def nonfinite_fraction(x: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class Saturation:
-    """Samples stuck exactly at the column's extreme in runs of at least `min_run`.
-    `saturated` only when the rest of the signal carries sensor noise: a noise-free
-    (simulated or commanded) waveform with flat tops, like a trapezoid, is not a clipped
-    sensor, and a constant column is not judged."""
+    """Samples stuck exactly at the column's extreme (see `saturation` for the rules);
+    `fraction` counts them only where they pile up like a clipped sensor."""
 
     saturated: bool
     fraction: float  # samples in flat runs at an extreme / all samples
     level: float  # the extreme value it sticks at (NaN if none)
     longest_run: int
-    noise_rel: float  # median |5-sample high-pass residual| away from the flats / range
+    noise_rel: float  # noise sigma estimate away from the flats / range
 
 
-def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5) -> Saturation:
-    """Detect a flat top: exact-constant runs (>= min_run samples) at max(x) or min(x),
-    in a signal whose median |residual| about a 5-sample moving average exceeds
-    `noise_floor` of its range elsewhere (real sensors are noisy; clipping removes that noise)."""
+def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5, pileup: float = 10.0) -> Saturation:
+    """Detect a flat top: the signal piles up exactly at max(x) or min(x).
+
+    Saturated at an extreme when (1) it holds that exact value for runs of at least
+    `min_run` samples, (2) it holds it `pileup` times more often than the next three
+    distinct values (quantised smooth signals dwell at their peak level only a few times
+    longer than at its neighbours; a clipped one piles everything beyond the limit there),
+    (3) the signal elsewhere carries noise: the median |4th difference| / sqrt(70) (a
+    noise sigma, blind to smooth motion) above `noise_floor` of its range, and it rarely
+    repeats a value exactly (noise-free simulated or commanded flats are not clipping),
+    and (4) the level is not exactly 0 (a rest or zero-filled field).
+    """
     v = _as_1d("x", x)
     if min_run < 2:
         raise ValueError(f"min_run must be >= 2, got {min_run}")
     if not noise_floor > 0:
         raise ValueError(f"noise_floor must be > 0, got {noise_floor}")
+    if not pileup > 1:
+        raise ValueError(f"pileup must be > 1, got {pileup}")
     v = v[np.isfinite(v)]
     if v.size < min_run or v.max() == v.min():  # a constant column says nothing about clipping
         return Saturation(False, 0.0, float("nan"), 0, float("nan"))
     best = (0.0, float("nan"), 0)
     stuck = np.zeros(v.size, dtype=bool)
-    for level in (v.max(), v.min()):
-        runs = true_runs(v == level)
-        if runs.size == 0:
+    for level, beyond in ((v.max(), v < v.max()), (v.min(), v > v.min())):
+        if level == 0.0:
             continue
+        at = v == level
+        runs = true_runs(at)
         lens = runs[:, 1] - runs[:, 0]
         keep = lens >= min_run
+        if not np.any(keep):
+            continue
+        others = v[beyond]
+        near = np.unique(others)[-3:] if level == v.max() else np.unique(others)[:3]
+        n_near = np.mean([np.count_nonzero(others == u) for u in near]) if near.size else 0.0
+        if np.count_nonzero(at) < pileup * max(n_near, 1.0):
+            continue
         for a, b in runs[keep]:
             stuck[max(0, a - 2) : b + 2] = True
         frac = float(lens[keep].sum() / v.size)
         if frac > best[0]:
             best = (frac, float(level), int(lens.max()))
-    c = np.cumsum(np.r_[0.0, v])
-    resid = v[2:-2] - (c[5:] - c[:-5]) / 5.0
-    away = ~stuck[2:-2]
-    # median, not rms: the corners of noise-free steps and ramps are sparse, noise is not
-    noise = float(np.median(np.abs(resid[away])) / np.ptp(v)) if np.any(away) else 0.0
-    sat = best[0] > 0 and noise > noise_floor
+    # noise: the 4th difference removes smooth motion (~(w dt)^4) but keeps white noise
+    # (std sqrt(70) sigma); the median ignores the sparse corners of steps and ramps
+    d4 = np.diff(v, 4)
+    away = ~(stuck[:-4] | stuck[4:])
+    noise = float(np.median(np.abs(d4[away])) / np.sqrt(70) / np.ptp(v)) if np.any(away) else 0.0
+    d1 = np.diff(v)
+    away1 = ~(stuck[:-1] | stuck[1:])
+    repeats = float(np.mean(d1[away1] == 0)) if np.any(away1) else 1.0
+    sat = best[0] > 0 and noise > noise_floor and repeats < 0.5
     return Saturation(bool(sat), best[0], best[1], best[2], noise)

@@ -52,7 +52,9 @@ def check_virtual_fixture(ctx: Context) -> None:
         return
     on_runs = true_runs(loop.astype(np.int64) != 0)
     a, b = on_runs[0]
-    t_switch, t_release = float(tl[a]), float(tl[b - 1])
+    # the loop is on from sample a until the next sample that switches it off (state
+    # topics may be logged on change only), else to the end of the run
+    t_switch, t_release = float(tl[a]), (float(tl[b]) if b < tl.size else span[1])
     det.update({"t_switch_s": t_switch, "t_release_s": t_release, "pressure_loop_bits": int(loop[a])})
     t_ref = t_cross if np.isfinite(t_cross) else t_fault
     ctx.judge("switch_latency", t_switch - t_ref, (t_ref, t_switch), details=det)

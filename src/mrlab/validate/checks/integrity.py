@@ -1,6 +1,8 @@
 """Data integrity of every sample topic: sample rate and jitter, gaps, clock
 monotonicity, non-finite values, sensor saturation (flat tops); and the clock offset
-between streams (spread of their start and end times)."""
+between streams (spread of their start and end times). Topics logged on change (the
+spec's `on_change_topics`, e.g. /controller/state) are judged on order and values only,
+and are left out of the clock offset."""
 
 from __future__ import annotations
 
@@ -19,10 +21,20 @@ def check_integrity(ctx: Context) -> None:
     if not run.topics:
         ctx.inconclusive_all("run has no sample topics")
         return
+    on_change = set(ctx.param("on_change_topics"))
     for topic, frame in sorted(run.topics.items()):
         sfx = f"@{topic}"
         t = (frame.t_ns - run.t0_ns) / 1e9
         win = (float(t[0]), float(t[-1])) if t.size else (float("nan"), float("nan"))
+        if topic in on_change:
+            # state logged on change: only the clock's order and the values are judged
+            bad_order = int(np.count_nonzero(np.diff(t) < 0))
+            ctx.judge("monotonic", float(bad_order), win, details={"topic": topic, "n": int(t.size), "on_change": True}, suffix=sfx)
+            bad = {k: nonfinite_fraction(v) for k, v in frame.columns.items()}
+            if bad:
+                worst = max(bad, key=bad.get)
+                ctx.judge("nonfinite", bad[worst], win, details={"topic": topic, "column": worst}, suffix=sfx)
+            continue
         if t.size < 3:
             for n in ("sample_rate", "jitter", "max_gap", "monotonic"):
                 ctx.inconclusive(n, f"{topic} has {t.size} samples", win, suffix=sfx)

@@ -100,12 +100,18 @@ def check_penetration(ctx: Context) -> None:
         sel = (tz >= pen.t_contact_s) & (tz <= pen.t_puncture_s)
         if np.count_nonzero(sel) > 16:
             zz = z[sel] - np.polyval(np.polyfit(tz[sel], z[sel], 1), tz[sel])
-            spec = np.abs(np.fft.rfft(zz * np.hanning(zz.size)))
-            fr = np.fft.rfftfreq(zz.size, d=float(np.median(np.diff(tz[sel]))))
-            meas["motor_oscillation_hz"] = float(fr[1 + int(np.argmax(spec[1:]))]) if spec.size > 1 else NAN
+            amp = float(np.sqrt(2) * np.std(zz))
+            meas["motor_oscillation_amplitude_m"] = amp
+            if amp < ctx.param("min_assist_amplitude_m"):
+                meas["motor_oscillation_hz"] = 0.0  # no assist: an unassisted run
+            else:
+                spec = np.abs(np.fft.rfft(zz * np.hanning(zz.size)))
+                fr = np.fft.rfftfreq(zz.size, d=float(np.median(np.diff(tz[sel]))))
+                meas["motor_oscillation_hz"] = float(fr[1 + int(np.argmax(spec[1:]))]) if spec.size > 1 else NAN
     f_osc = meas.get("motor_oscillation_hz", NAN)
     if np.isfinite(f_osc) and f_osc < ctx.param("min_assist_hz"):
-        ctx.inconclusive_all(f"motor master oscillates at {f_osc:.3g} Hz; C1 states the reductions for the 20 Hz mode", win)
+        what = "does not oscillate (an unassisted run)" if f_osc == 0 else f"oscillates at {f_osc:.3g} Hz"
+        ctx.inconclusive_all(f"motor master {what}; C1 states the reductions for the 20 Hz mode", win)
         for v in ctx.out:
             v.details.update(meas)
         return
