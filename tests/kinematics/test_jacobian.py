@@ -65,3 +65,13 @@ def test_theta_phi_inverse_is_refused_at_the_vertical_needle():
     assert np.isfinite(jinv).all()
     with pytest.raises(ValueError, match="angles must be one of"):
         jacobian(q1, q2, angles="euler")
+
+
+def test_strokes_to_needle_axis_is_one_to_one_over_the_box():
+    # The estimated geometry was fitted with this constraint: det d(alpha, beta)/dq keeps
+    # one sign (and stays away from 0) on the whole stroke box, so the IK is unique there.
+    q = np.linspace(G.stroke_min_m, G.stroke_max_m, 41)
+    q1, q2 = np.meshgrid(q, q, indexing="ij")
+    jac = jacobian(q1, q2, angles="alpha_beta")
+    det = np.linalg.det(jac)
+    assert (det < -5.0).all()  # rad^2/m^2; the minimum over the box is about -16

@@ -1,8 +1,20 @@
 """Kinematics and workspace of the needle robot: pure numpy functions on arrays.
 
-Frames: world = arch frame (x along the bed, z up at arch angle 0); mount o_0 on the
-arch. Needle angles theta (azimuth), phi (elevation), alpha, beta, gamma0 are in o_0;
-sagittal/axial angles (G9) are w.r.t. gravity in the world frame.
+Frames. World = the arch frame o_o (x along the bed, z up at arch angle 0); the mount
+o_0 = D_x(z_a) R_x(phi_a) D_z(R_a) on the arch (Table III's first two rows). The four-bar
+rails run along x of o_0; the pivot (skin entry) hangs below it on the pivot arm.
+
+Angles. `theta_rad`, `phi_rad` (azimuth, elevation) describe the needle axis n (pivot ->
+handle) in o_0, n = R_z(theta) R_x(phi) e_z: SPECS's formulas applied to the spin-free
+needle frame, since the spin gamma0 is unobservable. theta is undefined at the vertical
+needle (phi = 0) and wraps at +-pi; alpha, beta (XYZ Euler, regular at the vertical) are
+the better control coordinates there. Sagittal/axial angles (G9) are w.r.t. gravity in
+the world frame (`sagittal_axial`). Strokes q1, q2 are absolute carriage positions on
+the rails, within `stroke_limits()`.
+
+API: forward -> FKResult; inverse / inverse_euler / inverse_axis (batched) and
+inverse_paper (Algorithm 1); jacobian, jacobian_inverse, theta_sensitivity;
+link_points and table3_frames for drawing; workspace maps in `mrlab.kinematics.workspace`.
 """
 
 from mrlab.kinematics.algorithm1 import inverse_paper, solve_gamma0
@@ -18,8 +30,8 @@ from mrlab.kinematics.fk import (
 )
 from mrlab.kinematics.geometry import Geometry, angle_limits, load_geometry, parse_geometry, stroke_limits
 from mrlab.kinematics.ik import inverse, inverse_axis, inverse_euler, nearest_reachable
-from mrlab.kinematics.sensitivity import jacobian, jacobian_inverse, theta_sensitivity
 from mrlab.kinematics.links import link_points
+from mrlab.kinematics.sensitivity import jacobian, jacobian_inverse, theta_sensitivity
 
 __all__ = [
     "FKResult", "Geometry", "angle_limits", "axis_from_angles", "azimuth_elevation",
