@@ -51,7 +51,7 @@ class _Views:
     def robot(self) -> rrb.Spatial3DView:
         return rrb.Spatial3DView(
             name="robot (forward kinematics)", origin="/", contents=self.q(E.ROBOT),
-            eye_controls=rrb.EyeControls3D(position=(0.55, -0.65, 0.45), look_target=(0.03, 0.0, 0.18), eye_up=(0.0, 0.0, 1.0)),
+            eye_controls=rrb.EyeControls3D(position=(0.24, -0.3, 0.3), look_target=(0.03, 0.0, 0.2), eye_up=(0.0, 0.0, 1.0)),
         )
 
     def states(self) -> rrb.StateTimelineView:
@@ -160,7 +160,12 @@ def blueprint_for(kind: str, *, roots: Sequence[str] = ("",)) -> rrb.Blueprint:
     check_kind(kind)
     if not roots:
         raise ValueError("roots must name at least one run root ('' for a single run)")
-    return rrb.Blueprint(LAYOUTS[kind](_Views(roots)), rrb.TimePanel(state="expanded"), collapse_panels=False)
+    return rrb.Blueprint(
+        LAYOUTS[kind](_Views(roots)),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="expanded"),
+    )
 
 
 def blueprint_rbl(kind: str, out_path) -> Path:

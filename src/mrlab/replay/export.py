@@ -179,7 +179,7 @@ class _Exporter:
             self.notes.append("3D robot: the run has no slave q1 and q2")
             return
         try:
-            from mrlab.replay.robot3d import CHAINS, arch_points, robot_poses
+            from mrlab.replay.robot3d import arch_points, robot_poses
         except ImportError as exc:  # kinematics not installed in this tree
             self.notes.append(f"3D robot: kinematics unavailable ({exc})")
             return
@@ -200,8 +200,7 @@ class _Exporter:
             return
         tc = [_time(poses.t_s)]
         link_cols = rr.LineStrips3D.columns(strips=poses.links.reshape(n * k, -1, 3)).partition(np.full(n, k))
-        rec.log(rp("links"), rr.LineStrips3D.from_fields(colors=[(44, 160, 44)] * k, radii=[0.0025] * k,
-                                                         labels=list(CHAINS)), static=True)
+        rec.log(rp("links"), rr.LineStrips3D.from_fields(colors=[(44, 160, 44)] * k, radii=[0.0025] * k), static=True)
         rec.send_columns(rp("links"), indexes=tc, columns=link_cols)
         rec.log(rp("needle"), rr.LineStrips3D.from_fields(colors=[(230, 230, 230)], radii=[0.0012]), static=True)
         rec.send_columns(rp("needle"), indexes=tc,

@@ -21,6 +21,7 @@ import tempfile
 import time
 import urllib.error
 import urllib.request
+from urllib.parse import urlsplit
 from pathlib import Path
 
 import rerun as rr
@@ -153,6 +154,7 @@ _PAGE = """<!doctype html>
 <head>
 <meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1.0, user-scalable=no">
+<meta http-equiv="Content-Security-Policy" content="connect-src {connect}">
 <title>{title}</title>
 <link rel="icon" href="{assets}favicon.ico">
 <style>
@@ -175,7 +177,7 @@ canvas {{ position: absolute; top: 0; left: 0; width: 100%; height: 100%; }}
   wasm_bindgen({{ module_or_path: new URL("{assets}re_viewer_bg.wasm", window.location.href).href }})
     .then(() => {{
       const handle = new wasm_bindgen.WebHandle({{
-        url: urls, hide_welcome_screen: true, persist: false, enable_history: false, notebook: false,
+        url: urls, hide_welcome_screen: true, persist: false, enable_history: false, notebook: true,
         render_backend: config.renderer,
       }});
       return handle.start(document.getElementById("rerun_canvas")).then(() => {{
@@ -205,4 +207,8 @@ def viewer_page(rrd_url: str, *, assets_url: str = DEFAULT_ASSETS_URL, blueprint
         raise ValueError(f"renderer must be None, 'webgl' or 'webgpu', got {renderer!r}")
     urls = [rrd_url] + ([blueprint_url] if blueprint_url else [])
     config = json.dumps({"urls": urls, "renderer": renderer}).replace("<", "\\u003c")
-    return _PAGE.format(title=html.escape(title), assets=assets_url, config=config)
+    # The viewer phones home (analytics, a GitHub release check) and has no switch for
+    # it on the web: the page's CSP lets it reach only this origin and the data's.
+    origins = sorted({f"{u.scheme}://{u.netloc}" for u in map(urlsplit, urls + [assets_url]) if u.scheme and u.netloc})
+    connect = " ".join(["'self'", *origins, "blob:", "data:"])
+    return _PAGE.format(title=html.escape(title), assets=assets_url, config=config, connect=connect)
