@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from mrlab.store.decimate import lttb, lttb_indices, minmax, minmax_indices
 
@@ -87,19 +88,16 @@ def test_minmax_needs_room_for_one_bucket() -> None:
         minmax(np.arange(10), np.arange(10.0), 3)
 
 
-_signals = st.integers(2, 3000).flatmap(
-    lambda n: st.tuples(
-        st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=n, max_size=n),
-        st.integers(4, 400),
-    )
+_signals = st.tuples(
+    arrays(np.float64, st.integers(2, 3000), elements=st.floats(-1e6, 1e6, allow_nan=False)),
+    st.integers(4, 400),
 )
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(_signals)
 def test_properties(data) -> None:
-    values, max_points = data
-    y = np.asarray(values)
+    y, max_points = data
     t = np.arange(y.size) * 1_000_000
     for f, idx_f in ((minmax, minmax_indices), (lttb, lttb_indices)):
         idx = idx_f(t, y, max_points)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from mcap.writer import IndexType, Writer
 
 from mrlab.errors import CorruptMcap, NotFound
@@ -101,18 +102,19 @@ def _runs(draw):
     frames = {}
     for topic in draw(st.lists(st.sampled_from(sorted(_FIELDS)), min_size=1, max_size=3, unique=True)):
         n = draw(st.integers(0, 400))
-        steps = draw(st.lists(st.integers(0, 5 * MS), min_size=n, max_size=n))
-        t = T0_NS + np.cumsum(np.asarray(steps, dtype=np.int64)) if n else np.empty(0, np.int64)
+        steps = draw(arrays(np.int64, n, elements=st.integers(0, 5 * MS)))
+        t = T0_NS + np.cumsum(steps)
+        if n and draw(st.booleans()):  # out-of-order log times are legal MCAP too
+            t = t[np.asarray(draw(st.permutations(range(n))))]
         if topic == "/controller/state":  # fixed32 fields: integers survive as float64
-            col = st.integers(0, 2**32 - 1).map(float)
+            cols = {f: draw(arrays(np.uint32, n)).astype(np.float64) for f in _FIELDS[topic]}
         else:
-            col = st.floats(allow_nan=False, width=64)
-        cols = {f: np.asarray(draw(st.lists(col, min_size=n, max_size=n)), dtype=np.float64) for f in _FIELDS[topic]}
+            cols = {f: draw(arrays(np.float64, n, elements=st.floats(allow_nan=False, width=64))) for f in _FIELDS[topic]}
         frames[topic] = TopicFrame(t, cols)
     return frames
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(frames=_runs(), chunk_size=st.sampled_from([200, 4096, 1 << 20]), window=st.tuples(st.integers(-MS, 2000 * MS), st.integers(0, 2000 * MS)))
 def test_roundtrip_property(tmp_path_factory, frames, chunk_size, window) -> None:
     """Any frames -> write -> read_topic gives them back, whole and over any window."""

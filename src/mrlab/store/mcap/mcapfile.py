@@ -159,7 +159,7 @@ class McapFile:
             except rec.RecordError as exc:
                 raise self._corrupt(f"bad Metadata record at byte {off}: {exc}") from None
             metadata.append((m.name, m.metadata))
-        chunk_indexes.sort(key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))
+        chunk_indexes.sort(key=lambda ci: ci.chunk_start_offset)  # file order: ties keep it
         self._raw_channels, self._schemas, self._stats = channels, schemas, stats
         self._chunk_list = chunk_indexes
         if not self._channel_times:
