@@ -27,7 +27,7 @@ def main() -> None:
     ap.add_argument("--baseline-s", type=float, default=2.0, help="length of the pure-Python baseline run")
     args = ap.parse_args()
 
-    from mrlab.cli.simulate import write_run_mcap
+    from mrlab.store.runfile import write_run as write_run_mcap
     from mrlab.protocols import get_protocol
     from mrlab.sim import Command, Robot, simulate
     from mrlab.sim import kernel as K

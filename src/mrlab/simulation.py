@@ -34,6 +34,9 @@ def simulate_run(
     run = simulate(protocol, tubing_length_m=tubing_length_m, seed=seed, rate_hz=rate_hz)
     shift_time(run, clock_epoch_ns if clock_epoch_ns is not None else time.time_ns() // 10**6 * 10**6)
     run.metadata.update(rig=rig, simulated="true", tubing_length_m=repr(float(tubing_length_m)))
+    tags = list(tags or [])
+    if protocol.endswith("_baseline") and "baseline" not in tags:
+        tags.append("baseline")  # the unassisted reference later runs of this rig compare with (C1)
     if tags:
         run.metadata["tags"] = ",".join(tags)
     run_id = new_run_id()

@@ -54,6 +54,6 @@ def test_token_create_list_revoke(env, capsys):
     assert bearer.startswith("mrlab_")
     assert main(["token", "ls"]) == 0
     listing = capsys.readouterr().out
-    assert "rig-a" in listing and bearer.split("_")[2] not in listing
+    assert "rig-a" in listing and bearer.split("_", 2)[2] not in listing  # the secret is never shown
     assert main(["token", "revoke", "rig-a"]) == 0
     assert main(["token", "create", "--name", "x", "--scope", "fly"]) == 2

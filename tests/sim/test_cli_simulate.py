@@ -1,41 +1,42 @@
-"""`mrlab simulate`: the subcommand writes a run MCAP marked simulated."""
+"""`mrlab simulate`: the subcommand stores a simulated run in the catalog (and copies its MCAP)."""
 
 from __future__ import annotations
 
-import argparse
+import json
 
 import pytest
 
-from mrlab.cli import simulate as cli_sim
+from mrlab.cli.main import main
 
 
-def _parse(argv):
-    p = argparse.ArgumentParser()
-    sub = p.add_subparsers(dest="command", required=True)
-    cli_sim.register(sub)
-    return p.parse_args(argv)
+@pytest.fixture
+def env(tmp_path, monkeypatch):
+    monkeypatch.setenv("MRLAB_DATA_DIR", str(tmp_path / "data"))
+    return tmp_path
 
 
-def test_simulate_writes_a_readable_simulated_run(tmp_path):
+def test_simulate_stores_a_readable_simulated_run(env, capsys):
     from mrlab.store.mcap.reader import read_run
 
-    out = tmp_path / "vf.mcap"
-    args = _parse(["simulate", "--protocol", "virtual_fixture", "--tubing-ft", "40", "--seed", "2", "--out", str(out)])
-    assert args.func(args) == 0
+    out = env / "vf.mcap"
+    assert main(["simulate", "--protocol", "virtual_fixture", "--tubing-ft", "40", "--seed", "2", "--out", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["verdict"] in ("pass", "fail", "inconclusive")  # validated on creation
     run = read_run(out)
     assert run.metadata["simulated"] == "true"
     assert run.metadata["protocol"] == "virtual_fixture" and run.metadata["kind"] == "virtual_fixture"
     assert float(run.metadata["tubing_length_m"]) == pytest.approx(40 * 0.3048)
     assert "/needle/imu" in run.topics and "/lines/pressure" in run.topics
     assert any(e["kind"] == "fault" for e in run.events)
+    assert main(["runs", "show", res["run_id"]]) == 0
+    shown = json.loads(capsys.readouterr().out)
+    assert shown["source"] == "simulation" and shown["simulated"] is True
 
 
-def test_simulate_rejects_bad_arguments():
+def test_simulate_rejects_bad_arguments(env, capsys):
     with pytest.raises(SystemExit):
-        _parse(["simulate", "--protocol", "nope"])
-    args = _parse(["simulate", "--protocol", "chirp", "--tubing-ft", "40", "--tubing-m", "3"])
-    with pytest.raises(ValueError, match="not both"):
-        args.func(args)
-    args = _parse(["simulate", "--protocol", "chirp", "--tubing-ft", "-3"])
-    with pytest.raises(ValueError, match="tubing_length_m"):
-        args.func(args)
+        main(["simulate", "--protocol", "nope"])
+    assert main(["simulate", "--protocol", "chirp", "--tubing-ft", "40", "--tubing-m", "3"]) == 2
+    assert "not both" in capsys.readouterr().err
+    assert main(["simulate", "--protocol", "chirp", "--tubing-ft", "-3"]) == 2
+    assert "tubing_length_m" in capsys.readouterr().err

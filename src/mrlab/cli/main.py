@@ -14,6 +14,8 @@ COMMAND_MODULES: list[str] = [
     "mrlab.cli.runs",
     "mrlab.cli.tokens",
     "mrlab.cli.validate",
+    "mrlab.cli.simulate",
+    "mrlab.cli.workspace",
 ]
 
 

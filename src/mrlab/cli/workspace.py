@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--q-step-mm", type=float, default=0.4, help="stroke grid step (default 0.4 mm)")
     p.add_argument("--arch-deg", type=float, nargs="+", default=None,
                    help="arch angles (default -20 0 20, the paper's Fig. 3)")
+    p.add_argument("--arch-sweep-deg", type=float, default=None, metavar="STEP",
+                   help="instead, sweep the arch over +-20 deg (G8) in steps of STEP deg")
     p.add_argument("--coverage-voxel-mm", type=float, default=1.0, help="liver grid for K2")
     p.add_argument("--geometry", type=Path, help="geometry TOML (default: the package's)")
     p.set_defaults(func=run)
@@ -45,6 +47,7 @@ def write_rrd(path: Path, wmap, geometry) -> None:
     import rerun as rr
 
     from mrlab.kinematics import forward, link_points
+    from mrlab.kinematics.workspace import Liver, liver_center
 
     rec = rr.RecordingStream("mrlab_workspace")
     rec.save(str(path))
@@ -54,11 +57,18 @@ def write_rrd(path: Path, wmap, geometry) -> None:
         rr.Points3D(wmap.centers(), colors=_colors(wmap.log_density), radii=0.5 * wmap.voxel_m),
         static=True,
     )
+    liver = Liver()
+    rec.log(
+        "world/liver",
+        rr.Ellipsoids3D(centers=[liver_center(liver, geometry)], half_sizes=[[liver.cc_m / 2, liver.ll_m / 2, liver.ap_m / 2]],
+                        colors=[[150, 60, 40]], fill_mode=rr.components.FillMode.MajorWireframe),
+        static=True,
+    )
     q_mid = 0.5 * (geometry.stroke_min_m + geometry.stroke_max_m)
     for a in wmap.arch_angles_rad:
         fk = forward(q_mid, q_mid, phi_a_rad=float(a), insertion_m=geometry.needle_length_m, geometry=geometry)
         parts = link_points(fk, geometry)
-        name = f"world/robot/arch_{math.degrees(a):+.0f}deg"
+        name = f"world/robot/arch_{math.degrees(a):.0f}deg"
         rec.log(f"{name}/arch", rr.LineStrips3D([parts["arch"]], colors=[[160, 160, 160]], radii=0.002), static=True)
         body = [parts[k] for k in ("rail1", "rail2", "link1", "link2", "coupler", "coupler_arm", "handle", "pivot_arm")]
         rec.log(f"{name}/mechanism", rr.LineStrips3D(body, colors=[[90, 140, 220]], radii=0.0015), static=True)
@@ -72,7 +82,15 @@ def run(args: argparse.Namespace) -> int:
     from mrlab.kinematics.workspace import default_arch_angles, liver_coverage, workspace_map
 
     g = load_geometry(args.geometry)
-    arch = default_arch_angles(g) if args.arch_deg is None else np.radians(args.arch_deg)
+    if args.arch_sweep_deg is not None:
+        if not args.arch_sweep_deg > 0:
+            raise ValueError(f"--arch-sweep-deg must be > 0, got {args.arch_sweep_deg}")
+        limit = math.degrees(g.arch_rotation_max_rad)
+        arch = np.radians(np.linspace(-limit, limit, int(round(2 * limit / args.arch_sweep_deg)) + 1))
+    elif args.arch_deg is None:
+        arch = default_arch_angles(g)
+    else:
+        arch = np.radians(args.arch_deg)
     t0 = time.perf_counter()
     wmap = workspace_map(g, voxel_m=args.voxel_mm * 1e-3, q_step_m=args.q_step_mm * 1e-3, arch_angles_rad=arch)
     t_map = time.perf_counter() - t0
