@@ -38,3 +38,11 @@ def test_workspace_refuses_bad_arguments(tmp_path):
         _run(["--voxel-mm", "0"])
     with pytest.raises(OSError):
         _run(["--geometry", str(tmp_path / "missing.toml")])
+
+
+def test_workspace_arch_sweep(capsys):
+    assert _run(["--arch-sweep-deg", "10", "--voxel-mm", "5", "--q-step-mm", "2.5", "--coverage-voxel-mm", "6"]) == 0
+    text = capsys.readouterr().out
+    assert "arch -20, -10, +0, +10, +20 deg" in text
+    with pytest.raises(ValueError, match="--arch-sweep-deg must be > 0"):
+        _run(["--arch-sweep-deg", "0"])

@@ -180,6 +180,12 @@ class Liver:
         return np.stack([gx[inside], gy[inside], gz[inside]], axis=1) + center_m
 
 
+def liver_center(liver: Liver, geometry: Geometry | None = None) -> np.ndarray:
+    """World centre of the liver: `depth_m` below the skin entry (pivot, arch at 0 deg)."""
+    g = geometry or load_geometry()
+    return _pivot_world(g, 0.0, 0.0) - np.array([0.0, 0.0, liver.depth_m])
+
+
 @dataclass(frozen=True)
 class Coverage:
     fraction: float  # reachable share of the liver volume
@@ -219,8 +225,7 @@ def liver_coverage(
     if not (math.isfinite(voxel_m) and voxel_m > 0):
         raise ValueError(f"voxel_m must be > 0, got {voxel_m!r}")
     arch = _arch_checked(arch_angles_rad, g)
-    center = _pivot_world(g, 0.0, 0.0) - np.array([0.0, 0.0, lv.depth_m])
-    pts = lv.voxels(center, voxel_m)
+    pts = lv.voxels(liver_center(lv, g), voxel_m)
     hit = np.zeros(len(pts), dtype=bool)
     per = []
     for a in arch:
