@@ -4,6 +4,7 @@ stream them, stop them; recover files that a killed process left behind."""
 
 from __future__ import annotations
 
+import gc
 import secrets
 import sys
 import threading
@@ -129,8 +130,14 @@ class SessionManager:
                 session._emit("fallback", "warning", reason)
             if self.tune_gil:
                 # The loop thread must get the GIL back within a fraction of a cycle: the
-                # default 5 ms switch interval would let any other thread delay a cycle by 5.
-                sys.setswitchinterval(min(sys.getswitchinterval(), 0.2 / request.rate_hz))
+                # default 5 ms switch interval would let any other thread delay a cycle by 5;
+                # at 1 kHz this asks for 50 us.
+                sys.setswitchinterval(min(sys.getswitchinterval(), 0.05 / request.rate_hz))
+                # A full (gen 2) collection holds the GIL for its whole pass over every live
+                # container (10-40 ms with numpy, pydantic, rerun and a protocol loaded):
+                # move what exists now to the permanent generation so passes stay short.
+                gc.collect()
+                gc.freeze()
             self._sessions[sid] = session
             session.start()
             return session.info()

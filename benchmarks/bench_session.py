@@ -1,0 +1,137 @@
+"""Live-session loop timing: start lateness (p50, p99, max) and overruns of the 1 kHz
+control loop on the simulator with MCAP recording and live Rerun streaming on, against a
+bare deadline loop (no work, no recording) measured in the same run as the baseline.
+
+    .venv/bin/python benchmarks/bench_session.py              # 60 s per configuration
+    .venv/bin/python benchmarks/bench_session.py --seconds 10 # quick
+    --policy normal|fifo|both (default both): CFS, or SCHED_FIFO for the loop thread only.
+
+Target (issue 6): each cycle starts at most 0.2 ms late at p99, no overrun, on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+SERVER = """
+import sys, time
+import rerun as rr
+rec = rr.RecordingStream("mrlab_bench_viewer")
+print(rr.serve_grpc(grpc_port=int(sys.argv[1]), recording=rec, server_memory_limit="512MiB"), flush=True)
+time.sleep(float(sys.argv[2]))
+"""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def bare_loop(seconds: float, rate_hz: float, fifo: bool) -> dict:
+    """The scheduling alone: a Ticker with no work, in its own thread, same policy."""
+    from mrlab.session.ticker import Ticker
+
+    out: dict = {}
+
+    def run() -> None:
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        tick = Ticker(rate_hz, history=int(seconds * rate_hz) + 16)
+        tick.start()
+        n = int(seconds * rate_hz)
+        for _ in range(n):
+            tick.wait()
+            tick.done()
+        out.update(tick.stats().as_dict())
+
+    th = threading.Thread(target=run)
+    th.start()
+    th.join()
+    return out
+
+
+def session_run(seconds: float, rate_hz: float, fifo: bool, stream_url: str | None, data: Path) -> dict:
+    from mrlab.session.manager import SessionManager
+    from mrlab.session.models import Collaborative, ModeSpec, SessionRequest
+
+    m = SessionManager(data)
+    # collaborative with the C2 fixture armed and a protocol running: the heaviest mode law
+    req = SessionRequest(adapter="sim", protocol="trapezoid", duration_s=seconds, rate_hz=rate_hz,
+                         mode=ModeSpec(mode="collaborative", collaborative=Collaborative(virtual_fixture=True)),
+                         rerun_url=stream_url, realtime_priority=50 if fifo else None)  # fmt: skip
+    info = m.start(req)
+    session = m._get(info.id)
+    info = m.wait(info.id, seconds * 3 + 30)
+    rec = session.recorder
+    size = Path(info.mcap_path).stat().st_size
+    fifo_ok = any(e.kind == "realtime" and e.severity == "info" for e in session.events)
+    return {**info.loop.model_dump(), "status": info.status, "mcap_bytes": size, "lost": rec.lost,
+            "max_flush_gap_s": rec.max_flush_gap_s, "flushes": rec.flushes, "stream_errors": rec.sink_errors,
+            "streamed": stream_url is not None and not rec.sink_errors, "fifo": fifo_ok}  # fmt: skip
+
+
+def us(x: float) -> str:
+    return f"{x * 1e6:8.1f}"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="session length per configuration (default 60)")
+    ap.add_argument("--rate-hz", type=float, default=1000.0)
+    ap.add_argument("--policy", choices=("normal", "fifo", "both"), default="both")
+    ap.add_argument("--no-stream", action="store_true", help="recording only, no Rerun streaming")
+    args = ap.parse_args()
+
+    policies = {"normal": [False], "fifo": [True], "both": [False, True]}[args.policy]
+    server = None
+    url = None
+    if not args.no_stream:
+        port = free_port()
+        total = args.seconds * len(policies) * 1.5 + 60
+        server = subprocess.Popen([sys.executable, "-c", SERVER, str(port), str(total)], stdout=subprocess.PIPE, text=True)
+        url = server.stdout.readline().strip()
+    print(f"# bench_session: {args.seconds:g} s per configuration at {args.rate_hz:g} Hz on the simulator, "
+          f"MCAP recording on, Rerun streaming {'on (' + url + ', server in its own process)' if url else 'off'}")  # fmt: skip
+    print(f"# cpus {os.cpu_count()}, load average at start {os.getloadavg()[0]:.2f}, python {sys.version.split()[0]}")
+    print(f"{'configuration':34s} {'p50 us':>8s} {'p99 us':>8s} {'max us':>8s} {'work p99':>8s} {'overrun':>7s} "
+          f"{'skipped':>7s} {'cycles':>7s}")  # fmt: skip
+    results = []
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for fifo in policies:
+                tag = "SCHED_FIFO" if fifo else "CFS (default)"
+                base_s = min(args.seconds, 10.0)
+                b = bare_loop(base_s, args.rate_hz, fifo)
+                print(f"{'bare loop, ' + tag + f' ({base_s:g} s)':34s} {us(b['late_p50_s'])} {us(b['late_p99_s'])} "
+                      f"{us(b['late_max_s'])} {us(b['work_p99_s'])} {b['overruns']:7d} {b['skipped']:7d} {b['cycles']:7d}")  # fmt: skip
+                s = session_run(args.seconds, args.rate_hz, fifo, url, Path(tmp) / tag.split()[0])
+                print(f"{'session, ' + tag:34s} {us(s['late_p50_s'])} {us(s['late_p99_s'])} {us(s['late_max_s'])} "
+                      f"{us(s['work_p99_s'])} {s['overruns']:7d} {s['skipped']:7d} {s['cycles']:7d}")  # fmt: skip
+                ratio = s["late_p99_s"] / b["late_p99_s"] if b["late_p99_s"] > 0 else float("inf")
+                ok = s["late_p99_s"] <= 200e-6 and s["overruns"] == 0
+                print(f"  p99 ratio session/bare {ratio:.2f}; recorder: {s['flushes']} flushes, max gap "
+                      f"{s['max_flush_gap_s']:.3f} s, {s['lost']} samples lost, MCAP {s['mcap_bytes'] / 1e6:.1f} MB; "
+                      f"streamed {s['streamed']} {s['stream_errors'] or ''}; fifo granted {s['fifo']}; status {s['status']}")  # fmt: skip
+                print(f"  target p99 <= 200 us and 0 overruns: {'MET' if ok else 'NOT MET'}")
+                results.append(ok)
+    finally:
+        if server is not None:
+            server.kill()
+            server.wait(5)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"# peak RSS {rss:.0f} MiB; load average at end {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
