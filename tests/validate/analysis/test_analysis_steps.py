@@ -59,3 +59,15 @@ def test_nonfinite_fraction():
     x[:3] = np.nan
     x[3] = np.inf
     assert nonfinite_fraction(x) == pytest.approx(0.04)
+
+
+def test_saturation_ignores_quantised_peaks_but_not_quantised_clipping():
+    t = np.arange(0, 20, 1 / FS)
+    rng = np.random.default_rng(4)
+    x = np.sin(2 * np.pi * 0.2 * t) + rng.normal(0, 0.003, t.size)
+    q = np.round(x / 0.002) * 0.002  # an ADC with 0.002 steps: peaks dwell on a few levels
+    assert not saturation(q).saturated
+    clipped = np.round(np.clip(x, -0.7, 0.7) / 0.002) * 0.002
+    s = saturation(clipped)
+    assert s.saturated and abs(s.level) == pytest.approx(0.7, abs=0.002)
+    assert s.fraction == pytest.approx(np.mean(np.abs(clipped) >= 0.7 - 1e-12), rel=0.1)

@@ -21,8 +21,8 @@ class Saturation:
     `fraction` counts them only where they pile up like a clipped sensor."""
 
     saturated: bool
-    fraction: float  # samples in flat runs at an extreme / all samples
-    level: float  # the extreme value it sticks at (NaN if none)
+    fraction: float  # samples in flat runs at either extreme / all samples
+    level: float  # the extreme it sticks at most (NaN if none)
     longest_run: int
     noise_rel: float  # noise sigma estimate away from the flats / range
 
@@ -50,6 +50,7 @@ def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5, p
     if v.size < min_run or v.max() == v.min():  # a constant column says nothing about clipping
         return Saturation(False, 0.0, float("nan"), 0, float("nan"))
     best = (0.0, float("nan"), 0)
+    total = 0.0
     stuck = np.zeros(v.size, dtype=bool)
     for level, beyond in ((v.max(), v < v.max()), (v.min(), v > v.min())):
         if level == 0.0:
@@ -68,6 +69,7 @@ def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5, p
         for a, b in runs[keep]:
             stuck[max(0, a - 2) : b + 2] = True
         frac = float(lens[keep].sum() / v.size)
+        total += frac
         if frac > best[0]:
             best = (frac, float(level), int(lens.max()))
     # noise: the 4th difference removes smooth motion (~(w dt)^4) but keeps white noise
@@ -79,4 +81,4 @@ def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5, p
     away1 = ~(stuck[:-1] | stuck[1:])
     repeats = float(np.mean(d1[away1] == 0)) if np.any(away1) else 1.0
     sat = best[0] > 0 and noise > noise_floor and repeats < 0.5
-    return Saturation(bool(sat), best[0], best[1], best[2], noise)
+    return Saturation(bool(sat), total, best[1], best[2], noise)
