@@ -52,6 +52,13 @@ class Services:
         if removed:
             self._record_recovery({"event": "cleaned_partial_files", "files": removed,
                                    "why": "left by an interrupted ingest or session (never catalogued)"})
+        orphans = self._orphans()
+        for key in orphans:
+            self.store.remove(key)
+        if orphans:
+            self._record_recovery({"event": "removed_orphan_files", "files": orphans,
+                                   "why": "published but never catalogued: the process died before the "
+                                          "catalog commit, so no client was told of them"})
         resumed = []
         with self.catalog.session() as s:
             pending = s.scalars(select(Job).where(Job.status.in_(("queued", "running")), Job.kind == "ingest")).all()
@@ -60,7 +67,22 @@ class Services:
                 resumed.append(job.id)
         for jid in resumed:
             self._jobs.submit(self._run_ingest_job, jid)
-        return {"cleaned": removed, "resumed_jobs": resumed}
+        return {"cleaned": removed, "orphans": orphans, "resumed_jobs": resumed}
+
+    def _orphans(self) -> list[str]:
+        """Local run and upload files that no catalog row (run, upload, pending job) names."""
+        from mrlab.store.catalog.models import Run
+
+        with self.catalog.session() as s:
+            runs = {r for (r,) in s.execute(select(Run.mcap_path))}
+            uploads = {u for (u,) in s.execute(select(Upload.path))}
+        known = runs | uploads | {p.replace(".mcap", ".verdicts.mcap") for p in runs}
+        found = []
+        for d in (self.store.runs_dir, self.store.uploads_dir):
+            for p in d.iterdir():
+                if p.is_file() and self.store.key_of(p) not in known:
+                    found.append(self.store.key_of(p))
+        return sorted(found)
 
     def shutdown(self) -> None:
         self._jobs.shutdown(wait=True, cancel_futures=False)
