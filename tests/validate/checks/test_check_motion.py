@@ -1,6 +1,5 @@
 """Motion transmission (A1-A4) on synthetic staircases with a known dead zone and pressure."""
 
-import numpy as np
 import pytest
 from conftest import verdicts_of
 
