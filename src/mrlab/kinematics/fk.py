@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -215,7 +215,7 @@ def _pivot(u1x, u1y, b1x, g: Geometry):
     return cpsi, spsi, c2, s2, c3, s3, s, fx, fy
 
 
-_CHUNK = 1 << 14  # samples per block: the temporaries of a block stay in cache
+_CHUNK = 1 << 13  # samples per block: the temporaries of a block stay in cache
 
 
 def forward(
@@ -285,19 +285,84 @@ def _pivot_point(za, pa, g: Geometry, out: np.ndarray) -> None:
     out[..., 2] = np.cos(pa) * sz
 
 
+@dataclass(frozen=True)
+class _K:
+    """Per-geometry constants of the fused FK core."""
+
+    rail_sep: float
+    lever_sq: float  # |B1P2|^2 - l2^2
+    r13_sq: float
+    cg: float  # rotation from (P2 - B1) to the coupler heading, divided by |B1P2|
+    sg: float
+    x0: float  # pivot x + L_x: X = x0 - q1 is the pivot's x relative to B1
+    ky_x: float  # R_psi^T (pivot - F) = R_psi^T (pivot - B1) - k
+    ky_y: float
+    vz: float
+    lh: float
+    const_s2: float  # vz^2 - lh^2
+
+
+@lru_cache(maxsize=8)
+def _constants(g: Geometry) -> _K:
+    cv, sv = math.cos(g.coupler_angle_rad), math.sin(g.coupler_angle_rad)
+    rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
+    rho2 = 0.5 * g.coupler_m * sv - g.coupler_arm_m * cv
+    rho3, rho4 = g.link1_m + g.coupler_m * cv, g.coupler_m * sv
+    r13 = math.hypot(rho3, rho4)
+    gam = g.coupler_angle_rad - math.pi / 2 - math.atan2(rho4, rho3)
+    # k = R(90 deg - varphi_1) rho: frame 5 from B1 in the coupler-heading frame
+    kx = sv * rho1 - cv * rho2
+    ky = cv * rho1 + sv * rho2
+    vz = g.pivot_z_m - g.plane_offset_m
+    lh = g.handle_offset_m
+    return _K(g.rail_separation_m, r13 * r13 - g.link2_m**2, r13 * r13, math.cos(gam) / r13,
+              math.sin(gam) / r13, g.pivot_x_m + g.rail_offset_m, kx, ky, vz, lh,
+              vz * vz - lh * lh)
+
+
+def _core(q1, q2, k: _K):
+    """Fused FK hot path: needle-frame sines/cosines, slide s and the closure margin h2.
+
+    Same algebra as _fourbar + _pivot with the constant rotations folded: the coupler
+    heading is (P2 - B1) turned by a fixed angle, and the pivot in the heading frame is
+    R_psi^T (pivot - B1) minus a constant vector."""
+    dx = q2 - q1
+    d2 = dx * dx
+    d2 += k.rail_sep * k.rail_sep
+    a = (k.lever_sq + d2) / (2.0 * d2)
+    h2 = k.r13_sq / d2 - a * a
+    with np.errstate(invalid="ignore"):
+        h = np.sqrt(h2)
+    vx = a * dx + h * k.rail_sep  # P2 - B1
+    vy = a * k.rail_sep - h * dx
+    cpsi = k.cg * vx - k.sg * vy
+    spsi = k.sg * vx + k.cg * vy
+    x = k.x0 - q1
+    half = 0.5 * k.rail_sep
+    px = cpsi * x + spsi * half - k.ky_x
+    py = cpsi * half - spsi * x - k.ky_y
+    s = np.sqrt(px * px + py * py + k.const_s2)
+    s3 = py / s
+    c3 = np.sqrt(1.0 - s3 * s3)
+    w = s * c3  # minus the w of _pivot
+    inv = 1.0 / (k.lh * k.lh + w * w)
+    c2 = (k.lh * px - w * k.vz) * inv
+    s2 = (-w * px - k.lh * k.vz) * inv
+    return cpsi, spsi, c2, s2, c3, s3, s, h2
+
+
 def _forward_block(args, g: Geometry, out: dict, sl: slice, offset: int) -> None:
     """FK of one block of flat samples, written into the output arrays at `sl`."""
     q1, q2, za, pa, ins = args
     n = sl.stop - sl.start
     q1, q2 = np.broadcast_to(q1, (n,)), np.broadcast_to(q2, (n,))
-    u1x, u1y, b1x, _, _, _, h2 = _fourbar(q1, q2, g)
+    cpsi, spsi, c2, s2, c3, s3, s, h2 = _core(q1, q2, _constants(g))
     if not (h2 >= 0).all():
         i = int(np.flatnonzero(~(h2 >= 0))[0])
         raise ValueError(
             f"q1_m/q2_m: the four-bar cannot close at sample {offset + i} "
             f"(q1={q1[i]:.4f} m, q2={q2[i]:.4f} m)"
         )
-    cpsi, spsi, c2, s2, c3, s3, s, _, _ = _pivot(u1x, u1y, b1x, g)
     # needle frame R = R_z(psi) R_y(phi2) R_x(phi3); its third column is the needle axis
     r13 = cpsi * s2
     r13 *= c3

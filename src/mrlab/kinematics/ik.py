@@ -22,7 +22,7 @@ from mrlab.kinematics.fk import axis_from_angles, azimuth_elevation, forward
 from mrlab.kinematics.geometry import Geometry, load_geometry
 
 _STROKE_TOL_M = 1e-12
-_BLOCK = 1 << 14  # samples per block: the temporaries stay in cache
+_BLOCK = 1 << 13  # samples per block: the temporaries stay in cache
 
 
 def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry):
