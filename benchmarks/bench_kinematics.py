@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import resource
 import sys
 import time
@@ -33,12 +34,21 @@ from mrlab.kinematics.workspace import default_arch_angles, liver_coverage, work
 
 
 def best_of(fn, repeat: int = 3) -> float:
+    """Best wall time of `repeat` runs (s)."""
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def cpu_of(fn) -> float:
+    """CPU time of one run (s, all threads): the figure that other jobs on a shared
+    machine disturb least."""
+    c0 = time.process_time()
+    fn()
+    return time.process_time() - c0
 
 
 def scalar_ik(theta: float, phi: float, g, lo: float, hi: float) -> tuple[float, float]:
@@ -78,16 +88,19 @@ def main() -> int:
     q1, q2 = rng.uniform(g.stroke_min_m, g.stroke_max_m, (2, n))
     ok = True
 
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (other jobs slow the wall-time figures)")
     forward(q1[:1000], q2[:1000])  # warm caches
     t_fk1 = best_of(lambda: forward(q1, q2, workers=1))
     t_fk2 = best_of(lambda: forward(q1, q2, workers=2))
+    c_fk = cpu_of(lambda: forward(q1, q2, workers=1))
     t0 = time.perf_counter()
     for i in range(m):
         forward(q1[i], q2[i], workers=1)
     t_fk_loop = (time.perf_counter() - t0) / m * n
     fk_rate = n / min(t_fk1, t_fk2)
     print(f"FK   {n:,} samples: 1 thread {t_fk1 * 1e3:.0f} ms ({n / t_fk1 / 1e6:.2f} M/s), "
-          f"2 threads {t_fk2 * 1e3:.0f} ms ({n / t_fk2 / 1e6:.2f} M/s)")
+          f"2 threads {t_fk2 * 1e3:.0f} ms ({n / t_fk2 / 1e6:.2f} M/s); CPU time 1 thread {c_fk * 1e3:.0f} ms "
+          f"({n / c_fk / 1e6:.2f} M/s per core)")
     print(f"     per-sample loop of forward(): {m:,} samples timed, scaled to {n:,}: {t_fk_loop:.1f} s "
           f"-> batched is {t_fk_loop / min(t_fk1, t_fk2):.0f}x")
     hit = fk_rate >= 5e6
@@ -98,28 +111,32 @@ def main() -> int:
     theta, phi = fk.theta_rad, fk.phi_rad
     _start(g)  # the start table is built once per geometry; not part of the timing
     t_ik = best_of(lambda: inverse(theta, phi), repeat=2)
+    c_ik = cpu_of(lambda: inverse(theta, phi, workers=1))
     r1, r2 = inverse(theta, phi)
     err = max(np.abs(r1 - q1).max(), np.abs(r2 - q2).max())
     st = _start(g)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     worst = 0.0
     for i in range(m):
         a, b = scalar_ik(float(theta[i]), float(phi[i]), g, st.psi_lo, st.psi_hi)
         worst = max(worst, abs(a - q1[i]), abs(b - q2[i]))
     t_loop = (time.perf_counter() - t0) / m * n
+    c_loop = (time.process_time() - c0) / m * n
     k = max(50, m // 20)
     t0 = time.perf_counter()
     for i in range(k):
         inverse_paper(theta[i], phi[i])
     t_alg1 = (time.perf_counter() - t0) / k * n
     ratio = t_loop / t_ik
-    print(f"IK   {n:,} samples batched: {t_ik:.2f} s ({n / t_ik / 1e6:.2f} M/s), max |IK(FK(q)) - q| = {err:.1e} m")
+    print(f"IK   {n:,} samples batched: {t_ik:.2f} s ({n / t_ik / 1e6:.2f} M/s), max |IK(FK(q)) - q| = {err:.1e} m; "
+          f"CPU time 1 thread {c_ik:.2f} s")
     print(f"     per-sample scipy.optimize.brentq loop: {m:,} samples timed, scaled to {n:,}: {t_loop:.0f} s "
           f"({m / (t_loop * m / n):,.0f} samples/s, max error {worst:.1e} m)")
     print(f"     Algorithm 1 (BFGS + Wolfe) per sample: {k:,} timed, scaled to {n:,}: {t_alg1:.0f} s")
     hit = ratio >= 100
     ok &= hit
-    print(f"     target batched >= 100x the per-sample loop: {'met' if hit else 'MISSED'} ({ratio:.0f}x)")
+    print(f"     target batched >= 100x the per-sample loop: {'met' if hit else 'MISSED'} ({ratio:.0f}x wall; "
+          f"{c_loop / c_ik:.0f}x in CPU time, 1 thread each)")
 
     if not args.skip_map:
         t0 = time.perf_counter()

@@ -6,6 +6,8 @@ import math
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrlab.errors import SpecError
 from mrlab.kinematics import Geometry, angle_limits, load_geometry, parse_geometry, stroke_limits
@@ -80,3 +82,21 @@ def test_geometry_constructor_validates_directly():
     fields["coupler_m"] = float("nan")
     with pytest.raises(ValueError, match="'coupler_m' must be a finite number"):
         Geometry(**fields)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(max_size=200))
+def test_parser_turns_any_text_into_a_geometry_or_a_spec_error(text):
+    try:
+        parse_geometry(text, "fuzz.toml")
+    except SpecError as err:
+        assert str(err).startswith("fuzz.toml: ")
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.sampled_from(["arch_radius_m", "needle_length_m", "needle_cylinder_m", "pivot_arm_m"]),
+       st.floats(0.9, 1.1))
+def test_edited_values_round_trip_through_the_file(key, factor):
+    value = getattr(load_geometry(), key) * factor
+    g = parse_geometry(_edited(key, repr(value)))
+    assert getattr(g, key) == value
