@@ -102,6 +102,7 @@ def test_rewrite_reads_back_as_expected(path: Path, tmp_path: Path) -> None:
     summary = read_summary(out)
     assert summary.message_count == len(expected["messages"])
     assert summary.indexed
+    check(path, require_summary=False)  # the source: sound, summary or not
 
 
 def _cut_points(size: int, rng: random.Random) -> list[int]:

@@ -112,3 +112,24 @@ def test_summary_crc_mismatch(write_run, tmp_path: Path) -> None:
         read_summary(p)
     report = recover(p, tmp_path / "y.mcap")  # data section intact: all messages kept
     assert report.messages == 1000
+
+
+def test_a_file_without_summary_is_sound_only_if_summaries_are_optional(tmp_path: Path) -> None:
+    import zlib
+
+    from mrlab.store.mcap import records as rec
+
+    body = rec.MAGIC + rec.header("", "rig")
+    body += rec.data_end(zlib.crc32(body))
+    footer = rec.footer_prefix(0, 0)
+    p = tmp_path / "stream.mcap"
+    p.write_bytes(body + footer + b"\0\0\0\0" + rec.MAGIC)
+    with pytest.raises(CorruptMcap, match="no summary"):
+        check(p)
+    check(p, require_summary=False)
+    bad = tmp_path / "bad_crc.mcap"
+    data = bytearray(p.read_bytes())
+    data[len(rec.MAGIC) + 9 + 8] ^= 0x01  # "rig" -> "sig" in the header: DataEnd CRC no longer holds
+    bad.write_bytes(bytes(data))
+    with pytest.raises(CorruptMcap, match="data section CRC mismatch"):
+        check(bad, require_summary=False)

@@ -31,10 +31,13 @@ class RecoveryReport:
     metadata: int = 0
 
 
-def check(path: str | os.PathLike) -> None:
+def check(path: str | os.PathLike, *, require_summary: bool = True) -> None:
     """Raise CorruptMcap(reason, file=...) for bad magic, a truncated record (at byte N),
     a chunk/attachment/data-section/summary CRC mismatch, a missing summary or bad
-    indexes; return None for a sound file. Reads the whole file."""
+    indexes; return None for a sound file. Reads the whole file.
+
+    `require_summary=False` accepts a complete file written without a summary section
+    (legal MCAP, e.g. from a streaming rig writer); everything else is still checked."""
     p = Path(path)
     with open(p, "rb") as f:
         scanner = Scanner(f, os.fstat(f.fileno()).st_size, validate_crcs=True)
@@ -44,6 +47,8 @@ def check(path: str | os.PathLike) -> None:
                     scanner.open_chunk(obj, at)
         except ScanError as exc:
             raise CorruptMcap(exc.reason, file=p.name) from None
+    if not require_summary and scanner.footer is not None and scanner.footer.summary_start == 0:
+        return
     with McapFile(p) as mf:  # summary present, CRC, index records where they say
         for ci in mf.summary.chunk_indexes:
             head = mf._pread(ci.chunk_start_offset, 1)
