@@ -191,3 +191,34 @@ def test_threaded_compression_writes_the_same_bytes(tmp_path: Path) -> None:
         w.finish()
         out[threads] = buf.getvalue()
     assert out[1] == out[2]
+
+
+def test_attachment_stream_that_does_not_add_up_is_refused() -> None:
+    w = RunMcapWriter(io.BytesIO())
+    with pytest.raises(ValueError, match="got 3 bytes, announced 5"):
+        w.add_attachment_stream("a.bin", "application/octet-stream", [b"abc"], 5)
+    with pytest.raises(ValueError, match="finished"):  # the record on disk is wrong now
+        w.add_metadata("m", {})
+
+
+def test_message_records_are_checked_and_renumbered() -> None:
+    from mrlab.store.mcap import records as rec
+
+    recs = rec.message(9, 4, 100, 99, b"xy") + rec.message(9, 5, 101, 100, b"z")
+    offs = np.array([0, 31 + 2])
+    w = RunMcapWriter(io.BytesIO())
+    cid = w.add_channel("/rig/raw", message_encoding="raw", schema_name="", schema_encoding="", schema_data=b"")
+    with pytest.raises(ValueError, match=r"channel ids \[9\] were not added"):
+        w.write_message_records(recs, offs)
+    with pytest.raises(ValueError, match="no entry in channel_map"):
+        w.write_message_records(recs, offs, {8: cid})
+    with pytest.raises(ValueError, match="Message records"):
+        w.write_message_records(recs, np.array([1]))
+    assert w.write_message_records(recs, offs, {9: cid}) == 2
+    buf = io.BytesIO()
+    w2 = RunMcapWriter(buf)
+    c2 = w2.add_channel("/rig/raw", message_encoding="raw", schema_name="", schema_encoding="", schema_data=b"")
+    w2.write_message_records(recs, offs, {9: c2})
+    w2.finish()
+    msgs = [m for _, _, m in make_reader(io.BytesIO(buf.getvalue())).iter_messages()]
+    assert [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data) for m in msgs] == [(c2, 4, 100, 99, b"xy"), (c2, 5, 101, 100, b"z")]
