@@ -111,9 +111,10 @@ def build_run(kind: str, minutes: float) -> RunSignals:
     # IMU at 100 Hz: the needle angle, from the slave through kinematics where available
     ti = t[::10]
     try:
-        from mrlab.kinematics import forward
+        from mrlab.kinematics import forward, stroke_limits
 
-        fk = forward(s1[::10], s2[::10])
+        mid = 0.5 * sum(stroke_limits())  # logged q is from mid-stroke; forward takes absolute strokes
+        fk = forward(mid + s1[::10], mid + s2[::10])
         th, phi = np.asarray(fk.theta_rad), np.asarray(fk.phi_rad)
     except ImportError:
         th, phi = 5.0 * (s1[::10] - s2[::10]), 0.3 + 2.5 * (s1[::10] + s2[::10])

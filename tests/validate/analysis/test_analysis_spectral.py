@@ -71,3 +71,21 @@ def test_bad_inputs_name_the_parameter():
         transfer_function(np.zeros(100), np.zeros(100), 0.0, segment_s=0.5)
     with pytest.raises(ValueError, match="freq_hz and h"):
         fit_fopdt(np.ones(5), np.ones(4))
+
+
+def test_welch_estimates_match_scipy():
+    """One FFT per segment for the three spectra: same numbers as scipy.signal.csd/welch."""
+    from scipy import signal as sps
+
+    rng = np.random.default_rng(5)
+    x = np.cumsum(rng.normal(size=5000))
+    y = np.convolve(x, [0.2, 0.5, 0.3], mode="same") + rng.normal(size=5000)
+    te = transfer_function(x, y, 100.0, segment_s=5.0, overlap=0.5)
+    kw = dict(fs=100.0, window="hann", nperseg=500, noverlap=250, detrend="linear")
+    f, pxy = sps.csd(x, y, **kw)
+    _, pxx = sps.welch(x, **kw)
+    _, coh = sps.coherence(x, y, **kw)
+    np.testing.assert_allclose(te.freq_hz, f)
+    np.testing.assert_allclose(te.pxx, pxx, rtol=1e-9)
+    np.testing.assert_allclose(te.h, pxy / pxx, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(te.coherence, coh, rtol=1e-8, atol=1e-12)

@@ -36,7 +36,8 @@ def transfer_function(
     overlap: float = 0.5,
 ) -> TransferEstimate:
     """Transfer function from input x to output y by Welch averaging over Hann
-    segments of `segment_s` (frequency resolution 1/segment_s) with `overlap`.
+    segments of `segment_s` (frequency resolution 1/segment_s) with `overlap`, each
+    segment linearly detrended (the same estimates as scipy.signal.csd / welch).
 
     x and y must share one uniform time base at `rate_hz`.
     """
@@ -52,14 +53,38 @@ def transfer_function(
         raise ValueError(f"segment_s={segment_s} gives {nperseg} samples per segment; need >= 8")
     if nperseg > xv.size:
         raise ValueError(f"segment_s={segment_s} s is longer than the signal ({xv.size / rate_hz:.3g} s)")
-    kw = dict(fs=rate_hz, window="hann", nperseg=nperseg, noverlap=int(nperseg * overlap), detrend="linear")
-    f, pxy = sps.csd(xv, yv, **kw)
-    _, pxx = sps.welch(xv, **kw)
-    _, pyy = sps.welch(yv, **kw)
+    step = max(1, nperseg - int(nperseg * overlap))
+    n_seg = 1 + (xv.size - nperseg) // step
+    f, pxx, pyy, pxy = _welch_spectra(xv, yv, rate_hz, nperseg, step, n_seg)
     with np.errstate(divide="ignore", invalid="ignore"):
         h = np.where(pxx > 0, pxy / pxx, np.nan + 0j)
         coh = np.where((pxx > 0) & (pyy > 0), np.abs(pxy) ** 2 / (pxx * pyy), 0.0)
     return TransferEstimate(f, h, np.clip(coh.real, 0.0, 1.0), pxx)
+
+
+def _welch_spectra(x: np.ndarray, y: np.ndarray, fs: float, nperseg: int, step: int, n_seg: int):
+    """Welch auto and cross spectra (one-sided densities, scipy's conventions: Hann
+    window, linear detrend per segment), computing each segment's FFT once for all three."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    win = sps.get_window("hann", nperseg)
+    u = np.arange(nperseg) - (nperseg - 1) / 2.0
+    uu = float(u @ u)
+    spectra = []
+    for v in (x, y):
+        seg = sliding_window_view(v, nperseg)[::step][:n_seg]
+        # least-squares line per segment, closed form (u is centred)
+        seg = seg - seg.mean(axis=1, keepdims=True) - np.outer(seg @ u / uu, u)
+        spectra.append(np.fft.rfft(seg * win, axis=1))
+    fx, fy = spectra
+    scale = 1.0 / (fs * float(win @ win))
+    pxx = np.mean(np.abs(fx) ** 2, axis=0) * scale
+    pyy = np.mean(np.abs(fy) ** 2, axis=0) * scale
+    pxy = np.mean(np.conj(fx) * fy, axis=0) * scale
+    one_sided = slice(1, None) if nperseg % 2 else slice(1, -1)
+    for p_ in (pxx, pyy, pxy):
+        p_[one_sided] *= 2
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), pxx, pyy, pxy
 
 
 def fopdt_response(freq_hz: np.ndarray, gain: float, pole_hz: float, delay_s: float) -> np.ndarray:
