@@ -43,6 +43,24 @@ def test_ik_of_fk_returns_the_strokes_over_the_whole_box(rows):
     np.testing.assert_allclose(e2, q2, atol=Q_TOL_M, rtol=0)
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-math.pi, math.pi), st.floats(0.0, math.radians(60))), min_size=1, max_size=32))
+def test_fk_of_ik_returns_any_reachable_target_and_unreachable_ones_are_outside(rows):
+    theta, phi = (np.array(c) for c in zip(*rows))
+    q1, q2 = inverse(theta, phi, on_unreachable="nan")
+    target = np.stack([np.sin(theta) * np.sin(phi), -np.cos(theta) * np.sin(phi), np.cos(phi)], axis=-1)
+    ok = np.isfinite(q1)
+    if ok.any():
+        got = -forward(q1[ok], q2[ok]).needle_dir
+        np.testing.assert_allclose(got, target[ok], atol=1e-12)
+    if (~ok).any():  # refused targets really are outside: their nearest pose is not them
+        n1, n2 = nearest_reachable(target[~ok])
+        # chord-based angle (arccos cannot resolve < 1e-8 rad); a refused target's strokes
+        # fall > 1e-12 m outside the box, i.e. > ~1e-13 rad away from the nearest pose
+        chord = np.linalg.norm(-forward(n1, n2).needle_dir - target[~ok], axis=1)
+        assert (2 * np.arcsin(chord / 2) > 1e-13).all()
+
+
 def test_round_trip_at_the_corners_and_edges_of_the_stroke_box():
     q = np.linspace(G.stroke_min_m, G.stroke_max_m, 53)
     q1, q2 = np.meshgrid(q, q, indexing="ij")

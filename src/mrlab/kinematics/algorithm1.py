@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrlab.kinematics.fk import axis_from_angles
+from mrlab.kinematics.fk import axis_from_angles, forward
 from mrlab.kinematics.geometry import Geometry, load_geometry
 from mrlab.kinematics.ik import _unreachable, residual_gamma0
 
@@ -129,6 +129,8 @@ def inverse_paper(theta_rad: float, phi_rad: float, *, geometry: Geometry | None
     q1, q2 = float(q1), float(q2)
     lo, hi = g.stroke_min_m - 1e-12, g.stroke_max_m + 1e-12
     ok = sol.converged and n[2] > 1e-3 and all(math.isfinite(v) and lo <= v <= hi for v in (q1, q2))
+    if ok:  # the closure could sit on the other assembly branch: check with the FK
+        ok = float(np.dot(-forward(q1, q2, geometry=g).needle_dir, n)) > 1.0 - 1e-15
     if not ok:
         raise _unreachable(n[None, :], np.array([True]), g, "theta_rad/phi_rad", ())
     return q1, q2

@@ -25,9 +25,10 @@ _STROKE_TOL_M = 1e-12
 _BLOCK = 1 << 13  # samples per block: the temporaries stay in cache
 
 
-def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry):
+def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry, branch: bool = False):
     """Rail-1 residual e (m) and the strokes for a needle axis n, offset direction x6
-    (unit, normal to n, in the vertical plane of the coupler heading) and heading psi."""
+    (unit, normal to n, in the vertical plane of the coupler heading) and heading psi.
+    With branch=True also whether P2 lies right of B1 -> B2, the FK's assembly branch."""
     cv, sv = math.cos(g.coupler_angle_rad), math.sin(g.coupler_angle_rad)
     rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
     rho2 = 0.5 * g.coupler_m * sv - g.coupler_arm_m * cv
@@ -46,7 +47,10 @@ def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry):
     k = g.link2_m**2 - (p2y - 0.5 * g.rail_separation_m) ** 2
     with np.errstate(invalid="ignore"):
         b2x = p2x - np.sqrt(k)
-    return e, b1x + g.rail_offset_m, b2x + g.rail_offset_m
+    if not branch:
+        return e, b1x + g.rail_offset_m, b2x + g.rail_offset_m
+    right = (b2x - b1x) * (p2y - b1y) - g.rail_separation_m * (p2x - b1x) < 0
+    return e, b1x + g.rail_offset_m, b2x + g.rail_offset_m, right
 
 
 def _e_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
@@ -86,11 +90,11 @@ def _e_de_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
     return e, de
 
 
-def _residual_psi(nx, ny, nz, psi, g: Geometry):
+def _residual_psi(nx, ny, nz, psi, g: Geometry, branch: bool = False):
     cpsi, spsi = np.cos(psi), np.sin(psi)
     ne = nx * cpsi + ny * spsi
     inv = 1.0 / np.sqrt(nz * nz + ne * ne)
-    return _closure(nx, ny, nz, nz * cpsi * inv, nz * spsi * inv, -ne * inv, cpsi, spsi, g)
+    return _closure(nx, ny, nz, nz * cpsi * inv, nz * spsi * inv, -ne * inv, cpsi, spsi, g, branch)
 
 
 def residual_gamma0(alpha: float, beta: float, gamma0, geometry: Geometry | None = None):
@@ -187,7 +191,7 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 3):
         e0, de = _e_de_psi(nx, ny, nz, inv_nz, psi, g)
         with np.errstate(divide="ignore", invalid="ignore"):
             psi = np.clip(psi - e0 / de, st.psi_lo, st.psi_hi)
-    e, q1, q2 = _residual_psi(nx, ny, nz, psi, g)
+    e, q1, q2, right = _residual_psi(nx, ny, nz, psi, g, branch=True)
     bad = ~(np.abs(e) < 1e-12)
     if bad.any():  # bisection on the bracket for the samples Newton did not settle
         idx = np.flatnonzero(bad)
@@ -199,13 +203,14 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 3):
         miss = np.isnan(root)
         if miss.any():
             root[miss] = _bisect_psi(bx[miss], by[miss], bz[miss], st.psi_lo, st.psi_hi, g)
-        em, bq1, bq2 = _residual_psi(bx, by, bz, root, g)
+        em, bq1, bq2, bright = _residual_psi(bx, by, bz, root, g, branch=True)
         ok = np.abs(em) < 1e-10
         q1[idx] = np.where(ok, bq1, np.nan)
         q2[idx] = np.where(ok, bq2, np.nan)
+        right[idx] = bright
     smin, smax = g.stroke_min_m - _STROKE_TOL_M, g.stroke_max_m + _STROKE_TOL_M
     with np.errstate(invalid="ignore"):
-        reachable = (q1 >= smin) & (q1 <= smax) & (q2 >= smin) & (q2 <= smax)
+        reachable = (q1 >= smin) & (q1 <= smax) & (q2 >= smin) & (q2 <= smax) & right
     return q1, q2, reachable
 
 
