@@ -61,12 +61,12 @@ async def receive_multipart(
         state["hval"] += data[start:end]
 
     def on_header_end() -> None:
-        state["headers"][state["hname"].decode("latin-1").lower()] = state["hval"].decode("utf-8", "replace")
+        state["headers"][state["hname"].decode("latin-1").lower()] = bytes(state["hval"])  # raw: may be UTF-8
         state["hname"], state["hval"] = b"", b""
 
     def on_headers_finished() -> None:
-        disp, dparams = parse_options_header(state["headers"].get("content-disposition", ""))
-        name = dparams.get(b"name", b"").decode("utf-8", "replace")
+        disp, dparams = parse_options_header(state["headers"].get("content-disposition", b""))
+        name = _text(dparams.get(b"name", b""))
         filename = dparams.get(b"filename")
         state["name"] = name
         if filename is not None or name in FILE_FIELDS:
@@ -74,8 +74,9 @@ async def receive_multipart(
             state["fh"] = open(path, "wb")
             state["hash"] = hashlib.sha256()
             state["size"] = 0
-            fname = (filename or b"").decode("utf-8", "replace") or name
-            state["file"] = (path, Path(fname).name, state["headers"].get("content-type"))
+            fname = _text(filename or b"") or name
+            ctype_raw = state["headers"].get("content-type")
+            state["file"] = (path, Path(fname).name, _text(ctype_raw) if ctype_raw else None)
         else:
             state["buf"] = bytearray()
 
@@ -123,6 +124,14 @@ async def receive_multipart(
         _abort(state, form)
         raise
     return form
+
+
+def _text(raw: bytes) -> str:
+    """Header bytes as text: UTF-8 (what browsers and curl send) else Latin-1 (RFC 7230)."""
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
 
 
 def _abort(state: dict, form: ReceivedForm) -> None:

@@ -118,10 +118,15 @@ class Ingestor:
             return rid if s.get(Run, rid) is not None else None
 
     def accept(self, tmp: Path, *, filename: str, content_type: str | None, sha256: str | None = None) -> AcceptedUpload:
-        """Move a fully received temp file to uploads/<sha256><suffix> (atomic)."""
+        """Move a fully received temp file to uploads/<sha256><suffix> (atomic); takes
+        ownership of `tmp` (deleted if the content is refused)."""
         sha = sha256 or sha256_file(tmp)
         size = tmp.stat().st_size
-        fmt = detect_format(tmp, filename, content_type)
+        try:
+            fmt = detect_format(tmp, filename, content_type)
+        except BaseException:
+            tmp.unlink(missing_ok=True)  # accept owns tmp: a refused file is not kept
+            raise
         final = self.store.upload_path(sha, SUFFIXES.get(fmt, ""))
         if self.store.exists(self.store.key_of(final)):
             tmp.unlink(missing_ok=True)

@@ -173,7 +173,7 @@ def _parquet(path: Path, filename: str) -> TabularSource:
 
     try:
         pf = pq.ParquetFile(path)
-    except (pa.ArrowInvalid, OSError) as exc:
+    except (pa.ArrowException, OSError, ValueError) as exc:
         raise BadUpload(f"not a readable Parquet file: {exc}", file=filename) from None
     names = list(pf.schema_arrow.names)
     for n in names:
@@ -187,7 +187,7 @@ def _parquet(path: Path, filename: str) -> TabularSource:
             for batch in pf.iter_batches(batch_size=BLOCK_ROWS, columns=list(types)):
                 yield Block({n: _to_numpy(batch.column(n), types[n]) for n in types}, row)
                 row += batch.num_rows
-        except (pa.ArrowInvalid, OSError) as exc:
+        except (pa.ArrowException, OSError, ValueError) as exc:
             raise BadUpload(f"Parquet data does not read: {exc}", file=filename, row=row) from None
 
     return TabularSource(names, blocks)
@@ -265,7 +265,7 @@ def _mat(path: Path, filename: str) -> TabularSource:
 
     try:
         raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
-    except (ValueError, NotImplementedError, OSError) as exc:
+    except Exception as exc:  # noqa: BLE001 - scipy's reader raises many types on garbage input
         raise BadUpload(f"not a readable MATLAB file: {exc}", file=filename) from None
     vars_ = {k: v for k, v in raw.items() if not k.startswith("__")}
     if len(vars_) == 1:
