@@ -165,11 +165,11 @@ def sagittal_axial(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _fourbar(q1, q2, g: Geometry):
-    """Link-1 unit vector u1, rail joints B1, B2, joint P2, frame 5 point F (planar, o_0)."""
+    """Planar four-bar in o_0: link-1 unit vector u1, rail joints' x (B1, B2), P2 - B1, and
+    the closure margin h2 (< 0 where the triangle B1-P2-B2 cannot close)."""
     cv, sv = np.cos(g.coupler_angle_rad), np.sin(g.coupler_angle_rad)
     rho3, rho4 = g.link1_m + g.coupler_m * cv, g.coupler_m * sv
     r13 = np.hypot(rho3, rho4)
-    half = 0.5 * g.rail_separation_m
     b1x = q1 - g.rail_offset_m
     b2x = q2 - g.rail_offset_m
     dx = q2 - q1
