@@ -20,6 +20,7 @@ import shutil
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -109,6 +110,8 @@ def main() -> int:
         print(f"warm / cold = {warm_s / cold_s:.3f}  (cold / warm = {cold_s / warm_s:.1f}x)")
         print(f"regressions: {len(warm.report.regressions)} flagged; injected {len(injected)}, "
               f"found {len(injected & flagged)}, extra {len(flagged - injected)}")
+        kinds = Counter((g.kind, g.check_id) for g in warm.report.regressions)
+        print("  by kind and check: " + ", ".join(f"{k} {c}: {n}" for (k, c), n in sorted(kinds.items())))
         print("files: " + ", ".join(f"{f} {mb:.2f} MB" for f, mb in sizes.items()))
         print(f"peak RSS: this process {rss_mb(resource.RUSAGE_SELF):.0f} MB (after cold {rss_cold:.0f} MB), "
               f"largest pool worker {rss_mb(resource.RUSAGE_CHILDREN):.0f} MB")

@@ -110,7 +110,7 @@ def iter_metric_history(catalog: Catalog, version: str, digest: str, metrics: tu
     """(rig, check_id, start_ns, run_id, value, status, unit, threshold) of key-metric
     verdicts of runs started in [start_ns, end_ns), ordered by rig, check, start time."""
     cur = _current(version, digest)
-    match = or_(*[VerdictRow.check_id.startswith(m.check) if m.check.endswith(".") else VerdictRow.check_id == m.check
+    match = or_(*[VerdictRow.check_id.startswith(m.check, autoescape=True) if m.check.endswith(".") else VerdictRow.check_id == m.check
                   for m in metrics])
     q = (select(Run.rig, VerdictRow.check_id, Run.start_ns, Run.id, VerdictRow.value, VerdictRow.status,
                 VerdictRow.unit, VerdictRow.threshold)
