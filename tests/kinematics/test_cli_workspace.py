@@ -49,9 +49,10 @@ def test_workspace_arch_sweep(capsys):
 
 
 def test_workspace_through_the_mrlab_entry_point(monkeypatch, capsys):
-    # the lead wires the module into COMMAND_MODULES; errors print one line and exit 2
+    # wired in COMMAND_MODULES by the lead; errors print one line and exit 2
     from mrlab.cli import main as cli_main
 
-    monkeypatch.setattr(cli_main, "COMMAND_MODULES", [*cli_main.COMMAND_MODULES, "mrlab.cli.workspace"])
+    if "mrlab.cli.workspace" not in cli_main.COMMAND_MODULES:
+        monkeypatch.setattr(cli_main, "COMMAND_MODULES", [*cli_main.COMMAND_MODULES, "mrlab.cli.workspace"])
     assert cli_main.main(["workspace", "--voxel-mm", "0"]) == 2
     assert "voxel_m must be > 0" in capsys.readouterr().err
