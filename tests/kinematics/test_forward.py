@@ -22,6 +22,7 @@ from mrlab.kinematics import (
     table3_frames,
 )
 from mrlab.kinematics.dh import dh_transform
+from mrlab.kinematics.workspace import reachable_angle_ranges
 
 G = load_geometry()
 stroke = st.floats(G.stroke_min_m, G.stroke_max_m)
@@ -97,16 +98,8 @@ def test_euler_xyz_round_trip(a, b, c):
 
 
 def _ranges(g, n=201):
-    q = np.linspace(g.stroke_min_m, g.stroke_max_m, n)
-    q1, q2 = np.meshgrid(q, q, indexing="ij")
-    sag = [np.inf, -np.inf]
-    ax = [np.inf, -np.inf]
-    for a in (-g.arch_rotation_max_rad, 0.0, g.arch_rotation_max_rad):
-        s, x = sagittal_axial(forward(q1, q2, phi_a_rad=a, geometry=g).needle_dir)
-        if a == 0.0:
-            sag = [s.min(), s.max()]
-        ax = [min(ax[0], x.min()), max(ax[1], x.max())]
-    return np.degrees(sag), np.degrees(ax)
+    r = reachable_angle_ranges(g, n)
+    return np.degrees(r["sagittal"]), np.degrees(r["axial"])
 
 
 def test_g9_needle_angle_ranges_are_reproduced():
@@ -116,6 +109,12 @@ def test_g9_needle_angle_ranges_are_reproduced():
     lim = angle_limits(G)
     np.testing.assert_allclose(sag, np.degrees(lim["sagittal"]), atol=0.1)
     np.testing.assert_allclose(ax, np.degrees(lim["axial"]), atol=0.1)
+    # the axial shortcut (arch rotation adds exactly) agrees with rotating the arch
+    q = np.linspace(G.stroke_min_m, G.stroke_max_m, 201)
+    q1, q2 = np.meshgrid(q, q, indexing="ij")
+    _, x_lo = sagittal_axial(forward(q1, q2, phi_a_rad=-G.arch_rotation_max_rad).needle_dir)
+    _, x_hi = sagittal_axial(forward(q1, q2, phi_a_rad=G.arch_rotation_max_rad).needle_dir)
+    assert np.degrees([x_lo.min(), x_hi.max()]) == pytest.approx(ax, abs=1e-9)
 
 
 def test_g9_check_fails_for_a_geometry_that_does_not_fit():

@@ -90,6 +90,23 @@ class WorkspaceMap:
         return hit
 
 
+def reachable_angle_ranges(geometry: Geometry | None = None, n: int = 201) -> dict[str, tuple[float, float]]:
+    """The model's needle angle ranges w.r.t. gravity (rad), to compare with G9: sagittal
+    over the stroke box with the arch at 0, axial also over the arch's +-limit (G8)."""
+    from mrlab.kinematics.fk import sagittal_axial
+
+    g = geometry or load_geometry()
+    if n < 2:
+        raise ValueError(f"n must be >= 2, got {n}")
+    q1, q2 = _config_grid(g, (g.stroke_max_m - g.stroke_min_m) / (n - 1))
+    sag0, ax0 = sagittal_axial(forward(q1, q2, geometry=g).needle_dir)
+    lim = g.arch_rotation_max_rad  # the arch turns about the bed axis: axial angle + phi_a
+    return {
+        "sagittal": (float(sag0.min()), float(sag0.max())),
+        "axial": (float(ax0.min()) - lim, float(ax0.max()) + lim),
+    }
+
+
 def _config_grid(g: Geometry, q_step_m: float):
     n = int(math.floor((g.stroke_max_m - g.stroke_min_m) / q_step_m + 1e-9)) + 1
     q = np.linspace(g.stroke_min_m, g.stroke_min_m + (n - 1) * q_step_m, n)
