@@ -8,6 +8,7 @@ from typing import Literal
 
 from fastapi import APIRouter, Query, status
 from fastapi.responses import FileResponse
+from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 
 from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
@@ -16,6 +17,49 @@ from mrlab.report import DriftRule, NightlyOptions, get_report, list_reports, re
 from mrlab.report.render import MEDIA_TYPES
 
 router = APIRouter(prefix="/api/v1/reports", tags=["reports"])
+
+
+class ReportOut(BaseModel):
+    """A catalogued report: counts of runs by overall status, and links to each format."""
+
+    date: str
+    created_at: str
+    spec_version: str
+    n_runs: int
+    n_validated: int = Field(description="Runs validated by this report (the others came from the cache)")
+    runs: dict[str, int] = Field(description="Runs by overall status: pass, fail, inconclusive, error")
+    n_regressions: int
+    regression: bool
+    formats: list[str]
+    links: dict[str, str]
+
+
+class RegressionOut(BaseModel):
+    run_id: str
+    rig: str
+    start_ns: int | None
+    check_id: str
+    kind: str = Field(description="out_of_spec | drift")
+    value: float | None = Field(description="SI, in `unit`")
+    reference: float | None = Field(description="The threshold (out_of_spec) or the trailing median (drift)")
+    unit: str
+    reason: str
+    new: bool = Field(description="Not failing on this rig in the previous report")
+
+
+class RunErrorOut(BaseModel):
+    run_id: str
+    error: str | None
+
+
+class CreatedReportOut(ReportOut):
+    regressions: list[RegressionOut]
+    errors: list[RunErrorOut]
+    newly_failing: list[list[str]] = Field(description="[rig, check_id] failing now, not in the previous report")
+
+
+class ReportList(BaseModel):
+    items: list[ReportOut]
 
 
 def _since(text: str | None) -> datetime | None:
@@ -28,7 +72,7 @@ def _since(text: str | None) -> datetime | None:
     return t if t.tzinfo else t.replace(tzinfo=timezone.utc)
 
 
-@router.post("", status_code=status.HTTP_201_CREATED)
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=CreatedReportOut)
 async def create(
     services: ServicesDep,
     _: UploadToken,
@@ -38,7 +82,7 @@ async def create(
     spec: str | None = Query(None, description="Spec version (default: configured, else latest)"),
     workers: int | None = Query(None, ge=1, le=64, description="Validation processes (1 = in the server process)"),
     drift: float = Query(0.25, gt=0, description="Key-metric drift limit, fraction of the trailing median"),
-) -> dict:
+) -> CreatedReportOut:
     """Validate new and stale runs, write the report and return its summary; `regression`
     is true when anything was flagged."""
     try:
@@ -52,13 +96,13 @@ async def create(
     body["regressions"] = [g.to_dict() for g in result.report.regressions]
     body["errors"] = [{"run_id": e.run_id, "error": e.error} for e in result.report.errors]
     body["newly_failing"] = [list(p) for p in result.report.newly_failing]
-    return body
+    return CreatedReportOut(**body)
 
 
-@router.get("")
-def index(services: ServicesDep, _: ReadToken, limit: int = Query(100, ge=1, le=1000)) -> dict:
-    """Reports, newest first."""
-    return {"items": [report_summary(r) for r in list_reports(services.catalog, limit=limit)]}
+@router.get("", response_model=ReportList)
+def index(services: ServicesDep, _: ReadToken, limit: int = Query(100, ge=1, le=1000)) -> ReportList:
+    """Reports, newest date first."""
+    return ReportList(items=[ReportOut(**report_summary(r)) for r in list_reports(services.catalog, limit=limit)])
 
 
 @router.get("/{date}", response_class=FileResponse,
