@@ -5,6 +5,7 @@ a synthetic run is built in this script (1 kHz actuators, line pressures, contro
 state; 100 Hz IMU), written to a temporary MCAP with RunMcapWriter, and then measured:
   (r) read_run(path): the time to merely read the run's columns (the baseline)
   (v) validate_run(run, load_spec()): all check groups that apply to the kind
+  (d) detect_kind(run): recognising the kind from the signals (runs without a kind)
 Target (issue 4): (v) under 2 s for the 10-minute run; the ratio (v)/(r) is reported.
 
 Usage: python benchmarks/bench_validate.py [--minutes M] [--repeat R] [--kinds a,b]
@@ -27,7 +28,7 @@ from mrlab.signals import RunSignals
 from mrlab.store.mcap.reader import read_run
 from mrlab.store.mcap.writer import RunMcapWriter
 from mrlab.units import PSI_PA
-from mrlab.validate import load_spec, validate_run
+from mrlab.validate import detect_kind, load_spec, validate_run
 
 RATE = 1000.0
 T0_NS = 1_700_000_000_000_000_000
@@ -163,8 +164,10 @@ def main(argv: list[str] | None = None) -> int:
             validate_run(run, spec)  # warm-up: imports, caches
             tv, res = median_time(lambda: validate_run(run, spec), args.repeat)
             worst = max(worst, tv)
+            td, (found, _) = median_time(lambda: detect_kind(run), args.repeat)
             c = res.counts()
             print(f"{kind:>19}: (r) read_run {tr:6.3f} s  (v) validate_run {tv:6.3f} s  ratio (v)/(r) {tv / tr:5.2f}  "
+                  f"(d) detect_kind {td:5.3f} s -> {found}  "
                   f"[{n / 1e6:.1f} M values, {path.stat().st_size / 1e6:.0f} MB MCAP, build {tb:.2f} s; "
                   f"{len(res.verdicts)} verdicts: {c['pass']} pass {c['fail']} fail {c['inconclusive']} inconclusive; "
                   f"kind {res.kind}]")

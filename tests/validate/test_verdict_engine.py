@@ -120,3 +120,14 @@ def test_analysis_error_becomes_inconclusive(spec):
 def test_rejects_non_runsignals(spec):
     with pytest.raises(TypeError, match="RunSignals"):
         validate_run({"a": 1}, spec)
+
+
+def test_slow_chirp_is_not_a_trapezoid(spec):
+    """A linear chirp starting at 0.05 Hz dwells at its crests like a trapezoid's flats;
+    the flats' varying lengths and the sweeping zero-crossing rate tell them apart."""
+    t = np.arange(0, 300, 1e-2)
+    from scipy import signal as sps
+
+    x = 0.01 * sps.chirp(t, f0=0.05, t1=t[-1], f1=1.5)
+    run = RunSignals.from_flat(t, {"master_q1": x, "slave_q1": x})
+    assert detect_kind(run)[0] == "chirp"

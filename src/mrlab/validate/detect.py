@@ -50,7 +50,10 @@ def looks_like_trapezoid(t: np.ndarray, x: np.ndarray) -> tuple[bool, str]:
     lo, hi = np.min(lv), np.max(lv)
     two = np.all((np.abs(lv - lo) < 0.1 * rng) | (np.abs(lv - hi) < 0.1 * rng))
     alternating = np.all(np.diff(np.abs(lv - lo) < 0.1 * rng))
-    return bool(two and alternating), f"{lv.size} flats alternating between two levels" if two else f"{lv.size} flats"
+    dur = np.array([p.duration_s for p in st.plateaus])
+    steady = float(np.std(dur) / np.mean(dur)) < 0.3  # flats of one length (a slow sine's crests vary)
+    ok = bool(two and alternating and steady)
+    return ok, f"{lv.size} flats alternating between two levels" + ("" if steady else ", of varying length")
 
 
 def looks_like_chirp(t: np.ndarray, x: np.ndarray) -> tuple[bool, str]:
@@ -102,7 +105,7 @@ def detect_kind(run: RunSignals) -> tuple[str, str]:
     if q_rng > 5e-3:
         ax = max(("q1", "q2"), key=lambda a: _range(run, f"master_{a}"))
         t, x = run.signal(f"master_{ax}")
-        for kind, test in (("staircase", looks_like_staircase), ("trapezoid", looks_like_trapezoid), ("chirp", looks_like_chirp)):
+        for kind, test in (("staircase", looks_like_staircase), ("chirp", looks_like_chirp), ("trapezoid", looks_like_trapezoid)):
             ok, why = test(t, x)
             if ok:
                 return kind, f"master_{ax}: {why}"
