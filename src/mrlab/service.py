@@ -40,6 +40,7 @@ class Services:
         self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
+        self._sessions = None
         self.post_ingest: list[Callable[[str], None]] = []
         if settings.auto_validate:
             self.post_ingest.append(self.auto_validate)
@@ -67,7 +68,15 @@ class Services:
                 resumed.append(job.id)
         for jid in resumed:
             self._jobs.submit(self._run_ingest_job, jid)
-        return {"cleaned": removed, "orphans": orphans, "resumed_jobs": resumed}
+        recovered = []
+        for orphan in self.sessions.recover_orphans():
+            run_id = self.catalogue_session(orphan.session_id, orphan.mcap_path, orphan.metadata)
+            recovered.append(run_id)
+            self._record_recovery({"event": "recovered_session", "session": orphan.session_id, "run": run_id,
+                                   "from": str(orphan.source_path),
+                                   "why": "the process died during a live session; the file was recovered "
+                                          "up to its last flushed chunk"})
+        return {"cleaned": removed, "orphans": orphans, "resumed_jobs": resumed, "recovered_sessions": recovered}
 
     def _orphans(self) -> list[str]:
         """Local run and upload files that no catalog row (run, upload, pending job) names."""
@@ -84,7 +93,42 @@ class Services:
                     found.append(self.store.key_of(p))
         return sorted(found)
 
+    @property
+    def sessions(self):
+        """The live-session manager (one robot at a time), created on first use."""
+        if self._sessions is None:
+            from mrlab.session.manager import SessionManager
+
+            self._sessions = SessionManager(self.store.runs_dir, on_finished=self.catalogue_session)
+        return self._sessions
+
+    def catalogue_session(self, session_id: str, mcap_path: Path, metadata: dict[str, str]) -> str:
+        """A finished (or recovered) session file becomes a run; called from the session thread."""
+        from mrlab.simulation import new_run_id
+        from mrlab.store.catalog.runs import catalog_run
+
+        run_id = new_run_id()
+        final = self.store.publish(Path(mcap_path), self.store.run_path(run_id))
+        meta = {**metadata, "session_id": session_id}
+        with self.catalog.session() as s:
+            run = catalog_run(s, run_id, final, meta=meta, source="session", data_dir=self.store.data_dir)
+            run.recovered = metadata.get("recovered") == "true"
+        self._after_ingest(run_id)
+        return run_id
+
+    def run_of_session(self, session_id: str) -> str | None:
+        """The run a finished session became, if any."""
+        from mrlab.store.catalog.models import Run
+
+        with self.catalog.session() as s:
+            for run in s.scalars(select(Run).where(Run.source == "session")):
+                if json.loads(run.metadata_json or "{}").get("session_id") == session_id:
+                    return run.id
+        return None
+
     def shutdown(self) -> None:
+        if self._sessions is not None:
+            self._sessions.shutdown()
         self._jobs.shutdown(wait=True, cancel_futures=False)
         self.catalog.dispose()
 

@@ -9,7 +9,7 @@ from fastapi import FastAPI
 
 from mrlab import __version__
 from mrlab.api import problems
-from mrlab.api.routes import health, jobs, runs, simulations, tokens, validation
+from mrlab.api.routes import health, jobs, runs, sessions, simulations, tokens, validation
 from mrlab.service import Services
 from mrlab.settings import Settings, get_settings
 
@@ -44,6 +44,6 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
     app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.services = services
     problems.install(app)
-    for module in (health, runs, validation, simulations, jobs, tokens):
+    for module in (health, runs, validation, simulations, sessions, jobs, tokens):
         app.include_router(module.router)
     return app

@@ -18,6 +18,7 @@ from mrlab.store.catalog.runs import RunFilter, get_run, list_runs
 from mrlab.store.topics import TopicWindow, read_window
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
+INT64_MAX = 2**63 - 1
 
 META_FIELDS = set(RunMeta.model_fields)
 
@@ -127,10 +128,10 @@ def runs(
     tag: str | None = None,
     verdict: Literal["pass", "fail", "inconclusive"] | None = None,
     source: str | None = None,
-    start_after_ns: int | None = Query(None, description="Runs starting at or after this Unix ns"),
-    start_before_ns: int | None = Query(None, description="Runs starting before this Unix ns"),
+    start_after_ns: int | None = Query(None, ge=0, le=INT64_MAX, description="Runs starting at or after this Unix ns"),
+    start_before_ns: int | None = Query(None, ge=0, le=INT64_MAX, description="Runs starting before this Unix ns"),
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
 ) -> RunPage:
     f = RunFilter(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source,
                   start_after_ns=start_after_ns, start_before_ns=start_before_ns)
@@ -167,8 +168,8 @@ def topic_window(
     topic: str,
     services: ServicesDep,
     _: ReadToken,
-    start: float | None = Query(None, description="Window start, s since the run's first sample"),
-    end: float | None = Query(None, description="Window end (exclusive), s since the run's first sample"),
+    start: float | None = Query(None, ge=-1e9, le=1e9, description="Window start, s since the run's first sample"),
+    end: float | None = Query(None, ge=-1e9, le=1e9, description="Window end (exclusive), s since the run's first sample"),
     max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
     decimation: Literal["minmax", "lttb"] = "minmax",
     format: Literal["json", "csv", "arrow"] = "json",

@@ -20,7 +20,7 @@ class SimulationIn(BaseModel):
     protocol: str = Field(description="Protocol name, e.g. staircase, chirp, virtual_fixture")
     tubing_length_m: float | None = Field(default=None, gt=0, lt=100, description="Water line length, m")
     tubing_length_ft: float | None = Field(default=None, gt=0, lt=330, description="Water line length, ft")
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
     rate_hz: float = Field(default=1000.0, ge=50, le=10000)
     rig: str = Field(default="sim", min_length=1, max_length=128)
     tags: list[str] = Field(default_factory=list)

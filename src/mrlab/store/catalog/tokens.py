@@ -97,3 +97,10 @@ def require(token: Token, scope: str) -> None:
     held = token.scopes.split(",")
     if scope not in held and "admin" not in held:
         raise Forbidden(f"token {token.name!r} lacks scope {scope!r} (has {token.scopes})")
+
+
+def require_any(token: Token, scopes) -> None:
+    """Forbidden unless the token holds one of `scopes` (admin holds all)."""
+    held = set(token.scopes.split(","))
+    if not held & set(scopes) and "admin" not in held:
+        raise Forbidden(f"token {token.name!r} needs one of the scopes {', '.join(scopes)} (has {token.scopes})")
