@@ -38,6 +38,12 @@ def test_density_is_log_of_count_over_max_and_peaks_at_the_pivot(coarse_map):
     assert np.min(np.linalg.norm(pivots - top, axis=1)) < m.voxel_m
 
 
+def test_map_does_not_depend_on_the_thread_count(coarse_map):
+    one = workspace_map(voxel_m=3e-3, q_step_m=1.2e-3, workers=1)
+    np.testing.assert_array_equal(one.ijk, coarse_map.ijk)
+    np.testing.assert_array_equal(one.counts, coarse_map.counts)
+
+
 def test_map_contains_fk_tips_and_not_far_points(coarse_map):
     rng = np.random.default_rng(1)
     q1, q2 = rng.uniform(G.stroke_min_m, G.stroke_max_m, (2, 2000))

@@ -146,23 +146,27 @@ def workspace_map(
     origin = np.floor(lo / voxel_m) * voxel_m - voxel_m
     dims = (np.ceil((hi - origin) / voxel_m) + 2).astype(np.int64)
     size = int(np.prod(dims))
-    jobs = [(p, d, depths[k::workers]) for p, d in zip(pivots, dirs) for k in range(workers)]
+    workers = max(1, int(workers))
+    # one count array per worker thread, each over every arch angle and a share of depths
+    jobs = [[(p, d, depths[k::workers]) for p, d in zip(pivots, dirs)] for k in range(workers)]
 
     def run(job) -> np.ndarray:
-        p, d, ds = job
         counts = np.zeros(size, dtype=np.int64)
-        rel = (p - origin) / voxel_m
-        dv = d / voxel_m
-        for block in np.array_split(ds, max(1, ds.size // 8)):
-            b = block[:, None]
-            ix = np.floor(rel[0] + b * dv[:, 0]).astype(np.int64)
-            iy = np.floor(rel[1] + b * dv[:, 1]).astype(np.int64)
-            iz = np.floor(rel[2] + b * dv[:, 2]).astype(np.int64)
-            key = (ix * dims[1] + iy) * dims[2] + iz
-            counts += np.bincount(key.ravel(), minlength=size)
+        for p, d, ds in job:
+            if ds.size == 0:
+                continue
+            rel = (p - origin) / voxel_m
+            dv = d / voxel_m
+            for block in np.array_split(ds, max(1, ds.size // 8)):
+                b = block[:, None]
+                ix = np.floor(rel[0] + b * dv[:, 0]).astype(np.int64)
+                iy = np.floor(rel[1] + b * dv[:, 1]).astype(np.int64)
+                iz = np.floor(rel[2] + b * dv[:, 2]).astype(np.int64)
+                key = (ix * dims[1] + iy) * dims[2] + iz
+                counts += np.bincount(key.ravel(), minlength=size)
         return counts
 
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+    with ThreadPoolExecutor(max_workers=workers) as pool:
         total = None
         for c in pool.map(run, jobs):
             total = c if total is None else total + c
