@@ -20,11 +20,14 @@ HUMAN_TOL_M = 2e-5
 RT = 20
 
 
-def proto_human(name: str, t_s: np.ndarray, axis: int, lag: int = 0) -> np.ndarray:
+def proto_human(name: str, t_s: np.ndarray, axis: int, duration_s: float, lag: int = 0) -> np.ndarray:
     """The protocol's human column at the recorded cycle times (cycle k at t = k ms uses
-    reference sample k; a skipped deadline skips samples, as time does). `lag` = 1 for
-    what a sensor shows: a command written at cycle k acts during the next read."""
-    idx = np.maximum(np.round(t_s * 1000.0).astype(int) - lag, 0)
+    reference sample k; a skipped deadline skips samples, as time does; past the
+    session's duration the reference holds its last sample). `lag` = 1 for what a sensor
+    shows: a command written at cycle k acts during the next read."""
+    n = int(round(duration_s * 1000.0))
+    idx = np.clip(np.round(t_s * 1000.0).astype(int), 0, n - 1)
+    idx = np.maximum(idx - lag, 0)
     return get_protocol(name).reference(1000.0).human[idx, axis]
 
 
@@ -54,7 +57,7 @@ def test_manual_session_runs_the_staircase_on_the_human_master(manager):
     info, run = run_to_end(manager, SessionRequest(adapter="sim", protocol="staircase", duration_s=2.0))
     assert info.mode.mode == "manual"  # the staircase's own mode
     t, master = sig(run, "master_q1")
-    ref = proto_human("staircase", t, 0, lag=1)
+    ref = proto_human("staircase", t, 0, 2.0, lag=1)
     ok = steady(t)
     np.testing.assert_allclose(master[ok], ref[ok], atol=HUMAN_TOL_M)  # the simulated operator follows it
     _, cmd = sig(run, "cmd_q1")
@@ -68,8 +71,8 @@ def test_hybrid_session_drives_each_axis_from_its_source(manager):
     mode = ModeSpec(mode="hybrid", sources={"q1": "motor", "q2": "human", "z": "human"})
     info, run = run_to_end(manager, SessionRequest(adapter="sim", protocol="virtual_fixture", mode=mode, duration_s=3.0))
     t, cmd1 = sig(run, "cmd_q1")
-    ref1 = proto_human("virtual_fixture", t, 0)
-    ref2 = proto_human("virtual_fixture", t, 1, lag=1)
+    ref1 = proto_human("virtual_fixture", t, 0, 3.0)
+    ref2 = proto_human("virtual_fixture", t, 1, 3.0, lag=1)
     assert np.max(np.abs(ref1)) > 1e-3  # the reference does move in 3 s
     # q1 from the motor master: its setpoint is the reference (velocity far below limits)
     np.testing.assert_allclose(cmd1, ref1, atol=1e-9)
@@ -99,7 +102,7 @@ def test_collaborative_assisted_penetration_superposes_the_oscillation(manager):
     assert f[np.argmax(power)] == pytest.approx(10.0, abs=0.11)
     assert np.max(np.abs(cmd_z)) == pytest.approx(5e-4, rel=0.01)
     _, human_z = sig(run, "master_z")
-    ref = proto_human("penetration", t, 2, lag=1)
+    ref = proto_human("penetration", t, 2, 2.0, lag=1)
     ok = steady(t)
     np.testing.assert_allclose(human_z[ok], ref[ok], atol=HUMAN_TOL_M)  # the human pushes at 45 mm/s
     assert human_z[-1] > 0.02
@@ -149,7 +152,7 @@ def test_without_the_fixture_the_same_run_crosses_sigma_and_nothing_switches(man
 def comp_run(manager, at_s):
     mode = ModeSpec(mode="collaborative", collaborative=Collaborative(
         angle_feedback_at_s=at_s, angle_gain_p=0.6, angle_gain_i_hz=1.5))  # fmt: skip
-    return run_to_end(manager, SessionRequest(adapter="sim", protocol="angle_compensation", mode=mode, duration_s=4.0,
+    return run_to_end(manager, SessionRequest(adapter="sim", protocol="angle_compensation", mode=mode, duration_s=3.0,
                                               realtime_priority=RT))
 
 
@@ -164,8 +167,8 @@ def angle_error_rms(run, ref: np.ndarray, after_s: float) -> float:
 def test_angle_feedback_switches_on_at_its_time_and_reduces_the_error(manager):
     """Feedback on at 1 s: the switch happens on the first cycle at or after 1 s, the motor
     master is idle before and corrects after; with the same seed and the same simulated
-    human, the error against the protocol's angle reference over 2-4 s is smaller than
-    with feedback never on (measured ~0.02 rad closed against ~0.05 rad open; the bound
+    human, the error against the protocol's angle reference over 1.5-3 s is smaller than
+    with feedback never on (measured ~0.02 rad closed against ~0.06 rad open; the bound
     0.7 leaves room for a noisy machine)."""
     ref = get_protocol("angle_compensation").reference(1000.0).angle_ref_rad
     info, run = comp_run(manager, 1.0)
@@ -176,7 +179,7 @@ def test_angle_feedback_switches_on_at_its_time_and_reduces_the_error(manager):
     assert np.all(cmd1[:k_on] == 0.0)  # open loop: the motor master does nothing
     assert np.max(np.abs(cmd1[k_on:])) > 1e-5  # closed loop: it corrects
     assert any("angle feedback compensation on" in e["text"] for e in run.events)
-    closed = angle_error_rms(run, ref, 2.0)
+    closed = angle_error_rms(run, ref, 1.5)
     _, run_open = comp_run(manager, None)
-    open_ = angle_error_rms(run_open, ref, 2.0)
+    open_ = angle_error_rms(run_open, ref, 1.5)
     assert closed < 0.7 * open_, (closed, open_)

@@ -87,6 +87,22 @@ def test_protocol_runs_on_a_rig_over_udp_the_same_way(manager):
         proc.wait(5)
 
 
+def test_rig_that_stops_answering_fails_the_session_but_keeps_the_file(manager):
+    proc = subprocess.Popen([sys.executable, str(FAKE), "udp", "--rate-hz", "1000"], stdout=subprocess.PIPE, text=True)
+    port = int(proc.stdout.readline())
+    info = manager.start(SessionRequest(adapter=f"udp:127.0.0.1:{port}", duration_s=10.0))
+    time.sleep(0.5)
+    proc.kill()
+    proc.wait(5)
+    info = manager.wait(info.id, 10)
+    assert info.status == "failed" and "no sample" in info.stop_reason
+    run = read_run(info.mcap_path)  # finished and readable
+    assert run.metadata["status"] == "failed"
+    t, _ = sig(run, "motor_q1")
+    assert 0.3 < t[-1] < 1.5  # samples up to the fault (stale after 0.2 s)
+    assert manager.finished[-1][2]["status"] == "failed"
+
+
 def test_mode_change_mid_session_is_recorded(manager):
     info = manager.start(SessionRequest(adapter="sim", duration_s=1.0))
     time.sleep(0.3)
@@ -98,7 +114,7 @@ def test_mode_change_mid_session_is_recorded(manager):
     t, mode = sig(run, "ctrl_mode")
     assert mode[0] == 1 and mode[-1] == 2
     k = int(np.flatnonzero(mode == 2)[0])
-    assert 0.25 < t[k] < 0.6
+    assert 0.05 < t[k] < 0.6  # session t = 0 is when the loop thread starts, just after start()
     assert any(e["kind"] == "mode" and "hybrid" in e["text"] for e in run.events)
 
 

@@ -117,7 +117,11 @@ class Session:
                 raise CommandRefused("angle feedback compensation needs mrlab.kinematics", limit="mode")
         except CommandRefused as err:
             self._emit("refused", "warning", f"command refused: {err.detail}")
-            self.controller.fault |= safety.FAULT_LIMIT
+
+            def flag() -> None:  # the fault word is the loop's: set it there
+                self.controller.fault |= safety.FAULT_LIMIT
+
+            self._inbox.put(flag)
             raise
 
         def apply() -> None:
