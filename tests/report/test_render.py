@@ -9,6 +9,7 @@ import re
 import xml.etree.ElementTree as ET
 
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from mrlab.report.model import Band, Report, RunEntry, Trend, TrendPoint
 from mrlab.report.regress import Regression
@@ -98,3 +99,27 @@ def test_parse_formats():
         parse_formats("html,pdf")
     with pytest.raises(ValueError, match="at least one"):
         parse_formats(" , ")
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.sampled_from(["html", "json", "junit", "HTML", " json "]), min_size=1, max_size=6))
+def test_parse_formats_keeps_first_occurrences_in_order(items):
+    got = parse_formats(",".join(items))
+    want = list(dict.fromkeys(x.strip().lower() for x in items))
+    assert list(got) == want and parse_formats(got) == got  # idempotent
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.dates())
+def test_parse_date_round_trip(d):
+    from mrlab.report.nightly import parse_date
+
+    assert parse_date(d.isoformat()) == d.isoformat()
+
+
+def test_parse_date_names_the_parameter():
+    from mrlab.errors import InvalidRequest
+    from mrlab.report.nightly import parse_date
+
+    with pytest.raises(InvalidRequest, match="date must be a date YYYY-MM-DD"):
+        parse_date("13/12/2026")

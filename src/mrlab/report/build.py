@@ -44,7 +44,7 @@ def run_entry(rows: RunRows, error: str | None = None, validated_now: bool = Fal
 
 
 def _fmt(v: float | None, unit: str | None) -> str:
-    return "-" if v is None or not math.isfinite(v) else f"{v:.4g} {unit or ''}".strip()
+    return "-" if v is None or not math.isfinite(v) else f"{v:.4g} {'' if unit in (None, '1') else unit}".strip()
 
 
 def build_report(
@@ -104,8 +104,9 @@ def build_report(
             if flagged:
                 regressions.append(Regression(
                     run_id, rig, start_ns, check, "drift", value, float(md), unit or "1",
-                    f"{_fmt(value, unit)} moved {100 * rl:.0f} % from the median {_fmt(float(md), unit)} of the "
-                    f"preceding {rule.trailing} runs (limit {100 * rule.fraction:.0f} %)"))
+                    f"{_fmt(value * m.scale, m.display_unit)} moved {100 * rl:.0f} % from the median "
+                    f"{_fmt(float(md) * m.scale, m.display_unit)} of the preceding {rule.trailing} runs "
+                    f"(limit {100 * rule.fraction:.0f} %)"))
             trend.points.append(TrendPoint(run_id, start_ns, value, status,
                                            None if not math.isfinite(md) else float(md),
                                            flagged or (status == "fail" and run_id in in_report)))

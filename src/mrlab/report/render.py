@@ -45,7 +45,9 @@ def _num(v: float | None, unit: str, check_id: str = "") -> str:
     if v is None or not math.isfinite(v):
         return "-"
     m = key_metric(check_id) if check_id else None
-    return f"{v * m.scale:.4g} {escape(m.display_unit)}" if m else f"{v:.4g} {escape(unit)}"
+    if m:
+        return f"{v * m.scale:.4g} {escape(m.display_unit) if m.display_unit != '1' else ''}".strip()
+    return f"{v:.4g} {escape(unit) if unit != '1' else ''}".strip()
 
 
 def to_json(report: Report) -> str:
