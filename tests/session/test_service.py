@@ -131,3 +131,44 @@ def test_cli_session_run(tmp_path, capsys):
     assert "mode manual, protocol trapezoid" in out and "stopped (duration reached)" in out
     files = list((tmp_path / "runs" / "sessions").glob("*.mcap"))
     assert len(files) == 1 and read_run(files[0]).metadata["kind"] == "trapezoid"
+
+
+def test_needle_pose_from_openigtlink_overrides_the_imu(manager):
+    import math
+    import threading
+
+    import pyigtl
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = pyigtl.OpenIGTLinkServer(port=port, local_server=True)
+    stop = threading.Event()
+    # the scanner's pose: R = Rz(0.3) Rx(0.2) -> theta = atan2(R13, -R23) = 0.3, phi = 0.2
+    a, b = 0.3, 0.2
+    rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    rx = np.array([[1, 0, 0], [0, math.cos(b), -math.sin(b)], [0, math.sin(b), math.cos(b)]])
+    pose = np.eye(4)
+    pose[:3, :3] = rz @ rx
+
+    def scanner():  # MR-derived pose at ~10 Hz (C3: MR gives 0.5-10 Hz)
+        while not stop.wait(0.1):
+            if server.is_connected():
+                server.send_message(pyigtl.TransformMessage(pose, device_name="Needle"), wait=False)
+
+    th = threading.Thread(target=scanner, daemon=True)
+    th.start()
+    try:
+        info = manager.start(SessionRequest(adapter="sim", duration_s=1.5, igtl=f"127.0.0.1:{port}/Needle"))
+        info = manager.wait(info.id, 20)
+    finally:
+        stop.set()
+        th.join(2)
+        server.stop()
+    run = read_run(info.mcap_path)
+    t, theta = sig(run, "imu_theta")
+    _, phi = sig(run, "imu_phi")
+    late = t > 0.5  # the scanner sends every 0.1 s from the connection on
+    assert np.allclose(theta[late], 0.3, atol=1e-6) and np.allclose(phi[late], 0.2, atol=1e-6)  # float32 wire
+    _, slave = sig(run, "slave_q1")  # the simulator still runs the rest (its IMU would read ~2.2 rad here)
+    assert slave.size == t.size
