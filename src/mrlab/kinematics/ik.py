@@ -109,9 +109,9 @@ def residual_gamma0(alpha: float, beta: float, gamma0, geometry: Geometry | None
 
 @dataclass(frozen=True)
 class _Start:
-    table: np.ndarray  # psi on a regular (alpha, beta) grid, for a bilinear start
-    alpha0: float
-    beta0: float
+    table: np.ndarray  # psi on a regular grid of (u, v) = (n_x, n_y) / n_z, bilinear start
+    u0: float
+    v0: float
     step: float
     psi_lo: float
     psi_hi: float
@@ -141,52 +141,62 @@ def _bisect_psi(nx, ny, nz, lo, hi, g: Geometry, iterations: int = 60):
 def _start(g: Geometry) -> _Start:
     """Bracket and start table for psi, and a coarse FK grid for the nearest-pose search.
 
-    The table holds the closure root psi(alpha, beta) on a 1-deg-ish grid covering the
-    workspace with a margin (solved once by bisection); nodes without a root take the
-    nearest node's value, which is only ever a start for Newton."""
+    The table holds the closure root psi on a grid of the needle axis' gnomonic
+    coordinates (u, v) = (n_x, n_y) / n_z (no trigonometry to index it), ~1 deg apart,
+    covering the workspace with a margin (solved once by bisection); nodes without a
+    root take the nearest node's value, which is only ever a start for Newton."""
     q = np.linspace(g.stroke_min_m, g.stroke_max_m, 81)
     q1, q2 = (m.ravel() for m in np.meshgrid(q, q, indexing="ij"))
     fk = forward(q1, q2, geometry=g)
     margin = 0.35
     psi_lo, psi_hi = float(fk.psi_rad.min() - margin), float(fk.psi_rad.max() + margin)
-    step = math.radians(1.0)
-    alpha0 = float(fk.alpha_rad.min()) - 0.2
-    beta0 = float(fk.beta_rad.min()) - 0.2
-    na = int((fk.alpha_rad.max() + 0.2 - alpha0) / step) + 2
-    nb = int((fk.beta_rad.max() + 0.2 - beta0) / step) + 2
-    ga, gb = np.meshgrid(alpha0 + step * np.arange(na), beta0 + step * np.arange(nb), indexing="ij")
-    nx, ny, nz = np.sin(gb), -np.sin(ga) * np.cos(gb), np.cos(ga) * np.cos(gb)
-    table = _bisect_psi(nx, ny, nz, psi_lo, psi_hi, g)
-    good = np.isfinite(table)
-    if not good.all():
-        from scipy.spatial import cKDTree
-
-        tree = cKDTree(np.stack([ga[good], gb[good]], axis=1))
-        _, nearest = tree.query(np.stack([ga[~good], gb[~good]], axis=1))
-        table[~good] = table[good][nearest]
-    return _Start(table, alpha0, beta0, step, psi_lo, psi_hi, q1, q2, -fk.needle_dir)
+    axis = -fk.needle_dir
+    u, v = axis[:, 0] / axis[:, 2], axis[:, 1] / axis[:, 2]
+    step, pad = 0.02, 0.25
+    u0, v0 = float(u.min()) - pad, float(v.min()) - pad
+    nu = int((u.max() + pad - u0) / step) + 2
+    nv = int((v.max() + pad - v0) / step) + 2
+    gu, gv = np.meshgrid(u0 + step * np.arange(nu), v0 + step * np.arange(nv), indexing="ij")
+    norm = np.sqrt(1.0 + gu * gu + gv * gv)
+    table = _bisect_psi(gu / norm, gv / norm, 1.0 / norm, psi_lo, psi_hi, g, iterations=40)
+    return _Start(_fill_outward(table), u0, v0, step, psi_lo, psi_hi, q1, q2, axis)
 
 
-def _initial_psi(alpha, beta, st: _Start):
+def _fill_outward(table: np.ndarray) -> np.ndarray:
+    """Grow the finite region of a 2-D table into its NaN nodes, ring by ring, each new
+    node taking the mean of its finite 4-neighbours (a start value, not a solution)."""
+    t = table.copy()
+    if not np.isfinite(t).any():
+        raise ValueError("the start table has no closure root at all: check the geometry")
+    while not np.isfinite(t).all():
+        pad = np.pad(t, 1, constant_values=np.nan)
+        nb = np.stack([pad[:-2, 1:-1], pad[2:, 1:-1], pad[1:-1, :-2], pad[1:-1, 2:]])
+        count = np.isfinite(nb).sum(axis=0)
+        total = np.where(np.isfinite(nb), nb, 0.0).sum(axis=0)
+        grow = ~np.isfinite(t) & (count > 0)
+        t[grow] = total[grow] / count[grow]
+    return t
+
+
+def _initial_psi(u, v, st: _Start):
     """Bilinear interpolation in the start table (clamped at its edges)."""
-    na, nb = st.table.shape
-    fa = np.clip((alpha - st.alpha0) / st.step, 0.0, na - 1.000001)
-    fb = np.clip((beta - st.beta0) / st.step, 0.0, nb - 1.000001)
-    ia, ib = fa.astype(np.intp), fb.astype(np.intp)
-    ta, tb = fa - ia, fb - ib
+    nu, nv = st.table.shape
+    fu = np.clip((u - st.u0) / st.step, 0.0, nu - 1.000001)
+    fv = np.clip((v - st.v0) / st.step, 0.0, nv - 1.000001)
+    iu, iv = fu.astype(np.intp), fv.astype(np.intp)
+    tu, tv = fu - iu, fv - iv
     flat = st.table.ravel()
-    k = ia * nb + ib
-    p00, p01, p10, p11 = flat[k], flat[k + 1], flat[k + nb], flat[k + nb + 1]
-    return (p00 * (1 - tb) + p01 * tb) * (1 - ta) + (p10 * (1 - tb) + p11 * tb) * ta
+    k = iu * nv + iv
+    p00, p01, p10, p11 = flat[k], flat[k + 1], flat[k + nv], flat[k + nv + 1]
+    return (p00 * (1 - tv) + p01 * tv) * (1 - tu) + (p10 * (1 - tv) + p11 * tv) * tu
 
 
-def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 3):
+def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 2):
     """Batched bracketed Newton on psi; returns (q1, q2, reachable)."""
     st = _start(g)
-    alpha = np.arctan2(-ny, nz)
-    beta = np.arctan2(nx, np.sqrt(ny * ny + nz * nz))
-    psi = _initial_psi(alpha, beta, st)
     inv_nz = 1.0 / nz
+    u, v = nx * inv_nz, ny * inv_nz
+    psi = _initial_psi(u, v, st)
     for _ in range(iterations):
         e0, de = _e_de_psi(nx, ny, nz, inv_nz, psi, g)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -198,7 +208,7 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 3):
         bx, by, bz = nx[idx], ny[idx], nz[idx]
         # a local bracket around the start first: far from the workspace a second
         # (mirror) closure root can share the global bracket and cancel its sign change
-        p0 = _initial_psi(alpha[idx], beta[idx], st)
+        p0 = _initial_psi(u[idx], v[idx], st)
         root = _bisect_psi(bx, by, bz, p0 - 0.25, p0 + 0.25, g)
         miss = np.isnan(root)
         if miss.any():
@@ -330,7 +340,7 @@ def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreacha
             workers: int = 2):
     """Strokes (q1_m, q2_m) for needle azimuth/elevation in the mount frame (broadcast).
 
-    Batched: a tabled start and 3 Newton steps on all samples at once (bisection on the
+    Batched: a tabled start and 2 Newton steps on all samples at once (bisection on the
     bracket for any that do not settle); |IK(FK(q)) - q| < 1e-9 m over the stroke box."""
     theta, phi = np.broadcast_arrays(np.asarray(theta_rad, dtype=float), np.asarray(phi_rad, dtype=float))
     if not (np.isfinite(theta).all() and np.isfinite(phi).all()):
