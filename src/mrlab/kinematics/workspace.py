@@ -16,7 +16,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from mrlab.kinematics.fk import axis_from_angles, forward
 from mrlab.kinematics.geometry import Geometry, load_geometry
@@ -289,6 +288,8 @@ def hull_check(theta_rad, phi_rad, *, arch_angle_rad: float = 0.0, needle_m: flo
         raise ValueError("theta_rad and phi_rad must be finite")
     if not (0 < needle_m <= g.needle_length_m):
         raise ValueError(f"needle_m must be in (0, {g.needle_length_m}] m, got {needle_m!r}")
+    from scipy.spatial import ConvexHull  # imported here: scipy.spatial takes ~1 s to load
+
     axis = axis_from_angles(theta.ravel(), phi.ravel())
     pts = _pivot_world(g, arch_angle_rad, 0.0) + needle_m * _rotate_x(-axis, arch_angle_rad)
     hull = ConvexHull(workspace_hull_points(g, arch_angle_rad=arch_angle_rad))
