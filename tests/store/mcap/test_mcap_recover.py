@@ -8,9 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from mrlab.errors import CorruptMcap
+from mrlab.errors import CorruptMcap, NotFound
 from mrlab.store.mcap.reader import McapFile, read_summary, read_topic
 from mrlab.store.mcap.recover import check, recover
 from mrlab.store.mcap.writer import RunMcapWriter
@@ -133,3 +135,47 @@ def test_a_file_without_summary_is_sound_only_if_summaries_are_optional(tmp_path
     bad.write_bytes(bytes(data))
     with pytest.raises(CorruptMcap, match="data section CRC mismatch"):
         check(bad, require_summary=False)
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory) -> bytes:
+    from mrlab.signals import TopicFrame
+
+    t = T0_NS + np.arange(1500, dtype=np.int64) * MS
+    path = tmp_path_factory.mktemp("fuzz") / "run.mcap"
+    with open(path, "wb") as f:
+        w = RunMcapWriter(f, chunk_size=4096)
+        w.write_frames({"/slave/actuators": TopicFrame(t, {"q1_m": np.arange(1500.0)}), "/lines/pressure": TopicFrame(t[::3], {"line1_pa": np.ones(500)})})
+        w.add_metadata("run", {"rig": "a"})
+        w.add_attachment("upload.csv", "text/csv", b"t_s\n" * 50)
+        w.finish()
+    return path.read_bytes()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flips=st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=4))
+def test_garbled_bytes_give_corrupt_mcap_or_a_result_never_another_error(small_run: bytes, tmp_path: Path, flips) -> None:
+    """Random byte damage anywhere: every entry point either works or raises CorruptMcap
+    (or, when the damage renamed the topic or its encoding, says so: NotFound, ValueError)."""
+    import io
+
+    from mrlab.store.mcap.copy import rewrite
+
+    data = bytearray(small_run)
+    for where, value in flips:
+        data[int(where * len(data))] = value
+    p = tmp_path / f"garbled{abs(hash(tuple(flips)))}.mcap"
+    p.write_bytes(bytes(data))
+    for call in (
+        lambda: check(p),
+        lambda: recover(p, tmp_path / "out.mcap"),
+        lambda: read_summary(p),
+        lambda: read_topic(p, "/slave/actuators"),
+        lambda: rewrite(p, RunMcapWriter(io.BytesIO())),
+    ):
+        try:
+            call()
+        except (CorruptMcap, NotFound) as exc:
+            assert exc.detail
+        except ValueError as exc:
+            assert "not protobuf" in str(exc), exc

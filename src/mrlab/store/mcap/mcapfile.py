@@ -51,7 +51,10 @@ class McapFile:
         self.size = st.st_size
         self._chunks: OrderedDict[int, bytes] = OrderedDict()
         self._channel_times = channel_times
-        key = (str(self.path.resolve()), st.st_size, st.st_mtime_ns, channel_times)
+        # cache key: the file's identity plus its last bytes (footer with the summary CRC),
+        # so a file rewritten in place within one mtime tick is never mistaken for the old one
+        tail = self._pread(max(0, self.size - rec.FOOTER_RECORD - 8), min(self.size, rec.FOOTER_RECORD + 8))
+        key = (str(self.path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns, tail, channel_times)
         with _SUMMARIES_LOCK:
             hit = _SUMMARIES.get(key)
             if hit is not None:
@@ -65,8 +68,9 @@ class McapFile:
             if require_summary or "no summary" not in exc.reason:
                 self.f.close()
                 raise
-            self.summary = self._scan_summary()
+            self.summary = self._scan_summary()  # an unfinished file: not cached, it grows
             self._stats = None
+            return
         with _SUMMARIES_LOCK:
             _SUMMARIES[key] = (self.summary, self._raw_channels, self._schemas, self._stats, self._chunk_list)
             if len(_SUMMARIES) > _CACHE_SUMMARIES:
@@ -343,9 +347,13 @@ class McapFile:
                 continue
             buf = np.frombuffer(self.chunk_records(ci), dtype=np.uint8)
             for cid, entries in hits.items():
-                offs = entries[:, 1].astype(np.int64)
-                if offs.size and int(offs.max()) + rec.MESSAGE_HEADER > buf.size:
-                    raise self._corrupt(f"message index of channel {cid} points past chunk at byte {ci.chunk_start_offset}")
+                raw_offs = entries[:, 1]
+                if int(raw_offs.max()) + rec.MESSAGE_HEADER > buf.size:
+                    raise self._corrupt(f"message index of channel {cid} points past the chunk at byte {ci.chunk_start_offset}")
+                offs = raw_offs.astype(np.int64)
+                lens = buf[(offs + 1)[:, None] + np.arange(8)].copy().view("<u8").ravel()
+                if np.any(buf[offs] != Opcode.MESSAGE) or np.any(lens > buf.size - offs - rec.RECORD_PREFIX) or np.any(lens < rec.MESSAGE_HEADER - rec.RECORD_PREFIX):
+                    raise self._corrupt(f"message index of channel {cid} in the chunk at byte {ci.chunk_start_offset} points at something not a whole Message record")
                 yield cid, (entries[:, 0], buf, offs)
 
     def _scan_messages(self, channel_ids: set[int] | None, lo: int, hi: int) -> Iterator[tuple[int, int, bytes]]:
