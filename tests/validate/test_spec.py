@@ -14,6 +14,8 @@ from mrlab.validate.spec import Rule, specs_dir
 
 MINIMAL = """
 version = "v7"
+[constants]
+rail_length_m = 0.108
 [groups.limits]
 kinds = ["*"]
 [groups.limits.verdicts.stroke]
@@ -121,3 +123,16 @@ def test_rule_judgement_properties(lo, width, tol, value):
 def test_judge_refuses_nan():
     with pytest.raises(ValueError, match="non-finite"):
         Rule("g.v", ("G2",), "m", "max", -math.inf, 1.0).judge(float("nan"))
+
+
+def test_missing_param_or_constant_is_caught_at_load(tmp_path):
+    text = (specs_dir() / "v1.toml").read_text()
+    with pytest.raises(SpecError, match=r"groups.motion_transmission.params: missing \['engage_m'\]"):
+        parse_spec(text.replace("engage_m = 0.2e-3", ""), source="v1.toml")
+    with pytest.raises(SpecError, match="fault_sigma_pa"):
+        parse_spec(re.sub(r"^fault_sigma_pa = .*$", "", text, flags=re.M), source="v1.toml")
+
+
+def test_v1_fault_sigma_constant_matches_its_rule():
+    s = load_spec("v1")
+    assert s.groups["virtual_fixture"].rules["fault_threshold"].lo == s.constant("fault_sigma_pa")

@@ -147,10 +147,12 @@ def parse_spec(text: str, *, source: str = "<spec>", known_groups: dict[str, fro
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{source}: not valid TOML: {exc}", file=source) from exc
+    required: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {}
     if known_groups is None:
         from mrlab.validate.checks import CHECKS
 
         known_groups = {name: c.verdicts for name, c in CHECKS.items()}
+        required = {name: (c.params, c.constants) for name, c in CHECKS.items()}
     version = raw.get("version")
     if not isinstance(version, str) or not _VERSION_RE.match(version):
         raise _fail(source, "version", f"must be a string like 'v1', got {version!r}")
@@ -187,6 +189,13 @@ def parse_spec(text: str, *, source: str = "<spec>", known_groups: dict[str, fro
         extra = set(verdicts) - known_groups[gname]
         if extra:
             raise _fail(source, where + ".verdicts", f"unknown verdicts {sorted(extra)}; known: {sorted(known_groups[gname])}")
+        need_params, need_consts = required.get(gname, ((), ()))
+        missing = [k for k in need_params if k not in params]
+        if missing:
+            raise _fail(source, where + ".params", f"missing {missing}")
+        missing = [k for k in need_consts if k not in constants]
+        if missing:
+            raise _fail(source, "constants", f"missing {missing} (needed by {gname})")
         rules = {v: _rule(source, gname, v, r) for v, r in verdicts.items()}
         groups[gname] = Group(gname, tuple(kinds), dict(params), rules)
     return Spec(version, str(raw.get("title", "")), {k: float(v) for k, v in constants.items()}, groups, source)

@@ -166,13 +166,16 @@ class Context:
 
 @dataclass(frozen=True)
 class CheckDef:
-    """A registered check group: its function, the verdict names it can emit and the
-    signals it reads (documentation and the report of what each check needs)."""
+    """A registered check group: its function, the verdict names it can emit, the
+    signals it reads (documentation and the report of what each check needs) and the
+    spec parameters and constants it requires (checked when a spec file is loaded)."""
 
     fn: Callable[[Context], None]
     verdicts: frozenset[str]
     needs: tuple[str, ...]
     optional: tuple[str, ...] = ()
+    params: tuple[str, ...] = ()  # keys the spec group's params must hold
+    constants: tuple[str, ...] = ()  # spec constants the check reads
 
 
 def pick_axis(ctx: Context, prefix: str = "master_", axes: tuple[str, ...] = ("q1", "q2")) -> str | None:

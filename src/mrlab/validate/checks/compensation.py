@@ -78,4 +78,5 @@ CHECK = CheckDef(
                "theta_max_closed", "phi_max_closed"}),
     needs=("imu_theta", "imu_phi", "master_q1", "master_q2", "mrlab.kinematics"),
     optional=("ctrl_angle_feedback or metadata angle_feedback_on_s",),
+    params=("min_window_s", "settle_s"),
 )

@@ -88,4 +88,6 @@ CHECK = CheckDef(
     frozenset({"fault_threshold", "switch_latency", "pressure_regulated", "motor_mirrors_human"}),
     needs=("line1|line2|line3", "ctrl_fault", "ctrl_pressure_loop"),
     optional=("master_q1..z", "motor_q1..z"),
+    params=("settle_s",),
+    constants=("fault_sigma_pa",),
 )

@@ -63,4 +63,5 @@ CHECK = CheckDef(
     check_frequency_response,
     frozenset({"coherence", "bandwidth", "delay"}),
     needs=("master_q1|master_q2", "slave_q1|slave_q2"),
+    params=("band_hz", "segment_s", "min_coherence"),
 )

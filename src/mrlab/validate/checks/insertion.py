@@ -121,10 +121,14 @@ MOTION = CheckDef(
     frozenset({"motion_ratio", "small_step_loss", "bandwidth", "coherence", "delay"}),
     needs=("master_z", "slave_z"),
     optional=("cmd_z",),
+    params=("small_step_m", "speed_tol_m_s", "min_hold_s", "smooth_s", "settle_tail", "min_range_m", "band_hz",
+            "segment_s", "min_coherence", "bandwidth_line_length_m", "line_length_tolerance_m"),
 )
 FORCE = CheckDef(
     check_insertion_force,
     frozenset({"transparency_push", "transparency_pull", "transparency_push_long_line",
                "transparency_pull_long_line", "sensitivity"}),
     needs=("master_force", "needle_force"),
+    optional=("tubing_length_m metadata",),
+    params=("min_force_n", "short_line_max_m", "min_samples", "sensitivity_band_n"),
 )

@@ -85,4 +85,5 @@ CHECK = CheckDef(
     check_integrity,
     frozenset({"sample_rate", "jitter", "max_gap", "monotonic", "nonfinite", "saturation", "clock_offset"}),
     needs=("any sample topic",),
+    params=("gap_factor", "on_change_topics", "saturation_min_run"),
 )

@@ -85,10 +85,12 @@ KINEMATIC = CheckDef(
     check_kinematic_consistency,
     frozenset({"theta_residual", "phi_residual", "imu_lag"}),
     needs=("imu_theta", "imu_phi", "slave_q1", "slave_q2", "mrlab.kinematics"),
+    params=("max_lag_s", "min_motion_rad"),
 )
 LIMITS = CheckDef(
     check_limits,
     frozenset({"stroke", "sagittal_range", "axial_range", "line_pressure"}),
     needs=(),
-    optional=STROKE_SIGNALS + ("imu_theta", "imu_phi", "line1", "line2", "line3"),
+    optional=STROKE_SIGNALS + ("imu_theta", "imu_phi", "mrlab.kinematics", "line1", "line2", "line3"),
+    constants=("rail_length_m",),
 )

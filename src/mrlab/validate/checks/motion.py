@@ -164,4 +164,7 @@ CHECK = CheckDef(
                "dead_zone", "hold_pressure_peak", "hold_pressure_settled", "holding_force"}),
     needs=("master_q1|master_q2", "slave_q1|slave_q2"),
     optional=("line1|line2",),
+    params=("compression_sign", "engage_m", "max_step_m", "min_hold_s", "min_step_m", "min_steps", "settle_tail",
+            "smooth_s", "speed_tol_m_s"),
+    constants=("angulation_piston_area_m2",),
 )

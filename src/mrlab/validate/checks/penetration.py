@@ -147,4 +147,5 @@ CHECK = CheckDef(
     frozenset({"peak_force_reduction", "mean_force_reduction", "mean_pressure_reduction", "deflection_reduction"}),
     needs=("needle_force",),
     optional=("line3", "needle_deflection", "motor_z", "baseline run"),
+    params=("contact_frac", "drop_window_s", "min_assist_amplitude_m", "min_assist_hz", "smooth_s"),
 )

@@ -48,4 +48,5 @@ CHECK = CheckDef(
     frozenset({"rms_error", "peak_error", "lag"}),
     needs=("master_q1|master_q2", "slave_q1|slave_q2"),
     optional=("line1|line2",),
+    params=("max_lag_s", "min_lag_corr", "min_range_m"),
 )
