@@ -1,5 +1,5 @@
-"""Live streaming to Rerun from the recorder thread: every recorded row reaches the
-recording, as columns per topic (checked with Rerun's own `rerun rrd print`)."""
+"""Live streaming to Rerun off the loop: every recorded row reaches the recording in the
+replay dashboard's entity layout (checked with Rerun's own `rerun rrd print`)."""
 
 from __future__ import annotations
 
@@ -29,20 +29,22 @@ def rrd_rows(path: Path) -> dict[str, int]:
 def test_session_streams_every_row_to_rerun(manager, tmp_path):
     import rerun as rr
 
-    from mrlab.session.live import columns_sink
+    from mrlab.session.live import ThreadedSink, dashboard_sink
 
     from mrlab.session.recorder import COLUMNS
 
     rec = rr.RecordingStream("mrlab_session", recording_id="live-test")
     path = tmp_path / "live.rrd"
     rec.save(path)
-    signals = tuple(c for c in COLUMNS if c.startswith(("slave_", "line", "ctrl_")))
-    info = manager.start(SessionRequest(adapter="sim", duration_s=1.0), sinks=(columns_sink(rec, signals),))
+    sink = ThreadedSink(lambda: dashboard_sink(rec, COLUMNS, 0))  # as `rerun_url` streams, on its own thread
+    info = manager.start(SessionRequest(adapter="sim", duration_s=1.0), sinks=(sink,))
     info = manager.wait(info.id, 10)
     rows = rrd_rows(path)
-    assert rows["/slave/actuators"] == info.loop.cycles
-    assert rows["/lines/pressure"] == info.loop.cycles
-    assert rows["/controller/state"] == info.loop.cycles
+    # the replay dashboard's entities (mrlab.replay.entities), one row per recorded cycle
+    assert rows["/position/q1/slave"] == info.loop.cycles
+    assert rows["/position/z/setpoint"] == info.loop.cycles
+    assert rows["/pressure/lines"] == info.loop.cycles
+    assert sink.dropped == 0 and sink.error is None
 
 
 def test_unreachable_viewer_is_an_event_not_a_failure(manager):

@@ -16,17 +16,54 @@ from mrlab.session.recorder import COLUMNS
 FLUSH_TIMEOUT_S = 2.0
 
 
-def rerun_sink(url: str, session_id: str, signals: tuple[str, ...], *, blueprint=None) -> "ThreadedSink":
-    """A recorder sink streaming to the viewer at `url` (e.g. rerun+http://127.0.0.1:9876/proxy)."""
+def rerun_sink(url: str, session_id: str, signals: tuple[str, ...], *, kind: str = "free",
+               t0_ns: int = 0) -> "ThreadedSink":
+    """A recorder sink streaming to the viewer at `url` (e.g. rerun+http://127.0.0.1:9876/proxy)
+    with the dashboard of the session's experiment `kind` (`mrlab.replay`): the same
+    entities and blueprint as the replay of the finished run."""
+    import rerun as rr  # imported here, before the loop starts, not in the streaming thread
+
+    try:
+        import mrlab.replay.export  # noqa: F401
+        from mrlab.replay.blueprints import blueprint_for
+    except ImportError:  # no dashboards installed: plain per-topic series
+        blueprint_for = None
 
     def connect():
-        import rerun as rr
-
-        rec = rr.RecordingStream("mrlab_session", recording_id=session_id)
-        rec.connect_grpc(url, default_blueprint=blueprint)
-        return columns_sink(rec, signals)
+        rec = rr.RecordingStream("mrlab", recording_id=session_id)
+        if blueprint_for is None:
+            rec.connect_grpc(url)
+            return columns_sink(rec, signals)
+        rec.connect_grpc(url, default_blueprint=blueprint_for(kind))
+        return dashboard_sink(rec, signals, t0_ns)
 
     return ThreadedSink(connect)
+
+
+def dashboard_sink(rec, signals: tuple[str, ...], t0_ns: int) -> Callable[[np.ndarray, np.ndarray], None]:
+    """Sink sending each block through the replay exporter (`mrlab.replay.export.log_run`)
+    as a small run, so the kind's blueprint shows it live. `sink.close()` flushes."""
+    from mrlab.replay.export import log_run
+    from mrlab.schemas import registry
+    from mrlab.signals import RunSignals, TopicFrame
+
+    reg = registry()
+    layout: dict[str, list[tuple[str, int]]] = {}
+    for name in signals:
+        spec, f = reg.signals[name]
+        layout.setdefault(spec.topic, []).append((f.name, COLUMNS.index(name)))
+
+    def sink(t_ns: np.ndarray, values: np.ndarray) -> None:
+        topics = {topic: TopicFrame(t_ns, {fname: values[:, j] for fname, j in fields}) for topic, fields in layout.items()}
+        log_run(rec, RunSignals(topics=topics, t0_ns=t0_ns))
+
+    def close() -> None:
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        rec.disconnect()
+
+    sink.close = close  # type: ignore[attr-defined]
+    sink.recording = rec  # type: ignore[attr-defined]
+    return sink
 
 
 class ThreadedSink:

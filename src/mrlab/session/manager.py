@@ -122,7 +122,8 @@ class SessionManager:
                 from mrlab.session.live import rerun_sink
 
                 try:
-                    session.recorder.sinks.append(rerun_sink(request.rerun_url, sid, session.signals))
+                    session.recorder.sinks.append(rerun_sink(request.rerun_url, sid, session.signals, kind=meta["kind"],
+                                                               t0_ns=session.started_at_ns))
                 except Exception as exc:  # noqa: BLE001 - the viewer is optional
                     session._emit("stream", "warning", f"Rerun viewer at {request.rerun_url} unavailable: {exc}")
             session.recorder.sinks.extend(sinks)
