@@ -156,3 +156,21 @@ def test_bad_options_name_the_parameter():
         NightlyOptions(date="2026-13-01")
     with pytest.raises(ValueError, match="lookback_days"):
         NightlyOptions(lookback_days=0)
+
+
+def test_report_on_each_catalog_backend(catalog_url, tmp_path):
+    """The same queries on SQLite and PostgreSQL: the drift found, the next night cached."""
+    from mrlab.service import Services
+    from mrlab.settings import Settings
+
+    svc = Services(Settings(data_dir=tmp_path / "data", database_url=catalog_url, auto_validate=False))
+    try:
+        ids = [add_run(svc, tmp_path, "bench-a", dz, T0_NS + d * DAY_NS)
+               for d, dz in enumerate([0.80e-3, 0.84e-3, 0.78e-3, 0.82e-3, 1.50e-3])]
+        first = run_nightly(svc, NightlyOptions(date="2026-12-06", workers=1)).report
+        assert [(g.run_id, g.kind) for g in first.regressions] == [(ids[4], "drift")]
+        second = run_nightly(svc, NightlyOptions(date="2026-12-07", workers=1)).report
+        assert second.runs == [] and second.n_validated == 0 and second.previous_date == "2026-12-06"
+        assert [r.date for r in list_reports(svc.catalog)] == ["2026-12-07", "2026-12-06"]
+    finally:
+        svc.shutdown()
