@@ -17,9 +17,11 @@ from mrlab.kinematics import (
     forward,
     link_points,
     load_geometry,
+    mount_to_world,
     rot_xyz,
     sagittal_axial,
     table3_frames,
+    world_to_mount,
 )
 from mrlab.kinematics.dh import dh_transform
 from mrlab.kinematics.workspace import reachable_angle_ranges
@@ -168,3 +170,14 @@ def test_link_points_draw_the_same_robot():
     arch_r = np.linalg.norm(parts["arch"][..., 1:], axis=-1)
     np.testing.assert_allclose(arch_r, G.arch_radius_m, atol=1e-12)
     assert {"rail1", "rail2", "coupler", "coupler_arm", "handle", "pivot_arm", "link2"} <= parts.keys()
+
+
+@settings(max_examples=60, deadline=None)
+@given(stroke, stroke, arch)
+def test_mount_and_world_angles_convert_both_ways(q1, q2, phi_a):
+    # compared as axes: theta alone is ill-conditioned near the vertical needle
+    fk = forward(q1, q2, phi_a_rad=phi_a)
+    world = mount_to_world(fk.theta_rad, fk.phi_rad, phi_a)
+    np.testing.assert_allclose(axis_from_angles(*world), -fk.needle_dir, atol=1e-12)
+    back = world_to_mount(*world, phi_a)
+    np.testing.assert_allclose(axis_from_angles(*back), axis_from_angles(fk.theta_rad, fk.phi_rad), atol=1e-12)

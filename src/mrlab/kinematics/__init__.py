@@ -25,8 +25,10 @@ from mrlab.kinematics.fk import (
     azimuth_elevation,
     euler_xyz,
     forward,
+    mount_to_world,
     rot_xyz,
     sagittal_axial,
+    world_to_mount,
 )
 from mrlab.kinematics.geometry import Geometry, angle_limits, load_geometry, parse_geometry, stroke_limits
 from mrlab.kinematics.ik import inverse, inverse_axis, inverse_euler, nearest_reachable
@@ -38,5 +40,5 @@ __all__ = [
     "dh_transform", "euler_xyz", "forward", "inverse", "inverse_axis", "inverse_euler",
     "inverse_paper", "jacobian", "jacobian_inverse", "link_points", "load_geometry",
     "nearest_reachable", "parse_geometry", "rot_xyz", "sagittal_axial", "solve_gamma0",
-    "stroke_limits", "table3_frames", "theta_sensitivity",
+    "stroke_limits", "table3_frames", "theta_sensitivity", "mount_to_world", "world_to_mount",
 ]

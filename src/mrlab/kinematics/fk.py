@@ -154,6 +154,21 @@ def axis_from_angles(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return np.stack([st * sp, -ct * sp, np.cos(phi)], axis=-1)
 
 
+def mount_to_world(theta_rad, phi_rad, phi_a_rad):
+    """(theta, phi) of the needle axis w.r.t. gravity (world) from mount-frame angles with
+    the arch at phi_a: the arch turns the mount about the bed axis x."""
+    n = axis_from_angles(np.asarray(theta_rad, float), np.asarray(phi_rad, float))
+    c, s = np.cos(phi_a_rad), np.sin(phi_a_rad)
+    world = np.stack([n[..., 0], c * n[..., 1] - s * n[..., 2], s * n[..., 1] + c * n[..., 2]], axis=-1)
+    return azimuth_elevation(world)
+
+
+def world_to_mount(theta_rad, phi_rad, phi_a_rad):
+    """Inverse of mount_to_world: measured angles w.r.t. gravity to the mount frame o_0,
+    the frame `inverse` takes its targets in."""
+    return mount_to_world(theta_rad, phi_rad, -np.asarray(phi_a_rad, float))
+
+
 def sagittal_axial(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Needle angles w.r.t. gravity (G9) of a tip direction (..., 3) in the world frame.
 
