@@ -174,3 +174,13 @@ def test_report_on_each_catalog_backend(catalog_url, tmp_path):
         assert [r.date for r in list_reports(svc.catalog)] == ["2026-12-07", "2026-12-06"]
     finally:
         svc.shutdown()
+
+
+def test_paging_does_not_change_the_report(services, seeded):
+    """Keyset pages of one run (validation ids and report rows) give the same report as one page."""
+    small = run_nightly(services, NightlyOptions(date="2026-12-07", workers=1, page_size=1)).report
+    big = run_nightly(services, NightlyOptions(date="2026-12-07", workers=1, page_size=500)).report
+    assert small.n_validated == 12 and big.n_validated == 0
+    assert [e.to_dict() | {"validated_now": None} for e in small.runs] == \
+        [e.to_dict() | {"validated_now": None} for e in big.runs]
+    assert small.regressions == big.regressions and len(small.runs) == 12
