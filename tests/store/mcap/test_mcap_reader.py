@@ -151,7 +151,7 @@ def test_read_run_with_events_verdicts_and_metadata(tmp_path: Path) -> None:
         w.write_message(
             w.register_topic("/validation/verdicts"),
             T0_NS + 900 * MS,
-            Verdict(check_id="motion_transmission.dead_zone", spec_ids=["A2"], status="pass", value=0.1).SerializeToString(),
+            Verdict(check_id="motion_transmission.dead_zone", spec_ids=["A2"], status="inconclusive", value=float("nan")).SerializeToString(),
         )
         w.add_metadata("run", {"rig": "bench-a", "clock_epoch_ns": str(T0_NS)})
         w.finish()
@@ -163,7 +163,8 @@ def test_read_run_with_events_verdicts_and_metadata(tmp_path: Path) -> None:
     np.testing.assert_array_equal(q1, np.arange(1000.0))
     assert [e["topic"] for e in run.events] == ["/events", "/validation/verdicts"]
     assert run.events[0]["text"] == "line 1 over-pressure" and run.events[0]["t_ns"] == T0_NS + 100 * MS
-    assert run.events[1]["spec_ids"] == ["A2"] and run.events[1]["status"] == "pass"
+    assert run.events[1]["spec_ids"] == ["A2"] and run.events[1]["status"] == "inconclusive"
+    assert np.isnan(run.events[1]["value"]) and run.events[1]["threshold"] == 0.0  # plain floats, defaults present
     windowed = read_run(path, ["/lines/pressure"], T0_NS, T0_NS + 500 * MS)
     assert list(windowed.topics) == ["/lines/pressure"] and len(windowed.topics["/lines/pressure"]) == 500
     assert [e["topic"] for e in windowed.events] == ["/events"]

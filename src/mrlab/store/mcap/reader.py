@@ -16,7 +16,7 @@ import numpy as np
 
 from mrlab.errors import CorruptMcap
 from mrlab.signals import RunSignals, TopicFrame
-from mrlab.store.mcap.decode import _Decoders, _frame, _records_to_arrays, _topic_frame
+from mrlab.store.mcap.decode import _Decoders, _frame, _records_to_arrays, _repeated, _topic_frame
 from mrlab.store.mcap.mcapfile import McapFile
 from mrlab.store.mcap.summary import AttachmentInfo, ChannelInfo, McapSummary
 
@@ -53,16 +53,32 @@ def read_topic(path: str | os.PathLike, topic: str, start_ns: int | None = None,
         return _topic_frame(mf, _Decoders(mf), topic, start_ns, end_ns)
 
 
-def _events(mf: McapFile, dec: _Decoders, start_ns, end_ns) -> list[dict]:
-    from google.protobuf.json_format import MessageToDict
+def message_dict(msg) -> dict:
+    """Every field of a protobuf message as plain Python values (NaN stays a float,
+    64-bit integers stay ints, repeated fields are lists), unlike JSON-style MessageToDict."""
+    out = {}
+    for fd in msg.DESCRIPTOR.fields:
+        value = getattr(msg, fd.name)
+        if _repeated(fd):
+            out[fd.name] = [message_dict(v) if fd.message_type is not None else v for v in value]
+        elif fd.message_type is not None:
+            out[fd.name] = message_dict(value)
+        else:
+            out[fd.name] = value
+    return out
 
+
+def _events(mf: McapFile, dec: _Decoders, start_ns, end_ns) -> list[dict]:
     events = []
     for topic in EVENT_TOPICS:
         for info in mf.summary.channels_on(topic):
             cls = dec.cls(info)
             t, payload, msgs = _records_to_arrays(mf.gather([info.id], start_ns, end_ns)[info.id], None)
             for ti, m in zip(t.tolist(), msgs or []):
-                d = MessageToDict(cls.FromString(m), preserving_proto_field_name=True, always_print_fields_with_no_presence=True)
+                try:
+                    d = message_dict(cls.FromString(m))
+                except Exception as exc:  # protobuf DecodeError: name the record, keep the cause
+                    raise CorruptMcap(f"{topic} message at log time {ti} does not decode as {info.schema_name}: {exc}", file=mf.path.name) from exc
                 d["topic"] = topic
                 d["t_ns"] = ti
                 events.append(d)
