@@ -349,8 +349,10 @@ def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreacha
                         label="theta_rad/phi_rad", workers=workers)
 
 
-def inverse_euler(alpha_rad, beta_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise"):
+def inverse_euler(alpha_rad, beta_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise",
+                  workers: int = 2):
     """Strokes for needle Euler angles (alpha, beta); gamma0 is the mechanism's own."""
     a, b = np.broadcast_arrays(np.asarray(alpha_rad, dtype=float), np.asarray(beta_rad, dtype=float))
     axis = np.stack([np.sin(b), -np.sin(a) * np.cos(b), np.cos(a) * np.cos(b)], axis=-1)
-    return inverse_axis(axis, geometry=geometry, on_unreachable=on_unreachable, label="alpha_rad/beta_rad")
+    return inverse_axis(axis, geometry=geometry, on_unreachable=on_unreachable, label="alpha_rad/beta_rad",
+                        workers=workers)
