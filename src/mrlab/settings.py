@@ -28,7 +28,8 @@ class Settings(BaseSettings):
     spec_version: str | None = None
     config_file: Path | None = None
     auto_validate: bool = True
-    scheduler: bool = False
+    scheduler: bool = Field(default=False, description="Run the nightly report in the service.")
+    scheduler_at: str = Field(default="02:00", pattern=r"^([01]\d|2[0-3]):[0-5]\d$", description="UTC time of the nightly report.")
 
     @field_validator("port")
     @classmethod

@@ -41,7 +41,7 @@ def _unchanged(client, tokens, services, stored):
     runs = client.get("/api/v1/runs", headers=tokens["reader"]).json()
     assert [i["id"] for i in runs["items"]] == [run_id]
     assert (services.settings.data_dir / "runs" / f"{run_id}.mcap").read_bytes() == blob
-    assert sorted(p.name for p in (services.settings.data_dir / "runs").iterdir()) == [f"{run_id}.mcap"]
+    assert sorted(p.name for p in (services.settings.data_dir / "runs").iterdir() if p.is_file()) == [f"{run_id}.mcap"]
     assert list((services.settings.data_dir / "tmp").iterdir()) == []
     assert len(list((services.settings.data_dir / "uploads").iterdir())) == 1
 

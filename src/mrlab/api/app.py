@@ -9,7 +9,7 @@ from fastapi import FastAPI
 
 from mrlab import __version__
 from mrlab.api import problems
-from mrlab.api.routes import health, jobs, runs, sessions, simulations, tokens, validation
+from mrlab.api.routes import health, jobs, reports, runs, sessions, simulations, tokens, validation
 from mrlab.service import Services
 from mrlab.settings import Settings, get_settings
 
@@ -33,17 +33,25 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
             app.state.services = Services(settings)
         svc: Services = app.state.services
         report = svc.startup()
-        if report["cleaned"] or report["resumed_jobs"]:
+        if any(report.values()):
             log.warning("start-up recovery: %s", report)
+        scheduler = None
+        if settings.scheduler:
+            from mrlab.report import NightlyScheduler
+
+            scheduler = NightlyScheduler(svc, at=settings.scheduler_at)
+            scheduler.start()
         try:
             yield
         finally:
+            if scheduler is not None:
+                scheduler.stop()
             if own:
                 svc.shutdown()
 
     app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.services = services
     problems.install(app)
-    for module in (health, runs, validation, simulations, sessions, jobs, tokens):
+    for module in (health, runs, validation, simulations, sessions, reports, jobs, tokens):
         app.include_router(module.router)
     return app

@@ -16,6 +16,7 @@ COMMAND_MODULES: list[str] = [
     "mrlab.cli.validate",
     "mrlab.cli.simulate",
     "mrlab.cli.workspace",
+    "mrlab.cli.nightly",
 ]
 
 
