@@ -30,13 +30,28 @@ class Validator:
     def __init__(self, catalog: Catalog, store: LocalStore) -> None:
         self.catalog = catalog
         self.store = store
+        self._specs: dict[tuple[str | None, tuple], tuple] = {}
+
+    def spec(self, version: str | None):
+        """(spec, digest) of `version` (latest if None), parsed once per file change."""
+        from mrlab.validate import specs_dir
+
+        d = specs_dir()
+        stamp = tuple((p.name, p.stat().st_mtime_ns) for p in sorted(d.glob("v*.toml")))
+        key = (version, stamp)
+        hit = self._specs.get(key)
+        if hit is None:
+            from mrlab.validate import load_spec
+
+            spec = load_spec(version)
+            hit = self._specs[key] = (spec, spec_digest(spec))
+        return hit
 
     def validate(self, run_id: str, *, spec_version: str | None = None, force: bool = False) -> dict:
         """The run's validation under `spec_version` (latest if None); cached unless `force`."""
-        from mrlab.validate import load_spec, validate_run
+        from mrlab.validate import validate_run
 
-        spec = load_spec(spec_version)
-        digest = spec_digest(spec)
+        spec, digest = self.spec(spec_version)
         with self.catalog.session() as s:
             run = get_run(s, run_id)
             if not force:
