@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-import runs
+import vruns as runs
 from mrlab.schemas import registry
 from mrlab.signals import RunSignals
 from mrlab.validate import ValidationResult, Verdict, detect_kind, validate_run
@@ -131,3 +131,12 @@ def test_slow_chirp_is_not_a_trapezoid(spec):
     x = 0.01 * sps.chirp(t, f0=0.05, t1=t[-1], f1=1.5)
     run = RunSignals.from_flat(t, {"master_q1": x, "slave_q1": x})
     assert detect_kind(run)[0] == "chirp"
+
+
+def test_nan_in_signals_makes_the_check_inconclusive_not_wrong(spec):
+    run = runs.trapezoid_run()
+    run.topics["/slave/actuators"].columns["q1_m"][1000:1010] = np.nan
+    res = validate_run(run, spec)
+    g = {v.check_id: v for v in res.verdicts}
+    assert g["dynamic_tracking.lag"].status == "inconclusive" and "non-finite" in g["dynamic_tracking.lag"].reason
+    assert g["integrity.nonfinite@/slave/actuators"].status == "fail"

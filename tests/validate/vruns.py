@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal as sps
 
-import synth
+import vsynth as synth
 from mrlab.signals import RunSignals
 from mrlab.units import PSI_PA
 
@@ -206,3 +206,8 @@ def kinematic_run(*, offset_deg=0.0, noise_deg=0.2, imu_delay_s=0.0, stroke_m=0.
     a = RunSignals.from_flat(t1, {"slave_q1": q1, "slave_q2": q2})
     b = RunSignals.from_flat(t2, {"imu_theta": th, "imu_phi": ph})
     return merge(a, b, metadata={"kind": "free"})
+
+
+def verdicts_of(result, group: str) -> dict:
+    """{verdict name: Verdict} of one check group in a ValidationResult."""
+    return {v.check_id.split(".", 1)[1]: v for v in result.verdicts if v.check_id.split(".", 1)[0] == group}

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import synth
+import vsynth as synth
 from mrlab.validate.analysis import align, clock_stats, error_stats, line_fit, xcorr_lag
 
 FS = 1000.0
@@ -103,3 +103,17 @@ def test_doctests_of_the_analysis_modules():
         res = doctest.testmod(mod)
         assert res.failed == 0, mod.__name__
     assert pkg.__all__
+
+
+def test_non_finite_input_is_refused_by_name():
+    x = np.sin(np.arange(100.0))
+    y = x.copy()
+    y[5] = np.nan
+    with pytest.raises(ValueError, match="y has 1 non-finite"):
+        xcorr_lag(x, y, 100.0, max_lag_s=0.1)
+    from mrlab.validate.analysis import detect_plateaus, transfer_function
+
+    with pytest.raises(ValueError, match="x has 1 non-finite"):
+        transfer_function(y, x, 100.0, segment_s=0.2)
+    with pytest.raises(ValueError, match="x has 1 non-finite"):
+        detect_plateaus(np.arange(100.0), y, speed_tol=1.0, min_duration_s=1.0)

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import synth
+import vsynth as synth
 from mrlab.validate.analysis import bandwidth_3db, fit_fopdt, fopdt_response, transfer_function
 
 FS = 200.0

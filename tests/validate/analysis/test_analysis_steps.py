@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import synth
+import vsynth as synth
 from mrlab.validate.analysis import detect_plateaus, nonfinite_fraction, saturation, segment_staircase
 
 FS = 1000.0

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from conftest import verdicts_of
 
-import runs
+import vruns as runs
+from vruns import verdicts_of
 from mrlab.units import PSI_PA
 from mrlab.validate import validate_run
 

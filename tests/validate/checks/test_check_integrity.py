@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import verdicts_of
+from vruns import verdicts_of
 
 from mrlab.signals import RunSignals, TopicFrame
 from mrlab.units import PSI_PA

@@ -3,7 +3,7 @@ the geometry, and IMU = FK(slave) passes only with the mid-stroke convention."""
 
 import numpy as np
 import pytest
-from conftest import verdicts_of
+from vruns import verdicts_of
 
 from mrlab.signals import RunSignals
 from mrlab.validate import validate_run

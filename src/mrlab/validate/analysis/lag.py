@@ -34,7 +34,7 @@ def xcorr_lag(x: np.ndarray, y: np.ndarray, rate_hz: float, *, max_lag_s: float)
     >>> round(xcorr_lag(x, y, 100.0, max_lag_s=1.0).lag_s, 2)
     0.25
     """
-    xv, yv = _as_1d("x", x), _as_1d("y", y)
+    xv, yv = _as_1d("x", x, finite=True), _as_1d("y", y, finite=True)
     if xv.shape != yv.shape:
         raise ValueError(f"x and y differ in length: {xv.size} vs {yv.size}")
     if not rate_hz > 0:

@@ -41,7 +41,7 @@ def transfer_function(
 
     x and y must share one uniform time base at `rate_hz`.
     """
-    xv, yv = _as_1d("x", x), _as_1d("y", y)
+    xv, yv = _as_1d("x", x, finite=True), _as_1d("y", y, finite=True)
     if xv.shape != yv.shape:
         raise ValueError(f"x and y differ in length: {xv.size} vs {yv.size}")
     if not rate_hz > 0:
@@ -141,8 +141,10 @@ def fit_fopdt(freq_hz: np.ndarray, h: np.ndarray, *, weights: np.ndarray | None 
         d = sw * (fopdt_response(f, np.exp(p[0]), np.exp(p[1]), np.exp(p[2])) - hv)
         return np.r_[d.real, d.imag]
 
-    p0 = np.log([best[1], best[2], best[3]])
-    sol = optimize.least_squares(resid, p0, method="lm", x_scale=1.0)
+    lo = np.log([1e-6, 1e-4, 1e-7])  # gain, pole (Hz), delay (s): bounded so exp never overflows
+    hi = np.log([1e6, 1e4, 10.0])
+    p0 = np.clip(np.log([best[1], best[2], best[3]]), lo + 1e-9, hi - 1e-9)
+    sol = optimize.least_squares(resid, p0, method="trf", bounds=(lo, hi), x_scale=1.0)
     g, pole, delay = np.exp(sol.x)
     err = fopdt_response(f, g, pole, delay) - hv
     rms = float(np.sqrt(np.sum(w * np.abs(err) ** 2) / np.sum(w)))

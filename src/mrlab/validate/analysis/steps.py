@@ -117,7 +117,7 @@ def detect_plateaus(
         raise ValueError(f"speed_tol must be > 0, got {speed_tol}")
     if min_duration_s <= 0:
         raise ValueError(f"min_duration_s must be > 0, got {min_duration_s}")
-    t, v = _as_1d("t_s", t_s), _as_1d("x", x)
+    t, v = _as_1d("t_s", t_s, finite=True), _as_1d("x", x, finite=True)
     sp = speed(t, v, smooth_s=smooth_s)
     fs = uniform_rate_hz(t)
     trim = int(round(smooth_s * fs / 2))

@@ -11,10 +11,12 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def _as_1d(name: str, a: np.ndarray) -> np.ndarray:
+def _as_1d(name: str, a: np.ndarray, *, finite: bool = False) -> np.ndarray:
     arr = np.asarray(a, dtype=np.float64)
     if arr.ndim != 1:
         raise ValueError(f"{name} must be 1-D, got shape {arr.shape}")
+    if finite and not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has {np.count_nonzero(~np.isfinite(arr))} non-finite samples")
     return arr
 
 
