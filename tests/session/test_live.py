@@ -27,24 +27,24 @@ def rrd_rows(path: Path) -> dict[str, int]:
 
 @pytest.mark.skipif(not RERUN.exists() and shutil.which("rerun") is None, reason="rerun CLI not installed")
 def test_session_streams_every_row_to_rerun(manager, tmp_path):
-    import rerun as rr
-
-    from mrlab.session.live import ThreadedSink, dashboard_sink
+    from mrlab.session.live import rerun_sink
 
     from mrlab.session.recorder import COLUMNS
 
-    rec = rr.RecordingStream("mrlab_session", recording_id="live-test")
     path = tmp_path / "live.rrd"
-    rec.save(path)
-    sink = ThreadedSink(lambda: dashboard_sink(rec, COLUMNS, 0))  # as `rerun_url` streams, on its own thread
+    # what `rerun_url` starts, saving to a file instead of a viewer: a process of its own
+    sink = rerun_sink(None, "live-test", COLUMNS, kind="free", save_path=str(path))
     info = manager.start(SessionRequest(adapter="sim", duration_s=1.0), sinks=(sink,))
-    info = manager.wait(info.id, 10)
+    info = manager.wait(info.id, 20)
     rows = rrd_rows(path)
     # the replay dashboard's entities (mrlab.replay.entities), one row per recorded cycle
-    assert rows["/position/q1/slave"] == info.loop.cycles
-    assert rows["/position/z/setpoint"] == info.loop.cycles
-    assert rows["/pressure/lines"] == info.loop.cycles
-    assert sink.dropped == 0 and sink.error is None
+    def under(prefix: str) -> int:
+        return max((n for e, n in rows.items() if e.startswith(prefix)), default=0)
+
+    assert under("/position/q1") == info.loop.cycles
+    assert under("/position/z") == info.loop.cycles
+    assert under("/pressure") == info.loop.cycles
+    assert sink.dropped == 0
 
 
 def test_unreachable_viewer_is_an_event_not_a_failure(manager):

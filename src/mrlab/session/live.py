@@ -1,7 +1,7 @@
 """Optional live view in a Rerun viewer over gRPC, off the control loop and off the
-recorder: the recorder hands each drained block to a bounded queue; a streaming thread
-connects (the SDK may block seconds on an unreachable viewer) and sends the blocks as
-columns (`rr.send_columns`), one entity per topic, on the session's own recording."""
+recorder: the recorder hands each drained block to a bounded queue; a streaming process
+(or thread) connects (the SDK may block seconds on an unreachable viewer) and sends the
+blocks as columns (`rr.send_columns`) in the replay dashboard's layout."""
 
 from __future__ import annotations
 
@@ -16,28 +16,72 @@ from mrlab.session.recorder import COLUMNS
 FLUSH_TIMEOUT_S = 2.0
 
 
-def rerun_sink(url: str, session_id: str, signals: tuple[str, ...], *, kind: str = "free",
-               t0_ns: int = 0) -> "ThreadedSink":
+def rerun_sink(url: str | None, session_id: str, signals: tuple[str, ...], *, kind: str = "free",
+               t0_ns: int = 0, save_path: str | None = None) -> "ProcessSink":
     """A recorder sink streaming to the viewer at `url` (e.g. rerun+http://127.0.0.1:9876/proxy)
-    with the dashboard of the session's experiment `kind` (`mrlab.replay`): the same
-    entities and blueprint as the replay of the finished run."""
-    import rerun as rr  # imported here, before the loop starts, not in the streaming thread
+    (or saving to `save_path`) with the dashboard of the session's experiment `kind`
+    (`mrlab.replay`): the same entities and blueprint as the replay of the finished run.
+    The exporter costs ~30 ms per 0.5 s block, mostly holding the GIL, so it runs in its
+    own process: the control loop never waits for it."""
+    return ProcessSink(_stream_main, (url, save_path, session_id, tuple(signals), kind, int(t0_ns)))
+
+
+def _stream_main(q, url, save_path, session_id, signals, kind, t0_ns) -> None:
+    """Child process: build the sink, then send every queued block until None."""
+    import rerun as rr
 
     try:
-        import mrlab.replay.export  # noqa: F401
         from mrlab.replay.blueprints import blueprint_for
     except ImportError:  # no dashboards installed: plain per-topic series
         blueprint_for = None
+    rec = rr.RecordingStream("mrlab", recording_id=session_id)
+    bp = blueprint_for(kind) if blueprint_for is not None else None
+    if save_path:
+        rec.save(save_path, default_blueprint=bp)
+    else:
+        rec.connect_grpc(url, default_blueprint=bp)
+    sink = dashboard_sink(rec, signals, t0_ns) if bp is not None else columns_sink(rec, signals)
+    try:
+        while (item := q.get()) is not None:
+            sink(*item)
+    finally:
+        sink.close()
 
-    def connect():
-        rec = rr.RecordingStream("mrlab", recording_id=session_id)
-        if blueprint_for is None:
-            rec.connect_grpc(url)
-            return columns_sink(rec, signals)
-        rec.connect_grpc(url, default_blueprint=blueprint_for(kind))
-        return dashboard_sink(rec, signals, t0_ns)
 
-    return ThreadedSink(connect)
+class ProcessSink:
+    """A sink whose work runs in a child process (spawned: no inherited threads or
+    locks) fed through a bounded queue; the caller never blocks: when the queue is full
+    the block is dropped (counted). A child that died is reported through `__call__`."""
+
+    def __init__(self, target, args: tuple, maxsize: int = 64) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        self._q = ctx.Queue(maxsize)
+        self.dropped = 0
+        self.error: str | None = None
+        self._proc = ctx.Process(target=target, args=(self._q, *args), name="mrlab-live-stream", daemon=True)
+        self._proc.start()
+
+    def __call__(self, t_ns: np.ndarray, values: np.ndarray) -> None:
+        if not self._proc.is_alive():
+            raise RuntimeError(f"live stream process exited with code {self._proc.exitcode}")
+        try:
+            self._q.put_nowait((t_ns, values))
+        except queue.Full:
+            self.dropped += 1
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Send what is queued, flush (bounded), stop; never blocks longer than ~timeout_s."""
+        try:
+            self._q.put(None, timeout=1.0)
+        except queue.Full:
+            pass
+        self._proc.join(timeout_s)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(1.0)
+        self._q.close()
 
 
 def dashboard_sink(rec, signals: tuple[str, ...], t0_ns: int) -> Callable[[np.ndarray, np.ndarray], None]:
