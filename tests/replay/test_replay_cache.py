@@ -24,8 +24,8 @@ def test_cache_builds_once_and_reuses(run_mcap, tmp_path):
     again = cached_rrd("r1", run_mcap, "staircase", cache)
     assert again == first and again.stat().st_mtime_ns == mtime  # not re-exported
     temporal, _ = rrd_rows(first)
-    assert temporal["/position/q1/slave"] == 2000
-    assert temporal["/position/z/slave"] == 0  # pruned by the `fields:` metadata, as ingested
+    assert temporal["/position/q1"] == 2000
+    assert temporal["/position/z"] == 0  # pruned by the `fields:` metadata, as ingested
     assert temporal["/verdicts/motion_transmission.dead_zone"] == 2
 
 

@@ -20,26 +20,33 @@ def exported(tmp_path, staircase):
 
 def test_every_sample_stream_has_one_row_per_sample(exported):
     temporal, static = rrd_rows(exported)
-    for entity in ("/position/q1/slave", "/position/q1/master", "/position/q2/slave", "/pressure/lines",
-                   "/needle/angle", "/error/q1", "/error/q2"):
+    for entity in ("/position/q1", "/position/q2", "/pressure/lines", "/needle/angle", "/error/transmission"):
         assert temporal[entity] == N, entity
     # series styling is static, once per entity
-    assert static["/position/q1/slave"] == 1
-    # the run has no z, motor master, setpoints or forces: nothing invented for them
-    for absent in ("/position/z/slave", "/position/q1/motor", "/pressure/setpoint", "/force/needle"):
+    assert static["/position/q1"] == 1
+    # the run has no z, setpoints or forces: nothing invented for them
+    for absent in ("/position/z", "/pressure/setpoint", "/force/needle"):
         assert temporal[absent] == 0 and static[absent] == 0, absent
 
 
 def test_values_and_time_round_trip(exported, staircase):
-    t, v = rrd_column(exported, "/position/q1/slave", "Scalars:scalars")
+    t, v = rrd_column(exported, "/position/q1", "Scalars:scalars")
     ts, vs = staircase.signal("slave_q1")
     np.testing.assert_allclose(t, ts, rtol=0, atol=1e-9)  # ns timeline: exact to 1 ns
-    np.testing.assert_allclose(np.ravel(v), vs * 1e3, rtol=1e-12)  # plotted in mm
+    v = np.asarray(v)
+    assert v.shape == (N, 2)  # one entity per axis: slave and human master columns (no motor here)
+    np.testing.assert_allclose(v[:, 0], vs * 1e3, rtol=1e-12)  # plotted in mm
+    np.testing.assert_allclose(v[:, 1], staircase.signal("master_q1")[1] * 1e3, rtol=1e-12)
+    names = rrd_static(exported, "/position/q1", "SeriesLines:names")
+    assert names == [["slave q1 [mm]", "human master q1 [mm]"]]
     _, p = rrd_column(exported, "/pressure/lines", "Scalars:scalars")
     assert np.shape(p) == (N, 3)  # one entity, three columns (line1..3)
-    _, e = rrd_column(exported, "/error/q1", "Scalars:scalars")
+    _, e = rrd_column(exported, "/error/transmission", "Scalars:scalars")
     ms = staircase.signal("master_q1")[1]
-    np.testing.assert_allclose(np.ravel(e), (0.95 * ms - ms) * 1e3, atol=1e-9)  # slave - master, mm
+    e = np.asarray(e)
+    assert e.shape == (N, 2)  # q1 and q2 (no z in this run)
+    np.testing.assert_allclose(e[:, 0], (0.95 * ms - ms) * 1e3, atol=1e-9)  # slave - master, mm
+    np.testing.assert_allclose(e[:, 1], (-0.95 * ms + ms) * 1e3, atol=1e-9)
 
 
 def test_decimated_parts_are_50hz(exported):
@@ -90,7 +97,7 @@ def test_blueprint_is_embedded_and_file_verifies(exported):
     res = rerun_cli("rrd", "verify", str(exported))
     assert res.returncode == 0, res.stderr
     stats = rerun_cli("rrd", "stats", str(exported))
-    assert stats.returncode == 0 and "/position/q1/slave" in stats.stdout
+    assert stats.returncode == 0 and "/position/q1" in stats.stdout
 
 
 def test_missing_master_gives_no_error_series_and_a_note(tmp_path):
@@ -98,8 +105,8 @@ def test_missing_master_gives_no_error_series_and_a_note(tmp_path):
     run = RunSignals.from_flat(t, {"slave_q1": 0.01 * t, "line1": 0 * t})
     out = export_rrd(run, tmp_path / "x.rrd", kind="free", recording_id="r")
     temporal, static = rrd_rows(out)
-    assert temporal["/position/q1/slave"] == 1000
-    assert temporal["/error/q1"] == 0 and static["/xy/q1/samples"] == 0
+    assert temporal["/position/q1"] == 1000
+    assert temporal["/error/transmission"] == 0 and static["/xy/q1/samples"] == 0
     (doc,) = rrd_static(out, "/log/replay", "TextDocument:text")
     assert "no slave q1 and q2" in doc[0]
 
@@ -109,8 +116,8 @@ def test_comparison_puts_both_runs_under_their_labels(tmp_path):
     sim = staircase_signals(duration_s=3.0, gain=1.0)
     out = export_comparison([("bench", bench), ("sim", sim)], tmp_path / "cmp.rrd", "staircase")
     temporal, _ = rrd_rows(out)
-    assert temporal["/bench/position/q1/slave"] == 4000
-    assert temporal["/sim/position/q1/slave"] == 3000
+    assert temporal["/bench/position/q1"] == 4000
+    assert temporal["/sim/position/q1"] == 3000
     assert temporal["/bench/verdicts/motion_transmission.dead_zone"] == 2
     assert temporal["/sim/xy/q1/now"] == 150  # 3 s at 50 Hz
     b_temporal, b_static = rrd_rows(out, store="blueprint")

@@ -18,7 +18,7 @@ import rerun.blueprint as rrb
 from mrlab.kinds import KINDS, check_kind
 from mrlab.replay import entities as E
 
-BLUEPRINT_VERSION = "1"
+BLUEPRINT_VERSION = "2"
 
 
 class _Views:
@@ -39,8 +39,8 @@ class _Views:
     def pressure(self) -> rrb.TimeSeriesView:
         return self.ts("line pressures [kPa]", "pressure")
 
-    def errors(self, *axes: str) -> rrb.TimeSeriesView:
-        return self.ts("transmission error slave - master [mm]", *(f"error/{a}" for a in axes))
+    def errors(self) -> rrb.TimeSeriesView:
+        return self.ts("transmission error slave - master [mm]", E.TRANSMISSION_ERROR)
 
     def xy(self, pair: str) -> rrb.Container | rrb.View:
         ref, resp, _ = E.XY_PAIRS[pair]
@@ -78,13 +78,13 @@ def _two_columns(left: Sequence, right: Sequence, shares=(3, 2)) -> rrb.Horizont
 
 def _angulation(v: _Views) -> rrb.Container:
     return _two_columns(
-        [v.position("q1"), v.position("q2"), v.pressure(), v.errors("q1", "q2")],
+        [v.position("q1"), v.position("q2"), v.pressure(), v.errors()],
         [rrb.Horizontal(v.xy("q1"), v.xy("q2")), v.robot(), v.logs()],
     )
 
 
 def _insertion_steps(v: _Views) -> rrb.Container:
-    return _two_columns([v.position("z"), v.pressure(), v.errors("z")], [v.xy("z"), v.robot(), v.logs()])
+    return _two_columns([v.position("z"), v.pressure(), v.errors()], [v.xy("z"), v.robot(), v.logs()])
 
 
 def _insertion_force(v: _Views) -> rrb.Container:
@@ -113,7 +113,7 @@ def _angle_compensation(v: _Views) -> rrb.Container:
     return _two_columns(
         [v.ts("needle angles: IMU and FK [deg]", E.NEEDLE_ANGLE, E.NEEDLE_ANGLE_FK),
          v.ts("angle error IMU - FK [deg]", E.ANGLE_ERROR), v.position("q1"), v.position("q2"), v.states()],
-        [v.robot(), v.errors("q1", "q2"), v.logs()],
+        [v.robot(), v.errors(), v.logs()],
     )
 
 

@@ -50,8 +50,7 @@ def position(root: str, axis: str, source: str) -> str:
     return path(root, "position", axis, source)
 
 
-def error(root: str, axis: str) -> str:
-    return path(root, "error", axis)
+TRANSMISSION_ERROR = "error/transmission"  # slave - master, one column per axis
 
 
 def xy(root: str, pair: str, part: str = "") -> str:

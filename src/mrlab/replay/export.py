@@ -15,6 +15,7 @@ import numpy as np
 import rerun as rr
 
 from mrlab.kinds import check_kind
+from mrlab.replay import columns as C
 from mrlab.replay import entities as E
 from mrlab.replay.scanner import ScanFrame, ScanSummaryRow, as_float
 from mrlab.replay.series import change_index, decimate_index, line_fit, nice_ticks, resample, spread_index
@@ -30,19 +31,25 @@ class ExportOptions:
     xy_points: int = 5000
 
 
+_TIME_CACHE: dict[int, tuple[np.ndarray, rr.TimeColumn]] = {}
+
+
 def _time(t_s) -> rr.TimeColumn:
-    """Seconds as whole nanoseconds, rounded (the SDK would truncate 2.098 to 2.097999999)."""
-    ns = np.round(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64)
-    return rr.TimeColumn(E.TIMELINE, duration=ns.view("timedelta64[ns]"))
+    """The time column of `t_s`, built once per array while an export runs (most
+    entities of a run share one time base)."""
+    hit = _TIME_CACHE.get(id(t_s))
+    if hit is not None and hit[0] is t_s:
+        return hit[1]
+    col = C.time_column(t_s)
+    if isinstance(t_s, np.ndarray):
+        _TIME_CACHE[id(t_s)] = (t_s, col)  # holds the array, so its id is not reused
+    return col
 
 
 def _scalars(rec, entity: str, t_s, values: np.ndarray, names: Sequence[str], colors) -> None:
     """One entity, k series: static styling plus one send_columns of the (N, k) block."""
-    v = np.asarray(values, dtype=np.float64)
-    if v.ndim == 1:
-        v = v[:, None]
     rec.log(entity, rr.SeriesLines(names=list(names), colors=list(colors)), static=True)
-    rec.send_columns(entity, indexes=[_time(t_s)], columns=rr.Scalars.columns(scalars=v))
+    rec.send_columns(entity, indexes=[_time(t_s)], columns=C.scalars(values))
 
 
 class _Exporter:
@@ -51,39 +58,59 @@ class _Exporter:
         self.tag = f"{label} " if label else ""
         self.notes: list[str] = []
         self.p = lambda *parts: E.path(root, *parts)
+        self._t_s: dict[str, np.ndarray] = {}
 
     def sig(self, name: str):
-        return self.run.signal(name) if self.run.has(name) else None
+        """(t_s, values) of a signal, None if absent; one t_s array per topic, shared."""
+        from mrlab.schemas import registry
+
+        hit = registry().signals.get(name)
+        frame = None if hit is None else self.run.topics.get(hit[0].topic)
+        if frame is None or hit[1].name not in frame.columns:
+            return None
+        t = self._t_s.get(hit[0].topic)
+        if t is None:
+            t = self._t_s[hit[0].topic] = (frame.t_ns - self.run.t0_ns) / 1e9
+        return t, frame.columns[hit[1].name]
 
     # ------------------------------------------------------------------ time series
     def positions(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """Positions per axis and source (mm); returns axis -> (t, slave, reference) with
-        the reference = human + motor master resampled onto the slave's times: the two
-        masters' volumes add in the network (equal piston areas assumed)."""
+        """One entity per axis with a column per source (slave, human and motor master,
+        setpoint; mm), on the slave's time base (other sources resampled onto it when
+        their times differ). Returns axis -> (t, slave, reference) with the reference =
+        human + motor master: the two masters' volumes add in the network (equal piston
+        areas assumed); the error series is slave - reference."""
         pairs = {}
         for axis in E.AXES:
-            for src in E.SOURCES:
-                s = self.sig(src.prefix + axis)
-                if s is not None:
-                    _scalars(self.rec, E.position(self.root, axis, src.key), s[0], s[1] * E.MM,
-                             [f"{self.tag}{src.title} {axis} [mm]"], [src.color])
-            slave = self.sig("slave_" + axis)
-            masters = [m for m in (self.sig("master_" + axis), self.sig("motor_" + axis)) if m is not None]
-            if slave is None or not masters:
+            present = [(src, self.sig(src.prefix + axis)) for src in E.SOURCES]
+            present = [(src, s) for src, s in present if s is not None]
+            if not present:
                 continue
-            ref = sum(resample(t, v, slave[0]) for t, v in masters)
-            pairs[axis] = (slave[0], slave[1], ref)
-            _scalars(self.rec, E.error(self.root, axis), slave[0], (slave[1] - ref) * E.MM,
-                     [f"{self.tag}slave - master {axis} [mm]"], [(214, 39, 40)])
+            t = present[0][1][0]  # SOURCES lists the slave first
+            cols = [resample(st, sv, t) for _, (st, sv) in present]
+            _scalars(self.rec, E.position(self.root, axis, ""), t, np.column_stack(cols) * E.MM,
+                     [f"{self.tag}{src.title} {axis} [mm]" for src, _ in present], [src.color for src, _ in present])
+            keys = [src.key for src, _ in present]
+            masters = [cols[keys.index(k)] for k in ("master", "motor") if k in keys]
+            if keys[0] != "slave" or not masters:
+                continue
+            ref = masters[0] if len(masters) == 1 else masters[0] + masters[1]
+            pairs[axis] = (t, cols[0], ref)
+        if pairs:  # the slave axes share one topic, so one time base: one entity
+            axes = list(pairs)
+            t = pairs[axes[0]][0]
+            err = np.column_stack([resample(pairs[a][0], pairs[a][1] - pairs[a][2], t) for a in axes]) * E.MM
+            _scalars(self.rec, self.p(E.TRANSMISSION_ERROR), t, err, [f"{self.tag}slave - master {a} [mm]" for a in axes],
+                     [(214, 39, 40), (148, 103, 189), (140, 86, 75)][: len(axes)])
         return pairs
 
     def grouped(self, entity: str, names: Sequence[str], titles: Sequence[str], scale: float, colors) -> bool:
         """Signals of one topic (one time base) as one entity with k columns."""
-        present = [(n, t, c) for n, t, c in zip(names, titles, colors) if self.run.has(n)]
+        present = [(n, t, c) for n, t, c in zip(names, titles, colors) if self.sig(n) is not None]
         if not present:
             return False
-        t = self.run.signal(present[0][0])[0]
-        cols = np.column_stack([self.run.signal(n)[1] for n, _, _ in present]) * scale
+        t = self.sig(present[0][0])[0]
+        cols = np.column_stack([self.sig(n)[1] for n, _, _ in present]) * scale
         _scalars(self.rec, self.p(entity), t, cols, [self.tag + x for _, x, _ in present], [c for _, _, c in present])
         return True
 
@@ -169,8 +196,7 @@ class _Exporter:
         rec.log(xp("labels"), rr.Points2D(pos, labels=labels, radii=0.0, show_labels=True,
                                           colors=[(200, 200, 200)]), static=True)
         di = decimate_index(ts, self.options.pose_rate_hz)
-        rec.send_columns(xp("now"), indexes=[_time(ts[di])],
-                         columns=rr.Points2D.columns(positions=np.column_stack([xs[di], -ys[di]])))
+        rec.send_columns(xp("now"), indexes=[_time(ts[di])], columns=C.points(np.column_stack([xs[di], -ys[di]])))
 
     # ------------------------------------------------------------------ 3D robot
     def robot(self) -> None:
@@ -199,16 +225,15 @@ class _Exporter:
         if n == 0:
             return
         tc = [_time(poses.t_s)]
-        link_cols = rr.LineStrips3D.columns(strips=poses.links.reshape(n * k, -1, 3)).partition(np.full(n, k))
+        link_cols = C.strips3d(poses.links)
         rec.log(rp("links"), rr.LineStrips3D.from_fields(colors=[(44, 160, 44)] * k, radii=[0.0025] * k), static=True)
         rec.send_columns(rp("links"), indexes=tc, columns=link_cols)
         rec.log(rp("needle"), rr.LineStrips3D.from_fields(colors=[(230, 230, 230)], radii=[0.0012]), static=True)
-        rec.send_columns(rp("needle"), indexes=tc,
-                         columns=rr.LineStrips3D.columns(strips=poses.needle).partition(np.ones(n, dtype=np.int64)))
+        rec.send_columns(rp("needle"), indexes=tc, columns=C.strips3d(poses.needle[:, None]))
         rec.log(rp("pivot"), rr.Points3D.from_fields(colors=[(255, 127, 14)], radii=[0.004], labels=["pivot"]), static=True)
-        rec.send_columns(rp("pivot"), indexes=tc, columns=rr.Points3D.columns(positions=poses.pivot))
+        rec.send_columns(rp("pivot"), indexes=tc, columns=C.points(poses.pivot))
         rec.log(rp("tip"), rr.Points3D.from_fields(colors=[(214, 39, 40)], radii=[0.003], labels=["tip"]), static=True)
-        rec.send_columns(rp("tip"), indexes=tc, columns=rr.Points3D.columns(positions=poses.tip))
+        rec.send_columns(rp("tip"), indexes=tc, columns=C.points(poses.tip))
         target = _target_m(self.run.metadata)
         if target is not None:
             rec.log(rp("target"), rr.Points3D([target], colors=[(255, 215, 0)], radii=0.005, labels=["target"]), static=True)
@@ -346,6 +371,7 @@ def log_run(rec: rr.RecordingStream, run: RunSignals, *, root: str = "", label: 
     ex.events()
     ex.scans(*scans)
     ex.flush_notes()
+    _TIME_CACHE.clear()
     return ex.notes
 
 

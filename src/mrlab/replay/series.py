@@ -74,18 +74,22 @@ def line_fit(x: np.ndarray, y: np.ndarray) -> LineFit | None:
     if x.shape != y.shape:
         raise ValueError(f"x and y must have one shape, got {x.shape} and {y.shape}")
     ok = np.isfinite(x) & np.isfinite(y)
-    x, y = x[ok], y[ok]
+    if not ok.all():
+        x, y = x[ok], y[ok]
     if x.size < 2:
         return None
+    # sums of products, not np.dot: BLAS ddot threads stall on a busy machine (measured
+    # 15 ms vs 1 ms for 600 k samples), and numpy's pairwise sum is as accurate
     xm, ym = x.mean(), y.mean()
-    sxx = float(np.dot(x - xm, x - xm))
-    if not sxx > 1e-24 * max(1.0, float(np.dot(x, x))):
+    dx, dy = x - xm, y - ym
+    sxx = float((dx * dx).sum())
+    if not sxx > 1e-24 * max(1.0, float((x * x).sum())):
         return None
-    slope = float(np.dot(x - xm, y - ym)) / sxx
+    slope = float((dx * dy).sum()) / sxx
     intercept = float(ym - slope * xm)
-    res = y - (slope * x + intercept)
-    syy = float(np.dot(y - ym, y - ym))
-    r2 = 1.0 - float(np.dot(res, res)) / syy if syy > 0 else 1.0
+    res = dy - slope * dx
+    syy = float((dy * dy).sum())
+    r2 = 1.0 - float((res * res).sum()) / syy if syy > 0 else 1.0
     return LineFit(slope, intercept, r2, int(x.size))
 
 
