@@ -31,6 +31,8 @@ META_KEYS: dict[str, str] = {
     "simulated": "'true' when the simulator produced the run.",
     "protocol": "Protocol name the run followed (simulator or live session).",
     "baseline_run": "Run id of the unassisted baseline for comparisons (C1) or the no-robot scan (M2, M3).",
+    "angle_feedback_on_s": "Run time (s) the angle feedback (C3) was switched on, when no ctrl_angle_feedback is logged.",
+    "configuration": "Scanner runs: baseline, bedside, in_bore or actuating (M2, M3).",
 }
 
 

@@ -39,6 +39,8 @@ class RunSignals:
     t0_ns: int = 0
     events: list[dict] = field(default_factory=list)
     metadata: dict[str, str] = field(default_factory=dict)
+    # non-columnar evidence a check may need, e.g. {"scan_analysis": scan.ScanAnalysis}
+    attachments: dict[str, object] = field(default_factory=dict)
 
     def has(self, signal: str) -> bool:
         from mrlab.schemas import registry

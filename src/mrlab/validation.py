@@ -58,17 +58,12 @@ class Validator:
                 hit = cached_validation(s, run_id, spec.version, digest)
                 if hit is not None:
                     return validation_dict(hit) | {"cached": True}
-            path = self.store.local(run.mcap_path)
             meta = run_metadata(run)
             kind = run.kind if not run.kind_detected else None
             baseline_id = self._baseline_id(s, run, meta)
-        signals = load_run(path)
+        signals = self._signals(run_id)
         signals.metadata.update({k: v for k, v in meta.items() if k not in signals.metadata})
-        baseline = None
-        if baseline_id is not None:
-            with self.catalog.session() as s:
-                bpath = self.store.local(get_run(s, baseline_id).mcap_path)
-            baseline = load_run(bpath)
+        baseline = self._signals(baseline_id) if baseline_id is not None else None
         result = validate_run(signals, spec, kind=kind, baseline=baseline)
         self._write_sidecar(run_id, signals.t0_ns, result)
         with self.catalog.session() as s:
@@ -79,6 +74,23 @@ class Validator:
         if baseline_id:
             out["baseline_run"] = baseline_id
         return out
+
+    def _signals(self, run_id: str):
+        """The run's columns; a scan run also gets its image analysis attached (M1-M3)."""
+        from mrlab.store.catalog.models import Upload
+
+        with self.catalog.session() as s:
+            run = get_run(s, run_id)
+            path = self.store.local(run.mcap_path)
+            upload = s.get(Upload, run.upload_id) if run.source == "scan" and run.upload_id else None
+            meta = run_metadata(run)
+        signals = load_run(path)
+        if upload is not None:
+            from mrlab.ingest.scan import analyse_upload
+
+            signals.attachments["scan_analysis"] = analyse_upload(
+                self.store.local(upload.path), upload.filename, meta.get("configuration", "baseline"))
+        return signals
 
     @staticmethod
     def _baseline_id(s, run: Run, meta: dict[str, str]) -> str | None:

@@ -99,3 +99,24 @@ def test_truncated_and_non_mr_dicom_are_refused(client, tokens):
     r = post(client, tokens["rig"], ct, "CT_small.dcm", configuration="baseline")
     assert r.status_code == 422 and "MR" in r.json()["detail"]
     assert client.get("/api/v1/runs", headers=tokens["reader"]).json()["total"] == 0
+
+
+def test_scan_runs_are_validated_against_m1_m2_m3(client, tokens, need_shared):
+    base = post(client, tokens["rig"], zip_of(ge_pair()), "baseline.zip", configuration="baseline").json()["run"]
+    vb = client.post(f"/api/v1/runs/{base['id']}/validate", headers=tokens["rig"]).json()
+    ids = {v["check_id"]: v for v in vb["verdicts"]}
+    assert vb["kind"] == "mr_scan"
+    assert all(k.startswith("scan.protocol.") for k in ids)  # the baseline is only checked against M1
+    assert ids["scan.protocol.tr_s.baseline"]["status"] == "fail"  # hazen's phantom: TR 1000 ms, M1 says 500
+    assert ids["scan.protocol.tr_s.baseline"]["spec_ids"] == ["M1"]
+
+    noisy = post(client, tokens["rig"], zip_of(ge_pair(snr_factor=0.9)), "in_bore.zip", configuration="in_bore",
+                 baseline_run=base["id"]).json()["run"]
+    v = client.post(f"/api/v1/runs/{noisy['id']}/validate", headers=tokens["rig"]).json()
+    ids = {x["check_id"]: x for x in v["verdicts"]}
+    snr = ids["scan.snr_change.in_bore"]
+    assert snr["spec_ids"] == ["M2"] and snr["status"] == "fail"  # -10 % against a 0.59 % limit
+    assert snr["value"] == pytest.approx(-10.0, abs=2.0) and snr["threshold"] == pytest.approx(0.59)
+    dist = ids["scan.distortion_sagittal.in_bore"]
+    assert dist["spec_ids"] == ["M3"] and dist["status"] == "pass"  # added noise moves no edges
+    assert v["baseline_run"] == base["id"]

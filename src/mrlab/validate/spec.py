@@ -30,6 +30,9 @@ def specs_dir() -> Path:
     return Path(os.environ.get("MRLAB_SPECS_DIR", Path(__file__).resolve().parents[3] / "specs"))
 
 
+IMAGE_KINDS = frozenset({"mr_scan"})
+
+
 @dataclass(frozen=True)
 class Rule:
     """Pass criterion of one verdict. Accepted: value >= lo - tolerance (min),
@@ -58,8 +61,9 @@ class Rule:
 
 @dataclass(frozen=True)
 class Group:
-    """One check function's configuration: the kinds it applies to ("*" = every kind),
-    its analysis parameters and the rules of the verdicts it emits."""
+    """One check function's configuration: the kinds it applies to ("*" = every kind of
+    sample run; scan runs, which hold images and no sample streams, only by name), its
+    analysis parameters and the rules of the verdicts it emits."""
 
     name: str
     kinds: tuple[str, ...]
@@ -67,7 +71,7 @@ class Group:
     rules: dict[str, Rule]  # verdict name -> rule
 
     def applies_to(self, kind: str) -> bool:
-        return "*" in self.kinds or kind in self.kinds
+        return kind in self.kinds or ("*" in self.kinds and kind not in IMAGE_KINDS)
 
     def param(self, key: str) -> Any:
         try:

@@ -11,6 +11,7 @@ from mrlab.validate.checks import (
     integrity,
     kinematic,
     motion,
+    mr,
     penetration,
     tracking,
 )
@@ -28,6 +29,7 @@ CHECKS: dict[str, CheckDef] = {
     "kinematics": kinematic.KINEMATIC,
     "limits": kinematic.LIMITS,
     "integrity": integrity.CHECK,
+    "mr_image_quality": mr.CHECK,
 }
 
 __all__ = ["CHECKS", "CheckDef", "Context"]
