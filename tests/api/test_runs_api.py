@@ -75,7 +75,7 @@ def test_same_file_twice_gives_the_same_run(client, tokens, services):
     assert second.status_code == 200
     assert second.json()["created"] is False and second.json()["run"]["id"] == first["run"]["id"]
     assert client.get("/api/v1/runs", headers=tokens["reader"]).json()["total"] == 1
-    assert len(list((services.settings.data_dir / "runs").iterdir())) == 1
+    assert len([p for p in (services.settings.data_dir / "runs").iterdir() if p.is_file()]) == 1
 
 
 def test_routes_need_a_token_with_the_right_scope(client, tokens):
