@@ -31,25 +31,10 @@ class ExportOptions:
     xy_points: int = 5000
 
 
-_TIME_CACHE: dict[int, tuple[np.ndarray, rr.TimeColumn]] = {}
-
-
-def _time(t_s) -> rr.TimeColumn:
-    """The time column of `t_s`, built once per array while an export runs (most
-    entities of a run share one time base)."""
-    hit = _TIME_CACHE.get(id(t_s))
-    if hit is not None and hit[0] is t_s:
-        return hit[1]
-    col = C.time_column(t_s)
-    if isinstance(t_s, np.ndarray):
-        _TIME_CACHE[id(t_s)] = (t_s, col)  # holds the array, so its id is not reused
-    return col
-
-
-def _scalars(rec, entity: str, t_s, values: np.ndarray, names: Sequence[str], colors) -> None:
+def _scalars(rec, entity: str, time: rr.TimeColumn, values: np.ndarray, names: Sequence[str], colors) -> None:
     """One entity, k series: static styling plus one send_columns of the (N, k) block."""
     rec.log(entity, rr.SeriesLines(names=list(names), colors=list(colors)), static=True)
-    rec.send_columns(entity, indexes=[_time(t_s)], columns=C.scalars(values))
+    rec.send_columns(entity, indexes=[time], columns=C.scalars(values))
     if len(values) >= 100_000:
         rec.flush()  # hand the block to the file sink now: peak RSS 560 instead of 690 MB (10 min, 1 kHz)
 
@@ -61,6 +46,18 @@ class _Exporter:
         self.notes: list[str] = []
         self.p = lambda *parts: E.path(root, *parts)
         self._t_s: dict[str, np.ndarray] = {}
+        self._time_cols: dict[int, tuple[np.ndarray, rr.TimeColumn]] = {}
+
+    def time(self, t_s) -> rr.TimeColumn:
+        """The time column of `t_s`, built once per array (most entities of a run share
+        one time base); the cache holds the array, so its id cannot be reused."""
+        hit = self._time_cols.get(id(t_s))
+        if hit is not None and hit[0] is t_s:
+            return hit[1]
+        col = C.time_column(t_s)
+        if isinstance(t_s, np.ndarray):
+            self._time_cols[id(t_s)] = (t_s, col)
+        return col
 
     def sig(self, name: str):
         """(t_s, values) of a signal, None if absent; one t_s array per topic, shared."""
@@ -90,7 +87,7 @@ class _Exporter:
                 continue
             t = present[0][1][0]  # SOURCES lists the slave first
             cols = [resample(st, sv, t) for _, (st, sv) in present]
-            _scalars(self.rec, E.position(self.root, axis, ""), t, np.column_stack(cols) * E.MM,
+            _scalars(self.rec, E.position(self.root, axis, ""), self.time(t), np.column_stack(cols) * E.MM,
                      [f"{self.tag}{src.title} {axis} [mm]" for src, _ in present], [src.color for src, _ in present])
             keys = [src.key for src, _ in present]
             masters = [cols[keys.index(k)] for k in ("master", "motor") if k in keys]
@@ -102,7 +99,7 @@ class _Exporter:
             axes = list(pairs)
             t = pairs[axes[0]][0]
             err = np.column_stack([resample(pairs[a][0], pairs[a][1] - pairs[a][2], t) for a in axes]) * E.MM
-            _scalars(self.rec, self.p(E.TRANSMISSION_ERROR), t, err, [f"{self.tag}slave - master {a} [mm]" for a in axes],
+            _scalars(self.rec, self.p(E.TRANSMISSION_ERROR), self.time(t), err, [f"{self.tag}slave - master {a} [mm]" for a in axes],
                      [(214, 39, 40), (148, 103, 189), (140, 86, 75)][: len(axes)])
         return pairs
 
@@ -113,7 +110,7 @@ class _Exporter:
             return False
         t = self.sig(present[0][0])[0]
         cols = np.column_stack([self.sig(n)[1] for n, _, _ in present]) * scale
-        _scalars(self.rec, self.p(entity), t, cols, [self.tag + x for _, x, _ in present], [c for _, _, c in present])
+        _scalars(self.rec, self.p(entity), self.time(t), cols, [self.tag + x for _, x, _ in present], [c for _, _, c in present])
         return True
 
     def lines_and_needle(self) -> None:
@@ -143,7 +140,7 @@ class _Exporter:
             t, v = s
             idx = change_index(np.nan_to_num(v, nan=-1.0))
             states = [fmt(x) if x >= 0 else None for x in np.nan_to_num(v[idx], nan=-1.0)]
-            self.rec.send_columns(self.p(E.CONTROLLER, leaf), indexes=[_time(t[idx])],
+            self.rec.send_columns(self.p(E.CONTROLLER, leaf), indexes=[self.time(t[idx])],
                                   columns=_state_columns(states))
 
     # ------------------------------------------------------------------ XY panels
@@ -198,7 +195,7 @@ class _Exporter:
         rec.log(xp("labels"), rr.Points2D(pos, labels=labels, radii=0.0, show_labels=True,
                                           colors=[(200, 200, 200)]), static=True)
         di = decimate_index(ts, self.options.pose_rate_hz)
-        rec.send_columns(xp("now"), indexes=[_time(ts[di])], columns=C.points(np.column_stack([xs[di], -ys[di]])))
+        rec.send_columns(xp("now"), indexes=[self.time(ts[di])], columns=C.points(np.column_stack([xs[di], -ys[di]])))
 
     # ------------------------------------------------------------------ 3D robot
     def robot(self) -> None:
@@ -226,7 +223,7 @@ class _Exporter:
         n, k = poses.links.shape[:2]
         if n == 0:
             return
-        tc = [_time(poses.t_s)]
+        tc = [self.time(poses.t_s)]
         link_cols = C.strips3d(poses.links)
         rec.log(rp("links"), rr.LineStrips3D.from_fields(colors=[(44, 160, 44)] * k, radii=[0.0025] * k), static=True)
         rec.send_columns(rp("links"), indexes=tc, columns=link_cols)
@@ -246,10 +243,10 @@ class _Exporter:
     def _angle_error(self, poses, imu_t, imu_p) -> None:
         """IMU needle angles against the FK angles of the posed slave (C3/C4 error)."""
         fk = np.column_stack([poses.theta_rad, poses.phi_rad]) * E.DEG
-        _scalars(self.rec, self.p(E.NEEDLE_ANGLE_FK), poses.t_s, fk, [f"{self.tag}FK theta [deg]", f"{self.tag}FK phi [deg]"],
+        _scalars(self.rec, self.p(E.NEEDLE_ANGLE_FK), self.time(poses.t_s), fk, [f"{self.tag}FK theta [deg]", f"{self.tag}FK phi [deg]"],
                  [(31, 119, 180), (255, 127, 14)])
         meas = np.column_stack([resample(imu_t[0], imu_t[1], poses.t_s), resample(imu_p[0], imu_p[1], poses.t_s)]) * E.DEG
-        _scalars(self.rec, self.p(E.ANGLE_ERROR), poses.t_s, meas - fk,
+        _scalars(self.rec, self.p(E.ANGLE_ERROR), self.time(poses.t_s), meas - fk,
                  [f"{self.tag}IMU - FK theta [deg]", f"{self.tag}IMU - FK phi [deg]"], [(31, 119, 180), (255, 127, 14)])
 
     # ------------------------------------------------------------------ events, verdicts
@@ -260,7 +257,7 @@ class _Exporter:
             level = {"error": "ERROR", "warning": "WARN", "warn": "WARN"}
             texts = [f"[{e.get('kind', '')}] {e.get('source', '')}: {e.get('text', '')}" +
                      (f" ({as_float(e.get('duration_s')):.3g} s)" if as_float(e.get("duration_s")) > 0 else "") for e in ev]
-            self.rec.send_columns(self.p(E.EVENTS), indexes=[_time([(e["t_ns"] - t0) / 1e9 for e in ev])],
+            self.rec.send_columns(self.p(E.EVENTS), indexes=[self.time([(e["t_ns"] - t0) / 1e9 for e in ev])],
                                   columns=rr.TextLog.columns(text=texts, level=[level.get(str(e.get("severity", "")).lower(), "INFO") for e in ev]))
         verdicts = [e for e in self.run.events if e.get("topic") == "/validation/verdicts"]
         if verdicts:
@@ -286,13 +283,13 @@ class _Exporter:
             rows.append((a, text, {"pass": "INFO", "fail": "ERROR"}.get(status, "WARN")))
             lanes.setdefault(str(v.get("check_id", "unknown")), []).append((a, b, status))
         rows.sort(key=lambda r: r[0])
-        self.rec.send_columns(self.p(E.VERDICT_LOG), indexes=[_time([r[0] for r in rows])],
+        self.rec.send_columns(self.p(E.VERDICT_LOG), indexes=[self.time([r[0] for r in rows])],
                               columns=rr.TextLog.columns(text=[r[1] for r in rows], level=[r[2] for r in rows]))
         for check, windows in lanes.items():
             entity = self.p(E.VERDICT_WINDOWS, rr.escape_entity_path_part(check))
             self.rec.log(entity, rr.StateConfiguration(values=list(E.STATUS_COLORS), colors=np.array(list(E.STATUS_COLORS.values()), dtype=np.uint32)), static=True)
             times, states = _lane(windows)
-            self.rec.send_columns(entity, indexes=[_time(times)], columns=_state_columns(states))
+            self.rec.send_columns(entity, indexes=[self.time(times)], columns=_state_columns(states))
 
     # ------------------------------------------------------------------ MR images
     def scans(self, frames: Sequence[ScanFrame], summaries: Sequence[ScanSummaryRow]) -> None:
@@ -312,12 +309,12 @@ class _Exporter:
         if summaries:
             t = [s.t_s for s in summaries]
             snr = np.array([[as_float(s.fields.get("snr")), as_float(s.fields.get("snr_normalised"))] for s in summaries])
-            _scalars(rec, self.p(E.SCANNER, "snr"), t, snr, [self.tag + "SNR", self.tag + "SNR normalised"], [(31, 119, 180), (255, 127, 14)])
+            _scalars(rec, self.p(E.SCANNER, "snr"), self.time(t), snr, [self.tag + "SNR", self.tag + "SNR normalised"], [(31, 119, 180), (255, 127, 14)])
             texts = [f"{s.fields.get('configuration', '?')} ({s.fields.get('method', '?')}): SNR {as_float(s.fields.get('snr')):.1f}, "
                      f"change {as_float(s.fields.get('snr_change_pct')):.2f} %, distortion sagittal "
                      f"{as_float(s.fields.get('distortion_sagittal_pct')):.2f} % axial {as_float(s.fields.get('distortion_axial_pct')):.2f} %"
                      for s in summaries]
-            rec.send_columns(self.p(E.SCANNER, "summary"), indexes=[_time(t)],
+            rec.send_columns(self.p(E.SCANNER, "summary"), indexes=[self.time(t)],
                              columns=rr.TextLog.columns(text=texts, level=["INFO"] * len(texts)))
 
     def flush_notes(self) -> None:
@@ -373,7 +370,6 @@ def log_run(rec: rr.RecordingStream, run: RunSignals, *, root: str = "", label: 
     ex.events()
     ex.scans(*scans)
     ex.flush_notes()
-    _TIME_CACHE.clear()
     return ex.notes
 
 
