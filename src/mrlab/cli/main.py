@@ -17,6 +17,8 @@ COMMAND_MODULES: list[str] = [
     "mrlab.cli.simulate",
     "mrlab.cli.workspace",
     "mrlab.cli.nightly",
+    "mrlab.cli.replay",
+    "mrlab.cli.session",
 ]
 
 
