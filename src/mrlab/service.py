@@ -3,6 +3,8 @@ Settings. Shared by the REST app and the CLI so both take the same code path."""
 
 from __future__ import annotations
 
+import functools
+
 import json
 import logging
 import os
@@ -44,6 +46,13 @@ class Services:
         self.post_ingest: list[Callable[[str], None]] = []
         if settings.auto_validate:
             self.post_ingest.append(self.auto_validate)
+
+    @functools.cached_property
+    def ticket_key(self) -> bytes:
+        """The key signing viewer tickets (mrlab.api.tickets)."""
+        from mrlab.api.tickets import load_key
+
+        return load_key(self.settings.secret_key, self.settings.data_dir)
 
     # -- life cycle --------------------------------------------------------------
 

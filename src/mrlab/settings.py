@@ -25,11 +25,18 @@ class Settings(BaseSettings):
     max_upload_bytes: int = 2 * 1024**3
     background_ingest_bytes: int = 64 * 1024**2
     adapter: str = "sim"
+    secret_key: str | None = Field(default=None, repr=False, description=(
+        "Key that signs short-lived viewer tickets; default a random key kept in data_dir/secret.key. "
+        "Set the same value on every host that serves one catalog."))
     spec_version: str | None = None
     config_file: Path | None = None
     auto_validate: bool = True
     scheduler: bool = Field(default=False, description="Run the nightly report in the service.")
     scheduler_at: str = Field(default="02:00", pattern=r"^([01]\d|2[0-3]):[0-5]\d$", description="UTC time of the nightly report.")
+    nightly_executor: str = Field(
+        default="local", pattern=r"^(local|inprocess|dask-local|dask://\S+:\d{1,5})$",
+        description="Where nightly validations run: local (process pool), inprocess, dask-local (a Dask "
+                    "LocalCluster per run) or dask://host:port (an existing Dask scheduler).")
 
     @field_validator("port")
     @classmethod

@@ -18,14 +18,17 @@ def test_exported_openapi_is_current(tmp_path):
 
 
 def test_every_route_except_health_is_guarded(client):
-    app = client.app
-    for route in app.routes:
-        path = getattr(route, "path", "")
-        methods = getattr(route, "methods", None) or set()
-        if not path.startswith("/api/") or "{" in path and "GET" not in methods and "POST" not in methods:
+    import re
+
+    paths = client.app.openapi()["paths"]
+    checked = []
+    for path, ops in paths.items():
+        if path == "/health":
             continue
-        for method in methods - {"HEAD", "OPTIONS"}:
-            url = path.replace("{run_id}", "run_x").replace("{job_id}", "job_x").replace("{token_id}", "t").replace(
-                "{topic}", "a/b").replace("{session_id}", "s").replace("{date}", "2026-01-01")
-            r = client.request(method, url)
-            assert r.status_code == 401, (method, path, r.status_code)
+        url = re.sub(r"\{topic\}", "a/b", re.sub(r"\{date\}", "2026-01-01", path))
+        url = re.sub(r"\{[a-z_]+\}", "x1", url)
+        for method in ops:
+            r = client.request(method.upper(), url)
+            assert r.status_code == 401, (method, path, r.status_code, r.text[:200])
+            checked.append((method, path))
+    assert len(checked) >= 25 and ("get", "/viewer/assets/{name}") in checked

@@ -49,7 +49,7 @@ class StaticServer:
 
 def screenshot(url: str, *, wait_js: str | None, settle_s: float, width: int = 1400, height: int = 900,
                timeout_s: float = 60.0, until=None) -> tuple[bytes, list[dict], bool]:
-    """(PNG bytes, network requests [{url, type}], whether `wait_js` became true). With
+    """(PNG bytes, network requests [{url, type, status}], whether `wait_js` became true). With
     `until(png) -> bool`, screenshots repeat after `settle_s` until it holds or time runs out."""
     import websockets
 
@@ -95,7 +95,12 @@ async def _drive(websockets, page: str, url: str, wait_js, settle_s, width, heig
                 msg = json.loads(await ws.recv())
                 if msg.get("method") == "Network.requestWillBeSent":
                     p = msg["params"]
-                    requests.append({"url": p["request"]["url"], "type": p.get("type", "")})
+                    requests.append({"url": p["request"]["url"], "type": p.get("type", ""), "id": p.get("requestId")})
+                elif msg.get("method") == "Network.responseReceived":
+                    p = msg["params"]
+                    for r in requests:
+                        if r.get("id") == p.get("requestId"):
+                            r["status"] = p["response"]["status"]
                 if msg.get("id") == my:
                     return msg.get("result", {})
 

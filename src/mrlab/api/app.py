@@ -9,7 +9,7 @@ from fastapi import FastAPI
 
 from mrlab import __version__
 from mrlab.api import problems
-from mrlab.api.routes import health, jobs, reports, runs, sessions, simulations, tokens, validation
+from mrlab.api.routes import health, jobs, replay, reports, runs, sessions, simulations, tokens, validation
 from mrlab.service import Services
 from mrlab.settings import Settings, get_settings
 
@@ -18,7 +18,8 @@ log = logging.getLogger(__name__)
 DESCRIPTION = """Lab data system of the MR-safe hydrostatic master-slave needle robot.
 
 Every route except `/health` needs `Authorization: Bearer <token>`; tokens carry scopes
-read, upload, drive, admin (admin holds all). Errors are RFC 9457 problem details.
+read, upload, drive, admin (admin holds all). Browser pages (the run viewer, reports) take
+`?token=` once and keep it in an HttpOnly cookie that only GET requests honour. Errors are RFC 9457 problem details.
 Units are SI (m, s, Pa, N, rad) unless a field name says otherwise."""
 
 
@@ -52,6 +53,6 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
     app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.services = services
     problems.install(app)
-    for module in (health, runs, validation, simulations, sessions, reports, jobs, tokens):
+    for module in (health, runs, replay, validation, simulations, sessions, reports, jobs, tokens):
         app.include_router(module.router)
     return app

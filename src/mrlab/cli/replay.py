@@ -73,7 +73,9 @@ def replay(args) -> int:
     else:
         from mrlab.settings import get_settings
 
-        out = cached_rrd(run_id, mcap, kind, get_settings().data_dir / "cache" / "rrd")
+        sidecar = mcap.with_name(mcap.name.removesuffix(".mcap") + ".verdicts.mcap")
+        out = cached_rrd(run_id, mcap, kind, get_settings().data_dir / "cache" / "rrd",
+                         verdicts_path=sidecar if sidecar.is_file() else None)
     if args.rrd:
         print(out)
         return 0

@@ -21,10 +21,31 @@ from mrlab.replay.export import ExportOptions, export_rrd
 _RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
 
-def cache_key(run_id: str, mcap_path: Path, kind: str, options: ExportOptions = ExportOptions()) -> str:
-    st = Path(mcap_path).stat()
-    ident = "|".join(map(str, (run_id, kind, BLUEPRINT_VERSION, rr.__version__, options, st.st_size, st.st_mtime_ns)))
+def _stamp(path: Path | None) -> tuple:
+    """(size, mtime) of a file, or () when there is none: part of the cache key."""
+    if path is None or not Path(path).is_file():
+        return ()
+    st = Path(path).stat()
+    return (st.st_size, st.st_mtime_ns)
+
+
+def cache_key(run_id: str, mcap_path: Path, kind: str, options: ExportOptions = ExportOptions(),
+              verdicts_path: Path | None = None) -> str:
+    ident = "|".join(map(str, (run_id, kind, BLUEPRINT_VERSION, rr.__version__, options,
+                               _stamp(mcap_path), _stamp(verdicts_path))))
     return hashlib.sha256(ident.encode()).hexdigest()[:16]
+
+
+def _load(mcap_path: Path, verdicts_path: Path | None):
+    """The run's signals with the verdicts of its latest validation (sidecar MCAP) merged
+    into its events, so the dashboard shows them at their windows."""
+    from mrlab.store.runfile import load_run
+
+    run = load_run(mcap_path)
+    if verdicts_path is not None and Path(verdicts_path).is_file():
+        extra = [e for e in load_run(verdicts_path).events if e.get("topic") == "/validation/verdicts"]
+        run.events = [e for e in run.events if e.get("topic") != "/validation/verdicts"] + extra
+    return run
 
 
 @contextlib.contextmanager
@@ -37,10 +58,12 @@ def _locked(lock_path: Path) -> Iterator[None]:
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
-def cached_rrd(run_id: str, mcap_path, kind: str, cache_dir, *, options: ExportOptions = ExportOptions()) -> Path:
-    """The run's `.rrd` with the dashboard of `kind`, exported on first request and
-    reused until the MCAP, the blueprint version or rerun-sdk changes. One process
-    exports at a time per run (file lock); others wait and reuse its file."""
+def cached_rrd(run_id: str, mcap_path, kind: str, cache_dir, *, options: ExportOptions = ExportOptions(),
+               verdicts_path=None) -> Path:
+    """The run's `.rrd` with the dashboard of `kind` (and the verdicts of `verdicts_path`,
+    the validation sidecar, if given), exported on first request and reused until the
+    MCAP, the verdicts, the blueprint version or rerun-sdk changes. One process exports
+    at a time per run (file lock); others wait and reuse its file."""
     if not _RUN_ID.match(run_id or ""):
         raise ValueError(f"run_id must be 1-64 letters, digits, '-' or '_', got {run_id!r}")
     check_kind(kind)
@@ -49,7 +72,7 @@ def cached_rrd(run_id: str, mcap_path, kind: str, cache_dir, *, options: ExportO
         raise NotFound(f"run {run_id} has no MCAP file at {mcap_path}")
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
-    key = cache_key(run_id, mcap_path, kind, options)
+    key = cache_key(run_id, mcap_path, kind, options, verdicts_path)
     out = cache_dir / f"{run_id}.{kind}.bp{BLUEPRINT_VERSION}.{key}.rrd"
     if out.is_file():
         return out
@@ -57,13 +80,37 @@ def cached_rrd(run_id: str, mcap_path, kind: str, cache_dir, *, options: ExportO
         if out.is_file():
             return out
         from mrlab.replay.scanner import read_scans
-        from mrlab.store.runfile import load_run
 
-        run = load_run(mcap_path)
+        run = _load(mcap_path, verdicts_path)
         scans = read_scans(mcap_path, run.t0_ns)
         export_rrd(run, out, kind=kind, recording_id=f"run-{run_id}", blueprint_version=BLUEPRINT_VERSION,
                    scans=scans, options=options)
         for old in cache_dir.glob(f"{run_id}.*.rrd"):
             if old != out and old.name.split(".")[0] == run_id:
                 old.unlink(missing_ok=True)
+    return out
+
+
+def cached_comparison(runs: list[tuple[str, Path, Path | None]], kind: str, cache_dir, *,
+                      options: ExportOptions = ExportOptions()) -> Path:
+    """Several runs (label, MCAP, verdicts sidecar) in one recording with the dashboard of
+    `kind`, cached like `cached_rrd` under the key of all of them."""
+    from mrlab.replay.export import export_comparison
+
+    check_kind(kind)
+    for label, mcap_path, _ in runs:
+        if not _RUN_ID.match(label or ""):
+            raise ValueError(f"label must be 1-64 letters, digits, '-' or '_', got {label!r}")
+        if not Path(mcap_path).is_file():
+            raise NotFound(f"run {label} has no MCAP file at {mcap_path}")
+    cache_dir = Path(cache_dir)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    key = hashlib.sha256("|".join(cache_key(lab, Path(m), kind, options, v) for lab, m, v in runs).encode()).hexdigest()[:16]
+    name = "-vs-".join(lab for lab, _, _ in runs)
+    out = cache_dir / f"cmp.{name}.{kind}.bp{BLUEPRINT_VERSION}.{key}.rrd"
+    if out.is_file():
+        return out
+    with _locked(cache_dir / f".cmp.{name}.lock"):
+        if not out.is_file():
+            export_comparison([(lab, _load(Path(m), v)) for lab, m, v in runs], out, kind, options=options)
     return out

@@ -7,11 +7,11 @@ from datetime import datetime, timezone
 from typing import Literal
 
 from fastapi import APIRouter, Query, status
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, RedirectResponse, Response
 from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 
-from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
+from mrlab.api.deps import PageToken, ReadToken, ServicesDep, UploadToken
 from mrlab.errors import InvalidRequest
 from mrlab.report import DriftRule, NightlyOptions, get_report, list_reports, report_file, report_summary, run_nightly
 from mrlab.report.render import MEDIA_TYPES
@@ -107,9 +107,12 @@ def index(services: ServicesDep, _: ReadToken, limit: int = Query(100, ge=1, le=
 
 @router.get("/{date}", response_class=FileResponse,
             responses={200: {"content": {"text/html": {}, "application/json": {}, "application/xml": {}}}})
-def show(services: ServicesDep, _: ReadToken, date: str,
-         format: Literal["html", "json", "junit"] = Query("html")) -> FileResponse:
-    """The stored report of `date`: self-contained HTML, JSON, or JUnit XML."""
+def show(services: ServicesDep, auth: PageToken, date: str,
+         format: Literal["html", "json", "junit"] = Query("html")) -> Response:
+    """The stored report of `date`: self-contained HTML, JSON, or JUnit XML. In a
+    browser, open it once with `?token=...`: the token is kept in an HttpOnly cookie."""
+    if isinstance(auth, RedirectResponse):
+        return auth
     path = report_file(services, date, format)
     return FileResponse(path, media_type=MEDIA_TYPES[format], filename=path.name if format != "html" else None,
                         content_disposition_type="inline")

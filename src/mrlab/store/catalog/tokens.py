@@ -92,6 +92,15 @@ def authenticate(catalog: Catalog, authorization: str | None) -> Token:
         return row
 
 
+def live_token(catalog: Catalog, token_id: str) -> Token:
+    """The token row of `token_id` if it exists and is not revoked, else Unauthorized."""
+    with catalog.session() as s:
+        row = s.get(Token, token_id)
+        if row is None or row.revoked_at is not None:
+            raise Unauthorized("unknown or revoked token")
+        return row
+
+
 def require(token: Token, scope: str) -> None:
     """Forbidden unless the token holds `scope` (admin holds all)."""
     held = token.scopes.split(",")

@@ -1,0 +1,62 @@
+"""Short-lived signed tickets: a page authorises its own sub-requests (the web viewer's
+fetch of a recording, which carries neither header nor cookie) without putting the
+bearer token in a URL. A ticket names the token that asked, what it opens and when it
+expires, signed with the service's key (HMAC-SHA256)."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import hmac
+import os
+import secrets
+import time
+from pathlib import Path
+
+from mrlab.errors import Unauthorized
+
+TICKET_TTL_S = 3600.0
+
+
+def load_key(secret_key: str | None, data_dir: Path) -> bytes:
+    """The configured key, else a random one kept (mode 0600) in `data_dir/secret.key`."""
+    if secret_key:
+        return secret_key.encode()
+    path = Path(data_dir) / "secret.key"
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".secret.key.{os.getpid()}")
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(secrets.token_urlsafe(32))
+        try:
+            os.link(tmp, path)  # first writer wins; others read its key
+        except FileExistsError:
+            pass
+        finally:
+            tmp.unlink()
+    return path.read_text().strip().encode()
+
+
+def _sign(key: bytes, payload: str) -> str:
+    mac = hmac.new(key, payload.encode(), hashlib.sha256).digest()[:18]
+    return base64.urlsafe_b64encode(mac).decode()
+
+
+def issue(key: bytes, token_id: str, resource: str, *, ttl_s: float = TICKET_TTL_S, now_s: float | None = None) -> str:
+    """A ticket for `resource` on behalf of `token_id`, valid for `ttl_s`."""
+    expires = int((time.time() if now_s is None else now_s) + ttl_s)
+    return f"{token_id}.{expires}.{_sign(key, f'{token_id}|{expires}|{resource}')}"
+
+
+def check(key: bytes, ticket: str, resource: str, *, now_s: float | None = None) -> str:
+    """The token id of a valid ticket for `resource`; Unauthorized otherwise."""
+    parts = ticket.split(".")
+    if len(parts) != 3 or not parts[1].isdigit():
+        raise Unauthorized("malformed ticket: open the viewer page again")
+    token_id, expires, mac = parts
+    if not hmac.compare_digest(mac, _sign(key, f"{token_id}|{expires}|{resource}")):
+        raise Unauthorized("ticket does not match this recording: open the viewer page again")
+    if int(expires) < (time.time() if now_s is None else now_s):
+        raise Unauthorized("ticket expired: reload the viewer page")
+    return token_id
