@@ -52,9 +52,15 @@ def _kind(args, mcap: Path) -> str:
     return kind if kind in KINDS else "free"
 
 
+def _sidecar(mcap: Path) -> Path | None:
+    """The run's verdicts sidecar (`<id>.verdicts.mcap`) if it was validated."""
+    side = mcap.with_name(mcap.name.removesuffix(".mcap") + ".verdicts.mcap")
+    return side if side.is_file() else None
+
+
 def replay(args) -> int:
     from mrlab.replay import cached_rrd, export_comparison
-    from mrlab.store.runfile import load_run
+    from mrlab.replay.cache import load_with_verdicts
 
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     run_id, mcap = _resolve(args.run)
@@ -63,19 +69,18 @@ def replay(args) -> int:
         other_id, other = _resolve(args.compare)
         labels = args.labels or [run_id, other_id if other_id != run_id else other_id + "_b"]
         out = args.rrd or Path(tempfile.mkdtemp(prefix="mrlab-replay-")) / f"{labels[0]}-vs-{labels[1]}.rrd"
-        export_comparison([(labels[0], load_run(mcap)), (labels[1], load_run(other))], out, kind)
+        export_comparison([(labels[0], load_with_verdicts(mcap, _sidecar(mcap))),
+                           (labels[1], load_with_verdicts(other, _sidecar(other)))], out, kind)
     elif args.rrd:
         from mrlab.replay import export_rrd
         from mrlab.replay.scanner import read_scans
 
-        run = load_run(mcap)
+        run = load_with_verdicts(mcap, _sidecar(mcap))
         out = export_rrd(run, args.rrd, kind=kind, recording_id=f"run-{run_id}", scans=read_scans(mcap, run.t0_ns))
     else:
         from mrlab.settings import get_settings
 
-        sidecar = mcap.with_name(mcap.name.removesuffix(".mcap") + ".verdicts.mcap")
-        out = cached_rrd(run_id, mcap, kind, get_settings().data_dir / "cache" / "rrd",
-                         verdicts_path=sidecar if sidecar.is_file() else None)
+        out = cached_rrd(run_id, mcap, kind, get_settings().data_dir / "cache" / "rrd", verdicts_path=_sidecar(mcap))
     if args.rrd:
         print(out)
         return 0

@@ -36,7 +36,7 @@ def cache_key(run_id: str, mcap_path: Path, kind: str, options: ExportOptions = 
     return hashlib.sha256(ident.encode()).hexdigest()[:16]
 
 
-def _load(mcap_path: Path, verdicts_path: Path | None):
+def load_with_verdicts(mcap_path: Path, verdicts_path: Path | None):
     """The run's signals with the verdicts of its latest validation (sidecar MCAP) merged
     into its events, so the dashboard shows them at their windows."""
     from mrlab.store.runfile import load_run
@@ -81,7 +81,7 @@ def cached_rrd(run_id: str, mcap_path, kind: str, cache_dir, *, options: ExportO
             return out
         from mrlab.replay.scanner import read_scans
 
-        run = _load(mcap_path, verdicts_path)
+        run = load_with_verdicts(mcap_path, verdicts_path)
         scans = read_scans(mcap_path, run.t0_ns)
         export_rrd(run, out, kind=kind, recording_id=f"run-{run_id}", blueprint_version=BLUEPRINT_VERSION,
                    scans=scans, options=options)
@@ -112,5 +112,5 @@ def cached_comparison(runs: list[tuple[str, Path, Path | None]], kind: str, cach
         return out
     with _locked(cache_dir / f".cmp.{name}.lock"):
         if not out.is_file():
-            export_comparison([(lab, _load(Path(m), v)) for lab, m, v in runs], out, kind, options=options)
+            export_comparison([(lab, load_with_verdicts(Path(m), v)) for lab, m, v in runs], out, kind, options=options)
     return out
