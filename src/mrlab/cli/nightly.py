@@ -1,4 +1,4 @@
-"""`mrlab nightly [--since DATE] [--out DIR] [--format html,json,junit] [--workers N]`:
+"""`mrlab nightly [--since DATE] [--out DIR] [--format html,json,junit] [--workers N] [--executor E]`:
 validate new and stale runs, write the night's report; exit 1 on a regression (or a run
 that could not be validated), 0 otherwise."""
 
@@ -31,6 +31,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spec", help="spec version (default: configured, else latest)")
     p.add_argument("--workers", type=int, default=None,
                    help="validation processes (default: one per CPU; 1 = in this process)")
+    p.add_argument("--executor", default=None,
+                   help="where validations run: local (process pool), inprocess, dask-local (a Dask LocalCluster "
+                        "of --workers processes) or dask://host:port (an existing Dask scheduler); "
+                        "default MRLAB_NIGHTLY_EXECUTOR, else local")
     p.add_argument("--drift", type=float, default=0.25,
                    help="flag a key metric moved more than this fraction from its trailing median (default 0.25)")
     p.add_argument("--trailing", type=int, default=5, help="runs in the trailing median (default 5)")
@@ -47,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     opts = NightlyOptions(
         date=args.date, since=args.since, formats=args.format, workers=args.workers, spec_version=args.spec,
         drift=DriftRule(fraction=args.drift, trailing=args.trailing, min_history=min(3, args.trailing)),
-        lookback_days=args.lookback_days, out_dir=Path(args.out) if args.out else None)
+        lookback_days=args.lookback_days, out_dir=Path(args.out) if args.out else None, executor=args.executor)
     svc = Services(get_settings(auto_validate=False))
     try:
         result = run_nightly(svc, opts)

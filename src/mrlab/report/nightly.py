@@ -17,7 +17,7 @@ from sqlalchemy import select
 from mrlab.errors import Conflict, InvalidRequest, NotFound
 from mrlab.report.build import build_report
 from mrlab.report.collect import count_stale, iter_metric_history, iter_report_pages, iter_stale_run_ids, previous_report
-from mrlab.report.executor import ValidationExecutor, make_executor
+from mrlab.report.executor import ValidationExecutor, make_executor, parse_executor
 from mrlab.report.metrics import KEY_METRICS
 from mrlab.report.model import Report
 from mrlab.report.regress import DriftRule
@@ -39,7 +39,8 @@ def parse_date(text: str, name: str = "date") -> str:
 @dataclass(frozen=True)
 class NightlyOptions:
     """What a nightly run covers and how. `since` None: since the previous report (every
-    run if there is none). `workers` None: one process per CPU; 1: in this process."""
+    run if there is none). `workers` None: one process per CPU; 1: in this process.
+    `executor` None: `MRLAB_NIGHTLY_EXECUTOR` (local, inprocess, dask-local, dask://host:port)."""
 
     date: str | None = None
     since: datetime | None = None
@@ -51,9 +52,12 @@ class NightlyOptions:
     page_size: int = 200
     out_dir: Path | None = None
     viewer_base: str = ""
+    executor: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "formats", parse_formats(self.formats))
+        if self.executor is not None:
+            parse_executor(self.executor)  # InvalidRequest naming `executor`
         if self.date is not None:
             object.__setattr__(self, "date", parse_date(self.date))
         if self.since is not None and self.since.tzinfo is None:
@@ -111,8 +115,8 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
     since = opt.since or (_utc(prev.created_at) if prev else None)
 
     own = executor is None
-    ex = make_executor(services, opt.workers, expected_runs=count_stale(services.catalog, spec.version, digest)) \
-        if own else executor
+    ex = make_executor(services, opt.workers, expected_runs=count_stale(services.catalog, spec.version, digest),
+                       executor=opt.executor) if own else executor
     errors: dict[str, str] = {}
     validated: set[str] = set()
     try:
