@@ -20,7 +20,7 @@ from sqlalchemy import select
 from mrlab.errors import MrlabError, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import AcceptedUpload, IngestResult, Ingestor
+from mrlab.ingest.pipeline import AcceptedUpload, IngestResult, Ingestor, upload_row
 from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job, Upload
@@ -186,12 +186,7 @@ class Services:
         params = {"meta": meta.model_dump(mode="json"), "recover": recover, "fmt": up.fmt,
                   "profile": None if profile is None else {"name": profile.name, "columns": profile.columns, "ignore": sorted(profile.ignore)}}
         with self.catalog.session() as s:
-            upload = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
-            if upload is None:
-                upload = Upload(id=f"up_{up.sha256[:20]}", sha256=up.sha256, filename=up.filename,
-                                content_type=up.content_type, size_bytes=up.size_bytes,
-                                path=str(up.path.relative_to(self.store.data_dir)))
-                s.add(upload)
+            upload = upload_row(s, up, self.store.data_dir)
             s.add(Job(id=job_id, kind="ingest", status="queued", upload_id=upload.id, params_json=json.dumps(params)))
         self._jobs.submit(self._run_ingest_job, job_id)
         return job_id

@@ -37,3 +37,13 @@ def tokens(services) -> dict[str, dict[str, str]]:
         bearer, _ = create_token(services.catalog, name, scopes)
         out[name] = {"Authorization": f"Bearer {bearer}"}
     return out
+
+
+@pytest.fixture
+def auto_client(settings, tokens):
+    """A client over services that validate every run when it lands."""
+    settings.auto_validate = True
+    svc = Services(settings)
+    with TestClient(create_app(settings, svc)) as c:
+        yield c
+    svc.shutdown()

@@ -3,22 +3,9 @@ comparison of two runs, and the viewer page opened from a browser with ?token=."
 
 from __future__ import annotations
 
-import pytest
-from fastapi.testclient import TestClient
 
-from mrlab.api.app import create_app
 from mrlab.replay import entities as E
-from mrlab.service import Services
 from tests.replay.replay_helpers import rrd_rows
-
-
-@pytest.fixture
-def auto_client(settings, tokens):
-    settings.auto_validate = True
-    svc = Services(settings)
-    with TestClient(create_app(settings, svc)) as c:
-        yield c
-    svc.shutdown()
 
 
 def _simulate(client, tokens, protocol: str, seed: int) -> str:

@@ -3,21 +3,6 @@ marked simulated, and validates it when auto-validation is on."""
 
 from __future__ import annotations
 
-import pytest
-from fastapi.testclient import TestClient
-
-from mrlab.api.app import create_app
-from mrlab.service import Services
-
-
-@pytest.fixture
-def auto_client(settings, tokens):
-    settings.auto_validate = True
-    svc = Services(settings)
-    with TestClient(create_app(settings, svc)) as c:
-        yield c
-    svc.shutdown()
-
 
 def test_simulated_virtual_fixture_run_is_catalogued_and_validated(auto_client, tokens):
     r = auto_client.post("/api/v1/simulations", headers=tokens["rig"],

@@ -101,6 +101,18 @@ class AcceptedUpload:
     fmt: str
 
 
+
+def upload_row(s, up: AcceptedUpload, data_dir: Path) -> Upload:
+    """The catalog row of an accepted upload (one per checksum), added if new."""
+    upload = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
+    if upload is None:
+        upload = Upload(id=f"up_{up.sha256[:20]}", sha256=up.sha256, filename=up.filename,
+                        content_type=up.content_type, size_bytes=up.size_bytes,
+                        path=str(up.path.relative_to(data_dir)))
+        s.add(upload)
+        s.flush()
+    return upload
+
 class Ingestor:
     """Turns uploads into runs; one per service, shared by REST, CLI and jobs."""
 
@@ -252,13 +264,7 @@ class Ingestor:
     def _commit(self, rid: str, up: AcceptedUpload, meta: RunMeta, final: Path, extra: dict[str, str]) -> bool:
         try:
             with self.catalog.session() as s:
-                upload = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
-                if upload is None:
-                    upload = Upload(id=f"up_{up.sha256[:20]}", sha256=up.sha256, filename=up.filename,
-                                    content_type=up.content_type, size_bytes=up.size_bytes,
-                                    path=str(up.path.relative_to(self.store.data_dir)))
-                    s.add(upload)
-                    s.flush()
+                upload = upload_row(s, up, self.store.data_dir)
                 source = "scan" if up.fmt in ("dicom", "zip") else "upload"
                 run = catalog_run(s, rid, final, meta=meta.as_metadata() | extra, source=source,
                                   data_dir=self.store.data_dir, upload_id=upload.id)
