@@ -18,6 +18,17 @@ def wait_run(client, headers, sid, timeout_s=60.0) -> dict:
     raise AssertionError(f"session {sid} did not become a run")
 
 
+def wait_verdict(client, headers, run: dict, timeout_s=60.0) -> dict:
+    """The run once validated (the service validates it just after cataloguing it)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        got = client.get(run["links"]["self"], headers=headers).json()
+        if got["verdict"] is not None:
+            return got
+        time.sleep(0.1)
+    raise AssertionError(f"run {run['id']} was not validated")
+
+
 MODES = [
     ("manual", {"mode": "manual"}, None),
     ("digital", {"mode": "digital"}, None),
@@ -29,7 +40,8 @@ MODES = [
 
 
 @pytest.mark.parametrize("name,mode,protocol", MODES, ids=[m[0] for m in MODES])
-def test_a_session_of_each_mode_becomes_a_run(client, tokens, name, mode, protocol):
+def test_a_session_of_each_mode_becomes_a_run(auto_client, tokens, name, mode, protocol):
+    client = auto_client
     drive = {**tokens["driver"]}
     body = {"adapter": "sim", "mode": mode, "protocol": protocol, "duration_s": 1.5, "rate_hz": 500}
     r = client.post("/api/v1/sessions", headers=drive, json=body)
@@ -43,6 +55,8 @@ def test_a_session_of_each_mode_becomes_a_run(client, tokens, name, mode, protoc
     assert run["source"] == "session" and run["simulated"] is True
     assert {c["topic"] for c in run["channels"]} >= {"/slave/actuators", "/lines/pressure", "/controller/state"}
     assert run["metadata"]["mode"] == mode["mode"]
+    run = wait_verdict(client, tokens["admin"], run)
+    assert run["verdict"] in ("pass", "fail", "inconclusive") and run["spec_version"]
 
 
 def test_websocket_streams_samples_and_takes_heartbeats_and_commands(client, tokens, services):
@@ -93,3 +107,29 @@ def test_hardware_that_does_not_answer_falls_back_only_when_allowed(client, toke
     r = client.post("/api/v1/sessions", headers=tokens["driver"], json={**body, "allow_sim_fallback": True})
     assert r.status_code == 201 and r.json()["simulated"] is True and r.json()["fallback_reason"]
     wait_run(client, tokens["admin"], r.json()["id"])
+
+
+def test_penetration_protocol_runs_live_to_completion_and_is_validated(auto_client, tokens):
+    """C1 as the simulator runs it (20 Hz, 6 mm motor master reference on the 45 mm/s
+    push): accepted by the limits, run to the protocol's end, catalogued and validated."""
+    client = auto_client
+    r = client.post("/api/v1/sessions", headers=tokens["driver"], json={"adapter": "sim", "protocol": "penetration"})
+    assert r.status_code == 201, r.text
+    info = r.json()
+    assert info["mode"]["mode"] == "collaborative" and info["duration_s"] == 4.0
+    run = wait_run(client, tokens["admin"], info["id"])
+    assert run["kind"] == "penetration" and run["metadata"]["protocol"] == "penetration"
+    assert run["metadata"]["status"] == "stopped"
+    assert run["metadata"]["stop_reason"] in ("duration reached", "protocol complete")
+    assert float(run["metadata"]["duration_s"]) > 3.0  # cycles run (a loaded machine skips some)
+    run = wait_verdict(client, tokens["admin"], run)
+    assert run["verdict"] in ("pass", "fail", "inconclusive")
+    verdicts = client.get(run["links"]["verdicts"], headers=tokens["admin"]).json()
+    assert verdicts["latest"]["kind"] == "penetration" and verdicts["verdict"] == run["verdict"]
+
+
+def test_a_protocol_beyond_the_limits_is_refused_with_its_reason(client, tokens):
+    body = {"adapter": "sim", "protocol": "penetration", "protocol_options": {"osc_amplitude_m": 0.03}}
+    r = client.post("/api/v1/sessions", headers=tokens["driver"], json=body)
+    assert r.status_code == 422, r.text
+    assert "superposed reference would move the motor master" in r.json()["detail"]

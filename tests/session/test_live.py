@@ -52,3 +52,11 @@ def test_unreachable_viewer_is_an_event_not_a_failure(manager):
     info = manager.start(SessionRequest(adapter="sim", duration_s=0.5, rerun_url="rerun+http://127.0.0.1:9/proxy"))
     info = manager.wait(info.id, 20)
     assert info.status == "stopped"
+
+
+def test_a_process_whose_viewer_never_answered_still_exits(tmp_path):
+    """The stream process is terminated with blocks still queued for it; the queue's
+    feeder thread must not keep the interpreter from exiting (it did: pytest hung)."""
+    child = Path(__file__).with_name("live_exit_child.py")
+    out = subprocess.run([sys.executable, str(child), str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.split() == ["stopped"], out.stderr

@@ -90,8 +90,8 @@ def test_hybrid_session_drives_each_axis_from_its_source(manager):
 
 def test_collaborative_assisted_penetration_superposes_the_oscillation(manager):
     mode = ModeSpec(mode="collaborative", collaborative=Collaborative(penetration_hz=10.0, penetration_amplitude_m=5e-4))
-    # the protocol's own 6 mm oscillation at 20 Hz (754 mm/s) is beyond the z velocity
-    # limit (see test_safety); 0.8 mm gives 100 mm/s
+    # the protocol's own motor part off, to see the mode's oscillation alone (the
+    # protocol's own run: test_penetration_protocol_runs_live_to_completion)
     info, run = run_to_end(manager, SessionRequest(adapter="sim", protocol="penetration", mode=mode, duration_s=2.0,
                                                    protocol_options={"osc_amplitude_m": 0.0}, realtime_priority=RT))
     t, cmd_z = sig(run, "cmd_z")
@@ -106,6 +106,35 @@ def test_collaborative_assisted_penetration_superposes_the_oscillation(manager):
     ok = steady(t)
     np.testing.assert_allclose(human_z[ok], ref[ok], atol=HUMAN_TOL_M)  # the human pushes at 45 mm/s
     assert human_z[-1] > 0.02
+
+
+def test_penetration_protocol_runs_live_to_completion(manager):
+    """C1 as the simulator runs it: the human master pushes 30 mm at 45 mm/s while the
+    motor master superposes the protocol's 20 Hz, 6 mm reference, sent as it is (not
+    cut by the gross-motion slew limiter); the 4 Hz insertion servo makes +-1.2 mm of it."""
+    proto = get_protocol("penetration")
+    info, run = run_to_end(manager, SessionRequest(adapter="sim", protocol="penetration", realtime_priority=RT))
+    assert info.status == "stopped" and info.stop_reason in ("duration reached", "protocol complete"), info
+    assert info.mode.mode == "collaborative" and info.duration_s == pytest.approx(proto.duration_s)
+    t, cmd_z = sig(run, "cmd_z")
+    assert t[-1] > proto.duration_s - 0.01  # ran to the end of the protocol
+    idx = np.clip(np.round(t * 1000.0).astype(int), 0, int(proto.duration_s * 1000) - 1)
+    motor_ref = proto.reference(1000.0).motor_m[:, 2]
+    np.testing.assert_allclose(cmd_z, motor_ref[idx], atol=1e-12)  # the setpoint is the reference
+    osc = (t > 1.1) & (t < 2.1)
+    assert np.max(np.abs(cmd_z[osc])) == pytest.approx(0.006, rel=0.01)
+    f = np.arange(5.0, 40.0, 0.25)
+    power = np.abs(np.exp(-2j * np.pi * f[:, None] * t[osc][None, :]) @ (cmd_z[osc] - cmd_z[osc].mean()))
+    assert f[np.argmax(power)] == pytest.approx(20.0, abs=0.26)
+    _, motor_z = sig(run, "motor_z")
+    assert 0.8e-3 < np.max(np.abs(motor_z[osc])) < 2.0e-3  # what the 4 Hz servo makes of it
+    _, human_z = sig(run, "master_z")
+    ok = steady(t)
+    ref = proto_human("penetration", t, 2, proto.duration_s, lag=1)
+    np.testing.assert_allclose(human_z[ok], ref[ok], atol=HUMAN_TOL_M)
+    assert np.max(human_z) > 0.029  # the 30 mm push happened
+    assert any(e["kind"] == "protocol" and "osc_hz=20" in e["text"] for e in run.events)
+    assert run.metadata["kind"] == "penetration" and run.metadata["protocol"] == "penetration"
 
 
 def fixture_run(manager, enabled: bool):

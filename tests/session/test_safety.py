@@ -97,9 +97,79 @@ def test_protocol_beyond_the_limits_never_starts(tmp_path):
     with pytest.raises(CommandRefused, match="q1 reference reaches -20.00 mm"):
         tight.start(SessionRequest(adapter="sim", protocol="staircase"))
     assert tight.list() == []
-    # the penetration protocol's own 6 mm, 20 Hz oscillation is 754 mm/s: refused too
+    # C1 with a 30 mm oscillation at 20 Hz: even through the 4 Hz insertion servo the
+    # motor master would move at ~740 mm/s: refused (the protocol's own 6 mm starts)
+    with pytest.raises(CommandRefused, match="superposed reference would move the motor master at"):
+        SessionManager(tmp_path).start(SessionRequest(adapter="sim", protocol="penetration",
+                                                      protocol_options={"osc_amplitude_m": 0.03}))
+
+
+def c1_reference(amplitude_m=0.006, hz=20.0):
+    from mrlab.protocols import get_protocol
+
+    r = get_protocol("penetration").with_params(osc_amplitude_m=amplitude_m, osc_hz=(hz,)).reference(1000.0)
+    return r.t_s, r.motor_m[:, 2]
+
+
+def test_superposed_motion_is_checked_through_the_servo_not_at_the_reference_speed():
+    t, z = c1_reference()
+    assert np.max(np.abs(np.diff(z) / np.diff(t))) > 0.7  # the 6 mm, 20 Hz reference: ~750 mm/s
     with pytest.raises(CommandRefused, match="z reference moves at"):
-        SessionManager(tmp_path).start(SessionRequest(adapter="sim", protocol="penetration"))
+        safety.check_trajectory(LIM, 2, t, z)  # as gross motion it is far beyond 150 mm/s
+    # through N2's 4 Hz insertion servo the motor master moves at ~150 mm/s (the simulator
+    # measures 148 mm/s, +-1.3 mm): within the 300 mm/s superposed-motion limit
+    v, _ = safety.servo_motion_speed(4.0, t, z)
+    assert 0.14 < v < 0.16
+    safety.check_superposed(LIM, 2, t, z)
+    # the same series on an angulation axis (no servo credit) is gross motion: refused
+    with pytest.raises(CommandRefused, match="q1 reference moves at"):
+        safety.check_superposed(LIM, 0, t, z)
+    # a slow superposed ramp is not attenuated by the servo: 400 mm/s over 25 mm is refused
+    tt = np.arange(0, 0.2, 1e-3)
+    with pytest.raises(CommandRefused, match="superposed"):
+        safety.check_superposed(LIM, 2, tt, np.minimum(0.4 * tt, 0.025))
+    with pytest.raises(CommandRefused, match="stroke"):
+        safety.check_superposed(LIM, 2, tt, np.full_like(tt, 0.046))
+
+
+def test_servo_motion_speed_is_the_single_pole_response():
+    t = np.arange(0, 1, 1e-4)
+    v, k = safety.servo_motion_speed(4.0, t, np.where(t < 0.5, 0.0, 1e-3))
+    assert v == pytest.approx(2 * np.pi * 4.0 * 1e-3, rel=1e-12) and t[k] == pytest.approx(0.5)  # a 1 mm step
+    # a sine through a single pole: amplitude * w / hypot(1, f / fb) once steady, a little
+    # more in the start-up transient (from rest)
+    x = 1e-3 * np.sin(2 * np.pi * 10 * t)
+    steady = 1e-3 * 2 * np.pi * 10 / np.hypot(1, 10 / 4)
+    v, _ = safety.servo_motion_speed(4.0, t, x)
+    assert steady < v < 1.1 * steady
+
+
+def test_oscillation_limits():
+    safety.check_oscillation(LIM, 2, 5e-3, 20.0)  # the largest C1 ModeSpec allows: ~126 mm/s of motion
+    safety.check_oscillation(LIM, 2, 5e-3, 50.0, superposed_peak_m=6e-3)  # with C1's 6 mm: a step of 11 mm
+    with pytest.raises(CommandRefused, match="oscillation"):
+        safety.check_oscillation(LIM, 2, 5e-3, 20.0, superposed_peak_m=8e-3)
+    with pytest.raises(CommandRefused, match="its velocity"):
+        safety.check_oscillation(LIM, 0, 1e-3, 20.0)  # no servo credit on q1: 126 mm/s > 60
+
+
+def test_an_oscillation_beyond_the_limit_is_refused_at_start_and_as_a_mode(tmp_path):
+    from mrlab.session.manager import SessionManager
+    from mrlab.session.models import Collaborative, ModeSpec
+
+    slow = safety.Limits(superposed_velocity_m_s=(0.06, 0.06, 0.1))
+    m = SessionManager(tmp_path, limits=slow)
+    c1 = ModeSpec(mode="collaborative", collaborative=Collaborative(penetration_hz=20.0, penetration_amplitude_m=5e-3))
+    with pytest.raises(CommandRefused, match="z oscillation 5.00 mm at 20 Hz"):
+        m.start(SessionRequest(adapter="sim", mode=c1, duration_s=1.0))
+    info = m.start(SessionRequest(adapter="sim", duration_s=1.0))
+    with pytest.raises(CommandRefused, match="oscillation"):
+        m.set_mode(info.id, c1)
+    info = m.wait(info.id, 20)
+    run = read_run(info.mcap_path)
+    assert [e["text"] for e in run.events if e["kind"] == "refused"][0].startswith("mode refused: z oscillation")
+    _, mode = sig(run, "ctrl_mode")
+    assert np.all(mode == 1)  # still digital
 
 
 def test_watchdog_holds_refuses_then_resumes_then_stops(manager):

@@ -119,6 +119,7 @@ def test_mode_change_mid_session_is_recorded(manager):
 
 
 def test_cli_session_run(tmp_path, capsys):
+    """In process (its own process: test_session_cli.py): the finished session is a run."""
     from mrlab.cli import session as cli
 
     import argparse
@@ -126,11 +127,13 @@ def test_cli_session_run(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     cli.register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["session", "run", "--protocol", "trapezoid", "--duration", "1", "--data-dir", str(tmp_path)])
-    assert args.func(args) == 0
+    rc = args.func(args)
     out = capsys.readouterr().out
+    assert rc in (0, 3), out
     assert "mode manual, protocol trapezoid" in out and "stopped (duration reached)" in out
-    files = list((tmp_path / "runs" / "sessions").glob("*.mcap"))
-    assert len(files) == 1 and read_run(files[0]).metadata["kind"] == "trapezoid"
+    run_id = next(line.split()[1] for line in out.splitlines() if line.startswith("run run_"))
+    assert read_run(tmp_path / "runs" / f"{run_id}.mcap").metadata["kind"] == "trapezoid"
+    assert "verdict " in out
 
 
 def test_needle_pose_from_openigtlink_overrides_the_imu(manager):

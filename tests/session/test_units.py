@@ -129,3 +129,45 @@ def test_virtual_fixture_latches_on_the_first_crossing_and_clears():
     c.clear_fault()
     c.step(3, 3e-3, 1e-3, {"motor_q2": 0.002}, cmd)
     assert cmd.pressure_loop == 0 and cmd.q2_m == pytest.approx(0.002)  # bumpless: from where it is
+
+
+def test_superposed_part_bypasses_the_slew_limiter_on_z_only():
+    """z (insertion servo a 4 Hz low-pass, N2): the protocol's motor column is added after
+    the slew limiter, so a 20 Hz oscillation reaches the device as checked; q1 (no servo
+    credit): the same column is gross motion through the slew limiter. Clamped to the stroke."""
+    n = 50
+    osc = [0.006 * math.sin(2 * math.pi * 20 * k * 1e-3) for k in range(n)]
+    ref = Reference(n=n, assist=[osc, None, osc])
+    c = controller(ModeSpec(mode="collaborative"), ref)
+    c.set_target(2, 0.0, 0.01)  # an operator target at 10 mm/s: the gross slew rate on z
+    cmd = DeviceCommand()
+    zs, q1s = [], []
+    for k in range(n):
+        c.step(k, k * 1e-3, 1e-3, {}, cmd)
+        zs.append(cmd.z_m)
+        q1s.append(cmd.q1_m)
+    assert zs == pytest.approx(osc, abs=1e-15)  # the oscillation as it is
+    assert np.max(np.abs(np.diff(q1s))) <= 0.060e-3 * (1 + 1e-12)  # q1: at most 60 mm/s
+    assert max(q1s) < 0.003
+    c.hold = True  # held: the superposed part is dropped, the gross setpoint stays
+    c.step(n, n * 1e-3, 1e-3, {}, cmd)
+    assert cmd.z_m == 0.0
+    near = Reference(n=1, assist=[None, None, [0.004]])
+    c = controller(ModeSpec(mode="collaborative"), near)
+    c.set_target(2, 0.044, 1.0)
+    for k in range(100):
+        c.step(k, k * 1e-3, 1e-3, {}, cmd)
+    assert cmd.z_m == 0.045  # gross 44 mm + 4 mm superposed, clamped to the 45 mm stroke
+
+
+def test_tubing_length_takes_the_whole_g4_range():
+    from pydantic import ValidationError
+
+    from mrlab.session.models import SessionRequest
+    from mrlab.units import FT_M
+
+    for ft in (15, 40, 45):  # G4: 15-45 ft (15 ft = 4.572 m, N2's line)
+        assert SessionRequest(tubing_length_m=ft * FT_M).tubing_length_m == pytest.approx(ft * FT_M)
+    for ft in (14.9, 45.1):
+        with pytest.raises(ValidationError, match="tubing_length_m"):
+            SessionRequest(tubing_length_m=ft * FT_M)

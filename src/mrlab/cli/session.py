@@ -1,19 +1,33 @@
-"""`mrlab session run`: a live session from the command line (same service as the API),
-printing its progress, loop figures and the finished file."""
+"""`mrlab session run`: a live session from the command line through the same service as
+the API (`mrlab.service.Services`, settings from MRLAB_* / the config file): it prints its
+progress and loop figures; when it ends the file becomes a run in the catalog and is
+validated, and the run id and the verdict summary are printed.
+
+Exit status: 0 the session ended (stopped, or e-stopped) and its run did not fail
+validation; 1 the session failed (device fault, error) or its run could not be catalogued
+or validated; 3 the run's validation verdict is 'fail'; 2 a bad request (mrlab.cli.main)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import signal
-import time
+import threading
 from pathlib import Path
+
+EXIT_OK, EXIT_FAILED, EXIT_VERDICT_FAIL = 0, 1, 3
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("session", help="Live sessions on a rig or the simulator.")
     sub = p.add_subparsers(dest="session_command", required=True)
-    run = sub.add_parser("run", help="Run one session to its end (Ctrl-C stops it cleanly).")
+    run = sub.add_parser(
+        "run", help="Run one session to its end; it becomes a validated run in the catalog.",
+        description="Run one session to its end (Ctrl-C stops it cleanly, a second Ctrl-C is an e-stop); "
+                    "the finished file becomes a run in the catalog and is validated.",
+        epilog="exit status: 0 ended and validated (not 'fail'), 1 session failed or not catalogued/validated, "
+               "3 validation verdict 'fail', 2 bad request",
+    )  # fmt: skip
     run.add_argument("--adapter", default="sim", help="sim | serial:PORT[@BAUD] | udp:HOST:PORT")
     run.add_argument("--protocol", default=None, help="Protocol name (mrlab.protocols); omit for a hold session.")
     run.add_argument("--mode", default=None, choices=("manual", "digital", "hybrid", "collaborative"),
@@ -25,54 +39,159 @@ def register(subparsers) -> None:
     run.add_argument("--allow-sim-fallback", action="store_true")
     run.add_argument("--realtime", type=int, default=None, metavar="PRIO", help="SCHED_FIFO priority of the loop.")
     run.add_argument("--rerun", default=None, help="Stream to a Rerun viewer at this gRPC URL.")
-    run.add_argument("--data-dir", type=Path, default=None, help="Default: settings data_dir.")
-    run.add_argument("--json", action="store_true", help="Print the final session info as JSON.")
+    run.add_argument("--operator", default=None, help="Operator name recorded with the run.")
+    run.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
+                     help="Run metadata (rig, tags, notes, baseline_run, ...); repeatable.")  # fmt: skip
+    run.add_argument("--data-dir", type=Path, default=None, help="Default: settings data_dir (MRLAB_DATA_DIR).")
+    run.add_argument("--json", action="store_true", help="Print the session, run id and validation as JSON.")
     run.set_defaults(func=run_cmd)
 
 
-def run_cmd(args: argparse.Namespace) -> int:
-    from mrlab.session.manager import SessionManager
+def build_request(args: argparse.Namespace):
     from mrlab.session.models import ModeSpec, SessionRequest
-    from mrlab.settings import get_settings
     from mrlab.units import FT_M
 
-    runs_dir = (args.data_dir / "runs") if args.data_dir else get_settings().runs_dir
+    if args.protocol is None and args.duration is None:
+        raise ValueError("--duration is needed without --protocol")
     mode = None
     if args.mode:
         sources = None
         if args.sources:
-            sources = dict(kv.split("=", 1) for kv in args.sources.split(","))
+            try:
+                sources = dict(kv.split("=", 1) for kv in args.sources.split(","))
+            except ValueError:
+                raise ValueError(f"--sources {args.sources!r}: expected q1=motor,q2=human,z=human") from None
         mode = ModeSpec(mode=args.mode, sources=sources)
+    metadata = {}
+    for kv in args.meta:
+        key, sep, value = kv.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--meta {kv!r}: expected KEY=VALUE")
+        metadata[key] = value
     fields = dict(adapter=args.adapter, protocol=args.protocol, mode=mode, duration_s=args.duration,
-                  rate_hz=args.rate_hz, allow_sim_fallback=args.allow_sim_fallback, rerun_url=args.rerun, realtime_priority=args.realtime)  # fmt: skip
+                  rate_hz=args.rate_hz, allow_sim_fallback=args.allow_sim_fallback, rerun_url=args.rerun,
+                  realtime_priority=args.realtime, operator=args.operator, metadata=metadata)  # fmt: skip
     if args.tubing_ft is not None:
         fields["tubing_length_m"] = args.tubing_ft * FT_M
-    if args.protocol is None and args.duration is None:
-        raise ValueError("--duration is needed without --protocol")
-    finished: list = []
-    manager = SessionManager(runs_dir, on_finished=lambda sid, path, meta: finished.append(path))
-    for rec in manager.recover_orphans():
-        print(f"recovered unfinished session {rec.session_id} -> {rec.mcap_path}")
-    info = manager.start(SessionRequest(**fields))
+    return SessionRequest(**fields)
+
+
+def run_cmd(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from mrlab.service import Services
+    from mrlab.settings import get_settings
+
+    try:
+        request = build_request(args)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ValueError(f"{'.'.join(map(str, err['loc'])) or 'request'}: {err['msg']}") from None
+    settings = get_settings(data_dir=args.data_dir) if args.data_dir is not None else get_settings()
+    svc = Services(settings)
+    try:
+        return _run(svc, request, args)
+    finally:
+        svc.shutdown()
+
+
+def _recover(svc) -> None:
+    """Files of sessions a killed process left: recovered up to their last flush and
+    catalogued (as the service does at start-up), before this session starts."""
+    for orphan in svc.sessions.recover_orphans():
+        run_id = svc.catalogue_session(orphan.session_id, orphan.mcap_path, orphan.metadata)
+        svc._record_recovery({"event": "recovered_session", "session": orphan.session_id, "run": run_id,
+                              "from": str(orphan.source_path), "by": "mrlab session run",
+                              "why": "the process died during a live session; the file was recovered "
+                                     "up to its last flushed chunk"})  # fmt: skip
+        print(f"recovered unfinished session {orphan.session_id} -> run {run_id}")
+
+
+def _run(svc, request, args: argparse.Namespace) -> int:
+    from mrlab.errors import Conflict, MrlabError
+
+    manager = svc.sessions
+    _recover(svc)
+    outcome: dict = {}
+    catalogued = threading.Event()
+
+    def on_finished(sid: str, path: Path, meta: dict[str, str]) -> None:
+        try:
+            outcome["run_id"] = svc.catalogue_session(sid, path, meta)
+        except Exception as exc:  # reported below; the file stays where it is
+            outcome["error"] = f"{type(exc).__name__}: {exc}"
+            outcome["path"] = str(path)
+        finally:
+            catalogued.set()
+
+    manager.on_finished = on_finished
+    info = manager.start(request)
     print(f"session {info.id}: {info.adapter} ({'simulated' if info.simulated else 'hardware'}), "
           f"mode {info.mode.mode}, protocol {info.protocol}, {info.duration_s} s")  # fmt: skip
     if info.fallback_reason:
         print(f"  fallback: {info.fallback_reason}")
-    stop = signal.signal(signal.SIGINT, lambda *a: manager.stop(info.id, wait_s=None))
+    interrupts = []
+
+    def on_sigint(*_a) -> None:
+        interrupts.append(1)
+        try:
+            if len(interrupts) == 1:
+                print("  stopping (Ctrl-C again: emergency stop)", flush=True)
+                manager.stop(info.id, wait_s=None)
+            else:
+                manager.estop(info.id, wait_s=None)
+        except Conflict:
+            pass  # already ending
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
     try:
-        while True:
-            cur = manager.wait(info.id, 2.0)
-            if cur.status in ("stopped", "estopped", "failed") and finished:
-                break
+        while not manager.join(info.id, 2.0):
+            cur = manager.get(info.id)
+            if cur.status in ("stopped", "estopped", "failed"):
+                continue  # finishing: the file, the catalog, the validation
             print(f"  t = {cur.elapsed_s:7.2f} s  late p99 {cur.loop.late_p99_s * 1e3:.3f} ms  "
-                  f"overruns {cur.loop.overruns}  events {cur.events}")  # fmt: skip
-            time.sleep(0.0)
+                  f"overruns {cur.loop.overruns}  events {cur.events}", flush=True)  # fmt: skip
     finally:
-        signal.signal(signal.SIGINT, stop)
+        signal.signal(signal.SIGINT, previous)
     cur = manager.get(info.id)
-    if args.json:
-        print(json.dumps(cur.model_dump(mode="json"), indent=1))
     print(f"{cur.status} ({cur.stop_reason}); loop late p50 {cur.loop.late_p50_s * 1e6:.1f} us, "
           f"p99 {cur.loop.late_p99_s * 1e6:.1f} us, max {cur.loop.late_max_s * 1e6:.1f} us, "
-          f"overruns {cur.loop.overruns}; file {cur.mcap_path}")  # fmt: skip
-    return 0 if cur.status != "failed" else 1
+          f"overruns {cur.loop.overruns}, skipped {cur.loop.skipped}")  # fmt: skip
+    run_id = outcome.get("run_id")
+    validation = None
+    problem = None
+    if not catalogued.is_set():
+        problem = f"the recording could not be finished; {cur.mcap_path} stays for recovery at the next start"
+    elif run_id is None:
+        problem = f"cataloguing failed ({outcome.get('error')}); the file stays at {outcome.get('path')}"
+    else:
+        try:  # cached when the service validated it on cataloguing (auto_validate)
+            validation = svc.validator.validate(run_id, spec_version=svc.settings.spec_version)
+        except MrlabError as exc:
+            problem = f"run {run_id}: validation failed: {exc}"
+    if args.json:
+        print(json.dumps({"session": cur.model_dump(mode="json"), "run_id": run_id, "validation": validation,
+                          "problem": problem}, indent=1))  # fmt: skip
+    if run_id is not None:
+        print(f"run {run_id} ({svc.store.key_of(svc.store.run_path(run_id))})")
+    if validation is not None:
+        _print_verdicts(run_id, validation)
+    if problem:
+        print(f"mrlab: {problem}")
+    if cur.status == "failed" or problem:
+        return EXIT_FAILED
+    return EXIT_VERDICT_FAIL if validation["status"] == "fail" else EXIT_OK
+
+
+def _print_verdicts(run_id: str, v: dict) -> None:
+    c = v["counts"]
+    how = "recognised" if v["kind_detected"] else "given"
+    print(f"verdict {v['status'].upper()} under spec {v['spec_version']} (kind {v['kind']}, {how}): "
+          f"{c['pass']} pass, {c['fail']} fail, {c['inconclusive']} inconclusive")  # fmt: skip
+    for r in v["verdicts"]:
+        if r["status"] == "pass":
+            continue
+        val = "-" if r["value"] is None else f"{r['value']:.4g}"
+        thr = "-" if r["threshold"] is None else f"{r['threshold']:.4g}"
+        print(f"  {r['status']:13} {r['check_id']:44} {val:>10} vs {thr:>10} {r['unit'] or '':4} "
+              f"[{','.join(r['spec_ids'])}] {r['reason'] or ''}")  # fmt: skip

@@ -140,8 +140,12 @@ class Session:
 
     def set_mode(self, spec: ModeSpec) -> None:
         self._check_live()
-        ModeController(spec, self.limits, self.reference, rate_hz=self.rate_hz, emit=lambda *a: None,
-                       kinematics=self.controller.kin)  # fmt: skip  # validates (raises ValueError)
+        try:  # validates: ValueError for a mode this session cannot run, CommandRefused beyond the limits
+            ModeController(spec, self.limits, self.reference, rate_hz=self.rate_hz, emit=lambda *a: None,
+                           kinematics=self.controller.kin)  # fmt: skip
+        except CommandRefused as err:
+            self._emit("refused", "warning", f"mode refused: {err.detail}")
+            raise
 
         def apply() -> None:
             self.controller.apply(spec)
@@ -167,6 +171,12 @@ class Session:
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the session has ended and its file is finished."""
         return self._finished.wait(timeout)
+
+    def join(self, timeout: float | None = None) -> bool:
+        """Block until the session's thread is done, `on_finished` included (the catalog
+        and validation, in the service); True if it is."""
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
 
     @property
     def ended(self) -> bool:

@@ -65,6 +65,7 @@ class ProcessSink:
 
     def __call__(self, t_ns: np.ndarray, values: np.ndarray) -> None:
         if not self._proc.is_alive():
+            self._release_queue()
             raise RuntimeError(f"live stream process exited with code {self._proc.exitcode}")
         try:
             self._q.put_nowait((t_ns, values))
@@ -73,14 +74,22 @@ class ProcessSink:
 
     def close(self, timeout_s: float = 5.0) -> None:
         """Send what is queued, flush (bounded), stop; never blocks longer than ~timeout_s."""
-        try:
-            self._q.put(None, timeout=1.0)
-        except queue.Full:
-            pass
-        self._proc.join(timeout_s)
+        if self._proc.is_alive():
+            try:
+                self._q.put(None, timeout=1.0)
+            except queue.Full:
+                pass
+            self._proc.join(timeout_s)
         if self._proc.is_alive():
             self._proc.terminate()
             self._proc.join(1.0)
+        self._release_queue()
+
+    def _release_queue(self) -> None:
+        """The child is gone: nothing will read the pipe again. Without this the queue's
+        feeder thread, blocked writing blocks the child never took (a viewer that never
+        answered), is joined at interpreter exit and the process never exits."""
+        self._q.cancel_join_thread()
         self._q.close()
 
 

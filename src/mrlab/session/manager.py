@@ -163,6 +163,8 @@ class SessionManager:
         meta = {str(k): str(v) for k, v in request.metadata.items()}
         meta.setdefault("kind", _kind_of(request))
         meta["simulated"] = "true" if simulated else "false"
+        if simulated:
+            meta.setdefault("rig", "sim")  # as simulated runs are catalogued (Services.simulate)
         meta["adapter"] = adapter.name
         meta["mode"] = request.mode.mode
         meta["tubing_length_m"] = meta.get("tubing_length_m", str(request.tubing_length_m))
@@ -214,6 +216,10 @@ class SessionManager:
         s = self._get(session_id)
         s.wait(timeout_s)
         return s.info()
+
+    def join(self, session_id: str, timeout_s: float | None = None) -> bool:
+        """Block until the session has ended and `on_finished` has returned; True if so."""
+        return self._get(session_id).join(timeout_s)
 
     def stream(self, session_id: str, *, rate_hz: float = 20.0, points_hz: float = 100.0) -> AsyncIterator[dict]:
         """Async iterator of live messages (see `Session.stream`) for the WebSocket."""

@@ -7,6 +7,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from mrlab.units import FT_M
+
 ModeName = Literal["manual", "digital", "hybrid", "collaborative"]
 Source = Literal["human", "motor", "both"]
 MODE_CODES: dict[str, int] = {"manual": 0, "digital": 1, "hybrid": 2, "collaborative": 3}
@@ -74,7 +76,7 @@ class SessionRequest(BaseModel):
     allow_sim_fallback: bool = False
     rate_hz: float = Field(1000.0, gt=0, le=5000)
     duration_s: float | None = Field(None, gt=0, description="Stop after this; default the protocol's duration.")
-    tubing_length_m: float = Field(6.1, ge=4.6, le=13.7, description="G4 (simulator).")
+    tubing_length_m: float = Field(6.1, ge=15 * FT_M, le=45 * FT_M, description="G4: 15-45 ft (simulator).")
     seed: int = 0
     igtl: str | None = Field(None, description="Needle pose input 'HOST:PORT[/DEVICE]' (OpenIGTLink).")
     heartbeat_timeout_s: float | None = Field(None, gt=0, description="Watchdog: None = no heartbeat needed.")

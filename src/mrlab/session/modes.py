@@ -81,7 +81,12 @@ def _wrap(a: float) -> float:
 
 class ModeController:
     """Fills one `DeviceCommand` per cycle. Operator targets (`set_target`) are checked
-    against the limits by the caller; here every setpoint passes the slew limiter."""
+    against the limits by the caller; here every setpoint passes the slew limiter, except
+    the superposed part (a protocol's motor column, C1's oscillation) on an axis whose
+    motor servo is a low-pass (`safety.Limits.superposes`): that part is added after the
+    slew limiter, so a 20 Hz oscillation reaches the servo as it was checked
+    (`safety.check_superposed`, `safety.check_oscillation`), not cut down to a triangle
+    by the gross-motion rate; the sum is clamped to the stroke."""
 
     def __init__(self, spec: ModeSpec, limits: safety.Limits, reference: Reference, *, rate_hz: float,
                  emit: Callable[[str, str, str], None], kinematics=None, angle_rate_hz: float = 100.0) -> None:  # fmt: skip
@@ -92,6 +97,8 @@ class ModeController:
         self.rate_hz = rate_hz
         self.angle_every = max(1, int(round(rate_hz / angle_rate_hz)))
         self.slew = safety.SlewLimiter(limits)
+        self.superpose = tuple(limits.superposes(i) for i in range(3))
+        self._sup = [0.0, 0.0, 0.0]  # last superposed part per axis (bypassing the slew limiter)
         self.target = [0.0, 0.0, 0.0]  # operator motor targets
         self.pressure_set = [0.0, 0.0, 0.0]
         self.pressure_loop = 0
@@ -113,6 +120,10 @@ class ModeController:
         self.collab = spec.mode == "collaborative"
         self.osc_hz = co.penetration_hz if self.collab and co.penetration_hz else 0.0
         self.osc_amp = co.penetration_amplitude_m
+        if self.osc_hz:
+            assist = self.ref.assist[2]
+            safety.check_oscillation(self.limits, 2, self.osc_amp, self.osc_hz,
+                                     max(map(abs, assist)) if assist else 0.0)  # fmt: skip
         self.fixture = self.collab and co.virtual_fixture
         self.sigma_pa = co.sigma_pa
         from mrlab.sim.control import PressureFaultMonitor
@@ -166,6 +177,7 @@ class ModeController:
             for i, name in enumerate(("motor_q1", "motor_q2", "motor_z")):
                 v = s.get(name)
                 if v is not None and math.isfinite(v):
+                    v -= self._sup[i]  # the gross part: the superposed one is added on top
                     self.slew.reset(i, v)
                     self.target[i] = v
         # C2: fault-driven virtual fixture
@@ -193,32 +205,46 @@ class ModeController:
             self.af.update(self.angle_every / self.rate_hz, q_ref, angles,
                            s.get("imu_theta", NAN), s.get("imu_phi", NAN))  # fmt: skip
         human = [NAN, NAN, NAN]
+        sup_now = self._sup
         for i in range(3):
             src = self.sources[i]
             master = ref.at(ref.master[i], kr)
+            sup = 0.0  # held: the superposed part is dropped, the gross setpoint stays
             if self.hold:
                 goal = self.slew.pos[i]
                 human[i] = self._last_human[i]
             else:
                 assist = ref.at(ref.assist[i], kr)
-                assist = assist if assist == assist else 0.0  # NaN: no motor part
+                sup = assist if assist == assist else 0.0  # NaN: no motor part
                 if src == "motor":  # the motor master executes the master trajectory
-                    goal = (master if master == master else 0.0) + self.target[i] + assist
+                    goal = (master if master == master else 0.0) + self.target[i]
                 else:  # human (or both): the human follows the reference, the motor adds
                     human[i] = master
-                    goal = self.target[i] + assist
-            if src == "both" and not self.hold:  # the collaborative features
-                if i == 2 and self.osc_hz:
-                    goal += self.osc_amp * math.sin(2 * math.pi * self.osc_hz * t_s)
-                if i < 2 and self.angle_feedback and self.af is not None:
-                    goal += self.af.dq[i]
+                    goal = self.target[i]
+                if src == "both":  # the collaborative features
+                    if i == 2 and self.osc_hz:
+                        sup += self.osc_amp * math.sin(2 * math.pi * self.osc_hz * t_s)
+                    if i < 2 and self.angle_feedback and self.af is not None:
+                        goal += self.af.dq[i]
+            bypass = self.superpose[i]
+            if not bypass:
+                goal += sup
+                sup = 0.0
             if self.pressure_loop >> i & 1:
                 m = s.get(("motor_q1", "motor_q2", "motor_z")[i])
                 if m is not None and math.isfinite(m):
-                    self.slew.reset(i, m)  # track the motor so leaving the loop is bumpless
-                setpoint = self.slew.pos[i]
+                    self.slew.reset(i, m - sup)  # track the motor so leaving the loop is bumpless
+                setpoint = self.slew.pos[i] + sup
+            elif bypass:
+                setpoint = self.slew.step(i, goal, dt_s) + sup
+                lim = self.limits.stroke_m[i]
+                if setpoint > lim:
+                    setpoint = lim
+                elif setpoint < -lim:
+                    setpoint = -lim
             else:
                 setpoint = self.slew.step(i, goal, dt_s)
+            sup_now[i] = sup
             if i == 0:
                 cmd.q1_m = setpoint
             elif i == 1:

@@ -30,7 +30,8 @@ def reference_from_protocol(proto, rate_hz: float, limits: safety.Limits, durati
     """Sample a protocol's reference inputs (`mrlab.protocols.Protocol.reference`) at the
     loop rate into the engine's Reference: the human column is the driving master's
     trajectory (or the operator's push on force axes), the motor column what the motor
-    master superposes. CommandRefused if a trajectory leaves the stroke or velocity limits."""
+    master superposes. CommandRefused if a trajectory leaves the stroke or velocity limits
+    (the motor column as superposed motion: `safety.check_superposed`)."""
     r = proto.reference(rate_hz)
     n = r.t_s.shape[0]
     if duration_s is not None:
@@ -46,7 +47,7 @@ def reference_from_protocol(proto, rate_hz: float, limits: safety.Limits, durati
             safety.check_trajectory(limits, i, t, r.human[:n, i])
             ref.master[i] = r.human[:n, i].tolist()
         if np.any(r.motor_m[:n, i] != 0):
-            safety.check_trajectory(limits, i, t, r.motor_m[:n, i])
+            safety.check_superposed(limits, i, t, r.motor_m[:n, i])
             ref.assist[i] = r.motor_m[:n, i].tolist()
     if np.any(r.pressure_loop[:n] != 0):
         raise CommandRefused(f"protocol {proto.name!r}: scheduled pressure loops are not supported live", limit="protocol")

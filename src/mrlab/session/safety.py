@@ -22,22 +22,46 @@ FAULT_LIMIT = 1 << 5
 
 @dataclass(frozen=True)
 class Limits:
-    """Command limits, SI. Strokes are +- from mid-stroke: the angulation rail is 10.8 cm
-    (G2), so +-50 mm leaves 4 mm at each end; the needle piston +-45 mm covers N1's
-    +-40 mm. Velocity: 60 mm/s on the angulation axes; 150 mm/s on z carries C1's 20 Hz,
-    0.8 mm oscillation (peak 100 mm/s). Pressure: 30 psi gauge."""
+    """Command limits, SI, per axis (q1, q2, z).
+
+    Strokes are +- from mid-stroke: the angulation rail is 10.8 cm (G2), so +-50 mm leaves
+    4 mm at each end; the needle piston +-45 mm covers N1's +-40 mm. Pressure: 30 psi gauge.
+
+    Velocity of the gross motion (`velocity_m_s`: operator targets, master trajectories,
+    the slew limiter): 60 mm/s on the angulation axes, 150 mm/s on z (C1's human master
+    pushes at 45 mm/s).
+
+    The superposed part of a motor master reference (a protocol's motor column, C1's
+    oscillation) is checked for the motion it makes, not for the speed of the reference:
+    on an axis with `servo_bandwidth_hz` the motor master's position loop is a single pole
+    at that bandwidth (N2: z12r -> z12 is 4 Hz), so a 20 Hz reference moves it at a fifth
+    of the reference's speed. C1's oscillation (20 Hz, 6 mm reference: 754 mm/s) moves the
+    insertion motor master +-1.2 mm at <= 151 mm/s; `superposed_velocity_m_s` bounds that
+    motion at 300 mm/s on z, twice C1 (and the insertion servo's top speed in the
+    simulator, sim/params.toml). An axis without a bandwidth (None: the angulation servos
+    have velocity feed-forward, no attenuation) checks its superposed part like gross
+    motion, through the slew limiter."""
 
     stroke_m: tuple[float, float, float] = (50 * MM_M, 50 * MM_M, 45 * MM_M)
     velocity_m_s: tuple[float, float, float] = (60 * MM_M, 60 * MM_M, 150 * MM_M)
     pressure_pa: float = 30 * PSI_PA
+    servo_bandwidth_hz: tuple[float | None, float | None, float | None] = (None, None, 4.0)
+    superposed_velocity_m_s: tuple[float, float, float] = (60 * MM_M, 60 * MM_M, 300 * MM_M)
 
     def __post_init__(self) -> None:
-        for name in ("stroke_m", "velocity_m_s"):
+        for name in ("stroke_m", "velocity_m_s", "superposed_velocity_m_s"):
             v = getattr(self, name)
             if len(v) != 3 or not all(x > 0 and math.isfinite(x) for x in v):
                 raise ValueError(f"{name} must be three positive finite values (q1, q2, z), got {v}")
+        bw = self.servo_bandwidth_hz
+        if len(bw) != 3 or not all(b is None or (b > 0 and math.isfinite(b)) for b in bw):
+            raise ValueError(f"servo_bandwidth_hz must be three positive finite values or None (q1, q2, z), got {bw}")
         if not self.pressure_pa > 0:
             raise ValueError(f"pressure_pa must be > 0, got {self.pressure_pa}")
+
+    def superposes(self, axis: int) -> bool:
+        """Whether `axis`'s superposed part bypasses the slew limiter (checked through its servo)."""
+        return self.servo_bandwidth_hz[axis] is not None
 
 
 def check_target(limits: Limits, axis: int, position_m: float, speed_m_s: float | None) -> None:
@@ -98,6 +122,94 @@ def check_trajectory(limits: Limits, axis: int, t_s, position_m) -> None:
                 f"{AXES[axis]} reference moves at {sustained[j] * 1e3:.1f} mm/s at t = {t[j]:.3f} s, above the "
                 f"velocity limit {limits.velocity_m_s[axis] * 1e3:.1f} mm/s", axis=AXES[axis], limit="velocity",
             )  # fmt: skip
+
+
+def servo_motion_speed(bandwidth_hz: float, t_s, position_m):
+    """(speed, index): the fastest the motor master moves, per setpoint interval, following
+    `position_m` (setpoints held between samples) through a single-pole position loop at
+    `bandwidth_hz`, from rest at the first setpoint. Its speed is omega * (setpoint -
+    position), largest at the start of each interval."""
+    import numpy as np
+
+    r = np.asarray(position_m, dtype=np.float64)
+    t = np.asarray(t_s, dtype=np.float64)
+    if r.size < 2:
+        return 0.0, 0
+    w = 2 * math.pi * bandwidth_hz
+    decay = np.exp(-w * np.diff(t)).tolist()
+    rs = r.tolist()
+    y = rs[0]
+    best, at = 0.0, 0
+    for k in range(len(rs) - 1):
+        e = rs[k] - y
+        if abs(e) > best:
+            best, at = abs(e), k
+        y = rs[k] - e * decay[k]
+    return w * best, at
+
+
+def check_superposed(limits: Limits, axis: int, t_s, position_m) -> None:
+    """CommandRefused if a superposed motor master reference (a protocol's motor column)
+    leaves the stroke, or would move the motor master faster than the superposed-motion
+    limit: through its position loop on an axis with a servo bandwidth (also if it is
+    dropped at once, as a hold does: a step of its whole excursion), else as gross motion
+    (`check_trajectory`). Checked before a session starts."""
+    import numpy as np
+
+    bw = limits.servo_bandwidth_hz[axis]
+    if bw is None:
+        check_trajectory(limits, axis, t_s, position_m)
+        return
+    x = np.asarray(position_m, dtype=np.float64)
+    t = np.asarray(t_s, dtype=np.float64)
+    if x.size == 0:
+        return
+    name = AXES[axis]
+    if not np.all(np.isfinite(x)):
+        raise CommandRefused(f"{name} superposed reference has non-finite values", axis=name, limit="stroke")
+    i = int(np.argmax(np.abs(x)))
+    if abs(x[i]) > limits.stroke_m[axis]:
+        raise CommandRefused(
+            f"{name} superposed reference reaches {x[i] * 1e3:.2f} mm at t = {t[i]:.3f} s, outside the stroke limit "
+            f"+-{limits.stroke_m[axis] * 1e3:.1f} mm", axis=name, limit="stroke",
+        )  # fmt: skip
+    lim = limits.superposed_velocity_m_s[axis]
+    v, j = servo_motion_speed(bw, t, x)
+    drop = 2 * math.pi * bw * abs(x[i])
+    if drop > v:
+        v, j = drop, i
+    if v > lim * (1 + 1e-9):
+        raise CommandRefused(
+            f"{name} superposed reference would move the motor master at {v * 1e3:.1f} mm/s at t = {t[j]:.3f} s "
+            f"(through its {bw:g} Hz position loop), above the superposed-motion limit {lim * 1e3:.1f} mm/s",
+            axis=name, limit="velocity", value=v, threshold=lim,
+        )  # fmt: skip
+
+
+def check_oscillation(limits: Limits, axis: int, amplitude_m: float, frequency_hz: float,
+                      superposed_peak_m: float = 0.0) -> None:  # fmt: skip
+    """CommandRefused if a sinusoidal oscillation superposed on `axis` (C1) would move the
+    motor master faster than allowed: steadily (amplitude * 2 pi f * |H(f)| through the
+    position loop), or when it is switched on or off at any phase together with the rest
+    of the superposed part (`superposed_peak_m`): a step of both amplitudes. An axis
+    without a servo bandwidth takes it as gross motion (amplitude * 2 pi f)."""
+    if not frequency_hz:
+        return
+    name = AXES[axis]
+    a = abs(amplitude_m)
+    w = 2 * math.pi * frequency_hz
+    bw = limits.servo_bandwidth_hz[axis]
+    if bw is None:
+        v, lim, how = a * w, limits.velocity_m_s[axis], "its velocity"
+    else:
+        steady = a * w / math.hypot(1.0, frequency_hz / bw)
+        v = max(steady, 2 * math.pi * bw * (a + abs(superposed_peak_m)))
+        lim, how = limits.superposed_velocity_m_s[axis], f"the motor master's motion through its {bw:g} Hz position loop"
+    if v > lim * (1 + 1e-9):
+        raise CommandRefused(
+            f"{name} oscillation {a * 1e3:.2f} mm at {frequency_hz:g} Hz: {how} reaches {v * 1e3:.1f} mm/s, "
+            f"above the limit {lim * 1e3:.1f} mm/s", axis=name, limit="velocity", value=v, threshold=lim,
+        )  # fmt: skip
 
 
 class SlewLimiter:
