@@ -31,6 +31,7 @@ DICM_OFFSET = 128
 MAX_MEMBER_BYTES = 512 * 1024 * 1024
 _SKIP_NAMES = ("__MACOSX/", ".DS_Store", "Thumbs.db")
 _MIN_HEAD = 132
+_MAX_NS = 1 << 63
 
 
 def is_dicom_bytes(head: bytes) -> bool:
@@ -152,7 +153,8 @@ def _read_dataset(label: str, data: bytes | Path) -> pydicom.Dataset | None:
         if "SOPClassUID" in ds or ("Modality" in ds and "PixelData" in ds):
             return ds
         return None
-    except (InvalidDicomError, EOFError, OSError, ValueError, KeyError, TypeError, OverflowError) as exc:
+    except (InvalidDicomError, EOFError, OSError, ValueError, KeyError, TypeError, OverflowError,
+            zlib.error) as exc:  # zlib.error: a deflated transfer syntax over a body that is not
         if is_dicom_bytes(head):
             raise BadUpload(f"DICOM header cannot be parsed: {exc}", file=label) from exc
         return None
@@ -161,7 +163,7 @@ def _read_dataset(label: str, data: bytes | Path) -> pydicom.Dataset | None:
 # What pydicom raises on corrupt content while parsing lazily-read elements.
 _PARSE_ERRORS = (NotImplementedError, ValueError, TypeError, KeyError, IndexError, AttributeError,
                  OverflowError, UnicodeError, struct.error, EOFError, OSError, BytesLengthException,
-                 InvalidDicomError)
+                 InvalidDicomError, zlib.error)
 
 
 def _decode(label: str, data: bytes | Path, require_modality: str | None, strict: bool) -> list[ScanImage]:
@@ -241,6 +243,8 @@ def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
     """The protocol fields in SI; absent numeric fields become NaN (checked later, never guessed)."""
     shared = _shared_group(ds)
     spacing = _floats(ds.get("PixelSpacing") or _nested(shared, "PixelMeasuresSequence", "PixelSpacing"), 2)
+    if spacing and not all(x > 0 for x in spacing):
+        spacing = None  # a zero or negative spacing is as good as none
     thickness = ds.get("SliceThickness") or _nested(shared, "PixelMeasuresSequence", "SliceThickness")
     iop = _floats(ds.get("ImageOrientationPatient"), 6)
     return Protocol(
@@ -264,7 +268,8 @@ def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
 
 
 def acquisition_ns(ds: pydicom.Dataset) -> int | None:
-    """Acquisition (else content, else series) date-time as Unix ns; None when absent.
+    """Acquisition (else content, else series) date-time as Unix ns; None when absent or
+    outside what a log time holds (before 1970, after 2262).
 
     DICOM times are the scanner's local time: TimezoneOffsetFromUTC is applied when
     present, otherwise the time is taken as UTC.
@@ -289,7 +294,8 @@ def acquisition_ns(ds: pydicom.Dataset) -> int | None:
     if dt.tzinfo is None:
         dt = dt.replace(tzinfo=timezone.utc)
     delta = dt - datetime(1970, 1, 1, tzinfo=timezone.utc)
-    return (delta.days * 86400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1000
+    ns = (delta.days * 86400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1000
+    return ns if 0 <= ns < _MAX_NS else None  # a log time: 1970 to 2262 (int64 ns)
 
 
 def orientation_name(iop: list[float] | None) -> str:

@@ -177,8 +177,15 @@ def normalisation_factor(*, bandwidth_hz_per_px: float, rows: int, cols: int,
         if v is None or not (math.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be finite and > 0 to normalise SNR, got {v!r}")
     bw = math.sqrt(bandwidth_hz_per_px * cols / 2 / _REF_HALF_BANDWIDTH_HZ)
-    voxel = _REF_VOXEL_M3 / (pixel_spacing_m[0] * pixel_spacing_m[1] * slice_thickness_m)
-    return bw * voxel / math.sqrt(nsa * rows * tr_s)
+    volume = pixel_spacing_m[0] * pixel_spacing_m[1] * slice_thickness_m
+    time_ = nsa * rows * tr_s
+    if not (volume > 0 and math.isfinite(volume) and time_ > 0 and math.isfinite(time_)):
+        raise ValueError(f"voxel volume {volume!r} m^3 and NSA x rows x TR {time_!r} s must be finite and > 0 "
+                         "to normalise SNR (a spacing, thickness or timing field out of range)")
+    factor = bw * (_REF_VOXEL_M3 / volume) / math.sqrt(time_)
+    if not (factor > 0 and math.isfinite(factor)):
+        raise ValueError(f"the normalisation factor is {factor!r}: the protocol fields are out of range")
+    return factor
 
 
 def _roi_snr(method: str, signal_img: np.ndarray, noise_img: np.ndarray, rois: Sequence[Roi],
