@@ -57,6 +57,8 @@ CASES = [
     ("empty cell", b"t_s,slave_q1_mm,line1_psi\n0,1,2\n0.001,,3\n", dict(row=2, column="slave_q1_mm")),
     ("not a number", b"t_s,slave_q1_mm\n0,1\n0.001,abc\n", dict(row=2, column="slave_q1_mm")),
     ("header only", b"t_s,slave_q1_mm\n", dict()),
+    ("time beyond 2262", b"t_s,slave_q1_mm\n0,1\n1e10,2\n", dict(row=2, column="t_s")),
+    ("time in wrong unit", b"t_ms,slave_q1_mm\n0,1\n1e20,2\n", dict(row=2, column="t_ms")),
 ]
 
 

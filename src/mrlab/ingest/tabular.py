@@ -81,12 +81,28 @@ def _time_ns(raw: np.ndarray, tmap: ColumnMap, first_row: int, file: str, tb: Ti
         bad = ~np.isfinite(raw)
         if bad.any():
             raise BadUpload("missing or non-finite time value", file=file, row=first_row + int(np.argmax(bad)), column=tmap.source)
-        rel_ns = np.round(raw * (tmap.factor * 1e9)).astype(np.int64)
+        scaled = np.round(raw * (tmap.factor * 1e9))
+        over = np.abs(scaled) >= 2.0**63
+        if over.any():
+            raise BadUpload(_BEYOND_2262, file=file, row=first_row + int(np.argmax(over)), column=tmap.source)
+        rel_ns = scaled.astype(np.int64)
         first_s = float(raw[0]) * tmap.factor
     if tb.t0_ns is None:
         tb.absolute = first_s > ABSOLUTE_EPOCH_S
         tb.t0_ns = 0 if tb.absolute else (tb.epoch_ns if tb.epoch_ns is not None else tb.default_epoch_ns)
-    return rel_ns + tb.t0_ns
+    late = rel_ns > INT64_MAX - tb.t0_ns
+    if late.any():
+        raise BadUpload(_BEYOND_2262, file=file, row=first_row + int(np.argmax(late)), column=tmap.source)
+    t_ns = rel_ns + tb.t0_ns
+    early = t_ns < 0
+    if early.any():
+        raise BadUpload("time before 1970 once placed at the clock epoch (MCAP log times are unsigned): "
+                        "give a later clock_epoch", file=file, row=first_row + int(np.argmax(early)), column=tmap.source)
+    return t_ns
+
+
+INT64_MAX = 2**63 - 1
+_BEYOND_2262 = "time beyond the year 2262 (ns since 1970 must fit in 64 bits): check the time column's unit"
 
 
 def _check_monotonic(t_ns: np.ndarray, prev: int | None, first_row: int, file: str, column: str) -> None:
