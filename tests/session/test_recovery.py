@@ -52,3 +52,22 @@ def test_killed_session_is_recovered_up_to_the_last_flush(tmp_path):
     assert q1[-1] > 0.0  # the commanded ramp is in the file
     # a second scan finds nothing more
     assert SessionManager(runs).recover_orphans() == []
+
+
+def test_a_running_session_is_never_taken_for_an_orphan(tmp_path):
+    """Its recorder holds a lock on the partial file: a second manager on the same folder
+    (another process in practice: test_session_cli.py) leaves it alone."""
+    from mrlab.session.models import SessionRequest
+
+    runs = tmp_path / "runs"
+    a = SessionManager(runs)
+    info = a.start(SessionRequest(adapter="sim", duration_s=1.0))
+    try:
+        time.sleep(0.3)
+        partial = runs / "sessions" / f"{info.id}.mcap.partial"
+        assert partial.exists()
+        assert SessionManager(runs).recover_orphans() == []
+        assert partial.exists()
+    finally:
+        info = a.wait(info.id, 20)
+    assert info.status == "stopped" and Path(info.mcap_path).exists()

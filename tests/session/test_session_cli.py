@@ -158,6 +158,30 @@ def test_killed_cli_session_is_recovered_by_the_next_cli_session(tmp_path):
     assert doc["validation"]["run_id"] == doc["run_id"] and doc["problem"] is None
 
 
+def test_service_start_leaves_a_running_cli_session_alone(tmp_path):
+    """`mrlab serve` starting while `mrlab session run` records on the same data folder:
+    the live partial file is locked, so it is not recovered (and cut) as an orphan."""
+    data = tmp_path / "data"
+    proc = start_cli(data, "--adapter", "sim", "--duration", "3")
+    try:
+        sid = read_until(proc, r"^session ")[-1].split()[1].rstrip(":")
+        time.sleep(0.5)
+        svc = services(data)
+        try:
+            assert svc.startup()["recovered_sessions"] == []
+        finally:
+            svc.shutdown()
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+    assert proc.returncode in (0, 3), stdout + stderr
+    [run] = runs(data)
+    assert run["metadata"]["session_id"] == sid and not run["recovered"]
+    assert run["metadata"]["stop_reason"] == "duration reached"
+
+
 @pytest.mark.parametrize("argv, message", [
     ((), "--duration is needed without --protocol"),
     (("--protocol", "nope"), "unknown protocol 'nope'"),

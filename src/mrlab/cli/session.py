@@ -161,7 +161,7 @@ def _run(svc, request, args: argparse.Namespace) -> int:
     validation = None
     problem = None
     if not catalogued.is_set():
-        problem = f"the recording could not be finished; {cur.mcap_path} stays for recovery at the next start"
+        problem = "the recording could not be finished (see the log); its partial file, if any, is recovered at the next start"
     elif run_id is None:
         problem = f"cataloguing failed ({outcome.get('error')}); the file stays at {outcome.get('path')}"
     else:

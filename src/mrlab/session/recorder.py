@@ -1,7 +1,12 @@
 """Recording of a live session: the control loop appends each cycle's row to a ring
 buffer (a few microseconds, no I/O); a recorder thread drains it every `flush_s`, writes
 whole columns to MCAP, writes the events, and flushes, so a process killed at any moment
-leaves a `.mcap.partial` file that `recover_orphans` restores up to the last flush."""
+leaves a `.mcap.partial` file that `recover_orphans` restores up to the last flush.
+
+The recorder holds an exclusive `flock` on its partial file while it writes; the kernel
+drops it when the process dies, so `recover_orphans` (in this process or any other on the
+same data folder, e.g. `mrlab session run` beside `mrlab serve`) never takes the file of
+a session that is still running."""
 
 from __future__ import annotations
 
@@ -15,6 +20,11 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: only the in-process `active` set protects running sessions
+    fcntl = None  # type: ignore[assignment]
 
 from mrlab.devices.port import MEASURED_SIGNALS
 from mrlab.schemas import registry
@@ -94,6 +104,7 @@ class Recorder:
         self.flush_s = flush_s
         self.layout = {t: fs for t, fs in topic_layout().items() if topics is None or t in topics}
         self._file = open(self.path, "wb")
+        _lock(self._file)
         self.writer = RunMcapWriter(self._file, chunk_size=1 << 20)
         for topic in self.layout:
             self.writer.register_topic(topic)
@@ -208,10 +219,32 @@ def write_sidecar(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def _lock(fh) -> bool:
+    """Take the exclusive lock of a session file without waiting; False if another open
+    file (this process or another) holds it."""
+    if fcntl is None:
+        return True
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return True
+    except BlockingIOError:
+        return False
+
+
+def in_use(path: Path) -> bool:
+    """Whether a live recorder (any process) is writing `path`."""
+    try:
+        with open(path, "rb") as fh:
+            return not _lock(fh)
+    except FileNotFoundError:
+        return False
+
+
 def recover_orphans(sessions_dir: Path, active: set[str] = frozenset()) -> list[RecoveredSession]:
-    """Find `*.mcap.partial` files of sessions not running here (a killed process left
-    them), restore each with `mrlab.store.mcap.recover.recover` to `<id>.mcap`, remove the
-    partial, and return what was recovered (the caller catalogues them)."""
+    """Find `*.mcap.partial` files of sessions not running (a killed process left them:
+    not in `active`, not locked by a live recorder of any process), restore each with
+    `mrlab.store.mcap.recover.recover` to `<id>.mcap`, remove the partial, and return what
+    was recovered (the caller catalogues them)."""
     from mrlab.store.mcap.recover import recover
 
     sessions_dir = Path(sessions_dir)
@@ -220,7 +253,7 @@ def recover_orphans(sessions_dir: Path, active: set[str] = frozenset()) -> list[
         return out
     for src in sorted(sessions_dir.glob("*" + PARTIAL)):
         sid = src.name[: -len(PARTIAL)]
-        if sid in active:
+        if sid in active or in_use(src):
             continue
         dst = sessions_dir / f"{sid}.mcap"
         side = sessions_dir / f"{sid}{SIDECAR}"
