@@ -77,15 +77,21 @@ class Services:
                 resumed.append(job.id)
         for jid in resumed:
             self._jobs.submit(self._run_ingest_job, jid)
+        recovered = [run_id for _, run_id in self.recover_sessions()]
+        return {"cleaned": removed, "orphans": orphans, "resumed_jobs": resumed, "recovered_sessions": recovered}
+
+    def recover_sessions(self, by: str = "service start-up") -> list[tuple[str, str]]:
+        """Sessions a killed process left (not live in any process): recovered up to their
+        last flush, catalogued and validated, each recorded in recovery.log; (session, run) ids."""
         recovered = []
         for orphan in self.sessions.recover_orphans():
             run_id = self.catalogue_session(orphan.session_id, orphan.mcap_path, orphan.metadata)
-            recovered.append(run_id)
+            recovered.append((orphan.session_id, run_id))
             self._record_recovery({"event": "recovered_session", "session": orphan.session_id, "run": run_id,
-                                   "from": str(orphan.source_path),
+                                   "from": str(orphan.source_path), "by": by,
                                    "why": "the process died during a live session; the file was recovered "
                                           "up to its last flushed chunk"})
-        return {"cleaned": removed, "orphans": orphans, "resumed_jobs": resumed, "recovered_sessions": recovered}
+        return recovered
 
     def _orphans(self) -> list[str]:
         """Local run and upload files that no catalog row (run, upload, pending job) names."""

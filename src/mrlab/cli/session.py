@@ -96,15 +96,10 @@ def run_cmd(args: argparse.Namespace) -> int:
 
 
 def _recover(svc) -> None:
-    """Files of sessions a killed process left: recovered up to their last flush and
-    catalogued (as the service does at start-up), before this session starts."""
-    for orphan in svc.sessions.recover_orphans():
-        run_id = svc.catalogue_session(orphan.session_id, orphan.mcap_path, orphan.metadata)
-        svc._record_recovery({"event": "recovered_session", "session": orphan.session_id, "run": run_id,
-                              "from": str(orphan.source_path), "by": "mrlab session run",
-                              "why": "the process died during a live session; the file was recovered "
-                                     "up to its last flushed chunk"})  # fmt: skip
-        print(f"recovered unfinished session {orphan.session_id} -> run {run_id}")
+    """Files of sessions a killed process left: recovered and catalogued (as the service
+    does at start-up), before this session starts."""
+    for session_id, run_id in svc.recover_sessions(by="mrlab session run"):
+        print(f"recovered unfinished session {session_id} -> run {run_id}")
 
 
 def _run(svc, request, args: argparse.Namespace) -> int:
