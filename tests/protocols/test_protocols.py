@@ -61,3 +61,32 @@ def test_staircase_returns_to_start(n, step, period):
     y = staircase(t, start_m=-0.01, step_m=step, n_steps=n, period_s=period, move_s=0.2 * period)
     assert y[-1] == pytest.approx(-0.01)
     assert y.max() == pytest.approx(-0.01 + n * step, rel=1e-9)
+
+
+def test_protocols_carry_the_bench_line_of_their_figures():
+    ft = 0.3048
+    for p in PROTOCOLS:
+        expect = 15 * ft if p.kind in ("insertion_steps", "insertion_force", "penetration") else 40 * ft
+        assert p.line_length_m == pytest.approx(expect), p.name  # A6: 40 ft; N2: 15 ft
+
+
+def test_with_params_recomputes_the_duration():
+    p = get_protocol("penetration")
+    four = p.with_params(osc_hz=(0.0, 5.0, 10.0, 20.0))  # C1's modes, one trial each
+    assert four.duration_s == pytest.approx(1.0 + 4 * p.params["trial_s"])
+    assert four.reference(100.0).t_s[-1] == pytest.approx(four.duration_s)
+    assert len(four.reference(100.0).setup_changes) == 4
+    assert p.with_params(osc_hz=(20.0, 20.0), duration_s=2.0).duration_s == 2.0  # an explicit one wins
+    short = get_protocol("staircase").with_params(n_steps=10)
+    assert short.duration_s < get_protocol("staircase").duration_s
+    fixed = get_protocol("virtual_fixture").with_params(amplitude_m=0.004)  # a fixed-length protocol
+    assert fixed.duration_s == get_protocol("virtual_fixture").duration_s
+
+
+def test_c1_needle_starts_clear_of_the_phantom():
+    """C1's input is a constant 45 mm/s: the needle meets the phantom after the insertion
+    line has settled to it (>= 0.3 s of travel), not during the start-up transient."""
+    for name in ("penetration", "penetration_baseline"):
+        p = get_protocol(name).params
+        assert p["skin_gap_m"] / p["speed_m_s"] >= 0.3
+        assert p["skin_gap_m"] + 0.010 < p["travel_m"]  # room to tent and puncture

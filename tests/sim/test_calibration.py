@@ -2,11 +2,12 @@
 own code (`mrlab.validate`: spec v1 checks and their analysis primitives), against the
 paper's figures (SPECS.md) with the tolerances stated per test.
 
-Known gaps, stated rather than hidden: the C1 mean line-pressure reduction comes out at
-~0.23 (paper 0.25-0.50: the insertion piston's viscous drag does not fall with the
-assist); C3's phi errors are ~1/3 of the paper's (the paper's human motion is not
-published); the spec's derived A5 lag limit (0.1 s) is below what A6's own figures imply
-(single pole at 1 Hz + 0.1 s delay ~ 0.26 s), so A5 is checked for consistency with A6.
+Known gaps, stated rather than hidden: C3's phi errors are ~1/3 of the paper's (the
+paper's human motion is not published). A5 has no published lag: the spec derives its
+limits from A6 (single pole at 1 Hz + 0.1 s delay: a ramp lags 0.26 s), and A5 is checked
+here for consistency with the simulated A6. C1's three reductions (mean load, mean line
+pressure, needle deflection) all land in the paper's 25-50 %: the insertion axis's
+damping acts on velocity changes, not as a steady drag at the 45 mm/s push (params.toml).
 """
 
 from __future__ import annotations
@@ -14,9 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mrlab.kinematics import forward
+from mrlab.kinematics import forward_from_mid
 from mrlab.sim import SimParams, simulate
-from mrlab.sim.sensors import STROKE_MID_M
 from mrlab.units import PSI_PA
 from mrlab.validate import load_spec, validate_run
 
@@ -110,10 +110,22 @@ def test_c1_assisted_penetration():
     pen = measure_penetration(t, f, drop_window_s=0.05, contact_frac=0.1, smooth_s=0.1)
     assert pen.peak_force_n == pytest.approx(1.97, abs=0.15)  # unassisted peak before puncture
     v = verdicts(run, baseline=base)
-    # 20 Hz: paper 25-50 % less; accepted 0.25-0.55 (0.15-0.5 for pressure, see module doc)
-    for name in ("peak_force_reduction", "mean_force_reduction", "deflection_reduction"):
-        assert 0.25 <= v[f"penetration.{name}"]["value"] <= 0.6, name
-    assert 0.15 <= v["penetration.mean_pressure_reduction"]["value"] <= 0.5
+    # 20 Hz: paper 25-50 % less deflection, mean reaction force and mean line pressure;
+    # the peak falls too (the paper gives no figure for it)
+    for name in ("mean_force_reduction", "mean_pressure_reduction", "deflection_reduction"):
+        assert 0.25 <= v[f"penetration.{name}"]["value"] <= 0.5, name
+    assert 0.1 <= v["penetration.peak_force_reduction"]["value"] <= 0.5
+
+
+def test_c1_insertion_drag_at_constant_speed_is_small():
+    """Free advance at C1's 45 mm/s (no phantom): the line pressure carries ~0.5 N of drag
+    (line loss + water film), not the ~1.8 N a steady 39 N s/m damper put under it."""
+    from mrlab.protocols import get_protocol
+
+    run = simulate(get_protocol("penetration_baseline").with_params(skin_gap_m=0.05), tubing_length_m=15 * FT, seed=1)
+    t, p = run.signal("line3")
+    cruise = (t > 1.3) & (t < 1.6)  # steady 45 mm/s, long after the start
+    assert 0.0 < float(np.mean(p[cruise])) * 6.75e-5 < 0.6  # P x A_0 in N (G6)
 
 
 def test_c2_virtual_fixture():
@@ -126,14 +138,13 @@ def test_c2_virtual_fixture():
 
 def test_c3_c4_angle_compensation():
     """Errors of the IMU against FK(human master) (the validators' reference), split at
-    57 s. The validator's own check feeds mid-stroke q to the FK without the mid-stroke
-    offset (reported), so the statistics are computed here with the same definition."""
+    57 s, computed here from the signals (q from mid-stroke through `forward_from_mid`)."""
     run = simulate("angle_compensation", tubing_length_m=40 * FT, seed=1)
     t, th = run.signal("imu_theta")
     _, ph = run.signal("imu_phi")
     tm, m1 = run.signal("master_q1")
     _, m2 = run.signal("master_q2")
-    fk = forward(STROKE_MID_M + np.interp(t, tm, m1), STROKE_MID_M + np.interp(t, tm, m2))
+    fk = forward_from_mid(np.interp(t, tm, m1), np.interp(t, tm, m2))
     e = np.degrees(np.stack([th - fk.theta_rad, ph - fk.phi_rad], axis=1))
     ol, cl = (t > 1.0) & (t < 57.0), t > 58.0
     rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731

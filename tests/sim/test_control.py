@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mrlab.sim import AngleController, PressureFaultMonitor, angle_jacobian, angle_to_actuator
-from mrlab.sim.sensors import STROKE_MID_M
+from mrlab.kinematics import absolute_stroke
 from mrlab.kinematics import forward
 
 
@@ -51,7 +51,7 @@ def test_angle_controller_pi_and_clamp():
 def test_inverse_jacobian_maps_angle_change_to_strokes():
     """T^-1: a small angle change through the inverse Jacobian, then FK, gives back the
     change to first order (3 % for a 0.01 rad change: theta is curved in q1 - q2)."""
-    q0 = STROKE_MID_M
+    q0 = absolute_stroke(0.0)
     jac = angle_jacobian(q0, q0)
     d = np.array([0.01, -0.005])
     dq = angle_to_actuator(d, jac)

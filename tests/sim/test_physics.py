@@ -193,3 +193,49 @@ def test_python_kernel_matches_compiled():
         fn(st, lp, lq, r.p, 1e-4, 10, hum, z, z, z, z, out)
         outs.append(out)
     np.testing.assert_allclose(outs[0], outs[1], rtol=1e-9, atol=1e-12)
+
+
+def _insertion_push(params, speed_m_s: float, seconds: float = 1.0) -> tuple[float, float]:
+    """Human master pushes z at a constant speed (no load, 45 mm within the +-58 mm
+    stroke): mean line-3 pressure and slave speed over the last 0.4 s."""
+    r = Robot(params, tubing_length_m=4.572, seed=0)
+    p, z = [], []
+    n = int(seconds * 1000)
+    for k in range(n):
+        s = r.step(1e-3, Command(human=(0.0, 0.0, speed_m_s * (k + 1) * 1e-3)))
+        if k >= n - 400:
+            p.append(s.line3)
+            z.append(s.slave_z)
+    return float(np.mean(p)), float((z[-1] - z[0]) / 0.399)
+
+
+def test_unsteady_damping_is_no_drag_at_constant_speed():
+    """The insertion axis's unsteady damping (-b_u (v - v_lp)) vanishes at constant speed:
+    at 45 mm/s (C1) the line pressure is the steady drag only; the same damping as a
+    steady damper (the former calibration) costs b v = 1.7 N more at the needle."""
+    p = SimParams.load()
+    ins = p["insertion"]
+    assert ins["unsteady_damping_n_s_m"] > 10 * ins["viscous_n_s_m"]
+    steady_equiv = p.with_overrides({"insertion": {"viscous_n_s_m": ins["viscous_n_s_m"] + ins["unsteady_damping_n_s_m"],
+                                                   "unsteady_damping_n_s_m": 0.0}})
+    a0 = ins["slave_area_m2"]
+    p_dyn, v_dyn = _insertion_push(p, 0.045)
+    p_ss, v_ss = _insertion_push(steady_equiv, 0.045)
+    assert v_dyn == pytest.approx(0.045, rel=0.02) and v_ss == pytest.approx(0.045, rel=0.02)
+    extra = (p_ss - p_dyn) * a0  # N at the needle
+    assert extra == pytest.approx(ins["unsteady_damping_n_s_m"] * 0.045, rel=0.1)
+    assert p_dyn * a0 < 0.6  # steady film drag + Poiseuille line loss
+
+
+def test_unsteady_damping_damps_the_line_slosh():
+    """A 2 mm step of the motor master on z through 15 ft: without the unsteady damping
+    the water column rings on the line compliance (40 % overshoot); with it, it is
+    damped to well under half of that."""
+    def overshoot(params) -> float:
+        r = Robot(params, tubing_length_m=4.572, seed=0)
+        zs = [r.step(1e-3, Command(motor_m=(0.0, 0.0, 0.002))).slave_z for _ in range(1500)]
+        return max(zs) / float(np.mean(zs[-300:])) - 1.0
+
+    p = SimParams.load()
+    bare = p.with_overrides({"insertion": {"unsteady_damping_n_s_m": 0.0}})
+    assert overshoot(p) < 0.25 < overshoot(bare)

@@ -114,6 +114,35 @@ def penetration_run(*, peak_n=1.97, assist_hz=0.0, assist_amp_n=0.0, rate_hz=100
     return RunSignals.from_flat(t, cols, metadata=meta)
 
 
+def penetration_trials_run(trials, *, trial_s=3.0, rise_s=1.0, rate_hz=1000.0, motor_amp_m=1.2e-3,
+                           pressure_ripple_pa=0.0, motor_noise_m=0.0, kind="penetration", seed=0) -> RunSignals:
+    """Several insertions in one run, as C1's protocol toggles the motor master between
+    modes: `trials` = [(peak_n, assist_hz), ...]. Trial k starts at 1 + k trial_s: contact
+    0.5 s in, a linear rise to the peak over `rise_s`, puncture, 0.2 N of shaft friction,
+    retraction to 0 after 1 s. The motor master oscillates at assist_hz (0: holds still,
+    with `motor_noise_m` of encoder noise); line3 = load / A_0 plus a ripple of
+    `pressure_ripple_pa` at the assist frequency (what the motor master pumps)."""
+    n = int(round((1.0 + len(trials) * trial_s) * rate_hz))
+    t = np.arange(n) / rate_hz
+    rng = np.random.default_rng(seed)
+    f = np.zeros(n)
+    motor = rng.normal(0, motor_noise_m, n) if motor_noise_m else np.zeros(n)
+    ripple = np.zeros(n)
+    for k, (peak, hz) in enumerate(trials):
+        t0 = 1.0 + k * trial_s
+        tau = t - (t0 + 0.5)
+        rise = (tau >= 0) & (tau < rise_s)
+        f = np.where(rise, peak * tau / rise_s, f)
+        f = np.where((tau >= rise_s) & (tau < rise_s + 1.0), 0.2, f)
+        if hz > 0:
+            seg = (t >= t0) & (t < t0 + trial_s - 0.5)
+            motor = np.where(seg, motor_amp_m * np.sin(2 * np.pi * hz * (t - t0)), motor)
+            ripple = np.where(seg, pressure_ripple_pa * np.sin(2 * np.pi * hz * (t - t0)), ripple)
+    cols = {"needle_force": f, "line3": f / 0.675e-4 + ripple, "needle_deflection": f * 1e-3, "motor_z": motor,
+            "master_z": 0.045 * t, "slave_z": 0.045 * t}
+    return RunSignals.from_flat(t, cols, metadata={"kind": kind} if kind else {})
+
+
 def fixture_run(*, fault_at_psi=3.0, latency_s=0.01, regulate=True, mirror=True, raise_fault=True,
                 rate_hz=1000.0, kind="virtual_fixture", seed=0) -> RunSignals:
     """Human pushes line1 up (1 psi/s from t = 1 s, measured with 0.02 psi noise); when the

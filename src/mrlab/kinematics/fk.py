@@ -16,7 +16,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from mrlab.kinematics.geometry import Geometry, load_geometry
+from mrlab.kinematics.geometry import Geometry, absolute_stroke, load_geometry
 
 
 @dataclass(frozen=True)
@@ -290,6 +290,14 @@ def forward(
         pivot_m=out["pivot"].reshape(shape + (3,)) if per_sample_pivot else out["pivot"].reshape(pivot_shape + (3,)),
         needle_dir=out["dir"].reshape(shape + (3,)), geometry=g,
     )
+
+
+def forward_from_mid(q1_from_mid_m, q2_from_mid_m, **kwargs) -> FKResult:
+    """`forward` of displacements from mid-stroke (the convention of the actuator topics,
+    the simulator and the protocols): `forward(absolute_stroke(q1), absolute_stroke(q2))`.
+    The result's q1_m/q2_m are the absolute carriage positions."""
+    g = kwargs.get("geometry")
+    return forward(absolute_stroke(q1_from_mid_m, g), absolute_stroke(q2_from_mid_m, g), **kwargs)
 
 
 def _pivot_point(za, pa, g: Geometry, out: np.ndarray) -> None:

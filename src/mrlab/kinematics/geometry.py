@@ -14,6 +14,8 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from mrlab.errors import SpecError
 
 _DEG = math.pi / 180.0
@@ -114,6 +116,34 @@ def stroke_limits(geometry: Geometry | None = None) -> tuple[float, float]:
     """(min, max) actuator displacement q1, q2 in m; within the rail length (G2)."""
     g = geometry or load_geometry()
     return g.stroke_min_m, g.stroke_max_m
+
+
+def mid_stroke_m(geometry: Geometry | None = None) -> float:
+    """Carriage position on the rail (m) at mid-stroke: the origin of the logged
+    displacements. Actuator topics (schemas/mrlab/actuators.proto), the simulator and the
+    protocols give q1, q2 as displacements from mid-stroke; `forward`/`inverse` take
+    absolute carriage positions within `stroke_limits()`. Convert with `absolute_stroke`
+    and `displacement_from_mid`, never with an ad-hoc offset."""
+    lo, hi = stroke_limits(geometry)
+    return 0.5 * (lo + hi)
+
+
+def absolute_stroke(q_from_mid_m, geometry: Geometry | None = None):
+    """Absolute carriage position (what `forward` takes) of a displacement from mid-stroke
+    (what the actuator topics log). Arrays broadcast; a scalar stays a float."""
+    mid = mid_stroke_m(geometry)
+    if isinstance(q_from_mid_m, (int, float)):
+        return mid + float(q_from_mid_m)
+    return mid + np.asarray(q_from_mid_m, dtype=np.float64)
+
+
+def displacement_from_mid(q_abs_m, geometry: Geometry | None = None):
+    """Inverse of `absolute_stroke`: displacement from mid-stroke of a carriage position
+    (e.g. what `inverse` returns, as a logged or commanded q)."""
+    mid = mid_stroke_m(geometry)
+    if isinstance(q_abs_m, (int, float)):
+        return float(q_abs_m) - mid
+    return np.asarray(q_abs_m, dtype=np.float64) - mid
 
 
 def angle_limits(geometry: Geometry | None = None) -> dict[str, tuple[float, float]]:

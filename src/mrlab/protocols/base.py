@@ -78,7 +78,12 @@ class Protocol:
     """A named experiment: kind (kinds.KINDS), the SPECS IDs it serves, duration,
     parameters (SI, overridable), the bench `setup` it needs, `supervision` (closed-loop
     features the runner or session engine must provide: fault sigma, angle feedback
-    switch time), and the builder of its reference inputs."""
+    switch time), and the builder of its reference inputs.
+
+    `line_length_m` is the water line of the bench the figures it serves were published
+    for (A6: 40 ft; N2: 15 ft): the simulator's default tubing. `duration_rule`, when
+    given, recomputes the duration from the parameters in `with_params`.
+    """
 
     name: str
     kind: str
@@ -89,11 +94,15 @@ class Protocol:
     builder: Builder = field(repr=False)
     setup: Mapping[str, Any] = field(default_factory=dict)
     supervision: Mapping[str, float] = field(default_factory=dict)
+    line_length_m: float = 12.192
+    duration_rule: Callable[[Mapping[str, Any]], float] | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_kind(self.kind)
         if not self.duration_s > 0:
             raise ValueError(f"protocol {self.name}: duration_s must be > 0")
+        if not (np.isfinite(self.line_length_m) and self.line_length_m > 0):
+            raise ValueError(f"protocol {self.name}: line_length_m must be a positive number")
 
     def reference(self, rate_hz: float = 1000.0) -> Reference:
         """Reference inputs at `rate_hz` over the protocol's duration."""
@@ -104,10 +113,13 @@ class Protocol:
         return self.builder(t, self.params)
 
     def with_params(self, **overrides: Any) -> "Protocol":
-        """A copy with some parameters changed; unknown names raise ValueError."""
+        """A copy with some parameters changed; unknown names raise ValueError. The
+        duration follows the new parameters (`duration_rule`) unless `duration_s` is given."""
         unknown = set(overrides) - set(self.params)
         if unknown:
             raise ValueError(f"protocol {self.name}: unknown parameters {sorted(unknown)}; known: {sorted(self.params)}")
         params = {**self.params, **overrides}
+        if "duration_s" not in overrides and self.duration_rule is not None:
+            params["duration_s"] = float(self.duration_rule(params))
         duration = params.get("duration_s", self.duration_s)
         return dataclasses.replace(self, params=params, duration_s=float(duration))

@@ -11,13 +11,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from mrlab.kinematics import forward, stroke_limits
+from mrlab.kinematics import forward_from_mid
 from mrlab.protocols.base import Marker, Protocol, Reference, SetupChange
 from mrlab.protocols.waveforms import log_chirp, ramp_hold, smoothstep, staircase, trapezoid
 from mrlab.units import PSI_PA
-
-_S = stroke_limits()
-STROKE_MID_M = 0.5 * (_S[0] + _S[1])
 
 
 def _lead_in(t: np.ndarray, target: float, ramp_s: float) -> np.ndarray:
@@ -191,7 +188,7 @@ def _angle_compensation(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
     common = path(t, p["common_m"], ph1)
     diff = path(t, p["differential_m"], ph2)
     q1r, q2r = common + diff, common - diff
-    fk = forward(STROKE_MID_M + q1r, STROKE_MID_M + q2r)
+    fk = forward_from_mid(q1r, q2r)
     ref.angle_ref_rad = np.stack([fk.theta_rad, fk.phi_rad], axis=1)
     lag = p["human_lag_s"]
     tl = np.maximum(t - lag, 0.0)
@@ -204,55 +201,69 @@ def _angle_compensation(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
     return ref
 
 
-def _p(name: str, kind: str, desc: str, ids, builder, params, duration, setup=None, supervision=None) -> Protocol:
+FT_M = 0.3048
+ANGULATION_LINE_M = 40 * FT_M  # A6: "100 ms over 40 ft tubing"; A1-A5, C2, C3 on the same bench
+INSERTION_LINE_M = 15 * FT_M  # N2: "through a 15 ft line"; N1, N3-N5 (<= 30 ft) and C1 on the same bench
+# C1: the needle starts this far from the phantom's surface. C1's "4 mm" is the phantom's
+# thickness; its input is a constant 45 mm/s and its phases start with a pre-insertion
+# one, so contact comes after the line has settled to that speed: ~4 time constants of
+# the insertion line (N2, 2.25 Hz: 70 ms), 0.3 s = 13.5 mm. (At 4 mm the needle met the
+# phantom 90 ms into the push, still in the line's start-up transient.)
+C1_SKIN_GAP_M = 0.015
+
+
+def _p(name: str, kind: str, desc: str, ids, builder, params, duration, setup=None, supervision=None, *,
+       line_m: float) -> Protocol:
     params = dict(params)
     params["duration_s"] = float(duration(params)) if callable(duration) else float(duration)
-    return Protocol(name, kind, desc, tuple(ids), params["duration_s"], params, builder, setup or {}, supervision or {})
+    return Protocol(name, kind, desc, tuple(ids), params["duration_s"], params, builder, setup or {}, supervision or {},
+                    line_length_m=line_m, duration_rule=duration if callable(duration) else None)
 
 
 PROTOCOLS: list[Protocol] = [
     _p("staircase", "staircase", "Bidirectional staircase, 40 steps of 1 mm each way, human master on q1.",
        ("A1", "A2", "A3", "A4"), _staircase,
        dict(axis=0, start_m=-0.020, step_m=0.001, n_steps=40, period_s=2.0, move_s=0.25, lead_s=4.0, tail_s=2.0),
-       _staircase_duration),
+       _staircase_duration, line_m=ANGULATION_LINE_M),
     _p("trapezoid", "trapezoid", "Trapezoid, 30 mm peak-to-peak, 5 s period, human master on q1.",
        ("A5",), _trapezoid, dict(axis=0, peak_to_peak_m=0.030, period_s=5.0, cycles=6, lead_s=4.0),
-       lambda p: p["lead_s"] + p["cycles"] * p["period_s"]),
+       lambda p: p["lead_s"] + p["cycles"] * p["period_s"], line_m=ANGULATION_LINE_M),
     _p("chirp", "chirp", "Logarithmic chirp 0.1-1 Hz, 8 mm amplitude, human master on q1.",
        ("A6",), _chirp, dict(axis=0, f0_hz=0.1, f1_hz=1.0, sweep_s=60.0, sweeps=3, amplitude_m=0.008, lead_s=2.0),
-       lambda p: p["lead_s"] + p["sweeps"] * p["sweep_s"]),
+       lambda p: p["lead_s"] + p["sweeps"] * p["sweep_s"], line_m=ANGULATION_LINE_M),
     _p("insertion_steps", "insertion_steps",
        "Insertion axis: +-40 mm in 10 mm steps (N1), 0.2 mm steps (N4), motor master chirp 0.2-8 Hz (N2).",
        ("N1", "N2", "N4"), _insertion_steps,
        dict(range_m=0.040, big_step_m=0.010, move_s=0.5, hold_s=1.5, small_step_m=0.0002, n_small_steps=10,
             small_move_s=0.1, small_hold_s=1.0, chirp_f0_hz=0.2, chirp_f1_hz=8.0, chirp_s=60.0, chirp_amplitude_m=0.002),
-       _insertion_steps_duration),
+       _insertion_steps_duration, line_m=INSERTION_LINE_M),
     _p("insertion_force", "insertion_force",
        "Insertion axis against a load cell: force pushes and pulls 0.25-3 N at the human master (N3, N5).",
        ("N3", "N5"), _insertion_force,
        dict(push_levels_n=(0.25, 0.5, 1.0, 2.0, 3.0), ramp_s=0.5, hold_s=2.0, rest_s=1.0),
        _insertion_force_duration,
-       setup={"load": ("none", "none", "spring"), "stiffness_n_m": (0.0, 0.0, 2.0e4), "x0_m": (0.0, 0.0, 0.0)}),
+       setup={"load": ("none", "none", "spring"), "stiffness_n_m": (0.0, 0.0, 2.0e4), "x0_m": (0.0, 0.0, 0.0)},
+       line_m=INSERTION_LINE_M),
     _p("penetration", "penetration",
        "Human master at 45 mm/s into a 4 mm silicone skin phantom; motor master superposes 20 Hz (C1).",
        ("C1",), _penetration,
        dict(osc_hz=(20.0,), speed_m_s=0.045, travel_m=0.030, dwell_s=0.5, retract_s=1.0,
-            trial_s=3.0, osc_amplitude_m=0.006, skin_gap_m=0.004),
+            trial_s=3.0, osc_amplitude_m=0.006, skin_gap_m=C1_SKIN_GAP_M),
        lambda p: 1.0 + len(p["osc_hz"]) * p["trial_s"],
-       setup={"load": ("none", "none", "membrane"), "x0_m": (0.0, 0.0, 0.004)}),
+       setup={"load": ("none", "none", "membrane"), "x0_m": (0.0, 0.0, C1_SKIN_GAP_M)}, line_m=INSERTION_LINE_M),
     _p("penetration_baseline", "penetration",
        "Human master at 45 mm/s into a 4 mm silicone skin phantom; unassisted baseline (C1).",
        ("C1",), _penetration,
        dict(osc_hz=(0.0,), speed_m_s=0.045, travel_m=0.030, dwell_s=0.5, retract_s=1.0,
-            trial_s=3.0, osc_amplitude_m=0.006, skin_gap_m=0.004),
+            trial_s=3.0, osc_amplitude_m=0.006, skin_gap_m=C1_SKIN_GAP_M),
        lambda p: 1.0 + len(p["osc_hz"]) * p["trial_s"],
-       setup={"load": ("none", "none", "membrane"), "x0_m": (0.0, 0.0, 0.004)}),
+       setup={"load": ("none", "none", "membrane"), "x0_m": (0.0, 0.0, C1_SKIN_GAP_M)}, line_m=INSERTION_LINE_M),
     _p("virtual_fixture", "virtual_fixture",
        "Human master sinusoid on q1/q2 with an obstacle on q1: |P| > 3 psi faults, motors regulate 0 gauge (C2).",
        ("C2",), _virtual_fixture, dict(amplitude_m=0.006, freq_hz=0.1, q2_ratio=0.5, lead_s=1.0),
        30.0,
        setup={"load": ("contact", "none", "none"), "stiffness_n_m": (4000.0, 0.0, 0.0), "x0_m": (0.0035, 0.0, 0.0)},
-       supervision={"fault_sigma_pa": 3.0 * PSI_PA}),
+       supervision={"fault_sigma_pa": 3.0 * PSI_PA}, line_m=ANGULATION_LINE_M),
     _p("angle_compensation", "angle_compensation",
        "Human master follows a digital angle reference; IMU angle feedback through T^-1 switched on at 57 s (C3, C4).",
        ("C3", "C4"), _angle_compensation,
@@ -260,7 +271,7 @@ PROTOCOLS: list[Protocol] = [
             human_gain=1.0, human_drift_m=0.0, drift_hz=0.011, feedback_on_s=57.0),
        114.0,
        supervision={"angle_feedback": 1.0, "kp_theta": 0.25, "ki_theta": 0.5, "kp_phi": 0.25, "ki_phi": 0.5,
-                    "limit_rad": 0.2}),
+                    "limit_rad": 0.2}, line_m=ANGULATION_LINE_M),
 ]
 
 _BY_NAME = {p.name: p for p in PROTOCOLS}

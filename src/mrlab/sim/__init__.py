@@ -1,8 +1,9 @@
 """Physics simulator of the hydrostatic master-slave needle robot.
 
 `Robot(params=None, *, tubing_length_m, seed=0)` steps in real time (`step(dt_s, Command)
--> Sample`); `simulate(protocol, *, tubing_length_m, ...) -> RunSignals` runs a protocol
-in batch. Parameters live in one file, `params.toml` (`SimParams.load`).
+-> Sample`); `simulate(protocol, *, tubing_length_m=None, ...) -> RunSignals` runs a
+protocol in batch, on the protocol's own bench line unless a length is given. Parameters
+live in one file, `params.toml` (`SimParams.load`).
 """
 
 from mrlab.sim.control import AngleController, PressureFaultMonitor, angle_jacobian, angle_to_actuator

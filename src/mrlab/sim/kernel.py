@@ -10,9 +10,12 @@ Each line is the same physics with its own parameters (`params.line_vectors`):
 Masters add volumes at the master node (multi-master network). The line is a chain of
 lumped sections (Poiseuille resistance, water inertance, tube-wall compliance), so the
 transport delay L/c and the loss of bandwidth with length emerge from it, passively.
-Trapped air at both ends makes the node compliances pressure dependent (isothermal). Pistons are quasi-static (their mass is
-negligible beside the water column's), so friction is Karnopp-style stick/slip solved
-implicitly with the node pressure: stable for any line length at 0.1 ms.
+Trapped air at both ends makes the node compliances pressure dependent (isothermal).
+Pistons are quasi-static (their mass is negligible beside the water column's), so
+friction is Karnopp-style stick/slip solved implicitly with the node pressure: stable for
+any line length at 0.1 ms. Besides a steady viscous drag b v, a slave may carry an
+unsteady damping -b_u (v - v_lp), v_lp its velocity low-passed over a memory tau_u: it
+damps changes of speed (the water column's slosh) and vanishes at constant speed.
 
 `run_block` is compiled with numba when available; `run_block_py` is the same code in
 plain Python (the benchmark's baseline and a fallback).
@@ -32,6 +35,7 @@ from mrlab.sim.params import (
     P_AM,
     P_AS,
     P_B,
+    P_BU,
     P_CWM,
     P_CWS,
     P_DMG,
@@ -63,6 +67,7 @@ from mrlab.sim.params import (
     P_RIPK,
     P_RIPPH1,
     P_RIPPH2,
+    P_TU,
     P_VAM,
     P_VAS,
     P_VMAX,
@@ -72,7 +77,8 @@ from mrlab.sim.params import (
 # State layout, one row per line.
 S_XH, S_XM, S_PM, S_Q, S_PS, S_XS, S_VS, S_STUCK, S_HSTUCK = 0, 1, 2, 3, 4, 5, 6, 7, 8
 S_PUNCT, S_DMG, S_FLOAD, S_FH, S_HPREV, S_RPREV, S_VH, S_VM, S_HEAD, S_FPREV = 9, 10, 11, 12, 13, 14, 15, 16, 17, 18
-NS = 19
+S_VLP = 19  # slave velocity low-passed over the unsteady damping's memory
+NS = 20
 
 # Output layout, (n, line, field).
 O_XH, O_XM, O_PM, O_PS, O_XS, O_FLOAD, O_FH, O_DEFL, O_PUNCT, O_VS = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
@@ -221,9 +227,11 @@ def run_block_py(state, lp, lq, p, dt, sub, hum, hmode, mref, pref, ploop, out):
                 fs = p[i, P_FS] * rip + f_tis
                 leak_g = p[i, P_LEAKP] if ps > 0.0 else p[i, P_LEAKN]
                 inflow = q_del - leak_g * ps
-                # predicted drive with the slave stuck
+                # predicted drive with the slave stuck; the unsteady damping -b_u (v - v_lp)
+                # (zero at constant speed) adds b_u v_lp to it
                 ps_stuck = ps + dt * inflow / c_s
-                drive = a_s * ps_stuck - f_el
+                b_u = p[i, P_BU]
+                drive = a_s * ps_stuck - f_el + b_u * state[i, S_VLP]
                 stuck = state[i, S_STUCK] > 0.5
                 if stuck and abs(drive) > fs:
                     stuck = False
@@ -231,7 +239,7 @@ def run_block_py(state, lp, lq, p, dt, sub, hum, hmode, mref, pref, ploop, out):
                 if not stuck:
                     if abs(drive) > fc:
                         sgn = _sign(drive)
-                        vs = (drive - sgn * fc) / (p[i, P_B] + c_load + k_t * dt + a_s * a_s * dt / c_s)
+                        vs = (drive - sgn * fc) / (p[i, P_B] + b_u + c_load + k_t * dt + a_s * a_s * dt / c_s)
                         if vs * sgn < 0.0:
                             vs = 0.0
                             stuck = True
@@ -271,6 +279,7 @@ def run_block_py(state, lp, lq, p, dt, sub, hum, hmode, mref, pref, ploop, out):
                 state[i, S_PS] = ps
                 state[i, S_XS] = xs_new
                 state[i, S_VS] = vs
+                state[i, S_VLP] += dt * (vs - state[i, S_VLP]) / p[i, P_TU]
                 state[i, S_STUCK] = 1.0 if stuck else 0.0
                 state[i, S_VH] = vh
                 state[i, S_VM] = vm

@@ -34,7 +34,8 @@ P_XMAX = 26                          # slave stop (|x| <= XMAX)
 P_LOADMODE, P_LOADK, P_LOADX0 = 27, 28, 29   # 0 none, 1 spring, 2 one-sided contact, 3 membrane
 P_MK, P_MK2, P_MC, P_FP, P_DMG, P_FCUT, P_MU = 30, 31, 32, 33, 34, 35, 36
 P_FCR, P_IMP = 37, 38
-NP = 39
+P_BU, P_TU = 39, 40                  # unsteady (rate-of-change) damping (N s/m) and its memory (s)
+NP = 41
 
 LOAD_NONE, LOAD_SPRING, LOAD_CONTACT, LOAD_MEMBRANE = 0, 1, 2, 3
 
@@ -145,6 +146,9 @@ def line_vectors(
         p[P_R], p[P_I] = geo.resistance_pa_s_m3, geo.inertance_pa_s2_m3
         p[P_NDELAY] = round(geo.delay_s / dt)
         p[P_FS], p[P_FC], p[P_B] = ax["stiction_n"], ax["coulomb_n"], ax["viscous_n_s_m"]
+        p[P_BU], p[P_TU] = ax["unsteady_damping_n_s_m"], ax["unsteady_memory_s"]
+        if p[P_BU] < 0 or not p[P_TU] > 0:
+            raise ValueError(f"params: {section}.unsteady_damping_n_s_m must be >= 0 and unsteady_memory_s > 0")
         if p[P_FS] < p[P_FC]:
             raise ValueError(f"params: {section}.stiction_n must be >= coulomb_n")
         p[P_RIP] = ax["ripple"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mrlab.kinematics import absolute_stroke
 from mrlab.kinds import check_kind
 from mrlab.protocols import Protocol, Reference, get_protocol
 from mrlab.signals import RunSignals, TopicFrame
@@ -17,7 +18,7 @@ from mrlab.sim import kernel as K
 from mrlab.sim.control import AngleController, PressureFaultMonitor, angle_jacobian, angle_to_actuator
 from mrlab.sim.params import SimParams
 from mrlab.sim.robot import Robot
-from mrlab.sim.sensors import STROKE_MID_M, AngleMap
+from mrlab.sim.sensors import AngleMap
 
 MODE_MANUAL, MODE_DIGITAL, MODE_HYBRID, MODE_COLLABORATIVE = 0, 1, 2, 3
 _FAULT_BLOCK = 250
@@ -65,15 +66,19 @@ def _mode(ref: Reference) -> int:
 def simulate(
     protocol: str | Protocol,
     *,
-    tubing_length_m: float | tuple[float, float, float],
+    tubing_length_m: float | tuple[float, float, float] | None = None,
     seed: int = 0,
     params: SimParams | None = None,
     rate_hz: float = 1000.0,
 ) -> RunSignals:
     """Run `protocol` on the simulated robot; samples at `rate_hz` (IMU at its own rate),
-    protocol markers and faults on /events, metadata marking the run simulated."""
+    protocol markers and faults on /events, metadata marking the run simulated.
+    `tubing_length_m` defaults to the protocol's bench line (`Protocol.line_length_m`:
+    the length its published figures were measured through)."""
     proto = get_protocol(protocol) if isinstance(protocol, str) else protocol
     check_kind(proto.kind)
+    if tubing_length_m is None:
+        tubing_length_m = proto.line_length_m
     params = params if params is not None else SimParams.load()
     ref = proto.reference(rate_hz)
     robot = Robot(params, tubing_length_m=tubing_length_m, seed=seed, setup=proto.setup)
@@ -190,7 +195,7 @@ def _angle_compensation(proto: Protocol, ref: Reference, robot: Robot, rec: _Rec
     afb = (ref.t_s >= on_s).astype(float)
     k_on = int(np.searchsorted(ref.t_s, on_s))
     dt_imu = 1.0 / sensors.imu_rate_hz
-    jac = angle_jacobian(STROKE_MID_M, STROKE_MID_M)
+    jac = angle_jacobian(absolute_stroke(0.0), absolute_stroke(0.0))  # T^-1 at mid-stroke
     amap = AngleMap()
     ticks = idx[idx >= k_on]
     first = int(ticks[0]) if ticks.size else n

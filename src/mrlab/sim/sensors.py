@@ -9,12 +9,11 @@ import math
 
 import numpy as np
 
-from mrlab.kinematics import forward, stroke_limits
+from mrlab.kinematics import displacement_from_mid, forward_from_mid, stroke_limits
 from mrlab.sim import kernel as K
 from mrlab.sim.params import SimParams
 
 _STROKE = stroke_limits()
-STROKE_MID_M = 0.5 * (_STROKE[0] + _STROKE[1])  # slave q is measured from mid-stroke (schema)
 _KEYS = tuple((f"slave_{a}", f"master_{a}", f"motor_{a}", f"line{i + 1}") for i, a in enumerate(("q1", "q2", "z")))
 
 
@@ -32,7 +31,7 @@ def rotation_to_quaternion(r: np.ndarray) -> np.ndarray:
 def needle_pose(slave_q1_m: np.ndarray, slave_q2_m: np.ndarray) -> dict[str, np.ndarray]:
     """True needle angles and orientation quaternion from slave displacements (mid-stroke
     origin) through the forward kinematics."""
-    fk = forward(STROKE_MID_M + np.asarray(slave_q1_m), STROKE_MID_M + np.asarray(slave_q2_m))
+    fk = forward_from_mid(slave_q1_m, slave_q2_m)
     q = rotation_to_quaternion(fk.rotation())
     return {
         "imu_qw": q[..., 0], "imu_qx": q[..., 1], "imu_qy": q[..., 2], "imu_qz": q[..., 3],
@@ -46,11 +45,11 @@ class AngleMap:
     one-sample-at-a-time reads of a closed loop."""
 
     def __init__(self, step_m: float = 5e-4) -> None:
-        lo, hi = _STROKE[0] - STROKE_MID_M, _STROKE[1] - STROKE_MID_M
+        lo, hi = displacement_from_mid(_STROKE[0]), displacement_from_mid(_STROKE[1])
         self.lo, self.step = lo, step_m
         self.n = int(np.ceil((hi - lo) / step_m)) + 1
         g = lo + step_m * np.arange(self.n)
-        fk = forward(STROKE_MID_M + g[:, None], STROKE_MID_M + g[None, :])
+        fk = forward_from_mid(g[:, None], g[None, :])
         quat = rotation_to_quaternion(fk.rotation())
         # tables as nested lists: scalar indexing of lists is several times faster than numpy's
         self.tables = [t.tolist() for t in (fk.theta_rad, fk.phi_rad, quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3])]

@@ -71,3 +71,16 @@ def test_saturation_ignores_quantised_peaks_but_not_quantised_clipping():
     s = saturation(clipped)
     assert s.saturated and abs(s.level) == pytest.approx(0.7, abs=0.002)
     assert s.fraction == pytest.approx(np.mean(np.abs(clipped) >= 0.7 - 1e-12), rel=0.1)
+
+
+def test_saturation_needs_samples_off_the_flat_to_call_it_noise():
+    """A noise-free channel stuck at one value but for a few steps (the IMU quaternion of
+    a slave held by friction) is not a clipped sensor: its few steps are no noise floor."""
+    rng = np.random.default_rng(1)
+    x = np.full(3000, 0.9655)
+    x[1500:1510] = 0.9655 - np.sort(rng.uniform(0, 3e-4, 10))  # ten distinct steps, then back
+    assert not saturation(x).saturated
+    # a noisy ramp clipped for ~90 % of the run still has ~300 samples of noise: caught
+    y = np.minimum(np.linspace(0.0, 2.0, 3000) + rng.normal(0, 0.01, 3000), 0.2)
+    s = saturation(y)
+    assert s.saturated and s.level == pytest.approx(0.2) and s.fraction > 0.85

@@ -31,7 +31,8 @@ def linear_kinematics(monkeypatch):
         return np.arctan2(d[..., 0], -d[..., 2]), np.arctan2(d[..., 1], -d[..., 2])
 
     mod.forward, mod.axis_from_angles, mod.sagittal_axial = forward, axis_from_angles, sagittal_axial
-    mod.stroke_limits = lambda: (-0.05, 0.05)  # mid-stroke at 0: logged q goes to forward unchanged
+    mod.stroke_limits = lambda: (-0.05, 0.05)
+    mod.absolute_stroke = lambda q, geometry=None: np.asarray(q, dtype=float)  # mid-stroke at 0: q goes to forward unchanged
     monkeypatch.setitem(sys.modules, "mrlab.kinematics", mod)
     return mod
 

@@ -75,3 +75,54 @@ def test_fixture_not_exercised_is_inconclusive(spec):
     run.topics["/controller/state"].columns["fault"][:] = 0
     g = verdicts_of(validate_run(run, spec), "virtual_fixture")
     assert all(v.status == "inconclusive" and "never exceeded sigma" in v.reason for v in g.values())
+
+
+def test_penetration_judged_against_the_runs_own_unassisted_trial(spec):
+    """C1's protocol toggles the motor master between modes in one run: the 20 Hz trial is
+    judged against the unassisted one, even though that one holds the run's largest
+    puncture (which alone used to decide: 'motor master does not oscillate')."""
+    run = runs.penetration_trials_run([(1.97, 0.0), (1.2, 20.0)])
+    g = verdicts_of(validate_run(run, spec), "penetration")
+    expect = 1 - 1.2 / 1.97
+    for n in ("mean_force_reduction", "mean_pressure_reduction", "deflection_reduction", "peak_force_reduction"):
+        assert g[n].status == "pass" and g[n].value == pytest.approx(expect, abs=0.03), n
+    d = g["mean_force_reduction"].details
+    assert d["baseline_source"] == "unassisted trials of this run" and d["assisted_trials"] == 1
+    assert [round(tr["assist_hz"]) for tr in d["trials"]] == [0, 20]
+    assert g["mean_force_reduction"].window_start_s > 4.0  # the assisted trial's window
+
+
+def test_penetration_other_modes_reported_not_judged(spec):
+    run = runs.penetration_trials_run([(1.97, 0.0), (1.8, 5.0), (1.5, 10.0), (1.2, 20.0), (1.3, 20.0)])
+    g = verdicts_of(validate_run(run, spec), "penetration")
+    d = g["mean_force_reduction"].details
+    assert [round(tr["assist_hz"]) for tr in d["trials"]] == [0, 5, 10, 20, 20]
+    assert d["assisted_trials"] == 2  # the 20 Hz trials, averaged
+    assert g["mean_force_reduction"].value == pytest.approx(1 - 1.25 / 1.97, abs=0.03)
+    only_slow = runs.penetration_trials_run([(1.97, 0.0), (1.8, 5.0)])
+    g = verdicts_of(validate_run(only_slow, spec), "penetration")
+    assert all(v.status == "inconclusive" and "5 Hz" in v.reason and "20 Hz" in v.reason for v in g.values())
+
+
+def test_unassisted_run_with_encoder_noise_is_not_an_assist(spec):
+    """A motor master holding still shows encoder noise: not an oscillation to judge (the
+    baseline phase read as an ~11 Hz assist)."""
+    run = runs.penetration_trials_run([(1.97, 0.0)], motor_noise_m=2e-6)
+    g = verdicts_of(validate_run(run, spec), "penetration")
+    assert all(v.status == "inconclusive" and "unassisted" in v.reason for v in g.values())
+    assert g["mean_force_reduction"].details["trials"][0]["assist_hz"] == 0.0
+
+
+def test_assist_frequency_and_means_over_a_short_deflection_phase(spec):
+    """A 0.13 s deflection phase holds 2.6 periods of 20 Hz: the frequency comes from the
+    half-cycles (an FFT of the window resolves only ~8 Hz), and a pressure ripple 4x the
+    mean is fitted out of the mean instead of leaving its partial-period residue."""
+    base = runs.penetration_trials_run([(1.97, 0.0)], rise_s=0.2)
+    ripple = 4 * 1.2 / 0.675e-4 / 2  # 4x the assisted trial's mean pressure
+    run = runs.penetration_trials_run([(1.2, 20.0)], rise_s=0.13, pressure_ripple_pa=ripple)
+    g = verdicts_of(validate_run(run, spec, baseline=base), "penetration")
+    d = g["mean_pressure_reduction"].details
+    assert d["trials"][0]["assist_hz"] == pytest.approx(20.0, abs=0.3)
+    # means scale with the peak on a linear rise: the window lengths do not matter
+    assert g["mean_pressure_reduction"].value == pytest.approx(g["mean_force_reduction"].value, abs=0.02)
+    assert g["mean_force_reduction"].value == pytest.approx(1 - 1.2 / 1.97, abs=0.03)

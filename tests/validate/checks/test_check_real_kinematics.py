@@ -59,3 +59,22 @@ def test_q_convention_mismatch_fails(spec):
     run = RunSignals(topics={**a.topics, **b.topics}, metadata={"kind": "free"})
     g = verdicts_of(validate_run(run, spec), "kinematics")
     assert "fail" in (g["theta_residual"].status, g["phi_residual"].status)
+
+
+def test_limits_read_the_imu_in_the_frame_and_zero_of_g9():
+    """limits.sagittal_range/axial_range take the IMU's (theta, phi) (mount frame, phi = 0
+    along the mount's z, theta the azimuth of the pivot->handle axis) to the needle *tip*
+    direction w.r.t. gravity: over the whole stroke box this is exactly the FK's own tip
+    direction, and it stays inside G9 (the arch's +-20 deg is extra axial range)."""
+    from mrlab.validate.checks.fk import load_gravity_angles
+
+    g = np.linspace(-0.052, 0.052, 27)  # the stroke box, from mid-stroke
+    q1, q2 = (a.ravel() for a in np.meshgrid(g, g))
+    fk = kin.forward_from_mid(q1, q2)
+    sag_fk, ax_fk = kin.sagittal_axial(fk.needle_dir)
+    sag, ax = load_gravity_angles()(fk.theta_rad, fk.phi_rad)
+    np.testing.assert_allclose(sag, sag_fk, atol=1e-12)
+    np.testing.assert_allclose(ax, ax_fk, atol=1e-12)
+    lim = kin.angle_limits()
+    assert lim["sagittal"][0] - 1e-3 <= sag.min() and sag.max() <= lim["sagittal"][1] + 1e-3
+    assert lim["axial"][0] + np.radians(20) - 1e-3 <= ax.min() and ax.max() <= lim["axial"][1] - np.radians(20) + 1e-3

@@ -27,7 +27,8 @@ class Saturation:
     noise_rel: float  # noise sigma estimate away from the flats / range
 
 
-def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5, pileup: float = 10.0) -> Saturation:
+def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5, pileup: float = 10.0,
+               min_away: int = 100) -> Saturation:
     """Detect a flat top: the signal piles up exactly at max(x) or min(x).
 
     Saturated at an extreme when (1) it holds that exact value for runs of at least
@@ -37,7 +38,9 @@ def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5, p
     (3) the signal elsewhere carries noise: the median |4th difference| / sqrt(70) (a
     noise sigma, blind to smooth motion) above `noise_floor` of its range, and it rarely
     repeats a value exactly (noise-free simulated or commanded flats are not clipping),
-    and (4) the level is not exactly 0 (a rest or zero-filled field).
+    judged on at least `min_away` (and 5 x min_run) samples off the flats, else the noise
+    is unknown and the column is not called saturated, and (4) the level is not exactly 0
+    (a rest or zero-filled field).
     """
     v = _as_1d("x", x)
     if min_run < 2:
@@ -73,12 +76,16 @@ def saturation(x: np.ndarray, *, min_run: int = 20, noise_floor: float = 1e-5, p
         if frac > best[0]:
             best = (frac, float(level), int(lens.max()))
     # noise: the 4th difference removes smooth motion (~(w dt)^4) but keeps white noise
-    # (std sqrt(70) sigma); the median ignores the sparse corners of steps and ramps
+    # (std sqrt(70) sigma); the median ignores the sparse corners of steps and ramps.
+    # Judged only on enough samples off the flats: a still, noise-free channel that moves
+    # a few times (an IMU quaternion of a stuck slave) leaves only its steps there, which
+    # look like noise, not a sensor's noise floor
     d4 = np.diff(v, 4)
     away = ~(stuck[:-4] | stuck[4:])
-    noise = float(np.median(np.abs(d4[away])) / np.sqrt(70) / np.ptp(v)) if np.any(away) else 0.0
+    enough = int(np.count_nonzero(away)) >= max(min_away, 5 * min_run)
+    noise = float(np.median(np.abs(d4[away])) / np.sqrt(70) / np.ptp(v)) if enough else 0.0
     d1 = np.diff(v)
     away1 = ~(stuck[:-1] | stuck[1:])
-    repeats = float(np.mean(d1[away1] == 0)) if np.any(away1) else 1.0
+    repeats = float(np.mean(d1[away1] == 0)) if enough else 1.0
     sat = best[0] > 0 and noise > noise_floor and repeats < 0.5
     return Saturation(bool(sat), total, best[1], best[2], noise)

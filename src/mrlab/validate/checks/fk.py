@@ -15,17 +15,15 @@ def load_forward() -> FkFn | None:
     """(q1_m, q2_m) arrays -> (theta_rad, phi_rad) arrays, or None without mrlab.kinematics.
 
     Logged displacements are from mid-stroke (schemas/mrlab/actuators.proto);
-    `mrlab.kinematics.forward` takes absolute strokes, so the mid-stroke of
-    `stroke_limits()` is added (as the simulator's IMU model does)."""
+    `mrlab.kinematics.forward` takes absolute strokes: `absolute_stroke` converts (the
+    one helper the simulator's IMU model and the protocols use as well)."""
     try:
-        from mrlab.kinematics import forward, stroke_limits
+        from mrlab.kinematics import absolute_stroke, forward
     except ImportError:
         return None
-    lo, hi = stroke_limits()
-    mid = 0.5 * (lo + hi)
 
     def fk(q1: np.ndarray, q2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        r = forward(mid + np.asarray(q1, dtype=np.float64), mid + np.asarray(q2, dtype=np.float64))
+        r = forward(absolute_stroke(np.asarray(q1, dtype=np.float64)), absolute_stroke(np.asarray(q2, dtype=np.float64)))
         return np.asarray(r.theta_rad, dtype=np.float64), np.asarray(r.phi_rad, dtype=np.float64)
 
     return fk
