@@ -232,9 +232,10 @@ class Services:
                     self.store.remove(upload.path)
                     s.delete(upload)
 
-    def simulate(self, protocol: str, *, tubing_length_m: float, seed: int = 0, rate_hz: float = 1000.0,
+    def simulate(self, protocol: str, *, tubing_length_m: float | None = None, seed: int = 0, rate_hz: float = 1000.0,
                  rig: str = "sim", tags: list[str] | None = None) -> str:
-        """A simulated run of `protocol`, catalogued and (if configured) validated."""
+        """A simulated run of `protocol` (through its bench line unless `tubing_length_m`
+        says otherwise), catalogued and (if configured) validated."""
         from mrlab.simulation import simulate_run
 
         run_id = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,

@@ -21,16 +21,20 @@ def simulate_run(
     store: LocalStore,
     protocol: str,
     *,
-    tubing_length_m: float,
+    tubing_length_m: float | None = None,
     seed: int = 0,
     rate_hz: float = 1000.0,
     rig: str = "sim",
     tags: list[str] | None = None,
     clock_epoch_ns: int | None = None,
 ) -> str:
-    """Simulate `protocol` and store it as a run; returns the run id."""
+    """Simulate `protocol` and store it as a run; returns the run id. The line length
+    defaults to the protocol's bench line, the one its published figures were measured on."""
+    from mrlab.protocols import get_protocol
     from mrlab.sim import simulate
 
+    if tubing_length_m is None:
+        tubing_length_m = get_protocol(protocol).line_length_m
     run = simulate(protocol, tubing_length_m=tubing_length_m, seed=seed, rate_hz=rate_hz)
     shift_time(run, clock_epoch_ns if clock_epoch_ns is not None else time.time_ns() // 10**6 * 10**6)
     run.metadata.update(rig=rig, simulated="true", tubing_length_m=repr(float(tubing_length_m)))

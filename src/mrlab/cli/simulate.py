@@ -22,7 +22,9 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError("give --tubing-ft or --tubing-m, not both")
     length_m = float(to_si(args.tubing_ft, "ft")) if args.tubing_ft is not None else args.tubing_m
     if length_m is None:
-        length_m = float(to_si(40.0, "ft"))
+        from mrlab.protocols import get_protocol
+
+        length_m = get_protocol(args.protocol).line_length_m  # the bench line of its published figures
     svc = Services(get_settings())
     try:
         run_id = svc.simulate(args.protocol, tubing_length_m=length_m, seed=args.seed, rate_hz=args.rate_hz,
@@ -48,7 +50,7 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("simulate", help="run a protocol on the simulated robot and store the run")
     p.add_argument("--protocol", required=True, choices=[q.name for q in PROTOCOLS])
-    p.add_argument("--tubing-ft", type=float, default=None, help="line length in ft (G4: 15-45; default 40)")
+    p.add_argument("--tubing-ft", type=float, default=None, help="line length in ft (G4: 15-45; default: the protocol's bench line, 40 ft for angulation, 15 ft for insertion)")
     p.add_argument("--tubing-m", type=float, default=None, help="line length in m (instead of --tubing-ft)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rate-hz", type=float, default=1000.0)

@@ -18,7 +18,8 @@ router = APIRouter(prefix="/api/v1/simulations", tags=["simulations"])
 
 class SimulationIn(BaseModel):
     protocol: str = Field(description="Protocol name, e.g. staircase, chirp, virtual_fixture")
-    tubing_length_m: float | None = Field(default=None, gt=0, lt=100, description="Water line length, m")
+    tubing_length_m: float | None = Field(default=None, gt=0, lt=100, description=(
+        "Water line length, m (default: the protocol's bench line, the one its published figures were measured on)"))
     tubing_length_ft: float | None = Field(default=None, gt=0, lt=330, description="Water line length, ft")
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
     rate_hz: float = Field(default=1000.0, ge=50, le=10000)
@@ -27,8 +28,8 @@ class SimulationIn(BaseModel):
 
     @model_validator(mode="after")
     def _length(self) -> "SimulationIn":
-        if self.tubing_length_m is None:
-            self.tubing_length_m = (self.tubing_length_ft if self.tubing_length_ft is not None else 40.0) * FT_M
+        if self.tubing_length_m is None and self.tubing_length_ft is not None:
+            self.tubing_length_m = self.tubing_length_ft * FT_M
         return self
 
 
