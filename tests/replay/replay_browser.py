@@ -55,11 +55,12 @@ def screenshot(url: str, *, wait_js: str | None, settle_s: float, width: int = 1
 
     exe = chromium()
     assert exe, "chromium is not installed"
-    with tempfile.TemporaryDirectory(prefix="mrlab-chromium-") as profile:
+    # chromium's helper processes may still write to the profile as it exits
+    with tempfile.TemporaryDirectory(prefix="mrlab-chromium-", ignore_cleanup_errors=True) as profile:
         proc = subprocess.Popen(
             [exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--window-size={width},{height}",
              "--remote-debugging-port=0", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
         )
         try:
             port_file = Path(profile) / "DevToolsActivePort"
@@ -73,12 +74,25 @@ def screenshot(url: str, *, wait_js: str | None, settle_s: float, width: int = 1
                 page = next(t for t in json.load(resp) if t["type"] == "page")["webSocketDebuggerUrl"]
             return asyncio.run(_drive(websockets, page, url, wait_js, settle_s, width, height, timeout_s, until))
         finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            _stop_group(proc)
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    """Stop chromium and its helper processes (its own session), so none outlives the test."""
+    import os
+    import signal
+
+    for sig, wait_s in ((signal.SIGTERM, 10), (signal.SIGKILL, 10)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            proc.wait(timeout=wait_s)
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    time.sleep(0.2)  # helpers of the group exit after the browser
 
 
 async def _drive(websockets, page: str, url: str, wait_js, settle_s, width, height, timeout_s, until):
