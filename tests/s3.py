@@ -16,13 +16,28 @@ from pathlib import Path
 from typing import Iterator
 
 
-def _free_ports(n: int) -> list[int]:
+def _free_ports(n: int, low: int = 20000, high: int = 45000) -> list[int]:
+    """`n` free loopback ports in [low, high): SeaweedFS puts each service's gRPC port at
+    its HTTP port + 10000, so the OS's ephemeral range (up to 60999) will not do."""
+    import random
+
     socks, ports = [], []
-    for _ in range(n):
+    rng = random.Random()
+    while len(ports) < n:
+        port = rng.randrange(low, high)
+        if port in ports or port + 10000 in ports or port - 10000 in ports:
+            continue
         s = socket.socket()
-        s.bind(("127.0.0.1", 0))
+        try:
+            s.bind(("127.0.0.1", port))
+            probe = socket.socket()
+            probe.bind(("127.0.0.1", port + 10000))  # the gRPC port must be free too
+            probe.close()
+        except OSError:
+            s.close()
+            continue
         socks.append(s)
-        ports.append(s.getsockname()[1])
+        ports.append(port)
     for s in socks:
         s.close()
     return ports
@@ -41,11 +56,7 @@ def seaweedfs() -> Iterator[str | None]:
         yield None
         return
     tmp = Path(tempfile.mkdtemp(prefix="mrlab-weed-"))
-    # gRPC ports are HTTP port + 10000 in SeaweedFS: keep the HTTP ports below 55000
-    for _ in range(5):
-        s3, master, volume, filer = _free_ports(4)
-        if max(s3, master, volume, filer) < 55000:
-            break
+    s3, master, volume, filer = _free_ports(4)
     cmd = [weed, "server", f"-dir={tmp}", "-ip=127.0.0.1", "-ip.bind=127.0.0.1", "-s3", f"-s3.port={s3}",
            f"-master.port={master}", f"-volume.port={volume}", f"-filer.port={filer}",
            "-s3.port.iceberg=0", "-s3.port.lance=0"]

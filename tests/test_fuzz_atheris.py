@@ -117,8 +117,13 @@ def test_harness_finds_no_crash(harness, tmp_path):
     for name, data in seeds.items():
         (corpus / name).write_bytes(data)
     max_len = max(len(d) for d in seeds.values())
+    # libFuzzer's RSS guard reads the peak RSS, which Linux carries across fork and exec:
+    # the child starts at this (pytest) process's peak, so the 2 GB budget goes on top
+    import resource
+
+    rss_limit_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024 + 2048
     cmd = [sys.executable, str(FUZZ_DIR / f"fuzz_{harness}.py"), f"-runs={RUNS[harness]}", "-seed=1",
-           f"-max_len={max_len}", "-timeout=20", "-rss_limit_mb=2048", f"-max_total_time={max(60, RUNS[harness] // 50)}",
+           f"-max_len={max_len}", "-timeout=20", f"-rss_limit_mb={rss_limit_mb}", f"-max_total_time={max(60, RUNS[harness] // 50)}",
            f"-artifact_prefix={tmp_path}/", str(corpus)]
     proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=max(180, RUNS[harness] // 25),
                           env={**os.environ, "PYTHONWARNINGS": "ignore"})
