@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import tempfile
@@ -25,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rss import peak_rss_mb  # benchmarks/rss.py: this process's own peak
 
 RATE_HZ = 1000
 COLUMNS = [f"{side}_{ax}_mm" for side in ("master", "slave", "motor") for ax in ("q1", "q2", "z")] + [
@@ -45,10 +45,6 @@ def make_csv(path: Path, rows: int) -> None:
     with pc.CSVWriter(path, pa.schema([(k, pa.float64()) for k in cols])) as w:
         for s in range(0, rows, block):
             w.write_table(pa.table({k: v[s:s + block] for k, v in cols.items()}))
-
-
-def peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def stage_parse(csv: Path) -> dict:

@@ -1,7 +1,8 @@
 """Replay export benchmark: a 10-minute, 1 kHz run to .rrd with columnar send_columns
 (target < 3 s), against a per-row `rr.log` export of the same entities measured in the
 same process (on a 10 s slice, extrapolated: the per-row path runs ~20 k rows/s, so a full
-run would take minutes), plus the full MCAP -> .rrd path of the cache. Prints peak RSS.
+run would take minutes), plus the service's MCAP -> .rrd path (the run file exported block
+by block, in its own process). Prints peak RSS.
 
     .venv/bin/python benchmarks/bench_replay.py [--minutes 10] [--rate 1000]
 """
@@ -9,8 +10,9 @@ run would take minutes), plus the full MCAP -> .rrd path of the cache. Prints pe
 from __future__ import annotations
 
 import argparse
+import json
 import os
-import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -22,6 +24,7 @@ import numpy as np  # noqa: E402
 import rerun as rr  # noqa: E402
 
 from mrlab.replay import entities as E  # noqa: E402
+from rss import peak_rss_mb  # noqa: E402  (benchmarks/rss.py)
 from mrlab.replay import export_rrd  # noqa: E402
 from mrlab.signals import RunSignals  # noqa: E402
 
@@ -75,16 +78,20 @@ def per_row_export(run: RunSignals, out: Path, seconds: float) -> int:
     return rows
 
 
-def peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--baseline-seconds", type=float, default=10.0)
+    ap.add_argument("--file-export", nargs=2, metavar=("MCAP", "CACHE_DIR"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.file_export:
+        from mrlab.replay import cached_rrd
+
+        t0 = time.perf_counter()
+        cached_rrd("bench", args.file_export[0], "trapezoid", args.file_export[1])
+        print(json.dumps({"seconds": time.perf_counter() - t0, "peak_rss_mb": peak_rss_mb()}))
+        return 0
 
     run = bench_run(args.minutes, args.rate)
     n = len(run.signal("slave_q1")[0])
@@ -106,22 +113,20 @@ def main(argv=None) -> int:
         per_row_slice_s = time.perf_counter() - t0
         per_row_full_s = per_row_slice_s * n / (args.baseline_seconds * args.rate)
 
-        mcap_s = None
-        try:
-            from mrlab.replay import cached_rrd
-            from mrlab.store.mcap.writer import RunMcapWriter
+        from mrlab.store.mcap.writer import RunMcapWriter
 
-            mcap = tmp / "run.mcap"
-            with open(mcap, "wb") as fh:
-                w = RunMcapWriter(fh)
-                w.add_metadata("mrlab.run", dict(run.metadata, **{f"fields:{tp}": ",".join(f.columns) for tp, f in run.topics.items()}))
-                w.write_frames(run.topics)
-                w.finish()
-            t0 = time.perf_counter()
-            cached_rrd("bench", mcap, "trapezoid", tmp / "cache")
-            mcap_s = time.perf_counter() - t0
-        except ImportError as exc:  # store not installed in this tree
-            print(f"MCAP path skipped: {exc}")
+        mcap = tmp / "run.mcap"
+        with open(mcap, "wb") as fh:
+            w = RunMcapWriter(fh)
+            w.add_metadata("mrlab.run", dict(run.metadata, **{f"fields:{tp}": ",".join(f.columns) for tp, f in run.topics.items()}))
+            w.write_frames(run.topics)
+            w.finish()
+        del run, out
+        # the service's path (cached_rrd: the run file read and exported block by block),
+        # in a process of its own so its peak RSS is its own
+        child = subprocess.run([sys.executable, __file__, "--file-export", str(mcap), str(tmp / "cache")],
+                               capture_output=True, text=True, check=True)
+        file_path = json.loads(child.stdout.strip().splitlines()[-1])
 
     rate = n / columnar_s
     print(f"run: {args.minutes:g} min at {args.rate:g} Hz = {n:,} samples x {n_signals} signals")
@@ -132,10 +137,10 @@ def main(argv=None) -> int:
     print(f"per-row rr.log baseline: {rows:,} log calls on a {args.baseline_seconds:g} s slice in {per_row_slice_s:.2f} s,"
           f" extrapolated to the full run: {per_row_full_s:.0f} s (time series only, no 3D/XY)")
     print(f"ratio per-row / columnar: {per_row_full_s / columnar_s:.0f}x")
-    if mcap_s is not None:
-        print(f"MCAP -> .rrd via cached_rrd (read + prune + export): {mcap_s:.2f} s")
-    print(f"peak RSS: {rss_data:.0f} MB with the run in memory, {rss_columnar:.0f} MB after the columnar export,"
-          f" {peak_rss_mb():.0f} MB at the end")
+    print(f"MCAP -> .rrd via cached_rrd (run file read and exported in 1-minute blocks): {file_path['seconds']:.2f} s,"
+          f" peak RSS {file_path['peak_rss_mb']:.0f} MB in its own process (1 h at 1 kHz must stay under 1 GB)")
+    print(f"peak RSS of the in-memory export: {rss_data:.0f} MB with the run in memory, {rss_columnar:.0f} MB after"
+          f" the columnar export")
     return 0 if columnar_s < 3.0 else 1
 
 

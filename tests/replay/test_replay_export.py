@@ -152,3 +152,51 @@ def test_pose_rate_option(tmp_path, staircase):
                      options=ExportOptions(pose_rate_hz=10.0))
     temporal, _ = rrd_rows(out)
     assert temporal["/robot/tip"] == 120  # 12 s at 10 Hz
+
+
+def test_a_run_file_exports_block_by_block_as_the_whole_run_does(tmp_path):
+    """150 s of a run file go out in three one-minute blocks: the same rows per sample
+    entity as the in-memory export, the fit over the whole run, events once."""
+    from mrlab.replay import export_run_file
+    from mrlab.store.runfile import load_run
+    from tests.replay.replay_helpers import write_run_mcap
+
+    mcap = write_run_mcap(tmp_path / "run.mcap", with_events(staircase_signals(duration_s=150.0)))
+    whole = export_rrd(load_run(mcap), tmp_path / "whole.rrd", kind="staircase", recording_id="w")
+    blocks = export_run_file(mcap, tmp_path / "blocks.rrd", kind="staircase", recording_id="b")
+    (tw, sw), (tb, sb) = rrd_rows(whole), rrd_rows(blocks)
+    for entity in ("/position/q1", "/position/q2", "/pressure/lines", "/needle/angle", "/error/transmission",
+                   "/log/events", "/log/verdicts"):
+        assert tb[entity] == tw[entity] > 0, entity
+    assert abs(tb["/xy/q1/now"] - tw["/xy/q1/now"]) <= 3  # cursor decimated per block: edges may differ
+    assert abs(tb["/robot/tip"] - tw["/robot/tip"]) <= 3
+    import re
+
+    def notes(path):  # the intercept is 0 to round-off: its last digits differ
+        text = rrd_static(path, "/log/replay", "TextDocument:text")[0][0]
+        return re.sub(r"x [+-] [0-9.e+-]+ mm", "x + c mm", text)
+
+    assert notes(blocks) == notes(whole)  # one fit over the whole run, each note once
+    assert notes(blocks).count("3D robot") == 1 and "n 150000" in notes(blocks)
+
+
+def test_xy_cloud_fit_over_blocks_is_the_fit_over_all_samples():
+    from mrlab.replay.series import XYCloud, line_fit
+
+    rng = np.random.default_rng(3)
+    t = np.arange(30_000) / 1000.0
+    x = 1e3 + 20 * np.sin(t)  # far from zero: the running sums must keep their precision
+    y = 0.95 * x - 3.0 + rng.normal(0, 0.05, x.size)
+    y[100] = np.nan
+    cloud = XYCloud(max_points=500, rate_hz=50.0)
+    for lo in range(0, x.size, 7_000):
+        cloud.add(t[lo:lo + 7_000], x[lo:lo + 7_000], y[lo:lo + 7_000])
+    ref, got = line_fit(x, y), cloud.fit()
+    assert got.n == ref.n == x.size - 1
+    assert got.slope == pytest.approx(ref.slope, rel=1e-9) and got.intercept == pytest.approx(ref.intercept, rel=1e-9)
+    assert got.r2 == pytest.approx(ref.r2, rel=1e-9)
+    assert len(cloud.points()) <= 500 and cloud.lo == pytest.approx(np.nanmin([x.min(), np.nanmin(y)]))
+    assert abs(len(cloud.cursor()) - 30 * 50) <= 5
+    flat = XYCloud(100, 50.0)
+    flat.add(t[:10], np.ones(10), np.arange(10.0))
+    assert flat.fit() is None

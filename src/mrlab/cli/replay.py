@@ -60,7 +60,7 @@ def _sidecar(mcap: Path) -> Path | None:
 
 def replay(args) -> int:
     from mrlab.replay import cached_rrd, export_comparison
-    from mrlab.replay.cache import load_with_verdicts
+    from mrlab.replay.export import export_run_file
 
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     run_id, mcap = _resolve(args.run)
@@ -69,14 +69,9 @@ def replay(args) -> int:
         other_id, other = _resolve(args.compare)
         labels = args.labels or [run_id, other_id if other_id != run_id else other_id + "_b"]
         out = args.rrd or Path(tempfile.mkdtemp(prefix="mrlab-replay-")) / f"{labels[0]}-vs-{labels[1]}.rrd"
-        export_comparison([(labels[0], load_with_verdicts(mcap, _sidecar(mcap))),
-                           (labels[1], load_with_verdicts(other, _sidecar(other)))], out, kind)
+        export_comparison([(labels[0], mcap, _sidecar(mcap)), (labels[1], other, _sidecar(other))], out, kind)
     elif args.rrd:
-        from mrlab.replay import export_rrd
-        from mrlab.replay.scanner import read_scans
-
-        run = load_with_verdicts(mcap, _sidecar(mcap))
-        out = export_rrd(run, args.rrd, kind=kind, recording_id=f"run-{run_id}", scans=read_scans(mcap, run.t0_ns))
+        out = export_run_file(mcap, args.rrd, kind=kind, recording_id=f"run-{run_id}", verdicts_path=_sidecar(mcap))
     else:
         from mrlab.settings import get_settings
 

@@ -16,7 +16,7 @@ import rerun as rr
 from mrlab.errors import NotFound
 from mrlab.kinds import check_kind
 from mrlab.replay.blueprints import BLUEPRINT_VERSION
-from mrlab.replay.export import ExportOptions, export_rrd
+from mrlab.replay.export import ExportOptions, export_comparison, export_run_file
 
 _RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
@@ -34,18 +34,6 @@ def cache_key(run_id: str, mcap_path: Path, kind: str, options: ExportOptions = 
     ident = "|".join(map(str, (run_id, kind, BLUEPRINT_VERSION, rr.__version__, options,
                                _stamp(mcap_path), _stamp(verdicts_path))))
     return hashlib.sha256(ident.encode()).hexdigest()[:16]
-
-
-def load_with_verdicts(mcap_path: Path, verdicts_path: Path | None):
-    """The run's signals with the verdicts of its latest validation (sidecar MCAP) merged
-    into its events, so the dashboard shows them at their windows."""
-    from mrlab.store.runfile import load_run
-
-    run = load_run(mcap_path)
-    if verdicts_path is not None and Path(verdicts_path).is_file():
-        extra = [e for e in load_run(verdicts_path).events if e.get("topic") == "/validation/verdicts"]
-        run.events = [e for e in run.events if e.get("topic") != "/validation/verdicts"] + extra
-    return run
 
 
 @contextlib.contextmanager
@@ -79,12 +67,8 @@ def cached_rrd(run_id: str, mcap_path, kind: str, cache_dir, *, options: ExportO
     with _locked(cache_dir / f".{run_id}.lock"):
         if out.is_file():
             return out
-        from mrlab.replay.scanner import read_scans
-
-        run = load_with_verdicts(mcap_path, verdicts_path)
-        scans = read_scans(mcap_path, run.t0_ns)
-        export_rrd(run, out, kind=kind, recording_id=f"run-{run_id}", blueprint_version=BLUEPRINT_VERSION,
-                   scans=scans, options=options)
+        export_run_file(mcap_path, out, kind=kind, recording_id=f"run-{run_id}", verdicts_path=verdicts_path,
+                        blueprint_version=BLUEPRINT_VERSION, options=options)
         for old in cache_dir.glob(f"{run_id}.*.rrd"):
             if old != out and old.name.split(".")[0] == run_id:
                 old.unlink(missing_ok=True)
@@ -95,8 +79,6 @@ def cached_comparison(runs: list[tuple[str, Path, Path | None]], kind: str, cach
                       options: ExportOptions = ExportOptions()) -> Path:
     """Several runs (label, MCAP, verdicts sidecar) in one recording with the dashboard of
     `kind`, cached like `cached_rrd` under the key of all of them."""
-    from mrlab.replay.export import export_comparison
-
     check_kind(kind)
     for label, mcap_path, _ in runs:
         if not _RUN_ID.match(label or ""):
@@ -112,5 +94,5 @@ def cached_comparison(runs: list[tuple[str, Path, Path | None]], kind: str, cach
         return out
     with _locked(cache_dir / f".cmp.{name}.lock"):
         if not out.is_file():
-            export_comparison([(lab, load_with_verdicts(Path(m), v)) for lab, m, v in runs], out, kind, options=options)
+            export_comparison([(lab, Path(m), v) for lab, m, v in runs], out, kind, options=options)
     return out

@@ -1,7 +1,8 @@
 """Run -> Rerun recording. Every sample stream goes out with columnar `send_columns` on a
 `time` duration timeline (seconds since the run's clock epoch), one call per entity; the
-3D robot and the XY cursors are decimated (50 Hz by default). The stream is passed in:
-nothing here creates a global recording."""
+3D robot and the XY cursors are decimated (50 Hz by default). A run file is exported block
+by block (one minute of log time at a time), so memory stays bounded whatever the run's
+length. The stream is passed in: nothing here creates a global recording."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 import rerun as rr
@@ -18,8 +19,10 @@ from mrlab.kinds import check_kind
 from mrlab.replay import columns as C
 from mrlab.replay import entities as E
 from mrlab.replay.scanner import ScanFrame, ScanSummaryRow, as_float
-from mrlab.replay.series import change_index, decimate_index, line_fit, nice_ticks, resample, spread_index
+from mrlab.replay.series import XYCloud, change_index, decimate_index, nice_ticks, resample
 from mrlab.signals import RunSignals
+
+BLOCK_NS = 60_000_000_000  # one minute of a run file per block: ~60 k rows per entity at 1 kHz
 
 
 @dataclass(frozen=True)
@@ -36,17 +39,51 @@ def _scalars(rec, entity: str, time: rr.TimeColumn, values: np.ndarray, names: S
     rec.log(entity, rr.SeriesLines(names=list(names), colors=list(colors)), static=True)
     rec.send_columns(entity, indexes=[time], columns=C.scalars(values))
     if len(values) >= 100_000:
-        rec.flush()  # hand the block to the file sink now: peak RSS 560 instead of 690 MB (10 min, 1 kHz)
+        rec.flush()  # a whole in-memory run: hand it to the file sink now (peak RSS 560 instead of 690 MB, 10 min)
 
 
 class _Exporter:
-    def __init__(self, rec: rr.RecordingStream, run: RunSignals, root: str, label: str, options: ExportOptions) -> None:
-        self.rec, self.run, self.root, self.options = rec, run, root, options
+    """One run's entities under `root`, fed block by block (`feed`), then the parts that
+    need the whole run (XY clouds and fits, events, verdicts, scans: `finish`)."""
+
+    def __init__(self, rec: rr.RecordingStream, root: str, label: str, options: ExportOptions) -> None:
+        self.rec, self.root, self.options = rec, root, options
+        self.run = RunSignals()
         self.tag = f"{label} " if label else ""
         self.notes: list[str] = []
         self.p = lambda *parts: E.path(root, *parts)
         self._t_s: dict[str, np.ndarray] = {}
         self._time_cols: dict[int, tuple[np.ndarray, rr.TimeColumn]] = {}
+        self._clouds: dict[str, XYCloud] = {}
+        self._events: list[dict] = []
+        self._arch_drawn = False
+        self._pose_counts = [0, 0, 0]  # clipped, posed, non-finite: noted once for the run
+
+    def note(self, text: str) -> None:
+        if text not in self.notes:
+            self.notes.append(text)
+
+    def feed(self, block: RunSignals) -> None:
+        """Send one block's time series; keep what the whole-run parts need."""
+        self.run, self._t_s, self._time_cols = block, {}, {}
+        pairs = self.positions()
+        self.lines_and_needle()
+        self.controller()
+        self.xy(pairs)
+        self.robot()
+        self._events.extend(block.events)
+        self.rec.flush()  # hand the block to the file sink before the next one is read
+
+    def finish(self, scans=((), ()), extra_events: Sequence[dict] = ()) -> None:
+        if any(self._pose_counts):
+            from mrlab.replay.robot3d import pose_notes
+
+            for n in pose_notes(*self._pose_counts):
+                self.note(n)
+        self.xy_panels()
+        self.events(self._events + list(extra_events))
+        self.scans(*scans)
+        self.flush_notes()
 
     def time(self, t_s) -> rr.TimeColumn:
         """The time column of `t_s`, built once per array (most entities of a run share
@@ -145,46 +182,49 @@ class _Exporter:
 
     # ------------------------------------------------------------------ XY panels
     def xy(self, pairs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
-        """Master (x) against slave (y) with the 1-1 line, the least-squares fit, drawn
-        axes and a cursor at the current time. The 2D view's y grows downwards, so y is
-        drawn negated and the tick labels carry the true values."""
+        """Feed master (x) against slave (y) of this block to each panel's cloud."""
         panels = {a: (t, ref * E.MM, s * E.MM) for a, (t, s, ref) in pairs.items()}
         mf, nf = self.sig("master_force"), self.sig("needle_force")
         if mf is not None and nf is not None:
             panels["force"] = (nf[0], resample(mf[0], mf[1], nf[0]), nf[1])
         for name, (t, x, y) in panels.items():
-            self._xy_panel(name, t, x, y)
+            cloud = self._clouds.setdefault(name, XYCloud(self.options.xy_points, self.options.pose_rate_hz))
+            cloud.add(t, x, y)
 
-    def _xy_panel(self, name: str, t: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    def xy_panels(self) -> None:
+        """Each panel: the cloud, the 1-1 line, the least-squares fit over the whole run,
+        drawn axes and a cursor at the current time. The 2D view's y grows downwards, so y
+        is drawn negated and the tick labels carry the true values."""
+        for name, cloud in self._clouds.items():
+            self._xy_panel(name, cloud)
+
+    def _xy_panel(self, name: str, cloud: XYCloud) -> None:
         xlabel, ylabel, unit = E.XY_PAIRS[name]
-        ok = np.isfinite(x) & np.isfinite(y)
-        if ok.sum() < 2:
-            self.notes.append(f"XY {name}: fewer than two samples with both signals")
+        if cloud.n < 2:
+            self.note(f"XY {name}: fewer than two samples with both signals")
             return
         rec, xp = self.rec, lambda part: E.xy(self.root, name, part)
-        xs, ys, ts = x[ok], y[ok], t[ok]
-        lo = float(min(xs.min(), ys.min()))
-        hi = float(max(xs.max(), ys.max()))
+        lo, hi = cloud.lo, cloud.hi
         if hi - lo < 1e-9:
             lo, hi = lo - 1.0, hi + 1.0
         pad = 0.05 * (hi - lo)
         lo, hi = lo - pad, hi + pad
-        k = spread_index(xs.size, self.options.xy_points)
         span = hi - lo
         radius = 0.004 * span
-        rec.log(xp("samples"), rr.Points2D(np.column_stack([xs[k], -ys[k]]), radii=radius,
+        pts = cloud.points()
+        rec.log(xp("samples"), rr.Points2D(np.column_stack([pts[:, 0], -pts[:, 1]]), radii=radius,
                                            colors=[(31, 119, 180, 110)]), static=True)
         rec.log(xp("identity"), rr.LineStrips2D([[[lo, -lo], [hi, -hi]]], colors=[(120, 120, 120)],
                                                 labels=["1-1"], radii=0.0015 * span), static=True)
-        fit = line_fit(xs, ys)
+        fit = cloud.fit()
         if fit is None:
-            self.notes.append(f"XY {name}: the reference does not move, no fit")
+            self.note(f"XY {name}: the reference does not move, no fit")
         else:
             fx = np.array([lo, hi])
             fy = fit.slope * fx + fit.intercept
             rec.log(xp("fit"), rr.LineStrips2D([np.column_stack([fx, -fy])], colors=[(214, 39, 40)],
                                                labels=[f"slope {fit.slope:.3f}"], radii=0.002 * span), static=True)
-            self.notes.append(f"XY {self.tag}{name} ({ylabel} against {xlabel}): {fit.label(unit)}")
+            self.note(f"XY {self.tag}{name} ({ylabel} against {xlabel}): {fit.label(unit)}")
         ticks = nice_ticks(lo, hi, target=3)
         tick_len = 0.015 * span
         strips = [[[lo, -lo], [hi, -lo]], [[lo, -lo], [lo, -hi]]]
@@ -194,19 +234,19 @@ class _Exporter:
         pos = [[v, -lo + 3 * tick_len] for v in ticks] + [[lo - 4 * tick_len, -v] for v in ticks]
         rec.log(xp("labels"), rr.Points2D(pos, labels=labels, radii=0.0, show_labels=True,
                                           colors=[(200, 200, 200)]), static=True)
-        di = decimate_index(ts, self.options.pose_rate_hz)
-        rec.send_columns(xp("now"), indexes=[self.time(ts[di])], columns=C.points(np.column_stack([xs[di], -ys[di]])))
+        cur = cloud.cursor()
+        rec.send_columns(xp("now"), indexes=[self.time(cur[:, 0])], columns=C.points(np.column_stack([cur[:, 1], -cur[:, 2]])))
 
     # ------------------------------------------------------------------ 3D robot
     def robot(self) -> None:
         q1, q2 = self.sig("slave_q1"), self.sig("slave_q2")
         if q1 is None or q2 is None:
-            self.notes.append("3D robot: the run has no slave q1 and q2")
+            self.note("3D robot: the run has no slave q1 and q2")
             return
         try:
             from mrlab.replay.robot3d import arch_points, robot_poses
         except ImportError as exc:  # kinematics not installed in this tree
-            self.notes.append(f"3D robot: kinematics unavailable ({exc})")
+            self.note(f"3D robot: kinematics unavailable ({exc})")
             return
         t = q1[0]
         di = decimate_index(t, self.options.pose_rate_hz)
@@ -215,11 +255,14 @@ class _Exporter:
         try:
             poses = robot_poses(t[di], q1[1][di], resample(q2[0], q2[1], t[di]), z_at)
         except ValueError as exc:
-            self.notes.append(f"3D robot: {exc}")
+            self.note(f"3D robot: {exc}")
             return
-        self.notes.extend(poses.notes)
+        for i, n in enumerate((poses.clipped, poses.links.shape[0], poses.nonfinite)):
+            self._pose_counts[i] += n
         rec, rp = self.rec, lambda part: self.p(E.ROBOT, part)
-        rec.log(rp("arch"), rr.LineStrips3D([arch_points()], colors=[(160, 160, 160)], radii=0.002), static=True)
+        if not self._arch_drawn:
+            rec.log(rp("arch"), rr.LineStrips3D([arch_points()], colors=[(160, 160, 160)], radii=0.002), static=True)
+            self._arch_drawn = True
         n, k = poses.links.shape[:2]
         if n == 0:
             return
@@ -250,16 +293,16 @@ class _Exporter:
                  [f"{self.tag}IMU - FK theta [deg]", f"{self.tag}IMU - FK phi [deg]"], [(31, 119, 180), (255, 127, 14)])
 
     # ------------------------------------------------------------------ events, verdicts
-    def events(self) -> None:
+    def events(self, events: Sequence[dict]) -> None:
         t0 = self.run.t0_ns
-        ev = [e for e in self.run.events if e.get("topic", "/events") == "/events"]
+        ev = sorted((e for e in events if e.get("topic", "/events") == "/events"), key=lambda e: e["t_ns"])
         if ev:
             level = {"error": "ERROR", "warning": "WARN", "warn": "WARN"}
             texts = [f"[{e.get('kind', '')}] {e.get('source', '')}: {e.get('text', '')}" +
                      (f" ({as_float(e.get('duration_s')):.3g} s)" if as_float(e.get("duration_s")) > 0 else "") for e in ev]
             self.rec.send_columns(self.p(E.EVENTS), indexes=[self.time([(e["t_ns"] - t0) / 1e9 for e in ev])],
                                   columns=rr.TextLog.columns(text=texts, level=[level.get(str(e.get("severity", "")).lower(), "INFO") for e in ev]))
-        verdicts = [e for e in self.run.events if e.get("topic") == "/validation/verdicts"]
+        verdicts = [e for e in events if e.get("topic") == "/validation/verdicts"]
         if verdicts:
             self.verdicts(verdicts)
 
@@ -304,7 +347,7 @@ class _Exporter:
                                                           labels=[f"ROI {i + 1}" for i in range(len(r))],
                                                           colors=[(255, 215, 0)]))
             if f.roi_note:
-                self.notes.append(f"{f.label}: {f.roi_note}")
+                self.note(f"{f.label}: {f.roi_note}")
         rec.reset_time()
         if summaries:
             t = [s.t_s for s in summaries]
@@ -361,15 +404,17 @@ def log_run(rec: rr.RecordingStream, run: RunSignals, *, root: str = "", label: 
             options: ExportOptions = ExportOptions()) -> list[str]:
     """Send one run's dashboard entities under `root` to `rec`; returns the notes on what
     could not be drawn (also logged as a text document at log/replay)."""
-    ex = _Exporter(rec, run, root, label, options)
-    pairs = ex.positions()
-    ex.lines_and_needle()
-    ex.controller()
-    ex.xy(pairs)
-    ex.robot()
-    ex.events()
-    ex.scans(*scans)
-    ex.flush_notes()
+    return log_blocks(rec, [run], root=root, label=label, scans=scans, options=options)
+
+
+def log_blocks(rec: rr.RecordingStream, blocks: Iterable[RunSignals], *, root: str = "", label: str = "",
+               scans=((), ()), options: ExportOptions = ExportOptions(), extra_events: Sequence[dict] = ()) -> list[str]:
+    """`log_run` over a run given as consecutive time blocks (`iter_run_blocks`), holding
+    one block at a time; `scans` may be a function of the run's t0_ns, called at the end."""
+    ex = _Exporter(rec, root, label, options)
+    for block in blocks:
+        ex.feed(block)
+    ex.finish(scans(ex.run.t0_ns) if callable(scans) else scans, extra_events)
     return ex.notes
 
 
@@ -396,6 +441,36 @@ def export_rrd(run: RunSignals, out_path, *, kind: str, recording_id: str, bluep
     """Write `run` as an .rrd with the dashboard of `kind` as its default blueprint.
     `blueprint_version` must match `BLUEPRINT_VERSION` (a cache built for another layout
     would open with the wrong views); the file appears atomically at `out_path`."""
+    return _export(out_path, kind, recording_id, blueprint_version, run.metadata.get("protocol") or kind,
+                   lambda rec: log_run(rec, run, scans=scans, options=options))
+
+
+def export_run_file(mcap_path, out_path, *, kind: str, recording_id: str, verdicts_path=None,
+                    blueprint_version: str | None = None, options: ExportOptions = ExportOptions()) -> Path:
+    """`export_rrd` of a run file, read one block at a time (memory bounded by the block,
+    not the run), with the verdicts of `verdicts_path` (the validation sidecar) if given."""
+    from mrlab.replay.scanner import read_scans
+    from mrlab.store.mcap.reader import read_summary
+    from mrlab.store.runfile import iter_run_blocks
+
+    meta = read_summary(mcap_path).metadata_dict
+    extra = _sidecar_verdicts(verdicts_path)
+    return _export(out_path, kind, recording_id, blueprint_version, meta.get("protocol") or kind,
+                   lambda rec: log_blocks(rec, iter_run_blocks(Path(mcap_path), block_ns=BLOCK_NS),
+                                          scans=lambda t0: read_scans(mcap_path, t0), options=options,
+                                          extra_events=extra))
+
+
+def _sidecar_verdicts(verdicts_path) -> list[dict]:
+    """The /validation/verdicts events of a validation sidecar MCAP (none if absent)."""
+    if verdicts_path is None or not Path(verdicts_path).is_file():
+        return []
+    from mrlab.store.runfile import load_run
+
+    return [e for e in load_run(Path(verdicts_path)).events if e.get("topic") == "/validation/verdicts"]
+
+
+def _export(out_path, kind: str, recording_id: str, blueprint_version: str | None, name: str, send) -> Path:
     from mrlab.replay.blueprints import BLUEPRINT_VERSION, blueprint_for
 
     check_kind(kind)
@@ -405,8 +480,8 @@ def export_rrd(run: RunSignals, out_path, *, kind: str, recording_id: str, bluep
         raise ValueError("recording_id must be a non-empty string")
     rec, tmp = _open(out_path, recording_id, blueprint_for(kind))
     try:
-        rec.send_recording_name(run.metadata.get("protocol") or kind)
-        log_run(rec, run, scans=scans, options=options)
+        rec.send_recording_name(name)
+        send(rec)
     except BaseException:
         rec.disconnect()
         tmp.unlink(missing_ok=True)
@@ -414,14 +489,17 @@ def export_rrd(run: RunSignals, out_path, *, kind: str, recording_id: str, bluep
     return _close(rec, tmp, out_path)
 
 
-def export_comparison(runs: Sequence[tuple[str, RunSignals]], out_path, kind: str, *, recording_id: str | None = None,
+def export_comparison(runs: Sequence[tuple], out_path, kind: str, *, recording_id: str | None = None,
                       options: ExportOptions = ExportOptions()) -> Path:
     """Several runs in one recording, each under its label (e.g. 'bench', 'simulation'),
-    on one time axis from each run's own t = 0, with the kind's dashboard overlaying them."""
+    on one time axis from each run's own t = 0, with the kind's dashboard overlaying them.
+    Each run is (label, RunSignals), or (label, MCAP path[, verdicts sidecar]) read block
+    by block."""
     from mrlab.replay.blueprints import blueprint_for
+    from mrlab.store.runfile import iter_run_blocks
 
     check_kind(kind)
-    labels = [lab for lab, _ in runs]
+    labels = [r[0] for r in runs]
     if len(runs) < 2:
         raise ValueError(f"runs: a comparison needs at least two runs, got {len(runs)}")
     for lab in labels:
@@ -433,8 +511,12 @@ def export_comparison(runs: Sequence[tuple[str, RunSignals]], out_path, kind: st
     rec, tmp = _open(out_path, rid, blueprint_for(kind, roots=labels))
     try:
         rec.send_recording_name(f"{kind}: " + " vs ".join(labels))
-        for lab, run in runs:
-            log_run(rec, run, root=lab, label=lab, options=options)
+        for lab, src, *side in runs:
+            if isinstance(src, RunSignals):
+                log_run(rec, src, root=lab, label=lab, options=options)
+            else:
+                log_blocks(rec, iter_run_blocks(Path(src), block_ns=BLOCK_NS), root=lab, label=lab, options=options,
+                           extra_events=_sidecar_verdicts(side[0] if side else None))
     except BaseException:
         rec.disconnect()
         tmp.unlink(missing_ok=True)

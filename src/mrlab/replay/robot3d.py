@@ -33,12 +33,22 @@ class RobotPoses:
     phi_rad: np.ndarray | None = None
     clipped: int = 0  # samples whose strokes were clipped onto the rails
     notes: list[str] = field(default_factory=list)
+    nonfinite: int = 0  # samples left out: a stroke was not finite
 
 
-def stroke_offset_m(geometry) -> float:
-    """Mid-stroke rail position: actuator topics give q from mid-stroke (actuators.proto),
-    the kinematics take the carriage position on the rail."""
-    return 0.5 * (geometry.stroke_min_m + geometry.stroke_max_m)
+def pose_notes(clipped: int, posed: int, nonfinite: int, geometry=None) -> list[str]:
+    """What a reader of the 3D view should know: poses clipped onto the rails, samples
+    left out (counts over the poses drawn, for one block or a whole run)."""
+    from mrlab.kinematics import load_geometry
+
+    g = geometry or load_geometry()
+    notes = []
+    if clipped:
+        notes.append(f"3D robot: {clipped} of {posed} poses had strokes beyond the rails "
+                     f"[{g.stroke_min_m:.3f}, {g.stroke_max_m:.3f}] m and were clipped")
+    if nonfinite:
+        notes.append(f"3D robot: {nonfinite} samples with non-finite strokes left out")
+    return notes
 
 
 def robot_poses(t_s, q1_m, q2_m, z_m=None, *, geometry=None) -> RobotPoses:
@@ -46,13 +56,13 @@ def robot_poses(t_s, q1_m, q2_m, z_m=None, *, geometry=None) -> RobotPoses:
     rail ends are clipped to them (counted in `clipped`), since the four-bar cannot be
     posed outside its assembly region; `z_m` (needle advance past the pivot) is clipped
     to [0, needle length]."""
-    from mrlab.kinematics import forward, load_geometry
+    from mrlab.kinematics import absolute_stroke, forward, load_geometry
     from mrlab.kinematics.dh import table3_frames
 
     g = geometry or load_geometry()
     t = np.asarray(t_s, dtype=np.float64)
-    q1 = np.asarray(q1_m, dtype=np.float64) + stroke_offset_m(g)
-    q2 = np.asarray(q2_m, dtype=np.float64) + stroke_offset_m(g)
+    q1 = absolute_stroke(np.asarray(q1_m, dtype=np.float64), g)  # topics log q from mid-stroke
+    q2 = absolute_stroke(np.asarray(q2_m, dtype=np.float64), g)
     if not (t.shape == q1.shape == q2.shape and t.ndim == 1):
         raise ValueError(f"t_s, q1_m, q2_m must be 1-D of one length, got {t.shape}, {q1.shape}, {q2.shape}")
     ok = np.isfinite(q1) & np.isfinite(q2)
@@ -68,11 +78,8 @@ def robot_poses(t_s, q1_m, q2_m, z_m=None, *, geometry=None) -> RobotPoses:
     lo, hi = g.stroke_min_m, g.stroke_max_m
     clipped = int(np.count_nonzero((q1 < lo) | (q1 > hi) | (q2 < lo) | (q2 > hi)))
     q1, q2 = np.clip(q1, lo, hi), np.clip(q2, lo, hi)
-    notes = []
-    if clipped:
-        notes.append(f"3D robot: {clipped} of {t.size} poses had strokes beyond the rails [{lo:.3f}, {hi:.3f}] m and were clipped")
-    if (~ok).any():
-        notes.append(f"3D robot: {int((~ok).sum())} samples with non-finite strokes left out")
+    nonfinite = int((~ok).sum())
+    notes = pose_notes(clipped, t.size, nonfinite, g)
     fk = forward(q1, q2, insertion_m=ins, geometry=g)
     frames = table3_frames(fk, g)
     n = t.size
@@ -90,7 +97,7 @@ def robot_poses(t_s, q1_m, q2_m, z_m=None, *, geometry=None) -> RobotPoses:
     handle = pivot - per_sample(fk.slide_m, 0)[:, None] * direction
     needle = np.stack([handle, tip], axis=1)
     return RobotPoses(t, links, needle, pivot, tip, per_sample(fk.theta_rad, 0).copy(), per_sample(fk.phi_rad, 0).copy(),
-                      clipped, notes)
+                      clipped, notes, nonfinite)
 
 
 def arch_points(geometry=None, n: int = 65) -> np.ndarray:

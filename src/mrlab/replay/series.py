@@ -121,3 +121,68 @@ def nice_ticks(lo: float, hi: float, target: int = 5) -> np.ndarray:
     first = np.ceil(lo / step - 1e-9) * step
     ticks = np.arange(first, hi + step * 1e-9, step)
     return np.round(ticks / step) * step
+
+
+class XYCloud:
+    """A master-against-slave cloud fed block by block (bounded memory): the extent, the
+    least-squares fit from running sums (shifted by the first block's means, so long runs
+    keep their precision), an evenly spread sample of at most `max_points`, and the
+    cursor samples decimated to `rate_hz`."""
+
+    def __init__(self, max_points: int, rate_hz: float) -> None:
+        self.max_points, self.rate_hz = max_points, rate_hz
+        self.n = 0
+        self.lo, self.hi = np.inf, -np.inf
+        self._x0 = self._y0 = None
+        self._sx = self._sy = self._sxx = self._sxy = self._syy = 0.0
+        self._points: list[np.ndarray] = []
+        self._cursor: list[np.ndarray] = []
+
+    def add(self, t: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        ok = np.isfinite(x) & np.isfinite(y)
+        t, x, y = t[ok], x[ok], y[ok]
+        if x.size == 0:
+            return
+        if self._x0 is None:
+            self._x0, self._y0 = float(x.mean()), float(y.mean())
+        dx, dy = x - self._x0, y - self._y0
+        self.n += x.size
+        self._sx += float(dx.sum())
+        self._sy += float(dy.sum())
+        self._sxx += float((dx * dx).sum())
+        self._sxy += float((dx * dy).sum())
+        self._syy += float((dy * dy).sum())
+        self.lo = min(self.lo, float(x.min()), float(y.min()))
+        self.hi = max(self.hi, float(x.max()), float(y.max()))
+        self._points.append(np.column_stack([x, y])[spread_index(x.size, self.max_points)])
+        if sum(len(p) for p in self._points) > 4 * self.max_points:
+            self._points = [self.points()]
+        di = decimate_index(t, self.rate_hz)
+        self._cursor.append(np.column_stack([t[di], x[di], y[di]]))
+
+    def points(self) -> np.ndarray:
+        """(k, 2) x, y spread evenly over the samples seen, k <= max_points."""
+        if not self._points:
+            return np.zeros((0, 2))
+        p = np.concatenate(self._points)
+        return p[spread_index(len(p), self.max_points)]
+
+    def cursor(self) -> np.ndarray:
+        """(m, 3) t, x, y at about `rate_hz`."""
+        return np.concatenate(self._cursor) if self._cursor else np.zeros((0, 3))
+
+    def fit(self) -> LineFit | None:
+        """The least-squares line over every sample added (as `line_fit` on them all)."""
+        if self.n < 2:
+            return None
+        mx, my = self._sx / self.n, self._sy / self.n
+        sxx = self._sxx - self.n * mx * mx
+        sxy = self._sxy - self.n * mx * my
+        syy = self._syy - self.n * my * my
+        scale = self._sxx + self.n * (self._x0 or 0.0) ** 2
+        if not sxx > 1e-24 * max(1.0, scale):
+            return None
+        slope = sxy / sxx
+        intercept = (my + self._y0) - slope * (mx + self._x0)
+        r2 = 1.0 - (syy - slope * sxy) / syy if syy > 0 else 1.0
+        return LineFit(slope, intercept, r2, self.n)
