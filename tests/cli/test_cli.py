@@ -35,6 +35,28 @@ def test_ingest_list_show_export(env, capsys):
     assert lines[0] == "t_s,q1_m,q2_m,z_m" and len(lines) == 101
     assert main(["runs", "export", run_id, "--out", str(env / "r.mcap")]) == 0
     assert (env / "r.mcap").read_bytes()[:8] == b"\x89MCAP0\r\n"
+    assert main(["runs", "export", run_id, "--topic", "/slave/actuators", "--out", str(env / "all.csv")]) == 0
+    assert len((env / "all.csv").read_text().splitlines()) == 1001
+
+
+def test_topic_csv_in_windows_is_the_whole_read(tmp_path):
+    """write_csv reads a window at a time: the same rows as one read, header once."""
+    import io
+
+    from mrlab.store.topics import read_window, write_csv
+    from tests.replay.replay_helpers import staircase_signals, write_run_mcap
+
+    run = staircase_signals(duration_s=12.0)
+    mcap = write_run_mcap(tmp_path / "r.mcap", run)
+    t0 = int(run.topics["/slave/actuators"].t_ns[0])
+    t_end = int(run.topics["/slave/actuators"].t_ns[-1])
+    whole = read_window(mcap, "/slave/actuators", run_start_ns=t0).to_csv()
+    out = io.StringIO()
+    rows = write_csv(mcap, "/slave/actuators", out, run_start_ns=t0, run_end_ns=t_end, block_s=1.7)
+    assert out.getvalue() == whole and rows == 12_000
+    empty = io.StringIO()
+    assert write_csv(mcap, "/slave/actuators", empty, run_start_ns=t0, run_end_ns=t_end, start_s=100, end_s=101) == 0
+    assert empty.getvalue().splitlines() == [whole.splitlines()[0]]
 
 
 def test_bad_file_exits_nonzero_with_a_message(env, capsys):

@@ -117,16 +117,18 @@ def runs_show(args: argparse.Namespace) -> int:
 
 def runs_export(args: argparse.Namespace) -> int:
     from mrlab.store.catalog.runs import get_run
-    from mrlab.store.topics import read_window
+    from mrlab.store.topics import write_csv
 
     svc = _services()
     with svc.catalog.session() as s:
         run = get_run(s, args.run_id)
     path = svc.store.local(run.mcap_path)
     if args.topic:
-        w = read_window(path, "/" + args.topic.lstrip("/"), run_start_ns=run.start_ns or 0,
-                        start_s=args.start, end_s=args.end)
-        args.out.write_text(w.to_csv())
+        tmp = args.out.with_name(f".{args.out.name}.part")
+        with open(tmp, "w", newline="") as fh:  # a minute at a time: memory bounded by the window
+            write_csv(path, "/" + args.topic.lstrip("/"), fh, run_start_ns=run.start_ns or 0,
+                      run_end_ns=run.end_ns or run.start_ns or 0, start_s=args.start, end_s=args.end)
+        tmp.replace(args.out)
     else:
         shutil.copyfile(path, args.out)
     svc.shutdown()

@@ -25,11 +25,11 @@ class TopicWindow:
     def count(self) -> int:
         return int(self.t_s.shape[0])
 
-    def to_csv(self) -> str:
+    def to_csv(self, header: bool = True) -> str:
         import pandas as pd
 
         df = pd.DataFrame({"t_s": self.t_s, **self.columns})
-        return df.to_csv(index=False, float_format="%.9g")
+        return df.to_csv(index=False, header=header, float_format="%.9g")
 
     def to_arrow(self) -> bytes:
         import pyarrow as pa
@@ -85,3 +85,22 @@ def _indices(fn, t: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
         tt = out[0]
         return np.searchsorted(t, tt)
     return np.asarray(out, dtype=np.int64)
+
+
+def write_csv(path: Path, topic: str, out, *, run_start_ns: int, run_end_ns: int, start_s: float | None = None,
+              end_s: float | None = None, block_s: float = 60.0) -> int:
+    """Samples of `topic` in [start_s, end_s) as CSV to the text stream `out`, read one
+    `block_s` window at a time (memory bounded by the window, not the run); rows written."""
+    lo = 0.0 if start_s is None else start_s
+    hi = (run_end_ns - run_start_ns) / 1e9 + 1e-9 if end_s is None else end_s
+    rows, a, last = 0, lo, None
+    while a < hi:
+        b = min(a + block_s, hi)
+        last = read_window(path, topic, run_start_ns=run_start_ns, start_s=a, end_s=b)
+        if last.count:
+            out.write(last.to_csv(header=rows == 0))
+            rows += last.count
+        a = b
+    if rows == 0 and last is not None:
+        out.write(last.to_csv())  # the header of an empty window
+    return rows
