@@ -6,6 +6,7 @@ read to the chunks that overlap it. Decimation (min/max or LTTB) keeps plots hon
 from __future__ import annotations
 
 import io
+from typing import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,10 +88,10 @@ def _indices(fn, t: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
     return np.asarray(out, dtype=np.int64)
 
 
-def write_csv(path: Path, topic: str, out, *, run_start_ns: int, run_end_ns: int, start_s: float | None = None,
-              end_s: float | None = None, block_s: float = 60.0) -> int:
-    """Samples of `topic` in [start_s, end_s) as CSV to the text stream `out`, read one
-    `block_s` window at a time (memory bounded by the window, not the run); rows written."""
+def iter_csv(path: Path, topic: str, *, run_start_ns: int, run_end_ns: int, start_s: float | None = None,
+             end_s: float | None = None, block_s: float = 60.0) -> Iterator[str]:
+    """Samples of `topic` in [start_s, end_s) as CSV text, one `block_s` window of the
+    run at a time (memory bounded by the window, not the run), the header once."""
     lo = 0.0 if start_s is None else start_s
     hi = (run_end_ns - run_start_ns) / 1e9 + 1e-9 if end_s is None else end_s
     rows, a, last = 0, lo, None
@@ -98,9 +99,17 @@ def write_csv(path: Path, topic: str, out, *, run_start_ns: int, run_end_ns: int
         b = min(a + block_s, hi)
         last = read_window(path, topic, run_start_ns=run_start_ns, start_s=a, end_s=b)
         if last.count:
-            out.write(last.to_csv(header=rows == 0))
+            yield last.to_csv(header=rows == 0)
             rows += last.count
         a = b
     if rows == 0 and last is not None:
-        out.write(last.to_csv())  # the header of an empty window
-    return rows
+        yield last.to_csv()  # the header of an empty window
+
+
+def write_csv(path: Path, topic: str, out, **window) -> int:
+    """`iter_csv` into the text stream `out`; returns the data rows written."""
+    rows = 0
+    for text in iter_csv(path, topic, **window):
+        out.write(text)
+        rows += text.count("\n")
+    return rows - 1  # the header line

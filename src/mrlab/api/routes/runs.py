@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request, status
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
 
 from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
@@ -15,7 +15,7 @@ from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.store.catalog.runs import RunFilter, get_run, list_runs
-from mrlab.store.topics import TopicWindow, read_window
+from mrlab.store.topics import TopicWindow, iter_csv, read_window
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
 INT64_MAX = 2**63 - 1
@@ -181,7 +181,11 @@ def topic_window(
         run = get_run(s, run_id)
         if topic not in {c.topic for c in run.channels}:
             raise NotFound(f"run {run_id!r} has no topic {topic!r}; topics: {', '.join(c.topic for c in run.channels)}")
-    w: TopicWindow = read_window(services.store.local(run.mcap_path), topic, run_start_ns=run.start_ns or 0,
+    path = services.store.local(run.mcap_path)
+    if format == "csv" and max_points is None and run.end_ns is not None:  # every sample, a minute at a time
+        return StreamingResponse(iter_csv(path, topic, run_start_ns=run.start_ns or 0, run_end_ns=run.end_ns or 0,
+                                          start_s=start, end_s=end), media_type="text/csv")
+    w: TopicWindow = read_window(path, topic, run_start_ns=run.start_ns or 0,
                                  start_s=start, end_s=end, max_points=max_points, method=decimation)
     if format == "csv":
         return Response(w.to_csv(), media_type="text/csv")
