@@ -59,7 +59,8 @@ def test_two_runs_in_one_recording(auto_client, tokens, tmp_path):
     assert any(e.startswith(f"/{a}/") for e in temporal) and any(e.startswith(f"/{b}/") for e in temporal)
     assert auto_client.get(f"/api/v1/runs/{a}/rrd", params={"compare": "nope"},
                            headers=tokens["reader"]).status_code == 404
-    assert auto_client.get(f"/api/v1/runs/{a}/rrd", params={"compare": a}, headers=tokens["reader"]).status_code == 404
+    same = auto_client.get(f"/api/v1/runs/{a}/rrd", params={"compare": a}, headers=tokens["reader"])
+    assert same.status_code == 422 and same.json()["field"] == "compare"
 
 
 def test_blueprint_of_the_runs_kind(auto_client, tokens):

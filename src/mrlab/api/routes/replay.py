@@ -11,7 +11,7 @@ from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Resp
 
 from mrlab.api import tickets
 from mrlab.api.deps import PageToken, ReadToken, ServicesDep, get_token
-from mrlab.errors import NotFound
+from mrlab.errors import InvalidRequest, NotFound
 from mrlab.kinds import KINDS
 from mrlab.service import Services
 from mrlab.store.catalog.models import Token
@@ -50,7 +50,7 @@ def rrd_path(services: Services, run_id: str, kind: str | None, compare: str | N
     if compare is None:
         return cached_rrd(run_id, mcap, kind, _cache_dir(services), verdicts_path=sidecar)
     if compare == run_id:
-        raise NotFound(f"compare names the run itself ({run_id!r}); give another run")
+        raise InvalidRequest(f"names the run itself ({run_id!r}); give another run", field="compare")
     other, other_sidecar, _ = _run_files(services, compare)
     return cached_comparison([(run_id, mcap, sidecar), (compare, other, other_sidecar)], kind, _cache_dir(services))
 
