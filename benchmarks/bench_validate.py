@@ -112,10 +112,9 @@ def build_run(kind: str, minutes: float) -> RunSignals:
     # IMU at 100 Hz: the needle angle, from the slave through kinematics where available
     ti = t[::10]
     try:
-        from mrlab.kinematics import forward, stroke_limits
+        from mrlab.kinematics import forward_from_mid
 
-        mid = 0.5 * sum(stroke_limits())  # logged q is from mid-stroke; forward takes absolute strokes
-        fk = forward(mid + s1[::10], mid + s2[::10])
+        fk = forward_from_mid(s1[::10], s2[::10])  # logged q is a displacement from mid-stroke
         th, phi = np.asarray(fk.theta_rad), np.asarray(fk.phi_rad)
     except ImportError:
         th, phi = 5.0 * (s1[::10] - s2[::10]), 0.3 + 2.5 * (s1[::10] + s2[::10])

@@ -8,6 +8,7 @@ import pytest
 
 from mrlab.devices.port import DeviceCommand, State
 from mrlab.devices.sim import ImuTable, SimAdapter
+from mrlab.kinematics import displacement_from_mid, stroke_limits
 from mrlab.sim.robot import Command, Robot
 from mrlab.sim.sensors import needle_pose
 
@@ -26,6 +27,10 @@ def test_adapter_equals_robot_step_with_noise_off():
     ad.configure()
     ad.activate(0.0)
     assert ad.state is State.ACTIVE and ad.capabilities.simulated
+    # the IMU table spans the logged displacements from mid-stroke over the whole stroke box
+    tab = ad._imu_table
+    lo, hi = (displacement_from_mid(v) for v in stroke_limits())
+    assert tab.lo == lo and tab.lo + tab.step * (tab.n - 1) >= hi - 1e-12
     dc = DeviceCommand()
     last = Command()
     moved = 0.0

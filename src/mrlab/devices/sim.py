@@ -118,10 +118,10 @@ class SimAdapter(DeviceAdapter):
         self._imu_next_s = 0.0
         self._imu_bias = [float(b) for b in sens.imu_bias_rad]
         if getattr(self, "_imu_table", None) is None:
-            from mrlab.kinematics import stroke_limits
+            from mrlab.kinematics import displacement_from_mid, stroke_limits
 
-            lo, hi = stroke_limits()
-            self._imu_table = ImuTable(0.5 * (hi - lo))
+            # the table spans the logged displacements from mid-stroke, +-half the stroke
+            self._imu_table = ImuTable(displacement_from_mid(stroke_limits()[1]))
         self._sample: Sample = {k: 0.0 for k in MEASURED_SIGNALS}
         self._fill(r.t_s)
 
