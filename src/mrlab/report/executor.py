@@ -14,7 +14,8 @@ import socket
 import threading
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, replace
 from itertools import islice
 from pathlib import Path
 from typing import Iterable, Iterator, Protocol
@@ -124,8 +125,18 @@ def _validator_for(config: WorkerConfig):
 
 
 def _init_worker(config: WorkerConfig) -> None:
-    """Process pool initializer: open the catalog and store before the first task."""
-    _validator_for(config)
+    """Process pool initializer: open the catalog and store before the first task. A failure
+    is logged, not raised: a raising initializer breaks the whole pool, while the first task
+    retries the opening and fails its runs with the reason (as on a Dask worker)."""
+    try:
+        _validator_for(config)
+    except Exception:  # noqa: BLE001  the task reports it, per run
+        log.warning("validation worker %d: cannot open the catalog and store yet", os.getpid(), exc_info=True)
+
+
+def _probe() -> int:
+    """A no-op task: a fresh pool that runs it can start workers (spawn, import, initializer)."""
+    return os.getpid()
 
 
 def _validate_chunk(config: WorkerConfig, run_ids: list[str], spec_version: str | None,
@@ -161,30 +172,103 @@ def chunk_failed(run_ids: list[str], exc: BaseException) -> list[Outcome]:
     return [Outcome(rid, None, error=f"{type(exc).__name__}: {exc}") for rid in run_ids]
 
 
+MAX_POOL_BREAKS = 3  # pools broken in a row (no run validated in between) before the night stops
+
+
+def _shut(pool: ProcessPoolExecutor | None) -> dict[int, int | None]:
+    """Shut `pool` down; pid -> exit code of its worker processes (read from a private
+    attribute of the pool, so empty when that is not there)."""
+    if pool is None:
+        return {}
+    procs = dict(getattr(pool, "_processes", None) or {})
+    pool.shutdown(wait=True, cancel_futures=True)
+    codes = {}
+    for pid, proc in procs.items():
+        proc.join(timeout=5)
+        codes[pid] = proc.exitcode
+    return codes
+
+
 class ProcessPoolValidationExecutor:
     """Validate on a local pool of `workers` processes ('spawn': no inherited engines or
-    threads), `chunk` runs per task, at most `in_flight` tasks queued so ids stream."""
+    threads), `chunk` runs per task, at most `in_flight` tasks queued so ids stream.
+
+    A worker process that dies (segfault, OOM kill, os._exit) breaks the whole pool, and
+    every task in flight comes back as BrokenProcessPool, whichever run killed it. Those
+    tasks are then re-run one at a time on a fresh pool of one worker (after a no-op probe
+    shows that the pool can start), a task that kills it again is split into single runs,
+    and a single run that kills it becomes a failed outcome ("validation worker died (exit
+    code -9) while validating this run"); the others are validated as usual and the night
+    goes on on a rebuilt pool. A pool that breaks `max_breaks` times in a row with no run
+    validated in between stops the night with an MrlabError (breaks counted: the night's
+    pool, a fresh pool that cannot run the probe, a single run that kills its worker; not
+    the break that splits a task into runs).
+
+    `task` is the worker entry point (picklable, signature of `_validate_chunk`)."""
 
     def __init__(self, catalog_url: str, data_dir, *, workers: int, chunk: int = 8, in_flight: int | None = None,
-                 store_url: str | None = None) -> None:
+                 store_url: str | None = None, task=None, max_breaks: int = MAX_POOL_BREAKS) -> None:
         if workers < 2:
             raise ValueError(f"workers must be >= 2 for a process pool (1 = in-process), got {workers}")
         if chunk < 1:
             raise ValueError(f"chunk must be >= 1, got {chunk}")
-        self.workers, self.chunk = workers, chunk
+        if max_breaks < 1:
+            raise ValueError(f"max_breaks must be >= 1, got {max_breaks}")
+        self.workers, self.chunk, self.max_breaks = workers, chunk, max_breaks
         self.in_flight = in_flight or 4 * workers
         self.config = WorkerConfig(catalog_url, str(data_dir), store_url)
+        self.task = task or _validate_chunk
         self._pool: ProcessPoolExecutor | None = None  # started at the first run id: a warm night spawns nothing
+        self._breaks = 0  # pool breaks since the last task that completed
+        self.pool_breaks = 0  # every break of this executor's pools (for logs and tests)
+
+    def _new_pool(self, workers: int) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(self.config,))
+
+    @staticmethod
+    def _submit_to(pool: ProcessPoolExecutor, fn, *args) -> Future:
+        """pool.submit, with a pool already broken as a failed future rather than a raise."""
+        try:
+            return pool.submit(fn, *args)
+        except BrokenProcessPool as exc:
+            f: Future = Future()
+            f.set_exception(exc)
+            return f
 
     def _submit(self, part: list[str], spec_version: str | None, digest: str | None) -> Future:
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_init_worker, initargs=(self.config,))
-        return self._pool.submit(_validate_chunk, self.config, part, spec_version, digest)
+            self._pool = self._new_pool(self.workers)
+        return self._submit_to(self._pool, self.task, self.config, part, spec_version, digest)
+
+    def _broke(self, what: str, codes: dict[int, int | None]) -> None:
+        """Count a pool break; MrlabError once `max_breaks` happened in a row."""
+        self._breaks += 1
+        self.pool_breaks += 1
+        dead = ", ".join(f"pid {pid} exit code {c}" for pid, c in codes.items() if c not in (None, 0, -15)) or "unknown"
+        log.warning("nightly: the validation process pool broke (%s; %s), %d time(s) in a row",
+                    what, dead, self._breaks)
+        if self._breaks >= self.max_breaks:
+            raise MrlabError(f"the validation process pool broke {self._breaks} times in a row ({what}; dead workers: "
+                             f"{dead}); stopping the night: check the worker logs, memory limits and that "
+                             f"'python -c \"import mrlab\"' works for this interpreter")
+
+    def _result(self, f: Future, part: list[str]) -> list[Outcome]:
+        """The outcomes of a finished task that did not break the pool (an exception raised by
+        the task itself, e.g. a catalog that cannot be opened, fails its runs)."""
+        try:
+            outs = f.result()
+        except BrokenProcessPool:
+            raise
+        except Exception as exc:  # the task died as a whole, its worker lives on
+            log.warning("nightly: a task of %d runs failed in the process pool: %s", len(part), exc)
+            return chunk_failed(part, exc)
+        self._breaks = 0
+        return outs
 
     def validate_many(self, run_ids: Iterable[str], spec_version: str | None) -> Iterator[Outcome]:
         ids = iter(run_ids)
-        pending: deque[Future] = deque()
+        pending: deque[tuple[Future, list[str]]] = deque()
         digest: str | None = None
         while True:
             while len(pending) < self.in_flight:
@@ -192,10 +276,71 @@ class ProcessPoolValidationExecutor:
                 if not part:
                     break
                 digest = digest or caller_digest(spec_version)
-                pending.append(self._submit(part, spec_version, digest))
+                pending.append((self._submit(part, spec_version, digest), part))
             if not pending:
                 return
-            yield from pending.popleft().result()
+            f, part = pending.popleft()
+            try:
+                outs = self._result(f, part)
+            except BrokenProcessPool:
+                # every task in flight is lost with the pool, whichever one killed it: keep what
+                # finished before, and find the culprit among the others one task at a time
+                suspects, done = [part], []
+                for g, p in pending:
+                    try:
+                        done.extend(self._result(g, p))
+                    except BrokenProcessPool:
+                        suspects.append(p)
+                pending.clear()
+                codes = _shut(self._pool)
+                self._pool = None
+                self._broke(f"{len(suspects)} task(s) lost", codes)
+                yield from done
+                yield from self._isolate(suspects, spec_version, digest)
+                continue
+            yield from outs
+
+    def _isolate(self, suspects: list[list[str]], spec_version: str | None, digest: str | None) -> Iterator[Outcome]:
+        """Re-run the tasks lost with a broken pool one at a time on a pool of one worker, so
+        that a death names its task; a task of several runs that dies is split into runs."""
+        queue = deque(suspects)
+        pool: ProcessPoolExecutor | None = None
+        try:
+            while queue:
+                if pool is None:
+                    pool = self._new_pool(1)
+                    try:
+                        self._submit_to(pool, _probe).result()
+                    except BrokenProcessPool:
+                        codes = _shut(pool)
+                        pool = None
+                        self._broke("a fresh worker died before any run", codes)
+                        continue
+                part = queue.popleft()
+                try:
+                    outs = self._result(self._submit_to(pool, self.task, self.config, part, spec_version, digest), part)
+                except BrokenProcessPool:
+                    codes = _shut(pool)
+                    pool = None
+                    if len(part) > 1:  # narrowing one culprit down: not counted as a break in a row
+                        self.pool_breaks += 1
+                        queue.extendleft([rid] for rid in reversed(part))
+                        continue
+                    self._broke(f"the worker died while validating {part[0]}", codes)
+                    code = next(iter(codes.values()), None)
+                    code = "unknown" if code is None else code
+                    log.warning("nightly: the validation worker died (exit code %s) while validating %s", code, part[0])
+                    outs = [Outcome(part[0], None, error=f"validation worker died (exit code {code}) while "
+                                                         f"validating this run")]
+                # the runs were stale when submitted: a verdict cached now was written tonight
+                # by the worker that died after validating them, not by an earlier night
+                yield from (replace(o, cached=False) for o in outs)
+        finally:
+            _shut(pool)
+
+    @property
+    def where(self) -> str:
+        return f"local process pool of {self.workers}"
 
     def close(self) -> None:
         if self._pool is not None:
