@@ -97,3 +97,36 @@ def test_a_worker_that_cannot_open_the_catalog_fails_its_runs_not_the_night(tmp_
     assert sorted(o.run_id for o in outs) == ["r1", "r2", "r3"]
     assert all(o.status is None and "not found on worker host" in o.error for o in outs)
     assert pool.pool_breaks == 0
+
+
+def test_the_report_records_which_executor_ran(services, tmp_path):
+    add_run(services, tmp_path, "bench-a", 0.8e-3, T0_NS)
+    res = run_nightly(services, NightlyOptions(date="2026-12-02", workers=1, formats=("json", "html")))
+    assert res.report.options["executor"] == "inprocess"
+    assert json.loads(res.paths["json"].read_text())["options"]["executor"] == "inprocess"
+    assert "Validated by the inprocess executor." in res.paths["html"].read_text()
+    add_run(services, tmp_path, "bench-a", 0.8e-3, T0_NS + DAY_NS)
+    pool = ProcessPoolValidationExecutor(services.catalog.url, services.store.data_dir, workers=2)
+    try:
+        res = run_nightly(services, NightlyOptions(date="2026-12-03", formats=("json",)), executor=pool)
+    finally:
+        pool.close()
+    assert json.loads(res.paths["json"].read_text())["options"]["executor"] == "local"
+
+
+def test_dask_executor_is_exported_without_importing_distributed_and_labelled():
+    import subprocess
+    import sys
+
+    code = ("import sys, mrlab.report as r; assert 'distributed' not in sys.modules, 'slow import'; "
+            "assert 'DaskValidationExecutor' in r.__all__ and 'DaskValidationExecutor' in dir(r); "
+            "from mrlab.report import DaskValidationExecutor as D; "
+            "from mrlab.report.dask_executor import DaskValidationExecutor as E; assert D is E")
+    pytest.importorskip("distributed")
+    subprocess.run([sys.executable, "-c", code], check=True)
+    from mrlab.report import DaskValidationExecutor
+    from mrlab.report.executor import WorkerConfig
+
+    cfg = WorkerConfig("sqlite:///x.db", "/data")
+    assert DaskValidationExecutor(cfg).label == "dask-local"
+    assert DaskValidationExecutor(cfg, address="tcp://sched.lab:8786").label == "dask://sched.lab:8786"

@@ -51,6 +51,13 @@ class DaskValidationExecutor:
         return f"dask scheduler {self.address}" if self.address else "dask-local"
 
     @property
+    def label(self) -> str:
+        """dask-local, or the scheduler as configured: dask://host:port."""
+        if self.address is None:
+            return "dask-local"
+        return "dask://" + self.address[len("tcp://"):] if self.address.startswith("tcp://") else self.address
+
+    @property
     def client(self):
         """The `distributed.Client` once connected (None before the first run id)."""
         return self._client

@@ -57,6 +57,8 @@ def _one(validator, run_id: str, spec_version: str | None) -> Outcome:
 class InProcessExecutor:
     """Validate one run after another with the caller's Validator (pool size 1)."""
 
+    label = "inprocess"  # what the report's options record as the executor
+
     def __init__(self, validator) -> None:
         self.validator = validator
 
@@ -338,6 +340,8 @@ class ProcessPoolValidationExecutor:
         finally:
             _shut(pool)
 
+    label = "local"
+
     @property
     def where(self) -> str:
         return f"local process pool of {self.workers}"
@@ -352,6 +356,12 @@ AUTO_IN_PROCESS_BELOW = 32  # with workers=None, fewer stale runs than this are 
 
 EXECUTORS = "local, inprocess, dask-local or dask://host:port"
 _DASK_ADDRESS = re.compile(r"^dask://(?P<host>\[[0-9a-fA-F:]+\]|[^\s/:\[\]]+):(?P<port>\d{1,5})$")
+
+
+def executor_label(executor) -> str:
+    """The name of `executor` as `MRLAB_NIGHTLY_EXECUTOR` spells it (local, inprocess,
+    dask-local, dask://host:port); the class name for a backend without a `label`."""
+    return str(getattr(executor, "label", None) or type(executor).__name__)
 
 
 def parse_executor(text: str) -> tuple[str, str | None]:

@@ -136,7 +136,9 @@ def to_html(report: Report) -> str:
                  for c in report.columns)
         h.append("</tr>")
     h.append("</table><p class='meta'>P pass · F fail · I inconclusive · blank: not applicable to the kind. "
-             f"Drift rule: {escape(json.dumps(report.options.get('drift', {})))}.</p></body></html>")
+             f"Drift rule: {escape(json.dumps(report.options.get('drift', {})))}. "
+             f"Validated by the {escape(str(report.options.get('executor') or 'unrecorded'))} executor.</p>"
+             "</body></html>")
     return "".join(h)
 
 
