@@ -53,7 +53,7 @@ def test_upload_list_show_and_read_back_a_window(client, tokens):
 
     csv = client.get(f"/api/v1/runs/{run['id']}/topics/needle/load", headers=tokens["reader"],
                      params={"format": "csv", "end": 0.01})
-    assert csv.status_code == 200 and csv.text.splitlines()[0] == "t_s,force_n,deflection_m"
+    assert csv.status_code == 200 and csv.text.splitlines()[0] == "t_s,force_n"  # the log had no deflection: none invented
     assert len(csv.text.splitlines()) == 11
 
 

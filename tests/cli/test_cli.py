@@ -32,7 +32,7 @@ def test_ingest_list_show_export(env, capsys):
     assert shown["kind"] == "trapezoid" and abs(shown["tubing_length_m"] - 4.572) < 1e-9
     assert main(["runs", "export", run_id, "--topic", "/slave/actuators", "--end", "0.1", "--out", str(env / "s.csv")]) == 0
     lines = (env / "s.csv").read_text().splitlines()
-    assert lines[0] == "t_s,q1_m,q2_m,z_m" and len(lines) == 101
+    assert lines[0] == "t_s,q1_m" and len(lines) == 101  # only the recorded fields
     assert main(["runs", "export", run_id, "--out", str(env / "r.mcap")]) == 0
     assert (env / "r.mcap").read_bytes()[:8] == b"\x89MCAP0\r\n"
     assert main(["runs", "export", run_id, "--topic", "/slave/actuators", "--out", str(env / "all.csv")]) == 0

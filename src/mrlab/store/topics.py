@@ -6,9 +6,9 @@ read to the chunks that overlap it. Decimation (min/max or LTTB) keeps plots hon
 from __future__ import annotations
 
 import io
-from typing import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -42,6 +42,20 @@ class TopicWindow:
         return sink.getvalue()
 
 
+def _recorded_fields(path: Path, topic: str) -> set[str] | None:
+    """The fields of `topic` the source had (the run's `fields:<topic>` metadata), None if
+    not recorded: a fixed-layout message carries every field, absent ones as zeros."""
+    from mrlab.errors import CorruptMcap
+    from mrlab.store.mcap.reader import read_summary
+    from mrlab.store.runfile import FIELDS_KEY
+
+    try:
+        listed = read_summary(path).metadata_dict.get(FIELDS_KEY + topic)
+    except CorruptMcap:
+        return None
+    return None if listed is None else {f for f in listed.split(",") if f}
+
+
 def read_window(
     path: Path,
     topic: str,
@@ -58,7 +72,8 @@ def read_window(
     frame = read_topic(path, topic, start_ns=start_ns, end_ns=end_ns)
     t_s = (frame.t_ns - run_start_ns) / 1e9
     total = len(frame)
-    numeric = {k: np.asarray(v) for k, v in frame.columns.items()}
+    recorded = _recorded_fields(path, topic)
+    numeric = {k: np.asarray(v) for k, v in frame.columns.items() if recorded is None or k in recorded}
     if max_points is None or total <= max_points:
         return TopicWindow(t_s, numeric, total, None)
     floats = {k: v.astype(np.float64) for k, v in numeric.items() if np.issubdtype(v.dtype, np.number)}
