@@ -62,6 +62,15 @@ def test_truncated_pixel_data_is_a_clear_error():
     assert ei.value.context["field"] == "PixelData"
 
 
+def test_file_cut_before_its_pixel_data_says_so():
+    data = Path(local("MR_small.dcm")).read_bytes()
+    cut = data[: data.rindex(b"\xe0\x7f\x10\x00")]  # just before the (7FE0,0010) PixelData element
+    with pytest.raises(BadUpload) as ei:
+        load_dicom(cut, name="cut.dcm")
+    assert ei.value.reason.startswith("truncated before its pixel data: the header describes a 64 x 64 image")
+    assert ei.value.context["file"] == "cut.dcm" and ei.value.context["field"] == "PixelData"
+
+
 def test_non_mr_modality_is_refused():
     with pytest.raises(BadUpload, match="modality is 'CT'") as ei:
         load_dicom(local("CT_small.dcm"))

@@ -184,6 +184,9 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
                             "elements when parsed without it)", file=label)
         return []
     if "PixelData" not in ds and "FloatPixelData" not in ds and "DoubleFloatPixelData" not in ds:
+        if strict and "Rows" in ds and "Columns" in ds:  # an image header whose pixels never came
+            raise BadUpload(f"truncated before its pixel data: the header describes a {ds.get('Rows')} x "
+                            f"{ds.get('Columns')} image but the file ends first", file=label, field="PixelData")
         return []  # DICOMDIR, structured reports, presentation states: nothing to measure
     modality = str(ds.get("Modality", "")).strip()
     if require_modality is not None and modality.upper() != require_modality.upper():
