@@ -58,6 +58,21 @@ def test_post_then_read_every_format(client, tokens, seeded):
     assert missing.status_code == 404 and "json" in missing.json()["detail"]
 
 
+def test_the_pi_opens_the_report_in_a_browser_with_the_token_once(client, tokens, seeded):
+    """?token= logs the browser in (HttpOnly cookie, token gone from the address); the
+    page's viewer links then open with that cookie."""
+    assert client.post("/api/v1/reports", headers=tokens["rig"], params={"date": "2026-12-07", "workers": 1}).status_code == 201
+    bearer = tokens["reader"]["Authorization"].split()[1]
+    assert client.get("/api/v1/reports/2026-12-07").status_code == 401
+    r = client.get("/api/v1/reports/2026-12-07", params={"token": bearer}, follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"].endswith("/api/v1/reports/2026-12-07")
+    assert "HttpOnly" in r.headers["set-cookie"]
+    page = client.get(r.headers["location"])
+    assert page.status_code == 200 and "Nightly validation report 2026-12-07" in page.text
+    link = f"/api/v1/runs/{seeded['bench-a'][5]}/viewer"
+    assert link in page.text and client.get(link).status_code == 200  # the regression's viewer page
+
+
 def test_bad_requests_are_problem_details(client, tokens, services):
     assert client.get("/api/v1/reports/2026-12-07", headers=tokens["reader"]).status_code == 404
     bad = client.get("/api/v1/reports/yesterday", headers=tokens["reader"])
