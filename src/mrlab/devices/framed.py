@@ -5,6 +5,7 @@ here, at the edge."""
 
 from __future__ import annotations
 
+import abc
 import time
 
 from mrlab.devices import framing
@@ -34,19 +35,22 @@ class FramedAdapter(DeviceAdapter):
         self._latest_at_s: float | None = None
         self._t0 = 0.0
 
-    # transport hooks -----------------------------------------------------------------
+    # transport hooks (the serial and UDP subclasses) ----------------------------------
+    @abc.abstractmethod
     def _open(self) -> None:
-        raise NotImplementedError
+        """Open the link (port, socket)."""
 
+    @abc.abstractmethod
     def _close(self) -> None:
-        raise NotImplementedError
+        """Close the link."""
 
+    @abc.abstractmethod
     def _send(self, data: bytes) -> None:
-        raise NotImplementedError
+        """Write one encoded frame."""
 
+    @abc.abstractmethod
     def _receive(self) -> list[Frame]:
         """Every complete frame that has arrived, without blocking."""
-        raise NotImplementedError
 
     # lifecycle -------------------------------------------------------------------------
     def _on_configure(self) -> None:

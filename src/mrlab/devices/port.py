@@ -5,6 +5,7 @@ same session loop drives a physics model and a rig, and tests replay exactly."""
 
 from __future__ import annotations
 
+import abc
 import enum
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -81,7 +82,7 @@ class DeviceCommand:
         return (self.q1_m, self.q2_m, self.z_m)[axis]
 
 
-class DeviceAdapter:
+class DeviceAdapter(abc.ABC):
     """Base of every adapter. Subclasses implement the `_on_*` hooks and `read`/`write`;
     the public lifecycle methods move between `State`s and turn any vendor error raised
     by a hook into `DeviceFault` (the adapter then sits in ERROR)."""
@@ -147,16 +148,16 @@ class DeviceAdapter:
     def _on_error(self, reason: str) -> None: ...
 
     # cyclic -----------------------------------------------------------------------------
+    @abc.abstractmethod
     def read(self, now_s: float, dt_s: float) -> Sample:
         """The latest measured signals (SI) at `now_s`; `dt_s` since the previous read."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def write(self, now_s: float, dt_s: float, command: DeviceCommand) -> None:
         """Send this cycle's command."""
-        raise NotImplementedError
 
 
-class SensorInput:
+class SensorInput(abc.ABC):
     """A secondary input (e.g. needle pose from the scanner) whose signals override the
     robot adapter's in each sample. Same lifecycle idea, read-only."""
 
@@ -165,9 +166,9 @@ class SensorInput:
 
     def start(self, now_s: float = 0.0) -> None: ...
 
+    @abc.abstractmethod
     def poll(self, now_s: float) -> Mapping[str, float] | None:
         """New values since the last poll, or None."""
-        raise NotImplementedError
 
     def close(self) -> None: ...
 
