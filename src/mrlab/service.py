@@ -26,6 +26,7 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.files import open_store
+from mrlab.store.runfile import verdicts_sidecar
 from mrlab.validation import Validator
 
 log = logging.getLogger(__name__)
@@ -100,7 +101,7 @@ class Services:
         with self.catalog.session() as s:
             runs = {r for (r,) in s.execute(select(Run.mcap_path))}
             uploads = {u for (u,) in s.execute(select(Upload.path))}
-        known = runs | uploads | {p.replace(".mcap", ".verdicts.mcap") for p in runs}
+        known = runs | uploads | {verdicts_sidecar(p) for p in runs}
         found = []
         for d in (self.store.runs_dir, self.store.uploads_dir):
             for p in d.iterdir():

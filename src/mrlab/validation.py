@@ -15,7 +15,7 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Run, RunTag
 from mrlab.store.catalog.runs import get_run, run_metadata
 from mrlab.store.files import LocalStore
-from mrlab.store.runfile import load_run
+from mrlab.store.runfile import load_run, verdicts_sidecar
 from mrlab.store.verdicts import cached_validation, save_validation, validation_dict
 
 
@@ -115,7 +115,7 @@ class Validator:
 
         reg = registry()
         cls = reg.message_class("mrlab.Verdict")
-        final = self.store.runs_dir / f"{run_id}.verdicts.mcap"
+        final = verdicts_sidecar(self.store.run_path(run_id))
         with self.store.writing(final) as fh:
             w = RunMcapWriter(fh)
             cid = w.register_topic("/validation/verdicts")

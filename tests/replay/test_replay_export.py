@@ -164,7 +164,7 @@ def test_a_run_file_exports_block_by_block_as_the_whole_run_does(tmp_path):
     mcap = write_run_mcap(tmp_path / "run.mcap", with_events(staircase_signals(duration_s=150.0)))
     whole = export_rrd(load_run(mcap), tmp_path / "whole.rrd", kind="staircase", recording_id="w")
     blocks = export_run_file(mcap, tmp_path / "blocks.rrd", kind="staircase", recording_id="b")
-    (tw, sw), (tb, sb) = rrd_rows(whole), rrd_rows(blocks)
+    (tw, _), (tb, _) = rrd_rows(whole), rrd_rows(blocks)
     for entity in ("/position/q1", "/position/q2", "/pressure/lines", "/needle/angle", "/error/transmission",
                    "/log/events", "/log/verdicts"):
         assert tb[entity] == tw[entity] > 0, entity

@@ -14,7 +14,7 @@ from mrlab.session.models import Command, SessionRequest
 from mrlab.store.mcap.reader import read_run
 from mrlab.units import PSI_PA
 
-from .conftest import run_to_end, sig
+from .conftest import sig
 
 LIM = safety.Limits()
 

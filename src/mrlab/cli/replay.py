@@ -54,7 +54,9 @@ def _kind(args, mcap: Path) -> str:
 
 def _sidecar(mcap: Path) -> Path | None:
     """The run's verdicts sidecar (`<id>.verdicts.mcap`) if it was validated."""
-    side = mcap.with_name(mcap.name.removesuffix(".mcap") + ".verdicts.mcap")
+    from mrlab.store.runfile import verdicts_sidecar
+
+    side = verdicts_sidecar(mcap)
     return side if side.is_file() else None
 
 

@@ -408,13 +408,14 @@ def log_run(rec: rr.RecordingStream, run: RunSignals, *, root: str = "", label: 
 
 
 def log_blocks(rec: rr.RecordingStream, blocks: Iterable[RunSignals], *, root: str = "", label: str = "",
-               scans=((), ()), options: ExportOptions = ExportOptions(), extra_events: Sequence[dict] = ()) -> list[str]:
+               scans: tuple[Sequence[ScanFrame], Sequence[ScanSummaryRow]] = ((), ()),
+               options: ExportOptions = ExportOptions(), extra_events: Sequence[dict] = ()) -> list[str]:
     """`log_run` over a run given as consecutive time blocks (`iter_run_blocks`), holding
-    one block at a time; `scans` may be a function of the run's t0_ns, called at the end."""
+    one block at a time."""
     ex = _Exporter(rec, root, label, options)
     for block in blocks:
         ex.feed(block)
-    ex.finish(scans(ex.run.t0_ns) if callable(scans) else scans, extra_events)
+    ex.finish(scans, extra_events)
     return ex.notes
 
 
@@ -454,11 +455,15 @@ def export_run_file(mcap_path, out_path, *, kind: str, recording_id: str, verdic
     from mrlab.store.runfile import iter_run_blocks
 
     meta = read_summary(mcap_path).metadata_dict
+    try:
+        t0_ns = int(meta.get("clock_epoch_ns", 0))  # the blocks' t0_ns (the reader's rule)
+    except ValueError:
+        t0_ns = 0  # the block reader refuses the file with the reason
+    scans = read_scans(mcap_path, t0_ns)
     extra = _sidecar_verdicts(verdicts_path)
     return _export(out_path, kind, recording_id, blueprint_version, meta.get("protocol") or kind,
                    lambda rec: log_blocks(rec, iter_run_blocks(Path(mcap_path), block_ns=BLOCK_NS),
-                                          scans=lambda t0: read_scans(mcap_path, t0), options=options,
-                                          extra_events=extra))
+                                          scans=scans, options=options, extra_events=extra))
 
 
 def _sidecar_verdicts(verdicts_path) -> list[dict]:

@@ -212,7 +212,7 @@ class Session:
             self._finish()
 
     def _loop(self) -> str:
-        ad, ctrl, ring, tick, wd = self.adapter, self.controller, self.ring, self.ticker, self.watchdog
+        ad, ctrl, tick, wd = self.adapter, self.controller, self.ticker, self.watchdog
         cmd = DeviceCommand()
         dt = self.dt_s
         inbox = self._inbox

@@ -60,7 +60,6 @@ from mrlab.sim.params import (
     P_MK,
     P_MK2,
     P_MU,
-    P_NDELAY,
     P_PATM,
     P_R,
     P_RIP,

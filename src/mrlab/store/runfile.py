@@ -14,6 +14,14 @@ from mrlab.store.mcap.reader import iter_blocks, read_run
 FIELDS_KEY = "fields:"
 
 
+def verdicts_sidecar(mcap: str | Path) -> str | Path:
+    """Where the validation sidecar of a run file lives (`runs/<id>.verdicts.mcap` beside
+    `runs/<id>.mcap`), as a store key or a path like `mcap`."""
+    if isinstance(mcap, Path):
+        return mcap.with_name(mcap.name.removesuffix(".mcap") + ".verdicts.mcap")
+    return mcap.removesuffix(".mcap") + ".verdicts.mcap"
+
+
 def prune(run: RunSignals) -> RunSignals:
     """Drop columns that the `fields:<topic>` metadata says were not in the source."""
     for topic, frame in run.topics.items():

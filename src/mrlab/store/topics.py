@@ -123,8 +123,8 @@ def iter_csv(path: Path, topic: str, *, run_start_ns: int, run_end_ns: int, star
 
 def write_csv(path: Path, topic: str, out, **window) -> int:
     """`iter_csv` into the text stream `out`; returns the data rows written."""
-    rows = 0
+    lines = 0
     for text in iter_csv(path, topic, **window):
         out.write(text)
-        rows += text.count("\n")
-    return rows - 1  # the header line
+        lines += text.count("\n")
+    return max(lines - 1, 0)  # less the header line (none when the window is empty)

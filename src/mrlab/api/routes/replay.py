@@ -17,6 +17,7 @@ from mrlab.service import Services
 from mrlab.store.catalog.models import Token
 from mrlab.store.catalog.runs import get_run
 from mrlab.store.catalog.tokens import live_token, require
+from mrlab.store.runfile import verdicts_sidecar
 
 router = APIRouter(tags=["replay"])
 
@@ -32,8 +33,8 @@ def _run_files(services: Services, run_id: str) -> tuple[Path, Path | None, str]
     with services.catalog.session() as s:
         run = get_run(s, run_id)
         key, kind = run.mcap_path, run.kind
-    sidecar_key = key.replace(".mcap", ".verdicts.mcap") if key.endswith(".mcap") else None
-    sidecar = services.store.local(sidecar_key) if sidecar_key and services.store.exists(sidecar_key) else None
+    sidecar_key = verdicts_sidecar(key)
+    sidecar = services.store.local(sidecar_key) if services.store.exists(sidecar_key) else None
     return services.store.local(key), sidecar, kind if kind in KINDS else "free"
 
 

@@ -183,7 +183,7 @@ def topic_window(
             raise NotFound(f"run {run_id!r} has no topic {topic!r}; topics: {', '.join(c.topic for c in run.channels)}")
     path = services.store.local(run.mcap_path)
     if format == "csv" and max_points is None and run.end_ns is not None:  # every sample, a minute at a time
-        return StreamingResponse(iter_csv(path, topic, run_start_ns=run.start_ns or 0, run_end_ns=run.end_ns or 0,
+        return StreamingResponse(iter_csv(path, topic, run_start_ns=run.start_ns or 0, run_end_ns=run.end_ns,
                                           start_s=start, end_s=end), media_type="text/csv")
     w: TopicWindow = read_window(path, topic, run_start_ns=run.start_ns or 0,
                                  start_s=start, end_s=end, max_points=max_points, method=decimation)
