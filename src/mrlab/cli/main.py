@@ -19,6 +19,7 @@ COMMAND_MODULES: list[str] = [
     "mrlab.cli.nightly",
     "mrlab.cli.replay",
     "mrlab.cli.session",
+    "mrlab.cli.accuracy",
 ]
 
 
