@@ -115,7 +115,8 @@ class Services:
         if self._sessions is None:
             from mrlab.session.manager import SessionManager
 
-            self._sessions = SessionManager(self.store.runs_dir, on_finished=self.catalogue_session)
+            self._sessions = SessionManager(self.store.runs_dir, on_finished=self.catalogue_session,
+                                            heartbeat_timeout_s=self.settings.session_heartbeat_timeout_s)
         return self._sessions
 
     def catalogue_session(self, session_id: str, mcap_path: Path, metadata: dict[str, str]) -> str:

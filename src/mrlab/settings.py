@@ -28,6 +28,14 @@ class Settings(BaseSettings):
     secret_key: str | None = Field(default=None, repr=False, description=(
         "Key that signs short-lived viewer tickets; default a random key kept in data_dir/secret.key. "
         "Set the same value on every host that serves one catalog."))
+    session_heartbeat_timeout_s: float = Field(default=2.0, ge=0, le=60, description=(
+        "Live sessions hold after this long without an operator heartbeat unless the request sets its "
+        "own heartbeat_timeout_s; 0 turns the default watchdog off."))
+    cookie_secure: bool | None = Field(default=None, description=(
+        "Mark the browser session cookie Secure: None = when the request came over https "
+        "(set true behind a TLS-terminating proxy that forwards plain http)."))
+    cookie_max_age_s: int = Field(default=8 * 3600, ge=60, le=30 * 24 * 3600,
+                                  description="Lifetime of the browser session cookie (s).")
     spec_version: str | None = None
     config_file: Path | None = None
     auto_validate: bool = True

@@ -19,7 +19,7 @@ class Finished(list):
 @pytest.fixture
 def manager(tmp_path):
     done = Finished()
-    m = SessionManager(tmp_path / "runs", on_finished=done)
+    m = SessionManager(tmp_path / "runs", on_finished=done, heartbeat_timeout_s=None)  # no operator in these tests
     m.finished = done
     yield m
     m.shutdown()

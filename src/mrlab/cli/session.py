@@ -10,6 +10,7 @@ or validated; 3 the run's validation verdict is 'fail'; 2 a bad request (mrlab.c
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import signal
 import threading
@@ -140,10 +141,16 @@ def _run(svc, request, args: argparse.Namespace) -> int:
 
     previous = signal.signal(signal.SIGINT, on_sigint)
     try:
-        while not manager.join(info.id, 2.0):
+        # This process is the operator's client: while it is alive and its main thread
+        # runs, it beats the watchdog (a hung CLI makes the session hold, as a lost socket does).
+        n = 0
+        while not manager.join(info.id, 0.25):
+            with contextlib.suppress(Conflict):
+                manager.heartbeat(info.id)
+            n += 1
             cur = manager.get(info.id)
-            if cur.status in ("stopped", "estopped", "failed"):
-                continue  # finishing: the file, the catalog, the validation
+            if cur.status in ("stopped", "estopped", "failed") or n % 8:
+                continue  # finishing (the file, the catalog, the validation), or not time to print
             print(f"  t = {cur.elapsed_s:7.2f} s  late p99 {cur.loop.late_p99_s * 1e3:.3f} ms  "
                   f"overruns {cur.loop.overruns}  events {cur.events}", flush=True)  # fmt: skip
     finally:

@@ -56,6 +56,10 @@ class Capabilities:
     command_modes: frozenset[CommandMode] = frozenset({CommandMode.POSITION, CommandMode.PRESSURE})
     rate_hz: float = 1000.0
     simulated: bool = False
+    # Control-loop rates a session may run this adapter at (Hz). Below 100 Hz the slew
+    # limiter's per-cycle step (velocity / rate: 1.5 mm on z) and the watchdog's reaction
+    # grow past what the servos take smoothly; above 5 kHz the loop no longer keeps time.
+    rate_range_hz: tuple[float, float] = (100.0, 5000.0)
 
 
 @dataclass(slots=True)

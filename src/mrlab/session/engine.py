@@ -7,6 +7,7 @@ calls `on_finished(session_id, mcap_path, metadata)`."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 import queue
@@ -57,13 +58,19 @@ class Session:
         self.stop_reason: str | None = None
         self.events: list[EventRecord] = []
         self.ring = SampleRing()
-        self.ticker = Ticker(self.rate_hz)
+        self._wake = threading.Event()  # cuts the loop's wait for its next deadline short (stop, e-stop)
+        self._io = threading.Lock()  # one cycle's read..write, or an e-stop written from a request thread
+        self._cmd: DeviceCommand | None = None  # the loop's command (an e-stop sends it with the e-stop flag)
+        self.ticker = Ticker(self.rate_hz, wake=self._wake)
         self.mode = request.mode
         self.controller = ModeController(request.mode, limits, reference, rate_hz=self.rate_hz,
                                          emit=self._emit, kinematics=kinematics)  # fmt: skip
         self.watchdog = safety.Watchdog(
-            safety.WatchdogPolicy(request.heartbeat_timeout_s, request.watchdog_action, request.watchdog_stop_after_s)
+            safety.WatchdogPolicy(request.heartbeat_timeout_s or None, request.watchdog_action,
+                                  request.watchdog_stop_after_s)
         )
+        # Provisional: the loop sets it to the wall time of its first sample when it starts
+        # (the file's clock epoch and every stamp count from there, not from this moment).
         self.started_at_ns = time.time_ns()
         self._t0_perf = 0
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -74,7 +81,6 @@ class Session:
         self.partial_path = self.sessions_dir / f"{sid}.mcap.partial"
         self.mcap_path = self.sessions_dir / f"{sid}.mcap"
         self.metadata = dict(metadata)
-        self.metadata["clock_epoch_ns"] = str(self.started_at_ns)
         sensors = set(adapter.capabilities.sensors) | (set(pose_input.signals) if pose_input else set())
         from mrlab.schemas import registry
 
@@ -160,13 +166,29 @@ class Session:
         if self.stop_reason is None:
             self.stop_reason = reason
         self._stop.set()
+        self._wake.set()
 
     def estop(self) -> None:
-        """Emergency stop: the next cycle commands the motors to stop (e-stop flag), then
-        the session ends as 'estopped'. Accepted in any live state, including holding."""
+        """Emergency stop, from the calling thread: the adapter gets the loop's command with
+        the e-stop flag now (between two cycles, never inside one), the session is
+        'estopped' from here on, and the loop wakes to end it. Accepted in any live state,
+        including holding."""
         if self._finished.is_set():
             raise Conflict(f"session {self.id} has already ended ({self.status})", session_id=self.id)
-        self._estop.set()
+        with self._io:
+            first = not self._estop.is_set()
+            self._estop.set()  # under the lock: every later cycle writes with the e-stop flag
+            if first:
+                self.stop_reason = "emergency stop"
+                self.status = "estopped"
+                if self._cmd is not None and not self._finished.is_set():
+                    t_s = self.now_s()
+                    try:
+                        self.adapter.write(t_s, 0.0, dataclasses.replace(self._cmd, estop=True))
+                        self._emit("estop", "error", f"emergency stop at {t_s:.3f} s: motors commanded to stop", t_s)
+                    except DeviceFault as err:  # the loop's next cycle sends it again
+                        self._emit("fault", "error", f"e-stop write failed: {err.detail}", t_s)
+        self._wake.set()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the session has ended and its file is finished."""
@@ -188,8 +210,9 @@ class Session:
 
     _loop_t_s = 0.0
 
-    def _emit(self, kind: str, severity: str, text: str) -> None:
-        t_ns = self.started_at_ns + int(self._loop_t_s * 1e9)
+    def _emit(self, kind: str, severity: str, text: str, t_s: float | None = None) -> None:
+        """An event at session time `t_s` (default the loop's current cycle)."""
+        t_ns = self.started_at_ns + int((self._loop_t_s if t_s is None else t_s) * 1e9)
         self.events.append(EventRecord(t_ns, kind, severity, text))
 
     # ---------------------------------------------------------------- the loop thread
@@ -221,65 +244,79 @@ class Session:
         overrides: dict[str, float] = {}
         pose_every = max(1, int(round(self.rate_hz / 100.0)))
         n_cycles = self.n_cycles
-        epoch = self.started_at_ns
         meas = COLUMNS[:21]
         use_ref_end = self.request.protocol is not None and self.request.duration_s is None
-        for t_s, text, extent_s in self.reference.markers:
-            self.events.append(EventRecord(epoch + int(t_s * 1e9), "protocol", "info", text, duration_s=extent_s))
+        # Protocol phases become events as the loop reaches them: a session cut short
+        # (stop, e-stop, watchdog, fault, kill) claims only the phases it ran.
+        markers = sorted(self.reference.markers)
+        mi, nm = 0, len(markers)
         self._realtime()
-        self.status = "running"
+        if not estop.is_set():
+            self.status = "running"
+        io = self._io
+        self._cmd = cmd
+        epoch = time.time_ns()  # the first sample's wall time: t = 0 of the file
         tick.start()
+        self.started_at_ns = epoch
+        self.metadata["clock_epoch_ns"] = str(epoch)
         self._t0_perf = tick._t0
+        self.recorder.epoch_ns = epoch
         wd.beat(0.0)
         k_prev = -1
+        last_t_s = 0.0
         while True:
             k, t_ns = tick.wait()
             t_s = t_ns * 1e-9
             self._loop_t_s = t_s
+            if tick.woken:  # a stop or e-stop cut the wait short: end now, not at the deadline
+                if estop.is_set():
+                    with io:
+                        return self._estopped(t_s, t_ns, max(t_s - last_t_s, 0.0), cmd, meas)
+                return "stopped"
             cycles = 1 if k_prev < 0 else k - k_prev
             step_dt = cycles * dt
             k_prev = k
+            last_t_s = t_s
+            while mi < nm and markers[mi][0] <= t_s:
+                m_t, m_text, m_extent = markers[mi]
+                self.events.append(EventRecord(epoch + int(m_t * 1e9), "protocol", "info", m_text, duration_s=m_extent))
+                mi += 1
             while not inbox.empty():
                 inbox.get_nowait()()
-            if estop.is_set():
-                cmd.estop = True
+            with io:  # an e-stop from a request thread waits for this cycle's write, never splits it
+                if estop.is_set():
+                    return self._estopped(t_s, t_ns, step_dt, cmd, meas)
+                sample = ad.read(t_s, step_dt)
+                if pose is not None:
+                    if k % pose_every == 0:
+                        got = pose.poll(t_s)
+                        if got:
+                            overrides = dict(got)
+                    if overrides:
+                        sample = {**sample, **overrides}
+                w = wd.check(t_s)
+                if w != "ok":
+                    if w == "stop":
+                        ctrl.fault |= safety.FAULT_WATCHDOG
+                        self.stop_reason = f"watchdog: no heartbeat for {t_s - wd.last_s:.2f} s"
+                        self._emit("watchdog", "error", self.stop_reason)
+                        ctrl.hold = True
+                        ctrl.step(k, t_s, step_dt, sample, cmd)
+                        ad.write(t_s, step_dt, cmd)
+                        self._push(epoch + t_ns, sample, cmd, meas)
+                        return "stopped"
+                    if not ctrl.hold:
+                        ctrl.hold = True
+                        ctrl.fault |= safety.FAULT_WATCHDOG
+                        self.status = "holding"
+                        self._emit("watchdog", "warning", f"heartbeat late by {t_s - wd.last_s:.2f} s: holding")
+                elif ctrl.hold:
+                    ctrl.hold = False
+                    ctrl.fault &= ~safety.FAULT_WATCHDOG
+                    self.status = "running"
+                    self._emit("watchdog", "info", f"heartbeat back at {t_s:.3f} s: resuming")
+                ctrl.step(k, t_s, step_dt, sample, cmd, cycles)
                 ad.write(t_s, step_dt, cmd)
-                ctrl.fault |= safety.FAULT_ESTOP
-                self.stop_reason = "emergency stop"
-                self._emit("estop", "error", f"emergency stop at {t_s:.3f} s")
-                self._push(epoch + t_ns, ad.read(t_s, step_dt), cmd, meas)
-                return "estopped"
-            sample = ad.read(t_s, step_dt)
-            if pose is not None:
-                if k % pose_every == 0:
-                    got = pose.poll(t_s)
-                    if got:
-                        overrides = dict(got)
-                if overrides:
-                    sample = {**sample, **overrides}
-            w = wd.check(t_s)
-            if w != "ok":
-                if w == "stop":
-                    ctrl.fault |= safety.FAULT_WATCHDOG
-                    self.stop_reason = f"watchdog: no heartbeat for {t_s - wd.last_s:.2f} s"
-                    self._emit("watchdog", "error", self.stop_reason)
-                    ctrl.hold = True
-                    ctrl.step(k, t_s, step_dt, sample, cmd)
-                    ad.write(t_s, step_dt, cmd)
-                    self._push(epoch + t_ns, sample, cmd, meas)
-                    return "stopped"
-                if not ctrl.hold:
-                    ctrl.hold = True
-                    ctrl.fault |= safety.FAULT_WATCHDOG
-                    self.status = "holding"
-                    self._emit("watchdog", "warning", f"heartbeat late by {t_s - wd.last_s:.2f} s: holding")
-            elif ctrl.hold:
-                ctrl.hold = False
-                ctrl.fault &= ~safety.FAULT_WATCHDOG
-                self.status = "running"
-                self._emit("watchdog", "info", f"heartbeat back at {t_s:.3f} s: resuming")
-            ctrl.step(k, t_s, step_dt, sample, cmd, cycles)
-            ad.write(t_s, step_dt, cmd)
             self._push(epoch + t_ns, sample, cmd, meas)
             tick.done()
             if stop.is_set():
@@ -290,6 +327,20 @@ class Session:
             if use_ref_end and ctrl.finished():
                 self.stop_reason = self.stop_reason or "protocol complete"
                 return "stopped"
+
+    def _estopped(self, t_s: float, t_ns: int, step_dt: float, cmd: DeviceCommand, meas: tuple[str, ...]) -> str:
+        """The loop's last cycle after an e-stop (caller holds `_io`): the e-stop command
+        again, one sample."""
+        ctrl = self.controller
+        cmd.estop = True
+        self.adapter.write(t_s, step_dt, cmd)
+        sample = self.adapter.read(t_s, step_dt)
+        ctrl.fault |= safety.FAULT_ESTOP
+        self.stop_reason = "emergency stop"
+        if not any(e.kind == "estop" for e in self.events):
+            self._emit("estop", "error", f"emergency stop at {t_s:.3f} s")
+        self._push(self.started_at_ns + t_ns, sample, cmd, meas)
+        return "estopped"
 
     def _realtime(self) -> None:
         """Ask for SCHED_FIFO on this thread only (Linux: pid 0 = the calling thread), so
@@ -336,7 +387,7 @@ class Session:
             "loop_skipped": str(st.skipped),
             "samples_lost": str(self.recorder.lost),
             "events": str(len(self.events)),
-            "duration_s": f"{st.cycles / self.rate_hz:.6g}",
+            "duration_s": f"{self._loop_t_s:.6g}",  # first to last sample (skipped deadlines included)
         }
         try:
             path = self.recorder.finish(self.mcap_path, self.final_metadata)
@@ -364,13 +415,14 @@ class Session:
             protocol=self.request.protocol,
             rate_hz=self.rate_hz,
             started_at_ns=self.started_at_ns,
-            elapsed_s=self.ticker.cycles / self.rate_hz,
+            elapsed_s=self._loop_t_s,  # session time of the latest cycle
             duration_s=self.duration_s,
             fault=self.controller.fault,
             loop=LoopFigures(**st.as_dict()),
             mcap_path=str(self.mcap_path if self.ended else self.partial_path),
             events=len(self.events),
             stop_reason=self.stop_reason,
+            heartbeat_timeout_s=self.watchdog.policy.timeout_s,
         )
 
     async def stream(self, rate_hz: float = 20.0, points_hz: float = 100.0) -> AsyncIterator[dict]:

@@ -13,10 +13,10 @@ from pathlib import Path
 from typing import AsyncIterator
 
 from mrlab.devices.port import DeviceAdapter, SensorInput
-from mrlab.errors import CommandRefused, Conflict, DeviceFault, NotFound
+from mrlab.errors import CommandRefused, Conflict, DeviceFault, InvalidRequest, MrlabError, NotFound
 from mrlab.session import safety
 from mrlab.session.engine import OnFinished, Session
-from mrlab.session.models import Command, ModeSpec, SessionInfo, SessionRequest
+from mrlab.session.models import Command, ModeSpec, SessionInfo, SessionRequest, parse_adapter, parse_igtl
 from mrlab.session.recorder import RecoveredSession, recover_orphans, write_sidecar
 from mrlab.session.reference import build_reference, natural_mode
 
@@ -24,7 +24,10 @@ from mrlab.session.reference import build_reference, natural_mode
 def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None) -> DeviceAdapter:
     """'sim' | 'serial:PORT[@BAUD]' | 'udp:HOST:PORT' -> an unconfigured adapter. The
     simulator gets the protocol's bench setup (loads) and its timed setup changes."""
-    kind, _, rest = spec.partition(":")
+    try:
+        kind, where, num = parse_adapter(spec)
+    except ValueError as err:
+        raise InvalidRequest(str(err), field="adapter") from None
     if kind == "sim":
         from mrlab.devices.sim import SimAdapter
 
@@ -34,27 +37,29 @@ def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None)
     if kind == "serial":
         from mrlab.devices.serial_link import SerialAdapter
 
-        port, _, baud = rest.partition("@")
-        return SerialAdapter(port, baudrate=int(baud)) if baud else SerialAdapter(port)
-    if kind == "udp":
-        from mrlab.devices.udp_link import UdpAdapter
+        return SerialAdapter(where, baudrate=num) if num else SerialAdapter(where)
+    from mrlab.devices.udp_link import UdpAdapter
 
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit():
-            raise ValueError(f"adapter {spec!r}: expected 'udp:HOST:PORT'")
-        return UdpAdapter(host, int(port))
-    raise ValueError(f"adapter {spec!r}: unknown kind {kind!r} (sim, serial, udp)")
+    return UdpAdapter(where, num)
 
 
 def make_pose_input(spec: str) -> SensorInput:
     """'HOST:PORT[/DEVICE]' -> an OpenIGTLink needle pose input."""
     from mrlab.devices.igtl import IgtlPoseInput
 
-    where, _, device = spec.partition("/")
-    host, _, port = where.rpartition(":")
-    if not host or not port.isdigit():
-        raise ValueError(f"igtl {spec!r}: expected 'HOST:PORT[/DEVICE]'")
-    return IgtlPoseInput(host, int(port), device_name=device or "Needle")
+    try:
+        host, port, device = parse_igtl(spec)
+    except ValueError as err:
+        raise InvalidRequest(str(err), field="igtl") from None
+    return IgtlPoseInput(host, port, device_name=device)
+
+
+def check_rate(adapter: DeviceAdapter, rate_hz: float) -> None:
+    """InvalidRequest naming `rate_hz` unless the adapter runs a loop at that rate."""
+    lo, hi = adapter.capabilities.rate_range_hz
+    if not lo <= rate_hz <= hi:
+        raise InvalidRequest(f"{rate_hz:g} Hz is outside the {adapter.name} adapter's loop rates {lo:g}-{hi:g} Hz",
+                             field="rate_hz")
 
 
 def _kinematics():
@@ -73,7 +78,11 @@ class SessionManager:
     once each finished file is in place. `max_active`: sessions at once (one robot)."""
 
     def __init__(self, runs_dir: Path, on_finished: OnFinished | None = None, *, limits: safety.Limits | None = None,
-                 max_active: int = 1, flush_s: float = 0.5, tune_gil: bool = True) -> None:  # fmt: skip
+                 max_active: int = 1, flush_s: float = 0.5, tune_gil: bool = True,
+                 heartbeat_timeout_s: float | None = safety.DEFAULT_HEARTBEAT_TIMEOUT_S) -> None:  # fmt: skip
+        if heartbeat_timeout_s is not None and not heartbeat_timeout_s >= 0:
+            raise ValueError(f"heartbeat_timeout_s must be >= 0 or None, got {heartbeat_timeout_s}")
+        self.heartbeat_timeout_s = heartbeat_timeout_s or None  # sessions' default watchdog; None/0 = off
         self.sessions_dir = Path(runs_dir) / "sessions"
         self.sessions_dir.mkdir(parents=True, exist_ok=True)
         self.on_finished = on_finished
@@ -89,8 +98,12 @@ class SessionManager:
         """Open the adapter, activate it (fallback to the simulator if it does not answer
         and the request allows it), check the protocol against the limits, start the loop.
         DeviceFault if the device fails and no fallback; CommandRefused if the protocol
-        leaves the limits; Conflict if a session is already running. `sinks`: extra
-        callables(t_ns, values) fed every recorded block from the recorder thread."""
+        leaves the limits; InvalidRequest (naming the field) for a request this adapter or
+        protocol cannot run; Conflict if a session is already running. `sinks`: extra
+        callables(t_ns, values) fed every recorded block from the recorder thread. A request
+        without `heartbeat_timeout_s` gets the manager's default watchdog (0 turns it off)."""
+        if request.heartbeat_timeout_s is None:
+            request = request.model_copy(update={"heartbeat_timeout_s": self.heartbeat_timeout_s or 0.0})
         with self._lock:
             active = [s for s in self._sessions.values() if not s.ended]
             if len(active) >= self.max_active:
@@ -104,7 +117,12 @@ class SessionManager:
             try:
                 if request.igtl:
                     pose = make_pose_input(request.igtl)
-                    pose.start(0.0)
+                    try:
+                        pose.start(0.0)
+                    except MrlabError:
+                        raise
+                    except Exception as exc:  # noqa: BLE001 - a vendor error at the edge: the input did not answer
+                        raise DeviceFault(f"igtl {request.igtl}: {exc}", adapter="igtl") from exc
                 meta = self._metadata(request, simulated, adapter)
                 session = Session(sid, request, adapter, simulated=simulated, fallback_reason=reason,
                                   sessions_dir=self.sessions_dir, reference=reference, limits=self.limits,
@@ -145,6 +163,7 @@ class SessionManager:
 
     def _activate(self, request: SessionRequest, proto, reference) -> tuple[DeviceAdapter, bool, str | None]:
         adapter = make_adapter(request.adapter, request, proto, reference)
+        check_rate(adapter, request.rate_hz)
         try:
             adapter.configure()
             adapter.activate(0.0)
@@ -154,6 +173,7 @@ class SessionManager:
             if not request.allow_sim_fallback or request.adapter == "sim":
                 raise
             sim = make_adapter("sim", request, proto, reference)
+            check_rate(sim, request.rate_hz)
             sim.configure()
             sim.activate(0.0)
             return sim, True, f"adapter {request.adapter} did not answer ({err.detail}); running on the simulator"

@@ -9,6 +9,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from mrlab.units import FT_M
 
+# Every float a client sends must be finite: inf/NaN would pass `gt`/`le` checks as NaN does
+# or overflow the loop's arithmetic (1 / rate_hz, duration_s * rate_hz).
+STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+MAX_DURATION_S = 24 * 3600.0  # one session is at most a day of recording
+MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 5000.0  # what the model accepts; the adapter narrows it (rate_range_hz)
+
 ModeName = Literal["manual", "digital", "hybrid", "collaborative"]
 Source = Literal["human", "motor", "both"]
 MODE_CODES: dict[str, int] = {"manual": 0, "digital": 1, "hybrid": 2, "collaborative": 3}
@@ -18,7 +24,7 @@ AXIS_NAMES = ("q1", "q2", "z")
 class Collaborative(BaseModel):
     """Collaborative features (C1-C3); each off unless set."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     penetration_hz: float | None = Field(None, ge=0, le=50, description="C1: motor oscillation frequency on z (Hz).")
     penetration_amplitude_m: float = Field(0.5e-3, gt=0, le=5e-3, description="C1: oscillation amplitude (m).")
@@ -36,7 +42,7 @@ class ModeSpec(BaseModel):
     """A control mode. `sources` (hybrid) gives each axis's driver; collaborative drives
     every axis from both masters."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     mode: ModeName = "digital"
     sources: dict[str, Source] | None = Field(None, description="hybrid: {'q1': 'motor', 'q2': 'human', 'z': 'human'}")
@@ -67,21 +73,25 @@ class ModeSpec(BaseModel):
 class SessionRequest(BaseModel):
     """POST /api/v1/sessions body. `protocol` None: a manual session driven by commands."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     adapter: str = Field("sim", description="'sim', 'serial:/dev/ttyUSB0', 'udp:HOST:PORT'.")
     mode: ModeSpec | None = Field(None, description="None: the protocol's own mode (digital without a protocol).")
     protocol: str | None = Field(None, description="Protocol name (mrlab.protocols); None = manual commands.")
     protocol_options: dict[str, float] = Field(default_factory=dict)
     allow_sim_fallback: bool = False
-    rate_hz: float = Field(1000.0, gt=0, le=5000)
-    duration_s: float | None = Field(None, gt=0, description="Stop after this; default the protocol's duration.")
+    rate_hz: float = Field(1000.0, ge=MIN_RATE_HZ, le=MAX_RATE_HZ, description=(
+        "Control loop rate (Hz); must also lie in the adapter's range (Capabilities.rate_range_hz)."))
+    duration_s: float | None = Field(None, gt=0, le=MAX_DURATION_S,
+                                     description="Stop after this; default the protocol's duration.")
     tubing_length_m: float = Field(6.1, ge=15 * FT_M, le=45 * FT_M, description="G4: 15-45 ft (simulator).")
-    seed: int = 0
-    igtl: str | None = Field(None, description="Needle pose input 'HOST:PORT[/DEVICE]' (OpenIGTLink).")
-    heartbeat_timeout_s: float | None = Field(None, gt=0, description="Watchdog: None = no heartbeat needed.")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="Simulator noise seed.")
+    igtl: str | None = Field(None, max_length=300, description="Needle pose input 'HOST:PORT[/DEVICE]' (OpenIGTLink).")
+    heartbeat_timeout_s: float | None = Field(None, ge=0, le=60, description=(
+        "Watchdog: hold after this long without an operator heartbeat. None = the service default "
+        "(Settings.session_heartbeat_timeout_s, 2 s); 0 = no watchdog for this session."))
     watchdog_action: Literal["hold", "stop"] = "hold"
-    watchdog_stop_after_s: float | None = Field(5.0, gt=0)
+    watchdog_stop_after_s: float | None = Field(5.0, gt=0, le=3600)
     rerun_url: str | None = Field(None, description="Stream live to a Rerun viewer (gRPC URL), off the loop thread.")
     realtime_priority: int | None = Field(
         None, ge=1, le=99, description="Run the loop thread SCHED_FIFO at this priority (needs CAP_SYS_NICE)."
@@ -92,10 +102,49 @@ class SessionRequest(BaseModel):
     @field_validator("adapter")
     @classmethod
     def _adapter(cls, v: str) -> str:
-        kind = v.split(":", 1)[0]
-        if kind not in ("sim", "serial", "udp"):
-            raise ValueError(f"adapter must be 'sim', 'serial:PORT' or 'udp:HOST:PORT', got {v!r}")
+        parse_adapter(v)
         return v
+
+    @field_validator("igtl")
+    @classmethod
+    def _igtl(cls, v: str | None) -> str | None:
+        if v is not None:
+            parse_igtl(v)
+        return v
+
+
+def _port(text: str, what: str, spec: str) -> int:
+    if not text.isdigit() or not 0 < int(text) < 65536:
+        raise ValueError(f"{what} {spec!r}: port must be 1..65535, got {text!r}")
+    return int(text)
+
+
+def parse_adapter(spec: str) -> tuple[str, str, int | None]:
+    """'sim' | 'serial:PORT[@BAUD]' | 'udp:HOST:PORT' -> (kind, port or host, baud or port);
+    ValueError naming what is wrong."""
+    kind, sep, rest = spec.partition(":")
+    if kind == "sim" and not sep:
+        return "sim", "", None
+    if kind == "serial" and rest:
+        port, at, baud = rest.partition("@")
+        if not port or (at and not (baud.isdigit() and 0 < int(baud) <= 10_000_000)):
+            raise ValueError(f"adapter {spec!r}: expected 'serial:PORT[@BAUD]' with BAUD 1..10000000")
+        return "serial", port, int(baud) if at else None
+    if kind == "udp" and rest:
+        host, _, port = rest.rpartition(":")
+        if not host:
+            raise ValueError(f"adapter {spec!r}: expected 'udp:HOST:PORT'")
+        return "udp", host, _port(port, "adapter", spec)
+    raise ValueError(f"adapter must be 'sim', 'serial:PORT[@BAUD]' or 'udp:HOST:PORT', got {spec!r}")
+
+
+def parse_igtl(spec: str) -> tuple[str, int, str]:
+    """'HOST:PORT[/DEVICE]' -> (host, port, device name); ValueError naming what is wrong."""
+    where, _, device = spec.partition("/")
+    host, _, port = where.rpartition(":")
+    if not host:
+        raise ValueError(f"igtl {spec!r}: expected 'HOST:PORT[/DEVICE]'")
+    return host, _port(port, "igtl", spec), device or "Needle"
 
 
 class Command(BaseModel):
@@ -103,7 +152,7 @@ class Command(BaseModel):
     and/or pressure setpoints (Pa) for axes in the pressure loop. Omitted fields keep
     their current value."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     q1_m: float | None = None
     q2_m: float | None = None
@@ -112,6 +161,7 @@ class Command(BaseModel):
     line1_pa: float | None = None
     line2_pa: float | None = None
     line3_pa: float | None = None
+    # finite (STRICT); magnitudes are judged against safety.Limits, which refuses with the reason
     angle_feedback: bool | None = Field(None, description="C3: switch angle feedback on/off now.")
     clear_fault: bool = Field(False, description="C2: leave the virtual fixture's pressure loop.")
 
@@ -146,3 +196,4 @@ class SessionInfo(BaseModel):
     mcap_path: str
     events: int
     stop_reason: str | None = None
+    heartbeat_timeout_s: float | None = Field(None, description="The session's watchdog timeout; None = no watchdog.")

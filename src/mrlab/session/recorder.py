@@ -89,7 +89,11 @@ def topic_layout(columns: tuple[str, ...] = COLUMNS) -> dict[str, list[tuple[str
 class Recorder:
     """Writes a session to `path` (`<id>.mcap.partial`) from a thread. `sinks` receive each
     drained block (t_ns, values) after it is written (e.g. the Rerun stream), off the
-    loop thread; a failing sink is dropped with an event, never stops the recording."""
+    loop thread; a failing sink is dropped with an event, never stops the recording.
+
+    Nothing but the header is written until the loop sets `epoch_ns` (the wall time of its
+    first sample): then the `mrlab.run` metadata with that `clock_epoch_ns`, the samples and
+    the events, none stamped before it."""
 
     def __init__(self, path: Path, ring: SampleRing, events: list, metadata: dict[str, str], *,
                  flush_s: float = 0.5, topics: set[str] | None = None) -> None:  # fmt: skip
@@ -109,7 +113,9 @@ class Recorder:
             self.writer.register_topic(topic)
         self._events_channel = self.writer.register_topic("/events")
         self._event_cls = registry().message_class("mrlab.Event")
-        self.writer.add_metadata("mrlab.run", metadata)
+        self.metadata = metadata
+        self.epoch_ns: int | None = None
+        self._meta_written = False
         self.writer.flush()
         self.sinks: list[Callable[[np.ndarray, np.ndarray], None]] = []
         self.sink_errors: list[str] = []
@@ -134,7 +140,12 @@ class Recorder:
 
     def drain(self) -> int:
         """Write everything the ring holds beyond what was written; flush. Returns rows."""
-        b = self.ring.count
+        b = self.ring.count  # read before epoch_ns: the loop sets the epoch before its first row
+        if self.epoch_ns is None:
+            return 0
+        if not self._meta_written:
+            self.writer.add_metadata("mrlab.run", {**self.metadata, "clock_epoch_ns": str(self.epoch_ns)})
+            self._meta_written = True
         t_ns, vals, a = self.ring.read(self.done, b)
         if a > self.done:
             self.lost += a - self.done
@@ -163,7 +174,7 @@ class Recorder:
         while self._events_written < len(self.events):
             ev: EventRecord = self.events[self._events_written]
             msg = self._event_cls(kind=ev.kind, severity=ev.severity, text=ev.text, source=ev.source, duration_s=ev.duration_s)
-            self.writer.write_message(self._events_channel, max(0, ev.t_ns), msg.SerializeToString())
+            self.writer.write_message(self._events_channel, max(self.epoch_ns, ev.t_ns), msg.SerializeToString())
             self._events_written += 1
 
     def finish(self, final_path: Path, extra_metadata: dict[str, str] | None = None) -> Path:
@@ -171,6 +182,8 @@ class Recorder:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join()
+        if self.epoch_ns is None:  # the loop never started (failed before): stamp the end
+            self.epoch_ns = time.time_ns()
         self.drain()
         self._close_sinks()
         if extra_metadata:

@@ -6,24 +6,46 @@ from __future__ import annotations
 
 import numpy as np
 
-from mrlab.errors import CommandRefused
+from mrlab.errors import CommandRefused, InvalidRequest
 from mrlab.session import safety
 from mrlab.session.models import Collaborative, ModeSpec, SessionRequest
 from mrlab.units import PSI_PA
 from mrlab.session.modes import Reference
 
 
+# The reference is sampled into lists before the loop starts (a cycle only indexes them):
+# bound its size so a long protocol at a high rate cannot take the service's memory.
+MAX_REFERENCE_SAMPLES = 4_000_000  # 4000 s at 1 kHz, ~0.5 GB at most
+
+
 def build_reference(request: SessionRequest, limits: safety.Limits) -> tuple[Reference, object | None]:
-    """(Reference, protocol or None) for a request; ValueError for an unknown protocol,
+    """(Reference, protocol or None) for a request; InvalidRequest naming the field for an
+    unknown protocol, an unknown or bad protocol option or a reference too long to hold,
     CommandRefused if its reference leaves the limits."""
     if request.protocol is None:
         return Reference(n=0), None
     from mrlab.protocols import get_protocol
 
-    proto = get_protocol(request.protocol)
-    if request.protocol_options:
-        proto = proto.with_params(**request.protocol_options)
-    return reference_from_protocol(proto, request.rate_hz, limits, request.duration_s), proto
+    try:
+        proto = get_protocol(request.protocol)
+    except ValueError as err:
+        raise InvalidRequest(str(err), field="protocol") from None
+    opts = request.protocol_options
+    for key in opts:
+        if key not in proto.params:
+            raise InvalidRequest(f"protocol {proto.name} has no parameter {key!r}; known: {', '.join(sorted(proto.params))}",
+                                 field=f"protocol_options.{key}")  # fmt: skip
+    try:
+        if opts:
+            proto = proto.with_params(**opts)
+        dur = request.duration_s if request.duration_s is not None else proto.duration_s
+        if not dur * request.rate_hz <= MAX_REFERENCE_SAMPLES:
+            where = "duration_s" if request.duration_s is not None else "protocol_options.duration_s" if "duration_s" in opts else "rate_hz"
+            raise InvalidRequest(f"{dur:g} s at {request.rate_hz:g} Hz is more than {MAX_REFERENCE_SAMPLES} reference "
+                                 "samples; shorten the protocol or lower the rate", field=where)  # fmt: skip
+        return reference_from_protocol(proto, request.rate_hz, limits, request.duration_s), proto
+    except (ValueError, ArithmeticError, TypeError) as err:  # a parameter the protocol cannot use
+        raise InvalidRequest(f"protocol {proto.name}: {err}", field="protocol_options") from None
 
 
 def reference_from_protocol(proto, rate_hz: float, limits: safety.Limits, duration_s: float | None = None) -> Reference:

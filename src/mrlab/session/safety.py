@@ -19,6 +19,10 @@ FAULT_WATCHDOG = 1 << 3
 FAULT_ESTOP = 1 << 4
 FAULT_LIMIT = 1 << 5
 
+# The operator heartbeat watchdog is on unless a session turns it off: after this long
+# without a heartbeat (WebSocket, POST .../heartbeat, or the CLI's own) the session holds.
+DEFAULT_HEARTBEAT_TIMEOUT_S = 2.0
+
 
 @dataclass(frozen=True)
 class Limits:

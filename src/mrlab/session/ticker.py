@@ -5,6 +5,7 @@ each cycle starts and counts overruns (a cycle whose work ran past the next dead
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 
@@ -32,9 +33,16 @@ class Ticker:
     """Yields cycle deadlines `period_ns` apart. `wait()` blocks until the next deadline
     and returns (k, t_ns) with k the cycle index and t_ns its deadline relative to start;
     `done()` marks the end of the cycle's work. If a cycle overran by whole periods, the
-    missed deadlines are skipped (counted), never run in a burst."""
+    missed deadlines are skipped (counted), never run in a burst.
 
-    def __init__(self, rate_hz: float, *, spin_s: float = 200e-6, history: int = 1 << 16) -> None:
+    `wake`: an event that cuts a long wait short (stop, e-stop): `wait()` then returns at
+    once with the time reached instead of a deadline and sets `woken`; waits shorter than
+    `WAKE_MIN_S` sleep as usual (the cycle is at most that late to notice)."""
+
+    WAKE_MIN_S = 2e-3
+
+    def __init__(self, rate_hz: float, *, spin_s: float = 200e-6, history: int = 1 << 16,
+                 wake: threading.Event | None = None) -> None:  # fmt: skip
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         if spin_s < 0:
@@ -53,6 +61,8 @@ class Ticker:
         self._k = 0
         self._deadline = 0
         self._start = 0
+        self.wake = wake
+        self.woken = False
 
     def start(self) -> None:
         self._t0 = time.perf_counter_ns()
@@ -64,7 +74,12 @@ class Ticker:
         deadline = self._deadline
         remaining = deadline - pc() - self.spin_ns
         if remaining > 0:
-            time.sleep(remaining * 1e-9)
+            if self.wake is not None and remaining > self.WAKE_MIN_S * 1e9:
+                if self.wake.wait(remaining * 1e-9):
+                    self.woken = True
+                    return self._k, pc() - self._t0
+            else:
+                time.sleep(remaining * 1e-9)
         now = pc()
         while now < deadline:
             now = pc()

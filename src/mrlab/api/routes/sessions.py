@@ -14,9 +14,14 @@ from starlette.concurrency import run_in_threadpool
 from mrlab.api.deps import DriveToken, ServicesDep, WatchToken
 from mrlab.errors import MrlabError
 from mrlab.session.models import Command, ModeSpec, SessionInfo, SessionRequest
-from mrlab.store.catalog.tokens import authenticate, require_any
+from mrlab.store.catalog.tokens import authenticate, live_token, require_any
 
 router = APIRouter(prefix="/api/v1/sessions", tags=["sessions"])
+
+# An open WebSocket re-checks its token this often: a revoked token loses its stream and
+# its commands within this (the REST routes check on every request).
+TOKEN_RECHECK_S = 0.25
+CLOSE_REVOKED = 4401
 
 
 @router.post("", response_model=SessionInfo, status_code=status.HTTP_201_CREATED)
@@ -90,6 +95,22 @@ async def stream(websocket: WebSocket, session_id: str, token: str | None = Quer
     can_drive = "drive" in tok.scopes.split(",") or "admin" in tok.scopes.split(",")
     await websocket.accept()
 
+    async def still_valid() -> bool:
+        try:
+            await run_in_threadpool(live_token, services.catalog, tok.id)
+            return True
+        except MrlabError:
+            return False
+
+    async def watch() -> None:
+        """Close the socket once the token is revoked (or removed)."""
+        while await still_valid():
+            await asyncio.sleep(TOKEN_RECHECK_S)
+        with contextlib.suppress(RuntimeError, WebSocketDisconnect):
+            await websocket.send_json({"type": "error", "of": "token", "detail": f"token {tok.name!r} was revoked"})
+        with contextlib.suppress(RuntimeError):
+            await websocket.close(code=CLOSE_REVOKED, reason="token revoked")
+
     async def pump() -> None:
         async for msg in services.sessions.stream(session_id, rate_hz=rate_hz, points_hz=points_hz):
             await websocket.send_json(msg)
@@ -105,6 +126,8 @@ async def stream(websocket: WebSocket, session_id: str, token: str | None = Quer
                     raise ValueError("message type must be heartbeat, command or mode")
                 if not can_drive:
                     raise PermissionError(f"token {tok.name!r} lacks scope 'drive'")
+                if not await still_valid():  # never act on a command of a revoked token
+                    raise PermissionError(f"token {tok.name!r} was revoked")
                 if kind == "heartbeat":
                     services.sessions.heartbeat(session_id)
                 elif kind == "command":
@@ -118,15 +141,16 @@ async def stream(websocket: WebSocket, session_id: str, token: str | None = Quer
 
     out = asyncio.create_task(pump())
     inp = asyncio.create_task(listen())
+    guard = asyncio.create_task(watch())
     try:
-        done, _ = await asyncio.wait({out, inp}, return_when=asyncio.FIRST_COMPLETED)
+        done, _ = await asyncio.wait({out, inp, guard}, return_when=asyncio.FIRST_COMPLETED)
         for task in done:
             if task.exception() and not isinstance(task.exception(), WebSocketDisconnect):
                 raise task.exception()
     except WebSocketDisconnect:
         pass
     finally:
-        for task in (out, inp):
+        for task in (out, inp, guard):
             task.cancel()
             with contextlib.suppress(BaseException):
                 await task
