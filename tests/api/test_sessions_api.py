@@ -113,7 +113,8 @@ def test_penetration_protocol_runs_live_to_completion_and_is_validated(auto_clie
     """C1 as the simulator runs it (20 Hz, 6 mm motor master reference on the 45 mm/s
     push): accepted by the limits, run to the protocol's end, catalogued and validated."""
     client = auto_client
-    r = client.post("/api/v1/sessions", headers=tokens["driver"], json={"adapter": "sim", "protocol": "penetration"})
+    r = client.post("/api/v1/sessions", headers=tokens["driver"], json={"adapter": "sim", "protocol": "penetration",
+                                                                      "heartbeat_timeout_s": 0})  # no operator client
     assert r.status_code == 201, r.text
     info = r.json()
     assert info["mode"]["mode"] == "collaborative" and info["duration_s"] == 4.0
