@@ -129,12 +129,17 @@ def test_zip_member_errors_name_the_member(tmp_path):
     assert ei.value.context["file"].endswith("upload.zip:bad.dcm")
 
 
-def test_rescale_slope_intercept_applied(tmp_path):
+def test_stored_pixels_kept_and_rescale_carried_beside_them(tmp_path):
+    """hazen measures stored values; the rescaled (physical) ones are derived on demand."""
     ds = pydicom.dcmread(local("MR_small.dcm"))
     ds.RescaleSlope, ds.RescaleIntercept = 2.0, -5.0
     ds.save_as(tmp_path / "r.dcm")
     [im] = load_dicom(tmp_path / "r.dcm")
-    assert np.allclose(im.pixels, ds.pixel_array * 2.0 - 5.0)
+    assert np.array_equal(im.pixels, ds.pixel_array) and im.pixels.dtype == ds.pixel_array.dtype
+    assert (im.rescale_slope, im.rescale_intercept) == (2.0, -5.0) and im.has_rescale
+    assert np.allclose(im.rescaled_pixels, ds.pixel_array * 2.0 - 5.0)
+    [plain] = load_dicom(local("MR_small.dcm"))
+    assert not plain.has_rescale and plain.rescaled_pixels is plain.pixels
 
 
 @needs_shared

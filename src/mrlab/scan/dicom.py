@@ -205,16 +205,18 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
     if int(ds.get("SamplesPerPixel", 1)) != 1:
         raise BadUpload("colour images are not MR magnitude images", file=label, field="SamplesPerPixel")
     frames = arr if arr.ndim == 3 else arr[None]
-    frames = _rescale(frames, ds)
+    if frames.dtype.byteorder == ">":
+        frames = frames.astype(frames.dtype.newbyteorder("="))
     protocol = protocol_from_dataset(ds)
-    iop = _floats(ds.get("ImageOrientationPatient"), 6)
+    iop = _floats(header_value(ds, "ImageOrientationPatient"), 6)
     ipp = _floats(ds.get("ImagePositionPatient"), 3)
     acquired = acquisition_ns(ds)
     out = []
     for k, frame in enumerate(frames):
         pos = ipp
-        if len(frames) > 1:
+        if len(frames) > 1 or ipp is None:
             pos = _frame_position(ds, k) or ipp
+        slope, intercept = rescale_of(ds, k)
         out.append(ScanImage(
             pixels=np.ascontiguousarray(frame), protocol=protocol,
             source=label if len(frames) == 1 else f"{label}#frame{k + 1}",
@@ -226,30 +228,47 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
             else _int(ds.get("InstanceNumber")),
             description=str(ds.get("SeriesDescription", "")),
             orientation_cosines=tuple(iop) if iop else (),
+            rescale_slope=slope, rescale_intercept=intercept,
             position_m=tuple(x * 1e-3 for x in pos) if pos else None,
             acquired_ns=acquired,
         ))
     return out
 
 
-def _rescale(frames: np.ndarray, ds: pydicom.Dataset) -> np.ndarray:
-    """Modality LUT: value = stored x RescaleSlope + RescaleIntercept; integers kept if identity."""
-    slope = _float(ds.get("RescaleSlope"), 1.0)
-    intercept = _float(ds.get("RescaleIntercept"), 0.0)
-    native = frames.astype(frames.dtype.newbyteorder("=")) if frames.dtype.byteorder == ">" else frames
-    if slope == 1.0 and intercept == 0.0:
-        return native
-    return native.astype(np.float64) * slope + intercept
+def rescale_of(ds: pydicom.Dataset, frame: int = 0) -> tuple[float, float]:
+    """(RescaleSlope, RescaleIntercept) of one frame: top level, else the frame's (or the
+    shared) Pixel Value Transformation Sequence of an Enhanced MR file; (1, 0) when absent.
+
+    Pixels are kept as stored (as hazen reads them); the pair is carried beside them so the
+    rescaled (physical) values can be derived: value = stored x slope + intercept.
+    """
+    slope, intercept = ds.get("RescaleSlope"), ds.get("RescaleIntercept")
+    if slope is None and intercept is None:
+        groups = []
+        seq = ds.get("PerFrameFunctionalGroupsSequence")
+        if seq and frame < len(seq):
+            groups.append(seq[frame])
+        groups.append(_shared_group(ds))
+        for g in groups:
+            slope = _nested(g, "PixelValueTransformationSequence", "RescaleSlope")
+            intercept = _nested(g, "PixelValueTransformationSequence", "RescaleIntercept")
+            if slope is not None or intercept is not None:
+                break
+    s, i = _float(slope, 1.0), _float(intercept, 0.0)
+    return (s if math.isfinite(s) and s != 0 else 1.0), (i if math.isfinite(i) else 0.0)
 
 
 def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
-    """The protocol fields in SI; absent numeric fields become NaN (checked later, never guessed)."""
-    shared = _shared_group(ds)
-    spacing = _floats(ds.get("PixelSpacing") or _nested(shared, "PixelMeasuresSequence", "PixelSpacing"), 2)
+    """The protocol fields in SI; absent numeric fields become NaN (checked later, never guessed).
+
+    Enhanced MR files keep spacing, thickness, TR, TE, flip, bandwidth and averages in the
+    functional groups (first frame, then shared), where they are looked up as hazen does.
+    """
+    spacing = _floats(header_value(ds, "PixelSpacing"), 2)
     if spacing and not all(x > 0 for x in spacing):
         spacing = None  # a zero or negative spacing is as good as none
-    thickness = ds.get("SliceThickness") or _nested(shared, "PixelMeasuresSequence", "SliceThickness")
-    iop = _floats(ds.get("ImageOrientationPatient"), 6)
+    iop = _floats(header_value(ds, "ImageOrientationPatient"), 6)
+    te = header_value(ds, "EchoTime")
     return Protocol(
         modality=str(ds.get("Modality", "")).strip(),
         manufacturer=str(ds.get("Manufacturer", "")).strip(),
@@ -257,17 +276,39 @@ def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
         field_strength_t=_float(ds.get("MagneticFieldStrength")),
         scanning_sequence=_strings(ds.get("ScanningSequence")),
         sequence_variant=_strings(ds.get("SequenceVariant")),
-        tr_s=_float(ds.get("RepetitionTime")) * 1e-3,
-        te_s=_float(ds.get("EchoTime")) * 1e-3,
-        flip_rad=math.radians(_float(ds.get("FlipAngle"))),
+        tr_s=_float(header_value(ds, "RepetitionTime")) * 1e-3,
+        te_s=_float(te if te is not None else header_value(ds, "EffectiveEchoTime")) * 1e-3,
+        flip_rad=math.radians(_float(header_value(ds, "FlipAngle"))),
         rows=int(ds.get("Rows", 0)),
         cols=int(ds.get("Columns", 0)),
         pixel_spacing_m=(spacing[0] * 1e-3, spacing[1] * 1e-3) if spacing else (math.nan, math.nan),
-        slice_thickness_m=_float(thickness) * 1e-3,
-        bandwidth_hz_per_px=_float(ds.get("PixelBandwidth")),
-        nsa=_float(ds.get("NumberOfAverages")),
+        slice_thickness_m=_float(header_value(ds, "SliceThickness")) * 1e-3,
+        bandwidth_hz_per_px=_float(header_value(ds, "PixelBandwidth")),
+        nsa=_float(header_value(ds, "NumberOfAverages")),
         orientation=orientation_name(iop),
     )
+
+
+def header_value(ds: pydicom.Dataset, keyword: str, frame: int = 0):
+    """A top-level element, else the same keyword one sequence down in the frame's
+    per-frame functional group, else in the shared group (Enhanced MR); None if absent."""
+    v = ds.get(keyword)
+    if v not in (None, ""):
+        return v
+    groups = []
+    per = ds.get("PerFrameFunctionalGroupsSequence")
+    if per and frame < len(per):
+        groups.append(per[frame])
+    shared = _shared_group(ds)
+    if shared is not None:
+        groups.append(shared)
+    for g in groups:
+        for elem in g:
+            if elem.VR == "SQ" and elem.value:
+                v = elem.value[0].get(keyword)
+                if v not in (None, ""):
+                    return v
+    return None
 
 
 def acquisition_ns(ds: pydicom.Dataset) -> int | None:

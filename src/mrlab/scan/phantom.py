@@ -65,17 +65,22 @@ class Roi:
 
 @dataclass(frozen=True)
 class Phantom:
-    """The detected phantom: centre (float and hazen's whole-pixel form) and its mask."""
+    """The detected phantom: sub-pixel centre of its hull, hazen's whole-pixel centre, mask."""
 
     centre_row: float
     centre_col: float
     shape: PhantomShape
     mask: np.ndarray
     threshold: float
+    how: str = ""  # how hazen's centre was found (its shape, its fallback) or "numpy hull"
+    hazen_centre: tuple[int, int] | None = None  # (row, col) as hazen finds it (OpenCV)
 
     @property
     def centre_px(self) -> tuple[int, int]:
-        """(row, col) truncated to whole pixels, as hazen does (int())."""
+        """(row, col) in whole pixels where the SNR ROIs go: hazen's own centre (OpenCV),
+        else the hull centre truncated as hazen truncates (int())."""
+        if self.hazen_centre is not None:
+            return self.hazen_centre
         return int(self.centre_row), int(self.centre_col)
 
 
@@ -158,10 +163,14 @@ def phantom_mask(image: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def find_phantom(image: np.ndarray, shape: PhantomShape) -> Phantom:
-    """Locate the phantom and its centre (minimum enclosing circle or minimum-area rectangle)."""
+    """Locate the phantom and its centre as hazen's SNR task does (OpenCV shape detection,
+    `mrlab.scan.hazen_centre.magnet_centre`); without OpenCV, the centre of the minimum
+    enclosing circle or minimum-area rectangle of the largest region's hull."""
     if shape not in ("circle", "rectangle"):
         raise ValueError(f"shape must be 'circle' or 'rectangle', got {shape!r}")
     mask, thr = phantom_mask(image)
+    from mrlab.scan.hazen_centre import HAVE_CV2, magnet_centre
+
     edge = mask & ~erode(mask, 1)
     pts = np.argwhere(edge).astype(np.float64)[:, ::-1]  # (x=col, y=row)
     try:
@@ -172,7 +181,10 @@ def find_phantom(image: np.ndarray, shape: PhantomShape) -> Phantom:
         (cx, cy), _ = min_enclosing_circle(hull)
     else:
         (cx, cy), _, _ = min_area_rectangle(hull)
-    return Phantom(centre_row=cy, centre_col=cx, shape=shape, mask=mask, threshold=thr)
+    if HAVE_CV2:
+        col, row, how = magnet_centre(image, "transverse" if shape == "circle" else "sagittal")
+        return Phantom(cy, cx, shape, mask, thr, how=how, hazen_centre=(row, col))
+    return Phantom(cy, cx, shape, mask, thr, how="numpy hull (OpenCV not installed)")
 
 
 def min_enclosing_circle(points: np.ndarray) -> tuple[tuple[float, float], float]:

@@ -18,15 +18,19 @@ from mrlab.errors import BadUpload
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, shape_for_orientation
 from mrlab.scan.protocol import Protocol, protocol_differences
-from mrlab.scan.snr import (SnrResult, normalisation_factor, place_rois, snr_single_image,
-                            snr_smoothed, snr_subtraction)
+from mrlab.scan.quality import ImageQuality, PairQuality, image_quality, pair_quality
+from mrlab.scan.snr import SnrResult, place_rois
 
 CONFIGURATIONS: tuple[str, ...] = ("baseline", "bedside", "in_bore", "actuating")
 
 
 @dataclass(frozen=True, eq=False)
 class ScanImage:
-    """One decoded 2-D image (rescaled pixels) with its protocol and identity."""
+    """One decoded 2-D image with its protocol and identity.
+
+    `pixels` are the stored values (what hazen measures); the DICOM modality rescale
+    (value = stored x rescale_slope + rescale_intercept) gives `rescaled_pixels`.
+    """
 
     pixels: np.ndarray
     protocol: Protocol
@@ -40,6 +44,19 @@ class ScanImage:
     orientation_cosines: tuple[float, ...]
     position_m: tuple[float, float, float] | None
     acquired_ns: int | None = None  # acquisition time, ns since the Unix epoch (UTC unless the header says)
+    rescale_slope: float = 1.0
+    rescale_intercept: float = 0.0
+
+    @property
+    def has_rescale(self) -> bool:
+        return self.rescale_slope != 1.0 or self.rescale_intercept != 0.0
+
+    @property
+    def rescaled_pixels(self) -> np.ndarray:
+        """Pixels in rescaled (physical, modality LUT) units; the stored array when identity."""
+        if not self.has_rescale:
+            return self.pixels
+        return self.pixels.astype(np.float64) * self.rescale_slope + self.rescale_intercept
 
     def slice_location_m(self) -> float:
         """Position along the slice normal (m); NaN when the header has no position."""
@@ -151,6 +168,8 @@ class ScanAnalysis:
     geometry: PhantomGeometry | None
     notes: tuple[str, ...] = field(default=())
     repeat_geometry: PhantomGeometry | None = None  # the pair's second image: repeatability
+    images: tuple[ImageQuality, ...] = ()  # every analysed image (the pair's both), stored + rescaled
+    pairs: tuple[PairQuality, ...] = ()  # the subtraction pair, stored + rescaled
 
     def repeatability_pct(self) -> dict[str, float]:
         """|extent difference| between the two repeats, % per axis (empty without a pair)."""
@@ -217,27 +236,25 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
         for i, r in enumerate(use):
             if not isinstance(r, Roi) or not r.within(img1.pixels.shape):
                 raise ValueError(f"rois[{i}] {r!r} is not a Roi inside the {img1.pixels.shape} image")
-    try:
-        factor = normalisation_factor(bandwidth_hz_per_px=proto.bandwidth_hz_per_px, rows=proto.rows,
-                                      cols=proto.cols, pixel_spacing_m=proto.pixel_spacing_m,
-                                      slice_thickness_m=proto.slice_thickness_m, nsa=proto.nsa, tr_s=proto.tr_s)
-    except ValueError as exc:
-        factor = math.nan
-        notes.append(f"normalised SNR not computed: {exc}")
+    q1 = image_quality(img1, idx, shp, kernel_px=kernel_px, phantom=phantom, rois=use)
+    images = [q1]
+    pairs: list[PairQuality] = []
     results: dict[str, SnrResult] = {}
-
-    def put(name: str, fn) -> None:
-        try:
-            r = fn()
-        except ValueError as exc:
-            notes.append(f"{name} SNR not computed: {exc}")
-            return
-        results[name] = r.normalised(factor) if math.isfinite(factor) else r
-
+    notes.extend(q1.notes)
     if pair:
-        put("subtraction", lambda: snr_subtraction(img1.pixels, pair[1].images[idx].pixels, use))
-    put("smoothed_subtraction", lambda: snr_smoothed(img1.pixels, use, kernel_px))
-    put("single_image", lambda: snr_single_image(img1.pixels, use, phantom_mask=phantom.mask))
+        img2 = pair[1].images[idx]
+        q2 = image_quality(img2, idx, shp, kernel_px=kernel_px, rois=rois)  # its own centre, as hazen
+        images.append(q2)
+        notes.extend(f"{img2.source}: {n}" for n in q2.notes if not n.startswith("normalised SNR"))
+        pq = pair_quality(img1, img2, use, phantom.centre_px)
+        pairs.append(pq)
+        notes.extend(n for n in pq.notes if not n.startswith("normalised SNR"))
+        if pq.subtraction is not None:
+            results["subtraction"] = pq.subtraction
+    if q1.smoothed is not None:
+        results["smoothed_subtraction"] = q1.smoothed
+    if q1.single_image is not None:
+        results["single_image"] = q1.single_image
     if not results:
         raise BadUpload("no SNR method applies: " + "; ".join(notes), file=img1.source)
     try:
@@ -254,4 +271,4 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
         except ValueError as exc:
             notes.append(f"repeat geometry not measured: {exc}")
     return ScanAnalysis(configuration, tuple(pair) if pair else (first,), proto, idx, phantom,
-                        results, geometry, tuple(notes), repeat)
+                        results, geometry, tuple(notes), repeat, tuple(images), tuple(pairs))
