@@ -110,3 +110,19 @@ def acr_centre(pixels: np.ndarray, dx_mm: float, dy_mm: float) -> tuple[int, int
         raise ValueError("no circle of the ACR phantom's size (radius 90-100 mm) found in the image")
     x, y, r = (float(v) for v in np.asarray(found).reshape(-1)[:3])
     return int(np.round(x)), int(np.round(y)), float(np.round(r))
+
+
+def has_small_circle(pixels: np.ndarray, dx_mm: float) -> bool:
+    """hazen utils.detect_circle: does a 5-16 mm circle (ACR slice 1's ring) show up?
+    hazen puts the slice with it first when only one end slice has one."""
+    _require_cv2()
+    img = np.ascontiguousarray(pixels)
+    if img.dtype not in (np.uint8, np.uint16, np.int16, np.float32, np.float64):
+        img = img.astype(np.float64)
+    norm = cv2.normalize(src=img, dst=None, alpha=0, beta=255, norm_type=cv2.NORM_MINMAX, dtype=cv2.CV_8U)
+    found = cv2.HoughCircles(norm, cv2.HOUGH_GRADIENT_ALT, 1, param1=300, param2=0.9, minDist=int(10 / dx_mm),
+                             minRadius=int(5 / (2 * dx_mm)), maxRadius=int(16 / (2 * dx_mm)))
+    if found is None:
+        found = cv2.HoughCircles(norm, cv2.HOUGH_GRADIENT, 1, param1=50, param2=30, minDist=int(10 / dx_mm),
+                                 minRadius=int(5 / dx_mm), maxRadius=int(16 / dx_mm))
+    return found is not None
