@@ -1,7 +1,10 @@
 """MR image quality from DICOM: SNR (NEMA MS 1, hazen-compatible), distortion, M1-M3 checks.
 
-Pure cores (`phantom`, `snr`, `distortion`, `protocol`, `series`, `checks`, `summary`)
-work on numpy arrays and dataclasses; `dicom` is the only module that reads files.
+Pure cores (`phantom`, `snr`, `quality`, `distortion`, `protocol`, `series`, `checks`,
+`summary`, and `acr/` for hazen's ACR tasks) work on numpy arrays and dataclasses; `dicom`
+is the only module that reads files. `hazen_centre` calls OpenCV the way hazen does.
+Pixels are the stored values, as hazen measures them; `ScanImage.rescaled_pixels` gives
+the rescaled ones, whose SNR is reported beside (`quality`).
 
 Typical use from ingest (one upload per robot configuration)::
 
@@ -10,6 +13,7 @@ Typical use from ingest (one upload per robot configuration)::
     verdicts = scan_checks(baseline_analysis, analysis, thresholds)   # M2, M3
     verdicts += protocol_checks(analysis, m1_spec)                    # M1
     summary = summarise(analysis, baseline_analysis)      # -> mrlab.ScanSummary
+    report = scan_report(analysis, baseline_analysis).as_json()  # every figure, plain JSON
     image = raw_image_fields(series[0].images[0].pixels)  # -> foxglove.RawImage
 """
 
@@ -22,10 +26,10 @@ from mrlab.scan.series import (CONFIGURATIONS, ScanAnalysis, ScanImage, ScanSeri
                                ensure_same_protocol, group_series, subtraction_pair)
 from mrlab.scan.snr import (SnrResult, StackSnr, auto_rois, normalisation_factor, snr_single_image,
                             snr_smoothed, snr_stack, snr_subtraction)
-from mrlab.scan.summary import ScanSummary, raw_image_fields, scan_messages, summarise
+from mrlab.scan.summary import ScanReport, ScanSummary, raw_image_fields, scan_messages, scan_report, summarise
 
 __all__ = [
-    "CONFIGURATIONS", "ImageQualityThresholds", "Phantom", "PhantomGeometry", "Protocol", "ProtocolSpec",
+    "CONFIGURATIONS", "ImageQualityThresholds", "ScanReport", "scan_report", "Phantom", "PhantomGeometry", "Protocol", "ProtocolSpec",
     "Roi", "ScanAnalysis", "ScanImage", "ScanSeries", "ScanSummary", "SnrResult", "StackSnr", "analyse_scan",
     "auto_rois", "distortion_pct", "ensure_same_protocol", "find_phantom", "group_series", "hazen_rois",
     "load_dicom", "measure_geometry", "normalisation_factor", "protocol_checks", "protocol_conformance",

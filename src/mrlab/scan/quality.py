@@ -74,24 +74,27 @@ def _norm(r: SnrResult, factor: float) -> SnrResult:
 
 
 def image_quality(image, slice_index: int, shape: PhantomShape, *, kernel_px: int = 9,
-                  phantom: Phantom | None = None, rois: Sequence[Roi] | None = None) -> ImageQuality:
+                  phantom: Phantom | None = None, rois: Sequence[Roi] | None = None,
+                  centre_px: tuple[int, int] | None = None) -> ImageQuality:
     """SNR figures of one `ScanImage`: its own phantom centre (hazen finds it per image),
     hazen's five ROIs, smoothed SNR in stored and rescaled values, single-image SNR.
 
+    `centre_px` (row, col) with `rois` skips the MagNET phantom search (the ACR tasks
+    find their own centre); the single-image method then needs `phantom` for its air ROIs.
     Failures become notes (the figure is None), never exceptions: a person reads why.
     """
     notes: list[str] = []
     factor, why = protocol_factor(image.protocol)
     if why:
         notes.append(why)
-    centre = None
+    centre = centre_px
     use = list(rois) if rois is not None else None
-    if phantom is None:
+    if phantom is None and not (centre_px is not None and use):
         try:
             phantom = find_phantom(image.pixels, shape)
         except ValueError as exc:
             notes.append(f"phantom not found: {exc}")
-    if phantom is not None:
+    if phantom is not None and centre is None:
         centre = phantom.centre_px
         if use is None:
             try:

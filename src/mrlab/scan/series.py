@@ -18,6 +18,7 @@ from mrlab.errors import BadUpload
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, shape_for_orientation
 from mrlab.scan.protocol import Protocol, protocol_differences
+from mrlab.scan.acr.analysis import AcrAnalysis
 from mrlab.scan.quality import ImageQuality, PairQuality, image_quality, pair_quality
 from mrlab.scan.snr import SnrResult, place_rois
 
@@ -170,6 +171,7 @@ class ScanAnalysis:
     repeat_geometry: PhantomGeometry | None = None  # the pair's second image: repeatability
     images: tuple[ImageQuality, ...] = ()  # every analysed image (the pair's both), stored + rescaled
     pairs: tuple[PairQuality, ...] = ()  # the subtraction pair, stored + rescaled
+    acr: "AcrAnalysis | None" = None  # hazen's ACR tasks, for an axial ACR series
 
     def repeatability_pct(self) -> dict[str, float]:
         """|extent difference| between the two repeats, % per axis (empty without a pair)."""
@@ -184,9 +186,13 @@ class ScanAnalysis:
 
 def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: PhantomShape | None = None,
                  rois: Sequence[Roi] | None = None, slice_index: int | None = None,
-                 kernel_px: int = 9, require_pair: bool = False) -> ScanAnalysis:
+                 kernel_px: int = 9, require_pair: bool = False, acr: bool | None = None) -> ScanAnalysis:
     """Analyse one configuration: subtraction SNR if a pair is present, smoothed and
     single-image SNR of the first image, all normalised, and the phantom geometry.
+
+    An axial ACR series (acr=None: detected; True: required; False: never) is analysed as
+    hazen's ACR tasks do (`mrlab.scan.acr`): SNR on slice 7 (25 px kernel), geometry on
+    slice 1, plus the ACR lengths, uniformity and ghosting in `ScanAnalysis.acr`.
 
     `series` is what `group_series` returned for that configuration's upload. Errors in
     the input (non-MR, protocol mismatch, no phantom) raise BadUpload naming the file; so
@@ -211,6 +217,10 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
         notes.append(f"subtraction SNR not computed: {exc.reason}")
     first = pair[0] if pair else series[0]
     proto = first.protocol
+    if acr is not False and rois is None and slice_index is None:
+        found = _acr_or_none(first, pair, acr, notes)
+        if found is not None:
+            return _acr_scan_analysis(configuration, first, pair, found, notes)
     idx = len(first.images) // 2 if slice_index is None else slice_index
     if not 0 <= idx < len(first.images):
         raise ValueError(f"slice_index must be in [0, {len(first.images)}), got {slice_index}")
@@ -272,3 +282,84 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
             notes.append(f"repeat geometry not measured: {exc}")
     return ScanAnalysis(configuration, tuple(pair) if pair else (first,), proto, idx, phantom,
                         results, geometry, tuple(notes), repeat, tuple(images), tuple(pairs))
+
+
+def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str]):
+    """hazen's ACR analysis of the series, or None (with a note when it was asked for or
+    the series looked like one and was not)."""
+    from mrlab.scan.acr.analysis import acr_refusal, analyse_acr, looks_like_acr
+
+    why = acr_refusal(first.images)
+    if why:
+        if required:
+            raise BadUpload(f"not an axial ACR series: {why}", file=first.sources[0])
+        return None
+    try:
+        res = analyse_acr(first.images, pair[1].images if pair else None)
+    except ValueError as exc:
+        if required:
+            raise BadUpload(f"ACR analysis failed: {exc}", file=first.sources[0]) from exc
+        return None
+    ok, reason = looks_like_acr(res)
+    if not ok:
+        if required:
+            raise BadUpload(f"not an ACR phantom: {reason}", file=first.sources[0])
+        return None
+    return res
+
+
+def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: list[str]) -> ScanAnalysis:
+    """ScanAnalysis of an axial ACR series: the SNR figures are hazen's ACR SNR on slice 7
+    (M2 compares those), the M3 geometry is measured on slice 1 about hazen's ACR centre."""
+    from mrlab.scan.acr.analysis import ACR_SNR_KERNEL_PX, SLICE_SNR
+    from mrlab.scan.acr.mask import find_acr_phantom
+    from mrlab.scan.phantom import hazen_rois
+
+    by_source = {im.source: k for k, im in enumerate(first.images)}
+    k7 = by_source[res.sources[SLICE_SNR]]
+    im7 = first.images[k7]
+    spacing_mm = tuple(v * 1e3 for v in first.protocol.pixel_spacing_m)
+    snr = res.snr
+    centre = (snr.centre_xy_px[1], snr.centre_xy_px[0]) if snr else None
+    rois7 = hazen_rois(centre) if centre else None
+    images = [image_quality(im7, k7, "circle", kernel_px=ACR_SNR_KERNEL_PX, rois=rois7, centre_px=centre)]
+    pairs: list[PairQuality] = []
+    if pair and snr is not None and snr.pair is not None:
+        im7b = pair[1].images[k7]
+        try:
+            p7b = find_acr_phantom(im7b.pixels, spacing_mm)
+            c2 = (p7b.centre_y_px, p7b.centre_x_px)
+            images.append(image_quality(im7b, k7, "circle", kernel_px=ACR_SNR_KERNEL_PX, rois=hazen_rois(c2),
+                                        centre_px=c2))
+        except ValueError as exc:
+            notes.append(f"{im7b.source}: ACR phantom not found: {exc}")
+        pairs.append(snr.pair)
+    results: dict[str, SnrResult] = {}
+    if pairs and pairs[0].subtraction is not None:
+        results["subtraction"] = pairs[0].subtraction
+    if images[0].smoothed is not None:
+        results["smoothed_subtraction"] = images[0].smoothed
+    if not results:
+        raise BadUpload("no SNR method applies to the ACR series: " + "; ".join(res.notes), file=im7.source)
+    notes.extend(res.notes)
+    k1 = by_source[res.sources[0]]
+    im1 = first.images[k1]
+    geometry = repeat = None
+    try:
+        p1 = find_acr_phantom(im1.pixels, spacing_mm)
+        ph = Phantom(float(p1.centre_y_px), float(p1.centre_x_px), "circle", p1.mask, math.nan,
+                     how="hazen ACR centre", hazen_centre=(p1.centre_y_px, p1.centre_x_px))
+        geometry = measure_geometry(im1.pixels, ph, first.protocol.pixel_spacing_m, im1.orientation_cosines)
+        if pair:
+            im1b = pair[1].images[k1]
+            p1b = find_acr_phantom(im1b.pixels, spacing_mm)
+            phb = Phantom(float(p1b.centre_y_px), float(p1b.centre_x_px), "circle", p1b.mask, math.nan,
+                          how="hazen ACR centre", hazen_centre=(p1b.centre_y_px, p1b.centre_x_px))
+            repeat = measure_geometry(im1b.pixels, phb, first.protocol.pixel_spacing_m, im1b.orientation_cosines)
+    except ValueError as exc:
+        notes.append(f"geometry not measured on slice 1: {exc}")
+        ph = None
+    phantom = ph if ph is not None else Phantom(math.nan, math.nan, "circle", np.zeros(im7.pixels.shape, bool),
+                                                math.nan, how="not found")
+    return ScanAnalysis(configuration, (pair[0], pair[1]) if pair else (first,), first.protocol, k7, phantom,
+                        results, geometry, tuple(notes), repeat, tuple(images), tuple(pairs), res)

@@ -1,5 +1,54 @@
-"""Per-series summary (mirrors mrlab.ScanSummary in schemas/mrlab/scanner.proto) and
-foxglove.RawImage-ready fields for an image. Pure."""
+"""What a scan measured, for people and for the proto (pure).
+
+`summarise` gives `ScanSummary`, field for field the mrlab.ScanSummary proto message on
+/scanner/summary (NaN where not measured). `scan_report(analysis, baseline).as_json()`
+gives everything a radiographer or QA physicist cross-checks against hazen, as plain JSON
+(None where not measured; every unit in the field name; lengths in mm and percentages in
+pct as hazen reports them, SNR unit 1):
+
+    summary_version: 2
+    series_uid, configuration
+    pixel_values: "stored"            the values every figure below and the M checks use
+    pixel_values_reason: str          why (hazen measures stored values; the intercept)
+    checks_snr_method: str            the SNR method M2 compares ("subtraction" if a pair)
+    summary: {ScanSummary fields}     the proto fields, NaN as None
+    images: [IMAGE]                   each analysed image (both of a pair)
+    pairs: [PAIR]                     each subtraction pair
+    geometry: GEOMETRY | None         the M3 measurement on the analysed image
+    acr: ACR | None                   hazen's ACR tasks, when the series is an axial ACR series
+    notes: [str]                      what could not be measured, and why
+
+    IMAGE = {source, series_uid, series_number, instance_number, description, slice_index,
+             orientation, centre_row_px, centre_col_px, normalisation_factor,
+             rescale_slope, rescale_intercept,
+             smoothed: SNR | None            stored values, hazen's smoothing (kernel_px)
+             smoothed_rescaled: SNR | None   rescaled values (None when the rescale is identity)
+             single_image: SNR | None        NEMA air-noise method, stored values
+             notes: [str]}
+    PAIR  = {signal_source, second_source, centre_row_px, centre_col_px, normalisation_factor,
+             subtraction: SNR | None, subtraction_rescaled: SNR | None, notes: [str]}
+    SNR   = {method ("smoothed", "subtraction", "single_image"), pixel_values ("stored",
+             "rescaled"), snr, snr_normalised, normalisation_factor, kernel_px (smoothed only),
+             rois: [{row0_px, col0_px, height_px, width_px, signal_mean, noise_sd, snr}]}
+             signal_mean and noise_sd are in the pixel_values' units.
+    GEOMETRY = {method, centre_row_px, centre_col_px, horizontal_axis, vertical_axis,
+             lengths_mm: {axis: sub-pixel length}, hazen_lengths_mm: {axis: whole-pixel length},
+             distortion_pct: {axis: vs baseline} | {}}
+    ACR   = {slice_sources: [str] (slice 1 first), reversed_order, nominal_diameter_mm: 190,
+             geometric_accuracy: {slice1: {source, centre_x_px, centre_y_px, horizontal_mm,
+                 vertical_mm}, slice5: {... , diagonal_sw_mm, diagonal_se_mm},
+                 distortion_mean_error_mm, distortion_max_abs_error_mm, distortion_cov_pct} | None,
+             snr: {source, centre_x_px, centre_y_px, normalisation_factor, smoothed: SNR | None,
+                 smoothed_rescaled: SNR | None, subtraction: SNR | None,
+                 subtraction_rescaled: SNR | None, second_source} | None,
+             uniformity: {source, piu_pct, min_mean, max_mean, min_x_px, min_y_px, max_x_px,
+                 max_y_px, large_radius_px, small_radius_px} | None,
+             ghosting: {source, psg_pct, central_mean, top_mean, bottom_mean, left_mean,
+                 right_mean} | None,
+             notes: [str]}
+
+`raw_image_fields` gives foxglove.RawImage-ready fields for an image.
+"""
 
 from __future__ import annotations
 
@@ -113,3 +162,151 @@ def scan_messages(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,
             k += 1
     out.append(("/scanner/summary", int(t), summarise(analysis, baseline).as_dict()))
     return out
+
+
+SUMMARY_VERSION = 2
+_METHOD_NAMES = {"smoothed_subtraction": "smoothed", "subtraction": "subtraction", "single_image": "single_image"}
+
+
+@dataclass(frozen=True)
+class ScanReport:
+    """The JSON-able report of one configuration (see the module docstring for its shape)."""
+
+    data: dict[str, Any]
+
+    def as_json(self) -> dict[str, Any]:
+        return self.data
+
+
+def _num(v: Any) -> Any:
+    """NaN/inf -> None, numpy scalars -> Python numbers (JSON has no NaN)."""
+    if v is None:
+        return None
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def _clean(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, str) or obj is None:
+        return obj
+    return _num(obj)
+
+
+def snr_json(r: Any, pixel_values: str, kernel_px: int | None = None) -> dict[str, Any] | None:
+    """One SnrResult as the report's SNR object."""
+    if r is None:
+        return None
+    rois = [dict(row0_px=roi.row0, col0_px=roi.col0, height_px=roi.height, width_px=roi.width,
+                 signal_mean=sig, noise_sd=noise, snr=per)
+            for roi, sig, noise, per in zip(r.rois, r.signal_per_roi, r.noise_per_roi, r.snr_per_roi)]
+    return dict(method=_METHOD_NAMES.get(r.method, r.method), pixel_values=pixel_values, snr=r.snr,
+                snr_normalised=r.snr_normalised, normalisation_factor=r.normalisation_factor,
+                kernel_px=kernel_px if r.method == "smoothed_subtraction" else None, rois=rois)
+
+
+def _image_json(q: Any) -> dict[str, Any]:
+    row, col = q.centre_px if q.centre_px is not None else (None, None)
+    return dict(source=q.source, series_uid=q.series_uid, series_number=q.series_number,
+                instance_number=q.instance_number, description=q.description, slice_index=q.slice_index,
+                orientation=q.orientation, centre_row_px=row, centre_col_px=col,
+                normalisation_factor=q.normalisation_factor, rescale_slope=q.rescale_slope,
+                rescale_intercept=q.rescale_intercept,
+                smoothed=snr_json(q.smoothed, "stored", q.kernel_px),
+                smoothed_rescaled=snr_json(q.smoothed_rescaled, "rescaled", q.kernel_px),
+                single_image=snr_json(q.single_image, "stored"), notes=list(q.notes))
+
+
+def _pair_json(p: Any) -> dict[str, Any]:
+    row, col = p.centre_px if p.centre_px is not None else (None, None)
+    return dict(signal_source=p.signal_source, second_source=p.second_source, centre_row_px=row,
+                centre_col_px=col, normalisation_factor=p.normalisation_factor,
+                subtraction=snr_json(p.subtraction, "stored"),
+                subtraction_rescaled=snr_json(p.subtraction_rescaled, "rescaled"), notes=list(p.notes))
+
+
+def _geometry_json(g: Any, dist: Mapping[str, float]) -> dict[str, Any] | None:
+    if g is None:
+        return None
+    row, col = g.centre_px if g.centre_px is not None else (None, None)
+    return dict(method="hazen ACR lengths through the phantom centre; sub-pixel half-level edges on the same lines",
+                centre_row_px=row, centre_col_px=col, horizontal_axis=g.horizontal_axis,
+                vertical_axis=g.vertical_axis, lengths_mm={a: v * 1e3 for a, v in g.extent_m.items()},
+                hazen_lengths_mm={a: v * 1e3 for a, v in g.hazen_length_m.items()}, distortion_pct=dict(dist))
+
+
+def acr_json(acr: Any) -> dict[str, Any] | None:
+    """An AcrAnalysis as the report's ACR object."""
+    if acr is None:
+        return None
+    from mrlab.scan.acr.analysis import ACR_SNR_KERNEL_PX
+    from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM
+
+    geo = None
+    if acr.geometry is not None:
+        g = acr.geometry
+        geo = dict(
+            slice1=dict(source=g.slice1_source, centre_x_px=g.slice1_centre_xy_px[0],
+                        centre_y_px=g.slice1_centre_xy_px[1], horizontal_mm=g.slice1.horizontal_m * 1e3,
+                        vertical_mm=g.slice1.vertical_m * 1e3),
+            slice5=dict(source=g.slice5_source, centre_x_px=g.slice5_centre_xy_px[0],
+                        centre_y_px=g.slice5_centre_xy_px[1], horizontal_mm=g.slice5.horizontal_m * 1e3,
+                        vertical_mm=g.slice5.vertical_m * 1e3, diagonal_sw_mm=g.slice5.diagonal_sw_m * 1e3,
+                        diagonal_se_mm=g.slice5.diagonal_se_m * 1e3),
+            distortion_mean_error_mm=g.distortion.mean_error_m * 1e3,
+            distortion_max_abs_error_mm=g.distortion.max_abs_error_m * 1e3,
+            distortion_cov_pct=g.distortion.cov_pct)
+    snr = None
+    if acr.snr is not None:
+        a = acr.snr
+        pair = a.pair
+        snr = dict(source=a.source, centre_x_px=a.centre_xy_px[0], centre_y_px=a.centre_xy_px[1],
+                   normalisation_factor=a.normalisation_factor,
+                   smoothed=snr_json(a.smoothed, "stored", ACR_SNR_KERNEL_PX),
+                   smoothed_rescaled=snr_json(a.smoothed_rescaled, "rescaled", ACR_SNR_KERNEL_PX),
+                   subtraction=snr_json(pair.subtraction, "stored") if pair else None,
+                   subtraction_rescaled=snr_json(pair.subtraction_rescaled, "rescaled") if pair else None,
+                   second_source=pair.second_source if pair else None)
+    uni = None
+    if acr.uniformity is not None:
+        u = acr.uniformity
+        uni = dict(source=acr.uniformity_source, piu_pct=u.piu_pct, min_mean=u.min_mean, max_mean=u.max_mean,
+                   min_x_px=u.min_xy_px[0], min_y_px=u.min_xy_px[1], max_x_px=u.max_xy_px[0],
+                   max_y_px=u.max_xy_px[1], large_radius_px=u.large_radius_px, small_radius_px=u.small_radius_px)
+    gh = None
+    if acr.ghosting is not None:
+        h = acr.ghosting
+        gh = dict(source=acr.uniformity_source, psg_pct=h.psg_pct, central_mean=h.central_mean,
+                  top_mean=h.top_mean, bottom_mean=h.bottom_mean, left_mean=h.left_mean, right_mean=h.right_mean)
+    return dict(slice_sources=list(acr.sources), reversed_order=acr.reversed_order,
+                nominal_diameter_mm=NOMINAL_DIAMETER_MM, geometric_accuracy=geo, snr=snr, uniformity=uni,
+                ghosting=gh, notes=list(acr.notes))
+
+
+def scan_report(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,
+                m3_axes: Mapping[str, str] = DEFAULT_M3_AXES) -> ScanReport:
+    """The full JSON-able report of one configuration (module docstring: its fields)."""
+    from mrlab.scan.quality import PIXEL_VALUES_FOR_CHECKS, PIXEL_VALUES_REASON
+
+    summary = summarise(analysis, baseline, m3_axes=m3_axes)
+    dist: dict[str, float] = {}
+    if baseline is not None and baseline is not analysis and baseline.geometry is not None \
+            and analysis.geometry is not None:
+        try:
+            dist = distortion_pct(analysis.geometry, baseline.geometry)
+        except ValueError:
+            dist = {}
+    data = dict(summary_version=SUMMARY_VERSION, series_uid=summary.series_uid,
+                configuration=analysis.configuration, pixel_values=PIXEL_VALUES_FOR_CHECKS,
+                pixel_values_reason=PIXEL_VALUES_REASON, checks_snr_method=summary.method,
+                summary=summary.as_dict(), images=[_image_json(q) for q in analysis.images],
+                pairs=[_pair_json(p) for p in analysis.pairs], geometry=_geometry_json(analysis.geometry, dist),
+                acr=acr_json(getattr(analysis, "acr", None)), notes=list(analysis.notes))
+    return ScanReport(_clean(data))

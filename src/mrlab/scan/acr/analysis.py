@@ -83,6 +83,20 @@ def acr_refusal(images: Sequence) -> str:
     return ""
 
 
+def looks_like_acr(res: AcrAnalysis, tolerance_pct: float = 10.0) -> tuple[bool, str]:
+    """Is what analyse_acr found the ACR phantom: every length within tolerance of 190 mm?"""
+    from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM
+
+    if res.geometry is None:
+        return False, "no phantom lengths measured: " + "; ".join(res.notes)
+    lengths = res.geometry.slice1.values_m() + res.geometry.slice5.values_m()
+    off = [v * 1e3 for v in lengths if abs(v * 1e3 - NOMINAL_DIAMETER_MM) > NOMINAL_DIAMETER_MM * tolerance_pct / 100]
+    if off:
+        return False, (f"lengths {', '.join(f'{v:.1f}' for v in off)} mm are more than {tolerance_pct:g} % from "
+                       f"the ACR phantom's {NOMINAL_DIAMETER_MM:g} mm")
+    return True, ""
+
+
 def order_slices(images: Sequence, dx_mm: float) -> tuple[list, bool, str]:
     """hazen's order_phantom_slices: reverse when only the last slice shows slice 1's ring."""
     from mrlab.scan.hazen_centre import HAVE_CV2, has_small_circle
