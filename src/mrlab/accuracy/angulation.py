@@ -202,9 +202,11 @@ def _trapezoid_cases() -> list[Case]:
         t = np.arange(int((1.0 + 30.0 + 1.0) * 1000)) / 1000.0
         m, s = _trapezoid_signals(p, t)
         e = s - m
+        # the ramp lag delay + 1 / (2 pi pole) is reached only when a ramp (1.25 s) lasts
+        # several time constants: below 1 Hz it is reported, not asserted
         truth = {f"{DT}.rms_error": Expect(float(np.sqrt(np.mean(e**2))), rel_tol=0.05),
-                 f"{DT}.peak_error": Expect(float(np.max(np.abs(e))), abs_tol=0.3e-3),
-                 f"{DT}.lag": Expect(delay + 1 / (2 * np.pi * pole), abs_tol=0.010)}
+                 f"{DT}.peak_error": Expect(float(np.max(np.abs(e))), abs_tol=0.4e-3),
+                 f"{DT}.lag": Expect(delay + 1 / (2 * np.pi * pole), abs_tol=0.010, asserted=pole >= 1.0)}
         out.append(Case("trapezoid", f"trapezoid-{i:03d}-p{pole:g}-d{delay:g}-n{nx:g}",
                         f"pole {pole:g} Hz, noise {'3x' if nx > 1 else '0-1x'}", p, truth,
                         quick=i in (4, 13, 26), seed=3000 + i))

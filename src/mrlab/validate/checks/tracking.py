@@ -1,13 +1,19 @@
 """Dynamic tracking (A5): slave vs master on a trapezoid; rms and peak error, and the
-lag of the slave behind the master by cross-correlation."""
+lag of the slave behind the master by cross-correlation. Gates: the master must move
+above its noise and ramp (a trapezoid holds at its ends, but not for most of the run)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from mrlab.validate.analysis import align, error_stats, uniform_rate_hz, xcorr_lag
+from mrlab.validate.analysis.excitation import excitation
 from mrlab.validate.checks.base import CheckDef, Context, pick_axis
+from mrlab.validate.checks.frequency import gate
 from mrlab.validate.checks.motion import LINE_OF_AXIS
+
+
+MAX_STILL = 0.8  # a trapezoid holds about half its period; a staircase or steps hold ~all of it
 
 
 def check_dynamic_tracking(ctx: Context) -> None:
@@ -24,6 +30,15 @@ def check_dynamic_tracking(ctx: Context) -> None:
         ctx.inconclusive_all(f"master_{axis} moves only {rng * 1e3:.3g} mm: nothing to track", win)
         return
     fs = uniform_rate_hz(t)
+    exc = excitation(m, fs)
+    if exc.range < gate(ctx, "min_input_snr") * exc.noise_sigma:
+        ctx.inconclusive_all(f"master_{axis} does not move above its noise: peak-to-peak {rng * 1e3:.3g} mm vs noise "
+                             f"sigma {exc.noise_sigma * 1e3:.3g} mm: not a trapezoid", win)
+        return
+    if exc.still_fraction > MAX_STILL:
+        ctx.inconclusive_all(f"master_{axis} holds still for {exc.still_fraction:.0%} of the run: steps, not a "
+                             "trapezoid's ramps", win)
+        return
     lag = xcorr_lag(m, s, fs, max_lag_s=ctx.param("max_lag_s"))
     e = error_stats(s - m)
     k = int(round(lag.lag_s * fs)) if np.isfinite(lag.lag_s) else 0
