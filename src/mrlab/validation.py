@@ -23,6 +23,8 @@ def spec_digest(spec) -> str:
     """SHA-256 of the spec file text: a verdict is cached per (run, exact spec)."""
     return hashlib.sha256(Path(spec.source).read_bytes()).hexdigest() if spec.source else spec.version
 
+BASELINE_LENGTH_TOL_M = 0.1  # baselines pair with runs through the same line (G4 lengths are 5 ft apart)
+
 
 class Validator:
     """Validates catalogued runs; shared by REST, CLI, ingest hooks and nightly reports."""
@@ -94,7 +96,9 @@ class Validator:
 
     @staticmethod
     def _baseline_id(s, run: Run, meta: dict[str, str]) -> str | None:
-        """The run named by `baseline_run`, else the newest same-rig, same-kind run tagged 'baseline'."""
+        """The run named by `baseline_run`, else the newest same-rig, same-kind run tagged
+        'baseline' through the same line length (within BASELINE_LENGTH_TOL_M); one with
+        no length recorded only when none matches (a no-robot scan has no line)."""
         named = meta.get("baseline_run")
         if named:
             if s.get(Run, named) is None:
@@ -102,11 +106,14 @@ class Validator:
             return named
         if "baseline" in {t.tag for t in run.tags}:
             return None
-        return s.scalar(
-            select(Run.id).where(Run.rig == run.rig, Run.kind == run.kind, Run.id != run.id,
-                                 Run.id.in_(select(RunTag.run_id).where(RunTag.tag == "baseline")))
-            .order_by(Run.start_ns.desc()).limit(1)
-        )
+        base = (select(Run.id).where(Run.rig == run.rig, Run.kind == run.kind, Run.id != run.id,
+                                     Run.id.in_(select(RunTag.run_id).where(RunTag.tag == "baseline")))
+                .order_by(Run.start_ns.desc()).limit(1))
+        if run.tubing_length_m is None:
+            return s.scalar(base)
+        same = s.scalar(base.where(Run.tubing_length_m.between(run.tubing_length_m - BASELINE_LENGTH_TOL_M,
+                                                               run.tubing_length_m + BASELINE_LENGTH_TOL_M)))
+        return same if same is not None else s.scalar(base.where(Run.tubing_length_m.is_(None)))
 
     def _write_sidecar(self, run_id: str, t0_ns: int, result) -> Path:
         """Verdicts as /validation/verdicts messages at their windows' start times."""

@@ -11,3 +11,8 @@ from mrlab.validate import load_spec  # noqa: E402
 @pytest.fixture(scope="session")
 def spec():
     return load_spec("v1")
+
+
+@pytest.fixture(scope="session")
+def spec2():
+    return load_spec("v2")

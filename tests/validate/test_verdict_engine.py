@@ -46,7 +46,8 @@ def test_result_status_rolls_up():
     assert ValidationResult("free", False, "", "v1", [p]).status == "pass"
     assert ValidationResult("free", False, "", "v1", [p, i]).status == "inconclusive"
     assert ValidationResult("free", False, "", "v1", [p, i, f]).status == "fail"
-    assert ValidationResult("free", False, "", "v1", [p, f]).counts() == {"pass": 1, "fail": 1, "inconclusive": 0}
+    assert ValidationResult("free", False, "", "v1", [p, f]).counts() == {"pass": 1, "fail": 1, "inconclusive": 0,
+                                                                          "not_applicable": 0}
 
 
 @pytest.mark.parametrize(
@@ -101,8 +102,8 @@ def test_every_verdict_carries_spec_version_and_evidence(spec):
     assert res.verdicts
     for v in res.verdicts:
         assert v.spec_version == "v1"
-        assert v.status in ("pass", "fail", "inconclusive")
-        if v.status != "inconclusive":
+        assert v.status in ("pass", "fail", "inconclusive", "not_applicable")
+        if v.status in ("pass", "fail"):
             assert math.isfinite(v.value) and math.isfinite(v.threshold) and math.isfinite(v.margin)
             assert v.window_start_s <= v.window_end_s
         else:

@@ -133,14 +133,15 @@ class Health(BaseModel):
 class VerdictOut(BaseModel):
     check_id: str
     spec_ids: list[str] = Field(description="SPECS.md IDs the check comes from")
-    status: str = Field(description="pass | fail | inconclusive")
+    status: str = Field(description="pass | fail | inconclusive (data present, cannot decide: reason says why) | "
+                                    "not_applicable (the run lacks the signals the check reads: reason names them)")
     value: float | None = Field(description="Measured value, in `unit`")
     threshold: float | None
     unit: str | None = Field(description="SI unit token of value and threshold")
     margin: float | None = Field(description="Signed distance to the threshold; positive = inside spec")
     window_start_s: float | None = Field(description="Evidence window start, s of run time")
     window_end_s: float | None
-    reason: str | None = Field(description="Why; always given for fail and inconclusive")
+    reason: str | None = Field(description="Why; always given for fail, inconclusive and not_applicable")
     details: dict = Field(default_factory=dict)
 
 
@@ -152,8 +153,10 @@ class ValidationOut(BaseModel):
     kind: str | None
     kind_detected: bool = Field(description="True when the kind was recognised from the signals")
     detection_reason: str | None
-    status: str
-    counts: dict[str, int]
+    status: str = Field(description="Overall: fail if any check failed; inconclusive if any applicable check was, "
+                                    "or none of the kind's own checks applied; else pass. not_applicable never counts")
+    status_reason: str | None = Field(default=None, description="Why the overall status is what it is")
+    counts: dict[str, int] = Field(description="Verdicts by status: pass, fail, inconclusive, not_applicable")
     created_at: str
     cached: bool = False
     baseline_run: str | None = None

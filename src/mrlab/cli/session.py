@@ -189,7 +189,8 @@ def _print_verdicts(run_id: str, v: dict) -> None:
     c = v["counts"]
     how = "recognised" if v["kind_detected"] else "given"
     print(f"verdict {v['status'].upper()} under spec {v['spec_version']} (kind {v['kind']}, {how}): "
-          f"{c['pass']} pass, {c['fail']} fail, {c['inconclusive']} inconclusive")  # fmt: skip
+          f"{c['pass']} pass, {c['fail']} fail, {c['inconclusive']} inconclusive, "
+          f"{c.get('not_applicable', 0)} not applicable")  # fmt: skip
     for r in v["verdicts"]:
         if r["status"] == "pass":
             continue

@@ -30,10 +30,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         how = "recognised" if out["kind_detected"] else "given"
         print(f"{args.run_id}: {out['status'].upper()} under spec {out['spec_version']} "
-              f"(kind {out['kind']}, {how}){' [cached]' if out['cached'] else ''}")
+              f"(kind {out['kind']}, {how}){' [cached]' if out['cached'] else ''}"
+              + (f": {out['status_reason']}" if out.get("status_reason") else ""))
         for v in out["verdicts"]:
             val = "-" if v["value"] is None else f"{v['value']:.4g}"
             thr = "-" if v["threshold"] is None else f"{v['threshold']:.4g}"
-            print(f"  {v['status']:13} {v['check_id']:44} {val:>10} vs {thr:>10} {v['unit'] or '':4} "
+            print(f"  {v['status']:14} {v['check_id']:44} {val:>10} vs {thr:>10} {v['unit'] or '':4} "
                   f"[{','.join(v['spec_ids'])}] {v['reason'] or ''}")
     return 1 if out["status"] == "fail" else 0

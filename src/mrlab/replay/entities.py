@@ -37,7 +37,7 @@ SOURCES = (
     Source("setpoint", "cmd_", "setpoint", (150, 150, 150)),
 )
 LINE_COLORS = ((214, 39, 40), (148, 103, 189), (140, 86, 75))
-STATUS_COLORS = {"pass": 0x2CA02CFF, "fail": 0xD62728FF, "inconclusive": 0xFF9F1CFF}
+STATUS_COLORS = {"pass": 0x2CA02CFF, "fail": 0xD62728FF, "inconclusive": 0xFF9F1CFF, "not_applicable": 0x9E9E9EFF}
 CTRL_MODES = {0: "manual", 1: "digital", 2: "hybrid", 3: "collaborative"}
 
 

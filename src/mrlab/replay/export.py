@@ -308,7 +308,7 @@ class _Exporter:
 
     def verdicts(self, verdicts: list[dict]) -> None:
         """Each verdict: a log line at its window start and a state lane (pass, fail,
-        inconclusive) over its evidence window, per check."""
+        inconclusive, not_applicable) over its evidence window, per check."""
         t0 = self.run.t0_ns
         rows, lanes = [], {}
         for v in verdicts:
@@ -323,7 +323,7 @@ class _Exporter:
             val, thr, margin = (as_float(v.get(k)) for k in ("value", "threshold", "margin"))
             text = (f"{status.upper()} {v.get('check_id', '?')} [{specs}] value {val:.4g} {unit} vs {thr:.4g} "
                     f"(margin {margin:.3g}) window {a:.2f}-{b:.2f} s" + (f": {v['reason']}" if v.get("reason") else ""))
-            rows.append((a, text, {"pass": "INFO", "fail": "ERROR"}.get(status, "WARN")))
+            rows.append((a, text, {"pass": "INFO", "fail": "ERROR", "not_applicable": "DEBUG"}.get(status, "WARN")))
             lanes.setdefault(str(v.get("check_id", "unknown")), []).append((a, b, status))
         rows.sort(key=lambda r: r[0])
         self.rec.send_columns(self.p(E.VERDICT_LOG), indexes=[self.time([r[0] for r in rows])],

@@ -14,8 +14,10 @@ from mrlab.report.collect import RunRows
 from mrlab.report.metrics import KEY_METRICS, KeyMetric, key_metric, matrix_column
 from mrlab.report.model import Band, Report, RunEntry, Trend, TrendPoint
 from mrlab.report.regress import DriftRule, Regression, drift
+from mrlab.validate.verdict import STATUSES
 
-_RANK = {"pass": 0, "inconclusive": 1, "fail": 2}
+# worst status wins a matrix cell; not_applicable only when nothing in the column applied
+_RANK = {"not_applicable": -1, "pass": 0, "inconclusive": 1, "fail": 2}
 
 
 def band_for(spec, check_id: str) -> Band | None:
@@ -35,7 +37,7 @@ def run_entry(rows: RunRows, error: str | None = None, validated_now: bool = Fal
     failing = []
     for check, status, *_ in rows.verdicts:
         col = matrix_column(check)
-        if _RANK[status] >= _RANK.get(cells.get(col, "pass"), 0):
+        if col not in cells or _RANK[status] >= _RANK[cells[col]]:
             cells[col] = status
         if status == "fail":
             failing.append(check)
@@ -70,7 +72,7 @@ def build_report(
     runs: list[RunEntry] = []
     regressions: list[Regression] = []
     columns: set[str] = set()
-    counts = {"pass": 0, "fail": 0, "inconclusive": 0}
+    counts = dict.fromkeys(STATUSES, 0)
     passing: set[tuple[str, str]] = set()
     for page in pages:
         for rows in page:

@@ -82,7 +82,7 @@ def iter_report_pages(catalog: Catalog, version: str, digest: str, since: dateti
     while True:
         with catalog.session() as s:
             q = (select(Run.id, Run.rig, Run.kind, Run.start_ns, Validation.id, Validation.overall,
-                        Validation.n_pass, Validation.n_fail, Validation.n_inconclusive)
+                        Validation.n_pass, Validation.n_fail, Validation.n_inconclusive, Validation.n_not_applicable)
                  .outerjoin(cur, cur.c.run_id == Run.id).outerjoin(Validation, Validation.id == cur.c.vid)
                  .where(Run.id > after, *cond).order_by(Run.id).limit(page))
             rows = s.execute(q).all()
@@ -95,9 +95,10 @@ def iter_report_pages(catalog: Catalog, version: str, digest: str, since: dateti
                         .where(VerdictRow.validation_id.in_(vids)).order_by(VerdictRow.id)):
                     by_vid[vid].append((check, status, value, thr, unit, reason))
         out = [RunRows(rid, rig, kind, start, overall,
-                       None if vid is None else {"pass": npass, "fail": nfail, "inconclusive": ninc},
+                       None if vid is None else {"pass": npass, "fail": nfail, "inconclusive": ninc,
+                                                 "not_applicable": nna or 0},
                        by_vid.get(vid, []))
-               for rid, rig, kind, start, vid, overall, npass, nfail, ninc in rows]
+               for rid, rig, kind, start, vid, overall, npass, nfail, ninc, nna in rows]
         if out:
             yield out
         if len(rows) < page:

@@ -26,7 +26,7 @@ h1{font-size:22px;margin:0 0 4px}h2{font-size:18px;margin:28px 0 8px;border-bott
 .banner{padding:10px 14px;border-radius:6px;margin:14px 0;font-weight:600}
 .banner.bad{background:#ffebee;color:#b71c1c}.banner.good{background:#e8f5e9;color:#1b5e20}
 table{border-collapse:collapse;margin:6px 0}td,th{border:1px solid #e0e0e0;padding:3px 6px;text-align:left}
-th{background:#f5f5f5}td.pass{background:#c8e6c9}td.fail{background:#ffcdd2}td.inconclusive{background:#eeeeee}
+th{background:#f5f5f5}td.pass{background:#c8e6c9}td.fail{background:#ffcdd2}td.inconclusive{background:#eeeeee}td.not_applicable{background:#fff;color:#9e9e9e}
 td.error{background:#ffe0b2}.matrix td{text-align:center;font-size:11px}.matrix th.v{writing-mode:vertical-rl;
 transform:rotate(180deg);font-weight:400;font-size:11px;white-space:nowrap}
 .plots{display:flex;flex-wrap:wrap;gap:10px}.tag{font-size:11px;padding:1px 5px;border-radius:3px;background:#eee}
@@ -87,7 +87,8 @@ def to_html(report: Report) -> str:
                           ("regr", "regressions", len(report.regressions))):
         h.append(f"<div class='card {cls}'><b>{n}</b>{label}</div>")
     h.append("</div>")
-    h.append(f"<p>Verdicts: {vc['pass']} pass, {vc['fail']} fail, {vc['inconclusive']} inconclusive.</p>")
+    h.append(f"<p>Verdicts: {vc['pass']} pass, {vc['fail']} fail, {vc['inconclusive']} inconclusive, "
+             f"{vc.get('not_applicable', 0)} not applicable (signals the run does not have; never a failure).</p>")
     if report.newly_failing:
         h.append("<p><b>Newly failing</b> (not failing in the previous report): "
                  + ", ".join(f"{escape(r)} / {escape(c)}" for r, c in report.newly_failing) + "</p>")
@@ -128,14 +129,15 @@ def to_html(report: Report) -> str:
              "<th>kind</th><th>overall</th>")
     h.extend(f"<th class='v'>{escape(c)}</th>" for c in report.columns)
     h.append("</tr>")
-    abbrev = {"pass": "P", "fail": "F", "inconclusive": "I"}
+    abbrev = {"pass": "P", "fail": "F", "inconclusive": "I", "not_applicable": "n/a"}
     for r in report.runs:
         h.append(f"<tr><td>{escape(r.rig)}</td><td>{link(r.run_id)}</td><td>{_when(r.start_ns)}</td>"
                  f"<td>{escape(r.kind or '-')}</td><td class='{r.status}'>{r.status}</td>")
         h.extend(f"<td class='{r.cells[c]}'>{abbrev[r.cells[c]]}</td>" if c in r.cells else "<td></td>"
                  for c in report.columns)
         h.append("</tr>")
-    h.append("</table><p class='meta'>P pass · F fail · I inconclusive · blank: not applicable to the kind. "
+    h.append("</table><p class='meta'>P pass · F fail · I inconclusive (data present, cannot decide) · "
+             "n/a not applicable (the run lacks the signals the check reads) · blank: not run for the kind. "
              f"Drift rule: {escape(json.dumps(report.options.get('drift', {})))}. "
              f"Validated by the {escape(str(report.options.get('executor') or 'unrecorded'))} executor.</p>"
              "</body></html>")
@@ -173,9 +175,9 @@ def to_junit(report: Report) -> str:
                 if status == "fail":
                     fails += 1
                     ET.SubElement(case, "failure", message=f"{col} failed", type="out_of_spec")
-                elif status == "inconclusive":
+                elif status in ("inconclusive", "not_applicable"):
                     skips += 1
-                    ET.SubElement(case, "skipped", message=f"{col} inconclusive")
+                    ET.SubElement(case, "skipped", message=f"{col} {status.replace('_', ' ')}")
         suite.set("tests", str(n))
         suite.set("failures", str(fails))
         suite.set("errors", str(errs))

@@ -10,7 +10,7 @@ from html import escape
 
 from mrlab.report.model import Trend
 
-COLORS = {"pass": "#2e7d32", "fail": "#c62828", "inconclusive": "#9e9e9e"}
+COLORS = {"pass": "#2e7d32", "fail": "#c62828", "inconclusive": "#9e9e9e", "not_applicable": "#e0e0e0"}
 
 
 def _ticks(lo: float, hi: float, n: int = 4) -> list[float]:

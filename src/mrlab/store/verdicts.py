@@ -17,8 +17,8 @@ def save_validation(s: Session, run_id: str, result, spec_digest: str) -> Valida
     counts = result.counts()
     v = Validation(run_id=run_id, spec_version=result.spec_version, spec_digest=spec_digest, kind=result.kind,
                    kind_detected=result.kind_detected, detection_reason=result.detection_reason,
-                   overall=result.status, n_pass=counts["pass"], n_fail=counts["fail"],
-                   n_inconclusive=counts["inconclusive"])
+                   overall=result.status, status_reason=result.status_reason, n_pass=counts["pass"], n_fail=counts["fail"],
+                   n_inconclusive=counts["inconclusive"], n_not_applicable=counts["not_applicable"])
     for verdict in result.verdicts:
         d = verdict.to_dict()
         v.verdicts.append(VerdictRow(
@@ -65,7 +65,9 @@ def validation_dict(v: Validation) -> dict:
         "kind_detected": v.kind_detected,
         "detection_reason": v.detection_reason,
         "status": v.overall,
-        "counts": {"pass": v.n_pass, "fail": v.n_fail, "inconclusive": v.n_inconclusive},
+        "status_reason": v.status_reason,
+        "counts": {"pass": v.n_pass, "fail": v.n_fail, "inconclusive": v.n_inconclusive,
+                   "not_applicable": v.n_not_applicable or 0},
         "created_at": v.created_at.isoformat(),
         "verdicts": [
             {

@@ -35,13 +35,15 @@ def validate_run(
     """Every verdict of the spec's check groups that apply to the run's kind.
 
     A check whose analysis cannot run on this data (ValueError from the analysis, e.g.
-    too few samples) reports each of its verdicts inconclusive with that reason.
+    too few samples) reports each of its verdicts inconclusive with that reason; a check
+    whose signals the run lacks reports them not_applicable (see verdict.overall_status).
     """
     if not isinstance(run, RunSignals):
         raise TypeError(f"run must be RunSignals, got {type(run).__name__}")
     k, detected, reason = resolve_kind(run, kind)
     verdicts = []
     cache: dict = {}
+    own = tuple(name for name, g in spec.groups.items() if k in g.kinds)
     for name, group in spec.groups.items():
         if not group.applies_to(k):
             continue
@@ -51,4 +53,4 @@ def validate_run(
         except (ValueError, ArithmeticError) as exc:
             ctx.inconclusive_all(f"analysis failed: {exc}", ctx.span())
         verdicts.extend(ctx.out)
-    return ValidationResult(k, detected, reason, spec.version, verdicts)
+    return ValidationResult(k, detected, reason, spec.version, verdicts, own)

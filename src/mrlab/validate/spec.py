@@ -11,10 +11,11 @@ import math
 import os
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 from mrlab.errors import SpecError
 from mrlab.kinds import KINDS
 from mrlab.validate.spec_ids import KNOWN_SPEC_IDS
@@ -34,6 +35,31 @@ IMAGE_KINDS = frozenset({"mr_scan"})
 
 
 @dataclass(frozen=True)
+class LengthRule:
+    """A threshold that depends on the water line length (G4): `threshold` at each
+    `length_m`, linearly interpolated between them ("interpolate") or the value of the
+    band a length falls in, [length_m[i], length_m[i + 1]) ("band"); no rule outside.
+    `source` says where each point comes from (a SPECS.md/paper figure, or `derived`)."""
+
+    length_m: tuple[float, ...]
+    threshold: tuple[float, ...] | tuple[tuple[float, float], ...]
+    mode: str  # "interpolate" | "band"
+    source: tuple[str, ...]
+
+    def at(self, length_m: float) -> tuple[float, float] | None:
+        """(lo, hi) of the rule at a line length, or None outside the table."""
+        x = self.length_m
+        if not (x[0] - 1e-9 <= length_m <= x[-1] + 1e-9):
+            return None
+        thr = [t if isinstance(t, tuple) else (t, t) for t in self.threshold]
+        i = max(0, min(int(np.searchsorted(x, length_m, side="right")) - 1, len(x) - 1))
+        if self.mode == "band" or i == len(x) - 1:
+            return thr[i]
+        f = (length_m - x[i]) / (x[i + 1] - x[i])
+        return (thr[i][0] + f * (thr[i + 1][0] - thr[i][0]), thr[i][1] + f * (thr[i + 1][1] - thr[i][1]))
+
+
+@dataclass(frozen=True)
 class Rule:
     """Pass criterion of one verdict. Accepted: value >= lo - tolerance (min),
     value <= hi + tolerance (max), or both (within). `nominal` is the published figure."""
@@ -47,6 +73,23 @@ class Rule:
     tolerance: float = 0.0
     nominal: float = math.nan
     note: str = ""
+    by_length: LengthRule | None = None
+    length_m: float | None = None  # set when resolved for a run's line length
+
+    def for_length(self, length_m: float | None) -> "Rule | None":
+        """This rule at a line length: itself when it does not depend on length (or the
+        length is unknown, see `length_note`); None when the length is outside its table."""
+        if self.by_length is None or length_m is None:
+            return self
+        got = self.by_length.at(length_m)
+        if got is None:
+            return None
+        lo, hi = got
+        if self.limit == "min":
+            hi = math.inf
+        elif self.limit == "max":
+            lo = -math.inf
+        return replace(self, lo=lo, hi=hi, length_m=length_m)
 
     def judge(self, value: float) -> tuple[Status, float, float]:
         """(status, threshold, margin) of a measured value; the threshold is the
@@ -73,10 +116,14 @@ class Group:
     def applies_to(self, kind: str) -> bool:
         return kind in self.kinds or ("*" in self.kinds and kind not in IMAGE_KINDS)
 
-    def param(self, key: str) -> Any:
+    def param(self, key: str, default: Any = None) -> Any:
+        """A parameter of the group; `default` (a check's documented default, for spec
+        files older than the parameter) when the file lacks it, else SpecError."""
         try:
             return self.params[key]
         except KeyError:
+            if default is not None:
+                return default
             raise SpecError(f"spec group {self.name!r} has no parameter {key!r}") from None
 
 
@@ -106,7 +153,7 @@ def _rule(source: str, gname: str, vname: str, raw: Any) -> Rule:
     where = f"groups.{gname}.verdicts.{vname}"
     if not isinstance(raw, dict):
         raise _fail(source, where, "must be a table")
-    unknown = set(raw) - {"spec_ids", "unit", "limit", "threshold", "tolerance", "nominal", "note"}
+    unknown = set(raw) - {"spec_ids", "unit", "limit", "threshold", "tolerance", "nominal", "note", "by_length"}
     if unknown:
         raise _fail(source, where, f"unknown keys {sorted(unknown)}")
     ids = raw.get("spec_ids")
@@ -141,7 +188,41 @@ def _rule(source: str, gname: str, vname: str, raw: Any) -> Rule:
     nominal = raw.get("nominal", math.nan)
     if not isinstance(nominal, num):
         raise _fail(source, where, f"nominal must be a number, got {nominal!r}")
-    return Rule(f"{gname}.{vname}", tuple(ids), unit, limit, lo, hi, float(tol), float(nominal), str(raw.get("note", "")))
+    by_length = _length_rule(source, where + ".by_length", limit, raw["by_length"]) if "by_length" in raw else None
+    return Rule(f"{gname}.{vname}", tuple(ids), unit, limit, lo, hi, float(tol), float(nominal), str(raw.get("note", "")),
+                by_length)
+
+
+def _length_rule(source: str, where: str, limit: str, raw: Any) -> LengthRule:
+    """Parse a `by_length` table: length_m (increasing), threshold (one per length, a pair
+    for 'within'), mode, and a source for every point."""
+    if not isinstance(raw, dict):
+        raise _fail(source, where, "must be a table")
+    unknown = set(raw) - {"length_m", "threshold", "mode", "source"}
+    if unknown:
+        raise _fail(source, where, f"unknown keys {sorted(unknown)}")
+    num = (int, float)
+    x, thr, src = raw.get("length_m"), raw.get("threshold"), raw.get("source")
+    if not (isinstance(x, list) and len(x) >= 1 and all(isinstance(v, num) and v > 0 for v in x)):
+        raise _fail(source, where + ".length_m", "must be a list of line lengths > 0 (m)")
+    if any(b <= a for a, b in zip(x, x[1:])):
+        raise _fail(source, where + ".length_m", "must be strictly increasing")
+    if not (isinstance(thr, list) and len(thr) == len(x)):
+        raise _fail(source, where + ".threshold", f"must hold one threshold per length ({len(x)})")
+    if limit == "within":
+        if not all(isinstance(t, list) and len(t) == 2 and all(isinstance(v, num) for v in t) and t[0] <= t[1] for t in thr):
+            raise _fail(source, where + ".threshold", "a 'within' rule needs [low, high] per length")
+        thr_t: tuple = tuple((float(t[0]), float(t[1])) for t in thr)
+    else:
+        if not all(isinstance(t, num) and not isinstance(t, bool) and math.isfinite(t) for t in thr):
+            raise _fail(source, where + ".threshold", "must be numbers")
+        thr_t = tuple(float(t) for t in thr)
+    mode = raw.get("mode", "interpolate")
+    if mode not in ("interpolate", "band"):
+        raise _fail(source, where + ".mode", f"must be 'interpolate' or 'band', got {mode!r}")
+    if not (isinstance(src, list) and len(src) == len(x) and all(isinstance(s, str) and s.strip() for s in src)):
+        raise _fail(source, where + ".source", "must say where each point comes from (a SPECS.md ID / paper, or 'derived: ...')")
+    return LengthRule(tuple(float(v) for v in x), thr_t, mode, tuple(src))
 
 
 def parse_spec(text: str, *, source: str = "<spec>", known_groups: dict[str, frozenset[str]] | None = None) -> Spec:

@@ -1,6 +1,10 @@
 """Verdicts: one check's outcome with its evidence (value, threshold, margin, window),
 and the result of validating a run. Fields match `mrlab.Verdict` in
-schemas/mrlab/events.proto; `details` carries extra measured numbers."""
+schemas/mrlab/events.proto; `details` carries extra measured numbers.
+
+Statuses: `pass`, `fail`; `inconclusive` (the data is there but cannot decide, the
+reason says why); `not_applicable` (the run lacks the signals the check reads, the
+reason names them). A run passes when every applicable verdict passed."""
 
 from __future__ import annotations
 
@@ -8,8 +12,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-Status = Literal["pass", "fail", "inconclusive"]
-STATUSES = ("pass", "fail", "inconclusive")
+Status = Literal["pass", "fail", "inconclusive", "not_applicable"]
+STATUSES = ("pass", "fail", "inconclusive", "not_applicable")
+RUN_VERDICTS = ("pass", "fail", "inconclusive")  # a run's overall status (never not_applicable)
 _NAN = float("nan")
 
 
@@ -92,12 +97,15 @@ class ValidationResult:
     detection_reason: str
     spec_version: str
     verdicts: list[Verdict]
+    own_groups: tuple[str, ...] = ()  # the spec groups that name this kind (its protocol's checks)
 
     @property
     def status(self) -> Status:
-        """fail if any verdict fails, else inconclusive if any is, else pass."""
-        st = {v.status for v in self.verdicts}
-        return "fail" if "fail" in st else "inconclusive" if "inconclusive" in st or not st else "pass"
+        return overall_status(self.verdicts, self.own_groups)[0]
+
+    @property
+    def status_reason(self) -> str:
+        return overall_status(self.verdicts, self.own_groups)[1]
 
     def counts(self) -> dict[str, int]:
         return {s: sum(v.status == s for v in self.verdicts) for s in STATUSES}
@@ -112,6 +120,28 @@ class ValidationResult:
             "detection_reason": self.detection_reason,
             "spec_version": self.spec_version,
             "status": self.status,
+            "status_reason": self.status_reason,
             "counts": self.counts(),
             "verdicts": [v.to_dict() for v in self.verdicts],
         }
+
+
+def overall_status(verdicts: list[Verdict], own_groups: tuple[str, ...] = ()) -> tuple[Status, str]:
+    """(status, why) of a run: fail if any verdict fails; else inconclusive if any
+    applicable one is, or if nothing applied, or if none of the kind's own checks
+    (`own_groups`) applied; else pass. not_applicable verdicts never count against it."""
+    applicable = [v for v in verdicts if v.status != "not_applicable"]
+    n_na = len(verdicts) - len(applicable)
+    na = f"; {n_na} not applicable" if n_na else ""
+    fails = [v.check_id for v in applicable if v.status == "fail"]
+    if fails:
+        return "fail", f"{len(fails)} failed: {', '.join(fails[:5])}{' ...' if len(fails) > 5 else ''}{na}"
+    inc = [v.check_id for v in applicable if v.status == "inconclusive"]
+    if inc:
+        return "inconclusive", f"{len(inc)} inconclusive: {', '.join(inc[:5])}{' ...' if len(inc) > 5 else ''}{na}"
+    if not applicable:
+        return "inconclusive", "no check applied to this run's signals" + na
+    if own_groups and not any(v.check_id.split(".", 1)[0] in own_groups for v in applicable):
+        return "inconclusive", (f"none of the kind's own checks ({', '.join(own_groups)}) applied: "
+                                "the run lacks its protocol's signals" + na)
+    return "pass", f"all {len(applicable)} applicable checks passed{na}"

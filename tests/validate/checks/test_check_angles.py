@@ -106,7 +106,7 @@ def test_limits(spec, linear_kinematics):
     ok = verdicts_of(validate_run(runs.kinematic_run(), spec), "limits")
     assert ok["stroke"].status == "pass" and ok["stroke"].value == pytest.approx(0.004, rel=1e-3)
     assert ok["sagittal_range"].status == "pass" and ok["axial_range"].status == "pass"
-    assert ok["line_pressure"].status == "inconclusive"
+    assert ok["line_pressure"].status == "not_applicable" and "line1" in ok["line_pressure"].reason
     far = verdicts_of(validate_run(runs.kinematic_run(stroke_m=0.06), spec), "limits")
     assert far["stroke"].status == "fail" and far["stroke"].threshold == pytest.approx(0.054)
     tilted = runs.kinematic_run()

@@ -48,7 +48,10 @@ def test_penetration_at_low_assist_frequency_is_inconclusive(spec, baseline):
 
 def test_fixture_good(spec):
     g = verdicts_of(validate_run(runs.fixture_run(latency_s=0.01), spec), "virtual_fixture")
-    assert g["switch_latency"].value == pytest.approx(0.01, abs=0.002)  # 2 samples: crossing noise
+    # the ramp (1 psi/s from t = 1 s) truly crosses 3 psi at 4.000 s; this synthetic rig
+    # raises its fault on the first noisy sample above 3 psi (t_fault_s), 28 ms early
+    truth = g["switch_latency"].details["t_fault_s"] + 0.01 - 4.0
+    assert g["switch_latency"].value == pytest.approx(truth, abs=0.003)
     assert g["fault_threshold"].value == pytest.approx(3.0 * PSI_PA, abs=0.1 * PSI_PA)
     assert g["motor_mirrors_human"].value == pytest.approx(-1.0, abs=1e-6)
     assert {v.status for v in g.values()} == {"pass"}
@@ -63,9 +66,9 @@ def test_fixture_failures(spec):
     assert unreg["pressure_regulated"].status == "fail"
     follow = verdicts_of(validate_run(runs.fixture_run(mirror=False), spec), "virtual_fixture")
     assert follow["motor_mirrors_human"].status == "fail"
-    none = verdicts_of(validate_run(runs.fixture_run(raise_fault=False), spec), "virtual_fixture")
+    none = verdicts_of(validate_run(runs.fixture_run(raise_fault=False, regulate=False), spec), "virtual_fixture")
     assert none["fault_threshold"].status == "fail" and "no over-pressure fault" in none["fault_threshold"].reason
-    assert none["switch_latency"].status == "inconclusive"
+    assert none["switch_latency"].status == "fail" and "no servo switched" in none["switch_latency"].reason
 
 
 def test_fixture_not_exercised_is_inconclusive(spec):
@@ -73,8 +76,9 @@ def test_fixture_not_exercised_is_inconclusive(spec):
     p = run.topics["/lines/pressure"].columns["line1_pa"]
     p[:] = np.clip(p, None, 1.0 * PSI_PA)
     run.topics["/controller/state"].columns["fault"][:] = 0
+    run.topics["/controller/state"].columns["pressure_loop"][:] = 0
     g = verdicts_of(validate_run(run, spec), "virtual_fixture")
-    assert all(v.status == "inconclusive" and "never exceeded sigma" in v.reason for v in g.values())
+    assert all(v.status == "inconclusive" and "not exercised" in v.reason for v in g.values())
 
 
 def test_penetration_judged_against_the_runs_own_unassisted_trial(spec):

@@ -13,7 +13,7 @@ def test_motion_ratio_and_small_steps_pass(spec):
     assert g["small_step_loss"].value == pytest.approx(0.02, abs=1e-3)
     assert g["small_step_loss"].details["n_steps"] == 40  # 20 up, 20 down
     assert g["motion_ratio"].status == g["small_step_loss"].status == "pass"
-    assert g["bandwidth"].status == "inconclusive" and "cmd_z" in g["bandwidth"].reason
+    assert g["bandwidth"].status == "not_applicable" and "cmd_z" in g["bandwidth"].reason
 
 
 def test_lossy_insertion_fails(spec):
@@ -26,7 +26,7 @@ def test_insertion_bandwidth_through_15ft_line(spec):
     g = verdicts_of(validate_run(runs.insertion_bandwidth_run(pole_hz=2.5), spec), "insertion_motion")
     assert g["bandwidth"].value == pytest.approx(2.5, rel=0.10)
     assert g["bandwidth"].status == "pass"
-    assert g["motion_ratio"].status == "inconclusive"  # no master_z in this run
+    assert g["motion_ratio"].status == "not_applicable"  # no master_z in this run
     slow = verdicts_of(validate_run(runs.insertion_bandwidth_run(pole_hz=1.5), spec), "insertion_motion")
     assert slow["bandwidth"].status == "fail"
 

@@ -63,11 +63,11 @@ def test_no_staircase_is_inconclusive(spec):
     assert "staircase" in g["dead_zone"].reason
 
 
-def test_missing_slave_is_inconclusive(spec):
+def test_missing_slave_is_not_applicable(spec):
     run = runs.staircase_run()
     del run.topics["/slave/actuators"]
     g = verdicts_of(validate_run(run, spec), "motion_transmission")
-    assert all(v.status == "inconclusive" and "missing signals" in v.reason for v in g.values())
+    assert all(v.status == "not_applicable" and "signals absent: slave_q1" in v.reason for v in g.values())
     assert len(g) == 8
 
 
@@ -76,4 +76,4 @@ def test_missing_pressure_only_affects_pressure_verdicts(spec):
     del run.topics["/lines/pressure"]
     g = verdicts_of(validate_run(run, spec), "motion_transmission")
     assert g["dead_zone"].status == "pass"
-    assert g["holding_force"].status == "inconclusive" and "line1" in g["holding_force"].reason
+    assert g["holding_force"].status == "not_applicable" and "line1" in g["holding_force"].reason

@@ -146,6 +146,8 @@ class Validation(Base):
     n_pass: Mapped[int] = mapped_column(Integer, default=0)
     n_fail: Mapped[int] = mapped_column(Integer, default=0)
     n_inconclusive: Mapped[int] = mapped_column(Integer, default=0)
+    n_not_applicable: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    status_reason: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     verdicts: Mapped[list["VerdictRow"]] = relationship(cascade="all, delete-orphan", order_by="VerdictRow.id")
 

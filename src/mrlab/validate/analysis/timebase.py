@@ -27,16 +27,21 @@ class ClockStats:
     n: int
     rate_hz: float  # 1 / median interval
     dt_median_s: float
-    jitter: float  # std of intervals / median interval (dimensionless)
+    jitter: float  # std of the ordinary intervals (0 < dt <= gap_factor x median) / median
     max_gap_s: float  # longest interval
     n_gaps: int  # intervals longer than gap_factor x median
     n_nonmonotonic: int  # intervals <= 0 (repeated or backwards timestamps)
     start_s: float
     end_s: float
+    jitter_mad: float = float("nan")  # 1.4826 MAD of the ordinary intervals / median (robust sigma)
+    jitter_p99: float = float("nan")  # 99th percentile of |dt - median| / median, ordinary intervals
 
 
 def clock_stats(t_s: np.ndarray, *, gap_factor: float = 3.0) -> ClockStats:
     """Rate, jitter, gaps and monotonicity of a timestamp column.
+
+    Gaps (intervals > gap_factor x median) belong to `max_gap_s`/`n_gaps`; jitter is the
+    spread of the other, ordinary intervals, so one hole in a perfect clock is no jitter.
 
     >>> clock_stats(np.arange(5) * 0.01).rate_hz
     100.0
@@ -51,16 +56,20 @@ def clock_stats(t_s: np.ndarray, *, gap_factor: float = 3.0) -> ClockStats:
     if pos.size == 0:
         raise ValueError("t_s has no increasing interval")
     med = float(np.median(pos))
+    ordinary = pos[pos <= gap_factor * med]  # never empty: the median interval is in it
+    dev = np.abs(ordinary - med)
     return ClockStats(
         n=int(t.size),
         rate_hz=round(1.0 / med, 9),
         dt_median_s=med,
-        jitter=float(np.std(pos) / med),
+        jitter=float(np.std(ordinary) / med),
         max_gap_s=float(dt.max()),
         n_gaps=int(np.count_nonzero(dt > gap_factor * med)),
         n_nonmonotonic=int(np.count_nonzero(dt <= 0)),
         start_s=float(t[0]),
         end_s=float(t[-1]),
+        jitter_mad=float(1.4826 * np.median(dev) / med),
+        jitter_p99=float(np.percentile(dev, 99) / med),
     )
 
 

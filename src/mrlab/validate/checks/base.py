@@ -15,7 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from mrlab.signals import RunSignals
-from mrlab.validate.spec import Group, Spec
+from mrlab.validate.spec import Group, Rule, Spec
 from mrlab.validate.verdict import Verdict
 
 NAN = float("nan")
@@ -56,8 +56,8 @@ class Context:
             t = self.cache[key] = (frame.t_ns - self.run.t0_ns) / 1e9
         return t, frame.columns[hit[1].name]
 
-    def param(self, key: str) -> Any:
-        return self.group.param(key)
+    def param(self, key: str, default: Any = None) -> Any:
+        return self.group.param(key, default)
 
     def span(self) -> Window:
         """Whole-run time window (over every topic)."""
@@ -72,6 +72,31 @@ class Context:
     def wants(self, name: str) -> bool:
         return name in self.group.rules
 
+    def line_length_m(self) -> float | None:
+        """The run's water line length (metadata `tubing_length_m`), None if unknown."""
+        raw = self.run.metadata.get("tubing_length_m")
+        try:
+            v = float(raw) if raw not in (None, "") else None
+        except (TypeError, ValueError):
+            return None
+        return v if v is not None and math.isfinite(v) and v > 0 else None
+
+    def rule(self, name: str) -> tuple[Rule | None, dict[str, Any], str]:
+        """(rule at this run's line length, details saying how it was chosen, why none
+        applies). A length rule with no length known falls back to the file's base figure."""
+        rule = self.group.rules.get(name)
+        if rule is None or rule.by_length is None:
+            return rule, {}, ""
+        length = self.line_length_m()
+        if length is None:
+            return rule, {"line_length_m": None, "length_rule": "line length unknown: the base (published) threshold"}, ""
+        got = rule.for_length(length)
+        x = rule.by_length.length_m
+        if got is None:
+            return None, {"line_length_m": length}, (f"no {rule.check_id} rule for a {length:.3g} m line: "
+                                                      f"the spec's table covers {x[0]:.3g}-{x[-1]:.3g} m")
+        return got, {"line_length_m": length, "length_rule": f"{rule.by_length.mode} over {list(x)} m"}, ""
+
     def judge(
         self,
         name: str,
@@ -84,11 +109,13 @@ class Context:
     ) -> Verdict | None:
         """Compare `value` with the rule `name`; a non-finite value is inconclusive.
         `suffix` qualifies the check id (e.g. '@/slave/actuators' for a per-topic check)."""
-        rule = self.group.rules.get(name)
+        rule, how, none_why = self.rule(name)
         if rule is None:
+            if none_why:
+                return self.inconclusive(name, none_why, window, value=value, details={**(details or {}), **how}, suffix=suffix)
             return None
         value = float(value)
-        det = {"nominal": rule.nominal, "tolerance": rule.tolerance, **(details or {})}
+        det = {"nominal": rule.nominal, "tolerance": rule.tolerance, **how, **(details or {})}
         if not math.isfinite(value):
             return self.inconclusive(name, reason or "no finite value could be measured", window, details=details, suffix=suffix)
         status, thr, margin = rule.judge(value)
@@ -117,7 +144,7 @@ class Context:
     ) -> Verdict | None:
         """A verdict whose status the check decides itself (e.g. fail: a fault that was
         never raised); threshold and unit still come from the rule."""
-        rule = self.group.rules.get(name)
+        rule = self.rule(name)[0] or self.group.rules.get(name)
         if rule is None:
             return None
         thr = rule.lo - rule.tolerance if rule.limit == "min" else rule.hi + rule.tolerance
@@ -138,7 +165,7 @@ class Context:
         details: dict[str, Any] | None = None,
         suffix: str = "",
     ) -> Verdict | None:
-        rule = self.group.rules.get(name)
+        rule = self.rule(name)[0] or self.group.rules.get(name)
         if rule is None:
             return None
         thr = rule.lo - rule.tolerance if rule.limit == "min" else rule.hi + rule.tolerance
@@ -155,11 +182,35 @@ class Context:
             if not any(v.check_id == f"{self.group.name}.{name}" for v in self.out):
                 self.inconclusive(name, reason, window)
 
+    def not_applicable(self, name: str, missing: list[str] | tuple[str, ...], *, suffix: str = "", why: str = "") -> Verdict | None:
+        """The run lacks the signals verdict `name` reads: not_applicable, naming them
+        (`a|b` = any one of a, b). `why` adds context; with no `missing` it is the whole
+        reason (an every-kind check this protocol does not exercise)."""
+        rule = self.rule(name)[0] or self.group.rules.get(name)
+        if rule is None:
+            return None
+        thr = rule.lo - rule.tolerance if rule.limit == "min" else rule.hi + rule.tolerance
+        names = ", ".join(" or ".join(m.split("|")) for m in missing)
+        v = Verdict(
+            rule.check_id + suffix, rule.spec_ids, "not_applicable", NAN, thr, rule.unit, NAN, NAN, NAN,
+            (f"signals absent: {names}" + (f" ({why})" if why else "")) if missing else why, self.spec.version,
+            {"missing": list(missing)},
+        )
+        self.out.append(v)
+        return v
+
+    def not_applicable_all(self, missing: list[str] | tuple[str, ...], *, names: list[str] | None = None, why: str = "") -> None:
+        """Every (or the listed) verdict of this group not applicable: signals absent."""
+        for name in names or list(self.group.rules):
+            if not any(v.check_id == f"{self.group.name}.{name}" for v in self.out):
+                self.not_applicable(name, missing, why=why)
+
     def require(self, *signals: str, names: list[str] | None = None) -> bool:
-        """True if every signal is present; else all (or `names`) verdicts inconclusive."""
-        miss = self.missing(*signals)
+        """True if every signal is present (`a|b`: either); else all (or `names`)
+        verdicts not_applicable, naming the absent ones."""
+        miss = [s for s in signals if not any(self.run.has(x) for x in s.split("|"))]
         if miss:
-            self.inconclusive_all(f"missing signals: {', '.join(miss)}", names=names)
+            self.not_applicable_all(miss, names=names)
             return False
         return True
 

@@ -145,7 +145,7 @@ def frequency_response(
 def check_frequency_response(ctx: Context) -> None:
     axis = pick_axis(ctx)
     if axis is None:
-        ctx.inconclusive_all("missing signals: master_q1/master_q2")
+        ctx.not_applicable_all(["master_q1|master_q2"])
         return
     if not ctx.require(f"master_{axis}", f"slave_{axis}"):
         return

@@ -19,7 +19,7 @@ def check_integrity(ctx: Context) -> None:
     gap_factor = ctx.param("gap_factor")
     starts, ends = {}, {}
     if not run.topics:
-        ctx.inconclusive_all("run has no sample topics")
+        ctx.not_applicable_all(["any sample topic"])
         return
     on_change = set(ctx.param("on_change_topics"))
     for topic, frame in sorted(run.topics.items()):
@@ -47,7 +47,9 @@ def check_integrity(ctx: Context) -> None:
         starts[topic], ends[topic] = cs.start_s, cs.end_s
         det = {"topic": topic, "n": cs.n, "dt_median_s": cs.dt_median_s, "n_gaps": cs.n_gaps}
         ctx.judge("sample_rate", cs.rate_hz, win, details=det, suffix=sfx)
-        ctx.judge("jitter", cs.jitter, win, details=det, suffix=sfx)
+        ctx.judge("jitter", cs.jitter, win, suffix=sfx,
+                  details={**det, "jitter_mad": cs.jitter_mad, "jitter_p99": cs.jitter_p99,
+                           "method": f"std of intervals <= {gap_factor:g} x median (gaps excluded) / median"})
         if cs.n_gaps:
             i = int(np.argmax(np.diff(t)))
             gw = (float(t[i]), float(t[i + 1]))
@@ -72,7 +74,7 @@ def check_integrity(ctx: Context) -> None:
         else:
             ctx.judge("saturation", 0.0, win, suffix=sfx, details={"topic": topic})
     if len(starts) < 2:
-        ctx.inconclusive("clock_offset", "fewer than two sample streams to compare", ctx.span())
+        ctx.not_applicable("clock_offset", [], why="fewer than two sample streams to compare")
         return
     s0, e0 = float(np.median(list(starts.values()))), float(np.median(list(ends.values())))
     off = {k: max(abs(starts[k] - s0), abs(ends[k] - e0)) for k in starts}

@@ -34,7 +34,8 @@ def check_kinematic_consistency(ctx: Context) -> None:
     fs = uniform_rate_hz(t)
     moving = max(np.ptp(fth), np.ptp(fph))
     if moving < ctx.param("min_motion_rad"):
-        ctx.inconclusive("imu_lag", f"needle angle moves only {moving:.3g} rad: lag unobservable", win)
+        ctx.not_applicable("imu_lag", [], why=f"not exercised: the needle angle moves only {moving:.3g} rad "
+                           f"(< {ctx.param('min_motion_rad'):g}), so the IMU clock lag is unobservable")
         return
     x, y = (fth, th) if np.ptp(fth) >= np.ptp(fph) else (fph, ph)
     lag = xcorr_lag(x, y, fs, max_lag_s=ctx.param("max_lag_s"))
@@ -46,7 +47,7 @@ def check_limits(ctx: Context) -> None:
     present = [s for s in STROKE_SIGNALS if ctx.has(s)]
     half = ctx.spec.constant("rail_length_m") / 2
     if not present:
-        ctx.inconclusive("stroke", "missing signals: no q1/q2 displacement", span)
+        ctx.not_applicable("stroke", ["|".join(STROKE_SIGNALS)])
     else:
         worst = max(((s, float(np.nanmax(np.abs(ctx.sig(s)[1])))) for s in present), key=lambda x: x[1])
         t, v = ctx.sig(worst[0])
@@ -73,7 +74,7 @@ def check_limits(ctx: Context) -> None:
                                    "frame": "world at arch angle 0, w.r.t. gravity"})
     lines = [ln for ln in ("line1", "line2", "line3") if ctx.has(ln)]
     if not lines:
-        ctx.inconclusive("line_pressure", "missing signals: line1, line2, line3", span)
+        ctx.not_applicable("line_pressure", ["line1|line2|line3"])
         return
     worst = max(((ln, float(np.nanmax(np.abs(ctx.sig(ln)[1])))) for ln in lines), key=lambda x: x[1])
     t, v = ctx.sig(worst[0])

@@ -72,7 +72,7 @@ def check_motion_transmission(ctx: Context) -> None:
     axis = pick_axis(ctx)
     if axis is None or not ctx.require(f"master_{axis}", f"slave_{axis}"):
         if axis is None:
-            ctx.inconclusive_all("missing signals: master_q1/master_q2")
+            ctx.not_applicable_all(["master_q1|master_q2"])
         return
     tm, xm = ctx.sig(f"master_{axis}")
     ts, xs = ctx.sig(f"slave_{axis}")

@@ -19,7 +19,7 @@ MAX_STILL = 0.8  # a trapezoid holds about half its period; a staircase or steps
 def check_dynamic_tracking(ctx: Context) -> None:
     axis = pick_axis(ctx)
     if axis is None:
-        ctx.inconclusive_all("missing signals: master_q1/master_q2")
+        ctx.not_applicable_all(["master_q1|master_q2"])
         return
     if not ctx.require(f"master_{axis}", f"slave_{axis}"):
         return
