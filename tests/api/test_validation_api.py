@@ -41,7 +41,7 @@ def test_validate_then_read_verdicts(client, tokens, services):
     assert checks["motion_transmission.dead_zone"]["spec_ids"] == ["A2"]
     assert abs(checks["motion_transmission.dead_zone"]["value"] - 2.5e-3) < 0.2e-3  # known answer
     for x in body["verdicts"]:
-        assert x["status"] in ("pass", "fail", "inconclusive")
+        assert x["status"] in ("pass", "fail", "inconclusive", "not_applicable")
         assert x["spec_ids"] or x["check_id"].startswith("integrity.")  # data quality cites no figure
         if x["status"] != "pass":
             assert x["reason"]

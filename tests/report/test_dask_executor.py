@@ -81,7 +81,7 @@ def test_a_run_that_errors_is_a_failed_outcome(services, tmp_path, address):
         outs = {o.run_id: o for o in ex.validate_many([ok, broken, "run_missing"], None)}
     finally:
         ex.close()
-    assert outs[ok].status == "inconclusive" and outs[ok].error is None
+    assert outs[ok].status == "pass" and outs[ok].error is None  # no IMU: kinematics not_applicable
     assert outs[broken].status is None and ("FileNotFoundError" in outs[broken].error
                                              or "No such file" in outs[broken].error)
     assert outs["run_missing"].status is None and "NotFound" in outs["run_missing"].error

@@ -25,7 +25,7 @@ def test_process_pool_writes_the_same_verdicts_as_in_process(services, tmp_path)
     finally:
         pool.close()
     assert set(outs) == set(ids) | {"run_missing"}
-    assert all(outs[i].status == "inconclusive" and not outs[i].cached for i in ids)
+    assert all(outs[i].status == "pass" and not outs[i].cached for i in ids)  # no IMU: kinematics n/a
     assert outs["run_missing"].status is None and "NotFound" in outs["run_missing"].error
     again = list(InProcessExecutor(services.validator).validate_many(ids, None))
     assert all(o.cached for o in again)  # the pool's verdicts are the cache of everyone else

@@ -100,26 +100,28 @@ def test_out_of_spec_is_new_once_then_known(services, tmp_path):
 
 
 def test_spec_change_revalidates_older_runs(services, tmp_path, monkeypatch):
-    from mrlab.validate import specs_dir
+    from mrlab.validate import spec_versions, specs_dir
 
     specs = tmp_path / "specs"
     shutil.copytree(specs_dir(), specs)
     monkeypatch.setenv("MRLAB_SPECS_DIR", str(specs))
+    old = spec_versions(specs)[-1]
+    new = f"v{int(old[1:]) + 1}"
     ids = [add_run(services, tmp_path, "bench-a", 0.8e-3, T0_NS + d * DAY_NS) for d in range(3)]
     r1 = run_nightly(services, NightlyOptions(date="2026-12-04", workers=1)).report
-    assert r1.spec_version == "v1" and not r1.regressions
-    text = (specs / "v1.toml").read_text().replace('version = "v1"', 'version = "v2"')
+    assert r1.spec_version == old and not r1.regressions
+    text = (specs / f"{old}.toml").read_text().replace(f'version = "{old}"', f'version = "{new}"')
     marker = "[groups.motion_transmission.verdicts.dead_zone]"
     head, tail = text.split(marker)
     tail = tail.replace("threshold = 2.5e-3\ntolerance = 0.5e-3", "threshold = 0.5e-3\ntolerance = 0.0", 1)
-    (specs / "v2.toml").write_text(head + marker + tail)  # a stricter A2: the 0.8 mm runs now fail
+    (specs / f"{new}.toml").write_text(head + marker + tail)  # a stricter A2: the 0.8 mm runs now fail
     r2 = run_nightly(services, NightlyOptions(date="2026-12-05", workers=1)).report
-    assert r2.spec_version == "v2" and r2.n_validated == 3 and sorted(e.run_id for e in r2.runs) == sorted(ids)
+    assert r2.spec_version == new and r2.n_validated == 3 and sorted(e.run_id for e in r2.runs) == sorted(ids)
     assert sorted(g.run_id for g in r2.regressions if g.check_id == DZ) == sorted(ids)
-    with services.catalog.session() as s:  # v1 history kept beside v2
+    with services.catalog.session() as s:  # the older version's history kept beside the new one
         per_spec = dict(s.execute(select(Validation.spec_version, func.count()).group_by(Validation.spec_version)).all())
-    assert per_spec == {"v1": 3, "v2": 3}
-    (specs / "v2.toml").write_text(head + marker + tail + "\n# an edit: new digest\n")
+    assert per_spec == {old: 3, new: 3}
+    (specs / f"{new}.toml").write_text(head + marker + tail + "\n# an edit: new digest\n")
     r3 = run_nightly(services, NightlyOptions(date="2026-12-06", workers=1)).report
     assert r3.n_validated == 3  # same version, different text: re-validated as well
 
@@ -142,7 +144,7 @@ def test_a_run_that_cannot_be_validated_is_reported_not_skipped(services, tmp_pa
         (services.settings.data_dir / s.get(Run, broken).mcap_path).unlink()
     res = run_nightly(services, NightlyOptions(date="2026-12-03", workers=1))
     status = {e.run_id: e for e in res.report.runs}
-    assert status[ok].status == "inconclusive" and status[broken].status == "error"
+    assert status[ok].status == "pass" and status[broken].status == "error"
     assert "FileNotFoundError" in status[broken].error or "No such file" in status[broken].error
     assert res.exit_code == 1 and get_report(services.catalog, "2026-12-03").n_errors == 1
     junit = ET.fromstring(res.paths["junit"].read_text())

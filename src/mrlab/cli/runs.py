@@ -28,6 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clock-epoch", dest="clock_epoch_ns", help="Unix ns, Unix s or ISO 8601 of t = 0")
     p.add_argument("--configuration")
     p.add_argument("--baseline-run")
+    p.add_argument("--angle-feedback-on-s", type=float, dest="angle_feedback_on_s",
+                   help="run time (s) the angle feedback was switched on (C3), when not logged")
     p.add_argument("--profile", type=Path, help="rig profile (TOML/JSON) mapping column names")
     p.add_argument("--recover", action="store_true", help="ingest the readable part of a truncated MCAP")
     p.set_defaults(func=ingest)
@@ -65,7 +67,8 @@ def ingest(args: argparse.Namespace) -> int:
     if not args.file.is_file():
         raise BadUpload("no such file", file=str(args.file))
     fields = {k: getattr(args, k) for k in ("rig", "kind", "tubing_length_m", "tubing_length_ft", "fluid", "operator",
-                                             "notes", "tags", "clock_epoch_ns", "configuration", "baseline_run")}
+                                             "notes", "tags", "clock_epoch_ns", "configuration", "baseline_run",
+                                             "angle_feedback_on_s")}
     try:
         meta = RunMeta(**{k: v for k, v in fields.items() if v not in (None, "")})
     except ValidationError as exc:

@@ -24,6 +24,8 @@ class RunMeta(BaseModel):
     clock_epoch_ns: int | None = Field(default=None, description="Unix ns of the log's t = 0.")
     configuration: str | None = Field(default=None, description="Scanner runs: baseline, bedside, in_bore, actuating.")
     baseline_run: str | None = Field(default=None, description="Run id of the baseline (C1 penetration, M2/M3 scans).")
+    angle_feedback_on_s: float | None = Field(default=None, ge=0, lt=1e7, description=(
+        "Run time (s) the angle feedback (C3) was switched on, when the log has no ctrl_angle_feedback column."))
 
     @field_validator("kind")
     @classmethod
@@ -75,6 +77,8 @@ class RunMeta(BaseModel):
                 out[key] = str(val)
         if self.tubing_length_m is not None:
             out["tubing_length_m"] = repr(self.tubing_length_m)
+        if self.angle_feedback_on_s is not None:
+            out["angle_feedback_on_s"] = repr(self.angle_feedback_on_s)
         if self.tags:
             out["tags"] = ",".join(self.tags)
         if self.clock_epoch_ns is not None:

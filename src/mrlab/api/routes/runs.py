@@ -46,6 +46,8 @@ UPLOAD_BODY = {
                         "clock_epoch": {"type": "string", "description": "Unix ns, Unix s or ISO 8601 time of t = 0"},
                         "configuration": {"type": "string"},
                         "baseline_run": {"type": "string"},
+                        "angle_feedback_on_s": {"type": "number",
+                                                "description": "Run time (s) the angle feedback was switched on (C3)"},
                         "recover": {"type": "boolean", "description": "Ingest the readable part of a truncated MCAP"},
                     },
                 }

@@ -1,9 +1,10 @@
 """Angle feedback compensation (C3, C4): needle angle error before and after the feedback
 is switched on; the closed loop must improve on the open loop.
 
-Reference (our choice; the paper's joystick reference is not logged): the angle the human
-master commands, FK(master_q1, master_q2) - what the needle would do through a perfect
-1:1 transmission. The error is IMU angle minus that reference, sampled on the IMU's clock.
+Reference: the angles the rig logged as its reference (`imu_theta_ref`, `imu_phi_ref`,
+e.g. columns `imu_theta_ref_deg`), else the angle the human master commands,
+FK(master_q1, master_q2), what the needle would do through a perfect 1:1 transmission.
+The error is IMU angle minus the reference, sampled on the IMU's clock.
 """
 
 from __future__ import annotations
@@ -35,21 +36,40 @@ def switch_time(ctx: Context) -> tuple[float | None, str]:
     return None, "no 0->1 edge on ctrl_angle_feedback and no angle_feedback_on_s metadata"
 
 
+MIN_FINITE = 0.9  # at least this fraction of a window's error samples finite, else inconclusive
+
+
+def reference(ctx: Context, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, str] | str:
+    """(theta_ref, phi_ref, what) on the IMU's times `t`, or why there is none."""
+    if ctx.has("imu_theta_ref", "imu_phi_ref"):
+        _, rt = ctx.sig("imu_theta_ref")
+        _, rp = ctx.sig("imu_phi_ref")
+        return rt, rp, "logged imu_theta_ref, imu_phi_ref"
+    fk = load_forward()
+    if fk is None:
+        return UNAVAILABLE
+    ref_th, ref_ph = fk_on(ctx, t, "master_", fk)
+    return ref_th, ref_ph, "FK(master_q1, master_q2)"
+
+
 def check_angle_compensation(ctx: Context) -> None:
-    if not ctx.require("imu_theta", "imu_phi", "master_q1", "master_q2"):
+    if not ctx.require("imu_theta", "imu_phi"):
+        return
+    if not ctx.has("imu_theta_ref", "imu_phi_ref") and not ctx.has("master_q1", "master_q2"):
+        ctx.not_applicable_all(["imu_theta_ref and imu_phi_ref, or master_q1 and master_q2 (the reference)"])
         return
     t_on, source = switch_time(ctx)
     span = ctx.span()
     if t_on is None:
         ctx.inconclusive_all(f"feedback switch time unknown: {source}", span)
         return
-    fk = load_forward()
-    if fk is None:
-        ctx.inconclusive_all(UNAVAILABLE, span)
-        return
     t, th = ctx.sig("imu_theta")
     _, ph = ctx.sig("imu_phi")
-    ref_th, ref_ph = fk_on(ctx, t, "master_", fk)
+    ref = reference(ctx, t)
+    if isinstance(ref, str):
+        ctx.inconclusive_all(ref, span)
+        return
+    ref_th, ref_ph, what = ref
     e_th, e_ph = wrap_angle(th - ref_th), wrap_angle(ph - ref_ph)
     settle = ctx.param("settle_s")
     ol = (t >= t[0]) & (t < t_on)
@@ -60,8 +80,14 @@ def check_angle_compensation(ctx: Context) -> None:
         ctx.inconclusive_all(f"open ({w_ol[1] - w_ol[0]:.3g} s) or closed ({w_cl[1] - w_cl[0]:.3g} s) loop window shorter than {min_s:g} s", span)
         return
     for axis, e in (("theta", e_th), ("phi", e_ph)):
+        fin_o, fin_c = float(np.isfinite(e[ol]).mean()), float(np.isfinite(e[cl]).mean())
+        if min(fin_o, fin_c) < MIN_FINITE:
+            ctx.inconclusive_all(f"{axis}: only {100 * min(fin_o, fin_c):.0f} % of the angle error samples are finite in the "
+                                 f"{'open' if fin_o < fin_c else 'closed'} loop window (reference or IMU gaps)", span,
+                                 names=[f"{axis}_improvement", f"{axis}_rms_closed", f"{axis}_max_closed"])
+            continue
         so, sc = error_stats(e[ol]), error_stats(e[cl])
-        det = {"switch_t_s": t_on, "switch_source": source, "reference": "FK(master_q1, master_q2)",
+        det = {"switch_t_s": t_on, "switch_source": source, "reference": what,
                "open_rms_rad": so.rms, "open_max_rad": so.max_abs, "open_mean_rad": so.mean,
                "closed_rms_rad": sc.rms, "closed_max_rad": sc.max_abs, "closed_mean_rad": sc.mean}
         whole = (float(t[0]), float(t[-1]))
@@ -76,7 +102,7 @@ CHECK = CheckDef(
     check_angle_compensation,
     frozenset({"theta_improvement", "phi_improvement", "theta_rms_closed", "phi_rms_closed",
                "theta_max_closed", "phi_max_closed"}),
-    needs=("imu_theta", "imu_phi", "master_q1", "master_q2", "mrlab.kinematics"),
+    needs=("imu_theta", "imu_phi", "imu_theta_ref and imu_phi_ref, else master_q1, master_q2 and mrlab.kinematics"),
     optional=("ctrl_angle_feedback or metadata angle_feedback_on_s",),
     params=("min_window_s", "settle_s"),
 )

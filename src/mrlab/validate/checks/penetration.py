@@ -31,6 +31,10 @@ CONTACT_SMOOTH_S = 0.01  # contact is read on the load smoothed this much (or ov
 ASSIST_LOOKBACK_S = 0.25  # the assist frequency is read from this long before contact, too
 HARMONICS = 6  # harmonics of the assist fitted out of the means (the line pressure is far from sinusoidal)
 MEASURES = ("peak_force_n", "mean_force_n", "mean_pressure_pa", "mean_deflection_m")
+# validity gates a spec older than them (v1) does not set: trials needed on each side, and
+# the coverage factor k: a reduction within k standard errors of its limit is inconclusive
+DEFAULTS = {"min_trials": 1, "coverage_k": 0.0}
+SIGNAL_OF = {"mean_pressure_pa": "line3", "mean_deflection_m": "needle_deflection"}
 
 
 @dataclass(frozen=True)
@@ -328,12 +332,48 @@ def check_penetration(ctx: Context) -> None:
         "mean_pressure_reduction": "mean_pressure_pa",
         "deflection_reduction": "mean_deflection_m",
     }
+    min_n, k_cov = (ctx.param(k, d) for k, d in DEFAULTS.items())
+    if len(assisted) < min_n or len(base) < min_n:
+        ctx.inconclusive_all(f"too few trials: {len(assisted)} assisted, {len(base)} unassisted ({source}); "
+                             f"the spec asks for at least {min_n} of each", win)
+        for v in ctx.out:
+            v.details.update(det)
+        return
     for name, key in pairs.items():
+        sig = SIGNAL_OF.get(key)
+        if sig is not None and not (ctx.has(sig) and (ctx.baseline is None or ctx.baseline.has(sig))):
+            ctx.not_applicable(name, [sig], why="in the run or its baseline")
+            continue
         a, b = _mean_of(assisted, key), _mean_of(base, key)
         if not (np.isfinite(a) and np.isfinite(b)) or b == 0:
-            ctx.inconclusive(name, "quantity missing or zero in the run or the baseline", win, details=det)
-        else:
-            ctx.judge(name, 1.0 - a / b, win, details=det)
+            ctx.inconclusive(name, "quantity non-finite or zero in the run or the baseline", win, details=det)
+            continue
+        red = 1.0 - a / b
+        se = _reduction_se(assisted, base, key)
+        d = {**det, "reduction_se": se, "coverage_k": k_cov}
+        rule, _, _ = ctx.rule(name)
+        if k_cov > 0 and rule is not None and np.isfinite(se):
+            lim = rule.lo - rule.tolerance
+            if abs(red - lim) < k_cov * se:
+                ctx.inconclusive(name, f"reduction {red:.3g} +- {k_cov:g} x {se:.2g} (trial spread) straddles the limit "
+                                       f"{lim:.3g}: more trials are needed to decide", win, value=red, details=d)
+                continue
+        ctx.judge(name, red, win, details=d)
+
+
+def _reduction_se(assisted: list, base: list, key: str) -> float:
+    """Standard error of 1 - mean(a) / mean(b) from the trials' spread (delta method);
+    NaN with fewer than two trials on a side (no spread to estimate)."""
+    a = np.array([getattr(tr.pen, key) for tr in assisted], dtype=float)
+    b = np.array([getattr(tr.pen, key) for tr in base], dtype=float)
+    if a.size < 2 or b.size < 2 or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return NAN
+    ma, mb = float(a.mean()), float(b.mean())
+    if ma == 0 or mb == 0:
+        return NAN
+    ra = float(a.std(ddof=1)) / abs(ma) / np.sqrt(a.size)
+    rb = float(b.std(ddof=1)) / abs(mb) / np.sqrt(b.size)
+    return abs(ma / mb) * float(np.hypot(ra, rb))
 
 
 def _flat(tr: Trial) -> dict:
