@@ -65,7 +65,7 @@ def test_registry_cases_are_unique_and_name_real_verdicts():
     assert len({c.name for c in cases}) == len(cases)
     for c in cases:
         for cid in [*c.truth, *c.status, *c.must_not_pass]:
-            group, name = cid.split(".", 1)
+            group, name = cid.split("@", 1)[0].split(".", 1)  # per-topic ids: integrity.jitter@/topic
             assert group in CHECKS and name in CHECKS[group].verdicts, (c.name, cid)
     assert kind_modules()
     quick = all_cases(quick_only=True)

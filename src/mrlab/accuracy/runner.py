@@ -27,7 +27,7 @@ class Outcome:
 
     def measured(self, check_id: str) -> float:
         v = self.verdicts.get(check_id)
-        return v.value if v is not None and v.status != "inconclusive" else math.nan
+        return v.value if v is not None and v.status in ("pass", "fail") else math.nan
 
     def problems(self) -> list[str]:
         """Every way this case misses its asserted expectations (empty: all met)."""
@@ -38,8 +38,8 @@ class Outcome:
             v = self.verdicts.get(cid)
             if v is None:
                 out.append(f"{cid}: no verdict")
-            elif v.status == "inconclusive":
-                out.append(f"{cid}: inconclusive ({v.reason}); truth {exp.value:.6g}")
+            elif v.status in ("inconclusive", "not_applicable"):
+                out.append(f"{cid}: {v.status} ({v.reason}); truth {exp.value:.6g}")
             elif not exp.within(v.value):
                 out.append(f"{cid}: measured {v.value:.6g}, truth {exp.value:.6g}, off by "
                            f"{v.value - exp.value:.3g} (tolerance {exp.tolerance:.3g})")
@@ -112,7 +112,7 @@ def aggregate(outcomes: Iterable[Outcome]) -> list[Stat]:
             if not exp.asserted:
                 tol += " (not asserted)"
             st = stats.setdefault(key, Stat(o.case.kind, cid, o.case.region, unit, exp.relative(), tol))
-            if v is None or v.status == "inconclusive":
+            if v is None or v.status in ("inconclusive", "not_applicable"):
                 st.inconclusive.append(o.error or (v.reason if v is not None else "no verdict"))
                 continue
             err = v.value - exp.value

@@ -71,9 +71,10 @@ def _fit(t: np.ndarray, x: np.ndarray) -> tuple[float, float, float, float, floa
     return tm, xm, b, float(np.sqrt(res @ res / max(n - 2, 1))), sxx, n
 
 
-def _line_crossing(t, x, level, lo, hi, t_ref, sd, max_ratio, min_half):
+def _line_crossing(t, x, level, lo, hi, t_ref, floor, max_ratio, min_half):
     """Fit a line to x over [lo, hi] around `t_ref`, halving the window about t_ref until
-    the residual is noise-like; (crossing time, its se, slope, window, residual ratio)."""
+    its residual is noise-like (against the window's own noise sd, at least `floor`);
+    (crossing time, its se, slope, window, residual ratio)."""
     half = max(t_ref - lo, hi - t_ref)
     while half >= min_half:
         a, b = max(lo, t_ref - half), min(hi, t_ref + half)
@@ -83,7 +84,8 @@ def _line_crossing(t, x, level, lo, hi, t_ref, sd, max_ratio, min_half):
         fit = _fit(t[sel], x[sel])
         if fit is not None:
             tm, xm, slope, rsd, sxx, m = fit
-            ratio = rsd / sd if sd > 0 else (0.0 if rsd == 0 else math.inf)
+            sd = max(noise_sd(x[sel]), floor)
+            ratio = rsd / sd
             if slope > 0 and ratio <= max_ratio:
                 tc = tm + (level - xm) / slope
                 se = rsd / slope * math.sqrt(1.0 / m + (tc - tm) ** 2 / sxx)
@@ -125,7 +127,8 @@ def first_crossing(
         raise ValueError("time stamps are not increasing")
     n = max(1, int(round(smooth_s / dt)))
     f = centered_mean(x, n)
-    sd = noise_sd(x)
+    floor = 1e-9 * max(abs(level), float(np.max(np.abs(x))))  # a noise-free log: rounding only
+    sd = max(noise_sd(x), floor)
     h = max(float(hysteresis), 3.0 * sd / math.sqrt(n)) if math.isfinite(sd) else float(hysteresis)
     below = f < level - h
     if not below.any():
@@ -141,7 +144,7 @@ def first_crossing(
         frac = (level - a) / (b - a) if b != a else 0.0
         t_rough = float(t[j] + frac * (t[j + 1] - t[j]))
         slope_f = float((b - a) / (t[j + 1] - t[j]))
-        hit = _line_crossing(t, x, level, t_rough - fit_s, min(t_rough + fit_s, t[-1]), t_rough, sd,
+        hit = _line_crossing(t, x, level, t_rough - fit_s, min(t_rough + fit_s, t[-1]), t_rough, floor,
                              max_residual_ratio, min_half)
         if hit is not None and abs(hit[0] - t_rough) <= max(fit_s / 2, 10 * dt):
             tc, se, slope, win, ratio = hit
@@ -152,16 +155,17 @@ def first_crossing(
     if not math.isfinite(end_s):
         return None
     # reacted before the filtered signal cleared level + h: extrapolate the ramp that led there
-    near = max(float(hysteresis), 3.0 * sd)  # a detector on raw samples fires up to ~3 sd early
-    hit = _line_crossing(t, x, level, max(t[start], t[-1] - fit_s), float(t[-1]), float(t[-1]), sd,
+    # a detector on raw samples fires up to ~3 sd early; 1e-4 of the level: sensor resolution
+    near = max(float(hysteresis), 3.0 * sd, 1e-4 * abs(level))
+    hit = _line_crossing(t, x, level, max(t[start], t[-1] - fit_s), float(t[-1]), float(t[-1]), floor,
                          max_residual_ratio, min_half)
     if hit is not None:
         tc, se, slope, win, ratio = hit
-        if slope * (t[-1] - tc) >= -near:
+        if slope * (end_s - tc) >= -near:  # the fitted ramp at the reaction was (near) the level
             return Crossing(tc, se, "line fit, extrapolated to the reaction", float(tc), slope, sd, h, win, ratio, level)
     # a rise too fast or too curved for a line: the last raw up-crossing before the reaction
     up = np.flatnonzero((x[start:-1] < level) & (x[start + 1:] >= level))
-    if up.size == 0 or x[-1] < level - near:
+    if up.size == 0 or x[-1] < level - near or x[-1] < level - 3.0 * sd:
         return None
     j = start + int(up[-1])
     frac = (level - x[j]) / (x[j + 1] - x[j])
