@@ -8,6 +8,32 @@ from __future__ import annotations
 
 from typing import Any
 
+# Errors quote their input (a column name, a cell, a parser's message with the row in it):
+# bounded here, where every message is built, so a 100 MB header line never becomes a
+# 100 MB response or catalog row.
+MAX_DETAIL_CHARS = 2000
+MAX_VALUE_CHARS = 300
+
+
+def clip(text: str, limit: int = MAX_VALUE_CHARS) -> str:
+    """`text` cut to about `limit` characters, saying how long it was."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... [{len(text) - limit} more characters]"
+
+
+def bounded(value: Any, limit: int = MAX_VALUE_CHARS, depth: int = 0) -> Any:
+    """A JSON-like value with every string clipped (for problem bodies before storage)."""
+    if isinstance(value, str):
+        return clip(value, limit)
+    if depth > 4:
+        return clip(repr(value), limit)
+    if isinstance(value, dict):
+        return {clip(str(k), limit): bounded(v, limit, depth + 1) for k, v in list(value.items())[:50]}
+    if isinstance(value, (list, tuple)):
+        return [bounded(v, limit, depth + 1) for v in list(value)[:50]]
+    return value
+
 
 class MrlabError(Exception):
     """Root of every error mrlab raises on purpose."""
@@ -17,9 +43,11 @@ class MrlabError(Exception):
     type_slug: str = "error"
 
     def __init__(self, detail: str, **context: Any) -> None:
+        detail = clip(str(detail), MAX_DETAIL_CHARS)
         super().__init__(detail)
         self.detail = detail
-        self.context = {k: v for k, v in context.items() if v is not None}
+        self.context = {k: bounded(v, MAX_DETAIL_CHARS if k == "reason" else MAX_VALUE_CHARS)
+                        for k, v in context.items() if v is not None}
 
     def problem(self) -> dict[str, Any]:
         """Problem-details fields (RFC 9457) plus the context (file, row, column...)."""
@@ -49,6 +77,8 @@ class BadUpload(MrlabError):
         column: str | None = None,
         field: str | None = None,
     ) -> None:
+        file, column = (clip(file) if file else file), (clip(column) if column else column)
+        reason = clip(str(reason), MAX_DETAIL_CHARS)
         where = []
         if file:
             where.append(f"file {file!r}")

@@ -39,7 +39,7 @@ class Services:
         self.settings = settings
         self.store = open_store(settings.data_dir, settings.store_url)
         self.catalog = Catalog(settings.catalog_url)
-        self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest)
+        self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest, limits=settings.ingest_limits())
         self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)

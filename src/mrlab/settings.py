@@ -3,12 +3,15 @@ defaults. Built by `get_settings()` and handed in through dependencies, never at
 
 from __future__ import annotations
 
+import os
 import tomllib
 from pathlib import Path
 from typing import Any
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
+
+from mrlab.ingest.limits import DEFAULT as LIMITS, Limits
 
 
 class Settings(BaseSettings):
@@ -24,6 +27,32 @@ class Settings(BaseSettings):
     port: int = 8000
     max_upload_bytes: int = 2 * 1024**3
     background_ingest_bytes: int = 64 * 1024**2
+    # -- bounds on one upload's content (mrlab.ingest.limits holds the defaults) --
+    max_line_bytes: int = Field(default=LIMITS.line_bytes, ge=1024, le=64 * 1024**2,
+                                description="Longest CSV / JSON Lines data line, bytes.")
+    max_header_bytes: int = Field(default=LIMITS.header_bytes, ge=256, le=16 * 1024**2,
+                                  description="Longest CSV header line, bytes.")
+    max_columns: int = Field(default=LIMITS.columns, ge=2, le=100_000,
+                             description="Most columns of a table (variables of a .mat file).")
+    max_json_depth: int = Field(default=LIMITS.json_depth, ge=1, le=1000,
+                                description="Deepest nesting of a JSON Lines record.")
+    max_decompressed_bytes: int = Field(default=LIMITS.decompressed_bytes, ge=1024**2,
+                                        description="Most bytes a zip, .mat or Parquet row group inflates to.")
+    max_compression_ratio: float = Field(default=LIMITS.compression_ratio, ge=1, description=(
+        f"Most inflated / stored bytes of a compressed upload, once it inflates past "
+        f"{LIMITS.ratio_floor_bytes // 1024**2} MiB."))
+    # -- the multipart form around the file --
+    max_form_fields: int = Field(default=64, ge=4, le=10_000, description="Most parts of an upload's form.")
+    max_form_field_bytes: int = Field(default=64 * 1024, ge=1024, description="Largest text field of a form, bytes.")
+    max_form_text_bytes: int = Field(default=1024**2, ge=1024, description="All text fields of a form together, bytes.")
+    max_profile_bytes: int = Field(default=1024**2, ge=1024, description="Largest rig profile part, bytes.")
+    # -- load: per token, and the ingest pool --
+    upload_concurrency_per_token: int = Field(default=4, ge=1, description=(
+        "Uploads one token may have in flight at once; more answer 429."))
+    upload_rate_per_minute: float = Field(default=120.0, gt=0, description=(
+        "Uploads one token may start per minute (token bucket, bursts up to the concurrency); more answer 429."))
+    ingest_workers: int = Field(default_factory=lambda: max(1, (os.cpu_count() or 2) // 2), ge=1, le=64,
+                                description="Ingests that run at once (others queue); default half the cores.")
     adapter: str = "sim"
     secret_key: str | None = Field(default=None, repr=False, description=(
         "Key that signs short-lived viewer tickets; default a random key kept in data_dir/secret.key. "
@@ -52,6 +81,12 @@ class Settings(BaseSettings):
         if not 0 < v < 65536:
             raise ValueError(f"port must be 1..65535, got {v}")
         return v
+
+    def ingest_limits(self) -> Limits:
+        """The content bounds every parser reads within."""
+        return Limits(line_bytes=self.max_line_bytes, header_bytes=self.max_header_bytes, columns=self.max_columns,
+                      json_depth=self.max_json_depth, decompressed_bytes=self.max_decompressed_bytes,
+                      compression_ratio=self.max_compression_ratio)
 
     @property
     def catalog_url(self) -> str:

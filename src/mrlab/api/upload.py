@@ -1,5 +1,6 @@
 """Streaming multipart receiver: the upload goes to disk as it arrives (hashed on the
-way, size-limited), never whole in memory. Small form fields are collected as text."""
+way, size-limited), never whole in memory. Small form fields are collected as text,
+within bounds on the number of parts, each part's headers and the text held in memory."""
 
 from __future__ import annotations
 
@@ -12,8 +13,24 @@ from python_multipart.multipart import MultipartParseError, MultipartParser, par
 
 from mrlab.errors import BadUpload, PayloadTooLarge, UnsupportedMedia
 
-FIELD_LIMIT = 64 * 1024
 FILE_FIELDS = ("file", "profile")
+PART_HEADER_BYTES = 16 * 1024  # all headers of one part together
+PART_HEADERS = 16
+
+
+@dataclass(frozen=True)
+class FormLimits:
+    """Bounds on a form's parts (Settings.max_form_*); file parts are bounded by max_bytes."""
+
+    fields: int = 64
+    field_bytes: int = 64 * 1024
+    text_bytes: int = 1024**2
+    file_bytes: dict[str, int] = field(default_factory=dict)  # part name -> largest file, e.g. profile
+
+    @classmethod
+    def of(cls, settings) -> "FormLimits":
+        return cls(settings.max_form_fields, settings.max_form_field_bytes, settings.max_form_text_bytes,
+                   {"profile": settings.max_profile_bytes})
 
 
 @dataclass
@@ -41,6 +58,7 @@ async def receive_multipart(
     *,
     tmp_factory,
     max_bytes: int,
+    limits: FormLimits = FormLimits(),
 ) -> ReceivedForm:
     """Parse a multipart/form-data body from `stream`, writing file parts to temp files."""
     ctype, params = parse_options_header(content_type or "")
@@ -49,20 +67,33 @@ async def receive_multipart(
             f"expected multipart/form-data with a 'file' part, got {content_type or 'no content type'!r}"
         )
     form = ReceivedForm()
-    state: dict = {"headers": {}, "hname": b"", "hval": b"", "name": None, "fh": None, "buf": None, "total": 0}
+    state: dict = {"headers": {}, "hname": b"", "hval": b"", "name": None, "fh": None, "buf": None, "total": 0,
+                   "parts": 0, "hbytes": 0, "text": 0}
 
     def on_part_begin() -> None:
-        state["headers"] = {}
+        state["headers"], state["hbytes"] = {}, 0
+        state["parts"] += 1
+        if state["parts"] > limits.fields:
+            raise PayloadTooLarge(f"form has more than {limits.fields} parts (MRLAB_MAX_FORM_FIELDS)")
+
+    def _header_bytes(n: int) -> None:
+        state["hbytes"] += n
+        if state["hbytes"] > PART_HEADER_BYTES:
+            raise PayloadTooLarge(f"a form part's headers exceed {PART_HEADER_BYTES} bytes")
 
     def on_header_field(data: bytes, start: int, end: int) -> None:
+        _header_bytes(end - start)
         state["hname"] += data[start:end]
 
     def on_header_value(data: bytes, start: int, end: int) -> None:
+        _header_bytes(end - start)
         state["hval"] += data[start:end]
 
     def on_header_end() -> None:
         state["headers"][state["hname"].decode("latin-1").lower()] = bytes(state["hval"])  # raw: may be UTF-8
         state["hname"], state["hval"] = b"", b""
+        if len(state["headers"]) > PART_HEADERS:
+            raise PayloadTooLarge(f"a form part has more than {PART_HEADERS} headers")
 
     def on_headers_finished() -> None:
         disp, dparams = parse_options_header(state["headers"].get("content-disposition", b""))
@@ -70,6 +101,8 @@ async def receive_multipart(
         filename = dparams.get(b"filename")
         state["name"] = name
         if filename is not None or name in FILE_FIELDS:
+            if name in form.files:  # a second copy would leave the first one's temp file behind
+                raise BadUpload("file part given twice", field=name)
             path = tmp_factory()
             state["fh"] = open(path, "wb")
             state["hash"] = hashlib.sha256()
@@ -89,10 +122,18 @@ async def receive_multipart(
             state["fh"].write(chunk)
             state["hash"].update(chunk)
             state["size"] += len(chunk)
+            cap = limits.file_bytes.get(state["name"])
+            if cap is not None and state["size"] > cap:
+                raise PayloadTooLarge(f"part exceeds its {cap} byte limit", field=state["name"])
         else:
             state["buf"] += chunk
-            if len(state["buf"]) > FIELD_LIMIT:
-                raise BadUpload(f"form field exceeds {FIELD_LIMIT} bytes", field=state["name"])
+            state["text"] += len(chunk)
+            if len(state["buf"]) > limits.field_bytes:
+                raise PayloadTooLarge(f"form field exceeds {limits.field_bytes} bytes (MRLAB_MAX_FORM_FIELD_BYTES)",
+                                      field=state["name"])
+            if state["text"] > limits.text_bytes:
+                raise PayloadTooLarge(f"form text fields exceed {limits.text_bytes} bytes together "
+                                      "(MRLAB_MAX_FORM_TEXT_BYTES)", field=state["name"])
 
     def on_part_end() -> None:
         if state["fh"] is not None:

@@ -45,8 +45,11 @@ class Profile:
         text = data.decode("utf-8", errors="replace")
         try:
             raw = json.loads(text) if filename.endswith(".json") or text.lstrip().startswith("{") else tomllib.loads(text)
-        except (ValueError, tomllib.TOMLDecodeError) as exc:
-            raise BadUpload(f"rig profile is neither valid TOML nor JSON: {exc}", file=filename) from exc
+        except (ValueError, tomllib.TOMLDecodeError, RecursionError) as exc:
+            raise BadUpload(f"rig profile is neither valid TOML nor JSON: {exc}", file=filename) from None
+        if not isinstance(raw, dict):
+            raise BadUpload(f"rig profile must be a table (name, columns, ignore), not a JSON {type(raw).__name__}",
+                            file=filename, field="profile")
         cols = raw.get("columns", {})
         if not isinstance(cols, dict):
             raise BadUpload("rig profile 'columns' must be a table of source name -> canonical name", file=filename)
@@ -57,8 +60,13 @@ class Profile:
                     dst = f"{dst['signal']}_{dst['unit']}" if dst.get("unit", "1") != "1" else dst["signal"]
                 except KeyError as exc:
                     raise BadUpload(f"profile entry needs 'signal' (and 'unit'): missing {exc}", file=filename, column=src) from None
+            if not isinstance(dst, (str, int, float)) or isinstance(dst, bool):
+                raise BadUpload(f"profile entry must name a column (<signal>_<unit>), not a {type(dst).__name__}",
+                                file=filename, column=str(src))
             mapping[str(src)] = str(dst)
         ignore = raw.get("ignore", [])
+        if not isinstance(ignore, list) or not all(isinstance(i, (str, int, float)) for i in ignore):
+            raise BadUpload("rig profile 'ignore' must be a list of column names", file=filename, field="ignore")
         return cls(name=str(raw.get("name", filename)), columns=mapping, ignore=frozenset(map(str, ignore)))
 
 

@@ -23,6 +23,7 @@ from sqlalchemy.exc import IntegrityError
 
 from mrlab.errors import BadUpload
 from mrlab.ingest.columns import Profile, map_columns
+from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS, Limits
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.sources import TABULAR, detect_format, open_source
 from mrlab.ingest.tabular import TimeBase, iter_frames
@@ -116,9 +117,11 @@ def upload_row(s, up: AcceptedUpload, data_dir: Path) -> Upload:
 class Ingestor:
     """Turns uploads into runs; one per service, shared by REST, CLI and jobs."""
 
-    def __init__(self, catalog: Catalog, store: LocalStore, *, on_run: Callable[[str], None] | None = None) -> None:
+    def __init__(self, catalog: Catalog, store: LocalStore, *, on_run: Callable[[str], None] | None = None,
+                 limits: Limits = DEFAULT_LIMITS) -> None:
         self.catalog = catalog
         self.store = store
+        self.limits = limits  # bounds on what one upload's content may cost
         self.on_run = on_run  # called with the run id after each new run (auto-validation)
 
     # -- accepting ---------------------------------------------------------------
@@ -182,7 +185,8 @@ class Ingestor:
             elif up.fmt in ("dicom", "zip"):
                 from mrlab.ingest.scan import write_scan_run
 
-                extra = write_scan_run(up.path, up.filename, meta, tmp, catalog=self.catalog, store=self.store)
+                extra = write_scan_run(up.path, up.filename, meta, tmp, catalog=self.catalog, store=self.store,
+                                       limits=self.limits)
             else:
                 raise BadUpload(f"format {up.fmt!r} is not ingested", file=up.filename)
             self.store.publish(tmp, final)
@@ -204,7 +208,7 @@ class Ingestor:
         return IngestResult(rid, created=created, warnings=warnings)
 
     def _write_tabular(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None, tmp: Path) -> dict[str, str]:
-        source = open_source(up.path, up.fmt, up.filename)
+        source = open_source(up.path, up.fmt, up.filename, self.limits)
         maps = map_columns(source.names, file=up.filename, profile=profile)
         tb = TimeBase(meta.clock_epoch_ns, default_epoch_ns=time.time_ns() // 10**9 * 10**9)
         fields: dict[str, set[str]] = {}

@@ -12,12 +12,52 @@ import time
 from pathlib import Path
 
 from mrlab.errors import BadUpload
+from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS, Limits
 from mrlab.ingest.meta import RunMeta
 from mrlab.store.catalog import Catalog
 
 
-def analyse_upload(path: Path, filename: str, configuration: str):
+ARCHIVE_MEMBERS = 20_000  # a zip's entries: its central directory is read whole
+
+
+def check_archive(path, filename: str, limits: Limits = DEFAULT_LIMITS) -> None:
+    """Refuse a zip whose members inflate past the byte or ratio bound, from its central
+    directory alone (nothing inflated: Python's zipfile never reads a member past its
+    stated size, so the stated sizes bound the work)."""
+    import contextlib
+    import zipfile
+
+    with contextlib.ExitStack() as stack:
+        if hasattr(path, "read"):  # an open binary file (tests, the validation re-read)
+            fh = path
+            stack.callback(fh.seek, fh.tell())
+            fh.seek(0)
+        else:
+            fh = stack.enter_context(open(path, "rb"))
+        head = fh.read(132)
+        if not head.startswith(b"PK\x03\x04") or head[128:132] == b"DICM":  # DICOM magic wins (scan.dicom)
+            return
+        stored = max(1, fh.seek(0, 2))
+        try:
+            end = zipfile._EndRecData(fh)  # the end record: entry count before the directory is parsed
+        except OSError:
+            end = None
+        if end and end[zipfile._ECD_ENTRIES_TOTAL] > ARCHIVE_MEMBERS:
+            raise BadUpload(f"zip holds {end[zipfile._ECD_ENTRIES_TOTAL]} entries, more than {ARCHIVE_MEMBERS}",
+                            file=filename)
+        try:
+            infos = zipfile.ZipFile(fh).infolist()
+        except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+            raise BadUpload(f"corrupt zip archive: {exc}", file=filename) from None
+    limits.check_inflated(sum(i.file_size for i in infos), stored, file=filename, what="zip archive")
+    for info in infos:
+        limits.check_inflated(info.file_size, max(1, info.compress_size), file=f"{filename}:{info.filename}",
+                              what="zip member")
+
+
+def analyse_upload(path, filename: str, configuration: str, limits: Limits = DEFAULT_LIMITS):
     """Load, group and analyse one configuration's DICOM upload (scan.ScanAnalysis)."""
+    check_archive(path, filename, limits)
     from mrlab.scan import analyse_scan, group_series, load_dicom
 
     return analyse_scan(group_series(load_dicom(path, name=filename)), configuration)
@@ -38,7 +78,8 @@ def baseline_analysis(catalog: Catalog, store, baseline_run: str):
     return analyse_upload(store.local(up.path), up.filename, "baseline")
 
 
-def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catalog: Catalog, store) -> dict[str, str]:
+def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catalog: Catalog, store,
+                   limits: Limits = DEFAULT_LIMITS) -> dict[str, str]:
     """Analyse the upload and write the scan run MCAP to `tmp`; returns extra metadata."""
     from mrlab.scan import ensure_same_protocol, scan_messages
     from mrlab.schemas import registry
@@ -48,7 +89,7 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
     if configuration != "baseline" and not meta.baseline_run:
         raise BadUpload(f"a {configuration!r} scan needs baseline_run: the run id of the no-robot scan",
                         field="baseline_run", file=filename)
-    analysis = analyse_upload(path, filename, configuration)
+    analysis = analyse_upload(path, filename, configuration, limits)
     baseline = None
     if configuration != "baseline":
         baseline = baseline_analysis(catalog, store, meta.baseline_run)

@@ -2,20 +2,25 @@
 
 `detect_format(path, filename, content_type)` recognises a file by content first (MCAP
 magic, DICOM preamble, Parquet magic, zip, JSON) and by name second; `open_source(path,
-fmt)` returns a `TabularSource` with the column names and an iterator of blocks, so a
-long file streams in bounded memory. Non-tabular formats (MCAP, DICOM) have their own
-ingest paths.
+fmt, filename, limits)` returns a `TabularSource` with the column names and an iterator of
+blocks, so a long file streams in bounded memory. Every read is bounded by `Limits` (line
+and header bytes, columns, JSON depth, inflated bytes): a hostile file is refused with a
+BadUpload before it costs more than a block of memory. Non-tabular formats (MCAP, DICOM)
+have their own ingest paths.
 """
 
 from __future__ import annotations
 
+import io
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
 
-from mrlab.errors import BadUpload, UnsupportedMedia
+from mrlab.errors import BadUpload, UnsupportedMedia, clip
+from mrlab.ingest.limits import DEFAULT, Limits
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BLOCK_BYTES = 8 << 20
@@ -82,25 +87,94 @@ def detect_format(path: Path, filename: str, content_type: str | None = None) ->
     raise UnsupportedMedia("unrecognised content: expected CSV, Parquet, JSON Lines, .mat, MCAP or DICOM", file=filename)
 
 
-def open_source(path: Path, fmt: str, filename: str) -> TabularSource:
-    """A TabularSource for one of TABULAR formats."""
+def open_source(path: Path, fmt: str, filename: str, limits: Limits = DEFAULT) -> TabularSource:
+    """A TabularSource for one of TABULAR formats, reading within `limits`."""
     try:
         opener = _OPENERS[fmt]
     except KeyError:
         raise UnsupportedMedia(f"format {fmt!r} is not tabular", file=filename) from None
-    return opener(path, filename)
+    return opener(path, filename, limits)
+
+
+def _read_line(fh, limit: int, *, what: str, setting: str, filename: str, row: int) -> bytes:
+    """One line of at most `limit` bytes (newline excluded); a longer one is refused
+    having read `limit` + 1 bytes, never the whole line."""
+    line = fh.readline(limit + 2)
+    body = line.rstrip(b"\r\n")
+    if len(body) > limit:
+        raise BadUpload(f"{what} longer than {limit} bytes ({setting})", file=filename, row=row)
+    return line
+
+
+class LineTooLong(Exception):
+    """Raised by `BoundedLines` from inside the CSV reader; `lineno` is 1-based."""
+
+    def __init__(self, lineno: int, limit: int) -> None:
+        super().__init__(f"line {lineno} is longer than {limit} bytes")
+        self.lineno, self.limit = lineno, limit
+
+
+class BoundedLines(io.RawIOBase):
+    """A file the CSV reader pulls blocks from, refusing the first line longer than its
+    bound as the bytes go by (the header line has its own bound), so a 1 GB line without a
+    newline costs one block of memory, not the line."""
+
+    def __init__(self, path: Path, *, line_bytes: int, header_bytes: int) -> None:
+        super().__init__()
+        self._fh = open(path, "rb")
+        self._line_bytes, self._header_bytes = line_bytes, header_bytes
+        self._lines = 0  # newlines seen
+        self._run = 0  # bytes since the last newline
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buf) -> int:
+        n = self._fh.readinto(buf)
+        if n:
+            self._scan(np.frombuffer(buf, dtype=np.uint8, count=n))
+        return n
+
+    def close(self) -> None:
+        self._fh.close()
+        super().close()
+
+    def _limit(self, lineno: int) -> int:
+        return self._header_bytes if lineno == 1 else self._line_bytes
+
+    def _scan(self, chunk: np.ndarray) -> None:
+        nl = np.flatnonzero(chunk == 10)
+        if nl.size == 0:
+            self._run += chunk.size
+            if self._run > self._limit(self._lines + 1):
+                raise LineTooLong(self._lines + 1, self._limit(self._lines + 1))
+            return
+        if self._run + int(nl[0]) > self._limit(self._lines + 1):
+            raise LineTooLong(self._lines + 1, self._limit(self._lines + 1))
+        gaps = np.diff(nl) - 1  # lengths of the lines that start and end in this chunk
+        if gaps.size and int(gaps.max()) > self._line_bytes:
+            k = int(np.argmax(gaps > self._line_bytes))
+            raise LineTooLong(self._lines + 2 + k, self._line_bytes)
+        self._lines += int(nl.size)
+        self._run = chunk.size - int(nl[-1]) - 1
+        if self._run > self._limit(self._lines + 1):
+            raise LineTooLong(self._lines + 1, self._limit(self._lines + 1))
 
 
 # -- CSV ---------------------------------------------------------------------------
 
 
-def _csv(path: Path, filename: str) -> TabularSource:
+def _csv(path: Path, filename: str, limits: Limits) -> TabularSource:
     import pyarrow as pa
     import pyarrow.csv as pc
 
     with open(path, "rb") as fh:
-        first = fh.readline().decode("utf-8-sig", errors="replace").strip("\r\n")
+        raw = _read_line(fh, limits.header_bytes, what="header line", setting="MRLAB_MAX_HEADER_BYTES",
+                         filename=filename, row=0)
+    first = raw.decode("utf-8-sig", errors="replace").strip("\r\n")
     delimiter = "\t" if first.count("\t") > first.count(",") else ","
+    if first.count(delimiter) >= limits.columns:
+        limits.check_columns(first.count(delimiter) + 1, file=filename)
     names = [n.strip().strip('"') for n in first.split(delimiter)]
     if not first or not any(names):
         raise BadUpload("no header row", file=filename, row=0)
@@ -111,41 +185,78 @@ def _csv(path: Path, filename: str) -> TabularSource:
     def blocks(types: dict[str, str]) -> Iterator[Block]:
         col_types = {n: (pa.int64() if types.get(n) == "i8" else pa.float64()) for n in names}
         opts = dict(
-            read_options=pc.ReadOptions(block_size=BLOCK_BYTES, column_names=names, skip_rows=1),
+            read_options=pc.ReadOptions(block_size=_block_bytes(limits), column_names=names, skip_rows=1),
             parse_options=pc.ParseOptions(delimiter=delimiter),
             convert_options=pc.ConvertOptions(column_types=col_types, include_columns=list(types)),
         )
         row = 1
+        bounded = BoundedLines(path, line_bytes=limits.line_bytes, header_bytes=limits.header_bytes)
         try:
-            reader = pc.open_csv(path, **opts)
+            reader = pc.open_csv(bounded, **opts)
             for batch in reader:
                 cols = {n: _to_numpy(batch.column(n), types[n]) for n in types}
                 yield Block(cols, row)
                 row += batch.num_rows
+        except LineTooLong as exc:
+            raise BadUpload(f"line longer than {exc.limit} bytes (MRLAB_MAX_LINE_BYTES)", file=filename,
+                            row=exc.lineno - 1) from None
         except pa.ArrowInvalid as exc:
-            raise _locate_csv_error(path, names, delimiter, types, filename, row, exc) from None
+            raise _locate_csv_error(path, names, delimiter, types, filename, row, exc, limits) from None
+        finally:
+            bounded.close()
 
     return TabularSource(names, blocks)
 
 
-def _locate_csv_error(path, names, delimiter, types, filename, row, exc) -> BadUpload:
-    """Re-read the failing region as text to name the row and column of a bad cell."""
-    import pandas as pd
+def _block_bytes(limits: Limits) -> int:
+    """pyarrow's CSV block: a row must fit in one, so it is what bounds a line's memory."""
+    return max(BLOCK_BYTES, limits.line_bytes + 1)
+
+
+_MISSING = ("", "nan", "na", "null", "n/a")
+
+
+def _locate_csv_error(path, names, delimiter, types, filename, row, exc, limits: Limits) -> BadUpload:
+    """Name the row and column of a cell pyarrow refused, re-reading the columns as text
+    block by block (memory bounded by the block size, never the file)."""
+    import pyarrow as pa
+    import pyarrow.csv as pc
 
     msg = str(exc)
+    if "straddl" in msg:
+        return BadUpload(f"a line is longer than the parser's {_block_bytes(limits)} byte block", file=filename)
+    at = 1
     try:
-        for chunk in pd.read_csv(path, sep=delimiter, dtype=str, chunksize=BLOCK_ROWS, usecols=list(types),
-                                 skiprows=range(1, row), keep_default_na=False):
-            for n in types:
-                vals = chunk[n].str.strip()
-                missing = vals.str.lower().isin(["", "nan", "na", "null", "n/a"])
-                bad = pd.to_numeric(vals.where(~missing, "0"), errors="coerce").isna()
-                if bad.any():
-                    i = int(np.flatnonzero(bad.to_numpy())[0])
-                    return BadUpload(f"not a number: {vals.iloc[i]!r}", file=filename, row=row + int(chunk.index[i]), column=n)
-    except (ValueError, pd.errors.ParserError) as exc2:
-        msg = f"{msg}; {exc2}"
+        reader = pc.open_csv(path, read_options=pc.ReadOptions(block_size=_block_bytes(limits), column_names=names,
+                                                                skip_rows=1),
+                             parse_options=pc.ParseOptions(delimiter=delimiter),
+                             convert_options=pc.ConvertOptions(column_types={n: pa.string() for n in types},
+                                                               include_columns=list(types), strings_can_be_null=False))
+        for batch in reader:
+            if at + batch.num_rows > row:
+                hits = [(hit, n) for n in types if (hit := _first_non_number(batch.column(n).to_pylist()))]
+                if hits:
+                    (i, cell), n = min(hits)
+                    return BadUpload(f"not a number: {clip(repr(cell))}", file=filename, row=at + i, column=n)
+            at += batch.num_rows
+    except pa.ArrowInvalid as exc2:
+        msg = str(exc2)
     return BadUpload(f"CSV does not parse: {msg}", file=filename)
+
+
+def _first_non_number(cells: list[str]) -> tuple[int, str] | None:
+    """(index, cell) of the first cell that is neither a number nor a missing-value mark."""
+    for i, cell in enumerate(cells):
+        v = cell.strip()
+        if v.lower() in _MISSING:
+            continue
+        try:
+            if "_" in v:  # Python reads 1_000, the CSV parser does not
+                raise ValueError(v)
+            float(v)
+        except ValueError:
+            return i, v
+    return None
 
 
 def _to_numpy(col, kind: str) -> np.ndarray:
@@ -167,7 +278,7 @@ def _to_numpy(col, kind: str) -> np.ndarray:
 # -- Parquet -----------------------------------------------------------------------
 
 
-def _parquet(path: Path, filename: str) -> TabularSource:
+def _parquet(path: Path, filename: str, limits: Limits) -> TabularSource:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -176,6 +287,11 @@ def _parquet(path: Path, filename: str) -> TabularSource:
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise BadUpload(f"not a readable Parquet file: {exc}", file=filename) from None
     names = list(pf.schema_arrow.names)
+    limits.check_columns(len(names), file=filename)
+    stored = max(1, path.stat().st_size)
+    for i in range(pf.metadata.num_row_groups):  # each row group is decoded whole: bound what it inflates to
+        limits.check_inflated(pf.metadata.row_group(i).total_byte_size, stored, file=filename,
+                              what=f"row group {i}")
     for n in names:
         t = pf.schema_arrow.field(n).type
         if not (pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t) or pa.types.is_null(t)):
@@ -196,48 +312,71 @@ def _parquet(path: Path, filename: str) -> TabularSource:
 # -- JSON Lines --------------------------------------------------------------------
 
 
-def _jsonl(path: Path, filename: str) -> TabularSource:
+def _json_lines(path: Path, filename: str, limits: Limits) -> Iterator[tuple[int, object]]:
+    """(line number, parsed value) of every non-blank line, each line and its nesting bounded."""
     import json
 
     with open(path, "rb") as fh:
-        for lineno, line in enumerate(fh, 1):
-            if line.strip():
-                try:
-                    first = json.loads(line)
-                except ValueError as exc:
-                    raise BadUpload(f"not JSON: {exc}", file=filename, row=lineno) from None
-                break
-        else:
-            raise BadUpload("no records", file=filename)
+        lineno = 0
+        while True:
+            lineno += 1
+            line = _read_line(fh, limits.line_bytes, what="line", setting="MRLAB_MAX_LINE_BYTES",
+                              filename=filename, row=lineno)
+            if not line:
+                return
+            if not line.strip():
+                continue
+            if b"[" in line or line.count(b"{") > 1:
+                _check_depth(line, limits.json_depth, filename, lineno)
+            try:
+                value = json.loads(line)
+            except (ValueError, RecursionError) as exc:
+                raise BadUpload(f"not JSON: {exc}", file=filename, row=lineno) from None
+            yield lineno, value
+
+
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')  # a JSON string, escapes included
+
+
+def _check_depth(line: bytes, limit: int, filename: str, lineno: int) -> None:
+    """Refuse a line nested deeper than `limit` before json parses it (json recurses per
+    level; a line of 100,000 '[' is a RecursionError, not a record)."""
+    bare = np.frombuffer(_JSON_STRING.sub(b'""', line), dtype=np.uint8)
+    step = (bare == ord("{")).astype(np.int32) + (bare == ord("[")) - (bare == ord("}")) - (bare == ord("]"))
+    depth = int(np.cumsum(step).max(initial=0))
+    if depth > limit:
+        raise BadUpload(f"JSON nested {depth} levels deep, more than {limit} (MRLAB_MAX_JSON_DEPTH): a record is "
+                        "one flat object of column -> number", file=filename, row=lineno)
+
+
+def _jsonl(path: Path, filename: str, limits: Limits) -> TabularSource:
+    for lineno, first in _json_lines(path, filename, limits):
+        break
+    else:
+        raise BadUpload("no records", file=filename)
     if not isinstance(first, dict):
-        raise BadUpload("each line must be a JSON object of column -> number", file=filename, row=1)
+        raise BadUpload("each line must be a JSON object of column -> number", file=filename, row=lineno)
+    limits.check_columns(len(first), file=filename)
     names = list(first)
 
     def blocks(types: dict[str, str]) -> Iterator[Block]:
         row = 1
         buf: dict[str, list] = {n: [] for n in types}
-        with open(path, "rb") as fh:
-            for lineno, line in enumerate(fh, 1):
-                if not line.strip():
-                    continue
-                try:
-                    rec = json.loads(line)
-                except ValueError as exc:
-                    raise BadUpload(f"not JSON: {exc}", file=filename, row=lineno) from None
-                if not isinstance(rec, dict):
-                    raise BadUpload("line is not a JSON object", file=filename, row=lineno)
-                for n in types:
-                    v = rec.get(n)
-                    if v is not None and not isinstance(v, (int, float)):
-                        raise BadUpload(f"not a number: {v!r}", file=filename, row=lineno, column=n)
-                    buf[n].append(float("nan") if v is None else v)
-                extra = set(rec) - set(names)
-                if extra:
-                    raise BadUpload("column not in the first record", file=filename, row=lineno, column=sorted(extra)[0])
-                if len(buf[next(iter(types))]) >= BLOCK_ROWS:
-                    yield Block(_lists_to_numpy(buf, types), row)
-                    row += BLOCK_ROWS
-                    buf = {n: [] for n in types}
+        for lineno, rec in _json_lines(path, filename, limits):
+            if not isinstance(rec, dict):
+                raise BadUpload("line is not a JSON object", file=filename, row=lineno)
+            for n in types:
+                v = rec.get(n)
+                if v is not None and not isinstance(v, (int, float)):
+                    raise BadUpload(f"not a number: {clip(repr(v))}", file=filename, row=lineno, column=n)
+                buf[n].append(float("nan") if v is None else v)
+            extra = set(rec) - set(names)
+            if extra:
+                raise BadUpload("column not in the first record", file=filename, row=lineno, column=sorted(extra)[0])
+            if len(buf[next(iter(types))]) >= BLOCK_ROWS:
+                yield Block(_lists_to_numpy(buf, types), row)
+                row += BLOCK_ROWS
+                buf = {n: [] for n in types}
         if buf[next(iter(types))]:
             yield Block(_lists_to_numpy(buf, types), row)
 
@@ -257,12 +396,14 @@ def _lists_to_numpy(buf: dict[str, list], types: dict[str, str]) -> dict[str, np
 # -- MATLAB .mat -------------------------------------------------------------------
 
 
-def _mat(path: Path, filename: str) -> TabularSource:
+def _mat(path: Path, filename: str, limits: Limits) -> TabularSource:
     """MATLAB v5/v7 files: one vector per variable (or one struct of vectors), same length.
 
-    .mat files are not streamable; they are loaded whole (rig .mat logs are small)."""
+    .mat files are not streamable; they are loaded whole (rig .mat logs are small), after a
+    scan that bounds what their compressed elements inflate to."""
     import scipy.io
 
+    check_mat(path, filename, limits)
     try:
         raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
     except Exception as exc:  # noqa: BLE001 - scipy's reader raises many types on garbage input
@@ -272,6 +413,7 @@ def _mat(path: Path, filename: str) -> TabularSource:
         (only,) = vars_.values()
         if hasattr(only, "_fieldnames"):
             vars_ = {f: getattr(only, f) for f in only._fieldnames}
+    limits.check_columns(len(vars_), file=filename)
     cols: dict[str, np.ndarray] = {}
     for k, v in vars_.items():
         arr = np.asarray(v)
@@ -292,6 +434,52 @@ def _mat(path: Path, filename: str) -> TabularSource:
                          for k in types}, start + 1)
 
     return TabularSource(names, blocks)
+
+
+MI_COMPRESSED = 15  # MATLAB v5 data type of a zlib-compressed element
+
+
+def check_mat(path: Path, filename: str, limits: Limits) -> None:
+    """Walk a v5/v7 .mat file's top-level elements and inflate each compressed one in 1 MiB
+    steps, counting, so a bomb is refused after at most its budget (CPU and memory bounded);
+    too many variables are refused on the way. v4 files hold no compression: nothing to do."""
+    import struct
+    import zlib
+
+    stored = max(1, path.stat().st_size)
+    with open(path, "rb") as fh:
+        head = fh.read(128)
+        if len(head) < 128 or not head.startswith(b"MATLAB 5.0") or head[126:128] not in (b"IM", b"MI"):
+            return
+        endian = "<" if head[126:128] == b"IM" else ">"
+        inflated, elements = 0, 0
+        while len(tag := fh.read(8)) == 8:
+            dtype, nbytes = struct.unpack(endian + "II", tag)
+            if dtype >> 16:  # small data element: its data sits in the tag's second word
+                continue
+            elements += 1
+            if elements > limits.columns:
+                limits.check_columns(elements, file=filename)
+            if dtype != MI_COMPRESSED:
+                inflated += nbytes
+                fh.seek(nbytes + (-nbytes % 8), 1)
+                continue
+            z, left = zlib.decompressobj(), nbytes
+            while left > 0 and not z.eof:
+                buf = fh.read(min(1 << 20, left))
+                if not buf:
+                    break
+                left -= len(buf)
+                while buf and not z.eof:
+                    try:
+                        out = z.decompress(buf, 1 << 20)
+                    except zlib.error:
+                        return  # scipy names the corruption
+                    inflated += len(out)
+                    limits.check_inflated(inflated, stored, file=filename, what="MATLAB file")
+                    buf = z.unconsumed_tail
+            fh.seek(left, 1)
+        limits.check_inflated(inflated, stored, file=filename, what="MATLAB file")
 
 
 _OPENERS = {"csv": _csv, "parquet": _parquet, "jsonl": _jsonl, "mat": _mat}

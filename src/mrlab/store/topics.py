@@ -82,12 +82,16 @@ def read_window(
         return TopicWindow(t_s[idx], {k: v[idx] for k, v in numeric.items()}, total, "stride")
     # one index set for all columns: the union of each column's picks, capped to max_points
     picks = []
-    per = max(2, max_points // max(1, len(floats)))
     from mrlab.store.decimate import lttb, minmax
 
     fn = minmax if method == "minmax" else lttb
+    # each decimator needs a few points per column (minmax 4, lttb 3); the union is capped below
+    per = max(4 if method == "minmax" else 3, max_points // max(1, len(floats)))
     for v in floats.values():
-        picks.append(_indices(fn, t_s, v, per))
+        if np.isnan(v).any():  # a recorded NaN (an uploaded MCAP may hold one): even strides, not peaks
+            picks.append(np.linspace(0, total - 1, min(per, total)).round().astype(np.int64))
+        else:
+            picks.append(_indices(fn, t_s, v, per))
     idx = np.unique(np.concatenate(picks))
     if idx.size > max_points:
         idx = idx[np.linspace(0, idx.size - 1, max_points).round().astype(np.int64)]

@@ -10,7 +10,7 @@ from pydantic import ValidationError
 
 from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
 from mrlab.api.models import IngestOut, JobOut, RunOut, RunPage, TopicData
-from mrlab.api.upload import receive_multipart
+from mrlab.api.upload import FormLimits, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
@@ -69,7 +69,7 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadToken) ->
     settings = services.settings
     form = await receive_multipart(request.headers.get("content-type"), request.stream(),
                                    tmp_factory=lambda: services.store.temp_path(".part"),
-                                   max_bytes=settings.max_upload_bytes)
+                                   max_bytes=settings.max_upload_bytes, limits=FormLimits.of(settings))
     try:
         if "file" not in form.files:
             raise BadUpload("multipart body has no 'file' part", field="file")
