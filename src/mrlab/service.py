@@ -17,7 +17,7 @@ from typing import Callable
 
 from sqlalchemy import select
 
-from mrlab.errors import MrlabError, NotFound
+from mrlab.errors import BadUpload, MrlabError, NotFound, bounded, clip
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import AcceptedUpload, IngestResult, Ingestor, upload_row
@@ -30,6 +30,7 @@ from mrlab.store.runfile import verdicts_sidecar
 from mrlab.validation import Validator
 
 log = logging.getLogger(__name__)
+INGEST_ATTEMPTS = 3  # starts of one durable ingest job; a job the service died in this often is refused
 
 
 class Services:
@@ -206,23 +207,29 @@ class Services:
             job.status = "running"
             job.updated_at = datetime.now(timezone.utc)
             params = json.loads(job.params_json)
+            params["attempts"] = params.get("attempts", 0) + 1  # counted before the work: a crash still counts
+            job.params_json = json.dumps(params)
         up = AcceptedUpload(self.store.local(upload.path), upload.filename, upload.content_type,
                             upload.sha256, upload.size_bytes, params["fmt"])
         prof = params.get("profile")
         profile = Profile(prof["name"], prof["columns"], frozenset(prof["ignore"])) if prof else None
         status, run_id, problem = "done", None, None
         try:
+            if params["attempts"] > INGEST_ATTEMPTS:  # no crash loop on every restart
+                raise BadUpload(f"the service stopped {INGEST_ATTEMPTS} times while ingesting this upload "
+                                "(killed or out of memory); it is refused for good", file=upload.filename)
             result = self.ingestor.ingest(up, RunMeta(**params["meta"]), profile=profile, recover=params["recover"])
             run_id = result.run_id
         except MrlabError as exc:
             status, problem = "failed", exc.problem()
         except Exception as exc:  # a job must end with a status, whatever happened
             log.exception("ingest job %s crashed", job_id)
-            status, problem = "failed", {"title": "Internal error", "status": 500, "detail": f"{type(exc).__name__}: {exc}"}
+            status, problem = "failed", {"title": "Internal error", "status": 500,
+                                         "detail": clip(f"{type(exc).__name__}: {exc}")}
         with self.catalog.session() as s:
             job = s.get(Job, job_id)
             job.status, job.run_id = status, run_id
-            job.problem_json = json.dumps(problem) if problem else None
+            job.problem_json = json.dumps(bounded(problem, 2000)) if problem else None
             job.updated_at = datetime.now(timezone.utc)
             if status == "failed" and run_id is None:
                 upload = s.get(Upload, job.upload_id)

@@ -37,7 +37,7 @@ class Settings(BaseSettings):
     max_json_depth: int = Field(default=LIMITS.json_depth, ge=1, le=1000,
                                 description="Deepest nesting of a JSON Lines record.")
     max_decompressed_bytes: int = Field(default=LIMITS.decompressed_bytes, ge=1024**2,
-                                        description="Most bytes a zip, .mat or Parquet row group inflates to.")
+                                        description="Most bytes a zip archive or a .mat file inflates to.")
     max_compression_ratio: float = Field(default=LIMITS.compression_ratio, ge=1, description=(
         f"Most inflated / stored bytes of a compressed upload, once it inflates past "
         f"{LIMITS.ratio_floor_bytes // 1024**2} MiB."))

@@ -13,9 +13,7 @@ from python_multipart.multipart import MultipartParseError, MultipartParser, par
 
 from mrlab.errors import BadUpload, PayloadTooLarge, UnsupportedMedia
 
-FILE_FIELDS = ("file", "profile")
-PART_HEADER_BYTES = 16 * 1024  # all headers of one part together
-PART_HEADERS = 16
+FILE_FIELDS = ("file", "profile")  # a part's headers are bounded by python-multipart (size and count)
 
 
 @dataclass(frozen=True)
@@ -68,32 +66,23 @@ async def receive_multipart(
         )
     form = ReceivedForm()
     state: dict = {"headers": {}, "hname": b"", "hval": b"", "name": None, "fh": None, "buf": None, "total": 0,
-                   "parts": 0, "hbytes": 0, "text": 0}
+                   "parts": 0, "text": 0}
 
     def on_part_begin() -> None:
-        state["headers"], state["hbytes"] = {}, 0
+        state["headers"] = {}
         state["parts"] += 1
         if state["parts"] > limits.fields:
             raise PayloadTooLarge(f"form has more than {limits.fields} parts (MRLAB_MAX_FORM_FIELDS)")
 
-    def _header_bytes(n: int) -> None:
-        state["hbytes"] += n
-        if state["hbytes"] > PART_HEADER_BYTES:
-            raise PayloadTooLarge(f"a form part's headers exceed {PART_HEADER_BYTES} bytes")
-
     def on_header_field(data: bytes, start: int, end: int) -> None:
-        _header_bytes(end - start)
         state["hname"] += data[start:end]
 
     def on_header_value(data: bytes, start: int, end: int) -> None:
-        _header_bytes(end - start)
         state["hval"] += data[start:end]
 
     def on_header_end() -> None:
         state["headers"][state["hname"].decode("latin-1").lower()] = bytes(state["hval"])  # raw: may be UTF-8
         state["hname"], state["hval"] = b"", b""
-        if len(state["headers"]) > PART_HEADERS:
-            raise PayloadTooLarge(f"a form part has more than {PART_HEADERS} headers")
 
     def on_headers_finished() -> None:
         disp, dparams = parse_options_header(state["headers"].get("content-disposition", b""))

@@ -44,6 +44,13 @@ class Limits:
             raise BadUpload(f"{what} inflates more than {self.compression_ratio:g} times its {stored} stored bytes "
                             "(MRLAB_MAX_COMPRESSION_RATIO): refused as a decompression bomb", file=file)
 
+    def check_ratio(self, inflated: int, stored: int, *, file: str, what: str = "content") -> None:
+        """The ratio bound alone, for content that streams (memory bounded by a block) but
+        whose CPU time grows with what it inflates to."""
+        if inflated > max(int(self.compression_ratio * stored), self.ratio_floor_bytes):
+            raise BadUpload(f"{what} inflates more than {self.compression_ratio:g} times its {stored} stored bytes "
+                            "(MRLAB_MAX_COMPRESSION_RATIO): refused as a decompression bomb", file=file)
+
     def check_columns(self, n: int, *, file: str) -> None:
         if n > self.columns:
             raise BadUpload(f"{n} columns, more than the {self.columns} allowed (MRLAB_MAX_COLUMNS)", file=file)

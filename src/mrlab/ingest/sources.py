@@ -288,10 +288,10 @@ def _parquet(path: Path, filename: str, limits: Limits) -> TabularSource:
         raise BadUpload(f"not a readable Parquet file: {exc}", file=filename) from None
     names = list(pf.schema_arrow.names)
     limits.check_columns(len(names), file=filename)
-    stored = max(1, path.stat().st_size)
-    for i in range(pf.metadata.num_row_groups):  # each row group is decoded whole: bound what it inflates to
-        limits.check_inflated(pf.metadata.row_group(i).total_byte_size, stored, file=filename,
-                              what=f"row group {i}")
+    # batches stream (memory bounded), but run-length or dictionary pages can stand for far
+    # more rows than their bytes: bound the decoded size (8 bytes a cell) by the ratio
+    decoded = pf.metadata.num_rows * max(1, len(names)) * 8
+    limits.check_ratio(decoded, max(1, path.stat().st_size), file=filename, what="Parquet data")
     for n in names:
         t = pf.schema_arrow.field(n).type
         if not (pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t) or pa.types.is_null(t)):
@@ -459,7 +459,7 @@ def check_mat(path: Path, filename: str, limits: Limits) -> None:
                 continue
             elements += 1
             if elements > limits.columns:
-                limits.check_columns(elements, file=filename)
+                raise BadUpload(f"more than {limits.columns} variables (MRLAB_MAX_COLUMNS)", file=filename)
             if dtype != MI_COMPRESSED:
                 inflated += nbytes
                 fh.seek(nbytes + (-nbytes % 8), 1)
