@@ -345,8 +345,9 @@ def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: 
     k1 = by_source[res.sources[0]]
     im1 = first.images[k1]
     geometry = repeat = None
+    known = dict(res.phantoms)
     try:
-        p1 = find_acr_phantom(im1.pixels, spacing_mm)
+        p1 = known.get(im1.source) or find_acr_phantom(im1.pixels, spacing_mm)
         ph = Phantom(float(p1.centre_y_px), float(p1.centre_x_px), "circle", p1.mask, math.nan,
                      how="hazen ACR centre", hazen_centre=(p1.centre_y_px, p1.centre_x_px))
         geometry = measure_geometry(im1.pixels, ph, first.protocol.pixel_spacing_m, im1.orientation_cosines)

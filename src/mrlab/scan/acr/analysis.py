@@ -65,6 +65,7 @@ class AcrAnalysis:
     uniformity_source: str
     ghosting: Ghosting | None
     notes: tuple[str, ...] = ()
+    phantoms: tuple[tuple[str, AcrPhantom], ...] = ()  # (source, phantom) of the slices measured
 
 
 def acr_refusal(images: Sequence) -> str:
@@ -160,7 +161,7 @@ def analyse_acr(images: Sequence, second: Sequence | None = None) -> AcrAnalysis
         except ValueError as exc:
             notes.append(f"ghosting not measured: {exc}")
     return AcrAnalysis(tuple(im.source for im in ims), rev, geometry, snr, uniformity, im7.source, ghosting,
-                       tuple(notes))
+                       tuple(notes), tuple((ims[k].source, p) for k, p in sorted(phantoms.items())))
 
 
 def _slice7(second: Sequence, dx_mm: float, notes: list[str]):

@@ -67,7 +67,9 @@ def convex_hull_mask(mask: np.ndarray, tol: float = 1e-10) -> np.ndarray:
     pts = np.concatenate([np.c_[rows_any, first_c], np.c_[rows_any, last_c],
                           np.c_[first_r, cols_any], np.c_[last_r, cols_any]]).astype(np.float64)
     offsets = np.array([[-0.5, 0], [0.5, 0], [0, -0.5], [0, 0.5]])
-    pts = np.unique((pts[:, None, :] + offsets[None]).reshape(-1, 2), axis=0)
+    pts = (pts[:, None, :] + offsets[None]).reshape(-1, 2)
+    key = (2 * pts[:, 0]).astype(np.int64) * (4 * m.shape[1] + 8) + (2 * pts[:, 1]).astype(np.int64)
+    pts = pts[np.unique(key, return_index=True)[1]]  # repeated points can upset Qhull
     try:
         hull = ConvexHull(pts)
     except QhullError:  # a line of pixels: the mask itself
@@ -137,13 +139,12 @@ def find_acr_phantom(image: np.ndarray, pixel_spacing_mm: tuple[float, float],
 
     dx, dy = (float(v) for v in pixel_spacing_mm)
     mask = acr_mask(image, mag_threshold)
-    edge = mask & ~ndimage.binary_erosion(mask, structure=_FOUR, border_value=0)
-    r0, c0, rad = fit_circle(np.argwhere(edge))
     notes = []
     if HAVE_CV2:
-        cx, cy, rad_h = acr_centre(image, dx, dy)
-        rad = rad_h
+        cx, cy, rad = acr_centre(image, dx, dy)
     else:
+        edge = mask & ~ndimage.binary_erosion(mask, structure=_FOUR, border_value=0)
+        r0, c0, rad = fit_circle(np.argwhere(edge))
         cx, cy = int(np.round(c0)), int(np.round(r0))
         notes.append(NO_CV2_NOTE)
     img = np.asarray(image, dtype=np.float64)
