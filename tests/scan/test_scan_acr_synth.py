@@ -119,3 +119,17 @@ def test_without_opencv_the_numpy_centre_is_used_and_said(monkeypatch):
     assert any("OpenCV" in n for n in a.notes)
     assert [v * 1e3 for v in a.geometry.slice1.values_m()] == pytest.approx([190.0, 190.0], abs=SPACING_MM)
     assert np.isfinite(a.uniformity.piu_pct)
+
+
+def test_agreement_document_rescale_section():
+    """docs/accuracy-mr.md's generator: the stored-value SNR of a rescaled pair is unmoved."""
+    from pathlib import Path
+
+    from mrlab.scan.agreement import rescale_rows, table
+
+    data = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+    if not (data / "mr_snr" / "Siemens").is_dir():
+        pytest.skip("../shared/data/mr_snr absent")
+    rows = rescale_rows(data)
+    assert [r[1] == r[2] for r in rows] == [True] * 3 and all(r[3] != r[2] for r in rows)
+    assert table(["a"], [["1"]]) == ["| a |", "|---|", "| 1 |"]
