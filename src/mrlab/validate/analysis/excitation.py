@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import fft as sp_fft
 from scipy import ndimage
 
 from mrlab.validate.analysis.timebase import _as_1d
@@ -59,8 +60,9 @@ def excitation(x: np.ndarray, rate_hz: float, *, fraction: float = 0.95, still_w
     n = v.size
     u = np.arange(n) - (n - 1) / 2
     d = v - v.mean() - u * (u @ v) / (u @ u)
-    p = np.abs(np.fft.rfft(d)) ** 2
-    f = np.fft.rfftfreq(n, 1 / rate_hz)
+    nf = sp_fft.next_fast_len(n, real=True)  # zero-padded to a fast length: same energy split
+    p = np.abs(sp_fft.rfft(d, nf)) ** 2
+    f = np.fft.rfftfreq(nf, 1 / rate_hz)
     p[0] = 0.0
     tot = p.sum()
     rng = float(np.ptp(v))

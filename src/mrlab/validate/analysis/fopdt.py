@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 from scipy import signal as sps
 
 from mrlab.validate.analysis.timebase import _as_1d
@@ -72,11 +71,16 @@ def delayed(v: np.ndarray, delay_samples: np.ndarray | float) -> np.ndarray:
     dd = np.atleast_1d(np.asarray(delay_samples, dtype=np.float64))
     k = np.floor(dd).astype(np.int64) - 1
     taps = _lagrange(dd - k)
-    n = np.arange(v.size)
-    out = np.zeros((dd.size, v.size))
-    for j in range(4):
-        idx = np.clip(n[None, :] - k[:, None] - j, 0, v.size - 1)
-        out += taps[:, j : j + 1] * v[idx]
+    n = v.size
+    pad = int(np.abs(k).max()) + 4
+    vp = np.concatenate([np.full(pad, v[0]), v, np.full(pad, v[-1])])
+    out = np.empty((dd.size, n))
+    for r in range(dd.size):
+        a = pad - int(k[r])
+        row = taps[r, 0] * vp[a : a + n]
+        for j in range(1, 4):
+            row += taps[r, j] * vp[a - j : a - j + n]
+        out[r] = row
     return out if np.ndim(delay_samples) else out[0]
 
 
@@ -106,13 +110,15 @@ class _Problem:
         tr = np.exp(-2 * np.pi * p * self.t)
         n = self.t.size
         # normal equations of [u, 1, tr] per row
-        su, sut, suu = u.sum(1), u @ tr, np.einsum("ij,ij->i", u, u)
-        st, stt = tr.sum(), tr @ tr
+        # einsum, not @: BLAS matrix-vector products thread badly on a shared machine
+        su, sut, suu = u.sum(1), np.einsum("ij,j->i", u, tr), np.einsum("ij,ij->i", u, u)
+        st, stt = tr.sum(), float(np.einsum("i,i->", tr, tr))
         g = np.empty((u.shape[0], 3, 3))
         g[:, 0, 0], g[:, 0, 1], g[:, 0, 2] = suu, su, sut
         g[:, 1, 0], g[:, 1, 1], g[:, 1, 2] = su, n, st
         g[:, 2, 0], g[:, 2, 1], g[:, 2, 2] = sut, st, stt
-        rhs = np.stack([u @ self.y, np.full(u.shape[0], self.y.sum()), np.full(u.shape[0], tr @ self.y)], axis=1)
+        ty = float(np.einsum("i,i->", tr, self.y))
+        rhs = np.stack([np.einsum("ij,j->i", u, self.y), np.full(u.shape[0], self.y.sum()), np.full(u.shape[0], ty)], axis=1)
         g += np.eye(3) * 1e-12 * np.trace(g, axis1=1, axis2=2)[:, None, None]
         c = np.linalg.solve(g, rhs[..., None])[..., 0]
         fit = c[:, :1] * u + c[:, 1:2] + c[:, 2:3] * tr
@@ -137,6 +143,37 @@ class _Problem:
         return np.column_stack(cols)
 
 
+def _levenberg_marquardt(prob: "_Problem", th: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+                         max_iter: int = 40) -> np.ndarray:
+    """Minimise |prob.resid(th)|^2 over the 2 parameters within [lo, hi]: damped
+    Gauss-Newton with forward-difference Jacobians (3 residual evaluations a step)."""
+    h = np.array([1e-4, 0.01 / prob.fs])
+    r = prob.resid(th)
+    cost = float(np.einsum("i,i->", r, r))
+    lam = 1e-3
+    for _ in range(max_iter):
+        jac = np.column_stack([(prob.resid(th + np.eye(2)[i] * h[i]) - r) / h[i] for i in range(2)])
+        a = np.einsum("ni,nj->ij", jac, jac)
+        g = np.einsum("ni,n->i", jac, r)
+        improved = False
+        while lam < 1e8:
+            step = np.linalg.solve(a + lam * np.diag(np.diag(a) + 1e-30), -g)
+            cand = np.clip(th + step, lo, hi)
+            rc = prob.resid(cand)
+            cc = float(np.einsum("i,i->", rc, rc))
+            if cc < cost:
+                improved = True
+                break
+            lam *= 4.0
+        if not improved:
+            break
+        done = cost - cc <= 1e-7 * cost or np.all(np.abs(cand - th) <= np.array([1e-4, 1e-5]))
+        th, r, cost, lam = cand, rc, cc, max(lam / 3.0, 1e-9)
+        if done:
+            break
+    return th
+
+
 def _sandwich_se(jac: np.ndarray, r: np.ndarray, block: int) -> np.ndarray:
     """Standard errors of the parameters robust to correlated residuals (model mismatch,
     coloured noise): (J'J)^-1 M (J'J)^-1 with M summed over blocks of `block` samples of
@@ -146,7 +183,7 @@ def _sandwich_se(jac: np.ndarray, r: np.ndarray, block: int) -> np.ndarray:
     g = jr.reshape(nb, block, -1).sum(axis=1)
     meat = g.T @ g
     try:
-        bread = np.linalg.inv(jac.T @ jac)
+        bread = np.linalg.inv(np.einsum("ni,nj->ij", jac, jac))
     except np.linalg.LinAlgError:
         return np.full(jac.shape[1], math.inf)
     return np.sqrt(np.clip(np.diag(bread @ meat @ bread), 0, None))
@@ -197,13 +234,18 @@ def fit_fopdt_time(
     lo = np.array([math.log(p_lo), d_lo])
     hi = np.array([math.log(p_hi), d_hi])
     th0 = np.clip([best[1], best[2]], lo + 1e-9, hi - 1e-9)
-    sol = optimize.least_squares(prob.resid, th0, jac=prob.jac, bounds=(lo, hi), x_scale=np.array([0.3, step]),
-                                 method="trf")
-    ln_p, dl = (float(v) for v in sol.x)
+    # long records: converge on a copy of at most ~6000 samples (>= 10 x the band's top),
+    # then polish at the full fit rate
+    q3 = min(max(1, math.ceil(prob.x.size / 6000)), max(1, int(fs // (10 * f_hi_hz))))
+    if q3 > 1:
+        mid = _Problem(block_mean(prob.x, q3), block_mean(prob.y, q3), fs / q3)
+        th0 = _levenberg_marquardt(mid, th0, lo, hi, max_iter=20)
+    th = _levenberg_marquardt(prob, th0, lo, hi, max_iter=40 if q3 == 1 else 5)
+    ln_p, dl = (float(v) for v in th)
     c, r = prob.solve(ln_p, dl)
     n = r.size
-    rss = float(r @ r)
-    se = _sandwich_se(sol.jac, r, max(8, int(math.ceil(fs / f_lo_hz))))
+    rss = float(np.einsum("i,i->", r, r))
+    se = _sandwich_se(prob.jac(th), r, max(8, int(math.ceil(fs / f_lo_hz))))
     bound = tuple(name for name, v, a, b, tol in (("pole", ln_p, lo[0], hi[0], 0.01), ("delay", dl, lo[1], hi[1], 1e-3))
                   if v - a < tol or b - v < tol)
     var_y = float(np.var(prob.y)) * n / prob.scale**2

@@ -19,7 +19,7 @@ import numpy as np
 
 from mrlab.validate.analysis import align, transfer_function, uniform_rate_hz
 from mrlab.validate.analysis.excitation import active_span, excitation
-from mrlab.validate.analysis.fopdt import TimeFit, fit_fopdt_time
+from mrlab.validate.analysis.fopdt import TimeFit, block_mean, fit_fopdt_time
 from mrlab.validate.checks.base import CheckDef, Context, pick_axis
 
 # Gate defaults; a spec group may override any of them by a parameter of the same name.
@@ -90,13 +90,18 @@ def frequency_response(
     i0, i1 = active_span(x, fs)
     t, x, y = t[i0:i1], x[i0:i1], y[i0:i1]
     win = (float(t[0]), float(t[-1]))
-    exc, why = input_gates(ctx, x, fs, what)
+    # block means (one linear filter on both signals: their relation is unchanged) to
+    # ~250 Hz for the input's spectrum, then to ~50 x its band's top for coherence and fit
+    q0 = max(1, int(fs // 250))
+    exc, why = input_gates(ctx, block_mean(x, q0), fs / q0, what)
     det: dict = {"protocol_band_hz": [float(v) for v in ctx.param(band_key)],
                  "excited_band_hz": [exc.f_lo_hz, exc.f_hi_hz], "input_still_fraction": exc.still_fraction,
                  "input_range": exc.range, "input_noise_sigma": exc.noise_sigma, "active_span_s": list(win)}
     if why:
         ctx.inconclusive_all(why, win, names=NAMES)
         return det
+    q = max(1, int(fs // (50 * exc.f_hi_hz)))
+    x, y, fs = block_mean(x, q), block_mean(y, q), fs / q
     seg = float(ctx.param("segment_s"))
     if t[-1] - t[0] < 2 * seg:
         ctx.inconclusive_all(f"run lasts {t[-1] - t[0]:.3g} s; the {seg:g} s Welch segments of the coherence need "
