@@ -139,11 +139,30 @@ def test_scan_analysis_reports_the_acr_figures(ref):
 
 
 @pytest.mark.parametrize("name", LOCALISERS)
-def test_sagittal_localisers_are_refused_with_the_reason(name):
+def test_sagittal_localisers_refused_by_the_axial_tasks_and_measured_by_the_sagittal_one(name, ref):
+    """hazen's axial tasks do not apply to a localiser (refused, with the reason); its
+    sagittal task measures the superior-inferior length: so does mrlab, and no SNR."""
     [s] = group_series(load_dicom(DATA / name))
     why = acr_refusal(s.images)
     assert "sagittal localiser" in why and "axial" in why
     with pytest.raises(ValueError, match="sagittal localiser"):
         analyse_acr(s.images)
-    with pytest.raises(BadUpload, match="sagittal localiser"):
-        analyse_scan([s], "baseline", acr=True)
+    a = analyse_scan([s], "baseline", acr=True)
+    r = ref[name]
+    assert a.acr.sagittal.length_m * 1e3 == pytest.approx(r["hazen_2_0_0_cli"]["sagittal_length_mm"], abs=0.006)
+    assert a.acr.sagittal.length_m * 1e3 == pytest.approx(r["expected_from_hazen_tests"]["sagittal_length_mm"],
+                                                          abs=0.5)  # hazen's test: places=0
+    assert a.snr == {} and any("not an SNR acquisition" in n for n in a.notes)
+    j = scan_report(a).as_json()
+    assert j["acr"]["sagittal"]["nominal_length_mm"] == 148.0 and j["acr"]["geometric_accuracy"] is None
+    assert j["summary"]["snr"] is None and j["checks_snr_method"] == ""
+    assert j["geometry"]["hazen_lengths_mm"]["SI"] == pytest.approx(a.acr.sagittal.length_m * 1e3, abs=1.0)
+
+
+def test_a_sagittal_image_that_is_no_acr_localiser_is_refused_when_asked():
+    from tests.scan.scan_synth import ellipse_coverage, magnitude_image, series
+    import numpy as np
+
+    img = magnitude_image(ellipse_coverage(256, (128, 128), (60, 60)), 1000, 10, np.random.default_rng(0))
+    with pytest.raises(BadUpload, match="localiser not measured"):
+        analyse_scan([series(img, "s1")], "baseline", acr=True)

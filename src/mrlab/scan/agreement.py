@@ -80,6 +80,23 @@ def acr_rows(data: Path) -> list[list[str]]:
     return rows
 
 
+def localiser_rows(data: Path) -> list[list[str]]:
+    """hazen's sagittal localiser length vs mrlab's."""
+    from mrlab.scan import load_dicom
+    from mrlab.scan.acr.analysis import analyse_localiser
+
+    root = data / "mr_acr"
+    ref = json.loads((root / "hazen_acr_results.json").read_text())["folders"]
+    rows = []
+    for name in ACR_LOCALISERS:
+        [im] = load_dicom(root / name)
+        ours = analyse_localiser(im).sagittal.length_m * 1e3
+        h = ref[name]["hazen_2_0_0_cli"]["sagittal_length_mm"]
+        rows.append([name, f"{h:.2f}", f"{ref[name]['expected_from_hazen_tests']['sagittal_length_mm']:.2f}",
+                     f"{ours:.2f}", f"{ours - h:+.3f}"])
+    return rows
+
+
 def without_opencv(fn: Callable[[], list[list[str]]]) -> list[list[str]]:
     """`fn` with hazen_centre.HAVE_CV2 forced off (the numpy centre estimates)."""
     import mrlab.scan.hazen_centre as hc
@@ -167,13 +184,18 @@ def render(data: Path) -> str:
     lines += table(snr_h, snr_rows(data))
     lines += ["", "### ACR series (hazen's four axial tasks; pp = percentage points)", ""]
     lines += table(acr_h, acr_rows(data))
-    lines += ["", "The sagittal localisers (" + ", ".join(ACR_LOCALISERS) + ") are refused with the reason: hazen's axial",
-              "tasks need the 11-slice axial series and hazen measures localisers with a separate task.", "",
+    lines += ["", "The sagittal localisers are refused by the axial tasks (they need the 11-slice axial series), with",
+              "that reason, and measured as hazen's separate sagittal task measures them:", ""]
+    lines += table(["localiser", "hazen 2.0.0 (mm)", "hazen's test (mm, +-0.5)", "mrlab (mm)", "difference (mm)"],
+                   localiser_rows(data))
+    lines += ["",
               "### Without OpenCV (numpy centre estimates)", "",
               "hazen's phantom centres come from OpenCV (shape detection, Hough circles); without it mrlab estimates",
               "them with numpy and says so in its notes. The same comparisons then:", ""]
     lines += table(snr_h, without_opencv(lambda: snr_rows(data)))
     lines += [""] + table(acr_h, without_opencv(lambda: acr_rows(data)))
+    lines += ["", "The sagittal localiser length needs OpenCV (hazen's rectangle detection); without it the localiser",
+              "is refused with that reason."]
     lines += ["", "### Known truth: generated ACR series", "",
               "Eleven 256x256 slices of a disc (diameters 186-194 mm, offsets up to 12 px), Rician noise, a 4 % signal",
               "gradient and a 3 % ghost above and below the phantom on slice 7 (`mrlab.scan.acr.synth`). Error =",

@@ -290,6 +290,15 @@ def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str
     from mrlab.scan.acr.analysis import acr_refusal, analyse_acr, looks_like_acr
 
     why = acr_refusal(first.images)
+    if why and len(first.images) == 1 and first.protocol.orientation == "sagittal":
+        from mrlab.scan.acr.analysis import analyse_localiser
+
+        try:
+            return analyse_localiser(first.images[0])
+        except (ValueError, RuntimeError) as exc:
+            if required:
+                raise BadUpload(f"ACR sagittal localiser not measured: {exc}", file=first.sources[0]) from exc
+            return None
     if why:
         if required:
             raise BadUpload(f"not an axial ACR series: {why}", file=first.sources[0])
@@ -315,6 +324,8 @@ def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: 
     from mrlab.scan.acr.mask import find_acr_phantom
     from mrlab.scan.phantom import hazen_rois
 
+    if res.sagittal is not None:
+        return _localiser_scan_analysis(configuration, first, res, notes)
     by_source = {im.source: k for k, im in enumerate(first.images)}
     k7 = by_source[res.sources[SLICE_SNR]]
     im7 = first.images[k7]
@@ -364,3 +375,22 @@ def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: 
                                                 math.nan, how="not found")
     return ScanAnalysis(configuration, (pair[0], pair[1]) if pair else (first,), first.protocol, k7, phantom,
                         results, geometry, tuple(notes), repeat, tuple(images), tuple(pairs), res)
+
+
+def _localiser_scan_analysis(configuration: str, first: ScanSeries, res, notes: list[str]) -> ScanAnalysis:
+    """An ACR sagittal localiser: no SNR (a localiser is not an SNR scan), hazen's
+    superior-inferior length in `acr.sagittal`, M3 geometry through its rectangle centre."""
+    im = first.images[0]
+    cx, cy = res.sagittal.centre_xy_px
+    notes.extend(res.notes)
+    notes.append("SNR not computed: a localiser is not an SNR acquisition")
+    from mrlab.scan.acr.mask import acr_mask
+
+    ph = Phantom(float(cy), float(cx), "rectangle", acr_mask(im.pixels), math.nan, how="hazen localiser centre",
+                 hazen_centre=(cy, cx))
+    try:
+        geometry = measure_geometry(im.pixels, ph, first.protocol.pixel_spacing_m, im.orientation_cosines)
+    except ValueError as exc:
+        geometry = None
+        notes.append(f"geometry not measured: {exc}")
+    return ScanAnalysis(configuration, (first,), first.protocol, 0, ph, {}, geometry, tuple(notes), None, (), (), res)

@@ -10,7 +10,7 @@ pct as hazen reports them, SNR unit 1):
     series_uid, configuration
     pixel_values: "stored"            the values every figure below and the M checks use
     pixel_values_reason: str          why (hazen measures stored values; the intercept)
-    checks_snr_method: str            the SNR method M2 compares ("subtraction" if a pair)
+    checks_snr_method: str            the SNR method M2 compares ("subtraction" if a pair; "" if none)
     summary: {ScanSummary fields}     the proto fields, NaN as None
     images: [IMAGE]                   each analysed image (both of a pair)
     pairs: [PAIR]                     each subtraction pair
@@ -45,6 +45,8 @@ pct as hazen reports them, SNR unit 1):
                  max_y_px, large_radius_px, small_radius_px} | None,
              ghosting: {source, psg_pct, central_mean, top_mean, bottom_mean, left_mean,
                  right_mean} | None,
+             sagittal: {source, length_mm, nominal_length_mm: 148, column_px, centre_x_px,
+                 centre_y_px} | None    (a sagittal localiser: hazen's S-I length; the rest None)
              notes: [str]}
 
 `raw_image_fields` gives foxglove.RawImage-ready fields for an image.
@@ -92,14 +94,15 @@ def summarise(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None, meth
               m3_axes: Mapping[str, str] = DEFAULT_M3_AXES) -> ScanSummary:
     """The summary of one configuration; changes vs `baseline` are NaN when there is none
     (or for the baseline itself) or when an axis is not in the image plane."""
-    method = method or next(m for m in ("subtraction", "smoothed_subtraction", "single_image") if m in analysis.snr)
-    if method not in analysis.snr:
+    if method is None:
+        method = next((m for m in ("subtraction", "smoothed_subtraction", "single_image") if m in analysis.snr), "")
+    if method and method not in analysis.snr:
         raise ValueError(f"method {method!r} was not computed for {analysis.configuration}: {sorted(analysis.snr)}")
-    r = analysis.snr[method]
+    r = analysis.snr.get(method)
     change = math.nan
     dist: dict[str, float] = {}
     if baseline is not None and baseline is not analysis:
-        if method in baseline.snr:
+        if r is not None and method in baseline.snr:
             change, _ = snr_change_pct(baseline.snr[method], r)
         if baseline.geometry is not None and analysis.geometry is not None:
             try:
@@ -111,7 +114,7 @@ def summarise(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None, meth
         else math.sqrt(p.pixel_spacing_m[0] * p.pixel_spacing_m[1])
     return ScanSummary(
         series_uid=analysis.series[0].series_uid, configuration=analysis.configuration, method=method,
-        snr=r.snr, snr_normalised=r.snr_normalised, snr_change_pct=change,
+        snr=r.snr if r else math.nan, snr_normalised=r.snr_normalised if r else math.nan, snr_change_pct=change,
         distortion_sagittal_pct=dist.get(m3_axes["sagittal"], math.nan),
         distortion_axial_pct=dist.get(m3_axes["axial"], math.nan),
         tr_s=p.tr_s, te_s=p.te_s, flip_rad=p.flip_rad, pixel_spacing_m=spacing,
@@ -285,9 +288,16 @@ def acr_json(acr: Any) -> dict[str, Any] | None:
         h = acr.ghosting
         gh = dict(source=acr.uniformity_source, psg_pct=h.psg_pct, central_mean=h.central_mean,
                   top_mean=h.top_mean, bottom_mean=h.bottom_mean, left_mean=h.left_mean, right_mean=h.right_mean)
+    sag = None
+    if acr.sagittal is not None:
+        from mrlab.scan.acr.sagittal import NOMINAL_LENGTH_MM
+
+        g = acr.sagittal
+        sag = dict(source=acr.sources[0], length_mm=g.length_m * 1e3, nominal_length_mm=NOMINAL_LENGTH_MM,
+                   column_px=g.column_px, centre_x_px=g.centre_xy_px[0], centre_y_px=g.centre_xy_px[1])
     return dict(slice_sources=list(acr.sources), reversed_order=acr.reversed_order,
                 nominal_diameter_mm=NOMINAL_DIAMETER_MM, geometric_accuracy=geo, snr=snr, uniformity=uni,
-                ghosting=gh, notes=list(acr.notes))
+                ghosting=gh, sagittal=sag, notes=list(acr.notes))
 
 
 def scan_report(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,

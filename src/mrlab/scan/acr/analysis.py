@@ -16,6 +16,7 @@ from typing import Sequence
 from mrlab.scan.acr.geometry import DistortionMetrics, SliceLengths, distortion_metrics, slice_lengths
 from mrlab.scan.acr.ghosting import Ghosting, signal_ghosting
 from mrlab.scan.acr.mask import AcrPhantom, find_acr_phantom
+from mrlab.scan.acr.sagittal import SagittalLength
 from mrlab.scan.acr.uniformity import Uniformity, integral_uniformity
 from mrlab.scan.phantom import hazen_rois
 from mrlab.scan.quality import PairQuality, protocol_factor
@@ -66,6 +67,26 @@ class AcrAnalysis:
     ghosting: Ghosting | None
     notes: tuple[str, ...] = ()
     phantoms: tuple[tuple[str, AcrPhantom], ...] = ()  # (source, phantom) of the slices measured
+    sagittal: SagittalLength | None = None  # a sagittal localiser's superior-inferior length
+
+
+def analyse_localiser(image) -> AcrAnalysis:
+    """hazen's sagittal localiser task on one sagittal `ScanImage` (ValueError if it
+    cannot be measured or does not look like the ACR phantom's 148 mm)."""
+    from mrlab.scan.acr.sagittal import NOMINAL_LENGTH_MM, sagittal_length
+
+    if image.protocol.orientation != "sagittal":
+        raise ValueError(f"a sagittal localiser is needed, got a {image.protocol.orientation} image")
+    spacing_mm = tuple(v * 1e3 for v in image.protocol.pixel_spacing_m)
+    if not all(math.isfinite(v) and v > 0 for v in spacing_mm):
+        raise ValueError("the localiser has no pixel spacing")
+    length = sagittal_length(image.pixels, spacing_mm)
+    if abs(length.length_m * 1e3 - NOMINAL_LENGTH_MM) > 0.1 * NOMINAL_LENGTH_MM:
+        raise ValueError(f"length {length.length_m * 1e3:.1f} mm is more than 10 % from the ACR phantom's "
+                         f"{NOMINAL_LENGTH_MM:g} mm")
+    note = ("sagittal localiser: hazen's sagittal length task; geometric accuracy on slices 1 and 5, SNR, "
+            "uniformity and ghosting need the axial 11-slice series")
+    return AcrAnalysis((image.source,), False, None, None, None, image.source, None, (note,), (), length)
 
 
 def acr_refusal(images: Sequence) -> str:
