@@ -1,12 +1,16 @@
 #!/usr/bin/env python3
-"""Load test (issue 10): concurrent uploads of 10 MB logs while readers query, against a
-real service process on loopback. Bounded: a fixed number of requests, a time limit.
+"""Load test (issues 10, 17): concurrent uploads of 10 MB logs while readers query, against
+a real `mrlab serve` on loopback. Bounded: a fixed number of requests, a time limit.
 
 Checks that no run is lost or duplicated (every upload answers 201/202, the catalog
 holds exactly one run per distinct file, each with all its samples; re-uploads give the
-same run) and prints latency percentiles for uploads and reads, plus the server's RSS.
+same run) and prints latency percentiles for uploads and reads. The baseline, measured in
+the same run: topic-window reads on the idle server (one run stored, nothing uploading);
+the figure: the same reads during the uploads, p50/p99 and the ratio of p99s. Uploads
+come from one token per rig (as in the lab), so the per-token limits admit them; a 429 is
+retried after its Retry-After and counted. Server RSS: fresh, peak, and idle after.
 
-    .venv/bin/python benchmarks/load_uploads.py [--uploads 20] [--mb 10] [--readers 4]
+    .venv/bin/python benchmarks/load_uploads.py [--uploads 20] [--mb 10] [--readers 4] [--rigs 5]
 """
 
 from __future__ import annotations
@@ -60,6 +64,9 @@ def main() -> int:
     ap.add_argument("--mb", type=float, default=10.0)
     ap.add_argument("--readers", type=int, default=4)
     ap.add_argument("--timeout-s", type=float, default=600.0)
+    ap.add_argument("--rigs", type=int, default=5, help="upload tokens the uploads are spread over")
+    ap.add_argument("--idle-s", type=float, default=8.0, help="seconds of idle topic-window reads (baseline)")
+    ap.add_argument("--workers", type=int, default=None, help="MRLAB_INGEST_WORKERS for the server")
     a = ap.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="mrlab-load-"))
@@ -70,6 +77,10 @@ def main() -> int:
         files.append((p, make_csv(p, a.mb, i)))
     port = free_port()
     env = {**os.environ, "MRLAB_DATA_DIR": str(data), "MRLAB_PORT": str(port), "MRLAB_AUTO_VALIDATE": "false"}
+    if a.workers:
+        env["MRLAB_INGEST_WORKERS"] = str(a.workers)
+    seed_path = work / "seed.csv"
+    make_csv(seed_path, 2.0, 999)
     server = subprocess.Popen([sys.executable, "-m", "mrlab.cli.main", "serve"], env=env, cwd=ROOT,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     base = f"http://127.0.0.1:{port}"
@@ -82,17 +93,45 @@ def main() -> int:
                 time.sleep(0.25)
         token = (data / "admin-token").read_text().strip()
         h = {"Authorization": f"Bearer {token}"}
-        up_lat, read_lat, errors = [], [], []
+        rig_h = []
+        for k in range(a.rigs):
+            t = httpx.post(f"{base}/api/v1/tokens", headers=h, json={"name": f"rig-{k}", "scopes": ["read", "upload"]})
+            rig_h.append({"Authorization": f"Bearer {t.json()['token']}"})
+        up_lat, read_lat, win_lat, errors, retried = [], [], [], [], [0]
         stop = threading.Event()
         peak_rss = [0]
         proc = psutil.Process(server.pid)
+        rss_fresh = proc.memory_info().rss
+        with open(seed_path, "rb") as fh:
+            seed = httpx.post(f"{base}/api/v1/runs", headers=h, data={"rig": "seed"},
+                              files={"file": ("seed.csv", fh, "text/csv")}, timeout=a.timeout_s).json()["run"]["id"]
+
+        def window(c: httpx.Client, rid: str, into: list) -> None:
+            t0 = time.perf_counter()
+            w = c.get(f"{base}/api/v1/runs/{rid}/topics/slave/actuators",
+                      params={"start": 10, "end": 11, "max_points": 500})
+            into.append(time.perf_counter() - t0)
+            if w.status_code != 200:
+                errors.append(f"window: {w.status_code} {w.text[:200]}")
+
+        idle_lat: list[float] = []
+        with httpx.Client(headers=h, timeout=30) as c:
+            t_end = time.perf_counter() + a.idle_s
+            while time.perf_counter() < t_end:
+                window(c, seed, idle_lat)
+                time.sleep(0.02)
 
         def upload(i: int) -> dict:
             path, rows = files[i % len(files)]
             t0 = time.perf_counter()
-            with open(path, "rb") as fh:
-                r = httpx.post(f"{base}/api/v1/runs", headers=h, data={"rig": f"rig-{i % 4}"},
-                               files={"file": (path.name, fh, "text/csv")}, timeout=a.timeout_s)
+            while True:
+                with open(path, "rb") as fh:
+                    r = httpx.post(f"{base}/api/v1/runs", headers=rig_h[i % len(rig_h)], data={"rig": f"rig-{i % 4}"},
+                                   files={"file": (path.name, fh, "text/csv")}, timeout=a.timeout_s)
+                if r.status_code != 429:
+                    break
+                retried[0] += 1
+                time.sleep(float(r.headers.get("Retry-After", "1")))
             up_lat.append(time.perf_counter() - t0)
             if r.status_code not in (200, 201, 202):
                 errors.append(f"upload {i}: {r.status_code} {r.text[:200]}")
@@ -110,13 +149,8 @@ def main() -> int:
                         continue
                     items = r.json()["items"]
                     if items:
-                        rid = items[len(read_lat) % len(items)]["id"]
-                        t0 = time.perf_counter()
-                        w = c.get(f"{base}/api/v1/runs/{rid}/topics/slave/actuators",
-                                  params={"start": 10, "end": 11, "max_points": 500})
-                        read_lat.append(time.perf_counter() - t0)
-                        if w.status_code != 200:
-                            errors.append(f"window: {w.status_code} {w.text[:200]}")
+                        window(c, items[len(read_lat) % len(items)]["id"], win_lat)
+                    time.sleep(0.02)
 
         def watch_rss() -> None:
             while not stop.is_set():
@@ -138,7 +172,11 @@ def main() -> int:
         for t in threads:
             t.join()
 
+        time.sleep(5.0)  # idle: what the server keeps once the uploads are done
+        rss_idle = proc.memory_info().rss
         runs = httpx.get(f"{base}/api/v1/runs", headers=h, params={"limit": 500}).json()
+        runs["items"] = [r for r in runs["items"] if r["id"] != seed]
+        runs["total"] -= 1
         ids = [r["id"] for r in runs["items"]]
         counts = {r["id"]: min(c["message_count"] for c in r["channels"]) for r in runs["items"]}
         expected = {res["run"]["id"]: files[i][1] for i, res in enumerate(results) if res.get("run")}
@@ -151,10 +189,15 @@ def main() -> int:
         print(f"{a.uploads} concurrent uploads of {a.mb:.0f} MB ({mb_total:.0f} MB) with {a.readers} readers: "
               f"{wall:.1f} s wall, {mb_total / wall:.1f} MB/s")
         print(f"upload latency ms  p50 {pct(up_lat, 50):8.0f}  p90 {pct(up_lat, 90):8.0f}  p99 {pct(up_lat, 99):8.0f}  max {max(up_lat) * 1e3:8.0f}")
-        print(f"read latency ms    p50 {pct(read_lat, 50):8.1f}  p90 {pct(read_lat, 90):8.1f}  p99 {pct(read_lat, 99):8.1f}  "
+        print(f"list latency ms    p50 {pct(read_lat, 50):8.1f}  p90 {pct(read_lat, 90):8.1f}  p99 {pct(read_lat, 99):8.1f}  "
               f"max {max(read_lat) * 1e3 if read_lat else float('nan'):8.1f}  ({len(read_lat)} reads)")
+        print(f"topic window ms    idle p50 {pct(idle_lat, 50):7.1f}  p99 {pct(idle_lat, 99):7.1f}  ({len(idle_lat)} reads, baseline)")
+        print(f"topic window ms    load p50 {pct(win_lat, 50):7.1f}  p99 {pct(win_lat, 99):7.1f}  ({len(win_lat)} reads); "
+              f"p99 ratio load/idle {pct(win_lat, 99) / pct(idle_lat, 99):.1f}")
         print(f"catalog: {runs['total']} runs; lost {len(lost)}, duplicated {dup}, wrong sample counts {len(wrong)}, "
-              f"re-uploads gave the same runs: {same}; errors {len(errors)}; server peak RSS {peak_rss[0] / 2**20:.0f} MB")
+              f"re-uploads gave the same runs: {same}; errors {len(errors)}; 429s retried {retried[0]}")
+        print(f"server RSS MB: fresh {rss_fresh / 2**20:.0f}, peak {peak_rss[0] / 2**20:.0f}, "
+              f"idle 5 s after the uploads {rss_idle / 2**20:.0f}")
         for e in errors[:10]:
             print("  ", e)
         ok = not lost and not dup and not wrong and same and not errors

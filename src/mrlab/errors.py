@@ -189,3 +189,15 @@ class InvalidRequest(MrlabError):
 
     def __init__(self, reason: str, *, field: str | None = None) -> None:
         super().__init__(f"{field}: {reason}" if field else reason, field=field, reason=reason)
+
+
+class TooManyRequests(MrlabError):
+    """A token past its concurrency or rate bound; `retry_after_s` says when to try again."""
+
+    status = 429
+    title = "Too many requests"
+    type_slug = "too-many-requests"
+
+    def __init__(self, reason: str, *, retry_after_s: float, limit: str) -> None:
+        super().__init__(reason, reason=reason, retry_after_s=round(retry_after_s, 3), limit=limit)
+        self.retry_after_s = retry_after_s

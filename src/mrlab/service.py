@@ -21,6 +21,7 @@ from mrlab.errors import BadUpload, MrlabError, NotFound, bounded, clip
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import AcceptedUpload, IngestResult, Ingestor, upload_row
+from mrlab.ingest.pool import IngestPool
 from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job, Upload
@@ -42,6 +43,7 @@ class Services:
         self.catalog = Catalog(settings.catalog_url)
         self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest, limits=settings.ingest_limits())
         self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
+        self.ingest_pool = IngestPool(settings.ingest_workers)  # uploads and jobs: at most this many at once
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
         self._sessions = None
@@ -148,6 +150,7 @@ class Services:
         if self._sessions is not None:
             self._sessions.shutdown()
         self._jobs.shutdown(wait=True, cancel_futures=False)
+        self.ingest_pool.shutdown()
         self.catalog.dispose()
 
     def _record_recovery(self, entry: dict) -> None:
@@ -184,7 +187,8 @@ class Services:
     def ingest_now(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> IngestResult:
         """Ingest in this thread; on a bad upload the upload is discarded and the error raised."""
         try:
-            return self.ingestor.ingest(up, meta, profile=profile, recover=recover)
+            return self.ingest_pool.run(lambda: self.ingestor.ingest(up, meta, profile=profile, recover=recover),
+                                        size_bytes=up.size_bytes)
         except MrlabError:
             self.ingestor.discard(up)
             raise
@@ -218,7 +222,8 @@ class Services:
             if params["attempts"] > INGEST_ATTEMPTS:  # no crash loop on every restart
                 raise BadUpload(f"the service stopped {INGEST_ATTEMPTS} times while ingesting this upload "
                                 "(killed or out of memory); it is refused for good", file=upload.filename)
-            result = self.ingestor.ingest(up, RunMeta(**params["meta"]), profile=profile, recover=params["recover"])
+            result = self.ingest_pool.run(lambda: self.ingestor.ingest(
+                up, RunMeta(**params["meta"]), profile=profile, recover=params["recover"]), size_bytes=up.size_bytes)
             run_id = result.run_id
         except MrlabError as exc:
             status, problem = "failed", exc.problem()

@@ -50,7 +50,8 @@ class Settings(BaseSettings):
     upload_concurrency_per_token: int = Field(default=4, ge=1, description=(
         "Uploads one token may have in flight at once; more answer 429."))
     upload_rate_per_minute: float = Field(default=120.0, gt=0, description=(
-        "Uploads one token may start per minute (token bucket, bursts up to the concurrency); more answer 429."))
+        "Uploads (and simulations) one token may start per minute: a token bucket holding 10 s of the rate "
+        "(at least the concurrency); more answer 429."))
     ingest_workers: int = Field(default_factory=lambda: max(1, (os.cpu_count() or 2) // 2), ge=1, le=64,
                                 description="Ingests that run at once (others queue); default half the cores.")
     adapter: str = "sim"

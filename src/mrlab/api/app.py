@@ -9,6 +9,7 @@ from fastapi import FastAPI
 
 from mrlab import __version__
 from mrlab.api import problems
+from mrlab.api.ratelimit import limiter_for
 from mrlab.api.routes import health, jobs, replay, reports, runs, sessions, simulations, tokens, validation
 from mrlab.service import Services
 from mrlab.settings import Settings, get_settings
@@ -52,6 +53,7 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
 
     app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.services = services
+    app.state.upload_limiter = limiter_for(settings)
     problems.install(app)
     for module in (health, runs, replay, validation, simulations, sessions, reports, jobs, tokens):
         app.include_router(module.router)

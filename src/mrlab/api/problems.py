@@ -9,7 +9,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from mrlab.errors import MrlabError
+from mrlab.errors import MrlabError, TooManyRequests
 
 log = logging.getLogger(__name__)
 MEDIA = "application/problem+json"
@@ -26,6 +26,10 @@ def install(app: FastAPI) -> None:
     async def _mrlab(request: Request, exc: MrlabError):
         body = exc.problem() | {"instance": str(request.url.path)}
         headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+        if isinstance(exc, TooManyRequests):
+            from mrlab.api.ratelimit import retry_after_header
+
+            headers = {"Retry-After": retry_after_header(exc.retry_after_s)}
         return problem_response(body, headers)
 
     @app.exception_handler(RequestValidationError)

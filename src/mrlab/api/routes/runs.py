@@ -7,9 +7,11 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Query, Request, status
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
 
-from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
+from mrlab.api.deps import ReadToken, ServicesDep
 from mrlab.api.models import IngestOut, JobOut, RunOut, RunPage, TopicData
+from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.upload import FormLimits, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
@@ -62,10 +64,10 @@ UPLOAD_BODY = {
     status_code=status.HTTP_201_CREATED,
     response_model=IngestOut,
     responses={200: {"model": IngestOut, "description": "Same file uploaded before"},
-               202: {"model": JobOut, "description": "Large upload: ingest runs as a background job"}},
+               202: {"model": JobOut, "description": "Large upload: ingest runs as a background job"}, **TOO_MANY},
     openapi_extra=UPLOAD_BODY,
 )
-async def upload_run(request: Request, services: ServicesDep, _: UploadToken) -> Response:
+async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> Response:
     settings = services.settings
     form = await receive_multipart(request.headers.get("content-type"), request.stream(),
                                    tmp_factory=lambda: services.store.temp_path(".part"),
@@ -85,16 +87,15 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadToken) ->
             return _run_response(services, existing, created=False, warnings=[], code=200)
         if f.size_bytes == 0:
             raise BadUpload("empty file", file=f.filename)
-        up = services.ingestor.accept(f.path, filename=f.filename, content_type=f.content_type, sha256=f.sha256)
+        up = await run_in_threadpool(services.ingestor.accept, f.path, filename=f.filename,  # fsync: off the loop
+                                     content_type=f.content_type, sha256=f.sha256)
     finally:
         form.cleanup()
     if up.size_bytes > settings.background_ingest_bytes:
         job_id = services.ingest_later(up, meta, profile, recover=recover)
         body = JobOut.of(services.job(job_id)).model_dump(mode="json")
         return JSONResponse(body, status_code=202, headers={"Location": f"/api/v1/jobs/{job_id}"})
-    from starlette.concurrency import run_in_threadpool
-
-    result = await run_in_threadpool(services.ingest_now, up, meta, profile, recover=recover)
+    result = await services.ingest_pool.call(services.ingest_now, up, meta, profile, recover=recover)
     return _run_response(services, result.run_id, created=result.created, warnings=result.warnings,
                          code=201 if result.created else 200)
 

@@ -7,8 +7,9 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field, model_validator
 from starlette.concurrency import run_in_threadpool
 
-from mrlab.api.deps import ServicesDep, UploadToken
+from mrlab.api.deps import ServicesDep
 from mrlab.api.models import RunOut
+from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.errors import InvalidRequest
 from mrlab.store.catalog.runs import get_run
 from mrlab.units import FT_M
@@ -33,8 +34,8 @@ class SimulationIn(BaseModel):
         return self
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut)
-async def simulate(body: SimulationIn, services: ServicesDep, _: UploadToken) -> JSONResponse:
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut, responses=TOO_MANY)
+async def simulate(body: SimulationIn, services: ServicesDep, _: UploadSlot) -> JSONResponse:
     from mrlab.protocols import PROTOCOLS
 
     names = [p.name for p in PROTOCOLS]

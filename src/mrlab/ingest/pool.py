@@ -1,0 +1,76 @@
+"""The ingest pool: at most `workers` ingests run at once, uploads and durable jobs alike,
+so the service keeps CPU for readers; after a large ingest the freed memory goes back to
+the OS (pyarrow's pool, then glibc's `malloc_trim`), so idle RSS returns near its start."""
+
+from __future__ import annotations
+
+import asyncio
+import ctypes
+import ctypes.util
+import functools
+import logging
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, TypeVar
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+TRIM_AFTER_BYTES = 4 << 20  # uploads at least this large hand their memory back when done
+
+
+@functools.lru_cache(maxsize=1)
+def _malloc_trim() -> Callable[[int], int] | None:
+    name = ctypes.util.find_library("c")
+    try:
+        fn = ctypes.CDLL(name or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):  # not glibc (musl, macOS): nothing to trim
+        return None
+    fn.argtypes, fn.restype = [ctypes.c_size_t], ctypes.c_int
+    return fn
+
+
+def release_memory() -> None:
+    """Return freed heap pages to the OS: pyarrow's allocator first, then glibc's arenas."""
+    try:
+        import pyarrow as pa
+
+        pa.default_memory_pool().release_unused()
+    except (ImportError, AttributeError):
+        pass
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
+class IngestPool:
+    """A bounded set of ingest slots and the threads that uploads wait in (not the web
+    server's), shared by request-time ingests and background jobs."""
+
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = workers
+        self._slots = threading.BoundedSemaphore(workers)
+        self._threads = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mrlab-ingest")
+        self._trim_lock = threading.Lock()
+
+    def run(self, fn: Callable[[], T], *, size_bytes: int = 0) -> T:
+        """Run `fn` in this thread once a slot is free; trim memory after a large one."""
+        with self._slots:
+            try:
+                return fn()
+            finally:
+                if size_bytes >= TRIM_AFTER_BYTES and self._trim_lock.acquire(blocking=False):
+                    try:
+                        release_memory()
+                    finally:
+                        self._trim_lock.release()
+
+    async def call(self, fn: Callable[..., T], *args, **kwargs) -> T:
+        """Await `fn(*args, **kwargs)` run in the pool's own threads, so a queue of uploads
+        waits there, never in the web server's threads that readers need (`fn` takes its
+        slot with `run`)."""
+        return await asyncio.wrap_future(self._threads.submit(fn, *args, **kwargs))
+
+    def shutdown(self) -> None:
+        self._threads.shutdown(wait=True, cancel_futures=False)
