@@ -36,6 +36,11 @@ def _require_cv2() -> None:
         raise RuntimeError(NO_CV2_NOTE)
 
 
+def cv2_errors() -> tuple[type[BaseException], ...]:
+    """What OpenCV raises on input it cannot process (mapped to ValueError by callers)."""
+    return (cv2.error,) if cv2 is not None else ()
+
+
 def _shapes(pixels: np.ndarray) -> dict[str, list[np.ndarray]]:
     """hazen's ShapeDetector.find_contours + detect: contours of the Li-thresholded
     Gaussian-blurred image, grouped by the vertex count of their polygon approximation."""

@@ -293,9 +293,11 @@ def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str
     if why and len(first.images) == 1 and first.protocol.orientation == "sagittal":
         from mrlab.scan.acr.analysis import analyse_localiser
 
+        from mrlab.scan.hazen_centre import cv2_errors
+
         try:
             return analyse_localiser(first.images[0])
-        except (ValueError, RuntimeError) as exc:
+        except (ValueError, RuntimeError, *cv2_errors()) as exc:
             if required:
                 raise BadUpload(f"ACR sagittal localiser not measured: {exc}", file=first.sources[0]) from exc
             return None
@@ -303,9 +305,11 @@ def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str
         if required:
             raise BadUpload(f"not an axial ACR series: {why}", file=first.sources[0])
         return None
+    from mrlab.scan.hazen_centre import cv2_errors
+
     try:
         res = analyse_acr(first.images, pair[1].images if pair else None)
-    except ValueError as exc:
+    except (ValueError, *cv2_errors()) as exc:
         if required:
             raise BadUpload(f"ACR analysis failed: {exc}", file=first.sources[0]) from exc
         return None

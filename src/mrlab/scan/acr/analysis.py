@@ -15,7 +15,7 @@ from typing import Sequence
 
 from mrlab.scan.acr.geometry import DistortionMetrics, SliceLengths, distortion_metrics, slice_lengths
 from mrlab.scan.acr.ghosting import Ghosting, signal_ghosting
-from mrlab.scan.acr.mask import AcrPhantom, find_acr_phantom
+from mrlab.scan.acr.mask import AcrPhantom, check_spacing, find_acr_phantom
 from mrlab.scan.acr.sagittal import SagittalLength
 from mrlab.scan.acr.uniformity import Uniformity, integral_uniformity
 from mrlab.scan.phantom import hazen_rois
@@ -77,9 +77,7 @@ def analyse_localiser(image) -> AcrAnalysis:
 
     if image.protocol.orientation != "sagittal":
         raise ValueError(f"a sagittal localiser is needed, got a {image.protocol.orientation} image")
-    spacing_mm = tuple(v * 1e3 for v in image.protocol.pixel_spacing_m)
-    if not all(math.isfinite(v) and v > 0 for v in spacing_mm):
-        raise ValueError("the localiser has no pixel spacing")
+    spacing_mm = check_spacing(tuple(v * 1e3 for v in image.protocol.pixel_spacing_m))
     length = sagittal_length(image.pixels, spacing_mm)
     if abs(length.length_m * 1e3 - NOMINAL_LENGTH_MM) > 0.1 * NOMINAL_LENGTH_MM:
         raise ValueError(f"length {length.length_m * 1e3:.1f} mm is more than 10 % from the ACR phantom's "
@@ -139,9 +137,7 @@ def analyse_acr(images: Sequence, second: Sequence | None = None) -> AcrAnalysis
     if why:
         raise ValueError(f"not an axial ACR series: {why}")
     proto = images[0].protocol
-    spacing_mm = tuple(v * 1e3 for v in proto.pixel_spacing_m)
-    if not all(math.isfinite(v) and v > 0 for v in spacing_mm):
-        raise ValueError("the series has no pixel spacing: ACR lengths cannot be measured")
+    spacing_mm = check_spacing(tuple(v * 1e3 for v in proto.pixel_spacing_m))
     ims, rev, order_note = order_slices(images, spacing_mm[0])
     notes = [order_note] if order_note else []
     if len(ims) != ACR_SLICES:

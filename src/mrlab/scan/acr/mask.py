@@ -20,6 +20,20 @@ from scipy.spatial import ConvexHull, QhullError
 MAG_THRESHOLD = 0.07  # fraction of the image maximum (hazen's default)
 OPEN_AREA_PX = 500  # regions smaller than this are noise (hazen's default)
 NOMINAL_DIAMETER_MM = 190.0  # ACR large phantom, inside diameter
+SPACING_RANGE_MM = (0.05, 20.0)  # pixel spacings an MR image of the phantom can have
+
+
+def check_spacing(pixel_spacing_mm) -> tuple[float, float]:
+    """(dx, dy) in mm, or ValueError when not finite or outside SPACING_RANGE_MM."""
+    try:
+        dx, dy = (float(v) for v in pixel_spacing_mm)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"pixel spacing must be two numbers, got {pixel_spacing_mm!r}") from exc
+    lo, hi = SPACING_RANGE_MM
+    if not (lo <= dx <= hi and lo <= dy <= hi):
+        raise ValueError(f"pixel spacing {dx!r} x {dy!r} mm is outside {lo:g}-{hi:g} mm: not an MR image of the "
+                         "ACR phantom")
+    return dx, dy
 _FOUR = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
 
 
@@ -137,7 +151,7 @@ def find_acr_phantom(image: np.ndarray, pixel_spacing_mm: tuple[float, float],
     """
     from mrlab.scan.hazen_centre import HAVE_CV2, NO_CV2_NOTE, acr_centre
 
-    dx, dy = (float(v) for v in pixel_spacing_mm)
+    dx, dy = check_spacing(pixel_spacing_mm)
     mask = acr_mask(image, mag_threshold)
     notes = []
     if HAVE_CV2:

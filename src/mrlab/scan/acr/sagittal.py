@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrlab.scan.acr.mask import acr_mask
+from mrlab.scan.acr.mask import acr_mask, check_spacing
 
 NOMINAL_LENGTH_MM = 148.0
 THRESHOLDS = tuple(float(t) for t in np.linspace(0.05, 0.09, 10))
@@ -61,9 +61,7 @@ def rectangle_centre(pixels: np.ndarray) -> tuple[int, int]:
 
 def sagittal_length(pixels: np.ndarray, pixel_spacing_mm: tuple[float, float]) -> SagittalLength:
     """hazen's superior-inferior length of the ACR phantom on a sagittal localiser."""
-    dx, dy = (float(v) for v in pixel_spacing_mm)
-    if not (dx > 0 and dy > 0):
-        raise ValueError(f"pixel_spacing_mm must be > 0, got {pixel_spacing_mm!r}")
+    dx, dy = check_spacing(pixel_spacing_mm)
     cx, cy = rectangle_centre(pixels)
     col = cx + int(np.round(COLUMN_OFFSET_MM / dx))
     if not 0 <= col < np.shape(pixels)[1]:
