@@ -243,6 +243,7 @@ NONSENSE = (  # (name, uploaded as, what the log holds, checks that must not pas
     ("chirp-as-staircase", "staircase", "chirp", MT_ALL),
     ("noise-as-staircase", "staircase", "noise", MT_ALL),
     ("flat-as-staircase", "staircase", "flat", MT_ALL),
+    ("dead-pressure-sensor-staircase", "staircase", "staircase-dead-line", MT_ALL[5:]),
     ("noise-as-trapezoid", "trapezoid", "noise", DT_ALL),
     ("flat-as-trapezoid", "trapezoid", "flat", DT_ALL),
     ("disconnected-slave-trapezoid", "trapezoid", "disconnected-trapezoid", DT_ALL),
@@ -258,11 +259,14 @@ def _nonsense_cases() -> list[Case]:
 def _nonsense(case: Case, rng: np.random.Generator) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     c = case.params["content"]
     fs = case.params["rate_hz"]
-    if c == "staircase":
+    if c in ("staircase", "staircase-dead-line"):
         p = {"dead_zone_m": 1e-3, "gain_comp": 0.95, "gain_tens": 0.97, "noise_x": 1.0, "step_m": 1e-3, "n_steps": 40,
              "hold_s": 1.0, "ramp_s": 0.1, "rate_hz": fs, "pole_hz": 1.0, "delay_s": 0.1,
              "p_peak_pa": 5 * 6894.757, "p_set_pa": 2.3 * 6894.757, "axis": "q1"}
-        return _staircase(Case("staircase", "", "", p, seed=case.seed), rng)
+        t, cols = _staircase(Case("staircase", "", "", p, seed=case.seed), rng)
+        if c == "staircase-dead-line":
+            cols["line1"] = physics.noise(rng, t.size, NOISE_PA)
+        return t, cols
     t = np.arange(int(65.0 * fs)) / fs
     n = t.size
     line = physics.Line(1.0, 0.1)

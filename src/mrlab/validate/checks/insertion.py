@@ -1,14 +1,25 @@
 """Needle insertion axis: motion transmission (N1), servo bandwidth (N2), small-step loss
 (N4) from master/slave z; force transparency by push and pull and by line length (N3) and
-force sensitivity (N5) from the master's force and the needle's load."""
+force sensitivity (N5) from the master's force and the needle's load.
+
+Validity gates (inconclusive with the reason): the master must move above its noise and
+the slave follow it (r >= MIN_R) for N1; at least `MIN_SMALL_STEPS` small steps for N4;
+for N3/N5 the master force must sweep within each selection and the needle force follow
+it (r >= MIN_FORCE_R); N2 has the frequency-response gates (`checks.frequency`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from mrlab.validate.analysis import align, line_fit, segment_staircase, settled_mean
+from mrlab.validate.analysis.excitation import noise_sigma
 from mrlab.validate.checks.base import CheckDef, Context
-from mrlab.validate.checks.frequency import frequency_response
+from mrlab.validate.checks.frequency import frequency_response, gate
+
+MIN_R = 0.9  # a follower's Pearson r below this: it does not follow, the ratio means nothing
+MIN_SMALL_STEPS = 3
+MIN_SWEEP = 0.25  # the master force must vary by this share of its peak within a selection
+MIN_FORCE_R = 0.5  # looser for forces: friction (a dead band) lowers r on a real, failing rig
 
 
 def check_insertion_motion(ctx: Context) -> None:
@@ -29,14 +40,22 @@ def check_insertion_motion(ctx: Context) -> None:
         f, basis = line_fit(m, s), "all samples"
     else:
         f, basis = None, ""
+    sig = noise_sigma(m)
     if f is None or np.ptp(m) < ctx.param("min_range_m"):
         ctx.inconclusive("motion_ratio", f"master_z moves only {np.ptp(m) * 1e3:.3g} mm", win)
+    elif np.ptp(m) < gate(ctx, "min_input_snr") * sig:
+        ctx.inconclusive("motion_ratio", f"master_z does not move above its noise: peak-to-peak {np.ptp(m) * 1e3:.3g} mm "
+                         f"vs noise sigma {sig * 1e3:.3g} mm", win)
+    elif not f.r >= MIN_R:
+        ctx.inconclusive("motion_ratio", f"slave_z does not follow master_z (r = {f.r:.2f} over {basis}, need "
+                         f"{MIN_R}): no ratio to read", win, value=f.slope)
     else:
         ctx.judge("motion_ratio", f.slope, win, details={"basis": basis, "pearson_r": f.r, "intercept_m": f.intercept,
                                                           "master_range_m": float(np.ptp(m)), "n": f.n})
     small = [k for k in st.steps if lo <= abs(k.size) <= hi]
-    if not small:
-        ctx.inconclusive("small_step_loss", f"no master_z steps of {lo * 1e3:g}-{hi * 1e3:g} mm found", win)
+    if len(small) < MIN_SMALL_STEPS:
+        ctx.inconclusive("small_step_loss", f"{len(small)} master_z steps of {lo * 1e3:g}-{hi * 1e3:g} mm found, "
+                         f"need {MIN_SMALL_STEPS}", win)
     else:
         dm = np.array([mlev[k.after] - mlev[k.before] for k in small])
         ds = np.array([slev[k.after] - slev[k.before] for k in small])
@@ -63,7 +82,7 @@ def _bandwidth(ctx: Context) -> None:
     length = ctx.run.metadata.get("tubing_length_m")
     ref, tol = ctx.param("bandwidth_line_length_m"), ctx.param("line_length_tolerance_m")
     sub = ctx.__class__(ctx.run, ctx.group, ctx.spec, ctx.kind, ctx.baseline)
-    frequency_response(sub, t, r, z, band_key="band_hz")
+    frequency_response(sub, t, r, z, band_key="band_hz", what="cmd_z")
     for v in sub.out:
         if v.check_id.endswith(".bandwidth") and v.status != "inconclusive":
             if length is None:
@@ -74,6 +93,18 @@ def _bandwidth(ctx: Context) -> None:
                 v.reason = f"N2 is stated for a {ref:g} m line; this run's line is {float(length):g} m"
                 v.margin = float("nan")
     ctx.out.extend(sub.out)
+
+
+def _force_gate(fm: np.ndarray, fn: np.ndarray) -> str:
+    """Why a force ratio over these samples means nothing ('' when it does): the master
+    force must sweep (not hold one value) and the needle force follow it."""
+    a = np.abs(fm)
+    if not np.ptp(a) >= MIN_SWEEP * float(a.max()):
+        return f"master force does not sweep (stays within {np.ptp(a):.3g} N of {float(a.max()):.3g} N): no ramp to compare"
+    r = float(np.corrcoef(fm, fn)[0, 1]) if np.std(fn) > 0 else 0.0
+    if not r >= MIN_FORCE_R:
+        return f"needle force does not follow the master force (r = {r:.2f}, need {MIN_FORCE_R})"
+    return ""
 
 
 def _through_origin(x: np.ndarray, y: np.ndarray) -> float:
@@ -95,6 +126,11 @@ def check_insertion_force(ctx: Context) -> None:
             for nm in names:
                 ctx.inconclusive(nm, f"only {n} samples with {label} force beyond {fmin} N", win)
             continue
+        why = _force_gate(fm[sel], fs[sel])
+        if why:
+            for nm in names:
+                ctx.inconclusive(nm, f"{label}: {why}", win)
+            continue
         ratio = _through_origin(fm[sel], fs[sel])
         idx = np.flatnonzero(sel)
         w = (float(t[idx[0]]), float(t[idx[-1]]))
@@ -109,8 +145,11 @@ def check_insertion_force(ctx: Context) -> None:
     lo, hi = (float(v) for v in ctx.param("sensitivity_band_n"))
     sel = (np.abs(fm) >= lo) & (np.abs(fm) <= hi)
     n = int(np.count_nonzero(sel))
+    why = _force_gate(fm[sel], fs[sel]) if n >= ctx.param("min_samples") else ""
     if n < ctx.param("min_samples"):
         ctx.inconclusive("sensitivity", f"only {n} samples with |master force| in {lo}-{hi} N", win)
+    elif why:
+        ctx.inconclusive("sensitivity", f"|master force| {lo}-{hi} N: {why}", win)
     else:
         ctx.judge("sensitivity", _through_origin(fm[sel], fs[sel]), win,
                   details={"band_n": [lo, hi], "n_samples": n})

@@ -5,7 +5,9 @@ in +q, pushing fluid into the line; tension = -q) the settled slave levels are f
 against the master levels (slope and Pearson r, both reported against the 1-1 line); at
 each reversal the dead zone is the master travel the slave needs before it moves, taken
 from the settled holds (immune to the line's delay); holds give the line pressure and
-the holding force P x A_s.
+the holding force P x A_s. Gates: too few steps, steps too large for the protocol, too
+few holds per direction, no reversal, and a line pressure that never rises out of its
+noise (a sensor not connected) are inconclusive.
 """
 
 from __future__ import annotations
@@ -15,9 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mrlab.validate.analysis import Staircase, align, line_fit, segment_staircase, settled_mean
+from mrlab.validate.analysis.excitation import noise_sigma
 from mrlab.validate.checks.base import NAN, CheckDef, Context, pick_axis
 
 LINE_OF_AXIS = {"q1": "line1", "q2": "line2", "z": "line3"}
+PRESSURE_SNR = 5.0  # hold pressure peaks within this many noise sigma: the line shows no response
 
 
 @dataclass(frozen=True)
@@ -149,6 +153,11 @@ def check_motion_transmission(ctx: Context) -> None:
         settled.append(float(abs(np.mean(ph[-n_tail:]))))
     if not peaks:
         ctx.inconclusive_all(f"no {line} samples inside the holds", win, names=names)
+        return
+    sig = noise_sigma(p)
+    if np.median(peaks) < PRESSURE_SNR * sig:
+        ctx.inconclusive_all(f"{line} does not respond to the moves: median peak {np.median(peaks):.3g} Pa is within "
+                             f"{PRESSURE_SNR:g} noise sigma ({sig:.3g} Pa) (sensor not connected?)", win, names=names)
         return
     det = {**base, "line": line, "holds": len(peaks), "piston_area_m2": area,
            "peak_max_pa": max(peaks), "settled_max_pa": max(settled)}
