@@ -19,15 +19,20 @@ def env(tmp_path, monkeypatch):
 def test_ingest_list_show_export(env, capsys):
     csv = env / "run.csv"
     csv.write_bytes(bench_csv(1000))
-    assert main(["ingest", str(csv), "--rig", "rig-a", "--kind", "trapezoid", "--tubing-ft", "15"]) == 0
+    assert main(["ingest", str(csv), "--rig", "rig-a", "--kind", "trapezoid", "--tubing-ft", "15", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["created"] is True
     run_id = out["run_id"]
-    assert main(["ingest", str(csv), "--rig", "rig-a"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"run_id": run_id, "created": False, "warnings": []}
+    assert main(["ingest", str(csv), "--rig", "rig-a", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert {k: again[k] for k in ("run_id", "created", "warnings")} == {"run_id": run_id, "created": False, "warnings": []}
+    assert again["run"]["id"] == run_id and again["run"]["scan"] is None
     assert main(["runs", "ls", "--rig", "rig-a"]) == 0
     assert run_id in capsys.readouterr().out
     assert main(["runs", "show", run_id]) == 0
+    table = capsys.readouterr().out
+    assert run_id in table and "trapezoid" in table and "/slave/actuators" in table
+    assert main(["runs", "show", run_id, "--json"]) == 0
     shown = json.loads(capsys.readouterr().out)
     assert shown["kind"] == "trapezoid" and abs(shown["tubing_length_m"] - 4.572) < 1e-9
     assert main(["runs", "export", run_id, "--topic", "/slave/actuators", "--end", "0.1", "--out", str(env / "s.csv")]) == 0

@@ -117,7 +117,10 @@ def test_spec_change_revalidates_older_runs(services, tmp_path, monkeypatch):
     (specs / f"{new}.toml").write_text(head + marker + tail)  # a stricter A2: the 0.8 mm runs now fail
     r2 = run_nightly(services, NightlyOptions(date="2026-12-05", workers=1)).report
     assert r2.spec_version == new and r2.n_validated == 3 and sorted(e.run_id for e in r2.runs) == sorted(ids)
-    assert sorted(g.run_id for g in r2.regressions if g.check_id == DZ) == sorted(ids)
+    # they never passed under the new spec: out of spec, listed apart, not regressions (nothing regressed)
+    assert not [g for g in r2.regressions if g.check_id == DZ]
+    assert sorted(g.run_id for g in r2.failing_without_history if g.check_id == DZ) == sorted(ids)
+    assert all(g.kind == "no_history" for g in r2.failing_without_history)
     with services.catalog.session() as s:  # the older version's history kept beside the new one
         per_spec = dict(s.execute(select(Validation.spec_version, func.count()).group_by(Validation.spec_version)).all())
     assert per_spec == {old: 3, new: 3}

@@ -76,3 +76,58 @@ def test_matches_a_naive_loop(values, trailing, min_history):
             assert med[i] == pytest.approx(float(np.median(prior)), rel=1e-12, abs=1e-12)
         else:
             assert np.isnan(med[i])
+
+
+# -- "regression" = passed before on the rig, fails now ----------------------------------
+def _build(rows, first_passes=None):
+    from mrlab.report.build import build_report
+    from mrlab.validate import load_spec
+
+    return build_report(date="2026-12-09", created_at="2026-12-09T03:00:00+00:00", spec=load_spec("v1"),
+                        spec_digest="d", since=None, previous_date=None, previous_failing=[], pages=[rows],
+                        history=[], errors={}, validated=set(), first_passes=first_passes)
+
+
+def _rows(run_id, rig, start_ns, status, check="scan.protocol.tr_s.baseline"):
+    from mrlab.report.collect import RunRows
+
+    return RunRows(run_id, rig, "mr_scan", start_ns, status, {"pass": int(status == "pass"), "fail": int(status == "fail"),
+                                                              "inconclusive": 0},
+                   [(check, status, 1.0, 0.5, "s", None if status == "pass" else "TR 1 s, required 0.5 s")])
+
+
+def test_a_failure_without_an_earlier_pass_is_listed_apart():
+    calls = []
+
+    def never_passed(pairs):
+        calls.append(set(pairs))
+        return {}
+
+    r = _build([_rows("run_a", "scanner-1", 100, "fail")], never_passed)
+    assert r.regressions == [] and not r.regression
+    assert [(g.run_id, g.kind) for g in r.failing_without_history] == [("run_a", "no_history")]
+    assert calls == [{("scanner-1", "scan.protocol.tr_s.baseline")}]
+
+
+def test_a_failure_after_a_pass_is_a_regression():
+    history = {("scanner-1", "scan.protocol.tr_s.baseline"): (50, "run_ok")}
+    r = _build([_rows("run_b", "scanner-1", 100, "fail"), _rows("run_c", "scanner-2", 100, "fail")],
+               lambda pairs: {p: history[p] for p in pairs if p in history})
+    assert [(g.run_id, g.kind) for g in r.regressions] == [("run_b", "out_of_spec")]
+    assert "passed before: run_ok" in r.regressions[0].reason
+    assert [g.run_id for g in r.failing_without_history] == ["run_c"]  # the other scanner never passed
+    # a pass that came after the failure is no history for it
+    later = {("scanner-1", "scan.protocol.tr_s.baseline"): (200, "run_later")}
+    r = _build([_rows("run_b", "scanner-1", 100, "fail")], lambda pairs: {p: later[p] for p in pairs if p in later})
+    assert r.regressions == [] and [g.run_id for g in r.failing_without_history] == ["run_b"]
+
+
+def test_not_applicable_verdicts_are_counted_and_never_regress():
+    from mrlab.report.collect import RunRows
+
+    rows = RunRows("run_n", "scanner-1", "mr_scan", 100, "pass", {"pass": 1, "fail": 0, "inconclusive": 0},
+                   [("scan.protocol.tr_s.baseline", "not_applicable", 1.0, 0.5, "s", "another protocol than M1"),
+                    ("scan.protocol.sequence.baseline", "pass", None, None, "1", None)])
+    r = _build([rows], lambda pairs: {})
+    assert r.verdict_counts["not_applicable"] == 1 and r.regressions == [] and r.failing_without_history == []
+    assert r.runs[0].cells["scan.protocol.tr_s.baseline"] == "not_applicable"

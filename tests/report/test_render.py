@@ -66,7 +66,7 @@ def test_json_has_no_nan_and_keeps_the_summary():
     g = Regression("run_1", "bench-a", DAY, "motion_transmission.dead_zone", "out_of_spec", 3.5e-3, float("nan"), "m", "too wide")
     body = json.loads(to_json(_report([g])))
     assert body["regressions"][0]["reference"] is None and body["regression"] is True
-    assert body["summary"]["runs"] == {"pass": 1, "fail": 1, "inconclusive": 0, "error": 1}
+    assert body["summary"]["runs"] == {"pass": 1, "fail": 1, "inconclusive": 0, "not_applicable": 0, "error": 1}
     assert body["trends"][0]["band"] == {"lo": None, "hi": 2.5e-3, "tolerance": 0.5e-3}
 
 
@@ -123,3 +123,16 @@ def test_parse_date_names_the_parameter():
 
     with pytest.raises(InvalidRequest, match="date must be a date YYYY-MM-DD"):
         parse_date("13/12/2026")
+
+
+def test_failures_without_history_are_listed_apart_in_every_format():
+    g = Regression("run_1", "bench-a", DAY, "motion_transmission.dead_zone", "no_history", 3.5e-3, 3e-3, "m", "too wide")
+    r = _report()
+    r.failing_without_history = [g]
+    html = to_html(r)
+    section = html.split("<h2>Failing without an earlier pass</h2>", 1)[1].split("<h2>", 1)[0]
+    assert "run_1" in section and "3.5 mm" in section and "None." not in section
+    assert "No regression" in html  # listed apart: not a regression
+    body = json.loads(to_json(r))
+    assert body["regression"] is False and body["summary"]["n_failing_without_history"] == 1
+    assert body["failing_without_history"][0]["kind"] == "no_history"

@@ -28,7 +28,7 @@ def test_simulate_stores_a_readable_simulated_run(env, capsys):
     assert float(run.metadata["tubing_length_m"]) == pytest.approx(40 * 0.3048)
     assert "/needle/imu" in run.topics and "/lines/pressure" in run.topics
     assert any(e["kind"] == "fault" for e in run.events)
-    assert main(["runs", "show", res["run_id"]]) == 0
+    assert main(["runs", "show", res["run_id"], "--json"]) == 0
     shown = json.loads(capsys.readouterr().out)
     assert shown["source"] == "simulation" and shown["simulated"] is True
 

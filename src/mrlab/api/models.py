@@ -41,6 +41,9 @@ class RunOut(BaseModel):
     spec_version: str | None
     created_at: datetime
     metadata: dict[str, str]
+    scan: dict | None = Field(default=None, description=(
+        "MR scan runs: the image-quality results (SNR by each method, raw and normalised, per-ROI "
+        "means and SDs, phantom centre, normalisation factor, geometry, notes, warnings)"))
     channels: list[ChannelOut]
     links: dict[str, str]
 
@@ -48,13 +51,15 @@ class RunOut(BaseModel):
     def of(cls, run: Run) -> "RunOut":
         base = f"/api/v1/runs/{run.id}"
         dur = (run.end_ns - run.start_ns) / 1e9 if run.start_ns is not None and run.end_ns is not None else None
+        meta = json.loads(run.metadata_json or "{}")
+        scan = json.loads(meta.pop("scan_summary")) if "scan_summary" in meta else None
         return cls(
             id=run.id, source=run.source, rig=run.rig, kind=run.kind, kind_detected=run.kind_detected,
             tubing_length_m=run.tubing_length_m, fluid=run.fluid, operator=run.operator, notes=run.notes,
             tags=sorted(t.tag for t in run.tags), simulated=run.simulated, recovered=run.recovered,
             start_ns=run.start_ns, end_ns=run.end_ns, duration_s=dur, message_count=run.message_count,
             mcap_bytes=run.mcap_bytes, verdict=run.verdict, spec_version=run.spec_version,
-            created_at=run.created_at, metadata=json.loads(run.metadata_json or "{}"),
+            created_at=run.created_at, metadata=meta, scan=scan,
             channels=[ChannelOut(topic=c.topic, schema_name=c.schema_name, message_encoding=c.message_encoding,
                                  message_count=c.message_count, start_ns=c.start_ns, end_ns=c.end_ns)
                       for c in run.channels],

@@ -42,12 +42,17 @@ class ReceivedFile:
 
 @dataclass
 class ReceivedForm:
+    """Form fields as text; `files` the first part of each file field, `parts` every part
+    in order (a DICOM series arrives as several `file` parts)."""
+
     fields: dict[str, str] = field(default_factory=dict)
     files: dict[str, ReceivedFile] = field(default_factory=dict)
+    parts: dict[str, list[ReceivedFile]] = field(default_factory=dict)
 
     def cleanup(self) -> None:
-        for f in self.files.values():
-            f.path.unlink(missing_ok=True)
+        for group in self.parts.values():
+            for f in group:
+                f.path.unlink(missing_ok=True)
 
 
 async def receive_multipart(
@@ -128,7 +133,9 @@ async def receive_multipart(
         if state["fh"] is not None:
             state["fh"].close()
             path, fname, ctype_ = state["file"]
-            form.files[state["name"]] = ReceivedFile(path, fname, ctype_, state["hash"].hexdigest(), state["size"])
+            received = ReceivedFile(path, fname, ctype_, state["hash"].hexdigest(), state["size"])
+            form.files.setdefault(state["name"], received)
+            form.parts.setdefault(state["name"], []).append(received)
             state["fh"] = None
         elif state["buf"] is not None:
             form.fields[state["name"]] = state["buf"].decode("utf-8", "replace")

@@ -1,4 +1,6 @@
-"""`mrlab ingest FILE`, `mrlab runs ls|show|export`: the same code path as REST."""
+"""`mrlab ingest FILE|DIR`, `mrlab runs ls|show|export`: the same code path as REST.
+`ingest` and `runs show` print a table (the run, and a scan's results); `--json` the
+same content as the REST reply."""
 
 from __future__ import annotations
 
@@ -15,8 +17,9 @@ from mrlab.settings import get_settings
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("ingest", help="ingest a log file into a run")
-    p.add_argument("file", type=Path)
+    p = sub.add_parser("ingest", help="ingest a log file, or a DICOM file, zip or folder, into a run")
+    p.add_argument("file", type=Path, help="a file; a folder is one DICOM upload (its DICOM files, recursively)")
+    p.add_argument("--json", action="store_true", help="print the run as JSON (the REST reply) instead of a table")
     p.add_argument("--rig", required=True)
     p.add_argument("--kind")
     p.add_argument("--tubing-m", type=float, dest="tubing_length_m")
@@ -44,6 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     ls.set_defaults(func=runs_ls)
     show = rs.add_parser("show", help="show one run")
     show.add_argument("run_id")
+    show.add_argument("--json", action="store_true", help="print the run as JSON instead of a table")
     show.set_defaults(func=runs_show)
     ex = rs.add_parser("export", help="export a run's MCAP or a topic as CSV")
     ex.add_argument("run_id")
@@ -64,8 +68,8 @@ def ingest(args: argparse.Namespace) -> int:
     from mrlab.ingest.columns import Profile
     from mrlab.ingest.meta import RunMeta
 
-    if not args.file.is_file():
-        raise BadUpload("no such file", file=str(args.file))
+    if not args.file.is_file() and not args.file.is_dir():
+        raise BadUpload("no such file or folder", file=str(args.file))
     fields = {k: getattr(args, k) for k in ("rig", "kind", "tubing_length_m", "tubing_length_ft", "fluid", "operator",
                                              "notes", "tags", "clock_epoch_ns", "configuration", "baseline_run",
                                              "angle_feedback_on_s")}
@@ -75,14 +79,38 @@ def ingest(args: argparse.Namespace) -> int:
         err = exc.errors()[0]
         raise BadUpload(err["msg"], field=".".join(map(str, err["loc"]))) from None
     profile = Profile.load(args.profile) if args.profile else None
+    from mrlab.api.models import RunOut
+    from mrlab.store.catalog.runs import get_run
+
     svc = _services()
+    notes: list[str] = []
     try:
-        up = svc.ingestor.accept_path(args.file)
+        if args.file.is_dir():
+            up, notes = _accept_folder(svc, args.file)
+        else:
+            up = svc.ingestor.accept_path(args.file)
         result = svc.ingest_now(up, meta, profile, recover=args.recover)
+        with svc.catalog.session() as s:
+            run = RunOut.of(get_run(s, result.run_id)).model_dump(mode="json")
     finally:
         svc.shutdown()
-    print(json.dumps({"run_id": result.run_id, "created": result.created, "warnings": result.warnings}))
+    warnings = notes + list(result.warnings)
+    if args.json:
+        print(json.dumps({"run_id": result.run_id, "created": result.created, "warnings": warnings, "run": run}))
+    else:
+        from mrlab.cli.tables import run_lines
+
+        print("\n".join(run_lines(run, created=result.created, warnings=warnings)))
     return 0
+
+
+def _accept_folder(svc, folder: Path):
+    """A folder of DICOM files as one zip upload; the files left out are named."""
+    from mrlab.ingest.bundle import bundle_folder
+
+    b = bundle_folder(folder, svc.store.temp_path(".zip.part"))
+    up = svc.ingestor.accept(b.path, filename=b.filename, content_type="application/zip", sha256=b.sha256)
+    return up, [f"{folder / name}: not DICOM, left out" for name in b.skipped]
 
 
 def runs_ls(args: argparse.Namespace) -> int:
@@ -114,7 +142,12 @@ def runs_show(args: argparse.Namespace) -> int:
     with svc.catalog.session() as s:
         out = RunOut.of(get_run(s, args.run_id))
     svc.shutdown()
-    print(json.dumps(out.model_dump(mode="json"), indent=2))
+    if args.json:
+        print(json.dumps(out.model_dump(mode="json"), indent=2))
+    else:
+        from mrlab.cli.tables import run_lines
+
+        print("\n".join(run_lines(out.model_dump(mode="json"))))
     return 0
 
 

@@ -186,7 +186,7 @@ class Ingestor:
                 from mrlab.ingest.scan import write_scan_run
 
                 extra = write_scan_run(up.path, up.filename, meta, tmp, catalog=self.catalog, store=self.store,
-                                       limits=self.limits)
+                                       limits=self.limits, warnings=warnings)
             else:
                 raise BadUpload(f"format {up.fmt!r} is not ingested", file=up.filename)
             self.store.publish(tmp, final)

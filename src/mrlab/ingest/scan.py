@@ -56,11 +56,19 @@ def check_archive(path, filename: str, limits: Limits = DEFAULT_LIMITS) -> None:
 
 
 def analyse_upload(path, filename: str, configuration: str, limits: Limits = DEFAULT_LIMITS):
-    """Load, group and analyse one configuration's DICOM upload (scan.ScanAnalysis)."""
-    check_archive(path, filename, limits)
-    from mrlab.scan import analyse_scan, group_series, load_dicom
+    """Load, arrange and analyse one configuration's DICOM upload (scan.ScanAnalysis)."""
+    return analyse_upload_full(path, filename, configuration, limits)[0]
 
-    return analyse_scan(group_series(load_dicom(path, name=filename)), configuration)
+
+def analyse_upload_full(path, filename: str, configuration: str, limits: Limits = DEFAULT_LIMITS):
+    """(ScanAnalysis, warnings, notes): the archive's bounds checked, duplicates dropped
+    and named, repeated acquisitions of one series split into the pair (`ingest.arrange`)."""
+    check_archive(path, filename, limits)
+    from mrlab.ingest.arrange import arrange
+    from mrlab.scan import analyse_scan, load_dicom
+
+    series, warnings, notes = arrange(load_dicom(path, name=filename))
+    return analyse_scan(series, configuration), warnings, notes
 
 
 def baseline_analysis(catalog: Catalog, store, baseline_run: str):
@@ -79,8 +87,11 @@ def baseline_analysis(catalog: Catalog, store, baseline_run: str):
 
 
 def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catalog: Catalog, store,
-                   limits: Limits = DEFAULT_LIMITS) -> dict[str, str]:
-    """Analyse the upload and write the scan run MCAP to `tmp`; returns extra metadata."""
+                   limits: Limits = DEFAULT_LIMITS, warnings: list[str] | None = None) -> dict[str, str]:
+    """Analyse the upload and write the scan run MCAP to `tmp`; returns extra metadata
+    (with the results record as `scan_summary`, JSON) and appends the analysis's
+    warnings (duplicates, by name) to `warnings`."""
+    from mrlab.ingest.scan_record import scan_record
     from mrlab.scan import ensure_same_protocol, scan_messages
     from mrlab.schemas import registry
     from mrlab.store.mcap.writer import RunMcapWriter
@@ -89,7 +100,9 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
     if configuration != "baseline" and not meta.baseline_run:
         raise BadUpload(f"a {configuration!r} scan needs baseline_run: the run id of the no-robot scan",
                         field="baseline_run", file=filename)
-    analysis = analyse_upload(path, filename, configuration, limits)
+    analysis, found, notes = analyse_upload_full(path, filename, configuration, limits)
+    if warnings is not None:
+        warnings.extend(found)
     baseline = None
     if configuration != "baseline":
         baseline = baseline_analysis(catalog, store, meta.baseline_run)
@@ -99,7 +112,9 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
     proto = analysis.series[0].protocol
     extra = {"format": "dicom", "kind": "mr_scan", "configuration": configuration,
              "clock_epoch_ns": str(min(t for _, t, _ in messages)),
-             "scan_protocol": json.dumps(_plain(proto), sort_keys=True)}
+             "scan_protocol": json.dumps(_plain(proto), sort_keys=True),
+             "scan_summary": json.dumps(scan_record(analysis, baseline, warnings=found, notes=notes),
+                                        allow_nan=False)}
     with open(tmp, "wb") as fh:
         w = RunMcapWriter(fh)
         for topic, t_ns, fields in messages:

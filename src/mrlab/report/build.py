@@ -1,12 +1,18 @@
 """Assemble a Report from streamed catalog rows, pure: run entries and their matrix cells,
-regressions (out of spec, drift from the trailing median), newly failing checks against
-the previous report, and per-rig trends of the key metrics with their spec bands."""
+regressions, newly failing checks against the previous report, and per-rig trends of the
+key metrics with their spec bands.
+
+A regression is "passed before, fails now": a failing verdict whose check passed on the
+same rig in an earlier run (out_of_spec), or a passing value that drifted from its
+trailing median (drift). A failure with no earlier pass (a first run, a new rig, a
+tightened spec) is listed apart, under `failing_without_history`: it is out of spec, but
+nothing regressed."""
 
 from __future__ import annotations
 
 import math
 from itertools import groupby
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -66,11 +72,15 @@ def build_report(
     metrics: tuple[KeyMetric, ...] = KEY_METRICS,
     options: dict | None = None,
     viewer_base: str = "",
+    first_passes: Callable[[set[tuple[str, str]]], dict[tuple[str, str], tuple[int, str]]] | None = None,
 ) -> Report:
     """The report over `pages` (runs it covers) and `history` (key-metric rows of
-    iter_metric_history, grouped by rig and check, in time order)."""
+    iter_metric_history, grouped by rig and check, in time order). `first_passes` maps
+    (rig, check) pairs to the (start_ns, run_id) of their earliest pass (collect.first_passes);
+    without it no failure has history."""
     runs: list[RunEntry] = []
     regressions: list[Regression] = []
+    fails: list[Regression] = []
     columns: set[str] = set()
     counts = dict.fromkeys(STATUSES, 0)
     passing: set[tuple[str, str]] = set()
@@ -80,13 +90,22 @@ def build_report(
             runs.append(e)
             columns.update(e.cells)
             for check, status, value, thr, unit, reason in rows.verdicts:
-                counts[status] += 1
+                counts[status] = counts.get(status, 0) + 1
                 if status == "pass":
                     passing.add((e.rig, check))
                 elif status == "fail":
-                    regressions.append(Regression(e.run_id, e.rig, e.start_ns, check, "out_of_spec", value, thr,
-                                                  unit or "1", reason or f"{_fmt(value, unit)} is beyond {_fmt(thr, unit)}"))
+                    fails.append(Regression(e.run_id, e.rig, e.start_ns, check, "out_of_spec", value, thr,
+                                            unit or "1", reason or f"{_fmt(value, unit)} is beyond {_fmt(thr, unit)}"))
     in_report = {r.run_id: r for r in runs}
+    earliest = first_passes({(g.rig, g.check_id) for g in fails}) if first_passes and fails else {}
+    without_history: list[Regression] = []
+    for g in fails:
+        first = earliest.get((g.rig, g.check_id))
+        if first is not None and g.start_ns is not None and first[0] < g.start_ns:
+            regressions.append(Regression(**(g.to_dict() | {
+                "reason": f"{g.reason} (passed before: {first[1]})"})))
+        else:
+            without_history.append(Regression(**(g.to_dict() | {"kind": "no_history"})))
 
     trends: list[Trend] = []
     for (rig, check), grp in groupby(history, key=lambda r: (r[0], r[1])):
@@ -118,10 +137,13 @@ def build_report(
     failing = {(r.rig, c) for r in runs for c in r.failing}
     regressions = [Regression(**(g.to_dict() | {"new": (g.rig, g.check_id) not in prev})) for g in regressions]
     regressions.sort(key=lambda g: (not g.new, g.kind != "out_of_spec", g.rig, g.check_id, g.start_ns or 0, g.run_id))
+    without_history = [Regression(**(g.to_dict() | {"new": (g.rig, g.check_id) not in prev})) for g in without_history]
+    without_history.sort(key=lambda g: (not g.new, g.rig, g.check_id, g.start_ns or 0, g.run_id))
     runs.sort(key=lambda r: (r.rig, r.start_ns or 0, r.run_id))
     return Report(
         date=date, created_at=created_at, spec_version=spec.version, spec_digest=spec_digest, since=since,
         previous_date=previous_date, runs=runs, columns=sorted(columns), regressions=regressions,
         newly_failing=sorted(failing - prev), still_failing=sorted(failing & prev),
         no_longer_failing=sorted((prev - failing) & passing), trends=trends, verdict_counts=counts,
-        n_validated=len(validated), options=dict(options or {}), viewer_base=viewer_base)
+        n_validated=len(validated), options=dict(options or {}), viewer_base=viewer_base,
+        failing_without_history=without_history)

@@ -120,3 +120,28 @@ def iter_metric_history(catalog: Catalog, version: str, digest: str, metrics: tu
          .order_by(Run.rig, VerdictRow.check_id, Run.start_ns, Run.id))
     with catalog.session() as s:
         yield from s.execute(q.execution_options(yield_per=batch))
+
+
+def first_passes(catalog: Catalog, version: str, digest: str, pairs: set[tuple[str, str]], *,
+                 batch: int = 400) -> dict[tuple[str, str], tuple[int, str]]:
+    """For each (rig, check_id): the start time and run of its earliest passing verdict
+    under this spec (pairs that never passed are absent). A failure is a regression
+    only when its check passed on that rig before (`report.build`)."""
+    out: dict[tuple[str, str], tuple[int, str]] = {}
+    checks = sorted({c for _, c in pairs})
+    cur = _current(version, digest)
+    for i in range(0, len(checks), batch):
+        part = checks[i:i + batch]
+        q = (select(Run.rig, VerdictRow.check_id, func.min(Run.start_ns))
+             .join(cur, cur.c.run_id == Run.id).join(VerdictRow, VerdictRow.validation_id == cur.c.vid)
+             .where(VerdictRow.status == "pass", VerdictRow.check_id.in_(part), Run.start_ns.is_not(None))
+             .group_by(Run.rig, VerdictRow.check_id))
+        with catalog.session() as s:
+            found = [(rig, check, t) for rig, check, t in s.execute(q) if (rig, check) in pairs]
+            for rig, check, t in found:
+                rid = s.scalar(select(Run.id).join(cur, cur.c.run_id == Run.id)
+                               .join(VerdictRow, VerdictRow.validation_id == cur.c.vid)
+                               .where(Run.rig == rig, Run.start_ns == t, VerdictRow.check_id == check,
+                                      VerdictRow.status == "pass").order_by(Run.id).limit(1))
+                out[(rig, check)] = (int(t), rid)
+    return out

@@ -10,7 +10,7 @@ from typing import Any
 
 from mrlab.report.regress import Regression
 
-RUN_STATUSES = ("pass", "fail", "inconclusive", "error")
+RUN_STATUSES = ("pass", "fail", "inconclusive", "not_applicable", "error")
 
 
 @dataclass
@@ -107,6 +107,7 @@ class Report:
     n_validated: int
     options: dict[str, Any]
     viewer_base: str = ""
+    failing_without_history: list[Regression] = field(default_factory=list)  # out of spec, never passed before
 
     @property
     def run_counts(self) -> dict[str, int]:
@@ -141,10 +142,13 @@ class Report:
             "regression": self.regression,
             "summary": {"runs": self.run_counts, "verdicts": self.verdict_counts, "n_runs": len(self.runs),
                         "n_validated": self.n_validated, "n_regressions": len(self.regressions),
+                        "n_failing_without_history": len(self.failing_without_history),
                         "newly_failing": [list(p) for p in self.newly_failing],
                         "still_failing": [list(p) for p in self.still_failing],
                         "no_longer_failing": [list(p) for p in self.no_longer_failing]},
             "regressions": [r.to_dict() | {"viewer": self.viewer_url(r.run_id)} for r in self.regressions],
+            "failing_without_history": [r.to_dict() | {"viewer": self.viewer_url(r.run_id)}
+                                        for r in self.failing_without_history],
             "columns": self.columns,
             "runs": [r.to_dict() | {"viewer": self.viewer_url(r.run_id)} for r in self.runs],
             "trends": [t.to_dict() for t in self.trends],

@@ -16,7 +16,8 @@ from sqlalchemy import select
 
 from mrlab.errors import Conflict, InvalidRequest, NotFound
 from mrlab.report.build import build_report
-from mrlab.report.collect import count_stale, iter_metric_history, iter_report_pages, iter_stale_run_ids, previous_report
+from mrlab.report.collect import (count_stale, first_passes, iter_metric_history, iter_report_pages,
+                                  iter_stale_run_ids, previous_report)
 from mrlab.report.executor import ValidationExecutor, executor_label, make_executor, parse_executor
 from mrlab.report.metrics import KEY_METRICS
 from mrlab.report.model import Report
@@ -146,7 +147,8 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
         errors=errors, validated=validated, rule=opt.drift,
         options={"drift": asdict(opt.drift), "lookback_days": opt.lookback_days, "workers": opt.workers,
                  "formats": list(opt.formats), "executor": executor_label(ex)},
-        viewer_base=opt.viewer_base)
+        viewer_base=opt.viewer_base,
+        first_passes=lambda pairs: first_passes(services.catalog, spec.version, digest, pairs))
     t_build = time.perf_counter()
     paths = write_report(services, report, opt.formats, out_dir=opt.out_dir)
     t_write = time.perf_counter()

@@ -1,5 +1,6 @@
-"""Regression rules, pure: a verdict beyond its spec (status fail), or a key metric that
-moved more than a set fraction from the median of the same rig's preceding runs."""
+"""Regression rules, pure: a verdict that passed before on the same rig and fails now
+(out_of_spec; a failure without an earlier pass is `no_history`, not a regression), or a
+key metric that moved more than a set fraction from the median of the rig's preceding runs."""
 
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ class Regression:
     rig: str
     start_ns: int | None
     check_id: str
-    kind: str  # out_of_spec | drift
+    kind: str  # out_of_spec (passed before, fails now) | drift | no_history (fails, never passed)
     value: float | None
     reference: float | None
     unit: str

@@ -97,7 +97,8 @@ def to_html(report: Report) -> str:
     if report.no_longer_failing:
         h.append("<p>No longer failing: " + ", ".join(f"{escape(r)} / {escape(c)}" for r, c in report.no_longer_failing) + "</p>")
 
-    h.append("<h2>Regressions</h2>")
+    h.append("<h2>Regressions</h2><p class='meta'>Passed before on the same rig, fails now (out_of_spec); "
+             "or a passing value that drifted from its trailing median (drift).</p>")
     if report.regressions:
         h.append("<table><tr><th></th><th>rig</th><th>run</th><th>started</th><th>check</th><th>kind</th>"
                  "<th>value</th><th>limit / median</th><th>why</th></tr>")
@@ -105,6 +106,19 @@ def to_html(report: Report) -> str:
             tag = "<span class='tag new'>new</span>" if g.new else "<span class='tag'>known</span>"
             h.append(f"<tr><td>{tag}</td><td>{escape(g.rig)}</td><td>{link(g.run_id)}</td><td>{_when(g.start_ns)}</td>"
                      f"<td>{escape(g.check_id)}</td><td>{escape(g.kind)}</td><td>{_num(g.value, g.unit, g.check_id)}</td>"
+                     f"<td>{_num(g.reference, g.unit, g.check_id)}</td><td>{escape(g.reason)}</td></tr>")
+        h.append("</table>")
+    else:
+        h.append("<p>None.</p>")
+    h.append("<h2>Failing without an earlier pass</h2><p class='meta'>Out of spec, but the check never "
+             "passed on that rig before (a first run, a new rig, a tightened spec): not a regression.</p>")
+    if report.failing_without_history:
+        h.append("<table><tr><th></th><th>rig</th><th>run</th><th>started</th><th>check</th>"
+                 "<th>value</th><th>limit</th><th>why</th></tr>")
+        for g in report.failing_without_history:
+            tag = "<span class='tag new'>new</span>" if g.new else "<span class='tag'>known</span>"
+            h.append(f"<tr><td>{tag}</td><td>{escape(g.rig)}</td><td>{link(g.run_id)}</td><td>{_when(g.start_ns)}</td>"
+                     f"<td>{escape(g.check_id)}</td><td>{_num(g.value, g.unit, g.check_id)}</td>"
                      f"<td>{_num(g.reference, g.unit, g.check_id)}</td><td>{escape(g.reason)}</td></tr>")
         h.append("</table>")
     else:
@@ -137,7 +151,8 @@ def to_html(report: Report) -> str:
                  for c in report.columns)
         h.append("</tr>")
     h.append("</table><p class='meta'>P pass · F fail · I inconclusive (data present, cannot decide) · "
-             "n/a not applicable (the run lacks the signals the check reads) · blank: not run for the kind. "
+             "n/a not applicable (the run lacks the signals the check reads, or the scan was taken with another "
+             "protocol than the paper's) · blank: not run for the kind. "
              f"Drift rule: {escape(json.dumps(report.options.get('drift', {})))}. "
              f"Validated by the {escape(str(report.options.get('executor') or 'unrecorded'))} executor.</p>"
              "</body></html>")

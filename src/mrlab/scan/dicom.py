@@ -231,6 +231,7 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
             rescale_slope=slope, rescale_intercept=intercept,
             position_m=tuple(x * 1e-3 for x in pos) if pos else None,
             acquired_ns=acquired,
+            acquisition_number=_int(ds.get("AcquisitionNumber")),
         ))
     return out
 
@@ -286,6 +287,9 @@ def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
         bandwidth_hz_per_px=_float(header_value(ds, "PixelBandwidth")),
         nsa=_float(header_value(ds, "NumberOfAverages")),
         orientation=orientation_name(iop),
+        receive_coil=str(ds.get("ReceiveCoilName", "")
+                         or _nested(shared, "MRReceiveCoilSequence", "ReceiveCoilName") or "").strip(),
+        station=str(ds.get("StationName", "")).strip(),
     )
 
 

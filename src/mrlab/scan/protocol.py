@@ -32,6 +32,8 @@ class Protocol:
     bandwidth_hz_per_px: float
     nsa: float
     orientation: str  # "transverse", "sagittal", "coronal" or "oblique"
+    receive_coil: str = ""  # DICOM ReceiveCoilName: which coil (the report trends per scanner and coil)
+    station: str = ""  # DICOM StationName: which scanner of that model
 
     @property
     def fov_m(self) -> tuple[float, float]:

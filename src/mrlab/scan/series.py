@@ -45,6 +45,7 @@ class ScanImage:
     orientation_cosines: tuple[float, ...]
     position_m: tuple[float, float, float] | None
     acquired_ns: int | None = None  # acquisition time, ns since the Unix epoch (UTC unless the header says)
+    acquisition_number: int | None = None  # DICOM AcquisitionNumber: tells repeated acquisitions apart
     rescale_slope: float = 1.0
     rescale_intercept: float = 0.0
 

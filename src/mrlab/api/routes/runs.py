@@ -12,7 +12,7 @@ from starlette.concurrency import run_in_threadpool
 from mrlab.api.deps import ReadToken, ServicesDep
 from mrlab.api.models import IngestOut, JobOut, RunOut, RunPage, TopicData
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
-from mrlab.api.upload import FormLimits, receive_multipart
+from mrlab.api.upload import FormLimits, ReceivedFile, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
@@ -34,7 +34,8 @@ UPLOAD_BODY = {
                     "required": ["file", "rig"],
                     "properties": {
                         "file": {"type": "string", "format": "binary",
-                                 "description": "CSV, Parquet, JSON Lines, .mat, MCAP or DICOM (single, zip)"},
+                                 "description": "CSV, Parquet, JSON Lines, .mat, MCAP or DICOM (a file, a zip, "
+                                                "or one series as several 'file' parts)"},
                         "profile": {"type": "string", "format": "binary",
                                     "description": "Rig profile (TOML/JSON) mapping other column names"},
                         "rig": {"type": "string"},
@@ -81,7 +82,7 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
             pf = form.files["profile"]
             profile = Profile.parse(pf.path.read_bytes(), pf.filename)
         recover = form.fields.get("recover", "false").lower() in ("1", "true", "yes")
-        f = form.files["file"]
+        f = form.files["file"] if len(form.parts["file"]) == 1 else _bundle(services, form.parts["file"])
         existing = services.ingestor.existing_run(f.sha256)
         if existing:
             return _run_response(services, existing, created=False, warnings=[], code=200)
@@ -98,6 +99,20 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
     result = await services.ingest_pool.call(services.ingest_now, up, meta, profile, recover=recover)
     return _run_response(services, result.run_id, created=result.created, warnings=result.warnings,
                          code=201 if result.created else 200)
+
+
+def _bundle(services, parts: list[ReceivedFile]) -> ReceivedFile:
+    """Several `file` parts (one DICOM series) as one stored zip; it joins `parts`, so
+    the form's cleanup removes it unless it was accepted."""
+    from mrlab.ingest.bundle import bundle_parts
+
+    for p in parts:
+        if p.size_bytes == 0:
+            raise BadUpload("empty file", file=p.filename, field="file")
+    b = bundle_parts([(p.filename, p.path) for p in parts], services.store.temp_path(".zip.part"))
+    out = ReceivedFile(b.path, b.filename, "application/zip", b.sha256, b.size_bytes)
+    parts.append(out)
+    return out
 
 
 def _meta(fields: dict[str, str]) -> RunMeta:
