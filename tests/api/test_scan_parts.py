@@ -34,14 +34,16 @@ def test_two_parts_are_one_pair_like_the_zip(client, tokens, siemens):
     assert r.status_code == 201, r.text
     body = r.json()
     scan = body["run"]["scan"]
-    assert set(scan["methods"]) == {"subtraction", "smoothed_subtraction", "single_image"}
-    assert [s["images"] for s in scan["series"]] == [[f"{next(iter(siemens))} and 1 more.zip:{n}"] for n in siemens]
+    bundle = f"{next(iter(siemens))} and 1 more.zip"
+    assert [im["source"] for im in scan["images"]] == [f"{bundle}:{n}" for n in siemens]
     assert body["warnings"] == [] and scan["warnings"] == []
-    sub = scan["methods"]["subtraction"]
+    [pair] = scan["pairs"]
+    sub = pair["subtraction"]
     assert len(sub["rois"]) == 5 and all(x["signal_mean"] > 0 and x["noise_sd"] > 0 for x in sub["rois"])
     assert sub["snr_normalised"] == pytest.approx(sub["snr"] * sub["normalisation_factor"])
-    assert scan["summary"]["snr"] == pytest.approx(sub["snr"])
-    assert scan["scanner"].startswith("SIEMENS") and "1.5 T" in scan["scanner"]
+    assert scan["summary"]["snr"] == pytest.approx(sub["snr"]) and scan["checks_snr_method"] == "subtraction"
+    assert all(im["smoothed"]["snr"] > 0 for im in scan["images"])  # each image's own smoothed SNR
+    assert scan["scanner"] == "SIEMENS Aera 1.5 T"
 
     # the same files in the other order: the same bundle, the same run
     again = upload(client, tokens["rig"], list(reversed(list(siemens.items()))))
@@ -55,7 +57,8 @@ def test_two_parts_are_one_pair_like_the_zip(client, tokens, siemens):
         for name, data in siemens.items():
             z.writestr(name, data)
     z = upload(client, tokens["rig"], [("pair.zip", buf.getvalue())]).json()["run"]["scan"]
-    assert {m: v["snr"] for m, v in z["methods"].items()} == {m: v["snr"] for m, v in scan["methods"].items()}
+    assert z["pairs"][0]["subtraction"]["snr"] == sub["snr"]
+    assert [im["smoothed"]["snr"] for im in z["images"]] == [im["smoothed"]["snr"] for im in scan["images"]]
 
 
 def test_the_same_image_twice_is_named_not_silently_analysed(client, tokens, siemens):
@@ -67,7 +70,7 @@ def test_the_same_image_twice_is_named_not_silently_analysed(client, tokens, sie
     assert len(warn) == 1 and "copy.IMA" in warn[0] and name in warn[0] and "SOPInstanceUID" in warn[0]
     scan = body["run"]["scan"]
     assert scan["warnings"] == warn
-    assert "subtraction" not in scan["methods"]  # one image: no pair, and the notes say why
+    assert scan["pairs"] == [] and len(scan["images"]) == 1  # one image: no pair, and the notes say why
     assert any("subtraction SNR not computed" in n for n in scan["notes"])
 
 

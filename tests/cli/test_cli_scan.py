@@ -34,19 +34,19 @@ def test_ingest_a_folder_prints_the_results_table(env, tmp_path):
     p = mrlab(env, "ingest", f"{folder}/", "--rig", "scanner-1", "--configuration", "baseline")
     assert p.returncode == 0, p.stderr
     out = p.stdout
-    assert "scan results" in out and "GE MEDICAL SYSTEMS" in out
-    for method in ("subtraction", "smoothed_subtraction", "single_image"):
-        assert method in out
+    assert "scan: GE MEDICAL SYSTEMS SIGNA Explorer 1.5 T, coil HEAD, baseline" in out
+    for method in ("subtraction", "smoothed", "single_image"):
+        assert f"  {method}  " in out
     assert "signal_mean" in out and "noise_sd" in out and "centre_row_px" in out and "normalisation_factor" in out
     assert "README.txt: not DICOM, left out" in out
-    assert "extent_mm" in out  # lengths shown in mm
+    assert "lengths_mm" in out
 
     j = mrlab(env, "ingest", str(folder), "--rig", "scanner-1", "--configuration", "baseline", "--json")
     assert j.returncode == 0, j.stderr
     body = json.loads(j.stdout)
     assert body["created"] is False  # the same files: the same bundle, the same run
     scan = body["run"]["scan"]
-    sub = scan["methods"]["subtraction"]["snr"]
+    sub = scan["pairs"][0]["subtraction"]["snr"]
     assert f"{sub:.5g}" in out  # the table shows the number the JSON holds
 
     show = mrlab(env, "runs", "show", body["run_id"], "--json")

@@ -89,12 +89,39 @@ def render(obj: Any, indent: str = "") -> list[str]:
         if _scalar(v):
             continue
         name, v = _display(k, v)
+        if not v:
+            out.append(f"{indent}{name}:  -")
+            continue
         out.append(f"{indent}{name}:")
         if isinstance(v, dict) and v and all(isinstance(x, dict) for x in v.values()):
             out.extend(_table_of(v.items(), k.rstrip("s") or k, indent + _INDENT))
         else:
             out.extend(render(v, indent + _INDENT))
     return out
+
+
+def snr_overview(scan: Mapping[str, Any]) -> list[str]:
+    """One row per SNR figure: each image's smoothed and single-image SNR, each pair's
+    subtraction SNR, stored and rescaled values (details follow in the full record)."""
+    rows = []
+
+    def add(where: str, r: Any, centre: tuple) -> None:
+        if isinstance(r, dict) and r.get("snr") is not None:
+            rows.append([where, str(r.get("method", "?")), str(r.get("pixel_values", "?")), fmt(r.get("snr")),
+                         fmt(r.get("snr_normalised")), fmt(r.get("normalisation_factor")),
+                         f"{fmt(centre[0])}, {fmt(centre[1])}"])
+
+    for im in scan.get("images") or []:
+        for key in ("smoothed", "smoothed_rescaled", "single_image"):
+            add(str(im.get("source", "?")), im.get(key), (im.get("centre_row_px"), im.get("centre_col_px")))
+    for p in scan.get("pairs") or []:
+        for key in ("subtraction", "subtraction_rescaled"):
+            add(f"{p.get('signal_source', '?')} - {p.get('second_source', '?')}", p.get(key),
+                (p.get("centre_row_px"), p.get("centre_col_px")))
+    if not rows:
+        return []
+    return grid(rows, ["image / pair", "method", "values", "SNR", "SNR normalised", "factor", "centre (row, col) px"],
+                _INDENT)
 
 
 def run_lines(run: Mapping[str, Any], *, created: bool | None = None, warnings: Iterable[str] = ()) -> list[str]:
@@ -110,7 +137,11 @@ def run_lines(run: Mapping[str, Any], *, created: bool | None = None, warnings: 
     scan = run.get("scan")
     if scan:
         out.append("")
-        out.append("scan results")
+        out.append(f"scan: {scan.get('scanner', '?')}, coil {scan.get('coil') or '-'}, "
+                   f"{scan.get('configuration', '?')}")
+        out.extend(snr_overview(scan))
+        out.append("")
+        out.append("scan results (all figures)")
         out.extend(render(scan, _INDENT))
     warnings = list(warnings)
     if warnings:

@@ -287,8 +287,7 @@ def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
         bandwidth_hz_per_px=_float(header_value(ds, "PixelBandwidth")),
         nsa=_float(header_value(ds, "NumberOfAverages")),
         orientation=orientation_name(iop),
-        receive_coil=str(ds.get("ReceiveCoilName", "")
-                         or _nested(shared, "MRReceiveCoilSequence", "ReceiveCoilName") or "").strip(),
+        receive_coil=str(header_value(ds, "ReceiveCoilName") or "").strip(),
         station=str(ds.get("StationName", "")).strip(),
     )
 
