@@ -13,7 +13,8 @@ from python_multipart.multipart import MultipartParseError, MultipartParser, par
 
 from mrlab.errors import BadUpload, PayloadTooLarge, UnsupportedMedia
 
-FILE_FIELDS = ("file", "profile")  # a part's headers are bounded by python-multipart (size and count)
+FILE_FIELDS = ("file", "profile")
+REPEATABLE_FILE_FIELDS = ("file",)  # a DICOM series as several `file` parts (every part kept in `parts`)  # a part's headers are bounded by python-multipart (size and count)
 
 
 @dataclass(frozen=True)
@@ -95,8 +96,8 @@ async def receive_multipart(
         filename = dparams.get(b"filename")
         state["name"] = name
         if filename is not None or name in FILE_FIELDS:
-            if name in form.files:  # a second copy would leave the first one's temp file behind
-                raise BadUpload("file part given twice", field=name)
+            if name in form.files and name not in REPEATABLE_FILE_FIELDS:
+                raise BadUpload(f"{name} part given twice", field=name)
             path = tmp_factory()
             state["fh"] = open(path, "wb")
             state["hash"] = hashlib.sha256()
