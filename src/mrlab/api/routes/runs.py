@@ -82,7 +82,9 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
             pf = form.files["profile"]
             profile = Profile.parse(pf.path.read_bytes(), pf.filename)
         recover = form.fields.get("recover", "false").lower() in ("1", "true", "yes")
-        f = form.files["file"] if len(form.parts["file"]) == 1 else _bundle(services, form.parts["file"])
+        f = form.files["file"]
+        if len(form.parts["file"]) > 1:  # one DICOM series as several parts: one zip (file I/O, off the loop)
+            f = await run_in_threadpool(_bundle, services, form.parts["file"])
         existing = services.ingestor.existing_run(f.sha256)
         if existing:
             return _run_response(services, existing, created=False, warnings=[], code=200)
