@@ -37,6 +37,19 @@ def switch_time(ctx: Context) -> tuple[float | None, str]:
 
 
 MIN_FINITE = 0.9  # at least this fraction of a window's error samples finite, else inconclusive
+BLOCKS = 10  # the rms's standard error from its spread over this many blocks of a window
+DEFAULTS = {"coverage_k": 0.0}  # v1 has no coverage gate; v2: an improvement within k se of 0 is inconclusive
+
+
+def rms_se(e: np.ndarray) -> float:
+    """Standard error of the rms of an error column from the spread of its mean square
+    over BLOCKS consecutive blocks (robust to the error being slow, i.e. correlated)."""
+    e = e[np.isfinite(e)]
+    if e.size < 2 * BLOCKS:
+        return float("nan")
+    ms = np.array([np.mean(b**2) for b in np.array_split(e, BLOCKS)])
+    rms = float(np.sqrt(np.mean(e**2)))
+    return float(np.std(ms, ddof=1) / np.sqrt(BLOCKS) / (2 * rms)) if rms > 0 else float("nan")
 
 
 def reference(ctx: Context, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, str] | str:
@@ -92,8 +105,19 @@ def check_angle_compensation(ctx: Context) -> None:
                "closed_rms_rad": sc.rms, "closed_max_rad": sc.max_abs, "closed_mean_rad": sc.mean}
         whole = (float(t[0]), float(t[-1]))
         imp = 1.0 - sc.rms / so.rms if so.rms > 0 else float("nan")
-        ctx.judge(f"{axis}_improvement", imp, whole, details=det,
-                  reason="" if np.isfinite(imp) else "zero open-loop error: nothing to improve on")
+        se_o, se_c = rms_se(e[ol]), rms_se(e[cl])
+        se_imp = (sc.rms / so.rms) * float(np.hypot(se_o / so.rms, se_c / sc.rms)) if so.rms > 0 and sc.rms > 0 else float("nan")
+        k_cov = ctx.param("coverage_k", DEFAULTS["coverage_k"])
+        det_i = {**det, "improvement_se": se_imp, "coverage_k": k_cov}
+        rule = ctx.rule(f"{axis}_improvement")[0]
+        if k_cov > 0 and rule is not None and np.isfinite(imp) and np.isfinite(se_imp) \
+                and abs(imp - (rule.lo - rule.tolerance)) < k_cov * se_imp:
+            ctx.inconclusive(f"{axis}_improvement", f"improvement {imp:.3g} is within {k_cov:g} x its standard error "
+                             f"{se_imp:.2g} of the limit {rule.lo - rule.tolerance:.3g}: the loop's effect is not resolved",
+                             whole, value=imp, details=det_i)
+        else:
+            ctx.judge(f"{axis}_improvement", imp, whole, details=det_i,
+                      reason="" if np.isfinite(imp) else "zero open-loop error: nothing to improve on")
         ctx.judge(f"{axis}_rms_closed", sc.rms, w_cl, details=det)
         ctx.judge(f"{axis}_max_closed", sc.max_abs, w_cl, details=det)
 

@@ -116,7 +116,10 @@ def find_punctures(
         if ev is None:
             continue
         out.append((*ev, float(drop[k])))
-        a_min = ev[2] + 1
+        # the next trial starts once the load has really fallen: on a noisy load the
+        # sharpest 5 ms fall can sit a few samples before the drop, the peak still after it
+        fell = np.flatnonzero(raw[ev[2] + 1:] < (1.0 - MIN_PUNCTURE_DROP) * raw[ev[1]])
+        a_min = ev[2] + 1 + (int(fell[0]) if fell.size else 0)
     return out
 
 
