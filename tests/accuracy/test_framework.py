@@ -80,6 +80,7 @@ def test_report_states_bias_spread_and_must_not_pass():
     text = render(outs, command="test", spec_version="vX", grid="test")
     assert "| `motion_transmission.dead_zone` |" in text
     assert "## Inputs that must not pass" in text and "flat-as-staircase" in text
+    assert "[accuracy-mr.md](accuracy-mr.md)" in text  # the MR section lives beside it
     assert Expect(1.0, rel_tol=0.05).within(1.04) and not Expect(1.0, rel_tol=0.05).within(1.06)
     assert not Expect(0.0, abs_tol=0.01).within(float("nan"))
     assert isinstance(picked[0], Case)
