@@ -107,16 +107,22 @@ def test_scan_runs_are_validated_against_m1_m2_m3(client, tokens, need_shared):
     ids = {v["check_id"]: v for v in vb["verdicts"]}
     assert vb["kind"] == "mr_scan"
     assert all(k.startswith("scan.protocol.") for k in ids)  # the baseline is only checked against M1
-    assert ids["scan.protocol.tr_s.baseline"]["status"] == "fail"  # hazen's phantom: TR 1000 ms, M1 says 500
-    assert ids["scan.protocol.tr_s.baseline"]["spec_ids"] == ["M1"]
+    tr = ids["scan.protocol.tr_s.baseline"]
+    assert tr["status"] == "not_applicable" and tr["spec_ids"] == ["M1"]  # hazen's phantom: TR 1000 ms, M1 says 500
+    assert "another protocol than M1" in tr["reason"] and tr["value"] == pytest.approx(1.0)
+    assert vb["status"] != "fail"  # a baseline taken with another protocol is no failure
 
     noisy = post(client, tokens["rig"], zip_of(ge_pair(snr_factor=0.9)), "in_bore.zip", configuration="in_bore",
                  baseline_run=base["id"]).json()["run"]
     v = client.post(f"/api/v1/runs/{noisy['id']}/validate", headers=tokens["rig"]).json()
     ids = {x["check_id"]: x for x in v["verdicts"]}
     snr = ids["scan.snr_change.in_bore"]
-    assert snr["spec_ids"] == ["M2"] and snr["status"] == "fail"  # -10 % against a 0.59 % limit
+    # TR/TE are not the paper's: the comparison with the paper's limit does not apply; the value stays
+    assert snr["spec_ids"] == ["M2"] and snr["status"] == "not_applicable"
+    assert snr["details"]["against_paper_limit"] == "fail"  # -10 % against a 0.59 % limit
     assert snr["value"] == pytest.approx(-10.0, abs=2.0) and snr["threshold"] == pytest.approx(0.59)
+    assert "protocol differs from M1 in tr_s, te_s" in snr["reason"]
     dist = ids["scan.distortion_sagittal.in_bore"]
-    assert dist["spec_ids"] == ["M3"] and dist["status"] == "pass"  # added noise moves no edges
+    assert dist["spec_ids"] == ["M3"] and dist["status"] == "not_applicable"
+    assert dist["details"]["against_paper_limit"] == "pass"  # added noise moves no edges
     assert v["baseline_run"] == base["id"]

@@ -201,3 +201,33 @@ def test_repeatability_is_reported_and_small(baseline):
     robot = analyse_scan(pair(np.random.default_rng(11), tag="r"), "in_bore")
     v = by_id(scan_checks(baseline, robot, THRESHOLDS))["scan.distortion_axial.in_bore"]
     assert v["details"]["repeatability_pct"]["baseline"] == pytest.approx(rep["SI"])
+
+
+def test_another_protocol_than_m1_is_not_applicable_not_a_failure():
+    """hazen's phantom protocol (TR 1000 ms, TE 30 ms): the differing M1 fields and the
+    M2/M3 comparisons that need the paper's protocol are not_applicable with the reason;
+    the values stay, and what they would be against the paper's limits is kept."""
+    from mrlab.scan.checks import not_applicable, protocol_mismatch
+
+    proto = protocol(tr_s=1.0, te_s=0.03)
+    base = analyse_scan(pair(np.random.default_rng(21), proto=proto, tag="b"), "baseline")
+    m1 = by_id(protocol_checks(base, M1))
+    assert m1["scan.protocol.tr_s.baseline"]["status"] == "not_applicable"
+    assert "another protocol than M1" in m1["scan.protocol.tr_s.baseline"]["reason"]
+    assert m1["scan.protocol.tr_s.baseline"]["value"] == pytest.approx(1.0)
+    assert m1["scan.protocol.sequence.baseline"]["status"] == "pass"  # what matches still passes
+    assert not [v for v in m1.values() if v["status"] == "fail"]
+    why = protocol_mismatch(list(m1.values()))
+    assert why == "protocol differs from M1 in tr_s, te_s"
+
+    robot = analyse_scan(pair(np.random.default_rng(22), sigma=12.0, proto=proto, tag="r"), "in_bore")
+    compared = scan_checks(base, robot, THRESHOLDS)
+    assert by_id(compared)["scan.snr_change.in_bore"]["status"] == "fail"  # -17 % against 0.59 %
+    out = by_id(not_applicable(compared, why))
+    snr = out["scan.snr_change.in_bore"]
+    assert snr["status"] == "not_applicable" and snr["details"]["against_paper_limit"] == "fail"
+    assert snr["value"] == pytest.approx(by_id(compared)["scan.snr_change.in_bore"]["value"])
+    assert snr["reason"].startswith("protocol differs from M1 in tr_s, te_s: the paper's limit does not apply")
+    # a scan taken with M1's protocol is judged as before
+    assert protocol_mismatch(protocol_checks(robot, ProtocolSpec("M1", True, 1.0, 0.03, math.pi / 2,
+                                                                  (0.25, 0.25), (0.98e-3, 0.98e-3)))) == ""

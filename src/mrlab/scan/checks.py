@@ -1,12 +1,14 @@
 """Image-quality checks (M1 protocol, M2 SNR change, M3 distortion) as Verdict-shaped dicts.
 
 Pure. Thresholds are parameters (the spec files own the numbers); each result carries
-check_id, spec_ids, status (pass|fail|inconclusive), value, threshold, unit, margin
+check_id, spec_ids, status (pass|fail|inconclusive|not_applicable), value, threshold, unit, margin
 (threshold - |value|, > 0 passes), window_start_s/window_end_s, reason, spec_version and
 details, so `mrlab.validate.verdict.Verdict(**d)` takes it as is. Numbers not measured
 are NaN (a scan has no time window: NaN), never None.
 A check says "inconclusive" when it cannot decide, e.g. when the measurement's own
-uncertainty (k x standard error from the ROI spread) is larger than the limit.
+uncertainty (k x standard error from the ROI spread) is larger than the limit, and
+"not_applicable" when the scan was taken with another protocol than the paper's (M1):
+its figures cannot be compared with the paper's limits, which is no failure.
 """
 
 from __future__ import annotations
@@ -182,18 +184,46 @@ def scan_checks(baseline: ScanAnalysis, robot: ScanAnalysis, thresholds: ImageQu
 
 
 def protocol_checks(analysis: ScanAnalysis, spec: ProtocolSpec) -> list[dict[str, Any]]:
-    """M1: one Verdict-shaped dict per protocol field of the analysed series."""
+    """M1: one Verdict-shaped dict per protocol field of the analysed series.
+
+    A field that differs from the paper's protocol is not_applicable (the scan was
+    taken with another protocol: a choice, not a fault), naming the values; a field the
+    header lacks stays inconclusive."""
     out = []
     for row in protocol_conformance(analysis.protocol, spec):
         numeric = isinstance(row["required"], (int, float))
+        status, reason = row["status"], row["reason"]
+        if status == "fail":
+            status = "not_applicable"
+            reason = (f"{reason}: the scan was taken with another protocol than {spec.spec_id} (the paper's), "
+                      f"so the paper's figures do not apply to it")
         out.append(_verdict(
-            f"scan.protocol.{row['field']}.{analysis.configuration}", [spec.spec_id], row["status"],
+            f"scan.protocol.{row['field']}.{analysis.configuration}", [spec.spec_id], status,
             row["value"] if numeric else None, row["required"] if numeric else None, row["unit"] or "1",
-            row["reason"], spec.spec_version,
+            reason, spec.spec_version,
             {"configuration": analysis.configuration, "tolerance": row["tolerance"],
              "series_uid": analysis.series[0].series_uid,
              **({} if numeric else {"measured": row["value"], "required": row["required"]})},
         ))
         if numeric and row.get("margin") is not None:
             out[-1]["margin"] = row["margin"]  # tolerance - |deviation from the required value|
+    return out
+
+
+def protocol_mismatch(m1: list[dict[str, Any]]) -> str:
+    """Why the paper's limits do not apply (the M1 fields that differ), '' when they do."""
+    off = [d["check_id"].split(".")[2] for d in m1 if d["status"] == "not_applicable"]
+    return "" if not off else f"protocol differs from M1 in {', '.join(off)}"
+
+
+def not_applicable(verdicts: list[dict[str, Any]], why: str) -> list[dict[str, Any]]:
+    """M2/M3 verdicts of a scan not taken with the paper's protocol: each decided one
+    (pass or fail) becomes not_applicable, keeping its value and, in details, what it
+    would have been against the paper's limit. Undecided ones stay inconclusive."""
+    out = []
+    for d in verdicts:
+        if d["status"] in ("pass", "fail"):
+            d = dict(d, status="not_applicable", details=dict(d["details"], against_paper_limit=d["status"]),
+                     reason=f"{why}: the paper's limit does not apply (measured: {d['reason']})")
+        out.append(d)
     return out

@@ -21,6 +21,7 @@ def _rule_max(ctx: Context, name: str) -> float | None:
 
 def check_mr_image_quality(ctx: Context) -> None:
     from mrlab.scan import ImageQualityThresholds, ProtocolSpec, protocol_checks, scan_checks
+    from mrlab.scan.checks import not_applicable, protocol_mismatch
 
     analysis = ctx.run.attachments.get("scan_analysis")
     if analysis is None:
@@ -46,7 +47,9 @@ def check_mr_image_quality(ctx: Context) -> None:
                 m3_axes={"sagittal": p("m3_sagittal_axis"), "axial": p("m3_axial_axis")},
                 snr_method=p("snr_method"), coverage_k=p("coverage_k"),
                 require_resolvable=bool(p("require_resolvable")), spec_version=ctx.spec.version)
-            found += scan_checks(base, analysis, t)
+            compared = scan_checks(base, analysis, t)
+            why = protocol_mismatch(found)
+            found += not_applicable(compared, why) if why else compared
     for d in found:
         d = dict(d)
         if d["status"] != "pass" and not d.get("reason"):
