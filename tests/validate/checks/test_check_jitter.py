@@ -60,3 +60,10 @@ def test_many_late_samples_are_jitter_not_gaps():
     cs = clock_stats(t, gap_factor=3.0)
     assert cs.n_gaps == 0
     assert cs.jitter == pytest.approx(np.std(dt) / 1e-3, rel=1e-9) and cs.jitter > 0.3
+
+
+def test_too_few_intervals_is_inconclusive(spec):
+    t = np.arange(8) * 1e-3
+    run = RunSignals.from_flat(t, {"slave_q1": t}, metadata={"kind": "free"})
+    j = verdicts_of(validate_run(run, spec), "integrity")["jitter@/slave/actuators"]
+    assert j.status == "inconclusive" and "too few" in j.reason

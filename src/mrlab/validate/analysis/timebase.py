@@ -35,6 +35,7 @@ class ClockStats:
     end_s: float
     jitter_mad: float = float("nan")  # 1.4826 MAD of the ordinary intervals / median (robust sigma)
     jitter_p99: float = float("nan")  # 99th percentile of |dt - median| / median, ordinary intervals
+    n_ordinary: int = 0  # intervals the jitter is measured on
 
 
 def clock_stats(t_s: np.ndarray, *, gap_factor: float = 3.0) -> ClockStats:
@@ -70,6 +71,7 @@ def clock_stats(t_s: np.ndarray, *, gap_factor: float = 3.0) -> ClockStats:
         end_s=float(t[-1]),
         jitter_mad=float(1.4826 * np.median(dev) / med),
         jitter_p99=float(np.percentile(dev, 99) / med),
+        n_ordinary=int(ordinary.size),
     )
 
 

@@ -12,6 +12,7 @@ from mrlab.validate.analysis import clock_stats, nonfinite_fraction, saturation
 from mrlab.validate.checks.base import CheckDef, Context
 
 NO_SATURATION_TOPICS = frozenset({"/controller/state"})  # bit masks, not sensors
+MIN_INTERVALS = 10  # an interval spread from fewer is no jitter figure
 
 
 def check_integrity(ctx: Context) -> None:
@@ -47,9 +48,13 @@ def check_integrity(ctx: Context) -> None:
         starts[topic], ends[topic] = cs.start_s, cs.end_s
         det = {"topic": topic, "n": cs.n, "dt_median_s": cs.dt_median_s, "n_gaps": cs.n_gaps}
         ctx.judge("sample_rate", cs.rate_hz, win, details=det, suffix=sfx)
-        ctx.judge("jitter", cs.jitter, win, suffix=sfx,
-                  details={**det, "jitter_mad": cs.jitter_mad, "jitter_p99": cs.jitter_p99,
-                           "method": f"std of intervals <= {gap_factor:g} x median (gaps excluded) / median"})
+        jdet = {**det, "jitter_mad": cs.jitter_mad, "jitter_p99": cs.jitter_p99, "n_intervals": cs.n_ordinary,
+                "method": f"std of intervals <= {gap_factor:g} x median (gaps excluded) / median"}
+        if cs.n_ordinary < MIN_INTERVALS:
+            ctx.inconclusive("jitter", f"{topic}: only {cs.n_ordinary} ordinary intervals (< {MIN_INTERVALS}): "
+                             "too few to measure a spread", win, value=cs.jitter, details=jdet, suffix=sfx)
+        else:
+            ctx.judge("jitter", cs.jitter, win, suffix=sfx, details=jdet)
         if cs.n_gaps:
             i = int(np.argmax(np.diff(t)))
             gw = (float(t[i]), float(t[i + 1]))
