@@ -133,3 +133,43 @@ def test_agreement_document_rescale_section():
     rows = rescale_rows(data)
     assert [r[1] == r[2] for r in rows] == [True] * 3 and all(r[3] != r[2] for r in rows)
     assert table(["a"], [["1"]]) == ["| a |", "|---|", "| 1 |"]
+
+
+def test_arbitrary_pixels_give_figures_or_reasons_never_a_crash():
+    """Random 11-slice stacks (noise, blocks, saturation, constant slices): analyse_acr
+    measures or says why (ValueError), and analyse_scan turns it into BadUpload or notes."""
+    from dataclasses import replace
+
+    from hypothesis import given, settings, strategies as st
+
+    base = acr_series(seed=8)
+
+    @settings(max_examples=15, deadline=None, derandomize=True)
+    @given(st.integers(0, 2**32 - 1), st.sampled_from(["noise", "blocks", "saturated", "constant", "tiny"]))
+    def run(seed, kind):
+        rng = np.random.default_rng(seed)
+        ims = []
+        for im in base.images:
+            if kind == "noise":
+                px = rng.integers(0, 4096, im.pixels.shape).astype(np.uint16)
+            elif kind == "blocks":
+                px = np.kron(rng.integers(0, 2, (16, 16)), np.ones((16, 16))).astype(np.uint16) * 1000
+            elif kind == "saturated":
+                px = np.full(im.pixels.shape, 65535, np.uint16)
+                px[rng.integers(0, 256, 50), rng.integers(0, 256, 50)] = 0
+            elif kind == "constant":
+                px = np.zeros(im.pixels.shape, np.uint16)
+            else:
+                px = im.pixels[:20, :20].copy()
+            ims.append(replace(im, pixels=px))
+        try:
+            a = analyse_acr(ims)
+        except ValueError:
+            return
+        assert a.notes or a.geometry is not None
+        try:
+            analyse_scan([replace(base, images=tuple(ims))], "baseline")
+        except BadUpload:
+            pass
+
+    run()

@@ -60,6 +60,19 @@ def _shapes(pixels: np.ndarray) -> dict[str, list[np.ndarray]]:
     return shapes
 
 
+def _as_value_errors(fn):
+    """OpenCV's errors on input it cannot process become ValueErrors naming the step."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except cv2.error as exc:
+            raise ValueError(f"OpenCV cannot process the image ({fn.__name__}): {str(exc).strip()[-200:]}") from exc
+    return wrapped
+
+
 def magnet_centre(pixels: np.ndarray, orientation: str) -> tuple[int, int, str]:
     """hazen SNR task's `get_object_centre`: (col, row, how) in whole pixels.
 
@@ -131,3 +144,9 @@ def has_small_circle(pixels: np.ndarray, dx_mm: float) -> bool:
         found = cv2.HoughCircles(norm, cv2.HOUGH_GRADIENT, 1, param1=50, param2=30, minDist=int(10 / dx_mm),
                                  minRadius=int(5 / dx_mm), maxRadius=int(16 / dx_mm))
     return found is not None
+
+
+if cv2 is not None:
+    magnet_centre = _as_value_errors(magnet_centre)
+    acr_centre = _as_value_errors(acr_centre)
+    has_small_circle = _as_value_errors(has_small_circle)
