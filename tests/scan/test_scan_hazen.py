@@ -79,15 +79,17 @@ def test_within_hazen_upstream_windows(vendor):
 
 
 def test_hazen_data_is_not_the_m1_protocol(vendor):
-    """The hazen scans use TR 1000 / TE 30 ms: M1 says so field by field, without crashing."""
+    """The hazen scans use TR 1000 / TE 30 ms: M1 says so field by field (not applicable), without crashing."""
     import math
     from mrlab.scan.checks import protocol_checks
     from mrlab.scan.protocol import ProtocolSpec
     _, _, _, a = vendor
     spec = ProtocolSpec("M1", True, 0.5, 0.02, math.pi / 2, (0.25, 0.25), (0.98e-3, 0.98e-3), spec_version="t")
     by = {v["check_id"].split(".")[2]: v for v in protocol_checks(a, spec)}
-    assert by["tr_s"]["status"] == "fail" and "1 s" in by["tr_s"]["reason"] and "0.5" in by["tr_s"]["reason"]
-    assert by["te_s"]["status"] == "fail"
+    # another protocol than the paper's: not applicable (a choice, not a fault), values named
+    assert by["tr_s"]["status"] == "not_applicable" and "1 s" in by["tr_s"]["reason"] and "0.5" in by["tr_s"]["reason"]
+    assert "another protocol" in by["tr_s"]["reason"]
+    assert by["te_s"]["status"] == "not_applicable"
     assert by["sequence"]["status"] == "pass"
     assert by["flip_rad"]["status"] == "pass"
     assert by["fov_rows_m"]["status"] == "pass"  # 256 x 0.9766 mm = 250 mm
