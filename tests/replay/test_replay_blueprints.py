@@ -64,6 +64,7 @@ def test_mr_scan_dashboard_shows_images_not_robot(tmp_path):
     classes, queries = blueprint_parts(blueprint_rbl("mr_scan", tmp_path / "mr.rbl"))
     assert classes["3D"] == 0 and classes["2D"] == 1
     assert "/scanner/image" in queries and "/scanner/rois" in queries
+    assert classes["TextDocument"] == 2 and "/scanner/results" in queries  # the results beside the image
 
 
 def test_checked_in_dashboards_are_current():

@@ -18,7 +18,7 @@ import rerun.blueprint as rrb
 from mrlab.kinds import KINDS, check_kind
 from mrlab.replay import entities as E
 
-BLUEPRINT_VERSION = "2"
+BLUEPRINT_VERSION = "3"
 
 
 class _Views:
@@ -118,10 +118,16 @@ def _angle_compensation(v: _Views) -> rrb.Container:
 
 
 def _mr_scan(v: _Views) -> rrb.Container:
+    """The image with its ROIs, and beside it the scan's results (SNR per image and pair,
+    geometry, ACR, notes), the SNR per summary, the summaries and verdicts."""
+    results = [rrb.TextDocumentView(name=f"{r + ': ' if r else ''}scan results", origin=E.path(r, E.SCANNER, "results"),
+                                    contents=[E.path(r, E.SCANNER, "results")]) for r in v.roots]
     return rrb.Horizontal(
         v.scanner(),
-        rrb.Vertical(v.ts("SNR", f"{E.SCANNER}/snr"),
-                     rrb.TextLogView(name="scan summaries", origin="/", contents=v.q(f"{E.SCANNER}/summary")), v.logs()),
+        rrb.Vertical(*results,
+                     rrb.Tabs(v.ts("SNR", f"{E.SCANNER}/snr"),
+                              rrb.TextLogView(name="scan summaries", origin="/", contents=v.q(f"{E.SCANNER}/summary"))),
+                     v.logs(), row_shares=[3] * len(results) + [1, 2]),
         column_shares=[3, 2],
     )
 

@@ -18,7 +18,7 @@ import rerun as rr
 from mrlab.kinds import check_kind
 from mrlab.replay import columns as C
 from mrlab.replay import entities as E
-from mrlab.replay.scanner import ScanFrame, ScanSummaryRow, as_float
+from mrlab.replay.scanner import ScanFrame, ScanSummaryRow, as_float, results_markdown
 from mrlab.replay.series import XYCloud, change_index, decimate_index, nice_ticks, resample
 from mrlab.signals import RunSignals
 
@@ -46,9 +46,10 @@ class _Exporter:
     """One run's entities under `root`, fed block by block (`feed`), then the parts that
     need the whole run (XY clouds and fits, events, verdicts, scans: `finish`)."""
 
-    def __init__(self, rec: rr.RecordingStream, root: str, label: str, options: ExportOptions) -> None:
+    def __init__(self, rec: rr.RecordingStream, root: str, label: str, options: ExportOptions,
+                 t0_ns: int = 0) -> None:
         self.rec, self.root, self.options = rec, root, options
-        self.run = RunSignals()
+        self.run = RunSignals(t0_ns=t0_ns)  # a scan run has no sample block: events still need its t0
         self.tag = f"{label} " if label else ""
         self.notes: list[str] = []
         self.p = lambda *parts: E.path(root, *parts)
@@ -74,7 +75,7 @@ class _Exporter:
         self._events.extend(block.events)
         self.rec.flush()  # hand the block to the file sink before the next one is read
 
-    def finish(self, scans=((), ()), extra_events: Sequence[dict] = ()) -> None:
+    def finish(self, scans=((), ()), extra_events: Sequence[dict] = (), scan_record: dict | None = None) -> None:
         if any(self._pose_counts):
             from mrlab.replay.robot3d import pose_notes
 
@@ -82,7 +83,7 @@ class _Exporter:
                 self.note(n)
         self.xy_panels()
         self.events(self._events + list(extra_events))
-        self.scans(*scans)
+        self.scans(*scans, record=scan_record)
         self.flush_notes()
 
     def time(self, t_s) -> rr.TimeColumn:
@@ -335,7 +336,10 @@ class _Exporter:
             self.rec.send_columns(entity, indexes=[self.time(times)], columns=_state_columns(states))
 
     # ------------------------------------------------------------------ MR images
-    def scans(self, frames: Sequence[ScanFrame], summaries: Sequence[ScanSummaryRow]) -> None:
+    def scans(self, frames: Sequence[ScanFrame], summaries: Sequence[ScanSummaryRow], record: dict | None = None) -> None:
+        """Each image with the ROIs its SNR was measured in (labelled with their mean and
+        SD when the analysis measured that image), the results document beside it, and
+        the SNR per summary as points (a scan has one summary: a line would not show)."""
         rec = self.rec
         for f in frames:  # one image entity: scrubbing time shows the image of that instant
             rec.set_time(E.TIMELINE, duration=f.t_s)
@@ -343,16 +347,23 @@ class _Exporter:
             rec.log(self.p(E.SCANNER, "frame"), rr.TextLog(f"image {f.label}", level="INFO"))
             r = np.asarray(f.rois, dtype=np.float64).reshape(-1, 4)
             centers = np.column_stack([r[:, 1] + r[:, 3] / 2, r[:, 0] + r[:, 2] / 2])
+            labels = f.roi_labels if len(f.roi_labels) == len(r) else [f"ROI {i + 1}" for i in range(len(r))]
             rec.log(self.p(E.SCANNER, "rois"), rr.Boxes2D(centers=centers, half_sizes=r[:, [3, 2]] / 2,
-                                                          labels=[f"ROI {i + 1}" for i in range(len(r))],
-                                                          colors=[(255, 215, 0)]))
+                                                          labels=labels, colors=[(255, 215, 0)]))
             if f.roi_note:
                 self.note(f"{f.label}: {f.roi_note}")
         rec.reset_time()
+        if record:
+            rec.log(self.p(E.SCANNER, "results"), rr.TextDocument(results_markdown(record), media_type="text/markdown"),
+                    static=True)
         if summaries:
             t = [s.t_s for s in summaries]
             snr = np.array([[as_float(s.fields.get("snr")), as_float(s.fields.get("snr_normalised"))] for s in summaries])
-            _scalars(rec, self.p(E.SCANNER, "snr"), self.time(t), snr, [self.tag + "SNR", self.tag + "SNR normalised"], [(31, 119, 180), (255, 127, 14)])
+            entity = self.p(E.SCANNER, "snr")
+            rec.log(entity, rr.SeriesPoints(names=[self.tag + "SNR", self.tag + "SNR normalised"],
+                                            colors=[(31, 119, 180), (255, 127, 14)], markers=["circle", "diamond"],
+                                            marker_sizes=[6.0, 6.0]), static=True)
+            rec.send_columns(entity, indexes=[self.time(t)], columns=C.scalars(snr))
             texts = [f"{s.fields.get('configuration', '?')} ({s.fields.get('method', '?')}): SNR {as_float(s.fields.get('snr')):.1f}, "
                      f"change {as_float(s.fields.get('snr_change_pct')):.2f} %, distortion sagittal "
                      f"{as_float(s.fields.get('distortion_sagittal_pct')):.2f} % axial {as_float(s.fields.get('distortion_axial_pct')):.2f} %"
@@ -409,13 +420,15 @@ def log_run(rec: rr.RecordingStream, run: RunSignals, *, root: str = "", label: 
 
 def log_blocks(rec: rr.RecordingStream, blocks: Iterable[RunSignals], *, root: str = "", label: str = "",
                scans: tuple[Sequence[ScanFrame], Sequence[ScanSummaryRow]] = ((), ()),
-               options: ExportOptions = ExportOptions(), extra_events: Sequence[dict] = ()) -> list[str]:
+               options: ExportOptions = ExportOptions(), extra_events: Sequence[dict] = (),
+               t0_ns: int | None = None, scan_record: dict | None = None) -> list[str]:
     """`log_run` over a run given as consecutive time blocks (`iter_run_blocks`), holding
-    one block at a time."""
-    ex = _Exporter(rec, root, label, options)
+    one block at a time. `t0_ns` is the run's clock epoch, for a run with no sample block
+    (a scan): its verdicts and events are placed against it (else the blocks' t0)."""
+    ex = _Exporter(rec, root, label, options, t0_ns=t0_ns or 0)
     for block in blocks:
         ex.feed(block)
-    ex.finish(scans, extra_events)
+    ex.finish(scans, extra_events, scan_record)
     return ex.notes
 
 
@@ -450,7 +463,7 @@ def export_run_file(mcap_path, out_path, *, kind: str, recording_id: str, verdic
                     blueprint_version: str | None = None, options: ExportOptions = ExportOptions()) -> Path:
     """`export_rrd` of a run file, read one block at a time (memory bounded by the block,
     not the run), with the verdicts of `verdicts_path` (the validation sidecar) if given."""
-    from mrlab.replay.scanner import read_scans
+    from mrlab.replay.scanner import read_scan_record, read_scans
     from mrlab.store.mcap.reader import read_summary
     from mrlab.store.runfile import iter_run_blocks
 
@@ -460,10 +473,12 @@ def export_run_file(mcap_path, out_path, *, kind: str, recording_id: str, verdic
     except ValueError:
         t0_ns = 0  # the block reader refuses the file with the reason
     scans = read_scans(mcap_path, t0_ns)
+    record = read_scan_record(mcap_path)
     extra = _sidecar_verdicts(verdicts_path)
     return _export(out_path, kind, recording_id, blueprint_version, meta.get("protocol") or kind,
                    lambda rec: log_blocks(rec, iter_run_blocks(Path(mcap_path), block_ns=BLOCK_NS),
-                                          scans=scans, options=options, extra_events=extra))
+                                          scans=scans, options=options, extra_events=extra, t0_ns=t0_ns,
+                                          scan_record=record))
 
 
 def _sidecar_verdicts(verdicts_path) -> list[dict]:
