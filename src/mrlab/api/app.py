@@ -8,7 +8,7 @@ import logging
 from fastapi import FastAPI
 
 from mrlab import __version__
-from mrlab.api import problems
+from mrlab.api import problems, security
 from mrlab.api.ratelimit import limiter_for
 from mrlab.api.routes import health, jobs, replay, reports, runs, sessions, simulations, tokens, validation
 from mrlab.service import Services
@@ -20,7 +20,9 @@ DESCRIPTION = """Lab data system of the MR-safe hydrostatic master-slave needle 
 
 Every route except `/health` needs `Authorization: Bearer <token>`; tokens carry scopes
 read, upload, drive, admin (admin holds all). Browser pages (the run viewer, reports) take
-`?token=` once and keep it in an HttpOnly cookie that only GET requests honour. Errors are RFC 9457 problem details.
+`?token=` once and exchange it for a signed, expiring session cookie (HttpOnly,
+SameSite=Strict, Secure over https) that only GET requests honour; no log line holds a
+token. Errors are RFC 9457 problem details.
 Units are SI (m, s, Pa, N, rad) unless a field name says otherwise."""
 
 
@@ -30,6 +32,7 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI):
+        security.install_log_redaction()  # again: the server may have configured logging since
         own = app.state.services is None
         if own:
             app.state.services = Services(settings)
@@ -51,7 +54,9 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
             if own:
                 svc.shutdown()
 
+    security.install_log_redaction()
     app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app.add_middleware(security.SecurityHeaders)
     app.state.services = services
     app.state.upload_limiter = limiter_for(settings)
     problems.install(app)

@@ -7,9 +7,10 @@ from typing import Annotated, Callable
 from fastapi import Depends, Header, Query, Request
 from fastapi.responses import RedirectResponse
 
+from mrlab.api import tickets
 from mrlab.service import Services
 from mrlab.store.catalog.models import Token
-from mrlab.store.catalog.tokens import authenticate, require, require_any
+from mrlab.store.catalog.tokens import authenticate, live_token, require, require_any
 
 
 def get_services(request: Request) -> Services:
@@ -19,17 +20,29 @@ def get_services(request: Request) -> Services:
 ServicesDep = Annotated[Services, Depends(get_services)]
 
 
-TOKEN_COOKIE = "mrlab_token"
+SESSION_COOKIE = "mrlab_session"
 
 
 def get_token(request: Request, services: ServicesDep, authorization: Annotated[str | None, Header()] = None) -> Token:
-    """The bearer token of the header; for GET/HEAD also of the `mrlab_token` cookie that
-    a browser page set (viewer, reports), never for writes (no cross-site requests)."""
+    """The bearer token of the header; for GET/HEAD also the token behind the signed
+    `mrlab_session` cookie that a browser page set (viewer, reports), never for writes
+    (no cross-site requests). A revoked token's cookie stops working at once."""
     if authorization is None and request.method in ("GET", "HEAD"):
-        cookie = request.cookies.get(TOKEN_COOKIE)
+        cookie = request.cookies.get(SESSION_COOKIE)
         if cookie:
-            authorization = f"Bearer {cookie}"
+            return live_token(services.catalog, tickets.check_session(services.ticket_key, cookie))
     return authenticate(services.catalog, authorization)
+
+
+def session_cookie(request: Request, response, services: Services, token: Token) -> None:
+    """Set the browser session cookie for `token` on `response`: a signed value naming the
+    token with an expiry (not the bearer secret), HttpOnly, SameSite=Strict, `Max-Age`, and
+    Secure when the page came over https (or `Settings.cookie_secure` says so)."""
+    st = services.settings
+    secure = st.cookie_secure if st.cookie_secure is not None else request.url.scheme == "https"
+    value = tickets.issue_session(services.ticket_key, token.id, ttl_s=st.cookie_max_age_s)
+    response.set_cookie(SESSION_COOKIE, value, max_age=st.cookie_max_age_s, httponly=True, samesite="strict",
+                        secure=secure, path="/")
 
 
 def page_token(request: Request, services: ServicesDep, authorization: Annotated[str | None, Header()] = None,
@@ -42,7 +55,7 @@ def page_token(request: Request, services: ServicesDep, authorization: Annotated
         row = authenticate(services.catalog, f"Bearer {token}")
         require(row, "read")
         resp = RedirectResponse(str(request.url.remove_query_params("token")), status_code=303)
-        resp.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite="strict", path="/")
+        session_cookie(request, resp, services, row)
         return resp
     row = get_token(request, services, authorization)
     require(row, "read")

@@ -16,6 +16,7 @@ from pathlib import Path
 from mrlab.errors import Unauthorized
 
 TICKET_TTL_S = 3600.0
+SESSION_RESOURCE = "browser-session"  # what a browser's session cookie opens: GET pages, as its token
 
 
 def load_key(secret_key: str | None, data_dir: Path) -> bytes:
@@ -60,3 +61,18 @@ def check(key: bytes, ticket: str, resource: str, *, now_s: float | None = None)
     if int(expires) < (time.time() if now_s is None else now_s):
         raise Unauthorized("ticket expired: reload the viewer page")
     return token_id
+
+
+def issue_session(key: bytes, token_id: str, *, ttl_s: float, now_s: float | None = None) -> str:
+    """The browser session cookie's value: a signed, expiring reference to the token (never
+    the bearer secret itself), checked by `check_session` and the token's revocation."""
+    return issue(key, token_id, SESSION_RESOURCE, ttl_s=ttl_s, now_s=now_s)
+
+
+def check_session(key: bytes, value: str, *, now_s: float | None = None) -> str:
+    """The token id of a valid session cookie; Unauthorized (say: open the page with
+    ?token= again) otherwise."""
+    try:
+        return check(key, value, SESSION_RESOURCE, now_s=now_s)
+    except Unauthorized as err:
+        raise Unauthorized(f"browser session: {err.detail.split(':')[0]}; open the page with ?token= again") from None

@@ -14,7 +14,7 @@ from datetime import datetime, timezone
 
 from sqlalchemy import select
 
-from mrlab.errors import Forbidden, NotFound, Unauthorized
+from mrlab.errors import Conflict, Forbidden, NotFound, Unauthorized
 from mrlab.store.catalog.db import Catalog
 from mrlab.store.catalog.models import Token
 
@@ -53,16 +53,23 @@ def create_token(catalog: Catalog, name: str, scopes: str | list[str]) -> tuple[
 
 
 def revoke_token(catalog: Catalog, token_id_or_name: str) -> list[str]:
-    """Revoke by id, or every live token of that name; returns the revoked ids."""
+    """Revoke by id, or every live token of that name; returns the revoked ids. Conflict
+    if it would leave no live admin token (nobody could create or revoke tokens again)."""
     now = datetime.now(timezone.utc)
     with catalog.session() as s:
         rows = s.scalars(
             select(Token).where(
                 ((Token.id == token_id_or_name) | (Token.name == token_id_or_name)) & Token.revoked_at.is_(None)
-            )
+            ).with_for_update()
         ).all()
         if not rows:
             raise NotFound(f"no live token with id or name {token_id_or_name!r}")
+        ids = {r.id for r in rows}
+        admins = [t for t in s.scalars(select(Token).where(Token.revoked_at.is_(None))).all()
+                  if "admin" in t.scopes.split(",")]  # fmt: skip
+        if admins and all(t.id in ids for t in admins):
+            raise Conflict(f"token {token_id_or_name!r} is the last live admin token: create another admin token "
+                           "before revoking it", token=token_id_or_name)  # fmt: skip
         for r in rows:
             r.revoked_at = now
         return [r.id for r in rows]
