@@ -8,7 +8,7 @@ import logging
 from fastapi import FastAPI
 
 from mrlab import __version__
-from mrlab.api import problems, security
+from mrlab.api import problems, security, statuses
 from mrlab.api.ratelimit import limiter_for
 from mrlab.api.routes import health, jobs, replay, reports, runs, sessions, simulations, tokens, validation
 from mrlab.service import Services
@@ -62,4 +62,12 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
     problems.install(app)
     for module in (health, runs, replay, validation, simulations, sessions, reports, jobs, tokens):
         app.include_router(module.router)
+    generate = app.openapi
+
+    def openapi() -> dict:  # every error status each route can answer, documented (api/statuses.py)
+        if app.openapi_schema is None:
+            app.openapi_schema = statuses.document(generate())
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     return app

@@ -1,11 +1,25 @@
-"""REST response models. Times: `*_ns` Unix nanoseconds, `*_s` seconds; lengths in m."""
+"""REST response models. Times: `*_ns` Unix nanoseconds, `*_s` seconds; lengths in m;
+`*_at` RFC 3339 date-times in UTC with their zone (`Z`)."""
 
 from __future__ import annotations
 
 import json
-from datetime import datetime
+from datetime import datetime, timezone
+from typing import Annotated
 
-from pydantic import BaseModel, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, Field
+
+
+def _utc(value: datetime) -> datetime:
+    """A catalog time as an aware UTC datetime: the catalog stores UTC, SQLite without the zone."""
+    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
+
+
+def _parse(value):
+    return datetime.fromisoformat(value) if isinstance(value, str) else value
+
+
+UtcDatetime = Annotated[datetime, BeforeValidator(_parse), AfterValidator(_utc)]
 
 from mrlab.store.catalog.models import Job, Run
 
@@ -39,7 +53,7 @@ class RunOut(BaseModel):
     mcap_bytes: int
     verdict: str | None = Field(description="Latest overall verdict: pass | fail | inconclusive")
     spec_version: str | None
-    created_at: datetime
+    created_at: UtcDatetime
     metadata: dict[str, str]
     scan: dict | None = Field(default=None, description=(
         "MR scan runs: the image-quality results (SNR by each method, raw and normalised, per-ROI "
@@ -88,8 +102,8 @@ class JobOut(BaseModel):
     status: str = Field(description="queued | running | done | failed")
     run_id: str | None
     problem: dict | None
-    created_at: datetime
-    updated_at: datetime
+    created_at: UtcDatetime
+    updated_at: UtcDatetime
     links: dict[str, str]
 
     @classmethod
@@ -111,8 +125,8 @@ class TokenOut(BaseModel):
     id: str
     name: str
     scopes: list[str]
-    created_at: datetime
-    revoked_at: datetime | None
+    created_at: UtcDatetime
+    revoked_at: UtcDatetime | None
     token: str | None = Field(default=None, description="The bearer secret: shown once, at creation.")
 
 
@@ -162,7 +176,7 @@ class ValidationOut(BaseModel):
                                     "or none of the kind's own checks applied; else pass. not_applicable never counts")
     status_reason: str | None = Field(default=None, description="Why the overall status is what it is")
     counts: dict[str, int] = Field(description="Verdicts by status: pass, fail, inconclusive, not_applicable")
-    created_at: str
+    created_at: UtcDatetime
     cached: bool = False
     baseline_run: str | None = None
     verdicts: list[VerdictOut]
