@@ -27,6 +27,17 @@ MIN_SLICES = 7  # slice 7 carries SNR, uniformity and ghosting
 ACR_SNR_KERNEL_PX = 25  # hazen's ACR SNR smoothing kernel
 SLICE_GEOMETRY = (0, 4)  # slices 1 and 5
 SLICE_SNR = 6  # slice 7
+MEASURED = (*SLICE_GEOMETRY, SLICE_SNR)
+_POOL: list = []
+
+
+def _pool():
+    """A small shared thread pool for the per-slice OpenCV work (created on first use)."""
+    if not _POOL:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL.append(ThreadPoolExecutor(max_workers=3, thread_name_prefix="mrlab-acr"))
+    return _POOL[0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,7 +135,7 @@ def order_slices(images: Sequence, dx_mm: float) -> tuple[list, bool, str]:
     ims = list(images)
     if not HAVE_CV2:
         return ims, False, "slice order by position only (OpenCV absent: slice 1's ring not looked for)"
-    first, last = has_small_circle(ims[0].pixels, dx_mm), has_small_circle(ims[-1].pixels, dx_mm)
+    first, last = _pool().map(lambda im: has_small_circle(im.pixels, dx_mm), (ims[0], ims[-1]))
     if last and not first:
         return ims[::-1], True, "slice order reversed: slice 1's ring is on the last slice by position"
     return ims, False, ""
@@ -144,14 +155,23 @@ def analyse_acr(images: Sequence, second: Sequence | None = None) -> AcrAnalysis
         notes.append(f"{len(ims)} slices, the ACR series has {ACR_SLICES}: slices counted from the first")
     phantoms: dict[int, AcrPhantom] = {}
 
+    def find(k: int) -> AcrPhantom | ValueError:
+        try:
+            return find_acr_phantom(ims[k].pixels, spacing_mm)
+        except ValueError as exc:
+            return exc
+
+    # slices 1, 5 and 7 at once: OpenCV's Hough transform releases the GIL
+    found = dict(zip(MEASURED, _pool().map(find, MEASURED)))
+
     def phantom(k: int) -> AcrPhantom | None:
         if k not in phantoms:
-            try:
-                phantoms[k] = find_acr_phantom(ims[k].pixels, spacing_mm)
-            except ValueError as exc:
-                notes.append(f"slice {k + 1} ({ims[k].source}): phantom not found: {exc}")
+            got = found[k] if k in found else find(k)
+            if isinstance(got, ValueError):
+                notes.append(f"slice {k + 1} ({ims[k].source}): phantom not found: {got}")
                 return None
-            notes.extend(f"slice {k + 1}: {n}" for n in phantoms[k].notes)
+            phantoms[k] = got
+            notes.extend(f"slice {k + 1}: {n}" for n in got.notes)
         return phantoms[k]
 
     geometry = None
