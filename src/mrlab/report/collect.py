@@ -145,3 +145,13 @@ def first_passes(catalog: Catalog, version: str, digest: str, pairs: set[tuple[s
                                       VerdictRow.status == "pass").order_by(Run.id).limit(1))
                 out[(rig, check)] = (int(t), rid)
     return out
+
+
+def iter_scan_runs(catalog: Catalog, start_ns: int, end_ns: int, *, batch: int = 500) -> Iterator[tuple]:
+    """(run_id, start_ns, metadata_json) of MR scan runs started in [start_ns, end_ns), in
+    time order (their results record feeds the report's scan section)."""
+    q = (select(Run.id, Run.start_ns, Run.metadata_json)
+         .where(Run.kind == "mr_scan", Run.start_ns >= start_ns, Run.start_ns < end_ns)
+         .order_by(Run.start_ns, Run.id))
+    with catalog.session() as s:
+        yield from s.execute(q.execution_options(yield_per=batch))

@@ -108,6 +108,7 @@ class Report:
     options: dict[str, Any]
     viewer_base: str = ""
     failing_without_history: list[Regression] = field(default_factory=list)  # out of spec, never passed before
+    scan_trends: list[Trend] = field(default_factory=list)  # MR figures per scanner and coil (report.scan_section)
 
     @property
     def run_counts(self) -> dict[str, int]:
@@ -152,5 +153,6 @@ class Report:
             "columns": self.columns,
             "runs": [r.to_dict() | {"viewer": self.viewer_url(r.run_id)} for r in self.runs],
             "trends": [t.to_dict() for t in self.trends],
+            "scan_trends": [t.to_dict() for t in self.scan_trends],
             "options": self.options,
         }

@@ -17,7 +17,7 @@ from sqlalchemy import select
 from mrlab.errors import Conflict, InvalidRequest, NotFound
 from mrlab.report.build import build_report
 from mrlab.report.collect import (count_stale, first_passes, iter_metric_history, iter_report_pages,
-                                  iter_stale_run_ids, previous_report)
+                                  iter_scan_runs, iter_stale_run_ids, previous_report)
 from mrlab.report.executor import ValidationExecutor, executor_label, make_executor, parse_executor
 from mrlab.report.metrics import KEY_METRICS
 from mrlab.report.model import Report
@@ -149,6 +149,9 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
                  "formats": list(opt.formats), "executor": executor_label(ex)},
         viewer_base=opt.viewer_base,
         first_passes=lambda pairs: first_passes(services.catalog, spec.version, digest, pairs))
+    from mrlab.report.scan_section import scan_trends
+
+    report.scan_trends = scan_trends(iter_scan_runs(services.catalog, start_ns, end_ns))
     t_build = time.perf_counter()
     paths = write_report(services, report, opt.formats, out_dir=opt.out_dir)
     t_write = time.perf_counter()

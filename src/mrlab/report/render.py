@@ -139,6 +139,19 @@ def to_html(report: Report) -> str:
         h.extend(trend_svg(t, viewer=report.viewer_url) for t in report.trends if t.rig == rig)
         h.append("</div>")
 
+    h.append("<h2 id='scans'>MR scans per scanner and coil</h2><p class='meta'>From each scan's results: "
+             "the SNR the M checks use, phantom lengths, and for ACR series the geometric accuracy lengths "
+             "(190 +- 2 mm), uniformity (PIU, >= 87.5 % below 3 T, >= 82 % at 3 T) and ghosting (PSG, <= 2.5 %); "
+             "shaded: the acceptance band, red: outside it. SNR has no universal band: read it against its "
+             "history.</p>")
+    groups = sorted({t.rig for t in report.scan_trends})
+    if not groups:
+        h.append("<p>No MR scan in the look-back window.</p>")
+    for g in groups:
+        h.append(f"<h3>{escape(g)}</h3><div class='plots'>")
+        h.extend(trend_svg(t, viewer=report.viewer_url) for t in report.scan_trends if t.rig == g)
+        h.append("</div>")
+
     h.append("<h2>Runs against checks</h2><table class='matrix'><tr><th>rig</th><th>run</th><th>started</th>"
              "<th>kind</th><th>overall</th>")
     h.extend(f"<th class='v'>{escape(c)}</th>" for c in report.columns)
