@@ -105,6 +105,7 @@ def main() -> int:
         with open(seed_path, "rb") as fh:
             seed = httpx.post(f"{base}/api/v1/runs", headers=h, data={"rig": "seed"},
                               files={"file": ("seed.csv", fh, "text/csv")}, timeout=a.timeout_s).json()["run"]["id"]
+        rss_seeded = proc.memory_info().rss  # the ingest code and its libraries loaded
 
         def window(c: httpx.Client, rid: str, into: list) -> None:
             t0 = time.perf_counter()
@@ -196,7 +197,8 @@ def main() -> int:
               f"p99 ratio load/idle {pct(win_lat, 99) / pct(idle_lat, 99):.1f}")
         print(f"catalog: {runs['total']} runs; lost {len(lost)}, duplicated {dup}, wrong sample counts {len(wrong)}, "
               f"re-uploads gave the same runs: {same}; errors {len(errors)}; 429s retried {retried[0]}")
-        print(f"server RSS MB: fresh {rss_fresh / 2**20:.0f}, peak {peak_rss[0] / 2**20:.0f}, "
+        print(f"server RSS MB: fresh {rss_fresh / 2**20:.0f}, after one 2 MB upload {rss_seeded / 2**20:.0f}, "
+              f"peak {peak_rss[0] / 2**20:.0f}, "
               f"idle 5 s after the uploads {rss_idle / 2**20:.0f}")
         for e in errors[:10]:
             print("  ", e)

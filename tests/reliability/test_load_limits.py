@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 from mrlab.api.app import create_app
 from mrlab.api.ratelimit import TokenLimiter, retry_after_header
 from mrlab.errors import TooManyRequests
-from mrlab.ingest.pool import IngestPool, release_memory
+from mrlab.ingest.pool import INGEST_NICE, IngestPool, release_memory
 from mrlab.service import Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.tokens import create_token
@@ -142,3 +142,17 @@ def test_pool_runs_at_most_its_workers_at_once():
 
 def test_release_memory_runs_here():
     release_memory()  # glibc: malloc_trim; elsewhere a no-op, never an error
+
+
+def test_pool_threads_run_niced_callers_do_not():
+    import os
+
+    pool = IngestPool(1)
+
+    def nice_here():
+        return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    before = nice_here()
+    assert pool.run(nice_here) == before  # the caller's own thread keeps its priority
+    assert asyncio.run(pool.call(pool.run, nice_here)) == max(before, INGEST_NICE)
+    pool.shutdown()

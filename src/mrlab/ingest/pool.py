@@ -1,6 +1,7 @@
 """The ingest pool: at most `workers` ingests run at once, uploads and durable jobs alike,
 so the service keeps CPU for readers; after a large ingest the freed memory goes back to
-the OS (pyarrow's pool, then glibc's `malloc_trim`), so idle RSS returns near its start."""
+the OS (pyarrow's pool, then glibc's `malloc_trim`), so idle RSS returns near its start.
+Ingest threads run at a lower CPU priority (nice 10) than the threads serving requests."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import ctypes
 import ctypes.util
 import functools
 import logging
+import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, TypeVar
@@ -16,6 +18,24 @@ from typing import Callable, TypeVar
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 TRIM_AFTER_BYTES = 4 << 20  # uploads at least this large hand their memory back when done
+INGEST_NICE = 10  # ingest threads (and the parse and compress threads they start) yield the CPU to requests
+_lowered = threading.local()
+WORKER_THREADS = ("mrlab-ingest", "mrlab-job")  # this pool's threads and the durable jobs' (service.py)
+
+
+def lower_priority() -> None:
+    """Nice this thread (Linux: per thread; threads it starts inherit it), once, when it is
+    one of the service's worker threads (never a caller's own thread: the CLI, a test)."""
+    if getattr(_lowered, "done", False):
+        return
+    _lowered.done = True
+    if not threading.current_thread().name.startswith(WORKER_THREADS):
+        return
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, max(INGEST_NICE, os.getpriority(os.PRIO_PROCESS, tid)))
+    except (OSError, AttributeError):  # not Linux, or not allowed: run at normal priority
+        pass
 
 
 @functools.lru_cache(maxsize=1)
@@ -57,6 +77,7 @@ class IngestPool:
     def run(self, fn: Callable[[], T], *, size_bytes: int = 0) -> T:
         """Run `fn` in this thread once a slot is free; trim memory after a large one."""
         with self._slots:
+            lower_priority()
             try:
                 return fn()
             finally:
