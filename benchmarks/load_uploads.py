@@ -67,6 +67,7 @@ def main() -> int:
     ap.add_argument("--rigs", type=int, default=5, help="upload tokens the uploads are spread over")
     ap.add_argument("--idle-s", type=float, default=8.0, help="seconds of idle topic-window reads (baseline)")
     ap.add_argument("--workers", type=int, default=None, help="MRLAB_INGEST_WORKERS for the server")
+    ap.add_argument("--nice", type=int, default=None, help="MRLAB_INGEST_NICE for the server")
     a = ap.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="mrlab-load-"))
@@ -79,6 +80,8 @@ def main() -> int:
     env = {**os.environ, "MRLAB_DATA_DIR": str(data), "MRLAB_PORT": str(port), "MRLAB_AUTO_VALIDATE": "false"}
     if a.workers:
         env["MRLAB_INGEST_WORKERS"] = str(a.workers)
+    if a.nice is not None:
+        env["MRLAB_INGEST_NICE"] = str(a.nice)
     seed_path = work / "seed.csv"
     make_csv(seed_path, 2.0, 999)
     server = subprocess.Popen([sys.executable, "-m", "mrlab.cli.main", "serve"], env=env, cwd=ROOT,

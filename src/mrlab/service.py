@@ -43,7 +43,7 @@ class Services:
         self.catalog = Catalog(settings.catalog_url)
         self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest, limits=settings.ingest_limits())
         self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
-        self.ingest_pool = IngestPool(settings.ingest_workers)  # uploads and jobs: at most this many at once
+        self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice)  # uploads and jobs: at most this many at once
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
         self._sessions = None

@@ -54,6 +54,8 @@ class Settings(BaseSettings):
         "(at least the concurrency); more answer 429."))
     ingest_workers: int = Field(default_factory=lambda: max(1, (os.cpu_count() or 2) // 2), ge=1, le=64,
                                 description="Ingests that run at once (others queue); default half the cores.")
+    ingest_nice: int = Field(default=10, ge=0, le=19, description=(
+        "CPU niceness of ingest threads (Linux), so requests keep their latency; 0 runs them at normal priority."))
     adapter: str = "sim"
     secret_key: str | None = Field(default=None, repr=False, description=(
         "Key that signs short-lived viewer tickets; default a random key kept in data_dir/secret.key. "

@@ -18,22 +18,22 @@ from typing import Callable, TypeVar
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 TRIM_AFTER_BYTES = 4 << 20  # uploads at least this large hand their memory back when done
-INGEST_NICE = 10  # ingest threads (and the parse and compress threads they start) yield the CPU to requests
+INGEST_NICE = 10  # default: ingest threads (and the parse and compress threads they start) yield the CPU to requests
 _lowered = threading.local()
 WORKER_THREADS = ("mrlab-ingest", "mrlab-job")  # this pool's threads and the durable jobs' (service.py)
 
 
-def lower_priority() -> None:
+def lower_priority(nice: int = INGEST_NICE) -> None:
     """Nice this thread (Linux: per thread; threads it starts inherit it), once, when it is
     one of the service's worker threads (never a caller's own thread: the CLI, a test)."""
     if getattr(_lowered, "done", False):
         return
     _lowered.done = True
-    if not threading.current_thread().name.startswith(WORKER_THREADS):
+    if nice <= 0 or not threading.current_thread().name.startswith(WORKER_THREADS):
         return
     try:
         tid = threading.get_native_id()
-        os.setpriority(os.PRIO_PROCESS, tid, max(INGEST_NICE, os.getpriority(os.PRIO_PROCESS, tid)))
+        os.setpriority(os.PRIO_PROCESS, tid, max(nice, os.getpriority(os.PRIO_PROCESS, tid)))
     except (OSError, AttributeError):  # not Linux, or not allowed: run at normal priority
         pass
 
@@ -66,10 +66,10 @@ class IngestPool:
     """A bounded set of ingest slots and the threads that uploads wait in (not the web
     server's), shared by request-time ingests and background jobs."""
 
-    def __init__(self, workers: int) -> None:
-        if workers < 1:
-            raise ValueError(f"workers must be >= 1, got {workers}")
-        self.workers = workers
+    def __init__(self, workers: int, *, nice: int = INGEST_NICE) -> None:
+        if workers < 1 or not 0 <= nice <= 19:
+            raise ValueError(f"workers must be >= 1 and nice 0..19, got {workers}, {nice}")
+        self.workers, self.nice = workers, nice
         self._slots = threading.BoundedSemaphore(workers)
         self._threads = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mrlab-ingest")
         self._trim_lock = threading.Lock()
@@ -77,7 +77,7 @@ class IngestPool:
     def run(self, fn: Callable[[], T], *, size_bytes: int = 0) -> T:
         """Run `fn` in this thread once a slot is free; trim memory after a large one."""
         with self._slots:
-            lower_priority()
+            lower_priority(self.nice)
             try:
                 return fn()
             finally:
