@@ -58,7 +58,7 @@ def clock_stats(t_s: np.ndarray, *, gap_factor: float = 3.0) -> ClockStats:
         raise ValueError("t_s has no increasing interval")
     med = float(np.median(pos))
     ordinary = pos[pos <= gap_factor * med]  # never empty: the median interval is in it
-    dev = np.abs(ordinary - med)
+    mad, p99 = np.percentile(np.abs(ordinary - med), [50, 99])  # one partition for both
     return ClockStats(
         n=int(t.size),
         rate_hz=round(1.0 / med, 9),
@@ -69,8 +69,8 @@ def clock_stats(t_s: np.ndarray, *, gap_factor: float = 3.0) -> ClockStats:
         n_nonmonotonic=int(np.count_nonzero(dt <= 0)),
         start_s=float(t[0]),
         end_s=float(t[-1]),
-        jitter_mad=float(1.4826 * np.median(dev) / med),
-        jitter_p99=float(np.percentile(dev, 99) / med),
+        jitter_mad=float(1.4826 * mad / med),
+        jitter_p99=float(p99 / med),
         n_ordinary=int(ordinary.size),
     )
 
