@@ -254,3 +254,22 @@ def test_zip_check_reads_from_an_open_file_and_leaves_its_position():
     buf.seek(7)
     check_archive(buf, "a.zip")
     assert buf.tell() == 7
+
+
+def test_a_dicom_header_claiming_terabytes_of_pixels_is_refused_before_decoding(tmp_path):
+    import pydicom
+    from pydicom.data import get_testdata_file
+
+    from mrlab.scan import load_dicom
+
+    src = get_testdata_file("MR_small_RLE.dcm", download=False)
+    if src is None:
+        pytest.skip("pydicom test file MR_small_RLE.dcm not installed")
+    ds = pydicom.dcmread(src)
+    ds.Rows, ds.Columns, ds.NumberOfFrames = 65535, 65535, 1000  # a few KB of RLE claiming 8.6 TB
+    p = tmp_path / "huge.dcm"
+    ds.save_as(p)
+    with Peak() as m, pytest.raises(BadUpload) as err:
+        load_dicom(p, name="huge.dcm")
+    assert err.value.context["field"] == "PixelData" and "byte limit" in err.value.reason
+    assert m.seconds < 2 and m.rise_mb < 50

@@ -192,6 +192,7 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
     if require_modality is not None and modality.upper() != require_modality.upper():
         raise BadUpload(f"modality is {modality or 'missing'!r}, {require_modality} images are required",
                         file=label, field="Modality")
+    _check_pixel_bytes(label, ds)
     try:
         arr = ds.pixel_array
     except ValueError as exc:
@@ -234,6 +235,16 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
             acquisition_number=_int(ds.get("AcquisitionNumber")),
         ))
     return out
+
+
+def _check_pixel_bytes(label: str, ds: pydicom.Dataset) -> None:
+    """Refuse a header whose pixels would decode past MAX_MEMBER_BYTES, before decoding
+    (a compressed frame of a few bytes can claim 65535 x 65535 x 1000 pixels)."""
+    dims = [max(1, _int(ds.get(k)) or 1) for k in ("Rows", "Columns", "NumberOfFrames", "SamplesPerPixel")]
+    nbytes = math.prod(dims) * max(1, -(-(_int(ds.get("BitsAllocated")) or 16) // 8))
+    if nbytes > MAX_MEMBER_BYTES:
+        raise BadUpload(f"the header describes {nbytes} bytes of pixels ({' x '.join(map(str, dims))}), above the "
+                        f"{MAX_MEMBER_BYTES} byte limit", file=label, field="PixelData")
 
 
 def rescale_of(ds: pydicom.Dataset, frame: int = 0) -> tuple[float, float]:
