@@ -38,7 +38,10 @@ class Services:
     """Everything a request or a command needs, created once per process."""
 
     def __init__(self, settings: Settings) -> None:
+        from mrlab.store.private import make_private
+
         self.settings = settings
+        make_private(settings.data_dir)  # 0700/0600 for what exists and (umask 0077) all it creates
         self.store = open_store(settings.data_dir, settings.store_url)
         self.catalog = Catalog(settings.catalog_url)
         self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest, limits=settings.ingest_limits())
