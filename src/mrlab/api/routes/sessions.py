@@ -95,6 +95,8 @@ async def stream(websocket: WebSocket, session_id: str, token: str | None = Quer
     can_drive = "drive" in tok.scopes.split(",") or "admin" in tok.scopes.split(",")
     await websocket.accept()
 
+    revoked = asyncio.Event()
+
     async def still_valid() -> bool:
         try:
             await run_in_threadpool(live_token, services.catalog, tok.id)
@@ -106,6 +108,7 @@ async def stream(websocket: WebSocket, session_id: str, token: str | None = Quer
         """Close the socket once the token is revoked (or removed)."""
         while await still_valid():
             await asyncio.sleep(TOKEN_RECHECK_S)
+        revoked.set()  # from here the other tasks' send/receive errors are this close's
         with contextlib.suppress(RuntimeError, WebSocketDisconnect):
             await websocket.send_json({"type": "error", "of": "token", "detail": f"token {tok.name!r} was revoked"})
         with contextlib.suppress(RuntimeError):
@@ -145,8 +148,9 @@ async def stream(websocket: WebSocket, session_id: str, token: str | None = Quer
     try:
         done, _ = await asyncio.wait({out, inp, guard}, return_when=asyncio.FIRST_COMPLETED)
         for task in done:
-            if task.exception() and not isinstance(task.exception(), WebSocketDisconnect):
-                raise task.exception()
+            exc = task.exception()
+            if exc is not None and not isinstance(exc, WebSocketDisconnect) and not revoked.is_set():
+                raise exc
     except WebSocketDisconnect:
         pass
     finally:
