@@ -77,10 +77,28 @@ class Stat:
     region: str
     unit: str
     relative: bool  # errors are relative to the truth (fractions)
-    tolerance: str
+    tolerances: list[float] = field(default_factory=list)  # per case (fractions when relative)
+    asserted: list[bool] = field(default_factory=list)
     errors: list[float] = field(default_factory=list)
     within: int = 0
     inconclusive: list[str] = field(default_factory=list)  # reasons
+
+    @property
+    def tolerance(self) -> str:
+        """The tolerance held to in this region ('a-b' when it varies by case)."""
+        if not self.tolerances:
+            return "-"
+
+        def fmt(v: float) -> str:
+            return f"{v * 100:.3g} %" if self.relative else _abs_tol(v, self.unit)
+
+        lo, hi = min(self.tolerances), max(self.tolerances)
+        out = fmt(lo) if math.isclose(lo, hi, rel_tol=1e-6) else f"{fmt(lo)}-{fmt(hi)}"
+        if not any(self.asserted):
+            out += " (not asserted)"
+        elif not all(self.asserted):
+            out += " (partly asserted)"
+        return out
 
     @property
     def n(self) -> int:
@@ -95,7 +113,7 @@ class Stat:
 
 
 def _abs_tol(tol: float, unit: str) -> str:
-    k, u = {"m": (1e3, "mm"), "s": (1e3, "ms"), "rad": (180 / math.pi, "deg")}.get(unit, (1.0, unit))
+    k, u = {"m": (1e3, "mm"), "s": (1e3, "ms"), "rad": (180 / math.pi, "deg"), "1": (1.0, "")}.get(unit, (1.0, unit))
     return f"{tol * k:.3g} {u}".strip()
 
 
@@ -108,10 +126,9 @@ def aggregate(outcomes: Iterable[Outcome]) -> list[Stat]:
             key = (o.case.kind, cid, o.case.region)
             v = o.verdicts.get(cid)
             unit = v.unit if v is not None else ""
-            tol = f"{exp.rel_tol:.0%}" if exp.relative() else _abs_tol(exp.abs_tol, unit)
-            if not exp.asserted:
-                tol += " (not asserted)"
-            st = stats.setdefault(key, Stat(o.case.kind, cid, o.case.region, unit, exp.relative(), tol))
+            st = stats.setdefault(key, Stat(o.case.kind, cid, o.case.region, unit, exp.relative()))
+            st.tolerances.append(exp.tolerance / abs(exp.value) if exp.relative() else exp.tolerance)
+            st.asserted.append(exp.asserted)
             if v is None or v.status in ("inconclusive", "not_applicable"):
                 st.inconclusive.append(o.error or (v.reason if v is not None else "no verdict"))
                 continue

@@ -15,8 +15,9 @@ filter on input and output, so the relation between them is unchanged); the dela
 split into whole samples and a 4-tap Lagrange fractional delay; the lag is discretised
 by first-order hold. Gain, offset and the initial transient enter linearly and are
 solved for at each (pole, delay) (variable projection), so the search is 2-D: a coarse
-grid, then trust-region least squares. Standard errors come from the Jacobian with a
-batch-means sandwich, so correlated residuals (model mismatch) widen them."""
+grid, then Levenberg-Marquardt (on a coarser copy first for long records). Standard
+errors come from the Jacobian with a batch-means sandwich, so correlated residuals
+(model mismatch) widen them."""
 
 from __future__ import annotations
 
