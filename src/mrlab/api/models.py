@@ -66,7 +66,7 @@ class RunOut(BaseModel):
         base = f"/api/v1/runs/{run.id}"
         dur = (run.end_ns - run.start_ns) / 1e9 if run.start_ns is not None and run.end_ns is not None else None
         meta = json.loads(run.metadata_json or "{}")
-        scan = json.loads(meta.pop("scan_summary")) if "scan_summary" in meta else None
+        scan = _scan_record(meta.pop("scan_summary", None))
         return cls(
             id=run.id, source=run.source, rig=run.rig, kind=run.kind, kind_detected=run.kind_detected,
             tubing_length_m=run.tubing_length_m, fluid=run.fluid, operator=run.operator, notes=run.notes,
@@ -80,6 +80,15 @@ class RunOut(BaseModel):
             links={"self": base, "mcap": f"{base}/mcap", "verdicts": f"{base}/verdicts",
                    "topics": f"{base}/topics/{{topic}}", "viewer": f"{base}/viewer", "rrd": f"{base}/rrd"},
         )
+
+
+def _scan_record(raw: str | None) -> dict | None:
+    """The scan results record kept in run metadata (None if absent or unreadable)."""
+    try:
+        rec = json.loads(raw) if raw else None
+    except ValueError:
+        return None
+    return rec if isinstance(rec, dict) else None
 
 
 class RunPage(BaseModel):
