@@ -9,15 +9,15 @@ import json
 import logging
 import os
 import threading
-import uuid
 from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Callable
 
 from sqlalchemy import select
 
+from mrlab import jobs
 from mrlab.errors import BadUpload, MrlabError, NotFound, bounded, clip
+from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import AcceptedUpload, IngestResult, Ingestor, upload_row
@@ -26,8 +26,8 @@ from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
-from mrlab.store.files import open_store
-from mrlab.store.runfile import verdicts_sidecar
+from mrlab.store.files import open_store, quarantine_stamp
+from mrlab.store.identity import ensure_identity
 from mrlab.validation import Validator
 
 log = logging.getLogger(__name__)
@@ -44,15 +44,21 @@ class Services:
         make_private(settings.data_dir)  # 0700/0600 for what exists and (umask 0077) all it creates
         self.store = open_store(settings.data_dir, settings.store_url)
         self.catalog = Catalog(settings.catalog_url)
-        self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest, limits=settings.ingest_limits())
+        try:  # refuse a catalog and a data folder that do not belong together
+            self.catalog_id = ensure_identity(self.catalog, self.store.data_dir)
+        except MrlabError:
+            self.catalog.dispose()
+            raise
+        self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest,
+                                 on_commit=self._queue_post_ingest, on_recovery=self._record_recovery,
+                                 limits=settings.ingest_limits())
         self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
         self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice)  # uploads and jobs: at most this many at once
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
         self._sessions = None
-        self.post_ingest: list[Callable[[str], None]] = []
-        if settings.auto_validate:
-            self.post_ingest.append(self.auto_validate)
+        # kinds of durable job queued with each new run, in its commit, and run after it
+        self.post_ingest: list[str] = ["validate"] if settings.auto_validate else []
 
     @functools.cached_property
     def ticket_key(self) -> bytes:
@@ -64,28 +70,41 @@ class Services:
     # -- life cycle --------------------------------------------------------------
 
     def startup(self) -> dict:
-        """Clean partial files of an interrupted process and resume accepted jobs."""
+        """Recover from an interrupted process: clean partial temp files, quarantine run
+        and upload files no catalog row names (never delete them), resume interrupted
+        jobs (ingests, validations) and killed live sessions; each step in recovery.log."""
         removed = self.store.clean_tmp()
         if removed:
             self._record_recovery({"event": "cleaned_partial_files", "files": removed,
                                    "why": "left by an interrupted ingest or session (never catalogued)"})
         orphans = self._orphans()
-        for key in orphans:
-            self.store.remove(key)
-        if orphans:
-            self._record_recovery({"event": "removed_orphan_files", "files": orphans,
-                                   "why": "published but never catalogued: the process died before the "
-                                          "catalog commit, so no client was told of them"})
-        resumed = []
-        with self.catalog.session() as s:
-            pending = s.scalars(select(Job).where(Job.status.in_(("queued", "running")), Job.kind == "ingest")).all()
-            for job in pending:
-                job.status = "queued"
-                resumed.append(job.id)
-        for jid in resumed:
-            self._jobs.submit(self._run_ingest_job, jid)
+        moved = self._quarantine(orphans)
+        res = jobs.requeue_interrupted(self.catalog)
+        if res.given_up:
+            self._record_recovery({"event": "gave_up_jobs", "jobs": [{"id": j, "kind": k} for j, k in res.given_up],
+                                   "why": f"started {jobs.MAX_ATTEMPTS} times, the process died each time"})
+        if res.resumed:
+            self._record_recovery({"event": "resumed_jobs",
+                                   "jobs": [{"id": j, "kind": k, "why": w} for j, k, w in res.resumed],
+                                   "why": "accepted work of an interrupted process, run again"})
+        for jid, _, _ in res.resumed:
+            self._jobs.submit(self.run_job, jid)
         recovered = [run_id for _, run_id in self.recover_sessions()]
-        return {"cleaned": removed, "orphans": orphans, "resumed_jobs": resumed, "recovered_sessions": recovered}
+        return {"cleaned": removed, "orphans": orphans, "quarantined": moved,
+                "resumed_jobs": [j for j, _, _ in res.resumed], "gave_up_jobs": [j for j, _ in res.given_up],
+                "recovered_sessions": recovered}
+
+    def _quarantine(self, keys: list[str]) -> list[str]:
+        """Move unnamed files to quarantine/<stamp>/ with the reason in recovery.log."""
+        if not keys:
+            return []
+        stamp = quarantine_stamp()
+        moved = [self.store.quarantine(k, stamp) for k in keys]
+        self._record_recovery({"event": "quarantined_files", "files": keys, "to": f"quarantine/{stamp}",
+                               "why": "no catalog row names them: published by a process that died before its "
+                                      "catalog commit, or the catalog lost rows (restored, rolled back); kept, "
+                                      "not deleted: `mrlab fsck` reports them, --recatalogue or --remove"})
+        return moved
 
     def recover_sessions(self, by: str = "service start-up") -> list[tuple[str, str]]:
         """Sessions a killed process left (not live in any process): recovered up to their
@@ -101,19 +120,11 @@ class Services:
         return recovered
 
     def _orphans(self) -> list[str]:
-        """Local run and upload files that no catalog row (run, upload, pending job) names."""
-        from mrlab.store.catalog.models import Run
+        """Local run and upload files that no catalog row names, except those a live
+        ingest of another process is writing (it holds their run's lock)."""
+        from mrlab.store.sweep import in_use, unnamed_files
 
-        with self.catalog.session() as s:
-            runs = {r for (r,) in s.execute(select(Run.mcap_path))}
-            uploads = {u for (u,) in s.execute(select(Upload.path))}
-        known = runs | uploads | {verdicts_sidecar(p) for p in runs}
-        found = []
-        for d in (self.store.runs_dir, self.store.uploads_dir):
-            for p in d.iterdir():
-                if p.is_file() and self.store.key_of(p) not in known:
-                    found.append(self.store.key_of(p))
-        return sorted(found)
+        return [k for k in unnamed_files(self.catalog, self.store) if not in_use(self.store, k)]
 
     @property
     def sessions(self):
@@ -136,6 +147,8 @@ class Services:
         with self.catalog.session() as s:
             run = catalog_run(s, run_id, final, meta=meta, source="session", data_dir=self.store.data_dir)
             run.recovered = metadata.get("recovered") == "true"
+            s.flush()
+            self._queue_post_ingest(s, run_id)
         self._after_ingest(run_id)
         return run_id
 
@@ -158,8 +171,11 @@ class Services:
 
     def _record_recovery(self, entry: dict) -> None:
         entry = {"at": datetime.now(timezone.utc).isoformat(), **entry}
-        with open(self.settings.data_dir / "recovery.log", "a") as fh:
+        fd = os.open(self.settings.data_dir / "recovery.log", os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
+        with os.fdopen(fd, "a") as fh:
             fh.write(json.dumps(entry) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
         log.warning("recovery: %s", entry)
 
     def ensure_admin_token(self) -> Path | None:
@@ -176,48 +192,109 @@ class Services:
 
     # -- ingest ------------------------------------------------------------------
 
-    def auto_validate(self, run_id: str) -> None:
-        """Validate a new run under the configured (or latest) spec; never fails the ingest."""
+    def auto_validate(self, run_id: str) -> list[str]:
+        """Validate a new run under the configured (or latest) spec; never fails the
+        ingest: a validation error comes back as a warning (for the upload's reply)."""
         try:
             self.validator.validate(run_id, spec_version=self.settings.spec_version)
         except MrlabError as exc:
             log.warning("automatic validation of %s failed: %s", run_id, exc)
+            return [f"automatic validation failed: {exc.detail}"]
+        return []
 
-    def _after_ingest(self, run_id: str) -> None:
-        for hook in self.post_ingest:
-            hook(run_id)
+    def _queue_post_ingest(self, s, run_id: str) -> None:
+        """Queue the new run's post-ingest jobs in the transaction that commits the run."""
+        for kind in self.post_ingest:
+            jobs.queue_job(s, kind, run_id=run_id)
+
+    def _after_ingest(self, run_id: str) -> list[str]:
+        """Run the run's queued post-ingest jobs now, in this thread; their warnings."""
+        warnings: list[str] = []
+        for jid in jobs.pending_for_run(self.catalog, run_id):
+            warnings += self.run_job(jid)
+        return warnings
+
+    def resume_post_ingest(self, run_id: str) -> list[str]:
+        """On a re-upload of a known run: finish post-ingest work a crash left queued, or
+        queue it if the run never had any (catalogued before jobs were durable)."""
+        if "validate" in self.post_ingest and not jobs.jobs_of_run(self.catalog, run_id, "validate"):
+            from mrlab.store.catalog.models import Run
+
+            with self.catalog.session() as s:
+                run = s.get(Run, run_id)
+                if run is not None and run.verdict is None:
+                    jobs.queue_job(s, "validate", run_id=run_id)
+        return self._after_ingest(run_id)
+
+    def run_job(self, job_id: str) -> list[str]:
+        """Claim and run one durable job; its warnings (none if another process took it)."""
+        if not jobs.claim(self.catalog, job_id):
+            return []
+        job = self.job(job_id)
+        if job.kind == "ingest":
+            self._run_ingest_job(job_id)
+            return []
+        if job.kind == "validate":
+            fault("validate.running")
+            try:
+                warnings = self.auto_validate(job.run_id)
+            except Exception as exc:  # a job must end with a status, whatever happened
+                log.exception("validation job %s crashed", job_id)
+                jobs.finish(self.catalog, job_id, "failed", problem={"title": "Internal error", "status": 500,
+                                                                      "detail": f"{type(exc).__name__}: {exc}"[:2000]})
+                return [f"automatic validation failed: {type(exc).__name__}"]
+            problem = {"title": "Validation failed", "status": 422, "detail": warnings[0][:2000]} if warnings else None
+            jobs.finish(self.catalog, job_id, "failed" if warnings else "done", problem=problem)
+            return warnings
+        jobs.finish(self.catalog, job_id, "failed", problem={"title": "Unknown job kind", "status": 500,
+                                                              "detail": f"no runner for job kind {job.kind!r}"})
+        return []
 
     def ingest_now(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> IngestResult:
         """Ingest in this thread; on a bad upload the upload is discarded and the error raised."""
         try:
-            return self.ingest_pool.run(lambda: self.ingestor.ingest(up, meta, profile=profile, recover=recover),
-                                        size_bytes=up.size_bytes)
+            result = self.ingest_pool.run(lambda: self.ingestor.ingest(up, meta, profile=profile, recover=recover),
+                                          size_bytes=up.size_bytes)
         except MrlabError:
+            self.ingestor.release(up)
             self.ingestor.discard(up)
             raise
+        except BaseException:
+            self.ingestor.release(up)
+            raise
+        self.ingestor.release(up)
+        if not result.created:
+            result.warnings += self.resume_post_ingest(result.run_id)
+        return result
 
     def ingest_later(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> str:
         """Record the upload and a queued job (both durable), then ingest in the background."""
-        job_id = f"job_{uuid.uuid4().hex[:16]}"
+        from mrlab.ingest.pipeline import run_id_for
+
         params = {"meta": meta.model_dump(mode="json"), "recover": recover, "fmt": up.fmt,
                   "profile": None if profile is None else {"name": profile.name, "columns": profile.columns, "ignore": sorted(profile.ignore)}}
-        with self.catalog.session() as s:
-            upload = upload_row(s, up, self.store.data_dir)
-            s.add(Job(id=job_id, kind="ingest", status="queued", upload_id=upload.id, params_json=json.dumps(params)))
-        self._jobs.submit(self._run_ingest_job, job_id)
+        try:
+            with self.store.locked(run_id_for(up.sha256)), self.catalog.session() as s:
+                upload = upload_row(s, up, self.store.data_dir)
+                job_id = jobs.queue_job(s, "ingest", upload_id=upload.id, params=params).id
+        finally:
+            self.ingestor.release(up)
+        fault("ingest.queued")
+        self._jobs.submit(self.run_job, job_id)
         return job_id
 
     def _run_ingest_job(self, job_id: str) -> None:
+        """The body of a claimed ingest job: ingest the upload, then its post-ingest work."""
+        from mrlab.ingest.pipeline import ns_of
+
         with self.catalog.session() as s:
             job = s.get(Job, job_id)
             upload = s.get(Upload, job.upload_id)
-            job.status = "running"
-            job.updated_at = datetime.now(timezone.utc)
             params = json.loads(job.params_json)
             params["attempts"] = params.get("attempts", 0) + 1  # counted before the work: a crash still counts
             job.params_json = json.dumps(params)
         up = AcceptedUpload(self.store.local(upload.path), upload.filename, upload.content_type,
-                            upload.sha256, upload.size_bytes, params["fmt"])
+                            upload.sha256, upload.size_bytes, params["fmt"], accepted_ns=ns_of(upload.created_at))
         prof = params.get("profile")
         profile = Profile(prof["name"], prof["columns"], frozenset(prof["ignore"])) if prof else None
         status, run_id, problem = "done", None, None
@@ -228,22 +305,21 @@ class Services:
             result = self.ingest_pool.run(lambda: self.ingestor.ingest(
                 up, RunMeta(**params["meta"]), profile=profile, recover=params["recover"]), size_bytes=up.size_bytes)
             run_id = result.run_id
+            if not result.created:
+                self.resume_post_ingest(run_id)
         except MrlabError as exc:
             status, problem = "failed", exc.problem()
         except Exception as exc:  # a job must end with a status, whatever happened
             log.exception("ingest job %s crashed", job_id)
             status, problem = "failed", {"title": "Internal error", "status": 500,
                                          "detail": clip(f"{type(exc).__name__}: {exc}")}
-        with self.catalog.session() as s:
-            job = s.get(Job, job_id)
-            job.status, job.run_id = status, run_id
-            job.problem_json = json.dumps(bounded(problem, 2000)) if problem else None
-            job.updated_at = datetime.now(timezone.utc)
-            if status == "failed" and run_id is None:
+        jobs.finish(self.catalog, job_id, status, run_id=run_id, problem=bounded(problem, 2000) if problem else None)
+        if status == "failed" and run_id is None:
+            from mrlab.store.catalog.models import Run
+
+            with self.catalog.session() as s:
                 upload = s.get(Upload, job.upload_id)
                 still_used = s.scalar(select(Job).where(Job.upload_id == upload.id, Job.status != "failed", Job.id != job_id))
-                from mrlab.store.catalog.models import Run
-
                 has_run = s.scalar(select(Run).where(Run.upload_id == upload.id))
                 if not still_used and not has_run:
                     self.store.remove(upload.path)
@@ -256,7 +332,7 @@ class Services:
         from mrlab.simulation import simulate_run
 
         run_id = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,
-                              rate_hz=rate_hz, rig=rig, tags=tags)
+                              rate_hz=rate_hz, rig=rig, tags=tags, on_commit=self._queue_post_ingest)
         self._after_ingest(run_id)
         return run_id
 

@@ -27,9 +27,11 @@ def simulate_run(
     rig: str = "sim",
     tags: list[str] | None = None,
     clock_epoch_ns: int | None = None,
+    on_commit=None,
 ) -> str:
     """Simulate `protocol` and store it as a run; returns the run id. The line length
-    defaults to the protocol's bench line, the one its published figures were measured on."""
+    defaults to the protocol's bench line, the one its published figures were measured on.
+    `on_commit(session, run_id)` adds to the run's commit (its post-ingest jobs)."""
     from mrlab.protocols import get_protocol
     from mrlab.sim import simulate
 
@@ -50,6 +52,9 @@ def simulate_run(
     try:
         with catalog.session() as s:
             catalog_run(s, run_id, final, meta=run.metadata, source="simulation", data_dir=store.data_dir)
+            if on_commit is not None:
+                s.flush()
+                on_commit(s, run_id)
     except BaseException:
         final.unlink(missing_ok=True)
         raise

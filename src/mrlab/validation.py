@@ -123,7 +123,7 @@ class Validator:
         reg = registry()
         cls = reg.message_class("mrlab.Verdict")
         final = verdicts_sidecar(self.store.run_path(run_id))
-        with self.store.writing(final) as fh:
+        with self.store.writing(final, replace=True) as fh:  # a re-validation replaces it
             w = RunMcapWriter(fh)
             cid = w.register_topic("/validation/verdicts")
             rows = []

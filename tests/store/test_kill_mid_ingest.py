@@ -1,5 +1,6 @@
 """kill -9 in the middle of an ingest, then restart: the catalog is consistent, partial
-and orphan files are gone with a record of why, and the same file ingests cleanly."""
+files are gone and the uncatalogued upload is quarantined (kept, not deleted) with a
+record of why, and the same file ingests cleanly."""
 
 from __future__ import annotations
 
@@ -53,7 +54,9 @@ def test_kill_9_mid_ingest_then_restart(tmp_path):
         assert s.scalar(select(func.count()).select_from(Run)) == 0
         assert s.scalar(select(func.count()).select_from(Upload)) == 0
     events = [json.loads(x)["event"] for x in (data / "recovery.log").read_text().splitlines()]
-    assert events == ["cleaned_partial_files", "removed_orphan_files"]
+    assert events == ["cleaned_partial_files", "quarantined_files"]
+    assert [k.split("/", 2)[2] for k in report["quarantined"]] == report["orphans"]
+    assert all((data / k).is_file() for k in report["quarantined"])
 
     from mrlab.ingest.meta import RunMeta
 

@@ -20,6 +20,7 @@ COMMAND_MODULES: list[str] = [
     "mrlab.cli.replay",
     "mrlab.cli.session",
     "mrlab.cli.accuracy",
+    "mrlab.cli.fsck",
 ]
 
 

@@ -1,10 +1,13 @@
 """The ingest pipeline: an accepted upload becomes one MCAP run in the catalog.
 
 Steps: recognise the format by content; parse in blocks (tabular) or check and rewrite
-(MCAP); write `runs/<id>.mcap` through a temp file (fsync, rename); then commit the
-catalog (upload, run, channels) in one transaction. A failure leaves no half run: the
-temp file is deleted and nothing in the catalog changes. The same bytes twice give the
-same run (the run id derives from the upload's SHA-256).
+(MCAP); write `runs/<id>.mcap` through a temp file (fsync, link create-if-absent, fsync
+of the folder); then commit the catalog (upload, run, channels, post-ingest jobs) in one
+transaction. A failure leaves no half run: the temp file is deleted and nothing in the
+catalog changes. The same bytes twice give the same run (the run id derives from the
+upload's SHA-256), also at once: one writer per run id holds its lock, the others then
+find the run. The default clock epoch of a relative-time upload is the time its bytes
+were first accepted (the upload row's `created_at`), so a resumed ingest writes the same.
 """
 
 from __future__ import annotations
@@ -14,14 +17,16 @@ import logging
 import queue
 import threading
 import time
+from collections import Counter
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable, Iterator, TypeVar
 
 from sqlalchemy import select
-from sqlalchemy.exc import IntegrityError
 
 from mrlab.errors import BadUpload
+from mrlab.faults import fault
 from mrlab.ingest.columns import Profile, map_columns
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS, Limits
 from mrlab.ingest.meta import RunMeta
@@ -30,7 +35,7 @@ from mrlab.ingest.tabular import TimeBase, iter_frames
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Run, Upload
 from mrlab.store.catalog.runs import catalog_run
-from mrlab.store.files import LocalStore, sha256_file
+from mrlab.store.files import LocalStore, PublishConflict, quarantine_stamp, sha256_file
 from mrlab.store.mcap.writer import RunMcapWriter
 
 log = logging.getLogger(__name__)
@@ -100,7 +105,14 @@ class AcceptedUpload:
     sha256: str
     size_bytes: int
     fmt: str
+    accepted_ns: int = field(default_factory=time.time_ns)  # Unix ns this process accepted it
 
+
+def ns_of(t: datetime) -> int:
+    """Unix ns of a catalog time (SQLite hands back naive UTC)."""
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=timezone.utc)
+    return int(t.timestamp()) * 10**9 + t.microsecond * 1000
 
 
 def upload_row(s, up: AcceptedUpload, data_dir: Path) -> Upload:
@@ -109,7 +121,8 @@ def upload_row(s, up: AcceptedUpload, data_dir: Path) -> Upload:
     if upload is None:
         upload = Upload(id=f"up_{up.sha256[:20]}", sha256=up.sha256, filename=up.filename,
                         content_type=up.content_type, size_bytes=up.size_bytes,
-                        path=str(up.path.relative_to(data_dir)))
+                        path=str(up.path.relative_to(data_dir)),
+                        created_at=datetime.fromtimestamp(up.accepted_ns / 1e9, timezone.utc))
         s.add(upload)
         s.flush()
     return upload
@@ -117,12 +130,17 @@ def upload_row(s, up: AcceptedUpload, data_dir: Path) -> Upload:
 class Ingestor:
     """Turns uploads into runs; one per service, shared by REST, CLI and jobs."""
 
-    def __init__(self, catalog: Catalog, store: LocalStore, *, on_run: Callable[[str], None] | None = None,
-                 limits: Limits = DEFAULT_LIMITS) -> None:
+    def __init__(self, catalog: Catalog, store: LocalStore, *, on_run: Callable[[str], list[str] | None] | None = None,
+                 on_commit: Callable[[object, str], None] | None = None,
+                 on_recovery: Callable[[dict], None] | None = None, limits: Limits = DEFAULT_LIMITS) -> None:
         self.catalog = catalog
         self.store = store
         self.limits = limits  # bounds on what one upload's content may cost
-        self.on_run = on_run  # called with the run id after each new run (auto-validation)
+        self.on_run = on_run  # after each new run, outside the lock (post-ingest jobs); returns warnings
+        self.on_commit = on_commit  # (session, run id) inside the run's commit (queues its jobs)
+        self.on_recovery = on_recovery or (lambda entry: log.warning("recovery: %s", entry))
+        self._holds: Counter[str] = Counter()  # accepted uploads of this process not yet ingested
+        self._holds_lock = threading.Lock()
 
     # -- accepting ---------------------------------------------------------------
 
@@ -143,11 +161,29 @@ class Ingestor:
             tmp.unlink(missing_ok=True)  # accept owns tmp: a refused file is not kept
             raise
         final = self.store.upload_path(sha, SUFFIXES.get(fmt, ""))
+        with self._holds_lock:
+            self._holds[sha] += 1
         if self.store.exists(self.store.key_of(final)):
             tmp.unlink(missing_ok=True)
         else:
-            self.store.publish(tmp, final)
+            try:
+                self.store.publish(tmp, final)
+            except FileExistsError:  # same name, other bytes: cannot be (named by checksum) unless damaged
+                tmp.unlink(missing_ok=True)
+                self.release_sha(sha)
+                raise
+        fault("upload.accepted")
         return AcceptedUpload(final, filename, content_type, sha, size, fmt)
+
+    def release_sha(self, sha: str) -> None:
+        with self._holds_lock:
+            self._holds[sha] -= 1
+            if self._holds[sha] <= 0:
+                del self._holds[sha]
+
+    def release(self, up: AcceptedUpload) -> None:
+        """This request is done with `up` (ingested, queued or refused)."""
+        self.release_sha(up.sha256)
 
     def accept_path(self, path: Path) -> AcceptedUpload:
         """Copy a local file (CLI ingest) into the store, streaming, then accept it."""
@@ -160,19 +196,46 @@ class Ingestor:
         return self.accept(tmp, filename=path.name, content_type=None, sha256=h.hexdigest())
 
     def discard(self, up: AcceptedUpload) -> None:
-        """Forget an upload that was rejected (never catalogued)."""
-        with self.catalog.session() as s:
-            known = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
-        if known is None:
-            self.store.remove(self.store.key_of(up.path))
+        """Forget an upload that was rejected (never catalogued), unless another request
+        of this process holds the same bytes (it will reach the same verdict)."""
+        with self._holds_lock:
+            if self._holds.get(up.sha256):
+                return
+        with self.store.locked(run_id_for(up.sha256)):
+            with self.catalog.session() as s:
+                known = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
+            if known is None:
+                self.store.remove(self.store.key_of(up.path))
 
     # -- ingesting ---------------------------------------------------------------
 
     def ingest(self, up: AcceptedUpload, meta: RunMeta, *, profile: Profile | None = None, recover: bool = False) -> IngestResult:
         """Ingest an accepted upload; BadUpload (4xx) if it cannot become a run."""
         rid = run_id_for(up.sha256)
-        if self.existing_run(up.sha256):
-            return IngestResult(rid, created=False)
+        with self.store.locked(rid):  # one writer per run id, across threads and processes
+            if self.existing_run(up.sha256):
+                return IngestResult(rid, created=False)
+            warnings = self._ingest_locked(rid, up, meta, profile, recover)
+        if self.on_run is not None:
+            try:
+                warnings += self.on_run(rid) or []
+            except Exception as exc:  # post-ingest work must never lose an accepted run
+                log.exception("post-ingest work failed for %s", rid)
+                warnings.append(f"post-ingest work failed: {type(exc).__name__}: {exc}")
+        return IngestResult(rid, created=True, warnings=warnings)
+
+    def default_epoch_ns(self, up: AcceptedUpload) -> int:
+        """t = 0 of a relative-time upload without `clock_epoch`: the second its bytes were
+        first accepted (the upload row's time when it has one), fixed by the first writer."""
+        with self.catalog.session() as s:
+            row = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
+            at_ns = ns_of(row.created_at) if row is not None else up.accepted_ns
+        return at_ns // 10**9 * 10**9
+
+    def _ingest_locked(self, rid: str, up: AcceptedUpload, meta: RunMeta, profile: Profile | None, recover: bool) -> list[str]:
+        if not up.path.exists():
+            raise BadUpload("the upload's file is gone: an identical upload sent at the same time was refused; "
+                            "see that upload's error", file=up.filename)
         final = self.store.run_path(rid)
         tmp = self.store.temp_path(".mcap.part")
         warnings: list[str] = []
@@ -189,28 +252,37 @@ class Ingestor:
                                        limits=self.limits, warnings=warnings)
             else:
                 raise BadUpload(f"format {up.fmt!r} is not ingested", file=up.filename)
-            self.store.publish(tmp, final)
+            self._publish_run(tmp, final)
+            fault("ingest.published")
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
         try:
-            created = self._commit(rid, up, meta, final, extra)
+            self._commit(rid, up, meta, final, extra)
         except BaseException:
             if not self.existing_run(up.sha256):
                 self.store.remove(self.store.key_of(final))
             raise
-        if created and self.on_run is not None:
-            try:
-                self.on_run(rid)
-            except Exception as exc:  # validation must never lose an accepted run
-                log.exception("post-ingest hook failed for %s", rid)
-                warnings.append(f"automatic validation failed: {exc}")
-        return IngestResult(rid, created=created, warnings=warnings)
+        return warnings
+
+    def _publish_run(self, tmp: Path, final: Path) -> None:
+        """Publish create-if-absent. Under the run's lock with no catalog row, a different
+        file already there was left by a writer that died before its commit (no client was
+        told of it): it is quarantined, not deleted, and ours takes its place."""
+        try:
+            self.store.publish(tmp, final)
+        except PublishConflict:
+            key = self.store.key_of(final)
+            moved = self.store.quarantine(key, quarantine_stamp())
+            self.on_recovery({"event": "quarantined_files", "files": [key], "to": [moved],
+                              "why": "an uncatalogued run file of an interrupted ingest held the name of the "
+                                     "run being written again; kept in quarantine (see `mrlab fsck`)"})
+            self.store.publish(tmp, final)
 
     def _write_tabular(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None, tmp: Path) -> dict[str, str]:
         source = open_source(up.path, up.fmt, up.filename, self.limits)
         maps = map_columns(source.names, file=up.filename, profile=profile)
-        tb = TimeBase(meta.clock_epoch_ns, default_epoch_ns=time.time_ns() // 10**9 * 10**9)
+        tb = TimeBase(meta.clock_epoch_ns, default_epoch_ns=self.default_epoch_ns(up))
         fields: dict[str, set[str]] = {}
         with open(tmp, "wb") as fh:
             writer = RunMcapWriter(fh, compression_level=COMPRESSION_LEVEL, threads=2)
@@ -235,7 +307,7 @@ class Ingestor:
         warnings: list[str] = []
         extra = {"format": "mcap"}
         try:
-            check(source)
+            check(source, require_summary=False)  # a complete file without a summary is valid MCAP
         except CorruptMcap as exc:
             if not recover:
                 raise CorruptMcap(f"{exc.reason}; add recover=true to ingest the readable part", file=up.filename) from None
@@ -245,8 +317,14 @@ class Ingestor:
             except CorruptMcap as exc2:
                 fixed.unlink(missing_ok=True)
                 raise CorruptMcap(f"not recoverable: {exc2.reason}", file=up.filename) from None
-            warnings.append(f"recovered {report.messages} messages; dropped {report.bytes_dropped} bytes: {report.reason}")
-            extra.update(recovered="true", recovery_reason=str(report.reason))
+            if report.messages == 0:
+                fixed.unlink(missing_ok=True)
+                raise CorruptMcap(f"not recoverable: no intact message ({report.describe()})", file=up.filename)
+            warnings.append(report.describe())
+            extra.update(recovered="true", recovery_reason=str(report.reason)[:2000],
+                         recovery_chunks_dropped=str(report.chunks_dropped),
+                         recovery_messages_dropped=str(report.messages_dropped),
+                         recovery_bytes_dropped=str(report.bytes_dropped))
             source = fixed
         try:
             with open(tmp, "wb") as fh:
@@ -265,16 +343,16 @@ class Ingestor:
     def _upload_meta(up: AcceptedUpload) -> dict[str, str]:
         return {"upload_sha256": up.sha256, "upload_filename": up.filename, "upload_bytes": str(up.size_bytes)}
 
-    def _commit(self, rid: str, up: AcceptedUpload, meta: RunMeta, final: Path, extra: dict[str, str]) -> bool:
-        try:
-            with self.catalog.session() as s:
-                upload = upload_row(s, up, self.store.data_dir)
-                source = "scan" if up.fmt in ("dicom", "zip") else "upload"
-                run = catalog_run(s, rid, final, meta=meta.as_metadata() | extra, source=source,
-                                  data_dir=self.store.data_dir, upload_id=upload.id)
-                run.recovered = extra.get("recovered") == "true"
-            return True
-        except IntegrityError:
-            if self.existing_run(up.sha256):  # a concurrent upload of the same bytes won
-                return False
-            raise
+    def _commit(self, rid: str, up: AcceptedUpload, meta: RunMeta, final: Path, extra: dict[str, str]) -> None:
+        """Upload, run, channels and the run's post-ingest jobs in one transaction."""
+        with self.catalog.session() as s:
+            upload = upload_row(s, up, self.store.data_dir)
+            source = "scan" if up.fmt in ("dicom", "zip") else "upload"
+            run = catalog_run(s, rid, final, meta=meta.as_metadata() | extra, source=source,
+                              data_dir=self.store.data_dir, upload_id=upload.id)
+            run.recovered = extra.get("recovered") == "true"
+            if self.on_commit is not None:
+                s.flush()
+                self.on_commit(s, rid)
+            fault("ingest.commit")
+        fault("ingest.committed")

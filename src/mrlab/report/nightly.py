@@ -167,7 +167,7 @@ def write_report(services, report: Report, formats: tuple[str, ...], *, out_dir:
     for fmt in formats:
         data = RENDERERS[fmt](report).encode()
         final = folder / f"{report.date}{FORMATS[fmt]}"
-        with services.store.writing(final) as fh:
+        with services.store.writing(final, replace=True) as fh:  # a re-run of the date replaces it
             fh.write(data)
         paths[fmt] = final
         if out_dir is not None:

@@ -1,22 +1,43 @@
-"""The run file store on a local folder: atomic writes (temp file, fsync, rename).
+"""The run file store on a local folder: durable, create-if-absent publishing.
 
-Layout under the data folder: `runs/<run_id>.mcap`, `uploads/<sha256><suffix>`,
-`tmp/` for partial files (cleaned at start-up, never read as runs).
+Layout under the data folder (0700, files 0600): `runs/<run_id>.mcap`,
+`uploads/<sha256><suffix>`, `tmp/` for partial files (cleaned at start-up, never read
+as runs), `quarantine/<stamp>/<key>` for files start-up found but no catalog row names
+(kept, never deleted; `mrlab fsck` reports them), `locks/` for per-run ingest locks.
+
+A publish fsyncs the file, hard-links it to its final name (never replacing a file
+already there: identical bytes converge on the first writer's file, different bytes
+raise PublishConflict) and fsyncs the folder, so a catalog row committed after it
+names a file that survives power loss.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import shutil
 import uuid
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import BinaryIO, Iterator
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not on POSIX
+    fcntl = None
+
+DIR_MODE = 0o700
+FILE_MODE = 0o600
+
+
+class PublishConflict(FileExistsError):
+    """A different file already holds the final name; it is kept, the new one is not."""
+
 
 def fsync_dir(path: Path) -> None:
-    """Make a rename inside `path` durable."""
+    """Make a rename, link or unlink inside `path` durable."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -24,12 +45,52 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def atomic_publish(tmp: Path, final: Path) -> Path:
-    """fsync `tmp`, rename it to `final`, fsync the folder: all or nothing."""
-    with open(tmp, "rb+") as fh:
+def fsync_file(path: Path) -> None:
+    with open(path, "rb+") as fh:
         os.fsync(fh.fileno())
-    final.parent.mkdir(parents=True, exist_ok=True)
-    os.replace(tmp, final)
+
+
+def private_dir(path: Path) -> Path:
+    """Create `path` (and parents) readable by the service's user only."""
+    path.mkdir(parents=True, exist_ok=True, mode=DIR_MODE)
+    with contextlib.suppress(OSError):
+        os.chmod(path, DIR_MODE)
+    return path
+
+
+def same_bytes(a: Path, b: Path) -> bool:
+    """Whether two files hold the same bytes (size first, then SHA-256)."""
+    return a.stat().st_size == b.stat().st_size and sha256_file(a) == sha256_file(b)
+
+
+def atomic_publish(tmp: Path, final: Path, *, replace: bool = False) -> Path:
+    """Make `tmp` the file at `final`, all or nothing, durable before it returns.
+
+    Create-if-absent unless `replace`: if `final` exists with the same bytes the existing
+    file is kept (and `tmp` removed); with other bytes PublishConflict is raised (`tmp`
+    is left to the caller). `replace=True` is for derived files (verdict sidecars)."""
+    tmp, final = Path(tmp), Path(final)
+    os.chmod(tmp, FILE_MODE)
+    fsync_file(tmp)
+    private_dir(final.parent)
+    if replace:
+        os.replace(tmp, final)
+    else:
+        try:
+            os.link(tmp, final)
+        except FileExistsError:
+            if not same_bytes(tmp, final):
+                raise PublishConflict(f"{final.name} already exists with other bytes") from None
+        except OSError as exc:  # a file system without hard links
+            if exc.errno not in (errno.EPERM, errno.ENOTSUP, errno.EXDEV, errno.EMLINK):
+                raise
+            fd = os.open(final, os.O_WRONLY | os.O_CREAT | os.O_EXCL, FILE_MODE)  # FileExistsError if taken
+            with os.fdopen(fd, "wb") as out, open(tmp, "rb") as src:
+                shutil.copyfileobj(src, out, 1 << 20)
+                out.flush()
+                os.fsync(out.fileno())
+        tmp.unlink(missing_ok=True)
+        fsync_dir(tmp.parent)
     fsync_dir(final.parent)
     return final
 
@@ -48,8 +109,10 @@ class LocalStore:
         self.runs_dir = self.data_dir / "runs"
         self.uploads_dir = self.data_dir / "uploads"
         self.tmp_dir = self.data_dir / "tmp"
-        for d in (self.runs_dir, self.uploads_dir, self.tmp_dir):
-            d.mkdir(parents=True, exist_ok=True)
+        self.quarantine_dir = self.data_dir / "quarantine"
+        self.locks_dir = self.data_dir / "locks"
+        for d in (self.data_dir, self.runs_dir, self.uploads_dir, self.tmp_dir, self.locks_dir):
+            private_dir(d)
 
     def describe(self) -> str:
         return f"file://{self.data_dir.resolve()}"
@@ -61,9 +124,10 @@ class LocalStore:
     def temp_path(self, suffix: str = "") -> Path:
         return self.tmp_dir / f"{uuid.uuid4().hex}{suffix}"
 
-    def publish(self, tmp: Path, final: Path) -> Path:
-        """Make `tmp` the file at `final` (inside the data folder), all or nothing."""
-        return atomic_publish(tmp, final)
+    def publish(self, tmp: Path, final: Path, *, replace: bool = False) -> Path:
+        """Make `tmp` the file at `final` (inside the data folder), all or nothing,
+        create-if-absent unless `replace` (see `atomic_publish`)."""
+        return atomic_publish(tmp, final, replace=replace)
 
     def local(self, key: str | Path) -> Path:
         """A local path holding the file of `key` (a key or a path in the data folder)."""
@@ -76,13 +140,13 @@ class LocalStore:
         (self.data_dir / key).unlink(missing_ok=True)
 
     @contextlib.contextmanager
-    def writing(self, final: Path) -> Iterator[BinaryIO]:
+    def writing(self, final: Path, *, replace: bool = False) -> Iterator[BinaryIO]:
         """Write to a temp file; publish atomically to `final` on success, delete on error."""
         tmp = self.temp_path(Path(final).suffix + ".part")
         try:
             with open(tmp, "wb") as fh:
                 yield fh
-            self.publish(tmp, Path(final))
+            self.publish(tmp, Path(final), replace=replace)
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
@@ -104,6 +168,41 @@ class LocalStore:
                 shutil.rmtree(p)
                 removed.append(p.name)
         return removed
+
+
+    def quarantine(self, key: str, stamp: str) -> str:
+        """Move the file of `key` to quarantine/<stamp>/<key> (durably); its new key."""
+        src = self.data_dir / key
+        dst = self.quarantine_dir / stamp / key
+        private_dir(dst.parent)
+        os.replace(src, dst)
+        fsync_dir(dst.parent)
+        fsync_dir(src.parent)
+        return self.key_of(dst)
+
+    def quarantined(self) -> list[str]:
+        """Keys of every quarantined file, oldest stamp first."""
+        if not self.quarantine_dir.is_dir():
+            return []
+        return sorted(self.key_of(p) for p in self.quarantine_dir.rglob("*") if p.is_file())
+
+    @contextlib.contextmanager
+    def locked(self, name: str) -> Iterator[None]:
+        """An exclusive lock on `name` across threads and processes sharing this folder
+        (flock on locks/<name>.lock): one writer per run id at a time."""
+        path = self.locks_dir / f"{name}.lock"
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, FILE_MODE)
+        try:
+            if fcntl is not None:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)  # releases the lock
+
+
+def quarantine_stamp() -> str:
+    """A folder name for one start-up's quarantine: UTC time, sortable."""
+    return datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
 
 
 def open_store(data_dir: Path, store_url: str | None) -> LocalStore:

@@ -65,7 +65,7 @@ class S3Store(LocalStore):
         except ClientError:
             self.client.create_bucket(Bucket=self.bucket)
 
-    def publish(self, tmp: Path, final: Path) -> Path:
+    def publish(self, tmp: Path, final: Path, *, replace: bool = False) -> Path:
         """Upload `tmp` (multipart for large files), then place it in the local cache."""
         from botocore.exceptions import BotoCoreError, ClientError
 
@@ -73,7 +73,7 @@ class S3Store(LocalStore):
             self.client.upload_file(str(tmp), self.bucket, self._key(final))
         except (BotoCoreError, ClientError) as exc:
             raise StoreUnavailable(f"cannot store {final.name} in s3://{self.bucket}: {exc}") from exc
-        path = atomic_publish(tmp, final)
+        path = atomic_publish(tmp, final, replace=True)  # the bucket holds the truth; this is its cache
         self.trim_cache(keep=path)
         return path
 

@@ -1,5 +1,6 @@
-"""check() names what is wrong with a file; recover() keeps everything before the first
-bad record and writes a complete, indexed file the `mcap` reader accepts."""
+"""check() names what is wrong with a file; recover() drops corrupt chunks, keeps every
+intact record (up to a framing break) and writes a complete, indexed file the `mcap`
+reader accepts."""
 
 from __future__ import annotations
 
@@ -50,7 +51,7 @@ def test_truncation_names_the_byte(write_run, tmp_path: Path) -> None:
     assert err.value.problem()["file"] == "cut.mcap"
 
 
-def test_crc_mismatch_in_a_chunk_is_found_and_recovery_stops_before_it(write_run, tmp_path: Path) -> None:
+def test_crc_mismatch_in_a_chunk_is_found_and_recovery_drops_only_that_chunk(write_run, tmp_path: Path) -> None:
     src = write_run(ramp_frames(4000), chunk_size=1 << 13, compression="")
     chunks = read_summary(src).chunk_indexes
     bad = chunks[3]
@@ -62,12 +63,13 @@ def test_crc_mismatch_in_a_chunk_is_found_and_recovery_stops_before_it(write_run
         check(broken)
     out = tmp_path / "fixed.mcap"
     report = recover(broken, out)
-    with McapFile(src) as mf:  # messages of the three chunks before the bad one
-        expected = sum(len(mf.message_index(ci, cid)) for ci in chunks[:3] for cid in ci.message_index_offsets)
-    assert report.messages == expected == len(_all_messages(out))
+    with McapFile(src) as mf:
+        per_chunk = [sum(len(mf.message_index(ci, cid)) for cid in ci.message_index_offsets) for ci in chunks]
+    assert report.messages == sum(per_chunk) - per_chunk[3] == len(_all_messages(out))  # every intact chunk kept
+    assert report.chunks_dropped == 1 and report.messages_dropped == per_chunk[3]
     assert "CRC mismatch" in report.reason
-    assert report.bytes_dropped == len(data) - bad.chunk_start_offset
-    assert report.last_log_time_ns == chunks[2].message_end_time
+    assert report.bytes_dropped == bad.chunk_length
+    assert report.last_log_time_ns == chunks[-1].message_end_time
     check(out)
 
 

@@ -86,8 +86,11 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
         if len(form.parts["file"]) > 1:  # one DICOM series as several parts: one zip (file I/O, off the loop)
             f = await run_in_threadpool(_bundle, services, form.parts["file"])
         existing = services.ingestor.existing_run(f.sha256)
-        if existing:
-            return _run_response(services, existing, created=False, warnings=[], code=200)
+        if existing:  # a retry also finishes post-ingest work a crash left queued
+            from starlette.concurrency import run_in_threadpool
+
+            warnings = await run_in_threadpool(services.resume_post_ingest, existing)
+            return _run_response(services, existing, created=False, warnings=warnings, code=200)
         if f.size_bytes == 0:
             raise BadUpload("empty file", file=f.filename)
         up = await run_in_threadpool(services.ingestor.accept, f.path, filename=f.filename,  # fsync: off the loop

@@ -1,5 +1,9 @@
 """Catalog engine: SQLite (WAL) in the data folder by default, any SQLAlchemy URL
-(PostgreSQL) by `MRLAB_DATABASE_URL`. The schema is owned by alembic migrations."""
+(PostgreSQL) by `MRLAB_DATABASE_URL`. The schema is owned by alembic migrations.
+
+Durability: SQLite runs WAL with `synchronous=FULL`, so every commit is fsynced to the
+WAL before it returns (with NORMAL a commit acknowledged by a 201 could roll back at
+power loss). PostgreSQL's default `synchronous_commit=on` gives the same guarantee."""
 
 from __future__ import annotations
 
@@ -17,7 +21,7 @@ MIGRATIONS = Path(__file__).resolve().parents[1] / "migrations"
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
     cur = dbapi_conn.cursor()
     cur.execute("PRAGMA journal_mode=WAL")
-    cur.execute("PRAGMA synchronous=NORMAL")
+    cur.execute("PRAGMA synchronous=FULL")  # a commit is on disk when it returns
     cur.execute("PRAGMA foreign_keys=ON")
     cur.execute("PRAGMA busy_timeout=10000")
     cur.close()
@@ -56,6 +60,12 @@ class Catalog:
         if run_migrations:
             migrate(self.engine)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+
+    def describe(self) -> str:
+        """The catalog's URL without its password (safe for logs and messages)."""
+        from sqlalchemy.engine import make_url
+
+        return make_url(self.url).render_as_string(hide_password=True)
 
     @contextlib.contextmanager
     def session(self) -> Iterator[Session]:

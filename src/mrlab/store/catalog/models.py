@@ -114,19 +114,36 @@ class Token(Base):
 
 
 class Job(Base):
-    """A background job (large ingest, report): status and the result or the problem."""
+    """A durable job (large ingest, post-ingest validation): status and the result or the
+    problem. Queued in the catalog, so a job a crash interrupted resumes at the next start;
+    `owner` (host:pid) and `lease_expires_at` say who runs it (for multi-host workers),
+    `attempts` how often it was started (a job that keeps crashing is given up)."""
 
     __tablename__ = "jobs"
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
-    kind: Mapped[str] = mapped_column(String(32))
+    kind: Mapped[str] = mapped_column(String(32))  # ingest | validate
     status: Mapped[str] = mapped_column(String(16), index=True)  # queued|running|done|failed
-    run_id: Mapped[str | None] = mapped_column(String(32))
+    run_id: Mapped[str | None] = mapped_column(String(32), index=True)
     upload_id: Mapped[str | None] = mapped_column(String(32))
     params_json: Mapped[str] = mapped_column(Text, default="{}")
     problem_json: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    owner: Mapped[str | None] = mapped_column(String(128))
+    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+
+
+class CatalogIdentity(Base):
+    """The catalog's id (one row, key 1), also stamped in the data folder's `catalog-id`:
+    a service refuses to start on a catalog and a data folder that do not belong together."""
+
+    __tablename__ = "catalog_identity"
+
+    key: Mapped[int] = mapped_column(Integer, primary_key=True)
+    catalog_id: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
 class Validation(Base):

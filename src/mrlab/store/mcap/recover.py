@@ -1,6 +1,7 @@
 """Integrity check and recovery of MCAP files: interrupted ingests and killed live
-sessions. `check` names the first thing wrong; `recover` keeps every record before it
-and writes a complete, indexed file."""
+sessions. `check` names the first thing wrong; `recover` drops each corrupt chunk (CRC,
+decompression, malformed records), keeps every intact record around them and up to the
+first break in the record framing (a truncation), and writes a complete, indexed file."""
 
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ from mrlab.store.mcap.writer import RunMcapWriter
 @dataclass(frozen=True)
 class RecoveryReport:
     """`reason` is None when the source was whole; `bytes_dropped` counts the source bytes
-    from the first bad record to the end (a lost summary is rebuilt, not lost)."""
+    of dropped chunks plus those from a framing break to the end (a lost summary is
+    rebuilt, not lost); `messages_dropped` what the dropped chunks' indexes counted."""
 
     messages: int
     channels: int
@@ -29,6 +31,16 @@ class RecoveryReport:
     reason: str | None
     attachments: int = 0
     metadata: int = 0
+    chunks_dropped: int = 0
+    messages_dropped: int = 0
+
+    def describe(self) -> str:
+        """One sentence for warnings: what was kept and what was dropped."""
+        parts = [f"recovered {self.messages} messages"]
+        if self.chunks_dropped:
+            parts.append(f"dropped {self.chunks_dropped} corrupt chunk(s) holding {self.messages_dropped} messages")
+        parts.append(f"{self.bytes_dropped} bytes dropped: {self.reason}")
+        return "; ".join(parts)
 
 
 def check(path: str | os.PathLike, *, require_summary: bool = True) -> None:
@@ -65,17 +77,19 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike, *, compression: str 
     size = src.stat().st_size
     with open(dst, "wb") as out:
         writer = RunMcapWriter(out, compression=compression)
-        t = transfer(src, writer, stop_at_error=True)
+        t = transfer(src, writer, stop_at_error=True, skip_bad_chunks=True)
         if t.header_profile is None:
             reason = t.error.reason if t.error else "no Header record"
             out.close()
             dst.unlink(missing_ok=True)
             raise CorruptMcap(f"nothing to recover: {reason}", file=src.name)
         writer.finish(fsync=True)
-    if t.error is None:
-        dropped, reason = 0, None
-    else:
-        dropped, reason = size - t.error.offset, t.error.reason
+    dropped = sum(c["bytes"] for c in t.skipped)
+    reasons = [c["reason"] for c in t.skipped[:3]] + (["..."] if len(t.skipped) > 3 else [])
+    if t.error is not None:
+        dropped += size - t.error.offset
+        reasons.append(t.error.reason)
+    reason = "; ".join(reasons) or None
     return RecoveryReport(
         messages=t.messages,
         channels=len(t.channels),
@@ -84,4 +98,6 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike, *, compression: str 
         reason=reason,
         attachments=t.attachments,
         metadata=t.metadata,
+        chunks_dropped=len(t.skipped),
+        messages_dropped=t.messages_dropped,
     )

@@ -85,6 +85,7 @@ class Scanner:
         self.pos = 0
         self.crc = 0
         self.footer = None
+        self.damaged = False  # set by a caller that skipped a bad chunk: the data CRC cannot match
 
     def _read(self, n: int) -> bytes:
         data = self.f.read(n)
@@ -118,7 +119,7 @@ class Scanner:
                 except rec.RecordError as exc:
                     raise ScanError(f"bad {rec.opcode_name(opcode)} record at byte {at}: {exc}", at) from None
             self.pos = at + rec.RECORD_PREFIX + length
-            if opcode == Opcode.DATA_END and self.validate and obj.data_section_crc not in (0, crc_before):
+            if opcode == Opcode.DATA_END and self.validate and not self.damaged and obj.data_section_crc not in (0, crc_before):
                 raise ScanError(
                     f"data section CRC mismatch at byte {at}: DataEnd says {obj.data_section_crc}, bytes give {crc_before}", at
                 )

@@ -1,6 +1,10 @@
 """Copy the records of one MCAP into a `RunMcapWriter`, in file order: schemas, channels,
 messages (whole chunks at a time, keeping log/publish times and sequence), attachments
-(streamed) and metadata. Shared by `copy.rewrite` and `recover.recover`."""
+(streamed) and metadata. Shared by `copy.rewrite` and `recover.recover`.
+
+With `skip_bad_chunks` (recovery), a chunk that fails its CRC, does not decompress or
+holds malformed records is dropped and counted (its message indexes, when present, say
+how many messages it held), and the copy goes on with the next record."""
 
 from __future__ import annotations
 
@@ -31,6 +35,12 @@ class Transfer:
     header_profile: str | None = None
     data_end: bool = False
     error: ScanError | None = None
+    skipped: list[dict] = field(default_factory=list)  # dropped chunks: offset, bytes, reason, messages
+    orphaned: int = 0  # messages dropped because their Channel record was in a dropped chunk
+
+    @property
+    def messages_dropped(self) -> int:
+        return sum(c["messages"] or 0 for c in self.skipped) + self.orphaned
 
 
 class _Copier:
@@ -62,7 +72,13 @@ class _Copier:
         arr = np.frombuffer(buf, dtype=np.uint8)
         ch = arr[(offs + 9)[:, None] + np.arange(2)].copy().view("<u2").ravel()
         missing = set(np.unique(ch).tolist()) - set(self.out.channel_map)
-        if missing:
+        if missing and self.out.skipped:  # their Channel record was in a dropped chunk
+            keep = ~np.isin(ch, list(missing))
+            self.out.orphaned += int(offs.size - keep.sum())
+            offs, ch = offs[keep], ch[keep]
+            if offs.size == 0:
+                return
+        elif missing:
             raise ScanError(f"messages at byte {at} are on channel(s) {sorted(missing)} with no Channel record before them", at)
         self.w.write_message_records(arr, offs, self.out.channel_map)
         t = arr[(offs + 15)[:, None] + np.arange(8)].copy().view("<u8").ravel()
@@ -91,18 +107,24 @@ class _Copier:
             prev = i + 1
 
 
-def transfer(src: str | os.PathLike, writer: RunMcapWriter, *, stop_at_error: bool) -> Transfer:
+def transfer(src: str | os.PathLike, writer: RunMcapWriter, *, stop_at_error: bool, skip_bad_chunks: bool = False) -> Transfer:
     """Copy `src` into `writer`. With `stop_at_error`, the first bad or truncated record
-    ends the copy (recorded in `.error`); otherwise it propagates as ScanError."""
+    ends the copy (recorded in `.error`); otherwise it propagates as ScanError. With
+    `skip_bad_chunks`, a bad chunk is dropped (recorded in `.skipped`) and the copy goes on."""
     path = Path(src)
     out = Transfer()
     copier = _Copier(writer, out)
     with open(path, "rb") as f, open(path, "rb") as side:
         scanner = Scanner(f, os.fstat(f.fileno()).st_size, validate_crcs=True)
         try:
+            dropped = None  # the last dropped chunk, whose message indexes follow it
             for at, opcode, obj in scanner:
                 if out.data_end:
                     continue  # summary section: indexes and repeats, rebuilt by the writer
+                if opcode == Opcode.MESSAGE_INDEX and dropped is not None:
+                    dropped["messages"] = (dropped["messages"] or 0) + len(obj.records)
+                    continue
+                dropped = None
                 if opcode == Opcode.HEADER:
                     out.header_profile = obj.profile
                 elif opcode == Opcode.SCHEMA:
@@ -113,7 +135,21 @@ def transfer(src: str | os.PathLike, writer: RunMcapWriter, *, stop_at_error: bo
                     r = rec.message(obj.channel_id, obj.sequence, obj.log_time, obj.publish_time, obj.data)
                     copier.messages(r, np.zeros(1, dtype=np.int64), at)
                 elif opcode == Opcode.CHUNK:
-                    copier.chunk(*scanner.open_chunk(obj, at), at)
+                    try:
+                        opened = scanner.open_chunk(obj, at)
+                    except ScanError as exc:
+                        if not skip_bad_chunks:
+                            raise
+                        dropped = {"offset": at, "bytes": scanner.pos - at, "reason": exc.reason, "messages": None}
+                        out.skipped.append(dropped)
+                        scanner.damaged = True
+                        continue
+                    try:
+                        copier.chunk(*opened, at)
+                    except ScanError as exc:  # malformed records inside a chunk whose CRC held (or had none)
+                        if not skip_bad_chunks:
+                            raise
+                        raise ScanError(f"{exc.reason} (after part of its chunk was copied)", exc.offset) from None
                 elif opcode == Opcode.ATTACHMENT:
                     writer.add_attachment_stream(obj.name, obj.media_type, copy_range(side, obj.data_offset, obj.size), obj.size, obj.log_time, obj.create_time)
                     out.attachments += 1

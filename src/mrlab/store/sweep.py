@@ -1,0 +1,72 @@
+"""Which files of the data folder the catalog names: shared by the start-up sweep
+(`Services.startup` quarantines the rest) and `mrlab fsck` (reports and repairs)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from sqlalchemy import select
+
+from mrlab.store.catalog.models import Run, Upload
+from mrlab.store.files import LocalStore
+from mrlab.store.runfile import verdicts_sidecar
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not on POSIX
+    fcntl = None
+
+
+def named_keys(catalog) -> set[str]:
+    """Keys the catalog names: run files, their verdict sidecars, upload files."""
+    with catalog.session() as s:
+        runs = {r for (r,) in s.execute(select(Run.mcap_path))}
+        uploads = {u for (u,) in s.execute(select(Upload.path))}
+    return runs | uploads | {verdicts_sidecar(p) for p in runs}
+
+
+def stored_keys(store: LocalStore) -> list[str]:
+    """Keys of the files directly in runs/ and uploads/ (sessions' folders excluded)."""
+    found = []
+    for d in (store.runs_dir, store.uploads_dir):
+        if d.is_dir():
+            found += [store.key_of(p) for p in d.iterdir() if p.is_file()]
+    return sorted(found)
+
+
+def unnamed_files(catalog, store: LocalStore) -> list[str]:
+    """Files in runs/ and uploads/ that no catalog row names."""
+    known = named_keys(catalog)
+    return [k for k in stored_keys(store) if k not in known]
+
+
+def lock_name(key: str) -> str | None:
+    """The run-id lock guarding a run or upload file of an ingest (None for others)."""
+    from mrlab.ingest.pipeline import run_id_for
+
+    name = Path(key).name
+    if key.startswith("runs/"):
+        return name.split(".", 1)[0]
+    if key.startswith("uploads/"):
+        sha = name.split(".", 1)[0]
+        return run_id_for(sha) if len(sha) == 64 else None
+    return None
+
+
+def in_use(store: LocalStore, key: str) -> bool:
+    """Whether a live ingest (any process) holds the lock of this file's run id."""
+    name = lock_name(key)
+    if name is None or fcntl is None:
+        return False
+    path = store.locks_dir / f"{name}.lock"
+    if not path.exists():
+        return False
+    fd = os.open(path, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
