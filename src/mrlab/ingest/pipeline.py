@@ -253,11 +253,11 @@ class Ingestor:
             else:
                 raise BadUpload(f"format {up.fmt!r} is not ingested", file=up.filename)
             self._publish_run(tmp, final)
-            fault("ingest.published")
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
         try:
+            fault("ingest.published")
             self._commit(rid, up, meta, final, extra)
         except BaseException:
             if not self.existing_run(up.sha256):
