@@ -1,7 +1,7 @@
 """durability: the catalog's identity stamp; job owner, lease and attempts
 
 Revision ID: 0004_durability
-Revises: 0002
+Revises: 0003
 Create Date: 2026-12-17 08:50:00
 """
 from alembic import op
@@ -9,7 +9,7 @@ import sqlalchemy as sa
 
 
 revision = '0004_durability'
-down_revision = '0002'
+down_revision = '0003'
 branch_labels = None
 depends_on = None
 
