@@ -87,8 +87,6 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
             f = await run_in_threadpool(_bundle, services, form.parts["file"])
         existing = services.ingestor.existing_run(f.sha256)
         if existing:  # a retry also finishes post-ingest work a crash left queued
-            from starlette.concurrency import run_in_threadpool
-
             warnings = await run_in_threadpool(services.resume_post_ingest, existing)
             return _run_response(services, existing, created=False, warnings=warnings, code=200)
         if f.size_bytes == 0:
