@@ -30,7 +30,7 @@ async def _storm(app, token: str, body: bytes, n: int) -> list[httpx.Response]:
 
 @pytest.mark.parametrize("trial", range(2))
 def test_ten_identical_uploads_at_once_give_one_run_matching_its_file(tmp_path, trial):
-    settings = Settings(data_dir=tmp_path / "data", auto_validate=False)
+    settings = Settings(data_dir=tmp_path / "data", auto_validate=False, upload_concurrency_per_token=N)  # all at once
     svc = Services(settings)
     try:
         token, _ = create_token(svc.catalog, "rig", ["read", "upload"])
