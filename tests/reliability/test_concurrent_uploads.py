@@ -47,3 +47,27 @@ def test_ten_identical_uploads_at_once_give_one_run_matching_its_file(tmp_path, 
         assert list((settings.data_dir / "tmp").iterdir()) == []
     finally:
         svc.shutdown()
+
+
+def test_identical_ingests_accepted_seconds_apart_converge_on_the_first_writer(tmp_path):
+    """Ten threads ingest the same bytes, each accepted in another second (the default
+    clock epoch differs): one run, written once, whose catalog row is its file's."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mrlab.ingest.meta import RunMeta
+
+    svc = Services(Settings(data_dir=tmp_path / "data", auto_validate=False))
+    try:
+        src = tmp_path / "bench.csv"
+        src.write_bytes(bench_csv(3000))
+        ups = [svc.ingestor.accept_path(src) for _ in range(N)]
+        for i, up in enumerate(ups):
+            up.accepted_ns -= i * 1_300_000_000  # 0, 1.3, 2.6 ... s earlier
+        with ThreadPoolExecutor(N) as pool:
+            results = list(pool.map(lambda up: svc.ingestor.ingest(up, RunMeta(rig="bench-a")), ups))
+        assert sorted(r.created for r in results) == [False] * (N - 1) + [True]
+        assert len({r.run_id for r in results}) == 1
+        assert catalog_matches_files(svc) == []
+        assert not (tmp_path / "data" / "quarantine").exists()  # nothing was written twice
+    finally:
+        svc.shutdown()
