@@ -240,8 +240,8 @@ def fit_fopdt_time(
     q3 = min(max(1, math.ceil(prob.x.size / 6000)), max(1, int(fs // (10 * f_hi_hz))))
     if q3 > 1:
         mid = _Problem(block_mean(prob.x, q3), block_mean(prob.y, q3), fs / q3)
-        th0 = _levenberg_marquardt(mid, th0, lo, hi, max_iter=20)
-    th = _levenberg_marquardt(prob, th0, lo, hi, max_iter=40 if q3 == 1 else 5)
+        th0 = _levenberg_marquardt(mid, th0, lo, hi, max_iter=12)
+    th = _levenberg_marquardt(prob, th0, lo, hi, max_iter=40 if q3 == 1 else 4)
     ln_p, dl = (float(v) for v in th)
     c, r = prob.solve(ln_p, dl)
     n = r.size

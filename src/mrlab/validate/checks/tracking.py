@@ -8,6 +8,7 @@ import numpy as np
 
 from mrlab.validate.analysis import align, error_stats, uniform_rate_hz, xcorr_lag
 from mrlab.validate.analysis.excitation import excitation
+from mrlab.validate.analysis.fopdt import block_mean
 from mrlab.validate.checks.base import CheckDef, Context, pick_axis
 from mrlab.validate.checks.frequency import gate
 from mrlab.validate.checks.motion import LINE_OF_AXIS
@@ -30,7 +31,8 @@ def check_dynamic_tracking(ctx: Context) -> None:
         ctx.inconclusive_all(f"master_{axis} moves only {rng * 1e3:.3g} mm: nothing to track", win)
         return
     fs = uniform_rate_hz(t)
-    exc = excitation(m, fs)
+    q0 = max(1, int(fs // 250))  # block means to ~250 Hz: the master's motion is far slower
+    exc = excitation(block_mean(m, q0), fs / q0)
     if exc.range < gate(ctx, "min_input_snr") * exc.noise_sigma:
         ctx.inconclusive_all(f"master_{axis} does not move above its noise: peak-to-peak {rng * 1e3:.3g} mm vs noise "
                              f"sigma {exc.noise_sigma * 1e3:.3g} mm: not a trapezoid", win)
