@@ -1,6 +1,6 @@
-"""Experiment kinds and run metadata keys: the shared vocabulary of ingest, simulator
-protocols, validation and dashboards. A kind names the protocol a run followed, and so
-which checks apply and which dashboard shows it."""
+"""Experiment kinds: the shared vocabulary of ingest, simulator protocols, validation and
+dashboards. A kind names the protocol a run followed, and so which checks apply and which
+dashboard shows it. The run metadata fields are defined in `mrlab.runmeta`."""
 
 from __future__ import annotations
 
@@ -18,22 +18,8 @@ KINDS: dict[str, str] = {
     "free": "Manual or unspecified session: only integrity and kinematic checks apply.",
 }
 
-# Run metadata keys (strings in MCAP metadata and the catalog), SI values.
-META_KEYS: dict[str, str] = {
-    "rig": "Rig or scanner name, e.g. 'bench-a'.",
-    "kind": "Experiment kind, one of KINDS.",
-    "tubing_length_m": "Water line length in m (G4: 4.6-13.7 m).",
-    "fluid": "Working fluid, e.g. 'water'.",
-    "operator": "Who ran it.",
-    "notes": "Free text.",
-    "tags": "Comma-separated tags.",
-    "clock_epoch_ns": "Unix time in ns of the log's t = 0.",
-    "simulated": "'true' when the simulator produced the run.",
-    "protocol": "Protocol name the run followed (simulator or live session).",
-    "baseline_run": "Run id of the unassisted baseline for comparisons (C1) or the no-robot scan (M2, M3).",
-    "angle_feedback_on_s": "Run time (s) the angle feedback (C3) was switched on, when no ctrl_angle_feedback is logged.",
-    "configuration": "Scanner runs: baseline, bedside, in_bore or actuating (M2, M3).",
-}
+# Robot configurations of an mr_scan run: the no-robot baseline and three with the robot
+SCAN_CONFIGURATIONS: tuple[str, ...] = ("baseline", "bedside", "in_bore", "actuating")
 
 
 def check_kind(kind: str) -> str:

@@ -5,6 +5,7 @@ MCAP (`runs/<id>.verdicts.mcap`) that dashboards show at their time windows."""
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 from pathlib import Path
 
@@ -13,10 +14,17 @@ from sqlalchemy import select
 from mrlab.errors import NotFound
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Run, RunTag
-from mrlab.store.catalog.runs import get_run, run_metadata
+from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run, verdicts_sidecar
 from mrlab.store.verdicts import cached_validation, save_validation, validation_dict
+
+
+def meta_digest(meta: dict[str, str], kind: str | None, baseline_id: str | None) -> str:
+    """SHA-256 of what a run's verdicts depend on besides its data and the spec: its
+    catalog metadata, the kind it is validated as and its baseline run."""
+    ident = json.dumps({"meta": meta, "kind": kind, "baseline": baseline_id}, sort_keys=True)
+    return hashlib.sha256(ident.encode()).hexdigest()
 
 
 def spec_digest(spec) -> str:
@@ -56,20 +64,25 @@ class Validator:
         spec, digest = self.spec(spec_version)
         with self.catalog.session() as s:
             run = get_run(s, run_id)
-            if not force:
-                hit = cached_validation(s, run_id, spec.version, digest)
-                if hit is not None:
-                    return validation_dict(hit) | {"cached": True}
             meta = run_metadata(run)
             kind = run.kind if not run.kind_detected else None
             baseline_id = self._baseline_id(s, run, meta)
+            inputs = meta_digest(meta, kind, baseline_id)
+            if not force:
+                hit = cached_validation(s, run_id, spec.version, digest, inputs)
+                if hit is not None:
+                    return validation_dict(hit) | {"cached": True}
+            mended = mended_fields(s, run_id)
         signals = self._signals(run_id)
-        signals.metadata.update({k: v for k, v in meta.items() if k not in signals.metadata})
+        # the catalog holds the run's metadata as mended; the file keeps what was uploaded
+        signals.metadata.update({k: v for k, v in meta.items() if k in mended or k not in signals.metadata})
+        for key in mended - set(meta):
+            signals.metadata.pop(key, None)
         baseline = self._signals(baseline_id) if baseline_id is not None else None
         result = validate_run(signals, spec, kind=kind, baseline=baseline)
         self._write_sidecar(run_id, signals.t0_ns, result)
         with self.catalog.session() as s:
-            v = save_validation(s, run_id, result, digest)
+            v = save_validation(s, run_id, result, digest, inputs)
             s.flush()
             out = validation_dict(v)
         out["cached"] = False

@@ -7,21 +7,11 @@ import json
 from datetime import datetime, timezone
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, Field
 
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
-def _utc(value: datetime) -> datetime:
-    """A catalog time as an aware UTC datetime: the catalog stores UTC, SQLite without the zone."""
-    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
-
-
-def _parse(value):
-    return datetime.fromisoformat(value) if isinstance(value, str) else value
-
-
-UtcDatetime = Annotated[datetime, BeforeValidator(_parse), AfterValidator(_utc)]
-
-from mrlab.store.catalog.models import Job, Run
+from mrlab.runmeta import EDITABLE
+from mrlab.store.catalog.models import Job, Run, RunAudit
 
 
 class ChannelOut(BaseModel):
@@ -97,6 +87,46 @@ class RunPage(BaseModel):
     limit: int
     offset: int
     next: str | None
+
+
+def _patch_field(f) -> tuple[Any, Any]:
+    """A PATCH body field from its run metadata definition: the value, or null to clear."""
+    schema = f.json_schema()
+    if not f.required:
+        types = schema["type"] if isinstance(schema["type"], list) else [schema["type"]]
+        schema["type"] = [*types, "null"]
+        if "enum" in schema:
+            schema["enum"] = [*schema["enum"], None]
+    return Any, Field(default=None, json_schema_extra=schema)
+
+
+RunPatch = create_model(  # type: ignore[call-overload]
+    "RunPatch",
+    __config__=ConfigDict(extra="forbid"),
+    __module__=__name__,
+    **{f.key: _patch_field(f) for f in EDITABLE},
+    add_tags=(list[str] | None, Field(default=None, description="Tags to add (kept if present).")),
+    remove_tags=(list[str] | None, Field(default=None, description="Tags to remove.")),
+)
+RunPatch.__doc__ = ("Fields of the run's metadata to mend (`mrlab.runmeta`, editable ones); a field left out "
+                    "stays, null clears it. Aliases (tubing_length_ft) are converted.")
+
+
+class AuditOut(BaseModel):
+    at: UtcDatetime
+    who: str = Field(description="Name of the token that made the change")
+    field: str
+    old: str | None = Field(description="Stored text before (SI), null when absent")
+    new: str | None = Field(description="Stored text after (SI), null when cleared")
+
+    @classmethod
+    def of(cls, row: RunAudit) -> "AuditOut":
+        return cls(at=row.at, who=row.who, field=row.field, old=row.old_value, new=row.new_value)
+
+
+class AuditPage(BaseModel):
+    run_id: str
+    items: list[AuditOut] = Field(description="Every mended field, oldest first")
 
 
 class IngestOut(BaseModel):
@@ -197,3 +227,11 @@ class VerdictsOut(BaseModel):
     spec_version: str | None
     latest: ValidationOut | None
     history: list[ValidationOut] = Field(description="Every validation, newest first")
+
+
+class RunEditOut(BaseModel):
+    run: RunOut
+    changes: list[AuditOut] = Field(description="The fields this edit changed (empty when nothing differed)")
+    validation: ValidationOut | None = Field(
+        description="The run's new latest validation, when a changed field bears on verdicts")
+    warnings: list[str]

@@ -15,6 +15,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from mrlab.errors import BadUpload
+from mrlab.kinds import SCAN_CONFIGURATIONS
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, shape_for_orientation
 from mrlab.scan.protocol import Protocol, protocol_differences
@@ -22,7 +23,7 @@ from mrlab.scan.acr.analysis import AcrAnalysis
 from mrlab.scan.quality import ImageQuality, PairQuality, image_quality, pair_quality
 from mrlab.scan.snr import SnrResult, place_rois
 
-CONFIGURATIONS: tuple[str, ...] = ("baseline", "bedside", "in_bore", "actuating")
+CONFIGURATIONS: tuple[str, ...] = SCAN_CONFIGURATIONS
 
 
 @dataclass(frozen=True, eq=False)

@@ -96,7 +96,7 @@ class SessionRequest(BaseModel):
     realtime_priority: int | None = Field(
         None, ge=1, le=99, description="Run the loop thread SCHED_FIFO at this priority (needs CAP_SYS_NICE)."
     )
-    metadata: dict[str, str] = Field(default_factory=dict, description="Run metadata (kinds.META_KEYS).")
+    metadata: dict[str, str] = Field(default_factory=dict, description="Run metadata (runmeta.META_KEYS).")
     operator: str | None = None
 
     @field_validator("adapter")

@@ -12,10 +12,11 @@ from sqlalchemy.orm import Session, selectinload
 from mrlab.store.catalog.models import Run, Validation, VerdictRow
 
 
-def save_validation(s: Session, run_id: str, result, spec_digest: str) -> Validation:
+def save_validation(s: Session, run_id: str, result, spec_digest: str, meta_digest: str | None = None) -> Validation:
     """Store a `ValidationResult` (mrlab.validate) and update the run's latest verdict."""
     counts = result.counts()
-    v = Validation(run_id=run_id, spec_version=result.spec_version, spec_digest=spec_digest, kind=result.kind,
+    v = Validation(run_id=run_id, spec_version=result.spec_version, spec_digest=spec_digest,
+                   meta_digest=meta_digest, kind=result.kind,
                    kind_detected=result.kind_detected, detection_reason=result.detection_reason,
                    overall=result.status, status_reason=result.status_reason, n_pass=counts["pass"], n_fail=counts["fail"],
                    n_inconclusive=counts["inconclusive"], n_not_applicable=counts["not_applicable"])
@@ -35,11 +36,16 @@ def save_validation(s: Session, run_id: str, result, spec_digest: str) -> Valida
     return v
 
 
-def cached_validation(s: Session, run_id: str, spec_version: str, spec_digest: str) -> Validation | None:
-    """The newest validation of this run under exactly this spec text, if any."""
+def cached_validation(s: Session, run_id: str, spec_version: str, spec_digest: str,
+                      meta_digest: str | None = None) -> Validation | None:
+    """The newest validation of this run under exactly this spec text and (when given)
+    this metadata digest, if any: a mended run is never served its old verdicts."""
+    q = select(Validation).where(Validation.run_id == run_id, Validation.spec_version == spec_version,
+                                 Validation.spec_digest == spec_digest)
+    if meta_digest is not None:
+        q = q.where(Validation.meta_digest == meta_digest)
     return s.scalar(
-        select(Validation)
-        .where(Validation.run_id == run_id, Validation.spec_version == spec_version, Validation.spec_digest == spec_digest)
+        q
         .options(selectinload(Validation.verdicts))
         .order_by(Validation.id.desc())
         .limit(1)

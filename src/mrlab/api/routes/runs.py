@@ -6,23 +6,41 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request, status
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
-from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from mrlab.api.deps import ReadToken, ServicesDep
-from mrlab.api.models import IngestOut, JobOut, RunOut, RunPage, TopicData
+from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
+from mrlab.api.models import (AuditOut, AuditPage, IngestOut, JobOut, RunEditOut, RunOut, RunPage, RunPatch, TopicData,
+                              ValidationOut)
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.upload import FormLimits, ReceivedFile, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
-from mrlab.store.catalog.runs import RunFilter, get_run, list_runs
+from mrlab.mending import mend_run, reupload_warnings
+from mrlab.runmeta import INPUTS, MetaFieldError, parse_meta
+from mrlab.store.catalog.runs import RunFilter, get_run, list_runs, run_audit
 from mrlab.store.topics import TopicWindow, iter_csv, read_window
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
 INT64_MAX = 2**63 - 1
 
-META_FIELDS = set(RunMeta.model_fields)
+FILE_PARTS = {
+    "file": {"type": "string", "format": "binary",
+             "description": "CSV, Parquet, JSON Lines, .mat, MCAP or DICOM (a file, a zip, "
+                            "or one series as several 'file' parts)"},
+    "profile": {"type": "string", "format": "binary",
+                "description": "Rig profile (TOML/JSON) mapping other column names"},
+}
+RECOVER = {"type": "boolean", "description": "Ingest the readable part of a truncated MCAP"}
+
+
+def _form_field(f) -> dict:
+    """A form part's schema: the field's JSON schema (tags as comma-separated text)."""
+    schema = f.json_schema()
+    if f.type is list:
+        schema = {"type": "string", "description": schema["description"]}
+    return schema
+
 
 UPLOAD_BODY = {
     "requestBody": {
@@ -31,28 +49,8 @@ UPLOAD_BODY = {
             "multipart/form-data": {
                 "schema": {
                     "type": "object",
-                    "required": ["file", "rig"],
-                    "properties": {
-                        "file": {"type": "string", "format": "binary",
-                                 "description": "CSV, Parquet, JSON Lines, .mat, MCAP or DICOM (a file, a zip, "
-                                                "or one series as several 'file' parts)"},
-                        "profile": {"type": "string", "format": "binary",
-                                    "description": "Rig profile (TOML/JSON) mapping other column names"},
-                        "rig": {"type": "string"},
-                        "kind": {"type": "string"},
-                        "tubing_length_m": {"type": "number"},
-                        "tubing_length_ft": {"type": "number"},
-                        "fluid": {"type": "string"},
-                        "operator": {"type": "string"},
-                        "notes": {"type": "string"},
-                        "tags": {"type": "string", "description": "comma-separated"},
-                        "clock_epoch": {"type": "string", "description": "Unix ns, Unix s or ISO 8601 time of t = 0"},
-                        "configuration": {"type": "string"},
-                        "baseline_run": {"type": "string"},
-                        "angle_feedback_on_s": {"type": "number",
-                                                "description": "Run time (s) the angle feedback was switched on (C3)"},
-                        "recover": {"type": "boolean", "description": "Ingest the readable part of a truncated MCAP"},
-                    },
+                    "required": ["file"] + [f.key for f in INPUTS if f.required],
+                    "properties": {**FILE_PARTS, **{f.key: _form_field(f) for f in INPUTS}, "recover": RECOVER},
                 }
             }
         },
@@ -88,7 +86,7 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
         existing = services.ingestor.existing_run(f.sha256)
         if existing:  # a retry also finishes post-ingest work a crash left queued
             warnings = await run_in_threadpool(services.resume_post_ingest, existing)
-            return _run_response(services, existing, created=False, warnings=warnings, code=200)
+            return _run_response(services, existing, created=False, warnings=warnings, code=200, sent=meta)
         if f.size_bytes == 0:
             raise BadUpload("empty file", file=f.filename)
         up = await run_in_threadpool(services.ingestor.accept, f.path, filename=f.filename,  # fsync: off the loop
@@ -101,7 +99,7 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
         return JSONResponse(body, status_code=202, headers={"Location": f"/api/v1/jobs/{job_id}"})
     result = await services.ingest_pool.call(services.ingest_now, up, meta, profile, recover=recover)
     return _run_response(services, result.run_id, created=result.created, warnings=result.warnings,
-                         code=201 if result.created else 200)
+                         code=201 if result.created else 200, sent=None if result.created else meta)
 
 
 def _bundle(services, parts: list[ReceivedFile]) -> ReceivedFile:
@@ -119,23 +117,20 @@ def _bundle(services, parts: list[ReceivedFile]) -> ReceivedFile:
 
 
 def _meta(fields: dict[str, str]) -> RunMeta:
-    data: dict = {k: v for k, v in fields.items() if k in META_FIELDS and v != ""}
-    if "clock_epoch" in fields and fields["clock_epoch"]:
-        data["clock_epoch_ns"] = fields["clock_epoch"]
-    unknown = set(fields) - META_FIELDS - {"clock_epoch", "recover"}
-    if unknown:
-        raise BadUpload(f"unknown form field; known: {', '.join(sorted(META_FIELDS | {'clock_epoch', 'recover'}))}",
-                        field=sorted(unknown)[0])
+    """The run metadata of the form's text fields (every field of `runmeta.INPUTS`)."""
     try:
-        return RunMeta(**data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        raise BadUpload(err["msg"], field=".".join(map(str, err["loc"])) or None) from None
+        return RunMeta(**parse_meta({k: v for k, v in fields.items() if k != "recover"}))
+    except MetaFieldError as exc:
+        raise BadUpload(exc.reason, field=exc.field) from None
 
 
-def _run_response(services, run_id: str, *, created: bool, warnings: list[str], code: int) -> JSONResponse:
+def _run_response(services, run_id: str, *, created: bool, warnings: list[str], code: int,
+                  sent: RunMeta | None = None) -> JSONResponse:
+    """The run (and, for a re-upload, a warning per metadata field it ignored)."""
     with services.catalog.session() as s:
         run = RunOut.of(get_run(s, run_id))
+    if sent is not None:
+        warnings = warnings + reupload_warnings(run_id, sent.sent(), run.metadata)
     body = IngestOut(run=run, created=created, warnings=warnings).model_dump(mode="json")
     return JSONResponse(body, status_code=code, headers={"Location": f"/api/v1/runs/{run_id}"})
 
@@ -171,6 +166,36 @@ def runs(
 def run(run_id: str, services: ServicesDep, _: ReadToken) -> RunOut:
     with services.catalog.session() as s:
         return RunOut.of(get_run(s, run_id))
+
+
+@router.patch("/{run_id}", response_model=RunEditOut,
+              responses={422: {"description": "A field that is unknown, fixed at upload or out of range"}})
+async def edit_run(run_id: str, body: RunPatch, services: ServicesDep, token: UploadToken) -> RunEditOut:
+    """Mend a run's metadata (kind, line length, feedback time, tags, baseline...): needs
+    the upload scope (or admin); every change is audited with the token's name, and a
+    change that bears on verdicts re-validates the run."""
+    fields = body.model_dump(exclude_unset=True)
+    if not fields:
+        raise InvalidRequest(f"the body names no field to change; editable: {', '.join(RunPatch.model_fields)}")
+    settings = services.settings
+    try:
+        result = await run_in_threadpool(mend_run, services.catalog, services.validator, run_id, fields,
+                                         who=token.name, token_id=token.id, spec_version=settings.spec_version,
+                                         auto_validate=settings.auto_validate)
+    except MetaFieldError as exc:
+        raise InvalidRequest(exc.reason, field=exc.field) from None
+    with services.catalog.session() as s:
+        run = RunOut.of(get_run(s, run_id))
+    latest = ValidationOut(**result.validations[-1]) if result.validations else None
+    return RunEditOut(run=run, changes=[AuditOut.of(a) for a in result.changes], validation=latest,
+                      warnings=result.warnings)
+
+
+@router.get("/{run_id}/audit", response_model=AuditPage)
+def audit(run_id: str, services: ServicesDep, _: ReadToken) -> AuditPage:
+    """Who changed which metadata field of the run, when, from what to what."""
+    with services.catalog.session() as s:
+        return AuditPage(run_id=run_id, items=[AuditOut.of(a) for a in run_audit(s, run_id)])
 
 
 @router.get("/{run_id}/mcap", response_class=FileResponse,

@@ -1,5 +1,5 @@
-"""Catalog tables: runs and their channels, uploads, tokens, jobs, validations and
-verdicts. Times are Unix nanoseconds (BigInteger) unless named `_at` (timezone-aware)."""
+"""Catalog tables: runs and their channels and metadata audit, uploads, tokens, jobs,
+validations and verdicts. Times are Unix nanoseconds (BigInteger) unless named `_at` (timezone-aware)."""
 
 from __future__ import annotations
 
@@ -65,6 +65,21 @@ class RunTag(Base):
     run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
     tag: Mapped[str] = mapped_column(String(64), primary_key=True, index=True)
     run: Mapped[Run] = relationship(back_populates="tags")
+
+
+class RunAudit(Base):
+    """One mended metadata field of a run: who (token name), when, the old and new text."""
+
+    __tablename__ = "run_audit"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
+    at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    who: Mapped[str] = mapped_column(String(128))
+    token_id: Mapped[str | None] = mapped_column(String(16))
+    field: Mapped[str] = mapped_column(String(64))
+    old_value: Mapped[str | None] = mapped_column(Text)
+    new_value: Mapped[str | None] = mapped_column(Text)
 
 
 class Channel(Base):
@@ -156,6 +171,9 @@ class Validation(Base):
     run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
     spec_version: Mapped[str] = mapped_column(String(32))
     spec_digest: Mapped[str] = mapped_column(String(64))
+    # digest of what the run's verdicts depend on besides data and spec: its metadata and
+    # baseline; a cached validation is reused only while it matches (mended runs re-run)
+    meta_digest: Mapped[str | None] = mapped_column(String(64))
     kind: Mapped[str | None] = mapped_column(String(32))
     kind_detected: Mapped[bool] = mapped_column(Boolean, default=False)
     detection_reason: Mapped[str | None] = mapped_column(Text)

@@ -1,5 +1,6 @@
 """Run queries: catalogue an MCAP as a run (from its summary), list with filters and
-pages, fetch one. Plain functions over a SQLAlchemy session; no HTTP here."""
+pages, fetch one, mend its metadata with an audit row per change. Plain functions over a
+SQLAlchemy session; no HTTP here. Metadata columns and tags follow `mrlab.runmeta`."""
 
 from __future__ import annotations
 
@@ -7,13 +8,18 @@ import json
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import Any, Mapping
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, selectinload
 
 from mrlab.errors import NotFound
-from mrlab.store.catalog.models import Channel, Run, RunTag
+from mrlab.runmeta import BY_KEY, STORED, from_text
+from mrlab.store.catalog.models import Channel, Run, RunAudit, RunTag, utcnow
 from mrlab.store.mcap.reader import read_summary
+
+
+COLUMNS = tuple(f for f in STORED if f.column)  # metadata fields mirrored in a `runs` column
 
 
 def catalog_run(
@@ -31,17 +37,11 @@ def catalog_run(
     channels = list(summary.channels.values())
     starts = [c.start_ns for c in channels if c.start_ns is not None]
     ends = [c.end_ns for c in channels if c.end_ns is not None]
-    tubing = meta.get("tubing_length_m")
+    values = from_text(meta)
     run = Run(
         id=run_id,
         source=source,
-        rig=meta.get("rig", "unknown"),
-        kind=meta.get("kind"),
-        tubing_length_m=float(tubing) if tubing else None,
-        fluid=meta.get("fluid"),
-        operator=meta.get("operator"),
-        notes=meta.get("notes"),
-        simulated=meta.get("simulated") == "true",
+        rig=values.get("rig", "unknown"),
         start_ns=min(starts) if starts else None,
         end_ns=max(ends) if ends else None,
         message_count=sum(c.message_count for c in channels),
@@ -49,13 +49,14 @@ def catalog_run(
         mcap_bytes=mcap_path.stat().st_size,
         upload_id=upload_id,
         metadata_json=json.dumps(meta, sort_keys=True),
+        **{f.column: values.get(f.key, False if f.type is bool else None) for f in COLUMNS if f.key != "rig"},
     )
     s.add(run)
     for c in channels:
         s.add(Channel(run_id=run_id, channel_id=c.id, topic=c.topic, schema_name=c.schema_name,
                       message_encoding=c.message_encoding, message_count=c.message_count,
                       start_ns=c.start_ns, end_ns=c.end_ns))
-    for tag in sorted({t.strip() for t in meta.get("tags", "").split(",") if t.strip()}):
+    for tag in sorted(set(values.get("tags", []))):
         s.add(RunTag(run_id=run_id, tag=tag))
     return run
 
@@ -110,3 +111,59 @@ def get_run(s: Session, run_id: str) -> Run:
 
 def run_metadata(run: Run) -> dict[str, str]:
     return json.loads(run.metadata_json or "{}")
+
+
+def edit_run(s: Session, run_id: str, values: Mapping[str, Any], *, who: str,
+             token_id: str | None = None) -> list[RunAudit]:
+    """Set canonical metadata `values` (stored keys; None clears) of a run: its metadata,
+    the mirroring columns and tags, and one audit row per field that changed (returned)."""
+    run = get_run(s, run_id)
+    meta = run_metadata(run)
+    current = from_text(meta)
+    changes: list[RunAudit] = []
+    for key, value in values.items():
+        f = BY_KEY[key]
+        if key in current and f.same(value, current[key]):
+            continue
+        old = meta.get(key)
+        if old is None and f.column is not None:  # e.g. a kind recognised from the signals
+            old = f.to_text(getattr(run, f.column))
+        if old is None and value in (None, []):
+            continue
+        new = f.to_text(value)
+        if new is None:
+            meta.pop(key, None)
+        else:
+            meta[key] = new
+        if f.column is not None:
+            setattr(run, f.column, None if value == [] else value)
+        if key == "kind":
+            run.kind_detected = False
+        if key == "tags":
+            _set_tags(s, run, value or [])
+        row = RunAudit(run_id=run_id, at=utcnow(), who=who, token_id=token_id, field=key, old_value=old, new_value=new)
+        s.add(row)
+        changes.append(row)
+    run.metadata_json = json.dumps(meta, sort_keys=True)
+    return changes
+
+
+def _set_tags(s: Session, run: Run, tags: list[str]) -> None:
+    want = set(tags)
+    for row in list(run.tags):
+        if row.tag not in want:
+            run.tags.remove(row)
+    have = {t.tag for t in run.tags}
+    for tag in sorted(want - have):
+        run.tags.append(RunTag(run_id=run.id, tag=tag))
+
+
+def run_audit(s: Session, run_id: str) -> list[RunAudit]:
+    """The run's metadata audit trail, oldest first (NotFound for an unknown run)."""
+    get_run(s, run_id)
+    return list(s.scalars(select(RunAudit).where(RunAudit.run_id == run_id).order_by(RunAudit.id)).all())
+
+
+def mended_fields(s: Session, run_id: str) -> set[str]:
+    """Keys of the run's metadata that were ever mended (the catalog, not the file, holds them)."""
+    return set(s.scalars(select(RunAudit.field).where(RunAudit.run_id == run_id).distinct()).all())
