@@ -146,6 +146,7 @@ def test_aliases_convert_and_must_agree():
     ("tubing_length_m", "-1", "must be > 0"),
     ("tubing_length_m", "nan", "finite"),
     ("tubing_length_ft", "forty", "not a number"),
+    ("tubing_length_ft", "5e-324", "must be > 0 m"),  # > 0 ft, but 0.0 m once converted
     ("angle_feedback_on_s", "-0.5", "must be >= 0"),
     ("configuration", "outside", "unknown value"),
     ("baseline_run", "../etc", "must match"),

@@ -68,10 +68,7 @@ def parse_edit(body: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, list[
         if f is None:
             why = ("fixed at upload" if name in BY_KEY else "unknown field")
             raise MetaFieldError(name, f"{why}; editable: {', '.join(sorted([*known, *TAG_OPS]))}")
-        key = f.alias_of or f.key
-        value = f.parse(raw, name)
-        if value is not None and f.to_si != 1.0:
-            value = value * f.to_si
+        key, value = f.canonical(raw, name)
         if value is None and BY_KEY[key].required:
             raise MetaFieldError(name, "may not be cleared")
         if key in values and not BY_KEY[key].same(values[key], value):

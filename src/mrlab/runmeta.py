@@ -76,6 +76,18 @@ class MetaField:
         self._check(value, name)
         return value
 
+    def canonical(self, raw: Any, name: str | None = None) -> tuple[str, Any]:
+        """(stored key, value) of `raw` given under this field: an alias's value converted
+        to the stored unit and checked against the stored field's bounds too."""
+        value = self.parse(raw, name)
+        if self.alias_of is None:
+            return self.key, value
+        target = BY_KEY[self.alias_of]
+        if value is not None and self.to_si != 1.0:
+            value = value * self.to_si
+            target._check(value, name or self.key)
+        return target.key, value
+
     def _check(self, value: Any, name: str) -> None:
         if self.type in (float, int):
             if isinstance(value, float) and not math.isfinite(value):
@@ -274,12 +286,9 @@ def parse_meta(raw: Mapping[str, Any], *, allowed: tuple[MetaField, ...] = INPUT
         if f is None:
             why = "may not be changed" if name in BY_KEY else "unknown field"
             raise MetaFieldError(name, f"{why}; accepted: {', '.join(sorted(known))}")
-        v = f.parse(value, name)
+        key, v = f.canonical(value, name)
         if v is None or v == []:
             continue
-        key = f.alias_of or f.key
-        if f.alias_of is not None and f.to_si != 1.0:
-            v = v * f.to_si
         if key in out and not BY_KEY[key].same(out[key], v):
             raise MetaFieldError(name, f"disagrees with {given_by[key]} ({out[key]!r} {BY_KEY[key].unit or ''})")
         out[key], given_by[key] = v, name
