@@ -184,3 +184,11 @@ def test_definitions_are_consistent():
         assert f.alias_of is None or f.alias_of in BY_KEY
         assert not (f.editable and not f.input)
     assert tuple(BY_KEY["kind"].choices) == tuple(KINDS)
+
+
+def test_readme_lists_every_field_a_user_may_give():
+    readme = (SRC.parents[1] / "README.md").read_text()
+    table = readme[readme.index("| field | flag |"):readme.index("An unknown field or a bad value")]
+    for f in INPUTS:
+        assert f"`{f.key}`" in table, f.key
+        assert all(f"`--{c}`" in table for c in f.cli), f.key
