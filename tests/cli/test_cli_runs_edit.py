@@ -26,28 +26,28 @@ def _json(capsys):
 def test_ingest_accepts_feedback_time_and_warns_on_a_reupload(env, capsys):
     csv = env / "run.csv"
     csv.write_bytes(bench_csv(800))
-    assert main(["ingest", str(csv), "--rig", "rig-a", "--kind", "angle_compensation", "--feedback-on-s", "4.5",
+    assert main(["ingest", "--json", str(csv), "--rig", "rig-a", "--kind", "angle_compensation", "--feedback-on-s", "4.5",
                  "--baseline", "run_x"]) == 0
     run_id = _json(capsys)["run_id"]
-    assert main(["runs", "show", run_id]) == 0
+    assert main(["runs", "show", "--json", run_id]) == 0
     meta = _json(capsys)["metadata"]
     assert meta["angle_feedback_on_s"] == "4.5" and meta["baseline_run"] == "run_x"
 
-    assert main(["ingest", str(csv), "--rig", "rig-a", "--kind", "chirp", "--tubing-ft", "40"]) == 0
+    assert main(["ingest", "--json", str(csv), "--rig", "rig-a", "--kind", "chirp", "--tubing-ft", "40"]) == 0
     out = _json(capsys)
     assert out["created"] is False and out["run_id"] == run_id
     fields = sorted(w.split("'")[1] for w in out["warnings"])
     assert fields == ["kind", "tubing_length_m"], out["warnings"]
     assert all(f"mrlab runs edit {run_id}" in w for w in out["warnings"])
 
-    assert main(["ingest", str(csv), "--rig", "rig-a", "--feedback-on-s", "later"]) == 2
+    assert main(["ingest", "--json", str(csv), "--rig", "rig-a", "--feedback-on-s", "later"]) == 2
     assert "angle_feedback_on_s" in capsys.readouterr().err
 
 
 def test_runs_edit_then_audit(env, capsys):
     csv = env / "run.csv"
     csv.write_bytes(bench_csv(1500))
-    assert main(["ingest", str(csv), "--rig", "rig-a", "--kind", "staircase", "--tags", "nightly"]) == 0
+    assert main(["ingest", "--json", str(csv), "--rig", "rig-a", "--kind", "staircase", "--tags", "nightly"]) == 0
     run_id = _json(capsys)["run_id"]
 
     assert main(["runs", "edit", run_id, "--kind", "free", "--tubing-ft", "30", "--feedback-on-s", "2",
@@ -55,7 +55,7 @@ def test_runs_edit_then_audit(env, capsys):
     out = _json(capsys)
     assert {c["field"] for c in out["changes"]} == {"kind", "tubing_length_m", "angle_feedback_on_s", "tags"}
     assert out["verdict"] is not None and out["warnings"] == []
-    assert main(["runs", "show", run_id]) == 0
+    assert main(["runs", "show", "--json", run_id]) == 0
     shown = _json(capsys)
     assert shown["kind"] == "free" and math.isclose(shown["tubing_length_m"], 30 * FT_M)
     assert shown["tags"] == ["reviewed"]
@@ -77,7 +77,7 @@ def test_runs_edit_then_audit(env, capsys):
 def test_runs_edit_refuses_bad_values_and_empty_edits(env, capsys):
     csv = env / "run.csv"
     csv.write_bytes(bench_csv(300))
-    assert main(["ingest", str(csv), "--rig", "rig-a"]) == 0
+    assert main(["ingest", "--json", str(csv), "--rig", "rig-a"]) == 0
     run_id = _json(capsys)["run_id"]
     assert main(["runs", "edit", run_id, "--kind", "chrip"]) == 2
     assert "kind" in capsys.readouterr().err

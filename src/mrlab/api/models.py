@@ -5,13 +5,24 @@ from __future__ import annotations
 
 import json
 from datetime import datetime, timezone
-from typing import Annotated
+from typing import Annotated, Any
 
-
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, create_model
 
 from mrlab.runmeta import EDITABLE
 from mrlab.store.catalog.models import Job, Run, RunAudit
+
+
+def _utc(value: datetime) -> datetime:
+    """A catalog time as an aware UTC datetime: the catalog stores UTC, SQLite without the zone."""
+    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
+
+
+def _parse(value):
+    return datetime.fromisoformat(value) if isinstance(value, str) else value
+
+
+UtcDatetime = Annotated[datetime, BeforeValidator(_parse), AfterValidator(_utc)]
 
 
 class ChannelOut(BaseModel):
