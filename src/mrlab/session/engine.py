@@ -332,6 +332,11 @@ class Session:
         """The loop's last cycle after an e-stop (caller holds `_io`): the e-stop command
         again, one sample."""
         ctrl = self.controller
+        now_ns = time.perf_counter_ns() - self._t0_perf  # a late loop: its deadline may precede the e-stop
+        if now_ns > t_ns:
+            step_dt += (now_ns - t_ns) * 1e-9
+            t_ns, t_s = now_ns, now_ns * 1e-9
+            self._loop_t_s = t_s
         cmd.estop = True
         self.adapter.write(t_s, step_dt, cmd)
         sample = self.adapter.read(t_s, step_dt)
