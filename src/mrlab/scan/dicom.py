@@ -136,6 +136,52 @@ def _from_zip(label: str, stream: BinaryIO) -> Iterator[tuple[str, bytes]]:
             yield where, data
 
 
+DEFLATED_UID = b"1.2.840.10008.1.2.1.99"  # Deflated Explicit VR Little Endian
+_INFLATE_STEP = 1024 * 1024
+
+
+def _check_deflated(label: str, data: bytes | Path, limit: int | None = None) -> None:
+    """Refuse a deflated-transfer-syntax body that inflates past `limit` bytes, inflating
+    it in bounded steps: pydicom inflates the whole body at once, so a few KB of zeros
+    could claim gigabytes of memory before any other bound is met."""
+    if isinstance(data, Path):
+        with open(data, "rb") as fh:
+            head = fh.read(_MIN_HEAD + 12)
+    else:
+        head = data[:_MIN_HEAD + 12]
+    # File meta group: (0002,0000) UL group length right after the magic, explicit VR LE.
+    if not is_dicom_bytes(head) or len(head) < _MIN_HEAD + 12 or head[_MIN_HEAD:_MIN_HEAD + 6] != b"\x02\x00\x00\x00UL":
+        return
+    meta_end = _MIN_HEAD + 12 + struct.unpack("<I", head[_MIN_HEAD + 8:_MIN_HEAD + 12])[0]
+    if isinstance(data, Path):
+        with open(data, "rb") as fh:
+            meta = fh.read(meta_end)
+    else:
+        meta = data[:meta_end]
+    if DEFLATED_UID not in meta:
+        return
+    limit = MAX_MEMBER_BYTES if limit is None else limit
+    inflater = zlib.decompressobj(-zlib.MAX_WBITS)
+    inflated = 0
+    fh = open(data, "rb") if isinstance(data, Path) else io.BytesIO(data)
+    with fh:
+        fh.seek(meta_end)
+        while chunk := fh.read(_INFLATE_STEP):
+            buf = chunk
+            while buf:
+                try:
+                    out = inflater.decompress(buf, _INFLATE_STEP)
+                except zlib.error:
+                    return  # not a deflate stream: pydicom's own parse names the error
+                inflated += len(out)
+                if inflated > limit:
+                    raise BadUpload(f"deflated DICOM body inflates past the {limit} byte limit",
+                                    file=label, field="TransferSyntaxUID")
+                buf = inflater.unconsumed_tail
+            if inflater.eof:
+                return
+
+
 def _read_dataset(label: str, data: bytes | Path) -> pydicom.Dataset | None:
     """Parse one candidate; None when it is not DICOM."""
     if isinstance(data, Path):
@@ -143,6 +189,7 @@ def _read_dataset(label: str, data: bytes | Path) -> pydicom.Dataset | None:
             head = fh.read(_MIN_HEAD)
     else:
         head = data[:_MIN_HEAD]
+    _check_deflated(label, data)
     src = data if isinstance(data, Path) else io.BytesIO(data)
     try:
         if is_dicom_bytes(head):
