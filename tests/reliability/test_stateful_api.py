@@ -1,0 +1,58 @@
+"""Stateful fuzzing (schemathesis): sequences of calls that feed one response into the
+next request (a run id from an upload into its topics, PATCH, validate, rrd; a session id
+into stop and e-stop; a token id into revoke), over links schemathesis infers from the
+OpenAPI document. Whatever the sequence, no call answers 5xx."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import schemathesis
+from hypothesis import HealthCheck, settings
+
+from mrlab.api.app import create_app
+from mrlab.ingest.meta import RunMeta
+from mrlab.service import Services
+from mrlab.settings import Settings
+from mrlab.store.catalog.tokens import create_token
+from tests.helpers import bench_csv
+
+_tmp = Path(tempfile.mkdtemp(prefix="mrlab-stateful-"))
+_settings = Settings(data_dir=_tmp / "data", auto_validate=False)
+_services = Services(_settings)
+_bearer, _ = create_token(_services.catalog, "stateful", ["admin"])
+_csv = _tmp / "seed.csv"
+_csv.write_bytes(bench_csv(500))
+_services.ingest_now(_services.ingestor.accept_path(_csv), RunMeta(rig="rig-a"))
+schema = schemathesis.openapi.from_asgi("/openapi.json", create_app(_settings, _services))
+_answered: list[tuple[str, int]] = []  # (operation, status) of every call made
+
+
+class Workflow(schema.as_state_machine()):  # type: ignore[misc]
+    """Every call carries the admin token; a 5xx anywhere in a sequence fails it."""
+
+    def get_call_kwargs(self, case):
+        return {"headers": {"Authorization": f"Bearer {_bearer}"}}
+
+    def validate_response(self, response, case, **kwargs):
+        _answered.append((f"{case.method} {case.path}", response.status_code))
+        assert response.status_code < 500, (
+            f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:500]}")
+
+    def teardown(self):
+        for info in _services.sessions.list():
+            try:
+                _services.sessions.stop(info.id)
+            except Exception:  # already ended: nothing to stop
+                pass
+
+
+def test_no_call_sequence_answers_5xx():
+    assert len(Workflow.bundles) >= 10  # the links were inferred: runs, sessions, tokens, jobs
+    TestCase = Workflow.TestCase
+    TestCase.settings = settings(max_examples=25, stateful_step_count=8, deadline=None,
+                                 suppress_health_check=list(HealthCheck))
+    TestCase().runTest()
+    chained = {op for op, status in _answered if "{" in op and status < 400}
+    assert len(_answered) >= 30 and chained, _answered  # sequences ran, ids flowed into paths
