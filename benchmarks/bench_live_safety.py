@@ -1,7 +1,7 @@
 """Live-session safety figures: how long a revoked token keeps an open WebSocket (5 trials),
 and an e-stop at a 1 Hz loop (3 trials): the reply and the finished file, in seconds.
 Run: .venv/bin/python benchmarks/bench_live_safety.py"""
-import time, tempfile, statistics
+import time, tempfile
 from pathlib import Path
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect

@@ -18,7 +18,6 @@ Usage: python benchmarks/bench_mcap.py [--samples N] [--repeat R]
 from __future__ import annotations
 
 import argparse
-import os
 import resource
 import statistics
 import sys
