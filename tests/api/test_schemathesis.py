@@ -3,29 +3,11 @@ whatever the generated request, no route answers 5xx."""
 
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
-
-import schemathesis
 from hypothesis import HealthCheck, settings
 
-from mrlab.api.app import create_app
-from mrlab.service import Services
-from mrlab.settings import Settings
-from mrlab.store.catalog.tokens import create_token
-from tests.helpers import bench_csv
+from tests.fuzz_target import fuzz_target
 
-_tmp = Path(tempfile.mkdtemp(prefix="mrlab-fuzz-"))
-_settings = Settings(data_dir=_tmp / "data", auto_validate=False)
-_services = Services(_settings)
-_bearer, _ = create_token(_services.catalog, "fuzz", ["admin"])
-_csv = _tmp / "seed.csv"
-_csv.write_bytes(bench_csv(500))
-from mrlab.ingest.meta import RunMeta  # noqa: E402
-
-_services.ingest_now(_services.ingestor.accept_path(_csv), RunMeta(rig="rig-a"))
-app = create_app(_settings, _services)
-schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+_services, _bearer, schema = fuzz_target("mrlab-fuzz-")
 
 
 @schema.parametrize()

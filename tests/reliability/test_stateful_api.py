@@ -5,27 +5,11 @@ OpenAPI document. Whatever the sequence, no call answers 5xx."""
 
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
-
-import schemathesis
 from hypothesis import HealthCheck, settings
 
-from mrlab.api.app import create_app
-from mrlab.ingest.meta import RunMeta
-from mrlab.service import Services
-from mrlab.settings import Settings
-from mrlab.store.catalog.tokens import create_token
-from tests.helpers import bench_csv
+from tests.fuzz_target import fuzz_target
 
-_tmp = Path(tempfile.mkdtemp(prefix="mrlab-stateful-"))
-_settings = Settings(data_dir=_tmp / "data", auto_validate=False)
-_services = Services(_settings)
-_bearer, _ = create_token(_services.catalog, "stateful", ["admin"])
-_csv = _tmp / "seed.csv"
-_csv.write_bytes(bench_csv(500))
-_services.ingest_now(_services.ingestor.accept_path(_csv), RunMeta(rig="rig-a"))
-schema = schemathesis.openapi.from_asgi("/openapi.json", create_app(_settings, _services))
+_services, _bearer, schema = fuzz_target("mrlab-stateful-")
 _answered: list[tuple[str, int]] = []  # (operation, status) of every call made
 
 

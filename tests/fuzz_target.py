@@ -1,0 +1,28 @@
+"""One service for schemathesis to fuzz: a fresh data folder, an admin token and one
+ingested run, behind the app's own OpenAPI document (shared by the fuzzing modules)."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import schemathesis
+
+from mrlab.api.app import create_app
+from mrlab.ingest.meta import RunMeta
+from mrlab.service import Services
+from mrlab.settings import Settings
+from mrlab.store.catalog.tokens import create_token
+from tests.helpers import bench_csv
+
+
+def fuzz_target(prefix: str, rows: int = 500):
+    """(services, admin bearer, schemathesis schema) over a service holding one run."""
+    tmp = Path(tempfile.mkdtemp(prefix=prefix))
+    settings = Settings(data_dir=tmp / "data", auto_validate=False)
+    services = Services(settings)
+    bearer, _ = create_token(services.catalog, "fuzz", ["admin"])
+    csv = tmp / "seed.csv"
+    csv.write_bytes(bench_csv(rows))
+    services.ingest_now(services.ingestor.accept_path(csv), RunMeta(rig="rig-a"))
+    return services, bearer, schemathesis.openapi.from_asgi("/openapi.json", create_app(settings, services))
