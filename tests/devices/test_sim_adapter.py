@@ -12,17 +12,17 @@ from mrlab.kinematics import displacement_from_mid, stroke_limits
 from mrlab.sim.robot import Command, Robot
 from mrlab.sim.sensors import needle_pose
 
-QUIET = {"sensors": {"pressure_noise_pa": 0.0, "slave_position_noise_m": 0.0, "force_noise_n": 0.0,
-                     "imu_noise_rad": 0.0, "imu_bias_rad": 0.0}}  # fmt: skip
+QUIET = {"sensors_pressure_noise_pa": 0.0, "sensors_slave_position_noise_m": 0.0, "sensors_force_noise_n": 0.0,
+         "sensors_imu_noise_rad": 0.0, "sensors_imu_bias_rad": 0.0}  # fmt: skip
 
 
 def test_adapter_equals_robot_step_with_noise_off():
     """read() at cycle k advances the physics under the command written at k - 1, as
     Robot.step does with that command: every non-IMU signal equal to 1e-12; the IMU
     (from the table) within 3e-5 rad on phi (IMU noise: 1.5e-3 rad)."""
-    from mrlab.sim.params import SimParams
+    from mrlab.sim import load_parameters
 
-    robot = Robot(SimParams.load(QUIET), tubing_length_m=6.1)
+    robot = Robot(load_parameters(**QUIET), tubing_length_m=6.1)
     ad = SimAdapter(params=QUIET, tubing_length_m=6.1)
     ad.configure()
     ad.activate(0.0)

@@ -7,7 +7,7 @@ paper's human motion is not published). A5 has no published lag: the spec derive
 limits from A6 (single pole at 1 Hz + 0.1 s delay: a ramp lags 0.26 s), and A5 is checked
 here for consistency with the simulated A6. C1's three reductions (mean load, mean line
 pressure, needle deflection) all land in the paper's 25-50 %: the insertion axis's
-damping acts on velocity changes, not as a steady drag at the 45 mm/s push (params.toml).
+damping acts on velocity changes, not as a steady drag at the 45 mm/s push (parameters.toml).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from mrlab.kinematics import forward_from_mid
-from mrlab.sim import SimParams, simulate
+from mrlab.sim import load_parameters, simulate
 from mrlab.units import PSI_PA
 from mrlab.validate import load_spec, validate_run
 
@@ -60,7 +60,7 @@ def test_a3_a4_hold_pressures_and_holding_force(staircase):
 
 def test_a2_discriminates_a_frictionless_robot():
     """The same measurement on a robot with a fifth of the seal friction misses A2."""
-    p = SimParams.load({"angulation": {"coulomb_n": 1.3, "stiction_n": 1.6}})
+    p = load_parameters(angulation_coulomb_n=1.3, angulation_stiction_n=1.6)
     v = verdicts(simulate("staircase", tubing_length_m=40 * FT, seed=1, params=p))
     assert v["motion_transmission.dead_zone"]["value"] < 1.0e-3
 

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from mrlab.sim import Command, Robot, SimParams, line_geometry
+from mrlab.sim import Command, Robot, line_geometry, load_parameters
 from mrlab.sim import kernel as K
 from mrlab.sim.params import line_vectors
 
 
 def test_line_geometry_follows_poiseuille_and_korteweg():
-    p = SimParams.load()
+    p = load_parameters()
     g = line_geometry(p, 12.192)
     d = p["tubing"]["inner_diameter_m"]
     r = p["tubing"]["friction_factor"] * 128 * p["fluid"]["viscosity_pa_s"] * 12.192 / (math.pi * d**4)
@@ -29,18 +29,12 @@ def test_line_geometry_follows_poiseuille_and_korteweg():
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
 def test_line_geometry_rejects_bad_length(bad):
     with pytest.raises(ValueError, match="tubing_length_m"):
-        line_geometry(SimParams.load(), bad)
+        line_geometry(load_parameters(), bad)
 
 
-def test_params_overrides_and_unknown_names():
-    p = SimParams.load({"angulation": {"coulomb_n": 5.0}})
-    assert p["angulation"]["coulomb_n"] == 5.0
-    with pytest.raises(ValueError, match="angulation.no_such"):
-        SimParams.load({"angulation": {"no_such": 1.0}})
-    with pytest.raises(ValueError, match="finite number"):
-        SimParams.load({"angulation": {"coulomb_n": "x"}})
-    with pytest.raises(ValueError, match="stiction_n must be >= coulomb_n"):
-        line_vectors(SimParams.load({"angulation": {"stiction_n": 1.0}}), 10.0, np.random.default_rng(0))
+def test_stiction_below_coulomb_is_refused():
+    with pytest.raises(ValueError, match="stiction_n must be >= angulation_coulomb_n"):
+        line_vectors(load_parameters(angulation_stiction_n=1.0), 10.0, np.random.default_rng(0))
 
 
 def _ramp(robot: Robot, axis: int, target: float, seconds: float, **kw):
@@ -68,7 +62,7 @@ def test_blocked_slave_pressure_equals_volume_over_compliance():
     last 0.5 s within 2 % (sensor noise 150 Pa rms averages out; the slosh has decayed)."""
     from scipy.optimize import brentq
 
-    no_leak = SimParams.load({"angulation": {"leak_push_m3_pa_s": 0.0, "leak_pull_m3_pa_s": 0.0}})
+    no_leak = load_parameters(angulation_leak_push_m3_pa_s=0.0, angulation_leak_pull_m3_pa_s=0.0)
     r = Robot(no_leak, tubing_length_m=4.6, seed=0)
     _hold(r, Command(human=(1e-4, 0.0, 0.0)), 2.0)
     meas = np.mean([r.step(1e-3, Command(human=(1e-4, 0.0, 0.0))).line1 for _ in range(500)])
@@ -213,11 +207,11 @@ def test_unsteady_damping_is_no_drag_at_constant_speed():
     """The insertion axis's unsteady damping (-b_u (v - v_lp)) vanishes at constant speed:
     at 45 mm/s (C1) the line pressure is the steady drag only; the same damping as a
     steady damper (the former calibration) costs b v = 1.7 N more at the needle."""
-    p = SimParams.load()
+    p = load_parameters()
     ins = p["insertion"]
     assert ins["unsteady_damping_n_s_m"] > 10 * ins["viscous_n_s_m"]
-    steady_equiv = p.with_overrides({"insertion": {"viscous_n_s_m": ins["viscous_n_s_m"] + ins["unsteady_damping_n_s_m"],
-                                                   "unsteady_damping_n_s_m": 0.0}})
+    steady_equiv = p.replace(insertion_viscous_n_s_m=ins["viscous_n_s_m"] + ins["unsteady_damping_n_s_m"],
+                             insertion_unsteady_damping_n_s_m=0.0)
     a0 = ins["slave_area_m2"]
     p_dyn, v_dyn = _insertion_push(p, 0.045)
     p_ss, v_ss = _insertion_push(steady_equiv, 0.045)
@@ -236,6 +230,6 @@ def test_unsteady_damping_damps_the_line_slosh():
         zs = [r.step(1e-3, Command(motor_m=(0.0, 0.0, 0.002))).slave_z for _ in range(1500)]
         return max(zs) / float(np.mean(zs[-300:])) - 1.0
 
-    p = SimParams.load()
-    bare = p.with_overrides({"insertion": {"unsteady_damping_n_s_m": 0.0}})
+    p = load_parameters()
+    bare = p.replace(insertion_unsteady_damping_n_s_m=0.0)
     assert overshoot(p) < 0.25 < overshoot(bare)

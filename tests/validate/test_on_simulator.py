@@ -160,7 +160,7 @@ def test_weak_slave_fails_motion_transmission(latest, simulated):
 
 def test_assist_that_does_not_tear_fails_c1(latest, simulated):
     """A phantom the 20 Hz assist cannot damage: the reductions of C1 vanish."""
-    params = sim.SimParams.load({"tissue": {"damage_per_newton": 0.0}})
+    params = sim.load_parameters(tissue_damage_per_newton=0.0)
     run = sim.simulate("penetration", params=params)
     res = validate_run(run, latest, baseline=simulated("penetration_baseline"))
     assert _status(res, "penetration.mean_force_reduction") == "fail"

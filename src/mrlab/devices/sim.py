@@ -13,8 +13,6 @@ against `Robot.step` / `needle_pose`."""
 from __future__ import annotations
 
 import math
-from typing import Mapping
-
 import numpy as np
 
 from mrlab.errors import DeviceFault
@@ -63,7 +61,8 @@ class ImuTable:
 
 class SimAdapter(DeviceAdapter):
     """`tubing_length_m`: one length for all lines, or per line (G4); `setup`: the bench
-    loads (`mrlab.sim.robot.Setup`); `params`: SimParams or overrides mapping."""
+    loads (`mrlab.sim.robot.Setup`); `params`: SimParameters, or a mapping of parameter names to values
+    (changes to the nominal file)."""
 
     name = "sim"
 
@@ -83,13 +82,9 @@ class SimAdapter(DeviceAdapter):
         )
 
     def _on_configure(self) -> None:
-        from mrlab.sim.params import SimParams
         from mrlab.sim.robot import Robot
 
-        params = self.params
-        if isinstance(params, Mapping):
-            params = SimParams.load(params)
-        self.robot = Robot(params, tubing_length_m=self.tubing_length_m, seed=self.seed, setup=self.setup)
+        self.robot = Robot(self.params, tubing_length_m=self.tubing_length_m, seed=self.seed, setup=self.setup)
 
     def _on_activate(self, now_s: float) -> None:
         from mrlab.sim import kernel as K

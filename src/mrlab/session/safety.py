@@ -42,7 +42,7 @@ class Limits:
     of the reference's speed. C1's oscillation (20 Hz, 6 mm reference: 754 mm/s) moves the
     insertion motor master +-1.2 mm at <= 151 mm/s; `superposed_velocity_m_s` bounds that
     motion at 300 mm/s on z, twice C1 (and the insertion servo's top speed in the
-    simulator, sim/params.toml). An axis without a bandwidth (None: the angulation servos
+    simulator, sim/parameters.toml). An axis without a bandwidth (None: the angulation servos
     have velocity feed-forward, no attenuation) checks its superposed part like gross
     motion, through the slew limiter."""
 

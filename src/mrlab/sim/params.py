@@ -1,20 +1,15 @@
-"""Simulator parameters: load `params.toml`, apply overrides, and derive the per-line
-physical constants (Poiseuille resistance, inertance, wall compliance, delay) that the
-kernel integrates. Longer tubing -> more compliance, resistance and delay."""
+"""Derived line physics: from `SimParameters` (parameters.toml) the per-line constants
+(Poiseuille resistance, inertance, wall compliance, delay) and the kernel's parameter
+vectors. Longer tubing -> more compliance, resistance and delay."""
 
 from __future__ import annotations
 
-import copy
-import json
 import math
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Mapping
 
 import numpy as np
 
-PARAMS_FILE = Path(__file__).with_name("params.toml")
+from mrlab.sim.parameters import SimParameters
 
 AXIS_SECTIONS = ("angulation", "angulation", "insertion")  # line1 -> q1, line2 -> q2, line3 -> z
 
@@ -40,53 +35,6 @@ NP = 41
 LOAD_NONE, LOAD_SPRING, LOAD_CONTACT, LOAD_MEMBRANE = 0, 1, 2, 3
 
 
-def _merge(base: dict, over: Mapping[str, Any], path: str = "") -> None:
-    for key, val in over.items():
-        where = f"{path}{key}"
-        if key not in base:
-            raise ValueError(f"params: unknown parameter {where!r}")
-        if isinstance(base[key], dict):
-            if not isinstance(val, Mapping):
-                raise ValueError(f"params: {where!r} is a table, got {type(val).__name__}")
-            _merge(base[key], val, where + ".")
-        else:
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-                raise ValueError(f"params: {where!r} must be a finite number, got {val!r}")
-            base[key] = float(val)
-
-
-@dataclass(frozen=True)
-class SimParams:
-    """All simulator parameters as nested tables (section -> name -> SI value)."""
-
-    values: Mapping[str, Mapping[str, float]]
-
-    @classmethod
-    def load(cls, overrides: Mapping[str, Any] | None = None, path: Path = PARAMS_FILE) -> "SimParams":
-        """The parameter file, with `overrides` (same nesting, e.g.
-        `{"angulation": {"coulomb_n": 5.0}}`) applied; unknown names raise ValueError."""
-        base = tomllib.loads(path.read_text())
-        base = {s: {k: float(v) for k, v in t.items()} for s, t in base.items()}
-        if overrides:
-            _merge(base, overrides)
-        return cls(base)
-
-    def with_overrides(self, overrides: Mapping[str, Any]) -> "SimParams":
-        base = copy.deepcopy({s: dict(t) for s, t in self.values.items()})
-        _merge(base, overrides)
-        return SimParams(base)
-
-    def __getitem__(self, section: str) -> Mapping[str, float]:
-        return self.values[section]
-
-    def to_json(self) -> str:
-        return json.dumps(self.values, sort_keys=True)
-
-    @property
-    def substep_s(self) -> float:
-        return self.values["integration"]["substep_s"]
-
-
 @dataclass(frozen=True)
 class LineGeometry:
     """Derived hydraulics of one water line of `length_m` (why: these set delay and bandwidth)."""
@@ -99,7 +47,7 @@ class LineGeometry:
     delay_s: float
 
 
-def line_geometry(params: SimParams, length_m: float) -> LineGeometry:
+def line_geometry(params: SimParameters, length_m: float) -> LineGeometry:
     """Resistance, inertance, compliance and wave delay of a line (tube wall and water)."""
     if not (isinstance(length_m, (int, float)) and math.isfinite(length_m) and length_m > 0):
         raise ValueError(f"tubing_length_m must be a positive number, got {length_m!r}")
@@ -122,7 +70,7 @@ def line_geometry(params: SimParams, length_m: float) -> LineGeometry:
 
 
 def line_vectors(
-    params: SimParams,
+    params: SimParameters,
     tubing_length_m: float | tuple[float, float, float],
     rng: np.random.Generator,
 ) -> np.ndarray:
@@ -131,8 +79,6 @@ def line_vectors(
     if len(lengths) != 3:
         raise ValueError(f"tubing_length_m: need one length or three, got {tubing_length_m!r}")
     dt = params.substep_s
-    if not (1e-6 <= dt <= 1e-3):
-        raise ValueError(f"params: integration.substep_s must be in [1e-6, 1e-3] s, got {dt}")
     tis = params["tissue"]
     out = np.zeros((3, NP))
     for i, (section, length) in enumerate(zip(AXIS_SECTIONS, lengths)):
@@ -148,9 +94,9 @@ def line_vectors(
         p[P_FS], p[P_FC], p[P_B] = ax["stiction_n"], ax["coulomb_n"], ax["viscous_n_s_m"]
         p[P_BU], p[P_TU] = ax["unsteady_damping_n_s_m"], ax["unsteady_memory_s"]
         if p[P_BU] < 0 or not p[P_TU] > 0:
-            raise ValueError(f"params: {section}.unsteady_damping_n_s_m must be >= 0 and unsteady_memory_s > 0")
+            raise ValueError(f"parameters: {section}_unsteady_damping_n_s_m must be >= 0 and {section}_unsteady_memory_s > 0")
         if p[P_FS] < p[P_FC]:
-            raise ValueError(f"params: {section}.stiction_n must be >= coulomb_n")
+            raise ValueError(f"parameters: {section}_stiction_n must be >= {section}_coulomb_n")
         p[P_RIP] = ax["ripple"]
         p[P_RIPK] = 2 * math.pi / ax["ripple_wavelength_m"]
         p[P_RIPPH1], p[P_RIPPH2] = rng.uniform(0, 2 * math.pi, 2)

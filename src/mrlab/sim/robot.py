@@ -22,9 +22,9 @@ from mrlab.sim.params import (
     P_LOADK,
     P_LOADMODE,
     P_LOADX0,
-    SimParams,
     line_vectors,
 )
+from mrlab.sim.parameters import SimParameters, coerce
 from mrlab.sim.sensors import SensorModel
 
 AXES = ("q1", "q2", "z")
@@ -159,17 +159,17 @@ class Robot:
 
     def __init__(
         self,
-        params: SimParams | None = None,
+        params: SimParameters | Mapping | None = None,
         *,
         tubing_length_m: float | tuple[float, float, float],
         seed: int = 0,
         setup: Setup | Mapping | None = None,
     ) -> None:
-        self.params = params if params is not None else SimParams.load()
+        self.params = coerce(params)
         self.tubing_length_m = tubing_length_m
         self.seed = int(seed)
         self.setup = setup if isinstance(setup, Setup) else Setup.from_mapping(setup)
-        self.n_segments = int(self.params["integration"]["line_segments"])
+        self.n_segments = self.params.line_segments
         self.substep_s = self.params.substep_s
         self.reset()
 

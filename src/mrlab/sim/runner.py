@@ -16,7 +16,7 @@ from mrlab.protocols import Protocol, Reference, get_protocol
 from mrlab.signals import RunSignals, TopicFrame
 from mrlab.sim import kernel as K
 from mrlab.sim.control import AngleController, PressureFaultMonitor, angle_jacobian, angle_to_actuator
-from mrlab.sim.params import SimParams
+from mrlab.sim.parameters import SimParameters, coerce
 from mrlab.sim.robot import Robot
 from mrlab.sim.sensors import AngleMap
 
@@ -68,7 +68,7 @@ def simulate(
     *,
     tubing_length_m: float | tuple[float, float, float] | None = None,
     seed: int = 0,
-    params: SimParams | None = None,
+    params: SimParameters | None = None,
     rate_hz: float = 1000.0,
 ) -> RunSignals:
     """Run `protocol` on the simulated robot; samples at `rate_hz` (IMU at its own rate),
@@ -79,7 +79,7 @@ def simulate(
     check_kind(proto.kind)
     if tubing_length_m is None:
         tubing_length_m = proto.line_length_m
-    params = params if params is not None else SimParams.load()
+    params = coerce(params)
     ref = proto.reference(rate_hz)
     robot = Robot(params, tubing_length_m=tubing_length_m, seed=seed, setup=proto.setup)
     n = ref.t_s.shape[0]

@@ -11,7 +11,7 @@ import numpy as np
 
 from mrlab.kinematics import displacement_from_mid, forward_from_mid, stroke_limits
 from mrlab.sim import kernel as K
-from mrlab.sim.params import SimParams
+from mrlab.sim.parameters import SimParameters
 
 _STROKE = stroke_limits()
 _KEYS = tuple((f"slave_{a}", f"master_{a}", f"motor_{a}", f"line{i + 1}") for i, a in enumerate(("q1", "q2", "z")))
@@ -80,7 +80,7 @@ class AngleMap:
 class SensorModel:
     """Noise, quantisation and the IMU's rate and bias for one run (seeded by `rng`)."""
 
-    def __init__(self, params: SimParams, rng: np.random.Generator) -> None:
+    def __init__(self, params: SimParameters, rng: np.random.Generator) -> None:
         s = params["sensors"]
         self.pressure_noise_pa = s["pressure_noise_pa"]
         self.encoder_m = s["encoder_resolution_m"]
