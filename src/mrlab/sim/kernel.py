@@ -111,7 +111,7 @@ def run_block_py(state, lp, lq, p, dt, sub, hum, hmode, mref, pref, ploop, out):
     n = hum.shape[0]
     nseg = lq.shape[1]
     dt_out = dt * sub
-    for i in range(3):
+    for i in range(p.shape[0]):  # every line given (the twin passes one)
         a_s = p[i, P_AS]
         a_h = p[i, P_AH]
         a_m = p[i, P_AM]

@@ -1,0 +1,389 @@
+"""Fit the simulator's physical parameters to a recorded run (the rig's digital twin).
+
+Physical parameters are estimated in log space (positive, scale-free) by Levenberg-
+Marquardt on the twin model (`model.predict`); sensor offsets (line pressure, slave
+position) are linear and profiled out at every evaluation (variable projection), the IMU
+bias is the mean of IMU minus forward kinematics. Intervals are 95 % from a block
+sandwich covariance. A parameter the run does not excite (its axis does not move, or its
+interval spans more than a factor `MAX_CI_FACTOR`) is reported unidentifiable, held at
+its nominal value, and given no number."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mrlab.signals import RunSignals
+from mrlab.sim.params import SimParams, line_geometry
+from mrlab.twin import model as M
+from mrlab.twin.lm import block_sandwich, fd_jacobian, fisher_se, levenberg_marquardt
+from mrlab.twin.params import BY_NAME, LINE_AXES, PHYSICAL, nominal, with_values
+
+Z95 = 1.959964
+MAX_CI_FACTOR = 2.0          # a 95 % interval wider than x/2 .. x*2 is not an estimate
+MIN_TRAVEL_M = 20e-6         # an axis whose master moved less than this is not excited
+FIT_RATE_HZ = 100.0          # residuals are taken at about this rate
+BLOCK_S = 2.0                # sandwich blocks
+LOG_STEP = 0.03              # finite-difference step in log space (3 %: friction is non-smooth)
+LOG_BOUND = math.log(20.0)   # estimates stay within x/20 .. x*20 of nominal
+NOISE_FLOOR = {"slave": 1e-6, "line": 20.0}
+
+
+@dataclass
+class Estimate:
+    """One fitted quantity: value with 95 % interval [lo, hi] in `unit`, or, when not
+    identifiable from the run, value None and the reason."""
+
+    name: str
+    unit: str
+    nominal: float | None
+    value: float | None = None
+    lo: float | None = None
+    hi: float | None = None
+    se: float | None = None          # standard error (log space for physical parameters)
+    identifiable: bool = True
+    reason: str = ""
+    kind: str = "physical"           # physical | offset | derived
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class FitResult:
+    estimates: list[Estimate]
+    params: SimParams               # the simulator parameters with every identified value set
+    offsets: dict[str, float]       # signal -> additive sensor offset (SI)
+    rms: dict[str, float]           # signal -> RMS residual after the fit (SI)
+    iterations: int
+    evaluations: int
+    converged: bool
+    message: str
+    elapsed_s: float
+    n_residuals: int
+    protocol: str | None
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def by_name(self) -> dict[str, Estimate]:
+        return {e.name: e for e in self.estimates}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"estimates": [e.to_dict() for e in self.estimates], "offsets": self.offsets, "rms": self.rms,
+                "iterations": self.iterations, "evaluations": self.evaluations, "converged": self.converged,
+                "message": self.message, "elapsed_s": self.elapsed_s, "n_residuals": self.n_residuals,
+                "protocol": self.protocol, "details": self.details}
+
+
+def _noise_sigma(x: np.ndarray, floor: float) -> float:
+    d = np.diff(x[np.isfinite(x)])
+    if d.size < 10:
+        return floor
+    return max(floor, 1.4826 * float(np.median(np.abs(d - np.median(d)))) / math.sqrt(2.0))
+
+
+class _Problem:
+    """Residuals of one run for log physical parameters (offsets profiled out); `names`
+    says which parameters a vector holds (the others stay at the base values)."""
+
+    def __init__(self, inputs: M.RunInputs, base: SimParams) -> None:
+        self.inputs, self.base = inputs, base
+        stride = max(1, int(round(1.0 / (FIT_RATE_HZ * inputs.dt_s))))
+        self.idx = np.arange(stride, inputs.t_s.shape[0], stride)
+        self.signals: list[tuple[str, int]] = []  # (slave|line, axis index)
+        for i in range(3):
+            for kind, arr in (("slave", inputs.slave_m), ("line", inputs.line_pa)):
+                if np.all(np.isfinite(arr[self.idx, i])):
+                    self.signals.append((kind, i))
+        self.lines = tuple(sorted({i for _, i in self.signals if inputs.moved_m[i] >= MIN_TRAVEL_M}))
+        self.sigma = np.array([_noise_sigma(self._meas(k)[:, i], NOISE_FLOOR[k]) for k, i in self.signals])
+        self.meas = np.concatenate([self._meas(k)[self.idx, i] for k, i in self.signals])
+        self.n = self.idx.size
+        self.names: tuple[str, ...] = ()
+
+    def _meas(self, kind: str) -> np.ndarray:
+        return self.inputs.slave_m if kind == "slave" else self.inputs.line_pa
+
+    def values(self, u: np.ndarray, names: tuple[str, ...] | None = None) -> dict[str, float]:
+        return {n: float(math.exp(v)) for n, v in zip(self.names if names is None else names, u)}
+
+    def raw(self, u: np.ndarray, names: tuple[str, ...] | None = None) -> np.ndarray:
+        """Weighted (prediction - measurement) before offsets, signal after signal."""
+        pred = M.predict(self.inputs, with_values(self.base, self.values(u, names)), self.lines)
+        sim = np.concatenate([pred[k][self.idx, i] for k, i in self.signals])
+        return (sim - self.meas) * np.repeat(1.0 / self.sigma, self.n)
+
+    def profile(self, raw: np.ndarray) -> np.ndarray:
+        """Remove each signal's mean: the least-squares sensor offsets."""
+        r = raw.reshape(len(self.signals), self.n)
+        return (r - r.mean(axis=1, keepdims=True)).ravel()
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        return self.profile(self.raw(u))
+
+    def offsets(self, raw: np.ndarray) -> dict[str, float]:
+        r = raw.reshape(len(self.signals), self.n).mean(axis=1) * self.sigma
+        return {_signal_name(k, i): -float(v) for (k, i), v in zip(self.signals, r)}
+
+    def offset_jacobian(self) -> np.ndarray:
+        j = np.zeros((self.n * len(self.signals), len(self.signals)))
+        for s in range(len(self.signals)):
+            j[s * self.n:(s + 1) * self.n, s] = 1.0 / self.sigma[s]
+        return j
+
+
+def _signal_name(kind: str, i: int) -> str:
+    return f"slave_{LINE_AXES[i]}" if kind == "slave" else f"line{i + 1}"
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(problem: _Problem) -> None:
+    _WORKER["p"] = problem
+
+
+def _eval_worker(task: tuple[tuple[str, ...], np.ndarray]) -> np.ndarray:
+    names, u = task
+    prob = _WORKER["p"]
+    return prob.profile(prob.raw(u, names))
+
+
+def _excited(inputs: M.RunInputs, names: tuple[str, ...]) -> tuple[list[str], dict[str, str]]:
+    moved = inputs.moved_m
+    keep, refused = [], {}
+    for n in names:
+        axes = BY_NAME[n].axes
+        idx = [LINE_AXES.index(a) for a in axes]
+        travel = max(moved[i] for i in idx)
+        if travel < MIN_TRAVEL_M:
+            refused[n] = (f"not excited: the run moves no master on {'/'.join(axes)} "
+                          f"(travel {travel * 1e3:.3g} mm < {MIN_TRAVEL_M * 1e3:g} mm); held at its nominal value")
+        elif not any(np.all(np.isfinite(inputs.slave_m[:, i])) for i in idx if moved[i] >= MIN_TRAVEL_M):
+            refused[n] = f"not observed: the run logs no slave position on a moving {'/'.join(axes)} axis"
+        else:
+            keep.append(n)
+    return keep, refused
+
+
+def fit_run(
+    run: RunSignals,
+    *,
+    params: SimParams | None = None,
+    names: tuple[str, ...] | None = None,
+    workers: int = 1,
+    max_iter: int = 10,
+) -> FitResult:
+    """Estimate the physical parameters and sensor offsets of the rig that recorded `run`.
+
+    `names`: which parameters to try (default: every one in `twin.params.PHYSICAL`);
+    `workers` > 1 evaluates the finite-difference columns in that many processes."""
+    t0 = time.perf_counter()
+    base = params if params is not None else SimParams.load()
+    inputs = M.run_inputs(run, base)
+    names = tuple(names) if names is not None else tuple(p.name for p in PHYSICAL)
+    unknown = [n for n in names if n not in BY_NAME]
+    if unknown:
+        raise ValueError(f"unknown twin parameters {unknown}; known: {', '.join(BY_NAME)}")
+    keep, refused = _excited(inputs, names)
+    nom = nominal(base, names)
+    prob = _Problem(inputs, base)
+    pool = None
+    if workers > 1 and keep:
+        # forked workers inherit the problem (the run's arrays) without pickling it
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                                   initializer=_init_worker, initargs=(prob,))
+    try:
+        est, fitted, raw, r, lm = _fit(prob, tuple(keep), refused, nom, pool, max_iter)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    estimates = [est[n] for n in names if n in est]
+    estimates += [Estimate(n, BY_NAME[n].unit, nom[n], identifiable=False, reason=refused[n])
+                  for n in names if n in refused]
+    offsets = prob.offsets(raw)
+    estimates += [_offset_estimate(s, v, prob, lm.get("cov"), len(est)) for s, v in offsets.items()]
+    estimates += _imu_bias(run)
+    estimates += _derived(fitted, est, inputs)
+    lm.pop("cov", None)
+    return FitResult(estimates, fitted, offsets, _rms(prob, r), lm["iterations"], lm["evaluations"], lm["converged"],
+                     lm["message"], time.perf_counter() - t0, prob.n * len(prob.signals), inputs.protocol,
+                     {"workers": workers, "signals": [_signal_name(k, i) for k, i in prob.signals],
+                      "sigma": {_signal_name(k, i): float(s) for (k, i), s in zip(prob.signals, prob.sigma)},
+                      "fit_rate_hz": FIT_RATE_HZ, "block_s": BLOCK_S, "duration_s": float(inputs.t_s[-1])})
+
+
+def _mapper(pool, names: tuple[str, ...]):
+    if pool is None:
+        return map
+
+    def m(fun, points):  # the pool's workers evaluate the problem they were forked with
+        return pool.map(_eval_worker, [(names, u) for u in points])
+    return m
+
+
+def _fit(prob: _Problem, names: tuple[str, ...], refused: dict[str, str], nom: dict[str, float], pool, max_iter: int):
+    """Screen at the nominal point, fit, then drop (and refit without) any parameter whose
+    sandwich interval is too wide. Returns (estimates, params, raw, residual, lm info)."""
+    thr = math.log(MAX_CI_FACTOR) / Z95
+    u_nom = {n: math.log(nom[n]) for n in names}
+    evals = 0
+    if not names:
+        raw = prob.raw(np.zeros(0), ())
+        return {}, prob.base, raw, prob.profile(raw), {"iterations": 0, "evaluations": 1, "converged": True,
+                                                         "message": "no physical parameter to fit"}
+    u = np.array([u_nom[n] for n in names])
+    prob.names = names
+    step = np.full(len(names), LOG_STEP)
+    r = prob(u)
+    jac = fd_jacobian(prob, u, r, step, _mapper(pool, names))
+    evals += 1 + len(names)
+    # screen at the nominal point: directions the run's information cannot reach at all
+    noise = max(1.0, float(np.sqrt(np.mean(r ** 2))))
+    keep = list(range(len(names)))
+    while keep:
+        se0 = fisher_se(jac[:, keep]) * noise
+        w = int(np.argmax(se0))
+        if se0[w] <= 4 * thr:
+            break
+        refused[names[keep[w]]] = _unident_reason(float(se0[w]), "at the nominal point")
+        keep.pop(w)
+    iterations = 0
+    while True:
+        names = tuple(names[k] for k in keep)
+        u, jac = u[keep], jac[:, keep]
+        prob.names = names
+        if not names:
+            raw = prob.raw(np.zeros(0), ())
+            return {}, prob.base, raw, prob.profile(raw), {"iterations": iterations, "evaluations": evals + 1,
+                                                             "converged": True, "message": "no identifiable parameter"}
+        lo = np.array([u_nom[n] for n in names]) - LOG_BOUND
+        hi = lo + 2 * LOG_BOUND
+        res = levenberg_marquardt(prob, u, step=np.full(len(names), LOG_STEP), lower=lo, upper=hi,
+                                  max_iter=max_iter, mapper=_mapper(pool, names), r0=r, jac0=jac)
+        evals += res.evaluations
+        iterations += res.iterations
+        u, r = res.x, res.residual
+        jac = fd_jacobian(prob, u, r, np.full(len(names), LOG_STEP), _mapper(pool, names))  # fresh, for the covariance
+        evals += len(names)
+        full = np.hstack([jac, prob.offset_jacobian()])
+        cov = _signal_blocked_sandwich(full, r, prob, max(1, int(round(BLOCK_S * FIT_RATE_HZ))))
+        se = np.sqrt(np.maximum(np.diag(cov)[: len(names)], 0.0))
+        bad = [k for k in range(len(names)) if not se[k] <= thr]
+        if not bad:
+            break
+        k = max(bad, key=lambda j: se[j])
+        refused[names[k]] = _unident_reason(float(se[k]), "after fitting")
+        keep = [j for j in range(len(names)) if j != k]
+        u = u.copy()
+        u[k] = u_nom[names[k]]  # back to nominal; the residual there is what the refit starts from
+        prob.names = names
+        r = prob(u)
+        evals += 1
+    est = {}
+    for k, n in enumerate(names):
+        est[n] = Estimate(n, BY_NAME[n].unit, nom[n], math.exp(u[k]), math.exp(u[k] - Z95 * se[k]),
+                          math.exp(u[k] + Z95 * se[k]), float(se[k]))
+    raw = prob.raw(u)
+    evals += 1
+    lm = {"iterations": iterations, "evaluations": evals, "converged": res.converged, "message": res.message,
+          "cov": cov}
+    return est, with_values(prob.base, prob.values(u)), raw, prob.profile(raw), lm
+
+
+def _signal_blocked_sandwich(jac, r, prob: _Problem, block: int) -> np.ndarray:
+    """Blocks are cut per signal and time window together: rows of all signals in one time
+    window form a block (their errors are correlated through the shared physics)."""
+    n, ns = prob.n, len(prob.signals)
+    order = np.arange(n * ns).reshape(ns, n).T.ravel()  # time-major
+    return block_sandwich(jac[order], r[order], block * ns)
+
+
+def _rms(prob: _Problem, r: np.ndarray) -> dict[str, float]:
+    rr = r.reshape(len(prob.signals), prob.n)
+    return {_signal_name(k, i): float(np.sqrt(np.mean(rr[s] ** 2)) * prob.sigma[s])
+            for s, (k, i) in enumerate(prob.signals)}
+
+
+def _unident_reason(se_log: float, when: str) -> str:
+    f = math.exp(Z95 * se_log) if np.isfinite(se_log) and se_log < 50 else math.inf
+    spread = "unbounded" if not math.isfinite(f) else f"x/{f:.3g} .. x{f:.3g}"
+    return (f"not identifiable from this run ({when}): its 95 % interval would span {spread}, "
+            f"wider than a factor {MAX_CI_FACTOR:g}; held at its nominal value")
+
+
+def _offset_estimate(signal: str, value: float, prob: _Problem, cov: np.ndarray | None, p: int) -> Estimate:
+    s = [_signal_name(k, i) for k, i in prob.signals].index(signal)
+    if cov is not None:
+        se = math.sqrt(max(cov[p + s, p + s], 0.0))  # the offset columns are 1/sigma: parameters in SI
+    else:  # nothing physical fitted: the mean's block standard error
+        se = float(prob.sigma[s]) / math.sqrt(max(prob.n / (BLOCK_S * FIT_RATE_HZ), 1.0))
+    unit = "m" if signal.startswith("slave") else "Pa"
+    return Estimate(f"sensor.{signal}_offset", unit, 0.0, value, value - Z95 * se, value + Z95 * se, se, kind="offset")
+
+
+def _imu_bias(run: RunSignals) -> list[Estimate]:
+    """IMU angle bias: mean of IMU minus FK(measured slave), block standard error."""
+    from mrlab.kinematics import forward_from_mid
+
+    out = []
+    if not (run.has("imu_theta") and run.has("imu_phi") and run.has("slave_q1") and run.has("slave_q2")):
+        return out
+    t, th = run.signal("imu_theta")
+    _, ph = run.signal("imu_phi")
+    t1, q1 = run.signal("slave_q1")
+    t2, q2 = run.signal("slave_q2")
+    if t.size < 20:
+        return out
+    fk = forward_from_mid(np.interp(t, t1, q1), np.interp(t, t2, q2))
+    for name, meas, model in (("theta", th, fk.theta_rad), ("phi", ph, fk.phi_rad)):
+        d = meas - model
+        nb = max(2, int((t[-1] - t[0]) / BLOCK_S))
+        means = np.array([b.mean() for b in np.array_split(d, nb)])
+        se = float(np.std(means, ddof=1) / math.sqrt(nb))
+        v = float(d.mean())
+        out.append(Estimate(f"sensor.imu_{name}_bias", "rad", 0.0, v, v - Z95 * se, v + Z95 * se, se, kind="offset"))
+    return out
+
+
+def _derived(fitted: SimParams, est: dict[str, Estimate], inputs: M.RunInputs) -> list[Estimate]:
+    """Line delay and quasi-static dead zone per axis kind, from the fitted parameters,
+    with delta-method intervals over the fitted ones (held parameters count as known)."""
+    names = [n for n in est]
+
+    def figures(p: SimParams) -> dict[str, float]:
+        geo = line_geometry(p, inputs.tubing_length_m)
+        out = {"derived.line_delay_s": geo.delay_s}
+        for sec in ("angulation", "insertion"):
+            a = p[sec]
+            c = geo.compliance_m3_pa + (a["master_air_m3"] + a["slave_air_m3"]) / p["fluid"]["atmosphere_pa"]
+            out[f"derived.{sec}_dead_zone_m"] = 2.0 * a["coulomb_n"] * c / a["slave_area_m2"] ** 2
+        return out
+
+    f0 = figures(fitted)
+    se_log = np.array([est[n].se for n in names]) if names else np.zeros(0)
+    grads = {k: np.zeros(len(names)) for k in f0}
+    for j, n in enumerate(names):
+        h = 1e-4
+        fj = figures(with_values(fitted, {n: est[n].value * math.exp(h)}))
+        for k in f0:
+            grads[k][j] = (fj[k] - f0[k]) / h
+    out = []
+    for k, v in f0.items():
+        # independent-parameter delta method (the fitted log covariance's diagonal)
+        se = float(np.sqrt(np.sum((grads[k] * se_log) ** 2))) if names else 0.0
+        unit = "s" if k.endswith("_s") else "m"
+        touched = [n for j, n in enumerate(names) if grads[k][j] != 0.0]
+        reason = "" if touched else "from nominal parameters only (none it depends on was identified)"
+        out.append(Estimate(k, unit, figures(_nominal_like(fitted, est))[k], v, v - Z95 * se, v + Z95 * se, se,
+                            identifiable=bool(touched), reason=reason, kind="derived"))
+    return out
+
+
+def _nominal_like(fitted: SimParams, est: dict[str, Estimate]) -> SimParams:
+    return with_values(fitted, {n: e.nominal for n, e in est.items() if e.nominal is not None})
