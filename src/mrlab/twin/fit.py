@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from mrlab.signals import RunSignals
-from mrlab.sim.params import SimParams, line_geometry
+from mrlab.sim.parameters import SimParameters, load_parameters
+from mrlab.sim.params import line_geometry
 from mrlab.twin import model as M
 from mrlab.twin.lm import block_sandwich, fd_jacobian, fisher_se, levenberg_marquardt
 from mrlab.twin.params import BY_NAME, LINE_AXES, PHYSICAL, nominal, with_values
@@ -29,10 +30,16 @@ Z95 = 1.959964
 MAX_CI_FACTOR = 2.0          # a 95 % interval wider than x/2 .. x*2 is not an estimate
 MIN_TRAVEL_M = 20e-6         # an axis whose master moved less than this is not excited
 FIT_RATE_HZ = 100.0          # residuals are taken at about this rate
-BLOCK_S = 2.0                # sandwich blocks
+BLOCK_S = 2.0                # sandwich blocks (shorter on short runs, never below MIN_BLOCK_S)
+MIN_BLOCK_S = 0.25
+BLOCKS_PER_PARAMETER = 4     # the sandwich needs many more blocks than parameters
 LOG_STEP = 0.03              # finite-difference step in log space (3 %: friction is non-smooth)
 LOG_BOUND = math.log(20.0)   # estimates stay within x/20 .. x*20 of nominal
 NOISE_FLOOR = {"slave": 1e-6, "line": 20.0}
+# The twin's resolution: it replays sampled, quantised master positions and models the
+# stroke-average friction, so no 95 % interval of a physical parameter is narrower than
+# +-2 % (docs/accuracy-twin.md measures the coverage this gives).
+MODEL_FLOOR_SE_LOG = math.log(1.02) / 1.959964
 
 
 @dataclass
@@ -58,7 +65,7 @@ class Estimate:
 @dataclass
 class FitResult:
     estimates: list[Estimate]
-    params: SimParams               # the simulator parameters with every identified value set
+    params: SimParameters               # the simulator parameters with every identified value set
     offsets: dict[str, float]       # signal -> additive sensor offset (SI)
     rms: dict[str, float]           # signal -> RMS residual after the fit (SI)
     iterations: int
@@ -91,7 +98,7 @@ class _Problem:
     """Residuals of one run for log physical parameters (offsets profiled out); `names`
     says which parameters a vector holds (the others stay at the base values)."""
 
-    def __init__(self, inputs: M.RunInputs, base: SimParams) -> None:
+    def __init__(self, inputs: M.RunInputs, base: SimParameters) -> None:
         self.inputs, self.base = inputs, base
         stride = max(1, int(round(1.0 / (FIT_RATE_HZ * inputs.dt_s))))
         self.idx = np.arange(stride, inputs.t_s.shape[0], stride)
@@ -174,7 +181,7 @@ def _excited(inputs: M.RunInputs, names: tuple[str, ...]) -> tuple[list[str], di
 def fit_run(
     run: RunSignals,
     *,
-    params: SimParams | None = None,
+    params: SimParameters | None = None,
     names: tuple[str, ...] | None = None,
     workers: int = 1,
     max_iter: int = 10,
@@ -184,7 +191,7 @@ def fit_run(
     `names`: which parameters to try (default: every one in `twin.params.PHYSICAL`);
     `workers` > 1 evaluates the finite-difference columns in that many processes."""
     t0 = time.perf_counter()
-    base = params if params is not None else SimParams.load()
+    base = params if params is not None else load_parameters()
     inputs = M.run_inputs(run, base)
     names = tuple(names) if names is not None else tuple(p.name for p in PHYSICAL)
     unknown = [n for n in names if n not in BY_NAME]
@@ -272,8 +279,16 @@ def _fit(prob: _Problem, names: tuple[str, ...], refused: dict[str, str], nom: d
         jac = fd_jacobian(prob, u, r, np.full(len(names), LOG_STEP), _mapper(pool, names))  # fresh, for the covariance
         evals += len(names)
         full = np.hstack([jac, prob.offset_jacobian()])
-        cov = _signal_blocked_sandwich(full, r, prob, max(1, int(round(BLOCK_S * FIT_RATE_HZ))))
-        se = np.sqrt(np.maximum(np.diag(cov)[: len(names)], 0.0))
+        block_s = _block_s(prob, full.shape[1])
+        if block_s is None:
+            for n in names:
+                refused[n] = (f"the run is too short for an interval: {prob.n / FIT_RATE_HZ:.3g} s gives fewer than "
+                              f"{BLOCKS_PER_PARAMETER} blocks of {MIN_BLOCK_S} s per fitted quantity; held at its nominal value")
+            keep = []
+            prob.names = names
+            continue
+        cov = _signal_blocked_sandwich(full, r, prob, max(1, int(round(block_s * FIT_RATE_HZ))))
+        se = np.sqrt(np.maximum(np.diag(cov)[: len(names)], 0.0) + MODEL_FLOOR_SE_LOG ** 2)
         bad = [k for k in range(len(names)) if not se[k] <= thr]
         if not bad:
             break
@@ -294,6 +309,14 @@ def _fit(prob: _Problem, names: tuple[str, ...], refused: dict[str, str], nom: d
     lm = {"iterations": iterations, "evaluations": evals, "converged": res.converged, "message": res.message,
           "cov": cov}
     return est, with_values(prob.base, prob.values(u)), raw, prob.profile(raw), lm
+
+
+def _block_s(prob: "_Problem", p: int) -> float | None:
+    """Sandwich block length: BLOCK_S, shortened so there are BLOCKS_PER_PARAMETER blocks
+    per fitted quantity; None when even MIN_BLOCK_S blocks are too few."""
+    duration = prob.n / FIT_RATE_HZ
+    b = min(BLOCK_S, duration / (BLOCKS_PER_PARAMETER * p))
+    return b if b >= MIN_BLOCK_S else None
 
 
 def _signal_blocked_sandwich(jac, r, prob: _Problem, block: int) -> np.ndarray:
@@ -324,7 +347,7 @@ def _offset_estimate(signal: str, value: float, prob: _Problem, cov: np.ndarray 
     else:  # nothing physical fitted: the mean's block standard error
         se = float(prob.sigma[s]) / math.sqrt(max(prob.n / (BLOCK_S * FIT_RATE_HZ), 1.0))
     unit = "m" if signal.startswith("slave") else "Pa"
-    return Estimate(f"sensor.{signal}_offset", unit, 0.0, value, value - Z95 * se, value + Z95 * se, se, kind="offset")
+    return Estimate(f"sensor_{signal}_offset_{unit.lower()}", unit, 0.0, value, value - Z95 * se, value + Z95 * se, se, kind="offset")
 
 
 def _imu_bias(run: RunSignals) -> list[Estimate]:
@@ -347,22 +370,22 @@ def _imu_bias(run: RunSignals) -> list[Estimate]:
         means = np.array([b.mean() for b in np.array_split(d, nb)])
         se = float(np.std(means, ddof=1) / math.sqrt(nb))
         v = float(d.mean())
-        out.append(Estimate(f"sensor.imu_{name}_bias", "rad", 0.0, v, v - Z95 * se, v + Z95 * se, se, kind="offset"))
+        out.append(Estimate(f"sensor_imu_{name}_bias_rad", "rad", 0.0, v, v - Z95 * se, v + Z95 * se, se, kind="offset"))
     return out
 
 
-def _derived(fitted: SimParams, est: dict[str, Estimate], inputs: M.RunInputs) -> list[Estimate]:
+def _derived(fitted: SimParameters, est: dict[str, Estimate], inputs: M.RunInputs) -> list[Estimate]:
     """Line delay and quasi-static dead zone per axis kind, from the fitted parameters,
     with delta-method intervals over the fitted ones (held parameters count as known)."""
     names = [n for n in est]
 
-    def figures(p: SimParams) -> dict[str, float]:
+    def figures(p: SimParameters) -> dict[str, float]:
         geo = line_geometry(p, inputs.tubing_length_m)
-        out = {"derived.line_delay_s": geo.delay_s}
+        out = {"line_delay_s": geo.delay_s}
         for sec in ("angulation", "insertion"):
             a = p[sec]
             c = geo.compliance_m3_pa + (a["master_air_m3"] + a["slave_air_m3"]) / p["fluid"]["atmosphere_pa"]
-            out[f"derived.{sec}_dead_zone_m"] = 2.0 * a["coulomb_n"] * c / a["slave_area_m2"] ** 2
+            out[f"{sec}_dead_zone_m"] = 2.0 * a["coulomb_n"] * c / a["slave_area_m2"] ** 2
         return out
 
     f0 = figures(fitted)
@@ -385,5 +408,5 @@ def _derived(fitted: SimParams, est: dict[str, Estimate], inputs: M.RunInputs) -
     return out
 
 
-def _nominal_like(fitted: SimParams, est: dict[str, Estimate]) -> SimParams:
+def _nominal_like(fitted: SimParameters, est: dict[str, Estimate]) -> SimParameters:
     return with_values(fitted, {n: e.nominal for n, e in est.items() if e.nominal is not None})

@@ -122,24 +122,28 @@ def block_sandwich(jac: np.ndarray, r: np.ndarray, block: int) -> np.ndarray:
     `jac`, `r` must be ordered in time within each signal (rows of a block belong together)."""
     n, p = jac.shape
     nb = max(1, n // max(1, block))
-    a = jac.T @ jac
-    a_inv = np.linalg.pinv(a)
+    scale = np.linalg.norm(jac, axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    js = jac / scale  # columns of unit norm: parameters of any unit side by side
+    a_inv = np.linalg.pinv(js.T @ js)
     meat = np.zeros((p, p))
     for rows in np.array_split(np.arange(n), nb):
-        g = jac[rows].T @ r[rows]
+        g = js[rows].T @ r[rows]
         meat += np.outer(g, g)
     corr = nb / max(nb - p, 1)
-    return a_inv @ meat @ a_inv * corr
+    return (a_inv @ meat @ a_inv * corr) / np.outer(scale, scale)
 
 
 def fisher_se(jac: np.ndarray) -> np.ndarray:
     """Standard errors from the Gauss-Newton information J'J (unit-variance residuals);
     inf for directions the information does not reach."""
-    a = jac.T @ jac
+    scale = np.linalg.norm(jac, axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    a = (jac / scale).T @ (jac / scale)
     w, v = np.linalg.eigh(a)
     tiny = w <= 1e-12 * max(float(w.max()), 1e-300)
     inv_w = np.where(tiny, np.inf, 1.0 / np.where(tiny, 1.0, w))
     with np.errstate(invalid="ignore"):
         var = np.einsum("ij,j,ij->i", v, inv_w, v, optimize=True)
     var = np.where(np.isnan(var), np.inf, var)
-    return np.sqrt(var)
+    return np.sqrt(var) / scale

@@ -12,7 +12,7 @@ import numpy as np
 from mrlab.protocols import PROTOCOLS, get_protocol
 from mrlab.signals import RunSignals
 from mrlab.sim import kernel as K
-from mrlab.sim.params import SimParams
+from mrlab.sim.parameters import SimParameters
 from mrlab.sim.robot import Robot
 from mrlab.twin.params import LINE_AXES
 
@@ -72,7 +72,7 @@ def _column(run: RunSignals, name: str, t_s: np.ndarray) -> np.ndarray | None:
     return np.interp(t_s, t, v)
 
 
-def run_inputs(run: RunSignals, params: SimParams) -> RunInputs:
+def run_inputs(run: RunSignals, params: SimParameters) -> RunInputs:
     """The inputs the twin replays and the measurements it is fitted to (Unfittable when
     the run has no master and slave signal on a common time base or no line length)."""
     length = run.metadata.get("tubing_length_m")
@@ -115,13 +115,13 @@ def run_inputs(run: RunSignals, params: SimParams) -> RunInputs:
     return RunInputs(t_s - t_s[0], dt, master, slave, line, length_m, setup, proto)
 
 
-def predict(inputs: RunInputs, params: SimParams, lines: tuple[int, ...] = (0, 1, 2)) -> dict[str, np.ndarray]:
+def predict(inputs: RunInputs, params: SimParameters, lines: tuple[int, ...] = (0, 1, 2)) -> dict[str, np.ndarray]:
     """Noise-free slave positions, line pressures and load signals (n, 3) of the run's
     master motion through the simulator with `params`, on the `lines` asked for (the others
     stay zero: lines are independent, and the fit pays only for the ones it uses). Friction
     ripple is switched off: its phase along a bench's stroke is unknown, the twin models
     the stroke-average friction."""
-    flat = params.with_overrides({sec: {"ripple": 0.0} for sec in ("angulation", "insertion")})
+    flat = params.replace(angulation_ripple=0.0, insertion_ripple=0.0)
     robot = Robot(flat, tubing_length_m=inputs.tubing_length_m, seed=0, setup=inputs.setup)
     n = inputs.t_s.shape[0]
     out = np.zeros((n, 3, K.NO))

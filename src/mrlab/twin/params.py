@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mrlab.sim.params import SimParams
+from mrlab.sim.parameters import SimParameters, parameter_info
 
 LINE_AXES = ("q1", "q2", "z")  # line i+1 drives axis LINE_AXES[i]
 AXIS_SECTION = {"q1": "angulation", "q2": "angulation", "z": "insertion"}
@@ -14,27 +14,28 @@ AXIS_SECTION = {"q1": "angulation", "q2": "angulation", "z": "insertion"}
 
 @dataclass(frozen=True)
 class PhysicalParameter:
-    """A simulator parameter the twin fits: `section.key` in the parameter set, SI `unit`,
-    the axes whose motion excites it (any one suffices), and what it stands for."""
+    """A simulator parameter the twin fits: its `name` in `SimParameters` (unit, tolerance
+    and source in parameters.toml), the axes whose motion excites it (any one suffices),
+    and what it stands for on a rig."""
 
     name: str
-    section: str
-    key: str
-    unit: str
     axes: tuple[str, ...]
     what: str
 
-    def get(self, params: SimParams) -> float:
-        return float(params[self.section][self.key])
+    @property
+    def unit(self) -> str:
+        return parameter_info()[self.name].unit
+
+    def get(self, params: SimParameters) -> float:
+        return float(getattr(params, self.name))
 
 
 def _section(sec: str, axes: tuple[str, ...]) -> list[PhysicalParameter]:
     return [
-        PhysicalParameter(f"{sec}.coulomb_n", sec, "coulomb_n", "N", axes, "sliding friction of the slave seal"),
-        PhysicalParameter(f"{sec}.stiction_n", sec, "stiction_n", "N", axes, "breakaway friction of the slave seal"),
-        PhysicalParameter(f"{sec}.viscous_n_s_m", sec, "viscous_n_s_m", "N s/m", axes, "viscous seal friction"),
-        PhysicalParameter(f"{sec}.slave_air_m3", sec, "slave_air_m3", "m^3", axes,
-                          "trapped air at the slave (line compliance; rises with air in a line)"),
+        PhysicalParameter(f"{sec}_coulomb_n", axes, "sliding friction of the slave seal"),
+        PhysicalParameter(f"{sec}_stiction_n", axes, "breakaway friction of the slave seal"),
+        PhysicalParameter(f"{sec}_viscous_n_s_m", axes, "viscous seal friction"),
+        PhysicalParameter(f"{sec}_slave_air_m3", axes, "trapped air at the slave (compliance; rises with air in a line)"),
     ]
 
 
@@ -42,29 +43,27 @@ PHYSICAL: tuple[PhysicalParameter, ...] = tuple(
     _section("angulation", ("q1", "q2"))
     + _section("insertion", ("z",))
     + [
-        PhysicalParameter("tubing.wall_modulus_pa", "tubing", "wall_modulus_pa", "Pa", LINE_AXES,
-                          "effective tube wall modulus (line compliance, wave speed, delay)"),
-        PhysicalParameter("tubing.friction_factor", "tubing", "friction_factor", "1", LINE_AXES,
-                          "line loss over steady Poiseuille"),
+        PhysicalParameter("tubing_wall_modulus_pa", LINE_AXES, "effective tube wall modulus (line compliance, delay)"),
+        PhysicalParameter("tubing_friction_factor", LINE_AXES, "line loss over steady Poiseuille"),
     ]
 )
 BY_NAME = {p.name: p for p in PHYSICAL}
 
 
-def with_values(params: SimParams, values: dict[str, float]) -> SimParams:
+def with_values(params: SimParameters, values: dict[str, float]) -> SimParameters:
     """`params` with the named physical parameters set; stiction is kept >= coulomb (the
     simulator refuses otherwise) by raising it to the coulomb value when needed."""
-    over: dict[str, dict[str, float]] = {}
-    for name, v in values.items():
-        p = BY_NAME[name]
-        over.setdefault(p.section, {})[p.key] = float(v)
-    for sec, t in over.items():
-        if "coulomb_n" in t or "stiction_n" in t:
-            c = t.get("coulomb_n", params[sec]["coulomb_n"])
-            s = t.get("stiction_n", params[sec]["stiction_n"])
-            t["stiction_n"] = max(s, c)
-    return params.with_overrides(over)
+    changes = {n: float(v) for n, v in values.items() if n in BY_NAME}
+    unknown = set(values) - set(changes)
+    if unknown:
+        raise ValueError(f"twin: unknown parameters {sorted(unknown)}; known: {', '.join(BY_NAME)}")
+    for sec in AXIS_SECTION.values():
+        c, s = f"{sec}_coulomb_n", f"{sec}_stiction_n"
+        if c in changes or s in changes:
+            cv = changes.get(c, getattr(params, c))
+            changes[s] = max(changes.get(s, getattr(params, s)), cv)
+    return params.replace(**changes)
 
 
-def nominal(params: SimParams, names: tuple[str, ...]) -> dict[str, float]:
+def nominal(params: SimParameters, names: tuple[str, ...]) -> dict[str, float]:
     return {n: BY_NAME[n].get(params) for n in names}
