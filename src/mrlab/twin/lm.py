@@ -78,7 +78,7 @@ def levenberg_marquardt(
         a = jac.T @ jac
         d = np.maximum(np.diag(a), 1e-12 * max(1.0, float(np.max(np.diag(a)))))
         improved = False
-        for _ in range(3):
+        for _ in range(6):
             try:
                 dx = -np.linalg.solve(a + lam * np.diag(d), g)
             except np.linalg.LinAlgError:
@@ -101,7 +101,7 @@ def levenberg_marquardt(
                     converged = True
                     msg = f"converged: relative cost change {rel:.2g}, step {moved:.2g}"
                 break
-            lam *= 4.0
+            lam *= 8.0
         if converged:
             break
         if not improved:
@@ -118,7 +118,8 @@ def levenberg_marquardt(
 
 def block_sandwich(jac: np.ndarray, r: np.ndarray, block: int) -> np.ndarray:
     """Cluster-robust covariance A^-1 B A^-1 with A = J'J and B = sum over blocks of
-    consecutive rows of (J_b' r_b)(J_b' r_b)', small-sample corrected by nb / (nb - p).
+    consecutive rows of (J_b' r_b)(J_b' r_b)', small-sample corrected by nb / (nb - p), its
+    variances raised to at least the model-based s^2 (J'J)^-1 ones (correlations kept).
     `jac`, `r` must be ordered in time within each signal (rows of a block belong together)."""
     n, p = jac.shape
     nb = max(1, n // max(1, block))
@@ -131,7 +132,14 @@ def block_sandwich(jac: np.ndarray, r: np.ndarray, block: int) -> np.ndarray:
         g = js[rows].T @ r[rows]
         meat += np.outer(g, g)
     corr = nb / max(nb - p, 1)
-    return (a_inv @ meat @ a_inv * corr) / np.outer(scale, scale)
+    cov = a_inv @ meat @ a_inv * corr
+    # never more confident than the information with the residuals' variance: with few
+    # blocks carrying a parameter's information the block sandwich is biased low
+    s2 = float(r @ r) / max(n - p, 1)
+    model = np.diag(a_inv) * s2
+    d = np.sqrt(np.maximum(np.diag(cov), model) / np.maximum(np.diag(cov), 1e-300))
+    cov = cov * np.outer(d, d)
+    return cov / np.outer(scale, scale)
 
 
 def fisher_se(jac: np.ndarray) -> np.ndarray:
@@ -142,8 +150,8 @@ def fisher_se(jac: np.ndarray) -> np.ndarray:
     a = (jac / scale).T @ (jac / scale)
     w, v = np.linalg.eigh(a)
     tiny = w <= 1e-12 * max(float(w.max()), 1e-300)
-    inv_w = np.where(tiny, np.inf, 1.0 / np.where(tiny, 1.0, w))
-    with np.errstate(invalid="ignore"):
-        var = np.einsum("ij,j,ij->i", v, inv_w, v, optimize=True)
-    var = np.where(np.isnan(var), np.inf, var)
+    inv_w = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, w))
+    var = (v ** 2) @ inv_w
+    reaches_null = (np.abs(v[:, tiny]) > 1e-6).any(axis=1)  # a component along an unreached direction
+    var = np.where(reaches_null, np.inf, var)
     return np.sqrt(var) / scale

@@ -1,0 +1,70 @@
+"""The reproduction's figures file and sampling: held-out figures are cited by no
+parameter source, each figure names a spec verdict with its paper value inside its
+band, roles follow the parameter sources, draws stay within tolerance and stratify."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mrlab.reproduce.figures import calibration_ids, held_out, load_figures
+from mrlab.reproduce.montecarlo import distribution
+from mrlab.reproduce.sampling import draw, sampled_names
+from mrlab.sim.parameters import load_parameters, parameter_info
+from mrlab.validate import load_spec
+
+
+def test_held_out_figures_are_cited_by_no_parameter():
+    cited = calibration_ids()
+    leaked = {sid: cited[sid] for sid in held_out() if sid in cited}
+    assert not leaked, f"parameters calibrated on held-out figures: {leaked}"
+    assert {"A6", "A1", "C1", "N2"} <= set(cited)  # the calibration targets the parameter file names
+
+
+def test_figures_against_the_spec():
+    figs = load_figures(load_spec())
+    assert len(figs) >= 20
+    ids = {f.spec_id for f in figs}
+    assert {"A1", "A2", "A3", "A4", "A5", "A6", "N1", "N2", "N3", "N4", "N5", "C1", "C2", "C4"} <= ids
+    for f in figs:
+        assert f.paper is not None and f.lo is not None and f.lo <= f.paper <= f.hi, f
+        assert f.lengths_ft and all(L in (15.0, 30.0, 40.0, 45.0) for L in f.lengths_ft), f
+        assert f.role == ("prediction" if f.spec_id in held_out() else f.role)
+    role = {f.spec_id: f.role for f in figs}
+    assert role["A6"] == "calibration" and role["A2"] == "prediction" and role["C4"] == "prediction"
+
+
+def test_agreement_classes():
+    f = next(f for f in load_figures(load_spec()) if f.check_id == "frequency_response.delay")
+    assert f.agreement(0.1, 0.09, 0.11) == "inside"
+    assert f.agreement(0.14, 0.12, 0.16) == "overlaps"
+    assert f.agreement(0.3, 0.2, 0.4) == "outside"
+
+
+def test_draws_within_tolerance_and_stratified():
+    info = parameter_info()
+    nom = load_parameters()
+    n = 8
+    ds = draw(n, seed=3)
+    assert draw(n, seed=3)[5] == ds[5]  # reproducible
+    for name in sampled_names():
+        v = np.array([getattr(d, name) for d in ds])
+        tol = info[name].tolerance
+        lo, hi = getattr(nom, name) - tol, getattr(nom, name) + tol
+        if not name.endswith("stiction_n"):  # stiction may be raised to the draw's coulomb friction
+            assert np.all((v >= lo - 1e-12 * abs(hi)) & (v <= hi + 1e-12 * abs(hi))), name
+            strata = np.floor((v - lo) / (hi - lo) * n).astype(int)
+            assert sorted(strata) == list(range(n)), name  # Latin hypercube: one draw per stratum
+    for d in ds:
+        assert d.angulation_stiction_n >= d.angulation_coulomb_n and d.insertion_stiction_n >= d.insertion_coulomb_n
+    with pytest.raises(ValueError):
+        draw(0)
+
+
+def test_distribution_percentiles():
+    d = distribution(list(range(101)) + [math.nan], ["pass"] * 101 + ["inconclusive"])
+    assert (d.n, d.median, d.p5, d.p95, d.n_missing) == (101, 50.0, 5.0, 95.0, 1)
+    assert d.statuses == {"pass": 101, "inconclusive": 1}
+    assert distribution([math.nan]).n == 0
