@@ -1,12 +1,12 @@
 # Two commands do all the set-up on a fresh machine with Python 3.11 and pip:
 #   make serve   bootstrap .venv, install, start the service (SQLite, ./data, simulator)
-#   make test    bootstrap .venv, install, run the whole suite
+#   make test    bootstrap .venv, install, lint (ruff, mypy), run the whole suite
 PYTHON ?= python3.11
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: serve test venv bench openapi clean
+.PHONY: serve test lint venv bench openapi clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -21,7 +21,12 @@ venv: $(STAMP)
 serve: $(STAMP)
 	$(VENV)/bin/mrlab serve
 
-test: $(STAMP)
+# ruff and mypy read their settings from pyproject.toml
+lint: $(STAMP)
+	$(VENV)/bin/ruff check
+	$(VENV)/bin/mypy
+
+test: lint
 	$(PY) -m pytest
 
 bench: $(STAMP)
