@@ -4,8 +4,9 @@ verdict it should measure, the statuses it must (or must not) reach, and a grid 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,8 @@ so delays are exact (no sample rounding)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from scipy import signal as sps
