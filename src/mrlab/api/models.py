@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import json
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, create_model
@@ -15,7 +15,7 @@ from mrlab.store.catalog.models import Job, Run, RunAudit
 
 def _utc(value: datetime) -> datetime:
     """A catalog time as an aware UTC datetime: the catalog stores UTC, SQLite without the zone."""
-    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
+    return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 
 
 def _parse(value):
@@ -63,7 +63,7 @@ class RunOut(BaseModel):
     links: dict[str, str]
 
     @classmethod
-    def of(cls, run: Run) -> "RunOut":
+    def of(cls, run: Run) -> RunOut:
         base = f"/api/v1/runs/{run.id}"
         dur = (run.end_ns - run.start_ns) / 1e9 if run.start_ns is not None and run.end_ns is not None else None
         meta = json.loads(run.metadata_json or "{}")
@@ -131,7 +131,7 @@ class AuditOut(BaseModel):
     new: str | None = Field(description="Stored text after (SI), null when cleared")
 
     @classmethod
-    def of(cls, row: RunAudit) -> "AuditOut":
+    def of(cls, row: RunAudit) -> AuditOut:
         return cls(at=row.at, who=row.who, field=row.field, old=row.old_value, new=row.new_value)
 
 
@@ -157,7 +157,7 @@ class JobOut(BaseModel):
     links: dict[str, str]
 
     @classmethod
-    def of(cls, job: Job) -> "JobOut":
+    def of(cls, job: Job) -> JobOut:
         links = {"self": f"/api/v1/jobs/{job.id}"}
         if job.run_id:
             links["run"] = f"/api/v1/runs/{job.run_id}"

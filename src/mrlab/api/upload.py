@@ -5,9 +5,9 @@ within bounds on the number of parts, each part's headers and the text held in m
 from __future__ import annotations
 
 import hashlib
+from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import AsyncIterator
 
 from python_multipart.multipart import MultipartParseError, MultipartParser, parse_options_header
 
@@ -27,7 +27,7 @@ class FormLimits:
     file_bytes: dict[str, int] = field(default_factory=dict)  # part name -> largest file, e.g. profile
 
     @classmethod
-    def of(cls, settings) -> "FormLimits":
+    def of(cls, settings) -> FormLimits:
         return cls(settings.max_form_fields, settings.max_form_field_bytes, settings.max_form_text_bytes,
                    {"profile": settings.max_profile_bytes})
 

@@ -9,8 +9,18 @@ from fastapi.responses import FileResponse, JSONResponse, Response, StreamingRes
 from starlette.concurrency import run_in_threadpool
 
 from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
-from mrlab.api.models import (AuditOut, AuditPage, IngestOut, JobOut, RunEditOut, RunOut, RunPage, RunPatch, TopicData,
-                              ValidationOut)
+from mrlab.api.models import (
+    AuditOut,
+    AuditPage,
+    IngestOut,
+    JobOut,
+    RunEditOut,
+    RunOut,
+    RunPage,
+    RunPatch,
+    TopicData,
+    ValidationOut,
+)
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.upload import FormLimits, ReceivedFile, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound

@@ -28,7 +28,7 @@ class SimulationIn(BaseModel):
     tags: list[str] = Field(default_factory=list)
 
     @model_validator(mode="after")
-    def _length(self) -> "SimulationIn":
+    def _length(self) -> SimulationIn:
         if self.tubing_length_m is None and self.tubing_length_ft is not None:
             self.tubing_length_m = self.tubing_length_ft * FT_M
         return self
