@@ -5,7 +5,7 @@ that could not be validated), 0 otherwise."""
 from __future__ import annotations
 
 import argparse
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from mrlab.settings import get_settings
 
@@ -16,7 +16,7 @@ def _since(text: str) -> datetime:
         t = datetime.fromisoformat(text.replace("Z", "+00:00"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"--since must be YYYY-MM-DD or an ISO 8601 time, got {text!r}") from None
-    return t if t.tzinfo else t.replace(tzinfo=timezone.utc)
+    return t if t.tzinfo else t.replace(tzinfo=UTC)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

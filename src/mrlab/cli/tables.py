@@ -8,7 +8,8 @@ row each. Lengths in metres (`*_m`) are shown in mm, the unit a QA physicist rea
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Mapping
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 _INDENT = "  "
 
