@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import abc
 import enum
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 from mrlab.errors import DeviceFault
 
@@ -117,7 +117,7 @@ class DeviceAdapter(abc.ABC):
             if self.state is State.ACTIVE:
                 self._on_deactivate()
             self._on_cleanup()
-        except Exception as exc:  # noqa: BLE001 - shutting down: report, do not mask
+        except Exception as exc:
             self.state = State.FINALIZED
             raise DeviceFault(f"{self.name}: shutdown failed: {exc}", adapter=self.name) from exc
         self.state = State.FINALIZED

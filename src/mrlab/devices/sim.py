@@ -13,10 +13,11 @@ against `Robot.step` / `needle_pose`."""
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
-from mrlab.errors import DeviceFault
 from mrlab.devices.port import MEASURED_SIGNALS, Capabilities, CommandMode, DeviceAdapter, DeviceCommand, Sample
+from mrlab.errors import DeviceFault
 
 _NOISE_BLOCK = 1024
 _GRID_M = 0.5e-3
