@@ -37,11 +37,11 @@ class Profile:
     ignore: frozenset[str]
 
     @classmethod
-    def load(cls, path: Path) -> "Profile":
+    def load(cls, path: Path) -> Profile:
         return cls.parse(path.read_bytes(), path.name)
 
     @classmethod
-    def parse(cls, data: bytes, filename: str = "profile") -> "Profile":
+    def parse(cls, data: bytes, filename: str = "profile") -> Profile:
         text = data.decode("utf-8", errors="replace")
         try:
             raw = json.loads(text) if filename.endswith(".json") or text.lstrip().startswith("{") else tomllib.loads(text)

@@ -18,17 +18,19 @@ import queue
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Callable, Iterator, TypeVar
+from typing import TypeVar
 
 from sqlalchemy import select
 
 from mrlab.errors import BadUpload
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile, map_columns
-from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS, Limits
+from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
+from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.sources import TABULAR, detect_format, open_source
 from mrlab.ingest.tabular import TimeBase, iter_frames
@@ -111,7 +113,7 @@ class AcceptedUpload:
 def ns_of(t: datetime) -> int:
     """Unix ns of a catalog time (SQLite hands back naive UTC)."""
     if t.tzinfo is None:
-        t = t.replace(tzinfo=timezone.utc)
+        t = t.replace(tzinfo=UTC)
     return int(t.timestamp()) * 10**9 + t.microsecond * 1000
 
 
@@ -122,7 +124,7 @@ def upload_row(s, up: AcceptedUpload, data_dir: Path) -> Upload:
         upload = Upload(id=f"up_{up.sha256[:20]}", sha256=up.sha256, filename=up.filename,
                         content_type=up.content_type, size_bytes=up.size_bytes,
                         path=str(up.path.relative_to(data_dir)),
-                        created_at=datetime.fromtimestamp(up.accepted_ns / 1e9, timezone.utc))
+                        created_at=datetime.fromtimestamp(up.accepted_ns / 1e9, UTC))
         s.add(upload)
         s.flush()
     return upload
@@ -301,7 +303,8 @@ class Ingestor:
     def _write_mcap(self, up: AcceptedUpload, meta: RunMeta, tmp: Path, *, recover: bool) -> tuple[dict[str, str], list[str]]:
         from mrlab.errors import CorruptMcap
         from mrlab.store.mcap.copy import rewrite
-        from mrlab.store.mcap.recover import check, recover as recover_file
+        from mrlab.store.mcap.recover import check
+        from mrlab.store.mcap.recover import recover as recover_file
 
         source = up.path
         warnings: list[str] = []

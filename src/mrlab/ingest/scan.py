@@ -12,10 +12,10 @@ import time
 from pathlib import Path
 
 from mrlab.errors import BadUpload
-from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS, Limits
+from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
+from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
 from mrlab.store.catalog import Catalog
-
 
 ARCHIVE_MEMBERS = 20_000  # a zip's entries: its central directory is read whole
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import io
 import re
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
 
 import numpy as np
 
@@ -406,7 +406,7 @@ def _mat(path: Path, filename: str, limits: Limits) -> TabularSource:
     check_mat(path, filename, limits)
     try:
         raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
-    except Exception as exc:  # noqa: BLE001 - scipy's reader raises many types on garbage input
+    except Exception as exc:
         raise BadUpload(f"not a readable MATLAB file: {exc}", file=filename) from None
     vars_ = {k: v for k, v in raw.items() if not k.startswith("__")}
     if len(vars_) == 1:

@@ -3,8 +3,8 @@ no NaN, units converted once per column. Errors name file, row and column."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import numpy as np
 
