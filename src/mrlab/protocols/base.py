@@ -5,8 +5,9 @@ engine drives hardware from the same `Reference`."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +65,7 @@ class Reference:
             raise ValueError(f"Reference.angle_ref_rad: need shape ({n}, 2), got {self.angle_ref_rad.shape}")
 
     @classmethod
-    def zeros(cls, t_s: np.ndarray, human_force=(False, False, False)) -> "Reference":
+    def zeros(cls, t_s: np.ndarray, human_force=(False, False, False)) -> Reference:
         n = len(t_s)
         z = np.zeros((n, 3))
         return cls(np.asarray(t_s, float), z.copy(), tuple(human_force), z.copy(), z.copy(), z.copy())
@@ -112,7 +113,7 @@ class Protocol:
         t = np.arange(1, n + 1) / rate_hz
         return self.builder(t, self.params)
 
-    def with_params(self, **overrides: Any) -> "Protocol":
+    def with_params(self, **overrides: Any) -> Protocol:
         """A copy with some parameters changed; unknown names raise ValueError. The
         duration follows the new parameters (`duration_rule`) unless `duration_s` is given."""
         unknown = set(overrides) - set(self.params)

@@ -7,7 +7,8 @@ in m (schema convention); + on an axis = the master pushing fluid into the line
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
