@@ -9,8 +9,8 @@ files are keyed by it.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 import rerun as rr
 import rerun.blueprint as rrb

@@ -8,8 +8,8 @@ import contextlib
 import fcntl
 import hashlib
 import re
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import rerun as rr
 
