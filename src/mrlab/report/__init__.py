@@ -6,17 +6,30 @@ same content as JSON and JUnit XML, listed in the catalog.
     result.regression, result.paths["html"]
 """
 
-from mrlab.store.catalog import report_models  # noqa: F401  (registers the reports table)
-from mrlab.report.executor import (InProcessExecutor, Outcome, ProcessPoolValidationExecutor, ValidationExecutor,
-                                   make_executor)
 # imports in ~6 ms: `distributed` itself (~1 s) is imported only when a Dask executor connects
 from mrlab.report.dask_executor import DaskValidationExecutor
+from mrlab.report.executor import (
+                                   InProcessExecutor,
+                                   Outcome,
+                                   ProcessPoolValidationExecutor,
+                                   ValidationExecutor,
+                                   make_executor,
+)
 from mrlab.report.metrics import KEY_METRICS, KeyMetric
 from mrlab.report.model import Report, RunEntry, Trend
-from mrlab.report.nightly import (NightlyOptions, NightlyResult, get_report, list_reports, parse_date, report_file,
-                                  report_summary, run_nightly)
+from mrlab.report.nightly import (
+                                   NightlyOptions,
+                                   NightlyResult,
+                                   get_report,
+                                   list_reports,
+                                   parse_date,
+                                   report_file,
+                                   report_summary,
+                                   run_nightly,
+)
 from mrlab.report.regress import DriftRule, Regression
 from mrlab.report.scheduler import NightlyScheduler
+from mrlab.store.catalog import report_models  # noqa: F401  (registers the reports table)
 
 __all__ = [
     "DaskValidationExecutor", "DriftRule", "InProcessExecutor", "KEY_METRICS", "KeyMetric", "NightlyOptions", "NightlyResult",

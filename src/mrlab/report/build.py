@@ -11,8 +11,8 @@ nothing regressed."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from itertools import groupby
-from typing import Callable, Iterable
 
 import numpy as np
 

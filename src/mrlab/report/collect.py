@@ -4,9 +4,9 @@ current spec, the runs a report covers with their verdict rows, and key-metric h
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Iterator
 
 from sqlalchemy import and_, exists, false, func, or_, select
 

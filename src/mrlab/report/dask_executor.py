@@ -14,11 +14,17 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Iterable, Iterator
 from itertools import islice
-from typing import Iterable, Iterator
 
-from mrlab.report.executor import (ExecutorUnavailable, Outcome, WorkerConfig, _validate_chunk, caller_digest,
-                                   chunk_failed)
+from mrlab.report.executor import (
+    ExecutorUnavailable,
+    Outcome,
+    WorkerConfig,
+    _validate_chunk,
+    caller_digest,
+    chunk_failed,
+)
 
 log = logging.getLogger(__name__)
 

@@ -13,12 +13,13 @@ import re
 import socket
 import threading
 from collections import deque
+from collections.abc import Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from itertools import islice
 from pathlib import Path
-from typing import Iterable, Iterator, Protocol
+from typing import Protocol
 
 from mrlab.errors import InvalidRequest, MrlabError
 
@@ -91,7 +92,7 @@ class WorkerConfig:
     store_url: str | None = None
 
     @classmethod
-    def of(cls, services) -> "WorkerConfig":
+    def of(cls, services) -> WorkerConfig:
         return cls(services.catalog.url, str(services.store.data_dir), services.settings.store_url)
 
     def open_validator(self):
@@ -132,7 +133,7 @@ def _init_worker(config: WorkerConfig) -> None:
     retries the opening and fails its runs with the reason (as on a Dask worker)."""
     try:
         _validator_for(config)
-    except Exception:  # noqa: BLE001  the task reports it, per run
+    except Exception:
         log.warning("validation worker %d: cannot open the catalog and store yet", os.getpid(), exc_info=True)
 
 

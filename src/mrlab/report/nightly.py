@@ -9,15 +9,23 @@ import logging
 import threading
 import time
 from dataclasses import asdict, dataclass, field
-from datetime import date as Date, datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
+from datetime import date as Date
 from pathlib import Path
 
 from sqlalchemy import select
 
 from mrlab.errors import Conflict, InvalidRequest, NotFound
 from mrlab.report.build import build_report
-from mrlab.report.collect import (count_stale, first_passes, iter_metric_history, iter_report_pages,
-                                  iter_scan_runs, iter_stale_run_ids, previous_report)
+from mrlab.report.collect import (
+    count_stale,
+    first_passes,
+    iter_metric_history,
+    iter_report_pages,
+    iter_scan_runs,
+    iter_stale_run_ids,
+    previous_report,
+)
 from mrlab.report.executor import ValidationExecutor, executor_label, make_executor, parse_executor
 from mrlab.report.metrics import KEY_METRICS
 from mrlab.report.model import Report
@@ -62,7 +70,7 @@ class NightlyOptions:
         if self.date is not None:
             object.__setattr__(self, "date", parse_date(self.date))
         if self.since is not None and self.since.tzinfo is None:
-            object.__setattr__(self, "since", self.since.replace(tzinfo=timezone.utc))
+            object.__setattr__(self, "since", self.since.replace(tzinfo=UTC))
         if self.lookback_days < 1:
             raise ValueError(f"lookback_days must be >= 1, got {self.lookback_days}")
         if self.page_size < 1:
@@ -87,7 +95,7 @@ class NightlyResult:
 
 def _utc(t: datetime) -> datetime:
     """SQLite hands back naive datetimes; the catalog stores UTC."""
-    return t.replace(tzinfo=timezone.utc) if t.tzinfo is None else t
+    return t.replace(tzinfo=UTC) if t.tzinfo is None else t
 
 
 def reports_dir(data_dir: Path) -> Path:
@@ -109,7 +117,7 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
     from mrlab.validation import spec_digest
 
     t_start = time.perf_counter()
-    day = opt.date or datetime.now(timezone.utc).date().isoformat()
+    day = opt.date or datetime.now(UTC).date().isoformat()
     spec = load_spec(opt.spec_version or services.settings.spec_version)  # SpecError before any fan-out
     digest = spec_digest(spec)
     prev = previous_report(services.catalog, day)
@@ -132,10 +140,10 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
         if own:
             ex.close()
     t_validate = time.perf_counter()
-    now = datetime.now(timezone.utc)  # the watermark: the next report takes what is newer than this
+    now = datetime.now(UTC)  # the watermark: the next report takes what is newer than this
 
     end = Date.fromisoformat(day) + timedelta(days=1)
-    end_ns = int(datetime(end.year, end.month, end.day, tzinfo=timezone.utc).timestamp() * 1e9)
+    end_ns = int(datetime(end.year, end.month, end.day, tzinfo=UTC).timestamp() * 1e9)
     start_ns = end_ns - opt.lookback_days * 86_400 * 10**9
     report = build_report(
         date=day, created_at=now.isoformat(), spec=spec, spec_digest=digest,

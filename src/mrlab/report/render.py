@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import math
 import xml.etree.ElementTree as ET
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from html import escape
 
 from mrlab.report.metrics import key_metric
@@ -37,7 +37,7 @@ transform:rotate(180deg);font-weight:400;font-size:11px;white-space:nowrap}
 def _when(t_ns: int | None) -> str:
     if t_ns is None:
         return "-"
-    return datetime.fromtimestamp(t_ns / 1e9, tz=timezone.utc).strftime("%Y-%m-%d %H:%M")
+    return datetime.fromtimestamp(t_ns / 1e9, tz=UTC).strftime("%Y-%m-%d %H:%M")
 
 
 def _num(v: float | None, unit: str, check_id: str = "") -> str:

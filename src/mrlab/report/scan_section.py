@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any
 
 from mrlab.report.model import Band, Trend, TrendPoint
 from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM

@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import logging
 import threading
-from datetime import datetime, time as Time, timedelta, timezone
-from typing import Callable
+from collections.abc import Callable
+from datetime import UTC, datetime, timedelta
+from datetime import time as Time
 
 from mrlab.report.nightly import NightlyOptions, NightlyResult, run_nightly
 
@@ -18,7 +19,7 @@ def parse_at(at: str) -> Time:
     """'HH:MM' (24 h, UTC) -> a time; ValueError naming `at` otherwise."""
     try:
         hh, mm = at.split(":")
-        return Time(int(hh), int(mm), tzinfo=timezone.utc)
+        return Time(int(hh), int(mm), tzinfo=UTC)
     except (ValueError, AttributeError):
         raise ValueError(f"at must be a time HH:MM (24 h, UTC), got {at!r}") from None
 
@@ -27,8 +28,8 @@ def next_run(now: datetime, at: Time) -> datetime:
     """The first `at` strictly after `now` (both UTC)."""
     if now.tzinfo is None:
         raise ValueError("now must be timezone-aware")
-    now = now.astimezone(timezone.utc)
-    candidate = datetime.combine(now.date(), at.replace(tzinfo=None), tzinfo=timezone.utc)
+    now = now.astimezone(UTC)
+    candidate = datetime.combine(now.date(), at.replace(tzinfo=None), tzinfo=UTC)
     return candidate if candidate > now else candidate + timedelta(days=1)
 
 
@@ -36,7 +37,7 @@ class NightlyScheduler:
     """Runs `run_nightly(services, options)` daily at `at` (UTC) on a daemon thread."""
 
     def __init__(self, services, at: str = "02:00", options: NightlyOptions | None = None, *,
-                 clock: Callable[[], datetime] = lambda: datetime.now(timezone.utc)) -> None:
+                 clock: Callable[[], datetime] = lambda: datetime.now(UTC)) -> None:
         self.services = services
         self.at = parse_at(at)
         self.options = options or NightlyOptions()

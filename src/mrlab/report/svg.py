@@ -5,7 +5,7 @@ no external resources: the report opens offline."""
 from __future__ import annotations
 
 import math
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from html import escape
 
 from mrlab.report.model import Trend
@@ -26,7 +26,7 @@ def _ticks(lo: float, hi: float, n: int = 4) -> list[float]:
 
 
 def _day(t_ns: int) -> str:
-    return datetime.fromtimestamp(t_ns / 1e9, tz=timezone.utc).strftime("%m-%d %H:%M")
+    return datetime.fromtimestamp(t_ns / 1e9, tz=UTC).strftime("%m-%d %H:%M")
 
 
 def trend_svg(trend: Trend, *, width: int = 560, height: int = 220, viewer=None) -> str:
