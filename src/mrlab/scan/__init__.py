@@ -22,10 +22,26 @@ from mrlab.scan.dicom import load_dicom
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, Roi, find_phantom, hazen_rois
 from mrlab.scan.protocol import Protocol, ProtocolSpec, protocol_conformance, protocol_differences
-from mrlab.scan.series import (CONFIGURATIONS, ScanAnalysis, ScanImage, ScanSeries, analyse_scan,
-                               ensure_same_protocol, group_series, subtraction_pair)
-from mrlab.scan.snr import (SnrResult, StackSnr, auto_rois, normalisation_factor, snr_single_image,
-                            snr_smoothed, snr_stack, snr_subtraction)
+from mrlab.scan.series import (
+                               CONFIGURATIONS,
+                               ScanAnalysis,
+                               ScanImage,
+                               ScanSeries,
+                               analyse_scan,
+                               ensure_same_protocol,
+                               group_series,
+                               subtraction_pair,
+)
+from mrlab.scan.snr import (
+                               SnrResult,
+                               StackSnr,
+                               auto_rois,
+                               normalisation_factor,
+                               snr_single_image,
+                               snr_smoothed,
+                               snr_stack,
+                               snr_subtraction,
+)
 from mrlab.scan.summary import ScanReport, ScanSummary, raw_image_fields, scan_messages, scan_report, summarise
 
 __all__ = [

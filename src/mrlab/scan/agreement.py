@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 ACR_AXIAL = ("Siemens", "Siemens2", "GE", "PhilipsAchieva", "Siemens_Aera_1.5T_T1", "GE_Signa_3T_T1",
              "SiemensSolaFit", "Siemens_Sola_1.5T_T2")
@@ -116,8 +116,8 @@ def synthetic_rows() -> list[list[str]]:
     import numpy as np
 
     from mrlab.scan.acr.analysis import analyse_acr
-    from mrlab.scan.acr.uniformity import roi_radius_px
     from mrlab.scan.acr.synth import SPACING_MM, acr_series, rice_mean
+    from mrlab.scan.acr.uniformity import roi_radius_px
 
     errs: dict[tuple[float, str], list[float]] = {}
     for sigma, diam, off in itertools.product((5.0, 10.0, 20.0, 50.0), ((190.0, 190.0), (186.0, 194.0), (193.8, 190.0)),

@@ -14,8 +14,9 @@ its figures cannot be compared with the paper's limits, which is no failure.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

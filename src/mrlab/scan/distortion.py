@@ -14,10 +14,11 @@ the patient direction they run along: LR (x), AP (y), SI (z).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
+
 from mrlab.scan.acr.geometry import orthogonal_extents
 from mrlab.scan.acr.mask import acr_mask
 from mrlab.scan.phantom import Phantom, dilate, erode

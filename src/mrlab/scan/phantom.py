@@ -10,8 +10,9 @@ centre and four with centres at (+-40, +-40) px.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 from scipy import ndimage
@@ -43,7 +44,7 @@ class Roi:
     width: int
 
     @classmethod
-    def centred(cls, row: int, col: int, size_px: int) -> "Roi":
+    def centred(cls, row: int, col: int, size_px: int) -> Roi:
         half = size_px // 2
         return cls(row - half, col - half, size_px, size_px)
 

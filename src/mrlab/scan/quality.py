@@ -10,8 +10,8 @@ intercept is not 0. Both are computed here, each labelled; the M checks use the 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom
 from mrlab.scan.protocol import Protocol

@@ -9,17 +9,17 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
 
 import numpy as np
 
 from mrlab.errors import BadUpload
 from mrlab.kinds import SCAN_CONFIGURATIONS
+from mrlab.scan.acr.analysis import AcrAnalysis
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, shape_for_orientation
 from mrlab.scan.protocol import Protocol, protocol_differences
-from mrlab.scan.acr.analysis import AcrAnalysis
 from mrlab.scan.quality import ImageQuality, PairQuality, image_quality, pair_quality
 from mrlab.scan.snr import SnrResult, place_rois
 
@@ -173,7 +173,7 @@ class ScanAnalysis:
     repeat_geometry: PhantomGeometry | None = None  # the pair's second image: repeatability
     images: tuple[ImageQuality, ...] = ()  # every analysed image (the pair's both), stored + rescaled
     pairs: tuple[PairQuality, ...] = ()  # the subtraction pair, stored + rescaled
-    acr: "AcrAnalysis | None" = None  # hazen's ACR tasks, for an axial ACR series
+    acr: AcrAnalysis | None = None  # hazen's ACR tasks, for an axial ACR series
 
     def repeatability_pct(self) -> dict[str, float]:
         """|extent difference| between the two repeats, % per axis (empty without a pair)."""
@@ -294,7 +294,6 @@ def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str
     why = acr_refusal(first.images)
     if why and len(first.images) == 1 and first.protocol.orientation == "sagittal":
         from mrlab.scan.acr.analysis import analyse_localiser
-
         from mrlab.scan.hazen_centre import cv2_errors
 
         try:

@@ -13,8 +13,9 @@ images, ROI layout of `mrlab.scan.phantom.hazen_rois`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 from scipy import ndimage
@@ -67,7 +68,7 @@ class SnrResult:
         n = np.array([r.height * r.width for r in self.rois], dtype=np.float64)
         return float(np.sqrt(np.sum((per / np.sqrt(2 * (n - 1))) ** 2)) / per.size)
 
-    def normalised(self, factor: float) -> "SnrResult":
+    def normalised(self, factor: float) -> SnrResult:
         if not (factor > 0 and math.isfinite(factor)):
             raise ValueError(f"factor must be finite and > 0, got {factor}")
         return replace(self, normalisation_factor=float(factor))

@@ -10,8 +10,8 @@ says why in `notes`; a series that is not an axial ACR series is refused (ValueE
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from mrlab.scan.acr.geometry import DistortionMetrics, SliceLengths, distortion_metrics, slice_lengths
 from mrlab.scan.acr.ghosting import Ghosting, signal_ghosting

@@ -12,8 +12,8 @@ max |L - 190 mm|, and 100 std(L) / mean(L).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -4,6 +4,7 @@ the known truth the ACR measurements are tested and documented against."""
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from mrlab.scan.protocol import Protocol
