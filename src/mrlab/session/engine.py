@@ -13,8 +13,8 @@ import math
 import queue
 import threading
 import time
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
-from typing import AsyncIterator, Callable
 
 from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault
@@ -225,7 +225,7 @@ class Session:
             self.stop_reason = self.stop_reason or f"device fault: {err.detail}"
             self._emit("fault", "error", self.stop_reason)
             self.adapter.on_error(err.detail)
-        except Exception as err:  # noqa: BLE001 - the file must still be finished
+        except Exception as err:
             status = "failed"
             self.stop_reason = self.stop_reason or f"session error: {err!r}"
             self._emit("fault", "error", self.stop_reason)
@@ -378,7 +378,7 @@ class Session:
         if self.pose_input is not None:
             try:
                 self.pose_input.close()
-            except Exception as err:  # noqa: BLE001
+            except Exception as err:
                 self._emit("fault", "warning", f"pose input close: {err}")
         st = self.ticker.stats()
         self.final_metadata = {
@@ -404,7 +404,7 @@ class Session:
         if self.on_finished is not None:
             try:
                 self.on_finished(self.id, path, {**self.metadata, **self.final_metadata})
-            except Exception:  # noqa: BLE001 - the run file is safe; the catalog can retry
+            except Exception:
                 log.exception("session %s: on_finished failed", self.id)
 
     # ---------------------------------------------------------------- views

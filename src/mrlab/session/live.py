@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import queue
 import threading
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -17,7 +17,7 @@ FLUSH_TIMEOUT_S = 2.0
 
 
 def rerun_sink(url: str | None, session_id: str, signals: tuple[str, ...], *, kind: str = "free",
-               t0_ns: int = 0, save_path: str | None = None) -> "ProcessSink":
+               t0_ns: int = 0, save_path: str | None = None) -> ProcessSink:
     """A recorder sink streaming to the viewer at `url` (e.g. rerun+http://127.0.0.1:9876/proxy)
     (or saving to `save_path`) with the dashboard of the session's experiment `kind`
     (`mrlab.replay`): the same entities and blueprint as the replay of the finished run.
@@ -151,14 +151,14 @@ class ThreadedSink:
             sink = self._factory()
             while (item := self._q.get()) is not None:
                 sink(*item)
-        except Exception as exc:  # noqa: BLE001 - reported through __call__
+        except Exception as exc:
             self.error = f"live stream failed: {exc}"
         finally:
             close = getattr(sink, "close", None)
             if close is not None:
                 try:
                     close()
-                except Exception as exc:  # noqa: BLE001
+                except Exception as exc:
                     self.error = self.error or f"live stream close failed: {exc}"
 
     def close(self, timeout_s: float = 3.0) -> None:

@@ -9,8 +9,8 @@ import secrets
 import sys
 import threading
 import time
+from collections.abc import AsyncIterator
 from pathlib import Path
-from typing import AsyncIterator
 
 from mrlab.devices.port import DeviceAdapter, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault, InvalidRequest, MrlabError, NotFound
@@ -121,7 +121,7 @@ class SessionManager:
                         pose.start(0.0)
                     except MrlabError:
                         raise
-                    except Exception as exc:  # noqa: BLE001 - a vendor error at the edge: the input did not answer
+                    except Exception as exc:
                         raise DeviceFault(f"igtl {request.igtl}: {exc}", adapter="igtl") from exc
                 meta = self._metadata(request, simulated, adapter)
                 session = Session(sid, request, adapter, simulated=simulated, fallback_reason=reason,
@@ -142,7 +142,7 @@ class SessionManager:
                 try:
                     session.recorder.sinks.append(rerun_sink(request.rerun_url, sid, session.signals, kind=meta["kind"],
                                                                t0_ns=session.started_at_ns))
-                except Exception as exc:  # noqa: BLE001 - the viewer is optional
+                except Exception as exc:
                     session._emit("stream", "warning", f"Rerun viewer at {request.rerun_url} unavailable: {exc}")
             session.recorder.sinks.extend(sinks)
             if reason:

@@ -49,7 +49,7 @@ class ModeSpec(BaseModel):
     collaborative: Collaborative = Field(default_factory=Collaborative)
 
     @model_validator(mode="after")
-    def _sources(self) -> "ModeSpec":
+    def _sources(self) -> ModeSpec:
         if self.mode == "hybrid":
             if not self.sources:
                 raise ValueError("hybrid mode needs sources: one of human/motor per axis q1, q2, z")

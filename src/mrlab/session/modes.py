@@ -6,8 +6,8 @@ to the device. Pure: the engine passes time, the sample and the reference in."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from mrlab.devices.port import DeviceCommand, Sample
 from mrlab.session import safety

@@ -14,9 +14,9 @@ import json
 import os
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -164,7 +164,7 @@ class Recorder:
             for sink in list(self.sinks):
                 try:
                     sink(t_ns, vals)
-                except Exception as exc:  # noqa: BLE001 - a viewer must never stop the recording
+                except Exception as exc:
                     self.sinks.remove(sink)
                     self.sink_errors.append(str(exc))
                     self.events.append(EventRecord(int(t_ns[-1]), "stream", "warning", f"live stream dropped: {exc}"))
@@ -199,7 +199,7 @@ class Recorder:
             if close is not None:
                 try:
                     close()
-                except Exception as exc:  # noqa: BLE001 - the viewer is optional
+                except Exception as exc:
                     self.sink_errors.append(str(exc))
         self.sinks = []
 

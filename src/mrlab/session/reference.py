@@ -9,9 +9,8 @@ import numpy as np
 from mrlab.errors import CommandRefused, InvalidRequest
 from mrlab.session import safety
 from mrlab.session.models import Collaborative, ModeSpec, SessionRequest
-from mrlab.units import PSI_PA
 from mrlab.session.modes import Reference
-
+from mrlab.units import PSI_PA
 
 # The reference is sampled into lists before the loop starts (a cycle only indexes them):
 # bound its size so a long protocol at a high rate cannot take the service's memory.
