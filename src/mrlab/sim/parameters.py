@@ -9,10 +9,11 @@ import dataclasses
 import json
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 PARAMETERS_FILE = Path(__file__).with_name("parameters.toml")
 SECTIONS = ("integration", "fluid", "tubing", "angulation", "insertion", "tissue", "sensors")
@@ -132,7 +133,7 @@ class SimParameters:
         if self.integration_line_segments != int(self.integration_line_segments) or not 2 <= self.integration_line_segments <= 256:
             raise ValueError(f"parameters: integration_line_segments must be an integer in [2, 256], got {self.integration_line_segments}")
 
-    def replace(self, **changes: float) -> "SimParameters":
+    def replace(self, **changes: float) -> SimParameters:
         """A copy with some parameters changed; unknown names raise ValueError."""
         unknown = set(changes) - set(names())
         if unknown:
@@ -153,7 +154,7 @@ class SimParameters:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_json(cls, text: str) -> "SimParameters":
+    def from_json(cls, text: str) -> SimParameters:
         """Parameters as written by `to_json` (e.g. a simulated run's `params` metadata);
         names missing from it take their nominal value."""
         d = json.loads(text)
@@ -212,7 +213,7 @@ def load_parameters(path: Path = PARAMETERS_FILE, **changes: float) -> SimParame
     return SimParameters(**{k: p.value for k, p in info.items()}).replace(**changes)
 
 
-def coerce(params: "SimParameters | Mapping[str, Any] | None") -> SimParameters:
+def coerce(params: SimParameters | Mapping[str, Any] | None) -> SimParameters:
     """None -> nominal; a mapping of flat names -> nominal with those changes."""
     if params is None:
         return load_parameters()

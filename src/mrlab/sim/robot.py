@@ -8,12 +8,13 @@ The device layer's simulator adapter wraps this class behind its `read(now, dt)`
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Mapping
 
 import numpy as np
 
 from mrlab.sim import kernel as K
+from mrlab.sim.parameters import SimParameters, coerce
 from mrlab.sim.params import (
     LOAD_CONTACT,
     LOAD_MEMBRANE,
@@ -24,7 +25,6 @@ from mrlab.sim.params import (
     P_LOADX0,
     line_vectors,
 )
-from mrlab.sim.parameters import SimParameters, coerce
 from mrlab.sim.sensors import SensorModel
 
 AXES = ("q1", "q2", "z")
@@ -134,7 +134,7 @@ class Setup:
     x0_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @classmethod
-    def from_mapping(cls, m: Mapping | None) -> "Setup":
+    def from_mapping(cls, m: Mapping | None) -> Setup:
         if not m:
             return cls()
         unknown = set(m) - {"load", "stiffness_n_m", "x0_m"}

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mrlab.kinematics import absolute_stroke
 from mrlab.kinds import check_kind
+from mrlab.kinematics import absolute_stroke
 from mrlab.protocols import Protocol, Reference, get_protocol
 from mrlab.signals import RunSignals, TopicFrame
 from mrlab.sim import kernel as K

@@ -96,7 +96,7 @@ class SensorModel:
         self._map: AngleMap | None = None
         self._imu_next_s = 0.0
 
-    def imu_angles(self, angle_map: "AngleMap", q1_m: float, q2_m: float) -> tuple[float, float]:
+    def imu_angles(self, angle_map: AngleMap, q1_m: float, q2_m: float) -> tuple[float, float]:
         """One IMU (theta, phi) reading for a closed loop: FK map + bias + noise."""
         th, ph = angle_map(q1_m, q2_m)
         g = self.rng.standard_normal(2)
