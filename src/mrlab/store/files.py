@@ -19,9 +19,10 @@ import hashlib
 import os
 import shutil
 import uuid
-from datetime import datetime, timezone
+from collections.abc import Iterator
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import BinaryIO, Iterator
+from typing import BinaryIO
 
 try:
     import fcntl
@@ -202,7 +203,7 @@ class LocalStore:
 
 def quarantine_stamp() -> str:
     """A folder name for one start-up's quarantine: UTC time, sortable."""
-    return datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
+    return datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
 
 
 def open_store(data_dir: Path, store_url: str | None) -> LocalStore:

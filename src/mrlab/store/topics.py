@@ -6,9 +6,9 @@ read to the chunks that overlap it. Decimation (min/max or LTTB) keeps plots hon
 from __future__ import annotations
 
 import io
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 

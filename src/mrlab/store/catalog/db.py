@@ -8,8 +8,8 @@ power loss). PostgreSQL's default `synchronous_commit=on` gives the same guarant
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from sqlalchemy import create_engine, event
 from sqlalchemy.engine import Engine

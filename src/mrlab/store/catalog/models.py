@@ -3,7 +3,7 @@ validations and verdicts. Times are Unix nanoseconds (BigInteger) unless named `
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from sqlalchemy import (
     BigInteger,
@@ -21,7 +21,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 
 def utcnow() -> datetime:
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 class Base(DeclarativeBase):
@@ -55,8 +55,8 @@ class Run(Base):
     metadata_json: Mapped[str] = mapped_column(Text, default="{}")
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
 
-    channels: Mapped[list["Channel"]] = relationship(back_populates="run", cascade="all, delete-orphan", order_by="Channel.topic")
-    tags: Mapped[list["RunTag"]] = relationship(back_populates="run", cascade="all, delete-orphan")
+    channels: Mapped[list[Channel]] = relationship(back_populates="run", cascade="all, delete-orphan", order_by="Channel.topic")
+    tags: Mapped[list[RunTag]] = relationship(back_populates="run", cascade="all, delete-orphan")
 
 
 class RunTag(Base):
@@ -184,7 +184,7 @@ class Validation(Base):
     n_not_applicable: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
     status_reason: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    verdicts: Mapped[list["VerdictRow"]] = relationship(cascade="all, delete-orphan", order_by="VerdictRow.id")
+    verdicts: Mapped[list[VerdictRow]] = relationship(cascade="all, delete-orphan", order_by="VerdictRow.id")
 
 
 class VerdictRow(Base):

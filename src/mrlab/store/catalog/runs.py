@@ -5,10 +5,11 @@ SQLAlchemy session; no HTTP here. Metadata columns and tags follow `mrlab.runmet
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, selectinload
@@ -17,7 +18,6 @@ from mrlab.errors import NotFound
 from mrlab.runmeta import BY_KEY, STORED, from_text
 from mrlab.store.catalog.models import Channel, Run, RunAudit, RunTag, utcnow
 from mrlab.store.mcap.reader import read_summary
-
 
 COLUMNS = tuple(f for f in STORED if f.column)  # metadata fields mirrored in a `runs` column
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import secrets
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from sqlalchemy import select
 
@@ -55,7 +55,7 @@ def create_token(catalog: Catalog, name: str, scopes: str | list[str]) -> tuple[
 def revoke_token(catalog: Catalog, token_id_or_name: str) -> list[str]:
     """Revoke by id, or every live token of that name; returns the revoked ids. Conflict
     if it would leave no live admin token (nobody could create or revoke tokens again)."""
-    now = datetime.now(timezone.utc)
+    now = datetime.now(UTC)
     with catalog.session() as s:
         rows = s.scalars(
             select(Token).where(
@@ -95,7 +95,7 @@ def authenticate(catalog: Catalog, authorization: str | None) -> Token:
         row = s.get(Token, token_id)
         if row is None or row.revoked_at is not None or not hmac.compare_digest(row.secret_sha256, _hash(secret)):
             raise Unauthorized("unknown or revoked token")
-        row.last_used_at = datetime.now(timezone.utc)
+        row.last_used_at = datetime.now(UTC)
         return row
 
 

@@ -10,8 +10,9 @@ import struct
 import threading
 import zlib
 from collections import OrderedDict
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import BinaryIO, Iterable, Iterator
+from typing import BinaryIO
 
 import numpy as np
 from mcap.opcode import Opcode
@@ -89,7 +90,7 @@ class McapFile:
     def close(self) -> None:
         self.f.close()
 
-    def __enter__(self) -> "McapFile":
+    def __enter__(self) -> McapFile:
         return self
 
     def __exit__(self, *exc: object) -> None:

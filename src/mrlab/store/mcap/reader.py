@@ -10,7 +10,7 @@ a summary (unfinished) can still be read (`read_topic`...) but `read_summary` re
 from __future__ import annotations
 
 import os
-from typing import Iterable, Iterator
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 

@@ -9,7 +9,7 @@ the `mcap` package's reader.
 from __future__ import annotations
 
 import struct
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 from mcap.opcode import Opcode

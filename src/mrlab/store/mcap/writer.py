@@ -15,9 +15,10 @@ import os
 import threading
 import zlib
 from collections import deque
+from collections.abc import Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import BinaryIO, Iterable, Mapping
+from typing import BinaryIO
 
 import numpy as np
 from mcap.opcode import Opcode
@@ -540,7 +541,7 @@ class RunMcapWriter:
         self._finished = True
         return stats
 
-    def __enter__(self) -> "RunMcapWriter":
+    def __enter__(self) -> RunMcapWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

@@ -4,9 +4,8 @@ Revision ID: 0004_durability
 Revises: 0003
 Create Date: 2026-12-17 08:50:00
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0004_durability'
 down_revision = '0003'

@@ -4,9 +4,8 @@ Revision ID: 0005_run_audit
 Revises: 0004_durability
 Create Date: 2026-12-17 08:35:00
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0005_run_audit'
 down_revision = '0004_durability'
