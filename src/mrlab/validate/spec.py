@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+
 from mrlab.errors import SpecError
 from mrlab.kinds import KINDS
 from mrlab.validate.spec_ids import KNOWN_SPEC_IDS
@@ -76,7 +77,7 @@ class Rule:
     by_length: LengthRule | None = None
     length_m: float | None = None  # set when resolved for a run's line length
 
-    def for_length(self, length_m: float | None) -> "Rule | None":
+    def for_length(self, length_m: float | None) -> Rule | None:
         """This rule at a line length: itself when it does not depend on length (or the
         length is unknown, see `length_note`); None when the length is outside its table."""
         if self.by_length is None or length_m is None:

@@ -144,7 +144,7 @@ class _Problem:
         return np.column_stack(cols)
 
 
-def _levenberg_marquardt(prob: "_Problem", th: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+def _levenberg_marquardt(prob: _Problem, th: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
                          max_iter: int = 40) -> np.ndarray:
     """Minimise |prob.resid(th)|^2 over the 2 parameters within [lo, hi]: damped
     Gauss-Newton with forward-difference Jacobians (3 residual evaluations a step)."""

@@ -3,7 +3,7 @@ validator works (saying 'inconclusive') where the kinematics module is not insta
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

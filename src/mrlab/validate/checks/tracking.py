@@ -13,7 +13,6 @@ from mrlab.validate.checks.base import CheckDef, Context, pick_axis
 from mrlab.validate.checks.frequency import gate
 from mrlab.validate.checks.motion import LINE_OF_AXIS
 
-
 MAX_STILL = 0.8  # a trapezoid holds about half its period; a staircase or steps hold ~all of it
 
 
