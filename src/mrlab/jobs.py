@@ -11,7 +11,7 @@ import os
 import socket
 import uuid
 from dataclasses import dataclass
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 
 from sqlalchemy import select, update
 
@@ -23,7 +23,7 @@ POST_INGEST_KINDS = ("validate",)
 
 
 def utcnow() -> datetime:
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def owner() -> str:
@@ -48,7 +48,7 @@ def owner_alive(who: str | None, lease_expires_at: datetime | None) -> bool:
     if lease_expires_at is None:
         return False
     if lease_expires_at.tzinfo is None:
-        lease_expires_at = lease_expires_at.replace(tzinfo=timezone.utc)
+        lease_expires_at = lease_expires_at.replace(tzinfo=UTC)
     return lease_expires_at > utcnow()
 
 

@@ -7,8 +7,9 @@ from __future__ import annotations
 import json
 import logging
 import shlex
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 from mrlab.errors import MrlabError
 from mrlab.runmeta import BY_KEY, EDITABLE, MetaFieldError, from_text

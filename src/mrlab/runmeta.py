@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
-from datetime import datetime, timezone
-from typing import Any, Mapping
+from datetime import UTC, datetime
+from typing import Any
 
 from mrlab.kinds import KINDS, SCAN_CONFIGURATIONS
 from mrlab.units import FT_M
@@ -222,7 +223,7 @@ def epoch_ns(raw: Any) -> int:
         except ValueError:
             dt = datetime.fromisoformat(text.replace("Z", "+00:00"))
             if dt.tzinfo is None:
-                dt = dt.replace(tzinfo=timezone.utc)
+                dt = dt.replace(tzinfo=UTC)
             return int(dt.timestamp() * 1e9)
     if isinstance(raw, float):
         if not math.isfinite(raw):

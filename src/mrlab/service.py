@@ -4,13 +4,12 @@ Settings. Shared by the REST app and the CLI so both take the same code path."""
 from __future__ import annotations
 
 import functools
-
 import json
 import logging
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from sqlalchemy import select
@@ -20,7 +19,7 @@ from mrlab.errors import BadUpload, MrlabError, NotFound, bounded, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import AcceptedUpload, IngestResult, Ingestor, upload_row
+from mrlab.ingest.pipeline import AcceptedUpload, Ingestor, IngestResult, upload_row
 from mrlab.ingest.pool import IngestPool
 from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
@@ -170,7 +169,7 @@ class Services:
         self.catalog.dispose()
 
     def _record_recovery(self, entry: dict) -> None:
-        entry = {"at": datetime.now(timezone.utc).isoformat(), **entry}
+        entry = {"at": datetime.now(UTC).isoformat(), **entry}
         fd = os.open(self.settings.data_dir / "recovery.log", os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
         with os.fdopen(fd, "a") as fh:
             fh.write(json.dumps(entry) + "\n")

@@ -11,7 +11,8 @@ from typing import Any
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
 
-from mrlab.ingest.limits import DEFAULT as LIMITS, Limits
+from mrlab.ingest.limits import DEFAULT as LIMITS
+from mrlab.ingest.limits import Limits
 
 
 class Settings(BaseSettings):

@@ -5,8 +5,8 @@ simulator and replay. SI units throughout; signal names follow `schemas/topics.t
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Iterator, Mapping
 
 import numpy as np
 
@@ -78,7 +78,7 @@ class RunSignals:
         *,
         t0_ns: int = 0,
         metadata: Mapping[str, str] | None = None,
-    ) -> "RunSignals":
+    ) -> RunSignals:
         """Build from one time base and flat signal columns (SI), as a CSV or the
         simulator gives them."""
         from mrlab.schemas import registry
