@@ -3,7 +3,6 @@ and leave nothing behind; runs already stored are untouched."""
 
 from __future__ import annotations
 
-
 import pytest
 
 from tests.helpers import bench_csv

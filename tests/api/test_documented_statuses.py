@@ -5,6 +5,7 @@ over every operation, bad and good requests, as an admin and without a token), a
 from __future__ import annotations
 
 import re
+
 from hypothesis import HealthCheck, settings
 
 from tests.fuzz_target import fuzz_target

@@ -3,7 +3,6 @@ comparison of two runs, and the viewer page opened from a browser with ?token=."
 
 from __future__ import annotations
 
-
 from mrlab.replay import entities as E
 from tests.replay.replay_helpers import rrd_rows
 

@@ -26,7 +26,7 @@ async def _websocket(url: str) -> None:
     try:
         async with websockets.connect(url, open_timeout=10) as ws:
             await asyncio.wait_for(ws.recv(), 10)
-    except Exception:  # noqa: BLE001 - refused (no such session): the log line is what is tested
+    except Exception:
         pass
 
 

@@ -7,7 +7,8 @@ import json
 import time
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from starlette.websockets import WebSocketDisconnect
 
 BASE = {"adapter": "sim", "mode": {"mode": "digital"}, "duration_s": 5, "rate_hz": 500}

@@ -4,10 +4,10 @@ stamped with one catalog's id never starts on another."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import os
 import socket
+import subprocess
+import sys
 
 import pytest
 

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from mrlab.errors import BadUpload
 from mrlab.ingest.columns import map_columns

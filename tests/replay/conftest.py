@@ -8,7 +8,7 @@ import pytest
 
 os.environ["RERUN_ANALYTICS"] = "0"
 
-from tests.replay.replay_helpers import staircase_signals, with_events  # noqa: E402
+from tests.replay.replay_helpers import staircase_signals, with_events
 
 
 @pytest.fixture

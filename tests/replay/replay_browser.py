@@ -38,7 +38,7 @@ class StaticServer:
         self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_Quiet, directory=str(root)))
         self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}"
 
-    def __enter__(self) -> "StaticServer":
+    def __enter__(self) -> StaticServer:
         threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
         return self
 

@@ -12,7 +12,7 @@ import numpy as np
 
 os.environ["RERUN_ANALYTICS"] = "0"  # no banner, no analytics from the rerun binary
 
-from mrlab.signals import RunSignals  # noqa: E402
+from mrlab.signals import RunSignals
 
 RATE_HZ = 1000.0
 T0_NS = 1_700_000_000_000_000_000

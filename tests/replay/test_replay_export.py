@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tests.replay.replay_helpers import rerun_cli, rrd_column, rrd_rows, rrd_static, staircase_signals, with_events
 
 from mrlab.replay import BLUEPRINT_VERSION, ExportOptions, export_comparison, export_rrd
 from mrlab.signals import RunSignals
+from tests.replay.replay_helpers import rerun_cli, rrd_column, rrd_rows, rrd_static, staircase_signals, with_events
 
 N = 12_000  # staircase_signals(): 12 s at 1 kHz
 

@@ -3,7 +3,7 @@ zone, written as run MCAPs and catalogued through the Ingestor."""
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +15,7 @@ from mrlab.store.mcap.writer import RunMcapWriter
 from mrlab.units import PSI_PA
 
 DAY_NS = 86_400 * 10**9
-T0 = datetime(2026, 12, 1, 9, 0, tzinfo=timezone.utc)
+T0 = datetime(2026, 12, 1, 9, 0, tzinfo=UTC)
 T0_NS = int(T0.timestamp() * 1e9)
 
 

@@ -14,11 +14,20 @@ distributed = pytest.importorskip("distributed")
 
 from mrlab.cli import nightly as nightly_cli  # noqa: E402
 from mrlab.errors import InvalidRequest, MrlabError  # noqa: E402
-from mrlab.report import NightlyOptions, run_nightly  # noqa: E402
-from mrlab.report import dask_executor  # noqa: E402
+from mrlab.report import (  # noqa: E402
+    NightlyOptions,
+    dask_executor,
+    run_nightly,
+)
 from mrlab.report.dask_executor import DaskValidationExecutor  # noqa: E402
-from mrlab.report.executor import (ExecutorUnavailable, InProcessExecutor, WorkerConfig, _validate_chunk,  # noqa: E402
-                                   make_executor, parse_executor)
+from mrlab.report.executor import (  # noqa: E402
+    ExecutorUnavailable,
+    InProcessExecutor,
+    WorkerConfig,
+    _validate_chunk,
+    make_executor,
+    parse_executor,
+)
 from mrlab.service import Services  # noqa: E402
 from mrlab.settings import Settings  # noqa: E402
 from mrlab.store.catalog.models import Run  # noqa: E402

@@ -7,15 +7,15 @@ from __future__ import annotations
 import json
 import shutil
 import xml.etree.ElementTree as ET
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 
 import pytest
 from sqlalchemy import func, select
 
-from tests.report.seed import DAY_NS, T0_NS, add_run
 from mrlab.report import NightlyOptions, run_nightly
 from mrlab.report.nightly import get_report, list_reports
 from mrlab.store.catalog.models import Run, Validation
+from tests.report.seed import DAY_NS, T0_NS, add_run
 
 DZ = "motion_transmission.dead_zone"
 
@@ -131,7 +131,7 @@ def test_spec_change_revalidates_older_runs(services, tmp_path, monkeypatch):
 
 def test_since_takes_runs_started_after_it(services, seeded, tmp_path):
     run_nightly(services, NightlyOptions(date="2026-12-07", workers=1))
-    cut = datetime.now(timezone.utc) + timedelta(seconds=1)
+    cut = datetime.now(UTC) + timedelta(seconds=1)
     empty = run_nightly(services, NightlyOptions(date="2026-12-08", since=cut, workers=1)).report
     assert empty.runs == []
     future = int((cut + timedelta(days=2)).timestamp() * 1e9)

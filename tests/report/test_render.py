@@ -9,7 +9,8 @@ import re
 import xml.etree.ElementTree as ET
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrlab.report.model import Band, Report, RunEntry, Trend, TrendPoint
 from mrlab.report.regress import Regression

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
@@ -27,7 +27,7 @@ def record(scanner="SIEMENS Aera 1.5 T", coil="HeadNeck_20", snr=200.0, s1=(190.
 
 
 def row(run_id, day, rec, field_t=1.5):
-    t = int(datetime(2026, 12, day, 9, tzinfo=timezone.utc).timestamp() * 1e9)
+    t = int(datetime(2026, 12, day, 9, tzinfo=UTC).timestamp() * 1e9)
     return run_id, t, json.dumps({"scan_summary": json.dumps(rec), "scan_protocol": json.dumps({"field_strength_t": field_t})})
 
 
@@ -93,7 +93,7 @@ def test_nightly_has_the_scan_section_and_no_regression_for_a_first_baseline(ser
 
     with services.catalog.session() as s:
         start_ns = get_run(s, ge_scan).start_ns
-    day = datetime.fromtimestamp(start_ns / 1e9, tz=timezone.utc).date().isoformat()
+    day = datetime.fromtimestamp(start_ns / 1e9, tz=UTC).date().isoformat()
     r = run_nightly(services, NightlyOptions(date=day, workers=1, formats=("html",))).report
     assert [e.run_id for e in r.runs] == [ge_scan]
     assert r.regressions == [] and r.failing_without_history == []  # TR/TE not the paper's: not applicable

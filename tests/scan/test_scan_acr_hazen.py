@@ -160,8 +160,9 @@ def test_sagittal_localisers_refused_by_the_axial_tasks_and_measured_by_the_sagi
 
 
 def test_a_sagittal_image_that_is_no_acr_localiser_is_refused_when_asked():
-    from tests.scan.scan_synth import ellipse_coverage, magnitude_image, series
     import numpy as np
+
+    from tests.scan.scan_synth import ellipse_coverage, magnitude_image, series
 
     img = magnitude_image(ellipse_coverage(256, (128, 128), (60, 60)), 1000, 10, np.random.default_rng(0))
     with pytest.raises(BadUpload, match="localiser not measured"):

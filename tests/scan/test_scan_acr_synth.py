@@ -140,7 +140,8 @@ def test_arbitrary_pixels_give_figures_or_reasons_never_a_crash():
     measures or says why (ValueError), and analyse_scan turns it into BadUpload or notes."""
     from dataclasses import replace
 
-    from hypothesis import given, settings, strategies as st
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
 
     base = acr_series(seed=8)
 

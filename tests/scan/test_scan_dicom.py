@@ -193,7 +193,8 @@ def test_series_with_mixed_protocols_refused():
     assert ei.value.context["file"] == "other.dcm"
 
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")  # pydicom warns about the corrupted values: expected

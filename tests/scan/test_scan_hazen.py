@@ -57,8 +57,8 @@ def test_subtraction_snr_within_2pct_of_hazen(vendor):
 
 
 def test_smoothed_snr_of_each_image_within_2pct_of_hazen(vendor):
-    from mrlab.scan.snr import auto_rois, snr_smoothed
     from mrlab.scan.phantom import shape_for_orientation
+    from mrlab.scan.snr import auto_rois, snr_smoothed
     _, ref, series, _ = vendor
     for s, desc in zip(series, ref["image_descriptions"]):
         img = s.images[0].pixels
@@ -81,6 +81,7 @@ def test_within_hazen_upstream_windows(vendor):
 def test_hazen_data_is_not_the_m1_protocol(vendor):
     """The hazen scans use TR 1000 / TE 30 ms: M1 says so field by field (not applicable), without crashing."""
     import math
+
     from mrlab.scan.checks import protocol_checks
     from mrlab.scan.protocol import ProtocolSpec
     _, _, _, a = vendor

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from mrlab.scan.phantom import (Roi, find_phantom, hazen_rois, li_threshold, min_area_rectangle,
-                                min_enclosing_circle, shape_for_orientation)
+from mrlab.scan.phantom import (
+    Roi,
+    find_phantom,
+    hazen_rois,
+    li_threshold,
+    min_area_rectangle,
+    min_enclosing_circle,
+    shape_for_orientation,
+)
 from tests.scan.scan_synth import ellipse_coverage, magnitude_image
 
 

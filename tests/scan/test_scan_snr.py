@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from mrlab.scan.phantom import Roi, hazen_rois
-from mrlab.scan.snr import (auto_rois, normalisation_factor, smoothed_noise, snr_single_image, snr_smoothed,
-                            snr_subtraction)
+from mrlab.scan.snr import (
+    auto_rois,
+    normalisation_factor,
+    smoothed_noise,
+    snr_single_image,
+    snr_smoothed,
+    snr_subtraction,
+)
 from tests.scan.scan_synth import ellipse_coverage, magnitude_image
 
 S, SIGMA = 1000.0, 10.0  # true SNR = 100

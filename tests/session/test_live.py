@@ -28,7 +28,6 @@ def rrd_rows(path: Path) -> dict[str, int]:
 @pytest.mark.skipif(not RERUN.exists() and shutil.which("rerun") is None, reason="rerun CLI not installed")
 def test_session_streams_every_row_to_rerun(manager, tmp_path):
     from mrlab.session.live import rerun_sink
-
     from mrlab.session.recorder import COLUMNS
 
     path = tmp_path / "live.rrd"

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mrlab.protocols import get_protocol
-from mrlab.store.mcap.reader import read_run
 from mrlab.session.models import Collaborative, Command, ModeSpec, SessionRequest
+from mrlab.store.mcap.reader import read_run
 from mrlab.units import PSI_PA
 
 from .conftest import run_to_end, sig, steady

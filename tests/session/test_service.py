@@ -120,9 +120,9 @@ def test_mode_change_mid_session_is_recorded(manager):
 
 def test_cli_session_run(tmp_path, capsys):
     """In process (its own process: test_session_cli.py): the finished session is a run."""
-    from mrlab.cli import session as cli
-
     import argparse
+
+    from mrlab.cli import session as cli
 
     parser = argparse.ArgumentParser()
     cli.register(parser.add_subparsers(dest="command"))

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mrlab.kinematics import absolute_stroke, forward
 from mrlab.sim import AngleController, PressureFaultMonitor, angle_jacobian, angle_to_actuator
-from mrlab.kinematics import absolute_stroke
-from mrlab.kinematics import forward
 
 
 def test_fault_monitor_latches_first_crossing():

@@ -8,8 +8,8 @@ import dataclasses
 import pytest
 
 from mrlab.sim import Robot, SimParameters, load_parameters, parameter_info, simulate
-from mrlab.sim.params import P_NDELAY
 from mrlab.sim.parameters import SECTIONS, names
+from mrlab.sim.params import P_NDELAY
 
 
 def test_every_field_has_one_documented_entry():

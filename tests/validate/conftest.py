@@ -3,9 +3,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import pytest  # noqa: E402
+import pytest
 
-from mrlab.validate import load_spec  # noqa: E402
+from mrlab.validate import load_spec
 
 
 @pytest.fixture(scope="session")

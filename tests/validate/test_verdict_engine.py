@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
+import vruns as runs
 from hypothesis import given
 from hypothesis import strategies as st
 
-import vruns as runs
 from mrlab.schemas import registry
 from mrlab.signals import RunSignals
 from mrlab.validate import ValidationResult, Verdict, detect_kind, validate_run

@@ -4,8 +4,8 @@ check passed and its kind's own checks applied."""
 
 import numpy as np
 import pytest
-
 import vruns as runs
+
 from mrlab.signals import RunSignals
 from mrlab.validate import ValidationResult, Verdict, validate_run
 from mrlab.validate.verdict import overall_status

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import vsynth as synth
 from scipy import signal as sps
 
-import vsynth as synth
 from mrlab.signals import RunSignals
 from mrlab.units import PSI_PA
 

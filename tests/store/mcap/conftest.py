@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import pytest
 
 from mrlab.signals import TopicFrame
 from mrlab.store.mcap.writer import RunMcapWriter
+
 
 @pytest.fixture
 def write_run(tmp_path: Path) -> Callable[..., Path]:

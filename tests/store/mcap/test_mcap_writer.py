@@ -16,7 +16,6 @@ from mrlab.schemas import registry
 from mrlab.signals import TopicFrame
 from mrlab.store.mcap.reader import read_topic
 from mrlab.store.mcap.writer import RunMcapWriter
-
 from tests.store.mcap.mcap_samples import T0_NS, ramp_frames
 
 

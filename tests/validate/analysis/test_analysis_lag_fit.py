@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+import vsynth as synth
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import vsynth as synth
 from mrlab.validate.analysis import align, clock_stats, error_stats, line_fit, xcorr_lag
 
 FS = 1000.0

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+import vsynth as synth
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import vsynth as synth
 from mrlab.validate.analysis import bandwidth_3db, fit_fopdt, fopdt_response, transfer_function
 
 FS = 200.0

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+import vsynth as synth
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import vsynth as synth
 from mrlab.validate.analysis import detect_plateaus, nonfinite_fraction, saturation, segment_staircase
 
 FS = 1000.0

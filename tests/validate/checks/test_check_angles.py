@@ -6,9 +6,9 @@ import types
 
 import numpy as np
 import pytest
-
 import vruns as runs
 from vruns import verdicts_of
+
 from mrlab.validate import validate_run
 
 DEG = np.pi / 180

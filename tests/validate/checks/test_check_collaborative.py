@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-
 import vruns as runs
 from vruns import verdicts_of
+
 from mrlab.units import PSI_PA
 from mrlab.validate import validate_run
 

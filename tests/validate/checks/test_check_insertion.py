@@ -1,9 +1,9 @@
 """Insertion axis (N1-N5) on synthetic master/slave z and forces with known ratios."""
 
 import pytest
-
 import vruns as runs
 from vruns import verdicts_of
+
 from mrlab.validate import validate_run
 
 

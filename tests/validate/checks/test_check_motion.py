@@ -1,9 +1,9 @@
 """Motion transmission (A1-A4) on synthetic staircases with a known dead zone and pressure."""
 
 import pytest
-
 import vruns as runs
 from vruns import verdicts_of
+
 from mrlab.units import PSI_PA
 from mrlab.validate import validate_run
 
