@@ -1,17 +1,20 @@
 """Live-session safety figures: how long a revoked token keeps an open WebSocket (5 trials),
 and an e-stop at a 1 Hz loop (3 trials): the reply and the finished file, in seconds.
 Run: .venv/bin/python benchmarks/bench_live_safety.py"""
-import time, tempfile
+import tempfile
+import time
 from pathlib import Path
+
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
+
 from mrlab.api.app import create_app
 from mrlab.service import Services
-from mrlab.settings import Settings
-from mrlab.store.catalog.tokens import create_token
 from mrlab.session import manager as M
 from mrlab.session.manager import SessionManager
 from mrlab.session.models import SessionRequest
+from mrlab.settings import Settings
+from mrlab.store.catalog.tokens import create_token
 
 d = Path(tempfile.mkdtemp())
 svc = Services(Settings(data_dir=d / "data", auto_validate=False))

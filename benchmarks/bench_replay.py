@@ -20,13 +20,13 @@ from pathlib import Path
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
-import numpy as np  # noqa: E402
-import rerun as rr  # noqa: E402
+import numpy as np
+import rerun as rr
+from rss import peak_rss_mb
 
-from mrlab.replay import entities as E  # noqa: E402
-from rss import peak_rss_mb  # noqa: E402  (benchmarks/rss.py)
-from mrlab.replay import export_rrd  # noqa: E402
-from mrlab.signals import RunSignals  # noqa: E402
+from mrlab.replay import entities as E
+from mrlab.replay import export_rrd
+from mrlab.signals import RunSignals
 
 T0_NS = 1_700_000_000_000_000_000
 

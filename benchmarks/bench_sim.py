@@ -27,10 +27,10 @@ def main() -> None:
     ap.add_argument("--baseline-s", type=float, default=2.0, help="length of the pure-Python baseline run")
     args = ap.parse_args()
 
-    from mrlab.store.runfile import write_run as write_run_mcap
     from mrlab.protocols import get_protocol
     from mrlab.sim import Command, Robot, simulate
     from mrlab.sim import kernel as K
+    from mrlab.store.runfile import write_run as write_run_mcap
 
     length_m = args.tubing_ft * 0.3048
     proto = get_protocol(args.protocol)
