@@ -11,7 +11,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-import _targets  # noqa: E402
+import _targets
 
 if __name__ == "__main__":
     _targets.run(_targets.tabular, include=["mrlab.ingest"],
