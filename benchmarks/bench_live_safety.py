@@ -42,10 +42,13 @@ svc.shutdown()
 M.check_rate = lambda a, r: None
 m = SessionManager(d / "runs2", heartbeat_timeout_s=None)
 rep, fin = [], []
-for i in range(3):
+for _ in range(3):
     info = m.start(SessionRequest(adapter="sim", duration_s=60, rate_hz=1.0))
     time.sleep(1.3)
-    t0 = time.monotonic(); m.estop(info.id, wait_s=None); rep.append(time.monotonic() - t0)
-    m.wait(info.id, 10); fin.append(time.monotonic() - t0)
+    t0 = time.monotonic()
+    m.estop(info.id, wait_s=None)
+    rep.append(time.monotonic() - t0)
+    m.wait(info.id, 10)
+    fin.append(time.monotonic() - t0)
 print("estop at 1 Hz: reply s", [round(x, 4) for x in rep], "file finished s", [round(x, 3) for x in fin])
 m.shutdown()

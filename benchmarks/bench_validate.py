@@ -159,11 +159,11 @@ def main(argv: list[str] | None = None) -> int:
             path = Path(d) / f"{kind}.mcap"
             write_mcap(built, path)
             del built
-            tr, run = median_time(lambda: read_run(path), args.repeat)
+            tr, run = median_time(lambda path=path: read_run(path), args.repeat)
             validate_run(run, spec)  # warm-up: imports, caches
-            tv, res = median_time(lambda: validate_run(run, spec), args.repeat)
+            tv, res = median_time(lambda run=run: validate_run(run, spec), args.repeat)
             worst = max(worst, tv)
-            td, (found, _) = median_time(lambda: detect_kind(run), args.repeat)
+            td, (found, _) = median_time(lambda run=run: detect_kind(run), args.repeat)
             c = res.counts()
             print(f"{kind:>19}: (r) read_run {tr:6.3f} s  (v) validate_run {tv:6.3f} s  ratio (v)/(r) {tv / tr:5.2f}  "
                   f"(d) detect_kind {td:5.3f} s -> {found}  "

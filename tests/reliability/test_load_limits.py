@@ -83,7 +83,7 @@ def test_limiter_forgets_idle_tokens():
         lim.release(f"t{i}")
     assert len(lim._buckets) == 1000  # each spent its burst: remembered until refilled
     lim2 = TokenLimiter(1, 60, clock=(c := Clock()))
-    for i in range(100):
+    for _ in range(100):
         c.t += 60
         lim2.acquire("x")
         lim2.release("x")

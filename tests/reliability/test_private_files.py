@@ -31,7 +31,7 @@ def open_umask():
 def loose(root) -> list[str]:
     """Paths under root readable or writable by group or others."""
     out = []
-    for dirpath, dirnames, filenames in os.walk(root):
+    for dirpath, _dirnames, filenames in os.walk(root):
         for p in [dirpath] + [os.path.join(dirpath, f) for f in filenames]:
             st = os.lstat(p)
             if not stat.S_ISLNK(st.st_mode) and stat.S_IMODE(st.st_mode) & 0o077:

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pydicom
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from pydicom.data import get_testdata_file
 
 from mrlab.errors import BadUpload
@@ -192,9 +194,6 @@ def test_series_with_mixed_protocols_refused():
         group_series([im, other])
     assert ei.value.context["file"] == "other.dcm"
 
-
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")  # pydicom warns about the corrupted values: expected

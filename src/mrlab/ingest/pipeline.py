@@ -322,7 +322,7 @@ class Ingestor:
                 raise CorruptMcap(f"not recoverable: {exc2.reason}", file=up.filename) from None
             if report.messages == 0:
                 fixed.unlink(missing_ok=True)
-                raise CorruptMcap(f"not recoverable: no intact message ({report.describe()})", file=up.filename)
+                raise CorruptMcap(f"not recoverable: no intact message ({report.describe()})", file=up.filename) from None
             warnings.append(report.describe())
             extra.update(recovered="true", recovery_reason=str(report.reason)[:2000],
                          recovery_chunks_dropped=str(report.chunks_dropped),

@@ -350,7 +350,7 @@ def _check_depth(line: bytes, limit: int, filename: str, lineno: int) -> None:
 
 
 def _jsonl(path: Path, filename: str, limits: Limits) -> TabularSource:
-    for lineno, first in _json_lines(path, filename, limits):
+    for lineno, first in _json_lines(path, filename, limits):  # noqa: B007 (the first record, kept)
         break
     else:
         raise BadUpload("no records", file=filename)

@@ -147,8 +147,9 @@ def subtraction_pair(series: Sequence[ScanSeries]) -> tuple[ScanSeries, ScanSeri
         if n >= 2 and n % 2 == 0 and np.isfinite(locs).all():
             first, second = s.images[0::2], s.images[1::2]
             if np.allclose(locs[0::2], locs[1::2], atol=1e-6):
-                mk = lambda ims: ScanSeries(s.series_uid, s.study_uid, s.series_number, s.description,
-                                            s.protocol, tuple(ims))
+                def mk(ims: Sequence[ScanImage]) -> ScanSeries:
+                    return ScanSeries(s.series_uid, s.study_uid, s.series_number, s.description,
+                                      s.protocol, tuple(ims))
                 return mk(first), mk(second)
         raise BadUpload(f"the subtraction method needs a pair of repeated acquisitions; got one series "
                         f"of {n} image(s) with no repeated slice", file=s.sources[0])

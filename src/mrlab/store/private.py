@@ -22,7 +22,7 @@ def make_private(root: Path) -> int:
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     changed = 0
-    for dirpath, dirnames, filenames in os.walk(root):
+    for dirpath, _dirnames, filenames in os.walk(root):
         for name, mode in [(dirpath, DIR_MODE)] + [(os.path.join(dirpath, f), FILE_MODE) for f in filenames]:
             try:
                 st = os.lstat(name)

@@ -34,7 +34,7 @@ def _records_to_arrays(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], p
         return np.empty(0, dtype=np.int64), (np.empty((0, payload_size), np.uint8) if payload_size else None), None
     fixed_rows, ts, var = [], [], []
     fixed_ok = payload_size is not None
-    for t, buf, offs in parts:
+    for _t, buf, offs in parts:
         head = _rows(buf, offs, rec.MESSAGE_HEADER)
         lens = np.ascontiguousarray(head[:, 1:9]).view("<u8").ravel()
         ts.append(np.ascontiguousarray(head[:, 15:23]).view("<u8").ravel())

@@ -49,5 +49,5 @@ __all__ = [
     "detect_plateaus", "error_stats", "fit_fopdt", "fopdt_response", "line_fit", "merge_plateaus",
     "moving_average", "nonfinite_fraction", "pearson_r", "rising_edges", "saturation",
     "segment_staircase", "settled_mean", "speed", "steps_between", "transfer_function",
-    "true_runs", "uniform_rate_hz", "window_mask",
+    "true_runs", "uniform_rate_hz", "window_mask", "xcorr_lag",
 ]

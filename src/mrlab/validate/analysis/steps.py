@@ -135,7 +135,7 @@ def merge_plateaus(t_s: np.ndarray, x: np.ndarray, plateaus: list[Plateau], *, m
     by a noise burst), re-taking the median over the joined span."""
     if min_step <= 0:
         raise ValueError(f"min_step must be > 0, got {min_step}")
-    t, v = np.asarray(t_s), np.asarray(x)
+    v = np.asarray(x)
     out: list[Plateau] = []
     for p in plateaus:
         if out and abs(p.level - out[-1].level) < min_step:
