@@ -311,7 +311,7 @@ def _fit(prob: _Problem, names: tuple[str, ...], refused: dict[str, str], nom: d
     return est, with_values(prob.base, prob.values(u)), raw, prob.profile(raw), lm
 
 
-def _block_s(prob: "_Problem", p: int) -> float | None:
+def _block_s(prob: _Problem, p: int) -> float | None:
     """Sandwich block length: BLOCK_S, shortened so there are BLOCKS_PER_PARAMETER blocks
     per fitted quantity; None when even MIN_BLOCK_S blocks are too few."""
     duration = prob.n / FIT_RATE_HZ

@@ -7,8 +7,8 @@ time; blocks of consecutive samples make the covariance honest about both."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Callable, Iterable
 
 import numpy as np
 
@@ -73,7 +73,7 @@ def levenberg_marquardt(
     msg = "iteration limit reached"
     converged = False
     it = 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         g = jac.T @ r
         a = jac.T @ jac
         d = np.maximum(np.diag(a), 1e-12 * max(1.0, float(np.max(np.diag(a)))))
