@@ -58,9 +58,8 @@ class Validator:
         return hit
 
     def validate(self, run_id: str, *, spec_version: str | None = None, force: bool = False) -> dict:
-        """The run's validation under `spec_version` (latest if None); cached unless `force`."""
-        from mrlab.validate import validate_run
-
+        """The run's validation under `spec_version` (latest if None); cached unless `force`
+        (a cached verdict is returned without importing the checks and their scipy stack)."""
         spec, digest = self.spec(spec_version)
         with self.catalog.session() as s:
             run = get_run(s, run_id)
@@ -79,6 +78,8 @@ class Validator:
         for key in mended - set(meta):
             signals.metadata.pop(key, None)
         baseline = self._signals(baseline_id) if baseline_id is not None else None
+        from mrlab.validate import validate_run
+
         result = validate_run(signals, spec, kind=kind, baseline=baseline)
         self._write_sidecar(run_id, signals.t0_ns, result)
         with self.catalog.session() as s:

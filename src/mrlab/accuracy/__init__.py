@@ -19,8 +19,18 @@ How to add a kind (one module per kind, found by discovery in `registry`):
    grid runs with `-m slow`; `mrlab accuracy` writes them into docs/accuracy.md.
 """
 
-from mrlab.accuracy.case import Case, Expect, Sample
-from mrlab.accuracy.registry import all_cases, generate, kind_modules
-from mrlab.accuracy.runner import Outcome, aggregate, evaluate
+from typing import TYPE_CHECKING
+
+from mrlab.lazy import exports
+
+# lazy (mrlab.lazy): registering the `mrlab accuracy` command must not load validation
+_EXPORTS = {"Case": "case", "Expect": "case", "Sample": "case", "all_cases": "registry", "generate": "registry",
+            "kind_modules": "registry", "Outcome": "runner", "aggregate": "runner", "evaluate": "runner"}
+__getattr__, __dir__ = exports(__name__, _EXPORTS)
+
+if TYPE_CHECKING:
+    from mrlab.accuracy.case import Case, Expect, Sample
+    from mrlab.accuracy.registry import all_cases, generate, kind_modules
+    from mrlab.accuracy.runner import Outcome, aggregate, evaluate
 
 __all__ = ["Case", "Expect", "Outcome", "Sample", "aggregate", "all_cases", "evaluate", "generate", "kind_modules"]

@@ -8,10 +8,11 @@ power loss). PostgreSQL's default `synchronous_commit=on` gives the same guarant
 from __future__ import annotations
 
 import contextlib
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
-from sqlalchemy import create_engine, event
+from sqlalchemy import create_engine, event, inspect, text
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -39,8 +40,39 @@ def make_engine(url: str) -> Engine:
     return create_engine(url, pool_pre_ping=True)
 
 
+_REV = re.compile(r"^(down_revision|revision)\s*=\s*['\"]?([^'\"\s]+)['\"]?\s*$", re.M)
+
+
+def head_revisions() -> set[str]:
+    """The migration heads, read from the version files' `revision`/`down_revision` lines
+    (what alembic computes, without importing it: ~0.5 s of a CLI command's start)."""
+    revs, downs = set(), set()
+    for f in (MIGRATIONS / "versions").glob("*.py"):
+        found = dict(_REV.findall(f.read_text()))
+        if "revision" not in found:
+            return set()  # a layout this parser does not know: let alembic decide
+        revs.add(found["revision"])
+        if found.get("down_revision", "None") != "None":
+            downs.add(found["down_revision"])
+    return revs - downs
+
+
+def at_head(engine: Engine) -> bool:
+    """Whether the catalog's alembic_version already names exactly the heads."""
+    heads = head_revisions()
+    if not heads:
+        return False
+    with engine.connect() as conn:
+        if not inspect(conn).has_table("alembic_version"):
+            return False
+        return {r[0] for r in conn.execute(text("SELECT version_num FROM alembic_version"))} == heads
+
+
 def migrate(engine: Engine, revision: str = "head") -> None:
-    """Bring the catalog schema up to `revision` with alembic."""
+    """Bring the catalog schema up to `revision` with alembic (a no-op check without
+    alembic when the catalog is already at the head)."""
+    if revision == "head" and at_head(engine):
+        return
     from alembic import command
     from alembic.config import Config
 

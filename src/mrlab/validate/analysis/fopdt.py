@@ -25,7 +25,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal as sps
 
 from mrlab.validate.analysis.timebase import _as_1d
 
@@ -93,6 +92,7 @@ def lag(u: np.ndarray, pole_hz: float, rate_hz: float) -> np.ndarray:
     e = em + 1.0
     b0, b1 = (ah + em) / ah, (-em - ah * e) / ah
     zi = (1.0 - b0) * u[..., :1]  # steady state at u[0]: y = u[0]
+    from scipy import signal as sps  # lazy (start-up time)
     return sps.lfilter([b0, b1], [1.0, -e], u, axis=-1, zi=zi)[0]
 
 
