@@ -1,171 +1,189 @@
 #!/usr/bin/env python3
-"""Ingest benchmark (issue 2): a 1 kHz, 12-channel CSV ingested end to end into a zstd MCAP,
-one message per sample per topic, against two baselines measured in the same run:
+"""Ingest as a user meets it: `mrlab ingest run.csv` as a whole process (start to exit,
+auto-validation as configured by default) on a 1 kHz, 12-channel CSV, paired and
+alternating against two baselines run as whole processes in the same run:
 
-  (a) the CSV parse alone with pyarrow;
-  (b) the plain per-message loop of the `mcap` package's Writer with protobuf messages
-      (timed on a subsample of rows and scaled linearly; stated in the output);
-  (c) mrlab's ingest: accept (copy + SHA-256), parse, check, convert, write, catalogue.
+  parse   `pyarrow.csv.read_csv` (multithreaded) of the same file: target ingest <= 2x;
+  loop    a plain `mcap` Writer loop writing the same 4 topics and message count (one
+          protobuf message per sample per topic, all rows, CSV read with read_csv too):
+          target ingest >= 10x faster.
 
-Each stage runs in its own process so that its peak RSS is its own. Targets: (c) >= 10x
-faster than (b) and within 2x of (a); peak RSS bounded (a 1-hour run under 1 GB).
+Also the peak RSS of the ingest process (wait4), and with `--hour` (default unless
+MRLAB_BENCH_QUICK=1) a 1-hour run's ingest: peak RSS < 1 GB, time per minute vs 10 min.
+Each ingest gets a fresh data folder; every temp folder is removed.
 
-    .venv/bin/python benchmarks/bench_ingest.py [--minutes 10] [--baseline-fraction 0.1]
+    .venv/bin/python benchmarks/bench_ingest.py [--minutes 10] [--repeats 5] [--loop-minutes M] [--hour]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
+import statistics
 import sys
-import tempfile
-import time
 from pathlib import Path
 
-import numpy as np
-from rss import peak_rss_mb  # benchmarks/rss.py: this process's own peak
+import harness as h
 
 RATE_HZ = 1000
 COLUMNS = [f"{side}_{ax}_mm" for side in ("master", "slave", "motor") for ax in ("q1", "q2", "z")] + [
     f"line{i}_psi" for i in (1, 2, 3)
 ]
+TOPICS = {"/master/human/actuators": "master", "/slave/actuators": "slave", "/master/motor/actuators": "motor"}
 
 
 def make_csv(path: Path, rows: int) -> None:
+    import numpy as np
     import pyarrow as pa
     import pyarrow.csv as pc
 
     rng = np.random.default_rng(0)
-    t = np.arange(rows) / RATE_HZ
-    cols = {"t_s": t}
-    for i, c in enumerate(COLUMNS):
-        cols[c] = np.round(10 * np.sin(2 * np.pi * 0.2 * t + i) + rng.normal(0, 0.01, rows), 6)
     block = 200_000
-    with pc.CSVWriter(path, pa.schema([(k, pa.float64()) for k in cols])) as w:
+    names = ["t_s", *COLUMNS]
+    with pc.CSVWriter(path, pa.schema([(k, pa.float64()) for k in names])) as w:
         for s in range(0, rows, block):
-            w.write_table(pa.table({k: v[s:s + block] for k, v in cols.items()}))
+            t = np.arange(s, min(rows, s + block)) / RATE_HZ
+            cols = {"t_s": t}
+            for i, c in enumerate(COLUMNS):
+                cols[c] = np.round(10 * np.sin(2 * np.pi * 0.2 * t + i) + rng.normal(0, 0.01, t.size), 6)
+            w.write_table(pa.table(cols))
 
 
-def stage_parse(csv: Path) -> dict:
+def stage_parse(csv: Path) -> None:
+    """The baseline a user would reach for: read the whole CSV, multithreaded."""
     import pyarrow.csv as pc
 
-    t0 = time.perf_counter()
-    n = 0
-    for batch in pc.open_csv(csv, read_options=pc.ReadOptions(block_size=8 << 20)):
-        n += batch.num_rows
-    return {"seconds": time.perf_counter() - t0, "rows": n}
+    pc.read_csv(csv)
 
 
-def stage_mcap_loop(csv: Path, fraction: float) -> dict:
-    """The per-message path a rig script would write: protobuf objects, Writer.add_message."""
-    import pandas as pd
+def stage_loop(csv: Path, out: Path) -> None:
+    """A rig script's plain conversion: read the CSV, one protobuf message per sample per
+    topic through mcap's Writer (zstd chunks, its defaults)."""
+    import numpy as np
+    import pyarrow.csv as pc
     from mcap.writer import Writer
 
     from mrlab.schemas import registry
     from mrlab.units import PSI_PA
 
     reg = registry()
-    df = pd.read_csv(csv, engine="pyarrow")
-    rows = max(1, int(len(df) * fraction))
-    df = df.iloc[:rows]
-    t_ns = (df["t_s"].to_numpy() * 1e9).astype(np.int64)
-    topics = {"/master/human/actuators": "master", "/slave/actuators": "slave", "/master/motor/actuators": "motor"}
-    out = Path(tempfile.mkdtemp()) / "loop.mcap"
-    t0 = time.perf_counter()
+    tab = pc.read_csv(csv)
+    cols = {c: tab.column(c).to_numpy() for c in ["t_s", *COLUMNS]}
+    t_ns = (cols["t_s"] * 1e9).astype(np.int64)
+    act = reg.message_class("mrlab.ActuatorState")
+    lp = reg.message_class("mrlab.LinePressures")
     with open(out, "wb") as fh:
         w = Writer(fh)
         w.start()
         ids = {}
-        for topic in [*topics, "/lines/pressure"]:
+        for topic in [*TOPICS, "/lines/pressure"]:
             spec = reg.spec(topic)
             sid = w.register_schema(spec.message, "protobuf", reg.schema_data(spec.message))
             ids[topic] = w.register_channel(topic, "protobuf", sid)
-        act = reg.message_class("mrlab.ActuatorState")
-        lp = reg.message_class("mrlab.LinePressures")
-        cols = {c: df[c].to_numpy() for c in COLUMNS}
-        for i in range(rows):
+        for i in range(t_ns.size):
             t = int(t_ns[i])
-            for topic, side in topics.items():
-                m = act(q1_m=cols[f"{side}_q1_mm"][i] * 1e-3, q2_m=cols[f"{side}_q2_mm"][i] * 1e-3, z_m=cols[f"{side}_z_mm"][i] * 1e-3)
+            for topic, side in TOPICS.items():
+                m = act(q1_m=cols[f"{side}_q1_mm"][i] * 1e-3, q2_m=cols[f"{side}_q2_mm"][i] * 1e-3,
+                        z_m=cols[f"{side}_z_mm"][i] * 1e-3)
                 w.add_message(ids[topic], log_time=t, data=m.SerializeToString(), publish_time=t)
-            m = lp(line1_pa=cols["line1_psi"][i] * PSI_PA, line2_pa=cols["line2_psi"][i] * PSI_PA, line3_pa=cols["line3_psi"][i] * PSI_PA)
+            m = lp(line1_pa=cols["line1_psi"][i] * PSI_PA, line2_pa=cols["line2_psi"][i] * PSI_PA,
+                   line3_pa=cols["line3_psi"][i] * PSI_PA)
             w.add_message(ids["/lines/pressure"], log_time=t, data=m.SerializeToString(), publish_time=t)
         w.finish()
-    dt = time.perf_counter() - t0
-    return {"seconds_measured": dt, "rows_measured": rows, "seconds": dt / fraction, "messages": rows * 4}
 
 
-def stage_ingest(csv: Path) -> dict:
-    from mrlab.ingest.meta import RunMeta
-    from mrlab.ingest.pipeline import Ingestor
-    from mrlab.store.catalog import Catalog
-    from mrlab.store.files import LocalStore
-
-    data = Path(tempfile.mkdtemp()) / "data"
-    store = LocalStore(data)
-    cat = Catalog(f"sqlite:///{data}/catalog.sqlite")
-    ing = Ingestor(cat, store)
-    warm = data.parent / "warm.csv"  # a running service has its modules imported: so does (a)
-    make_csv(warm, 1000)
-    ing.ingest(ing.accept_path(warm), RunMeta(rig="bench", kind="free"))
-    t0 = time.perf_counter()
-    up = ing.accept_path(csv)
-    res = ing.ingest(up, RunMeta(rig="bench", kind="free"))
-    dt = time.perf_counter() - t0
-    path = store.run_path(res.run_id)
-    return {"seconds": dt, "mcap_bytes": path.stat().st_size, "run_id": res.run_id, "mcap": str(path)}
+def ingest_argv(csv: Path) -> list[str]:
+    return [h.tool("mrlab"), "ingest", str(csv), "--rig", "bench", "--kind", "free", "--json"]
 
 
-def stage_check(mcap: str) -> dict:
-    """The file reads back with the mcap reader (indexed) and message counts add up."""
-    from mcap.reader import make_reader
+def ingest_once(csv: Path, work: Path, i: int, env: dict[str, str] | None = None) -> h.Proc:
+    """One `mrlab ingest` into a fresh data folder (removed after)."""
+    import json
+    import shutil
 
-    with open(mcap, "rb") as fh:
-        r = make_reader(fh)
-        counts = r.get_summary().statistics.channel_message_counts
-        n = sum(1 for _ in r.iter_messages(topics=["/lines/pressure"], log_time_order=False))
-    return {"messages": sum(counts.values()), "pressure_messages_scanned": n}
+    data = work / f"data{i}"
+    try:
+        p = h.run_process(ingest_argv(csv), env={"MRLAB_DATA_DIR": str(data), **(env or {})})
+        reply = json.loads(p.stdout)
+        expect = _ROWS[csv] * 4
+        got = sum(c["message_count"] for c in reply["run"]["channels"])
+        if got != expect:
+            raise SystemExit(f"ingest wrote {got} messages, expected {expect}")
+        return p
+    finally:
+        shutil.rmtree(data, ignore_errors=True)
 
 
-def child(stage: str, *args: str) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--stage", stage, *args], capture_output=True, text=True, check=False)
-    if out.returncode != 0:
-        raise SystemExit(f"stage {stage} failed:\n{out.stderr}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
+_ROWS: dict[Path, int] = {}  # rows of each CSV made
 
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=10.0)
-    ap.add_argument("--baseline-fraction", type=float, default=0.1)
-    ap.add_argument("--stage")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--loop-minutes", type=float, help="CSV length of the Writer-loop pairs (default: --minutes; 2 quick)")
+    ap.add_argument("--hour", action=argparse.BooleanOptionalAction, default=None, help="also the 1-hour ingest")
+    ap.add_argument("--stage", choices=["make", "parse", "loop"])
     ap.add_argument("args", nargs="*")
     a = ap.parse_args()
-    if a.stage:
-        fn = {"parse": stage_parse, "loop": stage_mcap_loop, "ingest": stage_ingest, "check": stage_check}[a.stage]
-        extra = [float(a.args[1])] if a.stage == "loop" else []
-        res = fn(a.args[0] if a.stage == "check" else Path(a.args[0]), *extra)
-        res["peak_rss_mb"] = peak_rss_mb()
-        print(json.dumps(res))
+    if a.stage == "make":
+        make_csv(Path(a.args[0]), int(a.args[1]))
         return 0
-    rows = int(a.minutes * 60 * RATE_HZ)
-    work = Path(tempfile.mkdtemp())
-    csv = work / "bench.csv"
-    make_csv(csv, rows)
-    print(f"CSV: {rows} rows x {len(COLUMNS)} channels + t_s, {csv.stat().st_size / 1e6:.1f} MB")
-    a_ = child("parse", str(csv))
-    b_ = child("loop", str(csv), str(a.baseline_fraction))
-    c_ = child("ingest", str(csv))
-    chk = child("check", c_["mcap"])
-    msgs = rows * 4
-    print(f"(a) pyarrow CSV parse        {a_['seconds']:7.2f} s  {rows / a_['seconds'] / 1e6:6.2f} M rows/s  peak RSS {a_['peak_rss_mb']:7.0f} MB")
-    print(f"(b) mcap Writer per message  {b_['seconds']:7.2f} s  {msgs / b_['seconds'] / 1e3:6.0f} k msg/s   peak RSS {b_['peak_rss_mb']:7.0f} MB"
-          f"  (timed on {b_['rows_measured']} rows = {a.baseline_fraction:.0%}, scaled)")
-    print(f"(c) mrlab ingest end to end  {c_['seconds']:7.2f} s  {msgs / c_['seconds'] / 1e6:6.2f} M msg/s   peak RSS {c_['peak_rss_mb']:7.0f} MB"
-          f"  MCAP {c_['mcap_bytes'] / 1e6:.1f} MB, {chk['messages']} messages read back")
-    print(f"ratio (b)/(c) = {b_['seconds'] / c_['seconds']:.1f}x  (target >= 10x)")
-    print(f"ratio (c)/(a) = {c_['seconds'] / a_['seconds']:.2f}x  (target <= 2x)")
+    if a.stage == "parse":
+        stage_parse(Path(a.args[0]))
+        return 0
+    if a.stage == "loop":
+        stage_loop(Path(a.args[0]), Path(a.args[1]))
+        return 0
+    hour = (not h.quick()) if a.hour is None else a.hour
+    loop_minutes = a.loop_minutes or (min(2.0, a.minutes) if h.quick() else a.minutes)
+    print(f"bench_ingest: {h.load()}")
+    with h.tempdir() as work:
+        def csv_of(minutes: float) -> Path:
+            rows = int(minutes * 60 * RATE_HZ)
+            path = work / f"run_{minutes:g}min.csv"
+            h.run_process(h.python(__file__, "--stage", "make", str(path), str(rows)))
+            _ROWS[path] = rows
+            print(f"  CSV {minutes:g} min: {rows} rows x {len(COLUMNS) + 1} columns, {path.stat().st_size / 1e6:.1f} MB")
+            return path
+
+        csv = csv_of(a.minutes)
+        rss: list[float] = []
+
+        def target(i: int) -> float:
+            p = ingest_once(csv, work, i)
+            rss.append(p.peak_rss_mb)
+            return p.seconds
+
+        parse_s: list[float] = []
+
+        def parse(i: int) -> float:
+            s = h.run_process(h.python(__file__, "--stage", "parse", str(csv))).seconds
+            parse_s.append(s)
+            return s
+
+        p = h.paired(target, parse, a.repeats)
+        print(f"  mrlab ingest {statistics.median(p.target_s):.2f} s median, read_csv process {statistics.median(p.baseline_s):.2f} s")
+        h.ratio_row(f"`mrlab ingest` {a.minutes:g}-min 1 kHz CSV / `read_csv` process", p, "<=", 2.0)
+        h.emit(f"`mrlab ingest` {a.minutes:g}-min peak RSS", "(reported)", f"{statistics.median(rss):.0f} MB median", "-")
+
+        lcsv = csv if loop_minutes == a.minutes else csv_of(loop_minutes)
+        out = work / "loop.mcap"
+        lt = h.paired(lambda i: ingest_once(lcsv, work, 100 + i).seconds,
+                      lambda i: h.run_process(h.python(__file__, "--stage", "loop", str(lcsv), str(out))).seconds,
+                      a.repeats)
+        msgs = _ROWS[lcsv] * 4
+        print(f"  plain Writer loop {statistics.median(lt.baseline_s):.2f} s ({msgs / statistics.median(lt.baseline_s) / 1e3:.0f} k msg/s), "
+              f"ingest {statistics.median(lt.target_s):.2f} s, {msgs} messages")
+        h.ratio_row(f"`mrlab ingest` vs plain mcap Writer loop ({loop_minutes:g} min, {msgs} msgs, both processes)", lt,
+                    ">=", 10.0, invert=True)
+        if hour:
+            hcsv = csv_of(60.0)
+            hp = ingest_once(hcsv, work, 999)
+            hb = h.run_process(h.python(__file__, "--stage", "parse", str(hcsv)))
+            h.emit("`mrlab ingest` 1-hour peak RSS (with auto-validation)", "< 1000 MB", f"{hp.peak_rss_mb:.0f} MB",
+                   h.verdict(hp.peak_rss_mb, "<", 1000))
+            per_min = hp.seconds / 60 / (statistics.median(p.target_s) / a.minutes)
+            h.emit("`mrlab ingest` 1-hour time per minute / 10-min's", "<= 1.2x", f"{per_min:.2f}x ({hp.seconds:.1f} s; "
+                   f"read_csv {hb.seconds:.1f} s, ratio {hp.seconds / hb.seconds:.2f}x)", h.verdict(per_min, "<=", 1.2))
     return 0
 
 
