@@ -43,7 +43,7 @@ def main() -> int:
             h.run_process(argv, env=env)  # warm the page cache and the .pyc files
             cpu: list[float] = []
 
-            def target(i: int, argv=argv) -> float:
+            def target(i: int, argv=argv, cpu=cpu) -> float:
                 p = h.run_process(argv, env=env)
                 cpu.append(p.cpu_s)
                 return p.seconds

@@ -15,9 +15,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
 
 ROWS_ENV = "MRLAB_BENCH_ROWS"
 QUICK_ENV = "MRLAB_BENCH_QUICK"  # 1: skip the 1-hour cases, fewer repeats (make bench)

@@ -64,7 +64,6 @@ def _welch_spectra(x: np.ndarray, y: np.ndarray, fs: float, nperseg: int, step: 
     """Welch auto and cross spectra (one-sided densities, scipy's conventions: Hann
     window, linear detrend per segment), computing each segment's FFT once for all three."""
     from numpy.lib.stride_tricks import sliding_window_view
-
     from scipy import signal as sps  # lazy (start-up time)
     win = sps.get_window("hann", nperseg)
     u = np.arange(nperseg) - (nperseg - 1) / 2.0
