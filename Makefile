@@ -6,7 +6,9 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: serve test lint venv bench openapi clean
+NODE_DEPS := tests/node/node_modules/.installed
+
+.PHONY: serve test lint venv bench openapi clean node
 
 $(PY):
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -26,7 +28,15 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check
 	$(VENV)/bin/mypy
 
-test: lint
+# the TypeScript MCAP reader (@mcap/core) the tests check every written file with; skipped
+# (the tests say why) where node/npm are missing
+$(NODE_DEPS): tests/node/package.json tests/node/package-lock.json
+	if command -v npm >/dev/null; then (cd tests/node && npm ci --no-audit --no-fund --silent && touch node_modules/.installed) \
+	  || echo "node: npm ci failed in tests/node; the TypeScript reader checks will skip"; fi
+
+node: $(NODE_DEPS)
+
+test: lint $(NODE_DEPS)
 	$(PY) -m pytest
 
 bench: $(STAMP)
@@ -36,4 +46,4 @@ openapi: $(STAMP)
 	$(VENV)/bin/mrlab openapi --out api/openapi.json
 
 clean:
-	rm -rf $(VENV) build *.egg-info src/*.egg-info
+	rm -rf $(VENV) build *.egg-info src/*.egg-info tests/node/node_modules

@@ -3,7 +3,9 @@
 Built from the compiled FileDescriptorSet (`schemas/mrlab.binpb`) and `schemas/topics.toml`.
 A field's SI unit is its name suffix (`q1_m` -> m); fields with no unit suffix are
 dimensionless ("1"). A message whose fields are all fixed-width scalars (double, fixed32,
-fixed64, ...) has a fixed record layout, so whole columns encode and decode with numpy.
+fixed64, ...) has a fixed record layout per set of fields present (sample fields are
+proto3 `optional`: one a log never recorded is left out), so whole columns encode and
+decode with numpy.
 """
 
 from __future__ import annotations
@@ -84,6 +86,7 @@ class TopicSpec:
 
     @property
     def record_size(self) -> int:
+        """Size of a record carrying every field."""
         assert self.record_dtype is not None
         return self.record_dtype.itemsize
 
@@ -94,30 +97,84 @@ class TopicSpec:
     def signals(self) -> dict[str, Field]:
         return {self.signal(f): f for f in self.fields}
 
-    def encode_columns(self, columns: dict[str, np.ndarray], n: int) -> np.ndarray:
-        """Encode N messages at once into an (N, record_size) uint8 array.
+    def present(self, names) -> tuple[Field, ...]:
+        """The fields named in `names` (a frame's columns), in field-number order."""
+        names = set(names)
+        return tuple(f for f in sorted(self.fields, key=lambda f: f.number) if f.name in names)
 
-        `columns` maps field names to arrays of length N (SI units); missing fields are
-        written as 0. Every field is written, zero or not (decoders accept this).
-        """
+    def layout(self, names) -> np.dtype:
+        """Fixed record layout of a message carrying only the fields in `names` (the
+        fields a log recorded; the others are absent, not 0, as proto3 `optional`)."""
         if self.record_dtype is None:
             raise TypeError(f"{self.topic}: {self.message} has no fixed layout")
-        rec = np.empty(n, dtype=self.record_dtype)
-        for f in self.fields:
+        fields = self.present(names)
+        key = (self.message, tuple(f.number for f in fields))
+        dt = _LAYOUTS.get(key)
+        if dt is None:
+            dt = _LAYOUTS[key] = _record_dtype(fields, allow_empty=True)
+        return dt
+
+    def encode_columns(self, columns: dict[str, np.ndarray], n: int) -> np.ndarray:
+        """Encode N messages at once into an (N, record size) uint8 array.
+
+        `columns` maps field names to arrays of length N (SI units). Only the fields in
+        `columns` are written, each in every message (0 included: explicit presence);
+        fields not given are absent from the messages."""
+        dt = self.layout(columns)
+        if dt.itemsize == 0:
+            return np.empty((n, 0), dtype=np.uint8)
+        rec = np.empty(n, dtype=dt)
+        for f in self.present(columns):
             rec[f"tag{f.number}"] = _FIXED_TAG[(f.number, _FIXED[f.type][0])]
-            col = columns.get(f.name)
-            rec[f.name] = 0 if col is None else col
-        return rec.view(np.uint8).reshape(n, self.record_size)
+            rec[f.name] = columns[f.name]
+        return rec.view(np.uint8).reshape(n, dt.itemsize)
+
+    def fields_of(self, record: bytes | np.ndarray) -> tuple[Field, ...] | None:
+        """The fields one fixed-layout record carries, read from its tags (field-number
+        order as this writer writes them); None if it is not such a record."""
+        by_number = {f.number: f for f in self.fields}
+        buf = bytes(record)
+        pos, last, out = 0, 0, []
+        while pos < len(buf):
+            tag, shift = 0, 0
+            while True:
+                if pos >= len(buf) or shift > 28:
+                    return None
+                b = buf[pos]
+                pos += 1
+                tag |= (b & 0x7F) << shift
+                shift += 7
+                if not b & 0x80:
+                    break
+            f = by_number.get(tag >> 3)
+            if f is None or f.number <= last or f.type not in _FIXED or _FIXED[f.type][0] != (tag & 7):
+                return None
+            pos += 8 if _FIXED[f.type][0] == 1 else 4
+            last = f.number
+            out.append(f)
+        return tuple(out) if pos == len(buf) else None
 
     def decode_fixed(self, data: np.ndarray) -> dict[str, np.ndarray] | None:
-        """Decode an (N, record_size) uint8 array; None if any record is not this layout."""
-        if self.record_dtype is None or data.ndim != 2 or data.shape[1] != self.record_size:
+        """Decode an (N, record size) uint8 array of records that all carry the same
+        fields (those of the first record); a field absent from them has no column (no
+        records: every field, empty). None if any record is not that layout."""
+        if self.record_dtype is None or data.ndim != 2:
             return None
-        rec = np.ascontiguousarray(data).view(self.record_dtype).reshape(-1)
-        for f in self.fields:
+        if data.shape[0] == 0:
+            return {f.name: np.empty(0, dtype=self.record_dtype[f.name]) for f in self.fields}
+        fields = self.fields_of(data[0])
+        if fields is None:
+            return None
+        dt = self.layout(f.name for f in fields)
+        if data.shape[1] != dt.itemsize:
+            return None
+        if not fields:
+            return {}
+        rec = np.ascontiguousarray(data).view(dt).reshape(-1)
+        for f in fields:
             if not np.all(rec[f"tag{f.number}"] == _FIXED_TAG[(f.number, _FIXED[f.type][0])]):
                 return None
-        return {f.name: rec[f.name].copy() for f in self.fields}
+        return {f.name: rec[f.name].copy() for f in fields}
 
 
 class _TagTable(dict):
@@ -131,8 +188,11 @@ class _TagTable(dict):
 _FIXED_TAG = _TagTable()
 
 
-def _record_dtype(fields: tuple[Field, ...]) -> np.dtype | None:
-    if not fields or not all(f.type in _FIXED for f in fields):
+_LAYOUTS: dict[tuple[str, tuple[int, ...]], np.dtype] = {}
+
+
+def _record_dtype(fields: tuple[Field, ...], allow_empty: bool = False) -> np.dtype | None:
+    if (not fields and not allow_empty) or not all(f.type in _FIXED for f in fields):
         return None
     parts = []
     for f in sorted(fields, key=lambda f: f.number):

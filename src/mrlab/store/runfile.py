@@ -1,8 +1,9 @@
 """Load a run MCAP as RunSignals with only the fields the source really had.
 
-Fixed-layout messages carry every field; a CSV with `slave_q1_mm` alone still writes
-q2 and z as 0. The ingest records the fields present per topic in the `mrlab.run`
-metadata (`fields:<topic>` = comma list); `load_run` drops the others."""
+Sample fields are proto3 `optional`: a field the source lacked is absent from the
+messages. Run files written before that carried every field (a CSV with `slave_q1_mm`
+alone had q2 and z as 0); the ingest also records the fields present per topic in the
+`mrlab.run` metadata (`fields:<topic>` = comma list), and `load_run` drops the others."""
 
 from __future__ import annotations
 

@@ -44,7 +44,7 @@ class TopicWindow:
 
 def _recorded_fields(path: Path, topic: str) -> set[str] | None:
     """The fields of `topic` the source had (the run's `fields:<topic>` metadata), None if
-    not recorded: a fixed-layout message carries every field, absent ones as zeros."""
+    not recorded: run files older than the `optional` fields carry absent ones as zeros."""
     from mrlab.errors import CorruptMcap
     from mrlab.store.mcap.reader import read_summary
     from mrlab.store.runfile import FIELDS_KEY

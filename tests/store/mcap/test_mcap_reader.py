@@ -247,5 +247,6 @@ def test_unregistered_protobuf_topic_decodes_with_the_files_own_schema(tmp_path:
             w.write_message(cid, T0_NS + i, cls(force_n=i * 0.5).SerializeToString())
         w.finish()
     fr = read_topic(path, "/rig/extra_load")
-    np.testing.assert_array_equal(fr.columns["force_n"], np.arange(5) * 0.5)
-    assert fr.columns["deflection_m"].dtype == np.float64
+    np.testing.assert_array_equal(fr.columns["force_n"], np.arange(5) * 0.5)  # 0.0 set explicitly: present
+    assert fr.columns["force_n"].dtype == np.float64
+    assert "deflection_m" not in fr.columns  # never set (proto3 optional): absent, not 0

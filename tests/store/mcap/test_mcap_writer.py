@@ -65,7 +65,7 @@ def test_different_time_bases_merge_in_log_time_order(write_run) -> None:
     np.testing.assert_array_equal(back.columns["force_n"], np.arange(400.0))
     back = read_topic(path, "/slave/actuators")
     np.testing.assert_array_equal(back.columns["q1_m"], np.arange(4000.0))
-    np.testing.assert_array_equal(back.columns["z_m"], np.zeros(4000))  # missing field -> 0
+    assert "z_m" not in back.columns and "q2_m" not in back.columns  # never given: absent, not 0
 
 
 def test_write_message_metadata_and_attachment_from_path(tmp_path: Path) -> None:

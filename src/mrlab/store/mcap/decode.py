@@ -1,6 +1,7 @@
 """Decoding gathered Message records into columns: fixed registry layouts for all
 records at once with numpy, anything else protobuf one message at a time (the
-registry's class, or one built from the file's own schema)."""
+registry's class, or one built from the file's own schema). A field a message leaves out
+(proto3 `optional`) is absent: no column when no record carries it."""
 
 from __future__ import annotations
 
@@ -29,9 +30,17 @@ def _rows(buf: np.ndarray, offs: np.ndarray, width: int) -> np.ndarray:
 
 def _records_to_arrays(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], payload_size: int | None):
     """Concatenate gathered records: (t int64, fixed payload (n, L) uint8 or None, list of
-    variable payloads or None). Fixed when every record's data is `payload_size` bytes."""
+    variable payloads or None). Fixed when every record's data is `payload_size` bytes;
+    `payload_size=-1`: the size of the first record's data (fixed layouts whose fields
+    present vary by file)."""
     if not parts:
-        return np.empty(0, dtype=np.int64), (np.empty((0, payload_size), np.uint8) if payload_size else None), None
+        return np.empty(0, dtype=np.int64), (np.empty((0, max(payload_size, 0)), np.uint8) if payload_size is not None else None), None
+    if payload_size == -1:
+        first_buf, first_offs = next(((b, o) for _, b, o in parts if o.size), (None, None))
+        if first_buf is None:
+            return np.empty(0, dtype=np.int64), np.empty((0, 0), np.uint8), None
+        head0 = _rows(first_buf, first_offs[:1], rec.MESSAGE_HEADER)
+        payload_size = int(np.ascontiguousarray(head0[:, 1:9]).view("<u8")[0, 0]) - (rec.MESSAGE_HEADER - rec.RECORD_PREFIX)
     fixed_rows, ts, var = [], [], []
     fixed_ok = payload_size is not None
     for _t, buf, offs in parts:
@@ -112,8 +121,25 @@ class _Decoders:
             raise CorruptMcap(f"topic {info.topic!r}: a message does not decode as {info.schema_name}: {exc}", file=self.mf.path.name) from exc
         out = {}
         for fd in cls.DESCRIPTOR.fields:
-            out[fd.name] = _as_column([getattr(m, fd.name) if not _repeated(fd) else list(getattr(m, fd.name)) for m in decoded])
+            if _repeated(fd):
+                out[fd.name] = _as_column([list(getattr(m, fd.name)) for m in decoded])
+            elif _optional_scalar(fd):
+                # explicit presence: absent in every message -> no column; in some -> NaN there
+                has = [m.HasField(fd.name) for m in decoded]
+                if decoded and not any(has):
+                    continue
+                col = _as_column([getattr(m, fd.name) for m in decoded])
+                if not all(has) and col.dtype.kind == "f":
+                    col[~np.asarray(has)] = np.nan
+                out[fd.name] = col
+            else:
+                out[fd.name] = _as_column([getattr(m, fd.name) for m in decoded])
         return out
+
+
+def _optional_scalar(fd) -> bool:
+    """A proto3 `optional` scalar (explicit presence, not a message field)."""
+    return fd.message_type is None and bool(getattr(fd, "has_presence", False)) and fd.containing_oneof is not None
 
 
 def _repeated(fd) -> bool:
@@ -125,7 +151,7 @@ def _frame(mf: McapFile, dec: _Decoders, infos: list[ChannelInfo], gathered: dic
     ts, colsets = [], []
     for info in infos:
         spec = dec.spec(info)
-        size = spec.record_size if spec is not None and spec.fixed else None
+        size = -1 if spec is not None and spec.fixed else None
         t, payload, msgs = _records_to_arrays(gathered.get(info.id, []), size)
         cols = spec.decode_fixed(payload) if payload is not None else None
         if cols is not None:

@@ -1,5 +1,6 @@
 """Message records for many samples at once (pure numpy): one structured row per sample
-holding the records of every topic on that time base, and the log-time merge of rows
+holding the records of every topic on that time base (each carrying only the fields
+given: absent fields are left out), and the log-time merge of rows
 from several time bases into one buffer of records."""
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ def sample_rows(t: np.ndarray, items: list[tuple[int, TopicSpec, dict, np.ndarra
     fields: list = []
     rel: list[int] = []
     pos = 0
-    for k, (_, spec, _, _) in enumerate(items):
+    sizes = [spec.layout(cols).itemsize for _, spec, cols, _ in items]  # only the fields given
+    for k, size in enumerate(sizes):
         fields += [
             (f"o{k}", "u1"),
             (f"l{k}", "<u8"),
@@ -26,19 +28,19 @@ def sample_rows(t: np.ndarray, items: list[tuple[int, TopicSpec, dict, np.ndarra
             (f"s{k}", "<u4"),
             (f"t{k}", "<u8"),
             (f"p{k}", "<u8"),
-            (f"d{k}", "u1", (spec.record_size,)),
-        ]
+        ] + ([(f"d{k}", "u1", (size,))] if size else [])
         rel.append(pos)
-        pos += rec.MESSAGE_HEADER + spec.record_size
+        pos += rec.MESSAGE_HEADER + size
     row = np.empty(n, dtype=np.dtype(fields))  # packed: structured dtypes are unaligned
     for k, (cid, spec, cols, seq) in enumerate(items):
         row[f"o{k}"] = Opcode.MESSAGE
-        row[f"l{k}"] = rec.MESSAGE_HEADER - rec.RECORD_PREFIX + spec.record_size
+        row[f"l{k}"] = rec.MESSAGE_HEADER - rec.RECORD_PREFIX + sizes[k]
         row[f"c{k}"] = cid
         row[f"s{k}"] = seq
         row[f"t{k}"] = t
         row[f"p{k}"] = t
-        row[f"d{k}"] = spec.encode_columns(cols, n)
+        if sizes[k]:
+            row[f"d{k}"] = spec.encode_columns(cols, n)
     return row.view(np.uint8).reshape(n, pos), rel
 
 
