@@ -26,7 +26,7 @@ def python_read(path: Path) -> dict:
         summary = reader.get_summary()
         out["chunks"] = [(ci.message_start_time, ci.message_end_time) for ci in summary.chunk_indexes]
         out["metadata"] = sorted(m.name for m in summary.metadata_indexes)
-        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
+        for schema, channel, _message, decoded in reader.iter_decoded_messages(log_time_order=True):
             c = out["channels"].setdefault(channel.topic, {"schema": schema.name, "count": 0, "fields": set()})
             c["count"] += 1
             c["fields"].update(fd.name for fd, _ in decoded.ListFields())

@@ -111,7 +111,9 @@ class TopicSpec:
         key = (self.message, tuple(f.number for f in fields))
         dt = _LAYOUTS.get(key)
         if dt is None:
-            dt = _LAYOUTS[key] = _record_dtype(fields, allow_empty=True)
+            made = _record_dtype(fields, allow_empty=True)
+            assert made is not None  # every field of a fixed-layout message is fixed-width
+            dt = _LAYOUTS[key] = made
         return dt
 
     def encode_columns(self, columns: dict[str, np.ndarray], n: int) -> np.ndarray:
