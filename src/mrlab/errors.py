@@ -201,3 +201,34 @@ class TooManyRequests(MrlabError):
     def __init__(self, reason: str, *, retry_after_s: float, limit: str) -> None:
         super().__init__(reason, reason=reason, retry_after_s=round(retry_after_s, 3), limit=limit)
         self.retry_after_s = retry_after_s
+
+
+class Unavailable(MrlabError):
+    """A component the request needs (catalog, store) is down or unreachable: 503 with
+    Retry-After; nothing was acknowledged, so the client can send the same request again."""
+
+    status = 503
+    title = "Service unavailable"
+    type_slug = "unavailable"
+    component = "service"
+
+    def __init__(self, reason: str, *, retry_after_s: float = 5.0) -> None:
+        super().__init__(f"{self.component} unavailable: {reason}", component=self.component, reason=reason,
+                         retry_after_s=retry_after_s)
+        self.retry_after_s = retry_after_s
+
+
+class CatalogUnavailable(Unavailable):
+    """The catalog database cannot be reached (or is too busy to answer)."""
+
+    title = "Catalog unavailable"
+    type_slug = "catalog-unavailable"
+    component = "catalog"
+
+
+class StoreUnavailable(Unavailable):
+    """The run file store (the S3 bucket) cannot be reached or refused the request."""
+
+    title = "Store unavailable"
+    type_slug = "store-unavailable"
+    component = "store"

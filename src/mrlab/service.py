@@ -41,7 +41,7 @@ class Services:
 
         self.settings = settings
         make_private(settings.data_dir)  # 0700/0600 for what exists and (umask 0077) all it creates
-        self.store = open_store(settings.data_dir, settings.store_url)
+        self.store = open_store(settings.data_dir, settings.store_url, cache_max_bytes=settings.cache_max_bytes)
         self.catalog = Catalog(settings.catalog_url)
         try:  # refuse a catalog and a data folder that do not belong together
             self.catalog_id = ensure_identity(self.catalog, self.store.data_dir)

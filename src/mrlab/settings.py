@@ -13,6 +13,7 @@ from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, Settings
 
 from mrlab.ingest.limits import DEFAULT as LIMITS
 from mrlab.ingest.limits import Limits
+from mrlab.store.cache import CACHE_MAX_BYTES
 
 
 class Settings(BaseSettings):
@@ -24,6 +25,9 @@ class Settings(BaseSettings):
     data_dir: Path = Field(default=Path("data"), description="Local data folder (runs, catalog, uploads).")
     database_url: str | None = Field(default=None, description="SQLAlchemy URL; default sqlite in data_dir.")
     store_url: str | None = Field(default=None, description="Run file store; default the data folder.")
+    cache_max_bytes: int = Field(default=CACHE_MAX_BYTES, ge=64 * 1024**2, description=(
+        "One bound, bytes, for the local caches: copies of S3 run and upload files and the exported "
+        "`.rrd` files under data_dir/cache (least recently used go first)."))
     host: str = "127.0.0.1"
     port: int = 8000
     max_upload_bytes: int = 2 * 1024**3

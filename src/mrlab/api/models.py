@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 from datetime import UTC, datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, create_model
 
@@ -192,11 +192,20 @@ class TopicData(BaseModel):
     columns: dict[str, list] = Field(description="Field name (unit suffix) -> values, SI")
 
 
+class ComponentHealth(BaseModel):
+    """One component's state: ok, or unavailable with the reason."""
+
+    status: Literal["ok", "unavailable"]
+    detail: str | None = None
+
+
 class Health(BaseModel):
-    status: str
+    status: str = Field(description="ok, or unavailable when a component is down (then 503)")
     version: str
-    catalog: str
+    catalog: str = Field(description="The catalog's database (sqlite, postgresql)")
     adapter: str
+    components: dict[str, ComponentHealth] = Field(default_factory=dict,
+                                                   description="catalog and store, each checked on its own")
 
 
 class VerdictOut(BaseModel):

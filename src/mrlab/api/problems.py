@@ -9,7 +9,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from mrlab.errors import MrlabError, TooManyRequests
+from mrlab.errors import MrlabError, TooManyRequests, Unavailable
+from mrlab.store.outage import outage
 
 log = logging.getLogger(__name__)
 MEDIA = "application/problem+json"
@@ -30,6 +31,8 @@ def install(app: FastAPI) -> None:
             from mrlab.api.ratelimit import retry_after_header
 
             headers = {"Retry-After": retry_after_header(exc.retry_after_s)}
+        if isinstance(exc, Unavailable):
+            headers = unavailable_headers(exc)
         return problem_response(body, headers)
 
     @app.exception_handler(RequestValidationError)
@@ -61,8 +64,11 @@ def install(app: FastAPI) -> None:
         }
         return problem_response(body, getattr(exc, "headers", None))
 
-    @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):
+        down = outage(exc)
+        if down is not None:  # a component is down: 503, the client sends the request again later
+            log.warning("%s on %s: %s", down.title, request.url.path, down.detail)
+            return problem_response(down.problem() | {"instance": str(request.url.path)}, unavailable_headers(down))
         log.exception("unhandled error on %s", request.url.path)
         body = {
             "type": "https://mrlab.invalid/problems/internal",
@@ -72,3 +78,28 @@ def install(app: FastAPI) -> None:
             "instance": str(request.url.path),
         }
         return problem_response(body)
+
+    for cls in _outage_classes():  # handled inside the app (not re-raised by the server middleware)
+        app.add_exception_handler(cls, _unexpected)
+    app.add_exception_handler(Exception, _unexpected)
+
+
+def unavailable_headers(exc: Unavailable) -> dict[str, str]:
+    from mrlab.api.ratelimit import retry_after_header
+
+    return {"Retry-After": retry_after_header(exc.retry_after_s)}
+
+
+def _outage_classes() -> list[type[BaseException]]:
+    """Exception types that may stand for a component outage (see `store.outage`)."""
+    from sqlalchemy.exc import DBAPIError
+
+    classes: list[type[BaseException]] = [DBAPIError]
+    try:
+        from boto3.exceptions import S3TransferFailedError, S3UploadFailedError
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        classes += [BotoCoreError, ClientError, S3UploadFailedError, S3TransferFailedError]
+    except ImportError:  # pragma: no cover
+        pass
+    return classes

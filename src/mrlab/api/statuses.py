@@ -37,7 +37,8 @@ DESCRIPTIONS = {
     416: "The requested byte range is outside the file",
     422: "Invalid request: the problem details name the field and the reason",
     429: "Too many requests for this token: retry after the Retry-After header",
-    503: "A device, a catalog or a worker that is needed did not answer",
+    503: "A component that is needed (catalog, store, a device, a worker) did not answer: the problem names "
+         "it; nothing was acknowledged, send the request again after Retry-After",
 }
 
 # (method, path regex) -> statuses beyond the shared ones.
@@ -60,6 +61,7 @@ EXTRA: list[tuple[str, str, tuple[int, ...]]] = [
 def statuses(method: str, path: str, parameters: bool, body: bool = False) -> set[int]:
     """The statuses that `method path` can answer besides its success ones."""
     out: set[int] = {400} if body else set()  # a body that does not parse as its media type
+    out.add(503)  # every route reads the catalog (or the store): an outage is a 503, never a 500
     if path != "/health":
         out |= {401, 403}
     if parameters or path != "/health":

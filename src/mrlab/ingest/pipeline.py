@@ -165,12 +165,12 @@ class Ingestor:
         final = self.store.upload_path(sha, SUFFIXES.get(fmt, ""))
         with self._holds_lock:
             self._holds[sha] += 1
-        if self.store.exists(self.store.key_of(final)):
+        if final.exists():  # a local copy is complete (published atomically, and after the bucket)
             tmp.unlink(missing_ok=True)
         else:
-            try:
+            try:  # create-if-absent: the same bytes already stored (another host, a retry) are kept
                 self.store.publish(tmp, final)
-            except FileExistsError:  # same name, other bytes: cannot be (named by checksum) unless damaged
+            except BaseException:  # other bytes under a checksum's name (damage), or the store is down
                 tmp.unlink(missing_ok=True)
                 self.release_sha(sha)
                 raise
@@ -203,21 +203,28 @@ class Ingestor:
         with self._holds_lock:
             if self._holds.get(up.sha256):
                 return
-        with self.store.locked(run_id_for(up.sha256)):
-            with self.catalog.session() as s:
-                known = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
-            if known is None:
-                self.store.remove(self.store.key_of(up.path))
+        key = self.store.key_of(up.path)
+        try:
+            with self.store.locked(run_id_for(up.sha256)), self.catalog.locked(run_id_for(up.sha256)):
+                with self.catalog.session() as s:
+                    known = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
+                if known is None:
+                    self.store.remove(key)
+        except Exception as exc:  # catalog or store down: the file stays, `mrlab fsck` finds it unnamed
+            self.on_recovery({"event": "left_upload_file", "files": [key], "why": "the request was refused but "
+                              f"its upload could not be removed ({type(exc).__name__}); no catalog row names it"})
 
     # -- ingesting ---------------------------------------------------------------
 
     def ingest(self, up: AcceptedUpload, meta: RunMeta, *, profile: Profile | None = None, recover: bool = False) -> IngestResult:
         """Ingest an accepted upload; BadUpload (4xx) if it cannot become a run."""
         rid = run_id_for(up.sha256)
-        with self.store.locked(rid):  # one writer per run id, across threads and processes
+        # one writer per run id: across threads and processes (flock), and hosts (catalog lock)
+        with self.store.locked(rid), self.catalog.locked(rid):
             if self.existing_run(up.sha256):
                 return IngestResult(rid, created=False)
             warnings = self._ingest_locked(rid, up, meta, profile, recover)
+        self.store.evict(self.store.key_of(up.path))  # an S3 store keeps the upload in the bucket only
         if self.on_run is not None:
             try:
                 warnings += self.on_run(rid) or []
@@ -235,6 +242,8 @@ class Ingestor:
         return at_ns // 10**9 * 10**9
 
     def _ingest_locked(self, rid: str, up: AcceptedUpload, meta: RunMeta, profile: Profile | None, recover: bool) -> list[str]:
+        if not up.path.exists() and self.store.exists(self.store.key_of(up.path)):
+            self.store.local(self.store.key_of(up.path))  # evicted from the local cache: fetched again
         if not up.path.exists():
             raise BadUpload("the upload's file is gone: an identical upload sent at the same time was refused; "
                             "see that upload's error", file=up.filename)

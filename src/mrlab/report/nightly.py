@@ -222,9 +222,14 @@ def report_file(services, date: str, fmt: str) -> Path:
     if fmt not in row.formats.split(","):
         raise NotFound(f"the report of {row.date} was written as {row.formats}, not {fmt}")
     path = reports_dir(services.store.data_dir) / f"{row.date}{FORMATS[fmt]}"
-    if not path.is_file():
-        raise NotFound(f"the {fmt} file of the report of {row.date} is missing from {path.parent}")
-    return path
+    try:  # from the store (an S3 store: the bucket, any host's report; a cached copy revalidated)
+        got: Path | None = services.store.local(services.store.key_of(path))
+    except NotFound:
+        got = None
+    if got is None or not got.is_file():
+        raise NotFound(f"the {fmt} file of the report of {row.date} is missing from the store "
+                       f"({services.store.describe()})")
+    return got
 
 
 def report_summary(row: NightlyReport) -> dict:

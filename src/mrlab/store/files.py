@@ -29,6 +29,8 @@ try:
 except ImportError:  # pragma: no cover - not on POSIX
     fcntl = None
 
+from mrlab.store.cache import CACHE_MAX_BYTES
+
 DIR_MODE = 0o700
 FILE_MODE = 0o600
 
@@ -105,8 +107,9 @@ class LocalStore:
     staging and read cache, and publish to where the data really lives.
     """
 
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(self, data_dir: Path, *, cache_max_bytes: int = CACHE_MAX_BYTES) -> None:
         self.data_dir = Path(data_dir)
+        self.cache_max_bytes = cache_max_bytes  # bound of the derived files under cache/ (exports)
         self.runs_dir = self.data_dir / "runs"
         self.uploads_dir = self.data_dir / "uploads"
         self.tmp_dir = self.data_dir / "tmp"
@@ -133,6 +136,28 @@ class LocalStore:
     def local(self, key: str | Path) -> Path:
         """A local path holding the file of `key` (a key or a path in the data folder)."""
         return self.data_dir / key
+
+    def reader(self, key: str | Path):
+        """What an indexed reader opens for `key`: a local path (S3: a ranged reader of
+        the object unless a copy is cached)."""
+        return self.local(key)
+
+    def check(self) -> None:
+        """Raise StoreUnavailable unless the store answers (for /health)."""
+        if not self.runs_dir.is_dir():
+            from mrlab.errors import StoreUnavailable
+
+            raise StoreUnavailable(f"the data folder {self.data_dir} has no runs/ folder")
+
+    def trim_cache(self, keep: Path | None = None) -> list[Path]:
+        """Evict least recently used exports under cache/ until they fit `cache_max_bytes`
+        (the run and upload files of a local store are the data, never evicted)."""
+        from mrlab.store.cache import trim
+
+        return trim([self.data_dir / "cache"], self.cache_max_bytes, keep=keep)
+
+    def evict(self, key: str | Path) -> None:
+        """Drop a cached copy of `key` (a local store keeps its files: they are the data)."""
 
     def exists(self, key: str | Path) -> bool:
         return (self.data_dir / key).exists()
@@ -206,14 +231,14 @@ def quarantine_stamp() -> str:
     return datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
 
 
-def open_store(data_dir: Path, store_url: str | None) -> LocalStore:
+def open_store(data_dir: Path, store_url: str | None, *, cache_max_bytes: int = CACHE_MAX_BYTES) -> LocalStore:
     """The store for `MRLAB_STORE_URL`: none or file:// -> local folder; s3://bucket/prefix -> S3."""
     if not store_url or store_url.startswith("file://"):
-        return LocalStore(Path(store_url[len("file://"):]) if store_url else data_dir)
+        return LocalStore(Path(store_url[len("file://"):]) if store_url else data_dir, cache_max_bytes=cache_max_bytes)
     if store_url.startswith("s3://"):
         from mrlab.store.s3 import S3Store
 
-        return S3Store(data_dir, store_url)
+        return S3Store(data_dir, store_url, cache_max_bytes=cache_max_bytes)
     raise ValueError(f"MRLAB_STORE_URL must be file://... or s3://bucket/prefix, got {store_url!r}")
 
 

@@ -46,11 +46,12 @@ def _recorded_fields(path: Path, topic: str) -> set[str] | None:
     """The fields of `topic` the source had (the run's `fields:<topic>` metadata), None if
     not recorded: run files older than the `optional` fields carry absent ones as zeros."""
     from mrlab.errors import CorruptMcap
-    from mrlab.store.mcap.reader import read_summary
+    from mrlab.store.mcap.reader import McapFile
     from mrlab.store.runfile import FIELDS_KEY
 
-    try:
-        listed = read_summary(path).metadata_dict.get(FIELDS_KEY + topic)
+    try:  # metadata only: no per-channel first/last times (a read per chunk, remote on S3)
+        with McapFile(path, channel_times=False) as mf:
+            listed = mf.summary.metadata_dict.get(FIELDS_KEY + topic)
     except CorruptMcap:
         return None
     return None if listed is None else {f for f in listed.split(",") if f}

@@ -49,11 +49,14 @@ def rrd_path(services: Services, run_id: str, kind: str | None, compare: str | N
     mcap, sidecar, run_kind = _run_files(services, run_id)
     kind = kind or run_kind
     if compare is None:
-        return cached_rrd(run_id, mcap, kind, _cache_dir(services), verdicts_path=sidecar)
-    if compare == run_id:
+        out = cached_rrd(run_id, mcap, kind, _cache_dir(services), verdicts_path=sidecar)
+    elif compare == run_id:
         raise InvalidRequest(f"names the run itself ({run_id!r}); give another run", field="compare")
-    other, other_sidecar, _ = _run_files(services, compare)
-    return cached_comparison([(run_id, mcap, sidecar), (compare, other, other_sidecar)], kind, _cache_dir(services))
+    else:
+        other, other_sidecar, _ = _run_files(services, compare)
+        out = cached_comparison([(run_id, mcap, sidecar), (compare, other, other_sidecar)], kind, _cache_dir(services))
+    services.store.trim_cache(keep=out)  # exports share the one cache bound (Settings.cache_max_bytes)
+    return out
 
 
 def _resource(run_id: str, kind: str | None, compare: str | None) -> str:

@@ -237,7 +237,7 @@ def topic_window(
         run = get_run(s, run_id)
         if topic not in {c.topic for c in run.channels}:
             raise NotFound(f"run {run_id!r} has no topic {topic!r}; topics: {', '.join(c.topic for c in run.channels)}")
-    path = services.store.local(run.mcap_path)
+    path = services.store.reader(run.mcap_path)  # S3: ranged reads of the summary and the chunks needed
     if format == "csv" and max_points is None and run.end_ns is not None:  # every sample, a minute at a time
         return StreamingResponse(iter_csv(path, topic, run_start_ns=run.start_ns or 0, run_end_ns=run.end_ns,
                                           start_s=start, end_s=end), media_type="text/csv")

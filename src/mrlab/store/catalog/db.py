@@ -8,6 +8,7 @@ power loss). PostgreSQL's default `synchronous_commit=on` gives the same guarant
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +18,9 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 MIGRATIONS = Path(__file__).resolve().parents[1] / "migrations"
+# pg_advisory_xact_lock key of schema migrations ("mrlabmig" as 8 bytes): one host migrates
+# at a time, the others wait, then find the schema at head
+MIGRATION_LOCK_KEY = int.from_bytes(b"mrlabmig", "big") & 0x7FFF_FFFF_FFFF_FFFF
 
 
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
@@ -69,8 +73,11 @@ def at_head(engine: Engine) -> bool:
 
 
 def migrate(engine: Engine, revision: str = "head") -> None:
-    """Bring the catalog schema up to `revision` with alembic (a no-op check without
-    alembic when the catalog is already at the head)."""
+    """Bring the catalog schema up to `revision` with alembic, in one transaction (a no-op
+    check without alembic when the catalog is already at the head). On PostgreSQL under a
+    transaction-scoped advisory lock, so N hosts starting at once on an empty database
+    migrate one after the other (the later ones find it done). (A SQLite catalog is one
+    host's file: its service starts once.)"""
     if revision == "head" and at_head(engine):
         return
     from alembic import command
@@ -79,6 +86,8 @@ def migrate(engine: Engine, revision: str = "head") -> None:
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS))
     with engine.begin() as conn:
+        if conn.dialect.name == "postgresql":
+            conn.exec_driver_sql(f"SELECT pg_advisory_xact_lock({MIGRATION_LOCK_KEY})")
         cfg.attributes["connection"] = conn
         command.upgrade(cfg, revision)
 
@@ -111,6 +120,23 @@ class Catalog:
             raise
         finally:
             s.close()
+
+    @contextlib.contextmanager
+    def locked(self, name: str) -> Iterator[None]:
+        """An exclusive lock on `name` for every host of this catalog: a PostgreSQL session
+        advisory lock on a connection of its own (no transaction held open), released on
+        exit or when the connection dies. SQLite: nothing (one host; the store's flock)."""
+        if self.engine.dialect.name != "postgresql":
+            yield
+            return
+        key = int.from_bytes(hashlib.sha256(name.encode()).digest()[:8], "big", signed=True)
+        with self.engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+            conn.exec_driver_sql(f"SELECT pg_advisory_lock({key})")
+            try:
+                yield
+            finally:
+                with contextlib.suppress(Exception):  # a lost connection has released it
+                    conn.exec_driver_sql(f"SELECT pg_advisory_unlock({key})")
 
     def dispose(self) -> None:
         self.engine.dispose()

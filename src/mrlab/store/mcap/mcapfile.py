@@ -46,16 +46,24 @@ class McapFile:
     (path, size, mtime): run files do not change once written."""
 
     def __init__(self, path: str | os.PathLike, *, require_summary: bool = True, channel_times: bool = True) -> None:
-        self.path = Path(path)
-        self.f: BinaryIO = open(self.path, "rb")
-        st = os.fstat(self.f.fileno())
-        self.size = st.st_size
+        remote = getattr(path, "identity", None)  # a ranged reader of an object (store.s3range.RangeFile)
+        if remote is not None:
+            self.path = Path(path.name)
+            self.f: BinaryIO = path
+            self.size = path.size
+            ident: tuple = (remote, self.size)
+        else:
+            self.path = Path(path)
+            self.f = open(self.path, "rb")
+            st = os.fstat(self.f.fileno())
+            self.size = st.st_size
+            ident = (str(self.path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
         self._chunks: OrderedDict[int, bytes] = OrderedDict()
         self._channel_times = channel_times
         # cache key: the file's identity plus its last bytes (footer with the summary CRC),
         # so a file rewritten in place within one mtime tick is never mistaken for the old one
         tail = self._pread(max(0, self.size - rec.FOOTER_RECORD - 8), min(self.size, rec.FOOTER_RECORD + 8))
-        key = (str(self.path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns, tail, channel_times)
+        key = (*ident, tail, channel_times)
         with _SUMMARIES_LOCK:
             hit = _SUMMARIES.get(key)
             if hit is not None:
