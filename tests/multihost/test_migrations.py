@@ -33,8 +33,8 @@ def empty_pg(postgres_admin_url):
 
 
 def test_n_hosts_migrate_an_empty_database_at_once(empty_pg):
-    from alembic.script import ScriptDirectory
     from alembic.config import Config
+    from alembic.script import ScriptDirectory
     from sqlalchemy import create_engine, text
 
     from mrlab.store.catalog.db import MIGRATIONS

@@ -90,11 +90,11 @@ def unavailable_headers(exc: Unavailable) -> dict[str, str]:
     return {"Retry-After": retry_after_header(exc.retry_after_s)}
 
 
-def _outage_classes() -> list[type[BaseException]]:
+def _outage_classes() -> list[type[Exception]]:
     """Exception types that may stand for a component outage (see `store.outage`)."""
     from sqlalchemy.exc import DBAPIError
 
-    classes: list[type[BaseException]] = [DBAPIError]
+    classes: list[type[Exception]] = [DBAPIError]
     try:
         from boto3.exceptions import S3TransferFailedError, S3UploadFailedError
         from botocore.exceptions import BotoCoreError, ClientError

@@ -4,6 +4,8 @@ errors for the store. The API turns them into 503 problems naming the component.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 from mrlab.errors import CatalogUnavailable, StoreUnavailable, Unavailable, clip
 
 # S3 error codes that say "the service, not the request": retry later
@@ -11,12 +13,14 @@ _S3_RETRYABLE = {"ServiceUnavailable", "SlowDown", "InternalError", "RequestTime
                  "503", "500", "502", "504"}
 
 
-def _chain(exc: BaseException):
+def _chain(exc: BaseException) -> Iterator[BaseException]:
+    """`exc` and the exceptions it was raised from (causes, contexts), each once."""
     seen = set()
-    while exc is not None and id(exc) not in seen:
-        seen.add(id(exc))
-        yield exc
-        exc = exc.__cause__ or exc.__context__
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        seen.add(id(cur))
+        yield cur
+        cur = cur.__cause__ or cur.__context__
 
 
 def catalog_outage(exc: BaseException) -> CatalogUnavailable | None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
-from datetime import timezone
+from datetime import UTC
 from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
@@ -152,8 +152,8 @@ class S3Store(LocalStore):
         (and size) is kept (the same bytes, from another host or a retry); one with other
         bytes raises PublishConflict and `tmp` is left to the caller. StoreUnavailable
         when the bucket cannot be reached; nothing is acknowledged then."""
-        from botocore.exceptions import BotoCoreError, ClientError
         from boto3.exceptions import S3UploadFailedError
+        from botocore.exceptions import BotoCoreError, ClientError
 
         tmp, final = Path(tmp), Path(final)
         key = self._key(final)
@@ -224,7 +224,7 @@ class S3Store(LocalStore):
         self.bytes_fetched += tmp.stat().st_size
         path.parent.mkdir(parents=True, exist_ok=True)
         if head is not None:  # remember which version this copy is
-            t = head["LastModified"].replace(tzinfo=head["LastModified"].tzinfo or timezone.utc).timestamp()
+            t = head["LastModified"].replace(tzinfo=head["LastModified"].tzinfo or UTC).timestamp()
             os.utime(tmp, (t, t))
         os.replace(tmp, path)
         self.trim_cache(keep=path)
