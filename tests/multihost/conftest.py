@@ -49,7 +49,7 @@ def hosts(tmp_path, s3_endpoint, empty_pg):
     from mrlab.store.s3 import S3Store
     from tests.multihost.proxy import Cuttable
 
-    bucket_url = f"s3://mrlab-multihost/h-{uuid.uuid4().hex[:8]}"
+    bucket_url = f"s3://mrlab-test/h-{uuid.uuid4().hex[:8]}"
     S3Store(tmp_path / "setup", f"{bucket_url}?endpoint={s3_endpoint}").ensure_bucket()
     s3_port, pg = urlparse(s3_endpoint).port, urlparse(empty_pg)
     out, clients = [], []

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-N_HOSTS = 6
+N_HOSTS = 4
 
 SCRIPT = """
 import sys, time

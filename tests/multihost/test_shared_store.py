@@ -46,7 +46,7 @@ def test_seaweedfs_honours_if_none_match(s3_endpoint, tmp_path):
     """The conditional put the store relies on: a second create of a key is refused (412)."""
     from botocore.exceptions import ClientError
 
-    store = S3Store(tmp_path, f"s3://mrlab-multihost/inm?endpoint={s3_endpoint}")
+    store = S3Store(tmp_path, f"s3://mrlab-test/inm?endpoint={s3_endpoint}")
     store.ensure_bucket()
     key = store._key(f"runs/x{tmp_path.name}.mcap")
     store.client.put_object(Bucket=store.bucket, Key=key, Body=b"first", IfNoneMatch="*")
