@@ -66,13 +66,12 @@ def test_the_scan_finds_the_reads_we_know_of():
 
 def test_every_metadata_key_a_check_reads_is_accepted_by_form_cli_and_openapi(tmp_path):
     from mrlab.api.app import create_app
-    from mrlab.cli.main import build_parser
+    from mrlab.cli.runs import ingest
     from mrlab.settings import Settings
 
     form = create_app(Settings(data_dir=tmp_path)).openapi()["paths"]["/api/v1/runs"]["post"]["requestBody"]
     props = form["content"]["multipart/form-data"]["schema"]["properties"]
-    ingest = build_parser()._subparsers._group_actions[0].choices["ingest"]
-    dests = {a.dest for a in ingest._actions}
+    dests = {p.name for p in ingest.params}
     for key, where in metadata_reads().items():
         assert key in BY_KEY, f"{key} (read at {where}) is not a run metadata field"
         assert BY_KEY[key].input, f"{key} (read at {where}) cannot be given by a user"

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from mrlab.cli import exits
 from mrlab.cli.main import main
 from tests.helpers import bench_csv
 
@@ -67,12 +68,16 @@ def test_topic_csv_in_windows_is_the_whole_read(tmp_path):
 def test_bad_file_exits_nonzero_with_a_message(env, capsys):
     bad = env / "bad.csv"
     bad.write_text("t_s,slave_q1_mm\n0,1\n0,2\n")
-    assert main(["ingest", str(bad), "--rig", "r"]) == 2
+    assert main(["ingest", str(bad), "--rig", "r"]) == exits.BAD_INPUT
     err = capsys.readouterr().err
     assert "row 2" in err and "duplicate timestamp" in err and "Traceback" not in err
-    assert main(["ingest", str(env / "missing.csv"), "--rig", "r"]) == 2
-    assert main(["ingest", str(bad), "--rig", "r", "--kind", "nope"]) == 2
-    assert main(["runs", "show", "run_nope"]) == 2
+    assert main(["ingest", str(env / "missing.csv"), "--rig", "r"]) == exits.NOT_FOUND
+    assert main(["ingest", str(bad), "--rig", "r", "--kind", "nope"]) == exits.BAD_INPUT
+    assert main(["runs", "show", "run_nope"]) == exits.NOT_FOUND
+    assert main(["ingest", str(bad)]) == exits.BAD_INPUT
+    assert "field 'rig': required" in capsys.readouterr().err
+    assert main(["ingest", str(bad), "--rigg", "r"]) == exits.USAGE
+    assert "No such option '--rigg'. Did you mean '--rig'?" in capsys.readouterr().err
 
 
 def test_token_create_list_revoke(env, capsys):
@@ -83,4 +88,4 @@ def test_token_create_list_revoke(env, capsys):
     listing = capsys.readouterr().out
     assert "rig-a" in listing and bearer.split("_", 2)[2] not in listing  # the secret is never shown
     assert main(["token", "revoke", "rig-a"]) == 0
-    assert main(["token", "create", "--name", "x", "--scope", "fly"]) == 2
+    assert main(["token", "create", "--name", "x", "--scope", "fly"]) == exits.BAD_INPUT

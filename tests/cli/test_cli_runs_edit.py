@@ -7,6 +7,7 @@ import math
 
 import pytest
 
+from mrlab.cli import exits
 from mrlab.cli.main import main
 from mrlab.units import FT_M
 from tests.helpers import bench_csv
@@ -40,7 +41,7 @@ def test_ingest_accepts_feedback_time_and_warns_on_a_reupload(env, capsys):
     assert fields == ["kind", "tubing_length_m"], out["warnings"]
     assert all(f"mrlab runs edit {run_id}" in w for w in out["warnings"])
 
-    assert main(["ingest", "--json", str(csv), "--rig", "rig-a", "--feedback-on-s", "later"]) == 2
+    assert main(["ingest", "--json", str(csv), "--rig", "rig-a", "--feedback-on-s", "later"]) == exits.BAD_INPUT
     assert "angle_feedback_on_s" in capsys.readouterr().err
 
 
@@ -51,7 +52,7 @@ def test_runs_edit_then_audit(env, capsys):
     run_id = _json(capsys)["run_id"]
 
     assert main(["runs", "edit", run_id, "--kind", "free", "--tubing-ft", "30", "--feedback-on-s", "2",
-                 "--tag", "reviewed", "--untag", "nightly", "--who", "ana"]) == 0
+                 "--tag", "reviewed", "--untag", "nightly", "--who", "ana", "--json"]) == 0
     out = _json(capsys)
     assert {c["field"] for c in out["changes"]} == {"kind", "tubing_length_m", "angle_feedback_on_s", "tags"}
     assert out["verdict"] is not None and out["warnings"] == []
@@ -59,11 +60,11 @@ def test_runs_edit_then_audit(env, capsys):
     shown = _json(capsys)
     assert shown["kind"] == "free" and math.isclose(shown["tubing_length_m"], 30 * FT_M)
     assert shown["tags"] == ["reviewed"]
-    assert main(["validate", run_id, "--json"]) in (0, 1)  # cached: the validation made after the edit
+    assert main(["validate", run_id, "--json"]) in (exits.OK, exits.SPEC_FAILED)  # cached: the validation made after the edit
     again = _json(capsys)
     assert again["cached"] is True and again["kind"] == "free" and again["status"] == out["verdict"]
 
-    assert main(["runs", "edit", run_id, "--clear", "angle_feedback_on_s"]) == 0
+    assert main(["runs", "edit", run_id, "--clear", "angle_feedback_on_s", "--json"]) == 0
     assert _json(capsys)["changes"] == [{"field": "angle_feedback_on_s", "old": "2.0", "new": None}]
     assert main(["runs", "audit", run_id, "--json"]) == 0
     audit = _json(capsys)
@@ -79,13 +80,13 @@ def test_runs_edit_refuses_bad_values_and_empty_edits(env, capsys):
     csv.write_bytes(bench_csv(300))
     assert main(["ingest", "--json", str(csv), "--rig", "rig-a"]) == 0
     run_id = _json(capsys)["run_id"]
-    assert main(["runs", "edit", run_id, "--kind", "chrip"]) == 2
+    assert main(["runs", "edit", run_id, "--kind", "chrip"]) == exits.BAD_INPUT
     assert "kind" in capsys.readouterr().err
-    assert main(["runs", "edit", run_id, "--tubing-m", "-4"]) == 2
+    assert main(["runs", "edit", run_id, "--tubing-m", "-4"]) == exits.BAD_INPUT
     assert "tubing_length_m" in capsys.readouterr().err
-    assert main(["runs", "edit", run_id, "--baseline", "run_missing"]) == 2
+    assert main(["runs", "edit", run_id, "--baseline", "run_missing"]) == exits.BAD_INPUT
     assert "baseline_run" in capsys.readouterr().err
-    assert main(["runs", "edit", run_id]) == 2
-    assert main(["runs", "edit", "run_nope", "--notes", "x"]) == 2
+    assert main(["runs", "edit", run_id]) == exits.USAGE
+    assert main(["runs", "edit", "run_nope", "--notes", "x"]) == exits.NOT_FOUND
     assert main(["runs", "audit", run_id, "--json"]) == 0
     assert _json(capsys) == []

@@ -59,4 +59,4 @@ def test_a_folder_without_dicom_is_refused(env, tmp_path):
     (tmp_path / "notes").mkdir()
     (tmp_path / "notes" / "a.txt").write_text("x")
     p = mrlab(env, "ingest", str(tmp_path / "notes"), "--rig", "r")
-    assert p.returncode == 2 and "no DICOM file" in p.stderr
+    assert p.returncode == 4 and "no DICOM file" in p.stderr  # bad input (mrlab.cli.exits)

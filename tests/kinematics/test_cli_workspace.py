@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 import pytest
 
@@ -11,10 +9,8 @@ from mrlab.cli import workspace
 
 
 def _run(argv):
-    parser = argparse.ArgumentParser(prog="mrlab")
-    workspace.register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["workspace", *argv])
-    return args.func(args)
+    """The command's own function, errors raised (not turned into exit statuses)."""
+    return workspace.workspace.main(argv, standalone_mode=False)
 
 
 def test_workspace_writes_npz_and_rrd_and_reports_coverage(tmp_path, capsys):
@@ -34,6 +30,8 @@ def test_workspace_writes_npz_and_rrd_and_reports_coverage(tmp_path, capsys):
 def test_workspace_refuses_bad_arguments(tmp_path):
     with pytest.raises(ValueError, match="arch_angles_rad"):
         _run(["--arch-deg", "45", "--voxel-mm", "5"])
+    with pytest.raises(ValueError, match="arch_angles_rad"):
+        _run(["--arch-deg=-20,45", "--voxel-mm", "5"])
     with pytest.raises(ValueError, match="voxel_m must be > 0"):
         _run(["--voxel-mm", "0"])
     with pytest.raises(OSError):
@@ -48,11 +46,10 @@ def test_workspace_arch_sweep(capsys):
         _run(["--arch-sweep-deg", "0"])
 
 
-def test_workspace_through_the_mrlab_entry_point(monkeypatch, capsys):
-    # wired in COMMAND_MODULES by the lead; errors print one line and exit 2
+def test_workspace_through_the_mrlab_entry_point(capsys):
+    # errors print one line and exit with their status (mrlab.cli.exits)
     from mrlab.cli import main as cli_main
 
-    if "mrlab.cli.workspace" not in cli_main.COMMAND_MODULES:
-        monkeypatch.setattr(cli_main, "COMMAND_MODULES", [*cli_main.COMMAND_MODULES, "mrlab.cli.workspace"])
-    assert cli_main.main(["workspace", "--voxel-mm", "0"]) == 2
+    assert "workspace" in cli_main.COMMANDS
+    assert cli_main.main(["workspace", "--voxel-mm", "0"]) == 4  # bad input
     assert "voxel_m must be > 0" in capsys.readouterr().err

@@ -62,7 +62,7 @@ def test_serve_and_fsck_refuse_with_the_message(tmp_path):
     a, b = _installation(tmp_path, "a"), _installation(tmp_path, "b")
     env = {**os.environ, "MRLAB_DATA_DIR": str(a.data_dir), "MRLAB_DATABASE_URL": b.catalog_url}
     fsck = subprocess.run([sys.executable, "-m", "mrlab.cli.main", "fsck"], env=env, capture_output=True, text=True, timeout=120)
-    assert fsck.returncode == 3 and "belongs to cat_" in fsck.stderr, fsck.stderr
+    assert fsck.returncode == 7 and "belongs to cat_" in fsck.stderr, fsck.stderr
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]

@@ -78,7 +78,7 @@ def test_lost_rows_are_quarantined_reported_and_recatalogued(tmp_path):
     assert entry["event"] == "quarantined_files" and "no catalog row names them" in entry["why"]
 
     found = _fsck(data)
-    assert found.returncode == 1, found.stderr
+    assert found.returncode == 5, found.stderr
     doc = json.loads(found.stdout)
     assert sorted(doc["quarantined"]) == sorted(report["quarantined"]) and not doc["clean"]
 
@@ -112,7 +112,7 @@ def test_fsck_reports_missing_and_mismatched_files_and_removes_on_request(tmp_pa
     stray = data / "runs" / "run_stray.mcap"
     stray.write_bytes(b"not an mcap")
     doc = json.loads((out := _fsck(data)).stdout)
-    assert out.returncode == 1
+    assert out.returncode == 5
     assert [m["what"] for m in doc["mismatched"]] == ["sha256"] and doc["unnamed"] == ["runs/run_stray.mcap"]
     assert json.loads(_fsck(data, "--quick").stdout)["mismatched"] == []  # no hashing
     refused = json.loads(_fsck(data, "--recatalogue").stdout)["refused"]
@@ -121,4 +121,4 @@ def test_fsck_reports_missing_and_mismatched_files_and_removes_on_request(tmp_pa
     assert json.loads(removed.stdout)["removed"] == ["runs/run_stray.mcap"] and not stray.exists()
     (data / run_key).unlink()
     doc = json.loads((out := _fsck(data, "--quick")).stdout)
-    assert out.returncode == 1 and doc["missing"] == [{"row": rid, "kind": "run", "file": run_key}]
+    assert out.returncode == 5 and doc["missing"] == [{"row": rid, "kind": "run", "file": run_key}]

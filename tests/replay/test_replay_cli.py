@@ -19,9 +19,9 @@ def _mrlab(env, *args):
 
 def test_replay_writes_the_runs_recording_with_its_verdicts(tmp_path):
     env = dict(os.environ, MRLAB_DATA_DIR=str(tmp_path / "data"), RERUN_ANALYTICS="0")
-    sim = _mrlab(env, "simulate", "--protocol", "virtual_fixture", "--rate-hz", "500")
+    sim = _mrlab(env, "simulate", "--protocol", "virtual_fixture", "--rate-hz", "500", "--json")
     assert sim.returncode == 0, sim.stderr
-    run_id = json.loads(sim.stdout.strip().splitlines()[-1])["run_id"]
+    run_id = json.loads(sim.stdout)["run_id"]
     out = tmp_path / "run.rrd"
     r = _mrlab(env, "replay", run_id, "--rrd", str(out))
     assert r.returncode == 0, r.stderr
@@ -29,5 +29,5 @@ def test_replay_writes_the_runs_recording_with_its_verdicts(tmp_path):
     assert temporal[f"/{E.PRESSURE}"] > 100
     assert temporal[f"/{E.VERDICT_LOG}"] >= 5
     bad = _mrlab(env, "replay", "run_nope", "--rrd", str(tmp_path / "x.rrd"))
-    assert bad.returncode == 2 and bad.stderr.startswith("mrlab: run 'run_nope' is not in the data folder")
+    assert bad.returncode == 3 and bad.stderr.startswith("mrlab: run 'run_nope' is not in the data folder")
     assert "Traceback" not in bad.stderr

@@ -1,10 +1,9 @@
 """Nightly validation on a real Dask LocalCluster (2 worker processes): the same report as
 in this process, broken runs and broken tasks become failed outcomes, the id stream is
-read in a bounded window, and an unreachable scheduler is a clear MrlabError (CLI exit 2)."""
+read in a bounded window, and an unreachable scheduler is a clear MrlabError (CLI exit 7, unavailable)."""
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import pytest
@@ -12,13 +11,11 @@ from pydantic import ValidationError
 
 distributed = pytest.importorskip("distributed")
 
-from mrlab.cli import nightly as nightly_cli  # noqa: E402
-from mrlab.errors import InvalidRequest, MrlabError  # noqa: E402
-from mrlab.report import (  # noqa: E402
-    NightlyOptions,
-    dask_executor,
-    run_nightly,
-)
+from mrlab.cli import exits  # noqa: E402
+from mrlab.cli.main import main  # noqa: E402
+from mrlab.errors import InvalidRequest  # noqa: E402
+from mrlab.report import NightlyOptions, run_nightly  # noqa: E402
+from mrlab.report import dask_executor  # noqa: E402
 from mrlab.report.dask_executor import DaskValidationExecutor  # noqa: E402
 from mrlab.report.executor import (  # noqa: E402
     ExecutorUnavailable,
@@ -147,21 +144,10 @@ def test_cli_executor_option(services, settings, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("MRLAB_DATA_DIR", str(settings.data_dir))
     monkeypatch.setattr(dask_executor, "CONNECT_TIMEOUT_S", 1.0)
     add_run(services, tmp_path, "bench-a", 0.8e-3, T0_NS)
-    parser = argparse.ArgumentParser(prog="mrlab")
-    nightly_cli.register(parser.add_subparsers(dest="command", required=True))
-
-    def main(argv: list[str]) -> int:  # as mrlab.cli.main does
-        args = parser.parse_args(argv)
-        try:
-            return int(args.func(args) or 0)
-        except MrlabError as err:
-            print(f"mrlab: {err}")
-            return 2
-
-    assert main(["nightly", "--executor", UNREACHABLE]) == 2
-    assert "validation executor dask scheduler tcp://127.0.0.1:9 unavailable" in capsys.readouterr().out
-    assert main(["nightly", "--executor", "ray://x:1"]) == 2
-    assert "executor: must be local, inprocess, dask-local or dask://host:port" in capsys.readouterr().out
+    assert main(["nightly", "--executor", UNREACHABLE]) == exits.UNAVAILABLE
+    assert "validation executor dask scheduler tcp://127.0.0.1:9 unavailable" in capsys.readouterr().err
+    assert main(["nightly", "--executor", "ray://x:1"]) == exits.BAD_INPUT
+    assert "executor: must be local, inprocess, dask-local or dask://host:port" in capsys.readouterr().err
 
 
 def test_executor_setting_and_parsing(services, monkeypatch):

@@ -120,16 +120,11 @@ def test_mode_change_mid_session_is_recorded(manager):
 
 def test_cli_session_run(tmp_path, capsys):
     """In process (its own process: test_session_cli.py): the finished session is a run."""
-    import argparse
+    from mrlab.cli.main import main
 
-    from mrlab.cli import session as cli
-
-    parser = argparse.ArgumentParser()
-    cli.register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["session", "run", "--protocol", "trapezoid", "--duration", "1", "--data-dir", str(tmp_path)])
-    rc = args.func(args)
+    rc = main(["session", "run", "--protocol", "trapezoid", "--duration", "1", "--data-dir", str(tmp_path)])
     out = capsys.readouterr().out
-    assert rc in (0, 3), out
+    assert rc in (0, 5), out  # 5: the run failed its specs (mrlab.cli.exits)
     assert "mode manual, protocol trapezoid" in out and "stopped (duration reached)" in out
     run_id = next(line.split()[1] for line in out.splitlines() if line.startswith("run run_"))
     assert read_run(tmp_path / "runs" / f"{run_id}.mcap").metadata["kind"] == "trapezoid"

@@ -64,14 +64,14 @@ def services(data: Path) -> Services:
 def test_cli_session_becomes_a_validated_run_in_the_catalog(tmp_path):
     data = tmp_path / "data"
     out = mrlab(data, "session", "run", "--adapter", "sim", "--protocol", "staircase", "--duration", "1.5")
-    assert out.returncode in (0, 3), out.stdout + out.stderr
+    assert out.returncode in (0, 5), out.stdout + out.stderr
     sid = re.search(r"^session (\S+): sim \(simulated\), mode manual, protocol staircase", out.stdout, re.M).group(1)
     assert "stopped (duration reached)" in out.stdout
     run_id = re.search(r"^run (run_\w+) ", out.stdout, re.M).group(1)
     verdict = re.search(r"^verdict (PASS|FAIL|INCONCLUSIVE) under spec (\S+) \(kind staircase", out.stdout, re.M)
     assert verdict, out.stdout
-    # exit 3 exactly when the run failed validation (a loaded machine's jitter can fail it)
-    assert (out.returncode == 3) == (verdict.group(1) == "FAIL")
+    # exit 5 exactly when the run failed validation (a loaded machine's jitter can fail it)
+    assert (out.returncode == 5) == (verdict.group(1) == "FAIL")
     [run] = runs(data)
     assert run["id"] == run_id and run["source"] == "session" and run["kind"] == "staircase"
     assert run["simulated"] is True and run["rig"] == "sim" and not run["recovered"]
@@ -148,12 +148,12 @@ def test_killed_cli_session_is_recovered_by_the_next_cli_session(tmp_path):
     data = tmp_path / "data"
     sid = kill_mid_session(data)
     out = mrlab(data, "session", "run", "--adapter", "sim", "--duration", "0.5", "--json")
-    assert out.returncode in (0, 3), out.stdout + out.stderr
-    recovered = re.search(rf"^recovered unfinished session {sid} -> run (run_\w+)", out.stdout, re.M).group(1)
+    assert out.returncode in (0, 5), out.stdout + out.stderr
+    recovered = re.search(rf"^recovered unfinished session {sid} -> run (run_\w+)", out.stderr, re.M).group(1)
     by_id = {r["id"]: r for r in runs(data)}
     assert len(by_id) == 2 and by_id[recovered]["recovered"] is True
     assert by_id[recovered]["metadata"]["session_id"] == sid
-    doc = json.loads(out.stdout[out.stdout.index("{"):out.stdout.rindex("}") + 1])
+    doc = json.loads(out.stdout)  # with --json stdout holds only the JSON; progress lines go to stderr
     assert doc["run_id"] in by_id and not by_id[doc["run_id"]]["recovered"]
     assert doc["validation"]["run_id"] == doc["run_id"] and doc["problem"] is None
 
@@ -176,17 +176,17 @@ def test_service_start_leaves_a_running_cli_session_alone(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait(5)
-    assert proc.returncode in (0, 3), stdout + stderr
+    assert proc.returncode in (0, 5), stdout + stderr
     [run] = runs(data)
     assert run["metadata"]["session_id"] == sid and not run["recovered"]
     assert run["metadata"]["stop_reason"] == "duration reached"
 
 
-@pytest.mark.parametrize("argv, message", [
-    ((), "--duration is needed without --protocol"),
-    (("--protocol", "nope"), "unknown protocol 'nope'"),
-    (("--duration", "1", "--meta", "rig"), "expected KEY=VALUE"),
+@pytest.mark.parametrize("argv, message, code", [
+    ((), "--duration is needed without --protocol", 2),  # usage
+    (("--protocol", "nope"), "unknown protocol 'nope'", 4),  # bad input
+    (("--duration", "1", "--meta", "rig"), "expected KEY=VALUE", 2),
 ])  # fmt: skip
-def test_cli_bad_requests_exit_2_with_a_message(tmp_path, argv, message):
+def test_cli_bad_requests_exit_with_a_message(tmp_path, argv, message, code):
     out = mrlab(tmp_path / "data", "session", "run", *argv)
-    assert out.returncode == 2 and message in out.stderr, out.stderr
+    assert out.returncode == code and message in out.stderr, out.stderr

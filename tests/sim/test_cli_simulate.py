@@ -19,7 +19,8 @@ def test_simulate_stores_a_readable_simulated_run(env, capsys):
     from mrlab.store.mcap.reader import read_run
 
     out = env / "vf.mcap"
-    assert main(["simulate", "--protocol", "virtual_fixture", "--tubing-ft", "40", "--seed", "2", "--out", str(out)]) == 0
+    assert main(["simulate", "--protocol", "virtual_fixture", "--tubing-ft", "40", "--seed", "2", "--out", str(out),
+                 "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["verdict"] in ("pass", "fail", "inconclusive")  # validated on creation
     run = read_run(out)
@@ -34,9 +35,8 @@ def test_simulate_stores_a_readable_simulated_run(env, capsys):
 
 
 def test_simulate_rejects_bad_arguments(env, capsys):
-    with pytest.raises(SystemExit):
-        main(["simulate", "--protocol", "nope"])
+    assert main(["simulate", "--protocol", "nope"]) == 2  # usage (mrlab.cli.exits)
     assert main(["simulate", "--protocol", "chirp", "--tubing-ft", "40", "--tubing-m", "3"]) == 2
     assert "not both" in capsys.readouterr().err
-    assert main(["simulate", "--protocol", "chirp", "--tubing-ft", "-3"]) == 2
+    assert main(["simulate", "--protocol", "chirp", "--tubing-ft", "-3"]) == 4  # bad input
     assert "tubing_length_m" in capsys.readouterr().err

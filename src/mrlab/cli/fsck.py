@@ -1,32 +1,30 @@
 """`mrlab fsck [--recatalogue] [--remove] [--quick] [--json]`: is the catalog consistent
-with the data folder? Exit 0 consistent (after the repairs asked for), 1 inconsistencies
-remain (listed), 2 could not check (error), 3 the catalog is not the data folder's."""
+with the data folder? Exit 0 consistent (after the repairs asked for), 5 inconsistencies
+remain (listed), 7 the catalog is not the data folder's, else the status of the error
+(`mrlab.cli.exits`)."""
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 
-from mrlab.settings import get_settings
+import click
 
-EXIT_CLEAN, EXIT_INCONSISTENT, EXIT_ERROR, EXIT_FOREIGN = 0, 1, 2, 3
+from mrlab.cli import exits
 
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("fsck", help="check the catalog against the data folder (and repair on request)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--recatalogue", action="store_true",
-                   help="catalogue valid run files (unnamed or quarantined) that the catalog lacks")
-    p.add_argument("--remove", action="store_true",
-                   help="delete files no catalog row names and quarantined files (after --recatalogue)")
-    p.add_argument("--quick", action="store_true", help="skip the SHA-256 of upload files")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=run)
+EXIT_CLEAN, EXIT_INCONSISTENT, EXIT_FOREIGN = exits.OK, exits.SPEC_FAILED, exits.UNAVAILABLE
 
 
-def run(args: argparse.Namespace) -> int:
-    from mrlab.store import fsck
+@click.command("fsck")
+@click.option("--recatalogue", is_flag=True,
+              help="Catalogue valid run files (unnamed or quarantined) that the catalog lacks.")
+@click.option("--remove", is_flag=True,
+              help="Delete files no catalog row names and quarantined files (after --recatalogue).")
+@click.option("--quick", is_flag=True, help="Skip the SHA-256 of upload files.")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+def fsck(recatalogue: bool, remove: bool, quick: bool, as_json: bool) -> int:
+    """Check the catalog against the data folder (and repair on request)."""
+    from mrlab.settings import get_settings
+    from mrlab.store import fsck as check
     from mrlab.store.catalog import Catalog
     from mrlab.store.files import open_store
     from mrlab.store.identity import CatalogMismatch, ensure_identity
@@ -38,14 +36,14 @@ def run(args: argparse.Namespace) -> int:
         try:
             ensure_identity(catalog, store.data_dir)
         except CatalogMismatch as exc:
-            print(f"mrlab fsck: {exc.detail}", file=sys.stderr)
+            click.echo(f"mrlab fsck: {exc.detail}", err=True)
             return EXIT_FOREIGN
-        rep = fsck.check(catalog, store, hashes=not args.quick)
-        if args.recatalogue:
-            fsck.recatalogue(catalog, store, rep)
-        if args.remove:
-            fsck.remove(store, rep)
+        rep = check.check(catalog, store, hashes=not quick)
+        if recatalogue:
+            check.recatalogue(catalog, store, rep)
+        if remove:
+            check.remove(store, rep)
     finally:
         catalog.dispose()
-    print(json.dumps(rep.as_dict(), indent=2) if args.json else fsck.to_text(rep))
+    click.echo(json.dumps(rep.as_dict(), indent=2) if as_json else check.to_text(rep))
     return EXIT_CLEAN if rep.clean else EXIT_INCONSISTENT

@@ -4,27 +4,17 @@ the native Rerun viewer, or write the .rrd. A run id resolves to the data folder
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
+import click
+
+from mrlab.cli.common import emit, json_option, note
 from mrlab.errors import NotFound
 from mrlab.kinds import KINDS
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="open a run in the Rerun viewer, or write its .rrd")
-    p.add_argument("run", metavar="RUN_OR_MCAP", help="run id or path to a run's .mcap")
-    p.add_argument("--compare", metavar="OTHER", help="second run (id or .mcap) shown in the same recording")
-    p.add_argument("--labels", nargs=2, metavar=("A", "B"), help="labels of the two runs (default: run ids)")
-    p.add_argument("--kind", choices=sorted(KINDS), help="dashboard to use (default: the run's metadata, else 'free')")
-    p.add_argument("--rrd", type=Path, metavar="OUT", help="write the recording here instead of opening the viewer")
-    p.add_argument("--web", action="store_true", help="open Rerun's web viewer in the browser instead of the native one")
-    p.set_defaults(func=replay)
 
 
 def _resolve(ref: str) -> tuple[str, Path]:
@@ -43,9 +33,9 @@ def _resolve(ref: str) -> tuple[str, Path]:
     return ref, mcap
 
 
-def _kind(args, mcap: Path) -> str:
-    if args.kind:
-        return args.kind
+def _kind(kind: str | None, mcap: Path) -> str:
+    if kind:
+        return kind
     from mrlab.store.mcap.reader import read_summary
 
     kind = read_summary(mcap).metadata_dict.get("kind", "")
@@ -60,29 +50,41 @@ def _sidecar(mcap: Path) -> Path | None:
     return side if side.is_file() else None
 
 
-def replay(args) -> int:
+@click.command("replay")
+@click.argument("run", metavar="RUN_OR_MCAP")
+@click.option("--compare", metavar="OTHER", help="Second run (id or .mcap) shown in the same recording.")
+@click.option("--labels", nargs=2, metavar="A B", default=None, help="Labels of the two runs (default: run ids).")
+@click.option("--kind", type=click.Choice(sorted(KINDS)), help="Dashboard to use (default: the run's metadata, else 'free').")
+@click.option("--rrd", type=click.Path(path_type=Path, dir_okay=False), metavar="OUT",
+              help="Write the recording here instead of opening the viewer.")
+@click.option("--web", is_flag=True, help="Open Rerun's web viewer in the browser instead of the native one.")
+@json_option
+def replay(run: str, compare: str | None, labels, kind: str | None, rrd: Path | None, web: bool, as_json: bool) -> int:
+    """Open RUN_OR_MCAP (a run id, or a run's .mcap) in the Rerun viewer, or write its .rrd."""
     from mrlab.replay import cached_rrd, export_comparison
     from mrlab.replay.export import export_run_file
 
     os.environ.setdefault("RERUN_ANALYTICS", "0")
-    run_id, mcap = _resolve(args.run)
-    kind = _kind(args, mcap)
-    if args.compare:
-        other_id, other = _resolve(args.compare)
-        labels = args.labels or [run_id, other_id if other_id != run_id else other_id + "_b"]
-        out = args.rrd or Path(tempfile.mkdtemp(prefix="mrlab-replay-")) / f"{labels[0]}-vs-{labels[1]}.rrd"
+    run_id, mcap = _resolve(run)
+    kind = _kind(kind, mcap)
+    if compare:
+        other_id, other = _resolve(compare)
+        labels = list(labels) if labels else [run_id, other_id if other_id != run_id else other_id + "_b"]
+        out = rrd or Path(tempfile.mkdtemp(prefix="mrlab-replay-")) / f"{labels[0]}-vs-{labels[1]}.rrd"
         export_comparison([(labels[0], mcap, _sidecar(mcap)), (labels[1], other, _sidecar(other))], out, kind)
-    elif args.rrd:
-        out = export_run_file(mcap, args.rrd, kind=kind, recording_id=f"run-{run_id}", verdicts_path=_sidecar(mcap))
+    elif rrd:
+        out = export_run_file(mcap, rrd, kind=kind, recording_id=f"run-{run_id}", verdicts_path=_sidecar(mcap))
     else:
         from mrlab.settings import get_settings
 
         out = cached_rrd(run_id, mcap, kind, get_settings().data_dir / "cache" / "rrd", verdicts_path=_sidecar(mcap))
-    if args.rrd:
-        print(out)
+    if rrd:
+        emit({"run_id": run_id, "kind": kind, "rrd": str(out)}, as_json, lambda: [str(out)])
         return 0
     from mrlab.replay.viewer import rerun_binary
 
-    cmd = [str(rerun_binary()), str(out)] + (["--web-viewer"] if args.web else [])
-    print(f"opening {out} ({kind} dashboard)", file=sys.stderr)
+    cmd = [str(rerun_binary()), str(out)] + (["--web-viewer"] if web else [])
+    if as_json:
+        emit({"run_id": run_id, "kind": kind, "rrd": str(out), "viewer": cmd[0]}, True)
+    note(f"opening {out} ({kind} dashboard)")
     return subprocess.call(cmd)

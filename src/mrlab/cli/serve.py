@@ -1,54 +1,66 @@
-"""`mrlab serve`: start the service (embedded default: SQLite, ./data, simulator)."""
+"""`mrlab serve`: start the service (embedded default: SQLite, ./data, simulator);
+`mrlab openapi`: write the OpenAPI document."""
 
 from __future__ import annotations
 
-import argparse
+import json
 import sys
 
-from mrlab.settings import get_settings
+import click
+
+from mrlab.cli.common import emit, json_option, note
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("serve", help="start the REST service")
-    p.add_argument("--host", help="bind address (default 127.0.0.1, MRLAB_HOST)")
-    p.add_argument("--port", type=int, help="port (default 8000, MRLAB_PORT)")
-    p.set_defaults(func=run)
-    o = sub.add_parser("openapi", help="write the OpenAPI document")
-    o.add_argument("--out", default="-", help="file, or - for stdout")
-    o.set_defaults(func=openapi)
-
-
-def run(args: argparse.Namespace) -> int:
+@click.command("serve")
+@click.option("--host", help="Bind address (default 127.0.0.1, MRLAB_HOST).")
+@click.option("--port", type=click.IntRange(1, 65535), help="Port (default 8000, MRLAB_PORT).")
+@json_option
+def serve(host: str | None, port: int | None, as_json: bool) -> int:
+    """Start the REST service; with --json the start-up facts are one JSON line on stdout."""
     import uvicorn
 
     from mrlab.api.app import create_app
     from mrlab.service import Services
+    from mrlab.settings import get_settings
 
-    overrides = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
+    overrides = {k: v for k, v in (("host", host), ("port", port)) if v is not None}
     settings = get_settings(**overrides)
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     services = Services(settings)
     token_file = services.ensure_admin_token()
     if token_file:
-        print(f"mrlab: created an admin token in {token_file.resolve()} (mode 0600); "
-              f"create rig tokens with: mrlab token create --name rig-a --scope read,upload", file=sys.stderr)
-    print(f"mrlab: serving on http://{settings.host}:{settings.port} (data in {settings.data_dir.resolve()}, "
-          f"catalog {services.catalog.engine.dialect.name}, adapter {settings.adapter})", file=sys.stderr)
+        note(f"mrlab: created an admin token in {token_file.resolve()} (mode 0600); "
+             f"create rig tokens with: mrlab token create --name rig-a --scope read,upload")
+    url = f"http://{settings.host}:{settings.port}"
+    if as_json:
+        click.echo(json.dumps({"url": url, "data_dir": str(settings.data_dir.resolve()),
+                               "catalog": services.catalog.engine.dialect.name, "adapter": settings.adapter,
+                               "admin_token_file": str(token_file.resolve()) if token_file else None}))
+        sys.stdout.flush()
+    note(f"mrlab: serving on {url} (data in {settings.data_dir.resolve()}, "
+         f"catalog {services.catalog.engine.dialect.name}, adapter {settings.adapter})")
     app = create_app(settings, services)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
     services.shutdown()
     return 0
 
 
-def openapi(args: argparse.Namespace) -> int:
-    import json
-
+@click.command("openapi")
+@click.option("--out", default="-", show_default=True, help="File to write, or - for stdout.")
+@json_option
+def openapi(out: str, as_json: bool) -> int:
+    """Write the OpenAPI document (`make openapi` keeps api/openapi.json fresh)."""
     from mrlab.api.app import create_app
+    from mrlab.settings import get_settings
 
-    doc = json.dumps(create_app(get_settings()).openapi(), indent=2, sort_keys=True) + "\n"
-    if args.out == "-":
+    schema = create_app(get_settings()).openapi()
+    doc = json.dumps(schema, indent=2, sort_keys=True) + "\n"
+    if out == "-":
         sys.stdout.write(doc)
-    else:
-        with open(args.out, "w") as fh:
-            fh.write(doc)
+        return 0
+    with open(out, "w") as fh:
+        fh.write(doc)
+    ops = sum(len(v) for v in schema.get("paths", {}).values())
+    emit({"out": out, "paths": len(schema.get("paths", {})), "operations": ops}, as_json,
+         lambda: [f"wrote {out} ({ops} operations)"])
     return 0

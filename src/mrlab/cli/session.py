@@ -3,57 +3,64 @@ the API (`mrlab.service.Services`, settings from MRLAB_* / the config file): it 
 progress and loop figures; when it ends the file becomes a run in the catalog and is
 validated, and the run id and the verdict summary are printed.
 
-Exit status: 0 the session ended (stopped, or e-stopped) and its run did not fail
-validation; 1 the session failed (device fault, error) or its run could not be catalogued
-or validated; 3 the run's validation verdict is 'fail'; 2 a bad request (mrlab.cli.main)."""
+Exit status (`mrlab.cli.exits`): 0 the session ended (stopped, or e-stopped) and its run
+did not fail validation; 5 the run's verdict is 'fail'; 1 the session failed (device
+fault, error) or its run could not be catalogued or validated; 2 a bad command line; 4 a
+request the session refused."""
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import signal
 import threading
 from pathlib import Path
+from types import SimpleNamespace
 
-EXIT_OK, EXIT_FAILED, EXIT_VERDICT_FAIL = 0, 1, 3
+import click
 
+from mrlab.cli import exits
+from mrlab.cli.common import json_option
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser("session", help="Live sessions on a rig or the simulator.")
-    sub = p.add_subparsers(dest="session_command", required=True)
-    run = sub.add_parser(
-        "run", help="Run one session to its end; it becomes a validated run in the catalog.",
-        description="Run one session to its end (Ctrl-C stops it cleanly, a second Ctrl-C is an e-stop); "
-                    "the finished file becomes a run in the catalog and is validated.",
-        epilog="exit status: 0 ended and validated (not 'fail'), 1 session failed or not catalogued/validated, "
-               "3 validation verdict 'fail', 2 bad request",
-    )  # fmt: skip
-    run.add_argument("--adapter", default="sim", help="sim | serial:PORT[@BAUD] | udp:HOST:PORT")
-    run.add_argument("--protocol", default=None, help="Protocol name (mrlab.protocols); omit for a hold session.")
-    run.add_argument("--mode", default=None, choices=("manual", "digital", "hybrid", "collaborative"),
-                     help="Default: the protocol's own mode.")  # fmt: skip
-    run.add_argument("--sources", default=None, help="hybrid: q1=motor,q2=human,z=human")
-    run.add_argument("--duration", type=float, default=None, help="Seconds (default: the protocol's duration).")
-    run.add_argument("--rate-hz", type=float, default=1000.0)
-    run.add_argument("--tubing-ft", type=float, default=None, help="Tubing length in ft (G4: 15-45).")
-    run.add_argument("--allow-sim-fallback", action="store_true")
-    run.add_argument("--realtime", type=int, default=None, metavar="PRIO", help="SCHED_FIFO priority of the loop.")
-    run.add_argument("--rerun", default=None, help="Stream to a Rerun viewer at this gRPC URL.")
-    run.add_argument("--operator", default=None, help="Operator name recorded with the run.")
-    run.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
-                     help="Run metadata (rig, tags, notes, baseline_run, ...); repeatable.")  # fmt: skip
-    run.add_argument("--data-dir", type=Path, default=None, help="Default: settings data_dir (MRLAB_DATA_DIR).")
-    run.add_argument("--json", action="store_true", help="Print the session, run id and validation as JSON.")
-    run.set_defaults(func=run_cmd)
+EXIT_OK, EXIT_FAILED, EXIT_VERDICT_FAIL = exits.OK, exits.ERROR, exits.SPEC_FAILED
 
 
-def build_request(args: argparse.Namespace):
+@click.group("session")
+def session() -> None:
+    """Live sessions on a rig or the simulator."""
+
+
+@session.command("run", epilog="Exit status: 0 ended and validated (not 'fail'), 5 validation verdict 'fail', "
+                               "1 session failed or not catalogued/validated, 2 bad command line, 4 refused request.")
+@click.option("--adapter", default="sim", show_default=True, help="sim | serial:PORT[@BAUD] | udp:HOST:PORT")
+@click.option("--protocol", default=None, help="Protocol name (mrlab.protocols); omit for a hold session.")
+@click.option("--mode", default=None, type=click.Choice(["manual", "digital", "hybrid", "collaborative"]),
+              help="Default: the protocol's own mode.")
+@click.option("--sources", default=None, help="hybrid: q1=motor,q2=human,z=human")
+@click.option("--duration", type=float, default=None, help="Seconds (default: the protocol's duration).")
+@click.option("--rate-hz", type=float, default=1000.0, show_default=True, help="Control loop rate.")
+@click.option("--tubing-ft", type=float, default=None, help="Tubing length in ft (G4: 15-45).")
+@click.option("--allow-sim-fallback", is_flag=True, help="Fall back to the simulator when the rig does not answer.")
+@click.option("--realtime", type=int, default=None, metavar="PRIO", help="SCHED_FIFO priority of the loop.")
+@click.option("--rerun", default=None, help="Stream to a Rerun viewer at this gRPC URL.")
+@click.option("--operator", default=None, help="Operator name recorded with the run.")
+@click.option("--meta", multiple=True, metavar="KEY=VALUE",
+              help="Run metadata (rig, tags, notes, baseline_run, ...); repeatable.")
+@click.option("--data-dir", type=click.Path(path_type=Path, file_okay=False), default=None,
+              help="Default: settings data_dir (MRLAB_DATA_DIR).")
+@json_option
+def run(**params) -> int:
+    """Run one session to its end (Ctrl-C stops it cleanly, a second Ctrl-C is an e-stop);
+    the finished file becomes a run in the catalog and is validated."""
+    return run_cmd(SimpleNamespace(**{("json" if k == "as_json" else k): v for k, v in params.items()}))
+
+
+def build_request(args):
     from mrlab.session.models import ModeSpec, SessionRequest
     from mrlab.units import FT_M
 
     if args.protocol is None and args.duration is None:
-        raise ValueError("--duration is needed without --protocol")
+        raise click.UsageError("--duration is needed without --protocol")
     mode = None
     if args.mode:
         sources = None
@@ -67,7 +74,7 @@ def build_request(args: argparse.Namespace):
     for kv in args.meta:
         key, sep, value = kv.partition("=")
         if not sep or not key:
-            raise ValueError(f"--meta {kv!r}: expected KEY=VALUE")
+            raise click.UsageError(f"--meta {kv!r}: expected KEY=VALUE")
         metadata[key] = value
     fields = dict(adapter=args.adapter, protocol=args.protocol, mode=mode, duration_s=args.duration,
                   rate_hz=args.rate_hz, allow_sim_fallback=args.allow_sim_fallback, rerun_url=args.rerun,
@@ -77,7 +84,7 @@ def build_request(args: argparse.Namespace):
     return SessionRequest(**fields)
 
 
-def run_cmd(args: argparse.Namespace) -> int:
+def run_cmd(args) -> int:
     from pydantic import ValidationError
 
     from mrlab.service import Services
@@ -96,18 +103,23 @@ def run_cmd(args: argparse.Namespace) -> int:
         svc.shutdown()
 
 
-def _recover(svc) -> None:
+def _say(args, text: str) -> None:
+    """A progress line: stdout, or stderr with --json (stdout then holds only the JSON)."""
+    click.echo(text, err=bool(args.json))
+
+
+def _recover(svc, args) -> None:
     """Files of sessions a killed process left: recovered and catalogued (as the service
     does at start-up), before this session starts."""
     for session_id, run_id in svc.recover_sessions(by="mrlab session run"):
-        print(f"recovered unfinished session {session_id} -> run {run_id}")
+        _say(args, f"recovered unfinished session {session_id} -> run {run_id}")
 
 
-def _run(svc, request, args: argparse.Namespace) -> int:
+def _run(svc, request, args) -> int:
     from mrlab.errors import Conflict, MrlabError
 
     manager = svc.sessions
-    _recover(svc)
+    _recover(svc, args)
     outcome: dict = {}
     catalogued = threading.Event()
 
@@ -122,17 +134,17 @@ def _run(svc, request, args: argparse.Namespace) -> int:
 
     manager.on_finished = on_finished
     info = manager.start(request)
-    print(f"session {info.id}: {info.adapter} ({'simulated' if info.simulated else 'hardware'}), "
+    _say(args, f"session {info.id}: {info.adapter} ({'simulated' if info.simulated else 'hardware'}), "
           f"mode {info.mode.mode}, protocol {info.protocol}, {info.duration_s} s")  # fmt: skip
     if info.fallback_reason:
-        print(f"  fallback: {info.fallback_reason}")
+        _say(args, f"  fallback: {info.fallback_reason}")
     interrupts = []
 
     def on_sigint(*_a) -> None:
         interrupts.append(1)
         try:
             if len(interrupts) == 1:
-                print("  stopping (Ctrl-C again: emergency stop)", flush=True)
+                _say(args, "  stopping (Ctrl-C again: emergency stop)")
                 manager.stop(info.id, wait_s=None)
             else:
                 manager.estop(info.id, wait_s=None)
@@ -151,12 +163,12 @@ def _run(svc, request, args: argparse.Namespace) -> int:
             cur = manager.get(info.id)
             if cur.status in ("stopped", "estopped", "failed") or n % 8:
                 continue  # finishing (the file, the catalog, the validation), or not time to print
-            print(f"  t = {cur.elapsed_s:7.2f} s  late p99 {cur.loop.late_p99_s * 1e3:.3f} ms  "
-                  f"overruns {cur.loop.overruns}  events {cur.events}", flush=True)  # fmt: skip
+            _say(args, f"  t = {cur.elapsed_s:7.2f} s  late p99 {cur.loop.late_p99_s * 1e3:.3f} ms  "
+                  f"overruns {cur.loop.overruns}  events {cur.events}")  # fmt: skip
     finally:
         signal.signal(signal.SIGINT, previous)
     cur = manager.get(info.id)
-    print(f"{cur.status} ({cur.stop_reason}); loop late p50 {cur.loop.late_p50_s * 1e6:.1f} us, "
+    _say(args, f"{cur.status} ({cur.stop_reason}); loop late p50 {cur.loop.late_p50_s * 1e6:.1f} us, "
           f"p99 {cur.loop.late_p99_s * 1e6:.1f} us, max {cur.loop.late_max_s * 1e6:.1f} us, "
           f"overruns {cur.loop.overruns}, skipped {cur.loop.skipped}")  # fmt: skip
     run_id = outcome.get("run_id")
@@ -172,23 +184,23 @@ def _run(svc, request, args: argparse.Namespace) -> int:
         except MrlabError as exc:
             problem = f"run {run_id}: validation failed: {exc}"
     if args.json:
-        print(json.dumps({"session": cur.model_dump(mode="json"), "run_id": run_id, "validation": validation,
-                          "problem": problem}, indent=1))  # fmt: skip
+        click.echo(json.dumps({"session": cur.model_dump(mode="json"), "run_id": run_id, "validation": validation,
+                               "problem": problem}, indent=1))  # fmt: skip
     if run_id is not None:
-        print(f"run {run_id} ({svc.store.key_of(svc.store.run_path(run_id))})")
+        _say(args, f"run {run_id} ({svc.store.key_of(svc.store.run_path(run_id))})")
     if validation is not None:
-        _print_verdicts(run_id, validation)
+        _print_verdicts(args, run_id, validation)
     if problem:
-        print(f"mrlab: {problem}")
+        click.echo(f"mrlab: {problem}", err=True)
     if cur.status == "failed" or problem:
         return EXIT_FAILED
     return EXIT_VERDICT_FAIL if validation["status"] == "fail" else EXIT_OK
 
 
-def _print_verdicts(run_id: str, v: dict) -> None:
+def _print_verdicts(args, run_id: str, v: dict) -> None:
     c = v["counts"]
     how = "recognised" if v["kind_detected"] else "given"
-    print(f"verdict {v['status'].upper()} under spec {v['spec_version']} (kind {v['kind']}, {how}): "
+    _say(args, f"verdict {v['status'].upper()} under spec {v['spec_version']} (kind {v['kind']}, {how}): "
           f"{c['pass']} pass, {c['fail']} fail, {c['inconclusive']} inconclusive, "
           f"{c.get('not_applicable', 0)} not applicable")  # fmt: skip
     for r in v["verdicts"]:
@@ -196,5 +208,5 @@ def _print_verdicts(run_id: str, v: dict) -> None:
             continue
         val = "-" if r["value"] is None else f"{r['value']:.4g}"
         thr = "-" if r["threshold"] is None else f"{r['threshold']:.4g}"
-        print(f"  {r['status']:13} {r['check_id']:44} {val:>10} vs {thr:>10} {r['unit'] or '':4} "
+        _say(args, f"  {r['status']:13} {r['check_id']:44} {val:>10} vs {thr:>10} {r['unit'] or '':4} "
               f"[{','.join(r['spec_ids'])}] {r['reason'] or ''}")  # fmt: skip

@@ -4,57 +4,90 @@ as ingested bench logs, metadata `simulated=true`), validated like any other run
 
 from __future__ import annotations
 
-import argparse
-import json
 import shutil
-import sys
 from pathlib import Path
 
-from mrlab.settings import get_settings
-from mrlab.units import to_si
+import click
+
+from mrlab.cli.common import bars, emit, json_option
 
 
-def _run(args: argparse.Namespace) -> int:
+class ProtocolChoice(click.Choice):
+    """The protocol names, read from `mrlab.protocols` only when a value is checked or
+    completed (not when `mrlab --help` lists the commands)."""
+
+    def __init__(self) -> None:
+        super().__init__([])
+
+    @property  # type: ignore[override]
+    def choices(self):
+        from mrlab.protocols import PROTOCOLS
+
+        return [p.name for p in PROTOCOLS]
+
+    @choices.setter
+    def choices(self, _value) -> None:
+        pass
+
+
+def tubing_options(fn):
+    """--tubing-ft / --tubing-m, as `simulate` and its variants take them."""
+    fn = click.option("--tubing-m", type=float, default=None, help="Line length in m (instead of --tubing-ft).")(fn)
+    return click.option("--tubing-ft", type=float, default=None,
+                        help="Line length in ft (G4: 15-45; default: the protocol's bench line, 40 ft for "
+                             "angulation, 15 ft for insertion).")(fn)
+
+
+def tubing_length_m(protocol: str, tubing_ft: float | None, tubing_m: float | None) -> float:
+    """The line length asked for, in m (the protocol's bench line when neither is given)."""
+    from mrlab.units import to_si
+
+    if tubing_ft is not None and tubing_m is not None:
+        raise click.UsageError("give --tubing-ft or --tubing-m, not both")
+    if tubing_ft is not None:
+        return float(to_si(tubing_ft, "ft"))
+    if tubing_m is not None:
+        return tubing_m
+    from mrlab.protocols import get_protocol
+
+    return get_protocol(protocol).line_length_m  # the bench line of its published figures
+
+
+@click.command("simulate")
+@click.option("--protocol", required=True, type=ProtocolChoice(), help="Protocol to run (mrlab.protocols).")
+@tubing_options
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True, help="Noise seed.")
+@click.option("--rate-hz", type=float, default=1000.0, show_default=True, help="Control rate.")
+@click.option("--rig", default="sim", show_default=True, help="Rig name recorded with the run.")
+@click.option("--tags", default="", help="Comma-separated tags.")
+@click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Also copy the run's MCAP here.")
+@json_option
+def simulate(protocol: str, tubing_ft, tubing_m, seed: int, rate_hz: float, rig: str, tags: str, out: Path | None,
+             as_json: bool) -> int:
+    """Run a protocol on the simulated robot and store it as a validated run."""
     from mrlab.service import Services
+    from mrlab.settings import get_settings
     from mrlab.store.catalog.runs import get_run
 
-    if args.tubing_ft is not None and args.tubing_m is not None:
-        raise ValueError("give --tubing-ft or --tubing-m, not both")
-    length_m = float(to_si(args.tubing_ft, "ft")) if args.tubing_ft is not None else args.tubing_m
-    if length_m is None:
-        from mrlab.protocols import get_protocol
-
-        length_m = get_protocol(args.protocol).line_length_m  # the bench line of its published figures
+    length_m = tubing_length_m(protocol, tubing_ft, tubing_m)
     svc = Services(get_settings())
     try:
-        run_id = svc.simulate(args.protocol, tubing_length_m=length_m, seed=args.seed, rate_hz=args.rate_hz,
-                              rig=args.rig, tags=[t for t in args.tags.split(",") if t])
+        with bars(protocol):
+            run_id = svc.simulate(protocol, tubing_length_m=length_m, seed=seed, rate_hz=rate_hz, rig=rig,
+                                  tags=[t for t in tags.split(",") if t])
         with svc.catalog.session() as s:
             run = get_run(s, run_id)
             path = svc.store.local(run.mcap_path)
-            out = {"run_id": run_id, "protocol": args.protocol, "tubing_length_m": length_m, "seed": args.seed,
+            res = {"run_id": run_id, "protocol": protocol, "tubing_length_m": length_m, "seed": seed,
                    "duration_s": (run.end_ns - run.start_ns) / 1e9, "messages": run.message_count,
                    "verdict": run.verdict}
-        if args.out:
-            shutil.copyfile(path, args.out)
-            out["out"] = str(args.out)
+        if out:
+            shutil.copyfile(path, out)
+            res["out"] = str(out)
     finally:
         svc.shutdown()
-    print(json.dumps(out), file=sys.stdout)
+    emit(res, as_json, lambda: [
+        f"run {run_id}: {protocol}, {length_m:.3f} m line, seed {seed}, {res['duration_s']:.1f} s, "
+        f"{res['messages']} messages, verdict {res['verdict'] or '-'}"] + ([f"wrote {out}"] if out else []))
     return 0
-
-
-def register(subparsers) -> None:
-    """Add the `simulate` subcommand."""
-    from mrlab.protocols import PROTOCOLS
-
-    p = subparsers.add_parser("simulate", help="run a protocol on the simulated robot and store the run")
-    p.add_argument("--protocol", required=True, choices=[q.name for q in PROTOCOLS])
-    p.add_argument("--tubing-ft", type=float, default=None, help="line length in ft (G4: 15-45; default: the protocol's bench line, 40 ft for angulation, 15 ft for insertion)")
-    p.add_argument("--tubing-m", type=float, default=None, help="line length in m (instead of --tubing-ft)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rate-hz", type=float, default=1000.0)
-    p.add_argument("--rig", default="sim")
-    p.add_argument("--tags", default="")
-    p.add_argument("--out", type=Path, default=None, help="also copy the run's MCAP here")
-    p.set_defaults(func=_run)

@@ -2,26 +2,13 @@
 
 from __future__ import annotations
 
-import argparse
+import click
 
-from mrlab.settings import get_settings
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    t = sub.add_parser("token", help="manage bearer tokens")
-    ts = t.add_subparsers(dest="token_cmd", required=True)
-    c = ts.add_parser("create", help="create a token; prints it once")
-    c.add_argument("--name", required=True, help="rig or person, e.g. rig-a")
-    c.add_argument("--scope", required=True, help="comma-separated: read, upload, drive, admin")
-    c.set_defaults(func=create)
-    r = ts.add_parser("revoke", help="revoke a token by id, or all live tokens of a name")
-    r.add_argument("token")
-    r.set_defaults(func=revoke)
-    ls = ts.add_parser("ls", help="list tokens (never their secrets)")
-    ls.set_defaults(func=list_)
+from mrlab.cli.common import emit, json_option
 
 
 def _catalog():
+    from mrlab.settings import get_settings
     from mrlab.store.catalog import Catalog
 
     s = get_settings()
@@ -29,26 +16,53 @@ def _catalog():
     return Catalog(s.catalog_url)
 
 
-def create(args: argparse.Namespace) -> int:
+def _row(r) -> dict:
+    return {"id": r.id, "name": r.name, "scopes": r.scopes.split(",") if isinstance(r.scopes, str) else r.scopes,
+            "created_at": r.created_at.isoformat(), "revoked_at": r.revoked_at.isoformat() if r.revoked_at else None}
+
+
+@click.group("token")
+def token() -> None:
+    """Manage bearer tokens (per rig or person, with scopes)."""
+
+
+@token.command("create")
+@click.option("--name", required=True, help="Rig or person, e.g. rig-a.")
+@click.option("--scope", required=True, help="Comma-separated: read, upload, drive, admin.")
+@json_option
+def create(name: str, scope: str, as_json: bool) -> int:
+    """Create a token; prints the bearer secret once (it is stored hashed)."""
     from mrlab.store.catalog.tokens import create_token
 
-    bearer, row = create_token(_catalog(), args.name, args.scope)
-    print(bearer)
+    bearer, row = create_token(_catalog(), name, scope)
+    emit({"token": bearer, **_row(row)}, as_json, lambda: [bearer])
     return 0
 
 
-def revoke(args: argparse.Namespace) -> int:
+@token.command("revoke")
+@click.argument("token")
+@json_option
+def revoke(token: str, as_json: bool) -> int:
+    """Revoke TOKEN (a token id), or every live token of the name TOKEN."""
     from mrlab.store.catalog.tokens import revoke_token
 
-    for tid in revoke_token(_catalog(), args.token):
-        print(f"revoked {tid}")
+    ids = list(revoke_token(_catalog(), token))
+    emit({"revoked": ids}, as_json, lambda: [f"revoked {tid}" for tid in ids])
     return 0
 
 
-def list_(args: argparse.Namespace) -> int:
+@token.command("ls")
+@json_option
+def list_(as_json: bool) -> int:
+    """List tokens (never their secrets)."""
     from mrlab.store.catalog.tokens import list_tokens
 
-    for r in list_tokens(_catalog()):
-        state = "revoked" if r.revoked_at else "live"
-        print(f"{r.id}  {r.name:20} {r.scopes:24} {state:8} created {r.created_at:%Y-%m-%d %H:%M}")
+    rows = list(list_tokens(_catalog()))
+
+    def text():
+        for r in rows:
+            state = "revoked" if r.revoked_at else "live"
+            yield f"{r.id}  {r.name:20} {r.scopes:24} {state:8} created {r.created_at:%Y-%m-%d %H:%M}"
+
+    emit([_row(r) for r in rows], as_json, text)
     return 0

@@ -8,31 +8,47 @@ All rr.* code lives here; the kinematics core stays pure.
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
-import numpy as np
+import click
 
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("workspace", help="needle-tip workspace map (K1) and liver coverage (K2)")
-    p.add_argument("--out", type=Path, help="write the voxel map to this .npz")
-    p.add_argument("--rrd", type=Path, help="also write a Rerun recording of the map")
-    p.add_argument("--voxel-mm", type=float, default=1.0, help="voxel size (default 1 mm, K1)")
-    p.add_argument("--q-step-mm", type=float, default=0.4, help="stroke grid step (default 0.4 mm)")
-    p.add_argument("--arch-deg", type=float, nargs="+", default=None,
-                   help="arch angles (default -20 0 20, the paper's Fig. 3)")
-    p.add_argument("--arch-sweep-deg", type=float, default=None, metavar="STEP",
-                   help="instead, sweep the arch over +-20 deg (G8) in steps of STEP deg")
-    p.add_argument("--coverage-voxel-mm", type=float, default=1.0, help="liver grid for K2")
-    p.add_argument("--geometry", type=Path, help="geometry TOML (default: the package's)")
-    p.set_defaults(func=run)
+from mrlab.cli.common import emit, json_option
 
 
-def _colors(log_density: np.ndarray) -> np.ndarray:
+def _angles(ctx, param, value: str | None):
+    """--arch-deg: comma- or space-separated angles in degrees."""
+    if value is None:
+        return None
+    try:
+        return [float(v) for v in value.replace(",", " ").split()]
+    except ValueError:
+        raise click.BadParameter(f"expected numbers in degrees, e.g. -20,0,20; got {value!r}") from None
+
+
+@click.command("workspace")
+@click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Write the voxel map to this .npz.")
+@click.option("--rrd", type=click.Path(path_type=Path, dir_okay=False), help="Also write a Rerun recording of the map.")
+@click.option("--voxel-mm", type=float, default=1.0, show_default=True, help="Voxel size (K1).")
+@click.option("--q-step-mm", type=float, default=0.4, show_default=True, help="Stroke grid step.")
+@click.option("--arch-deg", default=None, callback=_angles, metavar="DEG[,DEG...]",
+              help="Arch angles (default -20,0,20, the paper's Fig. 3).")
+@click.option("--arch-sweep-deg", type=float, default=None, metavar="STEP",
+              help="Instead, sweep the arch over +-20 deg (G8) in steps of STEP deg.")
+@click.option("--coverage-voxel-mm", type=float, default=1.0, show_default=True, help="Liver grid for K2.")
+@click.option("--geometry", type=click.Path(path_type=Path, dir_okay=False), help="Geometry TOML (default: the package's).")
+@json_option
+def workspace(**params) -> int:
+    """Needle-tip workspace map (K1), liver coverage (K2), optional Rerun view."""
+    return run(SimpleNamespace(**params))
+
+
+def _colors(log_density):
     """RGBA uint8 from ln density (<= 0): dark blue (rare) to yellow (most configurations)."""
+    import numpy as np
+
     lo = float(log_density.min()) if log_density.size else -1.0
     t = np.clip(1.0 - log_density / (lo if lo < 0 else -1.0), 0.0, 1.0)[:, None]
     stops = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], float)
@@ -77,7 +93,9 @@ def write_rrd(path: Path, wmap, geometry) -> None:
     rec.disconnect()
 
 
-def run(args: argparse.Namespace) -> int:
+def run(args) -> int:
+    import numpy as np
+
     from mrlab.kinematics import load_geometry
     from mrlab.kinematics.workspace import default_arch_angles, liver_coverage, workspace_map
 
@@ -94,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     wmap = workspace_map(g, voxel_m=args.voxel_mm * 1e-3, q_step_m=args.q_step_mm * 1e-3, arch_angles_rad=arch)
     t_map = time.perf_counter() - t0
-    print(
+    say = (lambda _line: None) if args.as_json else click.echo
+    say(
         f"workspace map: {wmap.samples:,} configurations, {wmap.ijk.shape[0]:,} voxels of "
         f"{args.voxel_mm:g} mm ({wmap.volume_m3 * 1e6:.0f} cm^3), arch "
         f"{', '.join(f'{math.degrees(a):+.0f}' for a in arch)} deg, {t_map:.1f} s"
@@ -102,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     cov = liver_coverage(g, arch_angles_rad=arch, voxel_m=args.coverage_voxel_mm * 1e-3)
     per = ", ".join(f"{math.degrees(a):+.0f} deg {100 * f:.1f} %" for a, f in zip(arch, cov.per_arch))
-    print(
+    say(
         f"liver coverage (K2, paper 33.3-50 %): {100 * cov.fraction:.1f} % of {cov.liver_voxels:,} "
         f"voxels over the arch angles ({per}), {time.perf_counter() - t0:.1f} s"
     )
@@ -112,8 +131,14 @@ def run(args: argparse.Namespace) -> int:
             ijk=wmap.ijk, counts=wmap.counts, log_density=wmap.log_density,
             arch_angles_rad=wmap.arch_angles_rad,
         )
-        print(f"wrote {args.out}")
+        say(f"wrote {args.out}")
     if args.rrd:
         write_rrd(args.rrd, wmap, g)
-        print(f"wrote {args.rrd}")
+        say(f"wrote {args.rrd}")
+    if args.as_json:
+        emit({"configurations": int(wmap.samples), "voxels": int(wmap.ijk.shape[0]), "voxel_m": float(wmap.voxel_m),
+              "volume_m3": float(wmap.volume_m3), "arch_angles_rad": [float(a) for a in arch],
+              "map_s": t_map, "liver_coverage": float(cov.fraction), "liver_voxels": int(cov.liver_voxels),
+              "coverage_per_arch": [float(f) for f in cov.per_arch],
+              "out": str(args.out) if args.out else None, "rrd": str(args.rrd) if args.rrd else None}, True)
     return 0

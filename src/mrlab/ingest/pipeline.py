@@ -12,6 +12,7 @@ were first accepted (the upload row's `created_at`), so a resumed ingest writes 
 
 from __future__ import annotations
 
+import contextvars
 import hashlib
 import logging
 import queue
@@ -70,7 +71,9 @@ def prefetch(items: Iterator[T], depth: int = 2) -> Iterator[T]:
         except BaseException as exc:  # handed to the consumer
             q.put((False, exc))
 
-    worker = threading.Thread(target=produce, name="mrlab-parse", daemon=True)
+    # the caller's context goes along, so the parser's `mrlab.progress` reports reach its listener
+    ctx = contextvars.copy_context()
+    worker = threading.Thread(target=ctx.run, args=(produce,), name="mrlab-parse", daemon=True)
     worker.start()
     try:
         while True:

@@ -12,6 +12,7 @@ have their own ingest paths.
 from __future__ import annotations
 
 import io
+import os
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mrlab import progress
 from mrlab.errors import BadUpload, UnsupportedMedia, clip
 from mrlab.ingest.limits import DEFAULT, Limits
 
@@ -122,6 +124,8 @@ class BoundedLines(io.RawIOBase):
     def __init__(self, path: Path, *, line_bytes: int, header_bytes: int) -> None:
         super().__init__()
         self._fh = open(path, "rb")
+        self._size, self._read = os.fstat(self._fh.fileno()).st_size, 0
+        self._report = progress.bound()  # pyarrow reads from its own threads
         self._line_bytes, self._header_bytes = line_bytes, header_bytes
         self._lines = 0  # newlines seen
         self._run = 0  # bytes since the last newline
@@ -133,6 +137,8 @@ class BoundedLines(io.RawIOBase):
         n = self._fh.readinto(buf)
         if n:
             self._scan(np.frombuffer(buf, dtype=np.uint8, count=n))
+            self._read += n
+            self._report("ingest", self._read, self._size, "B")
         return n
 
     def close(self) -> None:

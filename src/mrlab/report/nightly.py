@@ -15,6 +15,7 @@ from pathlib import Path
 
 from sqlalchemy import select
 
+from mrlab import progress
 from mrlab.errors import Conflict, InvalidRequest, NotFound
 from mrlab.report.build import build_report
 from mrlab.report.collect import (
@@ -124,13 +125,15 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
     since = opt.since or (_utc(prev.created_at) if prev else None)
 
     own = executor is None
-    ex = make_executor(services, opt.workers, expected_runs=count_stale(services.catalog, spec.version, digest),
-                       executor=opt.executor) if own else executor
+    stale = count_stale(services.catalog, spec.version, digest)
+    ex = make_executor(services, opt.workers, expected_runs=stale, executor=opt.executor) if own else executor
     errors: dict[str, str] = {}
     validated: set[str] = set()
     try:
-        for out in ex.validate_many(iter_stale_run_ids(services.catalog, spec.version, digest, page=opt.page_size),
-                                    spec.version):
+        progress.report("validate", 0, stale, "runs")
+        for i, out in enumerate(ex.validate_many(iter_stale_run_ids(services.catalog, spec.version, digest,
+                                                                    page=opt.page_size), spec.version), 1):
+            progress.report("validate", i, max(stale, i), "runs")
             if out.error:
                 errors[out.run_id] = out.error
                 log.warning("nightly: %s not validated: %s", out.run_id, out.error)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mrlab import progress
 from mrlab.kinds import check_kind
 from mrlab.kinematics import absolute_stroke
 from mrlab.protocols import Protocol, Reference, get_protocol
@@ -22,6 +23,7 @@ from mrlab.sim.sensors import AngleMap
 
 MODE_MANUAL, MODE_DIGITAL, MODE_HYBRID, MODE_COLLABORATIVE = 0, 1, 2, 3
 _FAULT_BLOCK = 250
+_PROGRESS_BLOCK = 1 << 14  # kernel cycles between progress reports (16 s of a 1 kHz run)
 _IMU_FIELDS = {"imu_qw": "qw", "imu_qx": "qx", "imu_qy": "qy", "imu_qz": "qz", "imu_theta": "theta_rad", "imu_phi": "phi_rad"}  # samples per block while watching for the C2 fault
 
 
@@ -40,10 +42,16 @@ class _Recorder:
         self.k = 0
 
     def run(self, ref_arrays, a: int, b: int) -> np.ndarray:
+        """Kernel cycles [a, b), `_PROGRESS_BLOCK` at a time so `mrlab.progress` hears how
+        far the run got (the kernel's state carries over: the same samples as one call)."""
         hum, hmode, mref, pref, ploop, dt = ref_arrays
-        o = self.out[a:b]
-        self.robot.advance(dt, hum[a:b], hmode[a:b], mref[a:b], pref[a:b], ploop[a:b], o)
-        return o
+        n = self.out.shape[0]
+        for c in range(a, b, _PROGRESS_BLOCK):
+            d = min(b, c + _PROGRESS_BLOCK)
+            self.robot.advance(dt, hum[c:d], hmode[c:d], mref[c:d], pref[c:d], ploop[c:d], self.out[c:d])
+            if d - a >= _PROGRESS_BLOCK or d == n:
+                progress.report("simulate", d, n, "samples")
+        return self.out[a:b]
 
     def measure(self, a: int, b: int) -> dict[str, np.ndarray]:
         m = self.robot.sensors.measure(self.out[a:b])

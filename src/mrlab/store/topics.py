@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mrlab import progress
 from mrlab.store.mcap.reader import read_topic
 
 
@@ -121,6 +122,7 @@ def iter_csv(path: Path, topic: str, *, run_start_ns: int, run_end_ns: int, star
         if last.count:
             yield last.to_csv(header=rows == 0)
             rows += last.count
+        progress.report("export", b - lo, hi - lo, "s")
         a = b
     if rows == 0 and last is not None:
         yield last.to_csv()  # the header of an empty window

@@ -73,8 +73,29 @@ class RunFilter:
     created_after: datetime | None = None
 
 
-def list_runs(s: Session, f: RunFilter, *, limit: int = 50, offset: int = 0) -> tuple[list[Run], int]:
-    """One page of runs matching `f`, newest first, and the total count."""
+SORT_KEYS = ("start", "duration", "rig", "kind", "catalogued", "id")
+
+
+def _order(sort: str):
+    """ORDER BY terms of `sort` (a SORT_KEYS name, '-' first for descending), the run id last
+    so pages never overlap; an unknown key is refused naming the field."""
+    key = sort.lstrip("-")
+    cols = {"start": Run.start_ns, "duration": Run.end_ns - Run.start_ns, "rig": Run.rig, "kind": Run.kind,
+            "catalogued": Run.created_at, "id": Run.id}
+    if key not in cols or sort.count("-") > 1:
+        from mrlab.errors import InvalidRequest
+
+        raise InvalidRequest(f"unknown sort key {sort!r}; one of {', '.join(SORT_KEYS)}, '-' first for descending",
+                             field="sort")
+    col = cols[key]
+    term = (col.desc() if sort.startswith("-") else col.asc()).nulls_last()
+    return (term,) if key == "id" else (term, Run.id)
+
+
+def list_runs(s: Session, f: RunFilter, *, limit: int = 50, offset: int = 0,
+              sort: str = "-start") -> tuple[list[Run], int]:
+    """One page of runs matching `f` in the order `sort` (default newest first), and the
+    total count."""
     q = select(Run)
     if f.rig:
         q = q.where(Run.rig == f.rig)
@@ -95,7 +116,7 @@ def list_runs(s: Session, f: RunFilter, *, limit: int = 50, offset: int = 0) -> 
     total = s.scalar(select(func.count()).select_from(q.subquery())) or 0
     rows = s.scalars(
         q.options(selectinload(Run.channels), selectinload(Run.tags))
-        .order_by(Run.start_ns.desc().nulls_last(), Run.id)
+        .order_by(*_order(sort))
         .limit(limit)
         .offset(offset)
     ).all()
