@@ -14,8 +14,11 @@ distributed = pytest.importorskip("distributed")
 from mrlab.cli import exits  # noqa: E402
 from mrlab.cli.main import main  # noqa: E402
 from mrlab.errors import InvalidRequest  # noqa: E402
-from mrlab.report import NightlyOptions, run_nightly  # noqa: E402
-from mrlab.report import dask_executor  # noqa: E402
+from mrlab.report import (  # noqa: E402
+    NightlyOptions,
+    dask_executor,
+    run_nightly,
+)
 from mrlab.report.dask_executor import DaskValidationExecutor  # noqa: E402
 from mrlab.report.executor import (  # noqa: E402
     ExecutorUnavailable,

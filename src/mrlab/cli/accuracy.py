@@ -4,8 +4,8 @@ missed its bound."""
 
 from __future__ import annotations
 
+from argparse import Namespace
 from pathlib import Path
-from types import SimpleNamespace
 
 import click
 
@@ -24,7 +24,7 @@ def accuracy(out: Path, quick: bool, kinds: str, spec: str | None, as_json: bool
     """Measure the estimators' accuracy on generated logs of known truth; write the report."""
     from mrlab.accuracy._cli import run
 
-    rc = run(SimpleNamespace(out=out, quick=quick, kinds=kinds, spec=spec))
+    rc = run(Namespace(out=out, quick=quick, kinds=kinds, spec=spec))
     if as_json:
         emit({"out": str(out), "missed": bool(rc)}, True)
     return exits.SPEC_FAILED if rc else exits.OK

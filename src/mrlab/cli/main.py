@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     except (click.Abort, KeyboardInterrupt, EOFError):
         click.echo("", err=True)
         return exits.INTERRUPTED
-    except Exception as err:  # noqa: BLE001 - every error becomes one line and a status
+    except Exception as err:
         code = exits.of_exception(err)
         if code == exits.ERROR and not isinstance(err, OSError) and _traceback_wanted():
             raise

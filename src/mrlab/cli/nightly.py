@@ -4,7 +4,7 @@ regression, 1 when a run could not be validated, 0 otherwise."""
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import click
@@ -25,7 +25,7 @@ class SinceType(click.ParamType):
             t = datetime.fromisoformat(str(value).replace("Z", "+00:00"))
         except ValueError:
             self.fail(f"must be YYYY-MM-DD or an ISO 8601 time, got {value!r}", param, ctx)
-        return t if t.tzinfo else t.replace(tzinfo=timezone.utc)
+        return t if t.tzinfo else t.replace(tzinfo=UTC)
 
 
 @click.command("nightly", epilog="Exit status: 0 clean, 5 a regression, 1 a run could not be validated.")

@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from mrlab.cli.common import bars, emit, json_option, meta_options, meta_values, note
+from mrlab.cli.common import bars, emit, json_option, meta_options, meta_values
 from mrlab.runmeta import EDITABLE, INPUTS
 
 CLEARABLE = [f.key for f in EDITABLE if not f.required and f.alias_of is None]
@@ -184,20 +184,20 @@ def runs_edit(run_id: str, add_tags, remove_tags, clear, who, as_json: bool, **m
     finally:
         svc.shutdown()
     latest = result.validations[-1] if result.validations else None
-    out = {"run_id": result.run_id,
-           "changes": [{"field": c.field, "old": c.old_value, "new": c.new_value} for c in result.changes],
-           "verdict": latest["status"] if latest else None,
-           "spec_version": latest["spec_version"] if latest else None,
+    changes = [{"field": c.field, "old": c.old_value, "new": c.new_value} for c in result.changes]
+    verdict = latest["status"] if latest else None
+    spec_version = latest["spec_version"] if latest else None
+    out = {"run_id": result.run_id, "changes": changes, "verdict": verdict, "spec_version": spec_version,
            "warnings": result.warnings}
 
     def text():
-        for c in out["changes"]:
+        for c in changes:
             yield f"{run_id}  {c['field']:20} {c['old']!s:>12} -> {c['new']!s}"
-        if out["verdict"]:
-            yield f"re-validated: {out['verdict']} under spec {out['spec_version']}"
-        for w in out["warnings"]:
+        if verdict:
+            yield f"re-validated: {verdict} under spec {spec_version}"
+        for w in result.warnings:
             yield f"warning: {w}"
-        yield f"({len(out['changes'])} changes)"
+        yield f"({len(changes)} changes)"
 
     emit(out, as_json, text)
     return 0
@@ -220,7 +220,7 @@ def runs_audit(run_id: str, as_json: bool) -> int:
 
     def text():
         for r in rows:
-            yield f"{r['at'][:19].replace('T', ' ')}  {r['who']:20} {r['field']:20} {r['old']!s:>12} -> {r['new']!s}"
+            yield f"{str(r['at'])[:19].replace('T', ' ')}  {r['who']:20} {r['field']:20} {r['old']!s:>12} -> {r['new']!s}"
         yield f"({len(rows)} changes)"
 
     emit(rows, as_json, text)
