@@ -1,5 +1,5 @@
 """The simulator adapter's fast per-cycle path against the simulator's own `Robot.step`
-and `needle_pose`."""
+(one sensor model)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,8 @@ import numpy as np
 import pytest
 
 from mrlab.devices.port import DeviceCommand, State
-from mrlab.devices.sim import ImuTable, SimAdapter
-from mrlab.kinematics import displacement_from_mid, stroke_limits
+from mrlab.devices.sim import SimAdapter
 from mrlab.sim.robot import Command, Robot
-from mrlab.sim.sensors import needle_pose
 
 QUIET = {"sensors_pressure_noise_pa": 0.0, "sensors_slave_position_noise_m": 0.0, "sensors_force_noise_n": 0.0,
          "sensors_imu_noise_rad": 0.0, "sensors_imu_bias_rad": 0.0}  # fmt: skip
@@ -18,8 +16,8 @@ QUIET = {"sensors_pressure_noise_pa": 0.0, "sensors_slave_position_noise_m": 0.0
 
 def test_adapter_equals_robot_step_with_noise_off():
     """read() at cycle k advances the physics under the command written at k - 1, as
-    Robot.step does with that command: every non-IMU signal equal to 1e-12; the IMU
-    (from the table) within 3e-5 rad on phi (IMU noise: 1.5e-3 rad)."""
+    Robot.step does with that command: both read the simulator's one sensor model, so
+    every signal, the IMU included, is equal to 1e-12."""
     from mrlab.sim import load_parameters
 
     robot = Robot(load_parameters(**QUIET), tubing_length_m=6.1)
@@ -27,10 +25,6 @@ def test_adapter_equals_robot_step_with_noise_off():
     ad.configure()
     ad.activate(0.0)
     assert ad.state is State.ACTIVE and ad.capabilities.simulated
-    # the IMU table spans the logged displacements from mid-stroke over the whole stroke box
-    tab = ad._imu_table
-    lo, hi = (displacement_from_mid(v) for v in stroke_limits())
-    assert tab.lo == lo and tab.lo + tab.step * (tab.n - 1) >= hi - 1e-12
     dc = DeviceCommand()
     last = Command()
     moved = 0.0
@@ -39,10 +33,7 @@ def test_adapter_equals_robot_step_with_noise_off():
         s = ad.read(t, 1e-3)
         ref = robot.step(1e-3, last).as_dict()
         for name, v in s.items():
-            if name in ("imu_theta", "imu_qw", "imu_qx", "imu_qy", "imu_qz"):
-                continue
-            tol = 3e-5 if name == "imu_phi" else 1e-12  # table: measured up to 1.1e-5 rad
-            assert v == pytest.approx(ref[name], abs=tol), (k, name)
+            assert v == pytest.approx(ref[name], abs=1e-12), (k, name)
         moved = max(moved, abs(s["slave_q1"]))
         human = 0.004 * np.sin(2 * np.pi * 2 * t)
         motor = 0.002 if k > 100 else 0.0
@@ -50,21 +41,6 @@ def test_adapter_equals_robot_step_with_noise_off():
         ad.write(t, 1e-3, dc)
         last = Command(human=(human, 0.0, 0.0), motor_m=(0.0, motor, 0.0))
     assert moved > 1e-3  # the comparison covered real motion
-
-
-def test_imu_table_agrees_with_needle_pose():
-    """Bilinear on a 0.5 mm grid: phi and the quaternion within 1e-5 over the strokes; the
-    azimuth within 2e-4 rad (measured 1.6e-4 at phi = 0.6 deg, where azimuth is ill-posed),
-    both far below the IMU noise of 1.5e-3 rad."""
-    tab = ImuTable(0.052)
-    q = np.random.default_rng(3).uniform(-0.052, 0.052, (500, 2))
-    ref = needle_pose(q[:, 0], q[:, 1])
-    got = np.array([tab.pose(a, b) for a, b in q])
-    for k, name in enumerate(("imu_qw", "imu_qx", "imu_qy", "imu_qz")):
-        np.testing.assert_allclose(got[:, k], ref[name], atol=1e-5)
-    np.testing.assert_allclose(got[:, 5], ref["imu_phi"], atol=1e-5)
-    dth = np.angle(np.exp(1j * (got[:, 4] - ref["imu_theta"])))
-    assert np.max(np.abs(dth)) < 2e-4
 
 
 def test_adapter_estop_freezes_the_motor():

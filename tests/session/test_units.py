@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from mrlab.devices.port import DeviceCommand
 from mrlab.session import safety
 from mrlab.session.models import ModeSpec
-from mrlab.session.modes import AngleFeedback, ModeController, Reference
+from mrlab.session.modes import ModeController, Reference
+from mrlab.sim.control import AngleCompensation
 from mrlab.session.recorder import COLUMNS, SampleRing
 from mrlab.session.ticker import Ticker
 
@@ -101,7 +102,7 @@ class LinearKin:
 
 
 def test_angle_feedback_maps_the_pi_output_through_the_inverse_jacobian():
-    af = AngleFeedback(LinearKin(), kp=0.5, ki_hz=2.0, limit_rad=1.0)
+    af = AngleCompensation(LinearKin(), kp=0.5, ki_hz=2.0, limit_rad=1.0)
     # reference angles 0.1, 0.2 at q = (0.05, 0.05); measured 0.0, 0.0 -> e = (0.1, 0.2)
     dq = af.update(0.01, (0.05, 0.05), None, 0.0, 0.0)
     # u = kp e + ki e dt = (0.05 + 0.002, 0.1 + 0.004); dq = u / (2, 4)
@@ -112,7 +113,10 @@ def test_angle_feedback_maps_the_pi_output_through_the_inverse_jacobian():
     assert dq[0] == pytest.approx((0.5 * -0.1 + 2.0 * -0.1 * 0.01) / 2, rel=1e-9)
 
 
-def test_virtual_fixture_latches_on_the_first_crossing_and_clears():
+def test_virtual_fixture_latches_on_the_filtered_crossing_and_clears():
+    """The detector low-passes each line (50 Hz, sim.control.FAULT_FILTER_HZ): one sample
+    over sigma is a spike, not a fault; a pressure held at 3.1 psi faults once the filtered
+    value crosses 3 psi (ln(31) / (2 pi 50 Hz) = 11 ms later)."""
     from mrlab.units import PSI_PA
 
     events = []
@@ -121,13 +125,22 @@ def test_virtual_fixture_latches_on_the_first_crossing_and_clears():
     cmd = DeviceCommand()
     c.step(0, 0.0, 1e-3, {"line1": 2.9 * PSI_PA, "line2": -2.9 * PSI_PA}, cmd)
     assert cmd.pressure_loop == 0 and not events  # below sigma = 3 psi: nothing
-    c.step(1, 1e-3, 1e-3, {"line2": -3.1 * PSI_PA, "motor_q2": 0.001}, cmd)
+    c.step(1, 1e-3, 1e-3, {"line2": -5.0 * PSI_PA}, cmd)  # a 1-sample spike
+    c.step(2, 2e-3, 1e-3, {"line2": 0.0}, cmd)
+    assert cmd.pressure_loop == 0 and not events
+    c.monitor.reset()
+    k = 2
+    while not events:
+        k += 1
+        c.step(k, k * 1e-3, 1e-3, {"line2": -3.1 * PSI_PA, "motor_q2": 0.001}, cmd)
+        assert k < 100
+    assert (k - 2) * 1e-3 == pytest.approx(np.log(31) / (2 * np.pi * 50), abs=1.5e-3)
     assert cmd.pressure_loop == 0b111 and c.fault == 0b010 and events[0][0] == "fault"
     assert (cmd.line1_pa, cmd.line2_pa, cmd.line3_pa) == (0.0, 0.0, 0.0)
-    c.step(2, 2e-3, 1e-3, {"line2": 0.0, "motor_q2": 0.002}, cmd)
+    c.step(k + 1, (k + 1) * 1e-3, 1e-3, {"line2": 0.0, "motor_q2": 0.002}, cmd)
     assert cmd.pressure_loop == 0b111  # latched
     c.clear_fault()
-    c.step(3, 3e-3, 1e-3, {"motor_q2": 0.002}, cmd)
+    c.step(k + 2, (k + 2) * 1e-3, 1e-3, {"motor_q2": 0.002}, cmd)
     assert cmd.pressure_loop == 0 and cmd.q2_m == pytest.approx(0.002)  # bumpless: from where it is
 
 

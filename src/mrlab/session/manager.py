@@ -63,13 +63,10 @@ def check_rate(adapter: DeviceAdapter, rate_hz: float) -> None:
 
 
 def _kinematics():
-    """The kinematics the C3 compensation needs (forward angles and Jacobian), or None."""
-    try:
-        from mrlab.session.kin import SessionKinematics
+    """The kinematics the C3 compensation needs (forward angles and Jacobian): the FK table."""
+    from mrlab.sim.fktable import fk_table
 
-        return SessionKinematics()
-    except ImportError:
-        return None
+    return fk_table()
 
 
 class SessionManager:

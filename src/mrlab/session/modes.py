@@ -1,7 +1,9 @@
 """The per-cycle control law of each mode: who drives each axis (the human master, the
 motorized master, or both), the collaborative features (C1 assisted penetration, C2
 fault-driven virtual fixture, C3 angle feedback compensation) and the setpoints that go
-to the device. Pure: the engine passes time, the sample and the reference in."""
+to the device. Pure: the engine passes time, the sample and the reference in. The control
+laws themselves (C2 detector, C3 compensation) are `mrlab.sim.control`'s, the ones the
+simulator's supervised runs use through this same controller."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ from dataclasses import dataclass, field
 from mrlab.devices.port import DeviceCommand, Sample
 from mrlab.session import safety
 from mrlab.session.models import MODE_CODES, ModeSpec
+from mrlab.sim.control import AngleCompensation, PressureFaultMonitor
 from mrlab.units import PSI_PA
 
 NAN = float("nan")
@@ -41,44 +44,6 @@ class Reference:
         return series[k if k < self.n else self.n - 1]
 
 
-class AngleFeedback:
-    """C3: the simulator's angle-domain PI (`mrlab.sim.control.AngleController`) on the
-    IMU/MR angle error, mapped to motor master displacements through T^-1 ~ IK, the
-    inverse Jacobian at the intended pose (dq = J^-1 du). Runs at the angle sensor's rate."""
-
-    def __init__(self, kin, kp: float, ki_hz: float, limit_rad: float = 0.2) -> None:
-        from mrlab.sim.control import AngleController
-
-        self.kin = kin
-        self.pi = AngleController((kp, kp), (ki_hz, ki_hz), limit_rad)
-        self.dq = (0.0, 0.0)
-
-    def reset(self) -> None:
-        self.pi.reset()
-        self.dq = (0.0, 0.0)
-
-    def update(self, dt_s: float, q_ref: tuple[float, float], angle_ref: tuple[float, float] | None,
-               theta_rad: float, phi_rad: float) -> tuple[float, float]:  # fmt: skip
-        intended, j = self.kin.angles_and_jacobian(q_ref[0], q_ref[1])
-        if angle_ref is None or not (angle_ref[0] == angle_ref[0] and angle_ref[1] == angle_ref[1]):
-            angle_ref = intended
-        if not (math.isfinite(theta_rad) and math.isfinite(phi_rad)):
-            return self.dq
-        # the azimuth wraps at +-pi: measure it on the reference's branch
-        theta_meas = angle_ref[0] - _wrap(angle_ref[0] - theta_rad)
-        u_t, u_p = self.pi.update(dt_s, angle_ref, (theta_meas, phi_rad)).tolist()
-        a, b, c, d = float(j[0][0]), float(j[0][1]), float(j[1][0]), float(j[1][1])
-        det = a * d - b * c
-        if abs(det) < 1e-12:
-            return self.dq  # singular: keep the last correction
-        self.dq = ((d * u_t - b * u_p) / det, (-c * u_t + a * u_p) / det)
-        return self.dq
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 class ModeController:
     """Fills one `DeviceCommand` per cycle. Operator targets (`set_target`) are checked
     against the limits by the caller; here every setpoint passes the slew limiter, except
@@ -105,7 +70,7 @@ class ModeController:
         self.fault = 0
         self.fixture_latched = False
         self.angle_feedback = False
-        self.af: AngleFeedback | None = None
+        self.af: AngleCompensation | None = None
         self.hold = False
         self.kr = 0  # reference index: advances only while not holding
         self._last_human = [NAN, NAN, NAN]
@@ -126,8 +91,6 @@ class ModeController:
                                      max(map(abs, assist)) if assist else 0.0)  # fmt: skip
         self.fixture = self.collab and co.virtual_fixture
         self.sigma_pa = co.sigma_pa
-        from mrlab.sim.control import PressureFaultMonitor
-
         self.monitor = PressureFaultMonitor(co.sigma_pa)
         self.af_at_s = co.angle_feedback_at_s if self.collab else None
         if self.af_at_s is None and self.collab and self.ref.switch_at_s is not None:
@@ -135,7 +98,7 @@ class ModeController:
         if self.collab and (self.af_at_s is not None) and self.kin is None:
             raise ValueError("angle feedback compensation needs the kinematics module (mrlab.kinematics)")
         if self.kin is not None and self.af is None:
-            self.af = AngleFeedback(self.kin, co.angle_gain_p, co.angle_gain_i_hz, co.angle_limit_rad)
+            self.af = AngleCompensation(self.kin, co.angle_gain_p, co.angle_gain_i_hz, co.angle_limit_rad)
         if not self.fixture and self.fixture_latched:
             self.clear_fault()
 
@@ -180,19 +143,19 @@ class ModeController:
                     v -= self._sup[i]  # the gross part: the superposed one is added on top
                     self.slew.reset(i, v)
                     self.target[i] = v
-        # C2: fault-driven virtual fixture
+        # C2: fault-driven virtual fixture (the detector filters every reading)
         if self.fixture and not self.fixture_latched:
             p = (s.get("line1", 0.0), s.get("line2", 0.0), s.get("line3", 0.0))
-            sig = self.sigma_pa
-            if abs(p[0]) > sig or abs(p[1]) > sig or abs(p[2]) > sig:  # cheap pre-check, 1 kHz
-                mask = self.monitor.update(p)
+            mask = self.monitor.update(p, dt_s if dt_s > 0 else 1.0 / self.rate_hz)
+            if mask:
+                sig = self.sigma_pa
                 self.fixture_latched = True
                 self.fault |= mask
                 self.pressure_loop = 0b111
                 i = (mask & -mask).bit_length() - 1
                 self.emit("fault", "warning",
-                          f"line{i + 1} |P| = {abs(p[i]) / PSI_PA:.2f} psi > sigma = {sig / PSI_PA:.2f} psi "
-                          f"at {t_s:.3f} s: motor servos to pressure loop at 0 gauge")  # fmt: skip
+                          f"line{i + 1} |P| = {abs(self.monitor.filtered[i]) / PSI_PA:.2f} psi (filtered) > sigma = "
+                          f"{sig / PSI_PA:.2f} psi at {t_s:.3f} s: motor servos to pressure loop at 0 gauge")  # fmt: skip
         # C3: switch angle feedback on at its time
         if self.af_at_s is not None and not self.angle_feedback and t_s >= self.af_at_s:
             self.set_angle_feedback(True, t_s)

@@ -8,13 +8,13 @@ live in one file, `parameters.toml` (nominal, tolerance, unit, source), loaded b
 and `Robot`, `simulate` and the device adapter accept one.
 """
 
-from mrlab.sim.control import AngleController, PressureFaultMonitor, angle_jacobian, angle_to_actuator
+from mrlab.sim.control import AngleCompensation, AngleController, PressureFaultMonitor
 from mrlab.sim.parameters import ParameterInfo, SimParameters, load_parameters, parameter_info
 from mrlab.sim.params import line_geometry
 from mrlab.sim.robot import Command, Robot, Sample, Setup
 from mrlab.sim.runner import simulate
 
 __all__ = [
-    "AngleController", "Command", "PressureFaultMonitor", "Robot", "ParameterInfo", "Sample", "Setup", "SimParameters",
-    "angle_jacobian", "angle_to_actuator", "line_geometry", "load_parameters", "parameter_info", "simulate",
+    "AngleCompensation", "AngleController", "Command", "PressureFaultMonitor", "Robot", "ParameterInfo", "Sample", "Setup", "SimParameters",
+    "line_geometry", "load_parameters", "parameter_info", "simulate",
 ]

@@ -121,6 +121,8 @@ class SimParameters:
     sensors_imu_rate_hz: float
     sensors_imu_noise_rad: float
     sensors_imu_bias_rad: float
+    sensors_imu_mount_x_rad: float
+    sensors_imu_mount_y_rad: float
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
