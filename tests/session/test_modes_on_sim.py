@@ -154,7 +154,10 @@ def test_virtual_fixture_faults_on_pressure_and_regulates_zero_gauge(manager):
     assert on.size and np.all(loop[on[0]:] == 7)  # latched: every servo in the pressure loop
     _, p1 = sig(run, "line1")
     i0 = on[0]
-    assert abs(p1[i0]) > 3 * PSI_PA > abs(p1[i0 - 1])  # it fired on the crossing sample
+    # it fired after the raw crossing, once the detector's 50 Hz low-pass crossed too:
+    # within a few ms on this ramp (the filter's ~3 ms plus a cycle), never before it
+    ic = int(np.flatnonzero(np.abs(p1) > 3 * PSI_PA)[0])
+    assert abs(p1[i0]) > 3 * PSI_PA and 0 < t[i0] - t[ic] < 0.02, (t[ic], t[i0])
     _, fault = sig(run, "ctrl_fault")
     assert int(fault[-1]) & 0b111
     _, pset = sig(run, "cmd_line1")

@@ -22,7 +22,7 @@ from mrlab.sim.parameters import SimParameters
 
 AXES = ("q1", "q2", "z")
 N_NOISE = 10  # standard normal draws per sample: slave x3, line x3, needle force, master force, imu theta, phi
-_LINES = ("line1", "line2", "line3")
+_KEYS = tuple((f"slave_{a}", f"master_{a}", f"motor_{a}", f"line{i + 1}") for i, a in enumerate(AXES))
 IMU_FIELDS = ("imu_qw", "imu_qx", "imu_qy", "imu_qz", "imu_theta", "imu_phi")
 
 
@@ -64,11 +64,11 @@ def readings(xs, xh, xm, pm, fload, defl, fh, g, noise: tuple[float, float, floa
     sn, pn, fnz = noise
     rnd = round if isinstance(xh[0], float) else np.rint  # the same rounding, fast on floats
     out: dict = {}
-    for i, ax in enumerate(AXES):
-        out["slave_" + ax] = xs[i] + sn * g[i]
-        out["master_" + ax] = rnd(xh[i] / enc_m) * enc_m if enc_m > 0 else xh[i]
-        out["motor_" + ax] = rnd(xm[i] / enc_m) * enc_m if enc_m > 0 else xm[i]
-        out[_LINES[i]] = pm[i] + pn * g[3 + i]
+    for i, (ks, kh, km, kl) in enumerate(_KEYS):
+        out[ks] = xs[i] + sn * g[i]
+        out[kh] = rnd(xh[i] / enc_m) * enc_m if enc_m > 0 else xh[i]
+        out[km] = rnd(xm[i] / enc_m) * enc_m if enc_m > 0 else xm[i]
+        out[kl] = pm[i] + pn * g[3 + i]
     out["needle_force"] = fload + fnz * g[6]
     out["needle_deflection"] = defl
     out["master_force"] = fh + fnz * g[7]
@@ -134,8 +134,10 @@ class SensorModel:
         o = out_row.tolist()
         if g is None:
             g = self.rng.standard_normal(N_NOISE).tolist()
-        cols = [[o[0][f], o[1][f], o[2][f]] for f in (K.O_XS, K.O_XH, K.O_XM, K.O_PM)]
-        vals = readings(*cols, o[2][K.O_FLOAD], o[2][K.O_DEFL], o[2][K.O_FH], g, self.noise_levels, self.encoder_m)
+        o0, o1, o2 = o
+        vals = readings((o0[K.O_XS], o1[K.O_XS], o2[K.O_XS]), (o0[K.O_XH], o1[K.O_XH], o2[K.O_XH]),
+                        (o0[K.O_XM], o1[K.O_XM], o2[K.O_XM]), (o0[K.O_PM], o1[K.O_PM], o2[K.O_PM]),
+                        o2[K.O_FLOAD], o2[K.O_DEFL], o2[K.O_FH], g, self.noise_levels, self.encoder_m)  # fmt: skip
         tick = math.floor(t_s * self.imu_rate_hz + 1e-9)
         fresh = self._imu_last is None or tick != self._imu_tick
         if fresh:
