@@ -14,9 +14,9 @@ from mrlab.devices.port import DeviceCommand
 from mrlab.session import safety
 from mrlab.session.models import ModeSpec
 from mrlab.session.modes import ModeController, Reference
-from mrlab.sim.control import AngleCompensation
 from mrlab.session.recorder import COLUMNS, SampleRing
 from mrlab.session.ticker import Ticker
+from mrlab.sim.control import AngleCompensation
 
 
 def test_ticker_keeps_the_period_and_measures_lateness():

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -31,10 +32,11 @@ def rotation_to_quaternion(r: np.ndarray) -> np.ndarray:
     y = np.copysign(np.sqrt(np.maximum(0.0, 1 - m00 + m11 - m22)) / 2, r[..., 0, 2] - r[..., 2, 0])
     z = np.copysign(np.sqrt(np.maximum(0.0, 1 - m00 - m11 + m22)) / 2, r[..., 1, 0] - r[..., 0, 1])
     q = np.stack([w, x, y, z], axis=-1)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    out: np.ndarray = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return out
 
 
-def quaternion_angles(w, x, y, z):
+def quaternion_angles(w: Any, x: Any, y: Any, z: Any) -> tuple[Any, Any]:
     """(theta, phi) of the needle axis (third column of R) of quaternion(s) (w, x, y, z)."""
     r13 = 2 * (x * z + w * y)
     r23 = 2 * (y * z - w * x)
@@ -62,7 +64,7 @@ class FKTable:
         self.jac = jacobian(absolute_stroke(j1), absolute_stroke(j2)).reshape(self.nj, self.nj, 4)
         self._jrows = self.jac.tolist()
 
-    def _interp(self, rows: list, n: int, step: float, q1_m: float, q2_m: float) -> list[float]:
+    def _interp(self, rows: list[list[list[float]]], n: int, step: float, q1_m: float, q2_m: float) -> list[float]:
         fx = (q1_m - self.lo) / step
         fy = (q2_m - self.lo) / step
         i = min(max(int(fx), 0), n - 2)
