@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mrlab import progress
 from mrlab.devices.port import MEASURED_SIGNALS, DeviceCommand
 from mrlab.devices.sim import SimAdapter
 from mrlab.session import safety
@@ -18,6 +19,7 @@ from mrlab.session.reference import natural_mode, reference_from_protocol
 from mrlab.sim.fktable import fk_table
 from mrlab.sim.sensors import IMU_FIELDS
 
+_PROGRESS_BLOCK = 1 << 14  # cycles between progress reports, as the batch runner
 CMD_COLUMNS = ("cmd_q1", "cmd_q2", "cmd_z", "cmd_line1", "cmd_line2", "cmd_line3",
                "ctrl_mode", "ctrl_fault", "ctrl_pressure_loop", "ctrl_angle_feedback")  # fmt: skip
 
@@ -69,6 +71,8 @@ def run_supervised(proto, *, tubing_length_m, seed: int, params, rate_hz: float,
         if ad.imu_fresh:
             imu_idx.append(k)
             imu_rows.append([s[f] for f in IMU_FIELDS])
+        if (k + 1) % _PROGRESS_BLOCK == 0 or k + 1 == n:
+            progress.report("simulate", k + 1, n, "samples")
     ad.deactivate()
     ad.shutdown()
     cols = {name: rows[:, i].copy() for i, name in enumerate(list(names) + list(CMD_COLUMNS))}
