@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.bench_report import seed  # noqa: E402
 from mrlab.report.dask_executor import DaskValidationExecutor  # noqa: E402
 from mrlab.report.executor import InProcessExecutor, ProcessPoolValidationExecutor, WorkerConfig  # noqa: E402
-from mrlab.service import Services  # noqa: E402
+from mrlab.services import Services  # noqa: E402
 from mrlab.settings import Settings  # noqa: E402
 from mrlab.store.catalog.models import Run  # noqa: E402
 

@@ -9,7 +9,7 @@ from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
 from mrlab.api.app import create_app
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.session import manager as M
 from mrlab.session.manager import SessionManager
 from mrlab.session.models import SessionRequest

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mrlab.report import NightlyOptions, run_nightly  # noqa: E402
-from mrlab.service import Services  # noqa: E402
+from mrlab.services import Services  # noqa: E402
 from mrlab.settings import Settings  # noqa: E402
 from mrlab.store.catalog.runs import catalog_run  # noqa: E402
 from mrlab.store.mcap.writer import RunMcapWriter  # noqa: E402

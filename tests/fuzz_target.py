@@ -10,7 +10,7 @@ import schemathesis
 
 from mrlab.api.app import create_app
 from mrlab.ingest.meta import RunMeta
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.tokens import create_token
 from tests.helpers import bench_csv

@@ -9,6 +9,7 @@ import pytest
 
 from mrlab.api import tickets
 from mrlab.errors import Unauthorized
+from mrlab.services.keys import load_key
 
 KEY = b"k" * 32
 
@@ -39,7 +40,7 @@ def test_a_forged_id_breaks_the_signature():
 
 
 def test_key_file_is_made_once_and_private(tmp_path):
-    k1 = tickets.load_key(None, tmp_path)
-    assert k1 == tickets.load_key(None, tmp_path) and len(k1) >= 32
+    k1 = load_key(None, tmp_path)
+    assert k1 == load_key(None, tmp_path) and len(k1) >= 32
     assert stat.S_IMODE((tmp_path / "secret.key").stat().st_mode) == 0o600
-    assert tickets.load_key("configured", tmp_path) == b"configured"
+    assert load_key("configured", tmp_path) == b"configured"

@@ -17,7 +17,7 @@ CHILD = textwrap.dedent("""
     import json, sys, time
     from pathlib import Path
     from mrlab.ingest.meta import RunMeta
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import Settings
 
     data, src, how = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]

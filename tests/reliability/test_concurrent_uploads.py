@@ -10,7 +10,7 @@ import httpx
 import pytest
 
 from mrlab.api.app import create_app
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.tokens import create_token
 from tests.helpers import bench_csv

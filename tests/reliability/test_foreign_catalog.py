@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from mrlab.ingest.meta import RunMeta
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.identity import CatalogMismatch
 from tests.helpers import bench_csv

@@ -12,7 +12,7 @@ import signal
 import pytest
 
 from mrlab.ingest.meta import RunMeta
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.models import Run
 from tests.helpers import bench_csv

@@ -14,7 +14,7 @@ from mrlab.api.app import create_app
 from mrlab.api.ratelimit import TokenLimiter, retry_after_header
 from mrlab.errors import TooManyRequests
 from mrlab.ingest.pool import INGEST_NICE, IngestPool, release_memory
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.tokens import create_token
 from tests.helpers import bench_csv

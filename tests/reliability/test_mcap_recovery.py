@@ -11,7 +11,7 @@ import pytest
 
 from mrlab.errors import CorruptMcap
 from mrlab.ingest.meta import RunMeta
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.models import Run
 from mrlab.store.catalog.runs import run_metadata

@@ -11,7 +11,7 @@ import os
 from dataclasses import dataclass
 
 from mrlab.ingest.meta import RunMeta
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.models import Channel, Job, Run, Upload
 from tests.helpers import bench_csv

@@ -13,7 +13,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from mrlab.api.app import create_app
-from mrlab.service import INGEST_ATTEMPTS, Services
+from mrlab.services import INGEST_ATTEMPTS, Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.models import Job
 from mrlab.store.catalog.tokens import create_token

@@ -24,7 +24,7 @@ def scan_run(tmp_path):
     if not (SHARED / "GE").is_dir():
         pytest.skip("../shared/data/mr_snr/GE is not present (hazen's phantom pair)")
     from mrlab.ingest.meta import RunMeta
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import Settings
     from mrlab.store.catalog.runs import get_run
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from tests.report.seed import A_DEAD_ZONES, B_DEAD_ZONES, DAY_NS, T0_NS, add_run
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from mrlab.ingest.meta import RunMeta
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.signals import RunSignals
 from mrlab.store.mcap.writer import RunMcapWriter
 from mrlab.units import PSI_PA

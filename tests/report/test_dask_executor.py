@@ -28,7 +28,7 @@ from mrlab.report.executor import (  # noqa: E402
     make_executor,
     parse_executor,
 )
-from mrlab.service import Services  # noqa: E402
+from mrlab.services import Services  # noqa: E402
 from mrlab.settings import Settings  # noqa: E402
 from mrlab.store.catalog.models import Run  # noqa: E402
 from tests.report.seed import A_DEAD_ZONES, B_DEAD_ZONES, DAY_NS, T0_NS, add_run  # noqa: E402

@@ -165,7 +165,7 @@ def test_bad_options_name_the_parameter():
 
 def test_report_on_each_catalog_backend(catalog_url, tmp_path):
     """The same queries on SQLite and PostgreSQL: the drift found, the next night cached."""
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import Settings
 
     svc = Services(Settings(data_dir=tmp_path / "data", database_url=catalog_url, auto_validate=False))

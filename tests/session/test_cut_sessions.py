@@ -182,7 +182,7 @@ def test_the_watchdog_is_on_by_default(tmp_path):
 
 
 def test_settings_set_the_services_default_watchdog(tmp_path):
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import Settings
 
     svc = Services(Settings(data_dir=tmp_path / "d", session_heartbeat_timeout_s=0.7))

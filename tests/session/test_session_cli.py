@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import get_settings
 
 FAKE = Path(__file__).resolve().parents[1] / "devices" / "fake_device.py"

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 
 

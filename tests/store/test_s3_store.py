@@ -12,7 +12,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from mrlab.api.app import create_app
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.catalog.tokens import create_token
 from mrlab.store.s3 import S3Store

@@ -11,7 +11,7 @@ from mrlab import __version__
 from mrlab.api import problems, security, statuses
 from mrlab.api.ratelimit import limiter_for
 from mrlab.api.routes import health, jobs, replay, reports, runs, sessions, simulations, tokens, validation
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings, get_settings
 
 log = logging.getLogger(__name__)

@@ -9,7 +9,7 @@ from fastapi import Depends, Header, Query, Request
 from fastapi.responses import RedirectResponse
 
 from mrlab.api import tickets
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.store.catalog.models import Token
 from mrlab.store.catalog.tokens import authenticate, live_token, require, require_any
 

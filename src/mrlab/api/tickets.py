@@ -8,35 +8,12 @@ from __future__ import annotations
 import base64
 import hashlib
 import hmac
-import os
-import secrets
 import time
-from pathlib import Path
 
 from mrlab.errors import Unauthorized
 
 TICKET_TTL_S = 3600.0
 SESSION_RESOURCE = "browser-session"  # what a browser's session cookie opens: GET pages, as its token
-
-
-def load_key(secret_key: str | None, data_dir: Path) -> bytes:
-    """The configured key, else a random one kept (mode 0600) in `data_dir/secret.key`."""
-    if secret_key:
-        return secret_key.encode()
-    path = Path(data_dir) / "secret.key"
-    if not path.is_file():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".secret.key.{os.getpid()}")
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(secrets.token_urlsafe(32))
-        try:
-            os.link(tmp, path)  # first writer wins; others read its key
-        except FileExistsError:
-            pass
-        finally:
-            tmp.unlink()
-    return path.read_text().strip().encode()
 
 
 def _sign(key: bytes, payload: str) -> str:

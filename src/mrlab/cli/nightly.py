@@ -52,7 +52,7 @@ def nightly(since, out, formats, date, spec, workers, executor, drift, trailing,
     """Validate every run since the last report (and older runs whose spec changed), then
     write <data_dir>/reports/<date>.{html,json,xml}."""
     from mrlab.report import DriftRule, NightlyOptions, run_nightly
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import get_settings
 
     opts = NightlyOptions(

@@ -18,7 +18,7 @@ CLEARABLE = [f.key for f in EDITABLE if not f.required and f.alias_of is None]
 
 
 def _services():
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import get_settings
 
     return Services(get_settings())
@@ -37,7 +37,7 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     from mrlab.errors import BadUpload
     from mrlab.ingest.columns import Profile
     from mrlab.ingest.meta import RunMeta
-    from mrlab.mending import reupload_warnings
+    from mrlab.services.mending import reupload_warnings
     from mrlab.runmeta import MetaFieldError, parse_meta
 
     if not file.is_file() and not file.is_dir():
@@ -165,7 +165,7 @@ def runs_show(run_id: str, as_json: bool) -> int:
 def runs_edit(run_id: str, add_tags, remove_tags, clear, who, as_json: bool, **meta: Any) -> int:
     """Mend a run's metadata (audited; re-validates when verdicts depend on it)."""
     from mrlab.errors import InvalidRequest
-    from mrlab.mending import mend_run
+    from mrlab.services.mending import mend_run
     from mrlab.runmeta import MetaFieldError
 
     body: dict = {**meta_values(meta, EDITABLE), **{key: None for key in clear}}

@@ -20,7 +20,7 @@ def serve(host: str | None, port: int | None, as_json: bool) -> int:
     import uvicorn
 
     from mrlab.api.app import create_app
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import get_settings
 
     overrides = {k: v for k, v in (("host", host), ("port", port)) if v is not None}

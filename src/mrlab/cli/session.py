@@ -1,5 +1,5 @@
 """`mrlab session run`: a live session from the command line through the same service as
-the API (`mrlab.service.Services`, settings from MRLAB_* / the config file): it prints its
+the API (`mrlab.services.Services`, settings from MRLAB_* / the config file): it prints its
 progress and loop figures; when it ends the file becomes a run in the catalog and is
 validated, and the run id and the verdict summary are printed.
 
@@ -87,7 +87,7 @@ def build_request(args):
 def run_cmd(args) -> int:
     from pydantic import ValidationError
 
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import get_settings
 
     try:

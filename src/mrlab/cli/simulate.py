@@ -66,7 +66,7 @@ def tubing_length_m(protocol: str, tubing_ft: float | None, tubing_m: float | No
 def simulate(protocol: str, tubing_ft, tubing_m, seed: int, rate_hz: float, rig: str, tags: str, out: Path | None,
              as_json: bool) -> int:
     """Run a protocol on the simulated robot and store it as a validated run."""
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import get_settings
     from mrlab.store.catalog.runs import get_run
 

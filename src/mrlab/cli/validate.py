@@ -16,7 +16,7 @@ from mrlab.cli.common import emit, json_option
 @json_option
 def validate(run_id: str, spec: str | None, force: bool, as_json: bool) -> int:
     """Validate RUN_ID against a spec version; exit 5 when its verdict is 'fail'."""
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import get_settings
 
     svc = Services(get_settings(auto_validate=False))

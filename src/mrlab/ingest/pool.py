@@ -21,7 +21,7 @@ T = TypeVar("T")
 TRIM_AFTER_BYTES = 4 << 20  # uploads at least this large hand their memory back when done
 INGEST_NICE = 10  # default: ingest threads (and the parse and compress threads they start) yield the CPU to requests
 _lowered = threading.local()
-WORKER_THREADS = ("mrlab-ingest", "mrlab-job")  # this pool's threads and the durable jobs' (service.py)
+WORKER_THREADS = ("mrlab-ingest", "mrlab-job")  # this pool's threads and the durable jobs' (services/container.py)
 
 
 def lower_priority(nice: int = INGEST_NICE) -> None:

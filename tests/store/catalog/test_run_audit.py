@@ -13,7 +13,7 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import RunTag
 from mrlab.store.catalog.runs import edit_run, get_run, mended_fields, run_audit
 from mrlab.store.files import LocalStore
-from mrlab.validation import Validator
+from mrlab.services.validator import Validator
 from tests.helpers import bench_csv
 
 

@@ -13,7 +13,7 @@ from mrlab.api import tickets
 from mrlab.api.deps import PageToken, ReadToken, ServicesDep, get_token
 from mrlab.errors import InvalidRequest, NotFound
 from mrlab.kinds import KINDS
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.store.catalog.models import Token
 from mrlab.store.catalog.runs import get_run
 from mrlab.store.catalog.tokens import live_token, require

@@ -26,7 +26,7 @@ from mrlab.api.upload import FormLimits, ReceivedFile, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
-from mrlab.mending import mend_run, reupload_warnings
+from mrlab.services.mending import mend_run, reupload_warnings
 from mrlab.runmeta import INPUTS, MetaFieldError, parse_meta
 from mrlab.store.catalog.runs import RunFilter, get_run, list_runs, run_audit
 from mrlab.store.topics import TopicWindow, iter_csv, read_window

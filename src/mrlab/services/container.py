@@ -14,7 +14,8 @@ from pathlib import Path
 
 from sqlalchemy import select
 
-from mrlab import jobs
+from mrlab.services import jobs
+from mrlab.services.keys import load_key
 from mrlab.errors import BadUpload, MrlabError, NotFound, bounded, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
@@ -27,7 +28,7 @@ from mrlab.store.catalog.models import Job, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
-from mrlab.validation import Validator
+from mrlab.services.validator import Validator
 
 log = logging.getLogger(__name__)
 INGEST_ATTEMPTS = 3  # starts of one durable ingest job; a job the service died in this often is refused
@@ -62,8 +63,6 @@ class Services:
     @functools.cached_property
     def ticket_key(self) -> bytes:
         """The key signing viewer tickets (mrlab.api.tickets)."""
-        from mrlab.api.tickets import load_key
-
         return load_key(self.settings.secret_key, self.settings.data_dir)
 
     # -- life cycle --------------------------------------------------------------
@@ -137,7 +136,7 @@ class Services:
 
     def catalogue_session(self, session_id: str, mcap_path: Path, metadata: dict[str, str]) -> str:
         """A finished (or recovered) session file becomes a run; called from the session thread."""
-        from mrlab.simulation import new_run_id
+        from mrlab.services.simulated_runs import new_run_id
         from mrlab.store.catalog.runs import catalog_run
 
         run_id = new_run_id()
@@ -328,7 +327,7 @@ class Services:
                  rig: str = "sim", tags: list[str] | None = None) -> str:
         """A simulated run of `protocol` (through its bench line unless `tubing_length_m`
         says otherwise), catalogued and (if configured) validated."""
-        from mrlab.simulation import simulate_run
+        from mrlab.services.simulated_runs import simulate_run
 
         run_id = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,
                               rate_hz=rate_hz, rig=rig, tags=tags, on_commit=self._queue_post_ingest)
