@@ -39,7 +39,7 @@ def test_parser_and_cached_validation_modules_import_no_scipy():
         "import sys\n"
         "from mrlab.cli.main import build_parser\n"
         "build_parser()\n"
-        "import mrlab.service, mrlab.validate, mrlab.accuracy, mrlab.store.mcap\n"
+        "import mrlab.services, mrlab.validate, mrlab.accuracy, mrlab.store.mcap\n"
         "from mrlab.validate import load_spec\n"
         "load_spec(None)\n"
         "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'pandas', 'rerun'))\n"

@@ -98,9 +98,9 @@ class WorkerConfig:
     def open_validator(self):
         """A Validator over this catalog and store; MrlabError if a local path is absent here
         (a remote worker without the shared disk would otherwise create an empty catalog)."""
+        from mrlab.services.validator import Validator
         from mrlab.store.catalog import Catalog
         from mrlab.store.files import open_store
-        from mrlab.services.validator import Validator
 
         host = socket.gethostname()
         sqlite_file = self.catalog_url[len("sqlite:///"):].split("?", 1)[0] if self.catalog_url.startswith("sqlite:///") else None
@@ -163,8 +163,8 @@ def _validate_chunk(config: WorkerConfig, run_ids: list[str], spec_version: str 
 
 def caller_digest(spec_version: str | None) -> str:
     """The digest of the spec the caller validates under (what every worker must match)."""
-    from mrlab.validate import load_spec
     from mrlab.services.validator import spec_digest
+    from mrlab.validate import load_spec
 
     return spec_digest(load_spec(spec_version))
 

@@ -114,8 +114,8 @@ def run_nightly(services, options: NightlyOptions | None = None, *, executor: Va
 
 
 def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> NightlyResult:
-    from mrlab.validate import load_spec
     from mrlab.services.validator import spec_digest
+    from mrlab.validate import load_spec
 
     t_start = time.perf_counter()
     day = opt.date or datetime.now(UTC).date().isoformat()

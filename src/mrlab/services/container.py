@@ -14,21 +14,21 @@ from pathlib import Path
 
 from sqlalchemy import select
 
-from mrlab.services import jobs
-from mrlab.services.keys import load_key
 from mrlab.errors import BadUpload, MrlabError, NotFound, bounded, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import AcceptedUpload, Ingestor, IngestResult, upload_row
 from mrlab.ingest.pool import IngestPool
+from mrlab.services import jobs
+from mrlab.services.keys import load_key
+from mrlab.services.validator import Validator
 from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
-from mrlab.services.validator import Validator
 
 log = logging.getLogger(__name__)
 INGEST_ATTEMPTS = 3  # starts of one durable ingest job; a job the service died in this often is refused

@@ -26,8 +26,8 @@ from mrlab.api.upload import FormLimits, ReceivedFile, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
-from mrlab.services.mending import mend_run, reupload_warnings
 from mrlab.runmeta import INPUTS, MetaFieldError, parse_meta
+from mrlab.services.mending import mend_run, reupload_warnings
 from mrlab.store.catalog.runs import RunFilter, get_run, list_runs, run_audit
 from mrlab.store.topics import TopicWindow, iter_csv, read_window
 
