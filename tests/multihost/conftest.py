@@ -43,7 +43,7 @@ def hosts(tmp_path, s3_endpoint, empty_pg):
     from fastapi.testclient import TestClient
 
     from mrlab.api.app import create_app
-    from mrlab.service import Services
+    from mrlab.services import Services
     from mrlab.settings import Settings
     from mrlab.store.catalog.tokens import create_token
     from mrlab.store.s3 import S3Store

@@ -37,8 +37,8 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     from mrlab.errors import BadUpload
     from mrlab.ingest.columns import Profile
     from mrlab.ingest.meta import RunMeta
-    from mrlab.services.mending import reupload_warnings
     from mrlab.runmeta import MetaFieldError, parse_meta
+    from mrlab.services.mending import reupload_warnings
 
     if not file.is_file() and not file.is_dir():
         from mrlab.errors import NotFound
@@ -165,8 +165,8 @@ def runs_show(run_id: str, as_json: bool) -> int:
 def runs_edit(run_id: str, add_tags, remove_tags, clear, who, as_json: bool, **meta: Any) -> int:
     """Mend a run's metadata (audited; re-validates when verdicts depend on it)."""
     from mrlab.errors import InvalidRequest
-    from mrlab.services.mending import mend_run
     from mrlab.runmeta import MetaFieldError
+    from mrlab.services.mending import mend_run
 
     body: dict = {**meta_values(meta, EDITABLE), **{key: None for key in clear}}
     if add_tags:
