@@ -59,6 +59,7 @@ def write_run_mcap(path: Path, run: RunSignals, *, images=()) -> Path:
     from mrlab.scan.summary import raw_image_fields
     from mrlab.schemas import registry
     from mrlab.store.mcap.writer import RunMcapWriter
+    from mrlab.store.runfile import event_bytes
 
     reg = registry()
     with open(path, "wb") as fh:
@@ -68,9 +69,7 @@ def write_run_mcap(path: Path, run: RunSignals, *, images=()) -> Path:
         w.write_frames(run.topics)
         for e in run.events:
             topic = e["topic"]
-            cls = reg.message_class("mrlab.Verdict" if topic == "/validation/verdicts" else "mrlab.Event")
-            fields = {k: v for k, v in e.items() if k not in ("topic", "t_ns")}
-            w.write_message(w.register_topic(topic), e["t_ns"], cls(**fields).SerializeToString())
+            w.write_message(w.register_topic(topic), e["t_ns"], event_bytes(topic, e))
         img_cls = reg.message_class("foxglove.RawImage")
         for t_s, pixels, frame_id in images:
             msg = img_cls(frame_id=frame_id, **raw_image_fields(pixels))

@@ -1,6 +1,7 @@
 """The channel registry: message classes, topic specs, units and fixed record layouts.
 
-Built from the compiled FileDescriptorSet (`schemas/mrlab.binpb`) and `schemas/topics.toml`.
+Built from the compiled FileDescriptorSet (`schemas/mrlab.binpb`), the official Foxglove
+schemas (`foxglove-schemas-protobuf`, for the `foxglove.*` messages) and `schemas/topics.toml`.
 A field's SI unit is its name suffix (`q1_m` -> m); fields with no unit suffix are
 dimensionless ("1"). A message whose fields are all fixed-width scalars (double, fixed32,
 fixed64, ...) has a fixed record layout per set of fields present (sample fields are
@@ -224,6 +225,7 @@ class Registry:
 
         for f in self.descriptor_set.file:
             add_file(f.name)
+        self._add_foxglove(topics_toml, add_file)
         self.topics: dict[str, TopicSpec] = {}
         self.signals: dict[str, tuple[TopicSpec, Field]] = {}
         for entry in tomllib.loads(topics_toml)["topic"]:
@@ -236,6 +238,25 @@ class Registry:
                     other = self.signals[name][0].topic
                     raise ValueError(f"signal {name!r} is on both {other} and {spec.topic}")
                 self.signals[name] = (spec, f)
+
+    def _add_foxglove(self, topics_toml: str, add_file) -> None:
+        """The `foxglove.*` messages topics.toml names, from the official package
+        (foxglove-schemas-protobuf), with the files they import, into this pool."""
+        import importlib
+
+        wanted = {e["message"] for e in tomllib.loads(topics_toml)["topic"] if e["message"].startswith("foxglove.")}
+        for name in sorted(wanted):
+            mod = importlib.import_module(f"foxglove_schemas_protobuf.{name.split('.', 1)[1]}_pb2")
+            stack = [mod.DESCRIPTOR]
+            while stack:
+                fd = stack.pop()
+                if fd.name in self._files:
+                    continue
+                proto = descriptor_pb2.FileDescriptorProto()
+                fd.CopyToProto(proto)
+                self._files[fd.name] = proto
+                stack.extend(fd.dependencies)
+            add_file(mod.DESCRIPTOR.name)
 
     def _topic_spec(self, entry: dict) -> TopicSpec:
         desc = self.pool.FindMessageTypeByName(entry["message"])

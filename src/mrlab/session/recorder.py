@@ -28,6 +28,7 @@ except ImportError:  # not POSIX: only the in-process `active` set protects runn
 from mrlab.devices.port import MEASURED_SIGNALS
 from mrlab.schemas import registry
 from mrlab.signals import TopicFrame
+from mrlab.store.mcap.foxglove import log_bytes
 
 CMD_SIGNALS = ("cmd_q1", "cmd_q2", "cmd_z", "cmd_line1", "cmd_line2", "cmd_line3")
 CTRL_SIGNALS = ("ctrl_mode", "ctrl_fault", "ctrl_pressure_loop", "ctrl_angle_feedback")
@@ -112,7 +113,6 @@ class Recorder:
         for topic in self.layout:
             self.writer.register_topic(topic)
         self._events_channel = self.writer.register_topic("/events")
-        self._event_cls = registry().message_class("mrlab.Event")
         self.metadata = metadata
         self.epoch_ns: int | None = None
         self._meta_written = False
@@ -173,8 +173,10 @@ class Recorder:
     def _write_events(self) -> None:
         while self._events_written < len(self.events):
             ev: EventRecord = self.events[self._events_written]
-            msg = self._event_cls(kind=ev.kind, severity=ev.severity, text=ev.text, source=ev.source, duration_s=ev.duration_s)
-            self.writer.write_message(self._events_channel, max(self.epoch_ns, ev.t_ns), msg.SerializeToString())
+            t_ns = max(self.epoch_ns, ev.t_ns)
+            data = log_bytes(t_ns, {"kind": ev.kind, "severity": ev.severity, "text": ev.text, "source": ev.source,
+                                    "duration_s": ev.duration_s})
+            self.writer.write_message(self._events_channel, t_ns, data)
             self._events_written += 1
 
     def finish(self, final_path: Path, extra_metadata: dict[str, str] | None = None) -> Path:

@@ -48,27 +48,35 @@ def iter_run_blocks(path: Path, *, block_ns: int = 10_000_000_000):
         yield prune(block)
 
 
-EVENT_MESSAGES = {"/events": "mrlab.Event", "/validation/verdicts": "mrlab.Verdict"}
+EVENT_MESSAGES = {"/events": "foxglove.Log", "/validation/verdicts": "mrlab.Verdict"}
+
+
+def event_bytes(topic: str, ev: dict) -> bytes:
+    """An event dict as the message of its topic: foxglove.Log on /events, mrlab.Verdict
+    on /validation/verdicts."""
+    from mrlab.schemas import registry
+    from mrlab.store.mcap.foxglove import log_bytes
+
+    if topic == "/events":
+        return log_bytes(int(ev["t_ns"]), ev)
+    cls = registry().message_class(EVENT_MESSAGES[topic])
+    known = {f.name for f in cls.DESCRIPTOR.fields}
+    return cls(**{k: v for k, v in ev.items() if k in known}).SerializeToString()
 
 
 def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = None, threads: int = 2) -> int:
-    """Write a run's sample topics, its events (/events, /validation/verdicts) and the
-    `mrlab.run` metadata (with the fields present per topic); returns messages written."""
-    from mrlab.schemas import registry
+    """Write a run's sample topics, its events (/events, /validation/verdicts, each in the
+    chunk of its time) and the `mrlab.run` metadata (with the fields present per topic);
+    returns messages written."""
     from mrlab.store.mcap.writer import RunMcapWriter
 
-    reg = registry()
     writer = RunMcapWriter(fileobj, threads=threads)
     for topic in run.topics:
         writer.register_topic(topic)
-    n = writer.write_frames(run.topics)
     for ev in sorted(run.events, key=lambda e: e["t_ns"]):
         topic = ev.get("topic", "/events")
-        cls = reg.message_class(EVENT_MESSAGES[topic])
-        known = {f.name for f in cls.DESCRIPTOR.fields}
-        msg = cls(**{k: v for k, v in ev.items() if k in known})
-        writer.write_message(writer.register_topic(topic), int(ev["t_ns"]), msg.SerializeToString())
-        n += 1
+        writer.queue_message(writer.register_topic(topic), int(ev["t_ns"]), event_bytes(topic, ev))
+    n = writer.write_frames(run.topics) + len(run.events)
     meta = {**run.metadata, **(metadata or {}), "clock_epoch_ns": str(run.t0_ns)}
     meta.update({FIELDS_KEY + t: ",".join(sorted(f.columns)) for t, f in run.topics.items()})
     writer.add_metadata("mrlab.run", meta)

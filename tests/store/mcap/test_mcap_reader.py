@@ -17,6 +17,7 @@ from mrlab.errors import CorruptMcap, NotFound
 from mrlab.schemas import registry
 from mrlab.signals import TopicFrame
 from mrlab.store.mcap import reader as reader_mod
+from mrlab.store.mcap.foxglove import log_bytes
 from mrlab.store.mcap.reader import iter_blocks, read_raw_messages, read_run, read_summary, read_topic
 from mrlab.store.mcap.writer import RunMcapWriter
 from tests.store.mcap.mcap_samples import T0_NS, ramp_frames
@@ -146,8 +147,9 @@ def test_read_run_with_events_verdicts_and_metadata(tmp_path: Path) -> None:
     with open(path, "wb") as f:
         w = RunMcapWriter(f)
         w.write_frames(ramp_frames(1000))
-        Event, Verdict = reg.message_class("mrlab.Event"), reg.message_class("mrlab.Verdict")
-        w.write_message(w.register_topic("/events"), T0_NS + 100 * MS, Event(kind="fault", severity="error", text="line 1 over-pressure").SerializeToString())
+        Verdict = reg.message_class("mrlab.Verdict")
+        ev = {"kind": "fault", "severity": "error", "text": "line 1 over-pressure", "source": "rig", "duration_s": 0.25}
+        w.write_message(w.register_topic("/events"), T0_NS + 100 * MS, log_bytes(T0_NS + 100 * MS, ev))
         w.write_message(
             w.register_topic("/validation/verdicts"),
             T0_NS + 900 * MS,
@@ -163,6 +165,7 @@ def test_read_run_with_events_verdicts_and_metadata(tmp_path: Path) -> None:
     np.testing.assert_array_equal(q1, np.arange(1000.0))
     assert [e["topic"] for e in run.events] == ["/events", "/validation/verdicts"]
     assert run.events[0]["text"] == "line 1 over-pressure" and run.events[0]["t_ns"] == T0_NS + 100 * MS
+    assert {k: run.events[0][k] for k in ev} == ev  # foxglove.Log on /events, read back as the event
     assert run.events[1]["spec_ids"] == ["A2"] and run.events[1]["status"] == "inconclusive"
     assert np.isnan(run.events[1]["value"]) and run.events[1]["threshold"] == 0.0  # plain floats, defaults present
     windowed = read_run(path, ["/lines/pressure"], T0_NS, T0_NS + 500 * MS)
@@ -250,3 +253,18 @@ def test_unregistered_protobuf_topic_decodes_with_the_files_own_schema(tmp_path:
     np.testing.assert_array_equal(fr.columns["force_n"], np.arange(5) * 0.5)  # 0.0 set explicitly: present
     assert fr.columns["force_n"].dtype == np.float64
     assert "deflection_m" not in fr.columns  # never set (proto3 optional): absent, not 0
+
+
+def test_events_of_older_files_are_mrlab_event(tmp_path: Path) -> None:
+    """Run files written before /events became foxglove.Log carry mrlab.Event: read as before."""
+    reg = registry()
+    path = tmp_path / "old.mcap"
+    with open(path, "wb") as f:
+        w = RunMcapWriter(f)
+        cid = w.add_channel("/events", message_encoding="protobuf", schema_name="mrlab.Event", schema_encoding="protobuf",
+                            schema_data=reg.schema_data("mrlab.Event"))
+        w.write_message(cid, T0_NS, reg.message_class("mrlab.Event")(kind="annotation", text="mark", duration_s=2.0).SerializeToString())
+        w.write_frames(ramp_frames(10))
+        w.finish()
+    [ev] = read_run(path).events
+    assert (ev["kind"], ev["text"], ev["duration_s"]) == ("annotation", "mark", 2.0)

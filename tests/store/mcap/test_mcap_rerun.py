@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrlab.schemas import registry
 from mrlab.signals import TopicFrame
+from mrlab.store.mcap.foxglove import log_bytes
 from mrlab.store.mcap.writer import RunMcapWriter
 
 RERUN = Path(sys.executable).with_name("rerun")
@@ -50,8 +50,7 @@ def test_rerun_decodes_protobuf_channels(tmp_path: Path, rerun_cli) -> None:
             "/slave/actuators": TopicFrame(t, {"q1_m": np.full(n, 0.25), "q2_m": np.full(n, -0.5), "z_m": np.zeros(n)}),
             "/lines/pressure": TopicFrame(t[::3], {"line1_pa": np.full(n // 3, 1234.5), "line2_pa": np.zeros(n // 3), "line3_pa": np.zeros(n // 3)}),
         })
-        Event = registry().message_class("mrlab.Event")
-        w.write_message(w.register_topic("/events"), int(t[7]), Event(kind="annotation", text="mark").SerializeToString())
+        w.write_message(w.register_topic("/events"), int(t[7]), log_bytes(int(t[7]), {"kind": "annotation", "text": "mark"}))
         w.finish()
     rrd = tmp_path / "run.rrd"
     rerun_cli("mcap", "convert", str(path), "-o", str(rrd))
@@ -63,8 +62,9 @@ def test_rerun_decodes_protobuf_channels(tmp_path: Path, rerun_cli) -> None:
     assert rows == {
         ("/slave/actuators", "mrlab.ActuatorState"): n,
         ("/lines/pressure", "mrlab.LinePressures"): n // 3,
-        ("/events", "mrlab.Event"): 1,
     }
+    # /events is foxglove.Log: Rerun's Foxglove decoder makes it a TextLog, not a raw struct
+    assert re.search(r"with 1 rows .*? - /events - data columns: \[TextLog:level TextLog:text\]", listing)
     table = rerun_cli("rrd", "print", "-vvv", str(rrd))
     assert "{q1_m: 0.25, q2_m: -0.5, z_m: 0.0}" in table
     assert "{line1_pa: 1234.5, line2_pa: 0.0, line3_pa: 0.0}" in table

@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 
 from mrlab.schemas import registry
 from mrlab.signals import TopicFrame
+from mrlab.store.mcap.foxglove import log_bytes
 from mrlab.store.mcap.reader import read_topic
 from mrlab.store.mcap.writer import RunMcapWriter
 from tests.store.mcap.mcap_samples import T0_NS, ramp_frames
@@ -76,8 +77,8 @@ def test_write_message_metadata_and_attachment_from_path(tmp_path: Path) -> None
     with open(path, "wb") as f:
         w = RunMcapWriter(f)
         ev = w.register_topic("/events")
-        Event = registry().message_class("mrlab.Event")
-        w.write_message(ev, T0_NS + 5, Event(kind="annotation", text="start").SerializeToString())
+        Log = registry().message_class("foxglove.Log")
+        w.write_message(ev, T0_NS + 5, log_bytes(T0_NS + 5, {"kind": "annotation", "text": "start"}))
         raw = w.add_channel("/rig/json", message_encoding="json", schema_name="", schema_encoding="", schema_data=b"")
         w.write_message(raw, T0_NS + 7, b'{"x": 1}', publish_time_ns=T0_NS + 6, sequence=42)
         w.add_metadata("run", {"rig": "bench-a", "kind": "staircase"})
@@ -85,7 +86,7 @@ def test_write_message_metadata_and_attachment_from_path(tmp_path: Path) -> None
         w.finish()
     reader = _mcap(path)
     msgs = {ch.topic: m for _, ch, m in reader.iter_messages()}
-    assert Event.FromString(msgs["/events"].data).text == "start"
+    assert Log.FromString(msgs["/events"].data).message == "start"
     assert (msgs["/rig/json"].data, msgs["/rig/json"].publish_time, msgs["/rig/json"].sequence) == (b'{"x": 1}', T0_NS + 6, 42)
     assert reader.get_summary().channels[raw].schema_id == 0
     [meta] = list(reader.iter_metadata())

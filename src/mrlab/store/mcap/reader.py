@@ -17,6 +17,7 @@ import numpy as np
 from mrlab.errors import CorruptMcap
 from mrlab.signals import RunSignals, TopicFrame
 from mrlab.store.mcap.decode import _Decoders, _frame, _records_to_arrays, _repeated, _topic_frame
+from mrlab.store.mcap.foxglove import event_from_log
 from mrlab.store.mcap.mcapfile import McapFile
 from mrlab.store.mcap.summary import AttachmentInfo, ChannelInfo, McapSummary
 
@@ -76,7 +77,8 @@ def _events(mf: McapFile, dec: _Decoders, start_ns, end_ns) -> list[dict]:
             t, payload, msgs = _records_to_arrays(mf.gather([info.id], start_ns, end_ns)[info.id], None)
             for ti, m in zip(t.tolist(), msgs or []):
                 try:
-                    d = message_dict(cls.FromString(m))
+                    msg = cls.FromString(m)
+                    d = event_from_log(msg) if info.schema_name == "foxglove.Log" else message_dict(msg)
                 except Exception as exc:  # protobuf DecodeError: name the record, keep the cause
                     raise CorruptMcap(f"{topic} message at log time {ti} does not decode as {info.schema_name}: {exc}", file=mf.path.name) from exc
                 d["topic"] = topic
@@ -97,7 +99,8 @@ def _sample_topics(mf: McapFile, dec: _Decoders, topics: Iterable[str] | None) -
 
 def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, start_ns: int | None = None, end_ns: int | None = None) -> RunSignals:
     """A run's sample topics (default: every fixed-layout registry topic in the file),
-    events from /events and /validation/verdicts as dicts (with `topic` and `t_ns`), and
+    events from /events (foxglove.Log, or mrlab.Event in older files) and
+    /validation/verdicts as dicts (with `topic` and `t_ns`), and
     the merged metadata; `t0_ns` from the `clock_epoch_ns` metadata key (else 0)."""
     with McapFile(path, require_summary=False, channel_times=False) as mf:
         dec = _Decoders(mf)

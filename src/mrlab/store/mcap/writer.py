@@ -11,6 +11,7 @@ bytes on disk are a valid prefix that `recover.recover` turns into a complete fi
 
 from __future__ import annotations
 
+import bisect
 import os
 import threading
 import zlib
@@ -92,6 +93,7 @@ class RunMcapWriter:
         self._pend_ch: list[np.ndarray] = []
         self._pend_t: list[np.ndarray] = []
         self._pend_bytes = 0
+        self._queue: list[tuple[int, int, bytes]] = []  # (log time, channel, record), sorted
         self._finished = False
         self._out(rec.MAGIC)
         self._out(rec.header(profile, library))
@@ -310,7 +312,47 @@ class RunMcapWriter:
         self._append(packed, new_offs, ch, t)
         return int(offsets.size)
 
+    def queue_message(self, channel_id: int, log_time_ns: int, data: bytes) -> None:
+        """A sparse message (event, verdict, transform) held until the records written
+        reach its log time, then merged among them in time order, so it lands in the chunk
+        of its time and chunk time ranges do not overlap; the rest go out at flush/finish."""
+        self._check_open()
+        if channel_id not in self._channel_records:
+            raise ValueError(f"channel_id {channel_id} was not added to this writer")
+        if log_time_ns < 0:
+            raise ValueError(f"log_time_ns must be >= 0, got {log_time_ns}")
+        seq = self._seq[channel_id] & 0xFFFFFFFF
+        self._seq[channel_id] += 1
+        bisect.insort(self._queue, (int(log_time_ns), channel_id, rec.message(channel_id, seq, int(log_time_ns), int(log_time_ns), bytes(data))),
+                      key=lambda q: q[0])
+
+    def _release(self, buf: np.ndarray, offs: np.ndarray, ch: np.ndarray, t: np.ndarray, upto: int | None):
+        """Merge the queued messages up to log time `upto` (all: None) into a batch of
+        contiguous records in offset order, each before the first record later than it."""
+        k = len(self._queue) if upto is None else bisect.bisect_right(self._queue, upto, key=lambda q: q[0])
+        if k == 0:
+            return buf, offs, ch, t
+        items, self._queue = self._queue[:k], self._queue[k:]
+        te = np.fromiter((q[0] for q in items), dtype=np.uint64, count=k)
+        lens = np.fromiter((len(q[2]) for q in items), dtype=np.int64, count=k)
+        pos = np.searchsorted(t, te, "right") if t.size and _is_sorted(t) else np.full(k, t.size)
+        cut = np.append(offs, buf.size)[pos]
+        pieces, prev = [], 0
+        for c, q in zip(cut.tolist(), items):
+            pieces += [buf[prev:c], np.frombuffer(q[2], dtype=np.uint8)]
+            prev = c
+        pieces.append(buf[prev:])
+        shift = np.cumsum(np.bincount(pos, weights=lens, minlength=t.size + 1))[: t.size].astype(np.int64)
+        e_offs = cut + np.concatenate(([0], np.cumsum(lens)[:-1]))
+        all_offs = np.concatenate((offs + shift, e_offs))
+        order = np.argsort(all_offs, kind="stable")
+        e_ch = np.fromiter((q[1] for q in items), dtype=np.uint16, count=k)
+        return (np.concatenate(pieces), all_offs[order], np.concatenate((ch.astype(np.uint16), e_ch))[order],
+                np.concatenate((t.astype(np.uint64), te))[order])
+
     def _append(self, buf: np.ndarray, offs: np.ndarray, ch: np.ndarray, t: np.ndarray) -> None:
+        if self._queue and t.size and self._queue[0][0] <= int(t.max()):
+            buf, offs, ch, t = self._release(buf, offs, ch, t, int(t.max()))
         self._pend_buf.append(buf)
         self._pend_off.append(offs)
         self._pend_ch.append(ch)
@@ -488,15 +530,27 @@ class RunMcapWriter:
         """Close the open chunk and write it out, so a process killed after this leaves a
         file `recover` restores up to here; `fsync=True` also forces it to disk."""
         self._check_open()
+        self._release_all()
         self._cut(final=True)
         self._drain()
         self._f.flush()
         if fsync:
             os.fsync(self._f.fileno())
 
+    def _release_all(self) -> None:
+        if self._queue:
+            empty = np.empty(0, dtype=np.uint8)
+            buf, offs, ch, t = self._release(empty, np.empty(0, np.int64), np.empty(0, np.uint16), np.empty(0, np.uint64), None)
+            self._pend_buf.append(buf)
+            self._pend_off.append(offs)
+            self._pend_ch.append(ch)
+            self._pend_t.append(t)
+            self._pend_bytes += buf.size
+
     def finish(self, fsync: bool = False) -> Statistics:
         """Write the last chunk, DataEnd, the summary and the footer. Returns the statistics."""
         self._check_open()
+        self._release_all()
         self._cut(final=True)
         self._drain()
         if self._pool is not None:
