@@ -2,6 +2,12 @@
 
 `to_si(values, unit)` returns values in the SI unit of the same dimension. The SI unit
 of each schema field is its name suffix (`q1_m`, `line1_pa`, `force_n`, `theta_rad`).
+
+Tokens are read case-insensitively (`PSI`, `Deg`, `line1_KPA`), except where the case
+of an SI prefix changes the meaning: `mPa` is milli-pascal and `MPa` mega-pascal, `mN`
+milli- and `MN` mega-newton (`_CASED`, matched exactly first). A lower-case token keeps
+its one documented meaning (`mpa` = MPa, `mn` = mN). The factors are checked against
+Pint in the tests (docs/dependencies.md says why the table stays here).
 """
 
 from __future__ import annotations
@@ -48,28 +54,44 @@ _UNITS: dict[str, tuple[str, float]] = {
     "pct": ("pct", 1.0),
 }
 
+# spellings whose case carries an SI prefix (milli vs mega): matched exactly, before `_UNITS`
+_CASED: dict[str, tuple[str, float]] = {
+    "mPa": ("pa", 1e-3),
+    "MPa": ("pa", 1e6),
+    "mN": ("n", 1e-3),
+    "MN": ("n", 1e6),
+}
+
 SI_UNITS = frozenset(si for si, _ in _UNITS.values())
 
 
+def _lookup(unit: str) -> tuple[str, float] | None:
+    """(SI token, factor) of `unit`: its exact spelling if the case carries a prefix, else
+    the case-insensitive token; None if unknown."""
+    if unit in _CASED:
+        return _CASED[unit]
+    return _UNITS.get(unit.lower())
+
+
 def known(unit: str) -> bool:
-    """True if `unit` (case-insensitive) is a unit token mrlab converts."""
-    return unit.lower() in _UNITS
+    """True if `unit` is a unit token mrlab converts (see the module docstring for case)."""
+    return _lookup(unit) is not None
 
 
 def si_of(unit: str) -> str:
     """The SI unit token of `unit`'s dimension (e.g. 'psi' -> 'pa')."""
-    try:
-        return _UNITS[unit.lower()][0]
-    except KeyError:
-        raise ValueError(f"unknown unit {unit!r}; known: {sorted(_UNITS)}") from None
+    hit = _lookup(unit)
+    if hit is None:
+        raise ValueError(f"unknown unit {unit!r}; known: {sorted(_UNITS)}")
+    return hit[0]
 
 
 def factor(unit: str, si_unit: str | None = None) -> float:
     """Multiplier from `unit` to SI; checks the dimension when `si_unit` is given."""
-    u = unit.lower()
-    if u not in _UNITS:
+    hit = _lookup(unit)
+    if hit is None:
         raise ValueError(f"unknown unit {unit!r}; known: {sorted(_UNITS)}")
-    si, f = _UNITS[u]
+    si, f = hit
     if si_unit is not None and si != si_unit.lower():
         raise ValueError(f"unit {unit!r} is a {si!r} quantity, expected {si_unit!r}")
     return f

@@ -22,11 +22,13 @@ import numpy as np
 
 from mrlab import progress
 from mrlab.errors import BadUpload, UnsupportedMedia, clip
+from mrlab.ingest.dialect import Dialect, sniff
 from mrlab.ingest.limits import DEFAULT, Limits
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BLOCK_BYTES = 8 << 20
 BLOCK_ROWS = 65536
+SNIFF_BYTES = 16384  # data bytes after the header the dialect is judged by
 
 TABULAR = ("csv", "parquet", "jsonl", "mat")
 FORMATS = TABULAR + ("mcap", "dicom", "zip")
@@ -84,7 +86,7 @@ def detect_format(path: Path, filename: str, content_type: str | None = None) ->
             "unrecognised binary content: expected CSV, Parquet, JSON Lines, MATLAB .mat, MCAP or DICOM",
             file=filename,
         ) from None
-    if b"," in head.split(b"\n", 1)[0]:
+    if any(d in head.split(b"\n", 1)[0] for d in (b",", b";", b"\t")):
         return "csv"
     raise UnsupportedMedia("unrecognised content: expected CSV, Parquet, JSON Lines, .mat, MCAP or DICOM", file=filename)
 
@@ -177,8 +179,10 @@ def _csv(path: Path, filename: str, limits: Limits) -> TabularSource:
     with open(path, "rb") as fh:
         raw = _read_line(fh, limits.header_bytes, what="header line", setting="MRLAB_MAX_HEADER_BYTES",
                          filename=filename, row=0)
+        sample = fh.read(SNIFF_BYTES).decode("utf-8", errors="replace").splitlines()[:-1] or []
     first = raw.decode("utf-8-sig", errors="replace").strip("\r\n")
-    delimiter = "\t" if first.count("\t") > first.count(",") else ","
+    dialect = sniff(first, sample)
+    delimiter = dialect.delimiter
     if first.count(delimiter) >= limits.columns:
         limits.check_columns(first.count(delimiter) + 1, file=filename)
     names = [n.strip().strip('"') for n in first.split(delimiter)]
@@ -193,7 +197,8 @@ def _csv(path: Path, filename: str, limits: Limits) -> TabularSource:
         opts = dict(
             read_options=pc.ReadOptions(block_size=_block_bytes(limits), column_names=names, skip_rows=1),
             parse_options=pc.ParseOptions(delimiter=delimiter),
-            convert_options=pc.ConvertOptions(column_types=col_types, include_columns=list(types)),
+            convert_options=pc.ConvertOptions(column_types=col_types, include_columns=list(types),
+                                              decimal_point=dialect.decimal),
         )
         row = 1
         bounded = BoundedLines(path, line_bytes=limits.line_bytes, header_bytes=limits.header_bytes)
@@ -207,7 +212,7 @@ def _csv(path: Path, filename: str, limits: Limits) -> TabularSource:
             raise BadUpload(f"line longer than {exc.limit} bytes (MRLAB_MAX_LINE_BYTES)", file=filename,
                             row=exc.lineno - 1) from None
         except pa.ArrowInvalid as exc:
-            raise _locate_csv_error(path, names, delimiter, types, filename, row, exc, limits) from None
+            raise _locate_csv_error(path, names, dialect, types, filename, row, exc, limits) from None
         finally:
             bounded.close()
 
@@ -222,7 +227,7 @@ def _block_bytes(limits: Limits) -> int:
 _MISSING = ("", "nan", "na", "null", "n/a")
 
 
-def _locate_csv_error(path, names, delimiter, types, filename, row, exc, limits: Limits) -> BadUpload:
+def _locate_csv_error(path, names, dialect: Dialect, types, filename, row, exc, limits: Limits) -> BadUpload:
     """Name the row and column of a cell pyarrow refused, re-reading the columns as text
     block by block (memory bounded by the block size, never the file)."""
     import pyarrow as pa
@@ -235,12 +240,13 @@ def _locate_csv_error(path, names, delimiter, types, filename, row, exc, limits:
     try:
         reader = pc.open_csv(path, read_options=pc.ReadOptions(block_size=_block_bytes(limits), column_names=names,
                                                                 skip_rows=1),
-                             parse_options=pc.ParseOptions(delimiter=delimiter),
+                             parse_options=pc.ParseOptions(delimiter=dialect.delimiter),
                              convert_options=pc.ConvertOptions(column_types={n: pa.string() for n in types},
                                                                include_columns=list(types), strings_can_be_null=False))
         for batch in reader:
             if at + batch.num_rows > row:
-                hits = [(hit, n) for n in types if (hit := _first_non_number(batch.column(n).to_pylist()))]
+                hits = [(hit, n) for n in types
+                        if (hit := _first_non_number(batch.column(n).to_pylist(), dialect.decimal))]
                 if hits:
                     (i, cell), n = min(hits)
                     return BadUpload(f"not a number: {clip(repr(cell))}", file=filename, row=at + i, column=n)
@@ -250,10 +256,15 @@ def _locate_csv_error(path, names, delimiter, types, filename, row, exc, limits:
     return BadUpload(f"CSV does not parse: {msg}", file=filename)
 
 
-def _first_non_number(cells: list[str]) -> tuple[int, str] | None:
-    """(index, cell) of the first cell that is neither a number nor a missing-value mark."""
+def _first_non_number(cells: list[str], decimal: str = ".") -> tuple[int, str] | None:
+    """(index, cell) of the first cell that is neither a number (with `decimal` as its
+    decimal mark) nor a missing-value mark."""
     for i, cell in enumerate(cells):
         v = cell.strip()
+        if decimal != ".":
+            if "." in v:
+                return i, v
+            v = v.replace(decimal, ".")
         if v.lower() in _MISSING:
             continue
         try:

@@ -71,6 +71,9 @@ class DaskValidationExecutor:
     def _connect(self):
         if self._client is not None:
             return self._client
+        from mrlab.extras import require
+
+        require("dask", "distributed")
         from distributed import Client, LocalCluster
 
         if self.address is None:

@@ -42,7 +42,9 @@ class S3Store(LocalStore):
 
     def __init__(self, data_dir: Path, url: str, *, cache_max_bytes: int = CACHE_MAX_BYTES) -> None:
         super().__init__(data_dir, cache_max_bytes=cache_max_bytes)
-        import boto3
+        from mrlab.extras import require
+
+        boto3 = require("s3", "boto3")
         from botocore.config import Config
 
         u = urlparse(url)

@@ -41,6 +41,10 @@ def make_engine(url: str) -> Engine:
         engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
+    if url.startswith("postgresql+psycopg:"):
+        from mrlab.extras import require
+
+        require("postgres", "psycopg")
     return create_engine(url, pool_pre_ping=True)
 
 
