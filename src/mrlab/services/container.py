@@ -32,6 +32,7 @@ from mrlab.store.identity import ensure_identity
 
 log = logging.getLogger(__name__)
 INGEST_ATTEMPTS = 3  # starts of one durable ingest job; a job the service died in this often is refused
+JOB_THREADS = 2  # background jobs one process runs at once
 
 
 class Services:
@@ -52,7 +53,12 @@ class Services:
         self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest,
                                  on_commit=self._queue_post_ingest, on_recovery=self._record_recovery,
                                  limits=settings.ingest_limits())
-        self._jobs = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrlab-job")
+        self._jobs = ThreadPoolExecutor(max_workers=JOB_THREADS, thread_name_prefix="mrlab-job")
+        self._running: set[str] = set()  # jobs this process has claimed and not finished (heartbeat)
+        self._running_lock = threading.Lock()
+        self._keeper_stop = threading.Event()
+        self._keeper: threading.Thread | None = None
+        self.job_poll_s = jobs.HEARTBEAT_S  # how often leases are renewed and takeable jobs looked for
         self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice)  # uploads and jobs: at most this many at once
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
@@ -87,6 +93,8 @@ class Services:
                                    "why": "accepted work of an interrupted process, run again"})
         for jid, _, _ in res.resumed:
             self._jobs.submit(self.run_job, jid)
+        self._keeper = threading.Thread(target=self._keep_jobs, name="mrlab-job-keeper", daemon=True)
+        self._keeper.start()
         recovered = [run_id for _, run_id in self.recover_sessions()]
         return {"cleaned": removed, "orphans": orphans, "quarantined": moved,
                 "resumed_jobs": [j for j, _, _ in res.resumed], "gave_up_jobs": [j for j, _ in res.given_up],
@@ -160,7 +168,33 @@ class Services:
                     return run.id
         return None
 
+    def _keep_jobs(self) -> None:
+        """Renew the leases of this process's running jobs; take queued jobs and jobs whose
+        owner's lease expired (a host that died), while this process has a free job thread."""
+        while not self._keeper_stop.wait(self.job_poll_s):
+            try:
+                with self._running_lock:
+                    mine = set(self._running)
+                jobs.heartbeat(self.catalog, mine)
+                while len(mine) < JOB_THREADS and not self._keeper_stop.is_set():
+                    # queued jobs are left a poll period to the process that queued them
+                    jid = jobs.claim_next(self.catalog, min_queued_s=self.job_poll_s)
+                    if jid is None:
+                        break
+                    self._hold(jid)
+                    mine.add(jid)
+                    self._jobs.submit(self._run_claimed, jid)
+            except Exception as exc:  # the catalog is down: try again at the next tick
+                log.warning("job keeper: %s: %s", type(exc).__name__, exc)
+
+    def _hold(self, job_id: str) -> None:
+        with self._running_lock:
+            self._running.add(job_id)
+
     def shutdown(self) -> None:
+        self._keeper_stop.set()
+        if self._keeper is not None:
+            self._keeper.join(timeout=10)
         if self._sessions is not None:
             self._sessions.shutdown()
         self._jobs.shutdown(wait=True, cancel_futures=False)
@@ -228,6 +262,18 @@ class Services:
         """Claim and run one durable job; its warnings (none if another process took it)."""
         if not jobs.claim(self.catalog, job_id):
             return []
+        self._hold(job_id)
+        return self._run_claimed(job_id)
+
+    def _run_claimed(self, job_id: str) -> list[str]:
+        """Run a job this process has claimed (its lease renewed meanwhile by the keeper)."""
+        try:
+            return self._run_job_body(job_id)
+        finally:
+            with self._running_lock:
+                self._running.discard(job_id)
+
+    def _run_job_body(self, job_id: str) -> list[str]:
         job = self.job(job_id)
         if job.kind == "ingest":
             self._run_ingest_job(job_id)

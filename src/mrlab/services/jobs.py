@@ -1,23 +1,30 @@
 """Durable jobs in the catalog: queued in the transaction that makes them necessary
 (an ingest's commit queues its validation), claimed atomically with an owner (host:pid)
-and a lease, finished with a status. A job whose owner died (kill -9, power loss) is
-queued again at the next start; one that was started MAX_ATTEMPTS times is given up, so
-a job that crashes its process cannot make a crash loop."""
+and a lease of LEASE_S, kept alive by the owner's heartbeat, finished with a status (by
+its owner only). Any host takes a queued job or one whose lease expired (its owner died:
+kill -9, power loss, a host gone), `SELECT ... FOR UPDATE SKIP LOCKED` on PostgreSQL and
+a conditional UPDATE on SQLite, so each is run by one host at a time; a job started
+MAX_ATTEMPTS times is given up, so a job that crashes its process cannot make a crash loop.
+The host part of the owner is `MRLAB_HOST_ID` (default the host name): set it when two
+hosts share a name."""
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import socket
 import uuid
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import select, update
+from sqlalchemy import and_, or_, select, update
 
 from mrlab.store.catalog.models import Job
 
-LEASE_S = 600.0
+log = logging.getLogger(__name__)
+LEASE_S = 60.0  # a running job's lease; its owner renews it every HEARTBEAT_S
+HEARTBEAT_S = LEASE_S / 4
 MAX_ATTEMPTS = 3
 POST_INGEST_KINDS = ("validate",)
 
@@ -26,9 +33,14 @@ def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
+def host_id() -> str:
+    """This host's name among the hosts of one catalog."""
+    return os.environ.get("MRLAB_HOST_ID") or socket.gethostname()
+
+
 def owner() -> str:
     """Who runs a job: this host and process (computed per call: forks differ)."""
-    return f"{socket.gethostname()}:{os.getpid()}"
+    return f"{host_id()}:{os.getpid()}"
 
 
 def owner_alive(who: str | None, lease_expires_at: datetime | None) -> bool:
@@ -37,7 +49,7 @@ def owner_alive(who: str | None, lease_expires_at: datetime | None) -> bool:
     if not who:
         return False
     host, _, pid = who.rpartition(":")
-    if host == socket.gethostname() and pid.isdigit():
+    if host == host_id() and pid.isdigit():
         try:
             os.kill(int(pid), 0)
         except ProcessLookupError:
@@ -60,25 +72,81 @@ def queue_job(s, kind: str, *, run_id: str | None = None, upload_id: str | None 
     return job
 
 
-def claim(catalog, job_id: str) -> bool:
-    """Take a queued job for this process (atomic: one claimant wins); True if taken."""
+def _takeable(now: datetime, queued_before: datetime | None = None):
+    """Jobs any host may take: queued (before `queued_before`, if given), or running under
+    an expired lease."""
+    queued = Job.status == "queued" if queued_before is None else and_(Job.status == "queued",
+                                                                       Job.updated_at < queued_before)
+    return or_(queued, and_(Job.status == "running", Job.lease_expires_at < now))
+
+
+def claim(catalog, job_id: str, *, who: str | None = None) -> bool:
+    """Take a queued job (or one whose lease expired) for this process; atomic: one
+    claimant wins. True if taken."""
     now = utcnow()
     with catalog.session() as s:
-        res = s.execute(update(Job).where(Job.id == job_id, Job.status == "queued").values(
-            status="running", owner=owner(), lease_expires_at=now + timedelta(seconds=LEASE_S),
-            attempts=Job.attempts + 1, updated_at=now))
+        res = s.execute(update(Job).where(Job.id == job_id, _takeable(now)).values(
+            status="running", owner=who or owner(), lease_expires_at=now + timedelta(seconds=LEASE_S),
+            attempts=Job.attempts + 1, updated_at=now).execution_options(synchronize_session=False))
         return res.rowcount == 1
 
 
-def finish(catalog, job_id: str, status: str, *, run_id: str | None = None, problem: dict | None = None) -> None:
+def claim_next(catalog, *, who: str | None = None, kinds: tuple[str, ...] | None = None,
+               min_queued_s: float = 0.0) -> str | None:
+    """Take the oldest takeable job (queued for at least `min_queued_s`, or its lease
+    expired) for this process; its id, or None. PostgreSQL: the row is locked `FOR UPDATE
+    SKIP LOCKED`, so concurrent claimants on every host get different jobs without
+    waiting; SQLite: a conditional UPDATE of the candidate (the next one if another won)."""
+    now = utcnow()
+    before = now - timedelta(seconds=min_queued_s) if min_queued_s > 0 else None
+    for _ in range(20):
+        with catalog.session() as s:
+            q = select(Job.id).where(_takeable(now, before)).order_by(Job.created_at).limit(1)
+            if kinds:
+                q = q.where(Job.kind.in_(kinds))
+            if s.bind.dialect.name == "postgresql":
+                q = q.with_for_update(skip_locked=True)
+            jid = s.scalar(q)
+            if jid is None:
+                return None
+            res = s.execute(update(Job).where(Job.id == jid, _takeable(now, before)).values(
+                status="running", owner=who or owner(), lease_expires_at=now + timedelta(seconds=LEASE_S),
+                attempts=Job.attempts + 1, updated_at=now).execution_options(synchronize_session=False))
+            if res.rowcount == 1:
+                return jid
+    return None
+
+
+def heartbeat(catalog, job_ids, *, who: str | None = None) -> int:
+    """Renew the leases of the running jobs `job_ids` this process owns; how many."""
+    ids = list(job_ids)
+    if not ids:
+        return 0
+    now = utcnow()
     with catalog.session() as s:
-        job = s.get(Job, job_id)
+        res = s.execute(update(Job).where(Job.id.in_(ids), Job.status == "running", Job.owner == (who or owner()))
+                        .values(lease_expires_at=now + timedelta(seconds=LEASE_S), updated_at=now)
+                        .execution_options(synchronize_session=False))
+        return res.rowcount
+
+
+def finish(catalog, job_id: str, status: str, *, run_id: str | None = None, problem: dict | None = None,
+           who: str | None = None) -> bool:
+    """Record the end of a job this process owns; False (nothing written) if another
+    host took it over after this process's lease expired."""
+    with catalog.session() as s:
+        job = s.get(Job, job_id, with_for_update=True)
+        if job is None or (job.status == "running" and job.owner not in (None, who or owner())):
+            log.warning("job %s is owned by %s now; this process's result (%s) is not recorded",
+                        job_id, None if job is None else job.owner, status)
+            return False
         job.status = status
         if run_id is not None:
             job.run_id = run_id
         job.problem_json = json.dumps(problem) if problem else None
         job.lease_expires_at = None
         job.updated_at = utcnow()
+        return True
 
 
 def pending_for_run(catalog, run_id: str, kinds: tuple[str, ...] = POST_INGEST_KINDS) -> list[str]:
