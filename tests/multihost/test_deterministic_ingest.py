@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 
 from mrlab.ingest.meta import RunMeta
-from mrlab.service import Services
+from mrlab.services import Services
 from mrlab.settings import Settings
 from mrlab.store.files import sha256_file
 from tests.helpers import bench_csv

@@ -8,7 +8,7 @@ from __future__ import annotations
 import threading
 from datetime import timedelta
 
-from mrlab import jobs
+from mrlab.services import jobs
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job
 
