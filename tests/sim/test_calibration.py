@@ -113,6 +113,25 @@ def test_n3_n5_force_transparency_30ft():
     assert v["insertion_force.sensitivity"]["value"] >= 0.5
 
 
+def _hold_ratio(run, force_n: float) -> float:
+    t, fm = run.signal("master_force")
+    _, fn = run.signal("needle_force")
+    sel = np.abs(fm - force_n) < 0.02
+    return float(np.mean(fn[sel]) / force_n)
+
+
+def test_n3_needle_never_gets_more_than_the_master_gives():
+    """45 ft, the longest line: in every hold the needle force is below the master's
+    (friction of both graphite pistons; the operator's hand damps the water column, so
+    its overshoot no longer locks a needle force above the push, as with a rigid force
+    source: hold ratio 1.02 before). At 0.5 N ~29 % is lost (paper: 30-50 %)."""
+    run = simulate("insertion_force", tubing_length_m=45 * FT, seed=1)
+    ratios = {f: _hold_ratio(run, f) for f in (0.5, 1.0, 2.0, 3.0, -0.5, -3.0)}
+    assert all(r < 1.0 for r in ratios.values()), ratios
+    assert 0.6 < ratios[0.5] < 0.8 and 0.6 < ratios[-0.5] < 0.8
+    assert ratios[3.0] > 0.9
+
+
 def test_c1_assisted_penetration():
     from mrlab.validate.checks.penetration import measure_penetration
 

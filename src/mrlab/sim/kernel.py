@@ -45,6 +45,7 @@ from mrlab.sim.params import (
     P_FP,
     P_FS,
     P_HB,
+    P_HD,
     P_HFC,
     P_I,
     P_IMP,
@@ -153,11 +154,13 @@ def run_block_py(state, lp, lq, p, dt, sub, hum, hmode, mref, pref, ploop, out):
                     pm_pred = pm + dt * (a_m * vm - q) / c_m
                     net = hcmd - a_h * pm_pred
                     fc = p[i, P_HFC]
+                    # the operator's hand gives way as the handle moves (damping P_HD): the
+                    # handle's load cell reads the intended push less that
                     if abs(net) > fc:
-                        vh = (net - _sign(net) * fc) / (p[i, P_HB] + a_h * a_h * dt / c_m)
+                        vh = (net - _sign(net) * fc) / (p[i, P_HB] + p[i, P_HD] + a_h * a_h * dt / c_m)
                     else:
                         vh = 0.0
-                    state[i, S_FH] = hcmd
+                    state[i, S_FH] = hcmd - p[i, P_HD] * vh
                 else:
                     target = hprev + frac * (hcmd - hprev)
                     vh = (target - xh) / dt

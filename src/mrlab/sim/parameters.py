@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 PARAMETERS_FILE = Path(__file__).with_name("parameters.toml")
-SECTIONS = ("integration", "fluid", "tubing", "angulation", "insertion", "tissue", "sensors")
+SECTIONS = ("integration", "fluid", "tubing", "angulation", "insertion", "tissue", "sensors", "operator")
 
 
 @dataclass(frozen=True)
@@ -123,6 +123,8 @@ class SimParameters:
     sensors_imu_bias_rad: float
     sensors_imu_mount_x_rad: float
     sensors_imu_mount_y_rad: float
+    # [operator]
+    operator_hand_damping_n_s_m: float
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
