@@ -146,25 +146,30 @@ def _repeated(fd) -> bool:
     return bool(fd.is_repeated) if hasattr(fd, "is_repeated") else fd.label == fd.LABEL_REPEATED
 
 
-def _frame(mf: McapFile, dec: _Decoders, infos: list[ChannelInfo], gathered: dict[int, list]) -> TopicFrame:
-    """One TopicFrame from the gathered records of a topic's channel(s), in log-time order."""
-    ts, colsets = [], []
-    for info in infos:
-        spec = dec.spec(info)
-        size = -1 if spec is not None and spec.fixed else None
-        t, payload, msgs = _records_to_arrays(gathered.get(info.id, []), size)
-        cols = spec.decode_fixed(payload) if payload is not None else None
-        if cols is not None:
-            cols = _fixed_columns(cols)
-        else:
-            if msgs is None:
-                msgs = [bytes(r) for r in payload] if payload is not None else []
-            cols = dec.columns(info, msgs)
-        ts.append(t)
-        colsets.append(cols)
-    t = np.concatenate(ts) if len(ts) > 1 else ts[0]
-    names = list(colsets[0])
-    cols = {k: (np.concatenate([c[k] for c in colsets]) if len(colsets) > 1 else colsets[0][k]) for k in names if all(k in c for c in colsets)}
+def _decode_part(dec: _Decoders, info: ChannelInfo, parts: list) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(t, columns) of one channel's gathered records, all decided together: a fixed
+    layout (of the first record's fields) when every record has it, else protobuf."""
+    spec = dec.spec(info)
+    size = -1 if spec is not None and spec.fixed else None
+    t, payload, msgs = _records_to_arrays(parts, size)
+    cols = spec.decode_fixed(payload) if payload is not None and spec is not None else None
+    if cols is not None:
+        cols = _fixed_columns(cols)
+    else:
+        if msgs is None:
+            msgs = [bytes(r) for r in payload] if payload is not None else []
+        cols = dec.columns(info, msgs)
+    return t, cols
+
+
+def _join(pieces: list[tuple[np.ndarray, dict[str, np.ndarray]]]) -> TopicFrame:
+    """One TopicFrame from (t, columns) pieces (a topic's channels). Each column's pieces
+    are released as soon as it is joined, so the peak is the frame plus one column."""
+    t = np.concatenate([p[0] for p in pieces]) if len(pieces) > 1 else pieces[0][0]
+    names = [k for k in pieces[0][1] if all(k in p[1] for p in pieces)]
+    cols = {}
+    for k in names:
+        cols[k] = np.concatenate([p[1].pop(k) for p in pieces]) if len(pieces) > 1 else pieces[0][1].pop(k)
     if t.size > 1 and np.any(t[1:] < t[:-1]):
         order = np.argsort(t, kind="stable")
         t = t[order]
@@ -172,8 +177,80 @@ def _frame(mf: McapFile, dec: _Decoders, infos: list[ChannelInfo], gathered: dic
     return TopicFrame(t, cols)
 
 
+class _Sink:
+    """One channel's columns, filled chunk by chunk. When the whole file is read the
+    channel's message count (its statistics) is known and the chunks are copied into
+    arrays of that length as they come (the peak is the columns); otherwise they are kept
+    and joined after. `mixed` when chunks decode to different fields or types (a layout
+    whose fields present change within the channel): the caller then decodes the channel
+    in one piece, as if gathered whole."""
+
+    def __init__(self, expect: int) -> None:
+        self.expect = expect
+        self.n = 0
+        self.t: np.ndarray | None = None
+        self.cols: dict[str, np.ndarray] = {}
+        self.pieces: list[tuple[np.ndarray, dict[str, np.ndarray]]] = []
+        self.kinds: dict[str, np.dtype] | None = None
+        self.mixed = False
+
+    def add(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
+        kinds = {k: v.dtype for k, v in cols.items()}
+        if self.kinds is None:
+            self.kinds = kinds
+        elif kinds != self.kinds or any(v.ndim != 1 for v in cols.values()):
+            self.mixed = True
+        if self.mixed:
+            self.t, self.cols, self.pieces = None, {}, []
+            return
+        if self.t is None and not self.pieces and self.expect > 0:
+            self.t = np.empty(self.expect, dtype=np.int64)
+            self.cols = {k: np.empty(self.expect, dtype=v.dtype) for k, v in cols.items()}
+        if self.t is None or self.n + t.size > self.expect:
+            self._spill()
+            self.pieces.append((t, cols))
+            return
+        end = self.n + t.size
+        self.t[self.n : end] = t
+        for k, v in cols.items():
+            self.cols[k][self.n : end] = v
+        self.n = end
+
+    def _spill(self) -> None:
+        if self.t is not None:
+            self.pieces.append((self.t[: self.n], {k: v[: self.n] for k, v in self.cols.items()}))
+            self.t, self.cols = None, {}
+
+    def out(self) -> list[tuple[np.ndarray, dict[str, np.ndarray]]]:
+        self._spill()
+        return self.pieces
+
+
+def _frames(mf: McapFile, dec: _Decoders, infos: dict[str, list[ChannelInfo]], start_ns, end_ns) -> dict[str, TopicFrame]:
+    """Frames of several topics in one pass over the chunks: each chunk is decompressed
+    once, decoded at once into columns and dropped, so memory is bounded by the columns
+    read (not the decompressed records of the whole window)."""
+    owner = {i.id: i for v in infos.values() for i in v}
+    whole = start_ns is None and end_ns is None
+    sinks = {cid: _Sink(i.message_count if whole else 0) for cid, i in owner.items()}
+    for cid, part in mf.iter_gather(list(owner), start_ns, end_ns):
+        if not sinks[cid].mixed:
+            sinks[cid].add(*_decode_part(dec, owner[cid], [part]))
+    out = {}
+    for topic, chans in infos.items():
+        parts = []
+        for i in chans:
+            sink = sinks.pop(i.id)
+            if sink.mixed:  # rare: decode the channel from all its records at once
+                parts.append(_decode_part(dec, i, mf.gather([i.id], start_ns, end_ns)[i.id]))
+            else:
+                parts += sink.out() or [_decode_part(dec, i, [])]
+        out[topic] = _join(parts)
+    return out
+
+
 def _topic_frame(mf: McapFile, dec: _Decoders, topic: str, start_ns, end_ns) -> TopicFrame:
     infos = mf.summary.channels_on(topic)
     if not infos:
         mf.summary.channel(topic)  # raises NotFound naming the topics
-    return _frame(mf, dec, infos, mf.gather([i.id for i in infos], start_ns, end_ns))
+    return _frames(mf, dec, {topic: infos}, start_ns, end_ns)[topic]

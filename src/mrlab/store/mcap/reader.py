@@ -16,7 +16,7 @@ import numpy as np
 
 from mrlab.errors import CorruptMcap
 from mrlab.signals import RunSignals, TopicFrame
-from mrlab.store.mcap.decode import _Decoders, _frame, _records_to_arrays, _repeated, _topic_frame
+from mrlab.store.mcap.decode import _Decoders, _frames, _records_to_arrays, _repeated, _topic_frame
 from mrlab.store.mcap.foxglove import event_from_log
 from mrlab.store.mcap.mcapfile import McapFile
 from mrlab.store.mcap.summary import AttachmentInfo, ChannelInfo, McapSummary
@@ -108,9 +108,7 @@ def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, start
 
 
 def _run_block(mf: McapFile, dec: _Decoders, topics: list[str], start_ns, end_ns) -> RunSignals:
-    infos = {t: mf.summary.channels_on(t) for t in topics}
-    gathered = mf.gather([i.id for v in infos.values() for i in v], start_ns, end_ns)
-    frames = {t: _frame(mf, dec, v, gathered) for t, v in infos.items()}
+    frames = _frames(mf, dec, {t: mf.summary.channels_on(t) for t in topics}, start_ns, end_ns)
     meta = mf.summary.metadata_dict
     try:
         t0 = int(meta.get("clock_epoch_ns", 0))
