@@ -39,8 +39,9 @@ node: $(NODE_DEPS)
 test: lint $(NODE_DEPS)
 	$(PY) -m pytest
 
+# one table of every figure (benchmarks/run_all.py); BENCH=--full adds the 1-hour cases
 bench: $(STAMP)
-	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
+	$(PY) benchmarks/run_all.py $(BENCH) --out docs/performance.md
 
 openapi: $(STAMP)
 	$(VENV)/bin/mrlab openapi --out api/openapi.json

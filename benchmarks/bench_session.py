@@ -1,6 +1,8 @@
 """Live-session loop timing: start lateness (p50, p99, max) and overruns of the 1 kHz
 control loop on the simulator with MCAP recording and live Rerun streaming on, against a
-bare deadline loop (no work, no recording) measured in the same run as the baseline.
+bare deadline loop (no work, no recording) of the same length and policy, measured in the
+same run as the baseline. "fifo" is the default session (realtime_priority None: SCHED_FIFO
+when the process may), "normal" asks for realtime_priority=0.
 
     .venv/bin/python benchmarks/bench_session.py              # 60 s per configuration
     .venv/bin/python benchmarks/bench_session.py --seconds 10 # quick
@@ -20,6 +22,8 @@ import sys
 import tempfile
 import threading
 from pathlib import Path
+
+import harness as h
 
 SERVER = """
 import sys, time
@@ -44,7 +48,9 @@ def bare_loop(seconds: float, rate_hz: float, fifo: bool) -> dict:
 
     def run() -> None:
         if fifo:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+            from mrlab.session.models import DEFAULT_REALTIME_PRIORITY
+
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(DEFAULT_REALTIME_PRIORITY))
         tick = Ticker(rate_hz, history=int(seconds * rate_hz) + 16)
         tick.start()
         n = int(seconds * rate_hz)
@@ -67,7 +73,7 @@ def session_run(seconds: float, rate_hz: float, fifo: bool, stream_url: str | No
     # collaborative with the C2 fixture armed and a protocol running: the heaviest mode law
     req = SessionRequest(adapter="sim", protocol="trapezoid", duration_s=seconds, rate_hz=rate_hz,
                          mode=ModeSpec(mode="collaborative", collaborative=Collaborative(virtual_fixture=True)),
-                         rerun_url=stream_url, realtime_priority=50 if fifo else None)  # fmt: skip
+                         rerun_url=stream_url, realtime_priority=None if fifo else 0)  # fmt: skip
     info = m.start(req)
     session = m._get(info.id)
     info = m.wait(info.id, seconds * 3 + 30)
@@ -108,8 +114,8 @@ def main() -> int:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for fifo in policies:
-                tag = "SCHED_FIFO" if fifo else "CFS (default)"
-                base_s = min(args.seconds, 10.0)
+                tag = "SCHED_FIFO (the default)" if fifo else "CFS (realtime_priority=0)"
+                base_s = args.seconds  # the bare loop runs as long as the session
                 b = bare_loop(base_s, args.rate_hz, fifo)
                 print(f"{'bare loop, ' + tag + f' ({base_s:g} s)':34s} {us(b['late_p50_s'])} {us(b['late_p99_s'])} "
                       f"{us(b['late_max_s'])} {us(b['work_p99_s'])} {b['overruns']:7d} {b['skipped']:7d} {b['cycles']:7d}")  # fmt: skip
@@ -122,6 +128,11 @@ def main() -> int:
                       f"{s['max_flush_gap_s']:.3f} s, {s['lost']} samples lost, MCAP {s['mcap_bytes'] / 1e6:.1f} MB; "
                       f"streamed {s['streamed']} {s['stream_errors'] or ''}; fifo granted {s['fifo']}; status {s['status']}")  # fmt: skip
                 print(f"  target p99 <= 200 us and 0 overruns: {'MET' if ok else 'NOT MET'}")
+                h.emit(f"live session {args.seconds:g} s at {args.rate_hz:g} Hz, {tag}, recording"
+                       f"{' + Rerun stream' if url else ''}: start lateness p99",
+                       "< 0.2 ms, 0 overruns", f"{s['late_p99_s'] * 1e3:.3f} ms, {s['overruns']} overruns, max "
+                       f"{s['late_max_s'] * 1e3:.2f} ms; bare loop ({base_s:g} s) p99 {b['late_p99_s'] * 1e3:.3f} ms, "
+                       f"ratio {ratio:.2f}; FIFO granted {s['fifo']}", "PASS" if ok else "FAIL")
                 results.append(ok)
     finally:
         if server is not None:

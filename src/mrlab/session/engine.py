@@ -19,7 +19,7 @@ from pathlib import Path
 from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault
 from mrlab.session import safety
-from mrlab.session.models import Command, LoopFigures, ModeSpec, SessionInfo, SessionRequest
+from mrlab.session.models import DEFAULT_REALTIME_PRIORITY, Command, LoopFigures, ModeSpec, SessionInfo, SessionRequest
 from mrlab.session.modes import ModeController, Reference
 from mrlab.session.recorder import COLUMNS, EventRecord, Recorder, SampleRing
 from mrlab.session.ticker import Ticker
@@ -348,19 +348,25 @@ class Session:
         return "estopped"
 
     def _realtime(self) -> None:
-        """Ask for SCHED_FIFO on this thread only (Linux: pid 0 = the calling thread), so
-        other processes on a loaded machine cannot take the loop's core for whole time
-        slices. Refused (no privilege) is an event, not a failure."""
+        """SCHED_FIFO on this thread only (Linux: pid 0 = the calling thread), so other
+        processes on a loaded machine cannot take the loop's core for whole time slices:
+        at the requested priority, by default (None) at DEFAULT_REALTIME_PRIORITY when the
+        process may; 0 keeps normal scheduling. Refused is an event, not a failure."""
         prio = self.request.realtime_priority
-        if prio is None:
+        if prio == 0:
             return
         import os
 
+        asked = prio is not None
+        prio = prio if asked else DEFAULT_REALTIME_PRIORITY
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            self._emit("realtime", "info", f"loop thread SCHED_FIFO priority {prio}")
+            self._emit("realtime", "info", f"loop thread SCHED_FIFO priority {prio}" + ("" if asked else " (default)"))
         except (AttributeError, OSError) as exc:
-            self._emit("realtime", "warning", f"SCHED_FIFO priority {prio} refused ({exc}); running unprivileged")
+            if asked:
+                self._emit("realtime", "warning", f"SCHED_FIFO priority {prio} refused ({exc}); running unprivileged")
+            else:
+                self._emit("realtime_unavailable", "info", f"SCHED_FIFO not permitted ({exc}); normal scheduling")
 
     def _push(self, t_ns: int, s: dict, cmd: DeviceCommand, meas: tuple[str, ...]) -> None:
         ctrl = self.controller

@@ -21,6 +21,10 @@ MODE_CODES: dict[str, int] = {"manual": 0, "digital": 1, "hybrid": 2, "collabora
 AXIS_NAMES = ("q1", "q2", "z")
 
 
+# the loop's SCHED_FIFO priority when a request names none: below the kernel's threaded
+# IRQ handlers (SCHED_FIFO 50), so device interrupts still preempt the loop
+DEFAULT_REALTIME_PRIORITY = 40
+
 class Collaborative(BaseModel):
     """Collaborative features (C1-C3); each off unless set."""
 
@@ -94,8 +98,10 @@ class SessionRequest(BaseModel):
     watchdog_stop_after_s: float | None = Field(5.0, gt=0, le=3600)
     rerun_url: str | None = Field(None, description="Stream live to a Rerun viewer (gRPC URL), off the loop thread.")
     realtime_priority: int | None = Field(
-        None, ge=1, le=99, description="Run the loop thread SCHED_FIFO at this priority (needs CAP_SYS_NICE)."
-    )
+        None, ge=0, le=99, description=(
+            "Run the loop thread SCHED_FIFO at this priority (needs CAP_SYS_NICE or RLIMIT_RTPRIO). None = "
+            f"SCHED_FIFO at {DEFAULT_REALTIME_PRIORITY} when the process may, else normal scheduling; "
+            "0 = normal scheduling."))
     metadata: dict[str, str] = Field(default_factory=dict, description="Run metadata (runmeta.META_KEYS).")
     operator: str | None = None
 
