@@ -1,5 +1,5 @@
 """Start-up stays light: the catalog skips alembic when already at the migration heads,
-and the CLI's parser and a cached verdict's modules do not import scipy (benchmarks/
+and `mrlab --help` and a cached verdict's modules do not import scipy (benchmarks/
 bench_startup.py times them; this checks what is imported, not how long it takes)."""
 
 from __future__ import annotations
@@ -34,11 +34,12 @@ def test_at_head_only_when_the_version_names_the_heads(tmp_path):
     assert not at_head(fresh.engine)  # no alembic_version table
 
 
-def test_parser_and_cached_validation_modules_import_no_scipy():
+def test_help_and_cached_validation_modules_import_no_scipy():
     code = (
-        "import sys\n"
-        "from mrlab.cli.main import build_parser\n"
-        "build_parser()\n"
+        "import contextlib, io, sys\n"
+        "from mrlab.cli.main import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    main(['--help'])\n"
         "import mrlab.services, mrlab.validate, mrlab.accuracy, mrlab.store.mcap\n"
         "from mrlab.validate import load_spec\n"
         "load_spec(None)\n"
