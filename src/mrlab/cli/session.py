@@ -41,7 +41,7 @@ def session() -> None:
 @click.option("--rate-hz", type=float, default=1000.0, show_default=True, help="Control loop rate.")
 @click.option("--tubing-ft", type=float, default=None, help="Tubing length in ft (G4: 15-45).")
 @click.option("--allow-sim-fallback", is_flag=True, help="Fall back to the simulator when the rig does not answer.")
-@click.option("--realtime", type=int, default=None, metavar="PRIO", help="SCHED_FIFO priority of the loop.")
+@click.option("--realtime", type=int, default=None, metavar="PRIO", help="SCHED_FIFO priority of the loop (default 40 when permitted; 0: normal scheduling).")
 @click.option("--rerun", default=None, help="Stream to a Rerun viewer at this gRPC URL.")
 @click.option("--operator", default=None, help="Operator name recorded with the run.")
 @click.option("--meta", multiple=True, metavar="KEY=VALUE",
