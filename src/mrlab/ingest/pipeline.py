@@ -33,6 +33,7 @@ from mrlab.ingest.columns import Profile, map_columns
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
 from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
+from mrlab.ingest.pool import TRIM_AFTER_BYTES, release_memory
 from mrlab.ingest.sources import TABULAR, detect_format, open_source
 from mrlab.ingest.tabular import TimeBase, iter_frames
 from mrlab.store.catalog import Catalog
@@ -228,6 +229,8 @@ class Ingestor:
                 return IngestResult(rid, created=False)
             warnings = self._ingest_locked(rid, up, meta, profile, recover)
         self.store.evict(self.store.key_of(up.path))  # an S3 store keeps the upload in the bucket only
+        if up.size_bytes >= TRIM_AFTER_BYTES:
+            release_memory()  # the parse's freed blocks go back before post-ingest work (validation) reads the run
         if self.on_run is not None:
             try:
                 warnings += self.on_run(rid) or []
