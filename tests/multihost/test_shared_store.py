@@ -126,6 +126,9 @@ def test_window_reads_fetch_only_needed_chunks(hosts):
     assert not (store.runs_dir / f"{run['id']}.mcap").exists()  # nothing cached whole
     assert moved < size / 4, (moved, size)
     print(f"2 s window of a {size} B run moved {moved} B ({moved / size:.1%})")
+    on_a = a.client.get(f"/api/v1/runs/{run['id']}/topics/slave/actuators", headers=h,  # a reads its cached copy
+                        params={"start": 60.0, "end": 62.0})
+    assert on_a.status_code == 200 and on_a.json()["columns"] == w.json()["columns"]
 
 
 def test_reports_are_served_from_the_bucket_by_any_host(hosts):

@@ -245,14 +245,14 @@ class S3Store(LocalStore):
         (self.data_dir / Path(key)).unlink(missing_ok=True)
 
     def open_range(self, key: str | Path):
-        """A read-only, seekable file of `key` reading byte ranges from the bucket (a
-        cached copy is read locally instead)."""
+        """A read-only, seekable file of `key` reading byte ranges from the bucket, or the
+        path of its cached copy when there is one."""
         from mrlab.store.s3range import RangeFile
 
         path = self.data_dir / Path(key)
         if path.exists():
             touch(path)
-            return open(path, "rb")
+            return path
         return RangeFile(self, self._key(key), name=Path(key).name)
 
     def exists(self, key: str | Path) -> bool:
@@ -300,9 +300,10 @@ class S3Store(LocalStore):
     def bucket_keys(self, folder: str) -> list[str]:
         """Keys (relative to the prefix) of every object under `folder`/ in the bucket."""
         base = self._key(folder) + "/"
+        strip = len(self.prefix) + 1 if self.prefix else 0
         keys = []
         for page in self.client.get_paginator("list_objects_v2").paginate(Bucket=self.bucket, Prefix=base):
-            keys += [o["Key"][len(self._key("")):].lstrip("/") if self.prefix else o["Key"] for o in page.get("Contents", [])]
+            keys += [o["Key"][strip:] for o in page.get("Contents", [])]
         return sorted(keys)
 
     def trim_cache(self, keep: Path | None = None) -> list[Path]:
