@@ -28,6 +28,7 @@ from mrlab.report.executor import (
 
 log = logging.getLogger(__name__)
 
+LOCAL_HOST = "127.0.0.1"  # where a dask-local cluster listens
 CONNECT_TIMEOUT_S = 10.0  # to reach the scheduler, and for its first worker to be there
 
 
@@ -78,8 +79,11 @@ class DaskValidationExecutor:
 
         if self.address is None:
             try:
+                # scheduler, workers and nannies on loopback only, no dashboards: nothing listens
+                # on another interface (anyone reaching a Dask port can run code on it)
                 self._cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1,
-                                             processes=True, dashboard_address=None)
+                                             processes=True, host=LOCAL_HOST, dashboard_address=None,
+                                             worker_dashboard_address=None)
                 self._client = Client(self._cluster, set_as_default=False)
             except (OSError, TimeoutError, RuntimeError) as exc:
                 self.close()
