@@ -59,7 +59,7 @@ def main() -> int:
                f"{wall:.2f} s median ({min(p.target_s):.2f}-{max(p.target_s):.2f}), peak RSS {statistics.median(rss):.0f} MB",
                h.verdict(wall, "<", 2.0))
         h.ratio_row(f"`mrlab validate --force` / reading the run (`load_run` process), {a.minutes:g} min", p, "<=", 3.0,
-                    note="the read is the floor")
+                    note="the read is the floor; a bar set here, the issue names none")
         if hour:
             henv, hrid, _ = ingested(work, 60.0)
             hp = _validate([h.tool("mrlab"), "validate", hrid, "--force"], henv)
