@@ -8,8 +8,8 @@ import time
 import numpy as np
 import pytest
 
+from mrlab.devices import safety
 from mrlab.errors import CommandRefused, Conflict, NotFound
-from mrlab.session import safety
 from mrlab.session.models import Command, SessionRequest
 from mrlab.store.mcap.reader import read_run
 from mrlab.units import PSI_PA

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from mrlab.devices import safety
+from mrlab.devices.modes import ModeController, Reference
 from mrlab.devices.port import DeviceCommand
-from mrlab.session import safety
 from mrlab.session.models import ModeSpec
-from mrlab.session.modes import ModeController, Reference
 from mrlab.session.recorder import COLUMNS, SampleRing
 from mrlab.session.ticker import Ticker
 from mrlab.sim.control import AngleCompensation

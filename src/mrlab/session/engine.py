@@ -16,11 +16,11 @@ import time
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
+from mrlab.devices import safety
+from mrlab.devices.modes import ModeController, Reference
 from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault
-from mrlab.session import safety
 from mrlab.session.models import DEFAULT_REALTIME_PRIORITY, Command, LoopFigures, ModeSpec, SessionInfo, SessionRequest
-from mrlab.session.modes import ModeController, Reference
 from mrlab.session.recorder import COLUMNS, EventRecord, Recorder, SampleRing
 from mrlab.session.ticker import Ticker
 

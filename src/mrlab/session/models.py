@@ -7,7 +7,11 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from mrlab.devices.modes import AXIS_NAMES, MODE_CODES, CollaborativeSettings, axis_sources
 from mrlab.units import FT_M
+
+_CO = CollaborativeSettings()  # the defaults, defined once in the core
+__all__ = ["AXIS_NAMES", "MODE_CODES"]
 
 # Every float a client sends must be finite: inf/NaN would pass `gt`/`le` checks as NaN does
 # or overflow the loop's arithmetic (1 / rate_hz, duration_s * rate_hz).
@@ -17,8 +21,6 @@ MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 5000.0  # what the model accepts; the adapter na
 
 ModeName = Literal["manual", "digital", "hybrid", "collaborative"]
 Source = Literal["human", "motor", "both"]
-MODE_CODES: dict[str, int] = {"manual": 0, "digital": 1, "hybrid": 2, "collaborative": 3}
-AXIS_NAMES = ("q1", "q2", "z")
 
 
 # the loop's SCHED_FIFO priority when a request names none: below the kernel's threaded
@@ -31,15 +33,15 @@ class Collaborative(BaseModel):
     model_config = STRICT
 
     penetration_hz: float | None = Field(None, ge=0, le=50, description="C1: motor oscillation frequency on z (Hz).")
-    penetration_amplitude_m: float = Field(0.5e-3, gt=0, le=5e-3, description="C1: oscillation amplitude (m).")
+    penetration_amplitude_m: float = Field(_CO.penetration_amplitude_m, gt=0, le=5e-3, description="C1: oscillation amplitude (m).")
     virtual_fixture: bool = Field(False, description="C2: |P| > sigma switches motor servos to 0-gauge pressure loop.")
-    sigma_pa: float = Field(3 * 6894.757293168361, gt=0, description="C2: fault threshold (Pa), 3 psi.")
+    sigma_pa: float = Field(_CO.sigma_pa, gt=0, description="C2: fault threshold (Pa), 3 psi.")
     angle_feedback_at_s: float | None = Field(
         None, ge=0, description="C3: switch angle feedback compensation on at this session time (s)."
     )
-    angle_gain_p: float = Field(0.4, ge=0, description="C3: proportional gain of the angle-domain PI (1).")
-    angle_gain_i_hz: float = Field(2.0, ge=0, description="C3: integral gain of the angle-domain PI (1/s).")
-    angle_limit_rad: float = Field(0.2, gt=0, le=0.5, description="C3: clamp of the angle correction (rad).")
+    angle_gain_p: float = Field(_CO.angle_gain_p, ge=0, description="C3: proportional gain of the angle-domain PI (1).")
+    angle_gain_i_hz: float = Field(_CO.angle_gain_i_hz, ge=0, description="C3: integral gain of the angle-domain PI (1/s).")
+    angle_limit_rad: float = Field(_CO.angle_limit_rad, gt=0, le=0.5, description="C3: clamp of the angle correction (rad).")
 
 
 class ModeSpec(BaseModel):
@@ -64,14 +66,7 @@ class ModeSpec(BaseModel):
 
     def axis_sources(self) -> tuple[str, str, str]:
         """The driver of each axis (q1, q2, z) in this mode."""
-        if self.mode == "manual":
-            return ("human",) * 3  # type: ignore[return-value]
-        if self.mode == "digital":
-            return ("motor",) * 3  # type: ignore[return-value]
-        if self.mode == "collaborative":
-            return ("both",) * 3  # type: ignore[return-value]
-        s = self.sources or {}
-        return tuple(s.get(a, "human") for a in AXIS_NAMES)  # type: ignore[return-value]
+        return axis_sources(self.mode, self.sources)  # type: ignore[return-value]
 
 
 class SessionRequest(BaseModel):

@@ -1,4 +1,4 @@
-"""The control laws, one definition each, used by live sessions (`session.modes`) and by
+"""The control laws, one definition each, used by live sessions (`devices.modes`) and by
 the simulator's supervised runs alike: pure classes, no clock, no I/O.
 
 - `PressureFaultMonitor`: the C2 fault detector: each watched line's pressure through

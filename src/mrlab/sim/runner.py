@@ -2,7 +2,7 @@
 
 Open-loop protocols run the kernel in one block per bench setup. Supervised ones (C2
 fault fixture, C3 angle compensation) run through the live session's own controller on
-the simulator adapter (`mrlab.session.offline`), cycle by cycle in simulated time: one
+the simulator adapter (`mrlab.sim.supervised`), cycle by cycle in simulated time: one
 supervisor, one set of control laws, with their real filtering and latency.
 """
 
@@ -130,7 +130,9 @@ def _supervised(proto: Protocol) -> bool:
 
 def _run_supervised(proto, ref, tubing_length_m, seed, params, rate_hz, events) -> RunSignals:
     """C2/C3 through the session controller on the simulator adapter (one supervisor)."""
-    from mrlab.session.offline import run_supervised  # the session layer builds on this package
+    from mrlab.sim.supervised import (
+        run_supervised,  # lazy: it builds on the device adapter, which builds on this package
+    )
 
     sup = run_supervised(proto, tubing_length_m=tubing_length_m, seed=seed, params=params, rate_hz=rate_hz)
     for k, kind, severity, text in sup.events:

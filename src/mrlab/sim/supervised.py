@@ -2,7 +2,8 @@
 session's own `ModeController` on the simulator adapter, stepped in simulated time as
 fast as the machine goes. Same construction as a live session (reference, natural mode,
 limits, adapter, FK table) and the same cycle as the engine's loop (read, step, write),
-so the offline simulator has no supervisor of its own."""
+so the offline simulator has no supervisor of its own. Core code: the controller lives in
+`mrlab.devices.modes`, beside the device port it drives."""
 
 from __future__ import annotations
 
@@ -11,12 +12,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mrlab import progress
+from mrlab.devices import safety
+from mrlab.devices.modes import ModeController, natural_settings, reference_from_protocol
 from mrlab.devices.port import MEASURED_SIGNALS, DeviceCommand
 from mrlab.devices.sim import SimAdapter
-from mrlab.session import safety
-from mrlab.session.modes import ModeController
-from mrlab.session.reference import natural_mode, reference_from_protocol
+from mrlab.protocols import Protocol
 from mrlab.sim.fktable import fk_table
+from mrlab.sim.parameters import SimParameters
 from mrlab.sim.sensors import IMU_FIELDS
 
 _PROGRESS_BLOCK = 1 << 14  # cycles between progress reports, as the batch runner
@@ -35,8 +37,8 @@ class SupervisedRun:
     events: list[tuple[int, str, str, str]] = field(default_factory=list)
 
 
-def run_supervised(proto, *, tubing_length_m, seed: int, params, rate_hz: float,
-                   limits: safety.Limits | None = None) -> SupervisedRun:  # fmt: skip
+def run_supervised(proto: Protocol, *, tubing_length_m: float | tuple[float, float, float], seed: int,
+                   params: SimParameters, rate_hz: float, limits: safety.Limits | None = None) -> SupervisedRun:  # fmt: skip
     """Run `proto` through the session controller on a fresh simulator adapter."""
     limits = limits or safety.Limits()
     ref = reference_from_protocol(proto, rate_hz, limits)
@@ -46,7 +48,7 @@ def run_supervised(proto, *, tubing_length_m, seed: int, params, rate_hz: float,
     def emit(kind: str, severity: str, text: str) -> None:
         events.append((k, kind, severity, text))
 
-    ctrl = ModeController(natural_mode(proto), limits, ref, rate_hz=rate_hz, emit=emit, kinematics=fk_table())
+    ctrl = ModeController(natural_settings(proto), limits, ref, rate_hz=rate_hz, emit=emit, kinematics=fk_table())
     ad = SimAdapter(tubing_length_m=tubing_length_m, seed=seed, params=params,
                     setup=dict(proto.setup) if proto.setup else None, setup_changes=ref.setup_changes)  # fmt: skip
     ad.configure()

@@ -2,23 +2,89 @@
 motorized master, or both), the collaborative features (C1 assisted penetration, C2
 fault-driven virtual fixture, C3 angle feedback compensation) and the setpoints that go
 to the device. Pure: the engine passes time, the sample and the reference in. The control
-laws themselves (C2 detector, C3 compensation) are `mrlab.sim.control`'s, the ones the
-simulator's supervised runs use through this same controller."""
+laws themselves (C2 detector, C3 compensation) are `mrlab.sim.control`'s. A core module
+(numpy + dataclasses): live sessions (`mrlab.session`) and the simulator's supervised runs
+(`mrlab.sim.supervised`) run this same controller. The mode is any object with the fields
+of `ModeSettings` (the session API's pydantic `ModeSpec` is one)."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
+import numpy as np
+
+from mrlab.devices import safety
 from mrlab.devices.port import DeviceCommand, Sample
-from mrlab.session import safety
-from mrlab.session.models import MODE_CODES, ModeSpec
+from mrlab.errors import CommandRefused
 from mrlab.sim.control import AngleCompensation, PressureFaultMonitor
 from mrlab.units import PSI_PA
 
 NAN = float("nan")
 DEFAULT_SPEED_M_S = 10e-3
+MODE_CODES: dict[str, int] = {"manual": 0, "digital": 1, "hybrid": 2, "collaborative": 3}
+AXIS_NAMES = ("q1", "q2", "z")
+
+
+@dataclass(frozen=True)
+class CollaborativeSettings:
+    """Collaborative features (C1-C3), each off unless set; the defaults of the session
+    API's `Collaborative` model too."""
+
+    penetration_hz: float | None = None
+    penetration_amplitude_m: float = 0.5e-3
+    virtual_fixture: bool = False
+    sigma_pa: float = 3 * PSI_PA
+    angle_feedback_at_s: float | None = None
+    angle_gain_p: float = 0.4
+    angle_gain_i_hz: float = 2.0
+    angle_limit_rad: float = 0.2
+
+
+def axis_sources(mode: str, sources: Mapping[str, str] | None) -> tuple[str, str, str]:
+    """The driver of each axis (q1, q2, z) in a mode: human, motor or both."""
+    if mode == "manual":
+        return ("human", "human", "human")
+    if mode == "digital":
+        return ("motor", "motor", "motor")
+    if mode == "collaborative":
+        return ("both", "both", "both")
+    s = sources or {}
+    return (s.get("q1", "human"), s.get("q2", "human"), s.get("z", "human"))
+
+
+@dataclass(frozen=True)
+class ModeSettings:
+    """A control mode as the controller reads it (`ModeSpec` without the API)."""
+
+    mode: str = "digital"
+    sources: Mapping[str, str] | None = None
+    collaborative: CollaborativeSettings = field(default_factory=CollaborativeSettings)
+
+    def axis_sources(self) -> tuple[str, str, str]:
+        return axis_sources(self.mode, self.sources)
+
+
+def natural_settings(proto: Any) -> ModeSettings:
+    """The mode a protocol was designed for: collaborative with its supervision (C1-C3),
+    else manual (the human master drives, on the simulator a simulated operator)."""
+    if proto is None:
+        return ModeSettings(mode="digital")
+    sup = dict(proto.supervision)
+    co = CollaborativeSettings()
+    if proto.kind == "penetration":
+        return ModeSettings(mode="collaborative")
+    if proto.kind == "virtual_fixture" or "fault_sigma_pa" in sup:
+        return ModeSettings(mode="collaborative", collaborative=CollaborativeSettings(
+            virtual_fixture=True, sigma_pa=sup.get("fault_sigma_pa", co.sigma_pa)))  # fmt: skip
+    if proto.kind == "angle_compensation" or sup.get("angle_feedback"):
+        return ModeSettings(mode="collaborative", collaborative=CollaborativeSettings(
+            angle_feedback_at_s=float(proto.params.get("feedback_on_s", 0.0)),
+            angle_gain_p=sup.get("kp_theta", co.angle_gain_p), angle_gain_i_hz=sup.get("ki_theta", co.angle_gain_i_hz),
+            angle_limit_rad=sup.get("limit_rad", co.angle_limit_rad)))  # fmt: skip
+    return ModeSettings(mode="manual")
 
 
 @dataclass
@@ -53,7 +119,7 @@ class ModeController:
     (`safety.check_superposed`, `safety.check_oscillation`), not cut down to a triangle
     by the gross-motion rate; the sum is clamped to the stroke."""
 
-    def __init__(self, spec: ModeSpec, limits: safety.Limits, reference: Reference, *, rate_hz: float,
+    def __init__(self, spec: Any, limits: safety.Limits, reference: Reference, *, rate_hz: float,
                  emit: Callable[[str, str, str], None], kinematics=None, angle_rate_hz: float = 100.0) -> None:  # fmt: skip
         self.limits = limits
         self.ref = reference
@@ -76,7 +142,7 @@ class ModeController:
         self._last_human = [NAN, NAN, NAN]
         self.apply(spec)
 
-    def apply(self, spec: ModeSpec) -> None:
+    def apply(self, spec: Any) -> None:
         """Switch mode (bumpless: setpoints continue from where they are)."""
         self.spec = spec
         self.sources = spec.axis_sources()
@@ -235,3 +301,35 @@ class ModeController:
 
     def finished(self) -> bool:
         return self.kr >= self.ref.n
+
+
+def reference_from_protocol(proto, rate_hz: float, limits: safety.Limits, duration_s: float | None = None) -> Reference:
+    """Sample a protocol's reference inputs (`mrlab.protocols.Protocol.reference`) at the
+    loop rate into the engine's Reference: the human column is the driving master's
+    trajectory (or the operator's push on force axes), the motor column what the motor
+    master superposes. CommandRefused if a trajectory leaves the stroke or velocity limits
+    (the motor column as superposed motion: `safety.check_superposed`)."""
+    r = proto.reference(rate_hz)
+    n = r.t_s.shape[0]
+    if duration_s is not None:
+        n = min(n, max(1, int(round(duration_s * rate_hz))))
+    t = r.t_s[:n]
+    ref = Reference(n=n)
+    for i in range(3):
+        if r.human_force[i]:
+            if i != 2:
+                raise CommandRefused(f"protocol {proto.name!r}: a force input is only supported on z", limit="protocol")
+            ref.force = r.human[:n, i].tolist()
+        else:
+            safety.check_trajectory(limits, i, t, r.human[:n, i])
+            ref.master[i] = r.human[:n, i].tolist()
+        if np.any(r.motor_m[:n, i] != 0):
+            safety.check_superposed(limits, i, t, r.motor_m[:n, i])
+            ref.assist[i] = r.motor_m[:n, i].tolist()
+    if np.any(r.pressure_loop[:n] != 0):
+        raise CommandRefused(f"protocol {proto.name!r}: scheduled pressure loops are not supported live", limit="protocol")
+    if r.angle_ref_rad is not None:
+        ref.angles = (r.angle_ref_rad[:n, 0].tolist(), r.angle_ref_rad[:n, 1].tolist())
+    ref.markers = [(m.t_s, m.text, m.duration_s) for m in r.markers if m.t_s <= t[-1]]
+    ref.setup_changes = [(c.t_s, c.what, c.value) for c in r.setup_changes]
+    return ref
