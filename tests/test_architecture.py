@@ -25,6 +25,11 @@ FRAMEWORKS = {"fastapi", "starlette", "uvicorn", "pydantic", "pydantic_settings"
               "rerun", "rerun_cli", "mcap", "mcap_protobuf", "boto3", "botocore", "distributed", "dask",
               "pyarrow", "pandas", "python_multipart"}
 HTTP = {"fastapi", "starlette", "python_multipart"}  # only the API speaks HTTP
+# known breaks, each with why; the list only shrinks (an entry no longer found fails too)
+KNOWN: dict[tuple[str, str], str] = {
+    ("mrlab/sim/runner.py", "mrlab.session.offline"):
+        "C2/C3 offline runs use the session's ModeController; it belongs in a core package (issue 15)",
+}
 
 
 def unit_of(path: Path, src: Path = SRC) -> str:
@@ -55,6 +60,8 @@ def violations(src: Path = SRC) -> list[str]:
             continue
         where = path.relative_to(src.parent)
         for line, name in imports(path):
+            if src == SRC and (str(where), name) in KNOWN:
+                continue
             top = name.split(".")[0]
             if top == "mrlab":
                 target = name.split(".")[1] if "." in name else "__init__"
@@ -82,6 +89,12 @@ def test_every_unit_has_a_layer():
 
 def test_layers_and_frameworks():
     assert violations() == []
+
+
+def test_known_breaks_still_exist():
+    """A mended break leaves KNOWN, so the exceptions never outlive their reason."""
+    for (where, name), why in KNOWN.items():
+        assert why and name in {n for _, n in imports(SRC.parent / where)}, f"{where} no longer imports {name}: drop it"
 
 
 @pytest.mark.parametrize("source, expected", [

@@ -1,7 +1,10 @@
-"""One root error for mrlab; each subclass formats its own message.
+"""Every error mrlab raises on purpose: one root, one class per kind of failure, each
+formatting its own message and naming what it is about (file, row, column, field...).
 
-The API maps every `MrlabError` to an RFC 9457 problem-details body in one place
-(`mrlab.api.problems`); the CLI prints `str(err)` and exits non-zero.
+These are domain errors: they know no transport. The API maps each type to an HTTP status
+and an RFC 9457 problem-details body in one table (`mrlab.api.problem_types`); the CLI
+prints `str(err)` and exits with the status's exit code; a failed durable job stores the
+type, message and fields (`services.jobs.JobError`).
 """
 
 from __future__ import annotations
@@ -38,10 +41,6 @@ def bounded(value: Any, limit: int = MAX_VALUE_CHARS, depth: int = 0) -> Any:
 class MrlabError(Exception):
     """Root of every error mrlab raises on purpose."""
 
-    status: int = 400
-    title: str = "mrlab error"
-    type_slug: str = "error"
-
     def __init__(self, detail: str, **context: Any) -> None:
         detail = clip(str(detail), MAX_DETAIL_CHARS)
         super().__init__(detail)
@@ -49,24 +48,14 @@ class MrlabError(Exception):
         self.context = {k: bounded(v, MAX_DETAIL_CHARS if k == "reason" else MAX_VALUE_CHARS)
                         for k, v in context.items() if v is not None}
 
-    def problem(self) -> dict[str, Any]:
-        """Problem-details fields (RFC 9457) plus the context (file, row, column...)."""
-        body: dict[str, Any] = {
-            "type": f"https://mrlab.invalid/problems/{self.type_slug}",
-            "title": self.title,
-            "status": self.status,
-            "detail": self.detail,
-        }
-        body.update(self.context)
-        return body
+    @property
+    def fields(self) -> dict[str, Any]:
+        """What the error names besides its message (file, row, column, field, reason...)."""
+        return dict(self.context)
 
 
 class BadUpload(MrlabError):
     """An uploaded file that cannot become a run: names file, row, column and reason."""
-
-    status = 422
-    title = "Bad upload"
-    type_slug = "bad-upload"
 
     def __init__(
         self,
@@ -96,96 +85,49 @@ class BadUpload(MrlabError):
 class UnsupportedMedia(BadUpload):
     """The upload's content type or format is not one mrlab ingests."""
 
-    status = 415
-    title = "Unsupported media type"
-    type_slug = "unsupported-media"
-
 
 class PayloadTooLarge(BadUpload):
     """The upload is larger than the configured limit."""
-
-    status = 413
-    title = "Payload too large"
-    type_slug = "payload-too-large"
 
 
 class NotFound(MrlabError):
     """A run, job, topic, token or report that does not exist."""
 
-    status = 404
-    title = "Not found"
-    type_slug = "not-found"
-
 
 class Conflict(MrlabError):
     """The request conflicts with the current state (e.g. a session already stopped)."""
-
-    status = 409
-    title = "Conflict"
-    type_slug = "conflict"
 
 
 class Unauthorized(MrlabError):
     """Missing or unknown bearer token."""
 
-    status = 401
-    title = "Unauthorized"
-    type_slug = "unauthorized"
-
 
 class Forbidden(MrlabError):
     """A valid token without the scope the route needs."""
-
-    status = 403
-    title = "Forbidden"
-    type_slug = "forbidden"
 
 
 class CorruptMcap(BadUpload):
     """An MCAP file that cannot be read (bad magic, truncated records, bad CRC...)."""
 
-    title = "Corrupt MCAP"
-    type_slug = "corrupt-mcap"
-
 
 class SpecError(MrlabError):
     """A spec file that is malformed or cites an unknown SPECS.md ID."""
-
-    status = 422
-    title = "Bad spec"
-    type_slug = "bad-spec"
 
 
 class Unreachable(MrlabError):
     """A kinematic target outside the robot's workspace; names the nearest reachable pose."""
 
-    status = 422
-    title = "Unreachable pose"
-    type_slug = "unreachable"
-
 
 class DeviceFault(MrlabError):
     """A device adapter that failed to configure, activate, read or write."""
-
-    status = 503
-    title = "Device fault"
-    type_slug = "device-fault"
 
 
 class CommandRefused(MrlabError):
     """A live command refused by a safety limit (stroke, velocity, pressure)."""
 
-    status = 422
-    title = "Command refused"
-    type_slug = "command-refused"
-
 
 class InvalidRequest(MrlabError):
     """A request parameter that is out of range or malformed; names the field."""
-
-    status = 422
-    title = "Invalid request"
-    type_slug = "invalid-request"
 
     def __init__(self, reason: str, *, field: str | None = None) -> None:
         super().__init__(f"{field}: {reason}" if field else reason, field=field, reason=reason)
@@ -193,10 +135,6 @@ class InvalidRequest(MrlabError):
 
 class TooManyRequests(MrlabError):
     """A token past its concurrency or rate bound; `retry_after_s` says when to try again."""
-
-    status = 429
-    title = "Too many requests"
-    type_slug = "too-many-requests"
 
     def __init__(self, reason: str, *, retry_after_s: float, limit: str) -> None:
         super().__init__(reason, reason=reason, retry_after_s=round(retry_after_s, 3), limit=limit)
@@ -207,9 +145,6 @@ class Unavailable(MrlabError):
     """A component the request needs (catalog, store) is down or unreachable: 503 with
     Retry-After; nothing was acknowledged, so the client can send the same request again."""
 
-    status = 503
-    title = "Service unavailable"
-    type_slug = "unavailable"
     component = "service"
 
     def __init__(self, reason: str, *, retry_after_s: float = 5.0) -> None:
@@ -221,14 +156,25 @@ class Unavailable(MrlabError):
 class CatalogUnavailable(Unavailable):
     """The catalog database cannot be reached (or is too busy to answer)."""
 
-    title = "Catalog unavailable"
-    type_slug = "catalog-unavailable"
     component = "catalog"
 
 
 class StoreUnavailable(Unavailable):
     """The run file store (the S3 bucket) cannot be reached or refused the request."""
 
-    title = "Store unavailable"
-    type_slug = "store-unavailable"
     component = "store"
+
+
+class CatalogMismatch(MrlabError):
+    """The catalog and the data folder carry different ids (or only one carries one)."""
+
+
+class ExecutorUnavailable(MrlabError):
+    """The configured validation cluster cannot be reached or has no workers."""
+
+    def __init__(self, where: str, reason: str) -> None:
+        super().__init__(f"validation executor {where} unavailable: {reason}", executor=where, reason=reason)
+
+
+class ViewerUnavailable(MrlabError):
+    """The web viewer's files could not be extracted from the rerun binary."""

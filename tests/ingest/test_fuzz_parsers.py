@@ -8,6 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mrlab.api.problem_types import status_of
 from mrlab.errors import MrlabError
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import Ingestor
@@ -37,7 +38,7 @@ def attempt(ingestor, data: bytes, name: str) -> None:
     try:
         ingestor.ingest(up, RunMeta(rig="fuzz"), recover=True)
     except MrlabError as exc:
-        assert exc.detail and exc.status < 500
+        assert exc.detail and status_of(exc) < 500
         ingestor.discard(up)
     assert not list(ingestor.store.tmp_dir.iterdir())
 

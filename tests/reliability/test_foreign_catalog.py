@@ -11,10 +11,10 @@ import sys
 
 import pytest
 
+from mrlab.errors import CatalogMismatch
 from mrlab.ingest.meta import RunMeta
 from mrlab.services import Services
 from mrlab.settings import Settings
-from mrlab.store.identity import CatalogMismatch
 from tests.helpers import bench_csv
 from tests.reliability.durability import contents
 

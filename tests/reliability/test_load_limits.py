@@ -11,6 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from mrlab.api.app import create_app
+from mrlab.api.problem_types import status_of
 from mrlab.api.ratelimit import TokenLimiter, retry_after_header
 from mrlab.errors import TooManyRequests
 from mrlab.ingest.pool import INGEST_NICE, IngestPool, release_memory
@@ -36,7 +37,7 @@ def test_concurrency_bound_per_token():
     clock.t += 60  # the bucket is full again: only the concurrency holds "a" back
     with pytest.raises(TooManyRequests) as err:
         lim.acquire("a")
-    assert err.value.context["limit"] == "concurrency" and err.value.status == 429
+    assert err.value.context["limit"] == "concurrency" and status_of(err.value) == 429
     lim.acquire("b")  # another token is not held back
     lim.release("a")
     lim.acquire("a")

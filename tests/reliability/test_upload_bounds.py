@@ -133,7 +133,7 @@ def test_a_job_the_service_keeps_dying_in_is_refused_after_its_attempts(api, set
     with svc.catalog.session() as s:
         job = s.get(Job, job_id)
         assert job.status == "failed" and job.run_id is None
-        assert "refused for good" in json.loads(job.problem_json)["reason"]
+        assert "refused for good" in json.loads(job.problem_json)["fields"]["reason"]
 
 
 @pytest.mark.parametrize("case, fields, status, field", [

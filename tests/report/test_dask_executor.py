@@ -13,7 +13,10 @@ distributed = pytest.importorskip("distributed")
 
 from mrlab.cli import exits  # noqa: E402
 from mrlab.cli.main import main  # noqa: E402
-from mrlab.errors import InvalidRequest  # noqa: E402
+from mrlab.errors import (  # noqa: E402
+    ExecutorUnavailable,
+    InvalidRequest,
+)
 from mrlab.report import (  # noqa: E402
     NightlyOptions,
     dask_executor,
@@ -21,7 +24,6 @@ from mrlab.report import (  # noqa: E402
 )
 from mrlab.report.dask_executor import DaskValidationExecutor  # noqa: E402
 from mrlab.report.executor import (  # noqa: E402
-    ExecutorUnavailable,
     InProcessExecutor,
     WorkerConfig,
     _validate_chunk,

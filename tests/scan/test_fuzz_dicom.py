@@ -24,6 +24,7 @@ from mcap.reader import make_reader
 from pydicom.data import get_testdata_file
 from pydicom.filereader import data_element_generator
 
+from mrlab.api.problem_types import status_of
 from mrlab.errors import MrlabError
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.scan import write_scan_run
@@ -143,7 +144,7 @@ def ingest(work: Path, data: bytes, name: str = "scan.dcm") -> dict | None:
         extra = write_scan_run(src, name, RunMeta(rig="fuzz", configuration="baseline"), out,
                                catalog=None, store=None)
     except MrlabError as exc:
-        assert exc.status < 500, exc
+        assert status_of(exc) < 500, exc
         assert exc.detail
         assert str(exc.context.get("file", "")).startswith(name), f"error does not name the file: {exc}"
         assert_not_masked(exc)

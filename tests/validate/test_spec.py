@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from mrlab.api.problem_types import problem_body
 from mrlab.errors import SpecError
 from mrlab.validate import CHECKS, KNOWN_SPEC_IDS, load_spec, parse_spec, spec_versions
 from mrlab.validate.spec import Rule, specs_dir
@@ -94,7 +95,7 @@ def test_malformed_specs_raise_spec_error(edit, match):
     with pytest.raises(SpecError, match=match) as exc:
         parse_spec(edit(MINIMAL), source="bad.toml")
     assert "bad.toml" in str(exc.value)
-    assert exc.value.problem()["status"] == 422
+    assert problem_body(exc.value)["status"] == 422
 
 
 def test_copy_of_v1_with_bad_id_is_rejected(tmp_path):

@@ -9,6 +9,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, create_model
 
+from mrlab.api.problem_types import job_problem
 from mrlab.runmeta import EDITABLE
 from mrlab.store.catalog.models import Job, Run, RunAudit
 
@@ -162,7 +163,7 @@ class JobOut(BaseModel):
         if job.run_id:
             links["run"] = f"/api/v1/runs/{job.run_id}"
         return cls(id=job.id, kind=job.kind, status=job.status, run_id=job.run_id,
-                   problem=json.loads(job.problem_json) if job.problem_json else None,
+                   problem=job_problem(json.loads(job.problem_json) if job.problem_json else None),
                    created_at=job.created_at, updated_at=job.updated_at, links=links)
 
 

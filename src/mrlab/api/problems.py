@@ -1,4 +1,6 @@
-"""Every error leaves the API as RFC 9457 problem details (application/problem+json)."""
+"""Every error leaves the API as RFC 9457 problem details (application/problem+json):
+domain errors through the table in `problem_types`, request validation and HTTP errors
+of the framework, component outages as 503, anything else as a logged 500."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from mrlab.api.problem_types import problem_body
 from mrlab.errors import MrlabError, TooManyRequests, Unavailable
 from mrlab.store.outage import outage
 
@@ -25,8 +28,8 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(MrlabError)
     async def _mrlab(request: Request, exc: MrlabError):
-        body = exc.problem() | {"instance": str(request.url.path)}
-        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+        body = problem_body(exc) | {"instance": str(request.url.path)}
+        headers = {"WWW-Authenticate": "Bearer"} if body["status"] == 401 else None
         if isinstance(exc, TooManyRequests):
             from mrlab.api.ratelimit import retry_after_header
 
@@ -67,8 +70,9 @@ def install(app: FastAPI) -> None:
     async def _unexpected(request: Request, exc: Exception):
         down = outage(exc)
         if down is not None:  # a component is down: 503, the client sends the request again later
-            log.warning("%s on %s: %s", down.title, request.url.path, down.detail)
-            return problem_response(down.problem() | {"instance": str(request.url.path)}, unavailable_headers(down))
+            body = problem_body(down) | {"instance": str(request.url.path)}
+            log.warning("%s on %s: %s", body["title"], request.url.path, down.detail)
+            return problem_response(body, unavailable_headers(down))
         log.exception("unhandled error on %s", request.url.path)
         body = {
             "type": "https://mrlab.invalid/problems/internal",

@@ -45,10 +45,11 @@ def of_status(status: int) -> int:
 
 def of_exception(exc: BaseException) -> int:
     """The exit status for an error a command raised."""
+    from mrlab.api.problem_types import status_of  # the API's table: one status per error type
     from mrlab.errors import MrlabError
 
     if isinstance(exc, MrlabError):
-        return of_status(int(exc.status))
+        return of_status(status_of(exc))
     if isinstance(exc, FileNotFoundError):
         return NOT_FOUND
     if isinstance(exc, ValueError):  # a value a core refused (pydantic's ValidationError is one)

@@ -26,16 +26,7 @@ from urllib.parse import urlsplit
 
 import rerun as rr
 
-from mrlab.errors import MrlabError
-
-
-class ViewerUnavailable(MrlabError):
-    """The web viewer's files could not be extracted from the rerun binary."""
-
-    status = 503
-    title = "Web viewer unavailable"
-    type_slug = "viewer-unavailable"
-
+from mrlab.errors import ViewerUnavailable
 
 ASSET_FILES = ("re_viewer.js", "re_viewer_bg.wasm", "favicon.ico")
 DEFAULT_ASSETS_URL = "/viewer/assets/"

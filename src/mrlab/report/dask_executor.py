@@ -17,8 +17,8 @@ import os
 from collections.abc import Iterable, Iterator
 from itertools import islice
 
+from mrlab.errors import ExecutorUnavailable
 from mrlab.report.executor import (
-    ExecutorUnavailable,
     Outcome,
     WorkerConfig,
     _validate_chunk,

@@ -71,17 +71,6 @@ class InProcessExecutor:
         pass
 
 
-class ExecutorUnavailable(MrlabError):
-    """The configured validation cluster cannot be reached or has no workers."""
-
-    status = 503
-    title = "Validation executor unavailable"
-    type_slug = "executor-unavailable"
-
-    def __init__(self, where: str, reason: str) -> None:
-        super().__init__(f"validation executor {where} unavailable: {reason}", executor=where, reason=reason)
-
-
 @dataclass(frozen=True)
 class WorkerConfig:
     """What a worker needs to open the catalog and run store itself; small and picklable.

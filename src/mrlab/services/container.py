@@ -14,7 +14,7 @@ from pathlib import Path
 
 from sqlalchemy import select
 
-from mrlab.errors import BadUpload, MrlabError, NotFound, bounded, clip
+from mrlab.errors import BadUpload, MrlabError, NotFound, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
@@ -284,14 +284,14 @@ class Services:
                 warnings = self.auto_validate(job.run_id)
             except Exception as exc:  # a job must end with a status, whatever happened
                 log.exception("validation job %s crashed", job_id)
-                jobs.finish(self.catalog, job_id, "failed", problem={"title": "Internal error", "status": 500,
-                                                                      "detail": f"{type(exc).__name__}: {exc}"[:2000]})
+                jobs.finish(self.catalog, job_id, "failed",
+                            error=jobs.JobError(jobs.CRASHED, f"{type(exc).__name__}: {exc}"))
                 return [f"automatic validation failed: {type(exc).__name__}"]
-            problem = {"title": "Validation failed", "status": 422, "detail": warnings[0][:2000]} if warnings else None
-            jobs.finish(self.catalog, job_id, "failed" if warnings else "done", problem=problem)
+            error = jobs.JobError(jobs.VALIDATION_FAILED, warnings[0]) if warnings else None
+            jobs.finish(self.catalog, job_id, "failed" if warnings else "done", error=error)
             return warnings
-        jobs.finish(self.catalog, job_id, "failed", problem={"title": "Unknown job kind", "status": 500,
-                                                              "detail": f"no runner for job kind {job.kind!r}"})
+        jobs.finish(self.catalog, job_id, "failed",
+                    error=jobs.JobError(jobs.UNKNOWN_KIND, f"no runner for job kind {job.kind!r}"))
         return []
 
     def ingest_now(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> IngestResult:
@@ -341,7 +341,7 @@ class Services:
                             upload.sha256, upload.size_bytes, params["fmt"], accepted_ns=ns_of(upload.created_at))
         prof = params.get("profile")
         profile = Profile(prof["name"], prof["columns"], frozenset(prof["ignore"])) if prof else None
-        status, run_id, problem = "done", None, None
+        status, run_id, error = "done", None, None
         try:
             if params["attempts"] > INGEST_ATTEMPTS:  # no crash loop on every restart
                 raise BadUpload(f"the service stopped {INGEST_ATTEMPTS} times while ingesting this upload "
@@ -352,12 +352,11 @@ class Services:
             if not result.created:
                 self.resume_post_ingest(run_id)
         except MrlabError as exc:
-            status, problem = "failed", exc.problem()
+            status, error = "failed", jobs.JobError.of(exc)
         except Exception as exc:  # a job must end with a status, whatever happened
             log.exception("ingest job %s crashed", job_id)
-            status, problem = "failed", {"title": "Internal error", "status": 500,
-                                         "detail": clip(f"{type(exc).__name__}: {exc}")}
-        jobs.finish(self.catalog, job_id, status, run_id=run_id, problem=bounded(problem, 2000) if problem else None)
+            status, error = "failed", jobs.JobError(jobs.CRASHED, clip(f"{type(exc).__name__}: {exc}"))
+        jobs.finish(self.catalog, job_id, status, run_id=run_id, error=error)
         if status == "failed" and run_id is None:
             from mrlab.store.catalog.models import Run
 

@@ -6,7 +6,8 @@ kill -9, power loss, a host gone), `SELECT ... FOR UPDATE SKIP LOCKED` on Postgr
 a conditional UPDATE on SQLite, so each is run by one host at a time; a job started
 MAX_ATTEMPTS times is given up, so a job that crashes its process cannot make a crash loop.
 The host part of the owner is `MRLAB_HOST_ID` (default the host name): set it when two
-hosts share a name."""
+hosts share a name. A failed job keeps why as a `JobError` (a domain error's type, message
+and fields), never an HTTP body."""
 
 from __future__ import annotations
 
@@ -15,11 +16,13 @@ import logging
 import os
 import socket
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
+from typing import Any
 
 from sqlalchemy import and_, or_, select, update
 
+from mrlab.errors import MAX_DETAIL_CHARS, MrlabError, bounded, clip
 from mrlab.store.catalog.models import Job
 
 log = logging.getLogger(__name__)
@@ -27,6 +30,33 @@ LEASE_S = 60.0  # a running job's lease; its owner renews it every HEARTBEAT_S
 HEARTBEAT_S = LEASE_S / 4
 MAX_ATTEMPTS = 3
 POST_INGEST_KINDS = ("validate",)
+# the job runner's own failures (no domain error of the work itself says why)
+CRASHED = "crashed"  # the work raised something that is not a domain error
+GIVEN_UP = "given_up"  # started MAX_ATTEMPTS times, the process died each time
+UNKNOWN_KIND = "unknown_kind"  # no runner for the job's kind
+VALIDATION_FAILED = "validation_failed"  # a post-ingest validation gave no verdict
+
+
+@dataclass(frozen=True)
+class JobError:
+    """Why a job failed: `error` is a domain error's type name (`mrlab.errors`) or one of
+    the runner's own failures above; `message` and `fields` are what it said (bounded)."""
+
+    error: str
+    message: str
+    fields: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, exc: MrlabError) -> JobError:
+        return cls(type(exc).__name__, exc.detail, exc.fields)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"error": self.error, "message": clip(self.message, MAX_DETAIL_CHARS),
+                "fields": bounded(self.fields, MAX_DETAIL_CHARS)}
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> JobError:
+        return cls(str(d.get("error", CRASHED)), str(d.get("message", "")), dict(d.get("fields") or {}))
 
 
 def utcnow() -> datetime:
@@ -130,7 +160,7 @@ def heartbeat(catalog, job_ids, *, who: str | None = None) -> int:
         return res.rowcount
 
 
-def finish(catalog, job_id: str, status: str, *, run_id: str | None = None, problem: dict | None = None,
+def finish(catalog, job_id: str, status: str, *, run_id: str | None = None, error: JobError | None = None,
            who: str | None = None) -> bool:
     """Record the end of a job this process owns; False (nothing written) if another
     host took it over after this process's lease expired."""
@@ -143,7 +173,7 @@ def finish(catalog, job_id: str, status: str, *, run_id: str | None = None, prob
         job.status = status
         if run_id is not None:
             job.run_id = run_id
-        job.problem_json = json.dumps(problem) if problem else None
+        job.problem_json = json.dumps(error.to_json()) if error is not None else None
         job.lease_expires_at = None
         job.updated_at = utcnow()
         return True
@@ -180,8 +210,8 @@ def requeue_interrupted(catalog) -> Resumption:
             why = "queued, never started" if job.status == "queued" else f"its process ({job.owner}) died while it ran"
             if job.kind != "ingest" and (job.attempts or 0) >= MAX_ATTEMPTS:  # ingests refuse themselves (service)
                 job.status = "failed"
-                job.problem_json = json.dumps({"title": "Job given up", "status": 500,
-                                               "detail": f"started {job.attempts} times; the process died each time"})
+                job.problem_json = json.dumps(JobError(GIVEN_UP, f"started {job.attempts} times; the process "
+                                                                 "died each time").to_json())
                 job.updated_at = utcnow()
                 given_up.append((job.id, job.kind))
                 continue

@@ -11,18 +11,10 @@ from pathlib import Path
 
 from sqlalchemy.exc import IntegrityError
 
-from mrlab.errors import MrlabError
+from mrlab.errors import CatalogMismatch
 from mrlab.store.catalog.models import CatalogIdentity
 
 ID_FILE = "catalog-id"
-
-
-class CatalogMismatch(MrlabError):
-    """The catalog and the data folder carry different ids (or only one carries one)."""
-
-    status = 503
-    title = "Catalog does not match the data folder"
-    type_slug = "catalog-mismatch"
 
 
 def folder_id(data_dir: Path) -> str | None:

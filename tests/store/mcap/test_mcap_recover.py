@@ -48,7 +48,7 @@ def test_truncation_names_the_byte(write_run, tmp_path: Path) -> None:
     cut.write_bytes(data[: len(data) // 2])
     with pytest.raises(CorruptMcap, match=r"truncated \w+ record at byte \d+") as err:
         check(cut)
-    assert err.value.problem()["file"] == "cut.mcap"
+    assert err.value.fields["file"] == "cut.mcap"
 
 
 def test_crc_mismatch_in_a_chunk_is_found_and_recovery_drops_only_that_chunk(write_run, tmp_path: Path) -> None:

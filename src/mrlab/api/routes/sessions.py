@@ -12,6 +12,7 @@ from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from mrlab.api.deps import DriveToken, ServicesDep, WatchToken
+from mrlab.api.problem_types import status_of
 from mrlab.errors import MrlabError
 from mrlab.session.models import Command, ModeSpec, SessionInfo, SessionRequest
 from mrlab.store.catalog.tokens import authenticate, live_token, require_any
@@ -89,7 +90,8 @@ async def stream(websocket: WebSocket, session_id: str, token: str | None = Quer
         require_any(tok, ("read", "drive"))
         services.sessions.get(session_id)
     except MrlabError as exc:
-        await websocket.close(code=4401 if exc.status == 401 else 4403 if exc.status == 403 else 4404,
+        code = status_of(exc)
+        await websocket.close(code=4401 if code == 401 else 4403 if code == 403 else 4404,
                               reason=exc.detail[:120])
         return
     can_drive = "drive" in tok.scopes.split(",") or "admin" in tok.scopes.split(",")

@@ -142,7 +142,7 @@ class Job(Base):
     run_id: Mapped[str | None] = mapped_column(String(32), index=True)
     upload_id: Mapped[str | None] = mapped_column(String(32))
     params_json: Mapped[str] = mapped_column(Text, default="{}")
-    problem_json: Mapped[str | None] = mapped_column(Text)
+    problem_json: Mapped[str | None] = mapped_column(Text)  # a failed job's services.jobs.JobError (JSON)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     owner: Mapped[str | None] = mapped_column(String(128))
