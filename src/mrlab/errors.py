@@ -178,3 +178,7 @@ class ExecutorUnavailable(MrlabError):
 
 class ViewerUnavailable(MrlabError):
     """The web viewer's files could not be extracted from the rerun binary."""
+
+
+class MissingExtra(MrlabError):
+    """An optional feature was asked for whose packages are not installed (`mrlab.extras`)."""

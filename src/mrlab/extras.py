@@ -6,21 +6,13 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from mrlab.errors import MrlabError
+from mrlab.errors import MissingExtra
 
 EXTRAS: dict[str, str] = {
     "postgres": "the PostgreSQL catalog (MRLAB_DATABASE_URL=postgresql+psycopg://...)",
     "s3": "the S3 run store (MRLAB_STORE_URL=s3://...)",
     "dask": "the Dask nightly executor (MRLAB_NIGHTLY_EXECUTOR=dask-local or dask://...)",
 }
-
-
-class MissingExtra(MrlabError):
-    """An optional feature was asked for whose packages are not installed."""
-
-    status = 500
-    title = "Optional feature not installed"
-    type_slug = "missing-extra"
 
 
 def require(extra: str, module: str) -> ModuleType:

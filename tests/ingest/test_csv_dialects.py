@@ -69,8 +69,8 @@ def test_a_bad_cell_in_a_decimal_comma_file_is_named(ingestor, tmp_path):
     lines[8] = ";".join(cells)
     with pytest.raises(BadUpload) as e:
         ingest_text(ingestor, tmp_path, "\n".join(lines) + "\n")
-    assert e.value.problem()["row"] == 8, e.value.problem()
-    assert e.value.problem()["column"] == "slave_q1_mm"
+    assert e.value.fields["row"] == 8, e.value.fields
+    assert e.value.fields["column"] == "slave_q1_mm"
     assert "1.5" in str(e.value)
 
 

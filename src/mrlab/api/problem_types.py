@@ -18,6 +18,7 @@ from mrlab.errors import (
     ExecutorUnavailable,
     Forbidden,
     InvalidRequest,
+    MissingExtra,
     MrlabError,
     NotFound,
     PayloadTooLarge,
@@ -67,6 +68,7 @@ PROBLEM_TYPES: dict[type[MrlabError], ProblemType] = {
     CatalogMismatch: ProblemType(503, "Catalog does not match the data folder", "catalog-mismatch"),
     ExecutorUnavailable: ProblemType(503, "Validation executor unavailable", "executor-unavailable"),
     ViewerUnavailable: ProblemType(503, "Web viewer unavailable", "viewer-unavailable"),
+    MissingExtra: ProblemType(500, "Optional feature not installed", "missing-extra"),
 }
 BY_NAME = {cls.__name__: cls for cls in PROBLEM_TYPES}
 # the job runner's own failures (no domain error of the work says why): title, status
