@@ -62,7 +62,9 @@ _CASED: dict[str, tuple[str, float]] = {
     "MN": ("n", 1e6),
 }
 
-SI_UNITS = frozenset(si for si, _ in _UNITS.values())
+# The SI unit set, owned here: the spec loader accepts these units and the schema registry
+# reads them as field-name suffixes ("1" is dimensionless, written without a suffix).
+SI_UNITS: frozenset[str] = frozenset(si for si, _ in _UNITS.values())
 
 
 def _lookup(unit: str) -> tuple[str, float] | None:

@@ -21,8 +21,10 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.descriptor import FieldDescriptor
 
 from mrlab.schemas.paths import COMPILED, TOPICS
+from mrlab.units import SI_UNITS
 
-UNIT_SUFFIXES = ("m", "pa", "n", "rad", "s", "pct", "hz", "m_s")
+# field-name unit suffixes: the SI units but the dimensionless "1", longest first ("m_s" before "s")
+UNIT_SUFFIXES = tuple(sorted(SI_UNITS - {"1"}, key=lambda u: (-len(u), u)))
 
 # protobuf scalar type -> (wire type, numpy dtype) for fixed-width fields
 _FIXED = {
@@ -37,7 +39,7 @@ _FIXED = {
 
 def split_unit(name: str) -> tuple[str, str]:
     """('q1_m' -> ('q1', 'm')); a name with no unit suffix is dimensionless."""
-    for suffix in sorted(UNIT_SUFFIXES, key=len, reverse=True):
+    for suffix in UNIT_SUFFIXES:
         if name.endswith("_" + suffix):
             return name[: -len(suffix) - 1], suffix
     return name, "1"

@@ -19,11 +19,12 @@ import numpy as np
 
 from mrlab.errors import SpecError
 from mrlab.kinds import KINDS
+from mrlab.units import SI_UNITS
 from mrlab.validate.spec_ids import KNOWN_SPEC_IDS
 from mrlab.validate.verdict import Status
 
 Limit = Literal["min", "max", "within"]
-UNITS = frozenset({"m", "s", "hz", "pa", "n", "rad", "1", "pct", "m_s"})
+UNITS = SI_UNITS  # a spec states limits in SI (owner: mrlab.units)
 _VERSION_RE = re.compile(r"^v(\d+)$")
 
 
