@@ -74,7 +74,6 @@ class Settings(BaseSettings):
     cookie_max_age_s: int = Field(default=8 * 3600, ge=60, le=30 * 24 * 3600,
                                   description="Lifetime of the browser session cookie (s).")
     spec_version: str | None = None
-    config_file: Path | None = None
     auto_validate: bool = True
     scheduler: bool = Field(default=False, description="Run the nightly report in the service.")
     scheduler_at: str = Field(default="02:00", pattern=r"^([01]\d|2[0-3]):[0-5]\d$", description="UTC time of the nightly report.")
@@ -135,8 +134,6 @@ class _TomlSource(PydanticBaseSettingsSource):
         return None, field_name, False
 
     def __call__(self) -> dict[str, Any]:
-        import os
-
         path = os.environ.get("MRLAB_CONFIG_FILE")
         if not path:
             return {}

@@ -1,12 +1,11 @@
 """Optional live view in a Rerun viewer over gRPC, off the control loop and off the
 recorder: the recorder hands each drained block to a bounded queue; a streaming process
-(or thread) connects (the SDK may block seconds on an unreachable viewer) and sends the
+connects (the SDK may block seconds on an unreachable viewer) and sends the
 blocks as columns (`rr.send_columns`) in the replay dashboard's layout."""
 
 from __future__ import annotations
 
 import queue
-import threading
 from collections.abc import Callable
 
 import numpy as np
@@ -117,57 +116,6 @@ def dashboard_sink(rec, signals: tuple[str, ...], t0_ns: int) -> Callable[[np.nd
     sink.close = close  # type: ignore[attr-defined]
     sink.recording = rec  # type: ignore[attr-defined]
     return sink
-
-
-class ThreadedSink:
-    """Runs a sink built by `factory` on its own thread behind a bounded queue: the
-    caller never waits; when the queue is full the oldest block is dropped (counted)."""
-
-    def __init__(self, factory: Callable[[], Callable], maxsize: int = 32) -> None:
-        self._q: queue.Queue = queue.Queue(maxsize)
-        self.dropped = 0
-        self.error: str | None = None
-        self._factory = factory
-        self._thread = threading.Thread(target=self._run, name="rerun-stream", daemon=True)
-        self._thread.start()
-
-    def __call__(self, t_ns: np.ndarray, values: np.ndarray) -> None:
-        if self.error is not None:
-            raise RuntimeError(self.error)  # the recorder drops a failed sink with an event
-        while True:
-            try:
-                self._q.put_nowait((t_ns, values))
-                return
-            except queue.Full:
-                try:
-                    self._q.get_nowait()
-                    self.dropped += 1
-                except queue.Empty:
-                    pass
-
-    def _run(self) -> None:
-        sink = None
-        try:
-            sink = self._factory()
-            while (item := self._q.get()) is not None:
-                sink(*item)
-        except Exception as exc:
-            self.error = f"live stream failed: {exc}"
-        finally:
-            close = getattr(sink, "close", None)
-            if close is not None:
-                try:
-                    close()
-                except Exception as exc:
-                    self.error = self.error or f"live stream close failed: {exc}"
-
-    def close(self, timeout_s: float = 3.0) -> None:
-        """Send what is queued, flush (bounded), stop; never blocks longer than timeout_s."""
-        try:
-            self._q.put(None, timeout=timeout_s)
-        except queue.Full:
-            pass
-        self._thread.join(timeout_s)
 
 
 def columns_sink(rec, signals: tuple[str, ...]) -> Callable[[np.ndarray, np.ndarray], None]:
