@@ -16,10 +16,11 @@ from dataclasses import replace
 
 import numpy as np
 
+from mrlab import topic_names
 from mrlab.accuracy.case import Case, Expect, Sample
 from mrlab.accuracy.rigcsv import write_csv
 
-TOPIC = "/slave/actuators"
+TOPIC = topic_names.SLAVE_ACTUATORS
 SI = {"slave_q1": "m", "master_q1": "m"}
 
 

@@ -11,6 +11,7 @@ import json
 import time
 from pathlib import Path
 
+from mrlab import topic_names
 from mrlab.errors import BadUpload
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
 from mrlab.ingest.limits import Limits
@@ -120,7 +121,7 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
         for topic, t_ns, fields in messages:
             spec = reg.spec(topic)
             cls = reg.message_class(spec.message)
-            if topic == "/scanner/image":
+            if topic == topic_names.SCANNER_IMAGE:
                 msg = cls(width=fields["width"], height=fields["height"], encoding=fields["encoding"],
                           step=fields["step"], data=fields["data"], frame_id=fields.get("frame_id", ""))
                 msg.timestamp.FromNanoseconds(t_ns)

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from mrlab import topic_names
 from mrlab.kinds import check_kind
 from mrlab.replay import columns as C
 from mrlab.replay import entities as E
@@ -296,14 +297,14 @@ class _Exporter:
     # ------------------------------------------------------------------ events, verdicts
     def events(self, events: Sequence[dict]) -> None:
         t0 = self.run.t0_ns
-        ev = sorted((e for e in events if e.get("topic", "/events") == "/events"), key=lambda e: e["t_ns"])
+        ev = sorted((e for e in events if e.get("topic", topic_names.EVENTS) == topic_names.EVENTS), key=lambda e: e["t_ns"])
         if ev:
             level = {"error": "ERROR", "warning": "WARN", "warn": "WARN"}
             texts = [f"[{e.get('kind', '')}] {e.get('source', '')}: {e.get('text', '')}" +
                      (f" ({as_float(e.get('duration_s')):.3g} s)" if as_float(e.get("duration_s")) > 0 else "") for e in ev]
             self.rec.send_columns(self.p(E.EVENTS), indexes=[self.time([(e["t_ns"] - t0) / 1e9 for e in ev])],
                                   columns=rr.TextLog.columns(text=texts, level=[level.get(str(e.get("severity", "")).lower(), "INFO") for e in ev]))
-        verdicts = [e for e in events if e.get("topic") == "/validation/verdicts"]
+        verdicts = [e for e in events if e.get("topic") == topic_names.VALIDATION_VERDICTS]
         if verdicts:
             self.verdicts(verdicts)
 
@@ -487,7 +488,7 @@ def _sidecar_verdicts(verdicts_path) -> list[dict]:
         return []
     from mrlab.store.runfile import load_run
 
-    return [e for e in load_run(Path(verdicts_path)).events if e.get("topic") == "/validation/verdicts"]
+    return [e for e in load_run(Path(verdicts_path)).events if e.get("topic") == topic_names.VALIDATION_VERDICTS]
 
 
 def _export(out_path, kind: str, recording_id: str, blueprint_version: str | None, name: str, send) -> Path:

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mrlab import topic_names
+
 _DTYPES = {"mono16": "<u2", "mono8": "u1", "32FC1": "<f4", "16UC1": "<u2", "8UC1": "u1"}
 
 
@@ -117,11 +119,11 @@ def read_scans(mcap_path: Path, t0_ns: int = 0) -> tuple[list[ScanFrame], list[S
     reg = registry()
     frames: list[ScanFrame] = []
     rows: list[ScanSummaryRow] = []
-    if "/scanner/image" in topics:
+    if topic_names.SCANNER_IMAGE in topics:
         cls = reg.message_class("foxglove.RawImage")
         measured = record_rois(read_scan_record(mcap_path))
         seen: dict[str, int] = {}
-        for i, (t_ns, data) in enumerate(read_raw_messages(mcap_path, "/scanner/image")):
+        for i, (t_ns, data) in enumerate(read_raw_messages(mcap_path, topic_names.SCANNER_IMAGE)):
             m = cls.FromString(data)
             px = decode_raw_image(m.width, m.height, m.encoding, m.step, m.data)
             uid = (m.frame_id or "").rsplit("/", 1)[-1]
@@ -134,9 +136,9 @@ def read_scans(mcap_path: Path, t0_ns: int = 0) -> tuple[list[ScanFrame], list[S
                 continue
             rois, note = snr_rois(px)
             frames.append(ScanFrame((t_ns - t0_ns) / 1e9, m.frame_id or f"image{i}", px, rois, note))
-    if "/scanner/summary" in topics:
+    if topic_names.SCANNER_SUMMARY in topics:
         cls = reg.message_class("mrlab.ScanSummary")
-        for t_ns, data in read_raw_messages(mcap_path, "/scanner/summary"):
+        for t_ns, data in read_raw_messages(mcap_path, topic_names.SCANNER_SUMMARY):
             d = MessageToDict(cls.FromString(data), preserving_proto_field_name=True, always_print_fields_with_no_presence=True)
             rows.append(ScanSummaryRow((t_ns - t0_ns) / 1e9, d))
     return frames, rows

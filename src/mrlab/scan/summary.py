@@ -61,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from mrlab import topic_names
 from mrlab.scan.checks import DEFAULT_M3_AXES, snr_change_pct
 from mrlab.scan.distortion import distortion_pct
 from mrlab.scan.series import ScanAnalysis
@@ -162,9 +163,9 @@ def scan_messages(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,
             t = im.acquired_ns if im.acquired_ns is not None else fallback_t0_ns + k * slice_step_ns
             fields = raw_image_fields(im.pixels)
             fields["frame_id"] = f"scanner/{analysis.configuration}/{s.series_uid}"
-            out.append(("/scanner/image", int(t), fields))
+            out.append((topic_names.SCANNER_IMAGE, int(t), fields))
             k += 1
-    out.append(("/scanner/summary", int(t), summarise(analysis, baseline).as_dict()))
+    out.append((topic_names.SCANNER_SUMMARY, int(t), summarise(analysis, baseline).as_dict()))
     return out
 
 

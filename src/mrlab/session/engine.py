@@ -16,6 +16,7 @@ import time
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
+from mrlab import topic_names
 from mrlab.devices import safety
 from mrlab.devices.modes import ModeController, Reference
 from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
@@ -85,7 +86,7 @@ class Session:
         from mrlab.schemas import registry
 
         reg = registry()
-        topics = {reg.signals[s][0].topic for s in sensors} | {"/commands/setpoints", "/controller/state"}
+        topics = {reg.signals[s][0].topic for s in sensors} | {topic_names.COMMANDS_SETPOINTS, topic_names.CONTROLLER_STATE}
         self.signals = tuple(c for c in COLUMNS if reg.signals[c][0].topic in topics)
         self.recorder = Recorder(self.partial_path, self.ring, self.events, self.metadata, flush_s=flush_s,
                                  topics=topics)  # fmt: skip

@@ -14,6 +14,7 @@ from collections.abc import Iterable, Iterator
 
 import numpy as np
 
+from mrlab import topic_names
 from mrlab.errors import CorruptMcap
 from mrlab.signals import RunSignals, TopicFrame
 from mrlab.store.mcap.decode import _Decoders, _frames, _records_to_arrays, _repeated, _topic_frame
@@ -34,7 +35,7 @@ __all__ = [
     "read_topic",
 ]
 
-EVENT_TOPICS = ("/events", "/validation/verdicts")
+EVENT_TOPICS = (topic_names.EVENTS, topic_names.VALIDATION_VERDICTS)
 
 
 def read_summary(path: str | os.PathLike) -> McapSummary:

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from mrlab import topic_names
 from mrlab.validate.analysis import clock_stats, nonfinite_fraction, saturation
 from mrlab.validate.checks.base import CheckDef, Context
 
-NO_SATURATION_TOPICS = frozenset({"/controller/state"})  # bit masks, not sensors
+NO_SATURATION_TOPICS = frozenset({topic_names.CONTROLLER_STATE})  # bit masks, not sensors
 MIN_INTERVALS = 10  # an interval spread from fewer is no jitter figure
 
 
