@@ -13,12 +13,14 @@ import numpy as np
 from mrlab.accuracy import physics
 from mrlab.accuracy.case import Case, Expect, Sample
 from mrlab.accuracy.rigcsv import write_csv
+from mrlab.constants import ANGULATION_PISTON_AREA_M2
+from mrlab.units import FT_M, PSI_PA
 
 NOISE_M = 20e-6  # nominal position sensor noise (sigma), m
-NOISE_PA = 0.03 * 6894.757293168361  # nominal line pressure noise (sigma): 0.03 psi
-FT_40_M = 40 * 0.3048
+NOISE_PA = 0.03 * PSI_PA  # nominal line pressure noise (sigma): 0.03 psi
+FT_40_M = 40 * FT_M
 RATES_HZ = (100.0, 250.0, 500.0, 1000.0, 2000.0)
-PISTON_AREA_M2 = 4.1e-4  # G3 (SPECS.md): the model's piston; the checks read theirs from the spec
+PISTON_AREA_M2 = ANGULATION_PISTON_AREA_M2  # G3: the model's piston; the checks read theirs from the spec
 
 FR = "frequency_response"
 MT = "motion_transmission"
@@ -146,7 +148,7 @@ def _staircase_cases() -> list[Case]:
         pk, st = ((5.0, 2.3), (3.0, 1.5), (7.0, 3.5))[i % 3]
         p = {"dead_zone_m": dz, "gain_comp": g[0], "gain_tens": g[1], "noise_x": nx, "step_m": 1e-3, "n_steps": 40,
              "hold_s": 1.0, "ramp_s": 0.1, "rate_hz": RATES_HZ[i % len(RATES_HZ)], "pole_hz": (1.0, 2.0, 0.8)[i % 3],
-             "delay_s": (0.1, 0.05, 0.2)[i % 3], "p_peak_pa": pk * 6894.757293168361, "p_set_pa": st * 6894.757293168361,
+             "delay_s": (0.1, 0.05, 0.2)[i % 3], "p_peak_pa": pk * PSI_PA, "p_set_pa": st * PSI_PA,
              "axis": "q1" if i % 4 else "q2"}
         region = f"dead zone {'0' if dz == 0 else '<= 2.5 mm' if dz <= 2.5e-3 else '> 2.5 mm'}, noise {'3x' if nx > 1 else '0-1x'}"
         out.append(Case("staircase", f"staircase-{i:03d}-dz{dz * 1e3:g}-g{g[0]:g}-{g[1]:g}-n{nx:g}", region, p,
@@ -262,7 +264,7 @@ def _nonsense(case: Case, rng: np.random.Generator) -> tuple[np.ndarray, dict[st
     if c in ("staircase", "staircase-dead-line"):
         p = {"dead_zone_m": 1e-3, "gain_comp": 0.95, "gain_tens": 0.97, "noise_x": 1.0, "step_m": 1e-3, "n_steps": 40,
              "hold_s": 1.0, "ramp_s": 0.1, "rate_hz": fs, "pole_hz": 1.0, "delay_s": 0.1,
-             "p_peak_pa": 5 * 6894.757, "p_set_pa": 2.3 * 6894.757, "axis": "q1"}
+             "p_peak_pa": 5 * PSI_PA, "p_set_pa": 2.3 * PSI_PA, "axis": "q1"}
         t, cols = _staircase(Case("staircase", "", "", p, seed=case.seed), rng)
         if c == "staircase-dead-line":
             cols["line1"] = physics.noise(rng, t.size, NOISE_PA)

@@ -21,9 +21,11 @@ import numpy as np
 from mrlab.accuracy import physics
 from mrlab.accuracy.case import Case, Expect, Sample
 from mrlab.accuracy.rigcsv import write_csv
+from mrlab.constants import FAULT_SIGMA_PSI
+from mrlab.units import PSI_PA
 
-PSI = 6894.757293168361
-SIGMA_PSI = 3.0  # C2 (SPECS.md): the fault level; the check reads its own from the spec
+PSI = PSI_PA
+SIGMA_PSI = FAULT_SIGMA_PSI  # C2: the fault level; the check reads its own from the spec
 NOISE_PSI = 0.03  # nominal line pressure sensor noise (sigma)
 FIT_S = 5.0  # the ramp the crossing can be fitted on (at most; v2 cross_fit_s)
 SE_PASS_S, SE_INCONCLUSIVE_S = 1.8e-3, 3.5e-3  # predicted se: below, timed to 5 ms; above, refused (v2: 2.5 ms)

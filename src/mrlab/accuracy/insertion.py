@@ -12,13 +12,14 @@ import numpy as np
 from mrlab.accuracy import physics
 from mrlab.accuracy.case import Case, Expect, Sample
 from mrlab.accuracy.rigcsv import write_csv
+from mrlab.units import FT_M
 
 IM = "insertion_motion"
 IF = "insertion_force"
 NOISE_M = 5e-6  # nominal insertion encoder noise (sigma), m
 NOISE_N = 0.01  # nominal force sensor noise (sigma), N
-LINE_15FT_M = 15 * 0.3048
-SHORT_LINE_MAX_M = 30 * 0.3048  # N3: 'lines up to 30 ft'
+LINE_15FT_M = 15 * FT_M
+SHORT_LINE_MAX_M = 30 * FT_M  # N3: 'lines up to 30 ft'
 RATES_HZ = (100.0, 250.0, 500.0, 1000.0, 2000.0)
 SI = {"master_z": "m", "slave_z": "m", "cmd_z": "m", "master_force": "n", "needle_force": "n"}
 

@@ -19,10 +19,12 @@ import numpy as np
 from mrlab.accuracy import physics
 from mrlab.accuracy.case import Case, Expect, Sample
 from mrlab.accuracy.rigcsv import write_csv
+from mrlab.constants import NEEDLE_PISTON_AREA_M2
+from mrlab.units import PSI_PA
 
 PEAK_N = 1.97  # C1 (SPECS.md): unassisted peak load before puncture
-AREA_M2 = 0.675e-4  # the model's line-3 piston
-NOISE_N, NOISE_PA, NOISE_DEFL_M = 5e-3, 0.03 * 6894.757293168361, 5e-6  # nominal sensor noise (sigma)
+AREA_M2 = NEEDLE_PISTON_AREA_M2  # G6: the model's line-3 piston
+NOISE_N, NOISE_PA, NOISE_DEFL_M = 5e-3, 0.03 * PSI_PA, 5e-6  # nominal sensor noise (sigma)
 TRIAL_S, RISE_S, CONTACT_S = 3.0, 1.0, 0.5
 PE = "penetration"
 SI = {"needle_force": "n", "line3": "pa", "needle_deflection": "m", "motor_z": "m", "master_z": "m", "slave_z": "m"}

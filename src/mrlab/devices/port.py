@@ -10,6 +10,7 @@ import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.errors import DeviceFault
 
 # Flat signal names (schemas/topics.toml) a robot adapter's `read` may report, SI units.
@@ -54,7 +55,7 @@ class Capabilities:
     axes: tuple[str, ...] = AXES
     sensors: tuple[str, ...] = MEASURED_SIGNALS
     command_modes: frozenset[CommandMode] = frozenset({CommandMode.POSITION, CommandMode.PRESSURE})
-    rate_hz: float = 1000.0
+    rate_hz: float = DEFAULT_RATE_HZ
     simulated: bool = False
     # Control-loop rates a session may run this adapter at (Hz). Below 100 Hz the slew
     # limiter's per-cycle step (velocity / rate: 1.5 mm on z) and the watchdog's reaction

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.kinds import check_kind
 
 
@@ -105,7 +106,7 @@ class Protocol:
         if not (np.isfinite(self.line_length_m) and self.line_length_m > 0):
             raise ValueError(f"protocol {self.name}: line_length_m must be a positive number")
 
-    def reference(self, rate_hz: float = 1000.0) -> Reference:
+    def reference(self, rate_hz: float = DEFAULT_RATE_HZ) -> Reference:
         """Reference inputs at `rate_hz` over the protocol's duration."""
         if not (np.isfinite(rate_hz) and 10.0 <= rate_hz <= 100_000.0):
             raise ValueError(f"rate_hz must be in [10, 100000], got {rate_hz!r}")

@@ -12,10 +12,11 @@ from typing import Any
 
 import numpy as np
 
+from mrlab.constants import FAULT_SIGMA_PA
 from mrlab.kinematics import forward_from_mid
 from mrlab.protocols.base import Marker, Protocol, Reference, SetupChange
 from mrlab.protocols.waveforms import log_chirp, ramp_hold, smoothstep, staircase, trapezoid
-from mrlab.units import PSI_PA
+from mrlab.units import FT_M
 
 
 def _lead_in(t: np.ndarray, target: float, ramp_s: float) -> np.ndarray:
@@ -205,7 +206,6 @@ def _angle_compensation(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
     return ref
 
 
-FT_M = 0.3048
 ANGULATION_LINE_M = 40 * FT_M  # A6: "100 ms over 40 ft tubing"; A1-A5, C2, C3 on the same bench
 INSERTION_LINE_M = 15 * FT_M  # N2: "through a 15 ft line"; N1, N3-N5 (<= 30 ft) and C1 on the same bench
 # C1: the needle starts this far from the phantom's surface. C1's "4 mm" is the phantom's
@@ -267,7 +267,7 @@ PROTOCOLS: list[Protocol] = [
        ("C2",), _virtual_fixture, dict(amplitude_m=0.006, freq_hz=0.1, q2_ratio=0.5, lead_s=1.0),
        30.0,
        setup={"load": ("contact", "none", "none"), "stiffness_n_m": (4000.0, 0.0, 0.0), "x0_m": (0.0035, 0.0, 0.0)},
-       supervision={"fault_sigma_pa": 3.0 * PSI_PA}, line_m=ANGULATION_LINE_M),
+       supervision={"fault_sigma_pa": FAULT_SIGMA_PA}, line_m=ANGULATION_LINE_M),
     _p("angle_compensation", "angle_compensation",
        "Human master follows a digital angle reference; IMU angle feedback through T^-1 switched on at 57 s (C3, C4).",
        ("C3", "C4"), _angle_compensation,

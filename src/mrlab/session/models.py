@@ -7,6 +7,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.devices.modes import AXIS_NAMES, MODE_CODES, CollaborativeSettings, axis_sources
 from mrlab.units import FT_M
 
@@ -79,7 +80,7 @@ class SessionRequest(BaseModel):
     protocol: str | None = Field(None, description="Protocol name (mrlab.protocols); None = manual commands.")
     protocol_options: dict[str, float] = Field(default_factory=dict)
     allow_sim_fallback: bool = False
-    rate_hz: float = Field(1000.0, ge=MIN_RATE_HZ, le=MAX_RATE_HZ, description=(
+    rate_hz: float = Field(DEFAULT_RATE_HZ, ge=MIN_RATE_HZ, le=MAX_RATE_HZ, description=(
         "Control loop rate (Hz); must also lie in the adapter's range (Capabilities.rate_range_hz)."))
     duration_s: float | None = Field(None, gt=0, le=MAX_DURATION_S,
                                      description="Stop after this; default the protocol's duration.")

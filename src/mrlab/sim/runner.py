@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from mrlab import progress
+from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.kinds import check_kind
 from mrlab.protocols import Protocol, Reference, get_protocol
 from mrlab.signals import RunSignals, TopicFrame
@@ -74,7 +75,7 @@ def simulate(
     tubing_length_m: float | tuple[float, float, float] | None = None,
     seed: int = 0,
     params: SimParameters | None = None,
-    rate_hz: float = 1000.0,
+    rate_hz: float = DEFAULT_RATE_HZ,
 ) -> RunSignals:
     """Run `protocol` on the simulated robot; samples at `rate_hz` (IMU at its own rate),
     protocol markers and faults on /events, metadata marking the run simulated.

@@ -10,6 +10,7 @@ from starlette.concurrency import run_in_threadpool
 from mrlab.api.deps import ServicesDep
 from mrlab.api.models import RunOut
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
+from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.errors import InvalidRequest
 from mrlab.store.catalog.runs import get_run
 from mrlab.units import FT_M
@@ -23,7 +24,7 @@ class SimulationIn(BaseModel):
         "Water line length, m (default: the protocol's bench line, the one its published figures were measured on)"))
     tubing_length_ft: float | None = Field(default=None, gt=0, lt=330, description="Water line length, ft")
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
-    rate_hz: float = Field(default=1000.0, ge=50, le=10000)
+    rate_hz: float = Field(default=DEFAULT_RATE_HZ, ge=50, le=10000)
     rig: str = Field(default="sim", min_length=1, max_length=128)
     tags: list[str] = Field(default_factory=list)
 
