@@ -19,6 +19,7 @@ from mrlab import topic_names
 from mrlab.kinds import check_kind
 from mrlab.replay import columns as C
 from mrlab.replay import entities as E
+from mrlab.replay.robot3d import arch_points, robot_poses
 from mrlab.replay.scanner import ScanFrame, ScanSummaryRow, as_float, results_markdown
 from mrlab.replay.series import XYCloud, change_index, decimate_index, nice_ticks, resample
 from mrlab.signals import RunSignals
@@ -244,11 +245,6 @@ class _Exporter:
         q1, q2 = self.sig("slave_q1"), self.sig("slave_q2")
         if q1 is None or q2 is None:
             self.note("3D robot: the run has no slave q1 and q2")
-            return
-        try:
-            from mrlab.replay.robot3d import arch_points, robot_poses
-        except ImportError as exc:  # kinematics not installed in this tree
-            self.note(f"3D robot: kinematics unavailable ({exc})")
             return
         t = q1[0]
         di = decimate_index(t, self.options.pose_rate_hz)

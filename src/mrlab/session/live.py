@@ -27,19 +27,19 @@ def rerun_sink(url: str | None, session_id: str, signals: tuple[str, ...], *, ki
 
 def _stream_main(q, url, save_path, session_id, signals, kind, t0_ns) -> None:
     """Child process: build the sink, then send every queued block until None."""
+    # rerun and the dashboards load here, in the streaming child: the session process
+    # that spawns it (and the CLI) never pays for them
     import rerun as rr
 
-    try:
-        from mrlab.replay.blueprints import blueprint_for
-    except ImportError:  # no dashboards installed: plain per-topic series
-        blueprint_for = None
+    from mrlab.replay.blueprints import blueprint_for
+
     rec = rr.RecordingStream("mrlab", recording_id=session_id)
-    bp = blueprint_for(kind) if blueprint_for is not None else None
+    bp = blueprint_for(kind)
     if save_path:
         rec.save(save_path, default_blueprint=bp)
     else:
         rec.connect_grpc(url, default_blueprint=bp)
-    sink = dashboard_sink(rec, signals, t0_ns) if bp is not None else columns_sink(rec, signals)
+    sink = dashboard_sink(rec, signals, t0_ns)
     try:
         while (item := q.get()) is not None:
             sink(*item)
@@ -111,34 +111,6 @@ def dashboard_sink(rec, signals: tuple[str, ...], t0_ns: int) -> Callable[[np.nd
 
     def close() -> None:
         rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        rec.disconnect()
-
-    sink.close = close  # type: ignore[attr-defined]
-    sink.recording = rec  # type: ignore[attr-defined]
-    return sink
-
-
-def columns_sink(rec, signals: tuple[str, ...]) -> Callable[[np.ndarray, np.ndarray], None]:
-    """Sink writing blocks (t_ns, ring values) to the RecordingStream `rec`: entity = the
-    topic, one series per signal, timeline 'time' (timestamps). `sink.close()` flushes."""
-    import rerun as rr
-
-    from mrlab.schemas import registry
-
-    reg = registry()
-    groups: dict[str, list[int]] = {}
-    for name in signals:
-        groups.setdefault(reg.signals[name][0].topic, []).append(COLUMNS.index(name))
-    for topic, cols in groups.items():
-        rec.log(topic, rr.SeriesLines(names=[COLUMNS[j] for j in cols]), static=True)
-
-    def sink(t_ns: np.ndarray, values: np.ndarray) -> None:
-        times = rr.TimeColumn("time", timestamp=t_ns.astype("datetime64[ns]"))
-        for topic, cols in groups.items():
-            rec.send_columns(topic, indexes=[times], columns=rr.Scalars.columns(scalars=values[:, cols]))
-
-    def close() -> None:
-        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)  # a viewer that went away must not hang the stop
         rec.disconnect()
 
     sink.close = close  # type: ignore[attr-defined]

@@ -7,6 +7,7 @@ from vruns import verdicts_of
 
 from mrlab.signals import RunSignals
 from mrlab.validate import validate_run
+from mrlab.validate.checks.fk import gravity_angles
 
 kin = pytest.importorskip("mrlab.kinematics")
 
@@ -66,13 +67,11 @@ def test_limits_read_the_imu_in_the_frame_and_zero_of_g9():
     along the mount's z, theta the azimuth of the pivot->handle axis) to the needle *tip*
     direction w.r.t. gravity: over the whole stroke box this is exactly the FK's own tip
     direction, and it stays inside G9 (the arch's +-20 deg is extra axial range)."""
-    from mrlab.validate.checks.fk import load_gravity_angles
-
     g = np.linspace(-0.052, 0.052, 27)  # the stroke box, from mid-stroke
     q1, q2 = (a.ravel() for a in np.meshgrid(g, g))
     fk = kin.forward_from_mid(q1, q2)
     sag_fk, ax_fk = kin.sagittal_axial(fk.needle_dir)
-    sag, ax = load_gravity_angles()(fk.theta_rad, fk.phi_rad)
+    sag, ax = gravity_angles(fk.theta_rad, fk.phi_rad)
     np.testing.assert_allclose(sag, sag_fk, atol=1e-12)
     np.testing.assert_allclose(ax, ax_fk, atol=1e-12)
     lim = kin.angle_limits()

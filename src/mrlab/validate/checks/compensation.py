@@ -13,7 +13,7 @@ import numpy as np
 
 from mrlab.validate.analysis import error_stats, rising_edges
 from mrlab.validate.checks.base import CheckDef, Context
-from mrlab.validate.checks.fk import UNAVAILABLE, fk_on, load_forward, wrap_angle
+from mrlab.validate.checks.fk import fk_on, forward_angles, wrap_angle
 
 META_SWITCH = "angle_feedback_on_s"
 
@@ -58,10 +58,7 @@ def reference(ctx: Context, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]
         _, rt = ctx.sig("imu_theta_ref")
         _, rp = ctx.sig("imu_phi_ref")
         return rt, rp, "logged imu_theta_ref, imu_phi_ref"
-    fk = load_forward()
-    if fk is None:
-        return UNAVAILABLE
-    ref_th, ref_ph = fk_on(ctx, t, "master_", fk)
+    ref_th, ref_ph = fk_on(ctx, t, "master_", forward_angles)
     return ref_th, ref_ph, "FK(master_q1, master_q2)"
 
 

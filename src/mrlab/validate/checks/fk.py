@@ -1,5 +1,5 @@
-"""Forward kinematics for the angle checks, imported lazily from `mrlab.kinematics` so the
-validator works (saying 'inconclusive') where the kinematics module is not installed."""
+"""Forward kinematics for the angle checks, from `mrlab.kinematics` (a core package the
+validator may import: both are numpy only)."""
 
 from __future__ import annotations
 
@@ -7,45 +7,27 @@ from collections.abc import Callable
 
 import numpy as np
 
+from mrlab.kinematics import absolute_stroke, axis_from_angles, forward, sagittal_axial
+
 FkFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-UNAVAILABLE = "kinematics module unavailable"
 
 
-def load_forward() -> FkFn | None:
-    """(q1_m, q2_m) arrays -> (theta_rad, phi_rad) arrays, or None without mrlab.kinematics.
+def forward_angles(q1: np.ndarray, q2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(q1_m, q2_m) arrays -> (theta_rad, phi_rad) arrays.
 
     Logged displacements are from mid-stroke (schemas/mrlab/actuators.proto);
     `mrlab.kinematics.forward` takes absolute strokes: `absolute_stroke` converts (the
     one helper the simulator's IMU model and the protocols use as well)."""
-    try:
-        from mrlab.kinematics import absolute_stroke, forward
-    except ImportError:
-        return None
-
-    def fk(q1: np.ndarray, q2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        r = forward(absolute_stroke(np.asarray(q1, dtype=np.float64)), absolute_stroke(np.asarray(q2, dtype=np.float64)))
-        return np.asarray(r.theta_rad, dtype=np.float64), np.asarray(r.phi_rad, dtype=np.float64)
-
-    return fk
+    r = forward(absolute_stroke(np.asarray(q1, dtype=np.float64)), absolute_stroke(np.asarray(q2, dtype=np.float64)))
+    return np.asarray(r.theta_rad, dtype=np.float64), np.asarray(r.phi_rad, dtype=np.float64)
 
 
-GravityFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-
-
-def load_gravity_angles() -> GravityFn | None:
+def gravity_angles(theta: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(theta_rad, phi_rad) in the mount frame -> (sagittal_rad, axial_rad) w.r.t. gravity
-    (G9), taking the arch at rest (phi_a = 0: mount and world axes agree); None without
-    mrlab.kinematics. The tip points along minus the needle axis (pivot -> handle)."""
-    try:
-        from mrlab.kinematics import axis_from_angles, sagittal_axial
-    except ImportError:
-        return None
-
-    def gravity(theta: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        sag, ax = sagittal_axial(-axis_from_angles(np.asarray(theta, dtype=np.float64), np.asarray(phi, dtype=np.float64)))
-        return np.asarray(sag, dtype=np.float64), np.asarray(ax, dtype=np.float64)
-
-    return gravity
+    (G9), taking the arch at rest (phi_a = 0: mount and world axes agree). The tip points
+    along minus the needle axis (pivot -> handle)."""
+    sag, ax = sagittal_axial(-axis_from_angles(np.asarray(theta, dtype=np.float64), np.asarray(phi, dtype=np.float64)))
+    return np.asarray(sag, dtype=np.float64), np.asarray(ax, dtype=np.float64)
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ import numpy as np
 
 from mrlab.validate.analysis import error_stats, uniform_rate_hz, xcorr_lag
 from mrlab.validate.checks.base import CheckDef, Context
-from mrlab.validate.checks.fk import UNAVAILABLE, fk_on, load_forward, load_gravity_angles, wrap_angle
+from mrlab.validate.checks.fk import fk_on, forward_angles, gravity_angles, wrap_angle
 
 STROKE_SIGNALS = ("slave_q1", "slave_q2", "master_q1", "master_q2", "motor_q1", "motor_q2")
 
@@ -19,11 +19,7 @@ def check_kinematic_consistency(ctx: Context) -> None:
     t, th = ctx.sig("imu_theta")
     _, ph = ctx.sig("imu_phi")
     win = (float(t[0]), float(t[-1]))
-    fk = load_forward()
-    if fk is None:
-        ctx.inconclusive_all(UNAVAILABLE, win)
-        return
-    fth, fph = fk_on(ctx, t, "slave_", fk)
+    fth, fph = fk_on(ctx, t, "slave_", forward_angles)
     det: dict = {}
     for axis, meas, model in (("theta", th, fth), ("phi", ph, fph)):
         e = error_stats(wrap_angle(meas - model))
@@ -43,7 +39,6 @@ def check_kinematic_consistency(ctx: Context) -> None:
 
 
 def check_limits(ctx: Context) -> None:
-    span = ctx.span()
     present = [s for s in STROKE_SIGNALS if ctx.has(s)]
     half = ctx.spec.constant("rail_length_m") / 2
     if not present:
@@ -56,22 +51,18 @@ def check_limits(ctx: Context) -> None:
                   details={"signal": worst[0], "half_rail_m": half, "checked": present})
     names = ["sagittal_range", "axial_range"]
     if ctx.require("imu_theta", "imu_phi", names=names):
-        gravity = load_gravity_angles()
-        if gravity is None:
-            ctx.inconclusive_all(UNAVAILABLE, span, names=names)
-        else:
-            t, th = ctx.sig("imu_theta")
-            _, ph = ctx.sig("imu_phi")
-            sag, ax = gravity(th, ph)
-            for name, a in (("sagittal_range", sag), ("axial_range", ax)):
-                rule = ctx.group.rules.get(name)
-                if rule is None:
-                    continue
-                i_lo, i_hi = int(np.nanargmin(a)), int(np.nanargmax(a))
-                i = i_lo if (a[i_lo] - rule.lo) <= (rule.hi - a[i_hi]) else i_hi  # the extreme nearer its bound
-                ctx.judge(name, float(a[i]), (float(t[i]), float(t[i])),
-                          details={"min_rad": float(a[i_lo]), "max_rad": float(a[i_hi]),
-                                   "frame": "world at arch angle 0, w.r.t. gravity"})
+        t, th = ctx.sig("imu_theta")
+        _, ph = ctx.sig("imu_phi")
+        sag, ax = gravity_angles(th, ph)
+        for name, a in (("sagittal_range", sag), ("axial_range", ax)):
+            rule = ctx.group.rules.get(name)
+            if rule is None:
+                continue
+            i_lo, i_hi = int(np.nanargmin(a)), int(np.nanargmax(a))
+            i = i_lo if (a[i_lo] - rule.lo) <= (rule.hi - a[i_hi]) else i_hi  # the extreme nearer its bound
+            ctx.judge(name, float(a[i]), (float(t[i]), float(t[i])),
+                      details={"min_rad": float(a[i_lo]), "max_rad": float(a[i_hi]),
+                               "frame": "world at arch angle 0, w.r.t. gravity"})
     lines = [ln for ln in ("line1", "line2", "line3") if ctx.has(ln)]
     if not lines:
         ctx.not_applicable("line_pressure", ["line1|line2|line3"])
