@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mrlab.schemas import registry
+
 
 @dataclass
 class TopicFrame:
@@ -43,15 +45,11 @@ class RunSignals:
     attachments: dict[str, object] = field(default_factory=dict)
 
     def has(self, signal: str) -> bool:
-        from mrlab.schemas import registry
-
         hit = registry().signals.get(signal)
         return hit is not None and hit[0].topic in self.topics and hit[1].name in self.topics[hit[0].topic].columns
 
     def signal(self, signal: str) -> tuple[np.ndarray, np.ndarray]:
         """(t_s, values) of one signal by flat name, e.g. `signal('slave_q1')`."""
-        from mrlab.schemas import registry
-
         hit = registry().signals.get(signal)
         if hit is None:
             raise KeyError(f"unknown signal {signal!r}")
@@ -63,8 +61,6 @@ class RunSignals:
 
     def signals(self) -> Iterator[str]:
         """Flat names of every signal present."""
-        from mrlab.schemas import registry
-
         for name, (spec, f) in registry().signals.items():
             frame = self.topics.get(spec.topic)
             if frame is not None and f.name in frame.columns:
@@ -81,8 +77,6 @@ class RunSignals:
     ) -> RunSignals:
         """Build from one time base and flat signal columns (SI), as a CSV or the
         simulator gives them."""
-        from mrlab.schemas import registry
-
         reg = registry()
         t_ns = t0_ns + np.round(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64)
         topics: dict[str, TopicFrame] = {}

@@ -6,6 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from mrlab.accuracy.registry import all_cases
+from mrlab.accuracy.report import render
+from mrlab.accuracy.runner import evaluate
+from mrlab.validate import load_spec
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("docs/accuracy.md"), help="markdown file to write")
@@ -16,11 +21,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the cases, print one line per miss, write the report; 1 if any case missed."""
-    from mrlab.accuracy.registry import all_cases
-    from mrlab.accuracy.report import render
-    from mrlab.accuracy.runner import evaluate
-    from mrlab.validate import load_spec
-
     spec = load_spec(args.spec) if args.spec else load_spec()
     kinds = {k for k in args.kinds.split(",") if k} or None
     cases = all_cases(quick_only=args.quick, kinds=kinds)

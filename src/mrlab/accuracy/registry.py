@@ -8,13 +8,12 @@ import pkgutil
 from dataclasses import replace
 from types import ModuleType
 
+import mrlab.accuracy as pkg
 from mrlab.accuracy.case import Case, Sample
 
 
 def kind_modules() -> dict[str, ModuleType]:
     """{module name: module} of every kind module, in name order."""
-    import mrlab.accuracy as pkg
-
     out: dict[str, ModuleType] = {}
     for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda i: i.name):
         if info.name.startswith("_"):

@@ -13,6 +13,10 @@ from typing import Any
 import numpy as np
 
 from mrlab import units
+from mrlab.ingest.columns import map_columns
+from mrlab.ingest.meta import RunMeta
+from mrlab.ingest.sources import TABULAR, detect_format, open_source
+from mrlab.ingest.tabular import TimeBase, iter_frames
 from mrlab.signals import RunSignals, TopicFrame
 
 EPOCH_NS = 1_750_000_000_000_000_000  # the clock epoch generated logs are placed at
@@ -58,11 +62,6 @@ def run_from_upload(data: bytes, filename: str, metadata: Mapping[str, Any]) -> 
 
     Metadata keys the upload form knows go through `RunMeta` (validated, SI); others are
     kept as given (keys another part of the project accepts, e.g. angle_feedback_on_s)."""
-    from mrlab.ingest.columns import map_columns
-    from mrlab.ingest.meta import RunMeta
-    from mrlab.ingest.sources import TABULAR, detect_format, open_source
-    from mrlab.ingest.tabular import TimeBase, iter_frames
-
     known = {k: v for k, v in metadata.items() if k in RunMeta.model_fields}
     extra = {k: str(v) for k, v in metadata.items() if k not in RunMeta.model_fields}
     meta = RunMeta(**{"rig": "accuracy-suite", **known})

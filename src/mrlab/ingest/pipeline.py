@@ -27,7 +27,7 @@ from typing import TypeVar
 
 from sqlalchemy import select
 
-from mrlab.errors import BadUpload
+from mrlab.errors import BadUpload, CorruptMcap
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile, map_columns
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
@@ -40,6 +40,9 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Run, Upload
 from mrlab.store.catalog.runs import catalog_run
 from mrlab.store.files import LocalStore, PublishConflict, quarantine_stamp, sha256_file
+from mrlab.store.mcap.copy import rewrite
+from mrlab.store.mcap.recover import check
+from mrlab.store.mcap.recover import recover as recover_file
 from mrlab.store.mcap.writer import RunMcapWriter
 
 log = logging.getLogger(__name__)
@@ -316,11 +319,6 @@ class Ingestor:
         return extra
 
     def _write_mcap(self, up: AcceptedUpload, meta: RunMeta, tmp: Path, *, recover: bool) -> tuple[dict[str, str], list[str]]:
-        from mrlab.errors import CorruptMcap
-        from mrlab.store.mcap.copy import rewrite
-        from mrlab.store.mcap.recover import check
-        from mrlab.store.mcap.recover import recover as recover_file
-
         source = up.path
         warnings: list[str] = []
         extra = {"format": "mcap"}

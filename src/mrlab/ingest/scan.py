@@ -13,10 +13,16 @@ from pathlib import Path
 
 from mrlab import topic_names
 from mrlab.errors import BadUpload
+from mrlab.ingest.arrange import arrange
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
 from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
+from mrlab.ingest.scan_record import scan_record
+from mrlab.scan import analyse_scan, ensure_same_protocol, load_dicom, scan_messages
+from mrlab.schemas import registry
 from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.models import Run, Upload
+from mrlab.store.mcap.writer import RunMcapWriter
 
 ARCHIVE_MEMBERS = 20_000  # a zip's entries: its central directory is read whole
 
@@ -65,8 +71,6 @@ def analyse_upload_full(path, filename: str, configuration: str, limits: Limits 
     """(ScanAnalysis, warnings, notes): the archive's bounds checked, duplicates dropped
     and named, repeated acquisitions of one series split into the pair (`ingest.arrange`)."""
     check_archive(path, filename, limits)
-    from mrlab.ingest.arrange import arrange
-    from mrlab.scan import analyse_scan, load_dicom
 
     series, warnings, notes = arrange(load_dicom(path, name=filename))
     return analyse_scan(series, configuration), warnings, notes
@@ -74,8 +78,6 @@ def analyse_upload_full(path, filename: str, configuration: str, limits: Limits 
 
 def baseline_analysis(catalog: Catalog, store, baseline_run: str):
     """Re-analyse the baseline run's original upload (kept under uploads/)."""
-    from mrlab.store.catalog.models import Run, Upload
-
     with catalog.session() as s:
         run = s.get(Run, baseline_run)
         if run is None or run.upload_id is None:
@@ -92,11 +94,6 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
     """Analyse the upload and write the scan run MCAP to `tmp`; returns extra metadata
     (with the results record as `scan_summary`, JSON) and appends the analysis's
     warnings (duplicates, by name) to `warnings`."""
-    from mrlab.ingest.scan_record import scan_record
-    from mrlab.scan import ensure_same_protocol, scan_messages
-    from mrlab.schemas import registry
-    from mrlab.store.mcap.writer import RunMcapWriter
-
     configuration = meta.configuration or "baseline"
     if configuration != "baseline" and not meta.baseline_run:
         raise BadUpload(f"a {configuration!r} scan needs baseline_run: the run id of the no-robot scan",

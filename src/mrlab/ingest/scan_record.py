@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from mrlab.scan.summary import scan_report
+
 
 def scanner_label(protocol) -> str:
     """'Manufacturer Model 1.5 T (station)': the scanner a QA trend belongs to
@@ -27,8 +29,6 @@ def scanner_label(protocol) -> str:
 
 def scan_record(analysis, baseline=None, *, warnings=(), notes=()) -> dict[str, Any]:
     """The record of one analysed configuration (and its comparison with `baseline`)."""
-    from mrlab.scan.summary import scan_report
-
     rec = dict(scan_report(analysis, baseline).as_json())
     rec["scanner"] = scanner_label(analysis.protocol)
     rec["coil"] = getattr(analysis.protocol, "receive_coil", "") or ""

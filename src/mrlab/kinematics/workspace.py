@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrlab.kinematics.fk import axis_from_angles, forward
+from mrlab.kinematics.fk import axis_from_angles, forward, sagittal_axial
 from mrlab.kinematics.geometry import Geometry, load_geometry
 from mrlab.kinematics.ik import inverse_axis
 
@@ -92,8 +92,6 @@ class WorkspaceMap:
 def reachable_angle_ranges(geometry: Geometry | None = None, n: int = 201) -> dict[str, tuple[float, float]]:
     """The model's needle angle ranges w.r.t. gravity (rad), to compare with G9: sagittal
     over the stroke box with the arch at 0, axial also over the arch's +-limit (G8)."""
-    from mrlab.kinematics.fk import sagittal_axial
-
     g = geometry or load_geometry()
     if n < 2:
         raise ValueError(f"n must be >= 2, got {n}")

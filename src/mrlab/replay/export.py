@@ -22,7 +22,10 @@ from mrlab.replay import entities as E
 from mrlab.replay.robot3d import arch_points, robot_poses
 from mrlab.replay.scanner import ScanFrame, ScanSummaryRow, as_float, results_markdown
 from mrlab.replay.series import XYCloud, change_index, decimate_index, nice_ticks, resample
+from mrlab.schemas import registry
 from mrlab.signals import RunSignals
+from mrlab.store.mcap.reader import read_summary
+from mrlab.store.runfile import iter_run_blocks, load_run
 
 BLOCK_NS = 60_000_000_000  # one minute of a run file per block: ~60 k rows per entity at 1 kHz
 
@@ -101,8 +104,6 @@ class _Exporter:
 
     def sig(self, name: str):
         """(t_s, values) of a signal, None if absent; one t_s array per topic, shared."""
-        from mrlab.schemas import registry
-
         hit = registry().signals.get(name)
         frame = None if hit is None else self.run.topics.get(hit[0].topic)
         if frame is None or hit[1].name not in frame.columns:
@@ -461,8 +462,6 @@ def export_run_file(mcap_path, out_path, *, kind: str, recording_id: str, verdic
     """`export_rrd` of a run file, read one block at a time (memory bounded by the block,
     not the run), with the verdicts of `verdicts_path` (the validation sidecar) if given."""
     from mrlab.replay.scanner import read_scan_record, read_scans
-    from mrlab.store.mcap.reader import read_summary
-    from mrlab.store.runfile import iter_run_blocks
 
     meta = read_summary(mcap_path).metadata_dict
     try:
@@ -482,7 +481,6 @@ def _sidecar_verdicts(verdicts_path) -> list[dict]:
     """The /validation/verdicts events of a validation sidecar MCAP (none if absent)."""
     if verdicts_path is None or not Path(verdicts_path).is_file():
         return []
-    from mrlab.store.runfile import load_run
 
     return [e for e in load_run(Path(verdicts_path)).events if e.get("topic") == topic_names.VALIDATION_VERDICTS]
 
@@ -513,7 +511,6 @@ def export_comparison(runs: Sequence[tuple], out_path, kind: str, *, recording_i
     Each run is (label, RunSignals), or (label, MCAP path[, verdicts sidecar]) read block
     by block."""
     from mrlab.replay.blueprints import blueprint_for
-    from mrlab.store.runfile import iter_run_blocks
 
     check_kind(kind)
     labels = [r[0] for r in runs]

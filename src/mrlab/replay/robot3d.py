@@ -9,6 +9,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mrlab.kinematics import absolute_stroke, forward, load_geometry
+from mrlab.kinematics.dh import table3_frames
+
 # Table III frames drawn as polylines, each from the mount o_0 or frame 5 outwards.
 CHAINS: dict[str, tuple[str, ...]] = {
     "four-bar arm 1": ("o_0",) + tuple(f"arm1_{k}" for k in range(1, 8)),
@@ -39,8 +42,6 @@ class RobotPoses:
 def pose_notes(clipped: int, posed: int, nonfinite: int, geometry=None) -> list[str]:
     """What a reader of the 3D view should know: poses clipped onto the rails, samples
     left out (counts over the poses drawn, for one block or a whole run)."""
-    from mrlab.kinematics import load_geometry
-
     g = geometry or load_geometry()
     notes = []
     if clipped:
@@ -56,9 +57,6 @@ def robot_poses(t_s, q1_m, q2_m, z_m=None, *, geometry=None) -> RobotPoses:
     rail ends are clipped to them (counted in `clipped`), since the four-bar cannot be
     posed outside its assembly region; `z_m` (needle advance past the pivot) is clipped
     to [0, needle length]."""
-    from mrlab.kinematics import absolute_stroke, forward, load_geometry
-    from mrlab.kinematics.dh import table3_frames
-
     g = geometry or load_geometry()
     t = np.asarray(t_s, dtype=np.float64)
     q1 = absolute_stroke(np.asarray(q1_m, dtype=np.float64), g)  # topics log q from mid-stroke
@@ -102,8 +100,6 @@ def robot_poses(t_s, q1_m, q2_m, z_m=None, *, geometry=None) -> RobotPoses:
 
 def arch_points(geometry=None, n: int = 65) -> np.ndarray:
     """The arch (radius R_a, G1) as a half circle over the bed in the plane x = 0, (n, 3)."""
-    from mrlab.kinematics import load_geometry
-
     g = geometry or load_geometry()
     a = np.linspace(-np.pi / 2, np.pi / 2, n)
     return np.stack([np.zeros(n), -np.sin(a) * g.arch_radius_m, np.cos(a) * g.arch_radius_m], axis=1)

@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from mrlab import topic_names
+from mrlab.scan.snr import auto_rois
+from mrlab.schemas import registry
+from mrlab.store.mcap.reader import read_raw_messages, read_summary
 
 _DTYPES = {"mono16": "<u2", "mono8": "u1", "32FC1": "<f4", "16UC1": "<u2", "8UC1": "u1"}
 
@@ -56,8 +59,6 @@ def decode_raw_image(width: int, height: int, encoding: str, step: int, data: by
 def snr_rois(pixels: np.ndarray) -> tuple[list[tuple[int, int, int, int]], str]:
     """hazen's five SNR ROIs on the phantom found in `pixels` (circle first, then
     rectangle), or no ROIs and why (no phantom, phantom at the edge)."""
-    from mrlab.scan.snr import auto_rois
-
     reasons = []
     for shape in ("circle", "rectangle"):
         try:
@@ -72,8 +73,6 @@ def snr_rois(pixels: np.ndarray) -> tuple[list[tuple[int, int, int, int]], str]:
 def read_scan_record(mcap_path: Path) -> dict | None:
     """The results record a scan run's MCAP carries (`mrlab.run` metadata `scan_summary`)."""
     import json
-
-    from mrlab.store.mcap.reader import read_summary
 
     raw = read_summary(mcap_path).metadata_dict.get("scan_summary")
     if not raw:
@@ -111,9 +110,6 @@ def _g(v, digits: int = 5) -> str:
 def read_scans(mcap_path: Path, t0_ns: int = 0) -> tuple[list[ScanFrame], list[ScanSummaryRow]]:
     """Images and summaries of a scan run's MCAP (empty lists when it has none)."""
     from google.protobuf.json_format import MessageToDict
-
-    from mrlab.schemas import registry
-    from mrlab.store.mcap.reader import read_raw_messages, read_summary
 
     topics = set(read_summary(mcap_path).topics)
     reg = registry()

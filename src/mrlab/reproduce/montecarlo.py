@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mrlab.sim import simulate
 from mrlab.sim.parameters import SimParameters
 from mrlab.units import FT_M
+from mrlab.validate import load_spec, validate_run
 
 PAPER_LENGTHS_FT = (15.0, 30.0, 40.0, 45.0)  # G4: the line lengths the paper's benches used
 BASELINES = {"penetration": "penetration_baseline"}  # a protocol whose figures need a baseline run
@@ -73,9 +75,6 @@ def distribution(values: Iterable[float], statuses: Iterable[str] = ()) -> Distr
 
 def run_task(task: Task) -> Observation:
     """Simulate and validate one task (in a worker: no shared state)."""
-    from mrlab.sim import simulate
-    from mrlab.validate import load_spec, validate_run
-
     t0 = time.perf_counter()
     params = SimParameters.from_json(task.params_json)
     length_m = task.length_ft * FT_M

@@ -14,6 +14,7 @@ from mrlab.protocols import PROTOCOLS
 from mrlab.reproduce.figures import Figure, calibration_ids, held_out, load_figures
 from mrlab.reproduce.montecarlo import PAPER_LENGTHS_FT, Observation, distribution, run_tasks, tasks
 from mrlab.reproduce.sampling import draw, sampled_names
+from mrlab.validate import load_spec
 
 
 def summarise(observations: list[Observation], figures: list[Figure] | None = None) -> dict[str, dict[float, Any]]:
@@ -31,8 +32,6 @@ def summarise(observations: list[Observation], figures: list[Figure] | None = No
 def reproduce(*, n_draws: int = 3, lengths_ft=PAPER_LENGTHS_FT, protocols=None, seed: int = 0, workers: int = 2,
               spec=None, progress=None) -> dict[str, Any]:
     """Run every protocol at every length on `n_draws` parameter draws; the report as a dict."""
-    from mrlab.validate import load_spec
-
     spec = spec if spec is not None else load_spec()
     figures = load_figures(spec)
     protocols = tuple(protocols) if protocols else tuple(p.name for p in PROTOCOLS)

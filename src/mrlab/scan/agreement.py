@@ -13,6 +13,11 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
+from mrlab.scan import analyse_scan, group_series, load_dicom
+from mrlab.scan.acr.analysis import analyse_acr, analyse_localiser
+from mrlab.scan.acr.synth import SPACING_MM, acr_series, rice_mean
+from mrlab.scan.acr.uniformity import roi_radius_px
+
 ACR_AXIAL = ("Siemens", "Siemens2", "GE", "PhilipsAchieva", "Siemens_Aera_1.5T_T1", "GE_Signa_3T_T1",
              "SiemensSolaFit", "Siemens_Sola_1.5T_T2")
 ACR_LOCALISERS = ("SiemensSolaFitLocalizer", "GE_Signa_1.5T_Sagittal_Localizer")
@@ -27,8 +32,6 @@ def _pct(ours: float, theirs: float) -> str:
 
 def snr_rows(data: Path) -> list[list[str]]:
     """Every SNR figure of the MagNET pairs (mr_snr, mr_snr/batch_guess) vs hazen."""
-    from mrlab.scan import analyse_scan, group_series, load_dicom
-
     rows = []
     root = data / "mr_snr"
     base = json.loads((root / "hazen_results.json").read_text())["results"]
@@ -49,9 +52,6 @@ def snr_rows(data: Path) -> list[list[str]]:
 
 def acr_rows(data: Path) -> list[list[str]]:
     """Per ACR folder: largest length difference and the other figures' differences."""
-    from mrlab.scan import group_series, load_dicom
-    from mrlab.scan.acr.analysis import analyse_acr
-
     root = data / "mr_acr"
     ref = json.loads((root / "hazen_acr_results.json").read_text())["folders"]
     second = group_series(load_dicom(root / "Siemens2"))[0].images
@@ -82,9 +82,6 @@ def acr_rows(data: Path) -> list[list[str]]:
 
 def localiser_rows(data: Path) -> list[list[str]]:
     """hazen's sagittal localiser length vs mrlab's."""
-    from mrlab.scan import load_dicom
-    from mrlab.scan.acr.analysis import analyse_localiser
-
     root = data / "mr_acr"
     ref = json.loads((root / "hazen_acr_results.json").read_text())["folders"]
     rows = []
@@ -115,10 +112,6 @@ def synthetic_rows() -> list[list[str]]:
 
     import numpy as np
 
-    from mrlab.scan.acr.analysis import analyse_acr
-    from mrlab.scan.acr.synth import SPACING_MM, acr_series, rice_mean
-    from mrlab.scan.acr.uniformity import roi_radius_px
-
     errs: dict[tuple[float, str], list[float]] = {}
     for sigma, diam, off in itertools.product((5.0, 10.0, 20.0, 50.0), ((190.0, 190.0), (186.0, 194.0), (193.8, 190.0)),
                                               ((0.0, 0.0), (7.3, -4.6), (-12.0, 9.5))):
@@ -147,8 +140,6 @@ def rescale_rows(data: Path) -> list[list[str]]:
     import tempfile
 
     import pydicom
-
-    from mrlab.scan import analyse_scan, group_series, load_dicom
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

@@ -16,9 +16,18 @@ import numpy as np
 
 from mrlab.errors import BadUpload
 from mrlab.kinds import SCAN_CONFIGURATIONS
-from mrlab.scan.acr.analysis import AcrAnalysis
+from mrlab.scan.acr.analysis import (
+    ACR_SNR_KERNEL_PX,
+    SLICE_SNR,
+    AcrAnalysis,
+    acr_refusal,
+    analyse_acr,
+    analyse_localiser,
+    looks_like_acr,
+)
+from mrlab.scan.acr.mask import acr_mask, find_acr_phantom
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
-from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, shape_for_orientation
+from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, hazen_rois, shape_for_orientation
 from mrlab.scan.protocol import Protocol, protocol_differences
 from mrlab.scan.quality import ImageQuality, PairQuality, image_quality, pair_quality
 from mrlab.scan.snr import SnrResult, place_rois
@@ -290,11 +299,8 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
 def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str]):
     """hazen's ACR analysis of the series, or None (with a note when it was asked for or
     the series looked like one and was not)."""
-    from mrlab.scan.acr.analysis import acr_refusal, analyse_acr, looks_like_acr
-
     why = acr_refusal(first.images)
     if why and len(first.images) == 1 and first.protocol.orientation == "sagittal":
-        from mrlab.scan.acr.analysis import analyse_localiser
         from mrlab.scan.hazen_centre import cv2_errors
 
         try:
@@ -326,10 +332,6 @@ def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str
 def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: list[str]) -> ScanAnalysis:
     """ScanAnalysis of an axial ACR series: the SNR figures are hazen's ACR SNR on slice 7
     (M2 compares those), the M3 geometry is measured on slice 1 about hazen's ACR centre."""
-    from mrlab.scan.acr.analysis import ACR_SNR_KERNEL_PX, SLICE_SNR
-    from mrlab.scan.acr.mask import find_acr_phantom
-    from mrlab.scan.phantom import hazen_rois
-
     if res.sagittal is not None:
         return _localiser_scan_analysis(configuration, first, res, notes)
     by_source = {im.source: k for k, im in enumerate(first.images)}
@@ -390,7 +392,6 @@ def _localiser_scan_analysis(configuration: str, first: ScanSeries, res, notes: 
     cx, cy = res.sagittal.centre_xy_px
     notes.extend(res.notes)
     notes.append("SNR not computed: a localiser is not an SNR acquisition")
-    from mrlab.scan.acr.mask import acr_mask
 
     ph = Phantom(float(cy), float(cx), "rectangle", acr_mask(im.pixels), math.nan, how="hazen localiser centre",
                  hazen_centre=(cy, cx))

@@ -62,8 +62,12 @@ from typing import Any
 import numpy as np
 
 from mrlab import topic_names
+from mrlab.scan.acr.analysis import ACR_SNR_KERNEL_PX
+from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM
+from mrlab.scan.acr.sagittal import NOMINAL_LENGTH_MM
 from mrlab.scan.checks import DEFAULT_M3_AXES, snr_change_pct
 from mrlab.scan.distortion import distortion_pct
+from mrlab.scan.quality import PIXEL_VALUES_FOR_CHECKS, PIXEL_VALUES_REASON
 from mrlab.scan.series import ScanAnalysis
 
 
@@ -251,8 +255,6 @@ def acr_json(acr: Any) -> dict[str, Any] | None:
     """An AcrAnalysis as the report's ACR object."""
     if acr is None:
         return None
-    from mrlab.scan.acr.analysis import ACR_SNR_KERNEL_PX
-    from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM
 
     geo = None
     if acr.geometry is not None:
@@ -292,8 +294,6 @@ def acr_json(acr: Any) -> dict[str, Any] | None:
                   top_mean=h.top_mean, bottom_mean=h.bottom_mean, left_mean=h.left_mean, right_mean=h.right_mean)
     sag = None
     if acr.sagittal is not None:
-        from mrlab.scan.acr.sagittal import NOMINAL_LENGTH_MM
-
         g = acr.sagittal
         sag = dict(source=acr.sources[0], length_mm=g.length_m * 1e3, nominal_length_mm=NOMINAL_LENGTH_MM,
                    column_px=g.column_px, centre_x_px=g.centre_xy_px[0], centre_y_px=g.centre_xy_px[1])
@@ -305,8 +305,6 @@ def acr_json(acr: Any) -> dict[str, Any] | None:
 def scan_report(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,
                 m3_axes: Mapping[str, str] = DEFAULT_M3_AXES) -> ScanReport:
     """The full JSON-able report of one configuration (module docstring: its fields)."""
-    from mrlab.scan.quality import PIXEL_VALUES_FOR_CHECKS, PIXEL_VALUES_REASON
-
     summary = summarise(analysis, baseline, m3_axes=m3_axes)
     dist: dict[str, float] = {}
     if baseline is not None and baseline is not analysis and baseline.geometry is not None \

@@ -10,7 +10,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from mrlab.schemas import registry
 from mrlab.session.recorder import COLUMNS
+from mrlab.signals import RunSignals, TopicFrame
 
 FLUSH_TIMEOUT_S = 2.0
 
@@ -96,8 +98,6 @@ def dashboard_sink(rec, signals: tuple[str, ...], t0_ns: int) -> Callable[[np.nd
     """Sink sending each block through the replay exporter (`mrlab.replay.export.log_run`)
     as a small run, so the kind's blueprint shows it live. `sink.close()` flushes."""
     from mrlab.replay.export import log_run
-    from mrlab.schemas import registry
-    from mrlab.signals import RunSignals, TopicFrame
 
     reg = registry()
     layout: dict[str, list[tuple[str, int]]] = {}

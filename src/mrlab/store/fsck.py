@@ -12,8 +12,13 @@ from pathlib import Path
 from sqlalchemy import select
 
 from mrlab.errors import MrlabError
+from mrlab.ingest.pipeline import run_id_for
 from mrlab.store.catalog.models import Run, Upload
+from mrlab.store.catalog.runs import catalog_run
 from mrlab.store.files import LocalStore, fsync_dir, sha256_file
+from mrlab.store.mcap.reader import read_summary
+from mrlab.store.mcap.recover import check as check_mcap
+from mrlab.store.runfile import verdicts_sidecar
 from mrlab.store.sweep import in_use, unnamed_files
 
 
@@ -74,8 +79,6 @@ def rep_row(rep: FsckReport, store: LocalStore, kind: str, row_id: str, key: str
 
 
 def _check_summary(rep: FsckReport, rid: str, key: str, path: Path, start_ns, count) -> None:
-    from mrlab.store.mcap.reader import read_summary
-
     try:
         summ = read_summary(path)
     except MrlabError as exc:
@@ -89,12 +92,6 @@ def _check_summary(rep: FsckReport, rid: str, key: str, path: Path, start_ns, co
 def recatalogue(catalog, store: LocalStore, rep: FsckReport) -> None:
     """Catalogue each valid run file (unnamed or quarantined) the catalog lacks, from its
     own `mrlab.run` metadata, with its upload when that file is there too."""
-    from mrlab.ingest.pipeline import run_id_for
-    from mrlab.store.catalog.runs import catalog_run
-    from mrlab.store.mcap.reader import read_summary
-    from mrlab.store.mcap.recover import check as check_mcap
-    from mrlab.store.runfile import verdicts_sidecar
-
     candidates = [k for k in rep.unnamed + rep.quarantined
                   if k.endswith(".mcap") and not k.endswith(".verdicts.mcap") and "/runs/" in f"/{k}"]
     for key in candidates:

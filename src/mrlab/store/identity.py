@@ -13,6 +13,7 @@ from sqlalchemy.exc import IntegrityError
 
 from mrlab.errors import CatalogMismatch
 from mrlab.store.catalog.models import CatalogIdentity
+from mrlab.store.files import FILE_MODE, fsync_dir
 
 ID_FILE = "catalog-id"
 
@@ -39,8 +40,6 @@ def _holds_data(data_dir: Path) -> bool:
 
 def _write_folder_id(data_dir: Path, cid: str) -> str:
     """Create data/catalog-id if absent (durably); the id it holds afterwards."""
-    from mrlab.store.files import FILE_MODE, fsync_dir
-
     path = Path(data_dir) / ID_FILE
     tmp = path.with_name(f".{ID_FILE}.{uuid.uuid4().hex}")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, FILE_MODE)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from sqlalchemy import select
 
+from mrlab.ingest.pipeline import run_id_for
 from mrlab.store.catalog.models import Run, Upload
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import verdicts_sidecar
@@ -43,8 +44,6 @@ def unnamed_files(catalog, store: LocalStore) -> list[str]:
 
 def lock_name(key: str) -> str | None:
     """The run-id lock guarding a run or upload file of an ingest (None for others)."""
-    from mrlab.ingest.pipeline import run_id_for
-
     name = Path(key).name
     if key.startswith("runs/"):
         return name.split(".", 1)[0]

@@ -14,6 +14,7 @@ import numpy as np
 
 from mrlab.protocols import get_protocol
 from mrlab.sim import load_parameters, simulate
+from mrlab.sim.robot import Robot
 from mrlab.twin.fit import FitResult, fit_run
 from mrlab.twin.params import with_values
 from mrlab.units import FT_M
@@ -59,7 +60,6 @@ def run_case(case: Case, workers: int = 1) -> tuple[dict[str, float], FitResult,
     t0 = time.perf_counter()
     fit = fit_run(run, params=base, workers=workers)
     true = {e.name: float(getattr(truth, e.name)) for e in fit.estimates if e.kind == "physical"}
-    from mrlab.sim.robot import Robot
 
     bias = Robot(truth, tubing_length_m=case.length_ft * FT_M, seed=case.seed).sensors.imu_bias_rad
     true["sensor_imu_theta_bias_rad"], true["sensor_imu_phi_bias_rad"] = bias

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from mrlab.kinematics import forward_from_mid
 from mrlab.signals import RunSignals
 from mrlab.sim.parameters import SimParameters, load_parameters
 from mrlab.sim.params import line_geometry
@@ -352,8 +353,6 @@ def _offset_estimate(signal: str, value: float, prob: _Problem, cov: np.ndarray 
 
 def _imu_bias(run: RunSignals) -> list[Estimate]:
     """IMU angle bias: mean of IMU minus FK(measured slave), block standard error."""
-    from mrlab.kinematics import forward_from_mid
-
     out = []
     if not (run.has("imu_theta") and run.has("imu_phi") and run.has("slave_q1") and run.has("slave_q2")):
         return out

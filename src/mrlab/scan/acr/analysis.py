@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 from mrlab.scan.acr.geometry import DistortionMetrics, SliceLengths, distortion_metrics, slice_lengths
 from mrlab.scan.acr.ghosting import Ghosting, signal_ghosting
-from mrlab.scan.acr.mask import AcrPhantom, check_spacing, find_acr_phantom
-from mrlab.scan.acr.sagittal import SagittalLength
+from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM, AcrPhantom, check_spacing, find_acr_phantom
+from mrlab.scan.acr.sagittal import NOMINAL_LENGTH_MM, SagittalLength, sagittal_length
 from mrlab.scan.acr.uniformity import Uniformity, integral_uniformity
 from mrlab.scan.phantom import hazen_rois
-from mrlab.scan.quality import PairQuality, protocol_factor
+from mrlab.scan.quality import PairQuality, pair_quality, protocol_factor
 from mrlab.scan.snr import SnrResult, snr_smoothed
 
 ACR_SLICES = 11
@@ -84,8 +84,6 @@ class AcrAnalysis:
 def analyse_localiser(image) -> AcrAnalysis:
     """hazen's sagittal localiser task on one sagittal `ScanImage` (ValueError if it
     cannot be measured or does not look like the ACR phantom's 148 mm)."""
-    from mrlab.scan.acr.sagittal import NOMINAL_LENGTH_MM, sagittal_length
-
     if image.protocol.orientation != "sagittal":
         raise ValueError(f"a sagittal localiser is needed, got a {image.protocol.orientation} image")
     spacing_mm = check_spacing(tuple(v * 1e3 for v in image.protocol.pixel_spacing_m))
@@ -116,8 +114,6 @@ def acr_refusal(images: Sequence) -> str:
 
 def looks_like_acr(res: AcrAnalysis, tolerance_pct: float = 10.0) -> tuple[bool, str]:
     """Is what analyse_acr found the ACR phantom: every length within tolerance of 190 mm?"""
-    from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM
-
     if res.geometry is None:
         return False, "no phantom lengths measured: " + "; ".join(res.notes)
     lengths = res.geometry.slice1.values_m() + res.geometry.slice5.values_m()
@@ -212,8 +208,6 @@ def _slice7(second: Sequence, dx_mm: float, notes: list[str]):
 
 def _snr(im7, p7: AcrPhantom, im7b, notes: list[str]) -> AcrSnr | None:
     """hazen ACRSNR: five 20 px ROIs about the Hough centre of slice 7."""
-    from mrlab.scan.quality import pair_quality
-
     cx, cy = p7.centre_xy
     rois = hazen_rois((cy, cx))
     if not all(r.within(im7.pixels.shape) for r in rois):

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from mrlab.scan.dicom import orientation_name
 from mrlab.scan.protocol import Protocol
 from mrlab.scan.series import ScanImage, ScanSeries
 
@@ -39,7 +40,6 @@ def acr_series(*, n: int = 256, spacing_mm: float = SPACING_MM, diameter_mm: tup
     cov = ellipse_coverage(n, centre, radii)
     yy, xx = np.mgrid[:n, :n].astype(np.float64)
     images = []
-    from mrlab.scan.dicom import orientation_name
 
     proto = Protocol(modality="MR", manufacturer="SYNTH", model="ACR phantom", field_strength_t=1.5,
                      scanning_sequence=("SE",), sequence_variant=("NONE",), tr_s=0.5, te_s=0.02,

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from mrlab.schemas import registry
 from mrlab.signals import RunSignals
 from mrlab.validate.spec import Group, Rule, Spec
 from mrlab.validate.verdict import Verdict
@@ -45,8 +46,6 @@ class Context:
     def sig(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(t_s, values) of a signal by flat name; each topic's time column is converted
         to seconds once and shared through `cache` (one cache for all groups of a run)."""
-        from mrlab.schemas import registry
-
         hit = registry().signals.get(name)
         frame = self.run.topics.get(hit[0].topic) if hit else None
         if hit is None or frame is None or hit[1].name not in frame.columns:
