@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import math
 
-from mrlab.scan import ImageQualityThresholds, ProtocolSpec, protocol_checks, scan_checks
-from mrlab.scan.checks import not_applicable, protocol_mismatch
 from mrlab.validate.checks.base import CheckDef, Context
 from mrlab.validate.verdict import Verdict
 
@@ -22,6 +20,10 @@ def _rule_max(ctx: Context, name: str) -> float | None:
 
 
 def check_mr_image_quality(ctx: Context) -> None:
+    # mrlab.scan loads scipy.ndimage: only DICOM scan runs pay for it (not every validation)
+    from mrlab.scan import ImageQualityThresholds, ProtocolSpec, protocol_checks, scan_checks
+    from mrlab.scan.checks import not_applicable, protocol_mismatch
+
     analysis = ctx.run.attachments.get("scan_analysis")
     if analysis is None:
         ctx.inconclusive_all("no scan analysis attached: not a DICOM scan run")
