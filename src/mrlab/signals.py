@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +40,7 @@ class RunSignals:
 
     topics: dict[str, TopicFrame] = field(default_factory=dict)
     t0_ns: int = 0
-    events: list[dict] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
     metadata: dict[str, str] = field(default_factory=dict)
     # non-columnar evidence a check may need, e.g. {"scan_analysis": scan.ScanAnalysis}
     attachments: dict[str, object] = field(default_factory=dict)

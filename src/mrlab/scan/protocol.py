@@ -83,7 +83,7 @@ def _same(a: Any, b: Any, rel_tol: float) -> bool:
         return math.isclose(a, b, rel_tol=rel_tol, abs_tol=1e-12)
     if isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b):
         return all(_same(x, y, rel_tol) for x, y in zip(a, b))
-    return a == b
+    return bool(a == b)
 
 
 @dataclass(frozen=True)

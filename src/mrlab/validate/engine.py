@@ -3,6 +3,8 @@ collect their verdicts. Pure: the caller loads the run, the spec and any baselin
 
 from __future__ import annotations
 
+from typing import Any
+
 from mrlab.kinds import KINDS
 from mrlab.signals import RunSignals
 from mrlab.validate.checks import CHECKS, Context
@@ -42,7 +44,7 @@ def validate_run(
         raise TypeError(f"run must be RunSignals, got {type(run).__name__}")
     k, detected, reason = resolve_kind(run, kind)
     verdicts = []
-    cache: dict = {}
+    cache: dict[Any, Any] = {}
     own = tuple(name for name, g in spec.groups.items() if k in g.kinds)
     for name, group in spec.groups.items():
         if not group.applies_to(k):

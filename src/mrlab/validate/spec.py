@@ -214,7 +214,7 @@ def _length_rule(source: str, where: str, limit: str, raw: Any) -> LengthRule:
     if limit == "within":
         if not all(isinstance(t, list) and len(t) == 2 and all(isinstance(v, num) for v in t) and t[0] <= t[1] for t in thr):
             raise _fail(source, where + ".threshold", "a 'within' rule needs [low, high] per length")
-        thr_t: tuple = tuple((float(t[0]), float(t[1])) for t in thr)
+        thr_t: tuple[Any, ...] = tuple((float(t[0]), float(t[1])) for t in thr)
     else:
         if not all(isinstance(t, num) and not isinstance(t, bool) and math.isfinite(t) for t in thr):
             raise _fail(source, where + ".threshold", "must be numbers")

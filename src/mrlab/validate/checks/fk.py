@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from mrlab.kinematics import absolute_stroke, axis_from_angles, forward, sagittal_axial
+from mrlab.validate.checks.base import Context
 
 FkFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -35,7 +36,7 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def fk_on(ctx, t_target: np.ndarray, prefix: str, fk: FkFn) -> tuple[np.ndarray, np.ndarray]:
+def fk_on(ctx: Context, t_target: np.ndarray, prefix: str, fk: FkFn) -> tuple[np.ndarray, np.ndarray]:
     """FK of `<prefix>q1`, `<prefix>q2` (signals of the check context `ctx`) interpolated
     at `t_target` (e.g. the IMU's times)."""
     t1, q1 = ctx.sig(prefix + "q1")

@@ -4,6 +4,8 @@ needle angles w.r.t. gravity within the range (G9), line pressures within the tu
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from mrlab.validate.analysis import error_stats, uniform_rate_hz, xcorr_lag
@@ -20,7 +22,7 @@ def check_kinematic_consistency(ctx: Context) -> None:
     _, ph = ctx.sig("imu_phi")
     win = (float(t[0]), float(t[-1]))
     fth, fph = fk_on(ctx, t, "slave_", forward_angles)
-    det: dict = {}
+    det: dict[str, Any] = {}
     for axis, meas, model in (("theta", th, fth), ("phi", ph, fph)):
         e = error_stats(wrap_angle(meas - model))
         det[f"{axis}_mean_rad"] = e.mean
