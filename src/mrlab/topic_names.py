@@ -16,6 +16,8 @@ EVENTS = "/events"
 VALIDATION_VERDICTS = "/validation/verdicts"
 SCANNER_SUMMARY = "/scanner/summary"
 SCANNER_IMAGE = "/scanner/image"
+TF = "/tf"
+ROBOT_SCENE = "/robot/scene"
 
 ALL: tuple[str, ...] = (
     SLAVE_ACTUATORS,
@@ -31,4 +33,6 @@ ALL: tuple[str, ...] = (
     VALIDATION_VERDICTS,
     SCANNER_SUMMARY,
     SCANNER_IMAGE,
+    TF,
+    ROBOT_SCENE,
 )

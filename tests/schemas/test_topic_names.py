@@ -9,8 +9,6 @@ from mrlab.schemas import registry
 from mrlab.schemas.topic_names_gen import OUTPUT, constant_name, render
 
 SRC = Path(topic_names.__file__).resolve().parent
-# the service module writes verdicts; it moves into services/ (issue 16) and is switched then
-PENDING = {"validation.py"}
 
 
 def test_generated_module_is_current():
@@ -33,7 +31,7 @@ def test_no_topic_literal_outside_the_generated_module():
     found = []
     for path in sorted(SRC.rglob("*.py")):
         rel = path.relative_to(SRC).as_posix()
-        if rel == "topic_names.py" or rel in PENDING:
+        if rel == "topic_names.py":
             continue
         for lineno, line in enumerate(path.read_text().splitlines(), 1):
             if pattern.search(line):

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from sqlalchemy import select
 
+from mrlab import topic_names
 from mrlab.errors import NotFound
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Run, RunTag
@@ -139,7 +140,7 @@ class Validator:
         final = verdicts_sidecar(self.store.run_path(run_id))
         with self.store.writing(final, replace=True) as fh:  # a re-validation replaces it
             w = RunMcapWriter(fh)
-            cid = w.register_topic("/validation/verdicts")
+            cid = w.register_topic(topic_names.VALIDATION_VERDICTS)
             rows = []
             for v in result.verdicts:
                 start = v.window_start_s if math.isfinite(v.window_start_s) else 0.0

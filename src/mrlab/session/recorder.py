@@ -25,6 +25,7 @@ try:
 except ImportError:  # not POSIX: only the in-process `active` set protects running sessions
     fcntl = None  # type: ignore[assignment]
 
+from mrlab import topic_names
 from mrlab.devices.port import MEASURED_SIGNALS
 from mrlab.schemas import registry
 from mrlab.signals import TopicFrame
@@ -112,7 +113,7 @@ class Recorder:
         self.writer = RunMcapWriter(self._file, chunk_size=1 << 20)
         for topic in self.layout:
             self.writer.register_topic(topic)
-        self._events_channel = self.writer.register_topic("/events")
+        self._events_channel = self.writer.register_topic(topic_names.EVENTS)
         self.metadata = metadata
         self.epoch_ns: int | None = None
         self._meta_written = False

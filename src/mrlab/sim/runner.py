@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mrlab import progress
+from mrlab import progress, topic_names
 from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.kinds import check_kind
 from mrlab.protocols import Protocol, Reference, get_protocol
@@ -26,7 +26,7 @@ _IMU_FIELDS = {"imu_qw": "qw", "imu_qx": "qx", "imu_qy": "qy", "imu_qz": "qz", "
 
 
 def _event(t_s: float, kind: str, text: str, severity: str = "info", duration_s: float = 0.0) -> dict:
-    return {"topic": "/events", "t_ns": int(round(t_s * 1e9)), "kind": kind, "severity": severity,
+    return {"topic": topic_names.EVENTS, "t_ns": int(round(t_s * 1e9)), "kind": kind, "severity": severity,
             "text": text, "duration_s": float(duration_s), "source": "simulator"}
 
 
@@ -154,7 +154,7 @@ def _assemble(proto, t_s, cols, imu_t, imu_cols, events, tubing_length_m, seed, 
         "protocol_params": _json(proto.params),
     }
     run = RunSignals.from_flat(t_s, cols, metadata=meta)
-    run.topics["/needle/imu"] = TopicFrame(
+    run.topics[topic_names.NEEDLE_IMU] = TopicFrame(
         np.round(imu_t * 1e9).astype(np.int64), {_IMU_FIELDS[k]: v for k, v in imu_cols.items()}
     )
     run.events = sorted(events, key=lambda e: e["t_ns"])

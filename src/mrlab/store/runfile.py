@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from mrlab import topic_names
 from mrlab.signals import RunSignals
 from mrlab.store.mcap.reader import iter_blocks, read_run
 
@@ -48,7 +49,7 @@ def iter_run_blocks(path: Path, *, block_ns: int = 10_000_000_000):
         yield prune(block)
 
 
-EVENT_MESSAGES = {"/events": "foxglove.Log", "/validation/verdicts": "mrlab.Verdict"}
+EVENT_MESSAGES = {topic_names.EVENTS: "foxglove.Log", topic_names.VALIDATION_VERDICTS: "mrlab.Verdict"}
 
 
 def event_bytes(topic: str, ev: dict) -> bytes:
@@ -57,7 +58,7 @@ def event_bytes(topic: str, ev: dict) -> bytes:
     from mrlab.schemas import registry
     from mrlab.store.mcap.foxglove import log_bytes
 
-    if topic == "/events":
+    if topic == topic_names.EVENTS:
         return log_bytes(int(ev["t_ns"]), ev)
     cls = registry().message_class(EVENT_MESSAGES[topic])
     known = {f.name for f in cls.DESCRIPTOR.fields}
@@ -74,7 +75,7 @@ def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = Non
     for topic in run.topics:
         writer.register_topic(topic)
     for ev in sorted(run.events, key=lambda e: e["t_ns"]):
-        topic = ev.get("topic", "/events")
+        topic = ev.get("topic", topic_names.EVENTS)
         writer.queue_message(writer.register_topic(topic), int(ev["t_ns"]), event_bytes(topic, ev))
     n = writer.write_frames(run.topics) + len(run.events)
     meta = {**run.metadata, **(metadata or {}), "clock_epoch_ns": str(run.t0_ns)}
