@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from mrlab.constants import FAULT_SIGMA_PA
 from mrlab.devices import safety
 from mrlab.devices.port import DeviceCommand, Sample
 from mrlab.errors import CommandRefused
@@ -36,7 +37,7 @@ class CollaborativeSettings:
     penetration_hz: float | None = None
     penetration_amplitude_m: float = 0.5e-3
     virtual_fixture: bool = False
-    sigma_pa: float = 3 * PSI_PA
+    sigma_pa: float = FAULT_SIGMA_PA  # C2
     angle_feedback_at_s: float | None = None
     angle_gain_p: float = 0.4
     angle_gain_i_hz: float = 2.0
