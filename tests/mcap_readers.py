@@ -85,4 +85,5 @@ def both_readers(path: Path) -> dict:
 def assert_no_overlapping_chunks(chunks: list[tuple[int, int]]) -> None:
     spans = sorted(chunks)
     for (a0, a1), (b0, b1) in zip(spans, spans[1:]):
-        assert b0 > a1, f"chunk time ranges overlap: [{a0}, {a1}] and [{b0}, {b1}]"
+        # messages of one instant may straddle a chunk boundary: touching is not overlapping
+        assert b0 >= a1, f"chunk time ranges overlap: [{a0}, {a1}] and [{b0}, {b1}]"

@@ -79,3 +79,41 @@ def test_log_round_trip_and_needle_rotation() -> None:
     # R(q) e_z = third column of the rotation matrix
     col = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
     np.testing.assert_allclose(col, d, atol=1e-12)
+
+
+def test_foxglove_view_adds_verdicts_and_the_robot(tmp_path) -> None:
+    """The downloaded view: the run copied whole, verdicts of the sidecar and the robot
+    (/tf, /robot/scene) merged in at their times; both readers; cached by content."""
+    from mrlab.store.mcap.foxview import POSE_RATE_HZ, cached_view
+
+    n = 10_000  # 10 s at 1 kHz
+    t = np.arange(n) / 1000.0
+    run = RunSignals.from_flat(t, {"slave_q1": 5e-3 * np.sin(t), "slave_q2": 5e-3 * np.cos(t), "slave_z": 0.01 * t / t[-1]},
+                               t0_ns=T0)
+    mcap, side = tmp_path / "run.mcap", tmp_path / "run.verdicts.mcap"
+    with open(mcap, "wb") as f:
+        write_run(run, f, threads=1)
+    verdicts = RunSignals(t0_ns=T0)
+    verdicts.events = [{"topic": "/validation/verdicts", "t_ns": T0 + k * 2_000_000_000, "check_id": f"c{k}", "status": "pass",
+                        "spec_ids": ["A1"], "value": 1.0} for k in range(4)]
+    with open(side, "wb") as f:
+        write_run(verdicts, f, threads=1)
+    out = cached_view("r1", mcap, tmp_path / "cache", verdicts_path=side, verdicts=True, robot=True)
+    got = both_readers(out)
+    ch = got["channels"]
+    poses = int(round(10 * POSE_RATE_HZ))
+    assert ch["/slave/actuators"]["count"] == n and ch["/validation/verdicts"]["count"] == 4
+    assert abs(ch["/tf"]["count"] - poses) <= 1 and ch["/robot/scene"]["count"] == ch["/tf"]["count"]
+    assert ch["/tf"]["schema"] == "foxglove.FrameTransforms" and ch["/robot/scene"]["schema"] == "foxglove.SceneUpdate"
+    if "first" in got:
+        tf = got["first"]["/tf"]["transforms"]
+        assert [(x["parent_frame_id"], x["child_frame_id"]) for x in tf] == [("world", "pivot"), ("pivot", "needle_tip")]
+        ent = got["first"]["/robot/scene"]["entities"][0]
+        assert ent["id"] == "robot" and len(ent["lines"]) == 6 and len(ent["spheres"]) == 2
+    back = load_run(out)
+    assert [e["check_id"] for e in back.events] == ["c0", "c1", "c2", "c3"]
+    np.testing.assert_array_equal(back.topics["/slave/actuators"].columns["q1_m"], run.topics["/slave/actuators"].columns["q1_m"])
+    again = cached_view("r1", mcap, tmp_path / "cache", verdicts_path=side, verdicts=True, robot=True)
+    assert again == out and len(list((tmp_path / "cache").iterdir())) == 1
+    plain = cached_view("r1", mcap, tmp_path / "cache", verdicts_path=side, verdicts=False, robot=False)
+    assert set(both_readers(plain)["channels"]) == {"/slave/actuators"}
