@@ -73,6 +73,9 @@ class Settings(BaseSettings):
         "(set true behind a TLS-terminating proxy that forwards plain http)."))
     cookie_max_age_s: int = Field(default=8 * 3600, ge=60, le=30 * 24 * 3600,
                                   description="Lifetime of the browser session cookie (s).")
+    cors_origins: str = Field(default="", description=(
+        "Comma-separated origins allowed to read over CORS (GET/HEAD, Range), e.g. https://app.foxglove.dev "
+        "for Foxglove's web app; empty: no CORS."))
     spec_version: str | None = None
     auto_validate: bool = True
     scheduler: bool = Field(default=False, description="Run the nightly report in the service.")

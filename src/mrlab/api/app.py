@@ -10,7 +10,7 @@ from fastapi import FastAPI
 from mrlab import __version__
 from mrlab.api import problems, security, statuses
 from mrlab.api.ratelimit import limiter_for
-from mrlab.api.routes import health, jobs, replay, reports, runs, sessions, simulations, tokens, validation
+from mrlab.api.routes import foxglove, health, jobs, replay, reports, runs, sessions, simulations, tokens, validation
 from mrlab.services import Services
 from mrlab.settings import Settings, get_settings
 
@@ -57,10 +57,16 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
     security.install_log_redaction()
     app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.add_middleware(security.SecurityHeaders)
+    if settings.cors_origins:  # e.g. Foxglove's web app fetching a run's MCAP (Range requests)
+        from fastapi.middleware.cors import CORSMiddleware
+
+        app.add_middleware(CORSMiddleware, allow_origins=[o.strip() for o in settings.cors_origins.split(",") if o.strip()],
+                           allow_methods=["GET", "HEAD"], allow_headers=["Authorization", "Range"],
+                           expose_headers=["Accept-Ranges", "Content-Range", "Content-Length", "Content-Disposition"])
     app.state.services = services
     app.state.upload_limiter = limiter_for(settings)
     problems.install(app)
-    for module in (health, runs, replay, validation, simulations, sessions, reports, jobs, tokens):
+    for module in (health, runs, replay, foxglove, validation, simulations, sessions, reports, jobs, tokens):
         app.include_router(module.router)
     generate = app.openapi
 

@@ -18,7 +18,7 @@ import rerun.blueprint as rrb
 from mrlab.kinds import KINDS, check_kind
 from mrlab.replay import entities as E
 
-BLUEPRINT_VERSION = "3"
+BLUEPRINT_VERSION = "4"
 
 
 class _Views:
@@ -77,8 +77,14 @@ def _two_columns(left: Sequence, right: Sequence, shares=(3, 2)) -> rrb.Horizont
 
 
 def _angulation(v: _Views) -> rrb.Container:
+    """Master and slave per axis, pressures and errors; the needle angle (IMU and FK), its
+    error, the insertion and the forces one tab away; XY fits, the robot and the logs."""
     return _two_columns(
-        [v.position("q1"), v.position("q2"), v.pressure(), v.errors()],
+        [v.position("q1"), v.position("q2"),
+         rrb.Tabs(v.pressure(), v.errors(), v.position("z")),
+         rrb.Tabs(v.ts("needle angles: IMU and FK [deg]", E.NEEDLE_ANGLE, E.NEEDLE_ANGLE_FK),
+                  v.ts("angle error IMU - FK [deg]", E.ANGLE_ERROR),
+                  v.ts("needle and master force [N]", E.NEEDLE_FORCE, E.MASTER_FORCE))],
         [rrb.Horizontal(v.xy("q1"), v.xy("q2")), v.robot(), v.logs()],
     )
 

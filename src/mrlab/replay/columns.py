@@ -19,6 +19,12 @@ def time_column(t_s) -> rr.TimeColumn:
     return rr.TimeColumn(E.TIMELINE, duration=ns.view("timedelta64[ns]"))
 
 
+def timestamp_column(t_s, t0_ns: int) -> rr.TimeColumn:
+    """The same instants as absolute time on the `message_log_time` timeline (t0 + t)."""
+    ns = int(t0_ns) + np.round(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64)
+    return rr.TimeColumn(E.LOG_TIMELINE, timestamp=ns.view("datetime64[ns]"))
+
+
 def _offsets(rows: int, per_row: int) -> np.ndarray:
     if rows * per_row > MAX_VALUES:
         raise ValueError(f"{rows} rows x {per_row} values exceed one Arrow column; send in blocks")

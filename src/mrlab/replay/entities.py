@@ -9,6 +9,9 @@ import math
 from dataclasses import dataclass
 
 TIMELINE = "time"  # seconds since the run's clock epoch (t = 0), a duration timeline
+# absolute time (clock epoch + t), named as Rerun's MCAP loader names a raw MCAP's log time
+LOG_TIMELINE = "message_log_time"
+LABEL_OFFSET_M = 0.02  # pivot label above its point, tip label below: apart when the needle is retracted
 APPLICATION_ID = "mrlab"
 
 MM = 1e3  # m -> mm

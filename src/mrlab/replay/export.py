@@ -39,10 +39,10 @@ class ExportOptions:
     xy_points: int = 5000
 
 
-def _scalars(rec, entity: str, time: rr.TimeColumn, values: np.ndarray, names: Sequence[str], colors) -> None:
+def _scalars(rec, entity: str, time: list[rr.TimeColumn], values: np.ndarray, names: Sequence[str], colors) -> None:
     """One entity, k series: static styling plus one send_columns of the (N, k) block."""
     rec.log(entity, rr.SeriesLines(names=list(names), colors=list(colors)), static=True)
-    rec.send_columns(entity, indexes=[time], columns=C.scalars(values))
+    rec.send_columns(entity, indexes=time, columns=C.scalars(values))
     if len(values) >= 100_000:
         rec.flush()  # a whole in-memory run: hand it to the file sink now (peak RSS 560 instead of 690 MB, 10 min)
 
@@ -59,7 +59,7 @@ class _Exporter:
         self.notes: list[str] = []
         self.p = lambda *parts: E.path(root, *parts)
         self._t_s: dict[str, np.ndarray] = {}
-        self._time_cols: dict[int, tuple[np.ndarray, rr.TimeColumn]] = {}
+        self._time_cols: dict[int, tuple[np.ndarray, list[rr.TimeColumn]]] = {}
         self._clouds: dict[str, XYCloud] = {}
         self._events: list[dict] = []
         self._arch_drawn = False
@@ -91,16 +91,20 @@ class _Exporter:
         self.scans(*scans, record=scan_record)
         self.flush_notes()
 
-    def time(self, t_s) -> rr.TimeColumn:
-        """The time column of `t_s`, built once per array (most entities of a run share
-        one time base); the cache holds the array, so its id cannot be reused."""
+    def time(self, t_s) -> list[rr.TimeColumn]:
+        """The time columns of `t_s`: `time` (s since the clock epoch) and, when the run
+        has an epoch, `message_log_time` (absolute, the timeline Rerun gives a raw MCAP),
+        so this recording lines up with the run's MCAP opened beside it. Built once per
+        array (most entities share one time base); the cache holds the array."""
         hit = self._time_cols.get(id(t_s))
         if hit is not None and hit[0] is t_s:
             return hit[1]
-        col = C.time_column(t_s)
+        cols = [C.time_column(t_s)]
+        if self.run.t0_ns > 0:
+            cols.append(C.timestamp_column(t_s, self.run.t0_ns))
         if isinstance(t_s, np.ndarray):
-            self._time_cols[id(t_s)] = (t_s, col)
-        return col
+            self._time_cols[id(t_s)] = (t_s, cols)
+        return cols
 
     def sig(self, name: str):
         """(t_s, values) of a signal, None if absent; one t_s array per topic, shared."""
@@ -181,7 +185,7 @@ class _Exporter:
             t, v = s
             idx = change_index(np.nan_to_num(v, nan=-1.0))
             states = [fmt(x) if x >= 0 else None for x in np.nan_to_num(v[idx], nan=-1.0)]
-            self.rec.send_columns(self.p(E.CONTROLLER, leaf), indexes=[self.time(t[idx])],
+            self.rec.send_columns(self.p(E.CONTROLLER, leaf), indexes=self.time(t[idx]),
                                   columns=_state_columns(states))
 
     # ------------------------------------------------------------------ XY panels
@@ -239,7 +243,7 @@ class _Exporter:
         rec.log(xp("labels"), rr.Points2D(pos, labels=labels, radii=0.0, show_labels=True,
                                           colors=[(200, 200, 200)]), static=True)
         cur = cloud.cursor()
-        rec.send_columns(xp("now"), indexes=[self.time(cur[:, 0])], columns=C.points(np.column_stack([cur[:, 1], -cur[:, 2]])))
+        rec.send_columns(xp("now"), indexes=self.time(cur[:, 0]), columns=C.points(np.column_stack([cur[:, 1], -cur[:, 2]])))
 
     # ------------------------------------------------------------------ 3D robot
     def robot(self) -> None:
@@ -265,16 +269,23 @@ class _Exporter:
         n, k = poses.links.shape[:2]
         if n == 0:
             return
-        tc = [self.time(poses.t_s)]
+        tc = self.time(poses.t_s)
         link_cols = C.strips3d(poses.links)
         rec.log(rp("links"), rr.LineStrips3D.from_fields(colors=[(44, 160, 44)] * k, radii=[0.0025] * k), static=True)
         rec.send_columns(rp("links"), indexes=tc, columns=link_cols)
         rec.log(rp("needle"), rr.LineStrips3D.from_fields(colors=[(230, 230, 230)], radii=[0.0012]), static=True)
         rec.send_columns(rp("needle"), indexes=tc, columns=C.strips3d(poses.needle[:, None]))
-        rec.log(rp("pivot"), rr.Points3D.from_fields(colors=[(255, 127, 14)], radii=[0.004], labels=["pivot"]), static=True)
+        rec.log(rp("pivot"), rr.Points3D.from_fields(colors=[(255, 127, 14)], radii=[0.004]), static=True)
         rec.send_columns(rp("pivot"), indexes=tc, columns=C.points(poses.pivot))
-        rec.log(rp("tip"), rr.Points3D.from_fields(colors=[(214, 39, 40)], radii=[0.003], labels=["tip"]), static=True)
+        rec.log(rp("tip"), rr.Points3D.from_fields(colors=[(214, 39, 40)], radii=[0.003]), static=True)
         rec.send_columns(rp("tip"), indexes=tc, columns=C.points(poses.tip))
+        # labels on their own anchors, the pivot's above it and the tip's below, so the two
+        # never overlap (the tip sits at the pivot when the needle is retracted)
+        up = np.array([0.0, 0.0, E.LABEL_OFFSET_M])
+        for name, pts in (("pivot_label", poses.pivot + up), ("tip_label", poses.tip - up)):
+            rec.log(rp(name), rr.Points3D.from_fields(radii=[0.0], labels=[name.split("_")[0]], show_labels=True,
+                                                      colors=[(230, 230, 230)]), static=True)
+            rec.send_columns(rp(name), indexes=tc, columns=C.points(pts))
         target = _target_m(self.run.metadata)
         if target is not None:
             rec.log(rp("target"), rr.Points3D([target], colors=[(255, 215, 0)], radii=0.005, labels=["target"]), static=True)
@@ -299,7 +310,7 @@ class _Exporter:
             level = {"error": "ERROR", "warning": "WARN", "warn": "WARN"}
             texts = [f"[{e.get('kind', '')}] {e.get('source', '')}: {e.get('text', '')}" +
                      (f" ({as_float(e.get('duration_s')):.3g} s)" if as_float(e.get("duration_s")) > 0 else "") for e in ev]
-            self.rec.send_columns(self.p(E.EVENTS), indexes=[self.time([(e["t_ns"] - t0) / 1e9 for e in ev])],
+            self.rec.send_columns(self.p(E.EVENTS), indexes=self.time([(e["t_ns"] - t0) / 1e9 for e in ev]),
                                   columns=rr.TextLog.columns(text=texts, level=[level.get(str(e.get("severity", "")).lower(), "INFO") for e in ev]))
         verdicts = [e for e in events if e.get("topic") == topic_names.VALIDATION_VERDICTS]
         if verdicts:
@@ -325,13 +336,13 @@ class _Exporter:
             rows.append((a, text, {"pass": "INFO", "fail": "ERROR", "not_applicable": "DEBUG"}.get(status, "WARN")))
             lanes.setdefault(str(v.get("check_id", "unknown")), []).append((a, b, status))
         rows.sort(key=lambda r: r[0])
-        self.rec.send_columns(self.p(E.VERDICT_LOG), indexes=[self.time([r[0] for r in rows])],
+        self.rec.send_columns(self.p(E.VERDICT_LOG), indexes=self.time([r[0] for r in rows]),
                               columns=rr.TextLog.columns(text=[r[1] for r in rows], level=[r[2] for r in rows]))
         for check, windows in lanes.items():
-            entity = self.p(E.VERDICT_WINDOWS, rr.escape_entity_path_part(check))
+            entity = self.p(E.VERDICT_WINDOWS, lane_name(check))
             self.rec.log(entity, rr.StateConfiguration(values=list(E.STATUS_COLORS), colors=np.array(list(E.STATUS_COLORS.values()), dtype=np.uint32)), static=True)
             times, states = _lane(windows)
-            self.rec.send_columns(entity, indexes=[self.time(times)], columns=_state_columns(states))
+            self.rec.send_columns(entity, indexes=self.time(times), columns=_state_columns(states))
 
     # ------------------------------------------------------------------ MR images
     def scans(self, frames: Sequence[ScanFrame], summaries: Sequence[ScanSummaryRow], record: dict | None = None) -> None:
@@ -341,6 +352,8 @@ class _Exporter:
         rec = self.rec
         for f in frames:  # one image entity: scrubbing time shows the image of that instant
             rec.set_time(E.TIMELINE, duration=f.t_s)
+            if self.run.t0_ns > 0:
+                rec.set_time(E.LOG_TIMELINE, timestamp=np.datetime64(self.run.t0_ns + int(round(f.t_s * 1e9)), "ns"))
             rec.log(self.p(E.SCANNER, "image"), rr.Image(f.pixels))
             rec.log(self.p(E.SCANNER, "frame"), rr.TextLog(f"image {f.label}", level="INFO"))
             r = np.asarray(f.rois, dtype=np.float64).reshape(-1, 4)
@@ -361,17 +374,27 @@ class _Exporter:
             rec.log(entity, rr.SeriesPoints(names=[self.tag + "SNR", self.tag + "SNR normalised"],
                                             colors=[(31, 119, 180), (255, 127, 14)], markers=["circle", "diamond"],
                                             marker_sizes=[6.0, 6.0]), static=True)
-            rec.send_columns(entity, indexes=[self.time(t)], columns=C.scalars(snr))
+            rec.send_columns(entity, indexes=self.time(t), columns=C.scalars(snr))
             texts = [f"{s.fields.get('configuration', '?')} ({s.fields.get('method', '?')}): SNR {as_float(s.fields.get('snr')):.1f}, "
                      f"change {as_float(s.fields.get('snr_change_pct')):.2f} %, distortion sagittal "
                      f"{as_float(s.fields.get('distortion_sagittal_pct')):.2f} % axial {as_float(s.fields.get('distortion_axial_pct')):.2f} %"
                      for s in summaries]
-            rec.send_columns(self.p(E.SCANNER, "summary"), indexes=[self.time(t)],
+            rec.send_columns(self.p(E.SCANNER, "summary"), indexes=self.time(t),
                              columns=rr.TextLog.columns(text=texts, level=["INFO"] * len(texts)))
 
     def flush_notes(self) -> None:
         if self.notes:
             self.rec.log(self.p(E.NOTES), rr.TextDocument("\n".join(f"- {n}" for n in self.notes), media_type="text/markdown"), static=True)
+
+
+def lane_name(check_id: str) -> str:
+    """A verdict lane's entity name a person reads: `integrity.jitter@/lines/pressure` ->
+    `integrity.jitter-on-lines.pressure` (only letters, digits, `.`, `-`, `_`: nothing to
+    escape, so Rerun shows it as it is)."""
+    import re
+
+    name = check_id.replace("@/", "-on-").replace("@", "-on-").replace("/", ".")
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "check"
 
 
 def _state_columns(states: Sequence[str | None]):

@@ -22,6 +22,7 @@ from mrlab.api.models import (
     ValidationOut,
 )
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
+from mrlab.api.routes.foxglove import McapToken
 from mrlab.api.upload import FormLimits, ReceivedFile, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
@@ -210,10 +211,22 @@ def audit(run_id: str, services: ServicesDep, _: ReadToken) -> AuditPage:
 
 @router.get("/{run_id}/mcap", response_class=FileResponse,
             responses={200: {"content": {"application/x-mcap": {}}}, 206: {"description": "Partial content (Range)"}})
-def download(run_id: str, services: ServicesDep, _: ReadToken) -> FileResponse:
+def download(run_id: str, services: ServicesDep, _: McapToken,
+             verdicts: bool = Query(False, description="Add the run's verdicts as a /validation/verdicts channel"),
+             robot: bool = Query(False, description="Add the robot for Foxglove's 3D panel (/tf, /robot/scene)")) -> FileResponse:
+    """The run file; with `verdicts`/`robot`, its Foxglove view (the run file with those
+    channels merged in, built once and cached). `?ticket=` from `.../foxglove` authorises."""
     with services.catalog.session() as s:
         run = get_run(s, run_id)
     path = services.store.local(run.mcap_path)
+    if verdicts or robot:
+        from mrlab.store.mcap.foxview import cached_view
+        from mrlab.store.runfile import verdicts_sidecar
+
+        key = verdicts_sidecar(run.mcap_path)
+        sidecar = services.store.local(key) if services.store.exists(key) else None
+        path = cached_view(run_id, path, services.settings.data_dir / "cache" / "mcap", verdicts_path=sidecar,
+                           verdicts=verdicts, robot=robot)
     return FileResponse(path, media_type="application/x-mcap", filename=f"{run_id}.mcap")
 
 

@@ -69,7 +69,8 @@ def _poses(mcap: Path, rate_hz: float):
     if not ts:
         return None
     t_ns = np.concatenate(ts)
-    z_all = None if any(z is None for z in zs) else np.concatenate(zs)
+    z_parts = [z for z in zs if z is not None]
+    z_all: np.ndarray | None = np.concatenate(z_parts) if len(z_parts) == len(zs) else None
     poses = robot_poses((t_ns - t_ns[0]) / 1e9, np.concatenate(q1s), np.concatenate(q2s), z_all)
     keep = np.searchsorted((t_ns - t_ns[0]) / 1e9, poses.t_s)  # robot_poses drops non-finite strokes
     return t_ns[np.clip(keep, 0, t_ns.size - 1)], poses
