@@ -53,8 +53,9 @@ def test_rbl_file_verifies_and_holds_the_views(tmp_path):
     res = rerun_cli("rrd", "verify", str(out))
     assert res.returncode == 0, res.stderr
     classes, queries = blueprint_parts(out)
-    # staircase: 4 time series (q1, q2, pressure, errors) + state lanes; 2 XY; 1 robot
-    assert classes["TimeSeries"] == 4
+    # staircase: 8 time series (q1, q2; tabs pressure, errors, z; tabs IMU/FK angle, angle
+    # error, forces) + state lanes; 2 XY; 1 robot
+    assert classes["TimeSeries"] == 8
     assert classes["2D"] == 2
     assert classes["3D"] == 1
     assert "/position/q1/**" in queries and "/robot/**" in queries
