@@ -88,9 +88,10 @@ def test_staircase_views_point_at_exported_entities(tmp_path):
     temporal, static = rrd_rows(out)
     entities = set(temporal) | set(static)
     _, queries = blueprint_parts(out)
-    # every view of the staircase dashboard has data from this run (no z, no forces here)
+    # every view of the staircase dashboard has data from this run, but for z and the
+    # forces (their tabs stay empty: this run logs neither)
     missing = [q for q in queries if not _covered(q, entities)]
-    assert missing == [], missing
+    assert sorted(missing) == ["/force/master/**", "/force/needle/**", "/position/z/**"], missing
 
 
 def test_comparison_views_cover_both_roots(tmp_path):
