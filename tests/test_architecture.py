@@ -26,10 +26,7 @@ FRAMEWORKS = {"fastapi", "starlette", "uvicorn", "pydantic", "pydantic_settings"
               "pyarrow", "pandas", "python_multipart"}
 HTTP = {"fastapi", "starlette", "python_multipart"}  # only the API speaks HTTP
 # known breaks, each with why; the list only shrinks (an entry no longer found fails too)
-KNOWN: dict[tuple[str, str], str] = {
-    ("mrlab/sim/runner.py", "mrlab.session.offline"):
-        "C2/C3 offline runs use the session's ModeController; it belongs in a core package (issue 15)",
-}
+KNOWN: dict[tuple[str, str], str] = {}  # (file under src/, imported module) -> why it is allowed for now
 
 
 def unit_of(path: Path, src: Path = SRC) -> str:

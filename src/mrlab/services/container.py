@@ -26,6 +26,7 @@ from mrlab.services.validator import Validator
 from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.models import Job, Upload
+from mrlab.store.catalog.runs import run_of_session
 from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
@@ -152,6 +153,7 @@ class Services:
         meta = {**metadata, "session_id": session_id}
         with self.catalog.session() as s:
             run = catalog_run(s, run_id, final, meta=meta, source="session", data_dir=self.store.data_dir)
+            run.session_id = session_id
             run.recovered = metadata.get("recovered") == "true"
             s.flush()
             self._queue_post_ingest(s, run_id)
@@ -159,14 +161,9 @@ class Services:
         return run_id
 
     def run_of_session(self, session_id: str) -> str | None:
-        """The run a finished session became, if any."""
-        from mrlab.store.catalog.models import Run
-
+        """The run a finished session became, if any (an indexed column, no scan)."""
         with self.catalog.session() as s:
-            for run in s.scalars(select(Run).where(Run.source == "session")):
-                if json.loads(run.metadata_json or "{}").get("session_id") == session_id:
-                    return run.id
-        return None
+            return run_of_session(s, session_id)
 
     def _keep_jobs(self) -> None:
         """Renew the leases of this process's running jobs; take queued jobs and jobs whose

@@ -50,6 +50,7 @@ class Run(Base):
     mcap_path: Mapped[str] = mapped_column(String(512))
     mcap_bytes: Mapped[int] = mapped_column(BigInteger, default=0)
     upload_id: Mapped[str | None] = mapped_column(ForeignKey("uploads.id"), index=True)
+    session_id: Mapped[str | None] = mapped_column(String(64), index=True)  # the live session it recorded
     verdict: Mapped[str | None] = mapped_column(String(16), index=True)  # latest overall
     spec_version: Mapped[str | None] = mapped_column(String(32))
     metadata_json: Mapped[str] = mapped_column(Text, default="{}")

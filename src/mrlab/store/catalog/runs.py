@@ -130,6 +130,11 @@ def get_run(s: Session, run_id: str) -> Run:
     return run
 
 
+def run_of_session(s: Session, session_id: str) -> str | None:
+    """The id of the run a live session became, if any (runs.session_id is indexed)."""
+    return s.scalar(select(Run.id).where(Run.session_id == session_id).limit(1))
+
+
 def run_metadata(run: Run) -> dict[str, str]:
     return json.loads(run.metadata_json or "{}")
 
