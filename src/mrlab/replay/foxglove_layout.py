@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mrlab import topic_names as T
 from mrlab.kinds import KINDS, check_kind
 
 _POSITIONS = [("/slave/actuators.q1_m", "slave q1 [m]"), ("/master/human/actuators.q1_m", "master q1 [m]"),
@@ -42,12 +43,12 @@ def layout_for(kind: str) -> dict:
     """The Foxglove layout of `kind`: 3D robot and logs on the left, the plots on the right."""
     check_kind(kind)
     config: dict[str, dict] = {
-        "3D!robot": {"followTf": "world", "topics": {"/robot/scene": {"visible": True}},
+        "3D!robot": {"followTf": "world", "topics": {T.ROBOT_SCENE: {"visible": True}},
                      "transforms": {"frame:pivot": {"visible": True}, "frame:needle_tip": {"visible": True}},
                      "cameraState": {"distance": 0.6, "perspective": True, "phi": 60, "thetaOffset": 45,
                                      "targetOffset": [0, 0, 0.1]}},
-        "Log!events": {"topicToRender": "/events", "minLogLevel": 1},
-        "RawMessages!verdicts": {"topicPath": "/validation/verdicts", "expansion": "all"},
+        "Log!events": {"topicToRender": T.EVENTS, "minLogLevel": 1},
+        "RawMessages!verdicts": {"topicPath": T.VALIDATION_VERDICTS, "expansion": "all"},
     }
     plots = PLOTS[_GROUP.get(kind, "free")]
     for i, (title, series) in enumerate(plots):

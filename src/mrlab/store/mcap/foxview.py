@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mrlab import topic_names as T
+
 VIEW_VERSION = "1"
 POSE_RATE_HZ = 25.0  # poses per second for Foxglove's 3D panel (each SceneUpdate ~1.5 kB)
 
@@ -52,11 +54,11 @@ def _poses(mcap: Path, rate_hz: float):
     from mrlab.store.mcap.reader import read_summary
     from mrlab.store.runfile import iter_run_blocks
 
-    if "/slave/actuators" not in read_summary(mcap).topics:
+    if T.SLAVE_ACTUATORS not in read_summary(mcap).topics:
         return None
     ts, q1s, q2s, zs = [], [], [], []
     for block in iter_run_blocks(mcap, block_ns=60_000_000_000):
-        fr = block.topics.get("/slave/actuators")
+        fr = block.topics.get(T.SLAVE_ACTUATORS)
         if fr is None or "q1_m" not in fr.columns or "q2_m" not in fr.columns or not len(fr):
             continue
         t_s = (fr.t_ns - fr.t_ns[0]) / 1e9
@@ -86,23 +88,23 @@ def write_view(mcap: Path, out: Path, *, verdicts_path: Path | None, robot: bool
     added: dict[str, int] = {}
     with open(out, "wb") as fh:
         w = RunMcapWriter(fh, threads=2)
-        if verdicts_path is not None and Path(verdicts_path).is_file() and "/validation/verdicts" in read_summary(verdicts_path).topics:
-            cid = w.register_topic("/validation/verdicts")
-            for t, data in read_raw_messages(verdicts_path, "/validation/verdicts"):
+        if verdicts_path is not None and Path(verdicts_path).is_file() and T.VALIDATION_VERDICTS in read_summary(verdicts_path).topics:
+            cid = w.register_topic(T.VALIDATION_VERDICTS)
+            for t, data in read_raw_messages(verdicts_path, T.VALIDATION_VERDICTS):
                 w.queue_message(cid, t, data)
-                added["/validation/verdicts"] = added.get("/validation/verdicts", 0) + 1
+                added[T.VALIDATION_VERDICTS] = added.get(T.VALIDATION_VERDICTS, 0) + 1
         posed = _poses(Path(mcap), POSE_RATE_HZ) if robot else None
         if posed is not None:
             from mrlab.replay.robot3d import arch_points
 
             t_ns, p = posed
             direction = p.tip - p.needle[:, 0]
-            tf, scene = w.register_topic("/tf"), w.register_topic("/robot/scene")
+            tf, scene = w.register_topic(T.TF), w.register_topic(T.ROBOT_SCENE)
             for t, data in zip(t_ns.tolist(), frame_transforms(t_ns, p.pivot, p.tip, direction)):
                 w.queue_message(tf, t, data)
             for t, data in zip(t_ns.tolist(), scene_updates(t_ns, p.links, p.needle, p.pivot, p.tip, arch_points())):
                 w.queue_message(scene, t, data)
-            added["/tf"] = added["/robot/scene"] = int(t_ns.size)
+            added[T.TF] = added[T.ROBOT_SCENE] = int(t_ns.size)
         transfer(Path(mcap), w, stop_at_error=False)
         w.add_metadata("mrlab.foxglove_view", {"view_version": VIEW_VERSION, "pose_rate_hz": f"{POSE_RATE_HZ:g}",
                                                **{f"added:{k}": str(v) for k, v in added.items()}})
