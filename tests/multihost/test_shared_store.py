@@ -145,3 +145,36 @@ def test_reports_are_served_from_the_bucket_by_any_host(hosts):
     again = b.client.get("/api/v1/reports/2026-01-02", headers=h, params={"format": "json"})
     assert again.status_code == 200
     assert again.content == a.client.get("/api/v1/reports/2026-01-02", headers=h, params={"format": "json"}).content
+
+
+def test_start_up_quarantines_bucket_orphans_not_being_written(hosts):
+    """A run object with no catalog row (its writer died before the commit) is moved to
+    quarantine/ in the bucket at start-up; a catalogued run, and an object whose run lock
+    another host holds (an ingest in flight), are left alone."""
+    (a, b), h = hosts
+    ok = _upload(a, h, bench_csv(2000, seed=31))
+    assert ok.status_code == 201
+    store = a.services.store
+    for rid in ("run_orphan000000000001", "run_inflight0000000001"):
+        store.client.put_object(Bucket=store.bucket, Key=store._key(f"runs/{rid}.mcap"), Body=b"partial")
+    b.services.bucket_orphan_age_s = 0.0
+    held, release = threading.Event(), threading.Event()
+
+    def hold():
+        with a.services.catalog.locked("run_inflight0000000001"):
+            held.set()
+            release.wait(30)
+
+    t = threading.Thread(target=hold)
+    t.start()
+    held.wait(10)
+    try:
+        moved = b.services._quarantine_bucket_orphans()
+    finally:
+        release.set()
+        t.join()
+    assert [m.rsplit("/", 1)[-1] for m in moved] == ["run_orphan000000000001.mcap"]
+    keys = set(store.bucket_keys("runs"))
+    assert "runs/run_orphan000000000001.mcap" not in keys
+    assert "runs/run_inflight0000000001.mcap" in keys and f"runs/{ok.json()['run']['id']}.mcap" in keys
+    assert store.stored_sha256(moved[0]) is not None  # kept, in quarantine/

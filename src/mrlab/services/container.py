@@ -59,6 +59,7 @@ class Services:
         self._running_lock = threading.Lock()
         self._keeper_stop = threading.Event()
         self._keeper: threading.Thread | None = None
+        self.bucket_orphan_age_s = 600.0  # a bucket run object this old with no row is an orphan
         self.job_poll_s = jobs.HEARTBEAT_S  # how often leases are renewed and takeable jobs looked for
         self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice)  # uploads and jobs: at most this many at once
         self._lock = threading.Lock()
@@ -84,6 +85,7 @@ class Services:
                                    "why": "left by an interrupted ingest or session (never catalogued)"})
         orphans = self._orphans()
         moved = self._quarantine(orphans)
+        moved += self._quarantine_bucket_orphans()
         res = jobs.requeue_interrupted(self.catalog)
         if res.given_up:
             self._record_recovery({"event": "gave_up_jobs", "jobs": [{"id": j, "kind": k} for j, k in res.given_up],
@@ -100,6 +102,26 @@ class Services:
         return {"cleaned": removed, "orphans": orphans, "quarantined": moved,
                 "resumed_jobs": [j for j, _, _ in res.resumed], "gave_up_jobs": [j for j, _ in res.given_up],
                 "recovered_sessions": recovered}
+
+    def _quarantine_bucket_orphans(self) -> list[str]:
+        """Run objects in an S3 bucket no catalog row names, left by a dead writer (see
+        `sweep.bucket_orphans`): moved to quarantine/ in the bucket, recorded; never deleted."""
+        from mrlab.store.sweep import bucket_orphans
+
+        try:
+            keys = bucket_orphans(self.catalog, self.store, min_age_s=self.bucket_orphan_age_s)
+        except Exception as exc:  # the store is down at start: the next start sweeps it
+            log.warning("bucket sweep skipped: %s: %s", type(exc).__name__, exc)
+            return []
+        if not keys:
+            return []
+        stamp = quarantine_stamp()
+        moved = [self.store.quarantine(k, stamp) for k in keys]
+        self._record_recovery({"event": "quarantined_objects", "files": keys, "to": moved,
+                               "why": "run objects in the bucket that no catalog row names, older than "
+                                      f"{self.bucket_orphan_age_s:.0f} s and not being written by any host: "
+                                      "published by a writer that died before its catalog commit; kept"})
+        return moved
 
     def _quarantine(self, keys: list[str]) -> list[str]:
         """Move unnamed files to quarantine/<stamp>/ with the reason in recovery.log."""

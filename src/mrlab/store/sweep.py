@@ -69,3 +69,32 @@ def in_use(store: LocalStore, key: str) -> bool:
     finally:
         os.close(fd)
     return False
+
+
+def bucket_orphans(catalog, store, *, min_age_s: float = 600.0) -> list[str]:
+    """Run objects of an S3 store's bucket that no catalog row names, older than
+    `min_age_s` and not being written (no host holds their run's catalog lock): left by a
+    writer that died between its publish and its catalog commit."""
+    from datetime import UTC, datetime
+
+    from mrlab.store.catalog.models import Run
+
+    if not hasattr(store, "bucket_keys"):
+        return []
+    known = named_keys(catalog)
+    found = []
+    for key in store.bucket_keys("runs"):
+        if key in known or not key.endswith(".mcap") or "/" in key[len("runs/"):]:
+            continue
+        head = store.client.head_object(Bucket=store.bucket, Key=store._key(key))
+        if (datetime.now(UTC) - head["LastModified"]).total_seconds() < min_age_s:
+            continue
+        rid = Path(key).name.split(".", 1)[0]
+        with catalog.try_locked(rid) as got:
+            if not got:
+                continue  # another host is ingesting it now
+            with catalog.session() as s:
+                if s.get(Run, rid) is not None:
+                    continue
+            found.append(key)
+    return found

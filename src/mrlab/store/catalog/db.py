@@ -142,5 +142,22 @@ class Catalog:
                 with contextlib.suppress(Exception):  # a lost connection has released it
                     conn.exec_driver_sql(f"SELECT pg_advisory_unlock({key})")
 
+    @contextlib.contextmanager
+    def try_locked(self, name: str) -> Iterator[bool]:
+        """`locked(name)` without waiting: yields whether the lock was had (always True on
+        SQLite)."""
+        if self.engine.dialect.name != "postgresql":
+            yield True
+            return
+        key = int.from_bytes(hashlib.sha256(name.encode()).digest()[:8], "big", signed=True)
+        with self.engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+            got = bool(conn.exec_driver_sql(f"SELECT pg_try_advisory_lock({key})").scalar())
+            try:
+                yield got
+            finally:
+                if got:
+                    with contextlib.suppress(Exception):
+                        conn.exec_driver_sql(f"SELECT pg_advisory_unlock({key})")
+
     def dispose(self) -> None:
         self.engine.dispose()
