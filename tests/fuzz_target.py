@@ -25,4 +25,6 @@ def fuzz_target(prefix: str, rows: int = 500):
     csv = tmp / "seed.csv"
     csv.write_bytes(bench_csv(rows))
     services.ingest_now(services.ingestor.accept_path(csv), RunMeta(rig="rig-a"))
-    return services, bearer, schemathesis.openapi.from_asgi("/openapi.json", create_app(settings, services))
+    app = create_app(settings, services)  # /openapi.json needs a read token like every route but /health
+    return services, bearer, schemathesis.openapi.from_asgi("/openapi.json", app,
+                                                            headers={"Authorization": f"Bearer {bearer}"})

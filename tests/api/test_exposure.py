@@ -84,7 +84,7 @@ def test_every_response_refuses_framing_and_sniffing(client, tokens):
 def test_the_viewer_page_has_a_csp_that_admits_exactly_its_own_scripts(client, tokens):
     r = client.post("/api/v1/simulations", headers=tokens["rig"], json={"protocol": "penetration", "seed": 1})
     assert r.status_code == 201, r.text
-    page = client.get(f"/api/v1/runs/{r.json()['id']}/viewer", headers=tokens["reader"])
+    page = client.get(f"/api/v1/runs/{r.json()['run']['id']}/viewer", headers=tokens["reader"])
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
     csp = dict(d.strip().split(" ", 1) for d in page.headers["content-security-policy"].split(";"))
     assert csp["frame-ancestors"] == "'none'" and csp["default-src"] == "'none'"

@@ -11,7 +11,7 @@ def _simulate(client, tokens, protocol: str, seed: int) -> str:
     r = client.post("/api/v1/simulations", headers=tokens["rig"],
                     json={"protocol": protocol, "tubing_length_ft": 30, "seed": seed})
     assert r.status_code == 201, r.text
-    return r.json()["id"]
+    return r.json()["run"]["id"]
 
 
 def test_rrd_of_a_validated_run_holds_its_signals_and_verdicts(auto_client, tokens, tmp_path):

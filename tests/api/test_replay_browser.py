@@ -62,7 +62,7 @@ def test_viewer_page_paints_the_run_from_the_service(server):
     r = httpx.post(f"{base}/api/v1/simulations", headers={"Authorization": f"Bearer {rig}"},
                    json={"protocol": "staircase", "seed": 1}, timeout=120)
     assert r.status_code == 201, r.text
-    run_id = r.json()["id"]
+    run_id = r.json()["run"]["id"]
     png, requests, started = screenshot(f"{base}/api/v1/runs/{run_id}/viewer?token={reader}",
                                         wait_js="document.body && document.body.dataset.viewer === 'started'",
                                         settle_s=2.0, timeout_s=120.0,

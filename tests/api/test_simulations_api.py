@@ -8,7 +8,9 @@ def test_simulated_virtual_fixture_run_is_catalogued_and_validated(auto_client, 
     r = auto_client.post("/api/v1/simulations", headers=tokens["rig"],
                          json={"protocol": "virtual_fixture", "tubing_length_ft": 30, "seed": 1, "tags": ["ci"]})
     assert r.status_code == 201, r.text
-    run = r.json()
+    body = r.json()  # the shape of every reply that creates a run, as POST /runs
+    assert body["created"] is True and body["warnings"] == [] and r.headers["Location"].endswith(body["run"]["id"])
+    run = body["run"]
     assert run["source"] == "simulation" and run["simulated"] is True and run["rig"] == "sim"
     assert run["kind"] == "virtual_fixture" and run["tags"] == ["ci"]
     topics = {c["topic"] for c in run["channels"]}

@@ -5,12 +5,26 @@ from __future__ import annotations
 import contextlib
 import logging
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 
 from mrlab import __version__
 from mrlab.api import problems, security, statuses
+from mrlab.api.caching import Conditional
 from mrlab.api.ratelimit import limiter_for
-from mrlab.api.routes import foxglove, health, jobs, replay, reports, runs, sessions, simulations, tokens, validation
+from mrlab.api.routes import (
+    docs,
+    foxglove,
+    health,
+    jobs,
+    replay,
+    reports,
+    runs,
+    sessions,
+    simulations,
+    tokens,
+    validation,
+)
+from mrlab.api.strict import reject_unknown_query
 from mrlab.services import Services
 from mrlab.settings import Settings, get_settings
 
@@ -55,7 +69,10 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
                 svc.shutdown()
 
     security.install_log_redaction()
-    app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    # /docs, /redoc and /openapi.json are routes of their own (api/routes/docs.py): behind the token, no CDN
+    app = FastAPI(title="mrlab", version=__version__, description=DESCRIPTION, lifespan=lifespan,
+                  docs_url=None, redoc_url=None, openapi_url=None, dependencies=[Depends(reject_unknown_query)])
+    app.add_middleware(Conditional)  # HEAD, ETag / If-None-Match -> 304, Cache-Control (api/caching.py)
     app.add_middleware(security.SecurityHeaders)
     if settings.cors_origins:  # e.g. Foxglove's web app fetching a run's MCAP (Range requests)
         from fastapi.middleware.cors import CORSMiddleware
@@ -66,7 +83,7 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
     app.state.services = services
     app.state.upload_limiter = limiter_for(settings)
     problems.install(app)
-    for module in (health, runs, replay, foxglove, validation, simulations, sessions, reports, jobs, tokens):
+    for module in (health, runs, replay, foxglove, validation, simulations, sessions, reports, jobs, tokens, docs):
         app.include_router(module.router)
     generate = app.openapi
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated
 
-from fastapi import Depends, Header, Query, Request
+from fastapi import Depends, Query, Request
 from fastapi.responses import RedirectResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from mrlab.api import tickets
 from mrlab.services import Services
@@ -24,10 +25,18 @@ ServicesDep = Annotated[Services, Depends(get_services)]
 SESSION_COOKIE = "mrlab_session"
 
 
-def get_token(request: Request, services: ServicesDep, authorization: Annotated[str | None, Header()] = None) -> Token:
+# documents the bearer scheme (OpenAPI securitySchemes, Swagger UI's Authorize); the header
+# itself is read from the request, so a malformed one gets mrlab's own 401 problem details
+bearer = HTTPBearer(auto_error=False, scheme_name="bearer",
+                    description="A token from `mrlab token create` or POST /api/v1/tokens, with its scopes")
+BearerHeader = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+
+
+def get_token(request: Request, services: ServicesDep, _credentials: BearerHeader = None) -> Token:
     """The bearer token of the header; for GET/HEAD also the token behind the signed
     `mrlab_session` cookie that a browser page set (viewer, reports), never for writes
     (no cross-site requests). A revoked token's cookie stops working at once."""
+    authorization = request.headers.get("authorization")
     if authorization is None and request.method in ("GET", "HEAD"):
         cookie = request.cookies.get(SESSION_COOKIE)
         if cookie:
@@ -46,7 +55,7 @@ def session_cookie(request: Request, response, services: Services, token: Token)
                         secure=secure, path="/")
 
 
-def page_token(request: Request, services: ServicesDep, authorization: Annotated[str | None, Header()] = None,
+def page_token(request: Request, services: ServicesDep, _credentials: BearerHeader = None,
                token: Annotated[str | None, Query(max_length=200, description=(
                    "For a browser: the bearer token, kept in an HttpOnly cookie for this site, "
                    "then removed from the address by a redirect"))] = None) -> Token | RedirectResponse:
@@ -58,7 +67,7 @@ def page_token(request: Request, services: ServicesDep, authorization: Annotated
         resp = RedirectResponse(str(request.url.remove_query_params("token")), status_code=303)
         session_cookie(request, resp, services, row)
         return resp
-    row = get_token(request, services, authorization)
+    row = get_token(request, services)
     require(row, "read")
     return row
 

@@ -147,24 +147,47 @@ class IngestOut(BaseModel):
     warnings: list[str]
 
 
+class JobProgress(BaseModel):
+    task: str = Field(description="The step under way, e.g. ingest")
+    done: float
+    total: float | None = Field(description="None while the total is not known")
+    unit: str = Field(description="Unit of done and total, e.g. B (bytes read)")
+    fraction: float | None = Field(description="done / total, 0..1")
+
+
 class JobOut(BaseModel):
     id: str
     kind: str
     status: str = Field(description="queued | running | done | failed")
     run_id: str | None
     problem: dict | None
+    progress: JobProgress | None = Field(default=None, description=(
+        "How far a running job got, as the process running it last reported (None when queued, ended, "
+        "or run by another host)"))
     created_at: UtcDatetime
     updated_at: UtcDatetime
     links: dict[str, str]
 
     @classmethod
-    def of(cls, job: Job) -> JobOut:
+    def of(cls, job: Job, progress=None) -> JobOut:
         links = {"self": f"/api/v1/jobs/{job.id}"}
         if job.run_id:
             links["run"] = f"/api/v1/runs/{job.run_id}"
+        prog = None
+        if progress is not None and job.status == "running":
+            prog = JobProgress(task=progress.task, done=progress.done, total=progress.total, unit=progress.unit,
+                               fraction=progress.fraction)
         return cls(id=job.id, kind=job.kind, status=job.status, run_id=job.run_id,
                    problem=job_problem(json.loads(job.problem_json) if job.problem_json else None),
+                   progress=prog,
                    created_at=job.created_at, updated_at=job.updated_at, links=links)
+
+
+class JobPage(BaseModel):
+    items: list[JobOut]
+    total: int
+    limit: int
+    offset: int
 
 
 class TokenIn(BaseModel):

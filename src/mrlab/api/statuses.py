@@ -6,6 +6,7 @@ RFC 9457 problem details (`Problem`)."""
 
 from __future__ import annotations
 
+import json
 import re
 
 PROBLEM = {
@@ -25,6 +26,7 @@ PROBLEM = {
 }
 
 DESCRIPTIONS = {
+    304: "Not modified: the ETag sent in If-None-Match is still the resource's (no body)",
     303: "Browser session cookie set; the same page without ?token=",
     400: "A body that does not parse as its media type (JSON, form data)",
     401: "Missing, malformed, unknown or revoked token (or an expired browser session / ticket)",
@@ -35,7 +37,7 @@ DESCRIPTIONS = {
     413: "Upload larger than the configured limit",
     415: "Unsupported upload type or format",
     416: "The requested byte range is outside the file",
-    422: "Invalid request: the problem details name the field and the reason",
+    422: "Invalid request (a bad value, or a query parameter the route does not take): the problem details name the field and the reason",
     429: "Too many requests for this token: retry after the Retry-After header",
     503: "A component that is needed (catalog, store, a device, a worker) did not answer: the problem names "
          "it; nothing was acknowledged, send the request again after Retry-After",
@@ -64,8 +66,9 @@ def statuses(method: str, path: str, parameters: bool, body: bool = False) -> se
     out.add(503)  # every route reads the catalog (or the store): an outage is a 503, never a 500
     if path != "/health":
         out |= {401, 403}
-    if parameters or path != "/health":
-        out.add(422)
+    out.add(422)  # every route refuses query parameters it does not take (api/strict.py)
+    if method == "GET":
+        out.add(304)  # ETag / If-None-Match (api/caching.py)
     if "{" in path:
         out.add(404)
     for m, rx, extra in EXTRA:
@@ -88,5 +91,10 @@ def document(schema: dict) -> dict:
                 key = str(code)
                 if key == "422" and key in op["responses"]:
                     op["responses"][key] = {"description": DESCRIPTIONS[422], "content": ref}
-                op["responses"].setdefault(key, {"description": DESCRIPTIONS[code], "content": ref})
+                op["responses"].setdefault(key, {"description": DESCRIPTIONS[code]} if code == 304 else
+                                           {"description": DESCRIPTIONS[code], "content": ref})
+    schemas = schema["components"]["schemas"]
+    for unused in ("HTTPValidationError", "ValidationError"):  # FastAPI's 422 body, replaced by Problem
+        if f'"#/components/schemas/{unused}"' not in json.dumps(schema):
+            schemas.pop(unused, None)
     return schema

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from sqlalchemy import select
 
+from mrlab import progress
 from mrlab.errors import BadUpload, MrlabError, NotFound, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
@@ -61,6 +62,7 @@ class Services:
         self._keeper: threading.Thread | None = None
         self.bucket_orphan_age_s = 600.0  # a bucket run object this old with no row is an orphan
         self.job_poll_s = jobs.HEARTBEAT_S  # how often leases are renewed and takeable jobs looked for
+        self.job_progress: dict[str, progress.Progress] = {}  # job id -> the last progress heard (this process)
         self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice)  # uploads and jobs: at most this many at once
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
@@ -295,7 +297,11 @@ class Services:
     def _run_job_body(self, job_id: str) -> list[str]:
         job = self.job(job_id)
         if job.kind == "ingest":
-            self._run_ingest_job(job_id)
+            try:
+                with progress.listening(lambda p: self.job_progress.__setitem__(job_id, p)):
+                    self._run_ingest_job(job_id)
+            finally:
+                self.job_progress.pop(job_id, None)
             return []
         if job.kind == "validate":
             fault("validate.running")

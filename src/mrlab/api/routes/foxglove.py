@@ -7,11 +7,11 @@ from __future__ import annotations
 from typing import Annotated
 from urllib.parse import urlencode
 
-from fastapi import APIRouter, Depends, Header, Query, Request
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import JSONResponse
 
 from mrlab.api import tickets
-from mrlab.api.deps import ReadToken, ServicesDep, get_token
+from mrlab.api.deps import BearerHeader, ReadToken, ServicesDep, get_token
 from mrlab.kinds import KINDS
 from mrlab.store.catalog.models import Token
 from mrlab.store.catalog.runs import get_run
@@ -31,7 +31,7 @@ def _flag(value: str | None) -> bool:
     return str(value).lower() in ("1", "true", "yes", "on")
 
 
-def mcap_token(request: Request, services: ServicesDep, authorization: Annotated[str | None, Header()] = None,
+def mcap_token(request: Request, services: ServicesDep, _credentials: BearerHeader = None,
                ticket: Annotated[str | None, Query(max_length=200, description=(
                    "Signed ticket from GET /api/v1/runs/{run_id}/foxglove (instead of the token), for exactly "
                    "this run and these `verdicts`/`robot` values"))] = None) -> Token:
@@ -41,7 +41,7 @@ def mcap_token(request: Request, services: ServicesDep, authorization: Annotated
         resource = mcap_resource(request.path_params["run_id"], _flag(q.get("verdicts")), _flag(q.get("robot")))
         row = live_token(services.catalog, tickets.check(services.ticket_key, ticket, resource))
     else:
-        row = get_token(request, services, authorization)
+        row = get_token(request, services)
     require(row, "read")
     return row
 

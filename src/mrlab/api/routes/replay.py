@@ -6,11 +6,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Depends, Header, Query, Request
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 
 from mrlab.api import tickets
-from mrlab.api.deps import PageToken, ReadToken, ServicesDep, get_token
+from mrlab.api.deps import BearerHeader, PageToken, ReadToken, ServicesDep, get_token
 from mrlab.errors import InvalidRequest, NotFound
 from mrlab.kinds import KINDS
 from mrlab.services import Services
@@ -64,7 +64,7 @@ def _resource(run_id: str, kind: str | None, compare: str | None) -> str:
     return f"rrd|{run_id}|{kind or ''}|{compare or ''}"
 
 
-def recording_token(request: Request, services: ServicesDep, authorization: Annotated[str | None, Header()] = None,
+def recording_token(request: Request, services: ServicesDep, _credentials: BearerHeader = None,
                     ticket: Annotated[str | None, Query(max_length=200, description=(
                         "Signed ticket the viewer page puts in its recording URL (instead of the token)"))] = None) -> Token:
     """A read-scope token from the header or cookie, or from the ticket of a viewer page
@@ -74,7 +74,7 @@ def recording_token(request: Request, services: ServicesDep, authorization: Anno
         resource = _resource(request.path_params["run_id"], q.get("kind"), q.get("compare"))
         row = live_token(services.catalog, tickets.check(services.ticket_key, ticket, resource))
     else:
-        row = get_token(request, services, authorization)
+        row = get_token(request, services)
     require(row, "read")
     return row
 
@@ -142,11 +142,46 @@ def _viewer_page(run_id: str, services: Services, token: Token, kind: str | None
 
 @router.get("/viewer/assets/{name}", response_class=FileResponse,
             responses={200: {"content": {"text/javascript": {}, "application/wasm": {}}}})
-def viewer_asset(name: str, services: ServicesDep, _: ReadToken) -> FileResponse:
-    """The web viewer's files, extracted once from the installed rerun-sdk."""
+def viewer_asset(name: str, request: Request, services: ServicesDep, _: ReadToken) -> FileResponse:
+    """The web viewer's files, extracted once from the installed rerun-sdk; gzip-encoded
+    (compressed once, kept beside them) for a client that accepts it: the 43 MB wasm
+    goes out as ~11 MB."""
     from mrlab.replay.viewer import ASSET_FILES, viewer_assets_dir
 
     if name not in ASSET_FILES:
         raise NotFound(f"no viewer asset {name!r}; assets: {', '.join(ASSET_FILES)}")
     path = viewer_assets_dir() / name
-    return FileResponse(path, media_type=ASSET_MEDIA[path.suffix], headers={"Cache-Control": "private, max-age=86400"})
+    headers = {"Cache-Control": "private, max-age=86400", "Vary": "Accept-Encoding"}
+    if accepts_gzip(request.headers.get("accept-encoding", "")) and path.suffix in (".js", ".wasm"):
+        gz = await_gzip(path)
+        return FileResponse(gz, media_type=ASSET_MEDIA[path.suffix], headers={**headers, "Content-Encoding": "gzip"})
+    return FileResponse(path, media_type=ASSET_MEDIA[path.suffix], headers=headers)
+
+
+def accepts_gzip(accept_encoding: str) -> bool:
+    """True when Accept-Encoding lists gzip (or *) without q=0."""
+    for part in accept_encoding.lower().split(","):
+        coding, _, params = part.strip().partition(";")
+        if coding.strip() in ("gzip", "*"):
+            q = params.strip().removeprefix("q=")
+            try:
+                return not params or float(q) > 0
+            except ValueError:
+                return False
+    return False
+
+
+def await_gzip(path: Path) -> Path:
+    """`path.gz` beside `path`, written once (atomically) and rewritten when `path` changes."""
+    import gzip
+    import os
+    import shutil
+
+    gz = path.with_name(path.name + ".gz")
+    if gz.is_file() and gz.stat().st_mtime >= path.stat().st_mtime:
+        return gz
+    tmp = gz.with_name(f".{gz.name}.{os.getpid()}.part")
+    with open(path, "rb") as src, gzip.open(tmp, "wb", compresslevel=6) as dst:
+        shutil.copyfileobj(src, dst, 1 << 20)
+    tmp.replace(gz)
+    return gz

@@ -23,16 +23,18 @@ from mrlab.api.models import (
 )
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.routes.foxglove import McapToken
+from mrlab.api.routes.jobs import job_response
 from mrlab.api.upload import FormLimits, ReceivedFile, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.runmeta import INPUTS, MetaFieldError, parse_meta
 from mrlab.services.mending import mend_run, reupload_warnings
-from mrlab.store.catalog.runs import RunFilter, get_run, list_runs, run_audit
+from mrlab.store.catalog.runs import SORT_KEYS, RunFilter, get_run, list_runs, run_audit
 from mrlab.store.topics import TopicWindow, iter_csv, read_window
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
+RunSort = Literal[tuple(k for key in SORT_KEYS for k in (key, f"-{key}"))]  # type: ignore[valid-type]
 INT64_MAX = 2**63 - 1
 
 FILE_PARTS = {
@@ -106,8 +108,8 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
         form.cleanup()
     if up.size_bytes > settings.background_ingest_bytes:
         job_id = services.ingest_later(up, meta, profile, recover=recover)
-        body = JobOut.of(services.job(job_id)).model_dump(mode="json")
-        return JSONResponse(body, status_code=202, headers={"Location": f"/api/v1/jobs/{job_id}"})
+        return job_response(services, services.job(job_id), status_code=202,
+                            headers={"Location": f"/api/v1/jobs/{job_id}"})
     result = await services.ingest_pool.call(services.ingest_now, up, meta, profile, recover=recover)
     return _run_response(services, result.run_id, created=result.created, warnings=result.warnings,
                          code=201 if result.created else 200, sent=None if result.created else meta)
@@ -157,17 +159,21 @@ def runs(
     source: str | None = None,
     start_after_ns: int | None = Query(None, ge=0, le=INT64_MAX, description="Runs starting at or after this Unix ns"),
     start_before_ns: int | None = Query(None, ge=0, le=INT64_MAX, description="Runs starting before this Unix ns"),
+    sort: Annotated[RunSort, Query(description=(
+        "Order: start (first sample), duration, rig, kind, catalogued, id; '-' first for descending"))] = "-start",
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
 ) -> RunPage:
     f = RunFilter(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source,
                   start_after_ns=start_after_ns, start_before_ns=start_before_ns)
     with services.catalog.session() as s:
-        rows, total = list_runs(s, f, limit=limit, offset=offset)
+        rows, total = list_runs(s, f, limit=limit, offset=offset, sort=sort)
         items = [RunOut.of(r) for r in rows]
     nxt = None
     if offset + limit < total:
-        params = {k: v for k, v in dict(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source).items() if v}
+        params = {k: v for k, v in dict(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source,
+                                        start_after_ns=start_after_ns, start_before_ns=start_before_ns,
+                                        sort=None if sort == "-start" else sort).items() if v is not None}
         params.update(limit=limit, offset=offset + limit)
         nxt = "/api/v1/runs?" + "&".join(f"{k}={v}" for k, v in params.items())
     return RunPage(items=items, total=total, limit=limit, offset=offset, next=nxt)

@@ -8,7 +8,7 @@ from pydantic import BaseModel, Field, model_validator
 from starlette.concurrency import run_in_threadpool
 
 from mrlab.api.deps import ServicesDep
-from mrlab.api.models import RunOut
+from mrlab.api.models import IngestOut, RunOut
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.errors import InvalidRequest
@@ -35,7 +35,7 @@ class SimulationIn(BaseModel):
         return self
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut, responses=TOO_MANY)
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=IngestOut, responses=TOO_MANY)
 async def simulate(body: SimulationIn, services: ServicesDep, _: UploadSlot) -> JSONResponse:
     from mrlab.protocols import PROTOCOLS
 
@@ -46,4 +46,6 @@ async def simulate(body: SimulationIn, services: ServicesDep, _: UploadSlot) -> 
                                      seed=body.seed, rate_hz=body.rate_hz, rig=body.rig, tags=body.tags)
     with services.catalog.session() as s:
         out = RunOut.of(get_run(s, run_id))
-    return JSONResponse(out.model_dump(mode="json"), status_code=201, headers={"Location": f"/api/v1/runs/{run_id}"})
+    # the shape of every reply that creates a run (POST /runs too): {run, created, warnings}
+    body = IngestOut(run=out, created=True, warnings=[]).model_dump(mode="json")
+    return JSONResponse(body, status_code=201, headers={"Location": f"/api/v1/runs/{run_id}"})
