@@ -22,6 +22,7 @@ from mrlab.api.routes import (
     sessions,
     simulations,
     tokens,
+    twin,
     validation,
 )
 from mrlab.api.strict import reject_unknown_query
@@ -83,7 +84,7 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
     app.state.services = services
     app.state.upload_limiter = limiter_for(settings)
     problems.install(app)
-    for module in (health, runs, replay, foxglove, validation, simulations, sessions, reports, jobs, tokens, docs):
+    for module in (health, runs, replay, foxglove, validation, simulations, sessions, reports, jobs, tokens, docs, twin):
         app.include_router(module.router)
     generate = app.openapi
 

@@ -23,6 +23,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "token": ("mrlab.cli.tokens", "token", "Manage bearer tokens."),
     "validate": ("mrlab.cli.validate", "validate", "Validate a run against a spec version."),
     "simulate": ("mrlab.cli.simulate", "simulate", "Run a protocol on the simulated robot and store the run."),
+    "fit": ("mrlab.cli.twin", "fit", "Fit the simulator's physical parameters to a run (the rig's digital twin)."),
+    "reproduce": ("mrlab.cli.twin", "reproduce", "Reproduce the paper's figures on Monte Carlo draws (HTML, JSON)."),
     "workspace": ("mrlab.cli.workspace", "workspace", "Needle-tip workspace map (K1) and liver coverage (K2)."),
     "nightly": ("mrlab.cli.nightly", "nightly", "Validate new runs and write the nightly report."),
     "replay": ("mrlab.cli.replay", "replay", "Open a run in the Rerun viewer, or write its .rrd."),

@@ -62,15 +62,21 @@ def tubing_length_m(protocol: str, tubing_ft: float | None, tubing_m: float | No
 @click.option("--tags", default="", help="Comma-separated tags.")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=None,
               help="Also copy the run's MCAP here.")
+@click.option("--monte-carlo", "monte_carlo", type=click.IntRange(0, 10_000), default=0, metavar="N",
+              help="Instead of one stored run: N runs on draws of the parameters within their tolerances, each "
+                   "figure as a distribution (median, 5-95 %, n); nothing is stored.")
+@click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True, help="Processes for --monte-carlo.")
 @json_option
 def simulate(protocol: str, tubing_ft, tubing_m, seed: int, rate_hz: float, rig: str, tags: str, out: Path | None,
-             as_json: bool) -> int:
+             monte_carlo: int, workers: int, as_json: bool) -> int:
     """Run a protocol on the simulated robot and store it as a validated run."""
     from mrlab.services import Services
     from mrlab.settings import get_settings
     from mrlab.store.catalog.runs import get_run
 
     length_m = tubing_length_m(protocol, tubing_ft, tubing_m)
+    if monte_carlo:
+        return _monte_carlo(protocol, length_m, monte_carlo, seed, workers, as_json)
     svc = Services(get_settings())
     try:
         with bars(protocol):
@@ -90,4 +96,27 @@ def simulate(protocol: str, tubing_ft, tubing_m, seed: int, rate_hz: float, rig:
     emit(res, as_json, lambda: [
         f"run {run_id}: {protocol}, {length_m:.3f} m line, seed {seed}, {res['duration_s']:.1f} s, "
         f"{res['messages']} messages, verdict {res['verdict'] or '-'}"] + ([f"wrote {out}"] if out else []))
+    return 0
+
+
+def _monte_carlo(protocol: str, length_m: float, n: int, seed: int, workers: int, as_json: bool) -> int:
+    """n draws of the parameters within their tolerances: each figure as a distribution."""
+    from mrlab.reproduce.montecarlo import run_tasks, tasks
+    from mrlab.reproduce.report import summarise
+    from mrlab.reproduce.sampling import draw, sampled_names
+    from mrlab.units import FT_M
+
+    obs = run_tasks(tasks([protocol], [length_m / FT_M], draw(n, seed), seed), workers=workers)
+    dist = summarise(obs)
+    res = {"protocol": protocol, "tubing_length_m": length_m, "n": n, "sampled_parameters": list(sampled_names()),
+           "errors": [o.error for o in obs if o.error],
+           "figures": {cid: next(iter(by_len.values())).to_dict() for cid, by_len in sorted(dist.items())}}
+
+    def fmt(v) -> str:
+        return "-" if v is None else f"{v:.4g}"
+
+    emit(res, as_json, lambda: [f"{protocol} at {length_m:.3f} m, {n} draws of {len(res['sampled_parameters'])} "
+                                "parameters: figure median [5 %, 95 %] (n)"]
+         + [f"  {cid:48s} {fmt(d['median'])} [{fmt(d['p5'])}, {fmt(d['p95'])}] ({d['n']})"
+            for cid, d in res["figures"].items()] + [f"  error: {e}" for e in res["errors"]])
     return 0

@@ -315,6 +315,11 @@ class Services:
             error = jobs.JobError(jobs.VALIDATION_FAILED, warnings[0]) if warnings else None
             jobs.finish(self.catalog, job_id, "failed" if warnings else "done", error=error)
             return warnings
+        if job.kind in ("reproduce", "fit"):
+            from mrlab.reproduce import jobs as rjobs
+
+            rjobs.run(self, job)
+            return []
         jobs.finish(self.catalog, job_id, "failed",
                     error=jobs.JobError(jobs.UNKNOWN_KIND, f"no runner for job kind {job.kind!r}"))
         return []

@@ -41,6 +41,7 @@ class RunInputs:
     tubing_length_m: float
     setup: dict
     protocol: str | None
+    t_start_s: float = 0.0  # the run's time of the first sample (s since its clock epoch)
 
     @property
     def moved_m(self) -> np.ndarray:
@@ -112,7 +113,7 @@ def run_inputs(run: RunSignals, params: SimParameters) -> RunInputs:
     if np.all(np.isnan(slave)):
         raise Unfittable("the run has no slave_q1/slave_q2/slave_z signal: nothing to fit the twin to")
     setup, proto = _setup_for(run)
-    return RunInputs(t_s - t_s[0], dt, master, slave, line, length_m, setup, proto)
+    return RunInputs(t_s - t_s[0], dt, master, slave, line, length_m, setup, proto, float(t_s[0]))
 
 
 def predict(inputs: RunInputs, params: SimParameters, lines: tuple[int, ...] = (0, 1, 2)) -> dict[str, np.ndarray]:

@@ -55,6 +55,8 @@ class Run(Base):
     spec_version: Mapped[str | None] = mapped_column(String(32))
     metadata_json: Mapped[str] = mapped_column(Text, default="{}")
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
+    # a digital twin run: the id of the real run it was fitted to and re-simulates (mrlab.twin)
+    twin_of: Mapped[str | None] = mapped_column(String(32), index=True, default=None)
 
     channels: Mapped[list[Channel]] = relationship(back_populates="run", cascade="all, delete-orphan", order_by="Channel.topic")
     tags: Mapped[list[RunTag]] = relationship(back_populates="run", cascade="all, delete-orphan")

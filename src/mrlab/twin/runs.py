@@ -1,0 +1,110 @@
+"""The twin as a run: the recorded master motion replayed through the fitted simulator
+(with the fitted sensor offsets), on the real run's time base, stored beside it in the
+catalog (`runs.twin_of` = the real run) with the fit in its metadata (`twin_fit`)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from mrlab.signals import RunSignals, TopicFrame
+from mrlab.twin import model as M
+from mrlab.twin.fit import FitResult, fit_run
+from mrlab.twin.params import LINE_AXES
+
+TWIN_TAG = "twin"
+
+
+def twin_signals(real: RunSignals, fit: FitResult) -> RunSignals:
+    """The real run's inputs through the fitted parameters: masters as recorded, slaves,
+    line pressures and the IMU as the twin predicts them (noise-free, offsets added)."""
+    from mrlab.sim.sensors import needle_pose
+
+    inputs = M.run_inputs(real, fit.params)
+    pred = M.predict(inputs, fit.params)
+    cols: dict[str, np.ndarray] = {}
+    for i, ax in enumerate(LINE_AXES):
+        if real.has(f"master_{ax}"):
+            t, v = real.signal(f"master_{ax}")
+            cols[f"master_{ax}"] = np.interp(inputs.t_s + inputs.t_start_s, t, v)
+        if real.has(f"motor_{ax}"):
+            t, v = real.signal(f"motor_{ax}")
+            cols[f"motor_{ax}"] = np.interp(inputs.t_s + inputs.t_start_s, t, v)
+        cols[f"slave_{ax}"] = pred["slave"][:, i] + fit.offsets.get(f"slave_{ax}", 0.0)
+        cols[f"line{i + 1}"] = pred["line"][:, i] + fit.offsets.get(f"line{i + 1}", 0.0)
+    if real.has("needle_force"):
+        cols["needle_force"] = pred["force"]
+    meta = {
+        "simulated": "true", "rig": real.metadata.get("rig", "unknown"), "kind": real.metadata.get("kind", ""),
+        "tubing_length_m": repr(inputs.tubing_length_m), "params": fit.params.to_json(),
+        "twin_fit": json.dumps(_jsonable(fit.to_dict())), "tags": TWIN_TAG,
+    }
+    if inputs.protocol:
+        meta["protocol"] = inputs.protocol
+    meta = {k: v for k, v in meta.items() if v != ""}
+    twin = RunSignals.from_flat(inputs.t_s + inputs.t_start_s, cols, t0_ns=real.t0_ns, metadata=meta)
+    imu_t = inputs.t_s[:: max(1, int(round(0.01 / inputs.dt_s)))]  # the IMU at 100 Hz
+    pose = needle_pose(np.interp(imu_t, inputs.t_s, cols["slave_q1"]), np.interp(imu_t, inputs.t_s, cols["slave_q2"]))
+    bias = {e.name: e.value for e in fit.estimates if e.name.startswith("sensor_imu_") and e.value is not None}
+    pose["imu_theta"] = pose["imu_theta"] + bias.get("sensor_imu_theta_bias_rad", 0.0)
+    pose["imu_phi"] = pose["imu_phi"] + bias.get("sensor_imu_phi_bias_rad", 0.0)
+    names = {"imu_qw": "qw", "imu_qx": "qx", "imu_qy": "qy", "imu_qz": "qz", "imu_theta": "theta_rad", "imu_phi": "phi_rad"}
+    twin.topics["/needle/imu"] = TopicFrame(real.t0_ns + np.round((imu_t + inputs.t_start_s) * 1e9).astype(np.int64),
+                                            {names[k]: v for k, v in pose.items()})
+    return twin
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, float) and not np.isfinite(v):
+        return None
+    if hasattr(v, "item"):
+        return v.item()
+    return v
+
+
+def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, on_commit=None) -> dict:
+    """Fit the twin of catalogued run `run_id`, store its twin run linked to it, return
+    {"run_id", "twin_run_id", "fit"}. NotFound for an unknown run, Unfittable (a
+    ValueError) for one the twin cannot replay."""
+    from mrlab.services.simulated_runs import new_run_id
+    from mrlab.store.catalog.models import Run
+    from mrlab.store.catalog.runs import catalog_run, get_run
+    from mrlab.store.runfile import load_run, write_run
+
+    with catalog.session() as s:
+        row = get_run(s, run_id)
+        path = store.local(row.mcap_path)
+        meta = json.loads(row.metadata_json or "{}")
+        meta.update({k: v for k, v in (("kind", row.kind), ("rig", row.rig)) if v})
+        if row.tubing_length_m is not None:
+            meta["tubing_length_m"] = repr(float(row.tubing_length_m))
+        if row.twin_of is not None:
+            raise M.Unfittable(f"run {run_id} is itself the twin of {row.twin_of}: fit the real run")
+    real = load_run(path)
+    real.metadata.update(meta)
+    t0 = time.perf_counter()
+    fit = fit_run(real, workers=workers)
+    twin = twin_signals(real, fit)
+    twin.metadata["twin_of"] = run_id
+    twin_id = new_run_id()
+    final = store.run_path(twin_id)
+    with store.writing(final) as fh:
+        write_run(twin, fh)
+    try:
+        with catalog.session() as s:
+            catalog_run(s, twin_id, final, meta=twin.metadata, source="simulation", data_dir=store.data_dir)
+            s.flush()
+            s.get(Run, twin_id).twin_of = run_id
+            if on_commit is not None:
+                on_commit(s, twin_id)
+    except BaseException:
+        final.unlink(missing_ok=True)
+        raise
+    return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0,
+            "fit": _jsonable(fit.to_dict())}
