@@ -46,3 +46,15 @@ def test_fit_and_store_links_the_twin(services):
     assert twin.has("imu_theta") and twin.has("line1")
     with pytest.raises(Unfittable, match="itself the twin"):
         fit_and_store(services.catalog, services.store, out["twin_run_id"])
+
+
+def test_nightly_report_trends_the_twin(services):
+    from mrlab.report.nightly import NightlyOptions, run_nightly
+
+    real_id = services.simulate("trapezoid", seed=5, rig="rig-t")
+    fit_and_store(services.catalog, services.store, real_id)
+    res = run_nightly(services, NightlyOptions(workers=1, formats=("json", "html")))
+    d = res.report.to_dict()
+    names = {t["check_id"] for t in d["twin_trends"] if t["rig"] == "rig-t"}
+    assert "twin.angulation_coulomb_n" in names and d["twin_drift"] == []
+    assert "Digital twin parameters per rig" in res.paths["html"].read_text()

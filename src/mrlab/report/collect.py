@@ -155,3 +155,13 @@ def iter_scan_runs(catalog: Catalog, start_ns: int, end_ns: int, *, batch: int =
          .order_by(Run.start_ns, Run.id))
     with catalog.session() as s:
         yield from s.execute(q.execution_options(yield_per=batch))
+
+
+def iter_twin_fits(catalog: Catalog, start_ns: int, end_ns: int, *, batch: int = 500) -> Iterator[tuple]:
+    """(twin run id, start_ns, rig, metadata_json) of digital-twin runs (`runs.twin_of`) started
+    in [start_ns, end_ns), in time order (their fits feed the report's twin-drift section)."""
+    q = (select(Run.id, Run.start_ns, Run.rig, Run.metadata_json)
+         .where(Run.twin_of.is_not(None), Run.start_ns >= start_ns, Run.start_ns < end_ns)
+         .order_by(Run.start_ns, Run.id))
+    with catalog.session() as s:
+        yield from s.execute(q.execution_options(yield_per=batch))

@@ -109,6 +109,7 @@ class Report:
     viewer_base: str = ""
     failing_without_history: list[Regression] = field(default_factory=list)  # out of spec, never passed before
     scan_trends: list[Trend] = field(default_factory=list)  # MR figures per scanner and coil (report.scan_section)
+    twin_trends: list[Trend] = field(default_factory=list)  # fitted twin parameters per rig (twin.drift)
 
     @property
     def run_counts(self) -> dict[str, int]:
@@ -154,5 +155,8 @@ class Report:
             "runs": [r.to_dict() | {"viewer": self.viewer_url(r.run_id)} for r in self.runs],
             "trends": [t.to_dict() for t in self.trends],
             "scan_trends": [t.to_dict() for t in self.scan_trends],
+            "twin_trends": [t.to_dict() for t in self.twin_trends],
+            "twin_drift": [{"rig": t.rig, "parameter": t.check_id, "run_id": p.run_id, "value": p.value, "median": p.median}
+                           for t in self.twin_trends for p in t.points if p.flagged],
             "options": self.options,
         }

@@ -25,6 +25,7 @@ from mrlab.report.collect import (
     iter_report_pages,
     iter_scan_runs,
     iter_stale_run_ids,
+    iter_twin_fits,
     previous_report,
 )
 from mrlab.report.executor import ValidationExecutor, executor_label, make_executor, parse_executor
@@ -163,6 +164,9 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
     from mrlab.report.scan_section import scan_trends
 
     report.scan_trends = scan_trends(iter_scan_runs(services.catalog, start_ns, end_ns))
+    from mrlab.twin.drift import twin_trends
+
+    report.twin_trends = twin_trends(iter_twin_fits(services.catalog, start_ns, end_ns))
     t_build = time.perf_counter()
     paths = write_report(services, report, opt.formats, out_dir=opt.out_dir)
     t_write = time.perf_counter()

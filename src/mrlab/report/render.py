@@ -152,6 +152,22 @@ def to_html(report: Report) -> str:
         h.extend(trend_svg(t, viewer=report.viewer_url) for t in report.scan_trends if t.rig == g)
         h.append("</div>")
 
+    h.append("<h2 id='twin'>Digital twin parameters per rig</h2><p class='meta'>Each rig's physical parameters "
+             "fitted from its runs (`mrlab fit`); red: a point that left the rig's history (drift, e.g. trapped air "
+             "rising: air in a line), flagged before any spec fails.</p>")
+    drift = [(t, p) for t in report.twin_trends for p in t.points if p.flagged]
+    if drift:
+        h.append("<ul>" + "".join(f"<li>{escape(t.rig)}: {escape(t.check_id)} = {p.value:.4g} {escape(t.unit)} "
+                                  f"(median before {p.median:.4g}) in run {escape(p.run_id)}</li>" for t, p in drift)
+                 + "</ul>")
+    rigs_t = sorted({t.rig for t in report.twin_trends})
+    if not rigs_t:
+        h.append("<p>No twin fit in the look-back window.</p>")
+    for g in rigs_t:
+        h.append(f"<h3>{escape(g)}</h3><div class='plots'>")
+        h.extend(trend_svg(t, viewer=report.viewer_url) for t in report.twin_trends if t.rig == g)
+        h.append("</div>")
+
     h.append("<h2>Runs against checks</h2><table class='matrix'><tr><th>rig</th><th>run</th><th>started</th>"
              "<th>kind</th><th>overall</th>")
     h.extend(f"<th class='v'>{escape(c)}</th>" for c in report.columns)

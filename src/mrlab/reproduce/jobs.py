@@ -11,6 +11,7 @@ from pathlib import Path
 from mrlab.services import jobs
 from mrlab.errors import InvalidRequest, MrlabError, NotFound
 from mrlab.reproduce.montecarlo import PAPER_LENGTHS_FT
+from mrlab.store.catalog.models import Job
 
 log = logging.getLogger(__name__)
 MAX_DRAWS = 20
@@ -44,7 +45,7 @@ def queue(services, kind: str, params: dict, run_id: str | None = None) -> str:
     """Queue a durable job and start it in the background; its id."""
     with services.catalog.session() as s:
         job_id = jobs.queue_job(s, kind, run_id=run_id, params=params).id
-    services._jobs.submit(services.run_job, job_id)  # noqa: SLF001 - the service's job threads
+    services._jobs.submit(services.run_job, job_id)
     return job_id
 
 
@@ -71,7 +72,7 @@ def run(services, job) -> None:
             from mrlab.twin.runs import fit_and_store
 
             out = fit_and_store(services.catalog, services.store, job.run_id, workers=int(params.get("workers", 2)),
-                                on_commit=services._queue_post_ingest)  # noqa: SLF001 - the twin run is validated like any run
+                                on_commit=services._queue_post_ingest)
             _write(services, folder(services, "fit") / f"{job.id}.json", json.dumps(out, indent=1, allow_nan=False))
     except MrlabError as exc:
         status, error = "failed", jobs.JobError.of(exc)
@@ -83,7 +84,7 @@ def run(services, job) -> None:
     jobs.finish(services.catalog, job.id, status, error=error)
 
 
-def result(services, job_id: str, kind: str, fmt: str = "json") -> tuple[object, Path | None]:
+def result(services, job_id: str, kind: str, fmt: str = "json") -> tuple[Job, Path | None]:
     """(job, result file or None while it runs) of a reproduce/fit job."""
     job = services.job(job_id)
     if job.kind != kind:

@@ -121,7 +121,20 @@ def markdown(rows, times, cases) -> str:
         rel = f"{100 * np.median(r['rel_err']):.2g} %" if r["rel_err"] else "-"
         ab = f"{np.median(r['abs_err']):.3g}" if r["abs_err"] else "-"
         lines.append(f"| `{name}` | {'yes' if rip else 'no'} | {r['n']} | {r['identified']} | {cov} | {rel} | {ab} |")
-    lines += ["", "## Refusals (reported unidentifiable, no number)", ""]
+    lines += [
+        "",
+        "How to read it: *no ripple* rows are the model-correct case (the data come from the model the twin",
+        "fits, plus sensor noise): coverage there tests the intervals themselves. *ripple* rows carry the model",
+        "error a bench always has (here: the friction's variation along the stroke, which the twin averages);",
+        "their coverage is what to expect on a rig, and it is lowest for the breakaway (stiction) forces and for",
+        "the offsets of the driven line, which absorb part of that error. Intervals are 95 % from a block",
+        "sandwich (2 s blocks, raised to at least the model-based variance) with a floor of +-2 % on physical",
+        "parameters (`mrlab.twin.fit.MODEL_FLOOR_SE_LOG`). A parameter whose interval would span more than a",
+        "factor 2 is refused (\"not identifiable\"), as is one whose axis the run does not move (\"not excited\").",
+        "",
+        "## Refusals (reported unidentifiable, no number)",
+        "",
+    ]
     for (name, rip), r in sorted(rows.items()):
         for why in r["refused"][:3]:
             lines.append(f"- `{name}` ({'ripple' if rip else 'no ripple'}): {why}")

@@ -108,3 +108,27 @@ def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, on_commit=No
         raise
     return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0,
             "fit": _jsonable(fit.to_dict())}
+
+
+def difference_signals(real: RunSignals, twin: RunSignals) -> RunSignals:
+    """real - twin of every slave, line and IMU angle signal both carry, on the twin's
+    time base (the replay's third row: where and how the rig departs from its twin)."""
+    cols: dict[str, np.ndarray] = {}
+    t_base: np.ndarray | None = None
+    for name in [f"slave_{a}" for a in LINE_AXES] + [f"line{i}" for i in (1, 2, 3)]:
+        if real.has(name) and twin.has(name):
+            t_t, v_t = twin.signal(name)
+            t_r, v_r = real.signal(name)
+            t_base = t_t if t_base is None else t_base
+            cols[name] = np.interp(t_base, t_r, v_r) - np.interp(t_base, t_t, v_t)
+    if t_base is None:
+        raise M.Unfittable("real and twin runs share no slave or line signal")
+    return RunSignals.from_flat(t_base, cols, t0_ns=twin.t0_ns, metadata={"simulated": "true", "kind": twin.metadata.get("kind", "")})
+
+
+def export_twin_rrd(real: RunSignals, twin: RunSignals, out_path, kind: str):
+    """One Rerun recording with the real run, its twin and their difference."""
+    from mrlab.replay import export_comparison
+
+    return export_comparison([("real", real), ("twin", twin), ("difference", difference_signals(real, twin))],
+                             out_path, kind)

@@ -5,7 +5,7 @@ GET /api/v1/runs/{id}/fit/{job_id}."""
 from __future__ import annotations
 
 import json
-from typing import Literal
+from typing import Any, Literal
 
 from fastapi import APIRouter, Query
 from fastapi.responses import FileResponse, JSONResponse
@@ -18,6 +18,7 @@ from mrlab.reproduce import jobs as rjobs
 from mrlab.store.catalog.runs import get_run
 
 router = APIRouter(prefix="/api/v1", tags=["twin"])
+_TOO_MANY: dict[int | str, dict[str, Any]] = {k: dict(v) for k, v in TOO_MANY.items()}
 
 
 class ReproductionIn(BaseModel):
@@ -39,7 +40,7 @@ def _accepted(job_id: str, services, location: str) -> JSONResponse:
     return JSONResponse(body, status_code=202, headers={"Location": location})
 
 
-@router.post("/reproductions", status_code=202, response_model=JobOut, responses=TOO_MANY)
+@router.post("/reproductions", status_code=202, response_model=JobOut, responses=_TOO_MANY)
 def start_reproduction(body: ReproductionIn, services: ServicesDep, _: UploadSlot) -> JSONResponse:
     """Run every protocol at the paper's line lengths on Monte Carlo draws; the report
     (JSON, or HTML with ?format=html) at the Location once the job is done."""
@@ -51,7 +52,7 @@ def start_reproduction(body: ReproductionIn, services: ServicesDep, _: UploadSlo
 @router.get("/reproductions/{job_id}", response_model=JobResult,
             responses={200: {"content": {"text/html": {}}}})
 def get_reproduction(job_id: str, services: ServicesDep, _: ReadToken,
-                     format: Literal["json", "html"] = Query("json")):  # noqa: A002 - the query name
+                     format: Literal["json", "html"] = Query("json")):
     job, path = rjobs.result(services, job_id, "reproduce", format)
     if format == "html" and path is not None:
         return FileResponse(path, media_type="text/html")
@@ -59,7 +60,7 @@ def get_reproduction(job_id: str, services: ServicesDep, _: ReadToken,
     return JobResult(job=JobOut.of(job), result=res)
 
 
-@router.post("/runs/{run_id}/fit", status_code=202, response_model=JobOut, responses=TOO_MANY)
+@router.post("/runs/{run_id}/fit", status_code=202, response_model=JobOut, responses=_TOO_MANY)
 def start_fit(run_id: str, services: ServicesDep, _: UploadSlot) -> JSONResponse:
     """Fit the simulator's physical parameters to the run (the rig's digital twin) and
     store the twin run linked to it; fit and twin run id at the Location when done."""

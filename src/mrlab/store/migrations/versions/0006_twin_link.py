@@ -4,9 +4,8 @@ Revision ID: 0006_twin_link
 Revises: 0005_run_audit
 Create Date: 2026-12-17 12:45:00
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0006_twin_link'
 down_revision = '0005_run_audit'
