@@ -21,7 +21,7 @@ def test_recovers_known_parameters(case):
     est = fit.by_name()
     fitted = [e for e in fit.estimates if e.kind == "physical" and e.identifiable]
     assert len(fitted) >= 3, [(e.name, e.reason) for e in fit.estimates]
-    for e in fitted + [e for e in fit.estimates if e.kind == "offset"]:
+    for e in fitted + [e for e in fit.estimates if e.kind == "offset" and e.identifiable]:
         t = true[e.name]
         assert e.lo <= t <= e.hi, (e.name, t, e.value, e.lo, e.hi)
         if e.kind == "physical":

@@ -61,7 +61,7 @@ def fit(run: str, workers: int, rrd: Path | None, as_json: bool) -> int:
     svc = Services(get_settings())
     try:
         out = fit_and_store(svc.catalog, svc.store, run, workers=workers,
-                            on_commit=svc._queue_post_ingest)  # noqa: SLF001 - validated like any new run
+                            on_commit=svc._queue_post_ingest)
     finally:
         svc.shutdown()
     if rrd is not None:

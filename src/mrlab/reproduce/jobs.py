@@ -8,9 +8,9 @@ import json
 import logging
 from pathlib import Path
 
-from mrlab.services import jobs
 from mrlab.errors import InvalidRequest, MrlabError, NotFound
 from mrlab.reproduce.montecarlo import PAPER_LENGTHS_FT
+from mrlab.services import jobs
 from mrlab.store.catalog.models import Job
 
 log = logging.getLogger(__name__)

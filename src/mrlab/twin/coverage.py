@@ -63,6 +63,8 @@ def run_case(case: Case, workers: int = 1) -> tuple[dict[str, float], FitResult,
 
     bias = Robot(truth, tubing_length_m=case.length_ft * FT_M, seed=case.seed).sensors.imu_bias_rad
     true["sensor_imu_theta_bias_rad"], true["sensor_imu_phi_bias_rad"] = bias
+    true["sensors_imu_mount_x_rad"] = truth.sensors_imu_mount_x_rad
+    true["sensors_imu_mount_y_rad"] = truth.sensors_imu_mount_y_rad
     for e in fit.estimates:
         if e.kind == "offset" and e.name not in true:
             true[e.name] = 0.0  # the simulator's pressure and position sensors carry no offset

@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from mrlab.kinematics import forward_from_mid
 from mrlab.signals import RunSignals
 from mrlab.sim.parameters import SimParameters, load_parameters
 from mrlab.sim.params import line_geometry
@@ -352,25 +351,11 @@ def _offset_estimate(signal: str, value: float, prob: _Problem, cov: np.ndarray 
 
 
 def _imu_bias(run: RunSignals) -> list[Estimate]:
-    """IMU angle bias: mean of IMU minus FK(measured slave), block standard error."""
-    out = []
-    if not (run.has("imu_theta") and run.has("imu_phi") and run.has("slave_q1") and run.has("slave_q2")):
-        return out
-    t, th = run.signal("imu_theta")
-    _, ph = run.signal("imu_phi")
-    t1, q1 = run.signal("slave_q1")
-    t2, q2 = run.signal("slave_q2")
-    if t.size < 20:
-        return out
-    fk = forward_from_mid(np.interp(t, t1, q1), np.interp(t, t2, q2))
-    for name, meas, model in (("theta", th, fk.theta_rad), ("phi", ph, fk.phi_rad)):
-        d = meas - model
-        nb = max(2, int((t[-1] - t[0]) / BLOCK_S))
-        means = np.array([b.mean() for b in np.array_split(d, nb)])
-        se = float(np.std(means, ddof=1) / math.sqrt(nb))
-        v = float(d.mean())
-        out.append(Estimate(f"sensor_imu_{name}_bias_rad", "rad", 0.0, v, v - Z95 * se, v + Z95 * se, se, kind="offset"))
-    return out
+    """IMU mounting offset and angle bias (`twin.imu`), as offsets."""
+    from mrlab.twin.imu import fit_imu
+
+    return [Estimate(e["name"], "rad", 0.0, e["value"], e["lo"], e["hi"], e["se"], e["identifiable"], e["reason"],
+                     kind="offset") for e in fit_imu(run)]
 
 
 def _derived(fitted: SimParameters, est: dict[str, Estimate], inputs: M.RunInputs) -> list[Estimate]:

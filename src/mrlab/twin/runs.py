@@ -47,9 +47,15 @@ def twin_signals(real: RunSignals, fit: FitResult) -> RunSignals:
     twin = RunSignals.from_flat(inputs.t_s + inputs.t_start_s, cols, t0_ns=real.t0_ns, metadata=meta)
     imu_t = inputs.t_s[:: max(1, int(round(0.01 / inputs.dt_s)))]  # the IMU at 100 Hz
     pose = needle_pose(np.interp(imu_t, inputs.t_s, cols["slave_q1"]), np.interp(imu_t, inputs.t_s, cols["slave_q2"]))
-    bias = {e.name: e.value for e in fit.estimates if e.name.startswith("sensor_imu_") and e.value is not None}
-    pose["imu_theta"] = pose["imu_theta"] + bias.get("sensor_imu_theta_bias_rad", 0.0)
-    pose["imu_phi"] = pose["imu_phi"] + bias.get("sensor_imu_phi_bias_rad", 0.0)
+    from mrlab.sim.sensors import imu_reading, mount_quaternion
+
+    got = {e.name: e.value for e in fit.estimates if e.kind == "offset" and e.value is not None}
+    mount = mount_quaternion(got.get("sensors_imu_mount_x_rad", fit.params.sensors_imu_mount_x_rad),
+                             got.get("sensors_imu_mount_y_rad", fit.params.sensors_imu_mount_y_rad))
+    bias = (got.get("sensor_imu_theta_bias_rad", 0.0), got.get("sensor_imu_phi_bias_rad", 0.0))
+    qw, qx, qy, qz, th, ph = imu_reading(pose["imu_qw"], pose["imu_qx"], pose["imu_qy"], pose["imu_qz"], mount, bias,
+                                         0.0, 0.0)
+    pose = {"imu_qw": qw, "imu_qx": qx, "imu_qy": qy, "imu_qz": qz, "imu_theta": th, "imu_phi": ph}
     names = {"imu_qw": "qw", "imu_qx": "qx", "imu_qy": "qy", "imu_qz": "qz", "imu_theta": "theta_rad", "imu_phi": "phi_rad"}
     twin.topics["/needle/imu"] = TopicFrame(real.t0_ns + np.round((imu_t + inputs.t_start_s) * 1e9).astype(np.int64),
                                             {names[k]: v for k, v in pose.items()})
