@@ -75,8 +75,8 @@ def fit(run: str, workers: int, rrd: Path | None, as_json: bool) -> int:
 @click.option("--draws", type=int, default=3, show_default=True, help="Monte Carlo draws of the parameters (1-20).")
 @click.option("--lengths-ft", default="", help="Comma-separated, among 15,30,40,45 (default: all).")
 @click.option("--protocols", default="", help="Comma-separated protocol names (default: all).")
-@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True)
-@click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True)
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True, help="Seed of the draws and the runs.")
+@click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True, help="Processes running the simulations.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("reproduction"),
               show_default=True, help="Folder for reproduction.html and reproduction.json.")
 @json_option
