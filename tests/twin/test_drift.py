@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 
-from mrlab.twin.drift import DriftRule, twin_trends
+from mrlab.report.twin_section import DriftRule, twin_trends
 
 
 def _row(i: int, air: float, se: float = 0.01, rig: str = "rig-a"):

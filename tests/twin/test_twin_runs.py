@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from mrlab.services import Services
+from mrlab.services.twins import fit_and_store
 from mrlab.settings import Settings
 from mrlab.store.catalog.runs import get_run
 from mrlab.store.runfile import load_run
 from mrlab.twin import Unfittable
-from mrlab.twin.runs import fit_and_store
 
 
 @pytest.fixture

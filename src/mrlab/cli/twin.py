@@ -14,10 +14,10 @@ from mrlab.cli.common import emit, json_option, note
 def _write_rrd(real_id: str, twin_id: str, path: Path) -> None:
     from mrlab.kinds import KINDS
     from mrlab.services import Services
+    from mrlab.services.twins import export_twin_rrd
     from mrlab.settings import get_settings
     from mrlab.store.catalog.runs import get_run
     from mrlab.store.runfile import load_run
-    from mrlab.twin.runs import export_twin_rrd
 
     svc = Services(get_settings())
     try:
@@ -55,8 +55,8 @@ def _lines(out: dict) -> list[str]:
 def fit(run: str, workers: int, rrd: Path | None, as_json: bool) -> int:
     """Fit the simulator's physical parameters to a run (the rig's digital twin)."""
     from mrlab.services import Services
+    from mrlab.services.twins import fit_and_store
     from mrlab.settings import get_settings
-    from mrlab.twin.runs import fit_and_store
 
     svc = Services(get_settings())
     try:
@@ -84,7 +84,7 @@ def reproduce(draws: int, lengths_ft: str, protocols: str, seed: int, workers: i
     """Reproduce the paper's figures on the simulator: HTML and JSON report."""
     from mrlab.reproduce import render_html
     from mrlab.reproduce import reproduce as run_reproduction
-    from mrlab.reproduce.jobs import check_request
+    from mrlab.services.reproductions import check_request
 
     try:
         lengths = [float(x) for x in lengths_ft.split(",") if x.strip()] or None

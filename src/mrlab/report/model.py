@@ -109,7 +109,7 @@ class Report:
     viewer_base: str = ""
     failing_without_history: list[Regression] = field(default_factory=list)  # out of spec, never passed before
     scan_trends: list[Trend] = field(default_factory=list)  # MR figures per scanner and coil (report.scan_section)
-    twin_trends: list[Trend] = field(default_factory=list)  # fitted twin parameters per rig (twin.drift)
+    twin_trends: list[Trend] = field(default_factory=list)  # fitted twin parameters per rig (report.twin_section)
 
     @property
     def run_counts(self) -> dict[str, int]:

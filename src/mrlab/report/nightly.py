@@ -164,7 +164,7 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
     from mrlab.report.scan_section import scan_trends
 
     report.scan_trends = scan_trends(iter_scan_runs(services.catalog, start_ns, end_ns))
-    from mrlab.twin.drift import twin_trends
+    from mrlab.report.twin_section import twin_trends
 
     report.twin_trends = twin_trends(iter_twin_fits(services.catalog, start_ns, end_ns))
     t_build = time.perf_counter()

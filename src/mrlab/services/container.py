@@ -316,7 +316,7 @@ class Services:
             jobs.finish(self.catalog, job_id, "failed" if warnings else "done", error=error)
             return warnings
         if job.kind in ("reproduce", "fit"):
-            from mrlab.reproduce import jobs as rjobs
+            from mrlab.services import reproductions as rjobs
 
             rjobs.run(self, job)
             return []

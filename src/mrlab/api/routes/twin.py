@@ -14,7 +14,7 @@ from pydantic import BaseModel, Field
 from mrlab.api.deps import ReadToken, ServicesDep
 from mrlab.api.models import JobOut
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
-from mrlab.reproduce import jobs as rjobs
+from mrlab.services import reproductions as rjobs
 from mrlab.store.catalog.runs import get_run
 
 router = APIRouter(prefix="/api/v1", tags=["twin"])

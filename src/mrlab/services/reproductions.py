@@ -69,7 +69,7 @@ def run(services, job) -> None:
             _write(services, d / f"{job.id}.json", json.dumps(rep, indent=1, allow_nan=False))
             _write(services, d / f"{job.id}.html", render_html(rep))
         else:
-            from mrlab.twin.runs import fit_and_store
+            from mrlab.services.twins import fit_and_store
 
             out = fit_and_store(services.catalog, services.store, job.run_id, workers=int(params.get("workers", 2)),
                                 on_commit=services._queue_post_ingest)

@@ -1,4 +1,4 @@
-"""Drift of a rig's fitted twin parameters over time, pure: one trend per rig and
+"""The nightly report's digital-twin section, pure: drift of a rig's fitted parameters over time: one trend per rig and
 parameter from its twin runs' fits, each point flagged when it left the rig's own
 history, so a change (air in a line shows as trapped air / compliance rising) is seen
 before a spec fails.

@@ -1,0 +1,62 @@
+"""Twin runs in the catalog: fit a catalogued run (`mrlab.twin`), store its twin run
+beside it linked by `runs.twin_of`, and the real/twin/difference Rerun recording."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from mrlab.signals import RunSignals
+from mrlab.twin import model as M
+from mrlab.twin.fit import fit_run
+from mrlab.twin.runs import _jsonable, difference_signals, twin_signals
+
+
+def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, on_commit=None) -> dict:
+    """Fit the twin of catalogued run `run_id`, store its twin run linked to it, return
+    {"run_id", "twin_run_id", "fit"}. NotFound for an unknown run, Unfittable (a
+    ValueError) for one the twin cannot replay."""
+    from mrlab.services.simulated_runs import new_run_id
+    from mrlab.store.catalog.models import Run
+    from mrlab.store.catalog.runs import catalog_run, get_run
+    from mrlab.store.runfile import load_run, write_run
+
+    with catalog.session() as s:
+        row = get_run(s, run_id)
+        path = store.local(row.mcap_path)
+        meta = json.loads(row.metadata_json or "{}")
+        meta.update({k: v for k, v in (("kind", row.kind), ("rig", row.rig)) if v})
+        if row.tubing_length_m is not None:
+            meta["tubing_length_m"] = repr(float(row.tubing_length_m))
+        if row.twin_of is not None:
+            raise M.Unfittable(f"run {run_id} is itself the twin of {row.twin_of}: fit the real run")
+    real = load_run(path)
+    real.metadata.update(meta)
+    t0 = time.perf_counter()
+    fit = fit_run(real, workers=workers)
+    twin = twin_signals(real, fit)
+    twin.metadata["twin_of"] = run_id
+    twin_id = new_run_id()
+    final = store.run_path(twin_id)
+    with store.writing(final) as fh:
+        write_run(twin, fh)
+    try:
+        with catalog.session() as s:
+            catalog_run(s, twin_id, final, meta=twin.metadata, source="simulation", data_dir=store.data_dir)
+            s.flush()
+            s.get(Run, twin_id).twin_of = run_id
+            if on_commit is not None:
+                on_commit(s, twin_id)
+    except BaseException:
+        final.unlink(missing_ok=True)
+        raise
+    return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0,
+            "fit": _jsonable(fit.to_dict())}
+
+
+def export_twin_rrd(real: RunSignals, twin: RunSignals, out_path, kind: str):
+    """One Rerun recording with the real run, its twin and their difference."""
+    from mrlab.replay import export_comparison
+
+    return export_comparison([("real", real), ("twin", twin), ("difference", difference_signals(real, twin))],
+                             out_path, kind)
