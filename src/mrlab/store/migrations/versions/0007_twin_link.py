@@ -1,14 +1,14 @@
 """digital twin link: a twin run names the real run it was fitted to
 
-Revision ID: 0006_twin_link
-Revises: 0005_run_audit
+Revision ID: 0007_twin_link
+Revises: 0006_run_session_id
 Create Date: 2026-12-17 12:45:00
 """
 import sqlalchemy as sa
 from alembic import op
 
-revision = '0006_twin_link'
-down_revision = '0005_run_audit'
+revision = '0007_twin_link'
+down_revision = '0006_run_session_id'
 branch_labels = None
 depends_on = None
 
