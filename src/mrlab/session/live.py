@@ -6,6 +6,7 @@ blocks as columns (`rr.send_columns`) in the replay dashboard's layout."""
 from __future__ import annotations
 
 import queue
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -15,6 +16,9 @@ from mrlab.session.recorder import COLUMNS
 from mrlab.signals import RunSignals, TopicFrame
 
 FLUSH_TIMEOUT_S = 2.0
+# a spawned child imports rerun and the dashboards before it reads a block: on a loaded
+# machine that takes seconds, and closing before it is ready would drop every block
+STARTUP_TIMEOUT_S = 30.0
 
 
 def rerun_sink(url: str | None, session_id: str, signals: tuple[str, ...], *, kind: str = "free",
@@ -27,8 +31,9 @@ def rerun_sink(url: str | None, session_id: str, signals: tuple[str, ...], *, ki
     return ProcessSink(_stream_main, (url, save_path, session_id, tuple(signals), kind, int(t0_ns)))
 
 
-def _stream_main(q, url, save_path, session_id, signals, kind, t0_ns) -> None:
-    """Child process: build the sink, then send every queued block until None."""
+def _stream_main(q, ready, url, save_path, session_id, signals, kind, t0_ns) -> None:
+    """Child process: build the sink, say so through `ready`, then send every queued block
+    until None."""
     # rerun and the dashboards load here, in the streaming child: the session process
     # that spawns it (and the CLI) never pays for them
     import rerun as rr
@@ -42,6 +47,7 @@ def _stream_main(q, url, save_path, session_id, signals, kind, t0_ns) -> None:
     else:
         rec.connect_grpc(url, default_blueprint=bp)
     sink = dashboard_sink(rec, signals, t0_ns)
+    ready.set()
     try:
         while (item := q.get()) is not None:
             sink(*item)
@@ -59,9 +65,11 @@ class ProcessSink:
 
         ctx = mp.get_context("spawn")
         self._q = ctx.Queue(maxsize)
+        self._ready = ctx.Event()
         self.dropped = 0
         self.error: str | None = None
-        self._proc = ctx.Process(target=target, args=(self._q, *args), name="mrlab-live-stream", daemon=True)
+        self._proc = ctx.Process(target=target, args=(self._q, self._ready, *args), name="mrlab-live-stream",
+                                 daemon=True)
         self._proc.start()
 
     def __call__(self, t_ns: np.ndarray, values: np.ndarray) -> None:
@@ -74,7 +82,11 @@ class ProcessSink:
             self.dropped += 1
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Send what is queued, flush (bounded), stop; never blocks longer than ~timeout_s."""
+        """Send what is queued, flush (bounded), stop; waits at most STARTUP_TIMEOUT_S for a
+        child still starting up, then never longer than ~timeout_s."""
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while self._proc.is_alive() and not self._ready.wait(0.1) and time.monotonic() < deadline:
+            pass
         if self._proc.is_alive():
             try:
                 self._q.put(None, timeout=1.0)
