@@ -3,7 +3,10 @@ and leave nothing behind; runs already stored are untouched."""
 
 from __future__ import annotations
 
+import io
+
 import pytest
+from mcap.reader import make_reader
 
 from tests.helpers import bench_csv
 
@@ -104,9 +107,15 @@ def _mcap_bytes(client, tokens, run_id) -> bytes:
 
 def test_truncated_mcap_is_rejected_or_recovered_on_request(client, tokens, services, stored):
     run_id, _ = stored
-    other = post(client, tokens["rig"], bench_csv(5000, seed=3)).json()["run"]["id"]
+    rows = 20_000
+    other = post(client, tokens["rig"], bench_csv(rows, seed=3)).json()["run"]["id"]
     blob = _mcap_bytes(client, tokens, other)
-    cut = blob[: int(len(blob) * 0.6)]
+    # cut inside the last data chunk (a fixed fraction of the file may fall in the message
+    # indexes after the data, where a recovery rightly keeps every message)
+    chunks = make_reader(io.BytesIO(blob)).get_summary().chunk_indexes
+    assert len(chunks) >= 2, "the run should span several chunks"
+    last = max(chunks, key=lambda c: c.chunk_start_offset)
+    cut = blob[: last.chunk_start_offset + last.chunk_length // 2]
     body = assert_problem(post(client, tokens["rig"], cut, filename="cut.mcap", ctype="application/octet-stream"),
                           422, file="cut.mcap")
     assert "recover" in body["detail"]
@@ -114,7 +123,7 @@ def test_truncated_mcap_is_rejected_or_recovered_on_request(client, tokens, serv
     assert ok.status_code == 201, ok.text
     run = ok.json()["run"]
     assert run["recovered"] is True and ok.json()["warnings"]
-    assert 0 < run["message_count"] < 4 * 5000
+    assert 0 < run["message_count"] < 4 * rows
 
 
 def test_corrupt_mcap_is_rejected(client, tokens, services, stored):
