@@ -73,9 +73,12 @@ def test_websocket_streams_samples_and_takes_heartbeats_and_commands(client, tok
         ws.send_json({"type": "command", "command": {"q1_m": 5.0}})  # beyond the stroke: refused
         for _ in range(200):
             msg = ws.receive_json()
-            got[msg["type"]] = got.get(msg["type"], 0) + 1
             if msg["type"] == "samples":
-                assert "slave_q1" in msg["signals"] and len(msg["t_s"]) >= 1
+                # a message may carry only new events (the loop's scheduling notice, a refused command)
+                assert "slave_q1" in msg["signals"] and (len(msg["t_s"]) >= 1 or msg["events"])
+                if not msg["t_s"]:
+                    continue
+            got[msg["type"]] = got.get(msg["type"], 0) + 1
             if msg["type"] == "error":
                 assert "q1" in msg["detail"] or "stroke" in msg["detail"]
             if msg["type"] == "end" or got["samples"] >= 10 and got["ack"] >= 2 and got["error"] >= 1:
