@@ -45,6 +45,12 @@ def simulate_run(
         tags.append("baseline")  # the unassisted reference later runs of this rig compare with (C1)
     if tags:
         run.metadata["tags"] = ",".join(tags)
+    return publish_simulated(store, catalog, run, on_commit=on_commit)
+
+
+def publish_simulated(store, catalog, run, *, on_commit=None) -> str:
+    """Write a simulated run's MCAP and its catalog row (source "simulation"); `on_commit(s,
+    run_id)` runs in the row's transaction. The file is removed if the row is not written."""
     run_id = new_run_id()
     final = store.run_path(run_id)
     with store.writing(final) as fh:

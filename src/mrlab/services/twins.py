@@ -16,10 +16,10 @@ def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, on_commit=No
     """Fit the twin of catalogued run `run_id`, store its twin run linked to it, return
     {"run_id", "twin_run_id", "fit"}. NotFound for an unknown run, Unfittable (a
     ValueError) for one the twin cannot replay."""
-    from mrlab.services.simulated_runs import new_run_id
+    from mrlab.services.simulated_runs import publish_simulated
     from mrlab.store.catalog.models import Run
-    from mrlab.store.catalog.runs import catalog_run, get_run
-    from mrlab.store.runfile import load_run, write_run
+    from mrlab.store.catalog.runs import get_run
+    from mrlab.store.runfile import load_run
 
     with catalog.session() as s:
         row = get_run(s, run_id)
@@ -36,20 +36,13 @@ def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, on_commit=No
     fit = fit_run(real, workers=workers)
     twin = twin_signals(real, fit)
     twin.metadata["twin_of"] = run_id
-    twin_id = new_run_id()
-    final = store.run_path(twin_id)
-    with store.writing(final) as fh:
-        write_run(twin, fh)
-    try:
-        with catalog.session() as s:
-            catalog_run(s, twin_id, final, meta=twin.metadata, source="simulation", data_dir=store.data_dir)
-            s.flush()
-            s.get(Run, twin_id).twin_of = run_id
-            if on_commit is not None:
-                on_commit(s, twin_id)
-    except BaseException:
-        final.unlink(missing_ok=True)
-        raise
+
+    def link(s, twin_id: str) -> None:
+        s.get(Run, twin_id).twin_of = run_id
+        if on_commit is not None:
+            on_commit(s, twin_id)
+
+    twin_id = publish_simulated(store, catalog, twin, on_commit=link)
     return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0,
             "fit": _jsonable(fit.to_dict())}
 
