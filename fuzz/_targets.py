@@ -91,12 +91,15 @@ def run(target, include: list[str], imports: list[str]) -> None:
         for mod in imports:
             importlib.import_module(mod)
 
+    from mrlab.api.problem_types import status_of
+
     def one(data: bytes) -> None:
         try:
             target(data)
         except EXPECTED as exc:
             assert exc.detail, "an mrlab error without a detail"
-            assert exc.status < 500, f"status {exc.status} for bad input: {exc}"
+            status = status_of(exc)
+            assert status < 500, f"status {status} for bad input: {exc}"
 
     atheris.Setup(sys.argv, one)
     atheris.Fuzz()

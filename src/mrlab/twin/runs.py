@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 
+from mrlab import topic_names
 from mrlab.signals import RunSignals, TopicFrame
 from mrlab.twin import model as M
 from mrlab.twin.fit import FitResult
@@ -56,7 +57,7 @@ def twin_signals(real: RunSignals, fit: FitResult) -> RunSignals:
                                          0.0, 0.0)
     pose = {"imu_qw": qw, "imu_qx": qx, "imu_qy": qy, "imu_qz": qz, "imu_theta": th, "imu_phi": ph}
     names = {"imu_qw": "qw", "imu_qx": "qx", "imu_qy": "qy", "imu_qz": "qz", "imu_theta": "theta_rad", "imu_phi": "phi_rad"}
-    twin.topics["/needle/imu"] = TopicFrame(real.t0_ns + np.round((imu_t + inputs.t_start_s) * 1e9).astype(np.int64),
+    twin.topics[topic_names.NEEDLE_IMU] = TopicFrame(real.t0_ns + np.round((imu_t + inputs.t_start_s) * 1e9).astype(np.int64),
                                             {names[k]: v for k, v in pose.items()})
     return twin
 

@@ -1,7 +1,6 @@
 """Angle compensation (C3, C4), kinematic consistency and limits, with a stand-in linear
-kinematics (known answers independent of the real geometry) and without any kinematics."""
+kinematics (known answers independent of the real geometry)."""
 
-import sys
 import types
 
 import numpy as np
@@ -16,8 +15,9 @@ DEG = np.pi / 180
 
 @pytest.fixture
 def linear_kinematics(monkeypatch):
-    """Replace mrlab.kinematics by runs.LinearFK for the duration of a test."""
-    mod = types.ModuleType("mrlab.kinematics")
+    """Give the angle checks runs.LinearFK in place of the robot's kinematics for the
+    duration of a test (the names `mrlab.validate.checks.fk` imported from mrlab.kinematics)."""
+    from mrlab.validate.checks import fk
 
     def forward(q1_m, q2_m, **_):
         th, ph = runs.LinearFK.theta_phi(np.asarray(q1_m), np.asarray(q2_m))
@@ -30,16 +30,11 @@ def linear_kinematics(monkeypatch):
     def sagittal_axial(d):
         return np.arctan2(d[..., 0], -d[..., 2]), np.arctan2(d[..., 1], -d[..., 2])
 
-    mod.forward, mod.axis_from_angles, mod.sagittal_axial = forward, axis_from_angles, sagittal_axial
-    mod.stroke_limits = lambda: (-0.05, 0.05)
-    mod.absolute_stroke = lambda q, geometry=None: np.asarray(q, dtype=float)  # mid-stroke at 0: q goes to forward unchanged
-    monkeypatch.setitem(sys.modules, "mrlab.kinematics", mod)
-    return mod
-
-
-@pytest.fixture
-def no_kinematics(monkeypatch):
-    monkeypatch.setitem(sys.modules, "mrlab.kinematics", None)  # import raises ImportError
+    monkeypatch.setattr(fk, "forward", forward)
+    monkeypatch.setattr(fk, "axis_from_angles", axis_from_angles)
+    monkeypatch.setattr(fk, "sagittal_axial", sagittal_axial)
+    # mid-stroke at 0: q goes to forward unchanged
+    monkeypatch.setattr(fk, "absolute_stroke", lambda q, geometry=None: np.asarray(q, dtype=float))
 
 
 def test_compensation_recovers_the_c4_table(spec, linear_kinematics):
@@ -73,12 +68,6 @@ def test_compensation_switch_from_metadata_or_inconclusive(spec, linear_kinemati
     assert g["theta_improvement"].details["switch_source"] == "metadata angle_feedback_on_s"
 
 
-def test_compensation_without_kinematics_is_inconclusive(spec, no_kinematics):
-    g = verdicts_of(validate_run(runs.angle_comp_run(), spec), "angle_compensation")
-    assert len(g) == 6
-    assert all(v.status == "inconclusive" and v.reason == "kinematics module unavailable" for v in g.values())
-
-
 def test_kinematic_consistency(spec, linear_kinematics):
     g = verdicts_of(validate_run(runs.kinematic_run(noise_deg=0.2), spec), "kinematics")
     assert g["theta_residual"].value == pytest.approx(0.2 * DEG, rel=0.1)  # rms of the added noise
@@ -93,13 +82,6 @@ def test_kinematic_offset_and_lag_fail(spec, linear_kinematics):
     late = verdicts_of(validate_run(runs.kinematic_run(imu_delay_s=0.05, noise_deg=0.05), spec), "kinematics")
     assert late["imu_lag"].value == pytest.approx(0.05, abs=0.003)  # within a third of an IMU sample
     assert late["imu_lag"].status == "fail"
-
-
-def test_kinematics_unavailable(spec, no_kinematics):
-    g = verdicts_of(validate_run(runs.kinematic_run(), spec), "kinematics")
-    assert all(v.status == "inconclusive" and v.reason == "kinematics module unavailable" for v in g.values())
-    lim = verdicts_of(validate_run(runs.kinematic_run(), spec), "limits")
-    assert lim["sagittal_range"].status == "inconclusive" and lim["stroke"].status == "pass"
 
 
 def test_limits(spec, linear_kinematics):
