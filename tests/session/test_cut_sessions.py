@@ -93,7 +93,7 @@ def test_stamps_count_from_the_first_samples_wall_time(manager, monkeypatch):
         return real_read(self, now_s, dt_s)
 
     monkeypatch.setattr(SimAdapter, "read", read)
-    from mrlab.session.engine import Session
+    from mrlab.session.loop import Session
 
     real_rt = Session._realtime
     monkeypatch.setattr(Session, "_realtime", lambda self: (time.sleep(0.3), real_rt(self)))

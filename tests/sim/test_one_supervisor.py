@@ -1,5 +1,5 @@
 """One supervisor: the offline simulator (`mrlab.sim.simulate`) and a live session on the
-simulator adapter (the real SessionManager and engine loop, its clock replaced by one
+simulator adapter (the real SessionManager and session loop, its clock replaced by one
 that never sleeps) give the same command sequence, cycle for cycle, on the same protocol,
 for C2 (fault fixture) and C3 (angle compensation)."""
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mrlab.protocols import get_protocol
-from mrlab.session import engine
+from mrlab.session import loop as session_loop
 from mrlab.session.manager import SessionManager
 from mrlab.session.models import SessionRequest
 from mrlab.session.ticker import Ticker
@@ -21,7 +21,7 @@ COMMANDS = ("cmd_q1", "cmd_q2", "cmd_z", "cmd_line1", "cmd_line2", "cmd_line3",
 
 
 class SimulatedClock(Ticker):
-    """The engine's ticker in simulated time: deadline k at k periods, reached at once
+    """The session loop's ticker in simulated time: deadline k at k periods, reached at once
     (no sleep, no skipped deadline), pausing now and then so the recorder keeps up."""
 
     def wait(self) -> tuple[int, int]:
@@ -37,7 +37,7 @@ class SimulatedClock(Ticker):
 
 @pytest.fixture
 def manager(tmp_path, monkeypatch):
-    monkeypatch.setattr(engine, "Ticker", SimulatedClock)
+    monkeypatch.setattr(session_loop, "Ticker", SimulatedClock)
     m = SessionManager(tmp_path / "runs", flush_s=0.05, heartbeat_timeout_s=None)
     yield m
     m.shutdown()
