@@ -38,7 +38,7 @@ from mrlab.report.dask_executor import DaskValidationExecutor  # noqa: E402
 from mrlab.report.executor import InProcessExecutor, ProcessPoolValidationExecutor, WorkerConfig  # noqa: E402
 from mrlab.services import Services  # noqa: E402
 from mrlab.settings import Settings  # noqa: E402
-from mrlab.store.catalog.models import Run  # noqa: E402
+from mrlab.store.catalog.tables import Run  # noqa: E402
 
 
 def rss_mb(who: int = resource.RUSAGE_SELF) -> float:

@@ -37,7 +37,7 @@ def main(minutes: float) -> None:
         bench_frame(n, seed=1).to_csv(csv, index=False)
         res = svc.ingest_now(svc.ingestor.accept_path(csv), RunMeta(rig="bench"))
         with svc.catalog.session() as s:
-            from mrlab.store.catalog.models import Run
+            from mrlab.store.catalog.tables import Run
 
             run = s.get(Run, res.run_id)
             key, start_ns, size = run.mcap_path, run.start_ns or 0, run.mcap_bytes

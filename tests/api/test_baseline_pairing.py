@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from mrlab.ingest.meta import RunMeta
-from mrlab.store.catalog.models import Run
+from mrlab.store.catalog.tables import Run
 from mrlab.units import FT_M
 
 

@@ -81,7 +81,7 @@ def mismatches(catalog_url: str, store_url: str, tmp: Path) -> list[str]:
     from sqlalchemy import select
 
     from mrlab.store.catalog import Catalog
-    from mrlab.store.catalog.models import Run, Upload
+    from mrlab.store.catalog.tables import Run, Upload
     from mrlab.store.s3 import S3Store
 
     cat = Catalog(catalog_url, run_migrations=False)

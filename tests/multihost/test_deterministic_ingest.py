@@ -22,7 +22,7 @@ def _ingest(tmp_path, name: str, body: bytes, accepted_ns: int) -> tuple[str, st
     up.accepted_ns = accepted_ns
     res = svc.ingest_now(up, RunMeta(rig="rig-a"))
     with svc.catalog.session() as s:
-        from mrlab.store.catalog.models import Run
+        from mrlab.store.catalog.tables import Run
 
         run = s.get(Run, res.run_id)
         start_ns = run.start_ns
@@ -45,7 +45,7 @@ def test_resumed_ingest_job_writes_the_same_file(tmp_path):
     """An ingest job re-run from its catalog row (as after a kill -9) gives the same run file."""
     from sqlalchemy import delete
 
-    from mrlab.store.catalog.models import Channel, Job, Run
+    from mrlab.store.catalog.tables import Channel, Job, Run
 
     svc = Services(Settings(data_dir=tmp_path / "j", auto_validate=False))
     src = tmp_path / "j.csv"

@@ -10,7 +10,7 @@ from datetime import timedelta
 
 from mrlab.services import jobs
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Job
+from mrlab.store.catalog.tables import Job
 
 
 def _queue(cat: Catalog, n: int = 1) -> list[str]:

@@ -25,7 +25,7 @@ def _bucket_matches_catalog(store: S3Store, catalog) -> list[str]:
     """Mismatches between catalog rows and bucket objects (size, sha256 of runs)."""
     from sqlalchemy import select
 
-    from mrlab.store.catalog.models import Run, Upload
+    from mrlab.store.catalog.tables import Run, Upload
 
     bad = []
     with catalog.session() as s:

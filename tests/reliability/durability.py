@@ -54,7 +54,7 @@ def lost(before: Counter, after: Counter) -> int:
 
 def catalog_matches_files(svc) -> list[str]:
     """Every run row against its file: present, same size, same first time and count."""
-    from mrlab.store.catalog.models import Run
+    from mrlab.store.catalog.tables import Run
     from mrlab.store.mcap.reader import read_summary
 
     problems = []

@@ -14,7 +14,7 @@ import pytest
 from mrlab.ingest.meta import RunMeta
 from mrlab.services import Services
 from mrlab.settings import Settings
-from mrlab.store.catalog.models import Run
+from mrlab.store.catalog.tables import Run
 from tests.helpers import bench_csv
 from tests.reliability.durability import catalog_matches_files, contents, die_at, lost
 

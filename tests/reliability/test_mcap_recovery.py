@@ -13,8 +13,8 @@ from mrlab.errors import CorruptMcap
 from mrlab.ingest.meta import RunMeta
 from mrlab.services import Services
 from mrlab.settings import Settings
-from mrlab.store.catalog.models import Run
 from mrlab.store.catalog.runs import run_metadata
+from mrlab.store.catalog.tables import Run
 from mrlab.store.mcap.reader import McapFile, read_summary
 from mrlab.store.mcap.recover import check
 from mrlab.store.mcap.writer import RunMcapWriter

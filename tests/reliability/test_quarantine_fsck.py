@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from mrlab.ingest.meta import RunMeta
 from mrlab.services import Services
 from mrlab.settings import Settings
-from mrlab.store.catalog.models import Channel, Job, Run, Upload
+from mrlab.store.catalog.tables import Channel, Job, Run, Upload
 from tests.helpers import bench_csv
 from tests.reliability.durability import catalog_matches_files, contents, lost
 

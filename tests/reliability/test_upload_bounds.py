@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from mrlab.api.app import create_app
 from mrlab.services import INGEST_ATTEMPTS, Services
 from mrlab.settings import Settings
-from mrlab.store.catalog.models import Job
+from mrlab.store.catalog.tables import Job
 from mrlab.store.catalog.tokens import create_token
 from tests.helpers import bench_csv
 

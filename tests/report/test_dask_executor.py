@@ -32,7 +32,7 @@ from mrlab.report.executor import (  # noqa: E402
 )
 from mrlab.services import Services  # noqa: E402
 from mrlab.settings import Settings  # noqa: E402
-from mrlab.store.catalog.models import Run  # noqa: E402
+from mrlab.store.catalog.tables import Run  # noqa: E402
 from tests.report.seed import A_DEAD_ZONES, B_DEAD_ZONES, DAY_NS, T0_NS, add_run  # noqa: E402
 
 UNREACHABLE = "dask://127.0.0.1:9"  # discard port: nothing listens

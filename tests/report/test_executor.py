@@ -12,7 +12,7 @@ from sqlalchemy import select
 from mrlab.errors import MrlabError
 from mrlab.report import NightlyOptions, run_nightly
 from mrlab.report.executor import InProcessExecutor, ProcessPoolValidationExecutor, make_executor
-from mrlab.store.catalog.models import Validation
+from mrlab.store.catalog.tables import Validation
 from tests.report.crash import always_die, die_on
 from tests.report.seed import DAY_NS, T0_NS, add_run
 

@@ -14,7 +14,7 @@ from sqlalchemy import func, select
 
 from mrlab.report import NightlyOptions, run_nightly
 from mrlab.report.nightly import get_report, list_reports
-from mrlab.store.catalog.models import Run, Validation
+from mrlab.store.catalog.tables import Run, Validation
 from tests.report.seed import DAY_NS, T0_NS, add_run
 
 DZ = "motion_transmission.dead_zone"

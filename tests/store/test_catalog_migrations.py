@@ -6,7 +6,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Base
+from mrlab.store.catalog.tables import Base
 
 
 def test_migrations_match_models(tmp_path):

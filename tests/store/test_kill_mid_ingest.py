@@ -49,7 +49,7 @@ def test_kill_9_mid_ingest_then_restart(tmp_path):
     with svc.catalog.session() as s:
         from sqlalchemy import func, select
 
-        from mrlab.store.catalog.models import Run, Upload
+        from mrlab.store.catalog.tables import Run, Upload
 
         assert s.scalar(select(func.count()).select_from(Run)) == 0
         assert s.scalar(select(func.count()).select_from(Upload)) == 0

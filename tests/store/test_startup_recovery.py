@@ -9,7 +9,7 @@ import time
 from mrlab.ingest.meta import RunMeta
 from mrlab.services import Services
 from mrlab.settings import Settings
-from mrlab.store.catalog.models import Run
+from mrlab.store.catalog.tables import Run
 from tests.helpers import bench_csv
 
 

@@ -11,7 +11,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from mrlab.api import tickets
 from mrlab.services import Services
-from mrlab.store.catalog.models import Token
+from mrlab.store.catalog.tables import Token
 from mrlab.store.catalog.tokens import authenticate, live_token, require, require_any
 
 

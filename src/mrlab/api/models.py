@@ -11,7 +11,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 
 from mrlab.api.problem_types import job_problem
 from mrlab.runmeta import EDITABLE
-from mrlab.store.catalog.models import Job, Run, RunAudit
+from mrlab.store.catalog.tables import Job, Run, RunAudit
 
 
 def _utc(value: datetime) -> datetime:

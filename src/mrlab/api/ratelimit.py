@@ -15,7 +15,7 @@ from fastapi import Depends, Request
 
 from mrlab.api.deps import get_token
 from mrlab.errors import TooManyRequests
-from mrlab.store.catalog.models import Token
+from mrlab.store.catalog.tables import Token
 from mrlab.store.catalog.tokens import require
 
 BURST_S = 10.0  # a token may start this many seconds' worth of its rate at once

@@ -37,8 +37,8 @@ from mrlab.ingest.pool import TRIM_AFTER_BYTES, release_memory
 from mrlab.ingest.sources import TABULAR, detect_format, open_source
 from mrlab.ingest.tabular import TimeBase, iter_frames
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Run, Upload
 from mrlab.store.catalog.runs import catalog_run
+from mrlab.store.catalog.tables import Run, Upload
 from mrlab.store.files import LocalStore, PublishConflict, quarantine_stamp, sha256_file
 from mrlab.store.mcap.copy import rewrite
 from mrlab.store.mcap.recover import check

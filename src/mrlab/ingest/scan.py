@@ -21,7 +21,7 @@ from mrlab.ingest.scan_record import scan_record
 from mrlab.scan import analyse_scan, ensure_same_protocol, load_dicom, scan_messages
 from mrlab.schemas import registry
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Run, Upload
+from mrlab.store.catalog.tables import Run, Upload
 from mrlab.store.mcap.writer import RunMcapWriter
 
 ARCHIVE_MEMBERS = 20_000  # a zip's entries: its central directory is read whole

@@ -29,7 +29,7 @@ from mrlab.report.nightly import (
 )
 from mrlab.report.regress import DriftRule, Regression
 from mrlab.report.scheduler import NightlyScheduler
-from mrlab.store.catalog import report_models  # noqa: F401  (registers the reports table)
+from mrlab.store.catalog import report_tables  # noqa: F401  (registers the reports table)
 
 __all__ = [
     "DaskValidationExecutor", "DriftRule", "InProcessExecutor", "KEY_METRICS", "KeyMetric", "NightlyOptions", "NightlyResult",

@@ -12,8 +12,8 @@ from sqlalchemy import and_, exists, false, func, or_, select
 
 from mrlab.report.metrics import KeyMetric
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Run, Validation, VerdictRow
-from mrlab.store.catalog.report_models import NightlyReport
+from mrlab.store.catalog.report_tables import NightlyReport
+from mrlab.store.catalog.tables import Run, Validation, VerdictRow
 
 
 def _current(version: str, digest: str):

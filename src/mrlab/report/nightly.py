@@ -33,7 +33,7 @@ from mrlab.report.metrics import KEY_METRICS
 from mrlab.report.model import Report
 from mrlab.report.regress import DriftRule
 from mrlab.report.render import FORMATS, RENDERERS, parse_formats
-from mrlab.store.catalog.report_models import NightlyReport
+from mrlab.store.catalog.report_tables import NightlyReport
 
 log = logging.getLogger(__name__)
 _ONE_AT_A_TIME = threading.Lock()  # one report per process at a time (scheduler and REST)

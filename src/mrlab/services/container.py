@@ -26,8 +26,8 @@ from mrlab.services.keys import load_key
 from mrlab.services.validator import Validator
 from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Job, Upload
 from mrlab.store.catalog.runs import run_of_session
+from mrlab.store.catalog.tables import Job, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
@@ -271,7 +271,7 @@ class Services:
         """On a re-upload of a known run: finish post-ingest work a crash left queued, or
         queue it if the run never had any (catalogued before jobs were durable)."""
         if "validate" in self.post_ingest and not jobs.jobs_of_run(self.catalog, run_id, "validate"):
-            from mrlab.store.catalog.models import Run
+            from mrlab.store.catalog.tables import Run
 
             with self.catalog.session() as s:
                 run = s.get(Run, run_id)
@@ -388,7 +388,7 @@ class Services:
             status, error = "failed", jobs.JobError(jobs.CRASHED, clip(f"{type(exc).__name__}: {exc}"))
         jobs.finish(self.catalog, job_id, status, run_id=run_id, error=error)
         if status == "failed" and run_id is None:
-            from mrlab.store.catalog.models import Run
+            from mrlab.store.catalog.tables import Run
 
             with self.catalog.session() as s:
                 upload = s.get(Upload, job.upload_id)

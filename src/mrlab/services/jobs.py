@@ -23,7 +23,7 @@ from typing import Any
 from sqlalchemy import and_, or_, select, update
 
 from mrlab.errors import MAX_DETAIL_CHARS, MrlabError, bounded, clip
-from mrlab.store.catalog.models import Job
+from mrlab.store.catalog.tables import Job
 
 log = logging.getLogger(__name__)
 LEASE_S = 60.0  # a running job's lease; its owner renews it every HEARTBEAT_S

@@ -14,8 +14,8 @@ from typing import Any
 from mrlab.errors import MrlabError
 from mrlab.runmeta import BY_KEY, EDITABLE, MetaFieldError, from_text
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Run, RunAudit
 from mrlab.store.catalog.runs import edit_run, get_run, run_metadata
+from mrlab.store.catalog.tables import Run, RunAudit
 from mrlab.store.verdicts import history
 
 log = logging.getLogger(__name__)

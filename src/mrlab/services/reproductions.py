@@ -11,7 +11,7 @@ from pathlib import Path
 from mrlab.errors import InvalidRequest, MrlabError, NotFound
 from mrlab.reproduce.montecarlo import PAPER_LENGTHS_FT
 from mrlab.services import jobs
-from mrlab.store.catalog.models import Job
+from mrlab.store.catalog.tables import Job
 
 log = logging.getLogger(__name__)
 MAX_DRAWS = 20

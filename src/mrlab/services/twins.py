@@ -17,8 +17,8 @@ def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, on_commit=No
     {"run_id", "twin_run_id", "fit"}. NotFound for an unknown run, Unfittable (a
     ValueError) for one the twin cannot replay."""
     from mrlab.services.simulated_runs import publish_simulated
-    from mrlab.store.catalog.models import Run
     from mrlab.store.catalog.runs import get_run
+    from mrlab.store.catalog.tables import Run
     from mrlab.store.runfile import load_run
 
     with catalog.session() as s:

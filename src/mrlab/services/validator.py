@@ -14,8 +14,8 @@ from sqlalchemy import select
 from mrlab import topic_names
 from mrlab.errors import NotFound
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Run, RunTag
 from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata
+from mrlab.store.catalog.tables import Run, RunTag
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run, verdicts_sidecar
 from mrlab.store.verdicts import cached_validation, save_validation, validation_dict
@@ -94,7 +94,7 @@ class Validator:
 
     def _signals(self, run_id: str):
         """The run's columns; a scan run also gets its image analysis attached (M1-M3)."""
-        from mrlab.store.catalog.models import Upload
+        from mrlab.store.catalog.tables import Upload
 
         with self.catalog.session() as s:
             run = get_run(s, run_id)

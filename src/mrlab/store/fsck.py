@@ -13,8 +13,8 @@ from sqlalchemy import select
 
 from mrlab.errors import MrlabError
 from mrlab.ingest.pipeline import run_id_for
-from mrlab.store.catalog.models import Run, Upload
 from mrlab.store.catalog.runs import catalog_run
+from mrlab.store.catalog.tables import Run, Upload
 from mrlab.store.files import LocalStore, fsync_dir, sha256_file
 from mrlab.store.mcap.reader import read_summary
 from mrlab.store.mcap.recover import check as check_mcap

@@ -12,7 +12,7 @@ from pathlib import Path
 from sqlalchemy.exc import IntegrityError
 
 from mrlab.errors import CatalogMismatch
-from mrlab.store.catalog.models import CatalogIdentity
+from mrlab.store.catalog.tables import CatalogIdentity
 from mrlab.store.files import FILE_MODE, fsync_dir
 
 ID_FILE = "catalog-id"

@@ -9,7 +9,7 @@ from pathlib import Path
 from sqlalchemy import select
 
 from mrlab.ingest.pipeline import run_id_for
-from mrlab.store.catalog.models import Run, Upload
+from mrlab.store.catalog.tables import Run, Upload
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import verdicts_sidecar
 
@@ -77,7 +77,7 @@ def bucket_orphans(catalog, store, *, min_age_s: float = 600.0) -> list[str]:
     writer that died between its publish and its catalog commit."""
     from datetime import UTC, datetime
 
-    from mrlab.store.catalog.models import Run
+    from mrlab.store.catalog.tables import Run
 
     if not hasattr(store, "bucket_keys"):
         return []

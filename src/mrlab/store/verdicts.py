@@ -9,7 +9,7 @@ import json
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
-from mrlab.store.catalog.models import Run, Validation, VerdictRow
+from mrlab.store.catalog.tables import Run, Validation, VerdictRow
 
 
 def save_validation(s: Session, run_id: str, result, spec_digest: str, meta_digest: str | None = None) -> Validation:

@@ -13,8 +13,8 @@ from mrlab.errors import Forbidden, NotFound, Unauthorized
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import Ingestor
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import Base
 from mrlab.store.catalog.runs import RunFilter, get_run, list_runs
+from mrlab.store.catalog.tables import Base
 from mrlab.store.catalog.tokens import authenticate, create_token, require, revoke_token
 from mrlab.store.files import LocalStore
 from mrlab.store.verdicts import history, save_validation

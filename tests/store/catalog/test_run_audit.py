@@ -11,8 +11,8 @@ from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import Ingestor
 from mrlab.services.validator import Validator
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.models import RunTag
 from mrlab.store.catalog.runs import edit_run, get_run, mended_fields, run_audit
+from mrlab.store.catalog.tables import RunTag
 from mrlab.store.files import LocalStore
 from tests.helpers import bench_csv
 

@@ -13,8 +13,8 @@ from fastapi.responses import JSONResponse
 from mrlab.api import tickets
 from mrlab.api.deps import BearerHeader, ReadToken, ServicesDep, get_token
 from mrlab.kinds import KINDS
-from mrlab.store.catalog.models import Token
 from mrlab.store.catalog.runs import get_run
+from mrlab.store.catalog.tables import Token
 from mrlab.store.catalog.tokens import live_token, require
 
 router = APIRouter(tags=["foxglove"])

@@ -11,7 +11,7 @@ from sqlalchemy import func, select
 
 from mrlab.api.deps import ReadToken, ServicesDep
 from mrlab.api.models import JobOut, JobPage
-from mrlab.store.catalog.models import Job
+from mrlab.store.catalog.tables import Job
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
 RETRY_AFTER_S = 2  # a poll interval that sees a large ingest's progress move

@@ -14,8 +14,8 @@ from mrlab.api.deps import BearerHeader, PageToken, ReadToken, ServicesDep, get_
 from mrlab.errors import InvalidRequest, NotFound
 from mrlab.kinds import KINDS
 from mrlab.services import Services
-from mrlab.store.catalog.models import Token
 from mrlab.store.catalog.runs import get_run
+from mrlab.store.catalog.tables import Token
 from mrlab.store.catalog.tokens import live_token, require
 from mrlab.store.runfile import verdicts_sidecar
 

@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session, selectinload
 
 from mrlab.errors import NotFound
 from mrlab.runmeta import BY_KEY, STORED, from_text
-from mrlab.store.catalog.models import Channel, Run, RunAudit, RunTag, utcnow
+from mrlab.store.catalog.tables import Channel, Run, RunAudit, RunTag, utcnow
 from mrlab.store.mcap.reader import read_summary
 
 COLUMNS = tuple(f for f in STORED if f.column)  # metadata fields mirrored in a `runs` column

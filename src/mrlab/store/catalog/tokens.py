@@ -16,7 +16,7 @@ from sqlalchemy import select
 
 from mrlab.errors import Conflict, Forbidden, NotFound, Unauthorized
 from mrlab.store.catalog.db import Catalog
-from mrlab.store.catalog.models import Token
+from mrlab.store.catalog.tables import Token
 
 SCOPES = ("read", "upload", "drive", "admin")
 

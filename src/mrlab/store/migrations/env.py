@@ -4,7 +4,7 @@ or on `sqlalchemy.url` when called from the alembic CLI."""
 from alembic import context
 from sqlalchemy import engine_from_config, pool
 
-from mrlab.store.catalog.models import Base
+from mrlab.store.catalog.tables import Base
 
 config = context.config
 target_metadata = Base.metadata

@@ -9,7 +9,7 @@ from datetime import datetime
 from sqlalchemy import Boolean, DateTime, Integer, String, Text
 from sqlalchemy.orm import Mapped, mapped_column
 
-from mrlab.store.catalog.models import Base, utcnow
+from mrlab.store.catalog.tables import Base, utcnow
 
 
 class NightlyReport(Base):
