@@ -12,7 +12,7 @@ from mrlab.api.app import create_app
 from mrlab.services import Services
 from mrlab.session import manager as M
 from mrlab.session.manager import SessionManager
-from mrlab.session.models import SessionRequest
+from mrlab.session.messages import SessionRequest
 from mrlab.settings import Settings
 from mrlab.store.catalog.tokens import create_token
 

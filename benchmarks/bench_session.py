@@ -48,7 +48,7 @@ def bare_loop(seconds: float, rate_hz: float, fifo: bool) -> dict:
 
     def run() -> None:
         if fifo:
-            from mrlab.session.models import DEFAULT_REALTIME_PRIORITY
+            from mrlab.session.messages import DEFAULT_REALTIME_PRIORITY
 
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(DEFAULT_REALTIME_PRIORITY))
         tick = Ticker(rate_hz, history=int(seconds * rate_hz) + 16)
@@ -67,7 +67,7 @@ def bare_loop(seconds: float, rate_hz: float, fifo: bool) -> dict:
 
 def session_run(seconds: float, rate_hz: float, fifo: bool, stream_url: str | None, data: Path) -> dict:
     from mrlab.session.manager import SessionManager
-    from mrlab.session.models import Collaborative, ModeSpec, SessionRequest
+    from mrlab.session.messages import Collaborative, ModeSpec, SessionRequest
 
     m = SessionManager(data)
     # collaborative with the C2 fixture armed and a protocol running: the heaviest mode law

@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 
 from mrlab.session.manager import SessionManager
-from mrlab.session.models import SessionRequest
+from mrlab.session.messages import SessionRequest
 
 if __name__ == "__main__":  # the stream process is spawned: it re-imports this module
     m = SessionManager(sys.argv[1])

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from mrlab.session.manager import SessionManager
-from mrlab.session.models import Command, SessionRequest
+from mrlab.session.messages import Command, SessionRequest
 
 manager = SessionManager(Path(sys.argv[1]), flush_s=0.5, heartbeat_timeout_s=None)  # no operator: no watchdog
 protocol = sys.argv[2] if len(sys.argv) > 2 else None

@@ -19,7 +19,7 @@ from mrlab.errors import InvalidRequest
 from mrlab.protocols import get_protocol
 from mrlab.session import manager as manager_mod
 from mrlab.session.manager import SessionManager
-from mrlab.session.models import SessionRequest
+from mrlab.session.messages import SessionRequest
 from mrlab.session.ticker import Ticker
 from mrlab.store.mcap.mcapfile import McapFile
 from mrlab.store.mcap.reader import read_run

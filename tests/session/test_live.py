@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mrlab.session.models import SessionRequest
+from mrlab.session.messages import SessionRequest
 
 RERUN = Path(sys.executable).with_name("rerun")
 

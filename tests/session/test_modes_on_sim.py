@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mrlab.protocols import get_protocol
-from mrlab.session.models import Collaborative, Command, ModeSpec, SessionRequest
+from mrlab.session.messages import Collaborative, Command, ModeSpec, SessionRequest
 from mrlab.store.mcap.reader import read_run
 from mrlab.units import PSI_PA
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 import threading
 
-from mrlab.session.models import DEFAULT_REALTIME_PRIORITY, SessionRequest
+from mrlab.session.messages import DEFAULT_REALTIME_PRIORITY, SessionRequest
 
 
 def fifo_permitted() -> bool:

@@ -57,7 +57,7 @@ def test_killed_session_is_recovered_up_to_the_last_flush(tmp_path):
 def test_a_running_session_is_never_taken_for_an_orphan(tmp_path):
     """Its recorder holds a lock on the partial file: a second manager on the same folder
     (another process in practice: test_session_cli.py) leaves it alone."""
-    from mrlab.session.models import SessionRequest
+    from mrlab.session.messages import SessionRequest
 
     runs = tmp_path / "runs"
     a = SessionManager(runs)

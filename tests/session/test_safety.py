@@ -10,7 +10,7 @@ import pytest
 
 from mrlab.devices import safety
 from mrlab.errors import CommandRefused, Conflict, NotFound
-from mrlab.session.models import Command, SessionRequest
+from mrlab.session.messages import Command, SessionRequest
 from mrlab.store.mcap.reader import read_run
 from mrlab.units import PSI_PA
 
@@ -155,7 +155,7 @@ def test_oscillation_limits():
 
 def test_an_oscillation_beyond_the_limit_is_refused_at_start_and_as_a_mode(tmp_path):
     from mrlab.session.manager import SessionManager
-    from mrlab.session.models import Collaborative, ModeSpec
+    from mrlab.session.messages import Collaborative, ModeSpec
 
     slow = safety.Limits(superposed_velocity_m_s=(0.06, 0.06, 0.1))
     m = SessionManager(tmp_path, limits=slow)

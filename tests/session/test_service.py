@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mrlab.errors import CommandRefused, DeviceFault
-from mrlab.session.models import Command, ModeSpec, SessionRequest
+from mrlab.session.messages import Command, ModeSpec, SessionRequest
 from mrlab.store.mcap.reader import read_run
 
 from .conftest import sig

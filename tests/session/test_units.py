@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from mrlab.devices import safety
 from mrlab.devices.modes import ModeController, Reference
 from mrlab.devices.port import DeviceCommand
-from mrlab.session.models import ModeSpec
+from mrlab.session.messages import ModeSpec
 from mrlab.session.recorder import COLUMNS, SampleRing
 from mrlab.session.ticker import Ticker
 from mrlab.sim.control import AngleCompensation
@@ -176,7 +176,7 @@ def test_superposed_part_bypasses_the_slew_limiter_on_z_only():
 def test_tubing_length_takes_the_whole_g4_range():
     from pydantic import ValidationError
 
-    from mrlab.session.models import SessionRequest
+    from mrlab.session.messages import SessionRequest
     from mrlab.units import FT_M
 
     for ft in (15, 40, 45):  # G4: 15-45 ft (15 ft = 4.572 m, N2's line)

@@ -11,7 +11,7 @@ import pytest
 from mrlab.protocols import get_protocol
 from mrlab.session import loop as session_loop
 from mrlab.session.manager import SessionManager
-from mrlab.session.models import SessionRequest
+from mrlab.session.messages import SessionRequest
 from mrlab.session.ticker import Ticker
 from mrlab.sim import simulate
 from mrlab.store.mcap.reader import read_run

@@ -49,7 +49,7 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     except MetaFieldError as exc:
         raise BadUpload(exc.reason, field=exc.field) from None
     prof = Profile.load(profile) if profile else None
-    from mrlab.api.models import RunOut
+    from mrlab.api.bodies import RunOut
     from mrlab.store.catalog.runs import get_run
 
     svc = _services()
@@ -105,7 +105,7 @@ def runs() -> None:
 @json_option
 def runs_ls(rig, kind, tag, verdict, source, sort, limit, offset, as_json) -> int:
     """List runs, newest first (one line each; --json: the REST page's items)."""
-    from mrlab.api.models import RunOut
+    from mrlab.api.bodies import RunOut
     from mrlab.store.catalog.runs import RunFilter, list_runs
 
     svc = _services()
@@ -134,7 +134,7 @@ def runs_ls(rig, kind, tag, verdict, source, sort, limit, offset, as_json) -> in
 @json_option
 def runs_show(run_id: str, as_json: bool) -> int:
     """Show one run: its metadata, topics, verdict and scan results."""
-    from mrlab.api.models import RunOut
+    from mrlab.api.bodies import RunOut
     from mrlab.store.catalog.runs import get_run
 
     svc = _services()

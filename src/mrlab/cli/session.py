@@ -56,7 +56,7 @@ def run(**params) -> int:
 
 
 def build_request(args):
-    from mrlab.session.models import ModeSpec, SessionRequest
+    from mrlab.session.messages import ModeSpec, SessionRequest
     from mrlab.units import FT_M
 
     if args.protocol is None and args.duration is None:

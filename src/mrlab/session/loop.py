@@ -21,7 +21,14 @@ from mrlab.devices import safety
 from mrlab.devices.modes import ModeController, Reference
 from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault
-from mrlab.session.models import DEFAULT_REALTIME_PRIORITY, Command, LoopFigures, ModeSpec, SessionInfo, SessionRequest
+from mrlab.session.messages import (
+    DEFAULT_REALTIME_PRIORITY,
+    Command,
+    LoopFigures,
+    ModeSpec,
+    SessionInfo,
+    SessionRequest,
+)
 from mrlab.session.recorder import COLUMNS, EventRecord, Recorder, SampleRing
 from mrlab.session.ticker import Ticker
 

@@ -16,7 +16,7 @@ from mrlab.devices import safety
 from mrlab.devices.port import DeviceAdapter, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault, InvalidRequest, MrlabError, NotFound
 from mrlab.session.loop import OnFinished, Session
-from mrlab.session.models import Command, ModeSpec, SessionInfo, SessionRequest, parse_adapter, parse_igtl
+from mrlab.session.messages import Command, ModeSpec, SessionInfo, SessionRequest, parse_adapter, parse_igtl
 from mrlab.session.recorder import RecoveredSession, recover_orphans, write_sidecar
 from mrlab.session.reference import build_reference, natural_mode
 

@@ -9,7 +9,7 @@ import dataclasses
 from mrlab.devices import safety
 from mrlab.devices.modes import Reference, natural_settings, reference_from_protocol
 from mrlab.errors import InvalidRequest
-from mrlab.session.models import Collaborative, ModeSpec, SessionRequest
+from mrlab.session.messages import Collaborative, ModeSpec, SessionRequest
 
 __all__ = ["MAX_REFERENCE_SAMPLES", "build_reference", "natural_mode", "reference_from_protocol"]
 

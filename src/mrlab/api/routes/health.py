@@ -8,8 +8,8 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 
 from mrlab import __version__
+from mrlab.api.bodies import ComponentHealth, Health
 from mrlab.api.deps import ServicesDep
-from mrlab.api.models import ComponentHealth, Health
 from mrlab.errors import Unavailable
 from mrlab.store.outage import outage
 

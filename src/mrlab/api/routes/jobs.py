@@ -9,8 +9,8 @@ from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
 from sqlalchemy import func, select
 
+from mrlab.api.bodies import JobOut, JobPage
 from mrlab.api.deps import ReadToken, ServicesDep
-from mrlab.api.models import JobOut, JobPage
 from mrlab.store.catalog.tables import Job
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])

@@ -8,8 +8,7 @@ from fastapi import APIRouter, Query, Request, status
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
-from mrlab.api.models import (
+from mrlab.api.bodies import (
     AuditOut,
     AuditPage,
     IngestOut,
@@ -21,6 +20,7 @@ from mrlab.api.models import (
     TopicData,
     ValidationOut,
 )
+from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.routes.foxglove import McapToken
 from mrlab.api.routes.jobs import job_response

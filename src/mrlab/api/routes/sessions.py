@@ -14,7 +14,7 @@ from starlette.concurrency import run_in_threadpool
 from mrlab.api.deps import DriveToken, ServicesDep, WatchToken
 from mrlab.api.problem_types import status_of
 from mrlab.errors import MrlabError
-from mrlab.session.models import Command, ModeSpec, SessionInfo, SessionRequest
+from mrlab.session.messages import Command, ModeSpec, SessionInfo, SessionRequest
 from mrlab.store.catalog.tokens import authenticate, live_token, require_any
 
 router = APIRouter(prefix="/api/v1/sessions", tags=["sessions"])

@@ -7,8 +7,8 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field, model_validator
 from starlette.concurrency import run_in_threadpool
 
+from mrlab.api.bodies import IngestOut, RunOut
 from mrlab.api.deps import ServicesDep
-from mrlab.api.models import IngestOut, RunOut
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.errors import InvalidRequest

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter, status
 
+from mrlab.api.bodies import TokenIn, TokenOut
 from mrlab.api.deps import AdminToken, ServicesDep
-from mrlab.api.models import TokenIn, TokenOut
 from mrlab.errors import InvalidRequest
 from mrlab.store.catalog.tokens import create_token, list_tokens, revoke_token
 

@@ -11,8 +11,8 @@ from fastapi import APIRouter, Query
 from fastapi.responses import FileResponse, JSONResponse
 from pydantic import BaseModel, Field
 
+from mrlab.api.bodies import JobOut
 from mrlab.api.deps import ReadToken, ServicesDep
-from mrlab.api.models import JobOut
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.services import reproductions as rjobs
 from mrlab.store.catalog.runs import get_run

@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Query
 from starlette.concurrency import run_in_threadpool
 
+from mrlab.api.bodies import ValidationOut, VerdictsOut
 from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
-from mrlab.api.models import ValidationOut, VerdictsOut
 from mrlab.errors import NotFound
 from mrlab.store.catalog.runs import get_run
 from mrlab.store.verdicts import history, validation_dict

@@ -1,4 +1,4 @@
-"""Request and response models of the live-session service (pydantic, so the API routes
+"""Request and reply messages of the live-session service (pydantic, so the API routes
 take and return them as they are). SI units; names carry the unit."""
 
 from __future__ import annotations

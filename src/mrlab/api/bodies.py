@@ -1,5 +1,5 @@
-"""REST response models. Times: `*_ns` Unix nanoseconds, `*_s` seconds; lengths in m;
-`*_at` RFC 3339 date-times in UTC with their zone (`Z`)."""
+"""REST request and response bodies (pydantic). Times: `*_ns` Unix nanoseconds, `*_s`
+seconds; lengths in m; `*_at` RFC 3339 date-times in UTC with their zone (`Z`)."""
 
 from __future__ import annotations
 
