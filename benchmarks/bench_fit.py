@@ -24,7 +24,7 @@ def main() -> None:
     from mrlab.protocols import get_protocol
     from mrlab.sim import load_parameters, simulate
     from mrlab.twin import fit_run
-    from mrlab.twin import model as M
+    from mrlab.twin import forward as M
     from mrlab.twin.params import with_values
 
     base = get_protocol("staircase")

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mrlab.report.model import Band, Report, RunEntry, Trend, TrendPoint
+from mrlab.report.content import Band, Report, RunEntry, Trend, TrendPoint
 from mrlab.report.regress import Regression
 from mrlab.report.render import parse_formats, to_html, to_json, to_junit
 from mrlab.report.svg import trend_svg

@@ -7,6 +7,7 @@ same content as JSON and JUnit XML, listed in the catalog.
 """
 
 # imports in ~6 ms: `distributed` itself (~1 s) is imported only when a Dask executor connects
+from mrlab.report.content import Report, RunEntry, Trend
 from mrlab.report.dask_executor import DaskValidationExecutor
 from mrlab.report.executor import (
                                    InProcessExecutor,
@@ -16,7 +17,6 @@ from mrlab.report.executor import (
                                    make_executor,
 )
 from mrlab.report.metrics import KEY_METRICS, KeyMetric
-from mrlab.report.model import Report, RunEntry, Trend
 from mrlab.report.nightly import (
                                    NightlyOptions,
                                    NightlyResult,

@@ -17,8 +17,8 @@ from itertools import groupby
 import numpy as np
 
 from mrlab.report.collect import RunRows
+from mrlab.report.content import Band, Report, RunEntry, Trend, TrendPoint
 from mrlab.report.metrics import KEY_METRICS, KeyMetric, key_metric, matrix_column
-from mrlab.report.model import Band, Report, RunEntry, Trend, TrendPoint
 from mrlab.report.regress import DriftRule, Regression, drift
 from mrlab.validate.verdict import STATUSES
 

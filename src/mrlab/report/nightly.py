@@ -28,9 +28,9 @@ from mrlab.report.collect import (
     iter_twin_fits,
     previous_report,
 )
+from mrlab.report.content import Report
 from mrlab.report.executor import ValidationExecutor, executor_label, make_executor, parse_executor
 from mrlab.report.metrics import KEY_METRICS
-from mrlab.report.model import Report
 from mrlab.report.regress import DriftRule
 from mrlab.report.render import FORMATS, RENDERERS, parse_formats
 from mrlab.store.catalog.report_tables import NightlyReport

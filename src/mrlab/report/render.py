@@ -9,8 +9,8 @@ import xml.etree.ElementTree as ET
 from datetime import UTC, datetime
 from html import escape
 
+from mrlab.report.content import Report
 from mrlab.report.metrics import key_metric
-from mrlab.report.model import Report
 from mrlab.report.svg import trend_svg
 
 FORMATS = {"html": ".html", "json": ".json", "junit": ".xml"}

@@ -16,7 +16,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from mrlab.report.model import Band, Trend, TrendPoint
+from mrlab.report.content import Band, Trend, TrendPoint
 from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM
 
 ACR_LENGTH_TOLERANCE_MM = 2.0

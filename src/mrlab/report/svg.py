@@ -8,7 +8,7 @@ import math
 from datetime import UTC, datetime
 from html import escape
 
-from mrlab.report.model import Trend
+from mrlab.report.content import Trend
 
 COLORS = {"pass": "#2e7d32", "fail": "#c62828", "inconclusive": "#9e9e9e", "not_applicable": "#e0e0e0"}
 

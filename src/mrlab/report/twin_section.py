@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrlab.report.model import Trend, TrendPoint
+from mrlab.report.content import Trend, TrendPoint
 from mrlab.twin.params import BY_NAME
 
 TRENDED = tuple(BY_NAME)  # the physical parameters (offsets and derived figures are not trended)

@@ -7,7 +7,7 @@ import json
 import time
 
 from mrlab.signals import RunSignals
-from mrlab.twin import model as M
+from mrlab.twin import forward as M
 from mrlab.twin.fit import fit_run
 from mrlab.twin.runs import _jsonable, difference_signals, twin_signals
 

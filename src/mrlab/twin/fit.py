@@ -1,7 +1,7 @@
 """Fit the simulator's physical parameters to a recorded run (the rig's digital twin).
 
 Physical parameters are estimated in log space (positive, scale-free) by Levenberg-
-Marquardt on the twin model (`model.predict`); sensor offsets (line pressure, slave
+Marquardt on the twin's forward model (`forward.predict`); sensor offsets (line pressure, slave
 position) are linear and profiled out at every evaluation (variable projection), the IMU
 bias is the mean of IMU minus forward kinematics. Intervals are 95 % from a block
 sandwich covariance. A parameter the run does not excite (its axis does not move, or its
@@ -22,7 +22,7 @@ import numpy as np
 from mrlab.signals import RunSignals
 from mrlab.sim.parameters import SimParameters, load_parameters
 from mrlab.sim.params import line_geometry
-from mrlab.twin import model as M
+from mrlab.twin import forward as M
 from mrlab.twin.lm import block_sandwich, fd_jacobian, fisher_se, levenberg_marquardt
 from mrlab.twin.params import BY_NAME, LINE_AXES, PHYSICAL, nominal, with_values
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from mrlab import topic_names
 from mrlab.signals import RunSignals, TopicFrame
-from mrlab.twin import model as M
+from mrlab.twin import forward as M
 from mrlab.twin.fit import FitResult
 from mrlab.twin.params import LINE_AXES
 
