@@ -49,9 +49,12 @@ def test_penetration_at_low_assist_frequency_is_inconclusive(spec, baseline):
 def test_fixture_good(spec):
     g = verdicts_of(validate_run(runs.fixture_run(latency_s=0.01), spec), "virtual_fixture")
     # the ramp (1 psi/s from t = 1 s) truly crosses 3 psi at 4.000 s; this synthetic rig
-    # raises its fault on the first noisy sample above 3 psi (t_fault_s), 28 ms early
-    truth = g["switch_latency"].details["t_fault_s"] + 0.01 - 4.0
-    assert g["switch_latency"].value == pytest.approx(truth, abs=0.003)
+    # raises its fault on the first noisy sample above 3 psi (t_fault_s), 28 ms early: a
+    # reaction cannot precede its crossing, so the crossing is taken at the fault (clamped)
+    # and the switch latency counts from there, never negative
+    t_fault = g["switch_latency"].details["t_fault_s"]
+    truth = t_fault + 0.01 - min(4.0, t_fault)
+    assert g["switch_latency"].value == pytest.approx(truth, abs=0.003) and g["switch_latency"].value >= 0
     assert g["fault_threshold"].value == pytest.approx(3.0 * PSI_PA, abs=0.1 * PSI_PA)
     assert g["motor_mirrors_human"].value == pytest.approx(-1.0, abs=1e-6)
     assert {v.status for v in g.values()} == {"pass"}
