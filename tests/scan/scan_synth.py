@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from mrlab.scan.protocol import Protocol
+from mrlab.scan.acquisition import Acquisition
 from mrlab.scan.series import ScanImage, ScanSeries
 
 SAGITTAL_IOP = (0.0, 1.0, 0.0, 0.0, 0.0, -1.0)  # columns run A-P, rows run S-I
@@ -33,18 +33,18 @@ def magnitude_image(coverage: np.ndarray, signal: float, sigma: float, rng: np.r
     return np.hypot(re, im)
 
 
-def protocol(orientation: str = "sagittal", **kw) -> Protocol:
-    p = Protocol(modality="MR", manufacturer="SYNTH", model="phantom", field_strength_t=1.5,
+def protocol(orientation: str = "sagittal", **kw) -> Acquisition:
+    p = Acquisition(modality="MR", manufacturer="SYNTH", model="phantom", field_strength_t=1.5,
                  scanning_sequence=("SE",), sequence_variant=("NONE",), tr_s=0.5, te_s=0.02,
                  flip_rad=math.pi / 2, rows=256, cols=256, pixel_spacing_m=(0.98e-3, 0.98e-3),
                  slice_thickness_m=5e-3, bandwidth_hz_per_px=130.0, nsa=1.0, orientation=orientation)
     return replace(p, **kw)
 
 
-def series(pixels: np.ndarray, uid: str, proto: Protocol | None = None, iop=SAGITTAL_IOP,
+def series(pixels: np.ndarray, uid: str, proto: Acquisition | None = None, iop=SAGITTAL_IOP,
            number: int = 1) -> ScanSeries:
     proto = proto or protocol()
-    img = ScanImage(pixels=pixels, protocol=proto, source=f"{uid}.dcm", series_uid=uid, study_uid="study",
+    img = ScanImage(pixels=pixels, acquisition=proto, source=f"{uid}.dcm", series_uid=uid, study_uid="study",
                     sop_uid=f"{uid}.1", series_number=number, instance_number=1, description=uid,
                     orientation_cosines=tuple(iop), position_m=(0.0, 0.0, 0.0))
     return ScanSeries(uid, "study", number, uid, proto, (img,))

@@ -161,7 +161,7 @@ def ingest(work: Path, data: bytes, name: str = "scan.dcm") -> dict | None:
 def test_seeds_parse_and_phantoms_make_runs(work):
     for name in SEED_NAMES:
         [image] = load_dicom(SEEDS[name], name=name)
-        assert image.pixels.shape == (image.protocol.rows, image.protocol.cols)
+        assert image.pixels.shape == (image.acquisition.rows, image.acquisition.cols)
         if name != "MR_small.dcm":  # 64x64: hazen's five ROIs do not fit, a clear BadUpload
             assert ingest(work, SEEDS[name], name) is not None, name
 
@@ -183,7 +183,7 @@ def test_what_the_fuzzing_found():
         a = analysis(set_raw(SEEDS[name], "PixelSpacing", spacing))
         assert any(n.startswith("normalised SNR not computed") for n in a.notes), a.notes
     a = analysis(set_raw(SEEDS[name], "PixelSpacing", b"-1\\1"))  # negative spacing: as if absent
-    assert all(x != x for x in a.protocol.pixel_spacing_m) and a.geometry is None
+    assert all(x != x for x in a.acquisition.pixel_spacing_m) and a.geometry is None
     for date in (b"00010101", b"99991231"):  # outside an MCAP log time (uint64 ns from 1970)
         a = analysis(set_raw(SEEDS[name], "AcquisitionDate", date))
         assert a.series[0].images[0].acquired_ns is None

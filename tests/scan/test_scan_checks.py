@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from mrlab.errors import BadUpload
-from mrlab.scan.checks import ImageQualityThresholds, protocol_checks, scan_checks, snr_change_pct
-from mrlab.scan.protocol import ProtocolSpec, protocol_conformance
+from mrlab.scan.acquisition import AcquisitionSpec, acquisition_conformance
+from mrlab.scan.checks import ImageQualityThresholds, acquisition_checks, scan_checks, snr_change_pct
 from mrlab.scan.series import analyse_scan
 from tests.scan.scan_synth import TRANSVERSE_IOP, ellipse_coverage, magnitude_image, protocol, series
 
@@ -22,7 +22,7 @@ THRESHOLDS = ImageQualityThresholds(
     distortion_pct_max={"bedside": {"sagittal": 0.2, "axial": 0.2}, "in_bore": {"sagittal": 0.52, "axial": 0.2}},
     spec_version="test-1",
 )
-M1 = ProtocolSpec("M1", True, 0.5, 0.02, math.pi / 2, (0.25, 0.25), (0.98e-3, 0.98e-3), spec_version="test-1")
+M1 = AcquisitionSpec("M1", True, 0.5, 0.02, math.pi / 2, (0.25, 0.25), (0.98e-3, 0.98e-3), spec_version="test-1")
 R = 95.0
 
 
@@ -153,11 +153,11 @@ def test_snr_change_unpaired_rois():
 
 
 def test_m1_conformance_pass_and_fail():
-    ok = protocol_conformance(protocol(pixel_spacing_m=(0.9766e-3, 0.9766e-3), rows=256, cols=256), M1)
+    ok = acquisition_conformance(protocol(pixel_spacing_m=(0.9766e-3, 0.9766e-3), rows=256, cols=256), M1)
     assert {r["field"]: r["status"] for r in ok} == {
         "sequence": "pass", "tr_s": "pass", "te_s": "pass", "flip_rad": "pass", "fov_rows_m": "pass",
         "fov_cols_m": "pass", "pixel_spacing_rows_m": "pass", "pixel_spacing_cols_m": "pass"}
-    bad = {r["field"]: r for r in protocol_conformance(
+    bad = {r["field"]: r for r in acquisition_conformance(
         protocol(scanning_sequence=("GR",), flip_rad=math.radians(30), tr_s=math.nan), M1)}
     assert bad["sequence"]["status"] == "fail" and "spin echo" in bad["sequence"]["reason"]
     assert bad["flip_rad"]["status"] == "fail"
@@ -165,7 +165,7 @@ def test_m1_conformance_pass_and_fail():
 
 
 def test_protocol_checks_verdict_shape(baseline):
-    vs = protocol_checks(baseline, M1)
+    vs = acquisition_checks(baseline, M1)
     assert all(set(v) == VERDICT_FIELDS and v["spec_ids"] == ["M1"] for v in vs)
     assert all(v["status"] == "pass" for v in vs)  # the synthetic protocol is M1's
 
@@ -174,13 +174,13 @@ def test_results_construct_the_validation_engines_verdict(baseline):
     """Every dict is accepted by mrlab.validate's Verdict as is (NaN, not None, for unknowns)."""
     verdict = pytest.importorskip("mrlab.validate.verdict")
     robot = analyse_scan(pair(np.random.default_rng(11), tag="r"), "in_bore")
-    dicts = scan_checks(baseline, robot, THRESHOLDS) + protocol_checks(robot, M1)
+    dicts = scan_checks(baseline, robot, THRESHOLDS) + acquisition_checks(robot, M1)
     missing = analyse_scan(list(baseline.series), "actuating")  # no limits: NaN thresholds
     dicts += scan_checks(baseline, missing, THRESHOLDS)
     for d in dicts:
         v = verdict.Verdict(**d)
         assert v.check_id == d["check_id"] and math.isnan(v.window_start_s)
-    seq = by_id(protocol_checks(robot, M1))["scan.protocol.sequence.in_bore"]
+    seq = by_id(acquisition_checks(robot, M1))["scan.protocol.sequence.in_bore"]
     assert math.isnan(seq["value"]) and seq["details"]["measured"] == "SE"
 
 
@@ -211,7 +211,7 @@ def test_another_protocol_than_m1_is_not_applicable_not_a_failure():
 
     proto = protocol(tr_s=1.0, te_s=0.03)
     base = analyse_scan(pair(np.random.default_rng(21), proto=proto, tag="b"), "baseline")
-    m1 = by_id(protocol_checks(base, M1))
+    m1 = by_id(acquisition_checks(base, M1))
     assert m1["scan.protocol.tr_s.baseline"]["status"] == "not_applicable"
     assert "another protocol than M1" in m1["scan.protocol.tr_s.baseline"]["reason"]
     assert m1["scan.protocol.tr_s.baseline"]["value"] == pytest.approx(1.0)
@@ -229,5 +229,5 @@ def test_another_protocol_than_m1_is_not_applicable_not_a_failure():
     assert snr["value"] == pytest.approx(by_id(compared)["scan.snr_change.in_bore"]["value"])
     assert snr["reason"].startswith("protocol differs from M1 in tr_s, te_s: the paper's limit does not apply")
     # a scan taken with M1's protocol is judged as before
-    assert protocol_mismatch(protocol_checks(robot, ProtocolSpec("M1", True, 1.0, 0.03, math.pi / 2,
+    assert protocol_mismatch(acquisition_checks(robot, AcquisitionSpec("M1", True, 1.0, 0.03, math.pi / 2,
                                                                   (0.25, 0.25), (0.98e-3, 0.98e-3)))) == ""

@@ -17,7 +17,7 @@ from pydicom.data import get_testdata_file
 
 from mrlab.errors import BadUpload
 from mrlab.scan.dicom import is_dicom_bytes, load_dicom
-from mrlab.scan.series import analyse_scan, ensure_same_protocol, group_series, subtraction_pair
+from mrlab.scan.series import analyse_scan, ensure_same_acquisition, group_series, subtraction_pair
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mr_snr"
 needs_shared = pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data/mr_snr absent")
@@ -34,7 +34,7 @@ def local(name: str) -> str:
 def test_mr_small_protocol_in_si():
     [im] = load_dicom(local("MR_small.dcm"))
     ds = pydicom.dcmread(local("MR_small.dcm"))
-    p = im.protocol
+    p = im.acquisition
     assert im.pixels.shape == (64, 64)
     assert np.array_equal(im.pixels, ds.pixel_array)
     assert p.modality == "MR" and p.rows == 64 and p.cols == 64
@@ -77,7 +77,7 @@ def test_non_mr_modality_is_refused():
     with pytest.raises(BadUpload, match="modality is 'CT'") as ei:
         load_dicom(local("CT_small.dcm"))
     assert ei.value.context["field"] == "Modality"
-    assert load_dicom(local("CT_small.dcm"), require_modality=None)[0].protocol.modality == "CT"
+    assert load_dicom(local("CT_small.dcm"), require_modality=None)[0].acquisition.modality == "CT"
 
 
 def test_non_dicom_content_is_refused(tmp_path):
@@ -153,8 +153,8 @@ def test_siemens_ima_recognised_and_zipped_folder(tmp_path):
     series = group_series(load_dicom(z, name="siemens.zip"))
     assert [s.sources[0] for s in series] == ["siemens.zip:Siemens/tra_250_2meas_1.IMA",
                                               "siemens.zip:Siemens/tra_250_2meas_2.IMA"]
-    assert series[0].protocol.orientation == "transverse"
-    assert series[0].protocol.tr_s == pytest.approx(1.0)
+    assert series[0].acquisition.orientation == "transverse"
+    assert series[0].acquisition.tr_s == pytest.approx(1.0)
 
 
 @needs_shared
@@ -180,7 +180,7 @@ def test_protocols_differing_between_baseline_and_robot(tmp_path):
     [base] = group_series(load_dicom(DATA / "GE" / "IM-0003-0001.dcm"))
     [robot] = group_series(load_dicom(tmp_path / "robot.dcm"))
     with pytest.raises(BadUpload, match="tr_s: 1.0 vs 0.5") as ei:
-        ensure_same_protocol(base, robot, "baseline and in_bore")
+        ensure_same_acquisition(base, robot, "baseline and in_bore")
     assert ei.value.context["file"].endswith("robot.dcm")
     # and a "pair" whose halves differ in protocol is refused too
     with pytest.raises(BadUpload, match="protocols differ"):
@@ -189,7 +189,7 @@ def test_protocols_differing_between_baseline_and_robot(tmp_path):
 
 def test_series_with_mixed_protocols_refused():
     [im] = load_dicom(local("MR_small.dcm"))
-    other = replace(im, protocol=replace(im.protocol, te_s=im.protocol.te_s * 2), source="other.dcm")
+    other = replace(im, acquisition=replace(im.acquisition, te_s=im.acquisition.te_s * 2), source="other.dcm")
     with pytest.raises(BadUpload, match="te_s") as ei:
         group_series([im, other])
     assert ei.value.context["file"] == "other.dcm"

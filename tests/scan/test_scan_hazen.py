@@ -62,7 +62,7 @@ def test_smoothed_snr_of_each_image_within_2pct_of_hazen(vendor):
     _, ref, series, _ = vendor
     for s, desc in zip(series, ref["image_descriptions"]):
         img = s.images[0].pixels
-        _, rois = auto_rois(img, shape_for_orientation(s.protocol.orientation))
+        _, rois = auto_rois(img, shape_for_orientation(s.acquisition.orientation))
         r = snr_smoothed(img, rois).normalised(ref["normalisation_factor"])
         assert r.snr == pytest.approx(ref["summary"]["smoothing_measured"][desc], rel=0.02, abs=0)
         assert r.snr == pytest.approx(ref["summary"]["smoothing_measured"][desc], abs=0.006)
@@ -82,11 +82,11 @@ def test_hazen_data_is_not_the_m1_protocol(vendor):
     """The hazen scans use TR 1000 / TE 30 ms: M1 says so field by field (not applicable), without crashing."""
     import math
 
-    from mrlab.scan.checks import protocol_checks
-    from mrlab.scan.protocol import ProtocolSpec
+    from mrlab.scan.acquisition import AcquisitionSpec
+    from mrlab.scan.checks import acquisition_checks
     _, _, _, a = vendor
-    spec = ProtocolSpec("M1", True, 0.5, 0.02, math.pi / 2, (0.25, 0.25), (0.98e-3, 0.98e-3), spec_version="t")
-    by = {v["check_id"].split(".")[2]: v for v in protocol_checks(a, spec)}
+    spec = AcquisitionSpec("M1", True, 0.5, 0.02, math.pi / 2, (0.25, 0.25), (0.98e-3, 0.98e-3), spec_version="t")
+    by = {v["check_id"].split(".")[2]: v for v in acquisition_checks(a, spec)}
     # another protocol than the paper's: not applicable (a choice, not a fault), values named
     assert by["tr_s"]["status"] == "not_applicable" and "1 s" in by["tr_s"]["reason"] and "0.5" in by["tr_s"]["reason"]
     assert "another protocol" in by["tr_s"]["reason"]

@@ -40,7 +40,7 @@ def pair(request, ref):
 def test_enhanced_mr_protocol_read_from_the_functional_groups(pair):
     r, a = pair
     d = r["dicom"]["ACQ1"]
-    p = a.protocol
+    p = a.acquisition
     assert p.pixel_spacing_m == pytest.approx(tuple(v * 1e-3 for v in d["pixel_spacing_mm"]))
     assert p.slice_thickness_m == pytest.approx(d["slice_thickness_mm"] * 1e-3)
     assert p.tr_s == pytest.approx(d["TR_ms"] * 1e-3) and p.bandwidth_hz_per_px == d["pixel_bandwidth_Hz_per_px"]

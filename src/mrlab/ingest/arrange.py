@@ -78,7 +78,7 @@ def split_acquisitions(s: ScanSeries) -> list[ScanSeries]:
         acq = getattr(ims[0], "acquisition_number", None)
         label = f"acquisition {acq}" if acq is not None else f"repeat {j + 1} of {k}"
         out.append(ScanSeries(s.series_uid, s.study_uid, s.series_number,
-                              f"{s.description} ({label})".strip(), s.protocol, ims))
+                              f"{s.description} ({label})".strip(), s.acquisition, ims))
     return out
 
 

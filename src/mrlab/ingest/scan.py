@@ -18,7 +18,7 @@ from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
 from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.scan_record import scan_record
-from mrlab.scan import analyse_scan, ensure_same_protocol, load_dicom, scan_messages
+from mrlab.scan import analyse_scan, ensure_same_acquisition, load_dicom, scan_messages
 from mrlab.schemas import registry
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.tables import Run, Upload
@@ -104,10 +104,10 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
     baseline = None
     if configuration != "baseline":
         baseline = baseline_analysis(catalog, store, meta.baseline_run)
-        ensure_same_protocol(baseline.series[0], analysis.series[0], what="baseline and robot scan")
+        ensure_same_acquisition(baseline.series[0], analysis.series[0], what="baseline and robot scan")
     reg = registry()
     messages = scan_messages(analysis, baseline, fallback_t0_ns=meta.clock_epoch_ns or time.time_ns())
-    proto = analysis.series[0].protocol
+    proto = analysis.series[0].acquisition
     extra = {"format": "dicom", "kind": "mr_scan", "configuration": configuration,
              "clock_epoch_ns": str(min(t for _, t, _ in messages)),
              "scan_protocol": json.dumps(_plain(proto), sort_keys=True),

@@ -30,8 +30,8 @@ def scanner_label(protocol) -> str:
 def scan_record(analysis, baseline=None, *, warnings=(), notes=()) -> dict[str, Any]:
     """The record of one analysed configuration (and its comparison with `baseline`)."""
     rec = dict(scan_report(analysis, baseline).as_json())
-    rec["scanner"] = scanner_label(analysis.protocol)
-    rec["coil"] = getattr(analysis.protocol, "receive_coil", "") or ""
+    rec["scanner"] = scanner_label(analysis.acquisition)
+    rec["coil"] = getattr(analysis.acquisition, "receive_coil", "") or ""
     rec["warnings"] = list(warnings)
     rec["notes"] = list(notes) + list(rec.get("notes") or [])
     return rec

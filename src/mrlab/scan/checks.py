@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from mrlab.scan.acquisition import AcquisitionSpec, acquisition_conformance
 from mrlab.scan.distortion import distortion_pct
-from mrlab.scan.protocol import ProtocolSpec, protocol_conformance
-from mrlab.scan.series import CONFIGURATIONS, ScanAnalysis, ensure_same_protocol
+from mrlab.scan.series import CONFIGURATIONS, ScanAnalysis, ensure_same_acquisition
 from mrlab.scan.snr import SnrResult
 
 # M3 quotes (sagittal, axial): the anatomical sagittal axis is antero-posterior and the
@@ -119,7 +119,7 @@ def scan_checks(baseline: ScanAnalysis, robot: ScanAnalysis, thresholds: ImageQu
     cfg = robot.configuration
     if cfg == "baseline":
         raise ValueError("robot must be a robot configuration (bedside, in_bore, actuating), got 'baseline'")
-    ensure_same_protocol(baseline.series[0], robot.series[0], f"baseline and {cfg}")
+    ensure_same_acquisition(baseline.series[0], robot.series[0], f"baseline and {cfg}")
     t = thresholds
     out: list[dict[str, Any]] = []
     # M2 -------------------------------------------------------------------------------
@@ -167,7 +167,7 @@ def scan_checks(baseline: ScanAnalysis, robot: ScanAnalysis, thresholds: ImageQu
                                          cfg: rep_r.get(patient_axis, math.nan)}}
         if patient_axis not in dist:
             reason = geometry_note or (f"the {patient_axis} axis ({name}) is not in the image plane "
-                                       f"({robot.protocol.orientation} images show "
+                                       f"({robot.acquisition.orientation} images show "
                                        f"{'/'.join(robot.geometry.extent_m)})")
             out.append(_verdict(check_id, [t.distortion_spec_id], "inconclusive", None, limit, "pct",
                                 reason, t.spec_version, details))
@@ -184,14 +184,14 @@ def scan_checks(baseline: ScanAnalysis, robot: ScanAnalysis, thresholds: ImageQu
     return out
 
 
-def protocol_checks(analysis: ScanAnalysis, spec: ProtocolSpec) -> list[dict[str, Any]]:
+def acquisition_checks(analysis: ScanAnalysis, spec: AcquisitionSpec) -> list[dict[str, Any]]:
     """M1: one Verdict-shaped dict per protocol field of the analysed series.
 
     A field that differs from the paper's protocol is not_applicable (the scan was
     taken with another protocol: a choice, not a fault), naming the values; a field the
     header lacks stays inconclusive."""
     out = []
-    for row in protocol_conformance(analysis.protocol, spec):
+    for row in acquisition_conformance(analysis.acquisition, spec):
         numeric = isinstance(row["required"], (int, float))
         status, reason = row["status"], row["reason"]
         if status == "fail":

@@ -25,7 +25,7 @@ import pydicom.valuerep
 from pydicom.errors import BytesLengthException, InvalidDicomError
 
 from mrlab.errors import BadUpload
-from mrlab.scan.protocol import Protocol
+from mrlab.scan.acquisition import Acquisition
 from mrlab.scan.series import ScanImage
 
 DICM_OFFSET = 128
@@ -256,7 +256,7 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
     frames = arr if arr.ndim == 3 else arr[None]
     if frames.dtype.byteorder == ">":
         frames = frames.astype(frames.dtype.newbyteorder("="))
-    protocol = protocol_from_dataset(ds)
+    protocol = acquisition_from_dataset(ds)
     iop = _floats(header_value(ds, "ImageOrientationPatient"), 6)
     ipp = _floats(ds.get("ImagePositionPatient"), 3)
     acquired = acquisition_ns(ds)
@@ -267,7 +267,7 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
             pos = _frame_position(ds, k) or ipp
         slope, intercept = rescale_of(ds, k)
         out.append(ScanImage(
-            pixels=np.ascontiguousarray(frame), protocol=protocol,
+            pixels=np.ascontiguousarray(frame), acquisition=protocol,
             source=label if len(frames) == 1 else f"{label}#frame{k + 1}",
             series_uid=str(ds.get("SeriesInstanceUID", "") or f"unknown-series:{label}"),
             study_uid=str(ds.get("StudyInstanceUID", "")),
@@ -318,7 +318,7 @@ def rescale_of(ds: pydicom.Dataset, frame: int = 0) -> tuple[float, float]:
     return (s if math.isfinite(s) and s != 0 else 1.0), (i if math.isfinite(i) else 0.0)
 
 
-def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
+def acquisition_from_dataset(ds: pydicom.Dataset) -> Acquisition:
     """The protocol fields in SI; absent numeric fields become NaN (checked later, never guessed).
 
     Enhanced MR files keep spacing, thickness, TR, TE, flip, bandwidth and averages in the
@@ -329,7 +329,7 @@ def protocol_from_dataset(ds: pydicom.Dataset) -> Protocol:
         spacing = None  # a zero or negative spacing is as good as none
     iop = _floats(header_value(ds, "ImageOrientationPatient"), 6)
     te = header_value(ds, "EchoTime")
-    return Protocol(
+    return Acquisition(
         modality=str(ds.get("Modality", "")).strip(),
         manufacturer=str(ds.get("Manufacturer", "")).strip(),
         model=str(ds.get("ManufacturerModelName", "")).strip(),

@@ -13,8 +13,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from mrlab.scan.acquisition import Acquisition
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom
-from mrlab.scan.protocol import Protocol
 from mrlab.scan.snr import SnrResult, normalisation_factor, place_rois, snr_single_image, snr_smoothed, snr_subtraction
 
 PIXEL_VALUES_FOR_CHECKS = "stored"
@@ -59,7 +59,7 @@ class PairQuality:
     notes: tuple[str, ...] = ()
 
 
-def protocol_factor(p: Protocol) -> tuple[float, str]:
+def acquisition_factor(p: Acquisition) -> tuple[float, str]:
     """hazen's normalisation factor of a protocol, or NaN and why not."""
     try:
         return normalisation_factor(bandwidth_hz_per_px=p.bandwidth_hz_per_px, rows=p.rows, cols=p.cols,
@@ -84,7 +84,7 @@ def image_quality(image, slice_index: int, shape: PhantomShape, *, kernel_px: in
     Failures become notes (the figure is None), never exceptions: a person reads why.
     """
     notes: list[str] = []
-    factor, why = protocol_factor(image.protocol)
+    factor, why = acquisition_factor(image.acquisition)
     if why:
         notes.append(why)
     centre = centre_px
@@ -118,7 +118,7 @@ def image_quality(image, slice_index: int, shape: PhantomShape, *, kernel_px: in
             except ValueError as exc:
                 notes.append(f"single-image SNR not computed: {exc}")
     return ImageQuality(image.source, image.series_uid, image.series_number, image.instance_number,
-                        image.description, slice_index, image.protocol.orientation, centre, factor,
+                        image.description, slice_index, image.acquisition.orientation, centre, factor,
                         image.rescale_slope, image.rescale_intercept, kernel_px, smoothed, rescaled, single,
                         tuple(notes))
 
@@ -127,7 +127,7 @@ def pair_quality(first, second, rois: Sequence[Roi] | None, centre_px: tuple[int
     """Subtraction SNR of two `ScanImage`s in stored and rescaled values (hazen: signal and
     ROIs from the first image, noise = SD(first - second) / sqrt(2))."""
     notes: list[str] = []
-    factor, why = protocol_factor(first.protocol)
+    factor, why = acquisition_factor(first.acquisition)
     if why:
         notes.append(why)
     sub = sub_rescaled = None

@@ -16,6 +16,7 @@ import numpy as np
 
 from mrlab.errors import BadUpload
 from mrlab.kinds import SCAN_CONFIGURATIONS
+from mrlab.scan.acquisition import Acquisition, acquisition_differences
 from mrlab.scan.acr.analysis import (
     ACR_SNR_KERNEL_PX,
     SLICE_SNR,
@@ -28,7 +29,6 @@ from mrlab.scan.acr.analysis import (
 from mrlab.scan.acr.mask import acr_mask, find_acr_phantom
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, hazen_rois, shape_for_orientation
-from mrlab.scan.protocol import Protocol, protocol_differences
 from mrlab.scan.quality import ImageQuality, PairQuality, image_quality, pair_quality
 from mrlab.scan.snr import SnrResult, place_rois
 
@@ -44,7 +44,7 @@ class ScanImage:
     """
 
     pixels: np.ndarray
-    protocol: Protocol
+    acquisition: Acquisition
     source: str  # file name, or "archive.zip:member"
     series_uid: str
     study_uid: str
@@ -86,7 +86,7 @@ class ScanSeries:
     study_uid: str
     series_number: int | None
     description: str
-    protocol: Protocol
+    acquisition: Acquisition
     images: tuple[ScanImage, ...]
 
     @property
@@ -111,7 +111,7 @@ def group_series(images: Iterable[ScanImage]) -> list[ScanSeries]:
         ims.sort(key=lambda im: (_nan_last(im.slice_location_m()), im.instance_number or 0, im.source))
         first = ims[0]
         for im in ims[1:]:
-            diff = protocol_differences(first.protocol, im.protocol)
+            diff = acquisition_differences(first.acquisition, im.acquisition)
             if diff:
                 raise BadUpload(f"images of series {uid} differ in protocol from {first.source}: "
                                 + "; ".join(diff), file=im.source)
@@ -119,7 +119,7 @@ def group_series(images: Iterable[ScanImage]) -> list[ScanSeries]:
                 raise BadUpload(f"image size {im.pixels.shape} differs from {first.pixels.shape} "
                                 f"of {first.source} in the same series", file=im.source)
         out.append(ScanSeries(uid, first.study_uid, first.series_number, first.description,
-                              first.protocol, tuple(ims)))
+                              first.acquisition, tuple(ims)))
     out.sort(key=lambda s: (s.series_number if s.series_number is not None else 1 << 30, s.sources[0]))
     return out
 
@@ -128,9 +128,9 @@ def _nan_last(x: float) -> float:
     return math.inf if math.isnan(x) else x
 
 
-def ensure_same_protocol(a: ScanSeries, b: ScanSeries, what: str = "series") -> None:
+def ensure_same_acquisition(a: ScanSeries, b: ScanSeries, what: str = "series") -> None:
     """BadUpload naming both files when two series were acquired with different protocols."""
-    diff = protocol_differences(a.protocol, b.protocol)
+    diff = acquisition_differences(a.acquisition, b.acquisition)
     if diff:
         raise BadUpload(f"{what} protocols differ from {a.sources[0]}: " + "; ".join(diff),
                         file=b.sources[0])
@@ -144,7 +144,7 @@ def subtraction_pair(series: Sequence[ScanSeries]) -> tuple[ScanSeries, ScanSeri
     """
     if len(series) == 2:
         a, b = series
-        ensure_same_protocol(a, b, "repeated acquisitions' ")
+        ensure_same_acquisition(a, b, "repeated acquisitions' ")
         if len(a.images) != len(b.images):
             raise BadUpload(f"the repeated acquisitions have {len(a.images)} and {len(b.images)} slices",
                             file=b.sources[0])
@@ -158,7 +158,7 @@ def subtraction_pair(series: Sequence[ScanSeries]) -> tuple[ScanSeries, ScanSeri
             if np.allclose(locs[0::2], locs[1::2], atol=1e-6):
                 def mk(ims: Sequence[ScanImage]) -> ScanSeries:
                     return ScanSeries(s.series_uid, s.study_uid, s.series_number, s.description,
-                                      s.protocol, tuple(ims))
+                                      s.acquisition, tuple(ims))
                 return mk(first), mk(second)
         raise BadUpload(f"the subtraction method needs a pair of repeated acquisitions; got one series "
                         f"of {n} image(s) with no repeated slice", file=s.sources[0])
@@ -174,7 +174,7 @@ class ScanAnalysis:
 
     configuration: str
     series: tuple[ScanSeries, ...]
-    protocol: Protocol
+    acquisition: Acquisition
     slice_index: int
     phantom: Phantom
     snr: dict[str, SnrResult]
@@ -216,8 +216,8 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
     if not series:
         raise BadUpload(f"no image series for configuration {configuration!r}")
     for s in series:
-        if s.protocol.modality.upper() != "MR":
-            raise BadUpload(f"modality is {s.protocol.modality!r}, not MR", file=s.sources[0])
+        if s.acquisition.modality.upper() != "MR":
+            raise BadUpload(f"modality is {s.acquisition.modality!r}, not MR", file=s.sources[0])
     notes: list[str] = []
     pair: tuple[ScanSeries, ScanSeries] | None
     try:
@@ -228,7 +228,7 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
         pair = None
         notes.append(f"subtraction SNR not computed: {exc.reason}")
     first = pair[0] if pair else series[0]
-    proto = first.protocol
+    proto = first.acquisition
     if acr is not False and rois is None and slice_index is None:
         found = _acr_or_none(first, pair, acr, notes)
         if found is not None:
@@ -300,7 +300,7 @@ def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str
     """hazen's ACR analysis of the series, or None (with a note when it was asked for or
     the series looked like one and was not)."""
     why = acr_refusal(first.images)
-    if why and len(first.images) == 1 and first.protocol.orientation == "sagittal":
+    if why and len(first.images) == 1 and first.acquisition.orientation == "sagittal":
         from mrlab.scan.hazen_centre import cv2_errors
 
         try:
@@ -337,7 +337,7 @@ def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: 
     by_source = {im.source: k for k, im in enumerate(first.images)}
     k7 = by_source[res.sources[SLICE_SNR]]
     im7 = first.images[k7]
-    spacing_mm = tuple(v * 1e3 for v in first.protocol.pixel_spacing_m)
+    spacing_mm = tuple(v * 1e3 for v in first.acquisition.pixel_spacing_m)
     snr = res.snr
     centre = (snr.centre_xy_px[1], snr.centre_xy_px[0]) if snr else None
     rois7 = hazen_rois(centre) if centre else None
@@ -369,19 +369,19 @@ def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: 
         p1 = known.get(im1.source) or find_acr_phantom(im1.pixels, spacing_mm)
         ph = Phantom(float(p1.centre_y_px), float(p1.centre_x_px), "circle", p1.mask, math.nan,
                      how="hazen ACR centre", hazen_centre=(p1.centre_y_px, p1.centre_x_px))
-        geometry = measure_geometry(im1.pixels, ph, first.protocol.pixel_spacing_m, im1.orientation_cosines)
+        geometry = measure_geometry(im1.pixels, ph, first.acquisition.pixel_spacing_m, im1.orientation_cosines)
         if pair:
             im1b = pair[1].images[k1]
             p1b = find_acr_phantom(im1b.pixels, spacing_mm)
             phb = Phantom(float(p1b.centre_y_px), float(p1b.centre_x_px), "circle", p1b.mask, math.nan,
                           how="hazen ACR centre", hazen_centre=(p1b.centre_y_px, p1b.centre_x_px))
-            repeat = measure_geometry(im1b.pixels, phb, first.protocol.pixel_spacing_m, im1b.orientation_cosines)
+            repeat = measure_geometry(im1b.pixels, phb, first.acquisition.pixel_spacing_m, im1b.orientation_cosines)
     except ValueError as exc:
         notes.append(f"geometry not measured on slice 1: {exc}")
         ph = None
     phantom = ph if ph is not None else Phantom(math.nan, math.nan, "circle", np.zeros(im7.pixels.shape, bool),
                                                 math.nan, how="not found")
-    return ScanAnalysis(configuration, (pair[0], pair[1]) if pair else (first,), first.protocol, k7, phantom,
+    return ScanAnalysis(configuration, (pair[0], pair[1]) if pair else (first,), first.acquisition, k7, phantom,
                         results, geometry, tuple(notes), repeat, tuple(images), tuple(pairs), res)
 
 
@@ -396,8 +396,8 @@ def _localiser_scan_analysis(configuration: str, first: ScanSeries, res, notes: 
     ph = Phantom(float(cy), float(cx), "rectangle", acr_mask(im.pixels), math.nan, how="hazen localiser centre",
                  hazen_centre=(cy, cx))
     try:
-        geometry = measure_geometry(im.pixels, ph, first.protocol.pixel_spacing_m, im.orientation_cosines)
+        geometry = measure_geometry(im.pixels, ph, first.acquisition.pixel_spacing_m, im.orientation_cosines)
     except ValueError as exc:
         geometry = None
         notes.append(f"geometry not measured: {exc}")
-    return ScanAnalysis(configuration, (first,), first.protocol, 0, ph, {}, geometry, tuple(notes), None, (), (), res)
+    return ScanAnalysis(configuration, (first,), first.acquisition, 0, ph, {}, geometry, tuple(notes), None, (), (), res)

@@ -115,7 +115,7 @@ def summarise(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None, meth
                 dist = distortion_pct(analysis.geometry, baseline.geometry)
             except ValueError:
                 dist = {}
-    p = analysis.protocol
+    p = analysis.acquisition
     spacing = p.pixel_spacing_m[0] if math.isclose(p.pixel_spacing_m[0], p.pixel_spacing_m[1], rel_tol=1e-6) \
         else math.sqrt(p.pixel_spacing_m[0] * p.pixel_spacing_m[1])
     return ScanSummary(

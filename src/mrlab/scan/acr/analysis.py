@@ -19,7 +19,7 @@ from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM, AcrPhantom, check_spacing, 
 from mrlab.scan.acr.sagittal import NOMINAL_LENGTH_MM, SagittalLength, sagittal_length
 from mrlab.scan.acr.uniformity import Uniformity, integral_uniformity
 from mrlab.scan.phantom import hazen_rois
-from mrlab.scan.quality import PairQuality, pair_quality, protocol_factor
+from mrlab.scan.quality import PairQuality, acquisition_factor, pair_quality
 from mrlab.scan.snr import SnrResult, snr_smoothed
 
 ACR_SLICES = 11
@@ -84,9 +84,9 @@ class AcrAnalysis:
 def analyse_localiser(image) -> AcrAnalysis:
     """hazen's sagittal localiser task on one sagittal `ScanImage` (ValueError if it
     cannot be measured or does not look like the ACR phantom's 148 mm)."""
-    if image.protocol.orientation != "sagittal":
-        raise ValueError(f"a sagittal localiser is needed, got a {image.protocol.orientation} image")
-    spacing_mm = check_spacing(tuple(v * 1e3 for v in image.protocol.pixel_spacing_m))
+    if image.acquisition.orientation != "sagittal":
+        raise ValueError(f"a sagittal localiser is needed, got a {image.acquisition.orientation} image")
+    spacing_mm = check_spacing(tuple(v * 1e3 for v in image.acquisition.pixel_spacing_m))
     length = sagittal_length(image.pixels, spacing_mm)
     if abs(length.length_m * 1e3 - NOMINAL_LENGTH_MM) > 0.1 * NOMINAL_LENGTH_MM:
         raise ValueError(f"length {length.length_m * 1e3:.1f} mm is more than 10 % from the ACR phantom's "
@@ -101,7 +101,7 @@ def acr_refusal(images: Sequence) -> str:
     series hazen's axial tasks apply to, or "" when it is."""
     if not images:
         return "no images"
-    o = images[0].protocol.orientation
+    o = images[0].acquisition.orientation
     if o != "transverse":
         what = "a sagittal localiser" if o == "sagittal" and len(images) == 1 else f"a {o} series"
         return (f"{what}: hazen's ACR geometric accuracy, SNR, uniformity and ghosting need the axial "
@@ -143,7 +143,7 @@ def analyse_acr(images: Sequence, second: Sequence | None = None) -> AcrAnalysis
     why = acr_refusal(images)
     if why:
         raise ValueError(f"not an axial ACR series: {why}")
-    proto = images[0].protocol
+    proto = images[0].acquisition
     spacing_mm = check_spacing(tuple(v * 1e3 for v in proto.pixel_spacing_m))
     ims, rev, order_note = order_slices(images, spacing_mm[0])
     notes = [order_note] if order_note else []
@@ -213,7 +213,7 @@ def _snr(im7, p7: AcrPhantom, im7b, notes: list[str]) -> AcrSnr | None:
     if not all(r.within(im7.pixels.shape) for r in rois):
         notes.append("ACR SNR not computed: the five ROIs do not fit in the image about the phantom centre")
         return None
-    factor, why = protocol_factor(im7.protocol)
+    factor, why = acquisition_factor(im7.acquisition)
     if why:
         notes.append(f"ACR SNR: {why}")
     smoothed = rescaled = None

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 
+from mrlab.scan.acquisition import Acquisition
 from mrlab.scan.dicom import orientation_name
-from mrlab.scan.protocol import Protocol
 from mrlab.scan.series import ScanImage, ScanSeries
 
 TRANSVERSE_IOP = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # columns run L-R, rows run A-P
@@ -41,7 +41,7 @@ def acr_series(*, n: int = 256, spacing_mm: float = SPACING_MM, diameter_mm: tup
     yy, xx = np.mgrid[:n, :n].astype(np.float64)
     images = []
 
-    proto = Protocol(modality="MR", manufacturer="SYNTH", model="ACR phantom", field_strength_t=1.5,
+    proto = Acquisition(modality="MR", manufacturer="SYNTH", model="ACR phantom", field_strength_t=1.5,
                      scanning_sequence=("SE",), sequence_variant=("NONE",), tr_s=0.5, te_s=0.02,
                      flip_rad=math.pi / 2, rows=n, cols=n, pixel_spacing_m=(spacing_mm * 1e-3,) * 2,
                      slice_thickness_m=5e-3, bandwidth_hz_per_px=130.0, nsa=1.0,
@@ -59,7 +59,7 @@ def acr_series(*, n: int = 256, spacing_mm: float = SPACING_MM, diameter_mm: tup
         re = truth + rng.normal(0, sigma, truth.shape)
         im = rng.normal(0, sigma, truth.shape)
         px = np.clip(np.rint(np.hypot(re, im)), 0, 65535).astype(np.uint16)
-        images.append(ScanImage(pixels=px, protocol=proto, source=f"{uid}/{k}.dcm", series_uid=uid, study_uid="study",
+        images.append(ScanImage(pixels=px, acquisition=proto, source=f"{uid}/{k}.dcm", series_uid=uid, study_uid="study",
                                 sop_uid=f"{uid}.{k}", series_number=1, instance_number=k + 1, description="ACR",
                                 orientation_cosines=tuple(iop), position_m=(0.0, 0.0, k * 0.01)))
     return ScanSeries(uid, "study", 1, "ACR", proto, tuple(images))

@@ -21,7 +21,7 @@ def _rule_max(ctx: Context, name: str) -> float | None:
 
 def check_mr_image_quality(ctx: Context) -> None:
     # mrlab.scan loads scipy.ndimage: only DICOM scan runs pay for it (not every validation)
-    from mrlab.scan import ImageQualityThresholds, ProtocolSpec, protocol_checks, scan_checks
+    from mrlab.scan import AcquisitionSpec, ImageQualityThresholds, acquisition_checks, scan_checks
     from mrlab.scan.checks import not_applicable, protocol_mismatch
 
     analysis = ctx.run.attachments.get("scan_analysis")
@@ -29,11 +29,11 @@ def check_mr_image_quality(ctx: Context) -> None:
         ctx.inconclusive_all("no scan analysis attached: not a DICOM scan run")
         return
     p = ctx.param
-    m1 = ProtocolSpec(spec_id="M1", spin_echo=bool(p("m1_spin_echo")), tr_s=p("m1_tr_s"), te_s=p("m1_te_s"),
+    m1 = AcquisitionSpec(spec_id="M1", spin_echo=bool(p("m1_spin_echo")), tr_s=p("m1_tr_s"), te_s=p("m1_te_s"),
                       flip_rad=p("m1_flip_rad"), fov_m=tuple(p("m1_fov_m")), pixel_spacing_m=tuple(p("m1_pixel_spacing_m")),
                       tr_tol_s=p("m1_tr_tol_s"), te_tol_s=p("m1_te_tol_s"), flip_tol_rad=p("m1_flip_tol_rad"),
                       fov_tol_m=p("m1_fov_tol_m"), pixel_tol_m=p("m1_pixel_tol_m"), spec_version=ctx.spec.version)
-    found = protocol_checks(analysis, m1)
+    found = acquisition_checks(analysis, m1)
     cfg = analysis.configuration
     if cfg != "baseline":
         base = ctx.baseline.attachments.get("scan_analysis") if ctx.baseline is not None else None

@@ -1,6 +1,11 @@
-"""MR acquisition protocol in SI, conformance against a spec (M1) and protocol comparison.
+"""A series' acquisition (the MR "protocol": sequence, TR, TE, flip angle, slice, pixel
+spacing...) in SI, its conformance to a spec (M1) and the comparison of two.
 
-Pure: the DICOM edge (`mrlab.scan.dicom`) fills `Protocol`; nothing here reads files.
+Named `Acquisition` so "protocol" in mrlab means only the bench experiment protocols
+(`mrlab.protocols`). The stored names keep the older word: check IDs
+`scan.protocol.<field>.<configuration>` and the run metadata key `scan_protocol`, so the
+catalog's history stays comparable. Pure: the DICOM edge (`mrlab.scan.dicom`) fills
+`Acquisition`; nothing here reads files.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ import numpy as np
 
 
 @dataclass(frozen=True)
-class Protocol:
+class Acquisition:
     """The acquisition parameters of one series, in SI (s, rad, m, Hz, T)."""
 
     modality: str
@@ -64,7 +69,7 @@ COMPARED_FIELDS: tuple[str, ...] = (
 )
 
 
-def protocol_differences(a: Protocol, b: Protocol, rel_tol: float = 1e-3) -> list[str]:
+def acquisition_differences(a: Acquisition, b: Acquisition, rel_tol: float = 1e-3) -> list[str]:
     """Human-readable differences between two protocols in the fields SNR depends on."""
     if not rel_tol >= 0:
         raise ValueError(f"rel_tol must be >= 0, got {rel_tol}")
@@ -87,7 +92,7 @@ def _same(a: Any, b: Any, rel_tol: float) -> bool:
 
 
 @dataclass(frozen=True)
-class ProtocolSpec:
+class AcquisitionSpec:
     """A required protocol (e.g. M1) with the tolerance for each numeric field.
 
     Values come from the spec (SPECS.md M1); tolerances say how closely a DICOM value must
@@ -116,7 +121,7 @@ class ProtocolSpec:
                     raise ValueError(f"{f.name} must be a finite tolerance >= 0, got {v}")
 
 
-def protocol_conformance(p: Protocol, spec: ProtocolSpec) -> list[dict[str, Any]]:
+def acquisition_conformance(p: Acquisition, spec: AcquisitionSpec) -> list[dict[str, Any]]:
     """Per-field conformance of `p` to `spec`: dicts with field, status, value, required, reason.
 
     A missing (NaN) DICOM value is 'inconclusive', never a pass.
