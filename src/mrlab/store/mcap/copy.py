@@ -11,8 +11,8 @@ from pathlib import Path
 
 from mrlab.errors import CorruptMcap
 from mrlab.schemas import registry
-from mrlab.store.mcap.scan import ScanError
 from mrlab.store.mcap.transfer import transfer
+from mrlab.store.mcap.walk import WalkError
 from mrlab.store.mcap.writer import RunMcapWriter
 
 
@@ -40,7 +40,7 @@ def rewrite(src_path: str | os.PathLike, writer: RunMcapWriter, *, registry_chec
     path = Path(src_path)
     try:
         t = transfer(path, writer, stop_at_error=False)
-    except ScanError as exc:
+    except WalkError as exc:
         raise CorruptMcap(exc.reason, file=path.name) from None
     if not t.data_end:
         raise CorruptMcap("no DataEnd record: the file is not complete", file=path.name)

@@ -20,8 +20,8 @@ from mcap.records import ChunkIndex, Schema
 
 from mrlab.errors import CorruptMcap
 from mrlab.store.mcap import records as rec
-from mrlab.store.mcap.scan import ScanError, Scanner, decompress
 from mrlab.store.mcap.summary import AttachmentInfo, ChannelInfo, McapSummary
+from mrlab.store.mcap.walk import RecordWalker, WalkError, decompress
 
 _CACHE_CHUNKS = 8
 _CACHE_SUMMARIES = 32
@@ -263,8 +263,8 @@ class McapFile:
         self._raw_channels, self._schemas, self._chunk_list = {}, {}, []
         metadata, attachments, header = [], [], None
         try:
-            scanner = Scanner(self.f, self.size, validate_crcs=False)
-            for at, opcode, obj in scanner:
+            walker = RecordWalker(self.f, self.size, validate_crcs=False)
+            for at, opcode, obj in walker:
                 if opcode == Opcode.HEADER:
                     header = obj
                 elif opcode == Opcode.SCHEMA:
@@ -276,11 +276,11 @@ class McapFile:
                 elif opcode == Opcode.ATTACHMENT:
                     attachments.append(AttachmentInfo(obj.name, obj.media_type, obj.log_time, obj.create_time, obj.size, obj.offset))
                 elif opcode == Opcode.CHUNK:
-                    buf, offs, ops = scanner.open_chunk(obj, at)
+                    buf, offs, ops = walker.open_chunk(obj, at)
                     for off in offs[ops == Opcode.SCHEMA].tolist() + offs[ops == Opcode.CHANNEL].tolist():
                         inner = rec.parse(buf[off], memoryview(buf)[off + 9 : off + 9 + struct.unpack_from("<Q", buf, off + 1)[0]])
                         (self._schemas if buf[off] == Opcode.SCHEMA else self._raw_channels)[inner.id] = inner
-        except ScanError as exc:
+        except WalkError as exc:
             if not exc.reason.startswith("truncated"):
                 raise self._corrupt(exc.reason) from None
             # an unfinished file (a live session still writing, or killed): use what is whole
@@ -367,13 +367,13 @@ class McapFile:
 
     def _scan_messages(self, channel_ids: set[int] | None, lo: int, hi: int) -> Iterator[tuple[int, int, bytes]]:
         """(channel id, log time, whole Message record) by a sequential scan, file order."""
-        scanner = Scanner(self.f, self.size, validate_crcs=False)
+        walker = RecordWalker(self.f, self.size, validate_crcs=False)
         try:
-            for at, opcode, obj in scanner:
+            for at, opcode, obj in walker:
                 if opcode == Opcode.MESSAGE:
                     found = [(obj.channel_id, obj.log_time, rec.message(obj.channel_id, obj.sequence, obj.log_time, obj.publish_time, obj.data))]
                 elif opcode == Opcode.CHUNK:
-                    buf, offs, ops = scanner.open_chunk(obj, at)
+                    buf, offs, ops = walker.open_chunk(obj, at)
                     found = []
                     for off in offs[ops == Opcode.MESSAGE].tolist():
                         n = struct.unpack_from("<Q", buf, off + 1)[0]
@@ -384,7 +384,7 @@ class McapFile:
                 for cid, t, data in found:
                     if (channel_ids is None or cid in channel_ids) and lo <= t < hi:
                         yield cid, t, data
-        except ScanError as exc:
+        except WalkError as exc:
             if exc.reason.startswith("truncated"):
                 return  # an unfinished file (live or killed writer): the whole records are readable
             raise self._corrupt(exc.reason) from None

@@ -13,8 +13,8 @@ from mcap.opcode import Opcode
 
 from mrlab.errors import CorruptMcap
 from mrlab.store.mcap.reader import McapFile
-from mrlab.store.mcap.scan import ScanError, Scanner
 from mrlab.store.mcap.transfer import transfer
+from mrlab.store.mcap.walk import RecordWalker, WalkError
 from mrlab.store.mcap.writer import RunMcapWriter
 
 
@@ -52,14 +52,14 @@ def check(path: str | os.PathLike, *, require_summary: bool = True) -> None:
     (legal MCAP, e.g. from a streaming rig writer); everything else is still checked."""
     p = Path(path)
     with open(p, "rb") as f:
-        scanner = Scanner(f, os.fstat(f.fileno()).st_size, validate_crcs=True)
+        walker = RecordWalker(f, os.fstat(f.fileno()).st_size, validate_crcs=True)
         try:
-            for at, opcode, obj in scanner:
+            for at, opcode, obj in walker:
                 if opcode == Opcode.CHUNK:
-                    scanner.open_chunk(obj, at)
-        except ScanError as exc:
+                    walker.open_chunk(obj, at)
+        except WalkError as exc:
             raise CorruptMcap(exc.reason, file=p.name) from None
-    if not require_summary and scanner.footer is not None and scanner.footer.summary_start == 0:
+    if not require_summary and walker.footer is not None and walker.footer.summary_start == 0:
         return
     with McapFile(p) as mf:  # summary present, CRC, index records where they say
         for ci in mf.summary.chunk_indexes:

@@ -17,7 +17,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Schema
 
 from mrlab.store.mcap import records as rec
-from mrlab.store.mcap.scan import ScanError, Scanner, copy_range
+from mrlab.store.mcap.walk import RecordWalker, WalkError, copy_range
 from mrlab.store.mcap.writer import RunMcapWriter
 
 
@@ -34,7 +34,7 @@ class Transfer:
     last_log_time_ns: int | None = None
     header_profile: str | None = None
     data_end: bool = False
-    error: ScanError | None = None
+    error: WalkError | None = None
     skipped: list[dict] = field(default_factory=list)  # dropped chunks: offset, bytes, reason, messages
     orphaned: int = 0  # messages dropped because their Channel record was in a dropped chunk
 
@@ -59,7 +59,7 @@ class _Copier:
         else:
             s = self.out.schemas.get(c.schema_id)
             if s is None:
-                raise ScanError(f"Channel {c.topic!r} at byte {at} refers to schema {c.schema_id}, which has no Schema record before it", at)
+                raise WalkError(f"Channel {c.topic!r} at byte {at} refers to schema {c.schema_id}, which has no Schema record before it", at)
             name, enc, data = s.name, s.encoding, s.data
         self.out.channels[c.id] = c
         self.out.channel_map[c.id] = self.w.add_channel(
@@ -79,7 +79,7 @@ class _Copier:
             if offs.size == 0:
                 return
         elif missing:
-            raise ScanError(f"messages at byte {at} are on channel(s) {sorted(missing)} with no Channel record before them", at)
+            raise WalkError(f"messages at byte {at} are on channel(s) {sorted(missing)} with no Channel record before them", at)
         self.w.write_message_records(arr, offs, self.out.channel_map)
         t = arr[(offs + 15)[:, None] + np.arange(8)].copy().view("<u8").ravel()
         self.out.messages += int(offs.size)
@@ -99,7 +99,7 @@ class _Copier:
                 try:
                     obj = rec.parse(int(ops[i]), view[off + 9 : off + 9 + length])
                 except rec.RecordError as exc:
-                    raise ScanError(f"bad {rec.opcode_name(int(ops[i]))} record in chunk at byte {at}: {exc}", at) from None
+                    raise WalkError(f"bad {rec.opcode_name(int(ops[i]))} record in chunk at byte {at}: {exc}", at) from None
                 if isinstance(obj, Schema):
                     self.schema(obj)
                 elif isinstance(obj, Channel):
@@ -109,16 +109,16 @@ class _Copier:
 
 def transfer(src: str | os.PathLike, writer: RunMcapWriter, *, stop_at_error: bool, skip_bad_chunks: bool = False) -> Transfer:
     """Copy `src` into `writer`. With `stop_at_error`, the first bad or truncated record
-    ends the copy (recorded in `.error`); otherwise it propagates as ScanError. With
+    ends the copy (recorded in `.error`); otherwise it propagates as WalkError. With
     `skip_bad_chunks`, a bad chunk is dropped (recorded in `.skipped`) and the copy goes on."""
     path = Path(src)
     out = Transfer()
     copier = _Copier(writer, out)
     with open(path, "rb") as f, open(path, "rb") as side:
-        scanner = Scanner(f, os.fstat(f.fileno()).st_size, validate_crcs=True)
+        walker = RecordWalker(f, os.fstat(f.fileno()).st_size, validate_crcs=True)
         try:
             dropped = None  # the last dropped chunk, whose message indexes follow it
-            for at, opcode, obj in scanner:
+            for at, opcode, obj in walker:
                 if out.data_end:
                     continue  # summary section: indexes and repeats, rebuilt by the writer
                 if opcode == Opcode.MESSAGE_INDEX and dropped is not None:
@@ -136,20 +136,20 @@ def transfer(src: str | os.PathLike, writer: RunMcapWriter, *, stop_at_error: bo
                     copier.messages(r, np.zeros(1, dtype=np.int64), at)
                 elif opcode == Opcode.CHUNK:
                     try:
-                        opened = scanner.open_chunk(obj, at)
-                    except ScanError as exc:
+                        opened = walker.open_chunk(obj, at)
+                    except WalkError as exc:
                         if not skip_bad_chunks:
                             raise
-                        dropped = {"offset": at, "bytes": scanner.pos - at, "reason": exc.reason, "messages": None}
+                        dropped = {"offset": at, "bytes": walker.pos - at, "reason": exc.reason, "messages": None}
                         out.skipped.append(dropped)
-                        scanner.damaged = True
+                        walker.damaged = True
                         continue
                     try:
                         copier.chunk(*opened, at)
-                    except ScanError as exc:  # malformed records inside a chunk whose CRC held (or had none)
+                    except WalkError as exc:  # malformed records inside a chunk whose CRC held (or had none)
                         if not skip_bad_chunks:
                             raise
-                        raise ScanError(f"{exc.reason} (after part of its chunk was copied)", exc.offset) from None
+                        raise WalkError(f"{exc.reason} (after part of its chunk was copied)", exc.offset) from None
                 elif opcode == Opcode.ATTACHMENT:
                     writer.add_attachment_stream(obj.name, obj.media_type, copy_range(side, obj.data_offset, obj.size), obj.size, obj.log_time, obj.create_time)
                     out.attachments += 1
@@ -158,7 +158,7 @@ def transfer(src: str | os.PathLike, writer: RunMcapWriter, *, stop_at_error: bo
                     out.metadata += 1
                 elif opcode == Opcode.DATA_END:
                     out.data_end = True
-        except ScanError as exc:
+        except WalkError as exc:
             if not stop_at_error:
                 raise
             out.error = exc

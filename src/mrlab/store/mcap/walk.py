@@ -1,7 +1,7 @@
-"""Sequential, validating MCAP record scanner: the one place that walks a file from its
+"""Sequential, validating MCAP record walk: the one place that goes through a file from its
 magic to its footer. `check`, `recover`, `rewrite` and index-less reads stand on it.
 
-Every problem becomes a `ScanError(reason, offset)` naming the byte where it starts, so a
+Every problem becomes a `WalkError(reason, offset)` naming the byte where it starts, so a
 caller can keep what came before (recovery) or report it (check). Attachment data is
 never loaded: it is CRC-checked in pieces and handed on as an `AttachmentRef`.
 """
@@ -23,7 +23,7 @@ _PIECE = 1 << 20
 _PREFIX = struct.Struct("<BQ")
 
 
-class ScanError(Exception):
+class WalkError(Exception):
     """A file problem at byte `offset`; `reason` says what, in words."""
 
     def __init__(self, reason: str, offset: int) -> None:
@@ -71,7 +71,7 @@ def decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
     return out
 
 
-class Scanner:
+class RecordWalker:
     """Iterates (offset, opcode, record) over the top-level records of an MCAP stream.
 
     Chunks come out as `mcap.records.Chunk` (open them with `open_chunk`), attachments as
@@ -97,20 +97,20 @@ class Scanner:
         self.f.seek(0)
         magic = self._read(8)
         if magic != rec.MAGIC:
-            raise ScanError(f"bad magic: file starts with {magic!r}, not an MCAP file", 0)
+            raise WalkError(f"bad magic: file starts with {magic!r}, not an MCAP file", 0)
         self.pos = 8
         while True:
             at = self.pos
             crc_before = self.crc
             prefix = self._read(rec.RECORD_PREFIX)
             if not prefix:
-                raise ScanError(f"truncated: file ends at byte {at} with no DataEnd/Footer", at)
+                raise WalkError(f"truncated: file ends at byte {at} with no DataEnd/Footer", at)
             if len(prefix) < rec.RECORD_PREFIX:
-                raise ScanError(f"truncated record at byte {at}: {len(prefix)} of 9 prefix bytes", at)
+                raise WalkError(f"truncated record at byte {at}: {len(prefix)} of 9 prefix bytes", at)
             opcode, length = _PREFIX.unpack(prefix)
             left = self.size - at - rec.RECORD_PREFIX
             if length > left:
-                raise ScanError(f"truncated {rec.opcode_name(opcode)} record at byte {at}: length {length}, {left} bytes left", at)
+                raise WalkError(f"truncated {rec.opcode_name(opcode)} record at byte {at}: length {length}, {left} bytes left", at)
             if opcode == Opcode.ATTACHMENT:
                 obj = self._attachment(at, length)
             else:
@@ -118,17 +118,17 @@ class Scanner:
                 try:
                     obj = rec.parse(opcode, body)
                 except rec.RecordError as exc:
-                    raise ScanError(f"bad {rec.opcode_name(opcode)} record at byte {at}: {exc}", at) from None
+                    raise WalkError(f"bad {rec.opcode_name(opcode)} record at byte {at}: {exc}", at) from None
             self.pos = at + rec.RECORD_PREFIX + length
             if opcode == Opcode.DATA_END and self.validate and not self.damaged and obj.data_section_crc not in (0, crc_before):
-                raise ScanError(
+                raise WalkError(
                     f"data section CRC mismatch at byte {at}: DataEnd says {obj.data_section_crc}, bytes give {crc_before}", at
                 )
             if opcode == Opcode.FOOTER:
                 self.footer = obj
                 end = self.f.read(8)
                 if end != rec.MAGIC:
-                    raise ScanError(f"bad end magic at byte {self.pos}: {end!r}", self.pos)
+                    raise WalkError(f"bad end magic at byte {self.pos}: {end!r}", self.pos)
                 yield at, opcode, obj
                 return
             yield at, opcode, obj
@@ -142,10 +142,10 @@ class Scanner:
             name, media = c.string("name"), c.string("media_type")
             size = c.u64("data length")
         except rec.RecordError as exc:
-            raise ScanError(f"bad {what}: {exc}", at) from None
+            raise WalkError(f"bad {what}: {exc}", at) from None
         data_offset = at + rec.RECORD_PREFIX + c.pos
         if c.pos + size + 4 > length:
-            raise ScanError(f"bad {what}: data length {size} runs past the record ({length} bytes)", at)
+            raise WalkError(f"bad {what}: data length {size} runs past the record ({length} bytes)", at)
         crc = zlib.crc32(head[: c.pos])  # the CRC covers the body before it
         region_end = c.pos + size + 4  # data and CRC, in body offsets
         tail = bytearray(head[c.pos : region_end])
@@ -158,13 +158,13 @@ class Scanner:
                 break
             piece = self._read(min(need, _PIECE))
             if not piece:
-                raise ScanError(f"truncated {what}", at)
+                raise WalkError(f"truncated {what}", at)
             need -= len(piece)
             tail += piece
         stored = int.from_bytes(tail[:4], "little")
         self._read_skip(length - max(len(head), region_end))
         if self.validate and stored != 0 and stored != crc:
-            raise ScanError(f"attachment CRC mismatch in {what} ({name!r}): stored {stored}, data gives {crc}", at)
+            raise WalkError(f"attachment CRC mismatch in {what} ({name!r}): stored {stored}, data gives {crc}", at)
         return AttachmentRef(at, rec.RECORD_PREFIX + length, data_offset, size, log, create, name, media)
 
     def _read_skip(self, n: int) -> None:
@@ -179,15 +179,15 @@ class Scanner:
         try:
             buf = decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
         except ValueError as exc:
-            raise ScanError(f"bad Chunk at byte {at}: {exc}", at) from None
+            raise WalkError(f"bad Chunk at byte {at}: {exc}", at) from None
         if self.validate and chunk.uncompressed_crc != 0:
             got = zlib.crc32(buf)
             if got != chunk.uncompressed_crc:
-                raise ScanError(f"chunk CRC mismatch at byte {at}: stored {chunk.uncompressed_crc}, records give {got}", at)
+                raise WalkError(f"chunk CRC mismatch at byte {at}: stored {chunk.uncompressed_crc}, records give {got}", at)
         try:
             offs, ops = rec.message_offsets(buf)
         except rec.RecordError as exc:
-            raise ScanError(f"bad Chunk at byte {at}: {exc}", at) from None
+            raise WalkError(f"bad Chunk at byte {at}: {exc}", at) from None
         return buf, offs, ops
 
 
