@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mrlab.devices.port import DeviceCommand, State
-from mrlab.devices.sim import SimAdapter
+from mrlab.devices.sim_adapter import SimAdapter
 from mrlab.sim.robot import Command, Robot
 
 QUIET = {"sensors_pressure_noise_pa": 0.0, "sensors_slave_position_noise_m": 0.0, "sensors_force_noise_n": 0.0,

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from mrlab.devices.sim import SimAdapter
+from mrlab.devices.sim_adapter import SimAdapter
 from mrlab.errors import InvalidRequest
 from mrlab.protocols import get_protocol
 from mrlab.session import manager as manager_mod

@@ -29,7 +29,7 @@ def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None)
     except ValueError as err:
         raise InvalidRequest(str(err), field="adapter") from None
     if kind == "sim":
-        from mrlab.devices.sim import SimAdapter
+        from mrlab.devices.sim_adapter import SimAdapter
 
         return SimAdapter(tubing_length_m=request.tubing_length_m, seed=request.seed,
                           setup=dict(proto.setup) if proto is not None and proto.setup else None,

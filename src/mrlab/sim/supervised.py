@@ -15,7 +15,7 @@ from mrlab import progress
 from mrlab.devices import safety
 from mrlab.devices.modes import ModeController, natural_settings, reference_from_protocol
 from mrlab.devices.port import MEASURED_SIGNALS, DeviceCommand
-from mrlab.devices.sim import SimAdapter
+from mrlab.devices.sim_adapter import SimAdapter
 from mrlab.protocols import Protocol
 from mrlab.sim.fktable import fk_table
 from mrlab.sim.parameters import SimParameters
