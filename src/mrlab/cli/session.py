@@ -21,6 +21,7 @@ import click
 
 from mrlab.cli import exits
 from mrlab.cli.common import json_option
+from mrlab.constants import DEFAULT_RATE_HZ
 
 EXIT_OK, EXIT_FAILED, EXIT_VERDICT_FAIL = exits.OK, exits.ERROR, exits.SPEC_FAILED
 
@@ -38,7 +39,7 @@ def session() -> None:
               help="Default: the protocol's own mode.")
 @click.option("--sources", default=None, help="hybrid: q1=motor,q2=human,z=human")
 @click.option("--duration", type=float, default=None, help="Seconds (default: the protocol's duration).")
-@click.option("--rate-hz", type=float, default=1000.0, show_default=True, help="Control loop rate.")
+@click.option("--rate-hz", type=float, default=DEFAULT_RATE_HZ, show_default=True, help="Control loop rate.")
 @click.option("--tubing-ft", type=float, default=None, help="Tubing length in ft (G4: 15-45).")
 @click.option("--allow-sim-fallback", is_flag=True, help="Fall back to the simulator when the rig does not answer.")
 @click.option("--realtime", type=int, default=None, metavar="PRIO", help="SCHED_FIFO priority of the loop (default 40 when permitted; 0: normal scheduling).")

@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from mrlab.cli.common import bars, emit, json_option
+from mrlab.constants import DEFAULT_RATE_HZ
 
 
 class ProtocolChoice(click.Choice):
@@ -57,7 +58,7 @@ def tubing_length_m(protocol: str, tubing_ft: float | None, tubing_m: float | No
 @click.option("--protocol", required=True, type=ProtocolChoice(), help="Protocol to run (mrlab.protocols).")
 @tubing_options
 @click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True, help="Noise seed.")
-@click.option("--rate-hz", type=float, default=1000.0, show_default=True, help="Control rate.")
+@click.option("--rate-hz", type=float, default=DEFAULT_RATE_HZ, show_default=True, help="Control rate.")
 @click.option("--rig", default="sim", show_default=True, help="Rig name recorded with the run.")
 @click.option("--tags", default="", help="Comma-separated tags.")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=None,

@@ -15,6 +15,7 @@ from pathlib import Path
 from sqlalchemy import select
 
 from mrlab import progress
+from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.errors import BadUpload, MrlabError, NotFound, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
@@ -398,7 +399,7 @@ class Services:
                     self.store.remove(upload.path)
                     s.delete(upload)
 
-    def simulate(self, protocol: str, *, tubing_length_m: float | None = None, seed: int = 0, rate_hz: float = 1000.0,
+    def simulate(self, protocol: str, *, tubing_length_m: float | None = None, seed: int = 0, rate_hz: float = DEFAULT_RATE_HZ,
                  rig: str = "sim", tags: list[str] | None = None) -> str:
         """A simulated run of `protocol` (through its bench line unless `tubing_length_m`
         says otherwise), catalogued and (if configured) validated."""
