@@ -38,7 +38,7 @@ def csv_seeds() -> dict[str, bytes]:
 def mcap_seeds(tmp: Path) -> dict[str, bytes]:
     """A run MCAP ingested from a small bench CSV, plus the smallest conformance files."""
     from mrlab.ingest.meta import RunMeta
-    from mrlab.ingest.pipeline import Ingestor
+    from mrlab.services.ingest import Ingestor
     from mrlab.store.catalog import Catalog
     from mrlab.store.files import LocalStore
 

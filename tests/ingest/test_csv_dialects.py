@@ -11,7 +11,7 @@ import pytest
 from mrlab.errors import BadUpload
 from mrlab.ingest.dialect import Dialect, sniff
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import Ingestor
+from mrlab.services.ingest import Ingestor
 from mrlab.store.catalog import Catalog
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run

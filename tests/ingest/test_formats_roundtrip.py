@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import Ingestor
+from mrlab.services.ingest import Ingestor
 from mrlab.store.catalog import Catalog
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run

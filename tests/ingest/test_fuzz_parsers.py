@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from mrlab.api.problem_types import status_of
 from mrlab.errors import MrlabError
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import Ingestor
+from mrlab.services.ingest import Ingestor
 from mrlab.store.catalog import Catalog
 from mrlab.store.files import LocalStore
 from tests.helpers import bench_csv

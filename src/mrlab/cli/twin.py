@@ -61,7 +61,7 @@ def fit(run: str, workers: int, rrd: Path | None, as_json: bool) -> int:
     svc = Services(get_settings())
     try:
         out = fit_and_store(svc.catalog, svc.store, run, workers=workers,
-                            on_commit=svc._queue_post_ingest)
+                            post_ingest=svc.post_ingest)
     finally:
         svc.shutdown()
     if rrd is not None:

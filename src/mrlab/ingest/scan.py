@@ -94,6 +94,14 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
     """Analyse the upload and write the scan run MCAP to `tmp`; returns extra metadata
     (with the results record as `scan_summary`, JSON) and appends the analysis's
     warnings (duplicates, by name) to `warnings`."""
+    return write_scan_file(path, filename, meta, tmp, catalog=catalog, store=store, limits=limits,
+                           warnings=warnings)[0]
+
+
+def write_scan_file(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catalog: Catalog, store,
+                    limits: Limits = DEFAULT_LIMITS,
+                    warnings: list[str] | None = None) -> tuple[dict[str, str], RunMcapWriter]:
+    """`write_scan_run`, also handing back the finished writer (its summary is the file's)."""
     configuration = meta.configuration or "baseline"
     if configuration != "baseline" and not meta.baseline_run:
         raise BadUpload(f"a {configuration!r} scan needs baseline_run: the run id of the no-robot scan",
@@ -128,7 +136,7 @@ def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catal
             w.write_message(w.register_topic(topic), t_ns, msg.SerializeToString())
         w.add_metadata("mrlab.run", {**meta.as_metadata(), **extra})
         w.finish()
-    return extra
+    return extra, w
 
 
 def _plain(obj) -> dict:

@@ -20,10 +20,12 @@ from mrlab.errors import BadUpload, MrlabError, NotFound, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import AcceptedUpload, Ingestor, IngestResult, upload_row
+from mrlab.ingest.pipeline import AcceptedUpload, ns_of, run_id_for, upload_row
 from mrlab.ingest.pool import IngestPool
 from mrlab.services import jobs
+from mrlab.services.ingest import Ingestor, IngestResult
 from mrlab.services.keys import load_key
+from mrlab.services.publish import new_run_id, publish_run
 from mrlab.services.validator import Validator
 from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
@@ -53,9 +55,11 @@ class Services:
         except MrlabError:
             self.catalog.dispose()
             raise
-        self.ingestor = Ingestor(self.catalog, self.store, on_run=self._after_ingest,
-                                 on_commit=self._queue_post_ingest, on_recovery=self._record_recovery,
-                                 limits=settings.ingest_limits())
+        # kinds of durable job queued with each new run, in its commit, and run after it
+        self.post_ingest: list[str] = ["validate"] if settings.auto_validate else []
+        self.ingestor = Ingestor(self.catalog, self.store, post_ingest=self.post_ingest,
+                                 on_run=lambda result: self._after_ingest(result.run_id, result.job_ids),
+                                 on_recovery=self._record_recovery, limits=settings.ingest_limits())
         self._jobs = ThreadPoolExecutor(max_workers=JOB_THREADS, thread_name_prefix="mrlab-job")
         self._running: set[str] = set()  # jobs this process has claimed and not finished (heartbeat)
         self._running_lock = threading.Lock()
@@ -68,8 +72,6 @@ class Services:
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
         self._sessions = None
-        # kinds of durable job queued with each new run, in its commit, and run after it
-        self.post_ingest: list[str] = ["validate"] if settings.auto_validate else []
 
     @functools.cached_property
     def ticket_key(self) -> bytes:
@@ -169,20 +171,19 @@ class Services:
         return self._sessions
 
     def catalogue_session(self, session_id: str, mcap_path: Path, metadata: dict[str, str]) -> str:
-        """A finished (or recovered) session file becomes a run; called from the session thread."""
-        from mrlab.services.simulated_runs import new_run_id
-        from mrlab.store.catalog.runs import catalog_run
-
+        """A finished (or recovered) session file becomes a run (`services.publish`), then
+        its post-ingest jobs run; called from the session thread. If the row fails the file
+        is kept (the recording's only copy): start-up quarantines it, `mrlab fsck` lists it."""
         run_id = new_run_id()
-        final = self.store.publish(Path(mcap_path), self.store.run_path(run_id))
-        meta = {**metadata, "session_id": session_id}
-        with self.catalog.session() as s:
-            run = catalog_run(s, run_id, final, meta=meta, source="session", data_dir=self.store.data_dir)
+
+        def rows(s, run) -> None:
             run.session_id = session_id
             run.recovered = metadata.get("recovered") == "true"
-            s.flush()
-            self._queue_post_ingest(s, run_id)
-        self._after_ingest(run_id)
+
+        published = publish_run(self.catalog, self.store, run_id, Path(mcap_path),
+                                meta={**metadata, "session_id": session_id}, source="session",
+                                post_ingest=self.post_ingest, rows=rows, keep_file=True)
+        self._after_ingest(run_id, published.job_ids)
         return run_id
 
     def run_of_session(self, session_id: str) -> str | None:
@@ -256,15 +257,11 @@ class Services:
             return [f"automatic validation failed: {exc.detail}"]
         return []
 
-    def _queue_post_ingest(self, s, run_id: str) -> None:
-        """Queue the new run's post-ingest jobs in the transaction that commits the run."""
-        for kind in self.post_ingest:
-            jobs.queue_job(s, kind, run_id=run_id)
-
-    def _after_ingest(self, run_id: str) -> list[str]:
-        """Run the run's queued post-ingest jobs now, in this thread; their warnings."""
+    def _after_ingest(self, run_id: str, job_ids: tuple[str, ...] | None = None) -> list[str]:
+        """Run the run's queued post-ingest jobs now, in this thread (`job_ids` if the caller
+        just queued them, else those the catalog holds); their warnings."""
         warnings: list[str] = []
-        for jid in jobs.pending_for_run(self.catalog, run_id):
+        for jid in jobs.pending_for_run(self.catalog, run_id) if job_ids is None else job_ids:
             warnings += self.run_job(jid)
         return warnings
 
@@ -344,8 +341,6 @@ class Services:
 
     def ingest_later(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> str:
         """Record the upload and a queued job (both durable), then ingest in the background."""
-        from mrlab.ingest.pipeline import run_id_for
-
         params = {"meta": meta.model_dump(mode="json"), "recover": recover, "fmt": up.fmt,
                   "profile": None if profile is None else {"name": profile.name, "columns": profile.columns, "ignore": sorted(profile.ignore)}}
         try:
@@ -360,8 +355,6 @@ class Services:
 
     def _run_ingest_job(self, job_id: str) -> None:
         """The body of a claimed ingest job: ingest the upload, then its post-ingest work."""
-        from mrlab.ingest.pipeline import ns_of
-
         with self.catalog.session() as s:
             job = s.get(Job, job_id)
             upload = s.get(Upload, job.upload_id)
@@ -403,10 +396,10 @@ class Services:
                  rig: str = "sim", tags: list[str] | None = None) -> str:
         """A simulated run of `protocol` (through its bench line unless `tubing_length_m`
         says otherwise), catalogued and (if configured) validated."""
-        from mrlab.services.simulated_runs import simulate_run
+        from mrlab.services.simulated_runs import simulate_run  # the simulator loads on first use
 
         run_id = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,
-                              rate_hz=rate_hz, rig=rig, tags=tags, on_commit=self._queue_post_ingest)
+                              rate_hz=rate_hz, rig=rig, tags=tags, post_ingest=self.post_ingest)
         self._after_ingest(run_id)
         return run_id
 

@@ -72,7 +72,7 @@ def run(services, job) -> None:
             from mrlab.services.twins import fit_and_store
 
             out = fit_and_store(services.catalog, services.store, job.run_id, workers=int(params.get("workers", 2)),
-                                on_commit=services._queue_post_ingest)
+                                post_ingest=services.post_ingest)
             _write(services, folder(services, "fit") / f"{job.id}.json", json.dumps(out, indent=1, allow_nan=False))
     except MrlabError as exc:
         status, error = "failed", jobs.JobError.of(exc)

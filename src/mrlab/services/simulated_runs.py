@@ -1,19 +1,21 @@
-"""Simulated runs in the catalog: run a protocol on the simulator, write the MCAP
-atomically, catalogue it (source 'simulation', metadata simulated=true) and validate."""
+"""Simulated runs in the catalog: run a protocol on the simulator, write the MCAP, and
+publish it (`services.publish`: source 'simulation', metadata simulated=true)."""
 
 from __future__ import annotations
 
 import time
-import uuid
+from collections.abc import Callable, Sequence
 
+from sqlalchemy.orm import Session
+
+from mrlab.protocols import get_protocol
+from mrlab.services.publish import new_run_id, publish_run
+from mrlab.signals import RunSignals
+from mrlab.sim import simulate
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.runs import catalog_run
+from mrlab.store.catalog.tables import Run
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import shift_time, write_run
-
-
-def new_run_id() -> str:
-    return f"run_{uuid.uuid4().hex[:20]}"
 
 
 def simulate_run(
@@ -27,14 +29,11 @@ def simulate_run(
     rig: str = "sim",
     tags: list[str] | None = None,
     clock_epoch_ns: int | None = None,
-    on_commit=None,
+    post_ingest: Sequence[str] = (),
 ) -> str:
     """Simulate `protocol` and store it as a run; returns the run id. The line length
     defaults to the protocol's bench line, the one its published figures were measured on.
-    `on_commit(session, run_id)` adds to the run's commit (its post-ingest jobs)."""
-    from mrlab.protocols import get_protocol
-    from mrlab.sim import simulate
-
+    `post_ingest`: kinds of job queued in the run's commit."""
     if tubing_length_m is None:
         tubing_length_m = get_protocol(protocol).line_length_m
     run = simulate(protocol, tubing_length_m=tubing_length_m, seed=seed, rate_hz=rate_hz)
@@ -45,23 +44,20 @@ def simulate_run(
         tags.append("baseline")  # the unassisted reference later runs of this rig compare with (C1)
     if tags:
         run.metadata["tags"] = ",".join(tags)
-    return publish_simulated(store, catalog, run, on_commit=on_commit)
+    return publish_simulated(store, catalog, run, post_ingest=post_ingest)
 
 
-def publish_simulated(store, catalog, run, *, on_commit=None) -> str:
-    """Write a simulated run's MCAP and its catalog row (source "simulation"); `on_commit(s,
-    run_id)` runs in the row's transaction. The file is removed if the row is not written."""
+def publish_simulated(store: LocalStore, catalog: Catalog, run: RunSignals, *, post_ingest: Sequence[str] = (),
+                      rows: Callable[[Session, Run], None] | None = None) -> str:
+    """Write a simulated run's MCAP and publish it (source "simulation"); `rows(s, run)`
+    adds to the run's transaction. The file is removed if the row is not written."""
     run_id = new_run_id()
-    final = store.run_path(run_id)
-    with store.writing(final) as fh:
-        write_run(run, fh)
+    tmp = store.temp_path(".mcap.part")
     try:
-        with catalog.session() as s:
-            catalog_run(s, run_id, final, meta=run.metadata, source="simulation", data_dir=store.data_dir)
-            if on_commit is not None:
-                s.flush()
-                on_commit(s, run_id)
-    except BaseException:
-        final.unlink(missing_ok=True)
-        raise
+        with open(tmp, "wb") as fh:
+            writer = write_run(run, fh)
+        publish_run(catalog, store, run_id, tmp, meta=run.metadata, source="simulation", written=writer,
+                    post_ingest=post_ingest, rows=rows)
+    finally:
+        tmp.unlink(missing_ok=True)
     return run_id

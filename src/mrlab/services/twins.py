@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 
 from mrlab.signals import RunSignals
 from mrlab.twin import forward as M
@@ -12,7 +13,7 @@ from mrlab.twin.fit import fit_run
 from mrlab.twin.runs import _jsonable, difference_signals, twin_signals
 
 
-def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, on_commit=None) -> dict:
+def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, post_ingest: Sequence[str] = ()) -> dict:
     """Fit the twin of catalogued run `run_id`, store its twin run linked to it, return
     {"run_id", "twin_run_id", "fit"}. NotFound for an unknown run, Unfittable (a
     ValueError) for one the twin cannot replay."""
@@ -37,12 +38,10 @@ def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, on_commit=No
     twin = twin_signals(real, fit)
     twin.metadata["twin_of"] = run_id
 
-    def link(s, twin_id: str) -> None:
-        s.get(Run, twin_id).twin_of = run_id
-        if on_commit is not None:
-            on_commit(s, twin_id)
+    def link(s, twin_run: Run) -> None:
+        twin_run.twin_of = run_id
 
-    twin_id = publish_simulated(store, catalog, twin, on_commit=link)
+    twin_id = publish_simulated(store, catalog, twin, post_ingest=post_ingest, rows=link)
     return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0,
             "fit": _jsonable(fit.to_dict())}
 

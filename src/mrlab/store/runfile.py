@@ -8,10 +8,14 @@ alone had q2 and z as 0); the ingest also records the fields present per topic i
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mrlab import topic_names
 from mrlab.signals import RunSignals
 from mrlab.store.mcap.reader import iter_blocks, read_run
+
+if TYPE_CHECKING:
+    from mrlab.store.mcap.writer import RunMcapWriter
 
 FIELDS_KEY = "fields:"
 
@@ -65,10 +69,10 @@ def event_bytes(topic: str, ev: dict) -> bytes:
     return cls(**{k: v for k, v in ev.items() if k in known}).SerializeToString()
 
 
-def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = None, threads: int = 2) -> int:
+def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = None, threads: int = 2) -> RunMcapWriter:
     """Write a run's sample topics, its events (/events, /validation/verdicts, each in the
     chunk of its time) and the `mrlab.run` metadata (with the fields present per topic);
-    returns messages written."""
+    returns the finished `RunMcapWriter` (its `summary()` is the file's)."""
     from mrlab.store.mcap.writer import RunMcapWriter
 
     writer = RunMcapWriter(fileobj, threads=threads)
@@ -77,12 +81,12 @@ def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = Non
     for ev in sorted(run.events, key=lambda e: e["t_ns"]):
         topic = ev.get("topic", topic_names.EVENTS)
         writer.queue_message(writer.register_topic(topic), int(ev["t_ns"]), event_bytes(topic, ev))
-    n = writer.write_frames(run.topics) + len(run.events)
+    writer.write_frames(run.topics)
     meta = {**run.metadata, **(metadata or {}), "clock_epoch_ns": str(run.t0_ns)}
     meta.update({FIELDS_KEY + t: ",".join(sorted(f.columns)) for t, f in run.topics.items()})
     writer.add_metadata("mrlab.run", meta)
     writer.finish()
-    return n
+    return writer
 
 
 def shift_time(run: RunSignals, t0_ns: int) -> RunSignals:

@@ -11,7 +11,7 @@ from alembic.runtime.migration import MigrationContext
 
 from mrlab.errors import Forbidden, NotFound, Unauthorized
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import Ingestor
+from mrlab.services.ingest import Ingestor
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.runs import RunFilter, get_run, list_runs
 from mrlab.store.catalog.tables import Base

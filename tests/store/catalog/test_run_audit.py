@@ -8,7 +8,7 @@ import json
 import pytest
 
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import Ingestor
+from mrlab.services.ingest import Ingestor
 from mrlab.services.validator import Validator
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.runs import edit_run, get_run, mended_fields, run_audit

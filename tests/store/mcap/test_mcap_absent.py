@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.pipeline import Ingestor
+from mrlab.services.ingest import Ingestor
 from mrlab.store.catalog import Catalog
 from mrlab.store.files import LocalStore
 from mrlab.store.mcap.reader import read_topic

@@ -18,6 +18,7 @@ from mrlab.errors import NotFound
 from mrlab.runmeta import BY_KEY, STORED, from_text
 from mrlab.store.catalog.tables import Channel, Run, RunAudit, RunTag, utcnow
 from mrlab.store.mcap.reader import read_summary
+from mrlab.store.mcap.summary import McapSummary
 
 COLUMNS = tuple(f for f in STORED if f.column)  # metadata fields mirrored in a `runs` column
 
@@ -31,9 +32,12 @@ def catalog_run(
     source: str,
     data_dir: Path,
     upload_id: str | None = None,
+    summary: McapSummary | None = None,
 ) -> Run:
-    """Add a Run and its Channels, read from the MCAP summary, to session `s`."""
-    summary = read_summary(mcap_path)
+    """Add a Run and its Channels, from the MCAP summary (`summary` if the caller has it,
+    e.g. from the writer; else read from the file), to session `s`."""
+    if summary is None:
+        summary = read_summary(mcap_path)
     channels = list(summary.channels.values())
     starts = [c.start_ns for c in channels if c.start_ns is not None]
     ends = [c.end_ns for c in channels if c.end_ns is not None]

@@ -11,12 +11,13 @@ import threading
 import zlib
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 from mcap.opcode import Opcode
-from mcap.records import ChunkIndex, Schema
+from mcap.records import Channel, ChunkIndex, Schema
 
 from mrlab.errors import CorruptMcap
 from mrlab.store.mcap import records as rec
@@ -83,6 +84,26 @@ class McapFile:
         with _SUMMARIES_LOCK:
             _SUMMARIES[key] = (self.summary, self._raw_channels, self._schemas, self._stats, self._chunk_list)
             if len(_SUMMARIES) > _CACHE_SUMMARIES:
+                _SUMMARIES.popitem(last=False)
+
+    @staticmethod
+    def remember(path: str | os.PathLike, summary: McapSummary, channels: dict[int, Channel]) -> None:
+        """Cache the summary of a file just written (its writer's, `RunMcapWriter.summary`)
+        under the file's identity, so the first readers of a new run do not parse it again."""
+        with open(path, "rb") as f:
+            st = os.fstat(f.fileno())
+            f.seek(max(0, st.st_size - rec.FOOTER_RECORD - 8))
+            tail = f.read(min(st.st_size, rec.FOOTER_RECORD + 8))
+        ident = (str(Path(path).resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
+        stats = summary.statistics
+        counts = dict(stats.channel_message_counts) if stats is not None else {}
+        bare = replace(summary, channels={cid: replace(c, message_count=counts.get(cid, 0), start_ns=None, end_ns=None)
+                                          for cid, c in summary.channels.items()})  # as channel_times=False reads it
+        with _SUMMARIES_LOCK:
+            for times, summ in ((True, summary), (False, bare)):
+                _SUMMARIES[(*ident, tail, times)] = (summ, dict(channels), dict(summary.schemas), stats,
+                                                     list(summary.chunk_indexes))
+            while len(_SUMMARIES) > _CACHE_SUMMARIES:
                 _SUMMARIES.popitem(last=False)
 
     def time_range(self) -> tuple[int, int] | None:

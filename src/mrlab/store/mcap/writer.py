@@ -23,12 +23,13 @@ from typing import BinaryIO
 
 import numpy as np
 from mcap.opcode import Opcode
-from mcap.records import AttachmentIndex, ChunkIndex, MetadataIndex, Statistics
+from mcap.records import AttachmentIndex, Channel, ChunkIndex, MetadataIndex, Schema, Statistics
 
 from mrlab.schemas import TopicSpec, registry
 from mrlab.signals import TopicFrame
 from mrlab.store.mcap import records as rec
 from mrlab.store.mcap.frames import interleave, sample_rows
+from mrlab.store.mcap.summary import AttachmentInfo, ChannelInfo, McapSummary
 
 LIBRARY = "mrlab"
 COMPRESSIONS = ("zstd", "lz4", "")
@@ -83,6 +84,12 @@ class RunMcapWriter:
         self._specs: dict[int, TopicSpec] = {}
         self._seq: dict[int, int] = {}
         self._counts: dict[int, int] = {}
+        self._bounds: dict[int, tuple[int, int]] = {}  # channel -> (first, last) log time written
+        self._infos: dict[int, tuple[str, str, int, dict[str, str]]] = {}  # channel -> topic, encoding, schema, metadata
+        self._schema_objs: dict[int, Schema] = {}
+        self._metadata: list[tuple[str, dict[str, str]]] = []
+        self._stats: Statistics | None = None
+        self._profile, self._library = profile, library
         self._t_min: int | None = None
         self._t_max: int | None = None
         self._chunk_indexes: list[ChunkIndex] = []
@@ -142,6 +149,7 @@ class RunMcapWriter:
                 raise ValueError("more than 65535 schemas")
             self._schemas[key] = sid
             r = rec.schema(sid, name, encoding, data)
+            self._schema_objs[sid] = Schema(id=sid, name=name, encoding=encoding, data=data)
             self._schema_records.append(r)
             self._out(r)
         return self._schemas[key]
@@ -167,6 +175,7 @@ class RunMcapWriter:
         r = rec.channel(cid, sid, topic, message_encoding, meta)
         self._channel_records[cid] = r
         self._channel_topic[cid] = topic
+        self._infos[cid] = (topic, message_encoding, sid, meta)
         self._seq[cid] = 0
         self._counts[cid] = 0
         self._out(r)
@@ -437,6 +446,9 @@ class RunMcapWriter:
             index_offsets[cid] = self._pos
             self._out(rec.message_index(cid, entries[a:b]))
             self._counts[cid] += int(b - a)
+            lo, hi = int(entries[a, 0]), int(entries[b - 1, 0])  # sorted by time within the channel
+            seen = self._bounds.get(cid)
+            self._bounds[cid] = (lo, hi) if seen is None else (min(seen[0], lo), max(seen[1], hi))
         self._chunk_indexes.append(
             ChunkIndex(
                 message_start_time=t_lo,
@@ -463,6 +475,7 @@ class RunMcapWriter:
                 raise ValueError(f"metadata {name!r}: keys and values must be str, got {k!r}: {v!r}")
         start = self._pos
         self._out(rec.metadata(name, dict(values)))
+        self._metadata.append((name, dict(values)))
         self._metadata_indexes.append(MetadataIndex(offset=start, length=self._pos - start, name=name))
 
     def add_attachment(
@@ -593,7 +606,29 @@ class RunMcapWriter:
         if fsync:
             os.fsync(self._f.fileno())
         self._finished = True
+        self._stats = stats
         return stats
+
+    def channel_records(self) -> dict[int, Channel]:
+        """The channels as mcap records (what a reader's cache keeps beside the summary)."""
+        return {cid: Channel(id=cid, schema_id=sid, topic=topic, message_encoding=enc, metadata=dict(meta))
+                for cid, (topic, enc, sid, meta) in self._infos.items()}
+
+    def summary(self) -> McapSummary:
+        """What the finished file's summary says (as `reader.read_summary` reads it back),
+        from what was written: the publisher catalogues the run without re-reading it."""
+        if self._stats is None:
+            raise ValueError("the writer is not finished")
+        channels = {}
+        for cid, (topic, encoding, sid, meta) in self._infos.items():
+            schema = self._schema_objs.get(sid)
+            lo, hi = self._bounds.get(cid, (None, None))
+            channels[cid] = ChannelInfo(cid, topic, encoding, schema.name if schema else "",
+                                        schema.encoding if schema else "", dict(meta), self._counts.get(cid, 0), lo, hi)
+        attachments = [AttachmentInfo(a.name, a.media_type, a.log_time, a.create_time, a.data_size, a.offset)
+                       for a in self._attachment_indexes]
+        return McapSummary(self._profile, self._library, channels, dict(self._schema_objs), list(self._metadata),
+                           attachments, self._stats, sorted(self._chunk_indexes, key=lambda c: c.chunk_start_offset))
 
     def __enter__(self) -> RunMcapWriter:
         return self
