@@ -19,8 +19,8 @@ from sqlalchemy.orm import Session
 from mrlab.faults import fault
 from mrlab.services import jobs
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.tables import Run
 from mrlab.store.catalog.runs import catalog_run
+from mrlab.store.catalog.tables import Run
 from mrlab.store.files import LocalStore, PublishConflict
 from mrlab.store.mcap.mcapfile import McapFile
 from mrlab.store.mcap.reader import read_summary
