@@ -5,6 +5,7 @@ band, roles follow the parameter sources, draws stay within tolerance and strati
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,3 +69,21 @@ def test_distribution_percentiles():
     assert (d.n, d.median, d.p5, d.p95, d.n_missing) == (101, 50.0, 5.0, 95.0, 1)
     assert d.statuses == {"pass": 101, "inconclusive": 1}
     assert distribution([math.nan]).n == 0
+
+
+def test_bands_have_one_owner_the_parameter_file(tmp_path):
+    """The agreement bands are the parameter file's [agreement] table (the issue: "a
+    two-sided agreement band stated in the parameter file"); no second figures file exists,
+    and a band edited there is the band the reproduction uses."""
+    from mrlab.reproduce import figures
+    from mrlab.sim.parameters import PARAMETERS_FILE, load_parameters
+
+    assert figures.FIGURES_FILE == PARAMETERS_FILE
+    assert not list(Path(figures.__file__).parent.glob("*.toml"))
+    text = PARAMETERS_FILE.read_text().replace('band = [0.08, 0.125]', 'band = [0.07, 0.13]')
+    alt = tmp_path / "parameters.toml"
+    alt.write_text(text)
+    f = next(f for f in load_figures(load_spec(), alt) if f.check_id == "frequency_response.delay")
+    assert (f.lo, f.hi) == (0.07, 0.13)
+    assert load_parameters(alt) == load_parameters()  # the [agreement] table is no parameter
+    assert held_out(alt) == held_out() and "N3" in held_out(alt)

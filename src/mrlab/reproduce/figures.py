@@ -1,20 +1,19 @@
-"""The published figures a reproduction compares with: read from `figures.toml` (band,
-lengths, note), the paper's value from the spec rule unless the file states it, and the
-role (calibration target or prediction) from the simulator's parameter sources."""
+"""The published figures a reproduction compares with: read from the [agreement] table of
+the simulator's parameter file (band, lengths, note; src/mrlab/sim/parameters.toml), the
+paper's value from the spec rule unless the file states it, and the role (calibration
+target or prediction) from the same file's parameter sources."""
 
 from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
-from mrlab.sim.parameters import parameter_info
+from mrlab.sim.parameters import PARAMETERS_FILE, agreement_table, parameter_info
 from mrlab.validate.spec import Spec
 
-FIGURES_FILE = Path(__file__).with_name("figures.toml")
+FIGURES_FILE = PARAMETERS_FILE  # the agreement bands live beside the parameters they judge
 _CITED = re.compile(r"(?:calibrated \(|paper )([AGNCMK]\d+)")
 
 
@@ -48,36 +47,31 @@ class Figure:
         return "outside"
 
 
-def calibration_ids() -> dict[str, list[str]]:
+def calibration_ids(path: Path = FIGURES_FILE) -> dict[str, list[str]]:
     """SPECS ID -> the parameters whose source cites it ("calibrated (<ID>", "paper <ID>")."""
     out: dict[str, list[str]] = {}
-    for name, info in parameter_info().items():
+    for name, info in parameter_info(path).items():
         for sid in _CITED.findall(info.source):
             out.setdefault(sid, []).append(name)
     return out
 
 
-@lru_cache(maxsize=2)
-def _read(path: Path) -> dict:
-    return tomllib.loads(path.read_text())
-
-
 def held_out(path: Path = FIGURES_FILE) -> tuple[str, ...]:
-    return tuple(_read(path).get("held_out", ()))
+    return tuple(agreement_table(path).get("held_out", ()))
 
 
 def load_figures(spec: Spec, path: Path = FIGURES_FILE) -> list[Figure]:
     """Every figure of the file against `spec` (its rules give the paper's value and unit);
     ValueError naming the entry when one is malformed or names no verdict of the spec."""
-    doc = _read(path)
-    cited = calibration_ids()
+    doc = agreement_table(path)
+    cited = calibration_ids(path)
     out = []
     for check_id, e in doc.get("figures", {}).items():
         group, _, verdict = check_id.partition(".")
         g = spec.groups.get(group)
         rule = g.rules.get(verdict) if g is not None else None
         if rule is None:
-            raise ValueError(f"{path.name}: figure {check_id!r} is no verdict of spec {spec.version}")
+            raise ValueError(f"{path.name}: [agreement] figure {check_id!r} is no verdict of spec {spec.version}")
         paper = e.get("paper", rule.nominal if math.isfinite(rule.nominal) else None)
         if "band" in e:
             lo, hi = (float(v) for v in e["band"])
@@ -87,7 +81,7 @@ def load_figures(spec: Spec, path: Path = FIGURES_FILE) -> list[Figure]:
         else:
             lo = hi = None
         if lo is not None and not lo <= hi:
-            raise ValueError(f"{path.name}: figure {check_id!r}: band lo > hi")
+            raise ValueError(f"{path.name}: [agreement] figure {check_id!r}: band lo > hi")
         sid = str(e["id"])
         out.append(Figure(check_id, sid, None if paper is None else float(paper), lo, hi,
                           tuple(float(x) for x in e.get("lengths_ft", ())), str(e.get("note", "")),

@@ -117,7 +117,7 @@ def render_html(rep: dict[str, Any]) -> str:
 (uniform within their tolerances, Latin hypercube, seed {rep['seed']}); line lengths {', '.join(f'{x:g}' for x in rep['lengths_ft'])} ft;
 {rep['n_runs']} simulated runs in {t['wall_s']:.0f} s on {t['workers']} workers.</p>
 <p>Agreement: <b>inside</b> = the simulated median lies in the two-sided band around the paper's value
-(src/mrlab/reproduce/figures.toml); <b>overlaps</b> = only the 5-95 % range meets it; <b>outside</b> = neither.</p>
+(the [agreement] table of src/mrlab/sim/parameters.toml); <b>overlaps</b> = only the 5-95 % range meets it; <b>outside</b> = neither.</p>
 <ul>{summ}</ul>
 <p>Calibration targets (SPECS IDs a parameter of src/mrlab/sim/parameters.toml was set from): {e(cal)}.
 Held out of calibration on purpose: {e(', '.join(rep['held_out']))}. Every figure at a line length other than the

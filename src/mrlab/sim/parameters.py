@@ -17,6 +17,7 @@ from typing import Any
 
 PARAMETERS_FILE = Path(__file__).with_name("parameters.toml")
 SECTIONS = ("integration", "fluid", "tubing", "angulation", "insertion", "tissue", "sensors", "operator")
+AGREEMENT = "agreement"  # the reproduction's agreement bands (mrlab.reproduce.figures), not parameters
 
 
 @dataclass(frozen=True)
@@ -181,10 +182,24 @@ class SimParameters:
 
 
 @lru_cache(maxsize=4)
+def _doc(path: Path) -> dict[str, Any]:
+    return tomllib.loads(path.read_text())
+
+
+def agreement_table(path: Path = PARAMETERS_FILE) -> dict[str, Any]:
+    """The file's [agreement] table (held_out, figures) as parsed; {} when absent."""
+    table = _doc(path).get(AGREEMENT, {})
+    if not isinstance(table, dict):
+        raise ValueError(f"{path.name}: [{AGREEMENT}] must be a table")
+    return table
+
+
+@lru_cache(maxsize=4)
 def _read(path: Path) -> tuple[ParameterInfo, ...]:
-    doc = tomllib.loads(path.read_text())
     out = []
-    for section, table in doc.items():
+    for section, table in _doc(path).items():
+        if section == AGREEMENT:
+            continue
         if section not in SECTIONS:
             raise ValueError(f"{path.name}: unknown section [{section}]")
         for key, entry in table.items():
