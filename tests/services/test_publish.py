@@ -119,9 +119,9 @@ def test_the_callers_rows_and_jobs_commit_with_the_run(svc, tmp_path):
 
     pub = publish_run(svc.catalog, svc.store, run_id, tmp_path / "rec.mcap", meta={"rig": "sim"}, source="session",
                       post_ingest=["validate"], rows=rows)
-    assert pub.run_id == run_id and pub.path == svc.store.run_path(run_id) and len(pub.job_ids) == 1
+    assert pub.run_id == run_id and pub.path == svc.store.run_path(run_id) and len(pub.jobs) == 1
     assert pub.summary.message_count == 751  # read from the file: no writer was handed over
     with svc.catalog.session() as s:
         assert s.get(Run, run_id).session_id == "sess_9"
-        assert s.get(Job, pub.job_ids[0]).status == "queued"
+        assert s.get(Job, pub.jobs[0].id).status == "queued"
     assert not (tmp_path / "rec.mcap").exists()  # moved, not copied

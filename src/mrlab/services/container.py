@@ -58,7 +58,7 @@ class Services:
         # kinds of durable job queued with each new run, in its commit, and run after it
         self.post_ingest: list[str] = ["validate"] if settings.auto_validate else []
         self.ingestor = Ingestor(self.catalog, self.store, post_ingest=self.post_ingest,
-                                 on_run=lambda result: self._after_ingest(result.run_id, result.job_ids),
+                                 on_run=lambda result: self._after_ingest(result.run_id, result.jobs),
                                  on_recovery=self._record_recovery, limits=settings.ingest_limits())
         self._jobs = ThreadPoolExecutor(max_workers=JOB_THREADS, thread_name_prefix="mrlab-job")
         self._running: set[str] = set()  # jobs this process has claimed and not finished (heartbeat)
@@ -182,8 +182,8 @@ class Services:
 
         published = publish_run(self.catalog, self.store, run_id, Path(mcap_path),
                                 meta={**metadata, "session_id": session_id}, source="session",
-                                post_ingest=self.post_ingest, rows=rows, keep_file=True)
-        self._after_ingest(run_id, published.job_ids)
+                                post_ingest=self.post_ingest, rows=rows, keep_file=True, claim=True)
+        self._after_ingest(run_id, published.jobs)
         return run_id
 
     def run_of_session(self, session_id: str) -> str | None:
@@ -247,21 +247,27 @@ class Services:
 
     # -- ingest ------------------------------------------------------------------
 
-    def auto_validate(self, run_id: str) -> list[str]:
+    def auto_validate(self, run_id: str, in_save=None) -> list[str]:
         """Validate a new run under the configured (or latest) spec; never fails the
-        ingest: a validation error comes back as a warning (for the upload's reply)."""
+        ingest: a validation error comes back as a warning (for the upload's reply).
+        `in_save(s)` joins the transaction that saves the validation."""
         try:
-            self.validator.validate(run_id, spec_version=self.settings.spec_version)
+            self.validator.validate(run_id, spec_version=self.settings.spec_version, in_save=in_save)
         except MrlabError as exc:
             log.warning("automatic validation of %s failed: %s", run_id, exc)
             return [f"automatic validation failed: {exc.detail}"]
         return []
 
-    def _after_ingest(self, run_id: str, job_ids: tuple[str, ...] | None = None) -> list[str]:
-        """Run the run's queued post-ingest jobs now, in this thread (`job_ids` if the caller
-        just queued them, else those the catalog holds); their warnings."""
+    def _after_ingest(self, run_id: str, claimed: tuple[Job, ...] | None = None) -> list[str]:
+        """Run the run's post-ingest jobs now, in this thread: `claimed` (committed with the
+        run, already this process's), else those queued in the catalog; their warnings."""
         warnings: list[str] = []
-        for jid in jobs.pending_for_run(self.catalog, run_id) if job_ids is None else job_ids:
+        if claimed is not None:
+            for job in claimed:
+                self._hold(job.id)
+                warnings += self._run_claimed(job.id, job)
+            return warnings
+        for jid in jobs.pending_for_run(self.catalog, run_id):
             warnings += self.run_job(jid)
         return warnings
 
@@ -284,16 +290,17 @@ class Services:
         self._hold(job_id)
         return self._run_claimed(job_id)
 
-    def _run_claimed(self, job_id: str) -> list[str]:
-        """Run a job this process has claimed (its lease renewed meanwhile by the keeper)."""
+    def _run_claimed(self, job_id: str, job: Job | None = None) -> list[str]:
+        """Run a job this process has claimed (its lease renewed meanwhile by the keeper);
+        `job` is its row if the caller has it."""
         try:
-            return self._run_job_body(job_id)
+            return self._run_job_body(job if job is not None else self.job(job_id))
         finally:
             with self._running_lock:
                 self._running.discard(job_id)
 
-    def _run_job_body(self, job_id: str) -> list[str]:
-        job = self.job(job_id)
+    def _run_job_body(self, job: Job) -> list[str]:
+        job_id = job.id
         if job.kind == "ingest":
             try:
                 with progress.listening(lambda p: self.job_progress.__setitem__(job_id, p)):
@@ -303,15 +310,18 @@ class Services:
             return []
         if job.kind == "validate":
             fault("validate.running")
+            ended: list[bool] = []  # the job's end, if written with the validation it saved
             try:
-                warnings = self.auto_validate(job.run_id)
+                warnings = self.auto_validate(job.run_id, in_save=lambda s: ended.append(jobs.done_in(s, job_id)))
             except Exception as exc:  # a job must end with a status, whatever happened
                 log.exception("validation job %s crashed", job_id)
                 jobs.finish(self.catalog, job_id, "failed",
                             error=jobs.JobError(jobs.CRASHED, f"{type(exc).__name__}: {exc}"))
                 return [f"automatic validation failed: {type(exc).__name__}"]
-            error = jobs.JobError(jobs.VALIDATION_FAILED, warnings[0]) if warnings else None
-            jobs.finish(self.catalog, job_id, "failed" if warnings else "done", error=error)
+            if warnings:
+                jobs.finish(self.catalog, job_id, "failed", error=jobs.JobError(jobs.VALIDATION_FAILED, warnings[0]))
+            elif not ended:  # a cached verdict: nothing was saved
+                jobs.finish(self.catalog, job_id, "done")
             return warnings
         if job.kind in ("reproduce", "fit"):
             from mrlab.services import reproductions as rjobs

@@ -33,7 +33,7 @@ from mrlab.ingest.pool import TRIM_AFTER_BYTES, release_memory
 from mrlab.ingest.sources import detect_format
 from mrlab.services.publish import Published, publish_run
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.tables import Run, Upload
+from mrlab.store.catalog.tables import Job, Run, Upload
 from mrlab.store.files import LocalStore, quarantine_stamp, sha256_file
 
 log = logging.getLogger(__name__)
@@ -42,13 +42,13 @@ log = logging.getLogger(__name__)
 @dataclass
 class IngestResult:
     """What an ingest did: the run, whether this call created it, the warnings for the
-    reply (the upload's, a recovery's, a failed post-ingest validation's) and the ids of
-    the post-ingest jobs it queued."""
+    reply (the upload's, a recovery's, a failed post-ingest validation's) and the
+    post-ingest jobs its commit queued, claimed by this process (`on_run` runs them)."""
 
     run_id: str
     created: bool
     warnings: list[str] = field(default_factory=list)
-    job_ids: tuple[str, ...] = ()
+    jobs: tuple[Job, ...] = ()
 
 
 class Ingestor:
@@ -152,7 +152,7 @@ class Ingestor:
         self.store.evict(self.store.key_of(up.path))  # an S3 store keeps the upload in the bucket only
         if up.size_bytes >= TRIM_AFTER_BYTES:
             release_memory()  # the parse's freed blocks go back before post-ingest work (validation) reads the run
-        result = IngestResult(rid, created=True, warnings=warnings, job_ids=published.job_ids)
+        result = IngestResult(rid, created=True, warnings=warnings, jobs=published.jobs)
         if self.on_run is not None:
             try:
                 result.warnings += self.on_run(result)
@@ -196,7 +196,7 @@ class Ingestor:
             source = "scan" if up.fmt in ("dicom", "zip") else "upload"
             published = publish_run(self.catalog, self.store, rid, tmp, meta=meta.as_metadata() | extra,
                                     source=source, written=written.writer, post_ingest=self.post_ingest,
-                                    rows=rows, on_conflict=self._quarantine_conflict)
+                                    rows=rows, on_conflict=self._quarantine_conflict, claim=self.on_run is not None)
         finally:
             tmp.unlink(missing_ok=True)
         return published, written.warnings

@@ -218,3 +218,24 @@ def requeue_interrupted(catalog) -> Resumption:
             job.status, job.owner, job.lease_expires_at = "queued", None, None
             resumed.append((job.id, job.kind, why))
     return Resumption(resumed, given_up)
+
+
+def queue_claimed(s, kind: str, *, run_id: str, who: str | None = None) -> Job:
+    """A job added to session `s` already claimed by this process (running, leased, one
+    attempt), for work the caller runs right after the commit: no separate claim. If the
+    process dies first, start-up (dead owner) or any host (expired lease) takes it."""
+    now = utcnow()
+    job = queue_job(s, kind, run_id=run_id)
+    job.status, job.owner, job.attempts = "running", who or owner(), 1
+    job.lease_expires_at, job.updated_at = now + timedelta(seconds=LEASE_S), now
+    return job
+
+
+def done_in(s, job_id: str, *, who: str | None = None) -> bool:
+    """Record a job this process owns as done inside the caller's transaction (the one
+    saving the job's result); False (nothing written) if another host took it over."""
+    job = s.get(Job, job_id, with_for_update=True)
+    if job is None or (job.status == "running" and job.owner not in (None, who or owner())):
+        return False
+    job.status, job.problem_json, job.lease_expires_at, job.updated_at = "done", None, None, utcnow()
+    return True

@@ -20,7 +20,7 @@ from mrlab.faults import fault
 from mrlab.services import jobs
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.runs import catalog_run
-from mrlab.store.catalog.tables import Run
+from mrlab.store.catalog.tables import Job, Run
 from mrlab.store.files import LocalStore, PublishConflict
 from mrlab.store.mcap.mcapfile import McapFile
 from mrlab.store.mcap.reader import read_summary
@@ -32,12 +32,13 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Published:
-    """A committed run: its id, file, summary and the ids of its queued post-ingest jobs."""
+    """A committed run: its id, file, summary and its post-ingest jobs (claimed by this
+    process if `claim` was asked, else queued)."""
 
     run_id: str
     path: Path
     summary: McapSummary
-    job_ids: tuple[str, ...] = ()
+    jobs: tuple[Job, ...] = ()
 
 
 def new_run_id() -> str:
@@ -58,12 +59,14 @@ def publish_run(
     rows: Callable[[Session, Run], None] | None = None,
     on_conflict: Callable[[Path], None] | None = None,
     keep_file: bool = False,
+    claim: bool = False,
 ) -> Published:
     """Publish `file` (finished; moved, not copied) as run `run_id` and commit its row.
 
     `written` is the finished writer of `file` (its summary is kept, not re-read);
     `rows(s, run)` adds the caller's rows to the run's transaction; `post_ingest` are the
-    kinds of job queued with it. A different file already under the run's name raises
+    kinds of job queued with it (claimed by this process if `claim`: the caller runs them
+    next, with no claim transaction of their own). A different file already under the run's name raises
     PublishConflict unless `on_conflict(final)` moves it aside (then ours takes its
     place). `keep_file` leaves the published file in place if the row fails."""
     final = store.run_path(run_id)
@@ -86,14 +89,15 @@ def publish_run(
             if rows is not None:
                 rows(s, run)
             s.flush()
-            job_ids = tuple(jobs.queue_job(s, kind, run_id=run_id).id for kind in post_ingest)
+            add = jobs.queue_claimed if claim else jobs.queue_job
+            queued = tuple(add(s, kind, run_id=run_id) for kind in post_ingest)
             fault("ingest.commit")
         fault("ingest.committed")
     except BaseException:
         if not keep_file and not _committed(catalog, run_id):
             store.remove(store.key_of(final))
         raise
-    return Published(run_id, final, summary, job_ids)
+    return Published(run_id, final, summary, queued)
 
 
 def _committed(catalog: Catalog, run_id: str) -> bool:

@@ -7,15 +7,17 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 from sqlalchemy import select
+from sqlalchemy.orm import Session
 
 from mrlab import topic_names
 from mrlab.errors import NotFound
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata
-from mrlab.store.catalog.tables import Run, RunTag
+from mrlab.store.catalog.tables import Run, RunTag, Upload
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run, verdicts_sidecar
 from mrlab.store.verdicts import cached_validation, save_validation, validation_dict
@@ -58,9 +60,11 @@ class Validator:
             hit = self._specs[key] = (spec, spec_digest(spec))
         return hit
 
-    def validate(self, run_id: str, *, spec_version: str | None = None, force: bool = False) -> dict:
+    def validate(self, run_id: str, *, spec_version: str | None = None, force: bool = False,
+                 in_save: Callable[[Session], None] | None = None) -> dict:
         """The run's validation under `spec_version` (latest if None); cached unless `force`
-        (a cached verdict is returned without importing the checks and their scipy stack)."""
+        (a cached verdict is returned without importing the checks and their scipy stack).
+        `in_save(s)` adds to the transaction that saves a new validation (a job's end)."""
         spec, digest = self.spec(spec_version)
         with self.catalog.session() as s:
             run = get_run(s, run_id)
@@ -73,7 +77,8 @@ class Validator:
                 if hit is not None:
                     return validation_dict(hit) | {"cached": True}
             mended = mended_fields(s, run_id)
-        signals = self._signals(run_id)
+            source = self._source(s, run)  # read in this transaction: the run's file and upload
+        signals = self._load(*source)
         # the catalog holds the run's metadata as mended; the file keeps what was uploaded
         signals.metadata.update({k: v for k, v in meta.items() if k in mended or k not in signals.metadata})
         for key in mended - set(meta):
@@ -87,6 +92,8 @@ class Validator:
             v = save_validation(s, run_id, result, digest, inputs)
             s.flush()
             out = validation_dict(v)
+            if in_save is not None:
+                in_save(s)
         out["cached"] = False
         if baseline_id:
             out["baseline_run"] = baseline_id
@@ -94,19 +101,23 @@ class Validator:
 
     def _signals(self, run_id: str):
         """The run's columns; a scan run also gets its image analysis attached (M1-M3)."""
-        from mrlab.store.catalog.tables import Upload
-
         with self.catalog.session() as s:
-            run = get_run(s, run_id)
-            path = self.store.local(run.mcap_path)
-            upload = s.get(Upload, run.upload_id) if run.source == "scan" and run.upload_id else None
-            meta = run_metadata(run)
+            source = self._source(s, get_run(s, run_id))
+        return self._load(*source)
+
+    def _source(self, s, run: Run) -> tuple[Path, tuple[Path, str] | None, str]:
+        """What loading `run` needs: its file, a scan run's DICOM upload (path, name) and
+        its configuration."""
+        upload = s.get(Upload, run.upload_id) if run.source == "scan" and run.upload_id else None
+        scan = (self.store.local(upload.path), upload.filename) if upload is not None else None
+        return self.store.local(run.mcap_path), scan, run_metadata(run).get("configuration", "baseline")
+
+    def _load(self, path: Path, scan: tuple[Path, str] | None, configuration: str):
         signals = load_run(path)
-        if upload is not None:
+        if scan is not None:
             from mrlab.ingest.scan import analyse_upload
 
-            signals.attachments["scan_analysis"] = analyse_upload(
-                self.store.local(upload.path), upload.filename, meta.get("configuration", "baseline"))
+            signals.attachments["scan_analysis"] = analyse_upload(scan[0], scan[1], configuration)
         return signals
 
     @staticmethod
