@@ -16,7 +16,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "foundation": ("__init__", "lazy", "progress", "extras", "errors", "extras", "faults", "kinds", "units", "constants", "topic_names", "runmeta", "signals", "schemas"),
     "core": ("kinematics", "sim", "protocols", "validate", "scan", "devices", "twin", "reproduce"),
     "adapters": ("store", "ingest", "replay", "session", "accuracy"),
-    "services": ("services", "report", "settings"),
+    "services": ("services", "report", "settings", "settings_env"),
     "edges": ("api", "cli"),
 }
 RANK = {unit: i for i, units in enumerate(LAYERS.values()) for unit in units}

@@ -4,7 +4,6 @@ defaults. Built by `get_settings()` and handed in through dependencies, never at
 from __future__ import annotations
 
 import os
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +12,7 @@ from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, Settings
 
 from mrlab.ingest.limits import DEFAULT as LIMITS
 from mrlab.ingest.limits import Limits
+from mrlab.settings_env import default_catalog_url, toml_values
 from mrlab.store.cache import CACHE_MAX_BYTES
 
 
@@ -100,7 +100,7 @@ class Settings(BaseSettings):
 
     @property
     def catalog_url(self) -> str:
-        return self.database_url or f"sqlite:///{(self.data_dir / 'catalog.sqlite').resolve()}"
+        return self.database_url or default_catalog_url(self.data_dir)
 
     @property
     def runs_dir(self) -> Path:
@@ -137,10 +137,7 @@ class _TomlSource(PydanticBaseSettingsSource):
         return None, field_name, False
 
     def __call__(self) -> dict[str, Any]:
-        path = os.environ.get("MRLAB_CONFIG_FILE")
-        if not path:
-            return {}
-        return tomllib.loads(Path(path).read_text()).get("mrlab", {})
+        return toml_values()
 
 
 def get_settings(**overrides: Any) -> Settings:

@@ -12,7 +12,11 @@ Pint in the tests (docs/dependencies.md says why the table stays here).
 
 from __future__ import annotations
 
-import numpy as np
+import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy is imported where arrays are converted: `mrlab --help` and the catalog reads need none
+    import numpy as np
 
 # unit token (lower-case) -> (SI unit token, factor to SI, offset)
 _UNITS: dict[str, tuple[str, float]] = {
@@ -38,7 +42,7 @@ _UNITS: dict[str, tuple[str, float]] = {
     # angle
     "rad": ("rad", 1.0),
     "mrad": ("rad", 1e-3),
-    "deg": ("rad", np.pi / 180.0),
+    "deg": ("rad", math.pi / 180.0),
     # time
     "s": ("s", 1.0),
     "ms": ("s", 1e-3),
@@ -101,6 +105,8 @@ def factor(unit: str, si_unit: str | None = None) -> float:
 
 def to_si(values: np.ndarray, unit: str, si_unit: str | None = None) -> np.ndarray:
     """`values` in `unit` converted to SI (float64)."""
+    import numpy as np
+
     f = factor(unit, si_unit)
     arr = np.asarray(values, dtype=np.float64)
     return arr if f == 1.0 else arr * f
@@ -108,10 +114,12 @@ def to_si(values: np.ndarray, unit: str, si_unit: str | None = None) -> np.ndarr
 
 def from_si(values: np.ndarray, unit: str) -> np.ndarray:
     """SI `values` converted to `unit` (for display and CSV export)."""
+    import numpy as np
+
     return np.asarray(values, dtype=np.float64) / factor(unit)
 
 
 PSI_PA = _UNITS["psi"][1]
 FT_M = _UNITS["ft"][1]
 MM_M = 1e-3
-DEG_RAD = np.pi / 180.0
+DEG_RAD = math.pi / 180.0

@@ -4,26 +4,22 @@ seconds; lengths in m; `*_at` RFC 3339 date-times in UTC with their zone (`Z`)."
 from __future__ import annotations
 
 import json
-from datetime import UTC, datetime
+from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, create_model
 
 from mrlab.api.problem_types import job_problem
 from mrlab.runmeta import EDITABLE
+from mrlab.store.catalog.records import run_record, utc
 from mrlab.store.catalog.tables import Job, Run, RunAudit
-
-
-def _utc(value: datetime) -> datetime:
-    """A catalog time as an aware UTC datetime: the catalog stores UTC, SQLite without the zone."""
-    return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 
 
 def _parse(value):
     return datetime.fromisoformat(value) if isinstance(value, str) else value
 
 
-UtcDatetime = Annotated[datetime, BeforeValidator(_parse), AfterValidator(_utc)]
+UtcDatetime = Annotated[datetime, BeforeValidator(_parse), AfterValidator(utc)]
 
 
 class ChannelOut(BaseModel):
@@ -65,32 +61,7 @@ class RunOut(BaseModel):
 
     @classmethod
     def of(cls, run: Run) -> RunOut:
-        base = f"/api/v1/runs/{run.id}"
-        dur = (run.end_ns - run.start_ns) / 1e9 if run.start_ns is not None and run.end_ns is not None else None
-        meta = json.loads(run.metadata_json or "{}")
-        scan = _scan_record(meta.pop("scan_summary", None))
-        return cls(
-            id=run.id, source=run.source, rig=run.rig, kind=run.kind, kind_detected=run.kind_detected,
-            tubing_length_m=run.tubing_length_m, fluid=run.fluid, operator=run.operator, notes=run.notes,
-            tags=sorted(t.tag for t in run.tags), simulated=run.simulated, recovered=run.recovered,
-            start_ns=run.start_ns, end_ns=run.end_ns, duration_s=dur, message_count=run.message_count,
-            mcap_bytes=run.mcap_bytes, verdict=run.verdict, spec_version=run.spec_version,
-            created_at=run.created_at, metadata=meta, scan=scan,
-            channels=[ChannelOut(topic=c.topic, schema_name=c.schema_name, message_encoding=c.message_encoding,
-                                 message_count=c.message_count, start_ns=c.start_ns, end_ns=c.end_ns)
-                      for c in run.channels],
-            links={"self": base, "mcap": f"{base}/mcap", "verdicts": f"{base}/verdicts",
-                   "topics": f"{base}/topics/{{topic}}", "viewer": f"{base}/viewer", "rrd": f"{base}/rrd"},
-        )
-
-
-def _scan_record(raw: str | None) -> dict | None:
-    """The scan results record kept in run metadata (None if absent or unreadable)."""
-    try:
-        rec = json.loads(raw) if raw else None
-    except ValueError:
-        return None
-    return rec if isinstance(rec, dict) else None
+        return cls(**run_record(run))
 
 
 class RunPage(BaseModel):

@@ -105,17 +105,23 @@ def runs() -> None:
 @json_option
 def runs_ls(rig, kind, tag, verdict, source, sort, limit, offset, as_json) -> int:
     """List runs, newest first (one line each; --json: the REST page's items)."""
-    from mrlab.api.bodies import RunOut
-    from mrlab.store.catalog.runs import RunFilter, list_runs
+    from mrlab.services.quick import runs_page
 
-    svc = _services()
-    try:
-        f = RunFilter(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source)
-        with svc.catalog.session() as s:
-            rows, total = list_runs(s, f, limit=limit, offset=offset, sort=sort)
-            items = [RunOut.of(r).model_dump(mode="json") for r in rows]
-    finally:
-        svc.shutdown()
+    page = runs_page(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source, limit=limit, offset=offset, sort=sort)
+    if page is not None:  # a SQLite catalog at head: read without SQLAlchemy
+        items, total = page
+    else:
+        from mrlab.api.bodies import RunOut
+        from mrlab.store.catalog.runs import RunFilter, list_runs
+
+        svc = _services()
+        try:
+            f = RunFilter(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source)
+            with svc.catalog.session() as s:
+                rows, total = list_runs(s, f, limit=limit, offset=offset, sort=sort)
+                items = [RunOut.of(r).model_dump(mode="json") for r in rows]
+        finally:
+            svc.shutdown()
 
     def text():
         yield f"{'id':26} {'rig':12} {'kind':18} {'source':10} {'duration_s':>10} {'verdict':12}"

@@ -16,14 +16,18 @@ from mrlab.cli.common import emit, json_option
 @json_option
 def validate(run_id: str, spec: str | None, force: bool, as_json: bool) -> int:
     """Validate RUN_ID against a spec version; exit 5 when its verdict is 'fail'."""
-    from mrlab.services import Services
-    from mrlab.settings import get_settings
+    from mrlab.services.quick import cached_validation
 
-    svc = Services(get_settings(auto_validate=False))
-    try:
-        out = svc.validator.validate(run_id, spec_version=spec, force=force)
-    finally:
-        svc.shutdown()
+    out = None if force else cached_validation(run_id, spec)  # a SQLite catalog: no SQLAlchemy, no checks
+    if out is None:
+        from mrlab.services import Services
+        from mrlab.settings import get_settings
+
+        svc = Services(get_settings(auto_validate=False))
+        try:
+            out = svc.validator.validate(run_id, spec_version=spec, force=force)
+        finally:
+            svc.shutdown()
 
     def text():
         how = "recognised" if out["kind_detected"] else "given"

@@ -4,37 +4,27 @@ MCAP (`runs/<id>.verdicts.mcap`) that dashboards show at their time windows."""
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
 
-from sqlalchemy import select
+from sqlalchemy import text
 from sqlalchemy.orm import Session
 
 from mrlab import topic_names
-from mrlab.errors import NotFound
 from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.lite import baseline_id, meta_digest
 from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata
-from mrlab.store.catalog.tables import Run, RunTag, Upload
+from mrlab.store.catalog.tables import Run, Upload
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run, verdicts_sidecar
 from mrlab.store.verdicts import cached_validation, save_validation, validation_dict
-
-
-def meta_digest(meta: dict[str, str], kind: str | None, baseline_id: str | None) -> str:
-    """SHA-256 of what a run's verdicts depend on besides its data and the spec: its
-    catalog metadata, the kind it is validated as and its baseline run."""
-    ident = json.dumps({"meta": meta, "kind": kind, "baseline": baseline_id}, sort_keys=True)
-    return hashlib.sha256(ident.encode()).hexdigest()
+from mrlab.validate.spec_files import file_digest
 
 
 def spec_digest(spec) -> str:
     """SHA-256 of the spec file text: a verdict is cached per (run, exact spec)."""
-    return hashlib.sha256(Path(spec.source).read_bytes()).hexdigest() if spec.source else spec.version
-
-BASELINE_LENGTH_TOL_M = 0.1  # baselines pair with runs through the same line (G4 lengths are 5 ft apart)
+    return file_digest(spec.source) if spec.source else spec.version
 
 
 class Validator:
@@ -122,24 +112,8 @@ class Validator:
 
     @staticmethod
     def _baseline_id(s, run: Run, meta: dict[str, str]) -> str | None:
-        """The run named by `baseline_run`, else the newest same-rig, same-kind run tagged
-        'baseline' through the same line length (within BASELINE_LENGTH_TOL_M); one with
-        no length recorded only when none matches (a no-robot scan has no line)."""
-        named = meta.get("baseline_run")
-        if named:
-            if s.get(Run, named) is None:
-                raise NotFound(f"baseline run {named!r} of {run.id!r} does not exist")
-            return named
-        if "baseline" in {t.tag for t in run.tags}:
-            return None
-        base = (select(Run.id).where(Run.rig == run.rig, Run.kind == run.kind, Run.id != run.id,
-                                     Run.id.in_(select(RunTag.run_id).where(RunTag.tag == "baseline")))
-                .order_by(Run.start_ns.desc()).limit(1))
-        if run.tubing_length_m is None:
-            return s.scalar(base)
-        same = s.scalar(base.where(Run.tubing_length_m.between(run.tubing_length_m - BASELINE_LENGTH_TOL_M,
-                                                               run.tubing_length_m + BASELINE_LENGTH_TOL_M)))
-        return same if same is not None else s.scalar(base.where(Run.tubing_length_m.is_(None)))
+        """The run's baseline (the rule and its SQL: `store.catalog.lite.baseline_id`)."""
+        return baseline_id(lambda sql, p: s.execute(text(sql), dict(p)).scalar(), run, {t.tag for t in run.tags}, meta)
 
     def _write_sidecar(self, run_id: str, t0_ns: int, result) -> Path:
         """Verdicts as /validation/verdicts messages at their windows' start times."""

@@ -12,15 +12,9 @@ from pathlib import Path
 from sqlalchemy.exc import IntegrityError
 
 from mrlab.errors import CatalogMismatch
+from mrlab.store.catalog.lite import ID_FILE, folder_id
 from mrlab.store.catalog.tables import CatalogIdentity
 from mrlab.store.files import FILE_MODE, fsync_dir
-
-ID_FILE = "catalog-id"
-
-
-def folder_id(data_dir: Path) -> str | None:
-    p = Path(data_dir) / ID_FILE
-    return p.read_text().strip() or None if p.exists() else None
 
 
 def catalog_id(catalog) -> str | None:

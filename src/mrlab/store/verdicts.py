@@ -9,7 +9,10 @@ import json
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
+from mrlab.store.catalog.records import validation_dict
 from mrlab.store.catalog.tables import Run, Validation, VerdictRow
+
+__all__ = ["cached_validation", "history", "save_validation", "validation_dict"]
 
 
 def save_validation(s: Session, run_id: str, result, spec_digest: str, meta_digest: str | None = None) -> Validation:
@@ -58,37 +61,3 @@ def history(s: Session, run_id: str, spec_version: str | None = None) -> list[Va
     if spec_version:
         q = q.where(Validation.spec_version == spec_version)
     return list(s.scalars(q.order_by(Validation.id.desc())).all())
-
-
-def validation_dict(v: Validation) -> dict:
-    """A stored validation as plain JSON (the shape of `ValidationResult.to_dict`)."""
-    return {
-        "id": v.id,
-        "run_id": v.run_id,
-        "spec_version": v.spec_version,
-        "spec_digest": v.spec_digest,
-        "kind": v.kind,
-        "kind_detected": v.kind_detected,
-        "detection_reason": v.detection_reason,
-        "status": v.overall,
-        "status_reason": v.status_reason,
-        "counts": {"pass": v.n_pass, "fail": v.n_fail, "inconclusive": v.n_inconclusive,
-                   "not_applicable": v.n_not_applicable or 0},
-        "created_at": v.created_at.isoformat(),
-        "verdicts": [
-            {
-                "check_id": r.check_id,
-                "spec_ids": r.spec_ids.split(",") if r.spec_ids else [],
-                "status": r.status,
-                "value": r.value,
-                "threshold": r.threshold,
-                "unit": r.unit,
-                "margin": r.margin,
-                "window_start_s": r.window_start_s,
-                "window_end_s": r.window_end_s,
-                "reason": r.reason,
-                "details": json.loads(r.details_json or "{}"),
-            }
-            for r in v.verdicts
-        ],
-    }

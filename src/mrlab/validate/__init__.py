@@ -14,7 +14,7 @@ from mrlab.lazy import exports
 _EXPORTS = {
     "SpecError": "spec", "CHECKS": "checks", "detect_kind": "detect", "resolve_kind": "engine",
     "validate_run": "engine", "Group": "spec", "Rule": "spec", "Spec": "spec", "load_spec": "spec",
-    "parse_spec": "spec", "spec_versions": "spec", "specs_dir": "spec", "KNOWN_SPEC_IDS": "spec_ids",
+    "parse_spec": "spec", "spec_versions": "spec_files", "specs_dir": "spec_files", "KNOWN_SPEC_IDS": "spec_ids",
     "ValidationResult": "verdict", "Verdict": "verdict",
 }
 __getattr__, __dir__ = exports(__name__, _EXPORTS)
@@ -24,7 +24,8 @@ if TYPE_CHECKING:
     from mrlab.validate.checks import CHECKS
     from mrlab.validate.detect import detect_kind
     from mrlab.validate.engine import resolve_kind, validate_run
-    from mrlab.validate.spec import Group, Rule, Spec, load_spec, parse_spec, spec_versions, specs_dir
+    from mrlab.validate.spec import Group, Rule, Spec, load_spec, parse_spec
+    from mrlab.validate.spec_files import spec_versions, specs_dir
     from mrlab.validate.spec_ids import KNOWN_SPEC_IDS
     from mrlab.validate.verdict import ValidationResult, Verdict
 

@@ -8,8 +8,6 @@ A spec file is TOML (`specs/v<N>.toml`, see specs/README.md). `parse_spec(text)`
 from __future__ import annotations
 
 import math
-import os
-import re
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -20,17 +18,13 @@ import numpy as np
 from mrlab.errors import SpecError
 from mrlab.kinds import KINDS
 from mrlab.units import SI_UNITS
+from mrlab.validate.spec_files import VERSION_RE, spec_versions, specs_dir
 from mrlab.validate.spec_ids import KNOWN_SPEC_IDS
 from mrlab.validate.verdict import Status
 
 Limit = Literal["min", "max", "within"]
 UNITS = SI_UNITS  # a spec states limits in SI (owner: mrlab.units)
-_VERSION_RE = re.compile(r"^v(\d+)$")
-
-
-def specs_dir() -> Path:
-    """The repository's `specs/` folder (or `MRLAB_SPECS_DIR`)."""
-    return Path(os.environ.get("MRLAB_SPECS_DIR", Path(__file__).resolve().parents[3] / "specs"))
+_VERSION_RE = VERSION_RE
 
 
 IMAGE_KINDS = frozenset({"mr_scan"})
@@ -286,13 +280,6 @@ def parse_spec(text: str, *, source: str = "<spec>", known_groups: dict[str, fro
         rules = {v: _rule(source, gname, v, r) for v, r in verdicts.items()}
         groups[gname] = Group(gname, tuple(kinds), dict(params), rules)
     return Spec(version, str(raw.get("title", "")), {k: float(v) for k, v in constants.items()}, groups, source)
-
-
-def spec_versions(directory: Path | None = None) -> list[str]:
-    """Versions present in the specs folder, oldest first (v1, v2, ..., v10)."""
-    d = directory or specs_dir()
-    found = [p.stem for p in d.glob("v*.toml") if _VERSION_RE.match(p.stem)]
-    return sorted(found, key=lambda v: int(v[1:]))
 
 
 def load_spec(version: str | None = None, *, directory: Path | None = None) -> Spec:

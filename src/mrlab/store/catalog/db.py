@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -17,7 +16,8 @@ from sqlalchemy import create_engine, event, inspect, text
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
-MIGRATIONS = Path(__file__).resolve().parents[1] / "migrations"
+from mrlab.store.catalog.heads import MIGRATIONS, head_revisions
+
 # pg_advisory_xact_lock key of schema migrations ("mrlabmig" as 8 bytes): one host migrates
 # at a time, the others wait, then find the schema at head
 MIGRATION_LOCK_KEY = int.from_bytes(b"mrlabmig", "big") & 0x7FFF_FFFF_FFFF_FFFF
@@ -46,23 +46,6 @@ def make_engine(url: str) -> Engine:
 
         require("postgres", "psycopg")
     return create_engine(url, pool_pre_ping=True)
-
-
-_REV = re.compile(r"^(down_revision|revision)\s*=\s*['\"]?([^'\"\s]+)['\"]?\s*$", re.M)
-
-
-def head_revisions() -> set[str]:
-    """The migration heads, read from the version files' `revision`/`down_revision` lines
-    (what alembic computes, without importing it: ~0.5 s of a CLI command's start)."""
-    revs, downs = set(), set()
-    for f in (MIGRATIONS / "versions").glob("*.py"):
-        found = dict(_REV.findall(f.read_text()))
-        if "revision" not in found:
-            return set()  # a layout this parser does not know: let alembic decide
-        revs.add(found["revision"])
-        if found.get("down_revision", "None") != "None":
-            downs.add(found["down_revision"])
-    return revs - downs
 
 
 def at_head(engine: Engine) -> bool:

@@ -209,3 +209,6 @@ class VerdictRow(Base):
     window_end_s: Mapped[float | None] = mapped_column(Float)
     reason: Mapped[str | None] = mapped_column(Text)
     details_json: Mapped[str] = mapped_column(Text, default="{}")
+
+
+from mrlab.store.catalog import report_tables  # noqa: E402,F401  (registers the reports table on Base)

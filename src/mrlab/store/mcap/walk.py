@@ -55,7 +55,7 @@ def decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
 
         try:
             out = zstandard.ZstdDecompressor().decompress(data, max_output_size=max(size, 1))
-        except zstandard.ZstdError as exc:
+        except (zstandard.ZstdError, OverflowError) as exc:  # a garbled size past ssize_t overflows
             raise ValueError(f"zstd: {exc}") from None
     elif compression == "lz4":
         import lz4.frame
