@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import harness as h
 import numpy as np
 import pydicom
 from pydicom.data import get_testdata_file
@@ -119,6 +120,8 @@ def main() -> None:
     first = cases[0][0]
     print(f"target: an 11-slice ACR series analysed end to end in < {TARGET_S:g} s; slowest case {worst:.2f} s "
           f"({'met' if worst < TARGET_S else 'NOT met'}; first case {first})")
+    h.emit("ACR series analysed end to end (slowest case)", f"< {TARGET_S:g} s", f"{worst:.2f} s ({len(cases)} cases)",
+           h.verdict(worst, "<", TARGET_S), level="kernel")
     print(f"peak RSS {peak_rss_mib():.0f} MiB")
 
 

@@ -13,6 +13,8 @@ import os
 import resource
 import time
 
+import harness as h
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -59,6 +61,8 @@ def main() -> None:
           f"(CPU / workers; the wall time above includes waiting for a loaded machine)")
     print(f"  ratio fit / one evaluation: {fit_s / eval_s:.1f}   budget 60 s: {'met' if fit_s < 60 else 'MISSED'} "
           f"({fit_s / 60:.2f} of it)")
+    h.emit(f"twin fit of a {proto.duration_s:.0f} s staircase ({args.workers} workers)", "< 60 s",
+           f"{fit_s:.1f} s wall, {total_cpu:.1f} s CPU; {fit_s / eval_s:.1f}x one model evaluation", h.verdict(fit_s, "<", 60), level="kernel")
     for e in fit.estimates:
         if e.kind == "physical" and e.identifiable:
             t = getattr(truth, e.name)

@@ -25,6 +25,7 @@ import resource
 import sys
 import time
 
+import harness as h
 import numpy as np
 from scipy import optimize
 
@@ -106,6 +107,8 @@ def main() -> int:
     hit = fk_rate >= 5e6
     ok &= hit
     print(f"     target >= 5 M samples/s: {'met' if hit else 'MISSED'} ({fk_rate / 1e6:.2f} M/s)")
+    h.emit(f"batched FK, {n:,} samples", ">= 5 M/s", f"{fk_rate / 1e6:.2f} M/s ({t_fk_loop / min(t_fk1, t_fk2):.0f}x a per-sample loop)",
+           h.verdict(fk_rate, ">=", 5e6), level="kernel")
 
     fk = forward(q1, q2)
     theta, phi = fk.theta_rad, fk.phi_rad
@@ -137,6 +140,8 @@ def main() -> int:
     ok &= hit
     print(f"     target batched >= 100x the per-sample loop: {'met' if hit else 'MISSED'} ({ratio:.0f}x wall; "
           f"{c_loop / c_ik:.0f}x in CPU time, 1 thread each)")
+    h.emit(f"batched IK vs per-sample brentq loop, {n:,} samples", ">= 100x", f"{ratio:.0f}x wall, {c_loop / c_ik:.0f}x CPU (1 thread each); max error {err:.1e} m",
+           h.verdict(ratio, ">=", 100), level="kernel")
 
     if not args.skip_map:
         t0 = time.perf_counter()
@@ -151,6 +156,7 @@ def main() -> int:
         hit = t_map < 30
         ok &= hit
         print(f"     target 1 mm map < 30 s: {'met' if hit else 'MISSED'} ({t_map:.1f} s)")
+        h.emit("1 mm workspace map (K1)", "< 30 s", f"{t_map:.1f} s ({wmap.ijk.shape[0]:,} voxels)", h.verdict(t_map, "<", 30), level="kernel")
     print(f"peak RSS {peak_rss_mb():.0f} MB")
     return 0 if ok else 1
 

@@ -25,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import harness as h
 import numpy as np
 from mcap.reader import make_reader
 from mcap_protobuf.writer import Writer as ProtobufWriter
@@ -123,6 +124,9 @@ def main() -> int:
         print(f"(w) RunMcapWriter.write_frames        : {tw:7.2f} s  {n / tw:12,.0f} samples/s  {msgs / tw:12,.0f} msg/s  "
               f"{ours_path.stat().st_size / 1e6:6.1f} MB  peak RSS {peak_rss_mb():.0f} MB")
         print(f"    ratio (b)/(w) = {tb / tw:.1f}x   (target >= 10x)")
+        h.emit("RunMcapWriter.write_frames vs mcap_protobuf Writer per message (in memory, one run)", ">= 10x",
+               f"{tb / tw:.1f}x ({msgs / tw / 1e6:.2f} M msg/s vs {msgs / tb / 1e3:.0f} k msg/s)", h.verdict(tb / tw, ">=", 10),
+               level="kernel")
         tblk = bench_writer(frames, Path(tmp) / "blocks.mcap", block=10_000)
         print(f"(w) in 10 s blocks (streaming ingest)  : {tblk:7.2f} s  {n / tblk:12,.0f} samples/s  ratio (b)/(w) = {tb / tblk:.1f}x  peak RSS {peak_rss_mb():.0f} MB")
         tthr = bench_writer(frames, Path(tmp) / "threads.mcap", threads=2)
@@ -180,6 +184,9 @@ def main() -> int:
         print(f"\nwindowed query: {k:,} samples of {topic} (1 % of the run), median of {args.repeat}")
         print(f"    read_topic (chunk + message index, numpy decode): {t_read * 1e3:8.2f} ms  {k / t_read:12,.0f} samples/s  (first call {t_cold * 1e3:.2f} ms)")
         print(f"(d) decode just the window, protobuf loop, in memory : {t_loop * 1e3:8.2f} ms  read_topic / (d) = {t_read / t_loop:.2f}, first call / (d) = {t_cold / t_loop:.2f}  (target <= 1.10)")
+        h.emit("read_topic of a 1 % window vs decoding just the window (protobuf loop, in memory)", "<= 1.1x",
+               f"{t_read / t_loop:.2f}x ({t_read * 1e3:.2f} ms; first call {t_cold / t_loop:.2f}x); numpy decode floor: {t_read / t_np:.1f}x",
+               h.verdict(t_read / t_loop, "<=", 1.1), level="kernel")
         print(f"(n) decode just the window, numpy, in memory         : {t_np * 1e3:8.2f} ms  read_topic / (n) = {t_read / t_np:.1f}")
         print(f"(m) mcap reader windowed iter_messages + protobuf    : {t_mw * 1e3:8.2f} ms  (m) / read_topic = {t_mw / t_read:.1f}x")
         print(f"(s) full-file scan, mcap iter_messages + protobuf    : {t_scan * 1e3:8.2f} ms  (s) / read_topic = {t_scan / t_read:.0f}x")

@@ -13,6 +13,7 @@ import resource
 import tempfile
 import time
 
+import harness as h
 import numpy as np
 
 
@@ -81,6 +82,9 @@ def main() -> None:
     print(f"ratio simulate()+MCAP vs pure-Python baseline: {(dur / both_s) / py_rtf:.0f}x")
     print(f"ratio simulate() only vs pure-Python baseline: {(dur / sim_s) / py_rtf:.0f}x")
     print(f"target >= 50x real time with MCAP: {'met' if dur / both_s >= 50 else 'NOT met'}")
+    h.emit(f"simulate() + MCAP, {proto.name} {dur:.0f} s at 1 kHz: real-time factor", ">= 50x",
+           f"{dur / both_s:.1f}x ({both_s:.2f} s; simulate() alone {dur / sim_s:.1f}x; {(dur / both_s) / py_rtf:.0f}x the pure-Python kernel)",
+           h.verdict(dur / both_s, ">=", 50), level="kernel")
     print(f"peak RSS: {peak_rss_mb():.0f} MB")
 
 

@@ -42,7 +42,8 @@ def _is_meta(node: ast.expr) -> bool:
 def metadata_reads() -> dict[str, list[str]]:
     """Metadata keys read by validation code: key -> where (module:line)."""
     found: dict[str, list[str]] = {}
-    files = [*sorted((SRC / "validate").rglob("*.py")), SRC / "services" / "validator.py"]
+    files = [*sorted((SRC / "validate").rglob("*.py")), SRC / "services" / "validator.py",
+             SRC / "store" / "catalog" / "lite.py"]  # the baseline rule, shared by both catalog paths
     for path in files:
         module = _module_name(path)
         for node in ast.walk(ast.parse(path.read_text())):

@@ -49,7 +49,7 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     except MetaFieldError as exc:
         raise BadUpload(exc.reason, field=exc.field) from None
     prof = Profile.load(profile) if profile else None
-    from mrlab.api.bodies import RunOut
+    from mrlab.store.catalog.records import run_json
     from mrlab.store.catalog.runs import get_run
 
     svc = _services()
@@ -62,7 +62,7 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
                 up = svc.ingestor.accept_path(file)
             result = svc.ingest_now(up, run_meta, prof, recover=recover)
         with svc.catalog.session() as s:
-            run = RunOut.of(get_run(s, result.run_id)).model_dump(mode="json")
+            run = run_json(get_run(s, result.run_id))  # RunOut's JSON without building the pydantic models
     finally:
         svc.shutdown()
     warnings = notes + list(result.warnings)
@@ -140,15 +140,19 @@ def runs_ls(rig, kind, tag, verdict, source, sort, limit, offset, as_json) -> in
 @json_option
 def runs_show(run_id: str, as_json: bool) -> int:
     """Show one run: its metadata, topics, verdict and scan results."""
-    from mrlab.api.bodies import RunOut
-    from mrlab.store.catalog.runs import get_run
+    from mrlab.services.quick import run_record
 
-    svc = _services()
-    try:
-        with svc.catalog.session() as s:
-            out = RunOut.of(get_run(s, run_id)).model_dump(mode="json")
-    finally:
-        svc.shutdown()
+    out = run_record(run_id)  # a SQLite catalog at head: read without SQLAlchemy
+    if out is None:
+        from mrlab.api.models import RunOut
+        from mrlab.store.catalog.runs import get_run
+
+        svc = _services()
+        try:
+            with svc.catalog.session() as s:
+                out = RunOut.of(get_run(s, run_id)).model_dump(mode="json")
+        finally:
+            svc.shutdown()
 
     def text():
         from mrlab.cli.tables import run_lines

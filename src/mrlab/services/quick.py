@@ -1,5 +1,5 @@
 """Quick reads for the CLI on a SQLite catalog, without SQLAlchemy, pydantic or the
-analysis stack (`store.catalog.lite`): a page of runs and a cached verdict, in the same
+analysis stack (`store.catalog.lite`): a page of runs, one run and a cached verdict, in the same
 JSON as the full path. Each returns None when it cannot answer as the full path would
 (another database, a catalog to migrate, no cached verdict): the caller then takes it."""
 
@@ -24,6 +24,14 @@ def runs_page(*, limit: int, offset: int, sort: str, **filters: str | None) -> t
             return None
         rows, total = page
         return [run_json(r) for r in rows], total
+
+
+def run_record(run_id: str) -> dict[str, Any] | None:
+    """One run's record (`mrlab runs show` / GET /runs/{id}), or None (take the full path,
+    which also says NotFound)."""
+    with open_lite(settings_env.catalog_url(), settings_env.data_dir()) as cat:
+        run = cat.run(run_id) if cat is not None else None
+        return None if run is None else run_json(run)
 
 
 def cached_validation(run_id: str, spec_version: str | None = None) -> dict[str, Any] | None:

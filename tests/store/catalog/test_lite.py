@@ -12,7 +12,7 @@ import pytest
 from mrlab.api.bodies import RunOut
 from mrlab.ingest.meta import RunMeta
 from mrlab.services import Services
-from mrlab.services.quick import cached_validation, runs_page
+from mrlab.services.quick import cached_validation, run_record, runs_page
 from mrlab.settings import get_settings
 from mrlab.settings_env import catalog_url
 from mrlab.store.catalog.lite import open_lite
@@ -57,6 +57,16 @@ def test_runs_page_is_the_full_paths_page(catalogued, sort):
                 rows, total = list_runs(s, RunFilter(**f), limit=limit, offset=offset, sort=sort)
                 full = [RunOut.of(r).model_dump(mode="json") for r in rows]
             assert runs_page(limit=limit, offset=offset, sort=sort, **f) == (full, total), (sort, f)
+
+
+def test_run_record_is_the_full_paths(catalogued):
+    svc, ids = catalogued
+    with svc.catalog.session() as s:
+        from mrlab.store.catalog.runs import get_run
+
+        for rid in ids:
+            assert run_record(rid) == RunOut.of(get_run(s, rid)).model_dump(mode="json")
+    assert run_record("run_none") is None
 
 
 def test_cached_verdict_is_the_full_paths_and_misses_decline(catalogued):
