@@ -144,7 +144,7 @@ def runs_show(run_id: str, as_json: bool) -> int:
 
     out = run_record(run_id)  # a SQLite catalog at head: read without SQLAlchemy
     if out is None:
-        from mrlab.api.models import RunOut
+        from mrlab.api.bodies import RunOut
         from mrlab.store.catalog.runs import get_run
 
         svc = _services()
