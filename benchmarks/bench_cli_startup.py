@@ -9,6 +9,8 @@ import subprocess
 import sys
 import time
 
+import harness as h
+
 EAGER = "import mrlab.accuracy.runner, mrlab.services, mrlab.protocols, mrlab.kinematics"
 RUNS = 3
 
@@ -28,6 +30,8 @@ def main() -> int:
     print(f"mrlab --help (lazy click CLI):              {lazy:.2f} s (median of {RUNS})")
     print(f"eager imports of the argparse CLI (baseline): {eager:.2f} s (median of {RUNS})")
     print(f"ratio baseline / lazy: {eager / lazy:.1f}x")
+    h.emit("`mrlab --help` (lazy click CLI) vs the argparse CLI's eager imports", "(reported)",
+           f"{eager / lazy:.1f}x faster ({lazy:.2f} s vs {eager:.2f} s, medians of {RUNS}, not paired)", "-", level="kernel")
     return 0
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
+import harness as h
 import numpy as np
 import rerun as rr
 from rss import peak_rss_mb
@@ -137,6 +138,9 @@ def main(argv=None) -> int:
     print(f"per-row rr.log baseline: {rows:,} log calls on a {args.baseline_seconds:g} s slice in {per_row_slice_s:.2f} s,"
           f" extrapolated to the full run: {per_row_full_s:.0f} s (time series only, no 3D/XY)")
     print(f"ratio per-row / columnar: {per_row_full_s / columnar_s:.0f}x")
+    h.emit(f".rrd export of a {args.minutes:g}-min run in memory (send_columns)", "< 3 s",
+           f"{columnar_s:.2f} s ({per_row_full_s / columnar_s:.0f}x faster than per-row rr.log); from the run file (cached_rrd, "
+           f"own process) {file_path['seconds']:.2f} s, peak RSS {file_path['peak_rss_mb']:.0f} MB", h.verdict(columnar_s, "<", 3.0), level="kernel")
     print(f"MCAP -> .rrd via cached_rrd (run file read and exported in 1-minute blocks): {file_path['seconds']:.2f} s,"
           f" peak RSS {file_path['peak_rss_mb']:.0f} MB in its own process (1 h at 1 kHz must stay under 1 GB)")
     print(f"peak RSS of the in-memory export: {rss_data:.0f} MB with the run in memory, {rss_columnar:.0f} MB after"

@@ -28,6 +28,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import harness as h  # noqa: E402
+
 from mrlab.report import NightlyOptions, run_nightly  # noqa: E402
 from mrlab.services import Services  # noqa: E402
 from mrlab.settings import Settings  # noqa: E402
@@ -108,6 +110,8 @@ def main() -> int:
               f"[validate {warm.timings_s['validate']:.2f}, build {warm.timings_s['build']:.2f}, "
               f"write {warm.timings_s['write']:.2f}]   target < 60 s: {'PASS' if warm_s < 60 else 'FAIL'}")
         print(f"warm / cold = {warm_s / cold_s:.3f}  (cold / warm = {cold_s / warm_s:.1f}x)")
+        h.emit(f"nightly report of {args.runs} runs, warm (cached verdicts)", "< 60 s",
+               f"{warm_s:.2f} s; cold (validating all) {cold_s:.2f} s, {cold_s / warm_s:.1f}x", h.verdict(warm_s, "<", 60), level="kernel")
         print(f"regressions: {len(warm.report.regressions)} flagged; injected {len(injected)}, "
               f"found {len(injected & flagged)}, extra {len(flagged - injected)}")
         kinds = Counter((g.kind, g.check_id) for g in warm.report.regressions)

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import os
 
+import harness as h
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -28,6 +30,8 @@ def main() -> None:
     print(f"  wall {t['wall_s']:.1f} s; baseline (task times summed, serial) {t['task_s_sum']:.1f} s; "
           f"speed-up {t['task_s_sum'] / t['wall_s']:.2f}x")
     print(f"  budget 600 s: {'met' if t['wall_s'] < 600 else 'MISSED'} ({t['wall_s'] / 600:.2f} of it)")
+    h.emit(f"reproduce: {rep['n_runs']} simulated runs, {args.workers} workers", "< 600 s",
+           f"{t['wall_s']:.1f} s wall; {t['task_s_sum'] / t['wall_s']:.2f}x the serial task time", h.verdict(t["wall_s"], "<", 600), level="kernel")
     print(f"  agreement: {rep['summary']}; errors: {len(rep['errors'])}")
 
 

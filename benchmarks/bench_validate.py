@@ -21,6 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import harness as h
 import numpy as np
 from scipy import signal as sps
 
@@ -172,6 +173,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"kind {res.kind}]")
             del run, res
     print(f"worst validate_run {worst:.3f} s (target < 2 s: {'met' if worst < 2 else 'NOT met'}); peak RSS {peak_rss_mb():.0f} MB")
+    h.emit(f"validate_run on arrays in memory, {args.minutes:g}-min run (worst kind)", "< 2 s",
+           f"{worst:.3f} s (the end-to-end figure is `mrlab validate --force` in bench_validate_cli)", h.verdict(worst, "<", 2), level="kernel")
     return 0
 
 

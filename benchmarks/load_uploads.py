@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -26,6 +27,7 @@ import threading
 import time
 from pathlib import Path
 
+import harness
 import httpx
 import numpy as np
 import psutil
@@ -206,6 +208,14 @@ def main() -> int:
         for e in errors[:10]:
             print("  ", e)
         ok = not lost and not dup and not wrong and same and not errors
+        p99 = pct(win_lat, 99) / 1e3
+        harness.emit(f"topic window p99 during {a.uploads} concurrent {a.mb:g} MB uploads (REST, `mrlab serve`)", "< 0.5 s",
+                     f"{p99:.2f} s (p50 {pct(win_lat, 50) / 1e3:.2f} s, {len(win_lat)} reads); idle p99 "
+                     f"{pct(idle_lat, 99) / 1e3:.3f} s, ratio {pct(win_lat, 99) / pct(idle_lat, 99):.1f}x; "
+                     f"lost {len(lost)}, errors {len(errors)}", harness.verdict(p99, "<", 0.5) if ok else "FAIL")
+        harness.emit(f"{a.uploads} concurrent {a.mb:g} MB uploads: upload latency p99 / wall", "(reported)",
+                     f"p99 {pct(up_lat, 99) / 1e3:.1f} s, all done in {wall:.1f} s ({mb_total / wall:.1f} MB/s); "
+                     f"server peak RSS {peak_rss[0] / 2**20:.0f} MB", "-")
         print("OK" if ok else "FAILED")
         return 0 if ok else 1
     finally:
@@ -214,6 +224,7 @@ def main() -> int:
             server.wait(20)
         except subprocess.TimeoutExpired:
             server.kill()
+        shutil.rmtree(work, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -22,12 +22,17 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 # the end-to-end benchmarks first (harness rows), then the kernel ones
-ORDER = ["startup", "ingest", "validate_cli", "validate", "replay", "session", "mcap", "sim", "kinematics", "fanout",
-         "live_safety", "report", "snr", "acr"]
+ORDER = ["startup", "ingest", "validate_cli", "rrd_service", "uploads", "validate", "replay", "session", "mcap", "sim",
+         "kinematics", "fanout", "live_safety", "report", "snr", "acr"]
+FILES = {"uploads": "load_uploads.py"}  # benchmarks not named bench_<name>.py
 # quick mode: bounded arguments for the benchmarks that take no MRLAB_BENCH_QUICK (kernel figures)
 QUICK_ARGS = {"report": ["--runs", "100"], "fanout": ["--runs", "10"], "session": ["--seconds", "10"],
               "kinematics": ["--samples", "200000", "--skip-map"], "validate": ["--kinds", "staircase,chirp", "--repeat", "1"],
               "mcap": ["--repeat", "5"], "replay": ["--minutes", "10", "--baseline-seconds", "5"]}
+
+
+def _path(name: str) -> Path:
+    return HERE / FILES.get(name, f"bench_{name}.py")
 
 
 def machine() -> str:
@@ -53,7 +58,7 @@ def main() -> int:
     ap.add_argument("--only", help="comma list of benchmark names (bench_<name>.py)")
     ap.add_argument("--out", type=Path)
     a = ap.parse_args()
-    names = [n for n in ORDER if (HERE / f"bench_{n}.py").exists()]
+    names = [n for n in ORDER if _path(n).exists()]
     names += sorted(p.stem.removeprefix("bench_") for p in HERE.glob("bench_*.py") if p.stem.removeprefix("bench_") not in names)
     if a.only:
         names = [n for n in names if n in a.only.split(",")]
@@ -67,7 +72,7 @@ def main() -> int:
             t0 = time.perf_counter()
             print(f"== bench_{n}", flush=True)
             extra = [] if a.full else QUICK_ARGS.get(n, [])
-            rc = subprocess.run([sys.executable, str(HERE / f"bench_{n}.py"), *extra], env=env, cwd=HERE).returncode
+            rc = subprocess.run([sys.executable, str(_path(n)), *extra], env=env, cwd=HERE).returncode
             got = [json.loads(ln) for ln in path.read_text().splitlines()] if path.exists() else []
             if rc != 0:
                 failed.append(n)

@@ -1,0 +1,113 @@
+#!/usr/bin/env python3
+"""`.rrd` on the service path, as a viewer meets it: `GET /api/v1/runs/{id}/rrd` of an
+ingested 10-minute, 1 kHz run on a running `mrlab serve` (loopback), whole response read.
+
+  uncached  the export on a miss (the cache folder emptied before each call): < 3 s,
+            paired and alternating with `GET /api/v1/runs/{id}/mcap` (the run file's download);
+  cached    the cached file served again: within 1.3x of the run file's download, paired.
+
+Each pair is repeated (>= 5, alternating order); median and min-max of the ratio printed.
+The data folder and the server are removed/stopped at the end.
+
+    .venv/bin/python benchmarks/bench_rrd_service.py [--minutes 10] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import harness as h
+import httpx
+
+HERE = Path(__file__).resolve().parent
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def timed_get(c: httpx.Client, url: str) -> tuple[float, int]:
+    """Seconds to the last byte of a GET, and the bytes read; raises on a non-200."""
+    t0 = time.perf_counter()
+    n = 0
+    with c.stream("GET", url) as r:
+        if r.status_code != 200:
+            raise SystemExit(f"GET {url}: {r.status_code} {r.read()[:300]!r}")
+        for chunk in r.iter_bytes():
+            n += len(chunk)
+    return time.perf_counter() - t0, n
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--repeats", type=int, default=5)
+    a = ap.parse_args()
+    print(f"bench_rrd_service: {h.load()}")
+    with h.tempdir() as work:
+        data = work / "data"
+        csv = work / "run.csv"
+        h.run_process(h.python(str(HERE / "bench_ingest.py"), "--stage", "make", str(csv), str(int(a.minutes * 60_000))))
+        env = {"MRLAB_DATA_DIR": str(data), "MRLAB_AUTO_VALIDATE": "0"}
+        rid = json.loads(h.run_process([h.tool("mrlab"), "ingest", str(csv), "--rig", "bench", "--kind", "staircase",
+                                        "--json"], env=env).stdout)["run_id"]
+        csv.unlink()
+        port = free_port()
+        server = subprocess.Popen(h.python("-m", "mrlab.cli.main", "serve"), env={**os.environ, **env, "MRLAB_PORT": str(port)},
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        base = f"http://127.0.0.1:{port}/api/v1/runs/{rid}"
+        try:
+            for _ in range(240):
+                try:
+                    if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
+                        break
+                except httpx.HTTPError:
+                    time.sleep(0.25)
+            token = (data / "admin-token").read_text().strip()
+            cache = data / "cache" / "rrd"
+            with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=300) as c:
+                timed_get(c, f"{base}/mcap")  # warm: the page cache and the route's imports
+                timed_get(c, f"{base}/rrd")
+                sizes: dict[str, int] = {}
+
+                def uncached(i: int) -> float:
+                    shutil.rmtree(cache, ignore_errors=True)
+                    s, sizes["rrd"] = timed_get(c, f"{base}/rrd")
+                    return s
+
+                def cached(i: int) -> float:
+                    return timed_get(c, f"{base}/rrd")[0]
+
+                def download(i: int) -> float:
+                    s, sizes["mcap"] = timed_get(c, f"{base}/mcap")
+                    return s
+
+                pu = h.paired(uncached, download, a.repeats)
+                pc = h.paired(cached, download, a.repeats)
+        finally:
+            server.terminate()
+            try:
+                server.wait(20)
+            except subprocess.TimeoutExpired:
+                server.kill()
+    wall = statistics.median(pu.target_s)
+    h.emit(f"`GET /rrd` {a.minutes:g}-min 1 kHz run, export on a miss (`mrlab serve`)", "< 3 s",
+           f"{wall:.2f} s median ({min(pu.target_s):.2f}-{max(pu.target_s):.2f}), {sizes.get('rrd', 0) / 1e6:.1f} MB; "
+           f"{pu.span()} the run file's download over {a.repeats} pairs", h.verdict(wall, "<", 3.0))
+    h.ratio_row(f"`GET /rrd` cached / `GET /mcap` download ({sizes.get('mcap', 0) / 1e6:.1f} MB)", pc, "<=", 1.3)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
