@@ -1,6 +1,8 @@
 """The layer rules of docs/architecture.md, checked on the source: every import (at the
 top or inside a function) is read with `ast`; a core package that imports a framework,
-or a package that imports one of a higher layer, fails with the file and line."""
+or a package that imports one of a higher layer, fails with the file and line. SQL lives
+in the catalog's repositories (`store/catalog/`): a module elsewhere that imports
+SQLAlchemy's query constructs or executes a statement fails too."""
 
 from __future__ import annotations
 
@@ -75,6 +77,46 @@ def violations(src: Path = SRC) -> list[str]:
     return found
 
 
+# outside store/catalog/ a module may name a session type and catch the driver's errors, no more
+SQL_ALLOWED_IMPORTS = {"sqlalchemy.exc": None, "sqlalchemy.orm": {"Session"}}
+SQL_CALLS = {"execute", "exec_driver_sql", "query"}  # a statement run on a session or connection
+# modules still holding SQL, each with why; the list only shrinks (a mended one fails too)
+SQL_KNOWN: dict[str, str] = {
+    "mrlab/ingest/pipeline.py": "an upload by checksum; the ingest path is being reworked beside this (issue 16)",
+    "mrlab/services/ingest.py": "an upload by checksum (twice); the ingest path is being reworked beside this (issue 16)",
+    "mrlab/report/collect.py": "the nightly report's queries; to become a report repository in store/catalog",
+    "mrlab/report/nightly.py": "the nightly report rows; to move with collect.py",
+    "mrlab/store/verdicts.py": "the validation rows; to move into store/catalog",
+    "mrlab/store/fsck.py": "the consistency check's catalog listing",
+}
+
+
+def sql_outside_catalog(src: Path = SRC, *, known: bool = True) -> list[str]:
+    """Where a module outside store/catalog/ (and alembic's migrations) builds or runs SQL;
+    `known=False` reports the modules in SQL_KNOWN too."""
+    found = []
+    for path in sorted(src.rglob("*.py")):
+        rel = path.relative_to(src)
+        if rel.parts[:2] == ("store", "catalog") or "migrations" in rel.parts:
+            continue
+        where = str(path.relative_to(src.parent))
+        if known and src == SRC and where in SQL_KNOWN:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "sqlalchemy" and a.name != "sqlalchemy.exc"
+                                                    for a in node.names):
+                found.append(f"{where}:{node.lineno}: imports sqlalchemy; SQL lives in store/catalog/")
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").split(".")[0] == "sqlalchemy":
+                allowed = SQL_ALLOWED_IMPORTS.get(node.module or "", set())
+                names = {a.name for a in node.names}
+                if node.module not in SQL_ALLOWED_IMPORTS or (allowed is not None and not names <= allowed):
+                    found.append(f"{where}:{node.lineno}: imports {', '.join(sorted(names))} from {node.module}; "
+                                 "SQL lives in store/catalog/")
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in SQL_CALLS:
+                found.append(f"{where}:{node.lineno}: .{node.func.attr}(...) runs a statement; SQL lives in store/catalog/")
+    return found
+
+
 def _layer(unit: str) -> str:
     return next(name for name, units in LAYERS.items() if unit in units)
 
@@ -116,3 +158,37 @@ def test_an_allowed_import_is_not_reported(tmp_path):
     (fake / "kinematics").mkdir()
     (fake / "kinematics" / "ok.py").write_text("import numpy\nfrom mrlab.errors import MrlabError\n")
     assert violations(fake) == []
+
+
+def test_sql_only_in_the_catalog():
+    assert sql_outside_catalog() == []
+
+
+def test_known_sql_still_exists():
+    """A module whose SQL moved to store/catalog/ leaves SQL_KNOWN."""
+    holding = {v.split(":")[0] for v in sql_outside_catalog(known=False)}
+    for where, why in SQL_KNOWN.items():
+        assert why and where in holding, f"{where} holds no SQL now: drop it from SQL_KNOWN"
+
+
+@pytest.mark.parametrize("source, expected", [
+    ("from sqlalchemy import select\n", "imports select from sqlalchemy"),
+    ("import sqlalchemy as sa\n", "imports sqlalchemy"),
+    ("from sqlalchemy.orm import selectinload\n", "imports selectinload from sqlalchemy.orm"),
+    ("def f(s):\n    return s.execute('SELECT 1')\n", ".execute(...) runs a statement"),
+])
+def test_sql_outside_the_catalog_is_found(tmp_path, source, expected):
+    fake = tmp_path / "mrlab"
+    (fake / "services").mkdir(parents=True)
+    (fake / "services" / "bad.py").write_text(source)
+    found = sql_outside_catalog(fake)
+    assert any(expected in v for v in found), found
+
+
+def test_sql_in_the_catalog_and_session_types_elsewhere_pass(tmp_path):
+    fake = tmp_path / "mrlab"
+    (fake / "store" / "catalog").mkdir(parents=True)
+    (fake / "store" / "catalog" / "repo.py").write_text("from sqlalchemy import select\ndef f(s):\n    return s.execute(select(1))\n")
+    (fake / "services").mkdir()
+    (fake / "services" / "ok.py").write_text("from sqlalchemy.orm import Session\nfrom sqlalchemy.exc import DBAPIError\n")
+    assert sql_outside_catalog(fake) == []

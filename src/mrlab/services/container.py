@@ -12,8 +12,6 @@ from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime
 from pathlib import Path
 
-from sqlalchemy import select
-
 from mrlab import progress
 from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.errors import BadUpload, MrlabError, NotFound, clip
@@ -29,6 +27,7 @@ from mrlab.services.publish import new_run_id, publish_run
 from mrlab.services.validator import Validator
 from mrlab.settings import Settings
 from mrlab.store.catalog import Catalog
+from mrlab.store.catalog import jobs as job_rows
 from mrlab.store.catalog.runs import run_of_session
 from mrlab.store.catalog.tables import Job, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
@@ -392,13 +391,9 @@ class Services:
             status, error = "failed", jobs.JobError(jobs.CRASHED, clip(f"{type(exc).__name__}: {exc}"))
         jobs.finish(self.catalog, job_id, status, run_id=run_id, error=error)
         if status == "failed" and run_id is None:
-            from mrlab.store.catalog.tables import Run
-
             with self.catalog.session() as s:
                 upload = s.get(Upload, job.upload_id)
-                still_used = s.scalar(select(Job).where(Job.upload_id == upload.id, Job.status != "failed", Job.id != job_id))
-                has_run = s.scalar(select(Run).where(Run.upload_id == upload.id))
-                if not still_used and not has_run:
+                if upload is not None and not job_rows.upload_in_use(s, upload.id, besides_job=job_id):
                     self.store.remove(upload.path)
                     s.delete(upload)
 

@@ -15,14 +15,16 @@ import json
 import logging
 import os
 import socket
-import uuid
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import and_, or_, select, update
+from sqlalchemy.orm import Session
 
 from mrlab.errors import MAX_DETAIL_CHARS, MrlabError, bounded, clip
+from mrlab.store.catalog import jobs as job_rows
+from mrlab.store.catalog.db import Catalog
 from mrlab.store.catalog.tables import Job
 
 log = logging.getLogger(__name__)
@@ -94,101 +96,49 @@ def owner_alive(who: str | None, lease_expires_at: datetime | None) -> bool:
     return lease_expires_at > utcnow()
 
 
-def queue_job(s, kind: str, *, run_id: str | None = None, upload_id: str | None = None, params: dict | None = None) -> Job:
+def queue_job(s: Session, kind: str, *, run_id: str | None = None, upload_id: str | None = None,
+              params: dict[str, Any] | None = None) -> Job:
     """Add a queued job to session `s` (committed with the caller's transaction)."""
-    job = Job(id=f"job_{uuid.uuid4().hex[:16]}", kind=kind, status="queued", run_id=run_id, upload_id=upload_id,
-              params_json=json.dumps(params or {}), attempts=0)
-    s.add(job)
-    return job
+    return job_rows.add_job(s, kind, run_id=run_id, upload_id=upload_id, params=params)
 
 
-def _takeable(now: datetime, queued_before: datetime | None = None):
-    """Jobs any host may take: queued (before `queued_before`, if given), or running under
-    an expired lease."""
-    queued = Job.status == "queued" if queued_before is None else and_(Job.status == "queued",
-                                                                       Job.updated_at < queued_before)
-    return or_(queued, and_(Job.status == "running", Job.lease_expires_at < now))
-
-
-def claim(catalog, job_id: str, *, who: str | None = None) -> bool:
+def claim(catalog: Catalog, job_id: str, *, who: str | None = None) -> bool:
     """Take a queued job (or one whose lease expired) for this process; atomic: one
     claimant wins. True if taken."""
-    now = utcnow()
-    with catalog.session() as s:
-        res = s.execute(update(Job).where(Job.id == job_id, _takeable(now)).values(
-            status="running", owner=who or owner(), lease_expires_at=now + timedelta(seconds=LEASE_S),
-            attempts=Job.attempts + 1, updated_at=now).execution_options(synchronize_session=False))
-        return res.rowcount == 1
+    return job_rows.claim(catalog, job_id, who=who or owner(), lease_s=LEASE_S)
 
 
-def claim_next(catalog, *, who: str | None = None, kinds: tuple[str, ...] | None = None,
+def claim_next(catalog: Catalog, *, who: str | None = None, kinds: tuple[str, ...] | None = None,
                min_queued_s: float = 0.0) -> str | None:
     """Take the oldest takeable job (queued for at least `min_queued_s`, or its lease
-    expired) for this process; its id, or None. PostgreSQL: the row is locked `FOR UPDATE
-    SKIP LOCKED`, so concurrent claimants on every host get different jobs without
-    waiting; SQLite: a conditional UPDATE of the candidate (the next one if another won)."""
-    now = utcnow()
-    before = now - timedelta(seconds=min_queued_s) if min_queued_s > 0 else None
-    for _ in range(20):
-        with catalog.session() as s:
-            q = select(Job.id).where(_takeable(now, before)).order_by(Job.created_at).limit(1)
-            if kinds:
-                q = q.where(Job.kind.in_(kinds))
-            if s.bind.dialect.name == "postgresql":
-                q = q.with_for_update(skip_locked=True)
-            jid = s.scalar(q)
-            if jid is None:
-                return None
-            res = s.execute(update(Job).where(Job.id == jid, _takeable(now, before)).values(
-                status="running", owner=who or owner(), lease_expires_at=now + timedelta(seconds=LEASE_S),
-                attempts=Job.attempts + 1, updated_at=now).execution_options(synchronize_session=False))
-            if res.rowcount == 1:
-                return jid
-    return None
+    expired) for this process; its id, or None (`store.catalog.jobs.claim_next`)."""
+    return job_rows.claim_next(catalog, who=who or owner(), lease_s=LEASE_S, kinds=kinds, min_queued_s=min_queued_s)
 
 
-def heartbeat(catalog, job_ids, *, who: str | None = None) -> int:
+def heartbeat(catalog: Catalog, job_ids: Iterable[str], *, who: str | None = None) -> int:
     """Renew the leases of the running jobs `job_ids` this process owns; how many."""
-    ids = list(job_ids)
-    if not ids:
-        return 0
-    now = utcnow()
-    with catalog.session() as s:
-        res = s.execute(update(Job).where(Job.id.in_(ids), Job.status == "running", Job.owner == (who or owner()))
-                        .values(lease_expires_at=now + timedelta(seconds=LEASE_S), updated_at=now)
-                        .execution_options(synchronize_session=False))
-        return res.rowcount
+    return job_rows.renew(catalog, job_ids, who=who or owner(), lease_s=LEASE_S)
 
 
-def finish(catalog, job_id: str, status: str, *, run_id: str | None = None, error: JobError | None = None,
+def finish(catalog: Catalog, job_id: str, status: str, *, run_id: str | None = None, error: JobError | None = None,
            who: str | None = None) -> bool:
     """Record the end of a job this process owns; False (nothing written) if another
     host took it over after this process's lease expired."""
-    with catalog.session() as s:
-        job = s.get(Job, job_id, with_for_update=True)
-        if job is None or (job.status == "running" and job.owner not in (None, who or owner())):
-            log.warning("job %s is owned by %s now; this process's result (%s) is not recorded",
-                        job_id, None if job is None else job.owner, status)
-            return False
-        job.status = status
-        if run_id is not None:
-            job.run_id = run_id
-        job.problem_json = json.dumps(error.to_json()) if error is not None else None
-        job.lease_expires_at = None
-        job.updated_at = utcnow()
-        return True
+    other = job_rows.record_end(catalog, job_id, status, who=who or owner(), run_id=run_id,
+                                problem=error.to_json() if error is not None else None)
+    if other is not None:
+        log.warning("job %s is owned by %s now; this process's result (%s) is not recorded", job_id, other, status)
+        return False
+    return True
 
 
-def pending_for_run(catalog, run_id: str, kinds: tuple[str, ...] = POST_INGEST_KINDS) -> list[str]:
+def pending_for_run(catalog: Catalog, run_id: str, kinds: tuple[str, ...] = POST_INGEST_KINDS) -> list[str]:
     """Ids of the run's queued post-ingest jobs, oldest first."""
-    with catalog.session() as s:
-        return list(s.scalars(select(Job.id).where(Job.run_id == run_id, Job.kind.in_(kinds), Job.status == "queued")
-                              .order_by(Job.created_at)))
+    return job_rows.queued_of_run(catalog, run_id, kinds)
 
 
-def jobs_of_run(catalog, run_id: str, kind: str) -> list[Job]:
-    with catalog.session() as s:
-        return list(s.scalars(select(Job).where(Job.run_id == run_id, Job.kind == kind)))
+def jobs_of_run(catalog: Catalog, run_id: str, kind: str) -> list[Job]:
+    return job_rows.jobs_of_run(catalog, run_id, kind)
 
 
 @dataclass
@@ -199,12 +149,13 @@ class Resumption:
     given_up: list[tuple[str, str]]
 
 
-def requeue_interrupted(catalog) -> Resumption:
+def requeue_interrupted(catalog: Catalog) -> Resumption:
     """Queue again every job a dead process left running; give up those started
     MAX_ATTEMPTS times; return them with the queued ones (all to run now)."""
-    resumed, given_up = [], []
+    resumed: list[tuple[str, str, str]] = []
+    given_up: list[tuple[str, str]] = []
     with catalog.session() as s:
-        for job in s.scalars(select(Job).where(Job.status.in_(("queued", "running"))).order_by(Job.created_at)):
+        for job in job_rows.unfinished(s):
             if job.status == "running" and job.owner != owner() and owner_alive(job.owner, job.lease_expires_at):
                 continue  # another live process is at it (at its start, this process runs nothing yet)
             why = "queued, never started" if job.status == "queued" else f"its process ({job.owner}) died while it ran"
@@ -220,22 +171,14 @@ def requeue_interrupted(catalog) -> Resumption:
     return Resumption(resumed, given_up)
 
 
-def queue_claimed(s, kind: str, *, run_id: str, who: str | None = None) -> Job:
+def queue_claimed(s: Session, kind: str, *, run_id: str, who: str | None = None) -> Job:
     """A job added to session `s` already claimed by this process (running, leased, one
     attempt), for work the caller runs right after the commit: no separate claim. If the
     process dies first, start-up (dead owner) or any host (expired lease) takes it."""
-    now = utcnow()
-    job = queue_job(s, kind, run_id=run_id)
-    job.status, job.owner, job.attempts = "running", who or owner(), 1
-    job.lease_expires_at, job.updated_at = now + timedelta(seconds=LEASE_S), now
-    return job
+    return job_rows.add_claimed(s, kind, run_id=run_id, who=who or owner(), lease_s=LEASE_S)
 
 
-def done_in(s, job_id: str, *, who: str | None = None) -> bool:
+def done_in(s: Session, job_id: str, *, who: str | None = None) -> bool:
     """Record a job this process owns as done inside the caller's transaction (the one
     saving the job's result); False (nothing written) if another host took it over."""
-    job = s.get(Job, job_id, with_for_update=True)
-    if job is None or (job.status == "running" and job.owner not in (None, who or owner())):
-        return False
-    job.status, job.problem_json, job.lease_expires_at, job.updated_at = "done", None, None, utcnow()
-    return True
+    return job_rows.done_in(s, job_id, who=who or owner())

@@ -8,13 +8,12 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
-from sqlalchemy import text
 from sqlalchemy.orm import Session
 
 from mrlab import topic_names
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.lite import baseline_id, meta_digest
-from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata
+from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata, sql_scalar
 from mrlab.store.catalog.tables import Run, Upload
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run, verdicts_sidecar
@@ -113,7 +112,7 @@ class Validator:
     @staticmethod
     def _baseline_id(s, run: Run, meta: dict[str, str]) -> str | None:
         """The run's baseline (the rule and its SQL: `store.catalog.lite.baseline_id`)."""
-        return baseline_id(lambda sql, p: s.execute(text(sql), dict(p)).scalar(), run, {t.tag for t in run.tags}, meta)
+        return baseline_id(sql_scalar(s), run, {t.tag for t in run.tags}, meta)
 
     def _write_sidecar(self, run_id: str, t0_ns: int, result) -> Path:
         """Verdicts as /validation/verdicts messages at their windows' start times."""

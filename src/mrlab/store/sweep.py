@@ -6,10 +6,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from sqlalchemy import select
-
 from mrlab.ingest.pipeline import run_id_for
-from mrlab.store.catalog.tables import Run, Upload
+from mrlab.store.catalog.runs import catalogued_paths
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import verdicts_sidecar
 
@@ -22,8 +20,7 @@ except ImportError:  # pragma: no cover - not on POSIX
 def named_keys(catalog) -> set[str]:
     """Keys the catalog names: run files, their verdict sidecars, upload files."""
     with catalog.session() as s:
-        runs = {r for (r,) in s.execute(select(Run.mcap_path))}
-        uploads = {u for (u,) in s.execute(select(Upload.path))}
+        runs, uploads = catalogued_paths(s)
     return runs | uploads | {verdicts_sidecar(p) for p in runs}
 
 

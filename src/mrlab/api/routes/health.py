@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
-from sqlalchemy import text
 
 from mrlab import __version__
 from mrlab.api.bodies import ComponentHealth, Health
@@ -28,8 +27,7 @@ def _check(probe) -> ComponentHealth:
 
 
 def _catalog_probe(services) -> None:
-    with services.catalog.engine.connect() as conn:
-        conn.execute(text("SELECT 1"))
+    services.catalog.ping()
 
 
 @router.get("/health", response_model=Health, responses={503: {"model": Health, "description": "A component is down"}})

@@ -7,10 +7,10 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
-from sqlalchemy import func, select
 
 from mrlab.api.bodies import JobOut, JobPage
 from mrlab.api.deps import ReadToken, ServicesDep
+from mrlab.store.catalog import jobs as job_rows
 from mrlab.store.catalog.tables import Job
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
@@ -36,18 +36,9 @@ def list_jobs(
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
 ) -> JobPage:
-    q = select(Job)
-    if status:
-        q = q.where(Job.status == status)
-    if kind:
-        q = q.where(Job.kind == kind)
-    if run_id:
-        q = q.where(Job.run_id == run_id)
-    with services.catalog.session() as s:
-        total = s.scalar(select(func.count()).select_from(q.subquery())) or 0
-        rows = s.scalars(q.order_by(Job.created_at.desc(), Job.id).limit(limit).offset(offset)).all()
-        items = [JobOut.of(j, services.job_progress.get(j.id)) for j in rows]
-    return JobPage(items=items, total=int(total), limit=limit, offset=offset)
+    rows, total = job_rows.page(services.catalog, status=status, kind=kind, run_id=run_id, limit=limit, offset=offset)
+    items = [JobOut.of(j, services.job_progress.get(j.id)) for j in rows]
+    return JobPage(items=items, total=total, limit=limit, offset=offset)
 
 
 @router.get("/{job_id}", response_model=JobOut,

@@ -95,6 +95,11 @@ class Catalog:
 
         return make_url(self.url).render_as_string(hide_password=True)
 
+    def ping(self) -> None:
+        """One round trip to the database (`SELECT 1`); raises what the driver raises."""
+        with self.engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+
     @contextlib.contextmanager
     def session(self) -> Iterator[Session]:
         """A session committed on success and rolled back on error."""

@@ -5,18 +5,18 @@ SQLAlchemy session; no HTTP here. Metadata columns and tags follow `mrlab.runmet
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session, selectinload
 
 from mrlab.errors import NotFound
 from mrlab.runmeta import BY_KEY, STORED, from_text
-from mrlab.store.catalog.tables import Channel, Run, RunAudit, RunTag, utcnow
+from mrlab.store.catalog.tables import Channel, Run, RunAudit, RunTag, Upload, utcnow
 from mrlab.store.mcap.reader import read_summary
 from mrlab.store.mcap.summary import McapSummary
 
@@ -137,6 +137,17 @@ def get_run(s: Session, run_id: str) -> Run:
 def run_of_session(s: Session, session_id: str) -> str | None:
     """The id of the run a live session became, if any (runs.session_id is indexed)."""
     return s.scalar(select(Run.id).where(Run.session_id == session_id).limit(1))
+
+
+def sql_scalar(s: Session) -> Callable[[str, Mapping[str, Any]], Any]:
+    """Session `s` as the `scalar` of the SQL-text rules shared with the light path
+    (`store.catalog.lite.baseline_id`): (SQL with :name parameters, values) -> first column or None."""
+    return lambda sql, params: s.execute(text(sql), dict(params)).scalar()
+
+
+def catalogued_paths(s: Session) -> tuple[set[str], set[str]]:
+    """The store keys the catalog names: (run MCAPs, upload files)."""
+    return set(s.scalars(select(Run.mcap_path))), set(s.scalars(select(Upload.path)))
 
 
 def run_metadata(run: Run) -> dict[str, str]:

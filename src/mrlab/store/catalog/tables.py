@@ -32,6 +32,8 @@ class Run(Base):
     """One run: an ingested log, a simulation or a live session, stored as one MCAP."""
 
     __tablename__ = "runs"
+    # the baseline lookup (`lite.baseline_id`): newest of a rig and kind
+    __table_args__ = (Index("ix_runs_rig_kind_start", "rig", "kind", "start_ns"),)
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     source: Mapped[str] = mapped_column(String(16))  # upload | simulation | session | scan
@@ -143,7 +145,7 @@ class Job(Base):
     kind: Mapped[str] = mapped_column(String(32))  # ingest | validate
     status: Mapped[str] = mapped_column(String(16), index=True)  # queued|running|done|failed
     run_id: Mapped[str | None] = mapped_column(String(32), index=True)
-    upload_id: Mapped[str | None] = mapped_column(String(32))
+    upload_id: Mapped[str | None] = mapped_column(String(32), index=True)  # the upload clean-up's lookup
     params_json: Mapped[str] = mapped_column(Text, default="{}")
     problem_json: Mapped[str | None] = mapped_column(Text)  # a failed job's services.jobs.JobError (JSON)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
