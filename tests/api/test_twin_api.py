@@ -17,7 +17,19 @@ def _wait(client, url, headers, timeout_s=300):
     raise AssertionError(f"{url} did not finish")
 
 
-def test_fit_job(client, tokens, services):
+def _roots(client, url, headers, tmp_path) -> set[str]:
+    """The top-level entity paths of the recording a replay URL serves."""
+    from rerun.chunk import RrdReader
+
+    r = client.get(url, headers=headers)
+    assert r.status_code == 200, r.text
+    out = tmp_path / "rec.rrd"
+    out.write_bytes(r.content)
+    reader = RrdReader(str(out))
+    return {ch.entity_path.strip("/").split("/")[0] for e in reader.recordings() for ch in reader.stream(store=e)}
+
+
+def test_fit_job(client, tokens, services, tmp_path):
     run_id = services.simulate("trapezoid", seed=2)
     r = client.post(f"/api/v1/runs/{run_id}/fit", headers=tokens["rig"])
     assert r.status_code == 202, r.text
@@ -26,6 +38,9 @@ def test_fit_job(client, tokens, services):
     twin = out["result"]["twin_run_id"]
     got = client.get(f"/api/v1/runs/{twin}", headers=tokens["reader"])
     assert got.status_code == 200 and got.json()["simulated"] is True
+    # the twin's replay: real run, twin and their difference in one recording; the real run's own is itself only
+    assert {"real", "twin", "difference"} <= _roots(client, f"/api/v1/runs/{twin}/rrd", tokens["reader"], tmp_path)
+    assert "difference" not in _roots(client, f"/api/v1/runs/{run_id}/rrd", tokens["reader"], tmp_path)
     assert client.post("/api/v1/runs/run_nope/fit", headers=tokens["rig"]).status_code == 404
     assert client.post(f"/api/v1/runs/{run_id}/fit").status_code == 401
     assert client.post(f"/api/v1/runs/{run_id}/fit", headers=tokens["reader"]).status_code == 403

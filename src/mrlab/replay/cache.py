@@ -37,7 +37,7 @@ def cache_key(run_id: str, mcap_path: Path, kind: str, options: ExportOptions = 
 
 
 @contextlib.contextmanager
-def _locked(lock_path: Path) -> Iterator[None]:
+def locked(lock_path: Path) -> Iterator[None]:
     with open(lock_path, "a+b") as fh:
         fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
         try:
@@ -64,7 +64,7 @@ def cached_rrd(run_id: str, mcap_path, kind: str, cache_dir, *, options: ExportO
     out = cache_dir / f"{run_id}.{kind}.bp{BLUEPRINT_VERSION}.{key}.rrd"
     if out.is_file():
         return out
-    with _locked(cache_dir / f".{run_id}.lock"):
+    with locked(cache_dir / f".{run_id}.lock"):
         if out.is_file():
             return out
         export_run_file(mcap_path, out, kind=kind, recording_id=f"run-{run_id}", verdicts_path=verdicts_path,
@@ -92,7 +92,7 @@ def cached_comparison(runs: list[tuple[str, Path, Path | None]], kind: str, cach
     out = cache_dir / f"cmp.{name}.{kind}.bp{BLUEPRINT_VERSION}.{key}.rrd"
     if out.is_file():
         return out
-    with _locked(cache_dir / f".cmp.{name}.lock"):
+    with locked(cache_dir / f".cmp.{name}.lock"):
         if not out.is_file():
             export_comparison([(lab, Path(m), v) for lab, m, v in runs], out, kind, options=options)
     return out

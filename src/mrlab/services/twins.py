@@ -3,9 +3,11 @@ beside it linked by `runs.twin_of`, and the real/twin/difference Rerun recording
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from mrlab.signals import RunSignals
 from mrlab.twin import forward as M
@@ -44,6 +46,28 @@ def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, post_ingest:
     twin_id = publish_simulated(store, catalog, twin, post_ingest=post_ingest, rows=link)
     return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0,
             "fit": _jsonable(fit.to_dict())}
+
+
+def cached_twin_rrd(real: tuple[str, Path], twin: tuple[str, Path], kind: str, cache_dir) -> Path:
+    """The replay of a twin: real run, twin and their difference in one recording (the
+    `mrlab fit --rrd` file), cached under both MCAPs' keys like `replay.cache`'s exports."""
+    from mrlab.kinds import check_kind
+    from mrlab.replay.cache import cache_key, locked
+    from mrlab.store.runfile import load_run
+
+    check_kind(kind)
+    (real_id, real_mcap), (twin_id, twin_mcap) = real, twin
+    cache_dir = Path(cache_dir)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    key = hashlib.sha256(f"{cache_key(real_id, real_mcap, kind)}|{cache_key(twin_id, twin_mcap, kind)}|twin".encode()
+                         ).hexdigest()[:16]  # fmt: skip
+    out = cache_dir / f"twin.{twin_id}.{kind}.{key}.rrd"
+    if out.is_file():
+        return out
+    with locked(cache_dir / f".twin.{twin_id}.lock"):
+        if not out.is_file():
+            export_twin_rrd(load_run(real_mcap), load_run(twin_mcap), out, kind)
+    return out
 
 
 def export_twin_rrd(real: RunSignals, twin: RunSignals, out_path, kind: str):

@@ -43,12 +43,20 @@ def _cache_dir(services: Services) -> Path:
 
 
 def rrd_path(services: Services, run_id: str, kind: str | None, compare: str | None) -> Path:
-    """The cached `.rrd` of a run (or of the run beside `compare`), exported on a miss."""
+    """The cached `.rrd` of a run (or of the run beside `compare`; a twin run, `runs.twin_of`
+    set, beside its real run with their difference), exported on a miss."""
     from mrlab.replay.cache import cached_comparison, cached_rrd
 
     mcap, sidecar, run_kind = _run_files(services, run_id)
     kind = kind or run_kind
-    if compare is None:
+    with services.catalog.session() as s:
+        real_id = get_run(s, run_id).twin_of
+    if compare is None and real_id is not None:  # a twin: shown with its real run and their difference
+        from mrlab.services.twins import cached_twin_rrd
+
+        real_mcap, _, _ = _run_files(services, real_id)
+        out = cached_twin_rrd((real_id, real_mcap), (run_id, mcap), kind, _cache_dir(services))
+    elif compare is None:
         out = cached_rrd(run_id, mcap, kind, _cache_dir(services), verdicts_path=sidecar)
     elif compare == run_id:
         raise InvalidRequest(f"names the run itself ({run_id!r}); give another run", field="compare")
@@ -90,7 +98,8 @@ RecordingToken = Annotated[Token, Depends(recording_token)]
 def rrd(run_id: str, services: ServicesDep, _: RecordingToken, kind: KindQuery = None,
         compare: CompareQuery = None) -> FileResponse:
     """The run as a Rerun recording with its dashboard, exported on first request and
-    cached by run, verdicts and blueprint version. Open it with `rerun FILE`."""
+    cached by run, verdicts and blueprint version. Open it with `rerun FILE`. A digital
+    twin's recording shows the real run, the twin and their difference (real - twin)."""
     path = rrd_path(services, run_id, kind, compare)
     name = f"{run_id}-vs-{compare}.rrd" if compare else f"{run_id}.rrd"
     return FileResponse(path, media_type=RRD_MEDIA, filename=name)
