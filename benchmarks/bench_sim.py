@@ -16,9 +16,38 @@ import time
 import harness as h
 import numpy as np
 
+from mrlab.store.mcap.frames import interleave as K_interleave
+
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _interleave_per_byte(groups):
+    """The merge before issue 15 (baseline): every row scattered byte by byte through an
+    (n x width) int64 index."""
+    t_all = np.concatenate([g[0] for g in groups])
+    if len(groups) == 1:
+        return K_interleave(groups)
+    width_all = np.concatenate([np.full(g[0].size, g[2].shape[1], dtype=np.int64) for g in groups])
+    order = np.argsort(t_all, kind="stable")
+    starts_sorted = np.concatenate(([0], np.cumsum(width_all[order])[:-1]))
+    row_start = np.empty_like(starts_sorted)
+    row_start[order] = starts_sorted
+    buf = np.empty(int(width_all.sum()), dtype=np.uint8)
+    offs_l, ch_l, t_l = [], [], []
+    base = 0
+    for t, cids, rows, rel in groups:
+        n, width = rows.shape
+        rs = row_start[base: base + n]
+        base += n
+        buf[rs[:, None] + np.arange(width, dtype=np.int64)[None, :]] = rows
+        offs_l.append((rs[:, None] + np.asarray(rel, dtype=np.int64)[None, :]).ravel())
+        ch_l.append(np.tile(np.asarray(cids, dtype=np.uint16), n))
+        t_l.append(np.repeat(t.astype(np.uint64), len(cids)))
+    offs = np.concatenate(offs_l)
+    by_off = np.argsort(offs, kind="stable")
+    return buf, offs[by_off], np.concatenate(ch_l)[by_off], np.concatenate(t_l)[by_off]
 
 
 def main() -> None:
@@ -50,10 +79,28 @@ def main() -> None:
     with tempfile.TemporaryFile() as fh:
         t0 = time.perf_counter()
         run = simulate(proto, tubing_length_m=length_m, seed=1)
-        n_msgs = write_run_mcap(run, fh)
+        n_msgs = write_run_mcap(run, fh).summary().statistics.message_count
         both_s = time.perf_counter() - t0
         size = fh.tell()
     print(f"  simulate() + MCAP:      {both_s:7.3f} s   RTF {dur / both_s:8.1f}x   ({n_msgs} messages, {size / 1e6:.1f} MB)")
+
+    # the MCAP write alone, with the run-copy merge and with the per-byte scatter merge it replaced (paired)
+    import mrlab.store.mcap.writer as W
+
+    def write_s() -> float:
+        with tempfile.TemporaryFile() as fh:
+            t0 = time.perf_counter()
+            write_run_mcap(run, fh)
+            return time.perf_counter() - t0
+
+    fast = min(write_s() for _ in range(2))
+    W.interleave = _interleave_per_byte
+    try:
+        slow = min(write_s() for _ in range(2))
+    finally:
+        W.interleave = K_interleave
+    print(f"  MCAP write only: {fast:7.3f} s (runs merge) vs {slow:7.3f} s (per-byte scatter merge, before): "
+          f"ratio {slow / fast:.2f}x; sim share of simulate()+MCAP {sim_s / (sim_s + fast):.0%}")
 
     # baseline: the same kernel as a plain Python loop, on a short stretch of the protocol
     robot = Robot(tubing_length_m=length_m, seed=1, setup=proto.setup)

@@ -222,3 +222,34 @@ def test_message_records_are_checked_and_renumbered() -> None:
     w2.finish()
     msgs = [m for _, _, m in make_reader(io.BytesIO(buf.getvalue())).iter_messages()]
     assert [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data) for m in msgs] == [(c2, 4, 100, 99, b"xy"), (c2, 5, 101, 100, b"z")]
+
+
+def test_interleave_copies_runs_as_the_per_byte_merge_did() -> None:
+    """Known truth: the per-byte scatter merge (the previous implementation) on time bases
+    of different widths and rates, with ties and a non-monotone base."""
+    import numpy as np
+
+    from mrlab.store.mcap.frames import interleave
+
+    rng = np.random.default_rng(5)
+    for trial in range(20):
+        groups = []
+        for g in range(int(rng.integers(2, 5))):
+            n, width, k = int(rng.integers(0, 60)), int(rng.integers(1, 40)), int(rng.integers(1, 3))
+            t = np.sort(rng.integers(0, 50, n)).astype(np.int64) if trial % 5 else rng.integers(0, 50, n).astype(np.int64)
+            rows = rng.integers(0, 256, (n, width * k)).astype(np.uint8)
+            groups.append((t, list(range(10 * g, 10 * g + k)), rows, [width * i for i in range(k)]))
+        t_all = np.concatenate([g[0] for g in groups])
+        widths = np.concatenate([np.full(g[0].size, g[2].shape[1], dtype=np.int64) for g in groups])
+        order = np.argsort(t_all, kind="stable")
+        start = np.empty(order.size, dtype=np.int64)
+        start[order] = np.concatenate(([0], np.cumsum(widths[order])[:-1])).astype(np.int64)
+        want = np.empty(int(widths.sum()), dtype=np.uint8)
+        base = 0
+        for t, _, rows, _ in groups:
+            rs = start[base: base + t.size]
+            base += t.size
+            want[rs[:, None] + np.arange(rows.shape[1])[None, :]] = rows
+        buf, offs, ch, tt = interleave(groups)
+        assert np.array_equal(buf, want), trial
+        assert np.all(np.diff(offs) > 0) and offs.size == sum(g[0].size * len(g[1]) for g in groups)

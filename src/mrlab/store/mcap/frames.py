@@ -61,17 +61,33 @@ def interleave(groups: list[tuple[np.ndarray, list[int], np.ndarray, list[int]]]
     starts_sorted = np.concatenate(([0], np.cumsum(width_all[order])[:-1]))
     row_start = np.empty_like(starts_sorted)
     row_start[order] = starts_sorted
-    buf = np.empty(int(width_all.sum()), dtype=np.uint8)
+    buf = _gather_runs(groups, order)
     offs_l, ch_l, t_l = [], [], []
     base = 0
     for t, cids, rows, rel in groups:
         n, width = rows.shape
         rs = row_start[base : base + n]
         base += n
-        buf[rs[:, None] + np.arange(width, dtype=np.int64)[None, :]] = rows
         offs_l.append((rs[:, None] + np.asarray(rel, dtype=np.int64)[None, :]).ravel())
         ch_l.append(np.tile(np.asarray(cids, dtype=np.uint16), n))
         t_l.append(np.repeat(t.astype(np.uint64), len(cids)))
     offs = np.concatenate(offs_l)
     by_off = np.argsort(offs, kind="stable")
     return buf, offs[by_off], np.concatenate(ch_l)[by_off], np.concatenate(t_l)[by_off]
+
+
+def _gather_runs(groups: list[tuple[np.ndarray, list[int], np.ndarray, list[int]]], order: np.ndarray) -> np.ndarray:
+    """The rows of all groups back to back in `order` (indices into the groups' rows
+    concatenated), copied as runs of consecutive rows of one group: a 1 kHz time base
+    beside a 100 Hz one is a few runs per IMU sample, where a per-byte scatter index
+    (n rows x width int64) cost seconds per minute of a simulated run."""
+    sizes = [g[2].shape[0] for g in groups]
+    gid = np.repeat(np.arange(len(groups), dtype=np.int64), sizes)[order]
+    local = (np.arange(order.size, dtype=np.int64) - np.repeat(np.cumsum([0] + sizes[:-1]), sizes))[order]
+    brk = np.flatnonzero((np.diff(gid) != 0) | (np.diff(local) != 1)) + 1
+    starts = np.concatenate(([0], brk)).tolist()
+    ends = np.concatenate((brk, [order.size])).tolist()
+    rows = [g[2] for g in groups]
+    g_at, l_at = gid.tolist(), local.tolist()
+    pieces = [rows[g_at[a]][l_at[a]: l_at[a] + (b - a)].reshape(-1) for a, b in zip(starts, ends)]
+    return np.concatenate(pieces) if pieces else np.empty(0, dtype=np.uint8)
