@@ -101,6 +101,8 @@ def main() -> None:
         W.interleave = K_interleave
     print(f"  MCAP write only: {fast:7.3f} s (runs merge) vs {slow:7.3f} s (per-byte scatter merge, before): "
           f"ratio {slow / fast:.2f}x; sim share of simulate()+MCAP {sim_s / (sim_s + fast):.0%}")
+    h.emit(f"MCAP write of the simulated {proto.name}: run-copy merge vs the per-byte merge before it", "faster",
+           f"{fast:.2f} s vs {slow:.2f} s ({slow / fast:.2f}x)", h.verdict(slow / fast, ">", 1.0), level="kernel")
 
     # baseline: the same kernel as a plain Python loop, on a short stretch of the protocol
     robot = Robot(tubing_length_m=length_m, seed=1, setup=proto.setup)
