@@ -6,6 +6,8 @@ Points: upload.accepted (upload file published, nothing catalogued), ingest.queu
 (background job recorded), ingest.published (run file published, before the catalog
 commit), ingest.commit (inside the commit transaction), ingest.committed (run committed,
 post-ingest jobs queued, not run), validate.running (validation job claimed, mid-way).
+The three ingest.* points are in `services.publish.publish_run`, so they hold for every
+new run (upload, simulation, session), not only uploads.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """Ingest: uploads (CSV, Parquet, JSON Lines, .mat, MCAP, DICOM) into one MCAP run each.
 
 Parsers sit behind one port (`ingest.sources.open_source`), registered by format; the
-pipeline (`ingest.pipeline`) checks, converts to SI, writes the MCAP atomically and
-commits the catalog.
+converters (`ingest.pipeline.write_run_file`) check, convert to SI and write the run
+MCAP to a temp file. Publishing and cataloguing it is the service's (`services.ingest`,
+`services.publish`).
 """
