@@ -81,3 +81,28 @@ def test_a_failed_validation_is_a_warning_in_the_reply_and_the_run_is_kept(tmp_p
             assert job.status == "failed" and "validation_failed" in job.problem_json
     finally:
         svc.shutdown()
+
+
+def test_a_scan_upload_is_parsed_once_for_its_ingest_its_validation_and_its_robot_scan(svc, tmp_path, monkeypatch):
+    """The DICOM of a baseline scan is analysed at its ingest; its validation and the
+    robot scan that names it as baseline reuse that analysis (same file, same bounds)."""
+    from tests.api.test_scan_upload import SHARED, ge_pair, zip_of
+
+    if not SHARED.is_dir():
+        pytest.skip("../shared/data/mr_snr is not present")
+    import mrlab.ingest.scan as ingest_scan
+
+    parsed = []
+    real = ingest_scan.load_dicom
+    monkeypatch.setattr(ingest_scan, "load_dicom", lambda path, name: parsed.append(name) or real(path, name=name))
+    monkeypatch.setattr(ingest_scan, "_ANALYSES", type(ingest_scan._ANALYSES)())
+    base_zip, robot_zip = tmp_path / "baseline.zip", tmp_path / "in_bore.zip"
+    base_zip.write_bytes(zip_of(ge_pair()))
+    robot_zip.write_bytes(zip_of(ge_pair(snr_factor=0.9)))
+    base = svc.ingest_now(svc.ingestor.accept_path(base_zip), RunMeta(rig="scanner-1", configuration="baseline"))
+    robot = svc.ingest_now(svc.ingestor.accept_path(robot_zip),
+                           RunMeta(rig="scanner-1", configuration="in_bore", baseline_run=base.run_id))
+    assert base.created and robot.created
+    with svc.catalog.session() as s:
+        assert s.get(Run, base.run_id).verdict is not None and s.get(Run, robot.run_id).verdict is not None
+    assert parsed == ["baseline.zip", "in_bore.zip"]  # each upload parsed once, at its ingest

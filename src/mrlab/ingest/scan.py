@@ -8,7 +8,10 @@ SNR change and distortion then come from both scans, which must share one protoc
 from __future__ import annotations
 
 import json
+import os
+import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
 
 from mrlab import topic_names
@@ -69,11 +72,42 @@ def analyse_upload(path, filename: str, configuration: str, limits: Limits = DEF
 
 def analyse_upload_full(path, filename: str, configuration: str, limits: Limits = DEFAULT_LIMITS):
     """(ScanAnalysis, warnings, notes): the archive's bounds checked, duplicates dropped
-    and named, repeated acquisitions of one series split into the pair (`ingest.arrange`)."""
+    and named, repeated acquisitions of one series split into the pair (`ingest.arrange`).
+    An upload file's analysis is kept (a few, by file identity): the validation right
+    after the ingest, a re-validation and a robot scan's baseline do not parse it again."""
+    key = _identity(path, filename, configuration, limits)
+    with _ANALYSES_LOCK:
+        hit = _ANALYSES.get(key) if key is not None else None
+        if hit is not None:
+            _ANALYSES.move_to_end(key)
+    if hit is not None:
+        return hit[0], list(hit[1]), list(hit[2])
     check_archive(path, filename, limits)
-
     series, warnings, notes = arrange(load_dicom(path, name=filename))
-    return analyse_scan(series, configuration), warnings, notes
+    analysis = analyse_scan(series, configuration)
+    if key is not None:
+        with _ANALYSES_LOCK:
+            _ANALYSES[key] = (analysis, tuple(warnings), tuple(notes))
+            while len(_ANALYSES) > ANALYSES_KEPT:
+                _ANALYSES.popitem(last=False)
+    return analysis, warnings, notes
+
+
+ANALYSES_KEPT = 4  # scan analyses kept in memory (each holds its series' pixels: a few MB)
+_ANALYSES: OrderedDict[tuple, tuple] = OrderedDict()
+_ANALYSES_LOCK = threading.Lock()
+
+
+def _identity(path, filename: str, configuration: str, limits: Limits) -> tuple | None:
+    """What an analysis depends on: the file (path, inode, size, mtime), its name (the
+    warnings name it), the configuration and the bounds; None for an open file object."""
+    if hasattr(path, "read"):
+        return None
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (str(Path(path).resolve()), st.st_ino, st.st_size, st.st_mtime_ns, filename, configuration, limits)
 
 
 def baseline_analysis(catalog: Catalog, store, baseline_run: str):
