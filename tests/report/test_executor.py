@@ -32,7 +32,7 @@ def test_process_pool_writes_the_same_verdicts_as_in_process(services, tmp_path)
     with services.catalog.session() as s:
         dz = dict(s.execute(select(Validation.run_id, Validation.id).where(Validation.run_id.in_(ids))).all())
     assert set(dz) == set(ids)
-    by_run = {i: services.validator.validate(i)["verdicts"] for i in ids}
+    by_run = {i: services.validator.validate(i).verdicts for i in ids}
     for d, i in enumerate(ids):
         v = {x["check_id"]: x for x in by_run[i]}["motion_transmission.dead_zone"]
         assert v["value"] == pytest.approx((0.8 + 0.1 * d) * 1e-3, abs=1e-6)  # the seeded dead zone

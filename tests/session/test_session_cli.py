@@ -80,7 +80,7 @@ def test_cli_session_becomes_a_validated_run_in_the_catalog(tmp_path):
     svc = services(data)
     try:
         v = svc.validator.validate(run_id)
-        assert v["cached"] and v["status"] == verdict.group(1).lower()  # validated when it was catalogued
+        assert v.cached and v.status == verdict.group(1).lower()  # validated when it was catalogued
         assert svc.run_of_session(sid) == run_id
         assert svc.store.local(svc.store.key_of(svc.store.run_path(run_id))).exists()
     finally:

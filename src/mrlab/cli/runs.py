@@ -195,8 +195,8 @@ def runs_edit(run_id: str, add_tags, remove_tags, clear, who, as_json: bool, **m
         svc.shutdown()
     latest = result.validations[-1] if result.validations else None
     changes = [{"field": c.field, "old": c.old_value, "new": c.new_value} for c in result.changes]
-    verdict = latest["status"] if latest else None
-    spec_version = latest["spec_version"] if latest else None
+    verdict = latest.status if latest else None
+    spec_version = latest.spec_version if latest else None
     out = {"run_id": result.run_id, "changes": changes, "verdict": verdict, "spec_version": spec_version,
            "warnings": result.warnings}
 

@@ -181,7 +181,7 @@ def _run(svc, request, args) -> int:
         problem = f"cataloguing failed ({outcome.get('error')}); the file stays at {outcome.get('path')}"
     else:
         try:  # cached when the service validated it on cataloguing (auto_validate)
-            validation = svc.validator.validate(run_id, spec_version=svc.settings.spec_version)
+            validation = svc.validator.validate(run_id, spec_version=svc.settings.spec_version).to_json()
         except MrlabError as exc:
             problem = f"run {run_id}: validation failed: {exc}"
     if args.json:

@@ -25,7 +25,7 @@ def validate(run_id: str, spec: str | None, force: bool, as_json: bool) -> int:
 
         svc = Services(get_settings(auto_validate=False))
         try:
-            out = svc.validator.validate(run_id, spec_version=spec, force=force)
+            out = svc.validator.validate(run_id, spec_version=spec, force=force).to_json()
         finally:
             svc.shutdown()
 

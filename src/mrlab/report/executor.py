@@ -47,7 +47,7 @@ class ValidationExecutor(Protocol):
 def _one(validator, run_id: str, spec_version: str | None) -> Outcome:
     try:
         out = validator.validate(run_id, spec_version=spec_version)
-        return Outcome(run_id, out["status"], bool(out.get("cached")))
+        return Outcome(run_id, out.status, out.cached)
     except (MrlabError, OSError, ValueError) as exc:
         return Outcome(run_id, None, error=f"{type(exc).__name__}: {exc}")
     except Exception as exc:  # one broken run must not stop the night: it is reported as an error

@@ -13,6 +13,7 @@ from typing import Any
 
 from mrlab.errors import MrlabError
 from mrlab.runmeta import BY_KEY, EDITABLE, MetaFieldError, from_text
+from mrlab.services.validator import Validation
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.runs import edit_run, get_run, run_metadata
 from mrlab.store.catalog.tables import Run, RunAudit
@@ -84,7 +85,7 @@ class MendResult:
 
     run_id: str
     changes: list[RunAudit]
-    validations: list[dict] = field(default_factory=list)
+    validations: list[Validation] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
 

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any
 
 from sqlalchemy.orm import Session
 
@@ -24,6 +26,40 @@ from mrlab.validate.spec_files import file_digest
 def spec_digest(spec) -> str:
     """SHA-256 of the spec file text: a verdict is cached per (run, exact spec)."""
     return file_digest(spec.source) if spec.source else spec.version
+
+
+@dataclass(frozen=True)
+class Validation:
+    """A run's validation as the service returns it: the stored validation's fields, its
+    verdict rows (as their JSON records, `store.catalog.records.validation_dict`), whether
+    it came from the cache and the baseline it was judged against (a new one only)."""
+
+    id: int
+    run_id: str
+    spec_version: str
+    spec_digest: str | None
+    kind: str | None
+    kind_detected: bool
+    detection_reason: str | None
+    status: str
+    status_reason: str | None
+    counts: dict[str, int]
+    created_at: str
+    verdicts: list[dict[str, Any]]
+    cached: bool
+    baseline_run: str | None = None
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Validation:
+        """From the JSON record (a stored validation's, or the light path's cached one)."""
+        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
+
+    def to_json(self) -> dict[str, Any]:
+        """The REST and CLI document (`ValidationOut`); `baseline_run` only when set."""
+        out = asdict(self)
+        if out["baseline_run"] is None:
+            del out["baseline_run"]
+        return out
 
 
 class Validator:
@@ -50,7 +86,7 @@ class Validator:
         return hit
 
     def validate(self, run_id: str, *, spec_version: str | None = None, force: bool = False,
-                 in_save: Callable[[Session], None] | None = None) -> dict:
+                 in_save: Callable[[Session], None] | None = None) -> Validation:
         """The run's validation under `spec_version` (latest if None); cached unless `force`
         (a cached verdict is returned without importing the checks and their scipy stack).
         `in_save(s)` adds to the transaction that saves a new validation (a job's end)."""
@@ -64,7 +100,7 @@ class Validator:
             if not force:
                 hit = cached_validation(s, run_id, spec.version, digest, inputs)
                 if hit is not None:
-                    return validation_dict(hit) | {"cached": True}
+                    return Validation.from_json(validation_dict(hit) | {"cached": True})
             mended = mended_fields(s, run_id)
             source = self._source(s, run)  # read in this transaction: the run's file and upload
         signals = self._load(*source)
@@ -83,10 +119,7 @@ class Validator:
             out = validation_dict(v)
             if in_save is not None:
                 in_save(s)
-        out["cached"] = False
-        if baseline_id:
-            out["baseline_run"] = baseline_id
-        return out
+        return Validation.from_json(out | {"cached": False, "baseline_run": baseline_id or None})
 
     def _signals(self, run_id: str):
         """The run's columns; a scan run also gets its image analysis attached (M1-M3)."""

@@ -72,7 +72,7 @@ def test_run_record_is_the_full_paths(catalogued):
 def test_cached_verdict_is_the_full_paths_and_misses_decline(catalogued):
     svc, ids = catalogued
     for rid in ids[:3]:  # own baseline, a same-length baseline, a named baseline
-        assert cached_validation(rid) == svc.validator.validate(rid)
+        assert cached_validation(rid) == svc.validator.validate(rid).to_json()
     assert cached_validation(ids[3]) is None  # never validated
     assert cached_validation("run_none") is None  # the full path says NotFound
     assert cached_validation(ids[0], "v999") is None  # the full path names the versions

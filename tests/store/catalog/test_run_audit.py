@@ -57,12 +57,12 @@ def test_a_cached_validation_is_not_served_after_an_edit(catalogued):
     cat, store, rid = catalogued
     v = Validator(cat, store)
     first = v.validate(rid)
-    assert v.validate(rid)["cached"] is True
+    assert v.validate(rid).cached is True
     with cat.session() as s:
         edit_run(s, rid, {"kind": "free"}, who="ana")
     after = v.validate(rid)
-    assert after["cached"] is False and after["kind"] == "free" and after["id"] != first["id"]
-    assert v.validate(rid)["cached"] is True
+    assert after.cached is False and after.kind == "free" and after.id != first.id
+    assert v.validate(rid).cached is True
     with cat.session() as s:  # an edit that does not change the metadata text keeps the cache
         edit_run(s, rid, {"kind": "free"}, who="ana")
-    assert v.validate(rid)["id"] == after["id"]
+    assert v.validate(rid).id == after.id

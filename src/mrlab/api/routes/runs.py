@@ -203,7 +203,7 @@ async def edit_run(run_id: str, body: RunPatch, services: ServicesDep, token: Up
         raise InvalidRequest(exc.reason, field=exc.field) from None
     with services.catalog.session() as s:
         run = RunOut.of(get_run(s, run_id))
-    latest = ValidationOut(**result.validations[-1]) if result.validations else None
+    latest = ValidationOut(**result.validations[-1].to_json()) if result.validations else None
     return RunEditOut(run=run, changes=[AuditOut.of(a) for a in result.changes], validation=latest,
                       warnings=result.warnings)
 

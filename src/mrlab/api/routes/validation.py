@@ -23,7 +23,7 @@ async def validate(
     force: bool = Query(False, description="Recompute even if this run and spec were validated before"),
 ) -> ValidationOut:
     out = await run_in_threadpool(services.validator.validate, run_id, spec_version=spec, force=force)
-    return ValidationOut(**out)
+    return ValidationOut(**out.to_json())
 
 
 @router.get("/{run_id}/verdicts", response_model=VerdictsOut)
