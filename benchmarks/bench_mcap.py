@@ -185,7 +185,7 @@ def main() -> int:
         print(f"    read_topic (chunk + message index, numpy decode): {t_read * 1e3:8.2f} ms  {k / t_read:12,.0f} samples/s  (first call {t_cold * 1e3:.2f} ms)")
         print(f"(d) decode just the window, protobuf loop, in memory : {t_loop * 1e3:8.2f} ms  read_topic / (d) = {t_read / t_loop:.2f}, first call / (d) = {t_cold / t_loop:.2f}  (target <= 1.10)")
         h.emit("read_topic of a 1 % window vs decoding just the window (protobuf loop, in memory)", "<= 1.1x",
-               f"{t_read / t_loop:.2f}x ({t_read * 1e3:.2f} ms; first call {t_cold / t_loop:.2f}x); numpy decode floor: {t_read / t_np:.1f}x",
+               f"{t_read / t_loop:.2f}x ({t_read * 1e3:.2f} ms; first call {t_cold / t_loop:.2f}x); read_topic / numpy decode of the window in memory: {t_read / t_np:.1f}x",
                h.verdict(t_read / t_loop, "<=", 1.1), level="kernel")
         print(f"(n) decode just the window, numpy, in memory         : {t_np * 1e3:8.2f} ms  read_topic / (n) = {t_read / t_np:.1f}")
         print(f"(m) mcap reader windowed iter_messages + protobuf    : {t_mw * 1e3:8.2f} ms  (m) / read_topic = {t_mw / t_read:.1f}x")
