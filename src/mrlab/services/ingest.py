@@ -18,6 +18,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -58,7 +59,7 @@ class Ingestor:
 
     def __init__(self, catalog: Catalog, store: LocalStore, *, post_ingest: Sequence[str] = (),
                  on_run: Callable[[IngestResult], list[str]] | None = None,
-                 on_recovery: Callable[[dict], None] | None = None, limits: Limits = DEFAULT_LIMITS) -> None:
+                 on_recovery: Callable[[dict[str, Any]], None] | None = None, limits: Limits = DEFAULT_LIMITS) -> None:
         self.catalog = catalog
         self.store = store
         self.limits = limits  # bounds on what one upload's content may cost

@@ -13,7 +13,7 @@ from typing import Any
 
 from mrlab.errors import MrlabError
 from mrlab.runmeta import BY_KEY, EDITABLE, MetaFieldError, from_text
-from mrlab.services.validator import Validation
+from mrlab.services.validator import Validation, Validator
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.runs import edit_run, get_run, run_metadata
 from mrlab.store.catalog.tables import Run, RunAudit
@@ -89,7 +89,7 @@ class MendResult:
     warnings: list[str] = field(default_factory=list)
 
 
-def mend_run(catalog: Catalog, validator, run_id: str, body: Mapping[str, Any], *, who: str,
+def mend_run(catalog: Catalog, validator: Validator, run_id: str, body: Mapping[str, Any], *, who: str,
              token_id: str | None = None, spec_version: str | None = None, auto_validate: bool = True) -> MendResult:
     """Apply an edit (one transaction, audited), then re-validate when a changed field bears
     on verdicts: under every spec version the run was validated under, and under

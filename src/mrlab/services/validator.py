@@ -8,11 +8,12 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy.orm import Session
 
 from mrlab import topic_names
+from mrlab.signals import RunSignals
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.lite import baseline_id, meta_digest
 from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata, sql_scalar
@@ -22,8 +23,12 @@ from mrlab.store.runfile import load_run, verdicts_sidecar
 from mrlab.store.verdicts import cached_validation, save_validation, validation_dict
 from mrlab.validate.spec_files import file_digest
 
+if TYPE_CHECKING:  # the spec and the verdicts load only when a validation runs
+    from mrlab.validate.spec import Spec
+    from mrlab.validate.verdict import ValidationResult
 
-def spec_digest(spec) -> str:
+
+def spec_digest(spec: Spec) -> str:
     """SHA-256 of the spec file text: a verdict is cached per (run, exact spec)."""
     return file_digest(spec.source) if spec.source else spec.version
 
@@ -68,9 +73,9 @@ class Validator:
     def __init__(self, catalog: Catalog, store: LocalStore) -> None:
         self.catalog = catalog
         self.store = store
-        self._specs: dict[tuple[str | None, tuple], tuple] = {}
+        self._specs: dict[tuple[str | None, tuple[tuple[str, int], ...]], tuple[Spec, str]] = {}
 
-    def spec(self, version: str | None):
+    def spec(self, version: str | None) -> tuple[Spec, str]:
         """(spec, digest) of `version` (latest if None), parsed once per file change."""
         from mrlab.validate import specs_dir
 
@@ -121,20 +126,20 @@ class Validator:
                 in_save(s)
         return Validation.from_json(out | {"cached": False, "baseline_run": baseline_id or None})
 
-    def _signals(self, run_id: str):
+    def _signals(self, run_id: str) -> RunSignals:
         """The run's columns; a scan run also gets its image analysis attached (M1-M3)."""
         with self.catalog.session() as s:
             source = self._source(s, get_run(s, run_id))
         return self._load(*source)
 
-    def _source(self, s, run: Run) -> tuple[Path, tuple[Path, str] | None, str]:
+    def _source(self, s: Session, run: Run) -> tuple[Path, tuple[Path, str] | None, str]:
         """What loading `run` needs: its file, a scan run's DICOM upload (path, name) and
         its configuration."""
         upload = s.get(Upload, run.upload_id) if run.source == "scan" and run.upload_id else None
         scan = (self.store.local(upload.path), upload.filename) if upload is not None else None
         return self.store.local(run.mcap_path), scan, run_metadata(run).get("configuration", "baseline")
 
-    def _load(self, path: Path, scan: tuple[Path, str] | None, configuration: str):
+    def _load(self, path: Path, scan: tuple[Path, str] | None, configuration: str) -> RunSignals:
         signals = load_run(path)
         if scan is not None:
             from mrlab.ingest.scan import analyse_upload
@@ -143,11 +148,11 @@ class Validator:
         return signals
 
     @staticmethod
-    def _baseline_id(s, run: Run, meta: dict[str, str]) -> str | None:
+    def _baseline_id(s: Session, run: Run, meta: dict[str, str]) -> str | None:
         """The run's baseline (the rule and its SQL: `store.catalog.lite.baseline_id`)."""
         return baseline_id(sql_scalar(s), run, {t.tag for t in run.tags}, meta)
 
-    def _write_sidecar(self, run_id: str, t0_ns: int, result) -> Path:
+    def _write_sidecar(self, run_id: str, t0_ns: int, result: ValidationResult) -> Path:
         """Verdicts as /validation/verdicts messages at their windows' start times."""
         from mrlab.schemas import registry
         from mrlab.store.mcap.writer import RunMcapWriter

@@ -8,7 +8,7 @@ alone had q2 and z as 0); the ingest also records the fields present per topic i
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, overload
 
 from mrlab import topic_names
 from mrlab.signals import RunSignals
@@ -20,6 +20,10 @@ if TYPE_CHECKING:
 FIELDS_KEY = "fields:"
 
 
+@overload
+def verdicts_sidecar(mcap: str) -> str: ...
+@overload
+def verdicts_sidecar(mcap: Path) -> Path: ...
 def verdicts_sidecar(mcap: str | Path) -> str | Path:
     """Where the validation sidecar of a run file lives (`runs/<id>.verdicts.mcap` beside
     `runs/<id>.mcap`), as a store key or a path like `mcap`."""
