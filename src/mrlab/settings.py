@@ -7,13 +7,21 @@ import os
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
 
 from mrlab.ingest.limits import DEFAULT as LIMITS
 from mrlab.ingest.limits import Limits
 from mrlab.settings_env import default_catalog_url, toml_values
 from mrlab.store.cache import CACHE_MAX_BYTES
+
+# job leases (mrlab.services.jobs): a running job's owner renews its lease every heartbeat; a
+# lease that runs out means its owner died, and any host (polling every JOB_POLL_S) takes the job
+JOB_LEASE_S = 60.0
+JOB_HEARTBEAT_S = JOB_LEASE_S / 4
+JOB_POLL_S = 15.0
+ORPHAN_GRACE_S = 3600.0  # an uncatalogued run or upload object this old may be swept (store.sweep)
+SWEEP_INTERVAL_S = 3600.0  # how often a host sweeps the bucket and its temp files (0: at start-up only)
 
 
 class Settings(BaseSettings):
@@ -28,6 +36,19 @@ class Settings(BaseSettings):
     cache_max_bytes: int = Field(default=CACHE_MAX_BYTES, ge=64 * 1024**2, description=(
         "One bound, bytes, for the local caches: copies of S3 run and upload files and the exported "
         "`.rrd` files under data_dir/cache (least recently used go first)."))
+    job_lease_s: float = Field(default=JOB_LEASE_S, ge=1, le=24 * 3600, description=(
+        "Lease of a running background job, s: a host that does not renew it this long is taken for dead "
+        "and another host takes the job over."))
+    job_heartbeat_s: float = Field(default=JOB_HEARTBEAT_S, gt=0, description=(
+        "How often the owner of a running job renews its lease, s; at most half the lease."))
+    job_poll_s: float = Field(default=JOB_POLL_S, ge=0.1, le=3600, description=(
+        "How often a host looks for queued jobs and expired leases, s; a queued job is left this long to "
+        "the host that queued it."))
+    orphan_grace_s: float = Field(default=ORPHAN_GRACE_S, ge=60, description=(
+        "Age, s, past which an uncatalogued run or upload object in the bucket (or a temp file) is taken "
+        "as left by a failed request and swept: upload objects removed, run objects quarantined."))
+    sweep_interval_s: float = Field(default=SWEEP_INTERVAL_S, ge=0, description=(
+        "How often, s, a host sweeps the bucket and its temp files for orphans (0: only at start-up)."))
     host: str = "127.0.0.1"
     port: int = 8000
     max_upload_bytes: int = 2 * 1024**3
@@ -90,6 +111,16 @@ class Settings(BaseSettings):
     def _port(cls, v: int) -> int:
         if not 0 < v < 65536:
             raise ValueError(f"port must be 1..65535, got {v}")
+        return v
+
+    @field_validator("job_heartbeat_s")
+    @classmethod
+    def _heartbeat_within_lease(cls, v: float, info: ValidationInfo) -> float:
+        # a field validator (not a model one): its error shows this value only, never the other settings' secrets
+        lease = info.data.get("job_lease_s")
+        if lease is not None and v * 2 > lease:
+            raise ValueError(f"job_heartbeat_s ({v:g} s, MRLAB_JOB_HEARTBEAT_S) must be at most half of job_lease_s "
+                             f"({lease:g} s, MRLAB_JOB_LEASE_S): a lease must survive one late heartbeat")
         return v
 
     def ingest_limits(self) -> Limits:

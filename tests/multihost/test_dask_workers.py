@@ -15,6 +15,7 @@ import psutil
 import pytest
 
 pytest.importorskip("distributed")
+SECRET = "hunter2-not-for-tasks"
 
 
 def _listening(pids: set[int]) -> list[tuple[int, str, int]]:
@@ -25,20 +26,86 @@ def _listening(pids: set[int]) -> list[tuple[int, str, int]]:
     return out
 
 
-def test_dask_local_listens_on_loopback_only(tmp_path):
-    from mrlab.report.dask_executor import DaskValidationExecutor
-    from mrlab.report.executor import WorkerConfig
+def test_dask_local_on_loopback_with_no_catalog_secret_in_tasks(tmp_path, empty_pg, monkeypatch, caplog):
+    """The nightly on dask-local against a catalog URL with a password: the cluster listens
+    on 127.0.0.1 only; no task's arguments (pickled, as they go over the Dask connection)
+    and no log line hold the password; the workers get the URL from their environment
+    and validate every run."""
+    import logging
+    import pickle
 
-    ex = DaskValidationExecutor(WorkerConfig(f"sqlite:///{tmp_path / 'c.sqlite'}", str(tmp_path)), workers=2)
+    import distributed
+
+    from mrlab.report.executor import make_executor, worker_catalog_url
+    from mrlab.services import Services
+    from mrlab.settings import Settings
+    from tests.helpers import bench_csv
+
+    secret_url = empty_pg.replace("postgres@", f"postgres:{SECRET}@", 1)  # trust auth: accepted, and a secret to find
+    assert SECRET in secret_url
+    svc = Services(Settings(data_dir=tmp_path / "data", database_url=secret_url, nightly_executor="dask-local",
+                            auto_validate=False))
+    src = tmp_path / "run.csv"
+    src.write_bytes(bench_csv(1500, seed=3))
+    rid = svc.ingestor.ingest(svc.ingestor.accept_path(src), _meta()).run_id
+    sent: list[bytes] = []
+    real_submit = distributed.Client.submit
+
+    def submit(self, fn, *args, **kw):
+        sent.append(pickle.dumps((fn, args, kw)))
+        return real_submit(self, fn, *args, **kw)
+
+    monkeypatch.setattr(distributed.Client, "submit", submit)
+    caplog.set_level(logging.DEBUG)
+    ex = make_executor(svc, 1)
     try:
-        ex._connect()
+        outs = list(ex.validate_many([rid], None))
+        assert [(o.run_id, o.error) for o in outs] == [(rid, None)] and outs[0].status is not None
+        assert sent and all(SECRET.encode() not in a for a in sent)
         me = psutil.Process()
-        pids = {me.pid} | {p.pid for p in me.children(recursive=True)}
-        socks = _listening(pids)
-        assert socks, "the cluster listens somewhere"
-        assert {ip for _, ip, _ in socks} == {"127.0.0.1"}, socks
+        socks = _listening({me.pid} | {p.pid for p in me.children(recursive=True)})
+        assert socks and {ip for _, ip, _ in socks} == {"127.0.0.1"}, socks
+        got = real_submit(ex.client, worker_catalog_url, ex.config.catalog_url, pure=False).result(timeout=60)
+        assert got == secret_url  # from the worker's environment, not from the task
     finally:
         ex.close()
+        svc.shutdown()
+    assert SECRET not in caplog.text
+
+
+def test_worker_config_strips_the_password(monkeypatch, tmp_path):
+    """What a task carries has no password; a worker takes the full URL from its local
+    pool's initializer or its own MRLAB_DATABASE_URL when that names the same database,
+    and otherwise opens the password-free URL (libpq then reads PGPASSWORD)."""
+    import pickle
+
+    from mrlab.report import executor as ex
+
+    full = f"postgresql+psycopg://mrlab:{SECRET}@db.lab:5432/mrlab"
+    cfg = ex.WorkerConfig(full, str(tmp_path), "s3://b/p")
+    assert cfg.catalog_url == "postgresql+psycopg://mrlab@db.lab:5432/mrlab"
+    assert SECRET.encode() not in pickle.dumps(cfg) and SECRET not in repr(cfg)
+    pool = ex.ProcessPoolValidationExecutor(full, tmp_path, workers=2)
+    assert SECRET not in pool.config.catalog_url
+    monkeypatch.delenv("MRLAB_DATABASE_URL", raising=False)
+    monkeypatch.delenv("MRLAB_CONFIG_FILE", raising=False)
+    assert ex.worker_catalog_url(cfg.catalog_url) == cfg.catalog_url  # PGPASSWORD / .pgpass then
+    monkeypatch.setenv("MRLAB_DATABASE_URL", full.replace("db.lab", "other.lab"))
+    assert ex.worker_catalog_url(cfg.catalog_url) == cfg.catalog_url  # another database: not used
+    monkeypatch.setenv("MRLAB_DATABASE_URL", full)
+    assert ex.worker_catalog_url(cfg.catalog_url) == full
+    monkeypatch.delenv("MRLAB_DATABASE_URL")
+    monkeypatch.setattr(ex, "_SECRET_URLS", {})
+    monkeypatch.setattr(ex, "_validator_for", lambda config: None)
+    ex._init_worker(cfg, full)  # a local pool's child
+    assert ex.worker_catalog_url(cfg.catalog_url) == full
+    assert ex.without_password("sqlite:////x/c.sqlite") == "sqlite:////x/c.sqlite"
+
+
+def _meta():
+    from mrlab.ingest.meta import RunMeta
+
+    return RunMeta(rig="rig-a", kind="staircase")
 
 
 def test_worker_gets_credentials_from_its_environment_only(tmp_path, s3_endpoint):

@@ -38,7 +38,8 @@ class DaskValidationExecutor:
     client connects at the first run id, so a night with nothing stale needs no cluster."""
 
     def __init__(self, config: WorkerConfig, *, address: str | None = None, workers: int | None = None,
-                 chunk: int = 8, window: int | None = None, connect_timeout_s: float | None = None) -> None:
+                 chunk: int = 8, window: int | None = None, connect_timeout_s: float | None = None,
+                 local_catalog_url: str | None = None) -> None:
         if workers is not None and workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         if chunk < 1:
@@ -50,6 +51,9 @@ class DaskValidationExecutor:
             raise ValueError(f"connect_timeout_s must be > 0, got {connect_timeout_s}")
         self.config, self.address, self.workers = config, address, workers
         self.chunk, self.window, self.connect_timeout_s = chunk, window, connect_timeout_s
+        # dask-local: the full catalog URL goes to the workers' environment (set by their nannies
+        # in this process), never into a task's arguments; a remote cluster's workers have their own
+        self._local_env = {"MRLAB_DATABASE_URL": local_catalog_url} if local_catalog_url and address is None else {}
         self._client = None
         self._cluster = None
 
@@ -83,7 +87,7 @@ class DaskValidationExecutor:
                 # on another interface (anyone reaching a Dask port can run code on it)
                 self._cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1,
                                              processes=True, host=LOCAL_HOST, dashboard_address=None,
-                                             worker_dashboard_address=None)
+                                             worker_dashboard_address=None, env=self._local_env)
                 self._client = Client(self._cluster, set_as_default=False)
             except (OSError, TimeoutError, RuntimeError) as exc:
                 self.close()

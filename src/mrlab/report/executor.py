@@ -71,14 +71,56 @@ class InProcessExecutor:
         pass
 
 
+def without_password(url: str) -> str:
+    """`url` with no password in it (what may travel to a worker or appear in a message)."""
+    if url.startswith("sqlite"):
+        return url
+    from sqlalchemy.engine import URL, make_url
+
+    u = make_url(url)
+    if u.password is None:
+        return url
+    return URL.create(u.drivername, username=u.username, host=u.host, port=u.port, database=u.database,
+                      query=u.query).render_as_string(hide_password=False)
+
+
+_SECRET_URLS: dict[str, str] = {}  # per process: password-free catalog URL -> the full one (a local pool's workers)
+
+
+def worker_catalog_url(public: str) -> str:
+    """The catalog URL a worker opens for the caller's password-free `public` one: the full
+    URL handed to this process's pool initializer, else this worker's own
+    `MRLAB_DATABASE_URL` (environment or config file) when it names the same database, else
+    `public` itself (libpq then reads PGPASSWORD or ~/.pgpass)."""
+    if public in _SECRET_URLS:
+        return _SECRET_URLS[public]
+    own = os.environ.get("MRLAB_DATABASE_URL")
+    if not own:
+        try:
+            from mrlab.settings import get_settings
+
+            own = get_settings().database_url
+        except ValueError:  # this worker's own settings do not parse: use what the caller sent
+            own = None
+    if own and own != public and without_password(own) == public:
+        return own
+    return public
+
+
 @dataclass(frozen=True)
 class WorkerConfig:
     """What a worker needs to open the catalog and run store itself; small and picklable.
-    The spec comes from the worker's own MRLAB_SPECS_DIR, checked by digest per task."""
+    The spec comes from the worker's own MRLAB_SPECS_DIR, checked by digest per task.
+    `catalog_url` carries no password: it travels in every task's arguments (over the Dask
+    connection); a worker gets the password from its own environment (`worker_catalog_url`),
+    as it gets the store's credentials."""
 
     catalog_url: str
     data_dir: str
     store_url: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "catalog_url", without_password(self.catalog_url))
 
     @classmethod
     def of(cls, services) -> WorkerConfig:
@@ -99,7 +141,8 @@ class WorkerConfig:
         if not self.store_url and not Path(self.data_dir).is_dir():
             raise MrlabError(f"data folder {self.data_dir} not found on worker host {host}: workers need the "
                              f"caller's run store (shared folder or MRLAB_STORE_URL)")
-        return Validator(Catalog(self.catalog_url, run_migrations=False), open_store(Path(self.data_dir), self.store_url))
+        return Validator(Catalog(worker_catalog_url(self.catalog_url), run_migrations=False),
+                         open_store(Path(self.data_dir), self.store_url))
 
 
 _VALIDATORS: dict[WorkerConfig, object] = {}  # per worker process: one Validator per config, opened at first use
@@ -116,10 +159,14 @@ def _validator_for(config: WorkerConfig):
         return v
 
 
-def _init_worker(config: WorkerConfig) -> None:
-    """Process pool initializer: open the catalog and store before the first task. A failure
-    is logged, not raised: a raising initializer breaks the whole pool, while the first task
-    retries the opening and fails its runs with the reason (as on a Dask worker)."""
+def _init_worker(config: WorkerConfig, catalog_url: str | None = None) -> None:
+    """Process pool initializer: note the full catalog URL (handed to this local child over
+    its spawn pipe, never in a task's arguments), then open the catalog and store before the
+    first task. A failure is logged, not raised: a raising initializer breaks the whole
+    pool, while the first task retries the opening and fails its runs with the reason (as
+    on a Dask worker)."""
+    if catalog_url is not None:
+        _SECRET_URLS[config.catalog_url] = catalog_url
     try:
         _validator_for(config)
     except Exception:
@@ -209,6 +256,7 @@ class ProcessPoolValidationExecutor:
         self.workers, self.chunk, self.max_breaks = workers, chunk, max_breaks
         self.in_flight = in_flight or 4 * workers
         self.config = WorkerConfig(catalog_url, str(data_dir), store_url)
+        self._catalog_url = catalog_url  # with its password: to the pool's initializer only
         self.task = task or _validate_chunk
         self._pool: ProcessPoolExecutor | None = None  # started at the first run id: a warm night spawns nothing
         self._breaks = 0  # pool breaks since the last task that completed
@@ -216,7 +264,7 @@ class ProcessPoolValidationExecutor:
 
     def _new_pool(self, workers: int) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker, initargs=(self.config,))
+                                   initializer=_init_worker, initargs=(self.config, self._catalog_url))
 
     @staticmethod
     def _submit_to(pool: ProcessPoolExecutor, fn, *args) -> Future:
@@ -385,7 +433,8 @@ def make_executor(services, workers: int | None = None, *, expected_runs: int | 
         if address is not None and workers is not None:
             log.info("nightly: workers=%d not used, the Dask cluster at %s sizes itself", workers, address)
         return DaskValidationExecutor(WorkerConfig.of(services), address=address,
-                                      workers=workers if address is None else None)
+                                      workers=workers if address is None else None,
+                                      local_catalog_url=services.catalog.url if address is None else None)
     n = workers if workers is not None else (os.cpu_count() or 1)
     if workers is None and expected_runs is not None and expected_runs < AUTO_IN_PROCESS_BELOW:
         n = 1

@@ -8,6 +8,7 @@ import json
 import logging
 import os
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime
 from pathlib import Path
@@ -64,8 +65,10 @@ class Services:
         self._running_lock = threading.Lock()
         self._keeper_stop = threading.Event()
         self._keeper: threading.Thread | None = None
-        self.bucket_orphan_age_s = 600.0  # a bucket run object this old with no row is an orphan
-        self.job_poll_s = jobs.HEARTBEAT_S  # how often leases are renewed and takeable jobs looked for
+        self.bucket_orphan_age_s = settings.orphan_grace_s  # a bucket object this old with no row is an orphan
+        self.job_lease_s = settings.job_lease_s
+        self.job_heartbeat_s = settings.job_heartbeat_s  # how often this host renews its jobs' leases
+        self.job_poll_s = settings.job_poll_s  # how often takeable jobs are looked for
         self.job_progress: dict[str, progress.Progress] = {}  # job id -> the last progress heard (this process)
         self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice)  # uploads and jobs: at most this many at once
         self._lock = threading.Lock()
@@ -191,23 +194,35 @@ class Services:
             return run_of_session(s, session_id)
 
     def _keep_jobs(self) -> None:
-        """Renew the leases of this process's running jobs; take queued jobs and jobs whose
-        owner's lease expired (a host that died), while this process has a free job thread."""
-        while not self._keeper_stop.wait(self.job_poll_s):
+        """Renew the leases of this process's running jobs every `job_heartbeat_s`; every
+        `job_poll_s`, take queued jobs and jobs whose owner's lease expired (a host that
+        died) while this process has a free job thread."""
+        tick = min(self.job_heartbeat_s, self.job_poll_s)
+        next_beat, next_poll = time.monotonic() + self.job_heartbeat_s, time.monotonic() + self.job_poll_s
+        while not self._keeper_stop.wait(max(0.0, min(next_beat, next_poll) - time.monotonic())):
+            now = time.monotonic()
             try:
                 with self._running_lock:
                     mine = set(self._running)
-                jobs.heartbeat(self.catalog, mine)
-                while len(mine) < JOB_THREADS and not self._keeper_stop.is_set():
-                    # queued jobs are left a poll period to the process that queued them
-                    jid = jobs.claim_next(self.catalog, min_queued_s=self.job_poll_s)
-                    if jid is None:
-                        break
-                    self._hold(jid)
-                    mine.add(jid)
-                    self._jobs.submit(self._run_claimed, jid)
+                if now >= next_beat:
+                    next_beat = now + self.job_heartbeat_s
+                    jobs.heartbeat(self.catalog, mine, lease_s=self.job_lease_s)
+                if now >= next_poll:
+                    next_poll = now + self.job_poll_s
+                    self._claim_free(mine)
             except Exception as exc:  # the catalog is down: try again at the next tick
                 log.warning("job keeper: %s: %s", type(exc).__name__, exc)
+                next_beat = min(next_beat, now + tick)
+
+    def _claim_free(self, mine: set[str]) -> None:
+        while len(mine) < JOB_THREADS and not self._keeper_stop.is_set():
+            # queued jobs are left a poll period to the process that queued them
+            jid = jobs.claim_next(self.catalog, min_queued_s=self.job_poll_s, lease_s=self.job_lease_s)
+            if jid is None:
+                break
+            self._hold(jid)
+            mine.add(jid)
+            self._jobs.submit(self._run_claimed, jid)
 
     def _hold(self, job_id: str) -> None:
         with self._running_lock:
@@ -284,7 +299,7 @@ class Services:
 
     def run_job(self, job_id: str) -> list[str]:
         """Claim and run one durable job; its warnings (none if another process took it)."""
-        if not jobs.claim(self.catalog, job_id):
+        if not jobs.claim(self.catalog, job_id, lease_s=self.job_lease_s):
             return []
         self._hold(job_id)
         return self._run_claimed(job_id)

@@ -1,6 +1,6 @@
 """Durable jobs in the catalog: queued in the transaction that makes them necessary
 (an ingest's commit queues its validation), claimed atomically with an owner (host:pid)
-and a lease of LEASE_S, kept alive by the owner's heartbeat, finished with a status (by
+and a lease (`MRLAB_JOB_LEASE_S`), kept alive by the owner's heartbeat (`MRLAB_JOB_HEARTBEAT_S`), finished with a status (by
 its owner only). Any host takes a queued job or one whose lease expired (its owner died:
 kill -9, power loss, a host gone), `SELECT ... FOR UPDATE SKIP LOCKED` on PostgreSQL and
 a conditional UPDATE on SQLite, so each is run by one host at a time; a job started
@@ -23,13 +23,13 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from mrlab.errors import MAX_DETAIL_CHARS, MrlabError, bounded, clip
+from mrlab.settings import JOB_LEASE_S as LEASE_S
 from mrlab.store.catalog import jobs as job_rows
 from mrlab.store.catalog.db import Catalog
 from mrlab.store.catalog.tables import Job
 
 log = logging.getLogger(__name__)
-LEASE_S = 60.0  # a running job's lease; its owner renews it every HEARTBEAT_S
-HEARTBEAT_S = LEASE_S / 4
+# LEASE_S: the default lease of a running job (Settings.job_lease_s, `MRLAB_JOB_LEASE_S`)
 MAX_ATTEMPTS = 3
 POST_INGEST_KINDS = ("validate",)
 # the job runner's own failures (no domain error of the work itself says why)
@@ -102,22 +102,22 @@ def queue_job(s: Session, kind: str, *, run_id: str | None = None, upload_id: st
     return job_rows.add_job(s, kind, run_id=run_id, upload_id=upload_id, params=params)
 
 
-def claim(catalog: Catalog, job_id: str, *, who: str | None = None) -> bool:
+def claim(catalog: Catalog, job_id: str, *, who: str | None = None, lease_s: float = LEASE_S) -> bool:
     """Take a queued job (or one whose lease expired) for this process; atomic: one
     claimant wins. True if taken."""
-    return job_rows.claim(catalog, job_id, who=who or owner(), lease_s=LEASE_S)
+    return job_rows.claim(catalog, job_id, who=who or owner(), lease_s=lease_s)
 
 
 def claim_next(catalog: Catalog, *, who: str | None = None, kinds: tuple[str, ...] | None = None,
-               min_queued_s: float = 0.0) -> str | None:
+               min_queued_s: float = 0.0, lease_s: float = LEASE_S) -> str | None:
     """Take the oldest takeable job (queued for at least `min_queued_s`, or its lease
     expired) for this process; its id, or None (`store.catalog.jobs.claim_next`)."""
-    return job_rows.claim_next(catalog, who=who or owner(), lease_s=LEASE_S, kinds=kinds, min_queued_s=min_queued_s)
+    return job_rows.claim_next(catalog, who=who or owner(), lease_s=lease_s, kinds=kinds, min_queued_s=min_queued_s)
 
 
-def heartbeat(catalog: Catalog, job_ids: Iterable[str], *, who: str | None = None) -> int:
+def heartbeat(catalog: Catalog, job_ids: Iterable[str], *, who: str | None = None, lease_s: float = LEASE_S) -> int:
     """Renew the leases of the running jobs `job_ids` this process owns; how many."""
-    return job_rows.renew(catalog, job_ids, who=who or owner(), lease_s=LEASE_S)
+    return job_rows.renew(catalog, job_ids, who=who or owner(), lease_s=lease_s)
 
 
 def finish(catalog: Catalog, job_id: str, status: str, *, run_id: str | None = None, error: JobError | None = None,
