@@ -169,7 +169,7 @@ def test_start_up_quarantines_bucket_orphans_not_being_written(hosts):
     t.start()
     held.wait(10)
     try:
-        moved = b.services._quarantine_bucket_orphans()
+        moved = [q for _, q in b.services.sweep_bucket().quarantined]
     finally:
         release.set()
         t.join()
@@ -178,3 +178,46 @@ def test_start_up_quarantines_bucket_orphans_not_being_written(hosts):
     assert "runs/run_orphan000000000001.mcap" not in keys
     assert "runs/run_inflight0000000001.mcap" in keys and f"runs/{ok.json()['run']['id']}.mcap" in keys
     assert store.stored_sha256(moved[0]) is not None  # kept, in quarantine/
+
+
+def test_download_streams_from_the_bucket(hosts, monkeypatch):
+    """A host without a local copy streams the MCAP from the bucket: the same bytes, read
+    in chunks of at most 1 MiB, no local copy made; a range moves about its own bytes;
+    HEAD and a matching If-None-Match fetch nothing."""
+    from mrlab.api.objectfile import CHUNK_BYTES
+
+    (a, b), h = hosts
+    rid = _upload(a, h, bench_csv(30_000, seed=51)).json()["run"]["id"]
+    whole = a.client.get(f"/api/v1/runs/{rid}/mcap", headers=h).content
+    store = b.services.store
+    reads: list[int] = []
+    real = store.open_stream
+
+    def spy(key, start, etag):
+        body = real(key, start, etag)
+        read = body.read
+        body.read = lambda n: reads.append(n) or read(n)
+        return body
+
+    monkeypatch.setattr(store, "open_stream", spy)
+    before = store.bytes_fetched
+    r = b.client.get(f"/api/v1/runs/{rid}/mcap", headers=h)
+    assert r.status_code == 200 and r.content == whole and len(whole) > 2 * 1024**2
+    assert store.bytes_fetched - before == len(whole)
+    assert reads and max(reads) <= CHUNK_BYTES
+    assert not (store.data_dir / "runs" / f"{rid}.mcap").exists()  # streamed through, not cached
+    etag = r.headers["etag"]
+    before = store.bytes_fetched
+    part = b.client.get(f"/api/v1/runs/{rid}/mcap", headers={**h, "Range": "bytes=100-199"})
+    assert part.status_code == 206 and part.content == whole[100:200]
+    assert part.headers["content-range"] == f"bytes 100-199/{len(whole)}"
+    multi = b.client.get(f"/api/v1/runs/{rid}/mcap", headers={**h, "Range": "bytes=0-7,-16"})
+    assert multi.status_code == 206 and whole[:8] in multi.content and whole[-16:] in multi.content
+    assert store.bytes_fetched - before < 64 * 1024
+    before = store.bytes_fetched
+    head = b.client.head(f"/api/v1/runs/{rid}/mcap", headers=h)
+    assert head.status_code == 200 and int(head.headers["content-length"]) == len(whole) and head.content == b""
+    assert b.client.get(f"/api/v1/runs/{rid}/mcap", headers={**h, "If-None-Match": etag}).status_code == 304
+    assert store.bytes_fetched == before
+    bad = b.client.get(f"/api/v1/runs/{rid}/mcap", headers={**h, "Range": f"bytes={len(whole) + 10}-"})
+    assert bad.status_code == 416

@@ -35,8 +35,8 @@ class Conditional:
             await self.app(scope, receive, send)
             return
         head = scope["method"] == "HEAD"
-        if head:
-            scope = {**scope, "method": "GET"}
+        if head:  # routes see a GET; one that can skip its body's work reads "mrlab.head"
+            scope = {**scope, "method": "GET", "mrlab.head": True}
         inm = next((v.decode("latin-1") for k, v in scope.get("headers", []) if k == b"if-none-match"), None)
         held: dict = {}
         body = bytearray()

@@ -65,6 +65,7 @@ class Services:
         self._running_lock = threading.Lock()
         self._keeper_stop = threading.Event()
         self._keeper: threading.Thread | None = None
+        self._sweeper: threading.Thread | None = None
         self.bucket_orphan_age_s = settings.orphan_grace_s  # a bucket object this old with no row is an orphan
         self.job_lease_s = settings.job_lease_s
         self.job_heartbeat_s = settings.job_heartbeat_s  # how often this host renews its jobs' leases
@@ -92,7 +93,9 @@ class Services:
                                    "why": "left by an interrupted ingest or session (never catalogued)"})
         orphans = self._orphans()
         moved = self._quarantine(orphans)
-        moved += self._quarantine_bucket_orphans()
+        swept = self.sweep_bucket()
+        if swept is not None:
+            moved += [q for _, q in swept.quarantined]
         res = jobs.requeue_interrupted(self.catalog)
         if res.given_up:
             self._record_recovery({"event": "gave_up_jobs", "jobs": [{"id": j, "kind": k} for j, k in res.given_up],
@@ -105,30 +108,67 @@ class Services:
             self._jobs.submit(self.run_job, jid)
         self._keeper = threading.Thread(target=self._keep_jobs, name="mrlab-job-keeper", daemon=True)
         self._keeper.start()
+        if self.settings.sweep_interval_s > 0:
+            self._sweeper = threading.Thread(target=self._sweep_periodically, name="mrlab-sweeper", daemon=True)
+            self._sweeper.start()
         recovered = [run_id for _, run_id in self.recover_sessions()]
         return {"cleaned": removed, "orphans": orphans, "quarantined": moved,
+                "removed_upload_objects": [] if swept is None else swept.removed,
                 "resumed_jobs": [j for j, _, _ in res.resumed], "gave_up_jobs": [j for j, _ in res.given_up],
                 "recovered_sessions": recovered}
 
-    def _quarantine_bucket_orphans(self) -> list[str]:
-        """Run objects in an S3 bucket no catalog row names, left by a dead writer (see
-        `sweep.bucket_orphans`): moved to quarantine/ in the bucket, recorded; never deleted."""
-        from mrlab.store.sweep import bucket_orphans
+    def sweep_bucket(self):
+        """One pass of the orphan sweep (`store.bucket_sweep`): upload objects of failed
+        requests removed, run objects of dead writers quarantined, abandoned multipart
+        uploads aborted, each recorded; None for a store with no bucket, or when the store or
+        the catalog is down (the next pass sweeps)."""
+        from mrlab.store.bucket_sweep import sweep_bucket
 
+        if not hasattr(self.store, "bucket_listing"):
+            return None
         try:
-            keys = bucket_orphans(self.catalog, self.store, min_age_s=self.bucket_orphan_age_s)
-        except Exception as exc:  # the store is down at start: the next start sweeps it
+            done = sweep_bucket(self.catalog, self.store, min_age_s=self.bucket_orphan_age_s,
+                                stamp=quarantine_stamp(), held_shas=self.ingestor.held())
+        except Exception as exc:  # down now: the next pass (or start) sweeps it
             log.warning("bucket sweep skipped: %s: %s", type(exc).__name__, exc)
-            return []
-        if not keys:
-            return []
-        stamp = quarantine_stamp()
-        moved = [self.store.quarantine(k, stamp) for k in keys]
-        self._record_recovery({"event": "quarantined_objects", "files": keys, "to": moved,
-                               "why": "run objects in the bucket that no catalog row names, older than "
-                                      f"{self.bucket_orphan_age_s:.0f} s and not being written by any host: "
-                                      "published by a writer that died before its catalog commit; kept"})
-        return moved
+            return None
+        age = f"older than {self.bucket_orphan_age_s:.0f} s, no catalog row names them and no host is writing them"
+        if done.removed:
+            self._record_recovery({"event": "removed_upload_objects", "files": done.removed,
+                                   "why": f"upload objects of requests that failed before their catalog commit ({age}); "
+                                          "never acknowledged, so removed"})
+        if done.quarantined:
+            self._record_recovery({"event": "quarantined_objects", "files": [k for k, _ in done.quarantined],
+                                   "to": [q for _, q in done.quarantined],
+                                   "why": f"run objects published by a writer that died before its catalog commit ({age}); "
+                                          "kept in quarantine/"})
+        if done.aborted:
+            self._record_recovery({"event": "aborted_multipart_uploads", "files": done.aborted,
+                                   "why": f"unfinished multipart uploads of a writer that died or failed ({age})"})
+        return done
+
+    def sweep_temp(self) -> list[str]:
+        """Remove temp files not written for the orphan grace period (a failed or dead
+        request's), recorded; live requests write to theirs as they go."""
+        from mrlab.store.bucket_sweep import stale_temp_files
+
+        gone = []
+        for p in stale_temp_files(self.store, min_age_s=self.bucket_orphan_age_s):
+            p.unlink(missing_ok=True)
+            gone.append(p.name)
+        if gone:
+            self._record_recovery({"event": "cleaned_partial_files", "files": gone,
+                                   "why": f"temp files not written for {self.bucket_orphan_age_s:.0f} s: left by a "
+                                          "request that failed or died (never catalogued)"})
+        return gone
+
+    def _sweep_periodically(self) -> None:
+        while not self._keeper_stop.wait(self.settings.sweep_interval_s):
+            try:
+                self.sweep_temp()
+            except OSError as exc:
+                log.warning("temp sweep: %s", exc)
+            self.sweep_bucket()
 
     def _quarantine(self, keys: list[str]) -> list[str]:
         """Move unnamed files to quarantine/<stamp>/ with the reason in recovery.log."""
@@ -230,8 +270,9 @@ class Services:
 
     def shutdown(self) -> None:
         self._keeper_stop.set()
-        if self._keeper is not None:
-            self._keeper.join(timeout=10)
+        for t in (self._keeper, self._sweeper):
+            if t is not None:
+                t.join(timeout=10)
         if self._sessions is not None:
             self._sessions.shutdown()
         self._jobs.shutdown(wait=True, cancel_futures=False)
@@ -351,12 +392,9 @@ class Services:
         try:
             result = self.ingest_pool.run(lambda: self.ingestor.ingest(up, meta, profile=profile, recover=recover),
                                           size_bytes=up.size_bytes)
-        except MrlabError:
+        except BaseException:  # refused, or the catalog or store failed mid-request: not kept (best effort)
             self.ingestor.release(up)
             self.ingestor.discard(up)
-            raise
-        except BaseException:
-            self.ingestor.release(up)
             raise
         self.ingestor.release(up)
         if not result.created:
@@ -371,8 +409,11 @@ class Services:
             with self.store.locked(run_id_for(up.sha256)), self.catalog.session() as s:
                 upload = upload_row(s, up, self.store.data_dir)
                 job_id = jobs.queue_job(s, "ingest", upload_id=upload.id, params=params).id
-        finally:
+        except BaseException:  # the catalog failed: nothing queued, the upload is not kept (best effort)
             self.ingestor.release(up)
+            self.ingestor.discard(up)
+            raise
+        self.ingestor.release(up)
         fault("ingest.queued")
         self._jobs.submit(self.run_job, job_id)
         return job_id

@@ -108,6 +108,11 @@ class Ingestor:
             if self._holds[sha] <= 0:
                 del self._holds[sha]
 
+    def held(self) -> frozenset[str]:
+        """Checksums of the uploads requests of this process are working on."""
+        with self._holds_lock:
+            return frozenset(self._holds)
+
     def release(self, up: AcceptedUpload) -> None:
         """This request is done with `up` (ingested, queued or refused)."""
         self.release_sha(up.sha256)
@@ -122,12 +127,15 @@ class Ingestor:
                 dst.write(chunk)
         return self.accept(tmp, filename=path.name, content_type=None, sha256=h.hexdigest())
 
-    def discard(self, up: AcceptedUpload) -> None:
-        """Forget an upload that was rejected (never catalogued), unless another request
-        of this process holds the same bytes (it will reach the same verdict)."""
+    def discard(self, up: AcceptedUpload) -> bool:
+        """Forget an upload whose request failed (never catalogued), unless another request
+        of this process holds the same bytes (it will reach the same verdict) or a catalog
+        row names it; best effort: True if the file (and its object) is gone. With the
+        catalog or the store down, an S3 store's local copy is dropped and the object is
+        left to the orphan sweep (`store.bucket_sweep`, after its grace period)."""
         with self._holds_lock:
             if self._holds.get(up.sha256):
-                return
+                return False
         key = self.store.key_of(up.path)
         try:
             with self.store.locked(run_id_for(up.sha256)), self.catalog.locked(run_id_for(up.sha256)):
@@ -135,9 +143,14 @@ class Ingestor:
                     known = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
                 if known is None:
                     self.store.remove(key)
-        except Exception as exc:  # catalog or store down: the file stays, `mrlab fsck` finds it unnamed
-            self.on_recovery({"event": "left_upload_file", "files": [key], "why": "the request was refused but "
-                              f"its upload could not be removed ({type(exc).__name__}); no catalog row names it"})
+                    return True
+                return False
+        except Exception as exc:  # catalog or store down: which rows name it cannot be known now
+            self.store.evict(key)
+            self.on_recovery({"event": "left_upload_file", "files": [key], "why": "the request failed and its "
+                              f"upload could not be removed ({type(exc).__name__}); no catalog row named it when "
+                              "last asked: the orphan sweep removes it after its grace period"})
+            return False
 
     # -- ingesting ---------------------------------------------------------------
 

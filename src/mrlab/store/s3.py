@@ -163,8 +163,9 @@ class S3Store(LocalStore):
         try:
             if replace:
                 self.client.upload_file(str(tmp), self.bucket, key, ExtraArgs={"Metadata": {SHA_META: sha}})
+                created = True
             else:
-                self._put_if_absent(tmp, key, sha)
+                created = self._put_if_absent(tmp, key, sha)
             stored = self.stored_sha256(final)
         except (BotoCoreError, ClientError, S3UploadFailedError) as exc:
             raise self._unavailable(f"cannot store {final.name}", exc) from exc
@@ -177,6 +178,8 @@ class S3Store(LocalStore):
             raise PublishConflict(f"{final.name} already exists in s3://{self.bucket} with other bytes")
         if stored_sha is None and not self._same_as_stored(final, tmp):  # an object put without its checksum
             raise PublishConflict(f"{final.name} already exists in s3://{self.bucket} with other bytes")
+        if not created and self.key_of(final).startswith("uploads/"):  # in use again (see `_refresh`)
+            self._refresh(key, stored_sha or sha)
         path = atomic_publish(tmp, final, replace=True)  # the bucket holds the truth; this is its cache
         self.trim_cache(keep=path)
         return path
@@ -190,12 +193,32 @@ class S3Store(LocalStore):
         finally:
             fetched.unlink(missing_ok=True)
 
+    def _refresh(self, key: str, sha: str, older_than_s: float = 60.0) -> None:
+        """Set an upload object's LastModified to now (a copy onto itself, same bytes and
+        checksum) when it is older than `older_than_s`: the orphan sweep counts its age from
+        its last use, so an old object accepted again is not swept before its row is written."""
+        from datetime import datetime
+
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        try:
+            head = self.client.head_object(Bucket=self.bucket, Key=key)
+            if (datetime.now(UTC) - head["LastModified"]).total_seconds() < older_than_s:
+                return
+            self.client.copy_object(Bucket=self.bucket, Key=key, CopySource={"Bucket": self.bucket, "Key": key},
+                                    Metadata={SHA_META: sha}, MetadataDirective="REPLACE")
+        except (BotoCoreError, ClientError) as exc:
+            raise self._unavailable(f"cannot refresh {Path(key).name}", exc) from exc
+
     # -- reading -------------------------------------------------------------------
 
     @staticmethod
     def mutable(key: str) -> bool:
         """Keys replaced in place (reports, verdict sidecars): cached copies are revalidated."""
-        return key.startswith("reports/") or key.endswith(".verdicts.json") or not key.startswith(("runs/", "uploads/"))
+        from mrlab.store.runfile import verdicts_sidecar
+
+        sidecar = str(verdicts_sidecar("x.mcap")).removeprefix("x")
+        return key.startswith("reports/") or key.endswith(sidecar) or not key.startswith(("runs/", "uploads/"))
 
     def local(self, key: str | Path) -> Path:
         """The cached copy of `key`, fetched from the bucket on a miss (and, for a
@@ -255,6 +278,32 @@ class S3Store(LocalStore):
             return path
         return RangeFile(self, self._key(key), name=Path(key).name)
 
+    def object_stat(self, key: str | Path) -> tuple[int, float, str]:
+        """(size, LastModified as a POSIX time, ETag) of `key`'s object (NotFound, StoreUnavailable)."""
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        try:
+            head = self.client.head_object(Bucket=self.bucket, Key=self._key(key))
+        except ClientError as exc:
+            if _code(exc) in _MISSING:
+                raise NotFound(f"{key} is not in s3://{self.bucket}/{self.prefix}") from exc
+            raise self._unavailable(f"cannot look up {key}", exc) from exc
+        except BotoCoreError as exc:
+            raise self._unavailable(f"cannot look up {key}", exc) from exc
+        return int(head["ContentLength"]), head["LastModified"].timestamp(), str(head.get("ETag", ""))
+
+    def open_stream(self, key: str | Path, start: int, etag: str):
+        """A streaming body of `key`'s object from byte `start` on (`read(n)`, `close()`):
+        one GET with a Range, read as the caller goes, never whole into memory; If-Match
+        `etag`, so a replaced object fails rather than mixing versions."""
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        try:
+            r = self.client.get_object(Bucket=self.bucket, Key=self._key(key), Range=f"bytes={start}-", IfMatch=etag)
+        except (BotoCoreError, ClientError) as exc:
+            raise self._unavailable(f"cannot read {Path(key).name}", exc) from exc
+        return _CountingBody(self, r["Body"], Path(key).name)
+
     def exists(self, key: str | Path) -> bool:
         from botocore.exceptions import BotoCoreError, ClientError
 
@@ -306,9 +355,69 @@ class S3Store(LocalStore):
             keys += [o["Key"][strip:] for o in page.get("Contents", [])]
         return sorted(keys)
 
+    def bucket_listing(self, folder: str, *, limit: int):
+        """(key relative to the prefix, LastModified) of up to `limit` objects directly or
+        deeper under `folder`/, in key order."""
+        base = self._key(folder) + "/"
+        strip = len(self.prefix) + 1 if self.prefix else 0
+        n = 0
+        for page in self.client.get_paginator("list_objects_v2").paginate(Bucket=self.bucket, Prefix=base):
+            for o in page.get("Contents", []):
+                if n >= limit:
+                    return
+                n += 1
+                yield o["Key"][strip:], o["LastModified"]
+
+    def head(self, key: str) -> dict | None:
+        """The object's HEAD answer, None if it is absent."""
+        from botocore.exceptions import ClientError
+
+        try:
+            return self.client.head_object(Bucket=self.bucket, Key=self._key(key))
+        except ClientError as exc:
+            if _code(exc) in _MISSING:
+                return None
+            raise
+
+    def multipart_uploads(self, *, limit: int) -> list[tuple[str, str, object]]:
+        """(key relative to the prefix, upload id, start time) of unfinished multipart
+        uploads under the prefix (at most `limit`)."""
+        base = f"{self.prefix}/" if self.prefix else ""
+        strip = len(base)
+        out: list[tuple[str, str, object]] = []
+        for page in self.client.get_paginator("list_multipart_uploads").paginate(Bucket=self.bucket, Prefix=base):
+            out += [(u["Key"][strip:], u["UploadId"], u["Initiated"]) for u in page.get("Uploads", [])]
+            if len(out) >= limit:
+                break
+        return out[:limit]
+
+    def abort_multipart(self, key: str, upload_id: str) -> None:
+        self.client.abort_multipart_upload(Bucket=self.bucket, Key=self._key(key), UploadId=upload_id)
+
     def trim_cache(self, keep: Path | None = None) -> list[Path]:
         """Evict least recently used cached files (runs, uploads, exports) until the
         cache fits its budget; every one is in the bucket (or re-made from it)."""
         from mrlab.store.cache import trim
 
         return trim([self.runs_dir, self.uploads_dir, self.data_dir / "cache"], self.cache_max_bytes, keep=keep)
+
+
+class _CountingBody:
+    """A streaming S3 body that counts what it read into the store's `bytes_fetched` and
+    turns a failure mid-stream into StoreUnavailable."""
+
+    def __init__(self, store: S3Store, body, name: str) -> None:
+        self.store, self.body, self.name = store, body, name
+
+    def read(self, n: int) -> bytes:
+        from botocore.exceptions import BotoCoreError
+
+        try:
+            data = self.body.read(n)
+        except (BotoCoreError, OSError) as exc:
+            raise self.store._unavailable(f"cannot read {self.name}", exc) from exc
+        self.store.bytes_fetched += len(data)
+        return data
+
+    def close(self) -> None:
+        self.body.close()

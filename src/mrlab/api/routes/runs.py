@@ -220,11 +220,17 @@ def audit(run_id: str, services: ServicesDep, _: ReadToken) -> AuditPage:
 def download(run_id: str, services: ServicesDep, _: McapToken,
              verdicts: bool = Query(False, description="Add the run's verdicts as a /validation/verdicts channel"),
              robot: bool = Query(False, description="Add the robot for Foxglove's 3D panel (/tf, /robot/scene)")) -> FileResponse:
-    """The run file; with `verdicts`/`robot`, its Foxglove view (the run file with those
-    channels merged in, built once and cached). `?ticket=` from `.../foxglove` authorises."""
+    """The run file (from an S3 store, streamed from the bucket unless cached here); with
+    `verdicts`/`robot`, its Foxglove view (the run file with those channels merged in, built
+    once and cached). `?ticket=` from `.../foxglove` authorises."""
     with services.catalog.session() as s:
         run = get_run(s, run_id)
-    path = services.store.local(run.mcap_path)
+    store = services.store
+    if not (verdicts or robot) and hasattr(store, "open_stream") and not (store.data_dir / run.mcap_path).exists():
+        from mrlab.api.objectfile import ObjectResponse  # S3, not cached here: streamed, not copied first
+
+        return ObjectResponse(store, run.mcap_path, media_type="application/x-mcap", filename=f"{run_id}.mcap")
+    path = store.local(run.mcap_path)
     if verdicts or robot:
         from mrlab.store.mcap.foxview import cached_view
         from mrlab.store.runfile import verdicts_sidecar
