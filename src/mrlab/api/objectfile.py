@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from contextlib import asynccontextmanager
+from typing import Any
 
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import Headers
@@ -24,17 +25,19 @@ class _ObjectReader:
 
     def __init__(self, store, key: str, etag: str) -> None:
         self.store, self.key, self.etag = store, key, etag
-        self._pos, self._body, self._body_pos = 0, None, -1
+        self._pos, self._body_pos = 0, -1
+        self._body: Any = None  # the open streaming body (S3Store.open_stream), if any
 
     async def seek(self, pos: int) -> None:
         self._pos = pos
 
     async def read(self, n: int) -> bytes:
-        if self._body is None or self._body_pos != self._pos:
+        body = self._body
+        if body is None or self._body_pos != self._pos:
             await self.aclose()
-            self._body = await run_in_threadpool(self.store.open_stream, self.key, self._pos, self.etag)
+            body = self._body = await run_in_threadpool(self.store.open_stream, self.key, self._pos, self.etag)
             self._body_pos = self._pos
-        data = await run_in_threadpool(self._body.read, n)
+        data = await run_in_threadpool(body.read, n)
         self._pos += len(data)
         self._body_pos = self._pos
         return data
