@@ -406,9 +406,7 @@ class Services:
         params = {"meta": meta.model_dump(mode="json"), "recover": recover, "fmt": up.fmt,
                   "profile": None if profile is None else {"name": profile.name, "columns": profile.columns, "ignore": sorted(profile.ignore)}}
         try:
-            with self.store.locked(run_id_for(up.sha256)), self.catalog.session() as s:
-                upload = upload_row(s, up, self.store.data_dir)
-                job_id = jobs.queue_job(s, "ingest", upload_id=upload.id, params=params).id
+            job_id = self._queue_ingest(up, params)
         except BaseException:  # the catalog failed: nothing queued, the upload is not kept (best effort)
             self.ingestor.release(up)
             self.ingestor.discard(up)
@@ -417,6 +415,24 @@ class Services:
         fault("ingest.queued")
         self._jobs.submit(self.run_job, job_id)
         return job_id
+
+    def _queue_ingest(self, up: AcceptedUpload, params: dict) -> str:
+        """The upload row (if new) and a queued ingest job, in one transaction. Another host
+        accepting the same bytes at the same moment may insert the row first: the unique
+        checksum refuses ours, and the second try finds theirs."""
+        from sqlalchemy.exc import IntegrityError
+
+        from mrlab.ingest.pipeline import run_id_for
+
+        for attempt in range(2):
+            try:
+                with self.store.locked(run_id_for(up.sha256)), self.catalog.session() as s:
+                    upload = upload_row(s, up, self.store.data_dir)
+                    return jobs.queue_job(s, "ingest", upload_id=upload.id, params=params).id
+            except IntegrityError:
+                if attempt:
+                    raise
+        raise AssertionError("unreachable")
 
     def _run_ingest_job(self, job_id: str) -> None:
         """The body of a claimed ingest job: ingest the upload, then its post-ingest work."""
