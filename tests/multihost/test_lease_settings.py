@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from mrlab.services import jobs
 from mrlab.settings import JOB_HEARTBEAT_S, JOB_LEASE_S, JOB_POLL_S, Settings
-from mrlab.store.catalog.models import Job
+from mrlab.store.catalog.tables import Job
 
 
 def test_defaults_and_environment(monkeypatch, tmp_path):

@@ -62,7 +62,7 @@ def sweep_bucket(catalog, store, *, min_age_s: float, stamp: str, held_shas=froz
                  max_keys: int = MAX_KEYS) -> BucketSweep:
     """One pass over the bucket of `store` (an S3Store) as the module docstring says.
     `held_shas`: upload checksums a request of this process is working on (never swept)."""
-    from mrlab.store.catalog.models import Run, Upload
+    from mrlab.store.catalog.tables import Run, Upload
 
     out = BucketSweep()
     known = named_keys(catalog)
