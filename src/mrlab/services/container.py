@@ -422,8 +422,6 @@ class Services:
         checksum refuses ours, and the second try finds theirs."""
         from sqlalchemy.exc import IntegrityError
 
-        from mrlab.ingest.pipeline import run_id_for
-
         for attempt in range(2):
             try:
                 with self.store.locked(run_id_for(up.sha256)), self.catalog.session() as s:
