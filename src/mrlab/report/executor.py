@@ -72,16 +72,10 @@ class InProcessExecutor:
 
 
 def without_password(url: str) -> str:
-    """`url` with no password in it (what may travel to a worker or appear in a message)."""
-    if url.startswith("sqlite"):
-        return url
-    from sqlalchemy.engine import URL, make_url
+    """`url` with no password in it (`store.catalog.db.url_without_password`)."""
+    from mrlab.store.catalog.db import url_without_password
 
-    u = make_url(url)
-    if u.password is None:
-        return url
-    return URL.create(u.drivername, username=u.username, host=u.host, port=u.port, database=u.database,
-                      query=u.query).render_as_string(hide_password=False)
+    return url_without_password(url)
 
 
 _SECRET_URLS: dict[str, str] = {}  # per process: password-free catalog URL -> the full one (a local pool's workers)

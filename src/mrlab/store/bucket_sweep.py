@@ -22,8 +22,6 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-from sqlalchemy import select
-
 from mrlab.ingest.pipeline import SUFFIXES, run_id_for
 from mrlab.store.runfile import verdicts_sidecar
 from mrlab.store.sweep import in_use, named_keys
@@ -62,7 +60,8 @@ def sweep_bucket(catalog, store, *, min_age_s: float, stamp: str, held_shas=froz
                  max_keys: int = MAX_KEYS) -> BucketSweep:
     """One pass over the bucket of `store` (an S3Store) as the module docstring says.
     `held_shas`: upload checksums a request of this process is working on (never swept)."""
-    from mrlab.store.catalog.tables import Run, Upload
+    from mrlab.store.catalog.runs import upload_named
+    from mrlab.store.catalog.tables import Run
 
     out = BucketSweep()
     known = named_keys(catalog)
@@ -84,7 +83,7 @@ def sweep_bucket(catalog, store, *, min_age_s: float, stamp: str, held_shas=froz
                 if head is None or _age_s(head["LastModified"]) < min_age_s:
                     continue
                 with catalog.session() as s:
-                    if up is not None and s.scalar(select(Upload.id).where(Upload.path == key)) is not None:
+                    if up is not None and upload_named(s, key):
                         continue
                     if up is None and s.get(Run, rid) is not None:
                         continue

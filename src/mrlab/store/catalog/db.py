@@ -79,6 +79,19 @@ def migrate(engine: Engine, revision: str = "head") -> None:
         command.upgrade(cfg, revision)
 
 
+def url_without_password(url: str) -> str:
+    """`url` with no password in it (what may travel to a worker or appear in a message)."""
+    from sqlalchemy.engine import URL, make_url
+
+    if url.startswith("sqlite"):
+        return url
+    u = make_url(url)
+    if u.password is None:
+        return url
+    return URL.create(u.drivername, username=u.username, host=u.host, port=u.port, database=u.database,
+                      query=u.query).render_as_string(hide_password=False)
+
+
 class Catalog:
     """The catalog database: an engine, migrated on open, and a session factory."""
 

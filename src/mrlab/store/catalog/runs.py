@@ -150,6 +150,11 @@ def catalogued_paths(s: Session) -> tuple[set[str], set[str]]:
     return set(s.scalars(select(Run.mcap_path))), set(s.scalars(select(Upload.path)))
 
 
+def upload_named(s: Session, path: str) -> bool:
+    """Whether an upload row names the file `path` (a store key)."""
+    return s.scalar(select(Upload.id).where(Upload.path == path)) is not None
+
+
 def run_metadata(run: Run) -> dict[str, str]:
     return json.loads(run.metadata_json or "{}")
 
