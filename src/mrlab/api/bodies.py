@@ -109,7 +109,8 @@ class AuditOut(BaseModel):
 
 class AuditPage(BaseModel):
     run_id: str
-    items: list[AuditOut] = Field(description="Every mended field, oldest first")
+    items: list[AuditOut] = Field(description="Every mended field, oldest first; a deleted run's trail ends with "
+                                              "field `deleted` (old: what the run was, as JSON)")
 
 
 class IngestOut(BaseModel):

@@ -33,7 +33,8 @@ DESCRIPTIONS = {
     403: "The token lacks the scope this route needs",
     404: "No such run, job, session, token, report or topic",
     406: "None of the accepted formats can be produced",
-    409: "Conflicts with the current state (a session already running or already ended; the last admin token)",
+    409: "Conflicts with the current state (a session already running or already ended; the last admin token; "
+         "a run with a running job)",
     413: "Upload larger than the configured limit",
     415: "Unsupported upload type or format",
     416: "The requested byte range is outside the file",
@@ -48,6 +49,7 @@ EXTRA: list[tuple[str, str, tuple[int, ...]]] = [
     ("POST", r"^/api/v1/sessions$", (409, 503)),
     ("POST", r"^/api/v1/sessions/[^/]+/(stop|estop|mode|command|heartbeat)$", (409,)),
     ("DELETE", r"^/api/v1/tokens/[^/]+$", (409,)),
+    ("DELETE", r"^/api/v1/runs/[^/]+$", (409, 503)),
     ("POST", r"^/api/v1/runs$", (400, 409, 413, 415, 503)),
     ("POST", r"^/api/v1/runs/[^/]+/scans$", (400, 409, 413, 415, 503)),
     ("POST", r"^/api/v1/simulations$", (503,)),

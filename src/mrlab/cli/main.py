@@ -19,7 +19,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "serve": ("mrlab.cli.serve", "serve", "Start the REST service."),
     "openapi": ("mrlab.cli.serve", "openapi", "Write the OpenAPI document."),
     "ingest": ("mrlab.cli.runs", "ingest", "Ingest a log file, or a DICOM file, zip or folder, into a run."),
-    "runs": ("mrlab.cli.runs", "runs", "List, show, edit, audit and export runs."),
+    "runs": ("mrlab.cli.runs", "runs", "List, show, edit, audit, export and delete runs."),
     "token": ("mrlab.cli.tokens", "token", "Manage bearer tokens."),
     "validate": ("mrlab.cli.validate", "validate", "Validate a run against a spec version."),
     "simulate": ("mrlab.cli.simulate", "simulate", "Run a protocol on the simulated robot and store the run."),

@@ -1,4 +1,4 @@
-"""`mrlab ingest FILE|DIR`, `mrlab runs ls|show|edit|audit|export`: the same code path as
+"""`mrlab ingest FILE|DIR`, `mrlab runs ls|show|edit|audit|export|rm`: the same code path as
 REST. Text by default (the run, a scan's results as tables); `--json` gives the REST
 reply's content. The metadata options derive from `mrlab.runmeta`."""
 
@@ -89,7 +89,7 @@ def _accept_folder(svc, folder: Path):
 
 @click.group("runs")
 def runs() -> None:
-    """List, show, edit, audit and export runs."""
+    """List, show, edit, audit, export and delete runs."""
 
 
 @runs.command("ls")
@@ -234,6 +234,41 @@ def runs_audit(run_id: str, as_json: bool) -> int:
         yield f"({len(rows)} changes)"
 
     emit(rows, as_json, text)
+    return 0
+
+
+@runs.command("rm")
+@click.argument("run_id")
+@click.option("--yes", "-y", is_flag=True, help="Delete without asking (needed when stdin is not a terminal).")
+@click.option("--who", help="Name recorded in the audit trail (default: cli:<your login name>).")
+@json_option
+def runs_rm(run_id: str, yes: bool, who: str | None, as_json: bool) -> int:
+    """Delete a run: its catalog row, MCAP, verdicts, upload and cached exports (audited;
+    refused while a job on it runs). The audit trail stays: `mrlab runs audit RUN`."""
+    import sys
+
+    from mrlab.services.deletion import delete_run
+
+    if not yes:
+        if not sys.stdin.isatty():
+            raise click.UsageError(f"deleting {run_id} cannot be undone: pass --yes to confirm")
+        click.confirm(f"Delete run {run_id} and its files? This cannot be undone", abort=True, err=True)
+    svc = _services()
+    try:
+        d = delete_run(svc.catalog, svc.store, run_id, who=who or f"cli:{getpass.getuser()}")
+    finally:
+        svc.shutdown()
+    out = {"run_id": d.run_id, "files": d.files, "cache_files": d.cache_files, "cancelled_jobs": d.cancelled_jobs,
+           "upload_removed": d.upload_removed}
+
+    def text():
+        for key in d.files + d.cache_files:
+            yield f"removed {key}"
+        for job_id in d.cancelled_jobs:
+            yield f"cancelled queued job {job_id}"
+        yield f"deleted {run_id} ({len(d.files)} files, {len(d.cache_files)} cached exports)"
+
+    emit(out, as_json, text)
     return 0
 
 

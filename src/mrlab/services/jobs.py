@@ -137,6 +137,19 @@ def pending_for_run(catalog: Catalog, run_id: str, kinds: tuple[str, ...] = POST
     return job_rows.queued_of_run(catalog, run_id, kinds)
 
 
+def cancel_queued(s: Session, run_id: str, reason: str) -> list[str]:
+    """Fail the run's queued jobs (in session `s`, before anyone claims them) with `reason`
+    (a `Conflict`); their ids. A claim is a conditional UPDATE, so each job is either
+    claimed (running) or failed here, never both."""
+    problem = json.dumps(JobError("Conflict", reason, {"run_id": run_id}).to_json())
+    return job_rows.fail_queued(s, run_id, problem)
+
+
+def running_of_run(s: Session, run_id: str) -> list[Job]:
+    """The run's running jobs (in session `s`)."""
+    return job_rows.running_of_run(s, run_id)
+
+
 def jobs_of_run(catalog: Catalog, run_id: str, kind: str) -> list[Job]:
     return job_rows.jobs_of_run(catalog, run_id, kind)
 

@@ -55,3 +55,22 @@ def trim(dirs: list[Path], max_bytes: int, *, keep: Path | None = None) -> list[
         total -= st.st_size
         evicted.append(p)
     return evicted
+
+
+def files_of_run(cache_root: Path, run_id: str) -> list[Path]:
+    """Every derived file of one run under `cache_root` (cache/): the exports name a run's
+    files `<run_id>.*` (`.rrd`, Foxglove views) with a `.<run_id>.lock`, and a comparison
+    `cmp.<a>-vs-<b>.*` (with `.cmp.<a>-vs-<b>.lock`), which belongs to each run it shows."""
+    root = Path(cache_root)
+    if not root.is_dir():
+        return []
+    out = []
+    for p in root.rglob("*"):
+        name = p.name.removeprefix(".")
+        if name.startswith("cmp."):
+            mine = run_id in name[4:].split(".", 1)[0].split("-vs-")
+        else:
+            mine = name.split(".", 1)[0] == run_id
+        if mine and p.is_file():
+            out.append(p)
+    return sorted(out)

@@ -20,7 +20,7 @@ from mrlab.api.bodies import (
     TopicData,
     ValidationOut,
 )
-from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
+from mrlab.api.deps import AdminToken, ReadToken, ServicesDep, UploadToken
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.routes.foxglove import McapToken
 from mrlab.api.routes.jobs import job_response
@@ -208,9 +208,22 @@ async def edit_run(run_id: str, body: RunPatch, services: ServicesDep, token: Up
                       warnings=result.warnings)
 
 
+@router.delete("/{run_id}", status_code=status.HTTP_204_NO_CONTENT, response_class=Response,
+               responses={409: {"description": "A job on the run is running: delete it when the job has ended"}})
+async def delete_run(run_id: str, services: ServicesDep, token: AdminToken) -> Response:
+    """Delete the run (admin scope): its catalog row, its MCAP and verdicts files, its
+    upload (unless another run came from it) and its cached exports. Recorded in the run's
+    audit trail, which stays readable at `.../audit`. A second DELETE answers 404."""
+    from mrlab.services.deletion import delete_run as delete
+
+    await run_in_threadpool(delete, services.catalog, services.store, run_id, who=token.name, token_id=token.id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
 @router.get("/{run_id}/audit", response_model=AuditPage)
 def audit(run_id: str, services: ServicesDep, _: ReadToken) -> AuditPage:
-    """Who changed which metadata field of the run, when, from what to what."""
+    """Who changed which metadata field of the run, when, from what to what; a deleted
+    run's trail (ending with its deletion) stays readable."""
     with services.catalog.session() as s:
         return AuditPage(run_id=run_id, items=[AuditOut.of(a) for a in run_audit(s, run_id)])
 

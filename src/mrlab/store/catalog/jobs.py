@@ -166,3 +166,18 @@ def page(catalog: Catalog, *, status: str | None = None, kind: str | None = None
         total = s.scalar(select(func.count()).select_from(q.subquery())) or 0
         rows = list(s.scalars(q.order_by(Job.created_at.desc(), Job.id).limit(limit).offset(offset)))
     return rows, int(total)
+
+
+def fail_queued(s: Session, run_id: str, problem_json: str) -> list[str]:
+    """Mark the run's queued jobs failed with `problem_json` (in session `s`); their ids."""
+    ids = list(s.scalars(select(Job.id).where(Job.run_id == run_id, Job.status == "queued")))
+    if ids:
+        s.execute(update(Job).where(Job.id.in_(ids), Job.status == "queued")
+                  .values(status="failed", problem_json=problem_json, updated_at=utcnow())
+                  .execution_options(synchronize_session=False))
+    return ids
+
+
+def running_of_run(s: Session, run_id: str) -> list[Job]:
+    """The run's running jobs, oldest first (in session `s`)."""
+    return list(s.scalars(select(Job).where(Job.run_id == run_id, Job.status == "running").order_by(Job.created_at)))

@@ -205,9 +205,12 @@ def _set_tags(s: Session, run: Run, tags: list[str]) -> None:
 
 
 def run_audit(s: Session, run_id: str) -> list[RunAudit]:
-    """The run's metadata audit trail, oldest first (NotFound for an unknown run)."""
-    get_run(s, run_id)
-    return list(s.scalars(select(RunAudit).where(RunAudit.run_id == run_id).order_by(RunAudit.id)).all())
+    """The run's audit trail, oldest first: metadata changes and, for a deleted run, its
+    deletion last (the trail outlives the run). NotFound for a run that never was."""
+    rows = list(s.scalars(select(RunAudit).where(RunAudit.run_id == run_id).order_by(RunAudit.id)).all())
+    if not rows:
+        get_run(s, run_id)
+    return rows
 
 
 def mended_fields(s: Session, run_id: str) -> set[str]:

@@ -73,12 +73,13 @@ class RunTag(Base):
 
 
 class RunAudit(Base):
-    """One mended metadata field of a run: who (token name), when, the old and new text."""
+    """One mended metadata field of a run, or its deletion (field `deleted`): who (token
+    name), when, the old and new text. No foreign key: the trail outlives a deleted run."""
 
     __tablename__ = "run_audit"
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
-    run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
+    run_id: Mapped[str] = mapped_column(String(32), index=True)
     at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     who: Mapped[str] = mapped_column(String(128))
     token_id: Mapped[str | None] = mapped_column(String(16))
