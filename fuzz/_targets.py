@@ -41,9 +41,25 @@ def tabular(data: bytes, name: str = "fuzz.csv") -> None:
         pass
 
 
+# the ROS 2 path's rig profile: fields of every message type of the seed bag
+ROS2_PROFILE = b"""[columns]
+"/joint_states.position[slave_q1]" = "slave_q1_m"
+"/joint_states.position[1]" = "master_q1_m"
+"/needle_imu.orientation.w" = "imu_qw"
+"/needle_imu.orientation.x" = "imu_qx"
+"/needle_imu.orientation.y" = "imu_qy"
+"/needle_imu.orientation.z" = "imu_qz"
+"/needle_wrench.wrench.force.z" = "needle_force_N"
+"/pressures.data[0]" = { signal = "line1", unit = "kPa" }
+"""
+
+
 def mcap(data: bytes, name: str = "fuzz.mcap") -> None:
-    """check, recover when corrupt (as ingest with recover=true), then the rewrite."""
+    """check, recover when corrupt (as ingest with recover=true), then the rewrite (a
+    ROS 2 bag: its decode and mapping by a rig profile, as the ingest does)."""
     from mrlab.errors import BadUpload, CorruptMcap
+    from mrlab.ingest.columns import Profile
+    from mrlab.ingest.ros2 import is_ros2, read_bag
     from mrlab.store.mcap.copy import rewrite
     from mrlab.store.mcap.recover import check, recover
     from mrlab.store.mcap.writer import RunMcapWriter
@@ -55,6 +71,9 @@ def mcap(data: bytes, name: str = "fuzz.mcap") -> None:
         fixed = _TMP / "recovered.mcap"
         recover(src, fixed)
         src = fixed
+    if is_ros2(src):
+        read_bag(src, Profile.parse(ROS2_PROFILE, "fuzz.toml"), file=name)
+        return
     out = io.BytesIO()
     writer = RunMcapWriter(out)
     report = rewrite(src, writer)

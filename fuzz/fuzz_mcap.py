@@ -1,4 +1,4 @@
-"""atheris harness: MCAP: check, recover, rewrite.
+"""atheris harness: MCAP: check, recover, rewrite (ROS 2 bags: decode and map).
 
     .venv/bin/python fuzz/fuzz_mcap.py -runs=100000 -artifact_prefix=/tmp/ CORPUS_DIR
 
@@ -14,5 +14,5 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _targets
 
 if __name__ == "__main__":
-    _targets.run(_targets.mcap, include=["mrlab.store.mcap", "mcap"],
-                 imports=["mrlab.store.mcap.recover", "mrlab.store.mcap.copy"])
+    _targets.run(_targets.mcap, include=["mrlab.store.mcap", "mcap", "mrlab.ingest.ros2", "mcap_ros2"],
+                 imports=["mrlab.store.mcap.recover", "mrlab.store.mcap.copy", "mrlab.ingest.ros2", "mcap_ros2.decoder"])

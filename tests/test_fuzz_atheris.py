@@ -36,11 +36,13 @@ def csv_seeds() -> dict[str, bytes]:
 
 
 def mcap_seeds(tmp: Path) -> dict[str, bytes]:
-    """A run MCAP ingested from a small bench CSV, plus the smallest conformance files."""
+    """A run MCAP ingested from a small bench CSV, a small ROS 2 bag, plus the smallest
+    conformance files."""
     from mrlab.ingest.meta import RunMeta
     from mrlab.services.ingest import Ingestor
     from mrlab.store.catalog import Catalog
     from mrlab.store.files import LocalStore
+    from tests.ros2_bags import write_bag
 
     cat = Catalog(f"sqlite:///{tmp}/c.sqlite")
     try:
@@ -48,7 +50,7 @@ def mcap_seeds(tmp: Path) -> dict[str, bytes]:
         src = tmp / "seed.csv"
         src.write_bytes(bench_csv(50))
         res = ing.ingest(ing.accept_path(src), RunMeta(rig="seed"))
-        out = {"run.mcap": ing.store.run_path(res.run_id).read_bytes()}
+        out = {"run.mcap": ing.store.run_path(res.run_id).read_bytes(), "ros2.mcap": write_bag(8, chunk_size=2048)}
     finally:
         cat.dispose()
     if CONFORMANCE.is_dir():

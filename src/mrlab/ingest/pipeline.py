@@ -26,6 +26,7 @@ from mrlab.ingest.columns import Profile, map_columns
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
 from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
+from mrlab.ingest.ros2 import is_ros2, read_bag
 from mrlab.ingest.sources import TABULAR, open_source
 from mrlab.ingest.tabular import TimeBase, iter_frames
 from mrlab.store.catalog import Catalog
@@ -144,7 +145,7 @@ def write_run_file(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: Local
     if up.fmt in TABULAR:
         return write_tabular(up, meta, profile, tmp, default_epoch_ns=default_epoch_ns, limits=limits)
     if up.fmt == "mcap":
-        return write_mcap(up, meta, tmp, store=store, recover=recover)
+        return write_mcap(up, meta, tmp, store=store, recover=recover, profile=profile, limits=limits)
     if up.fmt in ("dicom", "zip"):
         from mrlab.ingest.scan import write_scan_file  # mrlab.scan (scipy) only for scan uploads
 
@@ -177,9 +178,11 @@ def write_tabular(up: AcceptedUpload, meta: RunMeta, profile: Profile | None, tm
     return Written(writer, extra)
 
 
-def write_mcap(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: LocalStore, recover: bool) -> Written:
+def write_mcap(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: LocalStore, recover: bool,
+               profile: Profile | None = None, limits: Limits = DEFAULT_LIMITS) -> Written:
     """An MCAP upload: checked (recovered up to its last intact chunk if `recover`) and
-    rewritten with the run's metadata."""
+    rewritten with the run's metadata; a ROS 2 bag mapped to the robot's topics by the rig
+    profile (`ingest.ros2`)."""
     source = up.path
     warnings: list[str] = []
     extra = {"format": "mcap"}
@@ -204,6 +207,16 @@ def write_mcap(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: LocalStor
                      recovery_bytes_dropped=str(report.bytes_dropped))
         source = fixed
     try:
+        if is_ros2(source):
+            frames, ros_extra, ros_warnings = read_bag(source, profile, file=up.filename, limits=limits)
+            extra.update(ros_extra)
+            extra.update({f"fields:{t}": ",".join(sorted(f.columns)) for t, f in frames.items()})
+            with open(tmp, "wb") as fh:
+                writer = RunMcapWriter(fh, compression_level=COMPRESSION_LEVEL, threads=2)
+                writer.write_frames(frames)
+                writer.add_metadata("mrlab.run", {**meta.as_metadata(), **upload_meta(up), **extra})
+                writer.finish()
+            return Written(writer, extra, warnings + ros_warnings)
         with open(tmp, "wb") as fh:
             writer = RunMcapWriter(fh)
             copy = rewrite(source, writer)
