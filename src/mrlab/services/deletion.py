@@ -40,6 +40,9 @@ def delete_run(catalog, store, run_id: str, *, who: str, token_id: str | None = 
     """Delete run `run_id` (NotFound if unknown, Conflict while a job on it runs); see the
     module docstring. Holds the run's lock, so an ingest of the same file waits."""
     store.check()  # a store that is down answers 503 before anything is changed
+    with catalog.session() as s:  # an unknown id is a 404 before any lock (file) is made for it
+        if s.get(Run, run_id) is None:
+            raise NotFound(f"no run {run_id!r}")
     with store.locked(run_id), catalog.locked(run_id):
         with catalog.session() as s:
             keys, cancelled, upload_removed = _forget(s, store, run_id, who=who, token_id=token_id)
