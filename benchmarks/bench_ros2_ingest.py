@@ -21,7 +21,7 @@ import harness as h
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.ros2_bags import PROFILE, write_bag  # noqa: E402  (the test's bag and profile: one definition)
+from tests.ros2_bags import PROFILE, write_bag
 
 
 def main() -> int:
