@@ -14,11 +14,14 @@ import logging
 from dataclasses import dataclass
 
 from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
 
 from mrlab.errors import Conflict, NotFound
 from mrlab.services import jobs
 from mrlab.store.cache import files_of_run
+from mrlab.store.catalog.db import Catalog
 from mrlab.store.catalog.tables import Job, Run, RunAudit, Upload, Validation, VerdictRow, utcnow
+from mrlab.store.files import LocalStore
 from mrlab.store.runfile import verdicts_sidecar
 
 log = logging.getLogger(__name__)
@@ -36,7 +39,7 @@ class Deletion:
     upload_removed: bool
 
 
-def delete_run(catalog, store, run_id: str, *, who: str, token_id: str | None = None) -> Deletion:
+def delete_run(catalog: Catalog, store: LocalStore, run_id: str, *, who: str, token_id: str | None = None) -> Deletion:
     """Delete run `run_id` (NotFound if unknown, Conflict while a job on it runs); see the
     module docstring. Holds the run's lock, so an ingest of the same file waits."""
     store.check()  # a store that is down answers 503 before anything is changed
@@ -58,7 +61,8 @@ def delete_run(catalog, store, run_id: str, *, who: str, token_id: str | None = 
     return Deletion(run_id, removed, cache, cancelled, upload_removed)
 
 
-def _forget(s, store, run_id: str, *, who: str, token_id: str | None) -> tuple[list[str], list[str], bool]:
+def _forget(s: Session, store: LocalStore, run_id: str, *, who: str,
+            token_id: str | None) -> tuple[list[str], list[str], bool]:
     """The catalog half, in session `s`: (store keys to remove, queued jobs failed, whether
     the upload row went too)."""
     run = s.get(Run, run_id)
