@@ -1,15 +1,15 @@
 """run audit rows outlive their run: no foreign key from run_audit to runs, so deleting a
 run (DELETE /api/v1/runs/{id}) keeps its metadata trail and the deletion row itself
 
-Revision ID: 0008_run_audit_outlives_run
-Revises: 0007_twin_link
+Revision ID: 0009_run_audit_outlives_run
+Revises: 0008_lookup_indexes
 Create Date: 2026-12-17 15:10:00
 """
 import sqlalchemy as sa
 from alembic import op
 
-revision = '0008_run_audit_outlives_run'
-down_revision = '0007_twin_link'
+revision = '0009_run_audit_outlives_run'
+down_revision = '0008_lookup_indexes'
 branch_labels = None
 depends_on = None
 
