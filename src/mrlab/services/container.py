@@ -454,11 +454,19 @@ class Services:
             run_id = result.run_id
             if not result.created:
                 self.resume_post_ingest(run_id)
-        except MrlabError as exc:
-            status, error = "failed", jobs.JobError.of(exc)
-        except Exception as exc:  # a job must end with a status, whatever happened
-            log.exception("ingest job %s crashed", job_id)
-            status, error = "failed", jobs.JobError(jobs.CRASHED, clip(f"{type(exc).__name__}: {exc}"))
+        except Exception as exc:  # a job must end with a status, whatever happened, unless a component is down
+            from mrlab.errors import Unavailable
+            from mrlab.store.outage import outage
+
+            down = exc if isinstance(exc, Unavailable) else outage(exc)
+            if down is not None:  # accepted work is not failed for an outage: not finished, its lease runs
+                log.warning("ingest job %s: %s; taken again when its lease runs out", job_id, down.detail)
+                return  # out and a host (this one too) claims it again
+            if isinstance(exc, MrlabError):
+                status, error = "failed", jobs.JobError.of(exc)
+            else:
+                log.exception("ingest job %s crashed", job_id)
+                status, error = "failed", jobs.JobError(jobs.CRASHED, clip(f"{type(exc).__name__}: {exc}"))
         jobs.finish(self.catalog, job_id, status, run_id=run_id, error=error)
         if status == "failed" and run_id is None:
             with self.catalog.session() as s:
