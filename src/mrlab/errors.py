@@ -94,6 +94,10 @@ class NotFound(MrlabError):
     """A run, job, topic, token or report that does not exist."""
 
 
+class NotAcceptable(MrlabError):
+    """None of the representations a route offers is one the client accepts (Accept)."""
+
+
 class Conflict(MrlabError):
     """The request conflicts with the current state (e.g. a session already stopped)."""
 

@@ -51,6 +51,13 @@ def test_post_then_read_every_format(client, tokens, seeded):
     assert json.loads(js.content)["summary"]["n_regressions"] == 1
     xml = client.get("/api/v1/reports/2026-12-07", headers=tokens["reader"], params={"format": "junit"})
     assert ET.fromstring(xml.content).find("testsuite").get("name") == "regressions"
+    # without ?format=, the Accept header chooses; none acceptable: 406 naming the types
+    by_accept = client.get("/api/v1/reports/2026-12-07", headers={**tokens["reader"], "Accept": "application/json"})
+    assert json.loads(by_accept.content)["summary"]["n_regressions"] == 1 and by_accept.headers["vary"] == "Accept"
+    assert client.get("/api/v1/reports/2026-12-07", headers={**tokens["reader"], "Accept": "application/xml"}
+                      ).headers["content-type"].startswith("application/xml")
+    refused = client.get("/api/v1/reports/2026-12-07", headers={**tokens["reader"], "Accept": "image/png"})
+    assert refused.status_code == 406 and "text/html" in refused.json()["detail"]
 
     clean = client.post("/api/v1/reports", headers=tokens["rig"], params={"date": "2026-12-08", "format": "json"}).json()
     assert clean["regression"] is False and clean["n_runs"] == 0 and clean["formats"] == ["json"]

@@ -56,7 +56,7 @@ EXTRA: list[tuple[str, str, tuple[int, ...]]] = [
     ("POST", r"^/api/v1/reports.*$", (409, 503)),
     ("GET", r"^/api/v1/runs/[^/]+/topics/.+$", (406,)),
     ("GET", r"^/api/v1/runs/[^/]+/mcap$", (416,)),
-    ("GET", r"^/api/v1/reports/[^/]+$", (303,)),
+    ("GET", r"^/api/v1/reports/[^/]+$", (303, 406)),
     ("GET", r"^/health$", (503,)),
     ("POST", r"^/api/v1/(runs|simulations)$", (429,)),  # per-token admission (api/ratelimit.py)
 ]

@@ -6,12 +6,13 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Literal
 
-from fastapi import APIRouter, Query, status
+from fastapi import APIRouter, Query, Request, status
 from fastapi.responses import FileResponse, RedirectResponse, Response
 from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 
 from mrlab.api.deps import PageToken, ReadToken, ServicesDep, UploadToken
+from mrlab.api.negotiation import negotiate
 from mrlab.errors import InvalidRequest
 from mrlab.report import DriftRule, NightlyOptions, get_report, list_reports, report_file, report_summary, run_nightly
 from mrlab.report.render import MEDIA_TYPES
@@ -107,12 +108,15 @@ def index(services: ServicesDep, _: ReadToken, limit: int = Query(100, ge=1, le=
 
 @router.get("/{date}", response_class=FileResponse,
             responses={200: {"content": {"text/html": {}, "application/json": {}, "application/xml": {}}}})
-def show(services: ServicesDep, auth: PageToken, date: str,
-         format: Literal["html", "json", "junit"] = Query("html")) -> Response:
-    """The stored report of `date`: self-contained HTML, JSON, or JUnit XML. In a
-    browser, open it once with `?token=...`: the token is kept in an HttpOnly cookie."""
+def show(request: Request, services: ServicesDep, auth: PageToken, date: str,
+         format: Literal["html", "json", "junit"] | None = Query(None, description=(
+             "html, json or junit; without it, the Accept header chooses (default html)"))) -> Response:
+    """The stored report of `date`: self-contained HTML, JSON, or JUnit XML (`format`, or
+    the Accept header). In a browser, open it once with `?token=...`: the token is kept in
+    an HttpOnly cookie."""
     if isinstance(auth, RedirectResponse):
         return auth
-    path = report_file(services, date, format)
-    return FileResponse(path, media_type=MEDIA_TYPES[format], filename=path.name if format != "html" else None,
-                        content_disposition_type="inline")
+    fmt = negotiate(request.headers.get("accept"), MEDIA_TYPES, chosen=format)
+    path = report_file(services, date, fmt)
+    return FileResponse(path, media_type=MEDIA_TYPES[fmt], filename=path.name if fmt != "html" else None,
+                        content_disposition_type="inline", headers={"Vary": "Accept"})

@@ -21,6 +21,7 @@ from mrlab.api.bodies import (
     ValidationOut,
 )
 from mrlab.api.deps import AdminToken, ReadToken, ServicesDep, UploadToken
+from mrlab.api.negotiation import negotiate
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.routes.foxglove import McapToken
 from mrlab.api.routes.jobs import job_response
@@ -36,6 +37,8 @@ from mrlab.store.topics import TopicWindow, iter_csv, read_window
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
 RunSort = Literal[tuple(k for key in SORT_KEYS for k in (key, f"-{key}"))]  # type: ignore[valid-type]
 INT64_MAX = 2**63 - 1
+VARY_ACCEPT = {"Vary": "Accept"}  # the representation depends on Accept: caches key on it
+WINDOW_MEDIA = {"json": "application/json", "csv": "text/csv", "arrow": "application/vnd.apache.arrow.stream"}
 
 FILE_PARTS = {
     "file": {"type": "string", "format": "binary",
@@ -260,14 +263,17 @@ def download(run_id: str, services: ServicesDep, _: McapToken,
 def topic_window(
     run_id: str,
     topic: str,
+    request: Request,
     services: ServicesDep,
     _: ReadToken,
     start: float | None = Query(None, ge=-1e9, le=1e9, description="Window start, s since the run's first sample"),
     end: float | None = Query(None, ge=-1e9, le=1e9, description="Window end (exclusive), s since the run's first sample"),
     max_points: Annotated[int | None, Query(ge=2, le=1_000_000)] = None,
     decimation: Literal["minmax", "lttb"] = "minmax",
-    format: Literal["json", "csv", "arrow"] = "json",
+    format: Annotated[Literal["json", "csv", "arrow"] | None, Query(description=(
+        "json, csv or arrow; without it, the Accept header chooses (default json)"))] = None,
 ) -> Response:
+    format = negotiate(request.headers.get("accept"), WINDOW_MEDIA, chosen=format)
     if start is not None and end is not None and end <= start:
         raise InvalidRequest("end must be after start", field="end")
     topic = "/" + topic.lstrip("/")
@@ -278,13 +284,13 @@ def topic_window(
     path = services.store.reader(run.mcap_path)  # S3: ranged reads of the summary and the chunks needed
     if format == "csv" and max_points is None and run.end_ns is not None:  # every sample, a minute at a time
         return StreamingResponse(iter_csv(path, topic, run_start_ns=run.start_ns or 0, run_end_ns=run.end_ns,
-                                          start_s=start, end_s=end), media_type="text/csv")
+                                          start_s=start, end_s=end), media_type="text/csv", headers=VARY_ACCEPT)
     w: TopicWindow = read_window(path, topic, run_start_ns=run.start_ns or 0,
                                  start_s=start, end_s=end, max_points=max_points, method=decimation)
     if format == "csv":
-        return Response(w.to_csv(), media_type="text/csv")
+        return Response(w.to_csv(), media_type="text/csv", headers=VARY_ACCEPT)
     if format == "arrow":
-        return Response(w.to_arrow(), media_type="application/vnd.apache.arrow.stream")
-    return JSONResponse(TopicData(run_id=run_id, topic=topic, start_s=start, end_s=end, count=w.count, total=w.total,
+        return Response(w.to_arrow(), media_type=WINDOW_MEDIA["arrow"], headers=VARY_ACCEPT)
+    return JSONResponse(headers=VARY_ACCEPT, content=TopicData(run_id=run_id, topic=topic, start_s=start, end_s=end, count=w.count, total=w.total,
                                   decimation=w.method, t_s=w.t_s.tolist(),
                                   columns={k: v.tolist() for k, v in w.columns.items()}).model_dump(mode="json"))
