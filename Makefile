@@ -36,8 +36,10 @@ $(NODE_DEPS): tests/node/package.json tests/node/package-lock.json
 
 node: $(NODE_DEPS)
 
+# two workers (pytest-xdist); the timing-sensitive folders share one (tests/conftest.py)
+TEST_WORKERS ?= 2
 test: lint $(NODE_DEPS)
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 # one table of every figure (benchmarks/run_all.py); BENCH=--full adds the 1-hour cases
 bench: $(STAMP)

@@ -1,4 +1,6 @@
-"""Shared test fixtures: paths to ../shared and a fresh data folder per test."""
+"""Shared test fixtures (paths to ../shared, catalog and S3 servers) and the suite's two
+collection rules: `slow` tests run only with `-m slow`; timing-sensitive folders share one
+xdist worker (`make test` runs `pytest -n 2 --dist loadgroup`)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,22 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
+
+# Real-time sessions (SCHED_FIFO loops, tickers), device links, fuzzing time budgets and the
+# multi-host fault drills measure time: they run one after another on one worker, so two of
+# them never compete for the two cores.
+TIMING_PATHS = ("tests/session/", "tests/devices/", "tests/multihost/", "tests/test_fuzz_atheris.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    run_slow = "slow" in (config.getoption("-m") or "")
+    skip_slow = pytest.mark.skip(reason="long sweep: run with -m slow")
+    for item in items:
+        if not run_slow and "slow" in item.keywords:
+            item.add_marker(skip_slow)
+        path = os.path.relpath(str(item.fspath), ROOT).replace(os.sep, "/")
+        if path.startswith(TIMING_PATHS):
+            item.add_marker(pytest.mark.xdist_group("timing"))
 
 
 @pytest.fixture
