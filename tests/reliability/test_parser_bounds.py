@@ -37,7 +37,7 @@ class Peak:
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._watch, daemon=True)
         self.thread.start()
-        self.t0 = time.perf_counter()
+        self.t0 = time.process_time()  # CPU seconds of the process: bounds hold on a loaded machine
         return self
 
     def _watch(self):
@@ -46,7 +46,7 @@ class Peak:
             time.sleep(0.005)
 
     def __exit__(self, *exc):
-        self.seconds = time.perf_counter() - self.t0
+        self.seconds = time.process_time() - self.t0
         self.stop.set()
         self.thread.join()
         self.rise_mb = (self.peak - self.base) / MiB

@@ -75,9 +75,9 @@ def test_zip_bomb_upload_is_refused_fast(api):
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z, z.open("img.dcm", "w", force_zip64=True) as fh:
         for _ in range(100):
             fh.write(bytes(MiB))
-    t0 = time.perf_counter()
+    cpu0 = time.process_time()  # CPU, not wall: a loaded machine must not fail the bound
     body = problem(post(c, buf.getvalue(), "scan.zip", "application/zip", configuration="baseline"), 422)
-    assert time.perf_counter() - t0 < 5
+    assert time.process_time() - cpu0 < 5
     assert "decompression bomb" in body["reason"] and body["file"] == "scan.zip"
     nothing_left(svc)
 

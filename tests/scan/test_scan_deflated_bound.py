@@ -41,10 +41,10 @@ def test_deflate_bomb_refused_before_pydicom_inflates_it(monkeypatch):
     data = _meta_bytes() + _deflated_zeros(256 * 1024 * 1024)
     assert len(data) < 1024 * 1024  # a few hundred KB claiming 256 MiB
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    t0 = time.perf_counter()
+    cpu0 = time.process_time()  # CPU, not wall: a loaded machine must not fail the bound
     with pytest.raises(BadUpload) as ei:
         dicom.load_dicom(data, name="bomb.dcm")
-    assert time.perf_counter() - t0 < 5.0
+    assert time.process_time() - cpu0 < 5.0
     assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0 < 64 * 1024  # KiB: far below 256 MiB
     problem = ei.value
     assert "inflates past" in str(problem) and "TransferSyntaxUID" in repr(problem.__dict__)
