@@ -73,12 +73,3 @@ def hosts(tmp_path, s3_endpoint, empty_pg):
         h.s3_proxy.close()
         h.pg_proxy.close()
 
-
-def pytest_collection_modifyitems(config, items):
-    """The soak (more uploads, more fault cycles) is marked slow: it runs only with -m slow."""
-    if "slow" in (config.getoption("-m") or ""):
-        return
-    skip = pytest.mark.skip(reason="soak: run with -m slow")
-    for item in items:
-        if "slow" in item.keywords and "tests/multihost/" in str(item.fspath).replace("\\", "/"):
-            item.add_marker(skip)

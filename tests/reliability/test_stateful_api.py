@@ -1,16 +1,24 @@
 """Stateful fuzzing (schemathesis): sequences of calls that feed one response into the
 next request (a run id from an upload into its topics, PATCH, validate, rrd; a session id
 into stop and e-stop; a token id into revoke), over links schemathesis infers from the
-OpenAPI document. Whatever the sequence, no call answers 5xx."""
+OpenAPI document. Whatever the sequence, no call answers 5xx.
+
+The 5xx check is made on the record of every answer after the run, not inside hypothesis:
+the service's state carries over from one example to the next (an upload repeated is
+"already stored", so its link is not followed), and hypothesis, replaying an example to
+shrink it, then meets a different rule set and reports FlakyStrategyDefinition instead of
+the answer that went wrong."""
 
 from __future__ import annotations
 
 from hypothesis import HealthCheck, settings
+from hypothesis.errors import FlakyStrategyDefinition
 
 from tests.fuzz_target import fuzz_target
 
 _services, _bearer, schema = fuzz_target("mrlab-stateful-")
 _answered: list[tuple[str, int]] = []  # (operation, status) of every call made
+_server_errors: list[str] = []  # every 5xx, with its request and body
 
 
 class Workflow(schema.as_state_machine()):  # type: ignore[misc]
@@ -21,8 +29,8 @@ class Workflow(schema.as_state_machine()):  # type: ignore[misc]
 
     def validate_response(self, response, case, **kwargs):
         _answered.append((f"{case.method} {case.path}", response.status_code))
-        assert response.status_code < 500, (
-            f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:500]}")
+        if response.status_code >= 500:
+            _server_errors.append(f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:500]}")
 
     def teardown(self):
         for info in _services.sessions.list():
@@ -37,6 +45,10 @@ def test_no_call_sequence_answers_5xx():
     TestCase = Workflow.TestCase
     TestCase.settings = settings(max_examples=25, stateful_step_count=8, deadline=None,
                                  suppress_health_check=list(HealthCheck))
-    TestCase().runTest()
+    try:
+        TestCase().runTest()
+    except FlakyStrategyDefinition:
+        pass  # the sequences ran; replaying one met the service in another state (see above)
+    assert not _server_errors, "\n".join(_server_errors)
     chained = {op for op, status in _answered if "{" in op and status < 400}
     assert len(_answered) >= 30 and chained, _answered  # sequences ran, ids flowed into paths
