@@ -68,12 +68,7 @@ def main() -> int:
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         base = f"http://127.0.0.1:{port}/api/v1/runs/{rid}"
         try:
-            for _ in range(240):
-                try:
-                    if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    time.sleep(0.25)
+            h.wait_healthy(f"http://127.0.0.1:{port}", 240)
             token = (data / "admin-token").read_text().strip()
             cache = data / "cache" / "rrd"
             with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=300) as c:

@@ -116,6 +116,18 @@ def paired(target: Callable[[int], float], baseline: Callable[[int], float], rep
     return Paired(ts, bs)
 
 
+def wait_healthy(base_url: str, tries: int) -> None:
+    """Poll `base_url`/health every 0.25 s (at most `tries` times) until a service answers 200."""
+    import httpx
+
+    for _ in range(tries):
+        try:
+            if httpx.get(f"{base_url}/health", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            time.sleep(0.25)
+
+
 def verdict(value: float, op: str, limit: float) -> str:
     ok = {"<": value < limit, "<=": value <= limit, ">": value > limit, ">=": value >= limit}[op]
     return "PASS" if ok else "FAIL"

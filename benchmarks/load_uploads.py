@@ -90,12 +90,7 @@ def main() -> int:
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     base = f"http://127.0.0.1:{port}"
     try:
-        for _ in range(120):
-            try:
-                if httpx.get(f"{base}/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.25)
+        harness.wait_healthy(base, 120)
         token = (data / "admin-token").read_text().strip()
         h = {"Authorization": f"Bearer {token}"}
         rig_h = []
