@@ -33,6 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import harness as h  # noqa: E402
+
 from benchmarks.bench_report import seed  # noqa: E402
 from mrlab.report.dask_executor import DaskValidationExecutor  # noqa: E402
 from mrlab.report.executor import InProcessExecutor, ProcessPoolValidationExecutor, WorkerConfig  # noqa: E402
@@ -132,6 +134,11 @@ def main() -> int:
               f"{r['steady']:8.2f} {self_rss:6.0f} MB {w_rss:>10}  ({r['steady'] / rows[0][1]['steady']:8.2f}x)")
     print("wall and runs/s include start-up (pool spawn, LocalCluster start, worker imports); "
           "steady/s is the rate over the second half of the outcomes.")
+    for name, r, _, w_rss in rows[1:]:  # no target (docs/scheduling.md: fanning out pays only with enough work)
+        h.emit(f"{args.runs} cold validations on {name} ({args.workers} workers) / in-process: wall, start-up included",
+               "(reported)", f"{r['wall']:.2f} s vs {base:.2f} s ({r['rate']:.2f} vs {rows[0][1]['rate']:.2f} runs/s); "
+               f"steady rate {r['steady'] / rows[0][1]['steady']:.2f}x in-process's; worker peak RSS {w_rss}", "-",
+               level="kernel", ratios=[r["wall"] / base], note="one pair")
     return 0
 
 

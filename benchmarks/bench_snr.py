@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import harness as h
 import numpy as np
 import pydicom
 from pydicom.data import get_testdata_file
@@ -49,6 +50,14 @@ def report(label: str, t: dict[str, np.ndarray], key: str, base: str = "decode")
     """Best time, and the median over rounds of the per-round ratio to the decode time."""
     ratio = np.median(t[key] / t[base])
     return f"{label:48s} {t[key].min() * 1e3:9.2f} ms   ratio to decode {ratio:6.2f}"
+
+
+def row(figure: str, t: dict[str, np.ndarray], key: str, base: str = "decode", extra: str = "") -> None:
+    """A table row (no target: reported) of `key` against merely decoding the pixels, paired per round."""
+    ratios = list(t[key] / t[base])
+    h.emit(figure, "(reported)", f"best {t[key].min() * 1e3:.1f} ms vs decode {t[base].min() * 1e3:.1f} ms{extra}; "
+           f"{np.median(ratios):.2f}x ({min(ratios):.2f}-{max(ratios):.2f}) the decode over {len(ratios)} rounds", "-",
+           level="kernel", ratios=ratios)
 
 
 def template() -> pydicom.Dataset:
@@ -125,6 +134,8 @@ def main() -> None:
         print(report("pair   load_dicom + group_series (edge)", t, "load"))
         print(report("pair   analyse_scan (3 SNR methods + geometry)", t, "analyse"))
         print(report("pair   end to end (load + analyse)", t, "end_to_end"))
+        row(f"SNR of a {ds.Rows}x{ds.Columns} pair end to end (load + analyse_scan) / decoding it ({source})", t,
+            "end_to_end")
         # 100-slice series ---------------------------------------------------------------
         n = 2 * args.slices
         stacks = [np.stack(decode(s1)), np.stack(decode(s2))]
@@ -135,6 +146,9 @@ def main() -> None:
             "load": lambda: group_series(load_dicom(stack_dir)),
         }, rounds)
         res = snr_stack(stacks[0], stacks[1], "rectangle")
+        row(f"snr_stack of 2 x {args.slices} slices x 3 methods / decoding the {n} files", t, "snr",
+            extra=f", {t['snr'].min() / args.slices * 1e3:.2f} ms/slice")
+        row(f"load_dicom + group_series of {n} files / decoding them", t, "load")
         print(f"{f'series decode only, {n} files':48s} {t['decode'].min() * 1e3:9.1f} ms "
               f"({t['decode'].min() / n * 1e3:.2f} ms/file)")
         print(report(f"series load_dicom + group_series, {n} files", t, "load"))

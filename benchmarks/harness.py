@@ -133,10 +133,16 @@ def verdict(value: float, op: str, limit: float) -> str:
     return "PASS" if ok else "FAIL"
 
 
-def emit(figure: str, target: str, measured: str, verdict_: str, *, level: str = "end to end", note: str = "") -> None:
+def emit(figure: str, target: str, measured: str, verdict_: str, *, level: str = "end to end", note: str = "",
+         ratios: Sequence[float] | None = None) -> None:
     """One table row: printed, and appended to $MRLAB_BENCH_ROWS when set. `level` says
-    what path it measures: 'end to end' (a user's process or request) or 'kernel'."""
-    row = {"figure": figure, "target": target, "measured": measured, "verdict": verdict_, "level": level, "note": note}
+    what path it measures: 'end to end' (a user's process or request) or 'kernel';
+    `ratios` (target / baseline of each pair, or one ratio) fill the table's median and
+    min-max columns; the 1-minute load average at the time is recorded with the row."""
+    row = {"figure": figure, "target": target, "measured": measured, "verdict": verdict_, "level": level, "note": note,
+           "load": round(os.getloadavg()[0], 1)}
+    if ratios:
+        row |= {"ratio": statistics.median(ratios), "ratio_min": min(ratios), "ratio_max": max(ratios), "pairs": len(ratios)}
     print(f"[{verdict_}] {figure}: {measured} (target {target}; {level}){' - ' + note if note else ''}", flush=True)
     path = os.environ.get(ROWS_ENV)
     if path:
@@ -145,11 +151,14 @@ def emit(figure: str, target: str, measured: str, verdict_: str, *, level: str =
 
 
 def ratio_row(figure: str, p: Paired, op: str, limit: float, *, invert: bool = False, level: str = "end to end",
-              note: str = "") -> None:
-    """Emit a paired ratio: target/baseline (or baseline/target with `invert`, a speed-up)."""
+              note: str = "", measured: str = "") -> None:
+    """Emit a paired ratio: target/baseline (or baseline/target with `invert`, a speed-up);
+    `measured` adds figures (times, CPU seconds) before the ratio."""
     r = [1 / x for x in p.ratios] if invert else p.ratios
     med = statistics.median(r)
-    emit(figure, f"{op} {limit:g}x", f"{p.span(invert)} over {len(r)} pairs", verdict(med, op, limit), level=level, note=note)
+    text = f"{p.span(invert)} over {len(r)} pairs"
+    emit(figure, f"{op} {limit:g}x", f"{measured}; {text}" if measured else text, verdict(med, op, limit), level=level,
+         note=note, ratios=r)
 
 
 def load() -> str:

@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """`make bench`: run every benchmark, collect the rows they emit (harness.emit) and print
-one table (figure, target, measured, verdict, level), with the machine and its load.
+one table (figure, target, measured, median ratio and min-max of the paired ratios, verdict,
+level: end to end or kernel, the 1-minute load average when the row was measured), with
+the machine and its load before and after.
 `--quick` (MRLAB_BENCH_QUICK=1, the default of `make bench`) skips the 1-hour cases and
 uses shorter repeats where a benchmark offers them; `--out FILE` also writes the table as
 Markdown (docs/performance.md holds the latest).
@@ -42,11 +44,22 @@ def machine() -> str:
             f"load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; uptime: {up}")
 
 
+def _ratio(r: dict) -> tuple[str, str]:
+    """(median, min-max) of a row's paired ratios, '-' for a row without pairs."""
+    if r.get("ratio") is None:
+        return "-", "-"
+    return f"{r['ratio']:.2f}x", f"{r['ratio_min']:.2f}-{r['ratio_max']:.2f} ({r.get('pairs', '?')} pairs)"
+
+
 def table(rows: list[dict]) -> str:
-    out = ["| figure | target | measured | verdict | level |", "|---|---|---|---|---|"]
-    for r in rows:
+    """One Markdown table of every row: end-to-end rows first, then the kernel rows."""
+    out = ["| figure | target | measured | median ratio | min-max | verdict | level | load |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: r.get("level") == "kernel"):  # stable: each benchmark's order kept
         note = f" ({r['note']})" if r.get("note") else ""
-        out.append(f"| {r['figure']}{note} | {r['target']} | {r['measured']} | {r['verdict']} | {r['level']} |")
+        med, span = _ratio(r)
+        out.append(f"| {r['figure']}{note} | {r['target']} | {r['measured']} | {med} | {span} | {r['verdict']} | "
+                   f"{r['level']} | {r.get('load', '-')} |")
     return "\n".join(out)
 
 
@@ -78,9 +91,10 @@ def main() -> int:
                 failed.append(n)
                 got.append({"figure": f"bench_{n}", "target": "runs", "measured": f"exit {rc}", "verdict": "ERROR",
                             "level": "-"})
-            elif not got:  # a benchmark that prints free text only: its run is recorded, figures in its output
-                got.append({"figure": f"bench_{n} (see its output)", "target": "-", "measured": "ran", "verdict": "-",
-                            "level": "kernel"})
+            elif not got:  # every benchmark emits rows (harness.emit): one that printed none is an error
+                failed.append(n)
+                got.append({"figure": f"bench_{n}", "target": "rows", "measured": "no rows emitted", "verdict": "ERROR",
+                            "level": "-"})
             print(f"   ({time.perf_counter() - t0:.0f} s)", flush=True)
             rows += got
     text = (f"Machine before: {before}\n\nMachine after: {machine()}\n\n"
