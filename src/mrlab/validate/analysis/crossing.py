@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 MIN_FIT_SAMPLES = 8
 ICI_Z = 3.0  # windows grow while their crossings' +-ICI_Z se intervals still share a point
@@ -47,24 +48,26 @@ class Crossing:
     _level: float = 0.0
 
 
-def noise_sd(x: np.ndarray) -> float:
+def noise_sd(x: NDArray[np.float64]) -> float:
     """Robust noise sd of a smooth signal plus white noise: MAD of first differences / sqrt 2."""
     d = np.diff(x[np.isfinite(x)])
     return float(1.4826 * np.median(np.abs(d - np.median(d))) / math.sqrt(2)) if d.size else math.nan
 
 
-def centered_mean(x: np.ndarray, n: int) -> np.ndarray:
+def centered_mean(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     """Centered moving average over n samples (shorter at the ends); zero phase."""
     if n <= 1:
         return x.astype(np.float64, copy=True)
-    c = np.concatenate([[0.0], np.cumsum(x, dtype=np.float64)])
+    c: NDArray[np.float64] = np.concatenate([[0.0], np.cumsum(x, dtype=np.float64)])
     i = np.arange(x.size)
     lo = np.clip(i - n // 2, 0, x.size)
     hi = np.clip(i - n // 2 + n, 0, x.size)
     return (c[hi] - c[lo]) / (hi - lo)
 
 
-def _fit(t: np.ndarray, x: np.ndarray, deg: int) -> tuple[np.ndarray, np.ndarray, float, float, float, int] | None:
+def _fit(
+    t: NDArray[np.float64], x: NDArray[np.float64], deg: int
+) -> tuple[NDArray[np.float64], NDArray[np.floating], float, float, float, int] | None:
     """Least-squares polynomial of degree `deg` in (t - t mean) / scale: (coefficients,
     their covariance, residual sd, t mean, scale, n), or None when too few samples."""
     n = t.size
@@ -85,7 +88,7 @@ def _fit(t: np.ndarray, x: np.ndarray, deg: int) -> tuple[np.ndarray, np.ndarray
     return c, inv * rsd**2, rsd, tm, scale, n
 
 
-def _root(c: np.ndarray, level: float, u_ref: float) -> float | None:
+def _root(c: NDArray[np.float64], level: float, u_ref: float) -> float | None:
     """The rising root of poly(u) = level nearest u_ref (c increasing order, degree <= 2)."""
     if c.size == 2 or c[2] == 0.0:
         return (level - c[0]) / c[1] if c[1] > 0 else None
@@ -94,7 +97,9 @@ def _root(c: np.ndarray, level: float, u_ref: float) -> float | None:
     return min(ok, key=lambda r: abs(r - u_ref)) if ok else None
 
 
-def _window_crossing(t, x, level, u_ref_t, floor, max_ratio):
+def _window_crossing(
+    t: NDArray[np.float64], x: NDArray[np.float64], level: float, u_ref_t: float, floor: float, max_ratio: float
+) -> tuple[float, float, float, float, str] | None:
     """The crossing of one window's fit: a line, or a parabola when the window resolves
     its curvature (|c2| > CURVATURE_Z se; a line through a curving ramp misplaces the
     crossing by ~c w^2 / 6 / slope). (t, se, slope, residual ratio, model) or None."""
@@ -122,7 +127,10 @@ def _window_crossing(t, x, level, u_ref_t, floor, max_ratio):
     return tm + u * scale, se, slope, ratio, "parabola" if c.size == 3 else "line"
 
 
-def _line_crossing(t, x, level, lo, hi, t_ref, floor, max_ratio, min_half):
+def _line_crossing(
+    t: NDArray[np.float64], x: NDArray[np.float64], level: float, lo: float, hi: float, t_ref: float, floor: float,
+    max_ratio: float, min_half: float,
+) -> tuple[float, float, float, tuple[float, float], float, str] | None:
     """Fit x over windows about `t_ref` within [lo, hi], doubling from `min_half` (a line, or
     a parabola on a curving ramp; a window whose residual is not noise-like against its own
     noise sd, at least `floor`, is skipped), and keep the longest whose crossing's interval

@@ -71,7 +71,7 @@ def excitation(x: np.ndarray, rate_hz: float, *, fraction: float = 0.95, still_w
     c = np.cumsum(p) / tot
     tail = (1 - fraction) / 2
     lo = float(f[np.searchsorted(c, tail)])
-    hi = float(f[min(np.searchsorted(c, 1 - tail), f.size - 1)])
+    hi = float(f[min(int(np.searchsorted(c, 1 - tail)), f.size - 1)])
     w = max(2, int(round(still_window_s * rate_hz)))
     from scipy import ndimage  # lazy (start-up time)
 

@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mrlab.validate.analysis.timebase import _as_1d
 
@@ -84,7 +85,7 @@ def delayed(v: np.ndarray, delay_samples: np.ndarray | float) -> np.ndarray:
     return out if np.ndim(delay_samples) else out[0]
 
 
-def lag(u: np.ndarray, pole_hz: float, rate_hz: float) -> np.ndarray:
+def lag(u: NDArray[np.float64], pole_hz: float, rate_hz: float) -> NDArray[np.float64]:
     """u (rows) through 1 / (1 + s / (2 pi pole)), first-order-hold exact, each row
     starting at rest at its first value."""
     ah = 2 * np.pi * pole_hz / rate_hz
@@ -93,7 +94,8 @@ def lag(u: np.ndarray, pole_hz: float, rate_hz: float) -> np.ndarray:
     b0, b1 = (ah + em) / ah, (-em - ah * e) / ah
     zi = (1.0 - b0) * u[..., :1]  # steady state at u[0]: y = u[0]
     from scipy import signal as sps  # lazy (start-up time)
-    return sps.lfilter([b0, b1], [1.0, -e], u, axis=-1, zi=zi)[0]
+    y: NDArray[np.float64] = sps.lfilter([b0, b1], [1.0, -e], u, axis=-1, zi=zi)[0]
+    return y
 
 
 class _Problem:
@@ -175,7 +177,7 @@ def _levenberg_marquardt(prob: _Problem, th: np.ndarray, lo: np.ndarray, hi: np.
     return th
 
 
-def _sandwich_se(jac: np.ndarray, r: np.ndarray, block: int) -> np.ndarray:
+def _sandwich_se(jac: NDArray[np.float64], r: NDArray[np.float64], block: int) -> NDArray[np.float64]:
     """Standard errors of the parameters robust to correlated residuals (model mismatch,
     coloured noise): (J'J)^-1 M (J'J)^-1 with M summed over blocks of `block` samples of
     (J_b' r_b)(J_b' r_b)' (batch-means HAC); reduces to sigma^2 (J'J)^-1 for white noise."""
@@ -187,7 +189,8 @@ def _sandwich_se(jac: np.ndarray, r: np.ndarray, block: int) -> np.ndarray:
         bread = np.linalg.inv(np.einsum("ni,nj->ij", jac, jac))
     except np.linalg.LinAlgError:
         return np.full(jac.shape[1], math.inf)
-    return np.sqrt(np.clip(np.diag(bread @ meat @ bread), 0, None))
+    se: NDArray[np.float64] = np.sqrt(np.clip(np.diag(bread @ meat @ bread), 0, None))
+    return se
 
 
 def fit_fopdt_time(

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mrlab.validate.analysis.timebase import _as_1d
 
@@ -15,12 +16,12 @@ from mrlab.validate.analysis.timebase import _as_1d
 class TransferEstimate:
     """H1 estimate y/x: H = Pxy / Pxx, with magnitude-squared coherence in [0, 1]."""
 
-    freq_hz: np.ndarray
-    h: np.ndarray  # complex
-    coherence: np.ndarray
-    pxx: np.ndarray
+    freq_hz: NDArray[np.floating]
+    h: NDArray[np.complex128]
+    coherence: NDArray[np.float64]
+    pxx: NDArray[np.float64]
 
-    def band(self, f_lo_hz: float, f_hi_hz: float) -> np.ndarray:
+    def band(self, f_lo_hz: float, f_hi_hz: float) -> NDArray[np.bool_]:
         """Mask of the frequency bins inside [f_lo_hz, f_hi_hz]."""
         return (self.freq_hz >= f_lo_hz) & (self.freq_hz <= f_hi_hz)
 
@@ -60,7 +61,9 @@ def transfer_function(
     return TransferEstimate(f, h, np.clip(coh.real, 0.0, 1.0), pxx)
 
 
-def _welch_spectra(x: np.ndarray, y: np.ndarray, fs: float, nperseg: int, step: int, n_seg: int):
+def _welch_spectra(
+    x: NDArray[np.float64], y: NDArray[np.float64], fs: float, nperseg: int, step: int, n_seg: int
+) -> tuple[NDArray[np.floating], NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
     """Welch auto and cross spectra (one-sided densities, scipy's conventions: Hann
     window, linear detrend per segment), computing each segment's FFT once for all three."""
     from numpy.lib.stride_tricks import sliding_window_view
@@ -85,10 +88,11 @@ def _welch_spectra(x: np.ndarray, y: np.ndarray, fs: float, nperseg: int, step: 
     return np.fft.rfftfreq(nperseg, 1.0 / fs), pxx, pyy, pxy
 
 
-def fopdt_response(freq_hz: np.ndarray, gain: float, pole_hz: float, delay_s: float) -> np.ndarray:
+def fopdt_response(freq_hz: np.ndarray, gain: float, pole_hz: float, delay_s: float) -> NDArray[np.complex128]:
     """H(f) = gain * exp(-j 2 pi f delay) / (1 + j f / pole_hz): a single pole plus delay."""
     f = np.asarray(freq_hz, dtype=np.float64)
-    return gain * np.exp(-2j * np.pi * f * delay_s) / (1 + 1j * f / pole_hz)
+    h: NDArray[np.complex128] = gain * np.exp(-2j * np.pi * f * delay_s) / (1 + 1j * f / pole_hz)
+    return h
 
 
 @dataclass(frozen=True)
@@ -126,18 +130,18 @@ def fit_fopdt(freq_hz: np.ndarray, h: np.ndarray, *, weights: np.ndarray | None 
     phase = np.unwrap(np.angle(hv))
     best = None
     for pole in np.geomspace(f.min() / 4, f.max() * 20, 40):
-        resid = phase + np.arctan(f / pole)
+        phase_resid = phase + np.arctan(f / pole)
         # phase = -2 pi f delay - atan(f / pole): delay by weighted least squares through 0
-        delay = max(0.0, float(-np.sum(w * f * resid) / (2 * np.pi * np.sum(w * f * f))))
+        delay = max(0.0, float(-np.sum(w * f * phase_resid) / (2 * np.pi * np.sum(w * f * f))))
         g = gain0 * np.sqrt(1 + (f.min() / pole) ** 2)
         cost = float(np.sum(w * np.abs(fopdt_response(f, g, pole, delay) - hv) ** 2))
         if best is None or cost < best[0]:
             best = (cost, g, pole, delay + 1e-6)
     assert best is not None
 
-    def resid(p: np.ndarray) -> np.ndarray:
+    def resid(p: NDArray[np.float64]) -> NDArray[np.float64]:
         d = sw * (fopdt_response(f, np.exp(p[0]), np.exp(p[1]), np.exp(p[2])) - hv)
-        return np.r_[d.real, d.imag]
+        return np.concatenate([d.real, d.imag])
 
     lo = np.log([1e-6, 1e-4, 1e-7])  # gain, pole (Hz), delay (s): bounded so exp never overflows
     hi = np.log([1e6, 1e4, 10.0])

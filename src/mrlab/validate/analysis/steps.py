@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mrlab.validate.analysis.timebase import _as_1d, true_runs, uniform_rate_hz
 
@@ -65,7 +66,7 @@ class Staircase:
         return np.array([p.level for p in self.plateaus])
 
 
-def moving_average(x: np.ndarray, n: int) -> np.ndarray:
+def moving_average(x: np.ndarray, n: int) -> NDArray[np.float64]:
     """Centered moving average over n samples (n odd >= 1), edges padded with end values."""
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
@@ -74,11 +75,11 @@ def moving_average(x: np.ndarray, n: int) -> np.ndarray:
     n |= 1
     h = n // 2
     xp = np.pad(np.asarray(x, dtype=np.float64), h, mode="edge")
-    c = np.cumsum(np.r_[0.0, xp])
+    c = np.cumsum(np.concatenate([[0.0], xp]), dtype=np.float64)
     return (c[n:] - c[:-n]) / n
 
 
-def speed(t_s: np.ndarray, x: np.ndarray, *, smooth_s: float) -> np.ndarray:
+def speed(t_s: np.ndarray, x: np.ndarray, *, smooth_s: float) -> NDArray[np.float64]:
     """|dx/dt| from a central difference over `smooth_s`, after smoothing over `smooth_s`."""
     t, v = _as_1d("t_s", t_s), _as_1d("x", x)
     if t.shape != v.shape:
