@@ -57,7 +57,7 @@ def check_virtual_fixture(ctx: Context) -> None:
     prm = {k: ctx.param(k, d) for k, d in DEFAULTS.items()}
     cross = first_crossing(tp, p_abs, sigma, smooth_s=prm["cross_smooth_s"], hysteresis=prm["cross_hysteresis_pa"],
                            fit_s=prm["cross_fit_s"], end_s=end)
-    det: dict = {"sigma_pa": sigma, "lines": lines, "fault_logged": ctx.has("ctrl_fault"),
+    det: dict[str, object] = {"sigma_pa": sigma, "lines": lines, "fault_logged": ctx.has("ctrl_fault"),
                  "pressure_loop_logged": ctx.has("ctrl_pressure_loop")}
     if cross is not None:
         det.update({"t_cross_s": cross.t_s, "t_cross_se_s": cross.se_s, "cross_method": cross.method,
@@ -69,7 +69,7 @@ def check_virtual_fixture(ctx: Context) -> None:
                              "and no fault was raised: the fixture was not exercised", span)
         return
     max_se = prm["max_cross_se_s"]
-    cross_ok = cross is not None and cross.se_s <= max_se
+    timed = cross if cross is not None and cross.se_s <= max_se else None  # a crossing good enough to time from
     why_no_cross = (f"the line pressure had not risen through sigma (filtered, with hysteresis) by the first reaction "
                     f"at t = {end:.3f} s" if cross is None else
                     f"the crossing time is known only to +-{cross.se_s * 1e3:.3g} ms (> {max_se * 1e3:g} ms): "
@@ -81,6 +81,7 @@ def check_virtual_fixture(ctx: Context) -> None:
         ctx.inconclusive_all("no fault raised and the line pressure never rose through sigma (filtered, with "
                              "hysteresis): the fault threshold was not exercised", span, names=["fault_threshold", "fault_latency"])
     elif fault is None:
+        assert cross is not None  # the branch above took "no fault and no crossing"
         t_c = cross.t_s
         ctx.emit("fault_threshold", "fail", sigma, (t_c, span[1]),
                  f"|P| rose through sigma at t = {t_c:.3f} s but no over-pressure fault was raised", details=det)
@@ -95,22 +96,22 @@ def check_virtual_fixture(ctx: Context) -> None:
             p_f, how = float(np.max(p_abs[max(0, i - 1): i + 1])), "samples at the fault"
         det.update({"pressure_at_fault_pa": p_f, "pressure_at_fault_from": how})
         ctx.judge("fault_threshold", p_f, (min(t_f, cross.t_s) if cross is not None else t_f, t_f), details=det)
-        if cross_ok:
-            ctx.judge("fault_latency", t_f - cross.t_s, (min(cross.t_s, t_f), t_f), details=det)
+        if timed is not None:
+            ctx.judge("fault_latency", t_f - timed.t_s, (min(timed.t_s, t_f), t_f), details=det)
         else:
             ctx.inconclusive("fault_latency", f"fault at t = {t_f:.3f} s but {why_no_cross}", (span[0], t_f), details=det)
 
     if not ctx.has("ctrl_pressure_loop"):
         ctx.not_applicable("switch_latency", ["ctrl_pressure_loop"])
     elif loop is None:
-        if fault is not None or cross_ok:
-            t_ref = fault[0] if fault is not None else cross.t_s
+        t_ref = fault[0] if fault is not None else timed.t_s if timed is not None else None
+        if t_ref is not None:
             ctx.emit("switch_latency", "fail", math.nan, (t_ref, span[1]),
                      "over-pressure, but no servo switched to the pressure loop", details=det)
     else:
         det.update({"t_switch_s": loop[0], "t_release_s": loop[1], "pressure_loop_bits": loop[2]})
-        if cross_ok:
-            ctx.judge("switch_latency", loop[0] - cross.t_s, (min(cross.t_s, loop[0]), loop[0]), details=det)
+        if timed is not None:
+            ctx.judge("switch_latency", loop[0] - timed.t_s, (min(timed.t_s, loop[0]), loop[0]), details=det)
         else:
             ctx.inconclusive("switch_latency", f"pressure loop on at t = {loop[0]:.3f} s but {why_no_cross}",
                              (span[0], loop[0]), details=det)

@@ -82,7 +82,7 @@ def fit_gates(ctx: Context, fit: TimeFit) -> dict[str, str]:
 
 def frequency_response(
     ctx: Context, t: np.ndarray, x: np.ndarray, y: np.ndarray, *, band_key: str = "band_hz", what: str = "input"
-) -> dict:
+) -> dict[str, object]:
     """Coherence, bandwidth and delay verdicts of y against input x (one uniform time
     base). Returns the details it reported."""
     fs = uniform_rate_hz(t)
@@ -94,7 +94,8 @@ def frequency_response(
     # ~250 Hz for the input's spectrum, then to ~50 x its band's top for coherence and fit
     q0 = max(1, int(fs // 250))
     exc, why = input_gates(ctx, block_mean(x, q0), fs / q0, what)
-    det: dict = {"protocol_band_hz": [float(v) for v in ctx.param(band_key)],
+    protocol_band_hz = [float(v) for v in ctx.param(band_key)]
+    det: dict[str, object] = {"protocol_band_hz": protocol_band_hz,
                  "excited_band_hz": [exc.f_lo_hz, exc.f_hi_hz], "input_still_fraction": exc.still_fraction,
                  "input_range": exc.range, "input_noise_sigma": exc.noise_sigma, "active_span_s": list(win)}
     if why:
@@ -110,7 +111,7 @@ def frequency_response(
     te = transfer_function(x, y, fs, segment_s=seg)
     # coherence where the input excites and the protocol states its figure; the whole
     # excited band when a sweep lies outside the protocol's band
-    p_lo, p_hi = det["protocol_band_hz"]
+    p_lo, p_hi = protocol_band_hz
     c_lo, c_hi = max(exc.f_lo_hz, p_lo), min(exc.f_hi_hz, p_hi)
     band = te.band(c_lo, c_hi)
     if np.count_nonzero(band) < 4:

@@ -34,7 +34,7 @@ def check_integrity(ctx: Context) -> None:
             ctx.judge("monotonic", float(bad_order), win, details={"topic": topic, "n": int(t.size), "on_change": True}, suffix=sfx)
             bad = {k: nonfinite_fraction(v) for k, v in frame.columns.items()}
             if bad:
-                worst = max(bad, key=bad.get)
+                worst = max(bad, key=bad.__getitem__)
                 ctx.judge("nonfinite", bad[worst], win, details={"topic": topic, "column": worst}, suffix=sfx)
             continue
         if t.size < 3:
@@ -64,8 +64,8 @@ def check_integrity(ctx: Context) -> None:
         ctx.judge("max_gap", cs.max_gap_s, gw, details=det, suffix=sfx)
         ctx.judge("monotonic", float(cs.n_nonmonotonic), win, details=det, suffix=sfx)
         bad = {k: nonfinite_fraction(v) for k, v in frame.columns.items()}
-        worst = max(bad, key=bad.get) if bad else None
-        if worst is not None:
+        if bad:
+            worst = max(bad, key=bad.__getitem__)
             ctx.judge("nonfinite", bad[worst], win, details={"topic": topic, "column": worst, "per_column": bad}, suffix=sfx)
         if topic in NO_SATURATION_TOPICS or not frame.columns:
             continue
@@ -84,7 +84,7 @@ def check_integrity(ctx: Context) -> None:
         return
     s0, e0 = float(np.median(list(starts.values()))), float(np.median(list(ends.values())))
     off = {k: max(abs(starts[k] - s0), abs(ends[k] - e0)) for k in starts}
-    k = max(off, key=off.get)
+    k = max(off, key=off.__getitem__)
     ctx.judge("clock_offset", off[k], ctx.span(),
               details={"worst_topic": k, "start_s": starts, "end_s": ends, "method": "spread of stream start/end times"})
 

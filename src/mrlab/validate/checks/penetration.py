@@ -157,13 +157,15 @@ def _contact(raw: np.ndarray, fs: float, i_floor: int, i_peak: int, frac: float,
     return i_floor + int(below[-1]) if below.size else default
 
 
-def _penetration(t_s, force, i0: int, i_peak: int, i_punct: int, drop: float, *, pressure_pa=None,
-                 deflection_m=None, assist_hz: float | None = None) -> Penetration:
+def _penetration(t_s: np.ndarray, force: np.ndarray, i0: int, i_peak: int, i_punct: int, drop: float, *,
+                 pressure_pa: tuple[np.ndarray, np.ndarray] | None = None,
+                 deflection_m: tuple[np.ndarray, np.ndarray] | None = None,
+                 assist_hz: float | None = None) -> Penetration:
     t = np.asarray(t_s, dtype=np.float64)
     raw = np.asarray(force, dtype=np.float64)
     t0, t1 = float(t[i0]), float(t[i_punct])
 
-    def mean(sig):
+    def mean(sig: tuple[np.ndarray, np.ndarray] | None) -> float:
         return NAN if sig is None else _underlying_mean(np.asarray(sig[0], dtype=np.float64), sig[1], t0, t1, assist_hz)
 
     return Penetration(t0, t1, float(raw[i_peak]), mean((t, raw)), mean(pressure_pa), mean(deflection_m), drop)
@@ -204,7 +206,7 @@ class Trial:
     assist_hz: float
     assist_amplitude_m: float
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, float]:
         return {**asdict(self.pen), "assist_hz": self.assist_hz, "assist_amplitude_m": self.assist_amplitude_m}
 
 
@@ -364,7 +366,7 @@ def check_penetration(ctx: Context) -> None:
         ctx.judge(name, red, win, details=d)
 
 
-def _reduction_se(assisted: list, base: list, key: str) -> float:
+def _reduction_se(assisted: list[Trial], base: list[Trial], key: str) -> float:
     """Standard error of 1 - mean(a) / mean(b) from the trials' spread (delta method);
     NaN with fewer than two trials on a side (no spread to estimate)."""
     a = np.array([getattr(tr.pen, key) for tr in assisted], dtype=float)
@@ -379,7 +381,7 @@ def _reduction_se(assisted: list, base: list, key: str) -> float:
     return abs(ma / mb) * float(np.hypot(ra, rb))
 
 
-def _flat(tr: Trial) -> dict:
+def _flat(tr: Trial) -> dict[str, float]:
     """The measurements of one trial under the detail names reports have used."""
     p = tr.pen
     return {"peak_force_n": p.peak_force_n, "mean_force_n": p.mean_force_n, "mean_pressure_pa": p.mean_pressure_pa,
