@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from mrlab.cli.common import emit, json_option, note
+
+if TYPE_CHECKING:  # the service and the twin's fit load when a command runs, not at `mrlab --help`
+    from mrlab.services.twins import TwinFit
 
 
 def _write_rrd(real_id: str, twin_id: str, path: Path) -> None:
@@ -30,7 +34,7 @@ def _write_rrd(real_id: str, twin_id: str, path: Path) -> None:
     export_twin_rrd(real, twin, path, kind)
 
 
-def _lines(out: dict) -> list[str]:
+def _lines(out: TwinFit, rrd: Path | None) -> list[str]:
     f = out["fit"]
     rows = [f"twin of {out['run_id']}: run {out['twin_run_id']} ({f['iterations']} iterations, "
             f"{f['evaluations']} simulations, {out['seconds']:.1f} s; {f['message']})"]
@@ -40,8 +44,8 @@ def _lines(out: dict) -> list[str]:
         else:
             nom = "" if e["nominal"] is None else f"  (nominal {e['nominal']:.5g})"
             rows.append(f"  {e['name']:32s} {e['value']:.5g} {e['unit']}  95 % [{e['lo']:.5g}, {e['hi']:.5g}]{nom}")
-    if "rrd" in out:
-        rows.append(f"wrote {out['rrd']}")
+    if rrd is not None:
+        rows.append(f"wrote {rrd}")
     return rows
 
 
@@ -64,10 +68,11 @@ def fit(run: str, workers: int, rrd: Path | None, as_json: bool) -> int:
                             post_ingest=svc.post_ingest)
     finally:
         svc.shutdown()
+    shown: dict[str, object] = {**out}
     if rrd is not None:
         _write_rrd(out["run_id"], out["twin_run_id"], rrd)
-        out["rrd"] = str(rrd)
-    emit(out, as_json, lambda: _lines(out))
+        shown["rrd"] = str(rrd)
+    emit(shown, as_json, lambda: _lines(out, rrd))
     return 0
 
 

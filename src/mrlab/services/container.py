@@ -9,9 +9,13 @@ import logging
 import os
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+from sqlalchemy.orm import Session
 
 from mrlab import progress
 from mrlab.constants import DEFAULT_RATE_HZ
@@ -27,13 +31,18 @@ from mrlab.services.keys import load_key
 from mrlab.services.publish import new_run_id, publish_run
 from mrlab.services.validator import Validator
 from mrlab.settings import Settings
+from mrlab.store.bucket_sweep import BucketSweep, stale_temp_files, sweep_bucket
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog import jobs as job_rows
 from mrlab.store.catalog.runs import run_of_session
-from mrlab.store.catalog.tables import Job, Upload
+from mrlab.store.catalog.tables import Job, Run, Upload
 from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
+from mrlab.store.s3 import S3Store
+
+if TYPE_CHECKING:  # the session manager loads on first use (`Services.sessions`)
+    from mrlab.session.manager import SessionManager
 
 log = logging.getLogger(__name__)
 INGEST_ATTEMPTS = 3  # starts of one durable ingest job; a job the service died in this often is refused
@@ -74,7 +83,7 @@ class Services:
         self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice)  # uploads and jobs: at most this many at once
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
-        self._sessions = None
+        self._sessions: SessionManager | None = None
 
     @functools.cached_property
     def ticket_key(self) -> bytes:
@@ -83,7 +92,7 @@ class Services:
 
     # -- life cycle --------------------------------------------------------------
 
-    def startup(self) -> dict:
+    def startup(self) -> dict[str, list[str]]:
         """Recover from an interrupted process: clean partial temp files, quarantine run
         and upload files no catalog row names (never delete them), resume interrupted
         jobs (ingests, validations) and killed live sessions; each step in recovery.log."""
@@ -105,7 +114,7 @@ class Services:
                                    "jobs": [{"id": j, "kind": k, "why": w} for j, k, w in res.resumed],
                                    "why": "accepted work of an interrupted process, run again"})
         for jid, _, _ in res.resumed:
-            self._jobs.submit(self.run_job, jid)
+            self.start_job(jid)
         self._keeper = threading.Thread(target=self._keep_jobs, name="mrlab-job-keeper", daemon=True)
         self._keeper.start()
         if self.settings.sweep_interval_s > 0:
@@ -117,14 +126,12 @@ class Services:
                 "resumed_jobs": [j for j, _, _ in res.resumed], "gave_up_jobs": [j for j, _ in res.given_up],
                 "recovered_sessions": recovered}
 
-    def sweep_bucket(self):
+    def sweep_bucket(self) -> BucketSweep | None:
         """One pass of the orphan sweep (`store.bucket_sweep`): upload objects of failed
         requests removed, run objects of dead writers quarantined, abandoned multipart
         uploads aborted, each recorded; None for a store with no bucket, or when the store or
         the catalog is down (the next pass sweeps)."""
-        from mrlab.store.bucket_sweep import sweep_bucket
-
-        if not hasattr(self.store, "bucket_listing"):
+        if not isinstance(self.store, S3Store):
             return None
         try:
             done = sweep_bucket(self.catalog, self.store, min_age_s=self.bucket_orphan_age_s,
@@ -150,8 +157,6 @@ class Services:
     def sweep_temp(self) -> list[str]:
         """Remove temp files not written for the orphan grace period (a failed or dead
         request's), recorded; live requests write to theirs as they go."""
-        from mrlab.store.bucket_sweep import stale_temp_files
-
         gone = []
         for p in stale_temp_files(self.store, min_age_s=self.bucket_orphan_age_s):
             p.unlink(missing_ok=True)
@@ -203,7 +208,7 @@ class Services:
         return [k for k in unnamed_files(self.catalog, self.store) if not in_use(self.store, k)]
 
     @property
-    def sessions(self):
+    def sessions(self) -> SessionManager:
         """The live-session manager (one robot at a time), created on first use."""
         if self._sessions is None:
             from mrlab.session.manager import SessionManager
@@ -218,7 +223,7 @@ class Services:
         is kept (the recording's only copy): start-up quarantines it, `mrlab fsck` lists it."""
         run_id = new_run_id()
 
-        def rows(s, run) -> None:
+        def rows(s: Session, run: Run) -> None:
             run.session_id = session_id
             run.recovered = metadata.get("recovered") == "true"
 
@@ -254,6 +259,10 @@ class Services:
                 log.warning("job keeper: %s: %s", type(exc).__name__, exc)
                 next_beat = min(next_beat, now + tick)
 
+    def start_job(self, job_id: str) -> None:
+        """Claim and run a queued durable job in a background job thread."""
+        self._jobs.submit(self.run_job, job_id)
+
     def _claim_free(self, mine: set[str]) -> None:
         while len(mine) < JOB_THREADS and not self._keeper_stop.is_set():
             # queued jobs are left a poll period to the process that queued them
@@ -279,7 +288,7 @@ class Services:
         self.ingest_pool.shutdown()
         self.catalog.dispose()
 
-    def _record_recovery(self, entry: dict) -> None:
+    def _record_recovery(self, entry: dict[str, object]) -> None:
         entry = {"at": datetime.now(UTC).isoformat(), **entry}
         fd = os.open(self.settings.data_dir / "recovery.log", os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
         with os.fdopen(fd, "a") as fh:
@@ -302,7 +311,7 @@ class Services:
 
     # -- ingest ------------------------------------------------------------------
 
-    def auto_validate(self, run_id: str, in_save=None) -> list[str]:
+    def auto_validate(self, run_id: str, in_save: Callable[[Session], None] | None = None) -> list[str]:
         """Validate a new run under the configured (or latest) spec; never fails the
         ingest: a validation error comes back as a warning (for the upload's reply).
         `in_save(s)` joins the transaction that saves the validation."""
@@ -330,8 +339,6 @@ class Services:
         """On a re-upload of a known run: finish post-ingest work a crash left queued, or
         queue it if the run never had any (catalogued before jobs were durable)."""
         if "validate" in self.post_ingest and not jobs.jobs_of_run(self.catalog, run_id, "validate"):
-            from mrlab.store.catalog.tables import Run
-
             with self.catalog.session() as s:
                 run = s.get(Run, run_id)
                 if run is not None and run.verdict is None:
@@ -366,6 +373,10 @@ class Services:
         if job.kind == "validate":
             fault("validate.running")
             ended: list[bool] = []  # the job's end, if written with the validation it saved
+            if job.run_id is None:  # queued without its run: nothing to validate
+                warning = "automatic validation failed: the job names no run"
+                jobs.finish(self.catalog, job_id, "failed", error=jobs.JobError(jobs.VALIDATION_FAILED, warning))
+                return [warning]
             try:
                 warnings = self.auto_validate(job.run_id, in_save=lambda s: ended.append(jobs.done_in(s, job_id)))
             except Exception as exc:  # a job must end with a status, whatever happened
@@ -413,10 +424,10 @@ class Services:
             raise
         self.ingestor.release(up)
         fault("ingest.queued")
-        self._jobs.submit(self.run_job, job_id)
+        self.start_job(job_id)
         return job_id
 
-    def _queue_ingest(self, up: AcceptedUpload, params: dict) -> str:
+    def _queue_ingest(self, up: AcceptedUpload, params: dict[str, object]) -> str:
         """The upload row (if new) and a queued ingest job, in one transaction. Another host
         accepting the same bytes at the same moment may insert the row first: the unique
         checksum refuses ours, and the second try finds theirs."""
@@ -436,7 +447,9 @@ class Services:
         """The body of a claimed ingest job: ingest the upload, then its post-ingest work."""
         with self.catalog.session() as s:
             job = s.get(Job, job_id)
-            upload = s.get(Upload, job.upload_id)
+            upload = None if job is None or job.upload_id is None else s.get(Upload, job.upload_id)
+            if job is None or upload is None:
+                raise NotFound(f"no ingest job {job_id!r} with its upload")
             params = json.loads(job.params_json)
             params["attempts"] = params.get("attempts", 0) + 1  # counted before the work: a crash still counts
             job.params_json = json.dumps(params)

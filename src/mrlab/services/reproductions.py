@@ -6,18 +6,33 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 from mrlab.errors import InvalidRequest, MrlabError, NotFound
 from mrlab.reproduce.montecarlo import PAPER_LENGTHS_FT
 from mrlab.services import jobs
 from mrlab.store.catalog.tables import Job
 
+if TYPE_CHECKING:  # container.py runs these jobs (and imports this module when it does)
+    from mrlab.services.container import Services
+
 log = logging.getLogger(__name__)
 MAX_DRAWS = 20
 
 
-def check_request(n_draws: int, lengths_ft, protocols) -> dict:
+class ReproduceParams(TypedDict):
+    """A reproduce job's stored parameters (`check_request`; seed and workers optional)."""
+
+    n_draws: int
+    lengths_ft: list[float]
+    protocols: list[str]
+    seed: NotRequired[int]
+    workers: NotRequired[int]
+
+
+def check_request(n_draws: int, lengths_ft: Iterable[float] | None, protocols: Iterable[str] | None) -> ReproduceParams:
     """The job's parameters, checked (InvalidRequest naming the field)."""
     from mrlab.protocols import PROTOCOLS
 
@@ -35,26 +50,26 @@ def check_request(n_draws: int, lengths_ft, protocols) -> dict:
     return {"n_draws": int(n_draws), "lengths_ft": sorted(set(lengths)), "protocols": protos}
 
 
-def folder(services, kind: str) -> Path:
+def folder(services: Services, kind: str) -> Path:
     p = Path(services.store.data_dir) / ("reproductions" if kind == "reproduce" else "fits")
     p.mkdir(parents=True, exist_ok=True)
     return p
 
 
-def queue(services, kind: str, params: dict, run_id: str | None = None) -> str:
+def queue(services: Services, kind: str, params: Mapping[str, object], run_id: str | None = None) -> str:
     """Queue a durable job and start it in the background; its id."""
     with services.catalog.session() as s:
-        job_id = jobs.queue_job(s, kind, run_id=run_id, params=params).id
-    services._jobs.submit(services.run_job, job_id)
+        job_id = jobs.queue_job(s, kind, run_id=run_id, params=dict(params)).id
+    services.start_job(job_id)
     return job_id
 
 
-def _write(services, path: Path, text: str) -> None:
+def _write(services: Services, path: Path, text: str) -> None:
     with services.store.writing(path, replace=True) as fh:
         fh.write(text.encode())
 
 
-def run(services, job) -> None:
+def run(services: Services, job: Job) -> None:
     """Body of a claimed reproduce/fit job: do the work, write the result, finish the job."""
     params = json.loads(job.params_json or "{}")
     status, error = "done", None
@@ -71,6 +86,8 @@ def run(services, job) -> None:
         else:
             from mrlab.services.twins import fit_and_store
 
+            if job.run_id is None:
+                raise NotFound(f"fit job {job.id!r} names no run")
             out = fit_and_store(services.catalog, services.store, job.run_id, workers=int(params.get("workers", 2)),
                                 post_ingest=services.post_ingest)
             _write(services, folder(services, "fit") / f"{job.id}.json", json.dumps(out, indent=1, allow_nan=False))
@@ -84,7 +101,7 @@ def run(services, job) -> None:
     jobs.finish(services.catalog, job.id, status, error=error)
 
 
-def result(services, job_id: str, kind: str, fmt: str = "json") -> tuple[Job, Path | None]:
+def result(services: Services, job_id: str, kind: str, fmt: str = "json") -> tuple[Job, Path | None]:
     """(job, result file or None while it runs) of a reproduce/fit job."""
     job = services.job(job_id)
     if job.kind != kind:

@@ -8,20 +8,35 @@ import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, TypedDict
+
+from sqlalchemy.orm import Session
 
 from mrlab.signals import RunSignals
+from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.tables import Run
+from mrlab.store.files import LocalStore
 from mrlab.twin import forward as M
 from mrlab.twin.fit import fit_run
-from mrlab.twin.runs import _jsonable, difference_signals, twin_signals
+from mrlab.twin.runs import difference_signals, fit_json, twin_signals
 
 
-def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, post_ingest: Sequence[str] = ()) -> dict:
-    """Fit the twin of catalogued run `run_id`, store its twin run linked to it, return
-    {"run_id", "twin_run_id", "fit"}. NotFound for an unknown run, Unfittable (a
-    ValueError) for one the twin cannot replay."""
+class TwinFit(TypedDict):
+    """What `fit_and_store` did: the real run, its new twin run, the fit's wall time and
+    the fit as JSON (`FitResult.to_dict`: estimates, offsets, residuals, ...)."""
+
+    run_id: str
+    twin_run_id: str
+    seconds: float
+    fit: dict[str, Any]
+
+
+def fit_and_store(catalog: Catalog, store: LocalStore, run_id: str, *, workers: int = 1,
+                  post_ingest: Sequence[str] = ()) -> TwinFit:
+    """Fit the twin of catalogued run `run_id`, store its twin run linked to it.
+    NotFound for an unknown run, Unfittable (a ValueError) for one the twin cannot replay."""
     from mrlab.services.simulated_runs import publish_simulated
     from mrlab.store.catalog.runs import get_run
-    from mrlab.store.catalog.tables import Run
     from mrlab.store.runfile import load_run
 
     with catalog.session() as s:
@@ -40,15 +55,14 @@ def fit_and_store(catalog, store, run_id: str, *, workers: int = 1, post_ingest:
     twin = twin_signals(real, fit)
     twin.metadata["twin_of"] = run_id
 
-    def link(s, twin_run: Run) -> None:
+    def link(s: Session, twin_run: Run) -> None:
         twin_run.twin_of = run_id
 
     twin_id = publish_simulated(store, catalog, twin, post_ingest=post_ingest, rows=link)
-    return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0,
-            "fit": _jsonable(fit.to_dict())}
+    return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0, "fit": fit_json(fit)}
 
 
-def cached_twin_rrd(real: tuple[str, Path], twin: tuple[str, Path], kind: str, cache_dir) -> Path:
+def cached_twin_rrd(real: tuple[str, Path], twin: tuple[str, Path], kind: str, cache_dir: str | Path) -> Path:
     """The replay of a twin: real run, twin and their difference in one recording (the
     `mrlab fit --rrd` file), cached under both MCAPs' keys like `replay.cache`'s exports."""
     from mrlab.kinds import check_kind
@@ -70,7 +84,7 @@ def cached_twin_rrd(real: tuple[str, Path], twin: tuple[str, Path], kind: str, c
     return out
 
 
-def export_twin_rrd(real: RunSignals, twin: RunSignals, out_path, kind: str):
+def export_twin_rrd(real: RunSignals, twin: RunSignals, out_path: str | Path, kind: str) -> Path:
     """One Rerun recording with the real run, its twin and their difference."""
     from mrlab.replay import export_comparison
 

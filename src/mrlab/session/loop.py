@@ -34,7 +34,7 @@ from mrlab.session.ticker import Ticker
 
 log = logging.getLogger(__name__)
 NAN = float("nan")
-OnFinished = Callable[[str, Path, dict[str, str]], None]
+OnFinished = Callable[[str, Path, dict[str, str]], object]  # (session id, MCAP, metadata); what it returns is unused
 
 
 class Session:

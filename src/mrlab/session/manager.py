@@ -4,6 +4,7 @@ stream them, stop them; recover files that a killed process left behind."""
 
 from __future__ import annotations
 
+import builtins
 import gc
 import secrets
 import sys
@@ -242,7 +243,7 @@ class SessionManager:
         """Async iterator of live messages (see `Session.stream`) for the WebSocket."""
         return self._get(session_id).stream(rate_hz=rate_hz, points_hz=points_hz)
 
-    def recover_orphans(self) -> list[RecoveredSession]:
+    def recover_orphans(self) -> builtins.list[RecoveredSession]:  # `list` here is the method above
         """Restore `.mcap.partial` files of sessions not running here (call at start-up)."""
         active = {sid for sid, s in self._sessions.items() if not s.ended}
         return recover_orphans(self.sessions_dir, active)

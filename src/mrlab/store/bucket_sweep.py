@@ -18,12 +18,16 @@ over several passes."""
 from __future__ import annotations
 
 import re
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
 from mrlab.ingest.pipeline import SUFFIXES, run_id_for
+from mrlab.store.catalog import Catalog
+from mrlab.store.files import LocalStore
 from mrlab.store.runfile import verdicts_sidecar
+from mrlab.store.s3 import S3Store
 from mrlab.store.sweep import in_use, named_keys
 
 UPLOAD_KEY = re.compile(r"^uploads/(?P<sha>[0-9a-f]{64})(?P<suffix>\.[a-z]+)?$")
@@ -56,7 +60,7 @@ def _age_s(stamp: datetime) -> float:
     return (datetime.now(UTC) - stamp.replace(tzinfo=stamp.tzinfo or UTC)).total_seconds()
 
 
-def sweep_bucket(catalog, store, *, min_age_s: float, stamp: str, held_shas=frozenset(),
+def sweep_bucket(catalog: Catalog, store: S3Store, *, min_age_s: float, stamp: str, held_shas: AbstractSet[str] = frozenset(),
                  max_keys: int = MAX_KEYS) -> BucketSweep:
     """One pass over the bucket of `store` (an S3Store) as the module docstring says.
     `held_shas`: upload checksums a request of this process is working on (never swept)."""
@@ -101,7 +105,7 @@ def sweep_bucket(catalog, store, *, min_age_s: float, stamp: str, held_shas=froz
     return out
 
 
-def stale_temp_files(store, *, min_age_s: float) -> list[Path]:
+def stale_temp_files(store: LocalStore, *, min_age_s: float) -> list[Path]:
     """Files in the data folder's tmp/ not written for `min_age_s` (a request that died
     or failed left them; a live one writes to its file as it goes)."""
     import time

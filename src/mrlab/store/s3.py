@@ -17,8 +17,9 @@ bucket: the object is published and verified before its catalog row is committed
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
-from datetime import UTC
+from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
@@ -355,7 +356,7 @@ class S3Store(LocalStore):
             keys += [o["Key"][strip:] for o in page.get("Contents", [])]
         return sorted(keys)
 
-    def bucket_listing(self, folder: str, *, limit: int):
+    def bucket_listing(self, folder: str, *, limit: int) -> Iterator[tuple[str, datetime]]:
         """(key relative to the prefix, LastModified) of up to `limit` objects directly or
         deeper under `folder`/, in key order."""
         base = self._key(folder) + "/"
@@ -379,12 +380,12 @@ class S3Store(LocalStore):
                 return None
             raise
 
-    def multipart_uploads(self, *, limit: int) -> list[tuple[str, str, object]]:
+    def multipart_uploads(self, *, limit: int) -> list[tuple[str, str, datetime]]:
         """(key relative to the prefix, upload id, start time) of unfinished multipart
         uploads under the prefix (at most `limit`)."""
         base = f"{self.prefix}/" if self.prefix else ""
         strip = len(base)
-        out: list[tuple[str, str, object]] = []
+        out: list[tuple[str, str, datetime]] = []
         for page in self.client.get_paginator("list_multipart_uploads").paginate(Bucket=self.bucket, Prefix=base):
             out += [(u["Key"][strip:], u["UploadId"], u["Initiated"]) for u in page.get("Uploads", [])]
             if len(out) >= limit:

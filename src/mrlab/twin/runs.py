@@ -5,6 +5,7 @@ catalog (`runs.twin_of` = the real run) with the fit in its metadata (`twin_fit`
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +40,7 @@ def twin_signals(real: RunSignals, fit: FitResult) -> RunSignals:
     meta = {
         "simulated": "true", "rig": real.metadata.get("rig", "unknown"), "kind": real.metadata.get("kind", ""),
         "tubing_length_m": repr(inputs.tubing_length_m), "params": fit.params.to_json(),
-        "twin_fit": json.dumps(_jsonable(fit.to_dict())), "tags": TWIN_TAG,
+        "twin_fit": json.dumps(fit_json(fit)), "tags": TWIN_TAG,
     }
     if inputs.protocol:
         meta["protocol"] = inputs.protocol
@@ -62,7 +63,12 @@ def twin_signals(real: RunSignals, fit: FitResult) -> RunSignals:
     return twin
 
 
-def _jsonable(v):
+def fit_json(fit: FitResult) -> dict[str, Any]:
+    """The fit as a JSON object: numpy scalars as Python numbers, non-finite floats as null."""
+    return {k: _jsonable(v) for k, v in fit.to_dict().items()}
+
+
+def _jsonable(v: object) -> object:
     if isinstance(v, dict):
         return {k: _jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
