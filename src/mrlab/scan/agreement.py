@@ -12,6 +12,7 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from mrlab.scan import analyse_scan, group_series, load_dicom
 from mrlab.scan.acr.analysis import analyse_acr, analyse_localiser
@@ -22,9 +23,17 @@ ACR_AXIAL = ("Siemens", "Siemens2", "GE", "PhilipsAchieva", "Siemens_Aera_1.5T_T
              "SiemensSolaFit", "Siemens_Sola_1.5T_T2")
 ACR_LOCALISERS = ("SiemensSolaFitLocalizer", "GE_Signa_1.5T_Sagittal_Localizer")
 COMMAND = "python -m mrlab.scan.agreement"
+_T = TypeVar("_T")
 
 
-def _pct(ours: float, theirs: float) -> str:
+def _need(value: _T | None, what: str) -> _T:
+    """`value`, or an error naming the figure that was not measured (every table cell needs one)."""
+    if value is None:
+        raise RuntimeError(f"{what} was not measured")
+    return value
+
+
+def _pct(ours: float | None, theirs: float | None) -> str:
     if theirs is None or ours is None or not math.isfinite(ours):
         return "-"
     return f"{100 * (ours / theirs - 1):+.3f} %" if theirs else f"{ours - theirs:+.3g}"
@@ -42,11 +51,11 @@ def snr_rows(data: Path) -> list[list[str]]:
               [v["hazen_2_0_0"]["snr_smoothing_measured"][a] for a in ("ACQ1", "ACQ2")]) for k, v in batch.items()]
     for name, files, sub, smooth in sets:
         a = analyse_scan(group_series([im for f in files for im in load_dicom(f)]), "baseline")
-        ours = a.pairs[0].subtraction.snr
+        ours = _need(a.pairs[0].subtraction, f"{name}: subtraction SNR").snr
         rows.append([name, "pair", "subtraction", f"{sub:.2f}", f"{ours:.2f}", _pct(ours, sub)])
         for k, (q, h) in enumerate(zip(a.images, smooth), 1):
-            rows.append([name, f"image {k}", "smoothed (9 px)", f"{h:.2f}", f"{q.smoothed.snr:.2f}",
-                         _pct(q.smoothed.snr, h)])
+            smoothed = _need(q.smoothed, f"{name} image {k}: smoothed SNR").snr
+            rows.append([name, f"image {k}", "smoothed (9 px)", f"{h:.2f}", f"{smoothed:.2f}", _pct(smoothed, h)])
     return rows
 
 
@@ -63,20 +72,23 @@ def acr_rows(data: Path) -> list[list[str]]:
         psg_h = h.get("ghosting_psg_percent", h.get("acr_ghosting_percent"))
         [s] = group_series(load_dicom(root / name))
         a = analyse_acr(s.images, second if name == "Siemens" else None)
-        g = a.geometry
+        g = _need(a.geometry, f"{name}: geometric accuracy")
         ours = [v * 1e3 for v in g.slice1.values_m() + g.slice5.values_m()]
         theirs = h["geometric_accuracy_slice1_mm"] + h["geometric_accuracy_slice5_mm"]
         dl = max(abs(x - y) for x, y in zip(ours, theirs))
         dd = max(abs(g.distortion.mean_error_m * 1e3 - h["distortion_mean_error_mm"]),
                  abs(g.distortion.max_abs_error_m * 1e3 - h["distortion_max_abs_error_mm"]))
         sub = "-"
-        if a.snr and a.snr.pair:
-            sub = _pct(a.snr.pair.subtraction.snr, h["acr_snr_subtraction_measured_vs_Siemens2"])
+        snr = _need(a.snr, f"{name}: ACR SNR")
+        if snr.pair:
+            sub = _pct(_need(snr.pair.subtraction, f"{name}: subtraction SNR").snr,
+                       h["acr_snr_subtraction_measured_vs_Siemens2"])
         psg = "hazen NaN; refused" if psg_h is None and a.ghosting is None else (
-            f"{a.ghosting.psg_pct - psg_h:+.4f} pp" if a.ghosting else "-")
+            f"{a.ghosting.psg_pct - _need(psg_h, f'{name}: hazen PSG'):+.4f} pp" if a.ghosting else "-")
+        piu = _need(a.uniformity, f"{name}: uniformity").piu_pct
         rows.append([name, f"{dl:.3f}", f"{dd:.3f}", f"{abs(g.distortion.cov_pct - h['distortion_cov_percent']):.3f}",
-                     _pct(a.snr.smoothed.snr, h["acr_snr_smoothing_measured"]), sub,
-                     f"{a.uniformity.piu_pct - piu_h:+.4f} pp", psg])
+                     _pct(_need(snr.smoothed, f"{name}: smoothed SNR").snr, h["acr_snr_smoothing_measured"]), sub,
+                     f"{piu - _need(piu_h, f'{name}: hazen PIU'):+.4f} pp", psg])
     return rows
 
 
@@ -87,7 +99,7 @@ def localiser_rows(data: Path) -> list[list[str]]:
     rows = []
     for name in ACR_LOCALISERS:
         [im] = load_dicom(root / name)
-        ours = analyse_localiser(im).sagittal.length_m * 1e3
+        ours = _need(analyse_localiser(im).sagittal, f"{name}: sagittal length").length_m * 1e3
         h = ref[name]["hazen_2_0_0_cli"]["sagittal_length_mm"]
         rows.append([name, f"{h:.2f}", f"{ref[name]['expected_from_hazen_tests']['sagittal_length_mm']:.2f}",
                      f"{ours:.2f}", f"{ours - h:+.3f}"])
@@ -121,11 +133,15 @@ def synthetic_rows() -> list[list[str]]:
         inner = roi_radius_px(200, SPACING_MM) - roi_radius_px(1, SPACING_MM)
         t_psg = 100 * (rice_mean(30.0, sigma) - rice_mean(0.0, sigma)) / 1000
         e = errs.setdefault
-        for m, d in zip((a.geometry.slice1.horizontal_m, a.geometry.slice1.vertical_m), diam):
+        g = _need(a.geometry, "generated series: geometric accuracy")
+        for m, d in zip((g.slice1.horizontal_m, g.slice1.vertical_m), diam):
             e((sigma, "length (mm)"), []).append(m * 1e3 - d)
-        e((sigma, "smoothed SNR (%)"), []).append(100 * (a.snr.smoothed.snr * sigma / 1000 - 1))
-        e((sigma, "PIU (pp)"), []).append(a.uniformity.piu_pct - 100 * (1 - 0.04 * inner / radius))
-        e((sigma, "PSG (% of truth)"), []).append(100 * (a.ghosting.psg_pct / t_psg - 1))
+        smoothed = _need(_need(a.snr, "generated series: ACR SNR").smoothed, "generated series: smoothed SNR")
+        e((sigma, "smoothed SNR (%)"), []).append(100 * (smoothed.snr * sigma / 1000 - 1))
+        e((sigma, "PIU (pp)"), []).append(_need(a.uniformity, "generated series: uniformity").piu_pct
+                                          - 100 * (1 - 0.04 * inner / radius))
+        e((sigma, "PSG (% of truth)"), []).append(100 * (_need(a.ghosting, "generated series: ghosting").psg_pct
+                                                          / t_psg - 1))
     rows = []
     for (sigma, metric), v in sorted(errs.items(), key=lambda kv: (kv[0][1], -kv[0][0])):
         x = np.asarray(v)
@@ -153,7 +169,9 @@ def rescale_rows(data: Path) -> list[list[str]]:
                                    a.pairs[0].subtraction_rescaled)] + [
             (f"image {k}, smoothed", q.smoothed, p.smoothed, q.smoothed_rescaled)
             for k, (q, p) in enumerate(zip(a.images, plain.images), 1)]:
-        rows.append([what, f"{ref.snr:.2f}", f"{ours.snr:.2f}", f"{resc.snr:.2f}", _pct(resc.snr, ours.snr)])
+        o, r, rs = (_need(x, f"{what}: {how}") for x, how in ((ours, "SNR"), (ref, "SNR without rescale tags"),
+                                                               (resc, "rescaled SNR")))
+        rows.append([what, f"{r.snr:.2f}", f"{o.snr:.2f}", f"{rs.snr:.2f}", _pct(rs.snr, o.snr)])
     return rows
 
 

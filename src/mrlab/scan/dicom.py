@@ -17,7 +17,7 @@ import zlib
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO, TypeAlias
 
 import numpy as np
 import pydicom
@@ -34,13 +34,17 @@ _SKIP_NAMES = ("__MACOSX/", ".DS_Store", "Thumbs.db")
 _MIN_HEAD = 132
 _MAX_NS = 1 << 63
 
+# An element's value as pydicom gives it (typed Any there: a str, int, float, MultiValue,
+# Sequence or bytes by VR); the helpers below check at run time what they got.
+DicomValue: TypeAlias = Any
+
 
 def is_dicom_bytes(head: bytes) -> bool:
     """True when the first 132 bytes carry the DICOM preamble magic 'DICM'."""
     return len(head) >= _MIN_HEAD and head[DICM_OFFSET:_MIN_HEAD] == b"DICM"
 
 
-def load_dicom(source: str | os.PathLike | bytes | BinaryIO, *, name: str | None = None,
+def load_dicom(source: str | os.PathLike[str] | bytes | BinaryIO, *, name: str | None = None,
                require_modality: str | None = "MR", strict: bool = True) -> list[ScanImage]:
     """Every image in a DICOM file, folder (recursive) or zip archive.
 
@@ -64,13 +68,13 @@ def _label_of(source: object) -> str:
     return getattr(source, "name", None) or "upload"
 
 
-def _members(source: str | os.PathLike | bytes | BinaryIO, name: str | None) -> Iterator[tuple[str, bytes | Path]]:
+def _members(source: str | os.PathLike[str] | bytes | BinaryIO, name: str | None) -> Iterator[tuple[str, bytes | Path]]:
     """(label, bytes or path) for every candidate file; zips are opened member by member."""
     label = name or _label_of(source)
     if isinstance(source, (bytes, bytearray, memoryview)):
         yield from _from_stream(label, io.BytesIO(bytes(source)))
         return
-    if hasattr(source, "read"):
+    if not isinstance(source, (str, os.PathLike)):  # a binary file object
         stream = source if source.seekable() else io.BytesIO(source.read())
         yield from _from_stream(label, stream)
         return
@@ -164,10 +168,10 @@ def _check_deflated(label: str, data: bytes | Path, limit: int | None = None) ->
     limit = MAX_MEMBER_BYTES if limit is None else limit
     inflater = zlib.decompressobj(-zlib.MAX_WBITS)
     inflated = 0
-    fh = open(data, "rb") if isinstance(data, Path) else io.BytesIO(data)
-    with fh:
-        fh.seek(meta_end)
-        while chunk := fh.read(_INFLATE_STEP):
+    body: BinaryIO = open(data, "rb") if isinstance(data, Path) else io.BytesIO(data)
+    with body:
+        body.seek(meta_end)
+        while chunk := body.read(_INFLATE_STEP):
             buf = chunk
             while buf:
                 try:
@@ -278,7 +282,7 @@ def _decode_dataset(label: str, data: bytes | Path, require_modality: str | None
             description=str(ds.get("SeriesDescription", "")),
             orientation_cosines=tuple(iop) if iop else (),
             rescale_slope=slope, rescale_intercept=intercept,
-            position_m=tuple(x * 1e-3 for x in pos) if pos else None,
+            position_m=(pos[0] * 1e-3, pos[1] * 1e-3, pos[2] * 1e-3) if pos else None,
             acquired_ns=acquired,
             acquisition_number=_int(ds.get("AcquisitionNumber")),
         ))
@@ -351,7 +355,7 @@ def acquisition_from_dataset(ds: pydicom.Dataset) -> Acquisition:
     )
 
 
-def header_value(ds: pydicom.Dataset, keyword: str, frame: int = 0):
+def header_value(ds: pydicom.Dataset, keyword: str, frame: int = 0) -> DicomValue:
     """A top-level element, else the same keyword one sequence down in the frame's
     per-frame functional group, else in the shared group (Enhanced MR); None if absent."""
     v = ds.get(keyword)
@@ -399,7 +403,7 @@ def acquisition_ns(ds: pydicom.Dataset) -> int | None:
         return None
     if dt.tzinfo is None:
         dt = dt.replace(tzinfo=UTC)
-    delta = dt - datetime(1970, 1, 1, tzinfo=UTC)
+    delta = -(datetime(1970, 1, 1, tzinfo=UTC) - dt)  # (typeshed types DT - datetime as DT - DT only)
     ns = (delta.days * 86400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1000
     return ns if 0 <= ns < _MAX_NS else None  # a log time: 1970 to 2262 (int64 ns)
 
@@ -421,7 +425,7 @@ def _shared_group(ds: pydicom.Dataset) -> pydicom.Dataset | None:
     return seq[0] if seq else None
 
 
-def _nested(group: pydicom.Dataset | None, seq_name: str, attr: str):
+def _nested(group: pydicom.Dataset | None, seq_name: str, attr: str) -> DicomValue:
     if group is None or seq_name not in group or not group[seq_name].value:
         return None
     return group[seq_name].value[0].get(attr)
@@ -434,7 +438,7 @@ def _frame_position(ds: pydicom.Dataset, k: int) -> list[float] | None:
     return _floats(_nested(seq[k], "PlanePositionSequence", "ImagePositionPatient"), 3)
 
 
-def _float(v, default: float = math.nan) -> float:
+def _float(v: DicomValue, default: float = math.nan) -> float:
     if v is None or v == "":
         return default
     try:
@@ -443,14 +447,14 @@ def _float(v, default: float = math.nan) -> float:
         return default
 
 
-def _int(v) -> int | None:
+def _int(v: DicomValue) -> int | None:
     try:
         return int(v) if v not in (None, "") else None
     except (TypeError, ValueError):
         return None
 
 
-def _floats(v, n: int) -> list[float] | None:
+def _floats(v: DicomValue, n: int) -> list[float] | None:
     if v is None:
         return None
     try:
@@ -460,7 +464,7 @@ def _floats(v, n: int) -> list[float] | None:
     return vals if len(vals) == n and all(math.isfinite(x) for x in vals) else None
 
 
-def _strings(v) -> tuple[str, ...]:
+def _strings(v: DicomValue) -> tuple[str, ...]:
     if v is None:
         return ()
     if isinstance(v, str):

@@ -11,7 +11,10 @@ then fall back to their numpy estimates and say so in their notes.
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 from scipy import ndimage
@@ -21,9 +24,11 @@ from mrlab.scan.phantom import li_threshold
 try:  # optional at import time: the numpy estimates stand in without it
     import cv2
 except ImportError:  # pragma: no cover - exercised where OpenCV is absent
-    cv2 = None
+    CV2_INSTALLED = False
+else:
+    CV2_INSTALLED = True
 
-HAVE_CV2 = cv2 is not None
+HAVE_CV2 = CV2_INSTALLED  # the callers' switch: tests and `agreement` turn it off for the numpy estimates
 NO_CV2_NOTE = "OpenCV is not installed: phantom centre from the numpy estimate, which can differ from hazen's by 1 px"
 
 
@@ -32,13 +37,13 @@ class ShapeNotFound(ValueError):
 
 
 def _require_cv2() -> None:
-    if cv2 is None:
+    if not CV2_INSTALLED:
         raise RuntimeError(NO_CV2_NOTE)
 
 
 def cv2_errors() -> tuple[type[BaseException], ...]:
     """What OpenCV raises on input it cannot process (mapped to ValueError by callers)."""
-    return (cv2.error,) if cv2 is not None else ()
+    return (cv2.error,) if CV2_INSTALLED else ()
 
 
 def _shapes(pixels: np.ndarray) -> dict[str, list[np.ndarray]]:
@@ -60,12 +65,15 @@ def _shapes(pixels: np.ndarray) -> dict[str, list[np.ndarray]]:
     return shapes
 
 
-def _as_value_errors(fn):
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def _as_value_errors(fn: Callable[_P, _R]) -> Callable[_P, _R]:
     """OpenCV's errors on input it cannot process become ValueErrors naming the step."""
-    import functools
 
     @functools.wraps(fn)
-    def wrapped(*args, **kwargs):
+    def wrapped(*args: _P.args, **kwargs: _P.kwargs) -> _R:
         try:
             return fn(*args, **kwargs)
         except cv2.error as exc:
@@ -120,10 +128,12 @@ def acr_centre(pixels: np.ndarray, dx_mm: float, dy_mm: float) -> tuple[int, int
         img = img.astype(np.float64)
     grad = cv2.Laplacian(cv2.blur(img, (5, 5)), cv2.CV_64F)
     grad8 = cv2.normalize(src=grad, dst=None, alpha=0, beta=255, norm_type=cv2.NORM_MINMAX, dtype=cv2.CV_8U)
-    kw = dict(minDist=int(180 / dy_mm), minRadius=int(180 / (2 * dy_mm)), maxRadius=int(200 / (2 * dx_mm)))
-    found = cv2.HoughCircles(grad8, cv2.HOUGH_GRADIENT_ALT, 1, param1=300, param2=0.9, **kw)
+    min_dist, r_min, r_max = int(180 / dy_mm), int(180 / (2 * dy_mm)), int(200 / (2 * dx_mm))
+    found = cv2.HoughCircles(grad8, cv2.HOUGH_GRADIENT_ALT, 1, param1=300, param2=0.9, minDist=min_dist,
+                             minRadius=r_min, maxRadius=r_max)
     if found is None:
-        found = cv2.HoughCircles(grad8, cv2.HOUGH_GRADIENT, 1, param1=50, param2=30, **kw)
+        found = cv2.HoughCircles(grad8, cv2.HOUGH_GRADIENT, 1, param1=50, param2=30, minDist=min_dist,
+                                 minRadius=r_min, maxRadius=r_max)
     if found is None:
         raise ValueError("no circle of the ACR phantom's size (radius 90-100 mm) found in the image")
     x, y, r = (float(v) for v in np.asarray(found).reshape(-1)[:3])
@@ -146,7 +156,7 @@ def has_small_circle(pixels: np.ndarray, dx_mm: float) -> bool:
     return found is not None
 
 
-if cv2 is not None:
+if CV2_INSTALLED:
     magnet_centre = _as_value_errors(magnet_centre)
     acr_centre = _as_value_errors(acr_centre)
     has_small_circle = _as_value_errors(has_small_circle)

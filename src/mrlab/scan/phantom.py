@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
@@ -270,14 +271,18 @@ def background_rois(shape: tuple[int, int], mask: np.ndarray, size_px: int = 20,
     return [roi for roi in candidates if roi.within(shape) and not roi.take(far).any()]
 
 
-def dilate(mask: np.ndarray, radius_px: int) -> np.ndarray:
+def dilate(mask: np.ndarray, radius_px: int) -> NDArray[np.bool_]:
     """Dilation by a (2r+1)-px square: separable max filters, O(1) per pixel in r."""
-    return ndimage.maximum_filter(mask.astype(np.uint8), size=2 * radius_px + 1, mode="constant", cval=0) > 0
+    grown: NDArray[np.uint8] = ndimage.maximum_filter(mask.astype(np.uint8), size=2 * radius_px + 1, mode="constant",
+                                                      cval=0)  # scipy is untyped
+    return grown > 0
 
 
-def erode(mask: np.ndarray, radius_px: int) -> np.ndarray:
+def erode(mask: np.ndarray, radius_px: int) -> NDArray[np.bool_]:
     """Erosion by a (2r+1)-px square; outside the image counts as background."""
-    return ndimage.minimum_filter(mask.astype(np.uint8), size=2 * radius_px + 1, mode="constant", cval=0) > 0
+    shrunk: NDArray[np.uint8] = ndimage.minimum_filter(mask.astype(np.uint8), size=2 * radius_px + 1,
+                                                       mode="constant", cval=0)
+    return shrunk > 0
 
 
 def _as_image(image: np.ndarray, name: str) -> np.ndarray:

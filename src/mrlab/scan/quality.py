@@ -12,10 +12,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from mrlab.scan.acquisition import Acquisition
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom
 from mrlab.scan.snr import SnrResult, normalisation_factor, place_rois, snr_single_image, snr_smoothed, snr_subtraction
+
+if TYPE_CHECKING:  # series imports this module
+    from mrlab.scan.series import ScanImage
 
 PIXEL_VALUES_FOR_CHECKS = "stored"
 PIXEL_VALUES_REASON = (
@@ -73,7 +77,7 @@ def _norm(r: SnrResult, factor: float) -> SnrResult:
     return r.normalised(factor) if math.isfinite(factor) else r
 
 
-def image_quality(image, slice_index: int, shape: PhantomShape, *, kernel_px: int = 9,
+def image_quality(image: ScanImage, slice_index: int, shape: PhantomShape, *, kernel_px: int = 9,
                   phantom: Phantom | None = None, rois: Sequence[Roi] | None = None,
                   centre_px: tuple[int, int] | None = None) -> ImageQuality:
     """SNR figures of one `ScanImage`: its own phantom centre (hazen finds it per image),
@@ -123,7 +127,7 @@ def image_quality(image, slice_index: int, shape: PhantomShape, *, kernel_px: in
                         tuple(notes))
 
 
-def pair_quality(first, second, rois: Sequence[Roi] | None, centre_px: tuple[int, int] | None) -> PairQuality:
+def pair_quality(first: ScanImage, second: ScanImage, rois: Sequence[Roi] | None, centre_px: tuple[int, int] | None) -> PairQuality:
     """Subtraction SNR of two `ScanImage`s in stored and rescaled values (hazen: signal and
     ROIs from the first image, noise = SD(first - second) / sqrt(2))."""
     notes: list[str] = []

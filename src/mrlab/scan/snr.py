@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import ndimage
 
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, background_rois, find_phantom, hazen_rois
@@ -65,8 +66,8 @@ class SnrResult:
         if self.noise_rois:  # one noise estimate shared by every ROI
             n = sum(r.height * r.width for r in self.noise_rois) / len(self.noise_rois)
             return float(abs(per.mean()) / math.sqrt(2 * (n - 1) * len(self.noise_rois)))
-        n = np.array([r.height * r.width for r in self.rois], dtype=np.float64)
-        return float(np.sqrt(np.sum((per / np.sqrt(2 * (n - 1))) ** 2)) / per.size)
+        n_px = np.array([r.height * r.width for r in self.rois], dtype=np.float64)
+        return float(np.sqrt(np.sum((per / np.sqrt(2 * (n_px - 1))) ** 2)) / per.size)
 
     def normalised(self, factor: float) -> SnrResult:
         if not (factor > 0 and math.isfinite(factor)):
@@ -109,7 +110,7 @@ def snr_subtraction(image1: np.ndarray, image2: np.ndarray, rois: Sequence[Roi],
     return _roi_snr("subtraction", sig, a - b, rois, 1 / math.sqrt(2))
 
 
-def smoothed_noise(image: np.ndarray, kernel_px: int = 9) -> np.ndarray:
+def smoothed_noise(image: np.ndarray, kernel_px: int = 9) -> NDArray[np.float64]:
     """image - box_k(image) over the last two axes (zero padding, as hazen).
 
     Integer images are filtered in integers (scipy casts the box mean to int, dropping the
@@ -120,10 +121,12 @@ def smoothed_noise(image: np.ndarray, kernel_px: int = 9) -> np.ndarray:
     arr = np.asarray(image)
     size = (1,) * (arr.ndim - 2) + (kernel_px, kernel_px)
     if np.issubdtype(arr.dtype, np.integer):
-        work = arr.astype(np.int64)
-        return (work - ndimage.uniform_filter(work, size, mode="constant")).astype(np.float64)
+        ints = arr.astype(np.int64)
+        box: NDArray[np.int64] = ndimage.uniform_filter(ints, size, mode="constant")  # scipy is untyped
+        return (ints - box).astype(np.float64)
     work = arr.astype(np.float64)
-    return work - ndimage.uniform_filter(work, size, mode="constant")
+    mean: NDArray[np.float64] = ndimage.uniform_filter(work, size, mode="constant")
+    return work - mean
 
 
 def snr_smoothed(image: np.ndarray, rois: Sequence[Roi], kernel_px: int = 9) -> SnrResult:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from mrlab.scan.acr.geometry import DistortionMetrics, SliceLengths, distortion_metrics, slice_lengths
 from mrlab.scan.acr.ghosting import Ghosting, signal_ghosting
@@ -22,16 +23,21 @@ from mrlab.scan.phantom import hazen_rois
 from mrlab.scan.quality import PairQuality, acquisition_factor, pair_quality
 from mrlab.scan.snr import SnrResult, snr_smoothed
 
+if TYPE_CHECKING:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mrlab.scan.series import ScanImage  # series imports this module
+
 ACR_SLICES = 11
 MIN_SLICES = 7  # slice 7 carries SNR, uniformity and ghosting
 ACR_SNR_KERNEL_PX = 25  # hazen's ACR SNR smoothing kernel
 SLICE_GEOMETRY = (0, 4)  # slices 1 and 5
 SLICE_SNR = 6  # slice 7
 MEASURED = (*SLICE_GEOMETRY, SLICE_SNR)
-_POOL: list = []
+_POOL: list[ThreadPoolExecutor] = []
 
 
-def _pool():
+def _pool() -> ThreadPoolExecutor:
     """A small shared thread pool for the per-slice OpenCV work (created on first use)."""
     if not _POOL:
         from concurrent.futures import ThreadPoolExecutor
@@ -81,7 +87,7 @@ class AcrAnalysis:
     sagittal: SagittalLength | None = None  # a sagittal localiser's superior-inferior length
 
 
-def analyse_localiser(image) -> AcrAnalysis:
+def analyse_localiser(image: ScanImage) -> AcrAnalysis:
     """hazen's sagittal localiser task on one sagittal `ScanImage` (ValueError if it
     cannot be measured or does not look like the ACR phantom's 148 mm)."""
     if image.acquisition.orientation != "sagittal":
@@ -96,7 +102,7 @@ def analyse_localiser(image) -> AcrAnalysis:
     return AcrAnalysis((image.source,), False, None, None, None, image.source, None, (note,), (), length)
 
 
-def acr_refusal(images: Sequence) -> str:
+def acr_refusal(images: Sequence[ScanImage]) -> str:
     """Why `images` (one series' ScanImages, sorted by position) is not an axial ACR
     series hazen's axial tasks apply to, or "" when it is."""
     if not images:
@@ -124,7 +130,7 @@ def looks_like_acr(res: AcrAnalysis, tolerance_pct: float = 10.0) -> tuple[bool,
     return True, ""
 
 
-def order_slices(images: Sequence, dx_mm: float) -> tuple[list, bool, str]:
+def order_slices(images: Sequence[ScanImage], dx_mm: float) -> tuple[list[ScanImage], bool, str]:
     """hazen's order_phantom_slices: reverse when only the last slice shows slice 1's ring."""
     from mrlab.scan.hazen_centre import HAVE_CV2, has_small_circle
 
@@ -137,7 +143,7 @@ def order_slices(images: Sequence, dx_mm: float) -> tuple[list, bool, str]:
     return ims, False, ""
 
 
-def analyse_acr(images: Sequence, second: Sequence | None = None) -> AcrAnalysis:
+def analyse_acr(images: Sequence[ScanImage], second: Sequence[ScanImage] | None = None) -> AcrAnalysis:
     """hazen's axial ACR tasks on one series (`ScanImage`s sorted by position); `second`,
     a repeat of the same series, adds the subtraction SNR on slice 7."""
     why = acr_refusal(images)
@@ -197,7 +203,7 @@ def analyse_acr(images: Sequence, second: Sequence | None = None) -> AcrAnalysis
                        tuple(notes), tuple((ims[k].source, p) for k, p in sorted(phantoms.items())))
 
 
-def _slice7(second: Sequence, dx_mm: float, notes: list[str]):
+def _slice7(second: Sequence[ScanImage], dx_mm: float, notes: list[str]) -> ScanImage | None:
     why = acr_refusal(second)
     if why:
         notes.append(f"subtraction SNR not computed: the second series is not an axial ACR series: {why}")
@@ -206,7 +212,7 @@ def _slice7(second: Sequence, dx_mm: float, notes: list[str]):
     return ims[SLICE_SNR]
 
 
-def _snr(im7, p7: AcrPhantom, im7b, notes: list[str]) -> AcrSnr | None:
+def _snr(im7: ScanImage, p7: AcrPhantom, im7b: ScanImage | None, notes: list[str]) -> AcrSnr | None:
     """hazen ACRSNR: five 20 px ROIs about the Hough centre of slice 7."""
     cx, cy = p7.centre_xy
     rois = hazen_rois((cy, cx))

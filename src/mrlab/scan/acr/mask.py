@@ -11,9 +11,11 @@ OpenCV, the circle fitted (least squares) to the mask's boundary, rounded half t
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
@@ -23,7 +25,7 @@ NOMINAL_DIAMETER_MM = 190.0  # ACR large phantom, inside diameter
 SPACING_RANGE_MM = (0.05, 20.0)  # pixel spacings an MR image of the phantom can have
 
 
-def check_spacing(pixel_spacing_mm) -> tuple[float, float]:
+def check_spacing(pixel_spacing_mm: Iterable[float]) -> tuple[float, float]:
     """(dx, dy) in mm, or ValueError when not finite or outside SPACING_RANGE_MM."""
     try:
         dx, dy = (float(v) for v in pixel_spacing_mm)
@@ -53,10 +55,11 @@ class AcrPhantom:
         return self.centre_x_px, self.centre_y_px
 
 
-def area_opening(mask: np.ndarray, min_area_px: int = OPEN_AREA_PX) -> np.ndarray:
+def area_opening(mask: np.ndarray, min_area_px: int = OPEN_AREA_PX) -> NDArray[np.bool_]:
     """Remove 4-connected foreground regions with fewer than `min_area_px` pixels
     (skimage.morphology.area_opening of a binary image)."""
-    labels, n = ndimage.label(mask, structure=_FOUR)
+    labelled: tuple[NDArray[np.int32], int] = ndimage.label(mask, structure=_FOUR)  # scipy is untyped
+    labels, n = labelled
     if n == 0:
         return np.zeros_like(mask, dtype=bool)
     sizes = np.bincount(labels.ravel())

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mrlab.scan.acquisition import Acquisition
 from mrlab.scan.dicom import orientation_name
@@ -17,19 +18,20 @@ SPACING_MM = 0.9765625  # 250 mm / 256
 
 
 def ellipse_coverage(n: int, centre_rc: tuple[float, float], radii_rc: tuple[float, float],
-                     oversample: int = 8) -> np.ndarray:
+                     oversample: int = 8) -> NDArray[np.float64]:
     """Fraction of each pixel inside the ellipse (anti-aliased: sub-pixel exact edges)."""
     off = (np.arange(oversample) + 0.5) / oversample - 0.5
     y = (np.arange(n)[:, None] + off[None, :]).ravel()
     x = y
     inside = (((y - centre_rc[0]) / radii_rc[0]) ** 2)[:, None] + (((x - centre_rc[1]) / radii_rc[1]) ** 2)[None, :] <= 1
-    return inside.reshape(n, oversample, n, oversample).mean(axis=(1, 3))
+    coverage: NDArray[np.float64] = inside.reshape(n, oversample, n, oversample).mean(axis=(1, 3))
+    return coverage
 
 
 def acr_series(*, n: int = 256, spacing_mm: float = SPACING_MM, diameter_mm: tuple[float, float] = (190.0, 190.0),
                offset_px: tuple[float, float] = (0.0, 0.0), signal: float = 1000.0, sigma: float = 10.0,
                gradient: float = 0.0, ghost_level: float = 0.0, seed: int = 0, slices: int = 11,
-               iop=TRANSVERSE_IOP, uid: str = "acr") -> ScanSeries:
+               iop: tuple[float, ...] = TRANSVERSE_IOP, uid: str = "acr") -> ScanSeries:
     """11 axial slices of a disc (diameters along (columns, rows) in mm), Rician noise of SD
     sigma per channel. Slice 1 carries a 29 mm ring like the real one (hazen's slice-1 marker); slice 7 a
     left-right signal gradient (signal x (1 + gradient x x / radius)) and, above and below
@@ -70,4 +72,5 @@ def rice_mean(nu: float, sigma: float) -> float:
     from scipy.special import i0e, i1e
 
     x = nu * nu / (4 * sigma * sigma)
-    return sigma * math.sqrt(math.pi / 2) * ((1 + 2 * x) * i0e(x) + 2 * x * i1e(x))
+    mean: float = sigma * math.sqrt(math.pi / 2) * ((1 + 2 * x) * i0e(x) + 2 * x * i1e(x))  # scipy is untyped
+    return mean
