@@ -17,7 +17,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 from sqlalchemy import select
 
@@ -36,6 +36,9 @@ from mrlab.store.mcap.copy import rewrite
 from mrlab.store.mcap.recover import check
 from mrlab.store.mcap.recover import recover as recover_file
 from mrlab.store.mcap.writer import RunMcapWriter
+
+if TYPE_CHECKING:
+    from mrlab.validate.stream import RunDigest
 
 T = TypeVar("T")
 
@@ -139,11 +142,13 @@ class Written:
 
 def write_run_file(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: LocalStore, catalog: Catalog,
                    default_epoch_ns: int, profile: Profile | None = None, recover: bool = False,
-                   limits: Limits = DEFAULT_LIMITS) -> Written:
+                   limits: Limits = DEFAULT_LIMITS, digest: RunDigest | None = None) -> Written:
     """Convert an accepted upload into a run MCAP at `tmp` (by its format); BadUpload
-    (or CorruptMcap) naming file, row and field if it cannot become a run."""
+    (or CorruptMcap) naming file, row and field if it cannot become a run. A tabular
+    upload's blocks also feed `digest` (the post-ingest validation's figures, so it need
+    not read the file back)."""
     if up.fmt in TABULAR:
-        return write_tabular(up, meta, profile, tmp, default_epoch_ns=default_epoch_ns, limits=limits)
+        return write_tabular(up, meta, profile, tmp, default_epoch_ns=default_epoch_ns, limits=limits, digest=digest)
     if up.fmt == "mcap":
         return write_mcap(up, meta, tmp, store=store, recover=recover, profile=profile, limits=limits)
     if up.fmt in ("dicom", "zip"):
@@ -156,9 +161,20 @@ def write_run_file(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: Local
     raise BadUpload(f"format {up.fmt!r} is not ingested", file=up.filename)
 
 
+def _fed(frames: Iterator[dict], digest: RunDigest | None, tb: TimeBase) -> Iterator[dict]:
+    """The blocks, each fed to `digest` first (in the parse thread: off the writer's)."""
+    for block in frames:
+        if digest is not None:
+            if digest.t0_ns is None:
+                digest.t0_ns = tb.t0_ns  # decided by the first block
+            digest.feed(block)
+        yield block
+
+
 def write_tabular(up: AcceptedUpload, meta: RunMeta, profile: Profile | None, tmp: Path, *, default_epoch_ns: int,
-                  limits: Limits = DEFAULT_LIMITS) -> Written:
-    """CSV, Parquet, JSONL, MAT: parsed in blocks, columns mapped to topics, SI, written."""
+                  limits: Limits = DEFAULT_LIMITS, digest: RunDigest | None = None) -> Written:
+    """CSV, Parquet, JSONL, MAT: parsed in blocks, columns mapped to topics, SI, written;
+    each block fed to `digest` if given (its `metadata` set to the file's)."""
     source = open_source(up.path, up.fmt, up.filename, limits)
     maps = map_columns(source.names, file=up.filename, profile=profile)
     tb = TimeBase(meta.clock_epoch_ns, default_epoch_ns=default_epoch_ns)
@@ -166,15 +182,18 @@ def write_tabular(up: AcceptedUpload, meta: RunMeta, profile: Profile | None, tm
     with open(tmp, "wb") as fh:
         writer = RunMcapWriter(fh, compression_level=COMPRESSION_LEVEL, threads=2)
         # parse (pyarrow) and encode/compress (numpy, zstd) overlap on two cores
-        for frames in prefetch(iter_frames(source, maps, file=up.filename, timebase=tb), depth=2):
+        for frames in prefetch(_fed(iter_frames(source, maps, file=up.filename, timebase=tb), digest, tb), depth=2):
             for topic, frame in frames.items():
                 writer.register_topic(topic)
                 fields.setdefault(topic, set()).update(frame.columns)
             writer.write_frames(frames)
         extra = {"format": up.fmt, "clock_epoch_ns": str(tb.t0_ns), "time_absolute": str(tb.absolute).lower()}
         extra.update({f"fields:{t}": ",".join(sorted(f)) for t, f in fields.items()})
-        writer.add_metadata("mrlab.run", {**meta.as_metadata(), **upload_meta(up), **extra})
+        record = {**meta.as_metadata(), **upload_meta(up), **extra}
+        writer.add_metadata("mrlab.run", record)
         writer.finish()
+    if digest is not None:
+        digest.metadata = dict(record)
     return Written(writer, extra)
 
 

@@ -66,9 +66,9 @@ class Services:
             raise
         # kinds of durable job queued with each new run, in its commit, and run after it
         self.post_ingest: list[str] = ["validate"] if settings.auto_validate else []
-        self.ingestor = Ingestor(self.catalog, self.store, post_ingest=self.post_ingest,
-                                 on_run=lambda result: self._after_ingest(result.run_id, result.jobs),
-                                 on_recovery=self._record_recovery, limits=settings.ingest_limits())
+        self.ingestor = Ingestor(self.catalog, self.store, post_ingest=self.post_ingest, on_run=self._ingested,
+                                 on_recovery=self._record_recovery, limits=settings.ingest_limits(),
+                                 digest_for=self._digest_for)
         self._jobs = ThreadPoolExecutor(max_workers=JOB_THREADS, thread_name_prefix="mrlab-job")
         self._running: set[str] = set()  # jobs this process has claimed and not finished (heartbeat)
         self._running_lock = threading.Lock()
@@ -321,6 +321,17 @@ class Services:
             log.warning("automatic validation of %s failed: %s", run_id, exc)
             return [f"automatic validation failed: {exc.detail}"]
         return []
+
+    def _digest_for(self, meta: RunMeta):
+        """What an ingest's blocks feed for its automatic validation (no re-read of the file)."""
+        if "validate" not in self.post_ingest:
+            return None
+        return self.validator.digest_for(meta.kind, self.settings.spec_version)
+
+    def _ingested(self, result: IngestResult) -> list[str]:
+        """A new run: its post-ingest jobs, the validation from the ingest's digest."""
+        with self.validator.offered(result.run_id, result.digest):
+            return self._after_ingest(result.run_id, result.jobs)
 
     def _after_ingest(self, run_id: str, claimed: tuple[Job, ...] | None = None) -> list[str]:
         """Run the run's post-ingest jobs now, in this thread: `claimed` (committed with the

@@ -31,7 +31,7 @@ from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import SUFFIXES, AcceptedUpload, ns_of, run_id_for, upload_row, write_run_file
 from mrlab.ingest.pool import TRIM_AFTER_BYTES, release_memory
-from mrlab.ingest.sources import detect_format
+from mrlab.ingest.sources import TABULAR, detect_format
 from mrlab.services.publish import Published, publish_run
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.tables import Job, Run, Upload
@@ -50,17 +50,22 @@ class IngestResult:
     created: bool
     warnings: list[str] = field(default_factory=list)
     jobs: tuple[Job, ...] = ()
+    digest: Any = None  # validate.stream.RunDigest of the blocks just written (from `digest_for`), if any
 
 
 class Ingestor:
     """Turns uploads into runs; one per service, shared by REST, CLI and jobs.
     `post_ingest`: kinds of job queued in each new run's commit; `on_run(result)` runs
-    after the run's lock is released (the service runs those jobs) and may add warnings."""
+    after the run's lock is released (the service runs those jobs) and may add warnings.
+    `digest_for(meta)`: a `validate.stream.RunDigest` a tabular upload's blocks feed as
+    they are written (handed on in `IngestResult.digest`), or None."""
 
     def __init__(self, catalog: Catalog, store: LocalStore, *, post_ingest: Sequence[str] = (),
                  on_run: Callable[[IngestResult], list[str]] | None = None,
-                 on_recovery: Callable[[dict[str, Any]], None] | None = None, limits: Limits = DEFAULT_LIMITS) -> None:
+                 on_recovery: Callable[[dict[str, Any]], None] | None = None, limits: Limits = DEFAULT_LIMITS,
+                 digest_for: Callable[[RunMeta], Any] | None = None) -> None:
         self.catalog = catalog
+        self.digest_for = digest_for
         self.store = store
         self.limits = limits  # bounds on what one upload's content may cost
         self.post_ingest = post_ingest  # the service's list, not a copy
@@ -162,11 +167,12 @@ class Ingestor:
             exists, first_ns = self._prior(up, rid)
             if exists:
                 return IngestResult(rid, created=False)
-            published, warnings = self._ingest_locked(rid, up, meta, profile, recover, first_ns)
+            digest = self.digest_for(meta) if self.digest_for is not None and up.fmt in TABULAR else None
+            published, warnings = self._ingest_locked(rid, up, meta, profile, recover, first_ns, digest)
         self.store.evict(self.store.key_of(up.path))  # an S3 store keeps the upload in the bucket only
         if up.size_bytes >= TRIM_AFTER_BYTES:
             release_memory()  # the parse's freed blocks go back before post-ingest work (validation) reads the run
-        result = IngestResult(rid, created=True, warnings=warnings, jobs=published.jobs)
+        result = IngestResult(rid, created=True, warnings=warnings, jobs=published.jobs, digest=digest)
         if self.on_run is not None:
             try:
                 result.warnings += self.on_run(result)
@@ -191,7 +197,7 @@ class Ingestor:
         return self._prior(up, "")[1]
 
     def _ingest_locked(self, rid: str, up: AcceptedUpload, meta: RunMeta, profile: Profile | None, recover: bool,
-                       first_ns: int) -> tuple[Published, list[str]]:
+                       first_ns: int, digest: Any = None) -> tuple[Published, list[str]]:
         if not up.path.exists() and self.store.exists(self.store.key_of(up.path)):
             self.store.local(self.store.key_of(up.path))  # evicted from the local cache: fetched again
         if not up.path.exists():
@@ -200,7 +206,7 @@ class Ingestor:
         tmp = self.store.temp_path(".mcap.part")
         try:
             written = write_run_file(up, meta, tmp, store=self.store, catalog=self.catalog, default_epoch_ns=first_ns,
-                                     profile=profile, recover=recover, limits=self.limits)
+                                     profile=profile, recover=recover, limits=self.limits, digest=digest)
             extra = written.extra
 
             def rows(s: Session, run: Run) -> None:

@@ -4,8 +4,11 @@ MCAP (`runs/<id>.verdicts.mcap`) that dashboards show at their time windows."""
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -13,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 from sqlalchemy.orm import Session
 
 from mrlab import topic_names
-from mrlab.signals import RunSignals
+from mrlab.signals import RunSignals, TopicFrame
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.lite import baseline_id, meta_digest
 from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata, sql_scalar
@@ -25,7 +28,10 @@ from mrlab.validate.spec_files import file_digest
 
 if TYPE_CHECKING:  # the spec and the verdicts load only when a validation runs
     from mrlab.validate.spec import Spec
+    from mrlab.validate.stream import RunDigest, RunSummary
     from mrlab.validate.verdict import ValidationResult
+
+log = logging.getLogger(__name__)
 
 
 def spec_digest(spec: Spec) -> str:
@@ -67,6 +73,13 @@ class Validation:
         return out
 
 
+def _mend(signals: RunSignals, meta: dict[str, str], mended: set[str]) -> None:
+    """The catalog holds the run's metadata as mended; the file keeps what was uploaded."""
+    signals.metadata.update({k: v for k, v in meta.items() if k in mended or k not in signals.metadata})
+    for key in mended - set(meta):
+        signals.metadata.pop(key, None)
+
+
 class Validator:
     """Validates catalogued runs; shared by REST, CLI, ingest hooks and nightly reports."""
 
@@ -74,6 +87,65 @@ class Validator:
         self.catalog = catalog
         self.store = store
         self._specs: dict[tuple[str | None, tuple[tuple[str, int], ...]], tuple[Spec, str]] = {}
+        self._offered: dict[str, RunDigest] = {}  # run id -> the figures its ingest gathered (this thread's run)
+        self._offered_lock = threading.Lock()
+
+    # -- streamed validation (the ingest's blocks, no read of the file just written) --------
+    def digest_for(self, kind: str | None, spec_version: str | None) -> RunDigest | None:
+        """A digest for an ingest to feed: per-topic figures for the every-kind checks and
+        the whole series of the topics the kind's checks read (`engine.whole_series_topics`);
+        None when the kind is unknown (recognising it reads every signal)."""
+        from mrlab.kinds import KINDS
+
+        if kind not in KINDS:
+            return None
+        from mrlab.schemas import registry
+        from mrlab.validate.engine import whole_series_topics
+        from mrlab.validate.stream import RunDigest
+
+        spec, digest = self.spec(spec_version)
+        keep = whole_series_topics(spec, kind)
+        topics = registry().topics
+
+        def order(topic: str) -> list[str]:  # the reader's column order (the message's fields)
+            return [f.name for f in topics[topic].fields] if topic in topics else []
+
+        d = RunDigest(keep=keep if keep is not None else topics, field_order=order)
+        d.plan = (kind, digest)  # type: ignore[attr-defined]  # what it was gathered for
+        return d
+
+    @contextlib.contextmanager
+    def offered(self, run_id: str, digest: RunDigest | None) -> Iterator[None]:
+        """While inside, a validation of `run_id` under the digest's spec and kind uses
+        `digest` instead of reading the run's file."""
+        if digest is None:
+            yield
+            return
+        with self._offered_lock:
+            self._offered[run_id] = digest
+        try:
+            yield
+        finally:
+            with self._offered_lock:
+                self._offered.pop(run_id, None)
+
+    def _streamed(self, run_id: str, digest: str, kind: str | None, meta: dict[str, str],
+                  path: Path) -> tuple[RunSignals, RunSummary] | None:
+        """(kept topics, summary) from the digest offered for this run if it was gathered
+        under this spec for this kind; None to read the file."""
+        with self._offered_lock:
+            d = self._offered.pop(run_id, None)
+        if d is None:
+            return None
+        want = kind if kind is not None else meta.get("kind")
+        if getattr(d, "plan", None) != (want, digest) or d.metadata.get("kind") != meta.get("kind"):
+            return None
+        signals = RunSignals(topics=d.kept(), t0_ns=d.t0_ns or 0, metadata=dict(d.metadata))
+
+        def load_topic(topic: str) -> TopicFrame:
+            return load_run(path, topics=[topic]).topics[topic]
+
+        return signals, d.summary(load_topic)
 
     def spec(self, version: str | None) -> tuple[Spec, str]:
         """(spec, digest) of `version` (latest if None), parsed once per file change."""
@@ -108,15 +180,20 @@ class Validator:
                     return Validation.from_json(validation_dict(hit) | {"cached": True})
             mended = mended_fields(s, run_id)
             source = self._source(s, run)  # read in this transaction: the run's file and upload
-        signals = self._load(*source)
-        # the catalog holds the run's metadata as mended; the file keeps what was uploaded
-        signals.metadata.update({k: v for k, v in meta.items() if k in mended or k not in signals.metadata})
-        for key in mended - set(meta):
-            signals.metadata.pop(key, None)
+        streamed = self._streamed(run_id, digest, kind, meta, source[0]) if source[1] is None else None
+        signals, summary = streamed if streamed is not None else (self._load(*source), None)
+        _mend(signals, meta, mended)
         baseline = self._signals(baseline_id) if baseline_id is not None else None
         from mrlab.validate import validate_run
+        from mrlab.validate.stream import NotKept
 
-        result = validate_run(signals, spec, kind=kind, baseline=baseline)
+        try:
+            result = validate_run(signals, spec, kind=kind, baseline=baseline, summary=summary)
+        except NotKept as exc:  # a check read a series it does not declare: judged on the whole run instead
+            log.warning("streamed validation of %s fell back to reading the run: %s", run_id, exc)
+            signals = self._load(*source)
+            _mend(signals, meta, mended)
+            result = validate_run(signals, spec, kind=kind, baseline=baseline)
         self._write_sidecar(run_id, signals.t0_ns, result)
         with self.catalog.session() as s:
             v = save_validation(s, run_id, result, digest, inputs)

@@ -50,9 +50,16 @@ def clock_stats(t_s: np.ndarray, *, gap_factor: float = 3.0) -> ClockStats:
     t = _as_1d("t_s", t_s)
     if t.size < 3:
         raise ValueError(f"t_s needs at least 3 samples, got {t.size}")
+    return clock_from_intervals(np.diff(t), float(t[0]), float(t[-1]), gap_factor=gap_factor)
+
+
+def clock_from_intervals(dt: np.ndarray, start_s: float, end_s: float, *, gap_factor: float = 3.0) -> ClockStats:
+    """`clock_stats` from the intervals `np.diff(t)` and the first and last time: the
+    streaming form (`validate.stream` joins the intervals of a run's blocks), same figures."""
+    if dt.size < 2:
+        raise ValueError(f"t_s needs at least 3 samples, got {dt.size + 1}")
     if gap_factor <= 1:
         raise ValueError(f"gap_factor must be > 1, got {gap_factor}")
-    dt = np.diff(t)
     pos = dt[dt > 0]
     if pos.size == 0:
         raise ValueError("t_s has no increasing interval")
@@ -60,15 +67,15 @@ def clock_stats(t_s: np.ndarray, *, gap_factor: float = 3.0) -> ClockStats:
     ordinary = pos[pos <= gap_factor * med]  # never empty: the median interval is in it
     mad, p99 = np.percentile(np.abs(ordinary - med), [50, 99])  # one partition for both
     return ClockStats(
-        n=int(t.size),
+        n=int(dt.size + 1),
         rate_hz=round(1.0 / med, 9),
         dt_median_s=med,
         jitter=float(np.std(ordinary) / med),
         max_gap_s=float(dt.max()),
         n_gaps=int(np.count_nonzero(dt > gap_factor * med)),
         n_nonmonotonic=int(np.count_nonzero(dt <= 0)),
-        start_s=float(t[0]),
-        end_s=float(t[-1]),
+        start_s=start_s,
+        end_s=end_s,
         jitter_mad=float(1.4826 * mad / med),
         jitter_p99=float(p99 / med),
         n_ordinary=int(ordinary.size),

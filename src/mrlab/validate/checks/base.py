@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,13 +20,19 @@ from mrlab.signals import RunSignals
 from mrlab.validate.spec import Group, Rule, Spec
 from mrlab.validate.verdict import Verdict
 
+if TYPE_CHECKING:
+    from mrlab.validate.stream import RunSummary
+
 NAN = float("nan")
 Window = tuple[float, float]
 
 
 @dataclass
 class Context:
-    """One check group's view of the run being validated."""
+    """One check group's view of the run being validated. `summary`: the run's per-topic
+    figures gathered as it streamed (`validate.stream`); `run` then holds only the topics
+    whose whole series the checks of its kind need. Without one, `digest()` derives it
+    from `run` (once per validation, through `cache`)."""
 
     run: RunSignals
     group: Group
@@ -34,14 +40,36 @@ class Context:
     kind: str
     baseline: RunSignals | None = None
     out: list[Verdict] = field(default_factory=list)
-    cache: dict[str, np.ndarray] = field(default_factory=dict)
+    cache: dict[str, Any] = field(default_factory=dict)
+    summary: RunSummary | None = None
 
     # -- signals -----------------------------------------------------------------------
+    def digest(self) -> RunSummary:
+        """Every sample topic's figures (clock, extremes, flat tops): `summary`, or the
+        run's own, derived once."""
+        if self.summary is not None:
+            return self.summary
+        got = self.cache.get("summary")
+        if got is None:
+            from mrlab.validate.stream import summarize
+
+            got = self.cache["summary"] = summarize(self.run)
+        return got
+
+    def _has(self, signal: str) -> bool:
+        if self.summary is None:
+            return self.run.has(signal)
+        hit = registry().signals.get(signal)
+        if hit is None:
+            return False
+        summ = self.summary.topics.get(hit[0].topic)
+        return summ is not None and hit[1].name in summ.columns
+
     def has(self, *signals: str) -> bool:
-        return all(self.run.has(s) for s in signals)
+        return all(self._has(s) for s in signals)
 
     def missing(self, *signals: str) -> list[str]:
-        return [s for s in signals if not self.run.has(s)]
+        return [s for s in signals if not self._has(s)]
 
     def sig(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(t_s, values) of a signal by flat name; each topic's time column is converted
@@ -49,6 +77,10 @@ class Context:
         hit = registry().signals.get(name)
         frame = self.run.topics.get(hit[0].topic) if hit else None
         if hit is None or frame is None or hit[1].name not in frame.columns:
+            if self.summary is not None and self._has(name):
+                from mrlab.validate.stream import NotKept
+
+                raise NotKept(f"check {self.group.name} read {name}, whose topic the streamed validation did not keep")
             return self.run.signal(name)  # raises the KeyError that names what is missing
         key = "t:" + hit[0].topic
         t = self.cache.get(key)
@@ -62,6 +94,11 @@ class Context:
     def span(self) -> Window:
         """Whole-run time window (over every topic)."""
         lo, hi = math.inf, -math.inf
+        if self.summary is not None:
+            for ts in self.summary.topics.values():
+                if ts.n:
+                    lo, hi = min(lo, ts.start_s), max(hi, ts.end_s)
+            return (lo, hi) if lo <= hi else (NAN, NAN)
         for fr in self.run.topics.values():
             if len(fr):
                 lo = min(lo, (fr.t_ns[0] - self.run.t0_ns) / 1e9)
@@ -208,7 +245,7 @@ class Context:
     def require(self, *signals: str, names: list[str] | None = None) -> bool:
         """True if every signal is present (`a|b`: either); else all (or `names`)
         verdicts not_applicable, naming the absent ones."""
-        miss = [s for s in signals if not any(self.run.has(x) for x in s.split("|"))]
+        miss = [s for s in signals if not any(self._has(x) for x in s.split("|"))]
         if miss:
             self.not_applicable_all(miss, names=names)
             return False
@@ -227,6 +264,7 @@ class CheckDef:
     optional: tuple[str, ...] = ()
     params: tuple[str, ...] = ()  # keys the spec group's params must hold
     constants: tuple[str, ...] = ()  # spec constants the check reads
+    summarised: tuple[str, ...] = ()  # signals it reads only through `Context.digest()` (no whole series)
 
 
 def pick_axis(ctx: Context, prefix: str = "master_", axes: tuple[str, ...] = ("q1", "q2")) -> str | None:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 
 from mrlab import topic_names
-from mrlab.validate.analysis import clock_stats, nonfinite_fraction, saturation
 from mrlab.validate.checks.base import CheckDef, Context
 
 NO_SATURATION_TOPICS = frozenset({topic_names.CONTROLLER_STATE})  # bit masks, not sensors
@@ -17,34 +16,36 @@ MIN_INTERVALS = 10  # an interval spread from fewer is no jitter figure
 
 
 def check_integrity(ctx: Context) -> None:
-    run = ctx.run
+    """From the run's per-topic figures (`Context.digest()`): the same whether they were
+    gathered block by block during the ingest or from the run read whole."""
     gap_factor = ctx.param("gap_factor")
+    min_run = int(ctx.param("saturation_min_run"))
     starts, ends = {}, {}
-    if not run.topics:
+    summ = ctx.digest()
+    if not summ.topics:
         ctx.not_applicable_all(["any sample topic"])
         return
     on_change = set(ctx.param("on_change_topics"))
-    for topic, frame in sorted(run.topics.items()):
+    for topic, ts in summ.topics.items():  # sorted by topic
         sfx = f"@{topic}"
-        t = (frame.t_ns - run.t0_ns) / 1e9
-        win = (float(t[0]), float(t[-1])) if t.size else (float("nan"), float("nan"))
+        win = (ts.start_s, ts.end_s) if ts.n else (float("nan"), float("nan"))
+        bad = {k: c.n_nonfinite / c.n if c.n else 0.0 for k, c in ts.columns.items()}
         if topic in on_change:
             # state logged on change: only the clock's order and the values are judged
-            bad_order = int(np.count_nonzero(np.diff(t) < 0))
-            ctx.judge("monotonic", float(bad_order), win, details={"topic": topic, "n": int(t.size), "on_change": True}, suffix=sfx)
-            bad = {k: nonfinite_fraction(v) for k, v in frame.columns.items()}
+            bad_order = int(np.count_nonzero(ts.intervals() < 0))
+            ctx.judge("monotonic", float(bad_order), win, details={"topic": topic, "n": ts.n, "on_change": True}, suffix=sfx)
             if bad:
                 worst = max(bad, key=bad.__getitem__)
                 ctx.judge("nonfinite", bad[worst], win, details={"topic": topic, "column": worst}, suffix=sfx)
             continue
-        if t.size < 3:
+        if ts.n < 3:
             for n in ("sample_rate", "jitter", "max_gap", "monotonic"):
-                ctx.inconclusive(n, f"{topic} has {t.size} samples", win, suffix=sfx)
+                ctx.inconclusive(n, f"{topic} has {ts.n} samples", win, suffix=sfx)
             continue
         try:
-            cs = clock_stats(t, gap_factor=gap_factor)
+            cs = ts.clock(gap_factor)
         except ValueError as exc:
-            ctx.emit("monotonic", "fail", float(t.size), win, f"{topic}: {exc}", suffix=sfx)
+            ctx.emit("monotonic", "fail", float(ts.n), win, f"{topic}: {exc}", suffix=sfx)
             continue
         starts[topic], ends[topic] = cs.start_s, cs.end_s
         det = {"topic": topic, "n": cs.n, "dt_median_s": cs.dt_median_s, "n_gaps": cs.n_gaps}
@@ -56,20 +57,15 @@ def check_integrity(ctx: Context) -> None:
                              "too few to measure a spread", win, value=cs.jitter, details=jdet, suffix=sfx)
         else:
             ctx.judge("jitter", cs.jitter, win, suffix=sfx, details=jdet)
-        if cs.n_gaps:
-            i = int(np.argmax(np.diff(t)))
-            gw = (float(t[i]), float(t[i + 1]))
-        else:
-            gw = win
+        gw = ts.max_gap_window if cs.n_gaps else win
         ctx.judge("max_gap", cs.max_gap_s, gw, details=det, suffix=sfx)
         ctx.judge("monotonic", float(cs.n_nonmonotonic), win, details=det, suffix=sfx)
-        bad = {k: nonfinite_fraction(v) for k, v in frame.columns.items()}
         if bad:
             worst = max(bad, key=bad.__getitem__)
             ctx.judge("nonfinite", bad[worst], win, details={"topic": topic, "column": worst, "per_column": bad}, suffix=sfx)
-        if topic in NO_SATURATION_TOPICS or not frame.columns:
+        if topic in NO_SATURATION_TOPICS or not ts.columns:
             continue
-        sat = {k: saturation(v, min_run=int(ctx.param("saturation_min_run"))) for k, v in frame.columns.items()}
+        sat = {k: summ.saturation(topic, k, min_run) for k in ts.columns}
         flagged = {k: s for k, s in sat.items() if s.saturated}
         if flagged:
             k = max(flagged, key=lambda c: flagged[c].fraction)

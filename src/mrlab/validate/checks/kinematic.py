@@ -4,15 +4,18 @@ needle angles w.r.t. gravity within the range (G9), line pressures within the tu
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
+from mrlab.schemas import registry
 from mrlab.validate.analysis import error_stats, uniform_rate_hz, xcorr_lag
 from mrlab.validate.checks.base import CheckDef, Context
 from mrlab.validate.checks.fk import fk_on, forward_angles, gravity_angles, wrap_angle
 
 STROKE_SIGNALS = ("slave_q1", "slave_q2", "master_q1", "master_q2", "motor_q1", "motor_q2")
+LINE_SIGNALS = ("line1", "line2", "line3")
 
 
 def check_kinematic_consistency(ctx: Context) -> None:
@@ -40,17 +43,35 @@ def check_kinematic_consistency(ctx: Context) -> None:
     ctx.judge("imu_lag", abs(lag.lag_s), win, details={"signed_lag_s": lag.lag_s, "peak_corr": lag.peak_corr, **det})
 
 
+def _absmax(ctx: Context, signal: str) -> tuple[float, float]:
+    """(largest |value|, its first time) of a signal, from the run's figures; as
+    `np.nanmax(np.abs(x))` and `np.nanargmax` decide them (NaN when all NaN)."""
+    hit = registry().signals[signal]
+    col = ctx.digest().topics[hit[0].topic].columns[hit[1].name]
+    if col.n == 0:
+        raise ValueError("zero-size array to reduction operation fmax which has no identity")
+    return col.absmax, col.absmax_t_s
+
+
+def _largest(ctx: Context, signals: list[str]) -> tuple[str, float, float]:
+    """(signal, |value|, time) of the largest |value| among `signals` (ties: the first)."""
+    got = {s: _absmax(ctx, s) for s in signals}
+    worst = max(((s, got[s][0]) for s in signals), key=lambda x: x[1])
+    if math.isnan(worst[1]):
+        raise ValueError("All-NaN slice encountered")
+    return worst[0], worst[1], got[worst[0]][1]
+
+
 def check_limits(ctx: Context) -> None:
+    """Strokes and line pressures from the run's figures (`Context.digest()`: no whole
+    series); the needle angles from the IMU's series."""
     present = [s for s in STROKE_SIGNALS if ctx.has(s)]
     half = ctx.spec.constant("rail_length_m") / 2
     if not present:
         ctx.not_applicable("stroke", ["|".join(STROKE_SIGNALS)])
     else:
-        worst = max(((s, float(np.nanmax(np.abs(ctx.sig(s)[1])))) for s in present), key=lambda x: x[1])
-        t, v = ctx.sig(worst[0])
-        i = int(np.nanargmax(np.abs(v)))
-        ctx.judge("stroke", worst[1], (float(t[i]), float(t[i])),
-                  details={"signal": worst[0], "half_rail_m": half, "checked": present})
+        sig, value, at = _largest(ctx, present)
+        ctx.judge("stroke", value, (at, at), details={"signal": sig, "half_rail_m": half, "checked": present})
     names = ["sagittal_range", "axial_range"]
     if ctx.require("imu_theta", "imu_phi", names=names):
         t, th = ctx.sig("imu_theta")
@@ -65,14 +86,12 @@ def check_limits(ctx: Context) -> None:
             ctx.judge(name, float(a[i]), (float(t[i]), float(t[i])),
                       details={"min_rad": float(a[i_lo]), "max_rad": float(a[i_hi]),
                                "frame": "world at arch angle 0, w.r.t. gravity"})
-    lines = [ln for ln in ("line1", "line2", "line3") if ctx.has(ln)]
+    lines = [ln for ln in LINE_SIGNALS if ctx.has(ln)]
     if not lines:
         ctx.not_applicable("line_pressure", ["line1|line2|line3"])
         return
-    worst = max(((ln, float(np.nanmax(np.abs(ctx.sig(ln)[1])))) for ln in lines), key=lambda x: x[1])
-    t, v = ctx.sig(worst[0])
-    i = int(np.nanargmax(np.abs(v)))
-    ctx.judge("line_pressure", worst[1], (float(t[i]), float(t[i])), details={"line": worst[0]})
+    line, value, at = _largest(ctx, lines)
+    ctx.judge("line_pressure", value, (at, at), details={"line": line})
 
 
 KINEMATIC = CheckDef(
@@ -85,6 +104,7 @@ LIMITS = CheckDef(
     check_limits,
     frozenset({"stroke", "sagittal_range", "axial_range", "line_pressure"}),
     needs=(),
-    optional=STROKE_SIGNALS + ("imu_theta", "imu_phi", "mrlab.kinematics", "line1", "line2", "line3"),
+    optional=STROKE_SIGNALS + ("imu_theta", "imu_phi", "mrlab.kinematics") + LINE_SIGNALS,
     constants=("rail_length_m",),
+    summarised=STROKE_SIGNALS + LINE_SIGNALS,
 )
