@@ -276,8 +276,26 @@ def _first_non_number(cells: list[str], decimal: str = ".") -> tuple[int, str] |
     return None
 
 
+def _plain_view(col, dtype: np.dtype) -> np.ndarray | None:
+    """A zero-copy numpy view of a null-free Arrow array of `dtype`, else None. Read from
+    the data buffer directly: pyarrow's `to_numpy` imports pandas (~0.5 s CPU) to look for
+    extension types a parsed CSV column never has."""
+    if col.null_count or col.type.bit_width != dtype.itemsize * 8 or col.type.id != _ARROW_IDS.get(dtype.char):
+        return None
+    return np.frombuffer(col.buffers()[1], dtype=dtype, count=len(col), offset=col.offset * dtype.itemsize)
+
+
+_ARROW_IDS: dict[str, int] = {}
+
+
 def _to_numpy(col, kind: str) -> np.ndarray:
     import pyarrow as pa
+
+    if not _ARROW_IDS:
+        _ARROW_IDS.update({"d": pa.float64().id, "q": pa.int64().id})
+    view = _plain_view(col, np.dtype(np.int64 if kind == "i8" else np.float64))
+    if view is not None:
+        return view
     import pyarrow.compute as pac
 
     if kind == "i8":
