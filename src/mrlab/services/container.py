@@ -43,6 +43,7 @@ from mrlab.store.s3 import S3Store
 
 if TYPE_CHECKING:  # the session manager loads on first use (`Services.sessions`)
     from mrlab.session.manager import SessionManager
+    from mrlab.validate.stream import RunDigest
 
 log = logging.getLogger(__name__)
 INGEST_ATTEMPTS = 3  # starts of one durable ingest job; a job the service died in this often is refused
@@ -322,7 +323,7 @@ class Services:
             return [f"automatic validation failed: {exc.detail}"]
         return []
 
-    def _digest_for(self, meta: RunMeta):
+    def _digest_for(self, meta: RunMeta) -> RunDigest | None:
         """What an ingest's blocks feed for its automatic validation (no re-read of the file)."""
         if "validate" not in self.post_ingest:
             return None
