@@ -9,6 +9,7 @@ device layer uses. Prints RTF, peak RSS and the ratios.
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import tempfile
 import time
@@ -17,6 +18,12 @@ import harness as h
 import numpy as np
 
 from mrlab.store.mcap.frames import interleave as K_interleave
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process (all threads): the figure a loaded machine does not inflate."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def peak_rss_mb() -> float:
@@ -69,20 +76,21 @@ def main() -> None:
     warm = time.perf_counter() - t0
     print(f"numba: {K.HAVE_NUMBA}; warm-up (JIT cache load or compile) {warm:.2f} s")
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_s()
     run = simulate(proto, tubing_length_m=length_m, seed=1)
-    sim_s = time.perf_counter() - t0
+    sim_s, sim_cpu = time.perf_counter() - t0, _cpu_s() - c0
     dur = proto.duration_s
     print(f"{proto.name}: {dur:.0f} s simulated at 1 kHz, 3 axes, substep 0.1 ms")
-    print(f"  simulate() only:        {sim_s:7.3f} s   RTF {dur / sim_s:8.1f}x")
+    print(f"  simulate() only:        {sim_s:7.3f} s   RTF {dur / sim_s:8.1f}x; CPU {sim_cpu:.2f} s")
 
     with tempfile.TemporaryFile() as fh:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_s()
         run = simulate(proto, tubing_length_m=length_m, seed=1)
         n_msgs = write_run_mcap(run, fh).summary().statistics.message_count
-        both_s = time.perf_counter() - t0
+        both_s, both_cpu = time.perf_counter() - t0, _cpu_s() - c0
         size = fh.tell()
-    print(f"  simulate() + MCAP:      {both_s:7.3f} s   RTF {dur / both_s:8.1f}x   ({n_msgs} messages, {size / 1e6:.1f} MB)")
+    print(f"  simulate() + MCAP:      {both_s:7.3f} s   RTF {dur / both_s:8.1f}x   ({n_msgs} messages, {size / 1e6:.1f} MB); "
+          f"CPU {both_cpu:.2f} s = RTF {dur / both_cpu:.1f}x per CPU second; load average {os.getloadavg()[0]:.1f}")
 
     # the MCAP write alone, with the run-copy merge and with the per-byte scatter merge it replaced (paired)
     import mrlab.store.mcap.writer as W
@@ -103,6 +111,37 @@ def main() -> None:
           f"ratio {slow / fast:.2f}x; sim share of simulate()+MCAP {sim_s / (sim_s + fast):.0%}")
     h.emit(f"MCAP write of the simulated {proto.name}: run-copy merge vs the per-byte merge before it", "faster",
            f"{fast:.2f} s vs {slow:.2f} s ({slow / fast:.2f}x)", h.verdict(slow / fast, ">", 1.0), level="kernel")
+
+    # the chunk compression of simulated runs (store.runfile.RUN_COMPRESSION*), paired against
+    # zstd level 3 (the writer's default, the choice before) and lz4: CPU seconds, wall and
+    # size; each file read back by the mcap library (as Foxglove's readers) and by ours
+    from mcap.reader import make_reader
+
+    from mrlab.store.mcap.reader import read_run
+    from mrlab.store.runfile import RUN_COMPRESSION, RUN_COMPRESSION_LEVEL
+
+    figures = {}
+    for comp, level in ((RUN_COMPRESSION, RUN_COMPRESSION_LEVEL), ("zstd", 3), ("lz4", 0)):
+        best = (float("inf"), float("inf"), 0)
+        for _ in range(3):
+            with tempfile.NamedTemporaryFile(suffix=".mcap") as fh:
+                t0, c0 = time.perf_counter(), _cpu_s()
+                write_run_mcap(run, fh, compression=comp, compression_level=level or 3)
+                fh.flush()
+                best = min(best, (time.perf_counter() - t0, _cpu_s() - c0, fh.tell()))
+                if _ == 0:
+                    with open(fh.name, "rb") as f:
+                        n_lib = sum(1 for _m in make_reader(f).iter_messages())
+                    back = read_run(fh.name)
+                    assert n_lib == n_msgs and back.topics.keys() == run.topics.keys(), (comp, level)
+        figures[(comp, level)] = best
+        print(f"  MCAP write {comp} level {level or '-'}: wall {best[0]:6.3f} s, CPU {best[1]:6.3f} s, "
+              f"{best[2] / 1e6:6.1f} MB (read back by the mcap library: {n_lib} messages, and by store.mcap)")
+    chosen, z3 = figures[(RUN_COMPRESSION, RUN_COMPRESSION_LEVEL)], figures[("zstd", 3)]
+    h.emit(f"MCAP write of the simulated {proto.name}: {RUN_COMPRESSION} level {RUN_COMPRESSION_LEVEL} vs zstd level 3",
+           "less CPU, size within 2 %",
+           f"CPU {chosen[1]:.2f} s vs {z3[1]:.2f} s ({z3[1] / chosen[1]:.2f}x), {chosen[2] / 1e6:.1f} vs {z3[2] / 1e6:.1f} MB",
+           h.verdict(z3[1] / chosen[1], ">", 1.0) if chosen[2] <= 1.02 * z3[2] else "FAIL", level="kernel")
 
     # baseline: the same kernel as a plain Python loop, on a short stretch of the protocol
     robot = Robot(tubing_length_m=length_m, seed=1, setup=proto.setup)

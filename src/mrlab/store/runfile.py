@@ -73,13 +73,23 @@ def event_bytes(topic: str, ev: dict) -> bytes:
     return cls(**{k: v for k, v in ev.items() if k in known}).SerializeToString()
 
 
-def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = None, threads: int = 2) -> RunMcapWriter:
+# Chunk compression of the run files written here (simulated runs and twins): zstd at
+# level 1. Measured on the simulated 182 s chirp (benchmarks/bench_sim.py, paired): level 1
+# takes ~25 % less CPU than level 3 for a file 0.5 % larger (43.7 vs 43.5 MB); lz4 is
+# cheaper still but 20 % larger (52 MB). The level is the compressor's choice only: the
+# frames are plain zstd, read by Foxglove, the mcap library and store.mcap.walk alike.
+RUN_COMPRESSION = "zstd"
+RUN_COMPRESSION_LEVEL = 1
+
+
+def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = None, threads: int = 2,
+              compression: str = RUN_COMPRESSION, compression_level: int = RUN_COMPRESSION_LEVEL) -> RunMcapWriter:
     """Write a run's sample topics, its events (/events, /validation/verdicts, each in the
     chunk of its time) and the `mrlab.run` metadata (with the fields present per topic);
     returns the finished `RunMcapWriter` (its `summary()` is the file's)."""
     from mrlab.store.mcap.writer import RunMcapWriter
 
-    writer = RunMcapWriter(fileobj, threads=threads)
+    writer = RunMcapWriter(fileobj, threads=threads, compression=compression, compression_level=compression_level)
     for topic in run.topics:
         writer.register_topic(topic)
     for ev in sorted(run.events, key=lambda e: e["t_ns"]):
