@@ -30,8 +30,11 @@ def test_figures_against_the_spec():
     ids = {f.spec_id for f in figs}
     assert {"A1", "A2", "A3", "A4", "A5", "A6", "N1", "N2", "N3", "N4", "N5", "C1", "C2", "C4"} <= ids
     for f in figs:
+        assert all(L in (15.0, 30.0, 40.0, 45.0) for L in f.lengths_ft), f
+        if not f.lengths_ft:  # published at no length: a prediction only, judged against no band
+            assert f.lo is None and f.hi is None, f
+            continue
         assert f.paper is not None and f.lo is not None and f.lo <= f.paper <= f.hi, f
-        assert f.lengths_ft and all(L in (15.0, 30.0, 40.0, 45.0) for L in f.lengths_ft), f
         assert f.role == ("prediction" if f.spec_id in held_out() else f.role)
     role = {f.spec_id: f.role for f in figs}
     assert role["A6"] == "calibration" and role["A2"] == "prediction" and role["C4"] == "prediction"

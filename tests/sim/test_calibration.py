@@ -96,14 +96,13 @@ def test_n1_n4_insertion_motion(steps15):
     assert steps15["insertion_motion.small_step_loss"]["value"] < 0.05  # N4 < 5 % at 0.2 mm
 
 
-def test_n2_meets_its_floor_but_sits_above_the_paper(steps15):
-    """N2 as the unbiased time-domain fit reads it. The simulated insertion axis resonates
-    (|z_s / z12r| 1.34 at 1.5 Hz) and crosses -3 dB near 3.3 Hz at 15 ft; the Welch fit it
-    was calibrated against read 2.25 Hz. Re-calibrating the insertion line is issue 15."""
+def test_n2_insertion_bandwidth_15ft(steps15):
+    """N2 as the unbiased time-domain fit reads it: 2.25 Hz z12r -> z_s through 15 ft, within
+    the reproduction's band (1.8-2.7 Hz). The insertion line's unsteady damping is
+    calibrated on it at 32 line sections (3.17 Hz before, at the 8-section calibration's
+    38 N s/m); C1's 20 Hz assist bounds that damping (test_c1_assisted_penetration)."""
     bw = steps15["insertion_motion.bandwidth"]
-    assert bw["status"] == "pass" and bw["value"] >= 2.25
-    with pytest.raises(AssertionError):  # flips when the simulator reproduces the paper's 2.25 Hz
-        assert bw["value"] == pytest.approx(2.25, abs=0.35)
+    assert bw["status"] == "pass" and 1.8 <= bw["value"] <= 2.7
 
 
 def test_n3_n5_force_transparency_30ft():
@@ -122,13 +121,15 @@ def _hold_ratio(run, force_n: float) -> float:
 
 def test_n3_needle_never_gets_more_than_the_master_gives():
     """45 ft, the longest line: in every hold the needle force is below the master's
-    (friction of both graphite pistons; the operator's hand damps the water column, so
-    its overshoot no longer locks a needle force above the push, as with a rigid force
-    source: hold ratio 1.02 before). At 0.5 N ~29 % is lost (paper: 30-50 %)."""
+    (Coulomb friction of both graphite pistons; the operator's hand damps the water column,
+    so its overshoot no longer locks a needle force above the push, as with a rigid force
+    source: hold ratio 1.02 before). The loss falls with force: at 0.5 N 30-50 % is lost
+    (paper N5/N3), at 3 N under 10 %."""
     run = simulate("insertion_force", tubing_length_m=45 * FT, seed=1)
     ratios = {f: _hold_ratio(run, f) for f in (0.5, 1.0, 2.0, 3.0, -0.5, -3.0)}
     assert all(r < 1.0 for r in ratios.values()), ratios
-    assert 0.6 < ratios[0.5] < 0.8 and 0.6 < ratios[-0.5] < 0.8
+    assert 0.5 <= ratios[0.5] <= 0.7 and 0.5 <= ratios[-0.5] <= 0.7
+    assert ratios[0.5] < ratios[1.0] < ratios[2.0] < ratios[3.0]
     assert ratios[3.0] > 0.9
 
 
