@@ -9,6 +9,7 @@ plain on purpose: it is the reference the batched solver and scipy are checked a
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,7 @@ from mrlab.kinematics.geometry import Geometry, load_geometry
 from mrlab.kinematics.ik import _unreachable, residual_gamma0
 
 _C1, _C2 = 1e-4, 0.9
+_FG = Callable[[float], tuple[float, float]]  # x -> (f(x), f'(x))
 
 
 @dataclass(frozen=True)
@@ -28,7 +30,7 @@ class Algorithm1Result:
     converged: bool
 
 
-def _objective(alpha: float, beta: float, g: Geometry):
+def _objective(alpha: float, beta: float, g: Geometry) -> tuple[Callable[[float], float], _FG]:
     def e(x: float) -> float:
         return float(residual_gamma0(alpha, beta, x, g)[0])
 
@@ -41,7 +43,7 @@ def _objective(alpha: float, beta: float, g: Geometry):
     return e, f_and_grad
 
 
-def _zoom(fg, x, p, f0, d0, lo, hi, flo):
+def _zoom(fg: _FG, x: float, p: float, f0: float, d0: float, lo: float, hi: float, flo: float) -> float:
     for _ in range(60):
         a = 0.5 * (lo + hi)
         fa, ga = fg(x + a * p)
@@ -57,7 +59,7 @@ def _zoom(fg, x, p, f0, d0, lo, hi, flo):
     return 0.5 * (lo + hi)
 
 
-def wolfe_step(fg, x: float, p: float, f0: float, g0: float, a_max: float = 64.0) -> float:
+def wolfe_step(fg: _FG, x: float, p: float, f0: float, g0: float, a_max: float = 64.0) -> float:
     """Step length satisfying the strong Wolfe conditions (Nocedal & Wright Alg. 3.5)."""
     d0 = g0 * p
     a_prev, f_prev, a = 0.0, f0, 1.0

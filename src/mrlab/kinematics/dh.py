@@ -8,15 +8,19 @@ loop through the pivot must return to o_0). Two rows are corrected, see `_closur
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mrlab.kinematics.fk import FKResult
 from mrlab.kinematics.geometry import Geometry, load_geometry
 
 _Q = np.pi / 2
+_Row = tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike]  # (alpha, a, theta, d) of one Table III row
 
 
-def dh_transform(alpha, a, theta, d) -> np.ndarray:
+def dh_transform(alpha: ArrayLike, a: ArrayLike, theta: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
     """Homogeneous ^{i-1}_i T = R_x(alpha) D_x(a) R_z(theta) D_z(d), shape (..., 4, 4)."""
     alpha, a, theta, d = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (alpha, a, theta, d)))
     ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
@@ -28,7 +32,7 @@ def dh_transform(alpha, a, theta, d) -> np.ndarray:
     return t
 
 
-def chain(base: np.ndarray, rows) -> list[np.ndarray]:
+def chain(base: NDArray[np.float64], rows: Iterable[_Row]) -> list[NDArray[np.float64]]:
     """Frames base @ T_1, base @ T_1 @ T_2, ... for rows of (alpha, a, theta, d)."""
     frames = []
     t = base
@@ -38,11 +42,11 @@ def chain(base: np.ndarray, rows) -> list[np.ndarray]:
     return frames
 
 
-def _world_rows(fk: FKResult, g: Geometry):
+def _world_rows(fk: FKResult, g: Geometry) -> list[_Row]:
     return [(0.0, fk.z_a_m, 0.0, 0.0), (fk.phi_a_rad, 0.0, 0.0, g.arch_radius_m)]
 
 
-def _arm_rows(fk: FKResult, g: Geometry, arm: int):
+def _arm_rows(fk: FKResult, g: Geometry, arm: int) -> list[_Row]:
     half = 0.5 * g.rail_separation_m
     if arm == 1:
         return [
@@ -65,7 +69,7 @@ def _arm_rows(fk: FKResult, g: Geometry, arm: int):
     ]
 
 
-def _pivot_rows(fk: FKResult, g: Geometry):
+def _pivot_rows(fk: FKResult, g: Geometry) -> list[_Row]:
     return [
         (-_Q, 0.0, fk.phi2_rad, 0.0),
         (_Q + fk.phi3_rad, g.handle_offset_m, 0.0, 0.0),
@@ -73,7 +77,7 @@ def _pivot_rows(fk: FKResult, g: Geometry):
     ]
 
 
-def _closure_rows(fk: FKResult, g: Geometry):
+def _closure_rows(fk: FKResult, g: Geometry) -> list[_Row]:
     """Frames 9-14 back to o_0. Corrected: the paper's rows 9-11 (180/gamma0, -90/beta,
     -90-alpha) turn beta and gamma0 about one axis; these give R_x(alpha) R_y(beta)
     R_z(gamma0) for frame 8, the XYZ needle angles of the FK appendix."""
@@ -87,7 +91,7 @@ def _closure_rows(fk: FKResult, g: Geometry):
     ]
 
 
-def table3_frames(fk: FKResult, geometry: Geometry | None = None) -> dict[str, np.ndarray]:
+def table3_frames(fk: FKResult, geometry: Geometry | None = None) -> dict[str, NDArray[np.float64]]:
     """World transforms (..., 4, 4) of the named Table III frames for the FK's variables.
 
     Keys: 'o_0' mount, 'arm1_k' / 'arm2_k' (k = 1..7 rows of each four-bar chain, 7 is

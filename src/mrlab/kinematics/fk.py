@@ -15,8 +15,33 @@ from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mrlab.kinematics.geometry import Geometry, absolute_stroke, load_geometry
+
+_Array = NDArray[np.float64]  # the private kernels' arrays of samples (the public signatures spell it out)
+
+
+@dataclass(frozen=True)
+class _Parts:
+    """Sines, cosines and joint vectors of the mechanism (`FKResult`'s lazily computed
+    joint and Euler angles read them): needle-frame column r13..r33, link-1 unit vector
+    u1, P2 - B1 (vx, vy), B2x - B1x, coupler heading (cpsi, spsi), needle-frame angles."""
+
+    r13: NDArray[np.float64]
+    r23: NDArray[np.float64]
+    r33: NDArray[np.float64]
+    u1x: NDArray[np.float64]
+    u1y: NDArray[np.float64]
+    vx: NDArray[np.float64]
+    vy: NDArray[np.float64]
+    dx: NDArray[np.float64]
+    cpsi: NDArray[np.float64]
+    spsi: NDArray[np.float64]
+    c2: NDArray[np.float64]
+    s2: NDArray[np.float64]
+    c3: NDArray[np.float64]
+    s3: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -30,17 +55,17 @@ class FKResult:
     The joint and Euler angles are computed on first access.
     """
 
-    q1_m: np.ndarray
-    q2_m: np.ndarray
-    z_a_m: np.ndarray
-    phi_a_rad: np.ndarray
-    insertion_m: np.ndarray
-    theta_rad: np.ndarray
-    phi_rad: np.ndarray
-    slide_m: np.ndarray  # s = p_1 + L_3, handle point to pivot along the needle
-    tip_m: np.ndarray
-    pivot_m: np.ndarray
-    needle_dir: np.ndarray  # unit vector from the pivot towards the tip (world)
+    q1_m: NDArray[np.float64]
+    q2_m: NDArray[np.float64]
+    z_a_m: NDArray[np.float64]
+    phi_a_rad: NDArray[np.float64]
+    insertion_m: NDArray[np.float64]
+    theta_rad: NDArray[np.float64]
+    phi_rad: NDArray[np.float64]
+    slide_m: NDArray[np.float64]  # s = p_1 + L_3, handle point to pivot along the needle
+    tip_m: NDArray[np.float64]
+    pivot_m: NDArray[np.float64]
+    needle_dir: NDArray[np.float64]  # unit vector from the pivot towards the tip (world)
     geometry: Geometry = field(repr=False, compare=False)
 
     @property
@@ -48,75 +73,73 @@ class FKResult:
         return self.theta_rad.shape
 
     @cached_property
-    def _parts(self) -> dict:
+    def _parts(self) -> _Parts:
         """Sines, cosines and joint vectors of the mechanism, recomputed on first use so
         that `forward` itself only pays for the angles and points it returns."""
         g = self.geometry
         u1x, u1y, b1x, b2x, vx, vy, _ = _fourbar(self.q1_m, self.q2_m, g)
         cpsi, spsi, c2, s2, c3, s3, _, _, _ = _pivot(u1x, u1y, b1x, g)
-        return {
-            "r13": cpsi * s2 * c3 + spsi * s3, "r23": spsi * s2 * c3 - cpsi * s3, "r33": c2 * c3,
-            "u1x": u1x, "u1y": u1y, "vx": vx, "vy": vy, "dx": b2x - b1x,
-            "cpsi": cpsi, "spsi": spsi, "c2": c2, "s2": s2, "c3": c3, "s3": s3, "geometry": g,
-        }
+        return _Parts(r13=cpsi * s2 * c3 + spsi * s3, r23=spsi * s2 * c3 - cpsi * s3, r33=c2 * c3,
+                      u1x=u1x, u1y=u1y, vx=vx, vy=vy, dx=b2x - b1x,
+                      cpsi=cpsi, spsi=spsi, c2=c2, s2=s2, c3=c3, s3=s3)
 
     @cached_property
-    def _r11_r12(self) -> tuple[np.ndarray, np.ndarray]:
+    def _r11_r12(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         p = self._parts
-        return p["cpsi"] * p["c2"], p["cpsi"] * p["s2"] * p["s3"] - p["spsi"] * p["c3"]
+        return p.cpsi * p.c2, p.cpsi * p.s2 * p.s3 - p.spsi * p.c3
 
     @cached_property
-    def alpha_rad(self) -> np.ndarray:
+    def alpha_rad(self) -> NDArray[np.float64]:
         p = self._parts
-        return np.arctan2(-p["r23"], p["r33"])
+        return np.arctan2(-p.r23, p.r33)
 
     @cached_property
-    def beta_rad(self) -> np.ndarray:
+    def beta_rad(self) -> NDArray[np.float64]:
         p = self._parts
         r11, r12 = self._r11_r12
-        return np.arctan2(p["r13"], np.sqrt(r11 * r11 + r12 * r12))
+        return np.arctan2(p.r13, np.sqrt(r11 * r11 + r12 * r12))
 
     @cached_property
-    def gamma0_rad(self) -> np.ndarray:
+    def gamma0_rad(self) -> NDArray[np.float64]:
         r11, r12 = self._r11_r12
         return np.arctan2(-r12, r11)
 
     @cached_property
-    def theta1_rad(self) -> np.ndarray:
+    def theta1_rad(self) -> NDArray[np.float64]:
         """Four-bar: link 1 angle at the rail-1 joint (from +x towards +y)."""
-        return np.arctan2(self._parts["u1y"], self._parts["u1x"])
+        return np.arctan2(self._parts.u1y, self._parts.u1x)
 
     @cached_property
-    def theta2_rad(self) -> np.ndarray:
+    def theta2_rad(self) -> NDArray[np.float64]:
         """Four-bar: link 2 angle at the rail-2 joint (from +x towards -y)."""
         p = self._parts
-        return np.arctan2(p["geometry"].rail_separation_m - p["vy"], p["vx"] - p["dx"])
+        return np.arctan2(self.geometry.rail_separation_m - p.vy, p.vx - p.dx)
 
     @cached_property
-    def theta3_rad(self) -> np.ndarray:
+    def theta3_rad(self) -> NDArray[np.float64]:
         """Four-bar: coupler angle at the link-2 joint, pi - varphi_1 - theta1 - theta2."""
-        t3 = np.pi - self._parts["geometry"].coupler_angle_rad - self.theta1_rad - self.theta2_rad
+        t3 = np.pi - self.geometry.coupler_angle_rad - self.theta1_rad - self.theta2_rad
         return np.mod(t3 + np.pi, 2 * np.pi) - np.pi
 
     @cached_property
-    def psi_rad(self) -> np.ndarray:
+    def psi_rad(self) -> NDArray[np.float64]:
         """Heading of the coupler arm (frame 5) = phi_1 of the pivot chain."""
-        return np.arctan2(self._parts["spsi"], self._parts["cpsi"])
+        return np.arctan2(self._parts.spsi, self._parts.cpsi)
 
     @cached_property
-    def phi2_rad(self) -> np.ndarray:
-        return np.arctan2(self._parts["s2"], self._parts["c2"])
+    def phi2_rad(self) -> NDArray[np.float64]:
+        return np.arctan2(self._parts.s2, self._parts.c2)
 
     @cached_property
-    def phi3_rad(self) -> np.ndarray:
-        return np.arctan2(self._parts["s3"], self._parts["c3"])
+    def phi3_rad(self) -> NDArray[np.float64]:
+        return np.arctan2(self._parts.s3, self._parts.c3)
 
-    def rotation(self) -> np.ndarray:
+    def rotation(self) -> NDArray[np.float64]:
         """Needle frame in o_0, R_x(alpha) R_y(beta) R_z(gamma0), shape (..., 3, 3)."""
         return rot_xyz(self.alpha_rad, self.beta_rad, self.gamma0_rad)
 
 
-def rot_xyz(alpha: np.ndarray, beta: np.ndarray, gamma0: np.ndarray) -> np.ndarray:
+def rot_xyz(alpha: NDArray[np.float64], beta: NDArray[np.float64], gamma0: NDArray[np.float64]) -> NDArray[np.float64]:
     """R_x(alpha) R_y(beta) R_z(gamma0) for arrays of angles, shape (..., 3, 3)."""
     ca, sa = np.cos(alpha), np.sin(alpha)
     cb, sb = np.cos(beta), np.sin(beta)
@@ -129,7 +152,7 @@ def rot_xyz(alpha: np.ndarray, beta: np.ndarray, gamma0: np.ndarray) -> np.ndarr
     return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def euler_xyz(r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def euler_xyz(r: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """(alpha, beta, gamma0) of R = R_x(alpha) R_y(beta) R_z(gamma0); r shape (..., 3, 3)."""
     alpha = np.arctan2(-r[..., 1, 2], r[..., 2, 2])
     beta = np.arctan2(r[..., 0, 2], np.hypot(r[..., 0, 0], r[..., 0, 1]))
@@ -137,7 +160,7 @@ def euler_xyz(r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return alpha, beta, gamma0
 
 
-def azimuth_elevation(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def azimuth_elevation(axis: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(theta, phi) of a needle axis n (..., 3), n = R_z(theta) R_x(phi) e_z.
 
     These are the SPECS formulas theta = atan2(-R12, R22), phi = atan2(hypot(R13, R23), R33)
@@ -148,28 +171,31 @@ def azimuth_elevation(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.arctan2(nx, 0.0 - ny), np.arctan2(np.sqrt(nx * nx + ny * ny), nz)
 
 
-def axis_from_angles(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+def axis_from_angles(theta: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.float64]:
     """Needle axis (pivot -> handle, o_0) of azimuth theta and elevation phi, shape (..., 3)."""
     st, ct, sp = np.sin(theta), np.cos(theta), np.sin(phi)
     return np.stack([st * sp, -ct * sp, np.cos(phi)], axis=-1)
 
 
-def mount_to_world(theta_rad, phi_rad, phi_a_rad):
+def mount_to_world(theta_rad: ArrayLike, phi_rad: ArrayLike,
+                   phi_a_rad: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(theta, phi) of the needle axis w.r.t. gravity (world) from mount-frame angles with
     the arch at phi_a: the arch turns the mount about the bed axis x."""
     n = axis_from_angles(np.asarray(theta_rad, float), np.asarray(phi_rad, float))
-    c, s = np.cos(phi_a_rad), np.sin(phi_a_rad)
+    phi_a = np.asarray(phi_a_rad, float)
+    c, s = np.cos(phi_a), np.sin(phi_a)
     world = np.stack([n[..., 0], c * n[..., 1] - s * n[..., 2], s * n[..., 1] + c * n[..., 2]], axis=-1)
     return azimuth_elevation(world)
 
 
-def world_to_mount(theta_rad, phi_rad, phi_a_rad):
+def world_to_mount(theta_rad: ArrayLike, phi_rad: ArrayLike,
+                   phi_a_rad: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Inverse of mount_to_world: measured angles w.r.t. gravity to the mount frame o_0,
     the frame `inverse` takes its targets in."""
     return mount_to_world(theta_rad, phi_rad, -np.asarray(phi_a_rad, float))
 
 
-def sagittal_axial(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def sagittal_axial(direction: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Needle angles w.r.t. gravity (G9) of a tip direction (..., 3) in the world frame.
 
     Sagittal: projection on the x-z plane (along the bed), positive towards +x; axial:
@@ -179,7 +205,7 @@ def sagittal_axial(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.arctan2(dx, -dz), np.arctan2(dy, -dz)
 
 
-def _fourbar(q1, q2, g: Geometry):
+def _fourbar(q1: _Array, q2: _Array, g: Geometry) -> tuple[_Array, _Array, _Array, _Array, _Array, _Array, _Array]:
     """Planar four-bar in o_0: link-1 unit vector u1, rail joints' x (B1, B2), P2 - B1, and
     the closure margin h2 (< 0 where the triangle B1-P2-B2 cannot close)."""
     cv, sv = np.cos(g.coupler_angle_rad), np.sin(g.coupler_angle_rad)
@@ -204,7 +230,8 @@ def _fourbar(q1, q2, g: Geometry):
     return u1x, u1y, b1x, b2x, vx, vy, h2_over_d2
 
 
-def _pivot(u1x, u1y, b1x, g: Geometry):
+def _pivot(u1x: _Array, u1y: _Array, b1x: _Array,
+           g: Geometry) -> tuple[_Array, _Array, _Array, _Array, _Array, _Array, _Array, _Array, _Array]:
     """Coupler heading, needle-frame sines/cosines and slide s from the link-1 direction."""
     cv, sv = np.cos(g.coupler_angle_rad), np.sin(g.coupler_angle_rad)
     rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
@@ -234,12 +261,12 @@ _CHUNK = 1 << 13  # samples per block: the temporaries of a block stay in cache
 
 
 def forward(
-    q1_m,
-    q2_m,
+    q1_m: ArrayLike,
+    q2_m: ArrayLike,
     *,
-    z_a_m=0.0,
-    phi_a_rad=0.0,
-    insertion_m=0.0,
+    z_a_m: ArrayLike = 0.0,
+    phi_a_rad: ArrayLike = 0.0,
+    insertion_m: ArrayLike = 0.0,
     geometry: Geometry | None = None,
     workers: int = 2,
 ) -> FKResult:
@@ -292,15 +319,17 @@ def forward(
     )
 
 
-def forward_from_mid(q1_from_mid_m, q2_from_mid_m, **kwargs) -> FKResult:
+def forward_from_mid(q1_from_mid_m: ArrayLike, q2_from_mid_m: ArrayLike, *, z_a_m: ArrayLike = 0.0,
+                     phi_a_rad: ArrayLike = 0.0, insertion_m: ArrayLike = 0.0, geometry: Geometry | None = None,
+                     workers: int = 2) -> FKResult:
     """`forward` of displacements from mid-stroke (the convention of the actuator topics,
     the simulator and the protocols): `forward(absolute_stroke(q1), absolute_stroke(q2))`.
     The result's q1_m/q2_m are the absolute carriage positions."""
-    g = kwargs.get("geometry")
-    return forward(absolute_stroke(q1_from_mid_m, g), absolute_stroke(q2_from_mid_m, g), **kwargs)
+    return forward(absolute_stroke(q1_from_mid_m, geometry), absolute_stroke(q2_from_mid_m, geometry), z_a_m=z_a_m,
+                   phi_a_rad=phi_a_rad, insertion_m=insertion_m, geometry=geometry, workers=workers)
 
 
-def _pivot_point(za, pa, g: Geometry, out: np.ndarray) -> None:
+def _pivot_point(za: _Array, pa: _Array, g: Geometry, out: _Array) -> None:
     """World pivot: o_0 = D_x(z_a) R_x(phi_a) D_z(R_a) applied to the pivot in o_0."""
     sz = g.pivot_z_m + g.arch_radius_m
     out[..., 0] = za + g.pivot_x_m
@@ -343,7 +372,7 @@ def _constants(g: Geometry) -> _K:
               vz * vz - lh * lh)
 
 
-def _core(q1, q2, k: _K):
+def _core(q1: _Array, q2: _Array, k: _K) -> tuple[_Array, _Array, _Array, _Array, _Array, _Array, _Array, _Array]:
     """Fused FK hot path: needle-frame sines/cosines, slide s and the closure margin h2.
 
     Same algebra as _fourbar + _pivot with the constant rotations folded: the coupler
@@ -374,7 +403,7 @@ def _core(q1, q2, k: _K):
     return cpsi, spsi, c2, s2, c3, s3, s, h2
 
 
-def _forward_block(args, g: Geometry, out: dict, sl: slice, offset: int) -> None:
+def _forward_block(args: list[_Array], g: Geometry, out: dict[str, _Array], sl: slice, offset: int) -> None:
     """FK of one block of flat samples, written into the output arrays at `sl`."""
     q1, q2, za, pa, ins = args
     n = sl.stop - sl.start

@@ -13,8 +13,10 @@ from dataclasses import dataclass, fields
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
+from typing import overload
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mrlab.errors import SpecError
 
@@ -128,7 +130,13 @@ def mid_stroke_m(geometry: Geometry | None = None) -> float:
     return 0.5 * (lo + hi)
 
 
-def absolute_stroke(q_from_mid_m, geometry: Geometry | None = None):
+@overload
+def absolute_stroke(q_from_mid_m: float, geometry: Geometry | None = None) -> float: ...
+@overload
+def absolute_stroke(q_from_mid_m: NDArray[np.floating], geometry: Geometry | None = None) -> NDArray[np.float64]: ...
+@overload
+def absolute_stroke(q_from_mid_m: ArrayLike, geometry: Geometry | None = None) -> float | NDArray[np.float64]: ...
+def absolute_stroke(q_from_mid_m: ArrayLike, geometry: Geometry | None = None) -> float | NDArray[np.float64]:
     """Absolute carriage position (what `forward` takes) of a displacement from mid-stroke
     (what the actuator topics log). Arrays broadcast; a scalar stays a float."""
     mid = mid_stroke_m(geometry)
@@ -137,7 +145,13 @@ def absolute_stroke(q_from_mid_m, geometry: Geometry | None = None):
     return mid + np.asarray(q_from_mid_m, dtype=np.float64)
 
 
-def displacement_from_mid(q_abs_m, geometry: Geometry | None = None):
+@overload
+def displacement_from_mid(q_abs_m: float, geometry: Geometry | None = None) -> float: ...
+@overload
+def displacement_from_mid(q_abs_m: NDArray[np.floating], geometry: Geometry | None = None) -> NDArray[np.float64]: ...
+@overload
+def displacement_from_mid(q_abs_m: ArrayLike, geometry: Geometry | None = None) -> float | NDArray[np.float64]: ...
+def displacement_from_mid(q_abs_m: ArrayLike, geometry: Geometry | None = None) -> float | NDArray[np.float64]:
     """Inverse of `absolute_stroke`: displacement from mid-stroke of a carriage position
     (e.g. what `inverse` returns, as a logged or commanded q)."""
     mid = mid_stroke_m(geometry)

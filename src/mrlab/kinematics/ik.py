@@ -14,8 +14,10 @@ import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Literal, overload
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mrlab.errors import Unreachable
 from mrlab.kinematics.fk import axis_from_angles, azimuth_elevation, forward
@@ -23,9 +25,19 @@ from mrlab.kinematics.geometry import Geometry, load_geometry
 
 _STROKE_TOL_M = 1e-12
 _BLOCK = 1 << 13  # samples per block: the temporaries stay in cache
+_Array = NDArray[np.float64]  # the private kernels' arrays of samples
+_Value = float | _Array  # a scalar (Algorithm 1's one target) or arrays of samples (the batched solver)
+_Bools = NDArray[np.bool_]
 
 
-def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry, branch: bool = False):
+@overload
+def _closure(nx: _Value, ny: _Value, nz: _Value, x6x: _Value, x6y: _Value, x6z: _Value, cpsi: _Value, spsi: _Value,
+             g: Geometry, branch: Literal[False] = False) -> tuple[_Value, _Value, _Value]: ...
+@overload
+def _closure(nx: _Value, ny: _Value, nz: _Value, x6x: _Value, x6y: _Value, x6z: _Value, cpsi: _Value, spsi: _Value,
+             g: Geometry, branch: Literal[True]) -> tuple[_Value, _Value, _Value, bool | _Bools]: ...
+def _closure(nx: _Value, ny: _Value, nz: _Value, x6x: _Value, x6y: _Value, x6z: _Value, cpsi: _Value, spsi: _Value,
+             g: Geometry, branch: bool = False) -> tuple[_Value, _Value, _Value] | tuple[_Value, _Value, _Value, bool | _Bools]:
     """Rail-1 residual e (m) and the strokes for a needle axis n, offset direction x6
     (unit, normal to n, in the vertical plane of the coupler heading) and heading psi.
     With branch=True also whether P2 lies right of B1 -> B2, the FK's assembly branch."""
@@ -53,7 +65,7 @@ def _closure(nx, ny, nz, x6x, x6y, x6z, cpsi, spsi, g: Geometry, branch: bool = 
     return e, b1x + g.rail_offset_m, b2x + g.rail_offset_m, right
 
 
-def _e_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
+def _e_psi(nx: _Array, ny: _Array, nz: _Array, inv_nz: _Array, psi: _Array, g: Geometry) -> _Array:
     """Rail-1 residual only (the Newton iterations' hot path; same algebra as _closure)."""
     cv, sv = math.cos(g.coupler_angle_rad), math.sin(g.coupler_angle_rad)
     rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
@@ -70,7 +82,8 @@ def _e_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
     return e
 
 
-def _e_de_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
+def _e_de_psi(nx: _Array, ny: _Array, nz: _Array, inv_nz: _Array, psi: _Array,
+              g: Geometry) -> tuple[_Array, _Array]:
     """e(psi) and de/dpsi in closed form (the derivative of _e_psi's algebra)."""
     cv, sv = math.cos(g.coupler_angle_rad), math.sin(g.coupler_angle_rad)
     rho1 = g.link1_m + 0.5 * g.coupler_m * cv + g.coupler_arm_m * sv
@@ -90,14 +103,17 @@ def _e_de_psi(nx, ny, nz, inv_nz, psi, g: Geometry):
     return e, de
 
 
-def _residual_psi(nx, ny, nz, psi, g: Geometry, branch: bool = False):
+def _residual_psi(nx: _Array, ny: _Array, nz: _Array, psi: _Array, g: Geometry) -> tuple[_Array, _Array, _Array, _Bools]:
+    """(e, q1, q2, on the FK's assembly branch) at heading psi."""
     cpsi, spsi = np.cos(psi), np.sin(psi)
     ne = nx * cpsi + ny * spsi
     inv = 1.0 / np.sqrt(nz * nz + ne * ne)
-    return _closure(nx, ny, nz, nz * cpsi * inv, nz * spsi * inv, -ne * inv, cpsi, spsi, g, branch)
+    e, q1, q2, right = _closure(nx, ny, nz, nz * cpsi * inv, nz * spsi * inv, -ne * inv, cpsi, spsi, g, branch=True)
+    return np.asarray(e), np.asarray(q1), np.asarray(q2), np.asarray(right, dtype=bool)
 
 
-def residual_gamma0(alpha: float, beta: float, gamma0, geometry: Geometry | None = None):
+def residual_gamma0(alpha: float, beta: float, gamma0: _Value,
+                    geometry: Geometry | None = None) -> tuple[_Value, _Value, _Value]:
     """(e, q1, q2) for needle angles R_x(alpha) R_y(beta) R_z(gamma0): e = 0 on the robot."""
     g = geometry or load_geometry()
     ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
@@ -109,18 +125,19 @@ def residual_gamma0(alpha: float, beta: float, gamma0, geometry: Geometry | None
 
 @dataclass(frozen=True)
 class _Start:
-    table: np.ndarray  # psi on a regular grid of (u, v) = (n_x, n_y) / n_z, bilinear start
+    table: _Array  # psi on a regular grid of (u, v) = (n_x, n_y) / n_z, bilinear start
     u0: float
     v0: float
     step: float
     psi_lo: float
     psi_hi: float
-    grid_q1: np.ndarray
-    grid_q2: np.ndarray
-    grid_axis: np.ndarray
+    grid_q1: _Array
+    grid_q2: _Array
+    grid_axis: _Array
 
 
-def _bisect_psi(nx, ny, nz, lo, hi, g: Geometry, iterations: int = 60):
+def _bisect_psi(nx: _Array, ny: _Array, nz: _Array, lo: ArrayLike, hi: ArrayLike, g: Geometry,
+                iterations: int = 60) -> _Array:
     """psi with e(psi) = 0 by plain bisection on [lo, hi]; NaN where e keeps its sign."""
     inv_nz = 1.0 / nz
     a = np.broadcast_to(np.asarray(lo, dtype=float), nx.shape).copy()
@@ -162,7 +179,7 @@ def _start(g: Geometry) -> _Start:
     return _Start(_fill_outward(table), u0, v0, step, psi_lo, psi_hi, q1, q2, axis)
 
 
-def _fill_outward(table: np.ndarray) -> np.ndarray:
+def _fill_outward(table: _Array) -> _Array:
     """Grow the finite region of a 2-D table into its NaN nodes, ring by ring, each new
     node taking the mean of its finite 4-neighbours (a start value, not a solution)."""
     t = table.copy()
@@ -178,7 +195,7 @@ def _fill_outward(table: np.ndarray) -> np.ndarray:
     return t
 
 
-def _initial_psi(u, v, st: _Start):
+def _initial_psi(u: _Array, v: _Array, st: _Start) -> _Array:
     """Bilinear interpolation in the start table (clamped at its edges)."""
     nu, nv = st.table.shape
     fu = np.clip((u - st.u0) / st.step, 0.0, nu - 1.000001)
@@ -188,10 +205,11 @@ def _initial_psi(u, v, st: _Start):
     flat = st.table.ravel()
     k = iu * nv + iv
     p00, p01, p10, p11 = flat[k], flat[k + 1], flat[k + nv], flat[k + nv + 1]
-    return (p00 * (1 - tv) + p01 * tv) * (1 - tu) + (p10 * (1 - tv) + p11 * tv) * tu
+    psi: _Array = (p00 * (1 - tv) + p01 * tv) * (1 - tu) + (p10 * (1 - tv) + p11 * tv) * tu
+    return psi
 
 
-def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 2):
+def _solve_axis(nx: _Array, ny: _Array, nz: _Array, g: Geometry, iterations: int = 2) -> tuple[_Array, _Array, _Bools]:
     """Batched bracketed Newton on psi; returns (q1, q2, reachable)."""
     st = _start(g)
     inv_nz = 1.0 / nz
@@ -201,7 +219,7 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 2):
         e0, de = _e_de_psi(nx, ny, nz, inv_nz, psi, g)
         with np.errstate(divide="ignore", invalid="ignore"):
             psi = np.clip(psi - e0 / de, st.psi_lo, st.psi_hi)
-    e, q1, q2, right = _residual_psi(nx, ny, nz, psi, g, branch=True)
+    e, q1, q2, right = _residual_psi(nx, ny, nz, psi, g)
     bad = ~(np.abs(e) < 1e-12)
     if bad.any():  # bisection on the bracket for the samples Newton did not settle
         idx = np.flatnonzero(bad)
@@ -213,7 +231,7 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 2):
         miss = np.isnan(root)
         if miss.any():
             root[miss] = _bisect_psi(bx[miss], by[miss], bz[miss], st.psi_lo, st.psi_hi, g)
-        em, bq1, bq2, bright = _residual_psi(bx, by, bz, root, g, branch=True)
+        em, bq1, bq2, bright = _residual_psi(bx, by, bz, root, g)
         ok = np.abs(em) < 1e-10
         q1[idx] = np.where(ok, bq1, np.nan)
         q2[idx] = np.where(ok, bq2, np.nan)
@@ -224,7 +242,7 @@ def _solve_axis(nx, ny, nz, g: Geometry, iterations: int = 2):
     return q1, q2, reachable
 
 
-def nearest_reachable(axis: np.ndarray, geometry: Geometry | None = None) -> tuple[np.ndarray, np.ndarray]:
+def nearest_reachable(axis: NDArray[np.float64], geometry: Geometry | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Strokes (q1, q2) inside the box whose needle axis is nearest in angle to `axis` (N, 3).
 
     Coarse FK grid, then Gauss-Newton steps on |n(q) - axis|^2 with an active set for
@@ -254,7 +272,7 @@ def nearest_reachable(axis: np.ndarray, geometry: Geometry | None = None) -> tup
     return q[:, 0], q[:, 1]
 
 
-def _unreachable(axis: np.ndarray, mask: np.ndarray, g: Geometry, label: str, shape) -> Unreachable:
+def _unreachable(axis: _Array, mask: _Bools, g: Geometry, label: str, shape: tuple[int, ...]) -> Unreachable:
     idx = np.flatnonzero(mask)
     i = int(idx[0])
     q1, q2 = nearest_reachable(axis[i : i + 1], g)
@@ -276,7 +294,7 @@ def _unreachable(axis: np.ndarray, mask: np.ndarray, g: Geometry, label: str, sh
     )
 
 
-def _solve_blocks(nx, ny, nz, g: Geometry, workers: int):
+def _solve_blocks(nx: _Array, ny: _Array, nz: _Array, g: Geometry, workers: int) -> tuple[_Array, _Array, _Bools]:
     """_solve_axis over cache-sized blocks, shared by `workers` threads."""
     n = nx.size
     if n <= _BLOCK:
@@ -298,8 +316,8 @@ def _solve_blocks(nx, ny, nz, g: Geometry, workers: int):
     return q1, q2, reach
 
 
-def inverse_axis(axis, *, geometry: Geometry | None = None, on_unreachable: str = "raise", label: str = "axis",
-                 workers: int = 2):
+def inverse_axis(axis: ArrayLike, *, geometry: Geometry | None = None, on_unreachable: str = "raise", label: str = "axis",
+                 workers: int = 2) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(q1, q2) for needle axes (..., 3) in the mount frame (pivot -> handle, unit length).
 
     on_unreachable: 'raise' (Unreachable naming the nearest reachable pose), 'nan', or
@@ -336,8 +354,8 @@ def inverse_axis(axis, *, geometry: Geometry | None = None, on_unreachable: str 
     return q1.reshape(shape), q2.reshape(shape)
 
 
-def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise",
-            workers: int = 2):
+def inverse(theta_rad: ArrayLike, phi_rad: ArrayLike, *, geometry: Geometry | None = None, on_unreachable: str = "raise",
+            workers: int = 2) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Strokes (q1_m, q2_m) for needle azimuth/elevation in the mount frame (broadcast).
 
     Batched: a tabled start and 2 Newton steps on all samples at once (bisection on the
@@ -349,8 +367,8 @@ def inverse(theta_rad, phi_rad, *, geometry: Geometry | None = None, on_unreacha
                         label="theta_rad/phi_rad", workers=workers)
 
 
-def inverse_euler(alpha_rad, beta_rad, *, geometry: Geometry | None = None, on_unreachable: str = "raise",
-                  workers: int = 2):
+def inverse_euler(alpha_rad: ArrayLike, beta_rad: ArrayLike, *, geometry: Geometry | None = None,
+                  on_unreachable: str = "raise", workers: int = 2) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Strokes for needle Euler angles (alpha, beta); gamma0 is the mechanism's own."""
     a, b = np.broadcast_arrays(np.asarray(alpha_rad, dtype=float), np.asarray(beta_rad, dtype=float))
     axis = np.stack([np.sin(b), -np.sin(a) * np.cos(b), np.cos(a) * np.cos(b)], axis=-1)

@@ -8,25 +8,27 @@ box, so the truncation error is ~1e-12 relative; the rounding error ~1e-10 relat
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from mrlab.kinematics.fk import forward
+from mrlab.kinematics.fk import FKResult, forward
 from mrlab.kinematics.geometry import Geometry, load_geometry
 
 _H_M = 1e-6
 _ANGLES = ("theta_phi", "alpha_beta")
 
 
-def _angles(fk, angles: str):
+def _angles(fk: FKResult, angles: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     if angles == "theta_phi":
         return fk.theta_rad, fk.phi_rad
     return fk.alpha_rad, fk.beta_rad
 
 
-def _wrap(x):
+def _wrap(x: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.mod(x + np.pi, 2 * np.pi) - np.pi
 
 
-def jacobian(q1_m, q2_m, *, angles: str = "theta_phi", geometry: Geometry | None = None) -> np.ndarray:
+def jacobian(q1_m: ArrayLike, q2_m: ArrayLike, *, angles: str = "theta_phi",
+             geometry: Geometry | None = None) -> NDArray[np.float64]:
     """d(theta, phi)/d(q1, q2) in rad/m, shape (..., 2, 2): [[dth/dq1, dth/dq2], [dph/dq1, dph/dq2]].
 
     angles='alpha_beta' gives d(alpha, beta)/d(q1, q2) instead: regular at the vertical
@@ -47,7 +49,8 @@ def jacobian(q1_m, q2_m, *, angles: str = "theta_phi", geometry: Geometry | None
     return jac
 
 
-def jacobian_inverse(q1_m, q2_m, *, angles: str = "theta_phi", geometry: Geometry | None = None) -> np.ndarray:
+def jacobian_inverse(q1_m: ArrayLike, q2_m: ArrayLike, *, angles: str = "theta_phi",
+                     geometry: Geometry | None = None) -> NDArray[np.float64]:
     """d(q1, q2)/d(angles) in m/rad, (..., 2, 2): the linear T^-1 the angle compensator
     applies to its angle-domain correction. Raises ValueError where the map is singular."""
     jac = jacobian(q1_m, q2_m, angles=angles, geometry=geometry)
@@ -64,7 +67,8 @@ def jacobian_inverse(q1_m, q2_m, *, angles: str = "theta_phi", geometry: Geometr
     return inv
 
 
-def theta_sensitivity(q1_m, q2_m, *, angles: str = "theta_phi", geometry: Geometry | None = None) -> np.ndarray:
+def theta_sensitivity(q1_m: ArrayLike, q2_m: ArrayLike, *, angles: str = "theta_phi",
+                      geometry: Geometry | None = None) -> NDArray[np.float64]:
     """d(theta)/d(q1 - q2) at constant q1 + q2 (rad/m): the differential mode's gain."""
     jac = jacobian(q1_m, q2_m, angles=angles, geometry=geometry)
     return 0.5 * (jac[..., 0, 0] - jac[..., 0, 1])

@@ -16,19 +16,20 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mrlab.kinematics.fk import axis_from_angles, forward, sagittal_axial
 from mrlab.kinematics.geometry import Geometry, load_geometry
 from mrlab.kinematics.ik import inverse_axis
 
 
-def default_arch_angles(geometry: Geometry | None = None) -> np.ndarray:
+def default_arch_angles(geometry: Geometry | None = None) -> NDArray[np.float64]:
     """The paper's three arch positions (Fig. 3): -20, 0, +20 deg."""
     g = geometry or load_geometry()
     return np.array([-g.arch_rotation_max_rad, 0.0, g.arch_rotation_max_rad])
 
 
-def _arch_checked(arch_angles_rad, g: Geometry) -> np.ndarray:
+def _arch_checked(arch_angles_rad: ArrayLike, g: Geometry) -> NDArray[np.float64]:
     arch = np.atleast_1d(np.asarray(arch_angles_rad, dtype=float))
     if arch.ndim != 1 or arch.size == 0 or not np.isfinite(arch).all():
         raise ValueError("arch_angles_rad must be a non-empty 1-D array of finite angles")
@@ -39,12 +40,12 @@ def _arch_checked(arch_angles_rad, g: Geometry) -> np.ndarray:
     return arch
 
 
-def _rotate_x(v: np.ndarray, angle: float) -> np.ndarray:
+def _rotate_x(v: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
     c, s = math.cos(angle), math.sin(angle)
     return np.stack([v[..., 0], c * v[..., 1] - s * v[..., 2], s * v[..., 1] + c * v[..., 2]], axis=-1)
 
 
-def _pivot_world(g: Geometry, arch: float, z_a_m: float) -> np.ndarray:
+def _pivot_world(g: Geometry, arch: float, z_a_m: float) -> NDArray[np.float64]:
     r = g.pivot_z_m + g.arch_radius_m
     return np.array([z_a_m + g.pivot_x_m, -math.sin(arch) * r, math.cos(arch) * r])
 
@@ -55,26 +56,27 @@ class WorkspaceMap:
     origin + voxel * [i, i+1) x [j, j+1) x [k, k+1) in the world frame."""
 
     voxel_m: float
-    origin_m: np.ndarray  # (3,)
-    ijk: np.ndarray  # (M, 3) int32, sorted by flat index in the `dims` box
-    counts: np.ndarray  # (M,) configurations per voxel
+    origin_m: NDArray[np.float64]  # (3,)
+    ijk: NDArray[np.int32]  # (M, 3), sorted by flat index in the `dims` box
+    counts: NDArray[np.int64]  # (M,) configurations per voxel
     dims: tuple[int, int, int]  # voxels along x, y, z of the bounding box
-    arch_angles_rad: np.ndarray
+    arch_angles_rad: NDArray[np.float64]
     samples: int  # configurations binned
 
     @property
-    def log_density(self) -> np.ndarray:
+    def log_density(self) -> NDArray[np.float64]:
         """K1: ln(configurations at the voxel / max over voxels), <= 0."""
-        return np.log(self.counts / self.counts.max())
+        density: NDArray[np.float64] = np.log(self.counts / self.counts.max())
+        return density
 
-    def centers(self) -> np.ndarray:
+    def centers(self) -> NDArray[np.float64]:
         return self.origin_m + (self.ijk + 0.5) * self.voxel_m
 
     @property
     def volume_m3(self) -> float:
-        return self.ijk.shape[0] * self.voxel_m**3
+        return float(self.ijk.shape[0] * self.voxel_m**3)
 
-    def contains(self, points: np.ndarray) -> np.ndarray:
+    def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
         """Whether each world point (N, 3) falls in an occupied voxel."""
         pts = np.asarray(points, dtype=float)
         idx = np.floor((pts - self.origin_m) / self.voxel_m).astype(np.int64)
@@ -104,7 +106,7 @@ def reachable_angle_ranges(geometry: Geometry | None = None, n: int = 201) -> di
     }
 
 
-def _config_grid(g: Geometry, q_step_m: float):
+def _config_grid(g: Geometry, q_step_m: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     n = int(math.floor((g.stroke_max_m - g.stroke_min_m) / q_step_m + 1e-9)) + 1
     q = np.linspace(g.stroke_min_m, g.stroke_min_m + (n - 1) * q_step_m, n)
     q1, q2 = (m.ravel() for m in np.meshgrid(q, q, indexing="ij"))
@@ -115,7 +117,7 @@ def workspace_map(
     geometry: Geometry | None = None,
     *,
     voxel_m: float = 1e-3,
-    arch_angles_rad=None,
+    arch_angles_rad: ArrayLike | None = None,
     q_step_m: float = 4e-4,
     insertion_step_m: float | None = None,
     z_a_m: float = 0.0,
@@ -147,7 +149,7 @@ def workspace_map(
     # one count array per worker thread, each over every arch angle and a share of depths
     jobs = [[(p, d, depths[k::workers]) for p, d in zip(pivots, dirs)] for k in range(workers)]
 
-    def run(job) -> np.ndarray:
+    def run(job: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]) -> NDArray[np.int64]:
         counts = np.zeros(size, dtype=np.int64)
         for p, d, ds in job:
             if ds.size == 0:
@@ -164,12 +166,13 @@ def workspace_map(
         return counts
 
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        total = None
+        total = np.zeros(size, dtype=np.int64)
         for c in pool.map(run, jobs):
-            total = c if total is None else total + c
+            total += c
     keys = np.flatnonzero(total)
     ijk = np.stack(np.unravel_index(keys, tuple(dims)), axis=1).astype(np.int32)
-    return WorkspaceMap(voxel_m, origin, ijk, total[keys], tuple(int(d) for d in dims), arch,
+    nx, ny, nz = (int(d) for d in dims)
+    return WorkspaceMap(voxel_m, origin, ijk, total[keys], (nx, ny, nz), arch,
                         int(q1.size * depths.size * arch.size))
 
 
@@ -189,7 +192,7 @@ class Liver:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"liver {name!r} must be > 0, got {v!r}")
 
-    def voxels(self, center_m: np.ndarray, voxel_m: float) -> np.ndarray:
+    def voxels(self, center_m: NDArray[np.float64], voxel_m: float) -> NDArray[np.float64]:
         """Centres (N, 3) of the voxels of a grid of pitch voxel_m that lie inside."""
         semi = np.array([self.cc_m, self.ll_m, self.ap_m]) / 2
         axes = [np.arange(-s + voxel_m / 2, s, voxel_m) for s in semi]
@@ -198,23 +201,23 @@ class Liver:
         return np.stack([gx[inside], gy[inside], gz[inside]], axis=1) + center_m
 
 
-def liver_center(liver: Liver, geometry: Geometry | None = None) -> np.ndarray:
+def liver_center(liver: Liver, geometry: Geometry | None = None) -> NDArray[np.float64]:
     """World centre of the liver: `depth_m` below the skin entry (pivot, arch at 0 deg)."""
     g = geometry or load_geometry()
-    return _pivot_world(g, 0.0, 0.0) - np.array([0.0, 0.0, liver.depth_m])
+    return _pivot_world(g, 0.0, 0.0) - np.array([0.0, 0.0, liver.depth_m], dtype=np.float64)
 
 
 @dataclass(frozen=True)
 class Coverage:
     fraction: float  # reachable share of the liver volume
-    per_arch: np.ndarray  # fraction reachable at each arch angle alone
-    arch_angles_rad: np.ndarray
+    per_arch: NDArray[np.float64]  # fraction reachable at each arch angle alone
+    arch_angles_rad: NDArray[np.float64]
     liver_voxels: int
     voxel_m: float
 
 
-def reachable_points(points_m: np.ndarray, arch_angle_rad: float = 0.0, *, z_a_m: float = 0.0,
-                     geometry: Geometry | None = None) -> np.ndarray:
+def reachable_points(points_m: ArrayLike, arch_angle_rad: float = 0.0, *, z_a_m: float = 0.0,
+                     geometry: Geometry | None = None) -> NDArray[np.bool_]:
     """Whether the needle tip can reach each world point (N, 3) at one arch angle (exact IK)."""
     g = geometry or load_geometry()
     pts = np.asarray(points_m, dtype=float)
@@ -234,7 +237,7 @@ def liver_coverage(
     geometry: Geometry | None = None,
     *,
     liver: Liver | None = None,
-    arch_angles_rad=(0.0,),
+    arch_angles_rad: ArrayLike = (0.0,),
     voxel_m: float = 1e-3,
 ) -> Coverage:
     """K2: share of the liver volume the needle tip reaches (union over arch angles)."""
@@ -254,7 +257,7 @@ def liver_coverage(
 
 
 def workspace_hull_points(geometry: Geometry | None = None, *, arch_angle_rad: float = 0.0,
-                          depth_m: float | None = None, n: int = 41) -> np.ndarray:
+                          depth_m: float | None = None, n: int = 41) -> NDArray[np.float64]:
     """Reachable tip points (world) at one arch angle: the pivot and the tips at full depth
     over the stroke box; their convex hull is the reachable set's hull (K3)."""
     g = geometry or load_geometry()
@@ -267,16 +270,16 @@ def workspace_hull_points(geometry: Geometry | None = None, *, arch_angle_rad: f
 
 @dataclass(frozen=True)
 class HullCheck:
-    inside: np.ndarray  # (N,) bool
-    margin_m: np.ndarray  # (N,) distance inside the hull (> 0) or outside (< 0)
-    points_m: np.ndarray  # (N, 3) the projected needle points
+    inside: NDArray[np.bool_]  # (N,)
+    margin_m: NDArray[np.float64]  # (N,) distance inside the hull (> 0) or outside (< 0)
+    points_m: NDArray[np.float64]  # (N, 3) the projected needle points
 
     @property
     def all_inside(self) -> bool:
         return bool(self.inside.all())
 
 
-def hull_check(theta_rad, phi_rad, *, arch_angle_rad: float = 0.0, needle_m: float = 0.10,
+def hull_check(theta_rad: ArrayLike, phi_rad: ArrayLike, *, arch_angle_rad: float = 0.0, needle_m: float = 0.10,
                geometry: Geometry | None = None, tol_m: float = 1e-9) -> HullCheck:
     """K3: project measured needle angles (mount frame) on a `needle_m` needle from the
     pivot and test each point against the convex hull of the reachable tips (full needle)."""
