@@ -41,7 +41,7 @@ from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
 from mrlab.store.s3 import S3Store
 
-if TYPE_CHECKING:  # the session manager loads on first use (`Services.sessions`)
+if TYPE_CHECKING:  # the session manager and the streamed validation load on first use
     from mrlab.session.manager import SessionManager
     from mrlab.validate.stream import RunDigest
 
