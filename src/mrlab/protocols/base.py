@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.kinds import check_kind
@@ -44,15 +45,15 @@ class Reference:
     (n, 2): digital joystick reference (theta, phi) for angle compensation (C3), or None.
     """
 
-    t_s: np.ndarray
-    human: np.ndarray
+    t_s: NDArray[np.float64]
+    human: NDArray[np.float64]
     human_force: tuple[bool, bool, bool]
-    motor_m: np.ndarray
-    pressure_pa: np.ndarray
-    pressure_loop: np.ndarray
+    motor_m: NDArray[np.float64]
+    pressure_pa: NDArray[np.float64]
+    pressure_loop: NDArray[np.float64]
     markers: list[Marker] = field(default_factory=list)
     setup_changes: list[SetupChange] = field(default_factory=list)
-    angle_ref_rad: np.ndarray | None = None
+    angle_ref_rad: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         n = self.t_s.shape[0]
@@ -66,13 +67,13 @@ class Reference:
             raise ValueError(f"Reference.angle_ref_rad: need shape ({n}, 2), got {self.angle_ref_rad.shape}")
 
     @classmethod
-    def zeros(cls, t_s: np.ndarray, human_force=(False, False, False)) -> Reference:
-        n = len(t_s)
-        z = np.zeros((n, 3))
-        return cls(np.asarray(t_s, float), z.copy(), tuple(human_force), z.copy(), z.copy(), z.copy())
+    def zeros(cls, t_s: ArrayLike, human_force: tuple[bool, bool, bool] = (False, False, False)) -> Reference:
+        t = np.asarray(t_s, float)
+        z = np.zeros((len(t), 3))
+        return cls(t, z.copy(), human_force, z.copy(), z.copy(), z.copy())
 
 
-Builder = Callable[[np.ndarray, Mapping[str, Any]], Reference]
+Builder = Callable[[NDArray[np.float64], Mapping[str, Any]], Reference]
 
 
 @dataclass(frozen=True)

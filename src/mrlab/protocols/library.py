@@ -7,24 +7,25 @@ in m (schema convention); + on an axis = the master pushing fluid into the line
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mrlab.constants import FAULT_SIGMA_PA
 from mrlab.kinematics import forward_from_mid
-from mrlab.protocols.base import Marker, Protocol, Reference, SetupChange
+from mrlab.protocols.base import Builder, Marker, Protocol, Reference, SetupChange
 from mrlab.protocols.waveforms import log_chirp, ramp_hold, smoothstep, staircase, trapezoid
 from mrlab.units import FT_M
 
 
-def _lead_in(t: np.ndarray, target: float, ramp_s: float) -> np.ndarray:
+def _lead_in(t: NDArray[np.float64], target: float, ramp_s: float) -> NDArray[np.float64]:
     return target * smoothstep(t / ramp_s)
 
 
 # --- A1-A4 staircase -------------------------------------------------------------------
-def _staircase(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
+def _staircase(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     ref = Reference.zeros(t)
     ax = int(p["axis"])
     lead = p["lead_s"]
@@ -40,12 +41,12 @@ def _staircase(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
     return ref
 
 
-def _staircase_duration(p) -> float:
-    return p["lead_s"] + 2 * p["n_steps"] * p["period_s"] + p["tail_s"]
+def _staircase_duration(p: Mapping[str, Any]) -> float:
+    return float(p["lead_s"] + 2 * p["n_steps"] * p["period_s"] + p["tail_s"])
 
 
 # --- A5 trapezoid -----------------------------------------------------------------------
-def _trapezoid(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
+def _trapezoid(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     ref = Reference.zeros(t)
     lead = p["lead_s"]
     low, high = -0.5 * p["peak_to_peak_m"], 0.5 * p["peak_to_peak_m"]
@@ -56,7 +57,7 @@ def _trapezoid(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
 
 
 # --- A6 chirp ---------------------------------------------------------------------------
-def _chirp(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
+def _chirp(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     ref = Reference.zeros(t)
     lead = p["lead_s"]
     x = log_chirp(t, f0_hz=p["f0_hz"], f1_hz=p["f1_hz"], sweep_s=p["sweep_s"], amplitude=p["amplitude_m"], t0_s=lead)
@@ -67,7 +68,7 @@ def _chirp(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
 
 
 # --- N1, N2, N4 insertion motion --------------------------------------------------------
-def _insertion_steps(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
+def _insertion_steps(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     ref = Reference.zeros(t)
     big, hold = p["big_step_m"], p["hold_s"]
     n_big = int(round(p["range_m"] / big))
@@ -106,15 +107,15 @@ def _insertion_steps(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
     return ref
 
 
-def _insertion_steps_duration(p) -> float:
+def _insertion_steps_duration(p: Mapping[str, Any]) -> float:
     n_big = int(round(p["range_m"] / p["big_step_m"]))
     big = 1.0 + 4 * n_big * (p["move_s"] + p["hold_s"]) + p["hold_s"]
     small = 2 * int(p["n_small_steps"]) * (p["small_move_s"] + p["small_hold_s"])
-    return big + small + 2.0 + p["chirp_s"] + 1.0
+    return float(big + small + 2.0 + p["chirp_s"] + 1.0)
 
 
 # --- N3, N5 insertion force -------------------------------------------------------------
-def _insertion_force(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
+def _insertion_force(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     ref = Reference.zeros(t, human_force=(False, False, True))
     pts, tt = [(0.0, 0.0)], 1.0
     pts.append((tt, 0.0))
@@ -132,12 +133,12 @@ def _insertion_force(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
     return ref
 
 
-def _insertion_force_duration(p) -> float:
-    return 1.0 + 2 * len(p["push_levels_n"]) * (2 * p["ramp_s"] + p["hold_s"] + p["rest_s"]) + 1.0
+def _insertion_force_duration(p: Mapping[str, Any]) -> float:
+    return float(1.0 + 2 * len(p["push_levels_n"]) * (2 * p["ramp_s"] + p["hold_s"] + p["rest_s"]) + 1.0)
 
 
 # --- C1 collaborative penetration -------------------------------------------------------
-def _penetration(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
+def _penetration(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     ref = Reference.zeros(t)
     v, travel = p["speed_m_s"], p["travel_m"]
     push = travel / v
@@ -163,7 +164,7 @@ def _penetration(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
 
 
 # --- C2 virtual fixture -----------------------------------------------------------------
-def _virtual_fixture(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
+def _virtual_fixture(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     ref = Reference.zeros(t)
     lead = p["lead_s"]
     w = 2 * np.pi * p["freq_hz"]
@@ -175,7 +176,7 @@ def _virtual_fixture(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
 
 
 # --- C3 angle compensation --------------------------------------------------------------
-def _angle_compensation(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
+def _angle_compensation(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     """Digital reference angles from a smooth actuator-space path (the controller's and
     the validator's reference, `angle_ref_rad`); the human master follows it as an
     operator does: late (`human_lag_s`, 0.2 s: a human's effective delay in pursuit
@@ -185,8 +186,8 @@ def _angle_compensation(t: np.ndarray, p: Mapping[str, Any]) -> Reference:
     rng = np.random.default_rng(int(p["seed"]))
     freqs = np.array(p["freqs_hz"])
 
-    def path(tt: np.ndarray, amp: float, ph: np.ndarray) -> np.ndarray:
-        y = sum(np.sin(2 * np.pi * f * tt + a) for f, a in zip(freqs, ph))
+    def path(tt: NDArray[np.float64], amp: float, ph: NDArray[np.float64]) -> NDArray[np.float64]:
+        y: NDArray[np.float64] = sum(np.sin(2 * np.pi * f * tt + a) for f, a in zip(freqs, ph))  # freqs non-empty
         return amp * y / len(freqs) * smoothstep(tt / 3.0)
 
     ph1, ph2 = rng.uniform(0, 2 * np.pi, (2, freqs.size))
@@ -216,8 +217,9 @@ INSERTION_LINE_M = 15 * FT_M  # N2: "through a 15 ft line"; N1, N3-N5 (<= 30 ft)
 C1_SKIN_GAP_M = 0.015
 
 
-def _p(name: str, kind: str, desc: str, ids, builder, params, duration, setup=None, supervision=None, *,
-       line_m: float) -> Protocol:
+def _p(name: str, kind: str, desc: str, ids: Iterable[str], builder: Builder, params: Mapping[str, Any],
+       duration: float | Callable[[Mapping[str, Any]], float], setup: Mapping[str, Any] | None = None,
+       supervision: Mapping[str, float] | None = None, *, line_m: float) -> Protocol:
     params = dict(params)
     params["duration_s"] = float(duration(params)) if callable(duration) else float(duration)
     return Protocol(name, kind, desc, tuple(ids), params["duration_s"], params, builder, setup or {}, supervision or {},

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 
 def _positive(name: str, v: float) -> float:
@@ -11,14 +12,14 @@ def _positive(name: str, v: float) -> float:
     return float(v)
 
 
-def smoothstep(u: np.ndarray) -> np.ndarray:
+def smoothstep(u: NDArray[np.float64]) -> NDArray[np.float64]:
     """0 -> 1 over u in [0, 1] with zero slope at both ends (cubic), clipped outside."""
     u = np.clip(u, 0.0, 1.0)
     return u * u * (3.0 - 2.0 * u)
 
 
-def staircase(t_s: np.ndarray, *, start_m: float, step_m: float, n_steps: int, period_s: float,
-              move_s: float, t0_s: float = 0.0) -> np.ndarray:
+def staircase(t_s: NDArray[np.float64], *, start_m: float, step_m: float, n_steps: int, period_s: float,
+              move_s: float, t0_s: float = 0.0) -> NDArray[np.float64]:
     """Bidirectional staircase: n_steps of step_m away from start_m, then n_steps back.
 
     Each step moves in `move_s` (smooth) and holds for period_s - move_s.
@@ -40,7 +41,7 @@ def staircase(t_s: np.ndarray, *, start_m: float, step_m: float, n_steps: int, p
     return start_m + step_m * lev
 
 
-def trapezoid(t_s: np.ndarray, *, low_m: float, high_m: float, period_s: float, t0_s: float = 0.0) -> np.ndarray:
+def trapezoid(t_s: NDArray[np.float64], *, low_m: float, high_m: float, period_s: float, t0_s: float = 0.0) -> NDArray[np.float64]:
     """Trapezoid between low and high: quarter-period rise, hold, fall, hold."""
     _positive("period_s", period_s)
     t = np.asarray(t_s, dtype=float) - t0_s
@@ -51,8 +52,8 @@ def trapezoid(t_s: np.ndarray, *, low_m: float, high_m: float, period_s: float, 
     return np.where(t < 0, low_m, y)
 
 
-def log_chirp(t_s: np.ndarray, *, f0_hz: float, f1_hz: float, sweep_s: float, amplitude: float,
-              t0_s: float = 0.0, taper_s: float = 2.0) -> np.ndarray:
+def log_chirp(t_s: NDArray[np.float64], *, f0_hz: float, f1_hz: float, sweep_s: float, amplitude: float,
+              t0_s: float = 0.0, taper_s: float = 2.0) -> NDArray[np.float64]:
     """Logarithmic sine sweep f0 -> f1 over `sweep_s`, repeated, with a cosine fade-in
     and fade-out of `taper_s` at the run's start and end of the first/last sweep."""
     _positive("f0_hz", f0_hz)
@@ -67,8 +68,8 @@ def log_chirp(t_s: np.ndarray, *, f0_hz: float, f1_hz: float, sweep_s: float, am
     return np.where(t < 0, 0.0, y * fade)
 
 
-def chirp_band(t_s: np.ndarray, *, f0_hz: float, f1_hz: float, amplitude: float, seed: int = 0,
-               n_tones: int = 40, t0_s: float = 0.0, taper_s: float = 2.0) -> np.ndarray:
+def chirp_band(t_s: NDArray[np.float64], *, f0_hz: float, f1_hz: float, amplitude: float, seed: int = 0,
+               n_tones: int = 40, t0_s: float = 0.0, taper_s: float = 2.0) -> NDArray[np.float64]:
     """Band-limited multisine: n_tones log-spaced in [f0, f1], random phases (seeded),
     scaled so the peak is `amplitude`."""
     _positive("f0_hz", f0_hz)
@@ -85,11 +86,12 @@ def chirp_band(t_s: np.ndarray, *, f0_hz: float, f1_hz: float, amplitude: float,
     return np.where(t < 0, 0.0, y * fade)
 
 
-def ramp_hold(t_s: np.ndarray, points: list[tuple[float, float]]) -> np.ndarray:
+def ramp_hold(t_s: NDArray[np.float64], points: list[tuple[float, float]]) -> NDArray[np.float64]:
     """Piecewise-linear profile through (t_s, value) points, held at both ends."""
     if len(points) < 1:
         raise ValueError("points must not be empty")
     ts = np.array([p[0] for p in points], dtype=float)
     if np.any(np.diff(ts) < 0):
         raise ValueError("points must be in time order")
-    return np.interp(np.asarray(t_s, dtype=float), ts, [p[1] for p in points])
+    y: NDArray[np.float64] = np.interp(np.asarray(t_s, dtype=float), ts, [p[1] for p in points])
+    return y
