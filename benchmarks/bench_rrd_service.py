@@ -6,7 +6,9 @@ ingested 10-minute, 1 kHz run on a running `mrlab serve` (loopback), whole respo
             paired and alternating with `GET /api/v1/runs/{id}/mcap` (the run file's download);
   cached    the cached file served again: within 1.3x of the run file's download, paired.
 
-Each pair is repeated (>= 5, alternating order); median and min-max of the ratio printed.
+Each pair is repeated (>= 5, alternating order); median and min-max of the ratio printed,
+with the server's CPU seconds (user + system of the `mrlab serve` process) per request:
+the figure the machine's load does not move, where wall time is a share of 2 cores.
 The data folder and the server are removed/stopped at the end.
 
     .venv/bin/python benchmarks/bench_rrd_service.py [--minutes 10] [--repeats 5]
@@ -27,6 +29,7 @@ from pathlib import Path
 
 import harness as h
 import httpx
+import psutil
 
 HERE = Path(__file__).resolve().parent
 
@@ -71,6 +74,19 @@ def main() -> int:
             h.wait_healthy(f"http://127.0.0.1:{port}", 240)
             token = (data / "admin-token").read_text().strip()
             cache = data / "cache" / "rrd"
+            proc = psutil.Process(server.pid)
+            cpu_s: dict[str, list[float]] = {"rrd": [], "cached": [], "mcap": []}
+
+            def server_cpu() -> float:
+                t = proc.cpu_times()
+                return t.user + t.system + t.children_user + t.children_system
+
+            def timed(kind: str, url: str) -> tuple[float, int]:
+                c0 = server_cpu()
+                out = timed_get(c, url)
+                cpu_s[kind].append(server_cpu() - c0)
+                return out
+
             with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=300) as c:
                 timed_get(c, f"{base}/mcap")  # warm: the page cache and the route's imports
                 timed_get(c, f"{base}/rrd")
@@ -78,14 +94,14 @@ def main() -> int:
 
                 def uncached(i: int) -> float:
                     shutil.rmtree(cache, ignore_errors=True)
-                    s, sizes["rrd"] = timed_get(c, f"{base}/rrd")
+                    s, sizes["rrd"] = timed("rrd", f"{base}/rrd")
                     return s
 
                 def cached(i: int) -> float:
-                    return timed_get(c, f"{base}/rrd")[0]
+                    return timed("cached", f"{base}/rrd")[0]
 
                 def download(i: int) -> float:
-                    s, sizes["mcap"] = timed_get(c, f"{base}/mcap")
+                    s, sizes["mcap"] = timed("mcap", f"{base}/mcap")
                     return s
 
                 pu = h.paired(uncached, download, a.repeats)
@@ -97,10 +113,16 @@ def main() -> int:
             except subprocess.TimeoutExpired:
                 server.kill()
     wall = statistics.median(pu.target_s)
+    med = statistics.median
     h.emit(f"`GET /rrd` {a.minutes:g}-min 1 kHz run, export on a miss (`mrlab serve`)", "< 3 s",
-           f"{wall:.2f} s median ({min(pu.target_s):.2f}-{max(pu.target_s):.2f}), {sizes.get('rrd', 0) / 1e6:.1f} MB; "
-           f"{pu.span()} the run file's download over {a.repeats} pairs", h.verdict(wall, "<", 3.0))
-    h.ratio_row(f"`GET /rrd` cached / `GET /mcap` download ({sizes.get('mcap', 0) / 1e6:.1f} MB)", pc, "<=", 1.3)
+           f"{wall:.2f} s median ({min(pu.target_s):.2f}-{max(pu.target_s):.2f}), server CPU {med(cpu_s['rrd']):.2f} s "
+           f"({min(cpu_s['rrd']):.2f}-{max(cpu_s['rrd']):.2f}), {sizes.get('rrd', 0) / 1e6:.1f} MB; "
+           f"{pu.span()} the run file's download over {a.repeats} pairs", h.verdict(wall, "<", 3.0), ratios=pu.ratios)
+    mb_rrd, mb_mcap = sizes.get("rrd", 0) / 1e6, sizes.get("mcap", 0) / 1e6
+    per_mb = [(t / mb_rrd) / (b / mb_mcap) for t, b in zip(pc.target_s, pc.baseline_s)] if mb_rrd and mb_mcap else []
+    h.ratio_row(f"`GET /rrd` cached ({mb_rrd:.1f} MB) / `GET /mcap` download ({mb_mcap:.1f} MB)", pc, "<=", 1.3,
+                measured=f"{med(pc.target_s):.2f} s vs {med(pc.baseline_s):.2f} s, server CPU {med(cpu_s['cached']):.2f} s "
+                         f"vs {med(cpu_s['mcap']):.2f} s; per MB {med(per_mb) if per_mb else float('nan'):.2f}x")
     return 0
 
 

@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "mrlab"
 
 # lowest first; a package may import its own layer and the ones below, never above
 LAYERS: dict[str, tuple[str, ...]] = {
-    "foundation": ("__init__", "lazy", "progress", "extras", "errors", "extras", "faults", "kinds", "units", "constants", "topic_names", "runmeta", "signals", "schemas"),
+    "foundation": ("__init__", "lazy", "progress", "readahead", "extras", "errors", "extras", "faults", "kinds", "units", "constants", "topic_names", "runmeta", "signals", "schemas"),
     "core": ("kinematics", "sim", "protocols", "validate", "scan", "devices", "twin", "reproduce"),
     "adapters": ("store", "ingest", "replay", "session", "accuracy"),
     "services": ("services", "report", "settings", "settings_env"),

@@ -52,7 +52,7 @@ def bound() -> Callable[..., None]:
 @contextlib.contextmanager
 def listening(fn: Listener | None) -> Iterator[None]:
     """Within the block, `report()` calls in this context (and in threads started with
-    a copy of it, see `mrlab.ingest.pipeline.prefetch`) go to `fn`."""
+    a copy of it, see `mrlab.readahead.prefetch`) go to `fn`."""
     token = _listener.set(fn)
     try:
         yield

@@ -1,4 +1,6 @@
-"""A file answer streamed from an S3 object that is not in the local cache: Starlette's
+"""File answers read and sent 1 MB at a time (`LocalFileResponse`; Starlette's default
+64 KB costs a worker-thread hop per 64 KB: 1700 for a 109 MB run file), and one streamed
+from an S3 object that is not in the local cache: Starlette's
 FileResponse (ranges, multipart ranges, If-Range, 416) over a reader that opens one
 ranged GET per requested range and passes its bytes on as they arrive, so a download
 neither waits for nor copies the whole object, and HEAD or a matching If-None-Match
@@ -46,6 +48,13 @@ class _ObjectReader:
         if self._body is not None:
             body, self._body = self._body, None
             await run_in_threadpool(body.close)
+
+
+class LocalFileResponse(FileResponse):
+    """Starlette's FileResponse (ranges, If-Range, 416) with 1 MB reads: the run file and
+    `.rrd` downloads."""
+
+    chunk_size = CHUNK_BYTES
 
 
 class ObjectResponse(FileResponse):

@@ -9,15 +9,12 @@ its bytes were first accepted, so a resumed ingest writes the same file.
 
 from __future__ import annotations
 
-import contextvars
-import queue
-import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING
 
 from sqlalchemy import select
 
@@ -29,6 +26,7 @@ from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.ros2 import is_ros2, read_bag
 from mrlab.ingest.sources import TABULAR, open_source
 from mrlab.ingest.tabular import TimeBase, iter_frames
+from mrlab.readahead import prefetch
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.tables import Upload
 from mrlab.store.files import LocalStore
@@ -40,50 +38,9 @@ from mrlab.store.mcap.writer import RunMcapWriter
 if TYPE_CHECKING:
     from mrlab.validate.stream import RunDigest
 
-T = TypeVar("T")
-
 # zstd level 1: on sensor doubles it compresses within a few % of level 3, twice as fast
 COMPRESSION_LEVEL = 1
 SUFFIXES = {"csv": ".csv", "parquet": ".parquet", "jsonl": ".jsonl", "mat": ".mat", "mcap": ".mcap", "dicom": ".dcm", "zip": ".zip"}
-
-
-def prefetch(items: Iterator[T], depth: int = 2) -> Iterator[T]:
-    """Run `items` in a worker thread, `depth` items ahead (bounded memory); errors
-    raised by the producer are re-raised here, in order."""
-    q: queue.Queue = queue.Queue(maxsize=depth)
-    done = object()
-    stop = threading.Event()
-
-    def produce() -> None:
-        try:
-            for item in items:
-                while not stop.is_set():
-                    try:
-                        q.put((True, item), timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
-                    return
-            q.put((True, done))
-        except BaseException as exc:  # handed to the consumer
-            q.put((False, exc))
-
-    # the caller's context goes along, so the parser's `mrlab.progress` reports reach its listener
-    ctx = contextvars.copy_context()
-    worker = threading.Thread(target=ctx.run, args=(produce,), name="mrlab-parse", daemon=True)
-    worker.start()
-    try:
-        while True:
-            ok, item = q.get()
-            if not ok:
-                raise item
-            if item is done:
-                return
-            yield item
-    finally:
-        stop.set()
-        worker.join()
 
 
 def run_id_for(sha256: str) -> str:

@@ -30,6 +30,14 @@ from mrlab.store.runfile import iter_run_blocks, load_run
 BLOCK_NS = 60_000_000_000  # one minute of a run file per block: ~60 k rows per entity at 1 kHz
 
 
+def _blocks(mcap_path) -> Iterable[RunSignals]:
+    """The run file's blocks, the next one read (decompressed, decoded) in a worker thread
+    while this one is sent: one block more in memory, ~15 % less wall time for a 10-min run."""
+    from mrlab.readahead import prefetch
+
+    return prefetch(iter_run_blocks(Path(mcap_path), block_ns=BLOCK_NS), depth=1, name="mrlab-rrd-read")
+
+
 @dataclass(frozen=True)
 class ExportOptions:
     """Decimation of the drawn (not plotted) parts: 3D poses and XY cursors per second,
@@ -495,7 +503,7 @@ def export_run_file(mcap_path, out_path, *, kind: str, recording_id: str, verdic
     record = read_scan_record(mcap_path)
     extra = _sidecar_verdicts(verdicts_path)
     return _export(out_path, kind, recording_id, blueprint_version, meta.get("protocol") or kind,
-                   lambda rec: log_blocks(rec, iter_run_blocks(Path(mcap_path), block_ns=BLOCK_NS),
+                   lambda rec: log_blocks(rec, _blocks(mcap_path),
                                           scans=scans, options=options, extra_events=extra, t0_ns=t0_ns,
                                           scan_record=record))
 
@@ -552,7 +560,7 @@ def export_comparison(runs: Sequence[tuple], out_path, kind: str, *, recording_i
             if isinstance(src, RunSignals):
                 log_run(rec, src, root=lab, label=lab, options=options)
             else:
-                log_blocks(rec, iter_run_blocks(Path(src), block_ns=BLOCK_NS), root=lab, label=lab, options=options,
+                log_blocks(rec, _blocks(src), root=lab, label=lab, options=options,
                            extra_events=_sidecar_verdicts(side[0] if side else None))
     except BaseException:
         rec.disconnect()

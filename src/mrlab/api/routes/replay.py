@@ -11,6 +11,7 @@ from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Resp
 
 from mrlab.api import tickets
 from mrlab.api.deps import BearerHeader, PageToken, ReadToken, ServicesDep, get_token
+from mrlab.api.objectfile import LocalFileResponse
 from mrlab.errors import InvalidRequest, NotFound
 from mrlab.kinds import KINDS
 from mrlab.services import Services
@@ -102,7 +103,7 @@ def rrd(run_id: str, services: ServicesDep, _: RecordingToken, kind: KindQuery =
     twin's recording shows the real run, the twin and their difference (real - twin)."""
     path = rrd_path(services, run_id, kind, compare)
     name = f"{run_id}-vs-{compare}.rrd" if compare else f"{run_id}.rrd"
-    return FileResponse(path, media_type=RRD_MEDIA, filename=name)
+    return LocalFileResponse(path, media_type=RRD_MEDIA, filename=name)
 
 
 @router.get("/api/v1/runs/{run_id}/blueprint.rbl", response_class=FileResponse,

@@ -22,6 +22,7 @@ from mrlab.api.bodies import (
 )
 from mrlab.api.deps import AdminToken, ReadToken, ServicesDep, UploadToken
 from mrlab.api.negotiation import negotiate
+from mrlab.api.objectfile import LocalFileResponse
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.routes.foxglove import McapToken
 from mrlab.api.routes.jobs import job_response
@@ -255,7 +256,7 @@ def download(run_id: str, services: ServicesDep, _: McapToken,
         sidecar = services.store.local(key) if services.store.exists(key) else None
         path = cached_view(run_id, path, services.settings.data_dir / "cache" / "mcap", verdicts_path=sidecar,
                            verdicts=verdicts, robot=robot)
-    return FileResponse(path, media_type="application/x-mcap", filename=f"{run_id}.mcap")
+    return LocalFileResponse(path, media_type="application/x-mcap", filename=f"{run_id}.mcap")
 
 
 @router.get("/{run_id}/topics/{topic:path}", response_model=TopicData,
