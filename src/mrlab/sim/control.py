@@ -13,8 +13,12 @@ the simulator's supervised runs alike: pure classes, no clock, no I/O.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mrlab.sim.fktable import FKTable
 
 # The inline pressure detector's low-pass (a transducer / anti-alias filter): it keeps the
 # 150 Pa sensor noise and water-hammer spikes from faulting, and delays a ramp's crossing
@@ -45,7 +49,7 @@ class PressureFaultMonitor:
     def faulted(self) -> bool:
         return self.fault_mask != 0
 
-    def update(self, pressures_pa, dt_s: float) -> int:
+    def update(self, pressures_pa: Sequence[float] | NDArray[np.float64], dt_s: float) -> int:
         """Feed one reading per line (Pa gauge, 3 values) taken `dt_s` after the last;
         returns the latched fault mask. A non-finite reading is skipped (not a fault)."""
         if len(pressures_pa) != 3:
@@ -89,7 +93,7 @@ class AngleController:
     def reset(self) -> None:
         self.integral[:] = 0.0
 
-    def update(self, dt: float, angle_ref, angle_meas) -> np.ndarray:
+    def update(self, dt: float, angle_ref: ArrayLike, angle_meas: ArrayLike) -> NDArray[np.float64]:
         """Advance by `dt` s with reference and measured (theta, phi); returns the
         correction (theta, phi) in rad to add to the reference."""
         if not (np.isfinite(dt) and dt > 0):
@@ -100,7 +104,8 @@ class AngleController:
         self.integral += self.ki * e * dt
         lim = self.limit_rad
         self.integral = np.clip(self.integral, -lim, lim)
-        return np.clip(self.kp * e + self.integral, -lim, lim)
+        correction: NDArray[np.float64] = np.clip(self.kp * e + self.integral, -lim, lim)
+        return correction
 
 
 def _wrap(a: float) -> float:
@@ -113,7 +118,7 @@ class AngleCompensation:
     (dq = J^-1 du). `kin` gives `angles_and_jacobian(q1, q2)` at displacements from
     mid-stroke (the FK table). Runs at the angle sensor's rate."""
 
-    def __init__(self, kin, kp: float, ki_hz: float, limit_rad: float = 0.2) -> None:
+    def __init__(self, kin: FKTable, kp: float, ki_hz: float, limit_rad: float = 0.2) -> None:
         self.kin = kin
         self.pi = AngleController((kp, kp), (ki_hz, ki_hz), limit_rad)
         self.dq = (0.0, 0.0)

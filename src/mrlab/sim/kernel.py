@@ -24,8 +24,10 @@ plain Python (the benchmark's baseline and a fallback).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mrlab.sim.params import (
     LOAD_CONTACT,
@@ -88,7 +90,7 @@ NO = 10
 HUMAN_POSITION, HUMAN_FORCE = 0.0, 1.0
 
 
-def new_state(n_segments: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def new_state(n_segments: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Zeroed state (3, NS), line node pressures (3, n+1) and section flows (3, n)."""
     if n_segments < 2:
         raise ValueError(f"n_segments must be >= 2, got {n_segments}")
@@ -98,11 +100,15 @@ def new_state(n_segments: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return state, np.zeros((3, n_segments + 1)), np.zeros((3, n_segments))
 
 
-def _sign(x):
+def _sign(x: float) -> float:
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-def run_block_py(state, lp, lq, p, dt, sub, hum, hmode, mref, pref, ploop, out):
+_Array = NDArray[np.float64]
+
+
+def run_block_py(state: _Array, lp: _Array, lq: _Array, p: _Array, dt: float, sub: int, hum: _Array, hmode: _Array,
+                 mref: _Array, pref: _Array, ploop: _Array, out: _Array) -> None:
     """Advance every line by len(hum) output steps of `sub` substeps of `dt` seconds.
 
     hum (n, 3): human master position (m) or force (N, + pushes fluid) per `hmode` (n, 3);
@@ -303,6 +309,10 @@ def run_block_py(state, lp, lq, p, dt, sub, hum, hmode, mref, pref, ploop, out):
             out[k, i, O_PUNCT] = state[i, S_PUNCT]
             out[k, i, O_VS] = state[i, S_VS]
 
+
+# (state, lp, lq, p, dt, sub, hum, hmode, mref, pref, ploop, out): `run_block_py`'s signature
+RunBlock = Callable[[_Array, _Array, _Array, _Array, float, int, _Array, _Array, _Array, _Array, _Array, _Array], None]
+run_block: RunBlock
 
 try:  # numba: ~3 orders of magnitude over the Python loop; cached on disk after first use
     import numba

@@ -76,7 +76,10 @@ def line_vectors(
     rng: np.random.Generator,
 ) -> np.ndarray:
     """(3, NP) kernel parameters for lines 1-3; friction ripple phases drawn from `rng`."""
-    lengths = (tubing_length_m,) * 3 if np.isscalar(tubing_length_m) else tuple(tubing_length_m)
+    if isinstance(tubing_length_m, (int, float, np.integer, np.floating)):
+        lengths: tuple[float, ...] = (float(tubing_length_m),) * 3
+    else:
+        lengths = tuple(tubing_length_m)
     if len(lengths) != 3:
         raise ValueError(f"tubing_length_m: need one length or three, got {tubing_length_m!r}")
     dt = params.substep_s

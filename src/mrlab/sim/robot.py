@@ -8,10 +8,12 @@ The device layer's simulator adapter wraps this class behind its `read(now, dt)`
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mrlab.sim import kernel as K
 from mrlab.sim.parameters import SimParameters, coerce
@@ -30,7 +32,7 @@ from mrlab.sim.sensors import SensorModel
 AXES = ("q1", "q2", "z")
 
 
-def _triple(name: str, v, kind=float) -> tuple:
+def _triple(name: str, v: Sequence[float], kind: Callable[[float], float] = float) -> tuple[float, float, float]:
     if len(v) != 3:
         raise ValueError(f"{name}: need 3 values (q1, q2, z), got {len(v)}")
     t = (kind(v[0]), kind(v[1]), kind(v[2]))
@@ -134,7 +136,7 @@ class Setup:
     x0_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @classmethod
-    def from_mapping(cls, m: Mapping | None) -> Setup:
+    def from_mapping(cls, m: Mapping[str, Any] | None) -> Setup:
         if not m:
             return cls()
         unknown = set(m) - {"load", "stiffness_n_m", "x0_m"}
@@ -159,11 +161,11 @@ class Robot:
 
     def __init__(
         self,
-        params: SimParameters | Mapping | None = None,
+        params: SimParameters | Mapping[str, Any] | None = None,
         *,
         tubing_length_m: float | tuple[float, float, float],
         seed: int = 0,
-        setup: Setup | Mapping | None = None,
+        setup: Setup | Mapping[str, Any] | None = None,
     ) -> None:
         self.params = coerce(params)
         self.tubing_length_m = tubing_length_m
@@ -205,7 +207,8 @@ class Robot:
             raise ValueError(f"dt_s={dt_s} s is too long for one step; step at <= 0.1 s")
         return max(1, int(round(dt_s / self.substep_s)))
 
-    def advance(self, dt_s: float, hum, hmode, mref, pref, ploop, out) -> None:
+    def advance(self, dt_s: float, hum: NDArray[np.float64], hmode: NDArray[np.float64], mref: NDArray[np.float64], pref: NDArray[np.float64], ploop: NDArray[np.float64],
+                out: NDArray[np.float64]) -> None:
         """Advance n = len(hum) cycles of `dt_s` each (arrays (n, 3)); physics only."""
         sub = self.substeps(dt_s)
         K.run_block(self.state, self.lp, self.lq, self.p, dt_s / sub, sub, hum, hmode, mref, pref, ploop, out)
@@ -218,6 +221,7 @@ class Robot:
         i[2, 0], i[3, 0], i[4, 0] = command.motor_m, command.pressure_pa, command.pressure_loop
         self.advance(dt_s, i[0], i[1], i[2], i[3], i[4], self._out)
         meas = self.sensors.measure_one(self.t_s, self._out[0])
+        fresh = bool(meas.pop("imu_fresh"))  # the one flag among the readings
         return Sample(
             t_s=self.t_s,
             **meas,
@@ -231,4 +235,5 @@ class Robot:
             ctrl_fault=int(command.fault),
             ctrl_pressure_loop=command.pressure_loop_mask,
             ctrl_angle_feedback=int(bool(command.angle_feedback)),
+            imu_fresh=fresh,
         )

@@ -8,7 +8,11 @@ supervisor, one set of control laws, with their real filtering and latency.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
+from numpy.typing import NDArray
 
 from mrlab import progress, topic_names
 from mrlab.constants import DEFAULT_RATE_HZ
@@ -25,7 +29,7 @@ _IMU_FIELDS = {"imu_qw": "qw", "imu_qx": "qx", "imu_qy": "qy", "imu_qz": "qz", "
                "imu_theta_ref": "theta_ref_rad", "imu_phi_ref": "phi_ref_rad"}  # fmt: skip
 
 
-def _event(t_s: float, kind: str, text: str, severity: str = "info", duration_s: float = 0.0) -> dict:
+def _event(t_s: float, kind: str, text: str, severity: str = "info", duration_s: float = 0.0) -> dict[str, Any]:
     return {"topic": topic_names.EVENTS, "t_ns": int(round(t_s * 1e9)), "kind": kind, "severity": severity,
             "text": text, "duration_s": float(duration_s), "source": "simulator"}
 
@@ -39,7 +43,7 @@ class _Recorder:
         self.cols: dict[str, list[np.ndarray]] = {}
         self.k = 0
 
-    def run(self, ref_arrays, a: int, b: int) -> np.ndarray:
+    def run(self, ref_arrays: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float], a: int, b: int) -> NDArray[np.float64]:
         """Kernel cycles [a, b), `_PROGRESS_BLOCK` at a time so `mrlab.progress` hears how
         far the run got (the kernel's state carries over: the same samples as one call)."""
         hum, hmode, mref, pref, ploop, dt = ref_arrays
@@ -129,7 +133,8 @@ def _supervised(proto: Protocol) -> bool:
     return sup.get("fault_sigma_pa") is not None or bool(sup.get("angle_feedback"))
 
 
-def _run_supervised(proto, ref, tubing_length_m, seed, params, rate_hz, events) -> RunSignals:
+def _run_supervised(proto: Protocol, ref: Reference, tubing_length_m: float | tuple[float, float, float], seed: int,
+                    params: SimParameters, rate_hz: float, events: list[dict[str, Any]]) -> RunSignals:
     """C2/C3 through the session controller on the simulator adapter (one supervisor)."""
     from mrlab.sim.supervised import (
         run_supervised,  # lazy: it builds on the device adapter, which builds on this package
@@ -141,7 +146,9 @@ def _run_supervised(proto, ref, tubing_length_m, seed, params, rate_hz, events) 
     return _assemble(proto, ref.t_s, sup.columns, ref.t_s[sup.imu_index], sup.imu, events, tubing_length_m, seed, params)
 
 
-def _assemble(proto, t_s, cols, imu_t, imu_cols, events, tubing_length_m, seed, params) -> RunSignals:
+def _assemble(proto: Protocol, t_s: NDArray[np.float64], cols: dict[str, NDArray[np.float64]], imu_t: NDArray[np.float64], imu_cols: dict[str, NDArray[np.float64]],
+              events: list[dict[str, Any]], tubing_length_m: float | tuple[float, float, float], seed: int,
+              params: SimParameters) -> RunSignals:
     meta = {
         "simulated": "true",
         "protocol": proto.name,
@@ -161,7 +168,7 @@ def _assemble(proto, t_s, cols, imu_t, imu_cols, events, tubing_length_m, seed, 
     return run
 
 
-def _json(d) -> str:
+def _json(d: Mapping[str, Any]) -> str:
     import json
 
     return json.dumps({k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}, sort_keys=True)

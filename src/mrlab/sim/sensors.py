@@ -12,8 +12,11 @@ at its own rate (100 Hz, C3) from the FK table (`mrlab.sim.fktable`)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
+from typing import overload
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from mrlab.kinematics import forward_from_mid
 from mrlab.sim import kernel as K
@@ -45,7 +48,17 @@ def mount_quaternion(x_rad: float, y_rad: float) -> tuple[float, float, float, f
     return cx * cy, sx * cy, cx * sy, sx * sy
 
 
-def imu_reading(w, x, y, z, mount, bias, n_theta, n_phi):
+_Value = float | NDArray[np.float64]  # one cycle's reading (a float) or a block's (an array)
+
+
+@overload
+def imu_reading(w: float, x: float, y: float, z: float, mount: tuple[float, float, float, float], bias: Sequence[float],
+                n_theta: float, n_phi: float) -> tuple[float, float, float, float, float, float]: ...
+@overload
+def imu_reading(w: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64], mount: tuple[float, float, float, float], bias: Sequence[float],
+                n_theta: _Value, n_phi: _Value) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+def imu_reading(w: _Value, x: _Value, y: _Value, z: _Value, mount: tuple[float, float, float, float],
+                bias: Sequence[float], n_theta: _Value, n_phi: _Value) -> tuple[_Value, ...]:
     """IMU output for needle quaternion(s) (w, x, y, z): orientation q * q_mount, and its
     axis angles plus bias and noise (floats or arrays alike)."""
     mw, mx, my, mz = mount
@@ -57,13 +70,24 @@ def imu_reading(w, x, y, z, mount, bias, n_theta, n_phi):
     return qw, qx, qy, qz, th + bias[0] + n_theta, ph + bias[1] + n_phi
 
 
-def readings(xs, xh, xm, pm, fload, defl, fh, g, noise: tuple[float, float, float], enc_m: float) -> dict:
+_Axes = tuple[float, float, float]
+
+
+@overload
+def readings(xs: _Axes, xh: _Axes, xm: _Axes, pm: _Axes, fload: float, defl: float, fh: float, g: Sequence[float],
+             noise: tuple[float, float, float], enc_m: float) -> dict[str, float]: ...
+@overload
+def readings(xs: NDArray[np.float64], xh: NDArray[np.float64], xm: NDArray[np.float64], pm: NDArray[np.float64], fload: NDArray[np.float64], defl: NDArray[np.float64], fh: NDArray[np.float64], g: NDArray[np.float64],
+             noise: tuple[float, float, float], enc_m: float) -> dict[str, NDArray[np.float64]]: ...
+def readings(xs: _Axes | NDArray[np.float64], xh: _Axes | NDArray[np.float64], xm: _Axes | NDArray[np.float64], pm: _Axes | NDArray[np.float64], fload: _Value, defl: _Value,
+             fh: _Value, g: Sequence[float] | NDArray[np.float64], noise: tuple[float, float, float],
+             enc_m: float) -> Mapping[str, _Value]:
     """Every non-IMU reading from kernel outputs per axis (xs, xh, xm, pm: 3 entries each,
     floats or arrays), the z load, deflection and operator force, and unit normal draws g
     (N_NOISE entries). noise = (slave position m, pressure Pa, force N) rms."""
     sn, pn, fnz = noise
     rnd = round if isinstance(xh[0], float) else np.rint  # the same rounding, fast on floats
-    out: dict = {}
+    out: dict[str, _Value] = {}
     for i, (ks, kh, km, kl) in enumerate(_KEYS):
         out[ks] = xs[i] + sn * g[i]
         out[kh] = rnd(xh[i] / enc_m) * enc_m if enc_m > 0 else xh[i]
@@ -75,7 +99,7 @@ def readings(xs, xh, xm, pm, fload, defl, fh, g, noise: tuple[float, float, floa
     return out
 
 
-def imu_tick(t_s, rate_hz: float):
+def imu_tick(t_s: ArrayLike, rate_hz: float) -> NDArray[np.float64]:
     """The IMU sample index at time(s) t_s: a reading is produced when it changes."""
     return np.floor(np.asarray(t_s) * rate_hz + 1e-9)
 
@@ -111,9 +135,9 @@ class SensorModel:
     def measure(self, out: np.ndarray) -> dict[str, np.ndarray]:
         """Every non-IMU reading of a block `out` (n, 3, NO) of kernel outputs."""
         g = self.noise(out.shape[0]).T
-        cols = [out[:, :, f].T for f in (K.O_XS, K.O_XH, K.O_XM, K.O_PM)]
+        xs, xh, xm, pm = (out[:, :, f].T for f in (K.O_XS, K.O_XH, K.O_XM, K.O_PM))
         z = out[:, 2]
-        return readings(*cols, z[:, K.O_FLOAD], z[:, K.O_DEFL].copy(), z[:, K.O_FH], g, self.noise_levels, self.encoder_m)
+        return readings(xs, xh, xm, pm, z[:, K.O_FLOAD], z[:, K.O_DEFL].copy(), z[:, K.O_FH], g, self.noise_levels, self.encoder_m)
 
     def imu(self, q1_m: np.ndarray, q2_m: np.ndarray) -> dict[str, np.ndarray]:
         """IMU readings at the given true slave displacements (arrays)."""
@@ -127,7 +151,7 @@ class SensorModel:
         tick = imu_tick(t_s, self.imu_rate_hz)
         return np.flatnonzero(np.diff(np.r_[-1.0, tick]) > 0)
 
-    def measure_one(self, t_s: float, out_row: np.ndarray, g: list[float] | None = None) -> dict:
+    def measure_one(self, t_s: float, out_row: NDArray[np.float64], g: list[float] | None = None) -> dict[str, float]:
         """One cycle's readings (floats) incl. the IMU, which updates at its own rate and
         holds its last reading in between (`imu_fresh` says which). `g`: N_NOISE normal
         draws (default: drawn now)."""
@@ -140,12 +164,13 @@ class SensorModel:
                         o2[K.O_FLOAD], o2[K.O_DEFL], o2[K.O_FH], g, self.noise_levels, self.encoder_m)  # fmt: skip
         tick = math.floor(t_s * self.imu_rate_hz + 1e-9)
         fresh = self._imu_last is None or tick != self._imu_tick
-        if fresh:
+        imu = self._imu_last
+        if fresh or imu is None:
             w, x, y, z, _, _ = self._table().pose(o[0][K.O_XS], o[1][K.O_XS])
             nz = self.imu_noise_rad
             r = imu_reading(w, x, y, z, self.mount, self.imu_bias_rad, nz * g[8], nz * g[9])
-            self._imu_last = {k: float(v) for k, v in zip(IMU_FIELDS, r)}
+            imu = self._imu_last = {k: float(v) for k, v in zip(IMU_FIELDS, r)}
             self._imu_tick = tick
-        vals.update(self._imu_last)
+        vals.update(imu)
         vals["imu_fresh"] = bool(fresh)
         return vals
