@@ -80,28 +80,17 @@ def violations(src: Path = SRC) -> list[str]:
 # outside store/catalog/ a module may name a session type and catch the driver's errors, no more
 SQL_ALLOWED_IMPORTS = {"sqlalchemy.exc": None, "sqlalchemy.orm": {"Session"}}
 SQL_CALLS = {"execute", "exec_driver_sql", "query"}  # a statement run on a session or connection
-# modules still holding SQL, each with why; the list only shrinks (a mended one fails too)
-SQL_KNOWN: dict[str, str] = {
-    "mrlab/ingest/pipeline.py": "an upload by checksum; the ingest path is being reworked beside this (issue 16)",
-    "mrlab/services/ingest.py": "an upload by checksum (twice); the ingest path is being reworked beside this (issue 16)",
-    "mrlab/report/collect.py": "the nightly report's queries; to become a report repository in store/catalog",
-    "mrlab/report/nightly.py": "the nightly report rows; to move with collect.py",
-    "mrlab/store/verdicts.py": "the validation rows; to move into store/catalog",
-    "mrlab/store/fsck.py": "the consistency check's catalog listing",
-}
 
 
-def sql_outside_catalog(src: Path = SRC, *, known: bool = True) -> list[str]:
-    """Where a module outside store/catalog/ (and alembic's migrations) builds or runs SQL;
-    `known=False` reports the modules in SQL_KNOWN too."""
+def sql_outside_catalog(src: Path = SRC) -> list[str]:
+    """Where a module outside store/catalog/ (and alembic's migrations) builds or runs SQL
+    (there are no known exceptions left: every query is a repository function)."""
     found = []
     for path in sorted(src.rglob("*.py")):
         rel = path.relative_to(src)
         if rel.parts[:2] == ("store", "catalog") or "migrations" in rel.parts:
             continue
         where = str(path.relative_to(src.parent))
-        if known and src == SRC and where in SQL_KNOWN:
-            continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "sqlalchemy" and a.name != "sqlalchemy.exc"
                                                     for a in node.names):
@@ -162,13 +151,6 @@ def test_an_allowed_import_is_not_reported(tmp_path):
 
 def test_sql_only_in_the_catalog():
     assert sql_outside_catalog() == []
-
-
-def test_known_sql_still_exists():
-    """A module whose SQL moved to store/catalog/ leaves SQL_KNOWN."""
-    holding = {v.split(":")[0] for v in sql_outside_catalog(known=False)}
-    for where, why in SQL_KNOWN.items():
-        assert why and where in holding, f"{where} holds no SQL now: drop it from SQL_KNOWN"
 
 
 @pytest.mark.parametrize("source, expected", [

@@ -90,7 +90,7 @@ def _build(rows, first_passes=None):
 
 
 def _rows(run_id, rig, start_ns, status, check="scan.protocol.tr_s.baseline"):
-    from mrlab.report.collect import RunRows
+    from mrlab.store.catalog.nightly import RunRows
 
     return RunRows(run_id, rig, "mr_scan", start_ns, status, {"pass": int(status == "pass"), "fail": int(status == "fail"),
                                                               "inconclusive": 0},
@@ -124,7 +124,7 @@ def test_a_failure_after_a_pass_is_a_regression():
 
 
 def test_not_applicable_verdicts_are_counted_and_never_regress():
-    from mrlab.report.collect import RunRows
+    from mrlab.store.catalog.nightly import RunRows
 
     rows = RunRows("run_n", "scanner-1", "mr_scan", 100, "pass", {"pass": 1, "fail": 0, "inconclusive": 0},
                    [("scan.protocol.tr_s.baseline", "not_applicable", 1.0, 0.5, "s", "another protocol than M1"),

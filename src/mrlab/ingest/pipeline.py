@@ -16,8 +16,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sqlalchemy import select
-
 from mrlab.errors import BadUpload, CorruptMcap
 from mrlab.ingest.columns import Profile, map_columns
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
@@ -29,6 +27,7 @@ from mrlab.ingest.tabular import TimeBase, iter_frames
 from mrlab.readahead import prefetch
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.tables import Upload
+from mrlab.store.catalog.uploads import add_upload
 from mrlab.store.files import LocalStore
 from mrlab.store.mcap.copy import rewrite
 from mrlab.store.mcap.recover import check
@@ -70,15 +69,9 @@ def ns_of(t: datetime) -> int:
 
 def upload_row(s, up: AcceptedUpload, data_dir: Path) -> Upload:
     """The catalog row of an accepted upload (one per checksum), added if new."""
-    upload = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
-    if upload is None:
-        upload = Upload(id=f"up_{up.sha256[:20]}", sha256=up.sha256, filename=up.filename,
-                        content_type=up.content_type, size_bytes=up.size_bytes,
-                        path=str(up.path.relative_to(data_dir)),
-                        created_at=datetime.fromtimestamp(up.accepted_ns / 1e9, UTC))
-        s.add(upload)
-        s.flush()
-    return upload
+    return add_upload(s, sha256=up.sha256, filename=up.filename, content_type=up.content_type,
+                      size_bytes=up.size_bytes, path=str(up.path.relative_to(data_dir)),
+                      created_at=datetime.fromtimestamp(up.accepted_ns / 1e9, UTC))
 
 
 

@@ -16,10 +16,10 @@ from itertools import groupby
 
 import numpy as np
 
-from mrlab.report.collect import RunRows
 from mrlab.report.content import Band, Report, RunEntry, Trend, TrendPoint
 from mrlab.report.metrics import KEY_METRICS, KeyMetric, key_metric, matrix_column
 from mrlab.report.regress import DriftRule, Regression, drift
+from mrlab.store.catalog.nightly import RunRows
 from mrlab.validate.verdict import STATUSES
 
 # worst status wins a matrix cell; not_applicable only when nothing in the column applied
@@ -76,7 +76,7 @@ def build_report(
 ) -> Report:
     """The report over `pages` (runs it covers) and `history` (key-metric rows of
     iter_metric_history, grouped by rig and check, in time order). `first_passes` maps
-    (rig, check) pairs to the (start_ns, run_id) of their earliest pass (collect.first_passes);
+    (rig, check) pairs to the (start_ns, run_id) of their earliest pass (store.catalog.nightly.first_passes);
     without it no failure has history."""
     runs: list[RunEntry] = []
     regressions: list[Regression] = []

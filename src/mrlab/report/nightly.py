@@ -13,12 +13,15 @@ from datetime import UTC, datetime, timedelta
 from datetime import date as Date
 from pathlib import Path
 
-from sqlalchemy import select
-
 from mrlab import progress
 from mrlab.errors import Conflict, InvalidRequest, NotFound
 from mrlab.report.build import build_report
-from mrlab.report.collect import (
+from mrlab.report.content import Report
+from mrlab.report.executor import ValidationExecutor, executor_label, make_executor, parse_executor
+from mrlab.report.metrics import KEY_METRICS
+from mrlab.report.regress import DriftRule
+from mrlab.report.render import FORMATS, RENDERERS, parse_formats
+from mrlab.store.catalog.nightly import (
     count_stale,
     first_passes,
     iter_metric_history,
@@ -27,12 +30,10 @@ from mrlab.report.collect import (
     iter_stale_run_ids,
     iter_twin_fits,
     previous_report,
+    report_row,
+    report_rows,
+    save_report_row,
 )
-from mrlab.report.content import Report
-from mrlab.report.executor import ValidationExecutor, executor_label, make_executor, parse_executor
-from mrlab.report.metrics import KEY_METRICS
-from mrlab.report.regress import DriftRule
-from mrlab.report.render import FORMATS, RENDERERS, parse_formats
 from mrlab.store.catalog.report_tables import NightlyReport
 
 log = logging.getLogger(__name__)
@@ -155,7 +156,8 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
         previous_failing=[tuple(p) for p in json.loads(prev.failing_json)] if prev else [],
         pages=iter_report_pages(services.catalog, spec.version, digest, since,
                                 extra_ids=frozenset(errors), page=opt.page_size),
-        history=iter_metric_history(services.catalog, spec.version, digest, KEY_METRICS, start_ns, end_ns),
+        history=iter_metric_history(services.catalog, spec.version, digest, [m.check for m in KEY_METRICS],
+                                    start_ns, end_ns),
         errors=errors, validated=validated, rule=opt.drift,
         options={"drift": asdict(opt.drift), "lookback_days": opt.lookback_days, "workers": opt.workers,
                  "formats": list(opt.formats), "executor": executor_label(ex)},
@@ -194,13 +196,12 @@ def write_report(services, report: Report, formats: tuple[str, ...], *, out_dir:
     for stale in set(FORMATS) - set(formats):  # a re-run of the date without a format drops the old file
         (folder / f"{report.date}{FORMATS[stale]}").unlink(missing_ok=True)
     rc, vc = report.run_counts, report.verdict_counts
-    with services.catalog.session() as s:
-        s.merge(NightlyReport(
-            date=report.date, created_at=datetime.fromisoformat(report.created_at), spec_version=report.spec_version,
-            spec_digest=report.spec_digest, n_runs=len(report.runs), n_validated=report.n_validated,
-            n_pass=rc["pass"], n_fail=rc["fail"], n_inconclusive=rc["inconclusive"], n_errors=rc["error"],
-            n_regressions=len(report.regressions), regression=report.regression, formats=",".join(formats),
-            failing_json=json.dumps([list(p) for p in report.failing_pairs()])))
+    save_report_row(services.catalog, NightlyReport(
+        date=report.date, created_at=datetime.fromisoformat(report.created_at), spec_version=report.spec_version,
+        spec_digest=report.spec_digest, n_runs=len(report.runs), n_validated=report.n_validated,
+        n_pass=rc["pass"], n_fail=rc["fail"], n_inconclusive=rc["inconclusive"], n_errors=rc["error"],
+        n_regressions=len(report.regressions), regression=report.regression, formats=",".join(formats),
+        failing_json=json.dumps([list(p) for p in report.failing_pairs()])))
     log.info("nightly report %s: %d runs, %d regressions, verdicts %s", report.date, len(report.runs),
              len(report.regressions), vc)
     return paths
@@ -208,14 +209,12 @@ def write_report(services, report: Report, formats: tuple[str, ...], *, out_dir:
 
 def list_reports(catalog, *, limit: int = 100) -> list[NightlyReport]:
     """Reports, newest date first."""
-    with catalog.session() as s:
-        return list(s.scalars(select(NightlyReport).order_by(NightlyReport.date.desc()).limit(limit)))
+    return report_rows(catalog, limit=limit)
 
 
 def get_report(catalog, date: str) -> NightlyReport:
     day = parse_date(date)
-    with catalog.session() as s:
-        row = s.get(NightlyReport, day)
+    row = report_row(catalog, day)
     if row is None:
         raise NotFound(f"no nightly report for {day}")
     return row

@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from mrlab.errors import BadUpload
@@ -34,7 +33,9 @@ from mrlab.ingest.pool import TRIM_AFTER_BYTES, release_memory
 from mrlab.ingest.sources import TABULAR, detect_format
 from mrlab.services.publish import Published, publish_run
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.tables import Job, Run, Upload
+from mrlab.store.catalog.runs import has_run
+from mrlab.store.catalog.tables import Job, Run
+from mrlab.store.catalog.uploads import upload_by_sha
 from mrlab.store.files import LocalStore, quarantine_stamp, sha256_file
 
 log = logging.getLogger(__name__)
@@ -80,7 +81,7 @@ class Ingestor:
         """The run of an upload with this checksum, if already ingested."""
         rid = run_id_for(sha256)
         with self.catalog.session() as s:
-            return rid if s.get(Run, rid) is not None else None
+            return rid if has_run(s, rid) else None
 
     def accept(self, tmp: Path, *, filename: str, content_type: str | None, sha256: str | None = None) -> AcceptedUpload:
         """Move a fully received temp file to uploads/<sha256><suffix> (atomic); takes
@@ -145,7 +146,7 @@ class Ingestor:
         try:
             with self.store.locked(run_id_for(up.sha256)), self.catalog.locked(run_id_for(up.sha256)):
                 with self.catalog.session() as s:
-                    known = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
+                    known = upload_by_sha(s, up.sha256)
                 if known is None:
                     self.store.remove(key)
                     return True
@@ -186,9 +187,9 @@ class Ingestor:
         upload without `clock_epoch` (the second its bytes were first accepted: the upload
         row's time when it has one, so every writer of these bytes writes the same file)."""
         with self.catalog.session() as s:
-            if s.get(Run, rid) is not None:
+            if has_run(s, rid):
                 return True, 0
-            row = s.scalar(select(Upload).where(Upload.sha256 == up.sha256))
+            row = upload_by_sha(s, up.sha256)
             at_ns = ns_of(row.created_at) if row is not None else up.accepted_ns
         return False, at_ns // 10**9 * 10**9
 

@@ -17,7 +17,7 @@ from mrlab.services.validator import Validation, Validator
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.runs import edit_run, get_run, run_metadata
 from mrlab.store.catalog.tables import Run, RunAudit
-from mrlab.store.verdicts import history
+from mrlab.store.catalog.validations import history
 
 log = logging.getLogger(__name__)
 TAG_OPS = ("add_tags", "remove_tags")

@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 from mrlab.faults import fault
 from mrlab.services import jobs
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.runs import catalog_run
+from mrlab.store.catalog.runs import catalog_run, has_run
 from mrlab.store.catalog.tables import Job, Run
 from mrlab.store.files import LocalStore, PublishConflict
 from mrlab.store.mcap.mcapfile import McapFile
@@ -105,7 +105,7 @@ def _committed(catalog: Catalog, run_id: str) -> bool:
     cannot say: an unnamed file is quarantined at the next start, never lost."""
     try:
         with catalog.session() as s:
-            return s.get(Run, run_id) is not None
+            return has_run(s, run_id)
     except Exception as exc:
         log.warning("could not tell whether run %s was committed (%s: %s); its file is kept", run_id,
                     type(exc).__name__, exc)

@@ -19,11 +19,12 @@ from mrlab import topic_names
 from mrlab.signals import RunSignals, TopicFrame
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.lite import baseline_id, meta_digest
+from mrlab.store.catalog.records import validation_dict
 from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata, sql_scalar
 from mrlab.store.catalog.tables import Run, Upload
+from mrlab.store.catalog.validations import cached_validation, save_validation
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run, verdicts_sidecar
-from mrlab.store.verdicts import cached_validation, save_validation, validation_dict
 from mrlab.validate.spec_files import file_digest
 
 if TYPE_CHECKING:  # the spec and the verdicts load only when a validation runs

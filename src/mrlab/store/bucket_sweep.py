@@ -64,8 +64,8 @@ def sweep_bucket(catalog: Catalog, store: S3Store, *, min_age_s: float, stamp: s
                  max_keys: int = MAX_KEYS) -> BucketSweep:
     """One pass over the bucket of `store` (an S3Store) as the module docstring says.
     `held_shas`: upload checksums a request of this process is working on (never swept)."""
-    from mrlab.store.catalog.runs import upload_named
-    from mrlab.store.catalog.tables import Run
+    from mrlab.store.catalog.runs import has_run
+    from mrlab.store.catalog.uploads import upload_named
 
     out = BucketSweep()
     known = named_keys(catalog)
@@ -89,7 +89,7 @@ def sweep_bucket(catalog: Catalog, store: S3Store, *, min_age_s: float, stamp: s
                 with catalog.session() as s:
                     if up is not None and upload_named(s, key):
                         continue
-                    if up is None and s.get(Run, rid) is not None:
+                    if up is None and has_run(s, rid):
                         continue
                 if up is not None:
                     store.remove(key)

@@ -9,12 +9,10 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sqlalchemy import select
-
 from mrlab.errors import MrlabError
 from mrlab.ingest.pipeline import run_id_for
-from mrlab.store.catalog.runs import catalog_run
-from mrlab.store.catalog.tables import Run, Upload
+from mrlab.store.catalog.runs import catalog_run, has_run, run_files
+from mrlab.store.catalog.uploads import add_upload, upload_by_sha, upload_files
 from mrlab.store.files import LocalStore, fsync_dir, sha256_file
 from mrlab.store.mcap.reader import read_summary
 from mrlab.store.mcap.recover import check as check_mcap
@@ -51,8 +49,7 @@ def check(catalog, store: LocalStore, *, hashes: bool = True) -> FsckReport:
         (rep.in_use if in_use(store, key) else rep.unnamed).append(key)
     rep.quarantined = store.quarantined()
     with catalog.session() as s:
-        runs = [(r.id, r.mcap_path, r.mcap_bytes, r.start_ns, r.message_count) for r in s.scalars(select(Run))]
-        uploads = [(u.id, u.path, u.size_bytes, u.sha256) for u in s.scalars(select(Upload))]
+        runs, uploads = run_files(s), upload_files(s)
     for rid, key, size, start_ns, count in runs:
         rep_row(rep, store, "run", rid, key, size)
         path = store.data_dir / key
@@ -99,7 +96,7 @@ def recatalogue(catalog, store: LocalStore, rep: FsckReport) -> None:
         rid = src.name[: -len(".mcap")]
         final = store.run_path(rid)
         with catalog.session() as s:
-            if s.get(Run, rid) is not None:
+            if has_run(s, rid):
                 rep.refused.append({"file": key, "why": f"run {rid} is already catalogued with another file"})
                 continue
         try:
@@ -121,16 +118,14 @@ def recatalogue(catalog, store: LocalStore, rep: FsckReport) -> None:
             source = "session"
         with catalog.session() as s:
             if sha and run_id_for(sha) == rid:
-                row = s.scalar(select(Upload).where(Upload.sha256 == sha))
+                row = upload_by_sha(s, sha)
                 if row is None and ups:
                     up_src = store.data_dir / ups[0]
                     up_final = store.uploads_dir / up_src.name
                     if up_src != up_final and not up_final.exists():
                         os.link(up_src, up_final)
-                    row = Upload(id=f"up_{sha[:20]}", sha256=sha, filename=meta.get("upload_filename", up_final.name),
-                                 content_type=None, size_bytes=up_final.stat().st_size, path=store.key_of(up_final))
-                    s.add(row)
-                    s.flush()
+                    row = add_upload(s, sha256=sha, filename=meta.get("upload_filename", up_final.name),
+                                     content_type=None, size_bytes=up_final.stat().st_size, path=store.key_of(up_final))
                 upload_id = row.id if row is not None else None
                 source = "scan" if meta.get("format") in ("dicom", "zip") else "upload"
             run = catalog_run(s, rid, final, meta=meta, source=source, data_dir=store.data_dir, upload_id=upload_id)

@@ -16,8 +16,8 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.runs import RunFilter, get_run, list_runs
 from mrlab.store.catalog.tables import Base
 from mrlab.store.catalog.tokens import authenticate, create_token, require, revoke_token
+from mrlab.store.catalog.validations import history, save_validation
 from mrlab.store.files import LocalStore
-from mrlab.store.verdicts import history, save_validation
 from mrlab.validate import ValidationResult, Verdict
 from tests.helpers import bench_csv
 

@@ -8,8 +8,9 @@ from starlette.concurrency import run_in_threadpool
 from mrlab.api.bodies import ValidationOut, VerdictsOut
 from mrlab.api.deps import ReadToken, ServicesDep, UploadToken
 from mrlab.errors import NotFound
+from mrlab.store.catalog.records import validation_dict
 from mrlab.store.catalog.runs import get_run
-from mrlab.store.verdicts import history, validation_dict
+from mrlab.store.catalog.validations import history
 
 router = APIRouter(prefix="/api/v1/runs", tags=["validation"])
 

@@ -131,7 +131,7 @@ class LiteCatalog:
     def cached_validation(self, run_id: str, spec_version: str, spec_digest: str,
                           meta_digest_: str) -> SimpleNamespace | None:
         """The newest validation under exactly this spec text and metadata digest, with its
-        verdict rows (store.verdicts.cached_validation)."""
+        verdict rows (store.catalog.validations.cached_validation)."""
         v = self.conn.execute(
             "SELECT * FROM validations WHERE run_id = :r AND spec_version = :v AND spec_digest = :d "
             "AND meta_digest = :m ORDER BY id DESC LIMIT 1",

@@ -1,5 +1,5 @@
 """Catalog rows as the plain JSON records the REST replies and the CLI print: one
-definition shared by the ORM path (`mrlab.api.bodies.RunOut`, `store.verdicts`) and the
+definition shared by the ORM path (`mrlab.api.bodies.RunOut`, `store.catalog.validations`) and the
 light stdlib-sqlite3 path (`store.catalog.lite`). Rows are read by attribute name."""
 
 from __future__ import annotations

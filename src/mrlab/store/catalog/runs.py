@@ -150,9 +150,15 @@ def catalogued_paths(s: Session) -> tuple[set[str], set[str]]:
     return set(s.scalars(select(Run.mcap_path))), set(s.scalars(select(Upload.path)))
 
 
-def upload_named(s: Session, path: str) -> bool:
-    """Whether an upload row names the file `path` (a store key)."""
-    return s.scalar(select(Upload.id).where(Upload.path == path)) is not None
+def has_run(s: Session, run_id: str) -> bool:
+    """Whether run `run_id` is catalogued (a primary-key lookup)."""
+    return s.get(Run, run_id) is not None
+
+
+def run_files(s: Session) -> list[tuple[str, str, int, int | None, int]]:
+    """(id, store key of its MCAP, its bytes, start_ns, message_count) of every run (fsck's listing)."""
+    q = select(Run.id, Run.mcap_path, Run.mcap_bytes, Run.start_ns, Run.message_count)
+    return [(rid, key, size, start, count) for rid, key, size, start, count in s.execute(q)]
 
 
 def run_metadata(run: Run) -> dict[str, str]:

@@ -1,16 +1,16 @@
-"""Catalog queries of the nightly report, streamed in pages (keyset on run id) so memory
-stays bounded by the page size, not the catalog: runs lacking a verdict under the
-current spec, the runs a report covers with their verdict rows, and key-metric history."""
+"""The nightly report's repository: its queries streamed in pages (keyset on run id) so
+memory stays bounded by the page size, not the catalog (runs lacking a verdict under the
+current spec, the runs a report covers with their verdict rows, key-metric history), and
+the `reports` rows (one per date) it lists and replaces."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
 from sqlalchemy import and_, exists, false, func, or_, select
 
-from mrlab.report.metrics import KeyMetric
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.report_tables import NightlyReport
 from mrlab.store.catalog.tables import Run, Validation, VerdictRow
@@ -106,13 +106,14 @@ def iter_report_pages(catalog: Catalog, version: str, digest: str, since: dateti
         after = rows[-1][0]
 
 
-def iter_metric_history(catalog: Catalog, version: str, digest: str, metrics: tuple[KeyMetric, ...],
+def iter_metric_history(catalog: Catalog, version: str, digest: str, checks: Sequence[str],
                         start_ns: int, end_ns: int, *, batch: int = 2000) -> Iterator[tuple]:
-    """(rig, check_id, start_ns, run_id, value, status, unit, threshold) of key-metric
-    verdicts of runs started in [start_ns, end_ns), ordered by rig, check, start time."""
+    """(rig, check_id, start_ns, run_id, value, status, unit, threshold) of the verdicts of
+    `checks` (exact check ids, or prefixes ending in '.': `report.metrics.KeyMetric.check`)
+    of runs started in [start_ns, end_ns), ordered by rig, check, start time."""
     cur = _current(version, digest)
-    match = or_(*[VerdictRow.check_id.startswith(m.check, autoescape=True) if m.check.endswith(".") else VerdictRow.check_id == m.check
-                  for m in metrics])
+    match = or_(*[VerdictRow.check_id.startswith(c, autoescape=True) if c.endswith(".") else VerdictRow.check_id == c
+                  for c in checks])
     q = (select(Run.rig, VerdictRow.check_id, Run.start_ns, Run.id, VerdictRow.value, VerdictRow.status,
                 VerdictRow.unit, VerdictRow.threshold)
          .join(cur, cur.c.run_id == Run.id).join(VerdictRow, VerdictRow.validation_id == cur.c.vid)
@@ -143,7 +144,8 @@ def first_passes(catalog: Catalog, version: str, digest: str, pairs: set[tuple[s
                                .join(VerdictRow, VerdictRow.validation_id == cur.c.vid)
                                .where(Run.rig == rig, Run.start_ns == t, VerdictRow.check_id == check,
                                       VerdictRow.status == "pass").order_by(Run.id).limit(1))
-                out[(rig, check)] = (int(t), rid)
+                if t is not None and rid is not None:  # both are: the pair was found with a start time
+                    out[(rig, check)] = (int(t), rid)
     return out
 
 
@@ -165,3 +167,21 @@ def iter_twin_fits(catalog: Catalog, start_ns: int, end_ns: int, *, batch: int =
          .order_by(Run.start_ns, Run.id))
     with catalog.session() as s:
         yield from s.execute(q.execution_options(yield_per=batch))
+
+
+def save_report_row(catalog: Catalog, row: NightlyReport) -> None:
+    """Add the report row of its date, replacing a re-run date's row."""
+    with catalog.session() as s:
+        s.merge(row)
+
+
+def report_rows(catalog: Catalog, *, limit: int = 100) -> list[NightlyReport]:
+    """Report rows, newest date first."""
+    with catalog.session() as s:
+        return list(s.scalars(select(NightlyReport).order_by(NightlyReport.date.desc()).limit(limit)))
+
+
+def report_row(catalog: Catalog, date: str) -> NightlyReport | None:
+    """The report row of `date` (YYYY-MM-DD), if one was written."""
+    with catalog.session() as s:
+        return s.get(NightlyReport, date)

@@ -1,4 +1,4 @@
-"""Validation history in the catalog: one Validation per (run, spec version, spec
+"""The validations repository: validation history in the catalog, one Validation per (run, spec version, spec
 digest) with its verdict rows; the run keeps its latest overall verdict. Re-validating
 under a new spec version adds history, never replaces it."""
 
@@ -9,10 +9,10 @@ import json
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
-from mrlab.store.catalog.records import validation_dict
+from mrlab.errors import NotFound
 from mrlab.store.catalog.tables import Run, Validation, VerdictRow
 
-__all__ = ["cached_validation", "history", "save_validation", "validation_dict"]
+__all__ = ["cached_validation", "history", "save_validation"]
 
 
 def save_validation(s: Session, run_id: str, result, spec_digest: str, meta_digest: str | None = None) -> Validation:
@@ -30,8 +30,10 @@ def save_validation(s: Session, run_id: str, result, spec_digest: str, meta_dige
             value=d["value"], threshold=d["threshold"], unit=d["unit"], margin=d["margin"],
             window_start_s=d["window_start_s"], window_end_s=d["window_end_s"], reason=d["reason"] or None,
             details_json=json.dumps(d["details"], sort_keys=True)))
-    s.add(v)
     run = s.get(Run, run_id)
+    if run is None:
+        raise NotFound(f"no run {run_id!r}")
+    s.add(v)
     run.verdict = result.status
     run.spec_version = result.spec_version
     if run.kind is None or run.kind_detected:
