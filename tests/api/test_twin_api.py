@@ -30,7 +30,7 @@ def _roots(client, url, headers, tmp_path) -> set[str]:
 
 
 def test_fit_job(client, tokens, services, tmp_path):
-    run_id = services.simulate("trapezoid", seed=2)
+    run_id = services.simulate("trapezoid", seed=2).run_id
     r = client.post(f"/api/v1/runs/{run_id}/fit", headers=tokens["rig"])
     assert r.status_code == 202, r.text
     out = _wait(client, r.headers["Location"], tokens["reader"])

@@ -24,7 +24,7 @@ def services(tmp_path):
 
 
 def test_fit_and_store_links_the_twin(services):
-    real_id = services.simulate("trapezoid", seed=4)
+    real_id = services.simulate("trapezoid", seed=4).run_id
     out = fit_and_store(services.catalog, services.store, real_id)
     assert out["run_id"] == real_id and out["twin_run_id"] != real_id
     with services.catalog.session() as s:
@@ -51,7 +51,7 @@ def test_fit_and_store_links_the_twin(services):
 def test_nightly_report_trends_the_twin(services):
     from mrlab.report.nightly import NightlyOptions, run_nightly
 
-    real_id = services.simulate("trapezoid", seed=5, rig="rig-t")
+    real_id = services.simulate("trapezoid", seed=5, rig="rig-t").run_id
     fit_and_store(services.catalog, services.store, real_id)
     res = run_nightly(services, NightlyOptions(workers=1, formats=("json", "html")))
     d = res.report.to_dict()

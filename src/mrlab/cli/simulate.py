@@ -81,21 +81,20 @@ def simulate(protocol: str, tubing_ft, tubing_m, seed: int, rate_hz: float, rig:
     svc = Services(get_settings())
     try:
         with bars(protocol):
-            run_id = svc.simulate(protocol, tubing_length_m=length_m, seed=seed, rate_hz=rate_hz, rig=rig,
-                                  tags=[t for t in tags.split(",") if t])
+            sim = svc.simulate(protocol, tubing_length_m=length_m, seed=seed, rate_hz=rate_hz, rig=rig,
+                               tags=[t for t in tags.split(",") if t])
         with svc.catalog.session() as s:
-            run = get_run(s, run_id)
-            path = svc.store.local(run.mcap_path)
-            res = {"run_id": run_id, "protocol": protocol, "tubing_length_m": length_m, "seed": seed,
-                   "duration_s": (run.end_ns - run.start_ns) / 1e9, "messages": run.message_count,
-                   "verdict": run.verdict}
+            verdict = get_run(s, sim.run_id).verdict  # the automatic validation's, if it ran
+        res = {"run_id": sim.run_id, "protocol": protocol, "tubing_length_m": length_m, "seed": seed,
+               "duration_s": sim.duration_s or 0.0, "messages": sim.message_count, "verdict": verdict,
+               "warnings": list(sim.warnings)}
         if out:
-            shutil.copyfile(path, out)
+            shutil.copyfile(svc.store.local(svc.store.key_of(sim.path)), out)  # an S3 store may have evicted it
             res["out"] = str(out)
     finally:
         svc.shutdown()
     emit(res, as_json, lambda: [
-        f"run {run_id}: {protocol}, {length_m:.3f} m line, seed {seed}, {res['duration_s']:.1f} s, "
+        f"run {sim.run_id}: {protocol}, {length_m:.3f} m line, seed {seed}, {res['duration_s']:.1f} s, "
         f"{res['messages']} messages, verdict {res['verdict'] or '-'}"] + ([f"wrote {out}"] if out else []))
     return 0
 

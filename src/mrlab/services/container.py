@@ -3,6 +3,7 @@ Settings. Shared by the REST app and the CLI so both take the same code path."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import logging
@@ -44,6 +45,9 @@ from mrlab.store.s3 import S3Store
 if TYPE_CHECKING:  # the session manager and the streamed validation load on first use
     from mrlab.session.manager import SessionManager
     from mrlab.validate.stream import RunDigest
+
+if TYPE_CHECKING:  # the simulator loads on first use (Services.simulate)
+    from mrlab.services.simulated_runs import SimulatedRun
 
 log = logging.getLogger(__name__)
 INGEST_ATTEMPTS = 3  # starts of one durable ingest job; a job the service died in this often is refused
@@ -501,15 +505,15 @@ class Services:
                     s.delete(upload)
 
     def simulate(self, protocol: str, *, tubing_length_m: float | None = None, seed: int = 0, rate_hz: float = DEFAULT_RATE_HZ,
-                 rig: str = "sim", tags: list[str] | None = None) -> str:
+                 rig: str = "sim", tags: list[str] | None = None) -> SimulatedRun:
         """A simulated run of `protocol` (through its bench line unless `tubing_length_m`
-        says otherwise), catalogued and (if configured) validated."""
+        says otherwise), catalogued and (if configured) validated; its post-ingest
+        warnings (a failed validation) in the result."""
         from mrlab.services.simulated_runs import simulate_run  # the simulator loads on first use
 
-        run_id = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,
-                              rate_hz=rate_hz, rig=rig, tags=tags, post_ingest=self.post_ingest)
-        self._after_ingest(run_id)
-        return run_id
+        run = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,
+                           rate_hz=rate_hz, rig=rig, tags=tags, post_ingest=self.post_ingest)
+        return dataclasses.replace(run, warnings=tuple(self._after_ingest(run.run_id)))
 
     def job(self, job_id: str) -> Job:
         with self.catalog.session() as s:

@@ -58,7 +58,7 @@ def fit_and_store(catalog: Catalog, store: LocalStore, run_id: str, *, workers: 
     def link(s: Session, twin_run: Run) -> None:
         twin_run.twin_of = run_id
 
-    twin_id = publish_simulated(store, catalog, twin, post_ingest=post_ingest, rows=link)
+    twin_id = publish_simulated(store, catalog, twin, post_ingest=post_ingest, rows=link).run_id
     return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0, "fit": fit_json(fit)}
 
 

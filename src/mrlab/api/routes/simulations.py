@@ -42,10 +42,10 @@ async def simulate(body: SimulationIn, services: ServicesDep, _: UploadSlot) -> 
     names = [p.name for p in PROTOCOLS]
     if body.protocol not in names:
         raise InvalidRequest(f"unknown protocol {body.protocol!r}; protocols: {', '.join(names)}", field="protocol")
-    run_id = await run_in_threadpool(services.simulate, body.protocol, tubing_length_m=body.tubing_length_m,
-                                     seed=body.seed, rate_hz=body.rate_hz, rig=body.rig, tags=body.tags)
+    sim = await run_in_threadpool(services.simulate, body.protocol, tubing_length_m=body.tubing_length_m,
+                                  seed=body.seed, rate_hz=body.rate_hz, rig=body.rig, tags=body.tags)
     with services.catalog.session() as s:
-        out = RunOut.of(get_run(s, run_id))
+        out = RunOut.of(get_run(s, sim.run_id))
     # the shape of every reply that creates a run (POST /runs too): {run, created, warnings}
-    body = IngestOut(run=out, created=True, warnings=[]).model_dump(mode="json")
-    return JSONResponse(body, status_code=201, headers={"Location": f"/api/v1/runs/{run_id}"})
+    reply = IngestOut(run=out, created=True, warnings=list(sim.warnings)).model_dump(mode="json")
+    return JSONResponse(reply, status_code=201, headers={"Location": f"/api/v1/runs/{sim.run_id}"})
