@@ -43,8 +43,12 @@ def meta_digest(meta: dict[str, str], kind: str | None, baseline_id: str | None)
 def baseline_id(scalar: Scalar, run: Any, tags: set[str], meta: dict[str, str]) -> str | None:
     """The run named by `baseline_run`, else the newest same-rig, same-kind run tagged
     'baseline' through the same line length (within BASELINE_LENGTH_TOL_M); one with no
-    length recorded only when none matches (a no-robot scan has no line). A named run
-    that does not exist is NotFound. `scalar` runs the SQL (ORM session or sqlite3)."""
+    length recorded only when none matches (a no-robot scan has no line). A run whose
+    kind is not known yet (none given, not yet detected) has no baseline by rule: two
+    unknown kinds are not the same kind, and pairing them would depend on which run a
+    nightly validated first (its kind is detected then); once the kind is known the next
+    validation pairs it. A named run that does not exist is NotFound. `scalar` runs the
+    SQL (ORM session or sqlite3)."""
     named = meta.get("baseline_run")
     if named:
         if scalar("SELECT id FROM runs WHERE id = :id", {"id": named}) is None:
@@ -52,10 +56,9 @@ def baseline_id(scalar: Scalar, run: Any, tags: set[str], meta: dict[str, str]) 
 
             raise NotFound(f"baseline run {named!r} of {run.id!r} does not exist")
         return named
-    if "baseline" in tags:
+    if "baseline" in tags or run.kind is None:
         return None
-    kind = "kind IS NULL" if run.kind is None else "kind = :kind"
-    base = (f"SELECT id FROM runs WHERE rig = :rig AND {kind} AND id != :id "
+    base = ("SELECT id FROM runs WHERE rig = :rig AND kind = :kind AND id != :id "
             "AND id IN (SELECT run_id FROM run_tags WHERE tag = 'baseline') {length} "
             "ORDER BY start_ns DESC LIMIT 1")
     p = {"rig": run.rig, "kind": run.kind, "id": run.id}
