@@ -15,7 +15,7 @@ from mrlab.ingest.arrange import arrange, drop_duplicates, split_acquisitions
 from mrlab.ingest.bundle import bundle_folder, bundle_parts
 from mrlab.scan import analyse_scan, subtraction_pair
 from mrlab.scan.series import ScanImage, group_series
-from tests.scan.scan_synth import SAGITTAL_IOP, ellipse_coverage, magnitude_image, protocol
+from tests.scan.scan_synth import SAGITTAL_IOP, ellipse_coverage, magnitude_image, synth_acquisition
 
 COVER = ellipse_coverage(256, (128, 128), (90, 90))
 
@@ -23,7 +23,7 @@ COVER = ellipse_coverage(256, (128, 128), (90, 90))
 def image(source: str, *, sop: str, z_m: float = 0.0, acq: int | None = None, t_ns: int | None = None,
           inst: int = 1, seed: int = 0, series: str = "1.2.3", pixels=None) -> ScanImage:
     px = pixels if pixels is not None else magnitude_image(COVER, 1000.0, 10.0, np.random.default_rng(seed))
-    return ScanImage(pixels=px, acquisition=protocol(), source=source, series_uid=series, study_uid="s", sop_uid=sop,
+    return ScanImage(pixels=px, acquisition=synth_acquisition(), source=source, series_uid=series, study_uid="s", sop_uid=sop,
                      series_number=1, instance_number=inst, description="SNR", orientation_cosines=SAGITTAL_IOP,
                      position_m=(z_m, 0.0, 0.0), acquired_ns=t_ns, acquisition_number=acq)
 

@@ -33,7 +33,8 @@ def magnitude_image(coverage: np.ndarray, signal: float, sigma: float, rng: np.r
     return np.hypot(re, im)
 
 
-def protocol(orientation: str = "sagittal", **kw) -> Acquisition:
+def synth_acquisition(orientation: str = "sagittal", **kw) -> Acquisition:
+    """The acquisition parameters of a synthetic phantom series (M1's spin echo unless `kw` says otherwise)."""
     p = Acquisition(modality="MR", manufacturer="SYNTH", model="phantom", field_strength_t=1.5,
                  scanning_sequence=("SE",), sequence_variant=("NONE",), tr_s=0.5, te_s=0.02,
                  flip_rad=math.pi / 2, rows=256, cols=256, pixel_spacing_m=(0.98e-3, 0.98e-3),
@@ -41,10 +42,10 @@ def protocol(orientation: str = "sagittal", **kw) -> Acquisition:
     return replace(p, **kw)
 
 
-def series(pixels: np.ndarray, uid: str, proto: Acquisition | None = None, iop=SAGITTAL_IOP,
+def series(pixels: np.ndarray, uid: str, acquisition: Acquisition | None = None, iop=SAGITTAL_IOP,
            number: int = 1) -> ScanSeries:
-    proto = proto or protocol()
-    img = ScanImage(pixels=pixels, acquisition=proto, source=f"{uid}.dcm", series_uid=uid, study_uid="study",
+    acquisition = acquisition or synth_acquisition()
+    img = ScanImage(pixels=pixels, acquisition=acquisition, source=f"{uid}.dcm", series_uid=uid, study_uid="study",
                     sop_uid=f"{uid}.1", series_number=number, instance_number=1, description=uid,
                     orientation_cosines=tuple(iop), position_m=(0.0, 0.0, 0.0))
-    return ScanSeries(uid, "study", number, uid, proto, (img,))
+    return ScanSeries(uid, "study", number, uid, acquisition, (img,))

@@ -12,7 +12,7 @@ from mrlab.errors import BadUpload
 from mrlab.scan.acquisition import AcquisitionSpec, acquisition_conformance
 from mrlab.scan.checks import ImageQualityThresholds, acquisition_checks, scan_checks, snr_change_pct
 from mrlab.scan.series import analyse_scan
-from tests.scan.scan_synth import TRANSVERSE_IOP, ellipse_coverage, magnitude_image, protocol, series
+from tests.scan.scan_synth import TRANSVERSE_IOP, ellipse_coverage, magnitude_image, series, synth_acquisition
 
 VERDICT_FIELDS = {"check_id", "spec_ids", "status", "value", "threshold", "unit", "margin", "window_start_s",
                   "window_end_s", "reason", "spec_version", "details"}
@@ -26,11 +26,11 @@ M1 = AcquisitionSpec("M1", True, 0.5, 0.02, math.pi / 2, (0.25, 0.25), (0.98e-3,
 R = 95.0
 
 
-def pair(rng, radii=(R, R), signal=1000.0, sigma=10.0, iop=None, proto=None, tag="x"):
+def pair(rng, radii=(R, R), signal=1000.0, sigma=10.0, iop=None, acquisition=None, tag="x"):
     cov = ellipse_coverage(256, (128.4, 127.6), radii)
     a, b = magnitude_image(cov, signal, sigma, rng), magnitude_image(cov, signal, sigma, rng)
     kw = {} if iop is None else {"iop": iop}
-    return [series(a, f"{tag}1", proto, number=1, **kw), series(b, f"{tag}2", proto, number=2, **kw)]
+    return [series(a, f"{tag}1", acquisition, number=1, **kw), series(b, f"{tag}2", acquisition, number=2, **kw)]
 
 
 @pytest.fixture(scope="module")
@@ -108,9 +108,9 @@ def test_one_percent_stretch_fails_m3(baseline):
 
 
 def test_axis_out_of_plane_is_inconclusive():
-    base = analyse_scan(pair(np.random.default_rng(1), iop=TRANSVERSE_IOP, proto=protocol("transverse"), tag="b"),
+    base = analyse_scan(pair(np.random.default_rng(1), iop=TRANSVERSE_IOP, acquisition=synth_acquisition("transverse"), tag="b"),
                         "baseline")
-    robot = analyse_scan(pair(np.random.default_rng(2), iop=TRANSVERSE_IOP, proto=protocol("transverse"), tag="r"),
+    robot = analyse_scan(pair(np.random.default_rng(2), iop=TRANSVERSE_IOP, acquisition=synth_acquisition("transverse"), tag="r"),
                          "bedside")
     ids = by_id(scan_checks(base, robot, THRESHOLDS))
     ax = ids["scan.distortion_axial.bedside"]
@@ -125,7 +125,7 @@ def test_missing_limit_is_inconclusive(baseline):
 
 
 def test_protocol_mismatch_between_baseline_and_robot_refused(baseline):
-    robot = analyse_scan(pair(np.random.default_rng(3), proto=protocol(tr_s=1.0), tag="r"), "in_bore")
+    robot = analyse_scan(pair(np.random.default_rng(3), acquisition=synth_acquisition(tr_s=1.0), tag="r"), "in_bore")
     with pytest.raises(BadUpload, match="tr_s"):
         scan_checks(baseline, robot, THRESHOLDS)
 
@@ -153,12 +153,12 @@ def test_snr_change_unpaired_rois():
 
 
 def test_m1_conformance_pass_and_fail():
-    ok = acquisition_conformance(protocol(pixel_spacing_m=(0.9766e-3, 0.9766e-3), rows=256, cols=256), M1)
+    ok = acquisition_conformance(synth_acquisition(pixel_spacing_m=(0.9766e-3, 0.9766e-3), rows=256, cols=256), M1)
     assert {r["field"]: r["status"] for r in ok} == {
         "sequence": "pass", "tr_s": "pass", "te_s": "pass", "flip_rad": "pass", "fov_rows_m": "pass",
         "fov_cols_m": "pass", "pixel_spacing_rows_m": "pass", "pixel_spacing_cols_m": "pass"}
     bad = {r["field"]: r for r in acquisition_conformance(
-        protocol(scanning_sequence=("GR",), flip_rad=math.radians(30), tr_s=math.nan), M1)}
+        synth_acquisition(scanning_sequence=("GR",), flip_rad=math.radians(30), tr_s=math.nan), M1)}
     assert bad["sequence"]["status"] == "fail" and "spin echo" in bad["sequence"]["reason"]
     assert bad["flip_rad"]["status"] == "fail"
     assert bad["tr_s"]["status"] == "inconclusive" and "missing" in bad["tr_s"]["reason"]
@@ -209,8 +209,8 @@ def test_another_protocol_than_m1_is_not_applicable_not_a_failure():
     the values stay, and what they would be against the paper's limits is kept."""
     from mrlab.scan.checks import not_applicable, protocol_mismatch
 
-    proto = protocol(tr_s=1.0, te_s=0.03)
-    base = analyse_scan(pair(np.random.default_rng(21), proto=proto, tag="b"), "baseline")
+    hazen = synth_acquisition(tr_s=1.0, te_s=0.03)
+    base = analyse_scan(pair(np.random.default_rng(21), acquisition=hazen, tag="b"), "baseline")
     m1 = by_id(acquisition_checks(base, M1))
     assert m1["scan.protocol.tr_s.baseline"]["status"] == "not_applicable"
     assert "another protocol than M1" in m1["scan.protocol.tr_s.baseline"]["reason"]
@@ -220,7 +220,7 @@ def test_another_protocol_than_m1_is_not_applicable_not_a_failure():
     why = protocol_mismatch(list(m1.values()))
     assert why == "protocol differs from M1 in tr_s, te_s"
 
-    robot = analyse_scan(pair(np.random.default_rng(22), sigma=12.0, proto=proto, tag="r"), "in_bore")
+    robot = analyse_scan(pair(np.random.default_rng(22), sigma=12.0, acquisition=hazen, tag="r"), "in_bore")
     compared = scan_checks(base, robot, THRESHOLDS)
     assert by_id(compared)["scan.snr_change.in_bore"]["status"] == "fail"  # -17 % against 0.59 %
     out = by_id(not_applicable(compared, why))
