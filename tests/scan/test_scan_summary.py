@@ -20,7 +20,8 @@ def test_summary_fields_match_the_proto():
     from mrlab.schemas.registry import registry
     cls = registry().message_class("mrlab.ScanSummary")
     proto_fields = [f.name for f in cls.DESCRIPTOR.fields]
-    assert [f.name for f in dataclasses.fields(ScanSummary)] == proto_fields
+    # every field but the last, the evidence the checks read (`scan.evidence`, added by scan_messages)
+    assert [f.name for f in dataclasses.fields(ScanSummary)] + ["evidence"] == proto_fields
 
 
 def test_summary_of_baseline_and_robot():

@@ -1,31 +1,41 @@
 """Scanner uploads: DICOM (file or zip) of one robot configuration becomes a scan run.
 
 Images go into the MCAP as `foxglove.RawImage` on /scanner/image, the per-configuration
-SNR and geometry as `mrlab.ScanSummary` on /scanner/summary, the protocol fields as
-metadata. A robot configuration (bedside, in bore, actuating) names its baseline run; the
-SNR change and distortion then come from both scans, which must share one protocol."""
+SNR and geometry as `mrlab.ScanSummary` on /scanner/summary (with the evidence the M
+checks read, `scan.evidence`), the protocol fields as metadata. A robot configuration
+(bedside, in bore, actuating) names its baseline run; the SNR change and distortion then
+come from both scans, which must share one protocol. A validation, and a robot scan's
+ingest, read a scan run's analysis back from its MCAP (`analysis_of_run`); only a file
+written before the evidence was kept has its DICOM upload parsed again."""
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from pathlib import Path
 
 from mrlab import topic_names
-from mrlab.errors import BadUpload
+from mrlab.errors import BadUpload, MrlabError
 from mrlab.ingest.arrange import arrange
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
 from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.scan_record import scan_record
 from mrlab.scan import analyse_scan, ensure_same_acquisition, load_dicom, scan_messages
+from mrlab.scan.checks import CheckedScan
+from mrlab.scan.evidence import ScanEvidence, from_message
 from mrlab.schemas import registry
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.tables import Run, Upload
+from mrlab.store.mcap.reader import read_raw_messages
 from mrlab.store.mcap.writer import RunMcapWriter
+
+log = logging.getLogger(__name__)
 
 ARCHIVE_MEMBERS = 20_000  # a zip's entries: its central directory is read whole
 
@@ -110,17 +120,57 @@ def _identity(path, filename: str, configuration: str, limits: Limits) -> tuple 
     return (str(Path(path).resolve()), st.st_ino, st.st_size, st.st_mtime_ns, filename, configuration, limits)
 
 
-def baseline_analysis(catalog: Catalog, store, baseline_run: str):
-    """Re-analyse the baseline run's original upload (kept under uploads/)."""
+def read_scan_evidence(mcap_path: Path) -> tuple[ScanEvidence | None, str]:
+    """(the evidence kept in a scan run's /scanner/summary, "") or (None, why not): no
+    readable summary message, or one written before the evidence was kept."""
+    try:
+        found = list(read_raw_messages(mcap_path, topic_names.SCANNER_SUMMARY))
+    except MrlabError as exc:
+        return None, f"its file has no readable {topic_names.SCANNER_SUMMARY}: {exc}"
+    if not found:
+        return None, f"its file has no {topic_names.SCANNER_SUMMARY} message"
+    summary = registry().message_class("mrlab.ScanSummary").FromString(found[-1][1])
+    evidence = from_message(summary)
+    if evidence is None:
+        return None, (f"its {topic_names.SCANNER_SUMMARY} was written without the scan evidence "
+                      f"(version {summary.evidence.version}; a file from before it was kept)")
+    return evidence, ""
+
+
+def analysis_of_run(mcap_path: Path, configuration: str,
+                    upload: Callable[[], tuple[Path, str]] | None) -> tuple[CheckedScan | None, str]:
+    """What the M checks read of a scan run, and "" or why it came from elsewhere: the
+    evidence kept in its MCAP; else (an older file) its DICOM upload analysed again
+    (`upload()` fetches it: path, file name), logged with the reason; (None, reason) when
+    there is neither."""
+    evidence, why = read_scan_evidence(mcap_path)
+    if evidence is not None:
+        return evidence, ""
+    if upload is None:
+        return None, f"no scan analysis: {why}, and the run has no stored DICOM upload to analyse again"
+    log.info("scan run file %s: %s; its DICOM upload is analysed again", Path(mcap_path).name, why)
+    path, filename = upload()
+    return analyse_upload(path, filename, configuration), f"{why}; its DICOM upload was analysed again"
+
+
+def baseline_analysis(catalog: Catalog, store, baseline_run: str) -> CheckedScan:
+    """The baseline scan run's analysis, from its run file (its upload, kept under
+    uploads/, is analysed again only for a file from before the evidence was kept)."""
     with catalog.session() as s:
         run = s.get(Run, baseline_run)
         if run is None or run.upload_id is None:
             raise BadUpload(f"baseline run {baseline_run!r} is not a stored scan upload", field="baseline_run")
         up = s.get(Upload, run.upload_id)
         meta = json.loads(run.metadata_json or "{}")
+        mcap_key = run.mcap_path
+        up_key, up_name = (up.path, up.filename) if up is not None else (None, "")
     if meta.get("configuration") != "baseline":
         raise BadUpload(f"run {baseline_run!r} is a {meta.get('configuration')!r} scan, not a baseline", field="baseline_run")
-    return analyse_upload(store.local(up.path), up.filename, "baseline")
+    fetch = (lambda: (store.local(up_key), up_name)) if up_key is not None else None
+    analysis, why = analysis_of_run(store.local(mcap_key), "baseline", fetch)
+    if analysis is None:
+        raise BadUpload(f"baseline run {baseline_run!r}: {why}", field="baseline_run")
+    return analysis
 
 
 def write_scan_run(path: Path, filename: str, meta: RunMeta, tmp: Path, *, catalog: Catalog, store,

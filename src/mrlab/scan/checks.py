@@ -14,20 +14,52 @@ its figures cannot be compared with the paper's limits, which is no failure.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from mrlab.scan.acquisition import AcquisitionSpec, acquisition_conformance
-from mrlab.scan.distortion import distortion_pct
-from mrlab.scan.series import CONFIGURATIONS, ScanAnalysis, ensure_same_acquisition
+from mrlab.scan.acquisition import Acquisition, AcquisitionSpec, acquisition_conformance
+from mrlab.scan.distortion import PhantomGeometry, distortion_pct
+from mrlab.scan.series import CONFIGURATIONS, SeriesView, ensure_same_acquisition
 from mrlab.scan.snr import SnrResult
 
 # M3 quotes (sagittal, axial): the anatomical sagittal axis is antero-posterior and the
 # axial (longitudinal, along the bore) axis is superior-inferior. Overridable.
 DEFAULT_M3_AXES: Mapping[str, str] = {"sagittal": "AP", "axial": "SI"}
+
+
+class CheckedSeries(SeriesView, Protocol):
+    """The analysed series as the checks read it."""
+
+    @property
+    def series_uid(self) -> str: ...
+
+
+class CheckedScan(Protocol):
+    """What the checks read of one configuration's analysis: a `ScanAnalysis`, or the
+    `scan.evidence.ScanEvidence` a validation rebuilds from the run file."""
+
+    @property
+    def configuration(self) -> str: ...
+
+    @property
+    def acquisition(self) -> Acquisition: ...
+
+    @property
+    def series(self) -> Sequence[CheckedSeries]: ...
+
+    @property
+    def snr(self) -> Mapping[str, SnrResult]: ...
+
+    @property
+    def geometry(self) -> PhantomGeometry | None: ...
+
+    @property
+    def notes(self) -> Sequence[str]: ...
+
+    def repeatability_pct(self) -> dict[str, float]: ...
 
 
 @dataclass(frozen=True)
@@ -109,7 +141,7 @@ def _decide(value: float, se: float, limit: float, k: float, require_resolvable:
     return "fail", f"|{value:.3g}| > {limit:.3g}"
 
 
-def scan_checks(baseline: ScanAnalysis, robot: ScanAnalysis, thresholds: ImageQualityThresholds) -> list[dict[str, Any]]:
+def scan_checks(baseline: CheckedScan, robot: CheckedScan, thresholds: ImageQualityThresholds) -> list[dict[str, Any]]:
     """M2 (SNR change) and M3 (distortion per axis) of one robot configuration vs baseline.
 
     Raises BadUpload when the two scans' protocols differ (the comparison would be void).
@@ -184,7 +216,7 @@ def scan_checks(baseline: ScanAnalysis, robot: ScanAnalysis, thresholds: ImageQu
     return out
 
 
-def acquisition_checks(analysis: ScanAnalysis, spec: AcquisitionSpec) -> list[dict[str, Any]]:
+def acquisition_checks(analysis: CheckedScan, spec: AcquisitionSpec) -> list[dict[str, Any]]:
     """M1: one Verdict-shaped dict per protocol field of the analysed series.
 
     A field that differs from the paper's protocol is not_applicable (the scan was

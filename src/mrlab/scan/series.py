@@ -11,6 +11,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -128,7 +129,18 @@ def _nan_last(x: float) -> float:
     return math.inf if math.isnan(x) else x
 
 
-def ensure_same_acquisition(a: ScanSeries, b: ScanSeries, what: str = "series") -> None:
+class SeriesView(Protocol):
+    """What comparing two series' protocols reads: a `ScanSeries`, or the series of the
+    evidence a run file keeps (`scan.evidence.EvidenceSeries`)."""
+
+    @property
+    def acquisition(self) -> Acquisition: ...
+
+    @property
+    def sources(self) -> tuple[str, ...]: ...
+
+
+def ensure_same_acquisition(a: SeriesView, b: SeriesView, what: str = "series") -> None:
     """BadUpload naming both files when two series were acquired with different protocols."""
     diff = acquisition_differences(a.acquisition, b.acquisition)
     if diff:

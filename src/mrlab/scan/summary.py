@@ -65,8 +65,9 @@ from mrlab import topic_names
 from mrlab.scan.acr.analysis import ACR_SNR_KERNEL_PX
 from mrlab.scan.acr.mask import NOMINAL_DIAMETER_MM
 from mrlab.scan.acr.sagittal import NOMINAL_LENGTH_MM
-from mrlab.scan.checks import DEFAULT_M3_AXES, snr_change_pct
+from mrlab.scan.checks import DEFAULT_M3_AXES, CheckedScan, snr_change_pct
 from mrlab.scan.distortion import distortion_pct
+from mrlab.scan.evidence import evidence_fields, evidence_of
 from mrlab.scan.quality import PIXEL_VALUES_FOR_CHECKS, PIXEL_VALUES_REASON
 from mrlab.scan.series import ScanAnalysis
 
@@ -96,7 +97,7 @@ class ScanSummary:
         return asdict(self)
 
 
-def summarise(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None, method: str | None = None,
+def summarise(analysis: ScanAnalysis, baseline: CheckedScan | None = None, method: str | None = None,
               m3_axes: Mapping[str, str] = DEFAULT_M3_AXES) -> ScanSummary:
     """The summary of one configuration; changes vs `baseline` are NaN when there is none
     (or for the baseline itself) or when an axis is not in the image plane."""
@@ -150,14 +151,15 @@ def raw_image_fields(pixels: np.ndarray) -> dict[str, Any]:
                 step=int(width * out.itemsize), data=out.tobytes())
 
 
-def scan_messages(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,
+def scan_messages(analysis: ScanAnalysis, baseline: CheckedScan | None = None,
                   fallback_t0_ns: int = 0, slice_step_ns: int = 1_000_000) -> list[tuple[str, int, dict[str, Any]]]:
     """(topic, log_time_ns, fields) for every image (/scanner/image, foxglove.RawImage) and
     the summary (/scanner/summary, mrlab.ScanSummary) of one configuration.
 
     Times are the images' acquisition times; an image without one gets fallback_t0_ns plus
     slice_step_ns per image. RawImage's `timestamp` is left to the writer: set it from
-    log_time_ns. The summary is stamped with the last image's time.
+    log_time_ns. The summary is stamped with the last image's time and carries the
+    evidence the M checks read (`scan.evidence`), so a validation need not parse the upload.
     """
     out: list[tuple[str, int, dict[str, Any]]] = []
     k = 0
@@ -169,7 +171,8 @@ def scan_messages(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,
             fields["frame_id"] = f"scanner/{analysis.configuration}/{s.series_uid}"
             out.append((topic_names.SCANNER_IMAGE, int(t), fields))
             k += 1
-    out.append((topic_names.SCANNER_SUMMARY, int(t), summarise(analysis, baseline).as_dict()))
+    summary = summarise(analysis, baseline).as_dict() | {"evidence": evidence_fields(evidence_of(analysis))}
+    out.append((topic_names.SCANNER_SUMMARY, int(t), summary))
     return out
 
 
@@ -302,7 +305,7 @@ def acr_json(acr: Any) -> dict[str, Any] | None:
                 ghosting=gh, sagittal=sag, notes=list(acr.notes))
 
 
-def scan_report(analysis: ScanAnalysis, baseline: ScanAnalysis | None = None,
+def scan_report(analysis: ScanAnalysis, baseline: CheckedScan | None = None,
                 m3_axes: Mapping[str, str] = DEFAULT_M3_AXES) -> ScanReport:
     """The full JSON-able report of one configuration (module docstring: its fields)."""
     summary = summarise(analysis, baseline, m3_axes=m3_axes)

@@ -210,19 +210,30 @@ class Validator:
             source = self._source(s, get_run(s, run_id))
         return self._load(*source)
 
-    def _source(self, s: Session, run: Run) -> tuple[Path, tuple[Path, str] | None, str]:
-        """What loading `run` needs: its file, a scan run's DICOM upload (path, name) and
-        its configuration."""
-        upload = s.get(Upload, run.upload_id) if run.source == "scan" and run.upload_id else None
-        scan = (self.store.local(upload.path), upload.filename) if upload is not None else None
+    def _source(self, s: Session, run: Run) -> tuple[Path, tuple[str | None, str] | None, str]:
+        """What loading `run` needs: its file, for a scan run its DICOM upload (store key
+        or None, name; fetched only if its file predates the scan evidence) and its
+        configuration."""
+        scan = None
+        if run.source == "scan":
+            upload = s.get(Upload, run.upload_id) if run.upload_id else None
+            scan = (upload.path, upload.filename) if upload is not None else (None, "")
         return self.store.local(run.mcap_path), scan, run_metadata(run).get("configuration", "baseline")
 
-    def _load(self, path: Path, scan: tuple[Path, str] | None, configuration: str) -> RunSignals:
+    def _load(self, path: Path, scan: tuple[str | None, str] | None, configuration: str) -> RunSignals:
+        """The run's columns; a scan run's analysis (M1-M3) is read back from its file
+        (`ingest.scan.analysis_of_run`; its upload is parsed only for an older file)."""
         signals = load_run(path)
         if scan is not None:
-            from mrlab.ingest.scan import analyse_upload
+            from mrlab.ingest.scan import analysis_of_run
 
-            signals.attachments["scan_analysis"] = analyse_upload(scan[0], scan[1], configuration)
+            key, filename = scan
+            fetch = (lambda: (self.store.local(key), filename)) if key is not None else None
+            analysis, why = analysis_of_run(path, configuration, fetch)
+            if analysis is not None:
+                signals.attachments["scan_analysis"] = analysis
+            else:
+                signals.attachments["scan_analysis_missing"] = why
         return signals
 
     @staticmethod

@@ -1,7 +1,9 @@
 """MR image quality (M1-M3): protocol conformance of a scan, and the SNR change and
 geometric distortion of a robot configuration against its no-robot baseline. The image
-analysis (`mrlab.scan`) comes in as `run.attachments['scan_analysis']` (and the
-baseline's); thresholds come from the spec group like every other check."""
+analysis (`mrlab.scan`: a `ScanAnalysis`, or the `scan.evidence.ScanEvidence` read back
+from the run file) comes in as `run.attachments['scan_analysis']` (and the baseline's;
+`'scan_analysis_missing'` says why there is none); thresholds come from the spec group
+like every other check."""
 
 from __future__ import annotations
 
@@ -26,7 +28,8 @@ def check_mr_image_quality(ctx: Context) -> None:
 
     analysis = ctx.run.attachments.get("scan_analysis")
     if analysis is None:
-        ctx.inconclusive_all("no scan analysis attached: not a DICOM scan run")
+        why = ctx.run.attachments.get("scan_analysis_missing")
+        ctx.inconclusive_all(str(why) if why else "no scan analysis attached: not a DICOM scan run")
         return
     p = ctx.param
     m1 = AcquisitionSpec(spec_id="M1", spin_echo=bool(p("m1_spin_echo")), tr_s=p("m1_tr_s"), te_s=p("m1_te_s"),
