@@ -57,7 +57,7 @@ def test_kill_9_at_a_fault_point_then_restart(point, tmp_path):
         log = [json.loads(x) for x in (data / "recovery.log").read_text().splitlines()]
         assert events <= {e["event"] for e in log}, log
         if "resumed_jobs" in events:
-            assert report["resumed_jobs"]
+            assert report.resumed_jobs
         retry = svc.ingest_now(svc.ingestor.accept_path(src), RunMeta(rig="bench-a"))
         assert retry.created != (catalogued or how == "later")
         with svc.catalog.session() as s:

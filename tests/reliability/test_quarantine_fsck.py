@@ -72,7 +72,7 @@ def test_lost_rows_are_quarantined_reported_and_recatalogued(tmp_path):
     svc = Services(Settings(data_dir=data, auto_validate=False))
     report = svc.startup()
     svc.shutdown()
-    assert len(report["quarantined"]) == 2 and all(k.startswith("quarantine/") for k in report["quarantined"])
+    assert len(report.quarantined) == 2 and all(k.startswith("quarantine/") for k in report.quarantined)
     assert lost(before, contents(data)) == 0  # moved, not deleted
     entry = [json.loads(x) for x in (data / "recovery.log").read_text().splitlines()][-1]
     assert entry["event"] == "quarantined_files" and "no catalog row names them" in entry["why"]
@@ -80,7 +80,7 @@ def test_lost_rows_are_quarantined_reported_and_recatalogued(tmp_path):
     found = _fsck(data)
     assert found.returncode == 5, found.stderr
     doc = json.loads(found.stdout)
-    assert sorted(doc["quarantined"]) == sorted(report["quarantined"]) and not doc["clean"]
+    assert sorted(doc["quarantined"]) == sorted(report.quarantined) and not doc["clean"]
 
     fixed = _fsck(data, "--recatalogue")
     assert fixed.returncode == 0, fixed.stdout + fixed.stderr

@@ -104,7 +104,7 @@ def test_a_durable_job_over_a_bound_fails_for_good_with_short_text(api, settings
     assert "MRLAB_MAX_HEADER_BYTES" in j.json()["problem"]["reason"]
     again = Services(settings)  # a restart resumes nothing: the job ended
     try:
-        assert again.startup()["resumed_jobs"] == []
+        assert again.startup().resumed_jobs == []
     finally:
         again.shutdown()
 
@@ -127,7 +127,7 @@ def test_a_job_the_service_keeps_dying_in_is_refused_after_its_attempts(api, set
         job.params_json, job.status, job.run_id = json.dumps(params), "running", None
     again = Services(settings)
     try:
-        assert again.startup()["resumed_jobs"] == [job_id]
+        assert again.startup().resumed_jobs == [job_id]
     finally:
         again.shutdown()  # waits for the resumed job
     with svc.catalog.session() as s:

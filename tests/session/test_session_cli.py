@@ -131,7 +131,7 @@ def test_killed_cli_session_is_recovered_and_catalogued_when_the_service_starts(
     svc = services(data)
     try:
         report = svc.startup()
-        [run_id] = report["recovered_sessions"]
+        [run_id] = report.recovered_sessions
         assert svc.run_of_session(sid) == run_id
     finally:
         svc.shutdown()
@@ -168,7 +168,7 @@ def test_service_start_leaves_a_running_cli_session_alone(tmp_path):
         time.sleep(0.5)
         svc = services(data)
         try:
-            assert svc.startup()["recovered_sessions"] == []
+            assert svc.startup().recovered_sessions == []
         finally:
             svc.shutdown()
         stdout, stderr = proc.communicate(timeout=60)

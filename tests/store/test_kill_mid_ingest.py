@@ -42,8 +42,8 @@ def test_kill_9_mid_ingest_then_restart(tmp_path):
 
     svc = Services(Settings(data_dir=data, auto_validate=False))
     report = svc.startup()
-    assert report["cleaned"], report
-    assert any(k.startswith("uploads/") for k in report["orphans"]), report
+    assert report.cleaned, report
+    assert any(k.startswith("uploads/") for k in report.orphans), report
     assert list((data / "tmp").iterdir()) == []
     assert list((data / "runs").glob("*.mcap")) == []
     with svc.catalog.session() as s:
@@ -55,8 +55,8 @@ def test_kill_9_mid_ingest_then_restart(tmp_path):
         assert s.scalar(select(func.count()).select_from(Upload)) == 0
     events = [json.loads(x)["event"] for x in (data / "recovery.log").read_text().splitlines()]
     assert events == ["cleaned_partial_files", "quarantined_files"]
-    assert [k.split("/", 2)[2] for k in report["quarantined"]] == report["orphans"]
-    assert all((data / k).is_file() for k in report["quarantined"])
+    assert [k.split("/", 2)[2] for k in report.quarantined] == report.orphans
+    assert all((data / k).is_file() for k in report.quarantined)
 
     from mrlab.ingest.meta import RunMeta
 

@@ -38,10 +38,10 @@ def test_startup_cleans_partials_and_resumes_accepted_jobs(tmp_path):
 
     svc2 = Services(settings)
     report = svc2.startup()
-    assert report["cleaned"] == ["deadbeef.mcap.part"]
-    assert len(report["resumed_jobs"]) == 1
+    assert report.cleaned == ["deadbeef.mcap.part"]
+    assert len(report.resumed_jobs) == 1
     for _ in range(200):
-        job = svc2.job(report["resumed_jobs"][0])
+        job = svc2.job(report.resumed_jobs[0])
         if job.status in ("done", "failed"):
             break
         time.sleep(0.05)

@@ -53,8 +53,8 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
             app.state.services = Services(settings)
         svc: Services = app.state.services
         report = svc.startup()
-        if any(report.values()):
-            log.warning("start-up recovery: %s", report)
+        if report.anything:
+            log.warning("start-up recovery: %s", report.as_dict())
         scheduler = None
         if settings.scheduler:
             from mrlab.report import NightlyScheduler

@@ -30,6 +30,7 @@ from mrlab.services import jobs
 from mrlab.services.ingest import Ingestor, IngestResult
 from mrlab.services.keys import load_key
 from mrlab.services.publish import new_run_id, publish_run
+from mrlab.services.recovery import Recovery
 from mrlab.services.validator import Validator
 from mrlab.settings import Settings
 from mrlab.store.bucket_sweep import BucketSweep, stale_temp_files, sweep_bucket
@@ -97,7 +98,7 @@ class Services:
 
     # -- life cycle --------------------------------------------------------------
 
-    def startup(self) -> dict[str, list[str]]:
+    def startup(self) -> Recovery:
         """Recover from an interrupted process: clean partial temp files, quarantine run
         and upload files no catalog row names (never delete them), resume interrupted
         jobs (ingests, validations) and killed live sessions; each step in recovery.log."""
@@ -126,10 +127,10 @@ class Services:
             self._sweeper = threading.Thread(target=self._sweep_periodically, name="mrlab-sweeper", daemon=True)
             self._sweeper.start()
         recovered = [run_id for _, run_id in self.recover_sessions()]
-        return {"cleaned": removed, "orphans": orphans, "quarantined": moved,
-                "removed_upload_objects": [] if swept is None else swept.removed,
-                "resumed_jobs": [j for j, _, _ in res.resumed], "gave_up_jobs": [j for j, _ in res.given_up],
-                "recovered_sessions": recovered}
+        return Recovery(cleaned=removed, orphans=orphans, quarantined=moved,
+                        removed_upload_objects=[] if swept is None else swept.removed,
+                        resumed_jobs=[j for j, _, _ in res.resumed], gave_up_jobs=[j for j, _ in res.given_up],
+                        recovered_sessions=recovered)
 
     def sweep_bucket(self) -> BucketSweep | None:
         """One pass of the orphan sweep (`store.bucket_sweep`): upload objects of failed
