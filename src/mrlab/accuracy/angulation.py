@@ -6,6 +6,7 @@ flat lines, a single sine, a disconnected slave)."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -116,7 +117,7 @@ def _staircase_levels(step_m: float, n_steps: int) -> np.ndarray:
     return np.r_[up, up[-2::-1]] - n_steps * step_m / 2
 
 
-def _staircase_truth(p: dict[str, Any]) -> dict[str, Expect]:
+def _staircase_truth(p: Mapping[str, Any]) -> dict[str, Expect]:
     """Settled slave levels from the static model (play with direction gains) at the
     protocol's holds; slopes and Pearson r per direction over the holds of that
     direction's sweeps (from the turning hold on), as the protocol defines them."""
@@ -156,7 +157,7 @@ def _staircase_cases() -> list[Case]:
     return out
 
 
-def _staircase_signals(p: dict[str, Any], t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _staircase_signals(p: Mapping[str, Any], t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Noise-free master, slave and line pressure of a staircase (model units: m, Pa)."""
     lv = _staircase_levels(p["step_m"], p["n_steps"])
     x, _ = physics.ramp_steps(lv, hold_s=p["hold_s"], ramp_s=p["ramp_s"])
@@ -215,7 +216,7 @@ def _trapezoid_cases() -> list[Case]:
     return out
 
 
-def _trapezoid_signals(p: dict[str, Any], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _trapezoid_signals(p: Mapping[str, Any], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x = physics.trapezoid(p["p2p_m"], p["period_s"])
     return x(t), physics.Line(p["pole_hz"], p["delay_s"]).simulate(t, x)
 

@@ -5,6 +5,7 @@ transparencies (N3, N5); plus logs that must not pass (flat lines, noise)."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -26,14 +27,14 @@ SI = {"master_z": "m", "slave_z": "m", "cmd_z": "m", "master_force": "n", "needl
 
 # ------------------------------------------------------------------------------- steps (N1, N4)
 
-def _step_levels(p: dict[str, Any]) -> np.ndarray:
+def _step_levels(p: Mapping[str, Any]) -> np.ndarray:
     """Master hold levels: big moves over +-40 mm, back to 0, then small steps up."""
     big = np.array([0.0, 20e-3, 40e-3, 20e-3, 0.0, -20e-3, -40e-3, -20e-3, 0.0])
     small = np.arange(1, p["n_small"] + 1) * p["small_step_m"]
     return np.r_[big, small]
 
 
-def _slave_levels(p: dict[str, Any], lv: np.ndarray) -> np.ndarray:
+def _slave_levels(p: Mapping[str, Any], lv: np.ndarray) -> np.ndarray:
     """Settled slave levels: every move transmitted at `gain`, a small move (< 1 mm)
     additionally losing the fraction `loss` of its travel (lost to seal compliance)."""
     d = np.diff(lv)
@@ -41,7 +42,7 @@ def _slave_levels(p: dict[str, Any], lv: np.ndarray) -> np.ndarray:
     return np.r_[0.0, np.cumsum(k * d)]
 
 
-def _steps_truth(p: dict[str, Any]) -> dict[str, Expect]:
+def _steps_truth(p: Mapping[str, Any]) -> dict[str, Expect]:
     lv = _step_levels(p)
     sl = _slave_levels(p, lv)
     slope = float(np.polyfit(lv, sl, 1)[0])
@@ -109,7 +110,7 @@ def _bw(case: Case, rng: np.random.Generator) -> tuple[np.ndarray, dict[str, np.
 
 # ------------------------------------------------------------------------------- force (N3, N5)
 
-def _force_truth(p: dict[str, Any]) -> dict[str, Expect]:
+def _force_truth(p: Mapping[str, Any]) -> dict[str, Expect]:
     long_line = p["tubing_length_m"] > SHORT_LINE_MAX_M
     sfx = "_long_line" if long_line else ""
     # symmetric triangles: push and pull carry equal force energy in any |F| band

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import signal as sps
 
 Signal = Callable[[np.ndarray], np.ndarray]  # t_s -> value
@@ -50,7 +51,9 @@ class Line:
         dt = (t[-1] - t[0]) / (t.size - 1) / oversample
         tf = t[0] + np.arange((t.size - 1) * oversample + 1) * dt
         u = x(tf - self.delay_s)
-        num, den = [self.gain * 2 * np.pi * self.pole_hz], [1.0, 2 * np.pi * self.pole_hz]
+        # polynomial coefficients, highest power first
+        num: NDArray[np.floating] = np.array([self.gain * 2 * np.pi * self.pole_hz])
+        den: NDArray[np.floating] = np.array([1.0, 2 * np.pi * self.pole_hz])
         if self.resonance_hz:
             wn = 2 * np.pi * self.resonance_hz
             num = np.polymul(num, [wn**2])

@@ -80,7 +80,7 @@ def render(outcomes: Sequence[Outcome], *, command: str, spec_version: str, grid
         for o in mnp:
             for cid in o.case.must_not_pass:
                 v = o.verdicts.get(cid)
-                st = "missing" if v is None else v.status
+                st: str = "missing" if v is None else v.status
                 if v is not None and st == "pass":
                     st = "**PASS (wrong)**"
                 lines.append(f"| {o.case.name} | {o.case.kind} | `{cid}` | {st} | "

@@ -133,7 +133,8 @@ class XYCloud:
         self.max_points, self.rate_hz = max_points, rate_hz
         self.n = 0
         self.lo, self.hi = np.inf, -np.inf
-        self._x0 = self._y0 = None
+        self._x0: float | None = None  # the first block's means (set with the first samples)
+        self._y0: float | None = None
         self._sx = self._sy = self._sxx = self._sxy = self._syy = 0.0
         self._points: list[np.ndarray] = []
         self._cursor: list[np.ndarray] = []
@@ -173,7 +174,7 @@ class XYCloud:
 
     def fit(self) -> LineFit | None:
         """The least-squares line over every sample added (as `line_fit` on them all)."""
-        if self.n < 2:
+        if self.n < 2 or self._x0 is None or self._y0 is None:  # (the means are set once n > 0)
             return None
         mx, my = self._sx / self.n, self._sy / self.n
         sxx = self._sxx - self.n * mx * mx

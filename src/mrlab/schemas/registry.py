@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.descriptor import FieldDescriptor
+from google.protobuf.message import Message
 
 from mrlab.schemas.paths import COMPILED, TOPICS
 from mrlab.units import SI_UNITS
@@ -275,7 +276,7 @@ class Registry:
             record_dtype=_record_dtype(fields_t),
         )
 
-    def message_class(self, full_name: str) -> type:
+    def message_class(self, full_name: str) -> type[Message]:
         """The generated Python class of a message (built at run time, no protoc)."""
         return message_factory.GetMessageClass(self.pool.FindMessageTypeByName(full_name))
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import queue
 import time
-from collections.abc import Callable
 
 import numpy as np
 
@@ -106,25 +105,32 @@ class ProcessSink:
         self._q.close()
 
 
-def dashboard_sink(rec, signals: tuple[str, ...], t0_ns: int) -> Callable[[np.ndarray, np.ndarray], None]:
+class DashboardSink:
     """Sink sending each block through the replay exporter (`mrlab.replay.export.log_run`)
-    as a small run, so the kind's blueprint shows it live. `sink.close()` flushes."""
-    from mrlab.replay.export import log_run
+    as a small run, so the kind's blueprint shows it live. `close()` flushes."""
 
-    reg = registry()
-    layout: dict[str, list[tuple[str, int]]] = {}
-    for name in signals:
-        spec, f = reg.signals[name]
-        layout.setdefault(spec.topic, []).append((f.name, COLUMNS.index(name)))
+    def __init__(self, rec, signals: tuple[str, ...], t0_ns: int) -> None:
+        from mrlab.replay.export import log_run
 
-    def sink(t_ns: np.ndarray, values: np.ndarray) -> None:
-        topics = {topic: TopicFrame(t_ns, {fname: values[:, j] for fname, j in fields}) for topic, fields in layout.items()}
-        log_run(rec, RunSignals(topics=topics, t0_ns=t0_ns))
+        self._log_run = log_run
+        self.recording = rec
+        self.t0_ns = t0_ns
+        reg = registry()
+        self.layout: dict[str, list[tuple[str, int]]] = {}
+        for name in signals:
+            spec, f = reg.signals[name]
+            self.layout.setdefault(spec.topic, []).append((f.name, COLUMNS.index(name)))
 
-    def close() -> None:
-        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        rec.disconnect()
+    def __call__(self, t_ns: np.ndarray, values: np.ndarray) -> None:
+        topics = {topic: TopicFrame(t_ns, {fname: values[:, j] for fname, j in fields})
+                  for topic, fields in self.layout.items()}
+        self._log_run(self.recording, RunSignals(topics=topics, t0_ns=self.t0_ns))
 
-    sink.close = close  # type: ignore[attr-defined]
-    sink.recording = rec  # type: ignore[attr-defined]
-    return sink
+    def close(self) -> None:
+        self.recording.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        self.recording.disconnect()
+
+
+def dashboard_sink(rec, signals: tuple[str, ...], t0_ns: int) -> DashboardSink:
+    """The `DashboardSink` of one recording stream."""
+    return DashboardSink(rec, signals, t0_ns)

@@ -70,7 +70,7 @@ class Session:
         self._io = threading.Lock()  # one cycle's read..write, or an e-stop written from a request thread
         self._cmd: DeviceCommand | None = None  # the loop's command (an e-stop sends it with the e-stop flag)
         self.ticker = Ticker(self.rate_hz, wake=self._wake)
-        self.mode = request.mode
+        self.mode = request.resolved_mode()
         self.controller = ModeController(request.mode, limits, reference, rate_hz=self.rate_hz,
                                          emit=self._emit, kinematics=kinematics)  # fmt: skip
         self.watchdog = safety.Watchdog(
@@ -366,7 +366,8 @@ class Session:
         import os
 
         asked = prio is not None
-        prio = prio if asked else DEFAULT_REALTIME_PRIORITY
+        if prio is None:
+            prio = DEFAULT_REALTIME_PRIORITY
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
             self._emit("realtime", "info", f"loop thread SCHED_FIFO priority {prio}" + ("" if asked else " (default)"))
@@ -437,7 +438,7 @@ class Session:
             elapsed_s=self._loop_t_s,  # session time of the latest cycle
             duration_s=self.duration_s,
             fault=self.controller.fault,
-            loop=LoopFigures(**st.as_dict()),
+            loop=LoopFigures.model_validate(st.as_dict()),
             mcap_path=str(self.mcap_path if self.ended else self.partial_path),
             events=len(self.events),
             stop_reason=self.stop_reason,

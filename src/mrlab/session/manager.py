@@ -41,6 +41,7 @@ def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None)
         return SerialAdapter(where, baudrate=num) if num else SerialAdapter(where)
     from mrlab.devices.udp_link import UdpAdapter
 
+    assert num is not None  # parse_adapter gives 'udp:HOST:PORT' its port
     return UdpAdapter(where, num)
 
 
@@ -184,7 +185,7 @@ class SessionManager:
         if simulated:
             meta.setdefault("rig", "sim")  # as simulated runs are catalogued (Services.simulate)
         meta["adapter"] = adapter.name
-        meta["mode"] = request.mode.mode
+        meta["mode"] = request.resolved_mode().mode
         meta["tubing_length_m"] = meta.get("tubing_length_m", str(request.tubing_length_m))
         meta.setdefault("fluid", "water")
         meta["rate_hz"] = str(request.rate_hz)
@@ -270,8 +271,9 @@ def _kind_of(request: SessionRequest) -> str:
 
     if request.protocol and request.protocol in KINDS:
         return request.protocol
-    co = request.mode.collaborative
-    if request.mode.mode == "collaborative":
+    mode = request.resolved_mode()
+    co = mode.collaborative
+    if mode.mode == "collaborative":
         if co.penetration_hz:
             return "penetration"
         if co.virtual_fixture:

@@ -53,7 +53,8 @@ class ModeSpec(BaseModel):
 
     mode: ModeName = "digital"
     sources: dict[str, Source] | None = Field(None, description="hybrid: {'q1': 'motor', 'q2': 'human', 'z': 'human'}")
-    collaborative: Collaborative = Field(default_factory=Collaborative)
+    # model_validate({}) is Collaborative(): mypy, without pydantic's plugin, reads Field(None, ...) as no default
+    collaborative: Collaborative = Field(default_factory=lambda: Collaborative.model_validate({}))
 
     @model_validator(mode="after")
     def _sources(self) -> ModeSpec:
@@ -67,7 +68,7 @@ class ModeSpec(BaseModel):
 
     def axis_sources(self) -> tuple[str, str, str]:
         """The driver of each axis (q1, q2, z) in this mode."""
-        return axis_sources(self.mode, self.sources)  # type: ignore[return-value]
+        return axis_sources(self.mode, self.sources)
 
 
 class SessionRequest(BaseModel):
@@ -100,6 +101,12 @@ class SessionRequest(BaseModel):
             "0 = normal scheduling."))
     metadata: dict[str, str] = Field(default_factory=dict, description="Run metadata (runmeta.META_KEYS).")
     operator: str | None = None
+
+    def resolved_mode(self) -> ModeSpec:
+        """`mode` once SessionManager.start has filled it in (the protocol's own mode)."""
+        if self.mode is None:
+            raise ValueError("the session request's mode is not resolved yet (SessionManager.start fills it in)")
+        return self.mode
 
     @field_validator("adapter")
     @classmethod

@@ -14,7 +14,7 @@ import json
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Set
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -158,7 +158,7 @@ class Recorder:
                 topic: TopicFrame(t_ns, {name: vals[:, j] for name, j in fields}) for topic, fields in self.layout.items()
             }
             self.writer.write_frames(frames)
-        self._write_events()
+        self._write_events(self.epoch_ns)
         self.writer.flush()
         self.flushes += 1
         if t_ns.size:
@@ -171,10 +171,10 @@ class Recorder:
                     self.events.append(EventRecord(int(t_ns[-1]), "stream", "warning", f"live stream dropped: {exc}"))
         return int(t_ns.size)
 
-    def _write_events(self) -> None:
+    def _write_events(self, epoch_ns: int) -> None:
         while self._events_written < len(self.events):
             ev: EventRecord = self.events[self._events_written]
-            t_ns = max(self.epoch_ns, ev.t_ns)
+            t_ns = max(epoch_ns, ev.t_ns)
             data = log_bytes(t_ns, {"kind": ev.kind, "severity": ev.severity, "text": ev.text, "source": ev.source,
                                     "duration_s": ev.duration_s})
             self.writer.write_message(self._events_channel, t_ns, data)
@@ -255,7 +255,7 @@ def in_use(path: Path) -> bool:
         return False
 
 
-def recover_orphans(sessions_dir: Path, active: set[str] = frozenset()) -> list[RecoveredSession]:
+def recover_orphans(sessions_dir: Path, active: Set[str] = frozenset()) -> list[RecoveredSession]:
     """Find `*.mcap.partial` files of sessions not running (a killed process left them:
     not in `active`, not locked by a live recorder of any process), restore each with
     `mrlab.store.mcap.recover.recover` to `<id>.mcap`, remove the partial, and return what

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -76,10 +76,22 @@ def grid(protocols=("staircase", "chirp", "insertion_steps"), lengths_ft=(15.0, 
     return [Case(p, L, t, s, r) for p, L, t, s, r in itertools.product(protocols, lengths_ft, truths, seeds, ripple)]
 
 
-def score(cases: list[Case], workers: int = 1):
-    """Per parameter: cases identified, covered by the 95 % interval, median |relative error|;
-    plus the refusals and the fit times."""
-    rows: dict[str, dict] = {}
+@dataclass
+class Score:
+    """One parameter's tally over the grid cases of one ripple setting."""
+
+    n: int = 0
+    identified: int = 0
+    covered: int = 0
+    rel_err: list[float] = field(default_factory=list)
+    abs_err: list[float] = field(default_factory=list)
+    refused: list[str] = field(default_factory=list)
+
+
+def score(cases: list[Case], workers: int = 1) -> tuple[dict[tuple[str, bool], Score], list[float]]:
+    """Per (parameter, ripple): cases identified, covered by the 95 % interval, median
+    |relative error|; plus the refusals and the fit times."""
+    rows: dict[tuple[str, bool], Score] = {}
     times = []
     for c in cases:
         true, fit, dt = run_case(c, workers)
@@ -88,21 +100,22 @@ def score(cases: list[Case], workers: int = 1):
             if e.kind == "derived" or e.name not in true:
                 continue
             key = (e.name, c.ripple)
-            r = rows.setdefault(key, {"n": 0, "identified": 0, "covered": 0, "rel_err": [], "abs_err": [], "refused": []})
-            r["n"] += 1
+            r = rows.setdefault(key, Score())
+            r.n += 1
             if not e.identifiable or e.value is None:
-                r["refused"].append(f"{c.label}: {e.reason}")
+                r.refused.append(f"{c.label}: {e.reason}")
                 continue
-            r["identified"] += 1
+            assert e.lo is not None and e.hi is not None  # an identified estimate carries its interval
+            r.identified += 1
             t = true[e.name]
-            r["covered"] += int(e.lo <= t <= e.hi)
-            r["abs_err"].append(abs(e.value - t))
+            r.covered += int(e.lo <= t <= e.hi)
+            r.abs_err.append(abs(e.value - t))
             if t != 0:
-                r["rel_err"].append(abs(e.value / t - 1))
+                r.rel_err.append(abs(e.value / t - 1))
     return rows, times
 
 
-def markdown(rows, times, cases) -> str:
+def markdown(rows: dict[tuple[str, bool], Score], times: list[float], cases: list[Case]) -> str:
     lines = [
         "# Accuracy of the digital twin fit (`mrlab fit`)",
         "",
@@ -119,10 +132,10 @@ def markdown(rows, times, cases) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for (name, rip), r in sorted(rows.items()):
-        cov = f"{r['covered']}/{r['identified']} ({100 * r['covered'] / r['identified']:.0f} %)" if r["identified"] else "-"
-        rel = f"{100 * np.median(r['rel_err']):.2g} %" if r["rel_err"] else "-"
-        ab = f"{np.median(r['abs_err']):.3g}" if r["abs_err"] else "-"
-        lines.append(f"| `{name}` | {'yes' if rip else 'no'} | {r['n']} | {r['identified']} | {cov} | {rel} | {ab} |")
+        cov = f"{r.covered}/{r.identified} ({100 * r.covered / r.identified:.0f} %)" if r.identified else "-"
+        rel = f"{100 * np.median(r.rel_err):.2g} %" if r.rel_err else "-"
+        ab = f"{np.median(r.abs_err):.3g}" if r.abs_err else "-"
+        lines.append(f"| `{name}` | {'yes' if rip else 'no'} | {r.n} | {r.identified} | {cov} | {rel} | {ab} |")
     lines += [
         "",
         "How to read it: *no ripple* rows are the model-correct case (the data come from the model the twin",
@@ -138,10 +151,10 @@ def markdown(rows, times, cases) -> str:
         "",
     ]
     for (name, rip), r in sorted(rows.items()):
-        for why in r["refused"][:3]:
+        for why in r.refused[:3]:
             lines.append(f"- `{name}` ({'ripple' if rip else 'no ripple'}): {why}")
-        if len(r["refused"]) > 3:
-            lines.append(f"- `{name}` ({'ripple' if rip else 'no ripple'}): ... {len(r['refused']) - 3} more")
+        if len(r.refused) > 3:
+            lines.append(f"- `{name}` ({'ripple' if rip else 'no ripple'}): ... {len(r.refused) - 3} more")
     return "\n".join(lines) + "\n"
 
 

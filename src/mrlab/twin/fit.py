@@ -377,7 +377,9 @@ def _derived(fitted: SimParameters, est: dict[str, Estimate], inputs: M.RunInput
     grads = {k: np.zeros(len(names)) for k in f0}
     for j, n in enumerate(names):
         h = 1e-4
-        fj = figures(with_values(fitted, {n: est[n].value * math.exp(h)}))
+        value = est[n].value
+        assert value is not None  # `est` holds the fitted parameters: each has a value
+        fj = figures(with_values(fitted, {n: value * math.exp(h)}))
         for k in f0:
             grads[k][j] = (fj[k] - f0[k]) / h
     out = []
