@@ -80,6 +80,8 @@ def violations(src: Path = SRC) -> list[str]:
 # outside store/catalog/ a module may name a session type and catch the driver's errors, no more
 SQL_ALLOWED_IMPORTS = {"sqlalchemy.exc": None, "sqlalchemy.orm": {"Session"}}
 SQL_CALLS = {"execute", "exec_driver_sql", "query"}  # a statement run on a session or connection
+ORM_CALLS = {"get", "add", "merge"}  # a session's row operations: s.get(Run, id), s.add(Run(...)), s.merge(Row(...))
+TABLE_MODULES = {"mrlab.store.catalog.tables", "mrlab.store.catalog.report_tables"}
 
 
 def sql_outside_catalog(src: Path = SRC) -> list[str]:
@@ -91,7 +93,10 @@ def sql_outside_catalog(src: Path = SRC) -> list[str]:
         if rel.parts[:2] == ("store", "catalog") or "migrations" in rel.parts:
             continue
         where = str(path.relative_to(src.parent))
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        tree = ast.parse(path.read_text(), str(path))
+        tables = {a.asname or a.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                  and node.module in TABLE_MODULES for a in node.names}
+        for node in ast.walk(tree):
             if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "sqlalchemy" and a.name != "sqlalchemy.exc"
                                                     for a in node.names):
                 found.append(f"{where}:{node.lineno}: imports sqlalchemy; SQL lives in store/catalog/")
@@ -103,7 +108,17 @@ def sql_outside_catalog(src: Path = SRC) -> list[str]:
                                  "SQL lives in store/catalog/")
             elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in SQL_CALLS:
                 found.append(f"{where}:{node.lineno}: .{node.func.attr}(...) runs a statement; SQL lives in store/catalog/")
+            elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in ORM_CALLS
+                  and node.args and _names_table(node.args[0], tables)):
+                found.append(f"{where}:{node.lineno}: .{node.func.attr}(...) of a catalog table; SQL lives in store/catalog/")
     return found
+
+
+def _names_table(arg: ast.expr, tables: set[str]) -> bool:
+    """`Run` (a table class) or `Run(...)` (a new row of one)."""
+    if isinstance(arg, ast.Call):
+        arg = arg.func
+    return isinstance(arg, ast.Name) and arg.id in tables
 
 
 def _layer(unit: str) -> str:
@@ -158,6 +173,10 @@ def test_sql_only_in_the_catalog():
     ("import sqlalchemy as sa\n", "imports sqlalchemy"),
     ("from sqlalchemy.orm import selectinload\n", "imports selectinload from sqlalchemy.orm"),
     ("def f(s):\n    return s.execute('SELECT 1')\n", ".execute(...) runs a statement"),
+    ("from mrlab.store.catalog.tables import Run\ndef f(s):\n    return s.get(Run, 'r')\n", ".get(...) of a catalog table"),
+    ("from mrlab.store.catalog.tables import Upload as U\ndef f(s):\n    s.add(U(id='u'))\n", ".add(...) of a catalog table"),
+    ("from mrlab.store.catalog.report_tables import NightlyReport\ndef f(s, r):\n    s.merge(NightlyReport(date=r))\n",
+     ".merge(...) of a catalog table"),
 ])
 def test_sql_outside_the_catalog_is_found(tmp_path, source, expected):
     fake = tmp_path / "mrlab"

@@ -31,7 +31,8 @@ from mrlab.scan.checks import CheckedScan
 from mrlab.scan.evidence import ScanEvidence, from_message
 from mrlab.schemas import registry
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.tables import Run, Upload
+from mrlab.store.catalog.runs import find_run
+from mrlab.store.catalog.uploads import upload_by_id
 from mrlab.store.mcap.reader import read_raw_messages
 from mrlab.store.mcap.writer import RunMcapWriter
 
@@ -83,8 +84,9 @@ def analyse_upload(path, filename: str, configuration: str, limits: Limits = DEF
 def analyse_upload_full(path, filename: str, configuration: str, limits: Limits = DEFAULT_LIMITS):
     """(ScanAnalysis, warnings, notes): the archive's bounds checked, duplicates dropped
     and named, repeated acquisitions of one series split into the pair (`ingest.arrange`).
-    An upload file's analysis is kept (a few, by file identity): the validation right
-    after the ingest, a re-validation and a robot scan's baseline do not parse it again."""
+    An upload file's analysis is kept (a few, by file identity) for what still parses
+    uploads: a retried ingest of the same bytes and the fallback of `analysis_of_run` for
+    run files written before the evidence was kept (everything else reads the run file)."""
     key = _identity(path, filename, configuration, limits)
     with _ANALYSES_LOCK:
         hit = _ANALYSES.get(key) if key is not None else None
@@ -157,10 +159,10 @@ def baseline_analysis(catalog: Catalog, store, baseline_run: str) -> CheckedScan
     """The baseline scan run's analysis, from its run file (its upload, kept under
     uploads/, is analysed again only for a file from before the evidence was kept)."""
     with catalog.session() as s:
-        run = s.get(Run, baseline_run)
+        run = find_run(s, baseline_run)
         if run is None or run.upload_id is None:
             raise BadUpload(f"baseline run {baseline_run!r} is not a stored scan upload", field="baseline_run")
-        up = s.get(Upload, run.upload_id)
+        up = upload_by_id(s, run.upload_id)
         meta = json.loads(run.metadata_json or "{}")
         mcap_key = run.mcap_path
         up_key, up_name = (up.path, up.filename) if up is not None else (None, "")

@@ -36,9 +36,10 @@ from mrlab.settings import Settings
 from mrlab.store.bucket_sweep import BucketSweep, stale_temp_files, sweep_bucket
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog import jobs as job_rows
-from mrlab.store.catalog.runs import run_of_session
-from mrlab.store.catalog.tables import Job, Run, Upload
+from mrlab.store.catalog.runs import find_run, run_of_session
+from mrlab.store.catalog.tables import Job, Run
 from mrlab.store.catalog.tokens import create_token, list_tokens
+from mrlab.store.catalog.uploads import forget_upload, upload_by_id
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
 from mrlab.store.s3 import S3Store
@@ -357,7 +358,7 @@ class Services:
         queue it if the run never had any (catalogued before jobs were durable)."""
         if "validate" in self.post_ingest and not jobs.jobs_of_run(self.catalog, run_id, "validate"):
             with self.catalog.session() as s:
-                run = s.get(Run, run_id)
+                run = find_run(s, run_id)
                 if run is not None and run.verdict is None:
                     jobs.queue_job(s, "validate", run_id=run_id)
         return self._after_ingest(run_id)
@@ -463,8 +464,8 @@ class Services:
     def _run_ingest_job(self, job_id: str) -> None:
         """The body of a claimed ingest job: ingest the upload, then its post-ingest work."""
         with self.catalog.session() as s:
-            job = s.get(Job, job_id)
-            upload = None if job is None or job.upload_id is None else s.get(Upload, job.upload_id)
+            job = job_rows.job_row(s, job_id)
+            upload = None if job is None or job.upload_id is None else upload_by_id(s, job.upload_id)
             if job is None or upload is None:
                 raise NotFound(f"no ingest job {job_id!r} with its upload")
             params = json.loads(job.params_json)
@@ -500,10 +501,10 @@ class Services:
         jobs.finish(self.catalog, job_id, status, run_id=run_id, error=error)
         if status == "failed" and run_id is None:
             with self.catalog.session() as s:
-                upload = s.get(Upload, job.upload_id)
+                upload = upload_by_id(s, job.upload_id) if job.upload_id else None
                 if upload is not None and not job_rows.upload_in_use(s, upload.id, besides_job=job_id):
                     self.store.remove(upload.path)
-                    s.delete(upload)
+                    forget_upload(s, upload)
 
     def simulate(self, protocol: str, *, tubing_length_m: float | None = None, seed: int = 0, rate_hz: float = DEFAULT_RATE_HZ,
                  rig: str = "sim", tags: list[str] | None = None) -> SimulatedRun:
@@ -518,7 +519,7 @@ class Services:
 
     def job(self, job_id: str) -> Job:
         with self.catalog.session() as s:
-            job = s.get(Job, job_id)
+            job = job_rows.job_row(s, job_id)
             if job is None:
                 raise NotFound(f"no job {job_id!r}")
             return job

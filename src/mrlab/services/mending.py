@@ -15,8 +15,8 @@ from mrlab.errors import MrlabError
 from mrlab.runmeta import BY_KEY, EDITABLE, MetaFieldError, from_text
 from mrlab.services.validator import Validation, Validator
 from mrlab.store.catalog import Catalog
-from mrlab.store.catalog.runs import edit_run, get_run, run_metadata
-from mrlab.store.catalog.tables import Run, RunAudit
+from mrlab.store.catalog.runs import edit_run, get_run, has_run, run_metadata
+from mrlab.store.catalog.tables import RunAudit
 from mrlab.store.catalog.validations import history
 
 log = logging.getLogger(__name__)
@@ -98,7 +98,7 @@ def mend_run(catalog: Catalog, validator: Validator, run_id: str, body: Mapping[
     with catalog.session() as s:
         run = get_run(s, run_id)
         baseline = values.get("baseline_run")
-        if baseline is not None and (baseline == run_id or s.get(Run, baseline) is None):
+        if baseline is not None and (baseline == run_id or not has_run(s, baseline)):
             raise MetaFieldError("baseline_run", f"no other run {baseline!r} to compare {run_id} with")
         if ops:
             tags = list(values["tags"] if "tags" in values else from_text(run_metadata(run)).get("tags", []))

@@ -21,7 +21,8 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.lite import baseline_id, meta_digest
 from mrlab.store.catalog.records import validation_dict
 from mrlab.store.catalog.runs import get_run, mended_fields, run_metadata, sql_scalar
-from mrlab.store.catalog.tables import Run, Upload
+from mrlab.store.catalog.tables import Run
+from mrlab.store.catalog.uploads import upload_by_id
 from mrlab.store.catalog.validations import cached_validation, save_validation
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import load_run, verdicts_sidecar
@@ -216,7 +217,7 @@ class Validator:
         configuration."""
         scan = None
         if run.source == "scan":
-            upload = s.get(Upload, run.upload_id) if run.upload_id else None
+            upload = upload_by_id(s, run.upload_id) if run.upload_id else None
             scan = (upload.path, upload.filename) if upload is not None else (None, "")
         return self.store.local(run.mcap_path), scan, run_metadata(run).get("configuration", "baseline")
 

@@ -13,14 +13,13 @@ from sqlalchemy.exc import IntegrityError
 
 from mrlab.errors import CatalogMismatch
 from mrlab.store.catalog.lite import ID_FILE, folder_id
-from mrlab.store.catalog.tables import CatalogIdentity
+from mrlab.store.catalog.stamp import stamp, stamped_id
 from mrlab.store.files import FILE_MODE, fsync_dir
 
 
 def catalog_id(catalog) -> str | None:
     with catalog.session() as s:
-        row = s.get(CatalogIdentity, 1)
-        return row.catalog_id if row is not None else None
+        return stamped_id(s)
 
 
 def _holds_data(data_dir: Path) -> bool:
@@ -54,8 +53,7 @@ def _write_folder_id(data_dir: Path, cid: str) -> str:
 def _write_catalog_id(catalog, cid: str) -> str:
     try:
         with catalog.session() as s:
-            if s.get(CatalogIdentity, 1) is None:
-                s.add(CatalogIdentity(key=1, catalog_id=cid))
+            stamp(s, cid)
     except IntegrityError:
         pass  # a concurrent first start wrote it
     return catalog_id(catalog)

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from mrlab.ingest.pipeline import run_id_for
-from mrlab.store.catalog.runs import catalogued_paths
+from mrlab.store.catalog.runs import catalogued_paths, has_run
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import verdicts_sidecar
 
@@ -74,8 +74,6 @@ def bucket_orphans(catalog, store, *, min_age_s: float = 600.0) -> list[str]:
     writer that died between its publish and its catalog commit."""
     from datetime import UTC, datetime
 
-    from mrlab.store.catalog.tables import Run
-
     if not hasattr(store, "bucket_keys"):
         return []
     known = named_keys(catalog)
@@ -91,7 +89,7 @@ def bucket_orphans(catalog, store, *, min_age_s: float = 600.0) -> list[str]:
             if not got:
                 continue  # another host is ingesting it now
             with catalog.session() as s:
-                if s.get(Run, rid) is not None:
+                if has_run(s, rid):
                     continue
             found.append(key)
     return found

@@ -139,6 +139,11 @@ def jobs_of_run(catalog: Catalog, run_id: str, kind: str) -> list[Job]:
         return list(s.scalars(select(Job).where(Job.run_id == run_id, Job.kind == kind)))
 
 
+def job_row(s: Session, job_id: str) -> Job | None:
+    """The job row `job_id`, or None (a primary-key lookup)."""
+    return s.get(Job, job_id)
+
+
 def unfinished(s: Session) -> list[Job]:
     """Queued and running jobs, oldest first (rows of session `s`, to update in it)."""
     return list(s.scalars(select(Job).where(Job.status.in_(("queued", "running"))).order_by(Job.created_at)))

@@ -150,6 +150,11 @@ def catalogued_paths(s: Session) -> tuple[set[str], set[str]]:
     return set(s.scalars(select(Run.mcap_path))), set(s.scalars(select(Upload.path)))
 
 
+def find_run(s: Session, run_id: str) -> Run | None:
+    """The run row `run_id`, or None (a primary-key lookup; `get_run` raises and loads its channels)."""
+    return s.get(Run, run_id)
+
+
 def has_run(s: Session, run_id: str) -> bool:
     """Whether run `run_id` is catalogued (a primary-key lookup)."""
     return s.get(Run, run_id) is not None

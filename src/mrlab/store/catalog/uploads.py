@@ -12,6 +12,16 @@ from sqlalchemy.orm import Session
 from mrlab.store.catalog.tables import Upload
 
 
+def upload_by_id(s: Session, upload_id: str) -> Upload | None:
+    """The upload row `upload_id`, or None (a primary-key lookup)."""
+    return s.get(Upload, upload_id)
+
+
+def forget_upload(s: Session, upload: Upload) -> None:
+    """Delete the upload row (its file is the caller's to remove)."""
+    s.delete(upload)
+
+
 def upload_by_sha(s: Session, sha256: str) -> Upload | None:
     """The upload row of these bytes, if catalogued."""
     return s.scalar(select(Upload).where(Upload.sha256 == sha256))
