@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # numpy is imported where arrays are converted: `mrlab --help` and the catalog reads need none
     import numpy as np
+    from numpy.typing import ArrayLike, NDArray
 
 # unit token (lower-case) -> (SI unit token, factor to SI, offset)
 _UNITS: dict[str, tuple[str, float]] = {
@@ -103,7 +104,7 @@ def factor(unit: str, si_unit: str | None = None) -> float:
     return f
 
 
-def to_si(values: np.ndarray, unit: str, si_unit: str | None = None) -> np.ndarray:
+def to_si(values: ArrayLike, unit: str, si_unit: str | None = None) -> NDArray[np.float64]:
     """`values` in `unit` converted to SI (float64)."""
     import numpy as np
 

@@ -9,7 +9,7 @@ import threading
 import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Depends, Request
 
@@ -75,7 +75,7 @@ def retry_after_header(retry_after_s: float) -> str:
     return str(max(1, math.ceil(retry_after_s)))
 
 
-TOO_MANY = {429: {"description": "This token has too many uploads in flight or started too many a minute; "
+TOO_MANY: dict[int | str, dict[str, Any]] = {429: {"description": "This token has too many uploads in flight or started too many a minute; "
                                  "retry after the Retry-After header's seconds",
                   "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "Seconds to wait"}},
                   "content": {"application/problem+json": {}}}}

@@ -189,13 +189,13 @@ def _run(svc, request, args) -> int:
                                "problem": problem}, indent=1))  # fmt: skip
     if run_id is not None:
         _say(args, f"run {run_id} ({svc.store.key_of(svc.store.run_path(run_id))})")
-    if validation is not None:
+    if validation is not None and run_id is not None:  # a validation is always of a run
         _print_verdicts(args, run_id, validation)
     if problem:
         click.echo(f"mrlab: {problem}", err=True)
     if cur.status == "failed" or problem:
         return EXIT_FAILED
-    return EXIT_VERDICT_FAIL if validation["status"] == "fail" else EXIT_OK
+    return EXIT_VERDICT_FAIL if validation is not None and validation["status"] == "fail" else EXIT_OK
 
 
 def _print_verdicts(args, run_id: str, v: dict) -> None:

@@ -20,7 +20,7 @@ class ProtocolChoice(click.Choice):
     def __init__(self) -> None:
         super().__init__([])
 
-    @property  # type: ignore[override]
+    @property
     def choices(self):
         from mrlab.protocols import PROTOCOLS
 
@@ -108,15 +108,17 @@ def _monte_carlo(protocol: str, length_m: float, n: int, seed: int, workers: int
 
     obs = run_tasks(tasks([protocol], [length_m / FT_M], draw(n, seed), seed), workers=workers)
     dist = summarise(obs)
-    res = {"protocol": protocol, "tubing_length_m": length_m, "n": n, "sampled_parameters": list(sampled_names()),
-           "errors": [o.error for o in obs if o.error],
-           "figures": {cid: next(iter(by_len.values())).to_dict() for cid, by_len in sorted(dist.items())}}
+    names = list(sampled_names())
+    errors = [o.error for o in obs if o.error]
+    figures = {cid: next(iter(by_len.values())).to_dict() for cid, by_len in sorted(dist.items())}
+    res = {"protocol": protocol, "tubing_length_m": length_m, "n": n, "sampled_parameters": names,
+           "errors": errors, "figures": figures}
 
     def fmt(v) -> str:
         return "-" if v is None else f"{v:.4g}"
 
-    emit(res, as_json, lambda: [f"{protocol} at {length_m:.3f} m, {n} draws of {len(res['sampled_parameters'])} "
+    emit(res, as_json, lambda: [f"{protocol} at {length_m:.3f} m, {n} draws of {len(names)} "
                                 "parameters: figure median [5 %, 95 %] (n)"]
          + [f"  {cid:48s} {fmt(d['median'])} [{fmt(d['p5'])}, {fmt(d['p95'])}] ({d['n']})"
-            for cid, d in res["figures"].items()] + [f"  error: {e}" for e in res["errors"]])
+            for cid, d in figures.items()] + [f"  error: {e}" for e in errors])
     return 0

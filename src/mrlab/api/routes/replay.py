@@ -4,7 +4,7 @@ Rerun's web viewer served by the service itself (no CDN) that opens the run."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
@@ -22,7 +22,11 @@ from mrlab.store.runfile import verdicts_sidecar
 
 router = APIRouter(tags=["replay"])
 
-KindQuery = Annotated[Literal[tuple(KINDS)] | None, Query(description="Dashboard to use (default: the run's kind)")]  # type: ignore[valid-type]
+if TYPE_CHECKING:
+    _Kind = str
+else:  # a Literal of the kinds at run time: the OpenAPI schema's enum
+    _Kind = Literal[tuple(KINDS)]
+KindQuery = Annotated[_Kind | None, Query(description="Dashboard to use (default: the run's kind)")]
 CompareQuery = Annotated[str | None, Query(max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9_-]*$",
                                            description="A second run shown in the same recording")]
 RRD_MEDIA = "application/x-rerun-rrd"
@@ -112,7 +116,7 @@ def blueprint(run_id: str, services: ServicesDep, _: ReadToken, kind: KindQuery 
     """The dashboard blueprint (.rbl) of the run's kind, to load beside an .rrd or MCAP."""
     from mrlab.replay.blueprints import BLUEPRINT_VERSION, blueprint_rbl
 
-    _, _, run_kind = _run_files(services, run_id)
+    run_kind = _run_files(services, run_id)[2]
     kind = kind or run_kind
     out = services.settings.data_dir / "cache" / "blueprints" / f"{kind}.bp{BLUEPRINT_VERSION}.rbl"
     if not out.is_file():

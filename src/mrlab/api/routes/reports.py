@@ -15,7 +15,7 @@ from mrlab.api.deps import PageToken, ReadToken, ServicesDep, UploadToken
 from mrlab.api.negotiation import negotiate
 from mrlab.errors import InvalidRequest
 from mrlab.report import DriftRule, NightlyOptions, get_report, list_reports, report_file, report_summary, run_nightly
-from mrlab.report.render import MEDIA_TYPES
+from mrlab.report.render import MEDIA_TYPES, parse_formats
 
 router = APIRouter(prefix="/api/v1/reports", tags=["reports"])
 
@@ -87,7 +87,7 @@ async def create(
     """Validate new and stale runs, write the report and return its summary; `regression`
     is true when anything was flagged."""
     try:
-        opts = NightlyOptions(date=date, since=_since(since), formats=format, spec_version=spec, workers=workers,
+        opts = NightlyOptions(date=date, since=_since(since), formats=parse_formats(format), spec_version=spec, workers=workers,
                               drift=DriftRule(fraction=drift))
     except ValueError as exc:
         raise InvalidRequest(str(exc)) from None

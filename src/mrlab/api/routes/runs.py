@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from fastapi import APIRouter, Query, Request, status
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
@@ -36,7 +36,10 @@ from mrlab.store.catalog.runs import SORT_KEYS, RunFilter, get_run, list_runs, r
 from mrlab.store.topics import TopicWindow, iter_csv, read_window
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
-RunSort = Literal[tuple(k for key in SORT_KEYS for k in (key, f"-{key}"))]  # type: ignore[valid-type]
+if TYPE_CHECKING:
+    RunSort = str
+else:  # a Literal of the sort keys at run time: the OpenAPI schema's enum
+    RunSort = Literal[tuple(k for key in SORT_KEYS for k in (key, f"-{key}"))]
 INT64_MAX = 2**63 - 1
 VARY_ACCEPT = {"Vary": "Accept"}  # the representation depends on Accept: caches key on it
 WINDOW_MEDIA = {"json": "application/json", "csv": "text/csv", "arrow": "application/vnd.apache.arrow.stream"}
@@ -274,7 +277,7 @@ def topic_window(
     format: Annotated[Literal["json", "csv", "arrow"] | None, Query(description=(
         "json, csv or arrow; without it, the Accept header chooses (default json)"))] = None,
 ) -> Response:
-    format = negotiate(request.headers.get("accept"), WINDOW_MEDIA, chosen=format)
+    chosen = negotiate(request.headers.get("accept"), WINDOW_MEDIA, chosen=format)
     if start is not None and end is not None and end <= start:
         raise InvalidRequest("end must be after start", field="end")
     topic = "/" + topic.lstrip("/")
@@ -283,14 +286,14 @@ def topic_window(
         if topic not in {c.topic for c in run.channels}:
             raise NotFound(f"run {run_id!r} has no topic {topic!r}; topics: {', '.join(c.topic for c in run.channels)}")
     path = services.store.reader(run.mcap_path)  # S3: ranged reads of the summary and the chunks needed
-    if format == "csv" and max_points is None and run.end_ns is not None:  # every sample, a minute at a time
+    if chosen == "csv" and max_points is None and run.end_ns is not None:  # every sample, a minute at a time
         return StreamingResponse(iter_csv(path, topic, run_start_ns=run.start_ns or 0, run_end_ns=run.end_ns,
                                           start_s=start, end_s=end), media_type="text/csv", headers=VARY_ACCEPT)
     w: TopicWindow = read_window(path, topic, run_start_ns=run.start_ns or 0,
                                  start_s=start, end_s=end, max_points=max_points, method=decimation)
-    if format == "csv":
+    if chosen == "csv":
         return Response(w.to_csv(), media_type="text/csv", headers=VARY_ACCEPT)
-    if format == "arrow":
+    if chosen == "arrow":
         return Response(w.to_arrow(), media_type=WINDOW_MEDIA["arrow"], headers=VARY_ACCEPT)
     return JSONResponse(headers=VARY_ACCEPT, content=TopicData(run_id=run_id, topic=topic, start_s=start, end_s=end, count=w.count, total=w.total,
                                   decimation=w.method, t_s=w.t_s.tolist(),

@@ -150,9 +150,9 @@ async def stream(websocket: WebSocket, session_id: str, token: str | None = Quer
     try:
         done, _ = await asyncio.wait({out, inp, guard}, return_when=asyncio.FIRST_COMPLETED)
         for task in done:
-            exc = task.exception()
-            if exc is not None and not isinstance(exc, WebSocketDisconnect) and not revoked.is_set():
-                raise exc
+            failure = task.exception()
+            if failure is not None and not isinstance(failure, WebSocketDisconnect) and not revoked.is_set():
+                raise failure
     except WebSocketDisconnect:
         pass
     finally:
