@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -37,9 +37,11 @@ class CheckedSeries(SeriesView, Protocol):
     def series_uid(self) -> str: ...
 
 
+@runtime_checkable
 class CheckedScan(Protocol):
     """What the checks read of one configuration's analysis: a `ScanAnalysis`, or the
-    `scan.evidence.ScanEvidence` a validation rebuilds from the run file."""
+    `scan.evidence.ScanEvidence` a validation rebuilds from the run file (isinstance
+    checks that the members are there: how a check tells it from other attachments)."""
 
     @property
     def configuration(self) -> str: ...
@@ -160,9 +162,9 @@ def scan_checks(baseline: CheckedScan, robot: CheckedScan, thresholds: ImageQual
     method = t.snr_method
     if method not in baseline.snr or method not in robot.snr:
         missing = "baseline" if method not in baseline.snr else cfg
-        why = [n for n in (baseline if missing == "baseline" else robot).notes if method in n]
+        said = [n for n in (baseline if missing == "baseline" else robot).notes if method in n]
         out.append(_verdict(check_id, [t.snr_spec_id], "inconclusive", None, limit, "pct",
-                            f"{method} SNR is not available for {missing}" + (f": {why[0]}" if why else ""),
+                            f"{method} SNR is not available for {missing}" + (f": {said[0]}" if said else ""),
                             t.spec_version, {"configuration": cfg, "method": method}))
     else:
         b, r = baseline.snr[method], robot.snr[method]
@@ -198,9 +200,10 @@ def scan_checks(baseline: CheckedScan, robot: CheckedScan, thresholds: ImageQual
                    "repeatability_pct": {"baseline": rep_b.get(patient_axis, math.nan),
                                          cfg: rep_r.get(patient_axis, math.nan)}}
         if patient_axis not in dist:
-            reason = geometry_note or (f"the {patient_axis} axis ({name}) is not in the image plane "
-                                       f"({robot.acquisition.orientation} images show "
-                                       f"{'/'.join(robot.geometry.extent_m)})")
+            reason = geometry_note  # set when either scan's geometry is missing
+            if not reason and robot.geometry is not None:
+                reason = (f"the {patient_axis} axis ({name}) is not in the image plane "
+                          f"({robot.acquisition.orientation} images show {'/'.join(robot.geometry.extent_m)})")
             out.append(_verdict(check_id, [t.distortion_spec_id], "inconclusive", None, limit, "pct",
                                 reason, t.spec_version, details))
             continue

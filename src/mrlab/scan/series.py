@@ -28,6 +28,7 @@ from mrlab.scan.acr.analysis import (
     looks_like_acr,
 )
 from mrlab.scan.acr.mask import acr_mask, find_acr_phantom
+from mrlab.scan.acr.sagittal import SagittalLength
 from mrlab.scan.distortion import PhantomGeometry, distortion_pct, measure_geometry
 from mrlab.scan.phantom import Phantom, PhantomShape, Roi, find_phantom, hazen_rois, shape_for_orientation
 from mrlab.scan.quality import ImageQuality, PairQuality, image_quality, pair_quality
@@ -308,16 +309,18 @@ def analyse_scan(series: Sequence[ScanSeries], configuration: str, *, shape: Pha
                         results, geometry, tuple(notes), repeat, tuple(images), tuple(pairs))
 
 
-def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str]):
+def _acr_or_none(first: ScanSeries, pair: tuple[ScanSeries, ScanSeries] | None, required: bool | None,
+                 notes: list[str]) -> AcrAnalysis | None:
     """hazen's ACR analysis of the series, or None (with a note when it was asked for or
     the series looked like one and was not)."""
     why = acr_refusal(first.images)
     if why and len(first.images) == 1 and first.acquisition.orientation == "sagittal":
         from mrlab.scan.hazen_centre import cv2_errors
 
+        refusals: tuple[type[BaseException], ...] = (ValueError, RuntimeError, *cv2_errors())
         try:
             return analyse_localiser(first.images[0])
-        except (ValueError, RuntimeError, *cv2_errors()) as exc:
+        except refusals as exc:
             if required:
                 raise BadUpload(f"ACR sagittal localiser not measured: {exc}", file=first.sources[0]) from exc
             return None
@@ -327,9 +330,10 @@ def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str
         return None
     from mrlab.scan.hazen_centre import cv2_errors
 
+    failures: tuple[type[BaseException], ...] = (ValueError, *cv2_errors())
     try:
         res = analyse_acr(first.images, pair[1].images if pair else None)
-    except (ValueError, *cv2_errors()) as exc:
+    except failures as exc:
         if required:
             raise BadUpload(f"ACR analysis failed: {exc}", file=first.sources[0]) from exc
         return None
@@ -341,15 +345,16 @@ def _acr_or_none(first: ScanSeries, pair, required: bool | None, notes: list[str
     return res
 
 
-def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: list[str]) -> ScanAnalysis:
+def _acr_scan_analysis(configuration: str, first: ScanSeries, pair: tuple[ScanSeries, ScanSeries] | None,
+                       res: AcrAnalysis, notes: list[str]) -> ScanAnalysis:
     """ScanAnalysis of an axial ACR series: the SNR figures are hazen's ACR SNR on slice 7
     (M2 compares those), the M3 geometry is measured on slice 1 about hazen's ACR centre."""
     if res.sagittal is not None:
-        return _localiser_scan_analysis(configuration, first, res, notes)
+        return _localiser_scan_analysis(configuration, first, res, res.sagittal, notes)
     by_source = {im.source: k for k, im in enumerate(first.images)}
     k7 = by_source[res.sources[SLICE_SNR]]
     im7 = first.images[k7]
-    spacing_mm = tuple(v * 1e3 for v in first.acquisition.pixel_spacing_m)
+    spacing_mm = (first.acquisition.pixel_spacing_m[0] * 1e3, first.acquisition.pixel_spacing_m[1] * 1e3)
     snr = res.snr
     centre = (snr.centre_xy_px[1], snr.centre_xy_px[0]) if snr else None
     rois7 = hazen_rois(centre) if centre else None
@@ -397,11 +402,12 @@ def _acr_scan_analysis(configuration: str, first: ScanSeries, pair, res, notes: 
                         results, geometry, tuple(notes), repeat, tuple(images), tuple(pairs), res)
 
 
-def _localiser_scan_analysis(configuration: str, first: ScanSeries, res, notes: list[str]) -> ScanAnalysis:
+def _localiser_scan_analysis(configuration: str, first: ScanSeries, res: AcrAnalysis, sagittal: SagittalLength,
+                             notes: list[str]) -> ScanAnalysis:
     """An ACR sagittal localiser: no SNR (a localiser is not an SNR scan), hazen's
     superior-inferior length in `acr.sagittal`, M3 geometry through its rectangle centre."""
     im = first.images[0]
-    cx, cy = res.sagittal.centre_xy_px
+    cx, cy = sagittal.centre_xy_px
     notes.extend(res.notes)
     notes.append("SNR not computed: a localiser is not an SNR acquisition")
 

@@ -8,9 +8,13 @@ like every other check."""
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from mrlab.validate.checks.base import CheckDef, Context
 from mrlab.validate.verdict import Verdict
+
+if TYPE_CHECKING:  # mrlab.scan loads scipy: imported when a scan run is checked
+    from mrlab.scan.checks import CheckedScan
 
 CONFIGS = ("bedside", "in_bore", "actuating")
 AXES = ("sagittal", "axial")
@@ -21,16 +25,26 @@ def _rule_max(ctx: Context, name: str) -> float | None:
     return None if rule is None else rule.hi + rule.tolerance
 
 
+def _checked_scan(value: object, whose: str) -> CheckedScan:
+    """The attached `scan_analysis`, as the scan checks read it (TypeError for anything else)."""
+    from mrlab.scan.checks import CheckedScan
+
+    if not isinstance(value, CheckedScan):
+        raise TypeError(f"{whose} scan_analysis attachment is a {type(value).__name__}, not a ScanAnalysis or ScanEvidence")
+    return value
+
+
 def check_mr_image_quality(ctx: Context) -> None:
     # mrlab.scan loads scipy.ndimage: only DICOM scan runs pay for it (not every validation)
     from mrlab.scan import AcquisitionSpec, ImageQualityThresholds, acquisition_checks, scan_checks
     from mrlab.scan.checks import not_applicable, protocol_mismatch
 
-    analysis = ctx.run.attachments.get("scan_analysis")
-    if analysis is None:
+    attached = ctx.run.attachments.get("scan_analysis")
+    if attached is None:
         why = ctx.run.attachments.get("scan_analysis_missing")
         ctx.inconclusive_all(str(why) if why else "no scan analysis attached: not a DICOM scan run")
         return
+    analysis = _checked_scan(attached, "the run's")
     p = ctx.param
     m1 = AcquisitionSpec(spec_id="M1", spin_echo=bool(p("m1_spin_echo")), tr_s=p("m1_tr_s"), te_s=p("m1_te_s"),
                       flip_rad=p("m1_flip_rad"), fov_m=tuple(p("m1_fov_m")), pixel_spacing_m=tuple(p("m1_pixel_spacing_m")),
@@ -51,7 +65,7 @@ def check_mr_image_quality(ctx: Context) -> None:
                 m3_axes={"sagittal": p("m3_sagittal_axis"), "axial": p("m3_axial_axis")},
                 snr_method=p("snr_method"), coverage_k=p("coverage_k"),
                 require_resolvable=bool(p("require_resolvable")), spec_version=ctx.spec.version)
-            compared = scan_checks(base, analysis, t)
+            compared = scan_checks(_checked_scan(base, "the baseline's"), analysis, t)
             why = protocol_mismatch(found)
             found += not_applicable(compared, why) if why else compared
     for d in found:
