@@ -147,34 +147,53 @@ def main() -> int:
 
         csv = csv_of(a.minutes)
         rss: list[float] = []
+        cpu: dict[str, list[float]] = {"ingest": [], "parse": [], "ingest2": [], "loop": []}
 
         def target(i: int) -> float:
             p = ingest_once(csv, work, i)
             rss.append(p.peak_rss_mb)
+            cpu["ingest"].append(p.cpu_s)
             return p.seconds
 
-        parse_s: list[float] = []
-
         def parse(i: int) -> float:
-            s = h.run_process(h.python(__file__, "--stage", "parse", str(csv))).seconds
-            parse_s.append(s)
-            return s
+            p = h.run_process(h.python(__file__, "--stage", "parse", str(csv)))
+            cpu["parse"].append(p.cpu_s)
+            return p.seconds
+
+        def cpu_text(a_: str, b_: str) -> str:
+            """CPU seconds (user + system) of both sides and their paired ratio: steadier than
+            wall time on a shared machine."""
+            r = [x / y for x, y in zip(cpu[a_], cpu[b_], strict=True)]
+            return (f"CPU {statistics.median(cpu[a_]):.2f} s vs {statistics.median(cpu[b_]):.2f} s, "
+                    f"CPU ratio {statistics.median(r):.2f}x ({min(r):.2f}-{max(r):.2f})")
 
         p = h.paired(target, parse, a.repeats)
         print(f"  mrlab ingest {statistics.median(p.target_s):.2f} s median, read_csv process {statistics.median(p.baseline_s):.2f} s")
-        h.ratio_row(f"`mrlab ingest` {a.minutes:g}-min 1 kHz CSV / `read_csv` process", p, "<=", 2.0)
+        h.ratio_row(f"`mrlab ingest` {a.minutes:g}-min 1 kHz CSV / `read_csv` process", p, "<=", 2.0,
+                    measured=f"wall {statistics.median(p.target_s):.2f} s vs {statistics.median(p.baseline_s):.2f} s; "
+                             + cpu_text("ingest", "parse"))
         h.emit(f"`mrlab ingest` {a.minutes:g}-min peak RSS", "(reported)", f"{statistics.median(rss):.0f} MB median", "-")
 
         lcsv = csv if loop_minutes == a.minutes else csv_of(loop_minutes)
         out = work / "loop.mcap"
-        lt = h.paired(lambda i: ingest_once(lcsv, work, 100 + i).seconds,
-                      lambda i: h.run_process(h.python(__file__, "--stage", "loop", str(lcsv), str(out))).seconds,
-                      a.repeats)
+        def ingest2(i: int) -> float:
+            p = ingest_once(lcsv, work, 100 + i)
+            cpu["ingest2"].append(p.cpu_s)
+            return p.seconds
+
+        def loop(i: int) -> float:
+            p = h.run_process(h.python(__file__, "--stage", "loop", str(lcsv), str(out)))
+            out.unlink(missing_ok=True)
+            cpu["loop"].append(p.cpu_s)
+            return p.seconds
+
+        lt = h.paired(ingest2, loop, a.repeats)
         msgs = _ROWS[lcsv] * 4
         print(f"  plain Writer loop {statistics.median(lt.baseline_s):.2f} s ({msgs / statistics.median(lt.baseline_s) / 1e3:.0f} k msg/s), "
               f"ingest {statistics.median(lt.target_s):.2f} s, {msgs} messages")
         h.ratio_row(f"`mrlab ingest` vs plain mcap Writer loop ({loop_minutes:g} min, {msgs} msgs, both processes)", lt,
-                    ">=", 10.0, invert=True)
+                    ">=", 10.0, invert=True,
+                    measured=f"loop {msgs / statistics.median(lt.baseline_s) / 1e3:.0f} k msg/s; " + cpu_text("loop", "ingest2"))
         if hour:
             hcsv = csv_of(60.0)
             hp = ingest_once(hcsv, work, 999)

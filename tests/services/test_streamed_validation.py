@@ -1,6 +1,6 @@
 """The automatic validation of a tabular ingest judges the blocks the ingest parsed
-(`validate.stream`), not a read of the file it just wrote, and reaches the verdicts a
-validation of the stored run reaches."""
+(`validate.stream`), not a read of the file it just wrote; a re-validation reads the
+stored run block by block; both reach the verdicts of the run read whole."""
 
 from __future__ import annotations
 
@@ -49,9 +49,13 @@ def test_the_ingest_validates_from_its_blocks_and_agrees_with_the_stored_run(svc
     assert reads == ([{"topics": ["/slave/actuators"]}] if clip else [])
     first = svc.validator.validate(res.run_id)
     assert first.cached
-    again = svc.validator.validate(res.run_id, force=True)
-    assert not again.cached and reads[-1] == {}
-    assert [_plain(v) for v in first.verdicts] == [_plain(v) for v in again.verdicts]
+    n = len(reads)
+    again = svc.validator.validate(res.run_id, force=True)  # the stored run, read block by block
+    assert not again.cached and reads[n:] == reads[:n]
+    monkeypatch.setattr(svc.validator, "_read_streamed", lambda *a: None)
+    whole = svc.validator.validate(res.run_id, force=True)  # the stored run read whole
+    assert reads[-1] == {}
+    assert [_plain(v) for v in first.verdicts] == [_plain(v) for v in again.verdicts] == [_plain(v) for v in whole.verdicts]
     sat = {v["check_id"]: v["status"] for v in again.verdicts}["integrity.saturation@/slave/actuators"]
     assert sat == ("fail" if clip else "pass")
 

@@ -25,7 +25,7 @@ from mrlab.store.catalog.tables import Run
 from mrlab.store.catalog.uploads import upload_by_id
 from mrlab.store.catalog.validations import cached_validation, save_validation
 from mrlab.store.files import LocalStore
-from mrlab.store.runfile import load_run, verdicts_sidecar
+from mrlab.store.runfile import iter_run_blocks, load_run, verdicts_sidecar
 from mrlab.validate.spec_files import file_digest
 
 if TYPE_CHECKING:  # the spec and the verdicts load only when a validation runs
@@ -116,6 +116,29 @@ class Validator:
         d.plan = (kind, digest)  # type: ignore[attr-defined]  # what it was gathered for
         return d
 
+    def _read_streamed(self, path: Path, spec_version: str | None, kind: str | None) -> tuple[RunSignals, RunSummary] | None:
+        """The run file read block by block into a digest (bounded by a block, the kept
+        topics and one interval per sample), for a run of known kind; else None."""
+        d = self.digest_for(kind, spec_version)
+        if d is None:
+            return None
+        events: list[dict[str, Any]] = []
+        t0_ns, metadata = 0, {}
+        for block in iter_run_blocks(path):
+            if d.t0_ns is None:
+                t0_ns, metadata = block.t0_ns, block.metadata
+                d.t0_ns = t0_ns
+            d.feed(block.topics)
+            events += block.events
+        if d.t0_ns is None:  # no message at all: the whole read says what there is
+            return None
+        signals = RunSignals(topics=d.kept(), t0_ns=t0_ns, events=events, metadata=dict(metadata))
+
+        def load_topic(topic: str) -> TopicFrame:
+            return load_run(path, topics=[topic]).topics[topic]
+
+        return signals, d.summary(load_topic)
+
     @contextlib.contextmanager
     def offered(self, run_id: str, digest: RunDigest | None) -> Iterator[None]:
         """While inside, a validation of `run_id` under the digest's spec and kind uses
@@ -182,7 +205,10 @@ class Validator:
                     return Validation.from_json(validation_dict(hit) | {"cached": True})
             mended = mended_fields(s, run_id)
             source = self._source(s, run)  # read in this transaction: the run's file and upload
-        streamed = self._streamed(run_id, digest, kind, meta, source[0]) if source[1] is None else None
+        streamed = None
+        if source[1] is None:  # not a scan run: from the ingest's digest, else the file block by block
+            streamed = self._streamed(run_id, digest, kind, meta, source[0]) or \
+                self._read_streamed(source[0], spec_version, kind if kind is not None else meta.get("kind"))
         signals, summary = streamed if streamed is not None else (self._load(*source), None)
         _mend(signals, meta, mended)
         baseline = self._signals(baseline_id) if baseline_id is not None else None
