@@ -88,7 +88,8 @@ class _Exporter:
         self._events.extend(block.events)
         self.rec.flush()  # hand the block to the file sink before the next one is read
 
-    def finish(self, scans=((), ()), extra_events: Sequence[dict] = (), scan_record: dict | None = None) -> None:
+    def finish(self, scans: tuple[Sequence[ScanFrame], Sequence[ScanSummaryRow]] = ((), ()),
+               extra_events: Sequence[dict] = (), scan_record: dict | None = None) -> None:
         if any(self._pose_counts):
             from mrlab.replay.robot3d import pose_notes
 
@@ -117,13 +118,16 @@ class _Exporter:
     def sig(self, name: str):
         """(t_s, values) of a signal, None if absent; one t_s array per topic, shared."""
         hit = registry().signals.get(name)
-        frame = None if hit is None else self.run.topics.get(hit[0].topic)
-        if frame is None or hit[1].name not in frame.columns:
+        if hit is None:
             return None
-        t = self._t_s.get(hit[0].topic)
+        spec, fld = hit
+        frame = self.run.topics.get(spec.topic)
+        if frame is None or fld.name not in frame.columns:
+            return None
+        t = self._t_s.get(spec.topic)
         if t is None:
-            t = self._t_s[hit[0].topic] = (frame.t_ns - self.run.t0_ns) / 1e9
-        return t, frame.columns[hit[1].name]
+            t = self._t_s[spec.topic] = (frame.t_ns - self.run.t0_ns) / 1e9
+        return t, frame.columns[fld.name]
 
     # ------------------------------------------------------------------ time series
     def positions(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -328,7 +332,8 @@ class _Exporter:
         """Each verdict: a log line at its window start and a state lane (pass, fail,
         inconclusive, not_applicable) over its evidence window, per check."""
         t0 = self.run.t0_ns
-        rows, lanes = [], {}
+        rows: list[tuple[float, str, str]] = []
+        lanes: dict[str, list[tuple[float, float, str]]] = {}
         for v in verdicts:
             a, b = as_float(v.get("window_start_s")), as_float(v.get("window_end_s"))
             if not math.isfinite(a):
@@ -416,7 +421,8 @@ def _lane(windows: list[tuple[float, float, str]]) -> tuple[list[float], list[st
     """State changes of one check's windows: the status at each start, cleared at each
     end unless the next window has begun by then."""
     windows = sorted(windows)
-    times, states = [], []
+    times: list[float] = []
+    states: list[str | None] = []
     for i, (a, b, status) in enumerate(windows):
         times.append(a)
         states.append(status)
