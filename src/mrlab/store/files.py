@@ -18,16 +18,15 @@ import errno
 import hashlib
 import os
 import shutil
+import sys
 import uuid
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import BinaryIO
 
-try:
+if sys.platform != "win32":  # flock: POSIX only
     import fcntl
-except ImportError:  # pragma: no cover - not on POSIX
-    fcntl = None
 
 from mrlab.store.cache import CACHE_MAX_BYTES
 
@@ -219,7 +218,7 @@ class LocalStore:
         path = self.locks_dir / f"{name}.lock"
         fd = os.open(path, os.O_RDWR | os.O_CREAT, FILE_MODE)
         try:
-            if fcntl is not None:
+            if sys.platform != "win32":
                 fcntl.flock(fd, fcntl.LOCK_EX)
             yield
         finally:

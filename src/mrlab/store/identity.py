@@ -47,7 +47,10 @@ def _write_folder_id(data_dir: Path, cid: str) -> str:
     finally:
         tmp.unlink(missing_ok=True)
     fsync_dir(Path(data_dir))
-    return folder_id(data_dir)
+    got = folder_id(data_dir)
+    if got is None:
+        raise CatalogMismatch(f"data folder {data_dir}: {ID_FILE} was written but does not read back")
+    return got
 
 
 def _write_catalog_id(catalog, cid: str) -> str:
@@ -56,7 +59,10 @@ def _write_catalog_id(catalog, cid: str) -> str:
             stamp(s, cid)
     except IntegrityError:
         pass  # a concurrent first start wrote it
-    return catalog_id(catalog)
+    got = catalog_id(catalog)
+    if got is None:
+        raise CatalogMismatch(f"catalog {catalog.describe()}: its id was written but does not read back")
+    return got
 
 
 def ensure_identity(catalog, data_dir: Path) -> str:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 from mrlab.ingest.pipeline import run_id_for
@@ -11,10 +12,8 @@ from mrlab.store.catalog.runs import catalogued_paths, has_run
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import verdicts_sidecar
 
-try:
+if sys.platform != "win32":  # flock: POSIX only
     import fcntl
-except ImportError:  # pragma: no cover - not on POSIX
-    fcntl = None
 
 
 def named_keys(catalog) -> set[str]:
@@ -53,7 +52,7 @@ def lock_name(key: str) -> str | None:
 def in_use(store: LocalStore, key: str) -> bool:
     """Whether a live ingest (any process) holds the lock of this file's run id."""
     name = lock_name(key)
-    if name is None or fcntl is None:
+    if name is None or sys.platform == "win32":
         return False
     path = store.locks_dir / f"{name}.lock"
     if not path.exists():

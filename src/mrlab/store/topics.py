@@ -105,7 +105,7 @@ def _indices(fn, t: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
     out = fn(t, y, n)
     if isinstance(out, tuple):
         tt = out[0]
-        return np.searchsorted(t, tt)
+        return np.searchsorted(t, np.asarray(tt))
     return np.asarray(out, dtype=np.int64)
 
 

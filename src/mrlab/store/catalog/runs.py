@@ -53,7 +53,7 @@ def catalog_run(
         mcap_bytes=mcap_path.stat().st_size,
         upload_id=upload_id,
         metadata_json=json.dumps(meta, sort_keys=True),
-        **{f.column: values.get(f.key, False if f.type is bool else None) for f in COLUMNS if f.key != "rig"},
+        **{f.column: values.get(f.key, False if f.type is bool else None) for f in COLUMNS if f.column and f.key != "rig"},
     )
     s.add(run)
     for c in channels:

@@ -89,13 +89,13 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike, *, compression: str 
     if t.error is not None:
         dropped += size - t.error.offset
         reasons.append(t.error.reason)
-    reason = "; ".join(reasons) or None
+    why = "; ".join(reasons) or None
     return RecoveryReport(
         messages=t.messages,
         channels=len(t.channels),
         last_log_time_ns=t.last_log_time_ns,
         bytes_dropped=dropped,
-        reason=reason,
+        reason=why,
         attachments=t.attachments,
         metadata=t.metadata,
         chunks_dropped=len(t.skipped),
