@@ -7,6 +7,12 @@ when the process may), "normal" asks for realtime_priority=0.
     .venv/bin/python benchmarks/bench_session.py              # 60 s per configuration
     .venv/bin/python benchmarks/bench_session.py --seconds 10 # quick
     --policy normal|fifo|both (default both): CFS, or SCHED_FIFO for the loop thread only.
+    --cli 5                                                   # the README's path, 5 pairs
+
+`--cli N`: the README's path as a user runs it, `mrlab session run --adapter sim --duration S
+--json` (the default: SCHED_FIFO priority 40 when the process may; the output says which it
+got) as a whole process, paired N times (alternating) with a bare loop of the same length
+and policy in its own process; median and min-max of the p99 ratio.
 
 Target (issue 6): each cycle starts at most 0.2 ms late at p99, no overrun, on 2 cores.
 """
@@ -14,9 +20,11 @@ Target (issue 6): each cycle starts at most 0.2 ms late at p99, no overrun, on 2
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -85,6 +93,42 @@ def session_run(seconds: float, rate_hz: float, fifo: bool, stream_url: str | No
             "streamed": stream_url is not None and not rec.sink_errors, "fifo": fifo_ok}  # fmt: skip
 
 
+def cli_pairs(seconds: float, pairs: int) -> int:
+    """The README's `mrlab session run` (whole process, default scheduling) against a bare
+    loop process of the same length and policy (FIFO when the session got it), paired."""
+    sess, bare, sched = [], [], []
+
+    def session(i: int) -> float:
+        with tempfile.TemporaryDirectory(prefix="mrlab-bench-session-") as d:
+            out = h.run_process([h.tool("mrlab"), "session", "run", "--adapter", "sim", "--duration", f"{seconds:g}", "--json"],
+                                env={"MRLAB_DATA_DIR": d, "MRLAB_AUTO_VALIDATE": "false"}, ok_codes=(0, 5))
+        d_ = json.loads(out.stdout)
+        sess.append(d_["session"]["loop"])
+        sched.append(d_.get("scheduling") or "?")
+        return max(d_["session"]["loop"]["late_p99_s"], 1e-9)
+
+    def baseline(i: int) -> float:
+        fifo = not sched or "SCHED_FIFO priority" in sched[-1]
+        out = h.run_process(h.python(__file__, "--bare", f"{seconds:g}", *(["--policy", "fifo"] if fifo else ["--policy", "normal"])))
+        b = json.loads(out.stdout.strip().splitlines()[-1])
+        bare.append(b)
+        return max(b["late_p99_s"], 1e-9)
+
+    p = h.paired(session, baseline, pairs)
+    p99 = statistics.median(x["late_p99_s"] for x in sess)
+    over = [x["overruns"] for x in sess]
+    ok = p99 < 200e-6 and max(over) == 0
+    h.emit(f"`mrlab session run --duration {seconds:g}` (README path, default scheduling) start lateness p99, "
+           f"{pairs} pairs with a bare loop process of the same length", "< 0.2 ms, 0 overruns",
+           f"p99 {p99 * 1e3:.3f} ms median ({min(x['late_p99_s'] for x in sess) * 1e3:.3f}-"
+           f"{max(x['late_p99_s'] for x in sess) * 1e3:.3f}), overruns {min(over)}-{max(over)}, max "
+           f"{max(x['late_max_s'] for x in sess) * 1e3:.1f} ms; bare loop p99 "
+           f"{statistics.median(b['late_p99_s'] for b in bare) * 1e3:.3f} ms, overruns "
+           f"{min(b['overruns'] for b in bare)}-{max(b['overruns'] for b in bare)}; p99 ratio {p.span()}; "
+           f"scheduling: {sched[0]}", "PASS" if ok else "FAIL", ratios=p.ratios)
+    return 0
+
+
 def us(x: float) -> str:
     return f"{x * 1e6:8.1f}"
 
@@ -95,7 +139,14 @@ def main() -> int:
     ap.add_argument("--rate-hz", type=float, default=1000.0)
     ap.add_argument("--policy", choices=("normal", "fifo", "both"), default="both")
     ap.add_argument("--no-stream", action="store_true", help="recording only, no Rerun streaming")
+    ap.add_argument("--cli", type=int, default=0, metavar="PAIRS", help="the README's `mrlab session run`, paired")
+    ap.add_argument("--bare", type=float, default=None, help=argparse.SUPPRESS)  # one bare loop, JSON (for --cli)
     args = ap.parse_args()
+    if args.bare is not None:
+        print(json.dumps(bare_loop(args.bare, args.rate_hz, args.policy == "fifo")))
+        return 0
+    if args.cli:
+        return cli_pairs(args.seconds, args.cli)
 
     policies = {"normal": [False], "fifo": [True], "both": [False, True]}[args.policy]
     server = None

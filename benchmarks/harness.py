@@ -39,9 +39,10 @@ class Proc:
     stdout: str
 
 
-def run_process(argv: Sequence[str], *, env: dict[str, str] | None = None, cwd: str | Path | None = None) -> Proc:
+def run_process(argv: Sequence[str], *, env: dict[str, str] | None = None, cwd: str | Path | None = None,
+                ok_codes: Sequence[int] = (0,)) -> Proc:
     """Time `argv` as a user's shell would, start to exit; its peak RSS from os.wait4.
-    Raises with its stderr on a non-zero exit. The parent must stay small: Linux carries
+    Raises with its stderr on an exit status not in `ok_codes`. The parent must stay small: Linux carries
     the parent's high-water mark into the child's ru_maxrss at fork."""
     full_env = {**os.environ, **(env or {})}
     t0 = time.perf_counter()
@@ -52,7 +53,7 @@ def run_process(argv: Sequence[str], *, env: dict[str, str] | None = None, cwd: 
         p.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
         err.seek(0)
-        if p.returncode != 0:
+        if p.returncode not in ok_codes:
             raise RuntimeError(f"{' '.join(map(str, argv))} exited {p.returncode}:\n"
                                f"{err.read().decode(errors='replace')[-4000:]}")
         return Proc(dt, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0, out.read().decode(errors="replace"))

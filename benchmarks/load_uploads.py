@@ -70,6 +70,9 @@ def main() -> int:
     ap.add_argument("--idle-s", type=float, default=8.0, help="seconds of idle topic-window reads (baseline)")
     ap.add_argument("--workers", type=int, default=None, help="MRLAB_INGEST_WORKERS for the server")
     ap.add_argument("--nice", type=int, default=None, help="MRLAB_INGEST_NICE for the server")
+    ap.add_argument("--processes", choices=("true", "false"), default=None,
+                    help="MRLAB_INGEST_PROCESSES for the server (default: the service's own, worker processes)")
+    ap.add_argument("--validate", action="store_true", help="automatic validation on (the service's default)")
     a = ap.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="mrlab-load-"))
@@ -79,7 +82,10 @@ def main() -> int:
         p = work / f"log{i}.csv"
         files.append((p, make_csv(p, a.mb, i)))
     port = free_port()
-    env = {**os.environ, "MRLAB_DATA_DIR": str(data), "MRLAB_PORT": str(port), "MRLAB_AUTO_VALIDATE": "false"}
+    env = {**os.environ, "MRLAB_DATA_DIR": str(data), "MRLAB_PORT": str(port),
+           "MRLAB_AUTO_VALIDATE": "true" if a.validate else "false"}
+    if a.processes:
+        env["MRLAB_INGEST_PROCESSES"] = a.processes
     if a.workers:
         env["MRLAB_INGEST_WORKERS"] = str(a.workers)
     if a.nice is not None:
@@ -129,7 +135,7 @@ def main() -> int:
                 with open(path, "rb") as fh:
                     r = httpx.post(f"{base}/api/v1/runs", headers=rig_h[i % len(rig_h)], data={"rig": f"rig-{i % 4}"},
                                    files={"file": (path.name, fh, "text/csv")}, timeout=a.timeout_s)
-                if r.status_code != 429:
+                if r.status_code not in (429, 503):  # per-token limit, or the ingest queue full: nothing stored
                     break
                 retried[0] += 1
                 time.sleep(float(r.headers.get("Retry-After", "1")))
@@ -156,7 +162,8 @@ def main() -> int:
         def watch_rss() -> None:
             while not stop.is_set():
                 try:
-                    peak_rss[0] = max(peak_rss[0], proc.memory_info().rss)
+                    kids = sum(k.memory_info().rss for k in proc.children(recursive=True))  # ingest workers
+                    peak_rss[0] = max(peak_rss[0], proc.memory_info().rss + kids)
                 except psutil.Error:
                     return
                 time.sleep(0.1)
@@ -196,7 +203,7 @@ def main() -> int:
         print(f"topic window ms    load p50 {pct(win_lat, 50):7.1f}  p99 {pct(win_lat, 99):7.1f}  ({len(win_lat)} reads); "
               f"p99 ratio load/idle {pct(win_lat, 99) / pct(idle_lat, 99):.1f}")
         print(f"catalog: {runs['total']} runs; lost {len(lost)}, duplicated {dup}, wrong sample counts {len(wrong)}, "
-              f"re-uploads gave the same runs: {same}; errors {len(errors)}; 429s retried {retried[0]}")
+              f"re-uploads gave the same runs: {same}; errors {len(errors)}; 429/503s retried {retried[0]}")
         print(f"server RSS MB: fresh {rss_fresh / 2**20:.0f}, after one 2 MB upload {rss_seeded / 2**20:.0f}, "
               f"peak {peak_rss[0] / 2**20:.0f}, "
               f"idle 5 s after the uploads {rss_idle / 2**20:.0f}")
@@ -204,13 +211,16 @@ def main() -> int:
             print("  ", e)
         ok = not lost and not dup and not wrong and same and not errors
         p99 = pct(win_lat, 99) / 1e3
-        harness.emit(f"topic window p99 during {a.uploads} concurrent {a.mb:g} MB uploads (REST, `mrlab serve`)", "< 0.5 s",
+        mode = (f"ingest in {'worker processes' if a.processes != 'false' else 'threads'}, "
+                f"validation {'on' if a.validate else 'off'}")
+        harness.emit(f"topic window p99 during {a.uploads} concurrent {a.mb:g} MB uploads (REST, `mrlab serve`; {mode})", "< 0.5 s",
                      f"{p99:.2f} s (p50 {pct(win_lat, 50) / 1e3:.2f} s, {len(win_lat)} reads); idle p99 "
                      f"{pct(idle_lat, 99) / 1e3:.3f} s, ratio {pct(win_lat, 99) / pct(idle_lat, 99):.1f}x; "
-                     f"lost {len(lost)}, errors {len(errors)}", harness.verdict(p99, "<", 0.5) if ok else "FAIL")
-        harness.emit(f"{a.uploads} concurrent {a.mb:g} MB uploads: upload latency p99 / wall", "(reported)",
+                     f"lost {len(lost)}, errors {len(errors)}, 429/503 retried {retried[0]}",
+                     harness.verdict(p99, "<", 0.5) if ok else "FAIL", ratios=[pct(win_lat, 99) / pct(idle_lat, 99)])
+        harness.emit(f"{a.uploads} concurrent {a.mb:g} MB uploads ({mode}): upload latency p99 / wall", "(reported)",
                      f"p99 {pct(up_lat, 99) / 1e3:.1f} s, all done in {wall:.1f} s ({mb_total / wall:.1f} MB/s); "
-                     f"server peak RSS {peak_rss[0] / 2**20:.0f} MB", "-")
+                     f"server peak RSS (workers included) {peak_rss[0] / 2**20:.0f} MB", "-")
         print("OK" if ok else "FAILED")
         return 0 if ok else 1
     finally:

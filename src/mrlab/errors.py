@@ -38,8 +38,20 @@ def bounded(value: Any, limit: int = MAX_VALUE_CHARS, depth: int = 0) -> Any:
     return value
 
 
+def _restore(cls: type[Exception], args: tuple[Any, ...], state: dict[str, Any]) -> Exception:
+    err = Exception.__new__(cls)
+    Exception.__init__(err, *args)
+    err.__dict__.update(state)
+    return err
+
+
 class MrlabError(Exception):
     """Root of every error mrlab raises on purpose."""
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickled whole, message and context (an error raised in an ingest worker process
+        reaches the request with its file, row and field)."""
+        return (_restore, (type(self), self.args, dict(self.__dict__)))
 
     def __init__(self, detail: str, **context: Any) -> None:
         detail = clip(str(detail), MAX_DETAIL_CHARS)
@@ -155,6 +167,18 @@ class Unavailable(MrlabError):
         super().__init__(f"{self.component} unavailable: {reason}", component=self.component, reason=reason,
                          retry_after_s=retry_after_s)
         self.retry_after_s = retry_after_s
+
+
+class IngestBusy(Unavailable):
+    """The ingest pool's queue is full: the upload was refused before its body was stored."""
+
+    component = "ingest"
+
+
+class WorkerLost(Unavailable):
+    """An ingest worker process died (killed, out of memory) before answering."""
+
+    component = "ingest worker"
 
 
 class CatalogUnavailable(Unavailable):

@@ -82,6 +82,12 @@ class Settings(BaseSettings):
                                 description="Ingests that run at once (others queue); default half the cores.")
     ingest_nice: int = Field(default=10, ge=0, le=19, description=(
         "CPU niceness of ingest threads (Linux), so requests keep their latency; 0 runs them at normal priority."))
+    ingest_queue: int = Field(default=16, ge=0, le=10_000, description=(
+        "Uploads that may wait for an ingest slot beyond the running ones; one more answers 503 with "
+        "Retry-After before its body is stored."))
+    ingest_processes: bool | None = Field(default=None, description=(
+        "Ingest (and validate) uploads in worker processes, so an ingest never holds the interpreter lock "
+        "the request threads need; default: on under `mrlab serve`, off in a command's own process."))
     adapter: str = "sim"
     secret_key: str | None = Field(default=None, repr=False, description=(
         "Key that signs short-lived viewer tickets; default a random key kept in data_dir/secret.key. "

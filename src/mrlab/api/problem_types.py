@@ -17,6 +17,7 @@ from mrlab.errors import (
     DeviceFault,
     ExecutorUnavailable,
     Forbidden,
+    IngestBusy,
     InvalidRequest,
     MissingExtra,
     MrlabError,
@@ -31,6 +32,7 @@ from mrlab.errors import (
     Unreachable,
     UnsupportedMedia,
     ViewerUnavailable,
+    WorkerLost,
 )
 from mrlab.services.jobs import CRASHED, GIVEN_UP, UNKNOWN_KIND, VALIDATION_FAILED, JobError
 
@@ -66,6 +68,8 @@ PROBLEM_TYPES: dict[type[MrlabError], ProblemType] = {
     TooManyRequests: ProblemType(429, "Too many requests", "too-many-requests"),
     Unavailable: ProblemType(503, "Service unavailable", "unavailable"),
     CatalogUnavailable: ProblemType(503, "Catalog unavailable", "catalog-unavailable"),
+    IngestBusy: ProblemType(503, "Ingest queue full", "ingest-busy"),
+    WorkerLost: ProblemType(503, "Ingest worker lost", "ingest-worker-lost"),
     StoreUnavailable: ProblemType(503, "Store unavailable", "store-unavailable"),
     CatalogMismatch: ProblemType(503, "Catalog does not match the data folder", "catalog-mismatch"),
     ExecutorUnavailable: ProblemType(503, "Validation executor unavailable", "executor-unavailable"),

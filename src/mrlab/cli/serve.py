@@ -25,6 +25,8 @@ def serve(host: str | None, port: int | None, as_json: bool) -> int:
 
     overrides = {k: v for k, v in (("host", host), ("port", port)) if v is not None}
     settings = get_settings(**overrides)
+    if settings.ingest_processes is None:  # the service: uploads ingested in worker processes
+        settings = settings.model_copy(update={"ingest_processes": True})
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     services = Services(settings)
     token_file = services.ensure_admin_token()

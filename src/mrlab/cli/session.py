@@ -96,12 +96,18 @@ def run_cmd(args) -> int:
     except ValidationError as exc:
         err = exc.errors()[0]
         raise ValueError(f"{'.'.join(map(str, err['loc'])) or 'request'}: {err['msg']}") from None
+    from mrlab.session.helpers_rt import helpers_fifo, normal
+
     settings = get_settings(data_dir=args.data_dir) if args.data_dir is not None else get_settings()
-    svc = Services(settings)
+    args.helpers_rt = helpers_fifo(request.realtime_priority)  # before any thread of the session starts
     try:
-        return _run(svc, request, args)
+        svc = Services(settings)
+        try:
+            return _run(svc, request, args)
+        finally:
+            svc.shutdown()
     finally:
-        svc.shutdown()
+        normal()
 
 
 def _say(args, text: str) -> None:
@@ -168,7 +174,16 @@ def _run(svc, request, args) -> int:
                   f"overruns {cur.loop.overruns}  events {cur.events}")  # fmt: skip
     finally:
         signal.signal(signal.SIGINT, previous)
+        from mrlab.session.helpers_rt import normal
+
+        normal()  # the post-session work (catalogue, validation) at normal priority
     cur = manager.get(info.id)
+    sched = manager.scheduling(info.id) or "normal scheduling (realtime priority 0)"
+    if getattr(args, "helpers_rt", None):
+        sched += f"; {args.helpers_rt}"
+    if "SCHED_FIFO priority" not in sched or "refused" in sched:
+        sched += ": the loop shares the CPU with everything else; expect ms-scale lateness on a loaded machine"
+    _say(args, f"scheduling: {sched}")
     _say(args, f"{cur.status} ({cur.stop_reason}); loop late p50 {cur.loop.late_p50_s * 1e6:.1f} us, "
           f"p99 {cur.loop.late_p99_s * 1e6:.1f} us, max {cur.loop.late_max_s * 1e6:.1f} us, "
           f"overruns {cur.loop.overruns}, skipped {cur.loop.skipped}")  # fmt: skip
@@ -185,7 +200,7 @@ def _run(svc, request, args) -> int:
         except MrlabError as exc:
             problem = f"run {run_id}: validation failed: {exc}"
     if args.json:
-        click.echo(json.dumps({"session": cur.model_dump(mode="json"), "run_id": run_id, "validation": validation,
+        click.echo(json.dumps({"session": cur.model_dump(mode="json"), "scheduling": sched, "run_id": run_id, "validation": validation,
                                "problem": problem}, indent=1))  # fmt: skip
     if run_id is not None:
         _say(args, f"run {run_id} ({svc.store.key_of(svc.store.run_path(run_id))})")

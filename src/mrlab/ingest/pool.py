@@ -1,26 +1,34 @@
 """The ingest pool: at most `workers` ingests run at once, uploads and durable jobs alike,
 so the service keeps CPU for readers; after a large ingest the freed memory goes back to
 the OS (pyarrow's pool, then glibc's `malloc_trim`), so idle RSS returns near its start.
-Ingest threads run at a lower CPU priority (nice 10) than the threads serving requests."""
+Ingest threads run at a lower CPU priority (nice 10) than the threads serving requests.
+Admission (`admitted`): at most `workers` running and `queue` waiting uploads; one more
+is refused at once (IngestBusy: 503 with Retry-After) before its body is stored."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import ctypes
 import ctypes.util
 import functools
 import logging
 import os
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
+
+from mrlab.errors import IngestBusy
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 TRIM_AFTER_BYTES = 4 << 20  # uploads at least this large hand their memory back when done
 INGEST_NICE = 10  # default: ingest threads (and the parse and compress threads they start) yield the CPU to requests
 _lowered = threading.local()
+DEFAULT_QUEUE = 16  # uploads waiting beyond the running ones (Settings.ingest_queue)
+RETRY_MAX_S = 60.0  # the longest Retry-After a refused upload is told
 WORKER_THREADS = ("mrlab-ingest", "mrlab-job")  # this pool's threads and the durable jobs' (services/container.py)
 
 
@@ -67,21 +75,54 @@ class IngestPool:
     """A bounded set of ingest slots and the threads that uploads wait in (not the web
     server's), shared by request-time ingests and background jobs."""
 
-    def __init__(self, workers: int, *, nice: int = INGEST_NICE) -> None:
-        if workers < 1 or not 0 <= nice <= 19:
-            raise ValueError(f"workers must be >= 1 and nice 0..19, got {workers}, {nice}")
-        self.workers, self.nice = workers, nice
+    def __init__(self, workers: int, *, nice: int = INGEST_NICE, queue: int = DEFAULT_QUEUE) -> None:
+        if workers < 1 or not 0 <= nice <= 19 or queue < 0:
+            raise ValueError(f"workers must be >= 1, nice 0..19 and queue >= 0, got {workers}, {nice}, {queue}")
+        self.workers, self.nice, self.queue = workers, nice, queue
+        self._admit_lock = threading.Lock()
+        self._admitted = 0
+        self.mean_ingest_s = 2.0  # moving mean of one ingest's seconds: the Retry-After estimate
         self._slots = threading.BoundedSemaphore(workers)
         self._threads = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mrlab-ingest")
         self._trim_lock = threading.Lock()
+
+    @property
+    def admitted_now(self) -> int:
+        """Uploads admitted and not finished (receiving, waiting or ingesting)."""
+        return self._admitted
+
+    @contextlib.contextmanager
+    def admitted(self) -> Iterator[None]:
+        """One upload let in while fewer than `workers + queue` are; else IngestBusy with
+        a Retry-After from the queue ahead and the recent ingest time."""
+        with self._admit_lock:
+            if self._admitted >= self.workers + self.queue:
+                ahead = self._admitted - self.workers + 1
+                wait = min(RETRY_MAX_S, max(1.0, self.mean_ingest_s * ahead / self.workers))
+                raise IngestBusy(f"{self._admitted} uploads are being received or ingested, the most admitted "
+                                 f"({self.workers} at once, MRLAB_INGEST_WORKERS, and {self.queue} waiting, "
+                                 "MRLAB_INGEST_QUEUE); nothing was stored, send it again later", retry_after_s=wait)
+            self._admitted += 1
+        try:
+            yield
+        finally:
+            with self._admit_lock:
+                self._admitted -= 1
+
+    def timed(self, seconds: float) -> None:
+        """Record one ingest's seconds in the moving mean behind Retry-After."""
+        with self._admit_lock:
+            self.mean_ingest_s = 0.8 * self.mean_ingest_s + 0.2 * seconds
 
     def run(self, fn: Callable[[], T], *, size_bytes: int = 0) -> T:
         """Run `fn` in this thread once a slot is free; trim memory after a large one."""
         with self._slots:
             lower_priority(self.nice)
+            t0 = time.monotonic()
             try:
                 return fn()
             finally:
+                self.timed(time.monotonic() - t0)
                 if size_bytes >= TRIM_AFTER_BYTES and self._trim_lock.acquire(blocking=False):
                     try:
                         release_memory()

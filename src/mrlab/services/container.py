@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session
 
 from mrlab import progress
 from mrlab.constants import DEFAULT_RATE_HZ
-from mrlab.errors import BadUpload, MrlabError, NotFound, clip
+from mrlab.errors import BadUpload, MrlabError, NotFound, WorkerLost, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
@@ -45,6 +45,7 @@ from mrlab.store.identity import ensure_identity
 from mrlab.store.s3 import S3Store
 
 if TYPE_CHECKING:  # the session manager and the streamed validation load on first use
+    from mrlab.services.ingest_workers import IngestProcesses
     from mrlab.session.manager import SessionManager
     from mrlab.validate.stream import RunDigest
 
@@ -87,7 +88,14 @@ class Services:
         self.job_heartbeat_s = settings.job_heartbeat_s  # how often this host renews its jobs' leases
         self.job_poll_s = settings.job_poll_s  # how often takeable jobs are looked for
         self.job_progress: dict[str, progress.Progress] = {}  # job id -> the last progress heard (this process)
-        self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice)  # uploads and jobs: at most this many at once
+        self.ingest_pool = IngestPool(settings.ingest_workers, nice=settings.ingest_nice,  # uploads and jobs: at most this many at once
+                                      queue=settings.ingest_queue)
+        self.ingest_procs: IngestProcesses | None = None  # worker processes (`mrlab serve`), else this process's threads
+        if settings.ingest_processes:
+            from mrlab.services.ingest_workers import IngestProcesses
+
+            self.ingest_procs = IngestProcesses(settings.model_copy(update={"ingest_processes": False}),
+                                                settings.ingest_workers, settings.ingest_nice)
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
         self._sessions: SessionManager | None = None
@@ -240,6 +248,12 @@ class Services:
         self._after_ingest(run_id, published.jobs)
         return run_id
 
+    def keep_leases(self) -> None:
+        """Renew the leases of the jobs this process runs, claiming none (an ingest worker)."""
+        self.job_poll_s = float("inf")
+        self._keeper = threading.Thread(target=self._keep_jobs, name="mrlab-job-keeper", daemon=True)
+        self._keeper.start()
+
     def run_of_session(self, session_id: str) -> str | None:
         """The run a finished session became, if any (an indexed column, no scan)."""
         with self.catalog.session() as s:
@@ -293,6 +307,8 @@ class Services:
             self._sessions.shutdown()
         self._jobs.shutdown(wait=True, cancel_futures=False)
         self.ingest_pool.shutdown()
+        if self.ingest_procs is not None:
+            self.ingest_procs.shutdown()
         self.catalog.dispose()
 
     def _record_recovery(self, entry: dict[str, object]) -> None:
@@ -430,6 +446,25 @@ class Services:
             result.warnings += self.resume_post_ingest(result.run_id)
         return result
 
+    async def ingest_upload(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *,
+                            recover: bool = False) -> IngestResult | str:
+        """An accepted upload ingested off the request path: in a worker process when the
+        service has them, else in the ingest pool's threads; a worker lost mid-ingest
+        leaves the upload accepted, queued as a durable ingest job: its id is returned."""
+        if self.ingest_procs is None:
+            return await self.ingest_pool.call(self.ingest_now, up, meta, profile, recover=recover)
+        try:
+            run_id, created, warnings = await self.ingest_procs.call(up, meta, profile, recover)
+        except WorkerLost as exc:
+            log.warning("%s; the upload %s is queued as an ingest job", exc.detail, up.sha256[:12])
+            return self.ingest_later(up, meta, profile, recover=recover)
+        except BaseException:  # refused, or the catalog or store failed: not kept (best effort)
+            self.ingestor.release(up)
+            self.ingestor.discard(up)
+            raise
+        self.ingestor.release(up)
+        return IngestResult(run_id, created=created, warnings=warnings)
+
     def ingest_later(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> str:
         """Record the upload and a queued job (both durable), then ingest in the background."""
         params = {"meta": meta.model_dump(mode="json"), "recover": recover, "fmt": up.fmt,
@@ -480,11 +515,14 @@ class Services:
             if params["attempts"] > INGEST_ATTEMPTS:  # no crash loop on every restart
                 raise BadUpload(f"the service stopped {INGEST_ATTEMPTS} times while ingesting this upload "
                                 "(killed or out of memory); it is refused for good", file=upload.filename)
-            result = self.ingest_pool.run(lambda: self.ingestor.ingest(
-                up, RunMeta(**params["meta"]), profile=profile, recover=params["recover"]), size_bytes=up.size_bytes)
-            run_id = result.run_id
-            if not result.created:
-                self.resume_post_ingest(run_id)
+            if self.ingest_procs is not None:  # in a worker process, post-ingest work included
+                run_id = self.ingest_procs.run(up, RunMeta(**params["meta"]), profile, params["recover"])[0]
+            else:
+                result = self.ingest_pool.run(lambda: self.ingestor.ingest(
+                    up, RunMeta(**params["meta"]), profile=profile, recover=params["recover"]), size_bytes=up.size_bytes)
+                run_id = result.run_id
+                if not result.created:
+                    self.resume_post_ingest(run_id)
         except Exception as exc:  # a job must end with a status, whatever happened, unless a component is down
             from mrlab.errors import Unavailable
             from mrlab.store.outage import outage

@@ -214,6 +214,14 @@ class SessionManager:
     def command(self, session_id: str, command: Command) -> None:
         self._get(session_id).command(command)
 
+    def scheduling(self, session_id: str) -> str | None:
+        """What scheduling the loop thread got (its `realtime` event's text: SCHED_FIFO
+        and the priority, or why not), None before the loop has started."""
+        for e in list(self._get(session_id).events):
+            if e.kind in ("realtime", "realtime_unavailable"):
+                return e.text
+        return None
+
     def heartbeat(self, session_id: str) -> None:
         self._get(session_id).heartbeat()
 

@@ -31,6 +31,7 @@ from mrlab.errors import BadUpload, InvalidRequest, NotFound
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.runmeta import INPUTS, MetaFieldError, parse_meta
+from mrlab.services import Services
 from mrlab.services.mending import mend_run, reupload_warnings
 from mrlab.store.catalog.runs import SORT_KEYS, RunFilter, get_run, list_runs, run_audit
 from mrlab.store.topics import TopicWindow, iter_csv, read_window
@@ -83,10 +84,20 @@ UPLOAD_BODY = {
     status_code=status.HTTP_201_CREATED,
     response_model=IngestOut,
     responses={200: {"model": IngestOut, "description": "Same file uploaded before"},
-               202: {"model": JobOut, "description": "Large upload: ingest runs as a background job"}, **TOO_MANY},
+               202: {"model": JobOut, "description": "Large upload (or its ingest worker lost): ingest runs as a "
+                                                     "background job"},
+               503: {"description": "The ingest queue is full (MRLAB_INGEST_WORKERS running, MRLAB_INGEST_QUEUE "
+                                    "waiting): nothing was stored; retry after the Retry-After header's seconds",
+                     "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "Seconds to wait"}},
+                     "content": {"application/problem+json": {}}}, **TOO_MANY},
     openapi_extra=UPLOAD_BODY,
 )
 async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> Response:
+    with services.ingest_pool.admitted():  # past the pool and its queue: 503 + Retry-After, nothing stored
+        return await _upload(request, services)
+
+
+async def _upload(request: Request, services: Services) -> Response:
     settings = services.settings
     form = await receive_multipart(request.headers.get("content-type"), request.stream(),
                                    tmp_factory=lambda: services.store.temp_path(".part"),
@@ -117,7 +128,9 @@ async def upload_run(request: Request, services: ServicesDep, _: UploadSlot) -> 
         job_id = services.ingest_later(up, meta, profile, recover=recover)
         return job_response(services, services.job(job_id), status_code=202,
                             headers={"Location": f"/api/v1/jobs/{job_id}"})
-    result = await services.ingest_pool.call(services.ingest_now, up, meta, profile, recover=recover)
+    result = await services.ingest_upload(up, meta, profile, recover=recover)
+    if isinstance(result, str):  # a worker died: the upload is kept, ingested by a durable job
+        return job_response(services, services.job(result), status_code=202, headers={"Location": f"/api/v1/jobs/{result}"})
     return _run_response(services, result.run_id, created=result.created, warnings=result.warnings,
                          code=201 if result.created else 200, sent=None if result.created else meta)
 
