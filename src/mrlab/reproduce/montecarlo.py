@@ -44,6 +44,7 @@ class Observation:
     values: dict[str, tuple[float, str]]
     seconds: float
     error: str | None = None
+    cpu_s: float = 0.0  # CPU seconds of the task in its worker (wall `seconds` grows with the load)
 
 
 @dataclass
@@ -75,7 +76,7 @@ def distribution(values: Iterable[float], statuses: Iterable[str] = ()) -> Distr
 
 def run_task(task: Task) -> Observation:
     """Simulate and validate one task (in a worker: no shared state)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     params = SimParameters.from_json(task.params_json)
     length_m = task.length_ft * FT_M
     try:
@@ -85,10 +86,11 @@ def run_task(task: Task) -> Observation:
             baseline = simulate(BASELINES[task.protocol], tubing_length_m=length_m, seed=task.seed, params=params)
         res = validate_run(run, load_spec(), baseline=baseline)
         values = {v.check_id: (v.value if v.status in ("pass", "fail") else math.nan, v.status) for v in res.verdicts}
-        return Observation(task.protocol, task.length_ft, task.draw, values, time.perf_counter() - t0)
+        return Observation(task.protocol, task.length_ft, task.draw, values, time.perf_counter() - t0,
+                           cpu_s=time.process_time() - c0)
     except (ValueError, ArithmeticError) as exc:
         return Observation(task.protocol, task.length_ft, task.draw, {}, time.perf_counter() - t0,
-                           error=f"{type(exc).__name__}: {exc}"[:500])
+                           error=f"{type(exc).__name__}: {exc}"[:500], cpu_s=time.process_time() - c0)
 
 
 def tasks(protocols: Iterable[str], lengths_ft: Iterable[float], draws: list[SimParameters], seed: int = 0) -> list[Task]:

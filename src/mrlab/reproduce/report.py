@@ -70,7 +70,7 @@ def reproduce(*, n_draws: int = 3, lengths_ft=PAPER_LENGTHS_FT, protocols=None, 
         "errors": [{"protocol": o.protocol, "length_ft": o.length_ft, "draw": o.draw, "error": o.error}
                    for o in obs if o.error],
         "timing": {"wall_s": wall, "cpu_s_main": time.process_time() - cpu0, "workers": workers,
-                   "task_s_sum": sum(o.seconds for o in obs)},
+                   "task_s_sum": sum(o.seconds for o in obs), "task_cpu_s_sum": sum(o.cpu_s for o in obs)},
         "summary": _counts(rows),
     }
 
