@@ -135,3 +135,41 @@ def test_a_worker_killed_mid_ingest_leaves_the_upload_as_a_job(proc_client, monk
     assert job["status"] == "done", job
     run = client.get(f"/api/v1/runs/{job['run_id']}", headers=auth).json()
     assert all(c["message_count"] == 1500 for c in run["channels"])
+
+
+CHILD = """
+import os, sys, time
+from pathlib import Path
+from mrlab.services.ingest_workers import IngestProcesses
+from mrlab.settings import Settings
+ip = IngestProcesses(Settings(data_dir=Path(sys.argv[1]), auto_validate=False), 1, 0)
+print(ip._executor().submit(os.getpid).result(timeout=120), flush=True)
+time.sleep(600)
+"""
+
+
+@pytest.mark.slow
+def test_a_worker_exits_when_its_service_is_killed(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    parent = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path / "data")], stdout=subprocess.PIPE, text=True)
+    try:
+        worker = int(parent.stdout.readline())
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(10)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            try:
+                os.kill(worker, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.2)
+        else:
+            os.kill(worker, signal.SIGKILL)
+            pytest.fail("the ingest worker outlived its service by 15 s")
+    finally:
+        if parent.poll() is None:
+            parent.kill()

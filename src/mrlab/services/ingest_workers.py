@@ -15,6 +15,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING
@@ -33,11 +34,25 @@ Outcome = tuple[str, bool, list[str]]  # run id, created by this call, warnings 
 _worker: Services | None = None  # the Services of this worker process
 
 
+PARENT_POLL_S = 1.0  # how often a worker looks whether the service that started it is still there
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """A worker whose service died (kill -9) exits too: no one could take its answer, and
+    its upload stays accepted (the next start cleans the partial file)."""
+    while True:
+        time.sleep(PARENT_POLL_S)
+        if os.getppid() != parent_pid:
+            os._exit(0)
+
+
 def _init(settings: Settings, nice: int) -> None:
-    """Worker start: normal SIGINT ignored (the service stops its workers), the process
-    niced, its Services built once, and a keeper renewing its jobs' leases (it claims none)."""
+    """Worker start: normal SIGINT ignored (the service stops its workers), exit with the
+    service, the process niced, its Services built once, and a keeper renewing its jobs'
+    leases (it claims none)."""
     global _worker
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name="mrlab-ingest-watch", daemon=True).start()
     if nice > 0:
         try:
             os.nice(nice)
