@@ -133,7 +133,7 @@ def build_report(
                                            flagged or (status == "fail" and run_id in in_report)))
         trends.append(trend)
 
-    prev = {tuple(p) for p in previous_failing}
+    prev = {(p[0], p[1]) for p in previous_failing}  # (rig, check id) pairs
     failing = {(r.rig, c) for r in runs for c in r.failing}
     regressions = [Regression(**(g.to_dict() | {"new": (g.rig, g.check_id) not in prev})) for g in regressions]
     regressions.sort(key=lambda g: (not g.new, g.kind != "out_of_spec", g.rig, g.check_id, g.start_ns or 0, g.run_id))

@@ -16,6 +16,7 @@ import logging
 import os
 from collections.abc import Iterable, Iterator
 from itertools import islice
+from typing import TYPE_CHECKING
 
 from mrlab.errors import ExecutorUnavailable
 from mrlab.report.executor import (
@@ -25,6 +26,9 @@ from mrlab.report.executor import (
     caller_digest,
     chunk_failed,
 )
+
+if TYPE_CHECKING:  # the optional dask extra loads when a cluster is used (`_connect`)
+    from distributed import Client, LocalCluster
 
 log = logging.getLogger(__name__)
 
@@ -54,8 +58,8 @@ class DaskValidationExecutor:
         # dask-local: the full catalog URL goes to the workers' environment (set by their nannies
         # in this process), never into a task's arguments; a remote cluster's workers have their own
         self._local_env = {"MRLAB_DATABASE_URL": local_catalog_url} if local_catalog_url and address is None else {}
-        self._client = None
-        self._cluster = None
+        self._client: Client | None = None
+        self._cluster: LocalCluster | None = None
 
     @property
     def where(self) -> str:

@@ -361,10 +361,10 @@ class ProcessPoolValidationExecutor:
                         queue.extendleft([rid] for rid in reversed(part))
                         continue
                     self._broke(f"the worker died while validating {part[0]}", codes)
-                    code = next(iter(codes.values()), None)
-                    code = "unknown" if code is None else code
-                    log.warning("nightly: the validation worker died (exit code %s) while validating %s", code, part[0])
-                    outs = [Outcome(part[0], None, error=f"validation worker died (exit code {code}) while "
+                    exit_code = next(iter(codes.values()), None)
+                    shown = "unknown" if exit_code is None else exit_code
+                    log.warning("nightly: the validation worker died (exit code %s) while validating %s", shown, part[0])
+                    outs = [Outcome(part[0], None, error=f"validation worker died (exit code {shown}) while "
                                                          f"validating this run")]
                 # the runs were stale when submitted: a verdict cached now was written tonight
                 # by the worker that died after validating them, not by an earlier night

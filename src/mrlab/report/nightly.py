@@ -128,7 +128,8 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
 
     own = executor is None
     stale = count_stale(services.catalog, spec.version, digest)
-    ex = make_executor(services, opt.workers, expected_runs=stale, executor=opt.executor) if own else executor
+    ex = executor if executor is not None else make_executor(services, opt.workers, expected_runs=stale,
+                                                               executor=opt.executor)
     errors: dict[str, str] = {}
     validated: set[str] = set()
     try:

@@ -147,9 +147,9 @@ def to_html(report: Report) -> str:
     groups = sorted({t.rig for t in report.scan_trends})
     if not groups:
         h.append("<p>No MR scan in the look-back window.</p>")
-    for g in groups:
-        h.append(f"<h3>{escape(g)}</h3><div class='plots'>")
-        h.extend(trend_svg(t, viewer=report.viewer_url) for t in report.scan_trends if t.rig == g)
+    for scanner in groups:
+        h.append(f"<h3>{escape(scanner)}</h3><div class='plots'>")
+        h.extend(trend_svg(t, viewer=report.viewer_url) for t in report.scan_trends if t.rig == scanner)
         h.append("</div>")
 
     h.append("<h2 id='twin'>Digital twin parameters per rig</h2><p class='meta'>Each rig's physical parameters "
@@ -163,9 +163,9 @@ def to_html(report: Report) -> str:
     rigs_t = sorted({t.rig for t in report.twin_trends})
     if not rigs_t:
         h.append("<p>No twin fit in the look-back window.</p>")
-    for g in rigs_t:
-        h.append(f"<h3>{escape(g)}</h3><div class='plots'>")
-        h.extend(trend_svg(t, viewer=report.viewer_url) for t in report.twin_trends if t.rig == g)
+    for rig in rigs_t:
+        h.append(f"<h3>{escape(rig)}</h3><div class='plots'>")
+        h.extend(trend_svg(t, viewer=report.viewer_url) for t in report.twin_trends if t.rig == rig)
         h.append("</div>")
 
     h.append("<h2>Runs against checks</h2><table class='matrix'><tr><th>rig</th><th>run</th><th>started</th>"

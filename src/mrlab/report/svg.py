@@ -35,9 +35,9 @@ def trend_svg(trend: Trend, *, width: int = 560, height: int = 220, viewer=None)
         raise ValueError(f"plot size must be at least 200 x 120 px, got {width} x {height}")
     left, right, top, bottom = 64, 16, 26, 36
     pw, ph = width - left - right, height - top - bottom
-    pts = [p for p in trend.points if p.value is not None and math.isfinite(p.value)]
+    pts = [(p, p.value) for p in trend.points if p.value is not None and math.isfinite(p.value)]
     k = trend.scale
-    ys = [p.value * k for p in pts] + [p.median * k for p in trend.points if p.median is not None]
+    ys = [v * k for _, v in pts] + [p.median * k for p in trend.points if p.median is not None]
     band = trend.band
     edges = [] if band is None else [x * k for x in (band.accept_lo, band.accept_hi, band.lo, band.hi) if math.isfinite(x)]
     lo, hi = (min(ys + edges), max(ys + edges)) if ys or edges else (0.0, 1.0)
@@ -82,12 +82,12 @@ def trend_svg(trend: Trend, *, width: int = 560, height: int = 220, viewer=None)
         path = " ".join(f"{x:.1f},{y:.1f}" for x, y in med)
         out.append(f'<polyline points="{path}" fill="none" stroke="#757575" stroke-dasharray="5 4"/>')
     if len(pts) > 1:
-        path = " ".join(f"{X(p.start_ns):.1f},{Y(p.value * k):.1f}" for p in pts)
+        path = " ".join(f"{X(p.start_ns):.1f},{Y(v * k):.1f}" for p, v in pts)
         out.append(f'<polyline points="{path}" fill="none" stroke="#1565c0" stroke-width="1.2"/>')
-    for p in pts:
-        x, y = X(p.start_ns), Y(p.value * k)
+    for p, v in pts:
+        x, y = X(p.start_ns), Y(v * k)
         dot = (f'<circle cx="{x:.1f}" cy="{y:.1f}" r="3.2" fill="{COLORS.get(p.status, "#000")}">'
-               f'<title>{escape(p.run_id)}: {p.value * k:.4g} {escape(trend.display_unit)} ({p.status})</title></circle>')
+               f'<title>{escape(p.run_id)}: {v * k:.4g} {escape(trend.display_unit)} ({p.status})</title></circle>')
         if viewer is not None:
             dot = f'<a href="{escape(viewer(p.run_id))}">{dot}</a>'
         out.append(dot)
