@@ -58,7 +58,7 @@ def read_topic(path: str | os.PathLike, topic: str, start_ns: int | None = None,
 def message_dict(msg) -> dict:
     """Every field of a protobuf message as plain Python values (NaN stays a float,
     64-bit integers stay ints, repeated fields are lists), unlike JSON-style MessageToDict."""
-    out = {}
+    out: dict[str, object] = {}
     for fd in msg.DESCRIPTOR.fields:
         value = getattr(msg, fd.name)
         if _repeated(fd):
@@ -91,7 +91,7 @@ def _events(mf: McapFile, dec: _Decoders, start_ns, end_ns) -> list[dict]:
 
 def _sample_topics(mf: McapFile, dec: _Decoders, topics: Iterable[str] | None) -> list[str]:
     if topics is None:
-        return [t for t in mf.summary.topics if t not in EVENT_TOPICS and any(dec.spec(i) is not None and dec.spec(i).fixed for i in mf.summary.channels_on(t))]
+        return [t for t in mf.summary.topics if t not in EVENT_TOPICS and any((spec := dec.spec(i)) is not None and spec.fixed for i in mf.summary.channels_on(t))]
     topics = list(topics)
     for t in topics:
         mf.summary.channel(t)

@@ -16,6 +16,7 @@ from typing import BinaryIO
 
 import numpy as np
 from mcap.opcode import Opcode
+from mcap.records import DataEnd, Footer
 
 from mrlab.store.mcap import records as rec
 
@@ -85,7 +86,7 @@ class RecordWalker:
         self.validate = validate_crcs
         self.pos = 0
         self.crc = 0
-        self.footer = None
+        self.footer: Footer | None = None
         self.damaged = False  # set by a caller that skipped a bad chunk: the data CRC cannot match
 
     def _read(self, n: int) -> bytes:
@@ -111,6 +112,7 @@ class RecordWalker:
             left = self.size - at - rec.RECORD_PREFIX
             if length > left:
                 raise WalkError(f"truncated {rec.opcode_name(opcode)} record at byte {at}: length {length}, {left} bytes left", at)
+            obj: object  # an AttachmentRef, or the record's `mcap.records` dataclass (None: unknown opcode)
             if opcode == Opcode.ATTACHMENT:
                 obj = self._attachment(at, length)
             else:
@@ -120,11 +122,12 @@ class RecordWalker:
                 except rec.RecordError as exc:
                     raise WalkError(f"bad {rec.opcode_name(opcode)} record at byte {at}: {exc}", at) from None
             self.pos = at + rec.RECORD_PREFIX + length
-            if opcode == Opcode.DATA_END and self.validate and not self.damaged and obj.data_section_crc not in (0, crc_before):
+            if (opcode == Opcode.DATA_END and isinstance(obj, DataEnd) and self.validate and not self.damaged
+                    and obj.data_section_crc not in (0, crc_before)):
                 raise WalkError(
                     f"data section CRC mismatch at byte {at}: DataEnd says {obj.data_section_crc}, bytes give {crc_before}", at
                 )
-            if opcode == Opcode.FOOTER:
+            if opcode == Opcode.FOOTER and isinstance(obj, Footer):
                 self.footer = obj
                 end = self.f.read(8)
                 if end != rec.MAGIC:
