@@ -243,7 +243,8 @@ def parse(opcode: int, body: bytes | memoryview):
         start, end, usize, crc = c.u64("message_start_time"), c.u64("message_end_time"), c.u64("uncompressed_size"), c.u32("uncompressed_crc")
         comp = c.string("compression")
         data = c.take(c.u64("records length"), "records")
-        return Chunk(message_start_time=start, message_end_time=end, uncompressed_size=usize, uncompressed_crc=crc, compression=comp, data=data)
+        return Chunk(message_start_time=start, message_end_time=end, uncompressed_size=usize, uncompressed_crc=crc, compression=comp,
+                     data=data)  # type: ignore[arg-type]  # mcap types it bytes; a view of the body, not a copy of the chunk
     if opcode == Opcode.MESSAGE_INDEX:
         ch = c.u16("channel_id")
         n = c.u32("records length")
@@ -273,12 +274,13 @@ def parse(opcode: int, body: bytes | memoryview):
     if opcode == Opcode.ATTACHMENT:
         log, create = c.u64("log_time"), c.u64("create_time")
         name, media = c.string("name"), c.string("media_type")
-        data = c.bytes_(c.u64("data length"), "data")
+        payload = c.bytes_(c.u64("data length"), "data")
         c.u32("crc")
-        return Attachment(log_time=log, create_time=create, name=name, media_type=media, data=data)
+        return Attachment(log_time=log, create_time=create, name=name, media_type=media, data=payload)
     if opcode == Opcode.ATTACHMENT_INDEX:
-        vals = [c.u64(f) for f in ("offset", "length", "log_time", "create_time", "data_size")]
-        return AttachmentIndex(*vals, name=c.string("name"), media_type=c.string("media_type"))
+        off, n, log, create, size = (c.u64(f) for f in ("offset", "length", "log_time", "create_time", "data_size"))
+        return AttachmentIndex(offset=off, length=n, log_time=log, create_time=create, data_size=size,
+                               name=c.string("name"), media_type=c.string("media_type"))
     if opcode == Opcode.STATISTICS:
         mc, sc = c.u64("message_count"), c.u16("schema_count")
         chc, ac, mdc, ckc = (c.u32(f) for f in ("channel_count", "attachment_count", "metadata_count", "chunk_count"))
