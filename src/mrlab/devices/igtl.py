@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
+from typing import Protocol
 
 import numpy as np
 
@@ -14,6 +15,23 @@ from mrlab.devices.port import SensorInput
 from mrlab.errors import DeviceFault
 
 POSE_SIGNALS = ("imu_qw", "imu_qx", "imu_qy", "imu_qz", "imu_theta", "imu_phi")
+
+
+class _IgtlMessage(Protocol):
+    """A pyigtl message as `poll` reads it: `matrix` exists on TRANSFORM messages, the only
+    type whose matrix is read (the type is checked first)."""
+
+    matrix: np.ndarray
+
+
+class _IgtlClient(Protocol):
+    """The part of `pyigtl.OpenIGTLinkClient` used here (pyigtl ships no type information)."""
+
+    def is_connected(self) -> bool: ...
+
+    def wait_for_message(self, device_name: str, timeout: float = ...) -> _IgtlMessage | None: ...
+
+    def stop(self) -> None: ...
 
 
 def pose_signals(matrix: np.ndarray) -> dict[str, float]:
@@ -63,7 +81,7 @@ class IgtlPoseInput(SensorInput):
             raise ValueError(f"port must be 1..65535, got {port}")
         self.host, self.port, self.device_name = host, int(port), device_name
         self.connect_timeout_s = connect_timeout_s
-        self._client = None
+        self._client: _IgtlClient | None = None
         self.received = 0
         self.rejected = 0
 
@@ -71,11 +89,12 @@ class IgtlPoseInput(SensorInput):
         try:
             import pyigtl
 
-            self._client = pyigtl.OpenIGTLinkClient(host=self.host, port=self.port, start_now=True)
+            client: _IgtlClient = pyigtl.OpenIGTLinkClient(host=self.host, port=self.port, start_now=True)
         except Exception as exc:
             raise DeviceFault(f"igtl: cannot start client for {self.host}:{self.port}: {exc}", adapter=self.name) from exc
+        self._client = client
         deadline = time.monotonic() + self.connect_timeout_s
-        while not self._client.is_connected():
+        while not client.is_connected():
             if time.monotonic() > deadline:
                 self.close()
                 raise DeviceFault(

@@ -10,6 +10,8 @@ formulas, IMU error sources and FK table as batch runs), drawing its noise in bl
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -17,7 +19,9 @@ from mrlab.devices.port import MEASURED_SIGNALS, Capabilities, CommandMode, Devi
 from mrlab.errors import DeviceFault
 from mrlab.sim import kernel as K
 from mrlab.sim.fktable import fk_table
-from mrlab.sim.robot import Robot
+from mrlab.sim.parameters import SimParameters
+from mrlab.sim.robot import Robot, Setup
+from mrlab.sim.sensors import SensorModel
 
 _NOISE_BLOCK = 1024
 _MAX_STEP_S = 0.01
@@ -31,7 +35,9 @@ class SimAdapter(DeviceAdapter):
     name = "sim"
 
     def __init__(self, *, tubing_length_m: float | tuple[float, float, float] = 6.1, seed: int = 0,
-                 params=None, setup=None, setup_changes=()) -> None:  # fmt: skip
+                 params: SimParameters | Mapping[str, Any] | None = None,
+                 setup: Setup | Mapping[str, Any] | None = None,
+                 setup_changes: Iterable[tuple[float, str, float]] = ()) -> None:  # fmt: skip
         super().__init__()
         self.setup_changes = sorted(setup_changes)  # (t_s, what, value): bench events of a protocol
         self.tubing_length_m = tubing_length_m
@@ -48,8 +54,15 @@ class SimAdapter(DeviceAdapter):
     def _on_configure(self) -> None:
         self.robot = Robot(self.params, tubing_length_m=self.tubing_length_m, seed=self.seed, setup=self.setup)
 
-    def _on_activate(self, now_s: float) -> None:
+    def _configured(self) -> Robot:
+        """The kernel `configure` built; the lifecycle (`DeviceAdapter`) orders configure first."""
         r = self.robot
+        if r is None:
+            raise DeviceFault("sim: not configured", adapter=self.name)
+        return r
+
+    def _on_activate(self, now_s: float) -> None:
+        r = self._configured()
         warm = np.zeros((1, 3))
         r.advance(1e-3, warm, warm, warm, warm, warm, np.zeros((1, 3, K.NO)))  # JIT compile here, not in the loop
         r.reset()
@@ -69,10 +82,12 @@ class SimAdapter(DeviceAdapter):
         self._noise = np.empty((0, 10))
         self._gi = 0
         self._sample: Sample = {k: 0.0 for k in MEASURED_SIGNALS}
-        self._fill(r.t_s)
+        self._fill(r.sensors, r.t_s)
 
     def read(self, now_s: float, dt_s: float) -> Sample:
         r = self.robot
+        if r is None:
+            raise DeviceFault("sim: read before configure", adapter=self.name)
         while self._next_change < len(self.setup_changes) and self.setup_changes[self._next_change][0] <= now_s:
             _, what, value = self.setup_changes[self._next_change]
             if what == "membrane_x0_m":
@@ -84,7 +99,7 @@ class SimAdapter(DeviceAdapter):
                 r.advance(dt_s / n, self._hum, self._hmode, self._mref, self._pref, self._ploop, self._out)
         else:
             r.advance(dt_s, self._hum, self._hmode, self._mref, self._pref, self._ploop, self._out)
-        self._fill(r.t_s)
+        self._fill(r.sensors, r.t_s)
         return self._sample
 
     def write(self, now_s: float, dt_s: float, command: DeviceCommand) -> None:
@@ -116,14 +131,13 @@ class SimAdapter(DeviceAdapter):
         lp = self._ploop[0]
         lp[0], lp[1], lp[2] = pl & 1, (pl >> 1) & 1, (pl >> 2) & 1
 
-    def _fill(self, t_s: float) -> None:
+    def _fill(self, sens: SensorModel, t_s: float) -> None:
         """The sensors of the current kernel output (the simulator's sensor model)."""
-        sens = self.robot.sensors
         if self._gi >= self._noise.shape[0]:
             self._noise = sens.noise(_NOISE_BLOCK)
             self._gi = 0
         g = self._noise[self._gi].tolist()
         self._gi += 1
         vals = sens.measure_one(t_s, self._out[0], g)
-        self.imu_fresh = vals.pop("imu_fresh")  # whether this cycle produced a new IMU reading
+        self.imu_fresh = bool(vals.pop("imu_fresh"))  # whether this cycle produced a new IMU reading
         self._sample.update(vals)

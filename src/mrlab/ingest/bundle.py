@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -67,7 +67,8 @@ def bundle_folder(folder: Path, out: Path) -> Bundle:
     folder = Path(folder)
     files = sorted(p for p in folder.rglob("*") if p.is_file()
                    and not any(part.startswith(".") or part in _SKIP for part in p.relative_to(folder).parts))
-    keep, skipped = [], []
+    keep: list[tuple[str, Path]] = []
+    skipped: list[tuple[str, Path]] = []
     for p in files:
         rel = p.relative_to(folder).as_posix()
         (keep if _kind(p) == "dicom" else skipped).append((rel, p))
@@ -83,7 +84,7 @@ def _label(parts: Sequence[tuple[str, Path]]) -> str:
     return f"{first} and {len(parts) - 1} more.zip"
 
 
-def _write(items, out: Path, filename: str) -> Bundle:
+def _write(items: Iterable[tuple[str, Path]], out: Path, filename: str) -> Bundle:
     entries = []
     for name, path in items:
         h = hashlib.sha256()

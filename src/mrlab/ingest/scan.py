@@ -10,13 +10,16 @@ written before the evidence was kept has its DICOM upload parsed again."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import threading
 import time
+import zipfile
 from collections import OrderedDict
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 
 from mrlab import topic_names
@@ -27,6 +30,7 @@ from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.scan_record import scan_record
 from mrlab.scan import analyse_scan, ensure_same_acquisition, load_dicom, scan_messages
+from mrlab.scan.acquisition import Acquisition
 from mrlab.scan.checks import CheckedScan
 from mrlab.scan.evidence import ScanEvidence, from_message
 from mrlab.schemas import registry
@@ -45,9 +49,6 @@ def check_archive(path, filename: str, limits: Limits = DEFAULT_LIMITS) -> None:
     """Refuse a zip whose members inflate past the byte or ratio bound, from its central
     directory alone (nothing inflated: Python's zipfile never reads a member past its
     stated size, so the stated sizes bound the work)."""
-    import contextlib
-    import zipfile
-
     with contextlib.ExitStack() as stack:
         if hasattr(path, "read"):  # an open binary file (tests, the validation re-read)
             fh = path
@@ -59,13 +60,15 @@ def check_archive(path, filename: str, limits: Limits = DEFAULT_LIMITS) -> None:
         if not head.startswith(b"PK\x03\x04") or head[128:132] == b"DICM":  # DICOM magic wins (scan.dicom)
             return
         stored = max(1, fh.seek(0, 2))
+        # the end record: the entry count before the directory is parsed (zipfile's private
+        # helpers, which typeshed does not declare; the public API reads the whole directory)
         try:
-            end = zipfile._EndRecData(fh)  # the end record: entry count before the directory is parsed
+            end = zipfile._EndRecData(fh)  # type: ignore[attr-defined]
         except OSError:
             end = None
-        if end and end[zipfile._ECD_ENTRIES_TOTAL] > ARCHIVE_MEMBERS:
-            raise BadUpload(f"zip holds {end[zipfile._ECD_ENTRIES_TOTAL]} entries, more than {ARCHIVE_MEMBERS}",
-                            file=filename)
+        total = end[zipfile._ECD_ENTRIES_TOTAL] if end else 0  # type: ignore[attr-defined]
+        if total > ARCHIVE_MEMBERS:
+            raise BadUpload(f"zip holds {total} entries, more than {ARCHIVE_MEMBERS}", file=filename)
         try:
             infos = zipfile.ZipFile(fh).infolist()
         except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
@@ -88,10 +91,12 @@ def analyse_upload_full(path, filename: str, configuration: str, limits: Limits 
     uploads: a retried ingest of the same bytes and the fallback of `analysis_of_run` for
     run files written before the evidence was kept (everything else reads the run file)."""
     key = _identity(path, filename, configuration, limits)
-    with _ANALYSES_LOCK:
-        hit = _ANALYSES.get(key) if key is not None else None
-        if hit is not None:
-            _ANALYSES.move_to_end(key)
+    hit = None
+    if key is not None:
+        with _ANALYSES_LOCK:
+            hit = _ANALYSES.get(key)
+            if hit is not None:
+                _ANALYSES.move_to_end(key)
     if hit is not None:
         return hit[0], list(hit[1]), list(hit[2])
     check_archive(path, filename, limits)
@@ -225,8 +230,6 @@ def write_scan_file(path: Path, filename: str, meta: RunMeta, tmp: Path, *, cata
     return extra, w
 
 
-def _plain(obj) -> dict:
-    from dataclasses import asdict, is_dataclass
-
-    d = asdict(obj) if is_dataclass(obj) else dict(obj)
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+def _plain(acq: Acquisition) -> dict[str, object]:
+    """The acquisition as JSON-ready fields (tuples as lists)."""
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(acq).items()}

@@ -65,7 +65,7 @@ def load_figures(spec: Spec, path: Path = FIGURES_FILE) -> list[Figure]:
     ValueError naming the entry when one is malformed or names no verdict of the spec."""
     doc = agreement_table(path)
     cited = calibration_ids(path)
-    out = []
+    out: list[Figure] = []
     for check_id, e in doc.get("figures", {}).items():
         group, _, verdict = check_id.partition(".")
         g = spec.groups.get(group)
@@ -73,14 +73,14 @@ def load_figures(spec: Spec, path: Path = FIGURES_FILE) -> list[Figure]:
         if rule is None:
             raise ValueError(f"{path.name}: [agreement] figure {check_id!r} is no verdict of spec {spec.version}")
         paper = e.get("paper", rule.nominal if math.isfinite(rule.nominal) else None)
+        lo: float | None = None
+        hi: float | None = None
         if "band" in e:
             lo, hi = (float(v) for v in e["band"])
         elif "band_rel" in e and paper is not None:
             f = float(e["band_rel"])
             lo, hi = sorted((paper * (1 - f), paper * (1 + f)))
-        else:
-            lo = hi = None
-        if lo is not None and not lo <= hi:
+        if lo is not None and hi is not None and not lo <= hi:
             raise ValueError(f"{path.name}: [agreement] figure {check_id!r}: band lo > hi")
         sid = str(e["id"])
         out.append(Figure(check_id, sid, None if paper is None else float(paper), lo, hi,

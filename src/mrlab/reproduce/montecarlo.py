@@ -85,7 +85,7 @@ def run_task(task: Task) -> Observation:
         if task.protocol in BASELINES:
             baseline = simulate(BASELINES[task.protocol], tubing_length_m=length_m, seed=task.seed, params=params)
         res = validate_run(run, load_spec(), baseline=baseline)
-        values = {v.check_id: (v.value if v.status in ("pass", "fail") else math.nan, v.status) for v in res.verdicts}
+        values: dict[str, tuple[float, str]] = {v.check_id: (v.value if v.status in ("pass", "fail") else math.nan, v.status) for v in res.verdicts}
         return Observation(task.protocol, task.length_ft, task.draw, values, time.perf_counter() - t0,
                            cpu_s=time.process_time() - c0)
     except (ValueError, ArithmeticError) as exc:
