@@ -48,7 +48,7 @@ def _ratio(r: dict) -> tuple[str, str]:
     """(median, min-max) of a row's paired ratios, '-' for a row without pairs."""
     if r.get("ratio") is None:
         return "-", "-"
-    return f"{r['ratio']:.2f}x", f"{r['ratio_min']:.2f}-{r['ratio_max']:.2f} ({r.get('pairs', '?')} pairs)"
+    return f"{r['ratio']:.2f}x", f"{r['ratio_min']:.2f}-{r['ratio_max']:.2f} ({r.get('pairs', '?')} pair{'' if r.get('pairs') == 1 else 's'})"
 
 
 def table(rows: list[dict]) -> str:
