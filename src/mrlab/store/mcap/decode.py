@@ -36,18 +36,21 @@ def _records_to_arrays(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], p
     if not parts:
         return np.empty(0, dtype=np.int64), (np.empty((0, max(payload_size, 0)), np.uint8) if payload_size is not None else None), None
     if payload_size == -1:
-        first_buf, first_offs = next(((b, o) for _, b, o in parts if o.size), (None, None))
-        if first_buf is None:
+        first = next(((b, o) for _, b, o in parts if o.size), None)
+        if first is None:
             return np.empty(0, dtype=np.int64), np.empty((0, 0), np.uint8), None
+        first_buf, first_offs = first
         head0 = _rows(first_buf, first_offs[:1], rec.MESSAGE_HEADER)
         payload_size = int(np.ascontiguousarray(head0[:, 1:9]).view("<u8")[0, 0]) - (rec.MESSAGE_HEADER - rec.RECORD_PREFIX)
-    fixed_rows, ts, var = [], [], []
+    fixed_rows: list[np.ndarray] = []
+    ts: list[np.ndarray] = []
+    var: list[list[bytes] | None] = []  # None: that part's records are in fixed_rows
     fixed_ok = payload_size is not None
     for _t, buf, offs in parts:
         head = _rows(buf, offs, rec.MESSAGE_HEADER)
         lens = np.ascontiguousarray(head[:, 1:9]).view("<u8").ravel()
         ts.append(np.ascontiguousarray(head[:, 15:23]).view("<u8").ravel())
-        if fixed_ok and np.all(lens == payload_size + rec.MESSAGE_HEADER - rec.RECORD_PREFIX):
+        if fixed_ok and payload_size is not None and np.all(lens == payload_size + rec.MESSAGE_HEADER - rec.RECORD_PREFIX):
             fixed_rows.append(_rows(buf, offs + rec.MESSAGE_HEADER, payload_size))
             var.append(None)
         else:
@@ -104,6 +107,8 @@ class _Decoders:
 
             schema = self.mf.summary.schemas[self.mf._raw_channels[info.id].schema_id]
             decode = DecoderFactory().decoder_for("protobuf", schema)
+            if decode is None:
+                raise ValueError(f"topic {info.topic!r}: no protobuf decoder for its schema {info.schema_name!r}")
             cls = type(decode(b""))
         else:
             raise ValueError(
