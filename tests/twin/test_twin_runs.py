@@ -26,9 +26,9 @@ def services(tmp_path):
 def test_fit_and_store_links_the_twin(services):
     real_id = services.simulate("trapezoid", seed=4).run_id
     out = fit_and_store(services.catalog, services.store, real_id)
-    assert out["run_id"] == real_id and out["twin_run_id"] != real_id
+    assert out.run_id == real_id and out.twin_run_id != real_id
     with services.catalog.session() as s:
-        twin_row = get_run(s, out["twin_run_id"])
+        twin_row = get_run(s, out.twin_run_id)
         real_row = get_run(s, real_id)
         assert twin_row.twin_of == real_id and twin_row.simulated and twin_row.rig == real_row.rig
         assert "twin" in {t.tag for t in twin_row.tags}
@@ -44,8 +44,11 @@ def test_fit_and_store_links_the_twin(services):
     err = x_t - np.interp(t_t, t_r, x_r)
     assert np.sqrt(np.mean(err ** 2)) < 2e-4  # within the ripple the twin averages out (+-12 % friction)
     assert twin.has("imu_theta") and twin.has("line1")
+    d = json.loads(json.dumps(out.to_dict(), allow_nan=False))  # what a fit job stores and `mrlab fit --json` prints
+    assert (d["run_id"], d["twin_run_id"]) == (real_id, out.twin_run_id) and d["seconds"] == out.seconds
+    assert [e["name"] for e in d["fit"]["estimates"]] == [e.name for e in out.fit.estimates]
     with pytest.raises(Unfittable, match="itself the twin"):
-        fit_and_store(services.catalog, services.store, out["twin_run_id"])
+        fit_and_store(services.catalog, services.store, out.twin_run_id)
 
 
 def test_nightly_report_trends_the_twin(services):

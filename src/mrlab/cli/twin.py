@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -34,10 +34,10 @@ def _write_rrd(real_id: str, twin_id: str, path: Path) -> None:
     export_twin_rrd(real, twin, path, kind)
 
 
-def _lines(out: TwinFit, rrd: Path | None) -> list[str]:
-    f = out["fit"]
-    rows = [f"twin of {out['run_id']}: run {out['twin_run_id']} ({f['iterations']} iterations, "
-            f"{f['evaluations']} simulations, {out['seconds']:.1f} s; {f['message']})"]
+def _lines(out: TwinFit, f: dict[str, Any], rrd: Path | None) -> list[str]:
+    """The text of `mrlab fit`: `f` is the fit as JSON (`TwinFit.to_dict`), non-finite as None."""
+    rows = [f"twin of {out.run_id}: run {out.twin_run_id} ({f['iterations']} iterations, "
+            f"{f['evaluations']} simulations, {out.seconds:.1f} s; {f['message']})"]
     for e in f["estimates"]:
         if e["value"] is None or not e["identifiable"]:
             rows.append(f"  {e['name']:32s} unidentifiable: {e['reason']}")
@@ -68,11 +68,11 @@ def fit(run: str, workers: int, rrd: Path | None, as_json: bool) -> int:
                             post_ingest=svc.post_ingest)
     finally:
         svc.shutdown()
-    shown: dict[str, object] = {**out}
+    shown = out.to_dict()
     if rrd is not None:
-        _write_rrd(out["run_id"], out["twin_run_id"], rrd)
+        _write_rrd(out.run_id, out.twin_run_id, rrd)
         shown["rrd"] = str(rrd)
-    emit(shown, as_json, lambda: _lines(out, rrd))
+    emit(shown, as_json, lambda: _lines(out, shown["fit"], rrd))
     return 0
 
 

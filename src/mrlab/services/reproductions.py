@@ -90,7 +90,7 @@ def run(services: Services, job: Job) -> None:
                 raise NotFound(f"fit job {job.id!r} names no run")
             out = fit_and_store(services.catalog, services.store, job.run_id, workers=int(params.get("workers", 2)),
                                 post_ingest=services.post_ingest)
-            _write(services, folder(services, "fit") / f"{job.id}.json", json.dumps(out, indent=1, allow_nan=False))
+            _write(services, folder(services, "fit") / f"{job.id}.json", json.dumps(out.to_dict(), indent=1, allow_nan=False))
     except MrlabError as exc:
         status, error = "failed", jobs.JobError.of(exc)
     except ValueError as exc:  # Unfittable and parameter refusals: the input's fault, said why

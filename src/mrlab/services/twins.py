@@ -7,8 +7,9 @@ import hashlib
 import json
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypedDict
+from typing import Any
 
 from sqlalchemy.orm import Session
 
@@ -17,18 +18,24 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.tables import Run
 from mrlab.store.files import LocalStore
 from mrlab.twin import forward as M
-from mrlab.twin.fit import fit_run
+from mrlab.twin.fit import FitResult, fit_run
 from mrlab.twin.runs import difference_signals, fit_json, twin_signals
 
 
-class TwinFit(TypedDict):
+@dataclass(frozen=True)
+class TwinFit:
     """What `fit_and_store` did: the real run, its new twin run, the fit's wall time and
-    the fit as JSON (`FitResult.to_dict`: estimates, offsets, residuals, ...)."""
+    the fit (estimates, offsets, residuals, ...)."""
 
     run_id: str
     twin_run_id: str
     seconds: float
-    fit: dict[str, Any]
+    fit: FitResult
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON a fit job stores and `mrlab fit --json` prints (the fit as `fit_json`)."""
+        return {"run_id": self.run_id, "twin_run_id": self.twin_run_id, "seconds": self.seconds,
+                "fit": fit_json(self.fit)}
 
 
 def fit_and_store(catalog: Catalog, store: LocalStore, run_id: str, *, workers: int = 1,
@@ -59,7 +66,7 @@ def fit_and_store(catalog: Catalog, store: LocalStore, run_id: str, *, workers: 
         twin_run.twin_of = run_id
 
     twin_id = publish_simulated(store, catalog, twin, post_ingest=post_ingest, rows=link).run_id
-    return {"run_id": run_id, "twin_run_id": twin_id, "seconds": time.perf_counter() - t0, "fit": fit_json(fit)}
+    return TwinFit(run_id, twin_id, time.perf_counter() - t0, fit)
 
 
 def cached_twin_rrd(real: tuple[str, Path], twin: tuple[str, Path], kind: str, cache_dir: str | Path) -> Path:
