@@ -34,6 +34,7 @@ if TYPE_CHECKING:  # the spec and the verdicts load only when a validation runs
     from mrlab.validate.verdict import ValidationResult
 
 log = logging.getLogger(__name__)
+STREAM_BLOCK_NS = 300 * 10**9  # a re-validation reads the run five minutes at a time (~40 MB at 1 kHz, 4 topics)
 
 
 def spec_digest(spec: Spec) -> str:
@@ -124,7 +125,7 @@ class Validator:
             return None
         events: list[dict[str, Any]] = []
         t0_ns, metadata = 0, {}
-        for block in iter_run_blocks(path):
+        for block in iter_run_blocks(path, block_ns=STREAM_BLOCK_NS):
             if d.t0_ns is None:
                 t0_ns, metadata = block.t0_ns, block.metadata
                 d.t0_ns = t0_ns

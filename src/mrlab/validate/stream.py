@@ -52,12 +52,12 @@ class _Extreme:
         m = bv[0]
         if not self.vals.size or m > self.vals[0]:
             self.longest = self.open_run = 0  # a new level: runs at the old one do not count
-        vals = np.concatenate([self.vals, bv])
-        counts = np.concatenate([self.counts, bc])
-        u, inv = np.unique(vals, return_inverse=True)
-        summed = np.zeros(u.size, dtype=np.int64)
-        np.add.at(summed, inv, counts)
-        self.vals, self.counts = u[::-1][: NEAR + 1], summed[::-1][: NEAR + 1]
+        merged: dict[float, int] = {}  # a handful of values: plain Python beats numpy's set ops here
+        for x, c in zip([*self.vals.tolist(), *bv.tolist()], [*self.counts.tolist(), *bc.tolist()], strict=True):
+            merged[x] = merged.get(x, 0) + c
+        top = sorted(merged, reverse=True)[: NEAR + 1]
+        self.vals = np.array(top, dtype=np.float64)
+        self.counts = np.array([merged[x] for x in top], dtype=np.int64)
         if m < self.vals[0]:
             self.open_run = 0
             return

@@ -19,6 +19,8 @@ LINE_SIGNALS = ("line1", "line2", "line3")
 
 
 def check_kinematic_consistency(ctx: Context) -> None:
+    """IMU angles against FK of the slave: reads both topics whole (a streamed validation
+    keeps them), since the IMU's lag is a cross-correlation over the whole run."""
     if not ctx.require("imu_theta", "imu_phi", "slave_q1", "slave_q2"):
         return
     t, th = ctx.sig("imu_theta")
@@ -64,7 +66,8 @@ def _largest(ctx: Context, signals: list[str]) -> tuple[str, float, float]:
 
 def check_limits(ctx: Context) -> None:
     """Strokes and line pressures from the run's figures (`Context.digest()`: no whole
-    series); the needle angles from the IMU's series."""
+    series); the needle angles from the IMU's series (kept whole: the gravity angles are
+    a nonlinear function of both IMU columns, not of their extremes)."""
     present = [s for s in STROKE_SIGNALS if ctx.has(s)]
     half = ctx.spec.constant("rail_length_m") / 2
     if not present:
