@@ -84,8 +84,8 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike, *, compression: str 
             dst.unlink(missing_ok=True)
             raise CorruptMcap(f"nothing to recover: {reason}", file=src.name)
         writer.finish(fsync=True)
-    dropped = sum(c["bytes"] for c in t.skipped)
-    reasons = [c["reason"] for c in t.skipped[:3]] + (["..."] if len(t.skipped) > 3 else [])
+    dropped = sum(c.bytes for c in t.skipped)
+    reasons = [c.reason for c in t.skipped[:3]] + (["..."] if len(t.skipped) > 3 else [])
     if t.error is not None:
         dropped += size - t.error.offset
         reasons.append(t.error.reason)

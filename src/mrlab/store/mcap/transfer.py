@@ -14,11 +14,23 @@ from pathlib import Path
 
 import numpy as np
 from mcap.opcode import Opcode
-from mcap.records import Channel, Schema
+from mcap.records import Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema
+from numpy.typing import NDArray
 
 from mrlab.store.mcap import records as rec
-from mrlab.store.mcap.walk import RecordWalker, WalkError, copy_range
+from mrlab.store.mcap.walk import AttachmentRef, RecordWalker, WalkError, copy_range
 from mrlab.store.mcap.writer import RunMcapWriter
+
+
+@dataclass
+class DroppedChunk:
+    """A chunk left out by recovery: where it was, how long, why, and how many messages its
+    indexes said it held (None when no index followed it)."""
+
+    offset: int
+    bytes: int
+    reason: str
+    messages: int | None = None
 
 
 @dataclass
@@ -35,12 +47,12 @@ class Transfer:
     header_profile: str | None = None
     data_end: bool = False
     error: WalkError | None = None
-    skipped: list[dict] = field(default_factory=list)  # dropped chunks: offset, bytes, reason, messages
+    skipped: list[DroppedChunk] = field(default_factory=list)  # chunks dropped by recovery
     orphaned: int = 0  # messages dropped because their Channel record was in a dropped chunk
 
     @property
     def messages_dropped(self) -> int:
-        return sum(c["messages"] or 0 for c in self.skipped) + self.orphaned
+        return sum(c.messages or 0 for c in self.skipped) + self.orphaned
 
 
 class _Copier:
@@ -66,7 +78,7 @@ class _Copier:
             c.topic, message_encoding=c.message_encoding, schema_name=name, schema_encoding=enc, schema_data=data, metadata=c.metadata
         )
 
-    def messages(self, buf: bytes, offs: np.ndarray, at: int) -> None:
+    def messages(self, buf: bytes, offs: NDArray[np.int64], at: int) -> None:
         if offs.size == 0:
             return
         arr = np.frombuffer(buf, dtype=np.uint8)
@@ -86,7 +98,7 @@ class _Copier:
         hi = int(t.max())
         self.out.last_log_time_ns = hi if self.out.last_log_time_ns is None else max(hi, self.out.last_log_time_ns)
 
-    def chunk(self, buf: bytes, offs: np.ndarray, ops: np.ndarray, at: int) -> None:
+    def chunk(self, buf: bytes, offs: NDArray[np.int64], ops: NDArray[np.uint8], at: int) -> None:
         """Inner records in order: runs of messages go in one batch each."""
         view = memoryview(buf)
         special = np.flatnonzero(ops != Opcode.MESSAGE)
@@ -117,30 +129,31 @@ def transfer(src: str | os.PathLike, writer: RunMcapWriter, *, stop_at_error: bo
     with open(path, "rb") as f, open(path, "rb") as side:
         walker = RecordWalker(f, os.fstat(f.fileno()).st_size, validate_crcs=True)
         try:
-            dropped = None  # the last dropped chunk, whose message indexes follow it
+            dropped: DroppedChunk | None = None  # the last dropped chunk, whose message indexes follow it
             for at, opcode, obj in walker:
                 if out.data_end:
                     continue  # summary section: indexes and repeats, rebuilt by the writer
-                if opcode == Opcode.MESSAGE_INDEX and dropped is not None:
-                    dropped["messages"] = (dropped["messages"] or 0) + len(obj.records)
+                # `rec.parse` gives one `mcap.records` class per opcode (AttachmentRef for attachments)
+                if isinstance(obj, MessageIndex) and dropped is not None:
+                    dropped.messages = (dropped.messages or 0) + len(obj.records)
                     continue
                 dropped = None
-                if opcode == Opcode.HEADER:
+                if isinstance(obj, Header):
                     out.header_profile = obj.profile
-                elif opcode == Opcode.SCHEMA:
+                elif isinstance(obj, Schema):
                     copier.schema(obj)
-                elif opcode == Opcode.CHANNEL:
+                elif isinstance(obj, Channel):
                     copier.channel(obj, at)
-                elif opcode == Opcode.MESSAGE:
+                elif isinstance(obj, Message):
                     r = rec.message(obj.channel_id, obj.sequence, obj.log_time, obj.publish_time, obj.data)
                     copier.messages(r, np.zeros(1, dtype=np.int64), at)
-                elif opcode == Opcode.CHUNK:
+                elif isinstance(obj, Chunk):
                     try:
                         opened = walker.open_chunk(obj, at)
                     except WalkError as exc:
                         if not skip_bad_chunks:
                             raise
-                        dropped = {"offset": at, "bytes": walker.pos - at, "reason": exc.reason, "messages": None}
+                        dropped = DroppedChunk(offset=at, bytes=walker.pos - at, reason=exc.reason)
                         out.skipped.append(dropped)
                         walker.damaged = True
                         continue
@@ -150,10 +163,10 @@ def transfer(src: str | os.PathLike, writer: RunMcapWriter, *, stop_at_error: bo
                         if not skip_bad_chunks:
                             raise
                         raise WalkError(f"{exc.reason} (after part of its chunk was copied)", exc.offset) from None
-                elif opcode == Opcode.ATTACHMENT:
+                elif isinstance(obj, AttachmentRef):
                     writer.add_attachment_stream(obj.name, obj.media_type, copy_range(side, obj.data_offset, obj.size), obj.size, obj.log_time, obj.create_time)
                     out.attachments += 1
-                elif opcode == Opcode.METADATA:
+                elif isinstance(obj, Metadata):
                     writer.add_metadata(obj.name, obj.metadata)
                     out.metadata += 1
                 elif opcode == Opcode.DATA_END:
