@@ -13,21 +13,32 @@ from collections import OrderedDict
 from collections.abc import Iterable, Iterator
 from dataclasses import replace
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, Protocol, cast
 
 import numpy as np
 from mcap.opcode import Opcode
-from mcap.records import Channel, ChunkIndex, Schema
+from mcap.records import Channel, Chunk, ChunkIndex, Header, Message, Metadata, Schema
 
 from mrlab.errors import CorruptMcap
 from mrlab.store.mcap import records as rec
 from mrlab.store.mcap.summary import AttachmentInfo, ChannelInfo, McapSummary
-from mrlab.store.mcap.walk import RecordWalker, WalkError, decompress
+from mrlab.store.mcap.walk import AttachmentRef, RecordWalker, WalkError, decompress
 
 _CACHE_CHUNKS = 8
 _CACHE_SUMMARIES = 32
 _SUMMARIES: OrderedDict = OrderedDict()
 _SUMMARIES_LOCK = threading.Lock()  # the API reads files from several threads
+
+
+class RemoteFile(Protocol):
+    """A ranged reader of an object (store.s3range.RangeFile): read like a file, named by
+    `identity` (one version of the object) for the summary cache."""
+
+    name: str
+    size: int
+
+    @property
+    def identity(self) -> tuple[object, ...]: ...
 
 
 def _window(start_ns: int | None, end_ns: int | None) -> tuple[int, int]:
@@ -46,13 +57,12 @@ class McapFile:
     message-index reads) when only messages are wanted. Parsed summaries are cached per
     (path, size, mtime): run files do not change once written."""
 
-    def __init__(self, path: str | os.PathLike, *, require_summary: bool = True, channel_times: bool = True) -> None:
-        remote = getattr(path, "identity", None)  # a ranged reader of an object (store.s3range.RangeFile)
-        if remote is not None:
+    def __init__(self, path: str | os.PathLike[str] | RemoteFile, *, require_summary: bool = True, channel_times: bool = True) -> None:
+        if not isinstance(path, (str, os.PathLike)):  # a ranged reader of an object (store.s3range.RangeFile)
             self.path = Path(path.name)
-            self.f: BinaryIO = path
+            self.f: BinaryIO = cast(BinaryIO, path)  # read only through seek/read, as a file is
             self.size = path.size
-            ident: tuple = (remote, self.size)
+            ident: tuple[object, ...] = (path.identity, self.size)
         else:
             self.path = Path(path)
             self.f = open(self.path, "rb")
@@ -198,7 +208,7 @@ class McapFile:
         self._chunk_list = chunk_indexes
         if not self._channel_times:
             counts = dict(stats.channel_message_counts) if stats is not None else {}
-            bounds = {}
+            bounds: dict[int, tuple[int, int]] = {}
         elif chunk_indexes and all(ci.message_index_offsets for ci in chunk_indexes):
             counts, bounds = self._indexed_counts(channels)
         else:  # no message indexes: counts from statistics, times from a scan
@@ -257,7 +267,7 @@ class McapFile:
                 t = self.message_index(ci, cid)[:, 0]
                 if t.size:
                     hi = int(t.max()) if hi is None else max(hi, int(t.max()))
-            if lo is not None:
+            if lo is not None and hi is not None:  # both or neither: a chunk with a message gives both
                 bounds[cid] = (lo, hi)
         return counts, bounds
 
@@ -282,21 +292,24 @@ class McapFile:
     def _scan_summary(self) -> McapSummary:
         """A summary built by reading the whole file (for files written without one)."""
         self._raw_channels, self._schemas, self._chunk_list = {}, {}, []
-        metadata, attachments, header = [], [], None
+        metadata: list[tuple[str, dict[str, str]]] = []
+        attachments: list[AttachmentInfo] = []
+        header: Header | None = None
         try:
             walker = RecordWalker(self.f, self.size, validate_crcs=False)
-            for at, opcode, obj in walker:
-                if opcode == Opcode.HEADER:
+            for at, _opcode, obj in walker:
+                # `rec.parse` gives one `mcap.records` class per opcode (AttachmentRef for attachments)
+                if isinstance(obj, Header):
                     header = obj
-                elif opcode == Opcode.SCHEMA:
+                elif isinstance(obj, Schema):
                     self._schemas[obj.id] = obj
-                elif opcode == Opcode.CHANNEL:
+                elif isinstance(obj, Channel):
                     self._raw_channels[obj.id] = obj
-                elif opcode == Opcode.METADATA:
+                elif isinstance(obj, Metadata):
                     metadata.append((obj.name, obj.metadata))
-                elif opcode == Opcode.ATTACHMENT:
+                elif isinstance(obj, AttachmentRef):
                     attachments.append(AttachmentInfo(obj.name, obj.media_type, obj.log_time, obj.create_time, obj.size, obj.offset))
-                elif opcode == Opcode.CHUNK:
+                elif isinstance(obj, Chunk):
                     buf, offs, ops = walker.open_chunk(obj, at)
                     for off in offs[ops == Opcode.SCHEMA].tolist() + offs[ops == Opcode.CHANNEL].tolist():
                         inner = rec.parse(buf[off], memoryview(buf)[off + 9 : off + 9 + struct.unpack_from("<Q", buf, off + 1)[0]])
@@ -390,10 +403,10 @@ class McapFile:
         """(channel id, log time, whole Message record) by a sequential scan, file order."""
         walker = RecordWalker(self.f, self.size, validate_crcs=False)
         try:
-            for at, opcode, obj in walker:
-                if opcode == Opcode.MESSAGE:
+            for at, _opcode, obj in walker:
+                if isinstance(obj, Message):
                     found = [(obj.channel_id, obj.log_time, rec.message(obj.channel_id, obj.sequence, obj.log_time, obj.publish_time, obj.data))]
-                elif opcode == Opcode.CHUNK:
+                elif isinstance(obj, Chunk):
                     buf, offs, ops = walker.open_chunk(obj, at)
                     found = []
                     for off in offs[ops == Opcode.MESSAGE].tolist():
