@@ -16,27 +16,22 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from mrlab import progress
 from mrlab.constants import DEFAULT_RATE_HZ
-from mrlab.errors import BadUpload, MrlabError, NotFound, Unavailable, WorkerLost, clip
+from mrlab.errors import BadUpload, MrlabError, NotFound, WorkerLost, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.ingest.pipeline import AcceptedUpload, ns_of, run_id_for, upload_row
 from mrlab.ingest.pool import IngestPool
 from mrlab.services import jobs
-from mrlab.services import reproductions as rjobs
 from mrlab.services.ingest import Ingestor, IngestResult
-from mrlab.services.ingest_workers import IngestProcesses
 from mrlab.services.keys import load_key
 from mrlab.services.publish import new_run_id, publish_run
 from mrlab.services.recovery import Recovery
-from mrlab.services.simulated_runs import simulate_run
 from mrlab.services.validator import Validator
-from mrlab.session.manager import SessionManager
 from mrlab.settings import Settings
 from mrlab.store.bucket_sweep import BucketSweep, stale_temp_files, sweep_bucket
 from mrlab.store.catalog import Catalog
@@ -47,10 +42,7 @@ from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.catalog.uploads import forget_upload, upload_by_id
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
-from mrlab.store.outage import outage
-from mrlab.store.private import make_private
 from mrlab.store.s3 import S3Store
-from mrlab.store.sweep import in_use, unnamed_files
 
 if TYPE_CHECKING:  # the session manager and the streamed validation load on first use
     from mrlab.services.ingest_workers import IngestProcesses
@@ -69,6 +61,7 @@ class Services:
     """Everything a request or a command needs, created once per process."""
 
     def __init__(self, settings: Settings) -> None:
+        from mrlab.store.private import make_private
 
         self.settings = settings
         make_private(settings.data_dir)  # 0700/0600 for what exists and (umask 0077) all it creates
@@ -99,6 +92,7 @@ class Services:
                                       queue=settings.ingest_queue)
         self.ingest_procs: IngestProcesses | None = None  # worker processes (`mrlab serve`), else this process's threads
         if settings.ingest_processes:
+            from mrlab.services.ingest_workers import IngestProcesses
 
             self.ingest_procs = IngestProcesses(settings.model_copy(update={"ingest_processes": False}),
                                                 settings.ingest_workers, settings.ingest_nice)
@@ -224,6 +218,7 @@ class Services:
     def _orphans(self) -> list[str]:
         """Local run and upload files that no catalog row names, except those a live
         ingest of another process is writing (it holds their run's lock)."""
+        from mrlab.store.sweep import in_use, unnamed_files
 
         return [k for k in unnamed_files(self.catalog, self.store) if not in_use(self.store, k)]
 
@@ -231,6 +226,7 @@ class Services:
     def sessions(self) -> SessionManager:
         """The live-session manager (one robot at a time), created on first use."""
         if self._sessions is None:
+            from mrlab.session.manager import SessionManager
 
             self._sessions = SessionManager(self.store.runs_dir, on_finished=self.catalogue_session,
                                             heartbeat_timeout_s=self.settings.session_heartbeat_timeout_s)
@@ -428,6 +424,7 @@ class Services:
                 jobs.finish(self.catalog, job_id, "done")
             return warnings
         if job.kind in ("reproduce", "fit"):
+            from mrlab.services import reproductions as rjobs
 
             rjobs.run(self, job)
             return []
@@ -487,6 +484,7 @@ class Services:
         """The upload row (if new) and a queued ingest job, in one transaction. Another host
         accepting the same bytes at the same moment may insert the row first: the unique
         checksum refuses ours, and the second try finds theirs."""
+        from sqlalchemy.exc import IntegrityError
 
         for attempt in range(2):
             try:
@@ -526,6 +524,8 @@ class Services:
                 if not result.created:
                     self.resume_post_ingest(run_id)
         except Exception as exc:  # a job must end with a status, whatever happened, unless a component is down
+            from mrlab.errors import Unavailable
+            from mrlab.store.outage import outage
 
             down = exc if isinstance(exc, Unavailable) else outage(exc)
             if down is not None:  # accepted work is not failed for an outage: not finished, its lease runs
@@ -549,6 +549,7 @@ class Services:
         """A simulated run of `protocol` (through its bench line unless `tubing_length_m`
         says otherwise), catalogued and (if configured) validated; its post-ingest
         warnings (a failed validation) in the result."""
+        from mrlab.services.simulated_runs import simulate_run  # the simulator loads on first use
 
         run = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,
                            rate_hz=rate_hz, rig=rig, tags=tags, post_ingest=self.post_ingest)

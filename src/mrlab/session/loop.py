@@ -10,7 +10,6 @@ import asyncio
 import dataclasses
 import logging
 import math
-import os
 import queue
 import threading
 import time
@@ -22,7 +21,6 @@ from mrlab.devices import safety
 from mrlab.devices.modes import ModeController, Reference
 from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault
-from mrlab.schemas import registry
 from mrlab.session.messages import (
     DEFAULT_REALTIME_PRIORITY,
     Command,
@@ -92,6 +90,7 @@ class Session:
         self.mcap_path = self.sessions_dir / f"{sid}.mcap"
         self.metadata = dict(metadata)
         sensors = set(adapter.capabilities.sensors) | (set(pose_input.signals) if pose_input else set())
+        from mrlab.schemas import registry
 
         reg = registry()
         topics = {reg.signals[s][0].topic for s in sensors} | {topic_names.COMMANDS_SETPOINTS, topic_names.CONTROLLER_STATE}
@@ -364,6 +363,7 @@ class Session:
         prio = self.request.realtime_priority
         if prio == 0:
             return
+        import os
 
         asked = prio is not None
         if prio is None:

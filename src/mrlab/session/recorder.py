@@ -99,9 +99,7 @@ class Recorder:
 
     def __init__(self, path: Path, ring: SampleRing, events: list, metadata: dict[str, str], *,
                  flush_s: float = 0.5, topics: set[str] | None = None) -> None:  # fmt: skip
-        from mrlab.store.mcap.writer import (
-            RunMcapWriter,  # deferred: start-up time (issue 19), loads mcap only when used
-        )
+        from mrlab.store.mcap.writer import RunMcapWriter
 
         if not 0 < flush_s <= 1.0:
             raise ValueError(f"flush_s must be in (0, 1] (recoverable up to the last second), got {flush_s}")
@@ -262,7 +260,7 @@ def recover_orphans(sessions_dir: Path, active: Set[str] = frozenset()) -> list[
     not in `active`, not locked by a live recorder of any process), restore each with
     `mrlab.store.mcap.recover.recover` to `<id>.mcap`, remove the partial, and return what
     was recovered (the caller catalogues them)."""
-    from mrlab.store.mcap.recover import recover  # deferred: start-up time (issue 19), loads mcap only when used
+    from mrlab.store.mcap.recover import recover
 
     sessions_dir = Path(sessions_dir)
     out: list[RecoveredSession] = []

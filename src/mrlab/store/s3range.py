@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import io
 
-from mrlab.errors import NotFound
-
 BLOCK_BYTES = 64 * 1024
 
 
@@ -16,8 +14,9 @@ class RangeFile(io.RawIOBase):
     this version of the object for caches keyed by file identity."""
 
     def __init__(self, store, key: str, *, name: str, block_bytes: int = BLOCK_BYTES) -> None:
-        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
+        from botocore.exceptions import BotoCoreError, ClientError
 
+        from mrlab.errors import NotFound
 
         super().__init__()
         self.store, self.key, self.name, self.block_bytes = store, key, name, block_bytes
@@ -53,7 +52,7 @@ class RangeFile(io.RawIOBase):
 
     def _fetch(self, start: int, end: int) -> bytes:
         """Bytes [start, end) of this version of the object (If-Match: a replaced object fails)."""
-        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
+        from botocore.exceptions import BotoCoreError, ClientError
 
         try:
             r = self.store.client.get_object(Bucket=self.store.bucket, Key=self.key, Range=f"bytes={start}-{end - 1}",

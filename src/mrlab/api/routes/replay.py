@@ -3,12 +3,8 @@ Rerun's web viewer served by the service itself (no CDN) that opens the run."""
 
 from __future__ import annotations
 
-import gzip
-import os
-import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal
-from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
@@ -19,7 +15,6 @@ from mrlab.api.objectfile import LocalFileResponse
 from mrlab.errors import InvalidRequest, NotFound
 from mrlab.kinds import KINDS
 from mrlab.services import Services
-from mrlab.services.twins import cached_twin_rrd
 from mrlab.store.catalog.runs import get_run
 from mrlab.store.catalog.tables import Token
 from mrlab.store.catalog.tokens import live_token, require
@@ -55,16 +50,14 @@ def _cache_dir(services: Services) -> Path:
 def rrd_path(services: Services, run_id: str, kind: str | None, compare: str | None) -> Path:
     """The cached `.rrd` of a run (or of the run beside `compare`; a twin run, `runs.twin_of`
     set, beside its real run with their difference), exported on a miss."""
-    from mrlab.replay.cache import (  # deferred: start-up time (issue 19), loads pyarrow, rerun, scipy only when used
-        cached_comparison,
-        cached_rrd,
-    )
+    from mrlab.replay.cache import cached_comparison, cached_rrd
 
     mcap, sidecar, run_kind = _run_files(services, run_id)
     kind = kind or run_kind
     with services.catalog.session() as s:
         real_id = get_run(s, run_id).twin_of
     if compare is None and real_id is not None:  # a twin: shown with its real run and their difference
+        from mrlab.services.twins import cached_twin_rrd
 
         real_mcap, _, _ = _run_files(services, real_id)
         out = cached_twin_rrd((real_id, real_mcap), (run_id, mcap), kind, _cache_dir(services))
@@ -121,10 +114,7 @@ def rrd(run_id: str, services: ServicesDep, _: RecordingToken, kind: KindQuery =
             responses={200: {"content": {"application/octet-stream": {}}}})
 def blueprint(run_id: str, services: ServicesDep, _: ReadToken, kind: KindQuery = None) -> FileResponse:
     """The dashboard blueprint (.rbl) of the run's kind, to load beside an .rrd or MCAP."""
-    from mrlab.replay.blueprints import (  # deferred: start-up time (issue 19), loads pyarrow, rerun, scipy only when used
-        BLUEPRINT_VERSION,
-        blueprint_rbl,
-    )
+    from mrlab.replay.blueprints import BLUEPRINT_VERSION, blueprint_rbl
 
     run_kind = _run_files(services, run_id)[2]
     kind = kind or run_kind
@@ -149,10 +139,9 @@ def viewer(run_id: str, services: ServicesDep, auth: PageToken, kind: KindQuery 
 
 
 def _viewer_page(run_id: str, services: Services, token: Token, kind: str | None, compare: str | None) -> HTMLResponse:
+    from urllib.parse import urlencode
 
-    from mrlab.replay.viewer import (
-        viewer_page,  # deferred: start-up time (issue 19), loads pyarrow, rerun, scipy only when used
-    )
+    from mrlab.replay.viewer import viewer_page
 
     with services.catalog.session() as s:
         get_run(s, run_id)
@@ -171,10 +160,7 @@ def viewer_asset(name: str, request: Request, services: ServicesDep, _: ReadToke
     """The web viewer's files, extracted once from the installed rerun-sdk; gzip-encoded
     (compressed once, kept beside them) for a client that accepts it: the 43 MB wasm
     goes out as ~11 MB."""
-    from mrlab.replay.viewer import (  # deferred: start-up time (issue 19), loads pyarrow, rerun, scipy only when used
-        ASSET_FILES,
-        viewer_assets_dir,
-    )
+    from mrlab.replay.viewer import ASSET_FILES, viewer_assets_dir
 
     if name not in ASSET_FILES:
         raise NotFound(f"no viewer asset {name!r}; assets: {', '.join(ASSET_FILES)}")
@@ -201,6 +187,9 @@ def accepts_gzip(accept_encoding: str) -> bool:
 
 def await_gzip(path: Path) -> Path:
     """`path.gz` beside `path`, written once (atomically) and rewritten when `path` changes."""
+    import gzip
+    import os
+    import shutil
 
     gz = path.with_name(path.name + ".gz")
     if gz.is_file() and gz.stat().st_mtime >= path.stat().st_mtime:

@@ -13,10 +13,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from sqlalchemy import create_engine, event, inspect, text
-from sqlalchemy.engine import URL, Engine, make_url
+from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
-from mrlab.extras import require
 from mrlab.store.catalog.heads import MIGRATIONS, head_revisions
 
 # pg_advisory_xact_lock key of schema migrations ("mrlabmig" as 8 bytes): one host migrates
@@ -43,6 +42,7 @@ def make_engine(url: str) -> Engine:
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
     if url.startswith("postgresql+psycopg:"):
+        from mrlab.extras import require
 
         require("postgres", "psycopg")
     return create_engine(url, pool_pre_ping=True)
@@ -67,8 +67,8 @@ def migrate(engine: Engine, revision: str = "head") -> None:
     host's file: its service starts once.)"""
     if revision == "head" and at_head(engine):
         return
-    from alembic import command  # deferred: start-up time (issue 19), loads alembic only when used
-    from alembic.config import Config  # deferred: start-up time (issue 19), loads alembic only when used
+    from alembic import command
+    from alembic.config import Config
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS))
@@ -81,6 +81,7 @@ def migrate(engine: Engine, revision: str = "head") -> None:
 
 def url_without_password(url: str) -> str:
     """`url` with no password in it (what may travel to a worker or appear in a message)."""
+    from sqlalchemy.engine import URL, make_url
 
     if url.startswith("sqlite"):
         return url
@@ -103,6 +104,7 @@ class Catalog:
 
     def describe(self) -> str:
         """The catalog's URL without its password (safe for logs and messages)."""
+        from sqlalchemy.engine import make_url
 
         return make_url(self.url).render_as_string(hide_password=True)
 
