@@ -88,6 +88,10 @@ class Settings(BaseSettings):
     ingest_processes: bool | None = Field(default=None, description=(
         "Ingest (and validate) uploads in worker processes, so an ingest never holds the interpreter lock "
         "the request threads need; default: on under `mrlab serve`, off in a command's own process."))
+    rrd_ahead: bool | None = Field(default=None, description=(
+        "Export a new upload's `.rrd` once its ingest and validation are done, one at a time in a niced "
+        "worker and skipped while other uploads are in flight, so the first viewer finds it cached; "
+        "default: on under `mrlab serve`, off in a command's own process."))
     adapter: str = "sim"
     secret_key: str | None = Field(default=None, repr=False, description=(
         "Key that signs short-lived viewer tickets; default a random key kept in data_dir/secret.key. "

@@ -27,6 +27,8 @@ def serve(host: str | None, port: int | None, as_json: bool) -> int:
     settings = get_settings(**overrides)
     if settings.ingest_processes is None:  # the service: uploads ingested in worker processes
         settings = settings.model_copy(update={"ingest_processes": True})
+    if settings.rrd_ahead is None:  # the service: a new upload's .rrd exported ahead of its first viewer
+        settings = settings.model_copy(update={"rrd_ahead": True})
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     services = Services(settings)
     token_file = services.ensure_admin_token()

@@ -46,6 +46,7 @@ from mrlab.store.s3 import S3Store
 
 if TYPE_CHECKING:  # the session manager and the streamed validation load on first use
     from mrlab.services.ingest_workers import IngestProcesses
+    from mrlab.services.rrd_ahead import RrdAhead
     from mrlab.session.manager import SessionManager
     from mrlab.validate.stream import RunDigest
 
@@ -98,6 +99,14 @@ class Services:
                                                 settings.ingest_workers, settings.ingest_nice)
         self._lock = threading.Lock()
         self.validator = Validator(self.catalog, self.store)
+        self.rrd_ahead: RrdAhead | None = None  # a new upload's .rrd exported after its validation (`mrlab serve`)
+        if settings.rrd_ahead:
+            from mrlab.services.rrd_ahead import RrdAhead
+
+            # at normal priority: the work a GET's miss would do in its request thread, one at a
+            # time and only while no other upload is in flight (niced, a loaded machine made it slower
+            # than the miss it spares)
+            self.rrd_ahead = RrdAhead(self, processes=bool(settings.ingest_processes), nice=0)
         self._sessions: SessionManager | None = None
 
     @functools.cached_property
@@ -306,6 +315,8 @@ class Services:
         if self._sessions is not None:
             self._sessions.shutdown()
         self._jobs.shutdown(wait=True, cancel_futures=False)
+        if self.rrd_ahead is not None:
+            self.rrd_ahead.shutdown()
         self.ingest_pool.shutdown()
         if self.ingest_procs is not None:
             self.ingest_procs.shutdown()
@@ -452,7 +463,9 @@ class Services:
         service has them, else in the ingest pool's threads; a worker lost mid-ingest
         leaves the upload accepted, queued as a durable ingest job: its id is returned."""
         if self.ingest_procs is None:
-            return await self.ingest_pool.call(self.ingest_now, up, meta, profile, recover=recover)
+            result = await self.ingest_pool.call(self.ingest_now, up, meta, profile, recover=recover)
+            self._export_ahead(result.run_id, result.created, mine=1)
+            return result
         try:
             run_id, created, warnings = await self.ingest_procs.call(up, meta, profile, recover)
         except WorkerLost as exc:
@@ -463,7 +476,15 @@ class Services:
             self.ingestor.discard(up)
             raise
         self.ingestor.release(up)
+        self._export_ahead(run_id, created, mine=1)
         return IngestResult(run_id, created=created, warnings=warnings)
+
+    def _export_ahead(self, run_id: str | None, created: bool, *, mine: int) -> None:
+        """Offer a new run's `.rrd` export to the worker (`rrd_ahead`), dropped while uploads
+        besides the `mine` answering are in flight; returns at once."""
+        if self.rrd_ahead is None or run_id is None or not created:
+            return
+        self.rrd_ahead.offer(run_id, others_waiting=self.ingest_pool.admitted_now > mine)
 
     def ingest_later(self, up: AcceptedUpload, meta: RunMeta, profile: Profile | None = None, *, recover: bool = False) -> str:
         """Record the upload and a queued job (both durable), then ingest in the background."""
@@ -537,6 +558,8 @@ class Services:
                 log.exception("ingest job %s crashed", job_id)
                 status, error = "failed", jobs.JobError(jobs.CRASHED, clip(f"{type(exc).__name__}: {exc}"))
         jobs.finish(self.catalog, job_id, status, run_id=run_id, error=error)
+        if status == "done":
+            self._export_ahead(run_id, True, mine=0)
         if status == "failed" and run_id is None:
             with self.catalog.session() as s:
                 upload = upload_by_id(s, job.upload_id) if job.upload_id else None

@@ -12,13 +12,13 @@ from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Resp
 from mrlab.api import tickets
 from mrlab.api.deps import BearerHeader, PageToken, ReadToken, ServicesDep, get_token
 from mrlab.api.objectfile import LocalFileResponse
-from mrlab.errors import InvalidRequest, NotFound
+from mrlab.errors import NotFound
 from mrlab.kinds import KINDS
 from mrlab.services import Services
+from mrlab.services.replays import rrd_path, run_files
 from mrlab.store.catalog.runs import get_run
 from mrlab.store.catalog.tables import Token
 from mrlab.store.catalog.tokens import live_token, require
-from mrlab.store.runfile import verdicts_sidecar
 
 router = APIRouter(tags=["replay"])
 
@@ -31,45 +31,6 @@ CompareQuery = Annotated[str | None, Query(max_length=64, pattern=r"^[A-Za-z0-9]
                                            description="A second run shown in the same recording")]
 RRD_MEDIA = "application/x-rerun-rrd"
 ASSET_MEDIA = {".js": "text/javascript", ".wasm": "application/wasm", ".ico": "image/x-icon"}
-
-
-def _run_files(services: Services, run_id: str) -> tuple[Path, Path | None, str]:
-    """(local MCAP, local verdicts sidecar or None, the run's kind) of a catalogued run."""
-    with services.catalog.session() as s:
-        run = get_run(s, run_id)
-        key, kind = run.mcap_path, run.kind
-    sidecar_key = verdicts_sidecar(key)
-    sidecar = services.store.local(sidecar_key) if services.store.exists(sidecar_key) else None
-    return services.store.local(key), sidecar, kind if kind in KINDS else "free"
-
-
-def _cache_dir(services: Services) -> Path:
-    return services.settings.data_dir / "cache" / "rrd"
-
-
-def rrd_path(services: Services, run_id: str, kind: str | None, compare: str | None) -> Path:
-    """The cached `.rrd` of a run (or of the run beside `compare`; a twin run, `runs.twin_of`
-    set, beside its real run with their difference), exported on a miss."""
-    from mrlab.replay.cache import cached_comparison, cached_rrd
-
-    mcap, sidecar, run_kind = _run_files(services, run_id)
-    kind = kind or run_kind
-    with services.catalog.session() as s:
-        real_id = get_run(s, run_id).twin_of
-    if compare is None and real_id is not None:  # a twin: shown with its real run and their difference
-        from mrlab.services.twins import cached_twin_rrd
-
-        real_mcap, _, _ = _run_files(services, real_id)
-        out = cached_twin_rrd((real_id, real_mcap), (run_id, mcap), kind, _cache_dir(services))
-    elif compare is None:
-        out = cached_rrd(run_id, mcap, kind, _cache_dir(services), verdicts_path=sidecar)
-    elif compare == run_id:
-        raise InvalidRequest(f"names the run itself ({run_id!r}); give another run", field="compare")
-    else:
-        other, other_sidecar, _ = _run_files(services, compare)
-        out = cached_comparison([(run_id, mcap, sidecar), (compare, other, other_sidecar)], kind, _cache_dir(services))
-    services.store.trim_cache(keep=out)  # exports share the one cache bound (Settings.cache_max_bytes)
-    return out
 
 
 def _resource(run_id: str, kind: str | None, compare: str | None) -> str:
@@ -116,7 +77,7 @@ def blueprint(run_id: str, services: ServicesDep, _: ReadToken, kind: KindQuery 
     """The dashboard blueprint (.rbl) of the run's kind, to load beside an .rrd or MCAP."""
     from mrlab.replay.blueprints import BLUEPRINT_VERSION, blueprint_rbl
 
-    run_kind = _run_files(services, run_id)[2]
+    run_kind = run_files(services, run_id)[2]
     kind = kind or run_kind
     out = services.settings.data_dir / "cache" / "blueprints" / f"{kind}.bp{BLUEPRINT_VERSION}.rbl"
     if not out.is_file():
