@@ -10,10 +10,13 @@ from mrlab.store.catalog.tables import Base
 
 
 def test_migrations_match_models(tmp_path):
-    cat = Catalog(f"sqlite:///{tmp_path}/c.sqlite")
-    with cat.engine.connect() as conn:
+    from mrlab.store.catalog.db import make_engine, migrate
+
+    engine = make_engine(f"sqlite:///{tmp_path}/c.sqlite")
+    migrate(engine, snapshot=False)  # the migrations themselves (a new Catalog takes the snapshot of them)
+    with engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
-    cat.dispose()
+    engine.dispose()
     assert diff == [], f"models changed without a migration: {diff}"
 
 

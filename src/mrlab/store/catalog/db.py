@@ -59,14 +59,21 @@ def at_head(engine: Engine) -> bool:
         return {r[0] for r in conn.execute(text("SELECT version_num FROM alembic_version"))} == heads
 
 
-def migrate(engine: Engine, revision: str = "head") -> None:
+def migrate(engine: Engine, revision: str = "head", *, snapshot: bool = True) -> None:
     """Bring the catalog schema up to `revision` with alembic, in one transaction (a no-op
-    check without alembic when the catalog is already at the head). On PostgreSQL under a
+    check without alembic when the catalog is already at the head; an empty SQLite file
+    gets the stored schema snapshot of the heads if `snapshot`, `store.catalog.snapshot`,
+    without alembic). On PostgreSQL under a
     transaction-scoped advisory lock, so N hosts starting at once on an empty database
     migrate one after the other (the later ones find it done). (A SQLite catalog is one
     host's file: its service starts once.)"""
     if revision == "head" and at_head(engine):
         return
+    if revision == "head" and snapshot and _empty_sqlite_file(engine):
+        from mrlab.store.catalog.snapshot import create_from_snapshot
+
+        if create_from_snapshot(str(engine.url.database)):
+            return
     from alembic import command
     from alembic.config import Config
 
@@ -77,6 +84,15 @@ def migrate(engine: Engine, revision: str = "head") -> None:
             conn.exec_driver_sql(f"SELECT pg_advisory_xact_lock({MIGRATION_LOCK_KEY})")
         cfg.attributes["connection"] = conn
         command.upgrade(cfg, revision)
+
+
+def _empty_sqlite_file(engine: Engine) -> bool:
+    """Whether `engine` is a plain SQLite file (no URL query) holding no schema yet."""
+    url = engine.url
+    if engine.dialect.name != "sqlite" or url.query or not url.database or url.database == ":memory:":
+        return False
+    with engine.connect() as conn:
+        return not conn.exec_driver_sql("SELECT count(*) FROM sqlite_master").scalar()
 
 
 def url_without_password(url: str) -> str:
