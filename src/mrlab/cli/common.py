@@ -28,6 +28,19 @@ def emit(obj: Any, as_json: bool, text: Callable[[], Iterable[str]] | None = Non
             click.echo(line)
 
 
+# gc thresholds of a one-shot command: the start-up imports and the parse allocate many
+# long-lived objects, and the default gen-0 threshold (700) makes the collector rescan them
+# over and over (~0.2 s of a 3 s `mrlab ingest`); a process that exits soon collects rarely
+ONE_SHOT_GC_THRESHOLDS = (100_000, 50, 1_000)
+
+
+def one_shot_gc() -> None:
+    """Collect rarely in a command that exits when done (not in `serve`/`session`)."""
+    import gc
+
+    gc.set_threshold(*ONE_SHOT_GC_THRESHOLDS)
+
+
 def note(message: str) -> None:
     """A line for the person at the terminal (stderr), never mixed into the output."""
     click.echo(message, err=True)

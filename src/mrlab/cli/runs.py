@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from mrlab.cli.common import bars, emit, json_option, meta_options, meta_values
+from mrlab.cli.common import bars, emit, json_option, meta_options, meta_values, one_shot_gc
 from mrlab.runmeta import EDITABLE, INPUTS
 
 CLEARABLE = [f.key for f in EDITABLE if not f.required and f.alias_of is None]
@@ -34,6 +34,7 @@ def _services():
 def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **meta: Any) -> int:
     """Ingest FILE (a log file, a DICOM file or zip) or a folder (one DICOM upload of its
     DICOM files, recursively) into a run; the same bytes again give the same run."""
+    one_shot_gc()
     from mrlab.errors import BadUpload
     from mrlab.ingest.columns import Profile
     from mrlab.ingest.meta import RunMeta

@@ -130,10 +130,17 @@ class TopicSpec:
         if dt.itemsize == 0:
             return np.empty((n, 0), dtype=np.uint8)
         rec = np.empty(n, dtype=dt)
-        for f in self.present(columns):
-            rec[f"tag{f.number}"] = _FIXED_TAG[(f.number, _FIXED[f.type][0])]
-            rec[f.name] = columns[f.name]
+        self.encode_into(rec, columns)
         return rec.view(np.uint8).reshape(n, dt.itemsize)
+
+    def encode_into(self, rec: np.ndarray, columns: dict[str, np.ndarray], *, tags: bool = True) -> None:
+        """Write the messages of `columns` into `rec`, an array (or a field view) of
+        `layout(columns)` records: each field's value, and its tag unless `tags=False`
+        (already there, e.g. from a template row)."""
+        for f in self.present(columns):
+            if tags:
+                rec[f"tag{f.number}"] = _FIXED_TAG[(f.number, _FIXED[f.type][0])]
+            rec[f.name] = columns[f.name]
 
     def fields_of(self, record: bytes | np.ndarray) -> tuple[Field, ...] | None:
         """The fields one fixed-layout record carries, read from its tags (field-number

@@ -14,13 +14,15 @@ from mrlab.store.mcap import records as rec
 
 def sample_rows(t: np.ndarray, items: list[tuple[int, TopicSpec, dict, np.ndarray]]) -> tuple[np.ndarray, list[int]]:
     """(n, R) uint8: row i is the Message records of sample i of each (channel id, spec,
-    columns, sequences) item, back to back; also each record's offset within a row."""
+    columns, sequences) item, back to back; also each record's offset within a row.
+    The bytes every row shares (opcodes, lengths, channel ids, field tags) are one
+    template row broadcast; then only sequences, times and values are written."""
     n = t.size
     fields: list = []
     rel: list[int] = []
     pos = 0
-    sizes = [spec.layout(cols).itemsize for _, spec, cols, _ in items]  # only the fields given
-    for k, size in enumerate(sizes):
+    layouts = [spec.layout(cols) for _, spec, cols, _ in items]  # only the fields given
+    for k, dt in enumerate(layouts):
         fields += [
             (f"o{k}", "u1"),
             (f"l{k}", "<u8"),
@@ -28,20 +30,28 @@ def sample_rows(t: np.ndarray, items: list[tuple[int, TopicSpec, dict, np.ndarra
             (f"s{k}", "<u4"),
             (f"t{k}", "<u8"),
             (f"p{k}", "<u8"),
-        ] + ([(f"d{k}", "u1", (size,))] if size else [])
+        ] + ([(f"d{k}", dt)] if dt.itemsize else [])
         rel.append(pos)
-        pos += rec.MESSAGE_HEADER + size
-    row = np.empty(n, dtype=np.dtype(fields))  # packed: structured dtypes are unaligned
-    for k, (cid, spec, cols, seq) in enumerate(items):
-        row[f"o{k}"] = Opcode.MESSAGE
-        row[f"l{k}"] = rec.MESSAGE_HEADER - rec.RECORD_PREFIX + sizes[k]
-        row[f"c{k}"] = cid
+        pos += rec.MESSAGE_HEADER + dt.itemsize
+    dtype = np.dtype(fields)  # packed: structured dtypes are unaligned
+    template = np.zeros(1, dtype=dtype)
+    for k, ((cid, spec, cols, _), dt) in enumerate(zip(items, layouts, strict=True)):
+        template[f"o{k}"] = Opcode.MESSAGE
+        template[f"l{k}"] = rec.MESSAGE_HEADER - rec.RECORD_PREFIX + dt.itemsize
+        template[f"c{k}"] = cid
+        if dt.itemsize:  # the tags, from a one-message encoding (zero values)
+            template[f"d{k}"] = spec.encode_columns({c: np.zeros(1) for c in cols}, 1).view(dt)[0]
+    row = np.empty(n, dtype=dtype)
+    out = row.view(np.uint8).reshape(n, pos)
+    out[...] = template.view(np.uint8)
+    tu = t.view(np.uint64) if t.dtype == np.int64 else t.astype(np.uint64)  # the same bits as astype, no copy
+    for k, ((_, spec, cols, seq), dt) in enumerate(zip(items, layouts, strict=True)):
         row[f"s{k}"] = seq
-        row[f"t{k}"] = t
-        row[f"p{k}"] = t
-        if sizes[k]:
-            row[f"d{k}"] = spec.encode_columns(cols, n)
-    return row.view(np.uint8).reshape(n, pos), rel
+        row[f"t{k}"] = tu
+        row[f"p{k}"] = tu
+        if dt.itemsize:
+            spec.encode_into(row[f"d{k}"], cols, tags=False)
+    return out, rel
 
 
 def interleave(groups: list[tuple[np.ndarray, list[int], np.ndarray, list[int]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
