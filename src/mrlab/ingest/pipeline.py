@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, BinaryIO, cast
 
 from mrlab.errors import BadUpload, CorruptMcap
 from mrlab.ingest.columns import Profile, map_columns
@@ -33,6 +33,7 @@ from mrlab.store.mcap.copy import rewrite
 from mrlab.store.mcap.recover import check
 from mrlab.store.mcap.recover import recover as recover_file
 from mrlab.store.mcap.writer import RunMcapWriter
+from mrlab.store.writeback import WritebackFile
 
 if TYPE_CHECKING:
     from mrlab.validate.stream import RunDigest
@@ -130,7 +131,8 @@ def write_tabular(up: AcceptedUpload, meta: RunMeta, profile: Profile | None, tm
     tb = TimeBase(meta.clock_epoch_ns, default_epoch_ns=default_epoch_ns)
     fields: dict[str, set[str]] = {}
     with open(tmp, "wb") as fh:
-        writer = RunMcapWriter(fh, compression_level=COMPRESSION_LEVEL, threads=2)
+        # the disk writes the file as it grows: the publish's fsync waits for the tail only
+        writer = RunMcapWriter(cast(BinaryIO, WritebackFile(fh)), compression_level=COMPRESSION_LEVEL, threads=2)
         # parse (pyarrow) and encode/compress (numpy, zstd) overlap on two cores
         for frames in prefetch(_fed(iter_frames(source, maps, file=up.filename, timebase=tb), digest, tb), depth=2):
             for topic, frame in frames.items():

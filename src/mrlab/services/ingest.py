@@ -37,6 +37,7 @@ from mrlab.store.catalog.runs import has_run
 from mrlab.store.catalog.tables import Job, Run
 from mrlab.store.catalog.uploads import upload_by_sha
 from mrlab.store.files import LocalStore, quarantine_stamp, sha256_file
+from mrlab.store.writeback import copy_with_writeback
 
 log = logging.getLogger(__name__)
 
@@ -128,9 +129,7 @@ class Ingestor:
         tmp = self.store.temp_path(".part")
         h = hashlib.sha256()
         with open(path, "rb") as src, open(tmp, "wb") as dst:
-            while chunk := src.read(1 << 20):
-                h.update(chunk)
-                dst.write(chunk)
+            copy_with_writeback(src, dst, h.update)  # the disk writes while we copy: the publish's fsync waits less
         return self.accept(tmp, filename=path.name, content_type=None, sha256=h.hexdigest())
 
     def discard(self, up: AcceptedUpload) -> bool:
