@@ -26,15 +26,21 @@ NEAR = 3  # distinct values next to an extreme that `saturation` compares its pi
 _PART = 64  # the largest values a block's top distinct values are looked for in first
 
 
-def _top_distinct(v: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The k largest distinct values of v (descending) and how often each occurs."""
+def _top_distinct(v: np.ndarray, k: int, sign: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The k largest distinct values of sign * v (descending) and how often each occurs;
+    sign -1 reads the bottom of v without building -v (negation is exact)."""
     if v.size > 4 * _PART:
-        part = np.unique(np.partition(v, v.size - _PART)[v.size - _PART :])
+        if sign > 0:
+            part = np.unique(np.partition(v, v.size - _PART)[v.size - _PART :])[::-1]
+        else:
+            part = -np.unique(np.partition(v, _PART - 1)[:_PART])
         if part.size > k:  # every value above the partition's least is wholly inside it
-            top = part[::-1][:k]
-            return top, np.array([np.count_nonzero(v == x) for x in top], dtype=np.int64)
+            top = part[:k]
+            return top, np.array([np.count_nonzero(v == sign * x) for x in top], dtype=np.int64)
     u, c = np.unique(v, return_counts=True)
-    return u[::-1][:k], c[::-1][:k].astype(np.int64)
+    if sign > 0:
+        return u[::-1][:k], c[::-1][:k].astype(np.int64)
+    return -u[:k], c[:k].astype(np.int64)
 
 
 @dataclass
@@ -47,8 +53,9 @@ class _Extreme:
     longest: int = 0
     open_run: int = 0  # run at the level still open at the end of the last block
 
-    def feed(self, v: np.ndarray) -> None:
-        bv, bc = _top_distinct(v, NEAR + 1)
+    def feed(self, v: np.ndarray, sign: float = 1.0) -> None:
+        """A block of finite values (of sign * v: -1 feeds the bottom without a copy)."""
+        bv, bc = _top_distinct(v, NEAR + 1, sign)
         m = bv[0]
         if not self.vals.size or m > self.vals[0]:
             self.longest = self.open_run = 0  # a new level: runs at the old one do not count
@@ -61,7 +68,7 @@ class _Extreme:
         if m < self.vals[0]:
             self.open_run = 0
             return
-        runs = true_runs(v == m)
+        runs = true_runs(v == sign * m)
         lens = runs[:, 1] - runs[:, 0]
         if runs[0, 0] == 0:
             lens[0] += self.open_run
@@ -96,15 +103,15 @@ class ColumnDigest:
         nf = int(np.count_nonzero(fin))
         self.n_nonfinite += v.size - nf
         a = np.abs(v)
-        if not np.all(np.isnan(a)):
-            i = int(np.nanargmax(a))
+        if v.size and (nf == v.size or not np.all(np.isnan(a))):
+            i = int(np.argmax(a) if nf == v.size else np.nanargmax(a))  # all finite: no NaN to skip
             if not a[i] <= self.absmax:  # the first time of the largest (NaN absmax: none yet)
                 self.absmax, self.absmax_t_s = float(a[i]), float(t_s[i])
         if nf:
             f = v if nf == v.size else v[fin]
             self.n_finite += nf
             self.top.feed(f)
-            self.bottom.feed(-f)
+            self.bottom.feed(f, -1.0)
 
     def may_clip(self, min_run: int, pileup: float = 10.0) -> bool:
         """Whether `saturation(column, min_run=min_run)` can call it saturated: False
