@@ -21,7 +21,6 @@ from mrlab.ingest.columns import Profile, map_columns
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
 from mrlab.ingest.limits import Limits
 from mrlab.ingest.meta import RunMeta
-from mrlab.ingest.ros2 import is_ros2, read_bag
 from mrlab.ingest.sources import TABULAR, open_source
 from mrlab.ingest.tabular import TimeBase, iter_frames
 from mrlab.readahead import prefetch
@@ -29,9 +28,6 @@ from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.tables import Upload
 from mrlab.store.catalog.uploads import add_upload
 from mrlab.store.files import LocalStore
-from mrlab.store.mcap.copy import rewrite
-from mrlab.store.mcap.recover import check
-from mrlab.store.mcap.recover import recover as recover_file
 from mrlab.store.mcap.writer import RunMcapWriter
 from mrlab.store.writeback import WritebackFile
 
@@ -154,6 +150,12 @@ def write_mcap(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: LocalStor
     """An MCAP upload: checked (recovered up to its last intact chunk if `recover`) and
     rewritten with the run's metadata; a ROS 2 bag mapped to the robot's topics by the rig
     profile (`ingest.ros2`)."""
+    # MCAP's checker, copier and the ROS 2 mapping load for MCAP uploads only (not on a CSV's start)
+    from mrlab.ingest.ros2 import is_ros2, read_bag
+    from mrlab.store.mcap.copy import rewrite
+    from mrlab.store.mcap.recover import check
+    from mrlab.store.mcap.recover import recover as recover_file
+
     source = up.path
     warnings: list[str] = []
     extra = {"format": "mcap"}

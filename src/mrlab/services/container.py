@@ -33,7 +33,6 @@ from mrlab.services.publish import new_run_id, publish_run
 from mrlab.services.recovery import Recovery
 from mrlab.services.validator import Validator
 from mrlab.settings import Settings
-from mrlab.store.bucket_sweep import BucketSweep, stale_temp_files, sweep_bucket
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog import jobs as job_rows
 from mrlab.store.catalog.runs import find_run, run_of_session
@@ -42,12 +41,12 @@ from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.catalog.uploads import forget_upload, upload_by_id
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
-from mrlab.store.s3 import S3Store
 
 if TYPE_CHECKING:  # the session manager and the streamed validation load on first use
     from mrlab.services.ingest_workers import IngestProcesses
     from mrlab.services.rrd_ahead import RrdAhead
     from mrlab.session.manager import SessionManager
+    from mrlab.store.bucket_sweep import BucketSweep
     from mrlab.validate.stream import RunDigest
 
 if TYPE_CHECKING:  # the simulator loads on first use (Services.simulate)
@@ -155,8 +154,12 @@ class Services:
         requests removed, run objects of dead writers quarantined, abandoned multipart
         uploads aborted, each recorded; None for a store with no bucket, or when the store or
         the catalog is down (the next pass sweeps)."""
+        from mrlab.store.s3 import S3Store  # the bucket's code loads when a service starts or sweeps, not per command
+
         if not isinstance(self.store, S3Store):
             return None
+        from mrlab.store.bucket_sweep import sweep_bucket
+
         try:
             done = sweep_bucket(self.catalog, self.store, min_age_s=self.bucket_orphan_age_s,
                                 stamp=quarantine_stamp(), held_shas=self.ingestor.held())
@@ -181,6 +184,8 @@ class Services:
     def sweep_temp(self) -> list[str]:
         """Remove temp files not written for the orphan grace period (a failed or dead
         request's), recorded; live requests write to theirs as they go."""
+        from mrlab.store.bucket_sweep import stale_temp_files
+
         gone = []
         for p in stale_temp_files(self.store, min_age_s=self.bucket_orphan_age_s):
             p.unlink(missing_ok=True)

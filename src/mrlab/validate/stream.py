@@ -26,14 +26,21 @@ NEAR = 3  # distinct values next to an extreme that `saturation` compares its pi
 _PART = 64  # the largest values a block's top distinct values are looked for in first
 
 
+def _distinct(x: np.ndarray) -> np.ndarray:
+    """The distinct values of a small array, ascending (`np.unique` without its hash
+    path, which imports `numpy.ma` on first use: ~25 ms of an ingest's start)."""
+    s = np.sort(x)
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
+
+
 def _top_distinct(v: np.ndarray, k: int, sign: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The k largest distinct values of sign * v (descending) and how often each occurs;
     sign -1 reads the bottom of v without building -v (negation is exact)."""
     if v.size > 4 * _PART:
         if sign > 0:
-            part = np.unique(np.partition(v, v.size - _PART)[v.size - _PART :])[::-1]
+            part = _distinct(np.partition(v, v.size - _PART)[v.size - _PART :])[::-1]
         else:
-            part = -np.unique(np.partition(v, _PART - 1)[:_PART])
+            part = -_distinct(np.partition(v, _PART - 1)[:_PART])
         if part.size > k:  # every value above the partition's least is wholly inside it
             top = part[:k]
             return top, np.array([np.count_nonzero(v == sign * x) for x in top], dtype=np.int64)
