@@ -8,6 +8,7 @@ when the process may), "normal" asks for realtime_priority=0.
     .venv/bin/python benchmarks/bench_session.py --seconds 10 # quick
     --policy normal|fifo|both (default both): CFS, or SCHED_FIFO for the loop thread only.
     --cli 5                                                   # the README's path, 5 pairs
+    --cli 3 --ablate                                          # the same per MRLAB_SESSION_RT (none, each, all)
 
 `--cli N`: the README's path as a user runs it, `mrlab session run --adapter sim --duration S
 --json` (the default: SCHED_FIFO priority 40 when the process may; the output says which it
@@ -93,15 +94,18 @@ def session_run(seconds: float, rate_hz: float, fifo: bool, stream_url: str | No
             "streamed": stream_url is not None and not rec.sink_errors, "fifo": fifo_ok}  # fmt: skip
 
 
-def cli_pairs(seconds: float, pairs: int) -> int:
+def cli_pairs(seconds: float, pairs: int, rt: str | None = None) -> int:
     """The README's `mrlab session run` (whole process, default scheduling) against a bare
-    loop process of the same length and policy (FIFO when the session got it), paired."""
+    loop process of the same length and policy (FIFO when the session got it), paired.
+    `rt`: MRLAB_SESSION_RT for the session (None: the default, all of them)."""
     sess, bare, sched = [], [], []
+    extra = {} if rt is None else {"MRLAB_SESSION_RT": rt}
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
 
     def session(i: int) -> float:
         with tempfile.TemporaryDirectory(prefix="mrlab-bench-session-") as d:
             out = h.run_process([h.tool("mrlab"), "session", "run", "--adapter", "sim", "--duration", f"{seconds:g}", "--json"],
-                                env={"MRLAB_DATA_DIR": d, "MRLAB_AUTO_VALIDATE": "false"}, ok_codes=(0, 5))
+                                env={"MRLAB_DATA_DIR": d, "MRLAB_AUTO_VALIDATE": "false", **extra}, ok_codes=(0, 5))
         d_ = json.loads(out.stdout)
         sess.append(d_["session"]["loop"])
         sched.append(d_.get("scheduling") or "?")
@@ -118,14 +122,17 @@ def cli_pairs(seconds: float, pairs: int) -> int:
     p99 = statistics.median(x["late_p99_s"] for x in sess)
     over = [x["overruns"] for x in sess]
     ok = p99 < 200e-6 and max(over) == 0
-    h.emit(f"`mrlab session run --duration {seconds:g}` (README path, default scheduling) start lateness p99, "
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime) / pairs  # a session and a bare loop process
+    h.emit(f"`mrlab session run --duration {seconds:g}` (README path, {'default scheduling' if rt is None else 'MRLAB_SESSION_RT=' + rt}) "
+           f"start lateness p99, "
            f"{pairs} pairs with a bare loop process of the same length", "< 0.2 ms, 0 overruns",
            f"p99 {p99 * 1e3:.3f} ms median ({min(x['late_p99_s'] for x in sess) * 1e3:.3f}-"
            f"{max(x['late_p99_s'] for x in sess) * 1e3:.3f}), overruns {min(over)}-{max(over)}, max "
            f"{max(x['late_max_s'] for x in sess) * 1e3:.1f} ms; bare loop p99 "
            f"{statistics.median(b['late_p99_s'] for b in bare) * 1e3:.3f} ms, overruns "
            f"{min(b['overruns'] for b in bare)}-{max(b['overruns'] for b in bare)}; p99 ratio {p.span()}; "
-           f"scheduling: {sched[0]}", "PASS" if ok else "FAIL", ratios=p.ratios)
+           f"CPU {cpu:.1f} s per pair (both processes); scheduling: {sched[0]}", "PASS" if ok else "FAIL", ratios=p.ratios)
     return 0
 
 
@@ -140,13 +147,19 @@ def main() -> int:
     ap.add_argument("--policy", choices=("normal", "fifo", "both"), default="both")
     ap.add_argument("--no-stream", action="store_true", help="recording only, no Rerun streaming")
     ap.add_argument("--cli", type=int, default=0, metavar="PAIRS", help="the README's `mrlab session run`, paired")
+    ap.add_argument("--rt", default=None, help="MRLAB_SESSION_RT for --cli (default: the setting's default)")
+    ap.add_argument("--ablate", action="store_true", help="--cli once per MRLAB_SESSION_RT: none, each alone, all")
     ap.add_argument("--bare", type=float, default=None, help=argparse.SUPPRESS)  # one bare loop, JSON (for --cli)
     args = ap.parse_args()
     if args.bare is not None:
         print(json.dumps(bare_loop(args.bare, args.rate_hz, args.policy == "fifo")))
         return 0
+    if args.cli and args.ablate:
+        for rt in ("none", "affinity", "mlock", "gc", "affinity,mlock,gc"):
+            cli_pairs(args.seconds, args.cli, rt)
+        return 0
     if args.cli:
-        return cli_pairs(args.seconds, args.cli)
+        return cli_pairs(args.seconds, args.cli, args.rt)
 
     policies = {"normal": [False], "fifo": [True], "both": [False, True]}[args.policy]
     server = None

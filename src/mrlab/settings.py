@@ -96,6 +96,11 @@ class Settings(BaseSettings):
     secret_key: str | None = Field(default=None, repr=False, description=(
         "Key that signs short-lived viewer tickets; default a random key kept in data_dir/secret.key. "
         "Set the same value on every host that serves one catalog."))
+    session_rt: str = Field(default="affinity,mlock,gc", pattern=r"^(none|((affinity|mlock|gc)(,(affinity|mlock|gc))*))$",
+                            description=(
+        "What a live session's loop takes besides SCHED_FIFO, when the process may: affinity (a core of its own, "
+        "the session's other threads on the rest), mlock (memory locked), gc (the cyclic collector off while the "
+        "loop runs); any of them comma-separated, or none."))
     session_heartbeat_timeout_s: float = Field(default=2.0, ge=0, le=60, description=(
         "Live sessions hold after this long without an operator heartbeat unless the request sets its "
         "own heartbeat_timeout_s; 0 turns the default watchdog off."))

@@ -37,7 +37,8 @@ def realtime_events(manager, prio):
 def test_default_is_fifo_when_permitted_and_zero_is_normal(manager):
     default = realtime_events(manager, None)
     if fifo_permitted():
-        assert default == [("realtime", "info", f"loop thread SCHED_FIFO priority {DEFAULT_REALTIME_PRIORITY} (default)")]
+        assert [(k, s) for k, s, _ in default] == [("realtime", "info")]
+        assert default[0][2].startswith(f"loop thread SCHED_FIFO priority {DEFAULT_REALTIME_PRIORITY} (default)")
     else:
         assert [(k, s) for k, s, _ in default] == [("realtime_unavailable", "info")]
     assert realtime_events(manager, 0) == []

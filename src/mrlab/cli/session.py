@@ -99,7 +99,12 @@ def run_cmd(args) -> int:
     from mrlab.session.helpers_rt import helpers_fifo, normal
 
     settings = get_settings(data_dir=args.data_dir) if args.data_dir is not None else get_settings()
+    from mrlab.session.realtime import RtOptions, affinity, keep_off, loop_cpu, set_affinity
+
     args.helpers_rt = helpers_fifo(request.realtime_priority)  # before any thread of the session starts
+    mask = affinity()
+    if request.realtime_priority != 0 and RtOptions.parse(settings.session_rt).affinity:
+        keep_off(loop_cpu())  # this thread and those it starts off the loop's core
     try:
         svc = Services(settings)
         try:
@@ -108,6 +113,8 @@ def run_cmd(args) -> int:
             svc.shutdown()
     finally:
         normal()
+        if mask:
+            set_affinity(mask)
 
 
 def _say(args, text: str) -> None:

@@ -141,7 +141,8 @@ class XYCloud:
 
     def add(self, t: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
         ok = np.isfinite(x) & np.isfinite(y)
-        t, x, y = t[ok], x[ok], y[ok]
+        if not ok.all():  # (all finite, the usual case: no copies)
+            t, x, y = t[ok], x[ok], y[ok]
         if x.size == 0:
             return
         if self._x0 is None:
@@ -155,7 +156,8 @@ class XYCloud:
         self._syy += float((dy * dy).sum())
         self.lo = min(self.lo, float(x.min()), float(y.min()))
         self.hi = max(self.hi, float(x.max()), float(y.max()))
-        self._points.append(np.column_stack([x, y])[spread_index(x.size, self.max_points)])
+        keep = spread_index(x.size, self.max_points)
+        self._points.append(np.column_stack([x[keep], y[keep]]))
         if sum(len(p) for p in self._points) > 4 * self.max_points:
             self._points = [self.points()]
         di = decimate_index(t, self.rate_hz)

@@ -241,9 +241,11 @@ class Services:
         """The live-session manager (one robot at a time), created on first use."""
         if self._sessions is None:
             from mrlab.session.manager import SessionManager
+            from mrlab.session.realtime import RtOptions
 
             self._sessions = SessionManager(self.store.runs_dir, on_finished=self.catalogue_session,
-                                            heartbeat_timeout_s=self.settings.session_heartbeat_timeout_s)
+                                            heartbeat_timeout_s=self.settings.session_heartbeat_timeout_s,
+                                            rt=RtOptions.parse(self.settings.session_rt))
         return self._sessions
 
     def catalogue_session(self, session_id: str, mcap_path: Path, metadata: dict[str, str]) -> str:

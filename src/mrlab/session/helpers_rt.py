@@ -1,5 +1,6 @@
 """The session process's other threads under SCHED_FIFO just below the loop thread (`mrlab
-session run`). The loop needs the interpreter lock every cycle; with the recorder or the
+session run` for its own threads; every session's recorder thread sets it for itself, so a
+session started from a REST request's thread, at normal priority, gets it too). The loop needs the interpreter lock every cycle; with the recorder or the
 CLI's own thread under normal scheduling, a thread holding the lock can be preempted by
 other processes for a whole time slice while the real-time loop waits for it (priority
 inversion). Threads inherit the policy of the thread that starts them, so setting it

@@ -10,6 +10,7 @@ import asyncio
 import dataclasses
 import logging
 import math
+import os
 import queue
 import threading
 import time
@@ -21,6 +22,8 @@ from mrlab.devices import safety
 from mrlab.devices.modes import ModeController, Reference
 from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault
+from mrlab.session import realtime
+from mrlab.session.helpers_rt import helpers_fifo, normal
 from mrlab.session.messages import (
     DEFAULT_REALTIME_PRIORITY,
     Command,
@@ -29,6 +32,7 @@ from mrlab.session.messages import (
     SessionInfo,
     SessionRequest,
 )
+from mrlab.session.realtime import DEFAULT_RT, RtOptions
 from mrlab.session.recorder import COLUMNS, EventRecord, Recorder, SampleRing
 from mrlab.session.ticker import Ticker
 
@@ -45,7 +49,7 @@ class Session:
                  fallback_reason: str | None, sessions_dir: Path, reference: Reference,
                  limits: safety.Limits, metadata: dict[str, str], kinematics=None,
                  pose_input: SensorInput | None = None, on_finished: OnFinished | None = None,
-                 flush_s: float = 0.5) -> None:  # fmt: skip
+                 flush_s: float = 0.5, rt: RtOptions = DEFAULT_RT) -> None:  # fmt: skip
         self.id = sid
         self.request = request
         self.adapter = adapter
@@ -99,9 +103,19 @@ class Session:
                                  topics=topics)  # fmt: skip
         self._thread = threading.Thread(target=self._run, name=f"session-{sid}", daemon=True)
         self.final_metadata: dict[str, str] = {}
+        self.rt = rt if request.realtime_priority != 0 else RtOptions(affinity=False, mlock=False, gc=False)
+        self._loop_cpu = realtime.loop_cpu() if self.rt.affinity else None
+        self._gc = realtime.GcPause()
+        self._locked = False
+        self._lock_text = ""  # what mlockall gave, in words (Session.start)
+        self._mask: set[int] = set()  # the loop thread's cores before it took its own
+        self.recorder.setup = self._helper_thread  # the recorder's thread, whoever starts the session
 
     # ---------------------------------------------------------------- control (any thread)
     def start(self) -> None:
+        if self.rt.mlock:  # process-wide, here rather than in the loop: the loop starts at once (tens of ms)
+            self._lock_text = realtime.lock_memory()
+            self._locked = self._lock_text == realtime.LOCKED
         self.recorder.start()
         self._thread.start()
 
@@ -224,6 +238,14 @@ class Session:
         self.events.append(EventRecord(t_ns, kind, severity, text))
 
     # ---------------------------------------------------------------- the loop thread
+    def _helper_thread(self) -> None:
+        """A session helper thread (the recorder): SCHED_FIFO below the loop and off the
+        loop's core, as `mrlab session run` gives its own threads (a REST request's thread
+        that starts a session runs at normal priority: its threads must not inherit that)."""
+        if self.request.realtime_priority != 0:
+            helpers_fifo(self.request.realtime_priority)
+        realtime.keep_off(self._loop_cpu)
+
     def _run(self) -> None:
         status = "stopped"
         try:
@@ -240,6 +262,7 @@ class Session:
             log.exception("session %s failed", self.id)
         finally:
             self.status = status
+            self._realtime_end()
             self._finish()
 
     def _loop(self) -> str:
@@ -363,19 +386,38 @@ class Session:
         prio = self.request.realtime_priority
         if prio == 0:
             return
-        import os
-
         asked = prio is not None
         if prio is None:
             prio = DEFAULT_REALTIME_PRIORITY
+        extras = []  # what else the loop got (session/realtime.py), in words
+        if self.rt.affinity:
+            self._mask = realtime.affinity()
+            extras.append(realtime.pin_loop(self._loop_cpu))
+        if self._lock_text:
+            extras.append(self._lock_text)
+        if self.rt.gc:
+            extras.append(self._gc.pause())
+        more = "".join(f"; {x}" for x in extras)
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            self._emit("realtime", "info", f"loop thread SCHED_FIFO priority {prio}" + ("" if asked else " (default)"))
+            self._emit("realtime", "info", f"loop thread SCHED_FIFO priority {prio}" + ("" if asked else " (default)") + more)
         except (AttributeError, OSError) as exc:
             if asked:
-                self._emit("realtime", "warning", f"SCHED_FIFO priority {prio} refused ({exc}); running unprivileged")
+                self._emit("realtime", "warning", f"SCHED_FIFO priority {prio} refused ({exc}); running unprivileged{more}")
             else:
-                self._emit("realtime_unavailable", "info", f"SCHED_FIFO not permitted ({exc}); normal scheduling")
+                self._emit("realtime_unavailable", "info", f"SCHED_FIFO not permitted ({exc}); normal scheduling{more}")
+
+    def _realtime_end(self) -> None:
+        """The loop thread back to normal scheduling on every core, the collector on and
+        the memory unlocked, before the file is finished and catalogued (and, from the CLI,
+        validated) in this thread."""
+        self._gc.resume()
+        if self._locked:
+            realtime.unlock_memory()
+            self._locked = False
+        normal()
+        if self._mask:
+            realtime.set_affinity(self._mask)
 
     def _push(self, t_ns: int, s: dict, cmd: DeviceCommand, meas: tuple[str, ...]) -> None:
         ctrl = self.controller

@@ -18,6 +18,7 @@ from mrlab.devices.port import DeviceAdapter, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault, InvalidRequest, MrlabError, NotFound
 from mrlab.session.loop import OnFinished, Session
 from mrlab.session.messages import Command, ModeSpec, SessionInfo, SessionRequest, parse_adapter, parse_igtl
+from mrlab.session.realtime import DEFAULT_RT, RtOptions
 from mrlab.session.recorder import RecoveredSession, recover_orphans, write_sidecar
 from mrlab.session.reference import build_reference, natural_mode
 
@@ -78,7 +79,8 @@ class SessionManager:
 
     def __init__(self, runs_dir: Path, on_finished: OnFinished | None = None, *, limits: safety.Limits | None = None,
                  max_active: int = 1, flush_s: float = 0.5, tune_gil: bool = True,
-                 heartbeat_timeout_s: float | None = safety.DEFAULT_HEARTBEAT_TIMEOUT_S) -> None:  # fmt: skip
+                 heartbeat_timeout_s: float | None = safety.DEFAULT_HEARTBEAT_TIMEOUT_S,
+                 rt: RtOptions = DEFAULT_RT) -> None:  # fmt: skip
         if heartbeat_timeout_s is not None and not heartbeat_timeout_s >= 0:
             raise ValueError(f"heartbeat_timeout_s must be >= 0 or None, got {heartbeat_timeout_s}")
         self.heartbeat_timeout_s = heartbeat_timeout_s or None  # sessions' default watchdog; None/0 = off
@@ -89,6 +91,7 @@ class SessionManager:
         self.max_active = max_active
         self.flush_s = flush_s
         self.tune_gil = tune_gil
+        self.rt = rt  # what a real-time session's loop takes besides SCHED_FIFO (session/realtime.py)
         self._sessions: dict[str, Session] = {}
         self._lock = threading.Lock()
 
@@ -126,7 +129,7 @@ class SessionManager:
                 session = Session(sid, request, adapter, simulated=simulated, fallback_reason=reason,
                                   sessions_dir=self.sessions_dir, reference=reference, limits=self.limits,
                                   metadata=meta, kinematics=_kinematics(), pose_input=pose,
-                                  on_finished=self.on_finished, flush_s=self.flush_s)  # fmt: skip
+                                  on_finished=self.on_finished, flush_s=self.flush_s, rt=self.rt)  # fmt: skip
             except BaseException:
                 adapter.shutdown()
                 if pose is not None:

@@ -126,12 +126,15 @@ class Recorder:
         self.max_flush_gap_s = 0.0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"recorder-{self.path.stem}", daemon=True)
+        self.setup: Callable[[], None] | None = None  # run first in the recorder's thread (its scheduling)
         self._events_written = 0
 
     def start(self) -> None:
         self._thread.start()
 
     def _run(self) -> None:
+        if self.setup is not None:
+            self.setup()
         last = time.monotonic()
         while not self._stop.wait(self.flush_s):
             self.drain()
