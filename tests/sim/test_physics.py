@@ -233,3 +233,40 @@ def test_unsteady_damping_damps_the_line_slosh():
     p = load_parameters()
     bare = p.replace(insertion_unsteady_damping_n_s_m=0.0)
     assert overshoot(p) < 0.25 < overshoot(bare)
+
+
+def _held_handle(params, f_hz: float) -> tuple[float, float]:
+    """Motor master sweeping 1 mm at f_hz on z through 15 ft, human master held at 0
+    (z11r = 0): (slave amplitude, correlation of the handle's motion with the line
+    pressure) over the last second of two."""
+    r = Robot(params, tubing_length_m=4.572, seed=0)
+    n = 2000
+    t = np.arange(1, n + 1) * 1e-3
+    z = np.zeros((n, 3))
+    mref = z.copy()
+    mref[:, 2] = 1e-3 * np.sin(2 * np.pi * f_hz * t)
+    out = np.zeros((n, 3, K.NO))
+    r.advance(1e-3, z, z, mref, z, z, out)
+    last = slice(n // 2, n)
+    xh, pm, xs = (out[last, 2, f] for f in (K.O_XH, K.O_PM, K.O_XS))
+    corr = float(np.corrcoef(xh, pm)[0, 1]) if np.ptp(xh) > 0 else 0.0
+    return float(np.ptp(xs) / 2), corr
+
+
+def test_held_handle_gives_way_below_its_resonance_and_not_at_20_hz():
+    """The operator's hand on the held insertion handle (N2's z11r = 0): at the line's
+    2.5 Hz resonance the handle retreats as the pressure rises (a compliance) and the slave
+    moves less than with a rigid handle; at C1's 20 Hz, far above the hand's ~6.7 Hz
+    resonance, its mass moves it with the pressure (a negative compliance), and the assist
+    reaches the slave undiminished."""
+    p = load_parameters()
+    assert p.operator_hand_mass_kg > 0
+    rigid = p.replace(operator_hand_mass_kg=0.0)
+    s_hand, c_hand = _held_handle(p, 2.5)
+    s_rigid, c_rigid = _held_handle(rigid, 2.5)
+    assert c_rigid == 0.0 and c_hand < -0.5
+    assert s_hand < 0.9 * s_rigid
+    s_hand20, c_hand20 = _held_handle(p, 20.0)
+    s_rigid20, _ = _held_handle(rigid, 20.0)
+    assert c_hand20 > 0.5
+    assert s_hand20 > 0.95 * s_rigid20

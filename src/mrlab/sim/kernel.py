@@ -48,7 +48,11 @@ from mrlab.sim.params import (
     P_FS,
     P_HB,
     P_HD,
+    P_HDB,
     P_HFC,
+    P_HK,
+    P_HM,
+    P_HV,
     P_I,
     P_IMP,
     P_KFF,
@@ -80,7 +84,8 @@ from mrlab.sim.params import (
 S_XH, S_XM, S_PM, S_Q, S_PS, S_XS, S_VS, S_STUCK, S_HSTUCK = 0, 1, 2, 3, 4, 5, 6, 7, 8
 S_PUNCT, S_DMG, S_FLOAD, S_FH, S_HPREV, S_RPREV, S_VH, S_VM, S_HEAD, S_FPREV = 9, 10, 11, 12, 13, 14, 15, 16, 17, 18
 S_VLP = 19  # slave velocity low-passed over the unsteady damping's memory
-NS = 20
+S_XI = 20  # the operator's correction of the hand's set-point (hand impedance, position input)
+NS = 21
 
 # Output layout, (n, line, field).
 O_XH, O_XM, O_PM, O_PS, O_XS, O_FLOAD, O_FH, O_DEFL, O_PUNCT, O_VS = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
@@ -167,6 +172,31 @@ def run_block_py(state: _Array, lp: _Array, lq: _Array, p: _Array, dt: float, su
                     else:
                         vh = 0.0
                     state[i, S_FH] = hcmd - p[i, P_HD] * vh
+                elif p[i, P_HM] > 0.0:
+                    # position input through the operator's hand: mass, stiffness and damping
+                    # about a set-point the operator corrects towards the intended position
+                    # (rate P_HV, beyond a perception threshold P_HDB), so the handle gives way to line pressure at seconds' scale
+                    # and below, not at DC; the master's friction acts on it. Implicit in the
+                    # master pressure and in the friction (stick when the net force is below it).
+                    target = hprev + frac * (hcmd - hprev)
+                    k_h = p[i, P_HK]
+                    b_h = p[i, P_HD]
+                    m_h = p[i, P_HM]
+                    vt = (hcmd - hprev) / dt_out
+                    xset = target + state[i, S_XI]
+                    pm_pred = pm + dt * (a_m * vm - q) / c_m
+                    num = m_h * state[i, S_VH] / dt + k_h * (xset - xh) + b_h * vt - a_h * pm_pred
+                    fc = p[i, P_HFC]
+                    if abs(num) > fc:
+                        vh = (num - _sign(num) * fc) / (m_h / dt + k_h * dt + b_h + p[i, P_HB] + a_h * a_h * dt / c_m)
+                    else:
+                        vh = 0.0
+                    state[i, S_FH] = k_h * (xset - xh - vh * dt) + b_h * (vt - vh)
+                    err = target - xh  # corrected only beyond what the operator perceives (P_HDB)
+                    if err > p[i, P_HDB]:
+                        state[i, S_XI] += dt * p[i, P_HV] * (err - p[i, P_HDB])
+                    elif err < -p[i, P_HDB]:
+                        state[i, S_XI] += dt * p[i, P_HV] * (err + p[i, P_HDB])
                 else:
                     target = hprev + frac * (hcmd - hprev)
                     vh = (target - xh) / dt
@@ -278,7 +308,7 @@ def run_block_py(state: _Array, lp: _Array, lq: _Array, p: _Array, dt: float, su
                     state[i, S_FLOAD] = fl
                 else:
                     state[i, S_FLOAD] = f_el + k_t * vs * dt + c_load * vs
-                if hmode[k, i] < 0.5:
+                if hmode[k, i] < 0.5 and p[i, P_HM] <= 0.0:
                     state[i, S_FH] = a_h * pm + p[i, P_HFC] * _sign(vh) + p[i, P_HB] * vh
                 state[i, S_XH] = xh
                 state[i, S_XM] = xm

@@ -126,6 +126,10 @@ class SimParameters:
     sensors_imu_mount_y_rad: float
     # [operator]
     operator_hand_damping_n_s_m: float
+    operator_hand_mass_kg: float
+    operator_hand_stiffness_n_m: float
+    operator_correction_bandwidth_hz: float
+    operator_perception_m: float
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -30,8 +30,10 @@ P_LOADMODE, P_LOADK, P_LOADX0 = 27, 28, 29   # 0 none, 1 spring, 2 one-sided con
 P_MK, P_MK2, P_MC, P_FP, P_DMG, P_FCUT, P_MU = 30, 31, 32, 33, 34, 35, 36
 P_FCR, P_IMP = 37, 38
 P_BU, P_TU = 39, 40                  # unsteady (rate-of-change) damping (N s/m) and its memory (s)
-P_HD = 41                            # operator hand damping on the human master (force-input mode)
-NP = 42
+P_HD = 41                            # operator hand damping on the human master
+P_HM, P_HK, P_HV, P_HDB = 42, 43, 44, 45  # hand mass (kg; 0 = the master is a position source), stiffness
+                                     # (N/m), the operator's correction rate (1/s) and perception threshold (m)
+NP = 46
 
 LOAD_NONE, LOAD_SPRING, LOAD_CONTACT, LOAD_MEMBRANE = 0, 1, 2, 3
 
@@ -107,6 +109,12 @@ def line_vectors(
         p[P_LEAKP], p[P_LEAKN] = ax["leak_push_m3_pa_s"], ax["leak_pull_m3_pa_s"]
         p[P_HFC], p[P_HB] = ax["human_coulomb_n"], ax["human_viscous_n_s_m"]
         p[P_HD] = params.operator_hand_damping_n_s_m
+        if section == "insertion":  # the hand on the backdrivable insertion handle (parameters.toml [operator])
+            p[P_HM], p[P_HK] = params.operator_hand_mass_kg, params.operator_hand_stiffness_n_m
+            p[P_HV] = 2 * math.pi * params.operator_correction_bandwidth_hz
+            p[P_HDB] = params.operator_perception_m
+            if p[P_HM] > 0 and not p[P_HK] > 0:
+                raise ValueError("parameters: operator_hand_stiffness_n_m must be > 0 when operator_hand_mass_kg > 0")
         p[P_KP] = 2 * math.pi * ax["servo_bandwidth_hz"]
         p[P_KFF], p[P_VMAX] = ax["servo_feedforward"], ax["servo_max_speed_m_s"]
         # Pressure loop gain from its bandwidth over the master-node compliance at 0 gauge.

@@ -50,7 +50,11 @@ class Case:
 def run_case(case: Case, workers: int = 1) -> tuple[dict[str, float], FitResult, float]:
     """(true values, fit, seconds) of one case."""
     base = load_parameters()
-    truth = with_values(base, TRUTHS[case.truth])
+    # The simulated bench's operator holds the insertion handle rigidly (hand model off):
+    # with the hand on, the held master's positions leave the 1 um encoder grid and the
+    # +-0.5 um replay error, amplified by the slave's stick-slip after each 10 mm step,
+    # drives the fitted insertion stiction to its bound (docs/simulator.md, "The twin").
+    truth = with_values(base, TRUTHS[case.truth]).replace(operator_hand_mass_kg=0.0)
     if not case.ripple:
         truth = truth.replace(angulation_ripple=0.0, insertion_ripple=0.0)
     proto = get_protocol(case.protocol)

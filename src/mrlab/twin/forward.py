@@ -121,8 +121,9 @@ def predict(inputs: RunInputs, params: SimParameters, lines: tuple[int, ...] = (
     master motion through the simulator with `params`, on the `lines` asked for (the others
     stay zero: lines are independent, and the fit pays only for the ones it uses). Friction
     ripple is switched off: its phase along a bench's stroke is unknown, the twin models
-    the stroke-average friction."""
-    flat = params.replace(angulation_ripple=0.0, insertion_ripple=0.0)
+    the stroke-average friction. The operator's hand is off (`operator_hand_mass_kg` 0): the
+    recorded master positions already are what the hand did."""
+    flat = params.replace(angulation_ripple=0.0, insertion_ripple=0.0, operator_hand_mass_kg=0.0)
     robot = Robot(flat, tubing_length_m=inputs.tubing_length_m, seed=0, setup=inputs.setup)
     n = inputs.t_s.shape[0]
     out = np.zeros((n, 3, K.NO))

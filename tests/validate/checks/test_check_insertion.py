@@ -1,9 +1,11 @@
 """Insertion axis (N1-N5) on synthetic master/slave z and forces with known ratios."""
 
+import numpy as np
 import pytest
 import vruns as runs
 from vruns import verdicts_of
 
+from mrlab.signals import RunSignals
 from mrlab.validate import validate_run
 
 
@@ -63,3 +65,25 @@ def test_force_without_line_length_is_inconclusive(spec):
 def test_friction_kills_sensitivity(spec):
     g = verdicts_of(validate_run(runs.insertion_force_run(friction_n=0.45), spec), "insertion_force")
     assert g["sensitivity"].status == "fail"
+
+
+def test_small_steps_count_only_where_the_slave_holds(spec):
+    """A master that moves 0.15 mm between holds while something else swings the slave by
+    2 mm (the motor master's N2 chirp pushing back on the operator's hand) makes no small
+    steps: the loss stays that of the real steps, the others are counted apart."""
+    base = runs.insertion_steps_run(ratio=0.98)
+    t0, m0 = base.signal("master_z")
+    _, s0 = base.signal("slave_z")
+    rate = 500.0
+    t1 = np.arange(0, 12, 1 / rate)
+    hold = np.floor(t1 / 1.5) % 2  # master: 0 / 0.15 mm holds of 1.5 s
+    m1 = m0[-1] + 3e-3 + 0.15e-3 * hold  # a big move first: the last real hold ends
+    s1 = s0[-1] + 2e-3 * np.sin(2 * np.pi * 0.9 * t1)  # the slave driven by the other master
+    t = np.r_[t0, t0[-1] + 1 / rate + t1]
+    run = RunSignals.from_flat(t, {"master_z": np.r_[m0, m1], "slave_z": np.r_[s0, s1]}, metadata={"kind": "insertion_steps"})
+    g = verdicts_of(validate_run(run, spec), "insertion_motion")
+    assert g["small_step_loss"].value == pytest.approx(0.02, abs=1e-3)
+    assert g["small_step_loss"].details["n_steps"] == 40
+    assert g["small_step_loss"].details["n_slave_moving"] >= 5
+    # without the gate the drifting holds would count, each with a loss far from 2 %
+    assert g["small_step_loss"].status == "pass"

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mrlab.validate.analysis import align, line_fit, segment_staircase, settled_mean
+from mrlab.validate.analysis import Plateau, align, line_fit, segment_staircase, settled_mean
 from mrlab.validate.analysis.excitation import noise_sigma
 from mrlab.validate.checks.base import CheckDef, Context
 from mrlab.validate.checks.frequency import frequency_response, gate
@@ -52,9 +52,16 @@ def check_insertion_motion(ctx: Context) -> None:
     else:
         ctx.judge("motion_ratio", f.slope, win, details={"basis": basis, "pearson_r": f.r, "intercept_m": f.intercept,
                                                           "master_range_m": float(np.ptp(m)), "n": f.n})
-    small = [k for k in st.steps if lo <= abs(k.size) <= hi]
+    sized = [k for k in st.steps if lo <= abs(k.size) <= hi]
+    # a small step of the transmission is one where the slave holds too, on both sides (it
+    # moves less than the smallest counted step over each settled tail): a master that
+    # drifts while something else drives the slave (the motor master's N2 chirp pushing
+    # back on the operator's hand) is not one
+    srange = [_settled_ptp(s, p, tail) for p in st.plateaus]
+    small = [k for k in sized if max(srange[k.before], srange[k.after]) < lo]
     if len(small) < MIN_SMALL_STEPS:
-        ctx.inconclusive("small_step_loss", f"{len(small)} master_z steps of {lo * 1e3:g}-{hi * 1e3:g} mm found, "
+        ctx.inconclusive("small_step_loss", f"{len(small)} master_z steps of {lo * 1e3:g}-{hi * 1e3:g} mm with the "
+                         f"slave holding found ({len(sized) - len(small)} more with the slave moving), "
                          f"need {MIN_SMALL_STEPS}", win)
     else:
         dm = np.array([mlev[k.after] - mlev[k.before] for k in small])
@@ -62,9 +69,15 @@ def check_insertion_motion(ctx: Context) -> None:
         loss = 1.0 - ds / dm
         w = (st.plateaus[small[0].before].t_start_s, st.plateaus[small[-1].after].t_end_s)
         ctx.judge("small_step_loss", float(np.mean(loss)), w,
-                  details={"n_steps": len(small), "median_loss": float(np.median(loss)), "max_loss": float(loss.max()),
+                  details={"n_steps": len(small), "n_slave_moving": len(sized) - len(small), "median_loss": float(np.median(loss)), "max_loss": float(loss.max()),
                            "mean_master_step_m": float(np.mean(np.abs(dm)))})
     _bandwidth(ctx)
+
+
+def _settled_ptp(x: np.ndarray, plateau: Plateau, tail: float) -> float:
+    """Peak-to-peak of x over the settled tail of a plateau (the span `settled_mean` uses)."""
+    a = plateau.end - max(1, int(round((plateau.end - plateau.start) * tail)))
+    return float(np.ptp(np.asarray(x)[a:plateau.end]))
 
 
 def _bandwidth(ctx: Context) -> None:
