@@ -19,7 +19,7 @@ from mrlab.devices.port import MEASURED_SIGNALS, Capabilities, CommandMode, Devi
 from mrlab.errors import DeviceFault
 from mrlab.sim import kernel as K
 from mrlab.sim.fktable import fk_table
-from mrlab.sim.parameters import SimParameters
+from mrlab.sim.parameters import SimParameters, coerce
 from mrlab.sim.robot import Robot, Setup
 from mrlab.sim.sensors import SensorModel
 
@@ -52,7 +52,11 @@ class SimAdapter(DeviceAdapter):
         )
 
     def _on_configure(self) -> None:
-        self.robot = Robot(self.params, tubing_length_m=self.tubing_length_m, seed=self.seed, setup=self.setup)
+        # The human command of a live session is the human master's position (an operator's
+        # hand, or a protocol standing in for it, already in it), so the operator's hand model
+        # of offline protocol runs (`operator_hand_mass_kg`, N2) is off here, as in the twin.
+        params = coerce(self.params).replace(operator_hand_mass_kg=0.0)
+        self.robot = Robot(params, tubing_length_m=self.tubing_length_m, seed=self.seed, setup=self.setup)
 
     def _configured(self) -> Robot:
         """The kernel `configure` built; the lifecycle (`DeviceAdapter`) orders configure first."""
