@@ -121,6 +121,13 @@ def test_a_run_deleted_during_its_export_leaves_no_file(ahead, monkeypatch):
     assert got.path is None and not os.path.exists(out)
 
 
+def test_a_warmed_worker_still_takes_the_first_offer(ahead, monkeypatch):
+    client, svc, headers = ahead
+    svc.rrd_ahead.warm()
+    run_id = _upload(client, headers, 1500, seed=6)
+    assert svc.rrd_ahead.wait(60) and run_id in svc.rrd_ahead.done
+
+
 def test_off_outside_the_service(tmp_path):
     svc = Services(_settings(tmp_path))
     try:

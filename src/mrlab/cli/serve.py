@@ -31,6 +31,8 @@ def serve(host: str | None, port: int | None, as_json: bool) -> int:
         settings = settings.model_copy(update={"rrd_ahead": True})
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     services = Services(settings)
+    if services.rrd_ahead is not None:
+        services.rrd_ahead.warm()  # its worker loads the export's stack while the service starts
     token_file = services.ensure_admin_token()
     if token_file:
         note(f"mrlab: created an admin token in {token_file.resolve()} (mode 0600); "

@@ -77,6 +77,12 @@ def export_ahead(services: Services, run_id: str) -> Exported:
                     time.time_ns())
 
 
+def _warm() -> None:
+    """Load the export's stack in the worker (rerun, the exporter: ~3 s of CPU on a busy
+    2-core machine), so the first export ahead does not pay for it."""
+    import mrlab.replay.cache  # noqa: F401  (imported for its side effect: the modules loaded)
+
+
 def _export(run_id: str) -> Exported:
     assert _worker is not None, "not an export worker process"
     return export_ahead(_worker, run_id)
@@ -105,6 +111,15 @@ class RrdAhead:
             else:
                 self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mrlab-rrd-ahead")
         return self._pool
+
+    def warm(self) -> None:
+        """Start the worker and load its export stack now (at the service's start), in the
+        background; an offer meanwhile waits behind it in the worker's queue."""
+        with self._lock:
+            if self._stopped:
+                return
+            pool = self._executor()
+            pool.submit(_warm)
 
     def offer(self, run_id: str, *, others_waiting: bool = False) -> bool:
         """Start the run's export ahead now, or drop the offer (the worker exporting, other
