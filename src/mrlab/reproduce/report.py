@@ -114,14 +114,16 @@ def render_html(rep: dict[str, Any]) -> str:
 <style>body{{font-family:sans-serif;margin:1.5em}}table{{border-collapse:collapse}}td,th{{border:1px solid #999;padding:2px 6px;font-size:90%}}</style>
 </head><body><h1>{e(rep['title'])}</h1>
 <p>Spec {e(rep['spec_version'])}; {rep['n_draws']} Monte Carlo draws of {len(rep['sampled_parameters'])} parameters
-(uniform within their tolerances, Latin hypercube, seed {rep['seed']}); line lengths {', '.join(f'{x:g}' for x in rep['lengths_ft'])} ft;
+(uniform within their tolerances, Latin hypercube, seed {rep['seed']}; a tolerance is the paper's range where it gives one,
+else an estimate no wider than keeps the nominal's calibrated figures in their bands: docs/simulator.md); line lengths {', '.join(f'{x:g}' for x in rep['lengths_ft'])} ft;
 {rep['n_runs']} simulated runs in {t['wall_s']:.0f} s on {t['workers']} workers.</p>
 <p>Agreement: <b>inside</b> = the simulated median lies in the two-sided band around the paper's value
 (the [agreement] table of src/mrlab/sim/parameters.toml); <b>overlaps</b> = only the 5-95 % range meets it; <b>outside</b> = neither.</p>
 <ul>{summ}</ul>
 <p>Calibration targets (SPECS IDs a parameter of src/mrlab/sim/parameters.toml was set from): {e(cal)}.
 Held out of calibration on purpose: {e(', '.join(rep['held_out']))}. Every figure at a line length other than the
-one it was published for is a prediction of the length trend.</p>
+one it was published for is a prediction of the length trend. A held-out figure outside its band is a prediction that
+misses; the note column says why (e.g. C4: the paper's reference path is unpublished).</p>
 <table>{head}{''.join(body)}</table>
 <h2>Errors</h2><ul>{errs}</ul></body></html>
 """
