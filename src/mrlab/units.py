@@ -106,7 +106,7 @@ def factor(unit: str, si_unit: str | None = None) -> float:
 
 def to_si(values: ArrayLike, unit: str, si_unit: str | None = None) -> NDArray[np.float64]:
     """`values` in `unit` converted to SI (float64)."""
-    import numpy as np
+    import numpy as np  # deferred: start-up time (issue 19), loads numpy only when used
 
     f = factor(unit, si_unit)
     arr = np.asarray(values, dtype=np.float64)
@@ -115,7 +115,7 @@ def to_si(values: ArrayLike, unit: str, si_unit: str | None = None) -> NDArray[n
 
 def from_si(values: np.ndarray, unit: str) -> np.ndarray:
     """SI `values` converted to `unit` (for display and CSV export)."""
-    import numpy as np
+    import numpy as np  # deferred: start-up time (issue 19), loads numpy only when used
 
     return np.asarray(values, dtype=np.float64) / factor(unit)
 

@@ -47,8 +47,8 @@ def write_csv(t_s: np.ndarray, columns: Mapping[str, np.ndarray], *, rng: np.ran
     if vary:
         order = rng.permutation(len(cols))
         cols = [cols[i] for i in order]
-    import pyarrow as pa
-    import pyarrow.csv as pc
+    import pyarrow as pa  # deferred: start-up time (issue 19), loads pyarrow only when used
+    import pyarrow.csv as pc  # deferred: start-up time (issue 19), loads pyarrow only when used
 
     table = pa.table({h: v for h, v in cols})
     buf = io.BytesIO()

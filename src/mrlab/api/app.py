@@ -6,6 +6,7 @@ import contextlib
 import logging
 
 from fastapi import Depends, FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 
 from mrlab import __version__
 from mrlab.api import problems, security, statuses
@@ -26,6 +27,7 @@ from mrlab.api.routes import (
     validation,
 )
 from mrlab.api.strict import reject_unknown_query
+from mrlab.report import NightlyScheduler
 from mrlab.services import Services
 from mrlab.settings import Settings, get_settings
 
@@ -57,7 +59,6 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
             log.warning("start-up recovery: %s", report.as_dict())
         scheduler = None
         if settings.scheduler:
-            from mrlab.report import NightlyScheduler
 
             scheduler = NightlyScheduler(svc, at=settings.scheduler_at)
             scheduler.start()
@@ -76,7 +77,6 @@ def create_app(settings: Settings | None = None, services: Services | None = Non
     app.add_middleware(Conditional)  # HEAD, ETag / If-None-Match -> 304, Cache-Control (api/caching.py)
     app.add_middleware(security.SecurityHeaders)
     if settings.cors_origins:  # e.g. Foxglove's web app fetching a run's MCAP (Range requests)
-        from fastapi.middleware.cors import CORSMiddleware
 
         app.add_middleware(CORSMiddleware, allow_origins=[o.strip() for o in settings.cors_origins.split(",") if o.strip()],
                            allow_methods=["GET", "HEAD"], allow_headers=["Authorization", "Range"],

@@ -9,9 +9,11 @@ import logging
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DBAPIError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from mrlab.api.problem_types import problem_body
+from mrlab.api.ratelimit import retry_after_header
 from mrlab.errors import MrlabError, TooManyRequests, Unavailable
 from mrlab.store.outage import outage
 
@@ -31,7 +33,6 @@ def install(app: FastAPI) -> None:
         body = problem_body(exc) | {"instance": str(request.url.path)}
         headers = {"WWW-Authenticate": "Bearer"} if body["status"] == 401 else None
         if isinstance(exc, TooManyRequests):
-            from mrlab.api.ratelimit import retry_after_header
 
             headers = {"Retry-After": retry_after_header(exc.retry_after_s)}
         if isinstance(exc, Unavailable):
@@ -89,19 +90,17 @@ def install(app: FastAPI) -> None:
 
 
 def unavailable_headers(exc: Unavailable) -> dict[str, str]:
-    from mrlab.api.ratelimit import retry_after_header
 
     return {"Retry-After": retry_after_header(exc.retry_after_s)}
 
 
 def _outage_classes() -> list[type[Exception]]:
     """Exception types that may stand for a component outage (see `store.outage`)."""
-    from sqlalchemy.exc import DBAPIError
 
     classes: list[type[Exception]] = [DBAPIError]
     try:
-        from boto3.exceptions import S3TransferFailedError, S3UploadFailedError
-        from botocore.exceptions import BotoCoreError, ClientError
+        from boto3.exceptions import S3TransferFailedError, S3UploadFailedError  # deferred: optional extra s3 (boto3)
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         classes += [BotoCoreError, ClientError, S3UploadFailedError, S3TransferFailedError]
     except ImportError:  # pragma: no cover

@@ -22,7 +22,7 @@ from mrlab.cli.common import emit, json_option
 @json_option
 def accuracy(out: Path, quick: bool, kinds: str, spec: str | None, as_json: bool) -> int:
     """Measure the estimators' accuracy on generated logs of known truth; write the report."""
-    from mrlab.accuracy._cli import run
+    from mrlab.accuracy._cli import run  # deferred: start-up of mrlab accuracy (issue 19)
 
     rc = run(Namespace(out=out, quick=quick, kinds=kinds, spec=spec))
     if as_json:

@@ -4,6 +4,7 @@ from the shell's start-up file, e.g. `eval "$(mrlab completion bash)"`."""
 from __future__ import annotations
 
 import click
+from click.shell_completion import get_completion_class
 
 from mrlab.cli.common import emit, json_option
 
@@ -14,9 +15,8 @@ from mrlab.cli.common import emit, json_option
 def completion(shell: str, as_json: bool) -> int:
     """Print the completion script for SHELL; add `eval "$(mrlab completion SHELL)"` to
     ~/.bashrc or ~/.zshrc (fish: `mrlab completion fish > ~/.config/fish/completions/mrlab.fish`)."""
-    from click.shell_completion import get_completion_class
 
-    from mrlab.cli.main import cli
+    from mrlab.cli.main import cli  # deferred: start-up of mrlab completion (issue 19)
 
     cls = get_completion_class(shell)
     assert cls is not None  # the choices are click's built-in shells

@@ -45,8 +45,10 @@ def of_status(status: int) -> int:
 
 def of_exception(exc: BaseException) -> int:
     """The exit status for an error a command raised."""
-    from mrlab.api.problem_types import status_of  # the API's table: one status per error type
-    from mrlab.errors import MrlabError
+    from mrlab.api.problem_types import (
+        status_of,  # deferred: start-up of every mrlab command (issue 19); the API's table: one status per error type
+    )
+    from mrlab.errors import MrlabError  # deferred: start-up of every mrlab command (issue 19)
 
     if isinstance(exc, MrlabError):
         return of_status(status_of(exc))

@@ -23,12 +23,12 @@ EXIT_CLEAN, EXIT_INCONSISTENT, EXIT_FOREIGN = exits.OK, exits.SPEC_FAILED, exits
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def fsck(recatalogue: bool, remove: bool, quick: bool, as_json: bool) -> int:
     """Check the catalog against the data folder (and repair on request)."""
-    from mrlab.errors import CatalogMismatch
-    from mrlab.settings import get_settings
-    from mrlab.store import fsck as check
-    from mrlab.store.catalog import Catalog
-    from mrlab.store.files import open_store
-    from mrlab.store.identity import ensure_identity
+    from mrlab.errors import CatalogMismatch  # deferred: start-up of mrlab fsck (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab fsck (issue 19)
+    from mrlab.store import fsck as check  # deferred: start-up of mrlab fsck (issue 19)
+    from mrlab.store.catalog import Catalog  # deferred: start-up of mrlab fsck (issue 19)
+    from mrlab.store.files import open_store  # deferred: start-up of mrlab fsck (issue 19)
+    from mrlab.store.identity import ensure_identity  # deferred: start-up of mrlab fsck (issue 19)
 
     settings = get_settings()
     store = open_store(settings.data_dir, settings.store_url)

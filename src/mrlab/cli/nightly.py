@@ -51,9 +51,9 @@ class SinceType(click.ParamType):
 def nightly(since, out, formats, date, spec, workers, executor, drift, trailing, lookback_days, as_json) -> int:
     """Validate every run since the last report (and older runs whose spec changed), then
     write <data_dir>/reports/<date>.{html,json,xml}."""
-    from mrlab.report import DriftRule, NightlyOptions, run_nightly
-    from mrlab.services import Services
-    from mrlab.settings import get_settings
+    from mrlab.report import DriftRule, NightlyOptions, run_nightly  # deferred: start-up of mrlab nightly (issue 19)
+    from mrlab.services import Services  # deferred: start-up of mrlab nightly (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab nightly (issue 19)
 
     opts = NightlyOptions(
         date=date, since=since, formats=formats, workers=workers, spec_version=spec,

@@ -25,7 +25,7 @@ def _resolve(ref: str) -> tuple[str, Path]:
             raise NotFound(f"no MCAP file at {path}")
         run_id = re.sub(r"[^A-Za-z0-9_-]", "_", path.stem)[:64] or "run"
         return run_id, path
-    from mrlab.settings import get_settings
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab replay (issue 19)
 
     mcap = get_settings().runs_dir / f"{ref}.mcap"
     if not mcap.is_file():
@@ -36,7 +36,7 @@ def _resolve(ref: str) -> tuple[str, Path]:
 def _kind(kind: str | None, mcap: Path) -> str:
     if kind:
         return kind
-    from mrlab.store.mcap.reader import read_summary
+    from mrlab.store.mcap.reader import read_summary  # deferred: start-up of mrlab replay (issue 19)
 
     kind = read_summary(mcap).metadata_dict.get("kind", "")
     return kind if kind in KINDS else "free"
@@ -44,7 +44,7 @@ def _kind(kind: str | None, mcap: Path) -> str:
 
 def _sidecar(mcap: Path) -> Path | None:
     """The run's verdicts sidecar (`<id>.verdicts.mcap`) if it was validated."""
-    from mrlab.store.runfile import verdicts_sidecar
+    from mrlab.store.runfile import verdicts_sidecar  # deferred: start-up of mrlab replay (issue 19)
 
     side = verdicts_sidecar(mcap)
     return side if side.is_file() else None
@@ -61,8 +61,8 @@ def _sidecar(mcap: Path) -> Path | None:
 @json_option
 def replay(run: str, compare: str | None, labels, kind: str | None, rrd: Path | None, web: bool, as_json: bool) -> int:
     """Open RUN_OR_MCAP (a run id, or a run's .mcap) in the Rerun viewer, or write its .rrd."""
-    from mrlab.replay import cached_rrd, export_comparison
-    from mrlab.replay.export import export_run_file
+    from mrlab.replay import cached_rrd, export_comparison  # deferred: start-up of mrlab replay (issue 19)
+    from mrlab.replay.export import export_run_file  # deferred: start-up of mrlab replay (issue 19)
 
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     run_id, mcap = _resolve(run)
@@ -75,13 +75,13 @@ def replay(run: str, compare: str | None, labels, kind: str | None, rrd: Path | 
     elif rrd:
         out = export_run_file(mcap, rrd, kind=kind, recording_id=f"run-{run_id}", verdicts_path=_sidecar(mcap))
     else:
-        from mrlab.settings import get_settings
+        from mrlab.settings import get_settings  # deferred: start-up of mrlab replay (issue 19)
 
         out = cached_rrd(run_id, mcap, kind, get_settings().data_dir / "cache" / "rrd", verdicts_path=_sidecar(mcap))
     if rrd:
         emit({"run_id": run_id, "kind": kind, "rrd": str(out)}, as_json, lambda: [str(out)])
         return 0
-    from mrlab.replay.viewer import rerun_binary
+    from mrlab.replay.viewer import rerun_binary  # deferred: start-up of mrlab replay (issue 19)
 
     cmd = [str(rerun_binary()), str(out)] + (["--web-viewer"] if web else [])
     if as_json:

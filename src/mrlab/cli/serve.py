@@ -17,11 +17,11 @@ from mrlab.cli.common import emit, json_option, note
 @json_option
 def serve(host: str | None, port: int | None, as_json: bool) -> int:
     """Start the REST service; with --json the start-up facts are one JSON line on stdout."""
-    import uvicorn
+    import uvicorn  # deferred: start-up time (issue 19), loads uvicorn only when used
 
-    from mrlab.api.app import create_app
-    from mrlab.services import Services
-    from mrlab.settings import get_settings
+    from mrlab.api.app import create_app  # deferred: start-up of mrlab serve (issue 19)
+    from mrlab.services import Services  # deferred: start-up of mrlab serve (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab serve (issue 19)
 
     overrides = {k: v for k, v in (("host", host), ("port", port)) if v is not None}
     settings = get_settings(**overrides)
@@ -56,8 +56,8 @@ def serve(host: str | None, port: int | None, as_json: bool) -> int:
 @json_option
 def openapi(out: str, as_json: bool) -> int:
     """Write the OpenAPI document (`make openapi` keeps api/openapi.json fresh)."""
-    from mrlab.api.app import create_app
-    from mrlab.settings import get_settings
+    from mrlab.api.app import create_app  # deferred: start-up of mrlab serve (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab serve (issue 19)
 
     schema = create_app(get_settings()).openapi()
     doc = json.dumps(schema, indent=2, sort_keys=True) + "\n"

@@ -57,8 +57,8 @@ def run(**params) -> int:
 
 
 def build_request(args):
-    from mrlab.session.messages import ModeSpec, SessionRequest
-    from mrlab.units import FT_M
+    from mrlab.session.messages import ModeSpec, SessionRequest  # deferred: start-up of mrlab session (issue 19)
+    from mrlab.units import FT_M  # deferred: start-up of mrlab session (issue 19)
 
     if args.protocol is None and args.duration is None:
         raise click.UsageError("--duration is needed without --protocol")
@@ -86,17 +86,17 @@ def build_request(args):
 
 
 def run_cmd(args) -> int:
-    from pydantic import ValidationError
+    from pydantic import ValidationError  # deferred: start-up time (issue 19), loads pydantic only when used
 
-    from mrlab.services import Services
-    from mrlab.settings import get_settings
+    from mrlab.services import Services  # deferred: start-up of mrlab session (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab session (issue 19)
 
     try:
         request = build_request(args)
     except ValidationError as exc:
         err = exc.errors()[0]
         raise ValueError(f"{'.'.join(map(str, err['loc'])) or 'request'}: {err['msg']}") from None
-    from mrlab.session.helpers_rt import helpers_fifo, normal
+    from mrlab.session.helpers_rt import helpers_fifo, normal  # deferred: start-up of mrlab session (issue 19)
 
     settings = get_settings(data_dir=args.data_dir) if args.data_dir is not None else get_settings()
     from mrlab.session.realtime import RtOptions, affinity, keep_off, loop_cpu, set_affinity
@@ -130,7 +130,7 @@ def _recover(svc, args) -> None:
 
 
 def _run(svc, request, args) -> int:
-    from mrlab.errors import Conflict, MrlabError
+    from mrlab.errors import Conflict, MrlabError  # deferred: start-up of mrlab session (issue 19)
 
     manager = svc.sessions
     _recover(svc, args)
@@ -181,7 +181,7 @@ def _run(svc, request, args) -> int:
                   f"overruns {cur.loop.overruns}  events {cur.events}")  # fmt: skip
     finally:
         signal.signal(signal.SIGINT, previous)
-        from mrlab.session.helpers_rt import normal
+        from mrlab.session.helpers_rt import normal  # deferred: start-up of mrlab session (issue 19)
 
         normal()  # the post-session work (catalogue, validation) at normal priority
     cur = manager.get(info.id)

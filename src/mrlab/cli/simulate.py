@@ -22,7 +22,7 @@ class ProtocolChoice(click.Choice):
 
     @property
     def choices(self):
-        from mrlab.protocols import PROTOCOLS
+        from mrlab.protocols import PROTOCOLS  # deferred: start-up of mrlab simulate (issue 19)
 
         return [p.name for p in PROTOCOLS]
 
@@ -41,7 +41,7 @@ def tubing_options(fn):
 
 def tubing_length_m(protocol: str, tubing_ft: float | None, tubing_m: float | None) -> float:
     """The line length asked for, in m (the protocol's bench line when neither is given)."""
-    from mrlab.units import to_si
+    from mrlab.units import to_si  # deferred: start-up of mrlab simulate (issue 19)
 
     if tubing_ft is not None and tubing_m is not None:
         raise click.UsageError("give --tubing-ft or --tubing-m, not both")
@@ -49,7 +49,7 @@ def tubing_length_m(protocol: str, tubing_ft: float | None, tubing_m: float | No
         return float(to_si(tubing_ft, "ft"))
     if tubing_m is not None:
         return tubing_m
-    from mrlab.protocols import get_protocol
+    from mrlab.protocols import get_protocol  # deferred: start-up of mrlab simulate (issue 19)
 
     return get_protocol(protocol).line_length_m  # the bench line of its published figures
 
@@ -71,9 +71,9 @@ def tubing_length_m(protocol: str, tubing_ft: float | None, tubing_m: float | No
 def simulate(protocol: str, tubing_ft, tubing_m, seed: int, rate_hz: float, rig: str, tags: str, out: Path | None,
              monte_carlo: int, workers: int, as_json: bool) -> int:
     """Run a protocol on the simulated robot and store it as a validated run."""
-    from mrlab.services import Services
-    from mrlab.settings import get_settings
-    from mrlab.store.catalog.runs import get_run
+    from mrlab.services import Services  # deferred: start-up of mrlab simulate (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab simulate (issue 19)
+    from mrlab.store.catalog.runs import get_run  # deferred: start-up of mrlab simulate (issue 19)
 
     length_m = tubing_length_m(protocol, tubing_ft, tubing_m)
     if monte_carlo:
@@ -101,10 +101,10 @@ def simulate(protocol: str, tubing_ft, tubing_m, seed: int, rate_hz: float, rig:
 
 def _monte_carlo(protocol: str, length_m: float, n: int, seed: int, workers: int, as_json: bool) -> int:
     """n draws of the parameters within their tolerances: each figure as a distribution."""
-    from mrlab.reproduce.montecarlo import run_tasks, tasks
-    from mrlab.reproduce.report import summarise
-    from mrlab.reproduce.sampling import draw, sampled_names
-    from mrlab.units import FT_M
+    from mrlab.reproduce.montecarlo import run_tasks, tasks  # deferred: start-up of mrlab simulate (issue 19)
+    from mrlab.reproduce.report import summarise  # deferred: start-up of mrlab simulate (issue 19)
+    from mrlab.reproduce.sampling import draw, sampled_names  # deferred: start-up of mrlab simulate (issue 19)
+    from mrlab.units import FT_M  # deferred: start-up of mrlab simulate (issue 19)
 
     obs = run_tasks(tasks([protocol], [length_m / FT_M], draw(n, seed), seed), workers=workers)
     dist = summarise(obs)

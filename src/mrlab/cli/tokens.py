@@ -8,8 +8,8 @@ from mrlab.cli.common import emit, json_option
 
 
 def _catalog():
-    from mrlab.settings import get_settings
-    from mrlab.store.catalog import Catalog
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab tokens (issue 19)
+    from mrlab.store.catalog import Catalog  # deferred: start-up of mrlab tokens (issue 19)
 
     s = get_settings()
     s.data_dir.mkdir(parents=True, exist_ok=True)
@@ -32,7 +32,7 @@ def token() -> None:
 @json_option
 def create(name: str, scope: str, as_json: bool) -> int:
     """Create a token; prints the bearer secret once (it is stored hashed)."""
-    from mrlab.store.catalog.tokens import create_token
+    from mrlab.store.catalog.tokens import create_token  # deferred: start-up of mrlab tokens (issue 19)
 
     bearer, row = create_token(_catalog(), name, scope)
     emit({"token": bearer, **_row(row)}, as_json, lambda: [bearer])
@@ -44,7 +44,7 @@ def create(name: str, scope: str, as_json: bool) -> int:
 @json_option
 def revoke(token: str, as_json: bool) -> int:
     """Revoke TOKEN (a token id), or every live token of the name TOKEN."""
-    from mrlab.store.catalog.tokens import revoke_token
+    from mrlab.store.catalog.tokens import revoke_token  # deferred: start-up of mrlab tokens (issue 19)
 
     ids = list(revoke_token(_catalog(), token))
     emit({"revoked": ids}, as_json, lambda: [f"revoked {tid}" for tid in ids])
@@ -55,7 +55,7 @@ def revoke(token: str, as_json: bool) -> int:
 @json_option
 def list_(as_json: bool) -> int:
     """List tokens (never their secrets)."""
-    from mrlab.store.catalog.tokens import list_tokens
+    from mrlab.store.catalog.tokens import list_tokens  # deferred: start-up of mrlab tokens (issue 19)
 
     rows = list(list_tokens(_catalog()))
 

@@ -16,12 +16,12 @@ if TYPE_CHECKING:  # the service and the twin's fit load when a command runs, no
 
 
 def _write_rrd(real_id: str, twin_id: str, path: Path) -> None:
-    from mrlab.kinds import KINDS
-    from mrlab.services import Services
-    from mrlab.services.twins import export_twin_rrd
-    from mrlab.settings import get_settings
-    from mrlab.store.catalog.runs import get_run
-    from mrlab.store.runfile import load_run
+    from mrlab.kinds import KINDS  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.services import Services  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.services.twins import export_twin_rrd  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.store.catalog.runs import get_run  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.store.runfile import load_run  # deferred: start-up of mrlab twin (issue 19)
 
     svc = Services(get_settings())
     try:
@@ -58,9 +58,9 @@ def _lines(out: TwinFit, f: dict[str, Any], rrd: Path | None) -> list[str]:
 @json_option
 def fit(run: str, workers: int, rrd: Path | None, as_json: bool) -> int:
     """Fit the simulator's physical parameters to a run (the rig's digital twin)."""
-    from mrlab.services import Services
-    from mrlab.services.twins import fit_and_store
-    from mrlab.settings import get_settings
+    from mrlab.services import Services  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.services.twins import fit_and_store  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab twin (issue 19)
 
     svc = Services(get_settings())
     try:
@@ -87,9 +87,9 @@ def fit(run: str, workers: int, rrd: Path | None, as_json: bool) -> int:
 @json_option
 def reproduce(draws: int, lengths_ft: str, protocols: str, seed: int, workers: int, out: Path, as_json: bool) -> int:
     """Reproduce the paper's figures on the simulator: HTML and JSON report."""
-    from mrlab.reproduce import render_html
-    from mrlab.reproduce import reproduce as run_reproduction
-    from mrlab.services.reproductions import check_request
+    from mrlab.reproduce import render_html  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.reproduce import reproduce as run_reproduction  # deferred: start-up of mrlab twin (issue 19)
+    from mrlab.services.reproductions import check_request  # deferred: start-up of mrlab twin (issue 19)
 
     try:
         lengths = [float(x) for x in lengths_ft.split(",") if x.strip()] or None

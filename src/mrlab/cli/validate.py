@@ -16,12 +16,12 @@ from mrlab.cli.common import emit, json_option
 @json_option
 def validate(run_id: str, spec: str | None, force: bool, as_json: bool) -> int:
     """Validate RUN_ID against a spec version; exit 5 when its verdict is 'fail'."""
-    from mrlab.services.quick import cached_validation
+    from mrlab.services.quick import cached_validation  # deferred: start-up of mrlab validate (issue 19)
 
     out = None if force else cached_validation(run_id, spec)  # a SQLite catalog: no SQLAlchemy, no checks
     if out is None:
-        from mrlab.services import Services
-        from mrlab.settings import get_settings
+        from mrlab.services import Services  # deferred: start-up of mrlab validate (issue 19)
+        from mrlab.settings import get_settings  # deferred: start-up of mrlab validate (issue 19)
 
         svc = Services(get_settings(auto_validate=False))
         try:

@@ -47,7 +47,7 @@ def workspace(**params) -> int:
 
 def _colors(log_density):
     """RGBA uint8 from ln density (<= 0): dark blue (rare) to yellow (most configurations)."""
-    import numpy as np
+    import numpy as np  # deferred: start-up time (issue 19), loads numpy only when used
 
     lo = float(log_density.min()) if log_density.size else -1.0
     t = np.clip(1.0 - log_density / (lo if lo < 0 else -1.0), 0.0, 1.0)[:, None]
@@ -60,10 +60,10 @@ def _colors(log_density):
 
 
 def write_rrd(path: Path, wmap, geometry) -> None:
-    import rerun as rr
+    import rerun as rr  # deferred: start-up time (issue 19), loads rerun only when used
 
-    from mrlab.kinematics import forward, link_points
-    from mrlab.kinematics.workspace import Liver, liver_center
+    from mrlab.kinematics import forward, link_points  # deferred: start-up of mrlab workspace (issue 19)
+    from mrlab.kinematics.workspace import Liver, liver_center  # deferred: start-up of mrlab workspace (issue 19)
 
     rec = rr.RecordingStream("mrlab_workspace")
     rec.save(str(path))
@@ -94,10 +94,14 @@ def write_rrd(path: Path, wmap, geometry) -> None:
 
 
 def run(args) -> int:
-    import numpy as np
+    import numpy as np  # deferred: start-up time (issue 19), loads numpy only when used
 
-    from mrlab.kinematics import load_geometry
-    from mrlab.kinematics.workspace import default_arch_angles, liver_coverage, workspace_map
+    from mrlab.kinematics import load_geometry  # deferred: start-up of mrlab workspace (issue 19)
+    from mrlab.kinematics.workspace import (  # deferred: start-up of mrlab workspace (issue 19)
+        default_arch_angles,
+        liver_coverage,
+        workspace_map,
+    )
 
     g = load_geometry(args.geometry)
     if args.arch_sweep_deg is not None:

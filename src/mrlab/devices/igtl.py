@@ -87,7 +87,7 @@ class IgtlPoseInput(SensorInput):
 
     def start(self, now_s: float = 0.0) -> None:
         try:
-            import pyigtl
+            import pyigtl  # deferred: optional extra pyigtl
 
             client: _IgtlClient = pyigtl.OpenIGTLinkClient(host=self.host, port=self.port, start_now=True)
         except Exception as exc:

@@ -100,7 +100,7 @@ def check_pressure(limits: Limits, line: int, pressure_pa: float) -> None:
 def check_trajectory(limits: Limits, axis: int, t_s, position_m) -> None:
     """CommandRefused if a whole reference (a protocol's) leaves the stroke or exceeds the
     velocity limit anywhere; checked before a session starts, not mid-run."""
-    import numpy as np
+    import numpy as np  # deferred: start-up time (issue 19), loads numpy only when used
 
     t = np.asarray(t_s, dtype=np.float64)
     x = np.asarray(position_m, dtype=np.float64)
@@ -133,7 +133,7 @@ def servo_motion_speed(bandwidth_hz: float, t_s, position_m):
     `position_m` (setpoints held between samples) through a single-pole position loop at
     `bandwidth_hz`, from rest at the first setpoint. Its speed is omega * (setpoint -
     position), largest at the start of each interval."""
-    import numpy as np
+    import numpy as np  # deferred: start-up time (issue 19), loads numpy only when used
 
     r = np.asarray(position_m, dtype=np.float64)
     t = np.asarray(t_s, dtype=np.float64)
@@ -158,7 +158,7 @@ def check_superposed(limits: Limits, axis: int, t_s, position_m) -> None:
     limit: through its position loop on an axis with a servo bandwidth (also if it is
     dropped at once, as a hold does: a step of its whole excursion), else as gross motion
     (`check_trajectory`). Checked before a session starts."""
-    import numpy as np
+    import numpy as np  # deferred: start-up time (issue 19), loads numpy only when used
 
     bw = limits.servo_bandwidth_hz[axis]
     if bw is None:

@@ -99,7 +99,9 @@ def write_run_file(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: Local
     if up.fmt == "mcap":
         return write_mcap(up, meta, tmp, store=store, recover=recover, profile=profile, limits=limits)
     if up.fmt in ("dicom", "zip"):
-        from mrlab.ingest.scan import write_scan_file  # mrlab.scan (scipy) only for scan uploads
+        from mrlab.ingest.scan import (
+            write_scan_file,  # deferred: start-up time (issue 19), loads scipy only when used; mrlab.scan (scipy) only for scan uploads
+        )
 
         warnings: list[str] = []
         extra, writer = write_scan_file(up.path, up.filename, meta, tmp, catalog=catalog, store=store, limits=limits,

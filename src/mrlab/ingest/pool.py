@@ -61,7 +61,7 @@ def _malloc_trim() -> Callable[[int], int] | None:
 def release_memory() -> None:
     """Return freed heap pages to the OS: pyarrow's allocator first, then glibc's arenas."""
     try:
-        import pyarrow as pa
+        import pyarrow as pa  # deferred: start-up time (issue 19), loads pyarrow only when used
 
         pa.default_memory_pool().release_unused()
     except (ImportError, AttributeError):

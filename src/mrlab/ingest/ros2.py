@@ -25,6 +25,7 @@ from mrlab.errors import BadUpload, CorruptMcap, clip
 from mrlab.ingest.columns import ColumnMap, Profile, resolve
 from mrlab.ingest.limits import DEFAULT, Limits
 from mrlab.signals import TopicFrame
+from mrlab.sim.fktable import quaternion_angles
 
 CDR = "cdr"
 _STEP = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[([^\]]+)\])?$")
@@ -33,7 +34,7 @@ QUATERNION = ("imu_qw", "imu_qx", "imu_qy", "imu_qz")
 
 def is_ros2(path: Path) -> bool:
     """Whether an MCAP holds ROS 2 messages: the `ros2` profile or a CDR channel."""
-    from mcap.reader import make_reader
+    from mcap.reader import make_reader  # deferred: start-up time (issue 19), loads mcap only when used
 
     with open(path, "rb") as fh:
         reader = make_reader(fh)
@@ -140,8 +141,8 @@ class _Topic:
 def _messages(path: Path, file: str) -> Iterator[tuple[Any, Any, Any]]:
     """(schema, channel, message) of every message, in file order; CorruptMcap if the
     container does not read."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
+    from mcap.exceptions import McapError  # deferred: start-up time (issue 19), loads mcap only when used
+    from mcap.reader import make_reader  # deferred: start-up time (issue 19), loads mcap only when used
 
     with open(path, "rb") as fh:
         reader = make_reader(fh)
@@ -155,7 +156,7 @@ def read_bag(path: Path, profile: Profile | None, *, file: str,
              limits: Limits = DEFAULT) -> tuple[dict[str, TopicFrame], dict[str, str], list[str]]:
     """({mrlab topic: TopicFrame}, extra run metadata, warnings) of a ROS 2 bag mapped by
     `profile`. BadUpload (4xx) names the topic and field of any refusal."""
-    from mcap_ros2.decoder import DecoderFactory
+    from mcap_ros2.decoder import DecoderFactory  # deferred: start-up time (issue 19), loads mcap_ros2 only when used
 
     paths = parse_mapping(profile, file=file)
     by_topic: dict[str, list[FieldPath]] = {}
@@ -259,7 +260,6 @@ def _frames(topics: dict[str, _Topic], file: str, warnings: list[str]) -> tuple[
 def _add_needle_angles(frames: dict[str, TopicFrame]) -> list[str]:
     """theta and phi of the needle from its mapped orientation quaternion, when the profile
     maps the quaternion but not the angles (convention: module docstring); warnings."""
-    from mrlab.sim.fktable import quaternion_angles  # here: mrlab.sim loads the simulator (s), not every ingest
 
     cms = [cm for name in QUATERNION if (cm := resolve(name)) is not None]
     if len(cms) != 4 or cms[0].topic not in frames:

@@ -12,8 +12,11 @@ have their own ingest paths.
 from __future__ import annotations
 
 import io
+import json
 import os
 import re
+import struct
+import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -173,8 +176,8 @@ class BoundedLines(io.RawIOBase):
 
 
 def _csv(path: Path, filename: str, limits: Limits) -> TabularSource:
-    import pyarrow as pa
-    import pyarrow.csv as pc
+    import pyarrow as pa  # deferred: start-up time (issue 19), loads pyarrow only when used
+    import pyarrow.csv as pc  # deferred: start-up time (issue 19), loads pyarrow only when used
 
     with open(path, "rb") as fh:
         raw = _read_line(fh, limits.header_bytes, what="header line", setting="MRLAB_MAX_HEADER_BYTES",
@@ -230,8 +233,8 @@ _MISSING = ("", "nan", "na", "null", "n/a")
 def _locate_csv_error(path, names, dialect: Dialect, types, filename, row, exc, limits: Limits) -> BadUpload:
     """Name the row and column of a cell pyarrow refused, re-reading the columns as text
     block by block (memory bounded by the block size, never the file)."""
-    import pyarrow as pa
-    import pyarrow.csv as pc
+    import pyarrow as pa  # deferred: start-up time (issue 19), loads pyarrow only when used
+    import pyarrow.csv as pc  # deferred: start-up time (issue 19), loads pyarrow only when used
 
     msg = str(exc)
     if "straddl" in msg:
@@ -289,14 +292,14 @@ _ARROW_IDS: dict[str, int] = {}
 
 
 def _to_numpy(col, kind: str) -> np.ndarray:
-    import pyarrow as pa
+    import pyarrow as pa  # deferred: start-up time (issue 19), loads pyarrow only when used
 
     if not _ARROW_IDS:
         _ARROW_IDS.update({"d": pa.float64().id, "q": pa.int64().id})
     view = _plain_view(col, np.dtype(np.int64 if kind == "i8" else np.float64))
     if view is not None:
         return view
-    import pyarrow.compute as pac
+    import pyarrow.compute as pac  # deferred: start-up time (issue 19), loads pyarrow only when used
 
     if kind == "i8":
         if col.null_count:
@@ -314,8 +317,8 @@ def _to_numpy(col, kind: str) -> np.ndarray:
 
 
 def _parquet(path: Path, filename: str, limits: Limits) -> TabularSource:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    import pyarrow as pa  # deferred: start-up time (issue 19), loads pyarrow only when used
+    import pyarrow.parquet as pq  # deferred: start-up time (issue 19), loads pyarrow only when used
 
     try:
         pf = pq.ParquetFile(path)
@@ -349,7 +352,6 @@ def _parquet(path: Path, filename: str, limits: Limits) -> TabularSource:
 
 def _json_lines(path: Path, filename: str, limits: Limits) -> Iterator[tuple[int, object]]:
     """(line number, parsed value) of every non-blank line, each line and its nesting bounded."""
-    import json
 
     with open(path, "rb") as fh:
         lineno = 0
@@ -436,7 +438,7 @@ def _mat(path: Path, filename: str, limits: Limits) -> TabularSource:
 
     .mat files are not streamable; they are loaded whole (rig .mat logs are small), after a
     scan that bounds what their compressed elements inflate to."""
-    import scipy.io
+    import scipy.io  # deferred: start-up time (issue 19), loads scipy only when used
 
     check_mat(path, filename, limits)
     try:
@@ -478,8 +480,6 @@ def check_mat(path: Path, filename: str, limits: Limits) -> None:
     """Walk a v5/v7 .mat file's top-level elements and inflate each compressed one in 1 MiB
     steps, counting, so a bomb is refused after at most its budget (CPU and memory bounded);
     too many variables are refused on the way. v4 files hold no compression: nothing to do."""
-    import struct
-    import zlib
 
     stored = max(1, path.stat().st_size)
     with open(path, "rb") as fh:

@@ -289,7 +289,9 @@ def hull_check(theta_rad: ArrayLike, phi_rad: ArrayLike, *, arch_angle_rad: floa
         raise ValueError("theta_rad and phi_rad must be finite")
     if not (0 < needle_m <= g.needle_length_m):
         raise ValueError(f"needle_m must be in (0, {g.needle_length_m}] m, got {needle_m!r}")
-    from scipy.spatial import ConvexHull  # imported here: scipy.spatial takes ~1 s to load
+    from scipy.spatial import (
+        ConvexHull,  # deferred: start-up time (issue 19), loads scipy only when used; imported here: scipy.spatial takes ~1 s to load
+    )
 
     axis = axis_from_angles(theta.ravel(), phi.ravel())
     pts = _pivot_world(g, arch_angle_rad, 0.0) + needle_m * _rotate_x(-axis, arch_angle_rad)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +18,7 @@ import rerun as rr
 
 from mrlab import topic_names
 from mrlab.kinds import check_kind
+from mrlab.readahead import prefetch
 from mrlab.replay import columns as C
 from mrlab.replay import entities as E
 from mrlab.replay.robot3d import arch_points, robot_poses
@@ -33,7 +35,6 @@ BLOCK_NS = 60_000_000_000  # one minute of a run file per block: ~60 k rows per 
 def _blocks(mcap_path) -> Iterable[RunSignals]:
     """The run file's blocks, the next one read (decompressed, decoded) in a worker thread
     while this one is sent: one block more in memory, ~15 % less wall time for a 10-min run."""
-    from mrlab.readahead import prefetch
 
     return prefetch(iter_run_blocks(Path(mcap_path), block_ns=BLOCK_NS), depth=1, name="mrlab-rrd-read")
 
@@ -91,7 +92,9 @@ class _Exporter:
     def finish(self, scans: tuple[Sequence[ScanFrame], Sequence[ScanSummaryRow]] = ((), ()),
                extra_events: Sequence[dict] = (), scan_record: dict | None = None) -> None:
         if any(self._pose_counts):
-            from mrlab.replay.robot3d import pose_notes
+            from mrlab.replay.robot3d import (
+                pose_notes,  # deferred: import cycle replay.export -> replay -> replay.export
+            )
 
             for n in pose_notes(*self._pose_counts):
                 self.note(n)
@@ -404,7 +407,6 @@ def lane_name(check_id: str) -> str:
     """A verdict lane's entity name a person reads: `integrity.jitter@/lines/pressure` ->
     `integrity.jitter-on-lines.pressure` (only letters, digits, `.`, `-`, `_`: nothing to
     escape, so Rerun shows it as it is)."""
-    import re
 
     name = check_id.replace("@/", "-on-").replace("@", "-on-").replace("/", ".")
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "check"
@@ -498,7 +500,10 @@ def export_run_file(mcap_path, out_path, *, kind: str, recording_id: str, verdic
                     blueprint_version: str | None = None, options: ExportOptions = ExportOptions()) -> Path:
     """`export_rrd` of a run file, read one block at a time (memory bounded by the block,
     not the run), with the verdicts of `verdicts_path` (the validation sidecar) if given."""
-    from mrlab.replay.scanner import read_scan_record, read_scans
+    from mrlab.replay.scanner import (  # deferred: import cycle replay.export -> replay -> replay.export
+        read_scan_record,
+        read_scans,
+    )
 
     meta = read_summary(mcap_path).metadata_dict
     try:
@@ -523,7 +528,10 @@ def _sidecar_verdicts(verdicts_path) -> list[dict]:
 
 
 def _export(out_path, kind: str, recording_id: str, blueprint_version: str | None, name: str, send) -> Path:
-    from mrlab.replay.blueprints import BLUEPRINT_VERSION, blueprint_for
+    from mrlab.replay.blueprints import (  # deferred: import cycle replay.export -> replay -> replay.export
+        BLUEPRINT_VERSION,
+        blueprint_for,
+    )
 
     check_kind(kind)
     if blueprint_version is not None and blueprint_version != BLUEPRINT_VERSION:
@@ -547,7 +555,7 @@ def export_comparison(runs: Sequence[tuple], out_path, kind: str, *, recording_i
     on one time axis from each run's own t = 0, with the kind's dashboard overlaying them.
     Each run is (label, RunSignals), or (label, MCAP path[, verdicts sidecar]) read block
     by block."""
-    from mrlab.replay.blueprints import blueprint_for
+    from mrlab.replay.blueprints import blueprint_for  # deferred: import cycle replay.export -> replay -> replay.export
 
     check_kind(kind)
     labels = [r[0] for r in runs]

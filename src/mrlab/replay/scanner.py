@@ -6,11 +6,13 @@ that image, else hazen's layout placed here."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from google.protobuf.json_format import MessageToDict
 
 from mrlab import topic_names
 from mrlab.scan.snr import auto_rois
@@ -72,7 +74,6 @@ def snr_rois(pixels: np.ndarray) -> tuple[list[tuple[int, int, int, int]], str]:
 
 def read_scan_record(mcap_path: Path) -> dict | None:
     """The results record a scan run's MCAP carries (`mrlab.run` metadata `scan_summary`)."""
-    import json
 
     raw = read_summary(mcap_path).metadata_dict.get("scan_summary")
     if not raw:
@@ -109,7 +110,6 @@ def _g(v, digits: int = 5) -> str:
 
 def read_scans(mcap_path: Path, t0_ns: int = 0) -> tuple[list[ScanFrame], list[ScanSummaryRow]]:
     """Images and summaries of a scan run's MCAP (empty lists when it has none)."""
-    from google.protobuf.json_format import MessageToDict
 
     topics = set(read_summary(mcap_path).topics)
     reg = registry()

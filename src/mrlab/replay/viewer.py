@@ -39,7 +39,7 @@ def rerun_binary() -> Path:
     override = os.environ.get("RERUN_CLI_PATH")
     if override:
         return Path(override)
-    import rerun_cli
+    import rerun_cli  # deferred: start-up time (issue 19), loads rerun_cli only when used
 
     exe = Path(rerun_cli.__file__).resolve().parent / ("rerun.exe" if os.name == "nt" else "rerun")
     if not exe.is_file():

@@ -19,6 +19,7 @@ from itertools import islice
 from typing import TYPE_CHECKING
 
 from mrlab.errors import ExecutorUnavailable
+from mrlab.extras import require
 from mrlab.report.executor import (
     Outcome,
     WorkerConfig,
@@ -80,10 +81,9 @@ class DaskValidationExecutor:
     def _connect(self):
         if self._client is not None:
             return self._client
-        from mrlab.extras import require
 
         require("dask", "distributed")
-        from distributed import Client, LocalCluster
+        from distributed import Client, LocalCluster  # deferred: optional extra dask (distributed)
 
         if self.address is None:
             try:
@@ -115,7 +115,7 @@ class DaskValidationExecutor:
         return max(2, 2 * sum(client.nthreads().values()))
 
     def validate_many(self, run_ids: Iterable[str], spec_version: str | None) -> Iterator[Outcome]:
-        from distributed import as_completed
+        from distributed import as_completed  # deferred: optional extra dask (distributed)
 
         ids = iter(run_ids)
         part = list(islice(ids, self.chunk))

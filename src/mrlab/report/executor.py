@@ -22,6 +22,10 @@ from pathlib import Path
 from typing import Protocol
 
 from mrlab.errors import InvalidRequest, MrlabError
+from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.db import url_without_password
+from mrlab.store.files import open_store
+from mrlab.validate import load_spec
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +77,6 @@ class InProcessExecutor:
 
 def without_password(url: str) -> str:
     """`url` with no password in it (`store.catalog.db.url_without_password`)."""
-    from mrlab.store.catalog.db import url_without_password
 
     return url_without_password(url)
 
@@ -91,7 +94,9 @@ def worker_catalog_url(public: str) -> str:
     own = os.environ.get("MRLAB_DATABASE_URL")
     if not own:
         try:
-            from mrlab.settings import get_settings
+            from mrlab.settings import (
+                get_settings,  # deferred: start-up time (issue 19), loads pydantic, pydantic_settings only when used
+            )
 
             own = get_settings().database_url
         except ValueError:  # this worker's own settings do not parse: use what the caller sent
@@ -123,9 +128,7 @@ class WorkerConfig:
     def open_validator(self):
         """A Validator over this catalog and store; MrlabError if a local path is absent here
         (a remote worker without the shared disk would otherwise create an empty catalog)."""
-        from mrlab.services.validator import Validator
-        from mrlab.store.catalog import Catalog
-        from mrlab.store.files import open_store
+        from mrlab.services.validator import Validator  # deferred: start-up time (issue 19), loads mcap only when used
 
         host = socket.gethostname()
         sqlite_file = self.catalog_url[len("sqlite:///"):].split("?", 1)[0] if self.catalog_url.startswith("sqlite:///") else None
@@ -193,8 +196,7 @@ def _validate_chunk(config: WorkerConfig, run_ids: list[str], spec_version: str 
 
 def caller_digest(spec_version: str | None) -> str:
     """The digest of the spec the caller validates under (what every worker must match)."""
-    from mrlab.services.validator import spec_digest
-    from mrlab.validate import load_spec
+    from mrlab.services.validator import spec_digest  # deferred: start-up time (issue 19), loads mcap only when used
 
     return spec_digest(load_spec(spec_version))
 
@@ -422,7 +424,9 @@ def make_executor(services, workers: int | None = None, *, expected_runs: int | 
     if kind == "inprocess":
         return InProcessExecutor(services.validator)
     if kind in ("dask", "dask-local"):
-        from mrlab.report.dask_executor import DaskValidationExecutor
+        from mrlab.report.dask_executor import (
+            DaskValidationExecutor,  # deferred: import cycle report.executor -> report.dask_executor -> report.executor
+        )
 
         if address is not None and workers is not None:
             log.info("nightly: workers=%d not used, the Dask cluster at %s sizes itself", workers, address)

@@ -35,6 +35,7 @@ from mrlab.store.catalog.nightly import (
     save_report_row,
 )
 from mrlab.store.catalog.report_tables import NightlyReport
+from mrlab.validate import load_spec
 
 log = logging.getLogger(__name__)
 _ONE_AT_A_TIME = threading.Lock()  # one report per process at a time (scheduler and REST)
@@ -116,8 +117,7 @@ def run_nightly(services, options: NightlyOptions | None = None, *, executor: Va
 
 
 def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> NightlyResult:
-    from mrlab.services.validator import spec_digest
-    from mrlab.validate import load_spec
+    from mrlab.services.validator import spec_digest  # deferred: start-up time (issue 19), loads mcap only when used
 
     t_start = time.perf_counter()
     day = opt.date or datetime.now(UTC).date().isoformat()
@@ -164,10 +164,14 @@ def _run(services, opt: NightlyOptions, executor: ValidationExecutor | None) -> 
                  "formats": list(opt.formats), "executor": executor_label(ex)},
         viewer_base=opt.viewer_base,
         first_passes=lambda pairs: first_passes(services.catalog, spec.version, digest, pairs))
-    from mrlab.report.scan_section import scan_trends
+    from mrlab.report.scan_section import (
+        scan_trends,  # deferred: import cycle report.nightly -> report -> report.nightly
+    )
 
     report.scan_trends = scan_trends(iter_scan_runs(services.catalog, start_ns, end_ns))
-    from mrlab.report.twin_section import twin_trends
+    from mrlab.report.twin_section import (
+        twin_trends,  # deferred: import cycle report.nightly -> report -> report.nightly
+    )
 
     report.twin_trends = twin_trends(iter_twin_fits(services.catalog, start_ns, end_ns))
     t_build = time.perf_counter()

@@ -8,12 +8,18 @@ Run: python -m mrlab.scan.agreement [--data ../shared/data] [--out docs/accuracy
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
+import numpy as np
+import pydicom
+
+import mrlab.scan.hazen_centre as hc
 from mrlab.scan import analyse_scan, group_series, load_dicom
 from mrlab.scan.acr.analysis import analyse_acr, analyse_localiser
 from mrlab.scan.acr.synth import SPACING_MM, acr_series, rice_mean
@@ -108,7 +114,6 @@ def localiser_rows(data: Path) -> list[list[str]]:
 
 def without_opencv(fn: Callable[[], list[list[str]]]) -> list[list[str]]:
     """`fn` with hazen_centre.HAVE_CV2 forced off (the numpy centre estimates)."""
-    import mrlab.scan.hazen_centre as hc
 
     saved = hc.HAVE_CV2
     hc.HAVE_CV2 = False
@@ -120,9 +125,7 @@ def without_opencv(fn: Callable[[], list[list[str]]]) -> list[list[str]]:
 
 def synthetic_rows() -> list[list[str]]:
     """Known truth: bias and spread of each ACR figure over the generated grid per SNR."""
-    import itertools
 
-    import numpy as np
 
     errs: dict[tuple[float, str], list[float]] = {}
     for sigma, diam, off in itertools.product((5.0, 10.0, 20.0, 50.0), ((190.0, 190.0), (186.0, 194.0), (193.8, 190.0)),
@@ -153,9 +156,7 @@ def synthetic_rows() -> list[list[str]]:
 def rescale_rows(data: Path) -> list[list[str]]:
     """The Siemens MagNET pair rewritten with Philips-style rescale tags (slope 2.4679,
     intercept -5053): SNR on stored values (the checks') and on rescaled values."""
-    import tempfile
 
-    import pydicom
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

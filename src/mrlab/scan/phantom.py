@@ -171,7 +171,10 @@ def find_phantom(image: np.ndarray, shape: PhantomShape) -> Phantom:
     if shape not in ("circle", "rectangle"):
         raise ValueError(f"shape must be 'circle' or 'rectangle', got {shape!r}")
     mask, thr = phantom_mask(image)
-    from mrlab.scan.hazen_centre import HAVE_CV2, magnet_centre
+    from mrlab.scan.hazen_centre import (  # deferred: import cycle scan.phantom -> scan.hazen_centre -> scan.phantom
+        HAVE_CV2,
+        magnet_centre,
+    )
 
     edge = mask & ~erode(mask, 1)
     pts = np.argwhere(edge).astype(np.float64)[:, ::-1]  # (x=col, y=row)

@@ -315,7 +315,7 @@ def _acr_or_none(first: ScanSeries, pair: tuple[ScanSeries, ScanSeries] | None, 
     the series looked like one and was not)."""
     why = acr_refusal(first.images)
     if why and len(first.images) == 1 and first.acquisition.orientation == "sagittal":
-        from mrlab.scan.hazen_centre import cv2_errors
+        from mrlab.scan.hazen_centre import cv2_errors  # deferred: import cycle scan.series -> scan -> scan.series
 
         refusals: tuple[type[BaseException], ...] = (ValueError, RuntimeError, *cv2_errors())
         try:
@@ -328,7 +328,7 @@ def _acr_or_none(first: ScanSeries, pair: tuple[ScanSeries, ScanSeries] | None, 
         if required:
             raise BadUpload(f"not an axial ACR series: {why}", file=first.sources[0])
         return None
-    from mrlab.scan.hazen_centre import cv2_errors
+    from mrlab.scan.hazen_centre import cv2_errors  # deferred: import cycle scan.series -> scan -> scan.series
 
     failures: tuple[type[BaseException], ...] = (ValueError, *cv2_errors())
     try:

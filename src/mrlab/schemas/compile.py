@@ -23,8 +23,8 @@ def proto_files(root: Path = SCHEMAS_DIR) -> list[Path]:
 
 def compile_descriptor_set(root: Path = SCHEMAS_DIR) -> bytes:
     """Run protoc (from grpcio-tools) and return a deterministic FileDescriptorSet."""
-    import grpc_tools
-    from grpc_tools import protoc
+    import grpc_tools  # deferred: optional extra dev (grpc_tools)
+    from grpc_tools import protoc  # deferred: optional extra dev (grpc_tools)
 
     include = Path(grpc_tools.__file__).parent / "_proto"
     with tempfile.TemporaryDirectory() as tmp:

@@ -12,6 +12,7 @@ decode with numpy.
 from __future__ import annotations
 
 import functools
+import importlib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -252,7 +253,6 @@ class Registry:
     def _add_foxglove(self, topics_toml: str, add_file) -> None:
         """The `foxglove.*` messages topics.toml names, from the official package
         (foxglove-schemas-protobuf), with the files they import, into this pool."""
-        import importlib
 
         wanted = {e["message"] for e in tomllib.loads(topics_toml)["topic"] if e["message"].startswith("foxglove.")}
         for name in sorted(wanted):

@@ -21,6 +21,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING
 
 from mrlab.errors import MrlabError, WorkerLost
+from mrlab.store.outage import outage
 
 if TYPE_CHECKING:
     from mrlab.ingest.columns import Profile
@@ -58,7 +59,9 @@ def _init(settings: Settings, nice: int) -> None:
             os.nice(nice)
         except OSError:  # not permitted: normal priority
             pass
-    from mrlab.services.container import Services
+    from mrlab.services.container import (
+        Services,  # deferred: start-up time (issue 19), loads mcap, pydantic, pydantic_settings, sqlalchemy only when used
+    )
 
     svc = Services(settings)
     svc.keep_leases()
@@ -79,7 +82,6 @@ def _ingest(up: AcceptedUpload, meta: RunMeta, profile: Profile | None, recover:
     except MrlabError:
         raise
     except Exception as exc:
-        from mrlab.store.outage import outage
 
         down = outage(exc)
         if down is not None:

@@ -11,8 +11,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 from mrlab.errors import InvalidRequest, MrlabError, NotFound
+from mrlab.protocols import PROTOCOLS
+from mrlab.reproduce import render_html, reproduce
 from mrlab.reproduce.montecarlo import PAPER_LENGTHS_FT
 from mrlab.services import jobs
+from mrlab.services.twins import fit_and_store
 from mrlab.store.catalog.tables import Job
 
 if TYPE_CHECKING:  # container.py runs these jobs (and imports this module when it does)
@@ -34,7 +37,6 @@ class ReproduceParams(TypedDict):
 
 def check_request(n_draws: int, lengths_ft: Iterable[float] | None, protocols: Iterable[str] | None) -> ReproduceParams:
     """The job's parameters, checked (InvalidRequest naming the field)."""
-    from mrlab.protocols import PROTOCOLS
 
     if not 1 <= int(n_draws) <= MAX_DRAWS:
         raise InvalidRequest(f"n_draws must be in 1-{MAX_DRAWS}, got {n_draws}", field="n_draws")
@@ -75,7 +77,6 @@ def run(services: Services, job: Job) -> None:
     status, error = "done", None
     try:
         if job.kind == "reproduce":
-            from mrlab.reproduce import render_html, reproduce
 
             rep = reproduce(n_draws=params["n_draws"], lengths_ft=tuple(params["lengths_ft"]),
                             protocols=tuple(params["protocols"]), seed=int(params.get("seed", 0)),
@@ -84,7 +85,6 @@ def run(services: Services, job: Job) -> None:
             _write(services, d / f"{job.id}.json", json.dumps(rep, indent=1, allow_nan=False))
             _write(services, d / f"{job.id}.html", render_html(rep))
         else:
-            from mrlab.services.twins import fit_and_store
 
             if job.run_id is None:
                 raise NotFound(f"fit job {job.id!r} names no run")

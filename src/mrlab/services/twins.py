@@ -13,6 +13,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
+from mrlab.kinds import check_kind
 from mrlab.signals import RunSignals
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.tables import Run
@@ -42,9 +43,11 @@ def fit_and_store(catalog: Catalog, store: LocalStore, run_id: str, *, workers: 
                   post_ingest: Sequence[str] = ()) -> TwinFit:
     """Fit the twin of catalogued run `run_id`, store its twin run linked to it.
     NotFound for an unknown run, Unfittable (a ValueError) for one the twin cannot replay."""
-    from mrlab.services.simulated_runs import publish_simulated
-    from mrlab.store.catalog.runs import get_run
-    from mrlab.store.runfile import load_run
+    from mrlab.services.simulated_runs import (
+        publish_simulated,  # deferred: start-up time (issue 19), loads mcap, pydantic, pydantic_settings only when used
+    )
+    from mrlab.store.catalog.runs import get_run  # deferred: start-up time (issue 19), loads mcap only when used
+    from mrlab.store.runfile import load_run  # deferred: start-up time (issue 19), loads mcap only when used
 
     with catalog.session() as s:
         row = get_run(s, run_id)
@@ -72,9 +75,11 @@ def fit_and_store(catalog: Catalog, store: LocalStore, run_id: str, *, workers: 
 def cached_twin_rrd(real: tuple[str, Path], twin: tuple[str, Path], kind: str, cache_dir: str | Path) -> Path:
     """The replay of a twin: real run, twin and their difference in one recording (the
     `mrlab fit --rrd` file), cached under both MCAPs' keys like `replay.cache`'s exports."""
-    from mrlab.kinds import check_kind
-    from mrlab.replay.cache import cache_key, locked
-    from mrlab.store.runfile import load_run
+    from mrlab.replay.cache import (  # deferred: start-up time (issue 19), loads mcap, pyarrow, rerun, scipy only when used
+        cache_key,
+        locked,
+    )
+    from mrlab.store.runfile import load_run  # deferred: start-up time (issue 19), loads mcap only when used
 
     check_kind(kind)
     (real_id, real_mcap), (twin_id, twin_mcap) = real, twin
@@ -93,7 +98,9 @@ def cached_twin_rrd(real: tuple[str, Path], twin: tuple[str, Path], kind: str, c
 
 def export_twin_rrd(real: RunSignals, twin: RunSignals, out_path: str | Path, kind: str) -> Path:
     """One Rerun recording with the real run, its twin and their difference."""
-    from mrlab.replay import export_comparison
+    from mrlab.replay import (
+        export_comparison,  # deferred: start-up time (issue 19), loads mcap, pyarrow, rerun, scipy only when used
+    )
 
     return export_comparison([("real", real), ("twin", twin), ("difference", difference_signals(real, twin))],
                              out_path, kind)

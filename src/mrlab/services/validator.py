@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Any
 from sqlalchemy.orm import Session
 
 from mrlab import topic_names
+from mrlab.kinds import KINDS
+from mrlab.schemas import registry
 from mrlab.signals import RunSignals, TopicFrame
 from mrlab.store.catalog import Catalog
 from mrlab.store.catalog.lite import baseline_id, meta_digest
@@ -25,8 +27,12 @@ from mrlab.store.catalog.tables import Run
 from mrlab.store.catalog.uploads import upload_by_id
 from mrlab.store.catalog.validations import cached_validation, save_validation
 from mrlab.store.files import LocalStore
+from mrlab.store.mcap.writer import RunMcapWriter
 from mrlab.store.runfile import iter_run_blocks, load_run, verdicts_sidecar
+from mrlab.validate import load_spec, specs_dir, validate_run
+from mrlab.validate.engine import whole_series_topics
 from mrlab.validate.spec_files import file_digest
+from mrlab.validate.stream import NotKept, RunDigest
 
 if TYPE_CHECKING:  # the spec and the verdicts load only when a validation runs
     from mrlab.validate.spec import Spec
@@ -98,13 +104,9 @@ class Validator:
         """A digest for an ingest to feed: per-topic figures for the every-kind checks and
         the whole series of the topics the kind's checks read (`engine.whole_series_topics`);
         None when the kind is unknown (recognising it reads every signal)."""
-        from mrlab.kinds import KINDS
 
         if kind not in KINDS:
             return None
-        from mrlab.schemas import registry
-        from mrlab.validate.engine import whole_series_topics
-        from mrlab.validate.stream import RunDigest
 
         spec, digest = self.spec(spec_version)
         keep = whole_series_topics(spec, kind)
@@ -175,14 +177,12 @@ class Validator:
 
     def spec(self, version: str | None) -> tuple[Spec, str]:
         """(spec, digest) of `version` (latest if None), parsed once per file change."""
-        from mrlab.validate import specs_dir
 
         d = specs_dir()
         stamp = tuple((p.name, p.stat().st_mtime_ns) for p in sorted(d.glob("v*.toml")))
         key = (version, stamp)
         hit = self._specs.get(key)
         if hit is None:
-            from mrlab.validate import load_spec
 
             spec = load_spec(version)
             hit = self._specs[key] = (spec, spec_digest(spec))
@@ -213,8 +213,6 @@ class Validator:
         signals, summary = streamed if streamed is not None else (self._load(*source), None)
         _mend(signals, meta, mended)
         baseline = self._signals(baseline_id) if baseline_id is not None else None
-        from mrlab.validate import validate_run
-        from mrlab.validate.stream import NotKept
 
         try:
             result = validate_run(signals, spec, kind=kind, baseline=baseline, summary=summary)
@@ -253,7 +251,9 @@ class Validator:
         (`ingest.scan.analysis_of_run`; its upload is parsed only for an older file)."""
         signals = load_run(path)
         if scan is not None:
-            from mrlab.ingest.scan import analysis_of_run
+            from mrlab.ingest.scan import (
+                analysis_of_run,  # deferred: start-up time (issue 19), loads pydantic, scipy only when used
+            )
 
             key, filename = scan
             fetch = (lambda: (self.store.local(key), filename)) if key is not None else None
@@ -271,8 +271,6 @@ class Validator:
 
     def _write_sidecar(self, run_id: str, t0_ns: int, result: ValidationResult) -> Path:
         """Verdicts as /validation/verdicts messages at their windows' start times."""
-        from mrlab.schemas import registry
-        from mrlab.store.mcap.writer import RunMcapWriter
 
         reg = registry()
         cls = reg.message_class("mrlab.Verdict")

@@ -5,6 +5,7 @@ blocks as columns (`rr.send_columns`) in the replay dashboard's layout."""
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import queue
 import time
 
@@ -35,9 +36,11 @@ def _stream_main(q, ready, url, save_path, session_id, signals, kind, t0_ns) -> 
     until None."""
     # rerun and the dashboards load here, in the streaming child: the session process
     # that spawns it (and the CLI) never pays for them
-    import rerun as rr
+    import rerun as rr  # deferred: start-up time (issue 19), loads rerun only when used
 
-    from mrlab.replay.blueprints import blueprint_for
+    from mrlab.replay.blueprints import (
+        blueprint_for,  # deferred: start-up time (issue 19), loads mcap, pyarrow, rerun, scipy only when used
+    )
 
     rec = rr.RecordingStream("mrlab", recording_id=session_id)
     bp = blueprint_for(kind)
@@ -60,7 +63,6 @@ class ProcessSink:
     the block is dropped (counted). A child that died is reported through `__call__`."""
 
     def __init__(self, target, args: tuple, maxsize: int = 64) -> None:
-        import multiprocessing as mp
 
         ctx = mp.get_context("spawn")
         self._q = ctx.Queue(maxsize)
@@ -110,7 +112,9 @@ class DashboardSink:
     as a small run, so the kind's blueprint shows it live. `close()` flushes."""
 
     def __init__(self, rec, signals: tuple[str, ...], t0_ns: int) -> None:
-        from mrlab.replay.export import log_run
+        from mrlab.replay.export import (
+            log_run,  # deferred: start-up time (issue 19), loads mcap, pyarrow, rerun, scipy only when used
+        )
 
         self._log_run = log_run
         self.recording = rec

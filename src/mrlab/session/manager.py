@@ -14,13 +14,20 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 
 from mrlab.devices import safety
+from mrlab.devices.igtl import IgtlPoseInput
 from mrlab.devices.port import DeviceAdapter, SensorInput
+from mrlab.devices.serial_link import SerialAdapter
+from mrlab.devices.sim_adapter import SimAdapter
+from mrlab.devices.udp_link import UdpAdapter
 from mrlab.errors import CommandRefused, Conflict, DeviceFault, InvalidRequest, MrlabError, NotFound
+from mrlab.kinds import KINDS
+from mrlab.session.live import rerun_sink
 from mrlab.session.loop import OnFinished, Session
 from mrlab.session.messages import Command, ModeSpec, SessionInfo, SessionRequest, parse_adapter, parse_igtl
 from mrlab.session.realtime import DEFAULT_RT, RtOptions
 from mrlab.session.recorder import RecoveredSession, recover_orphans, write_sidecar
 from mrlab.session.reference import build_reference, natural_mode
+from mrlab.sim.fktable import fk_table
 
 
 def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None) -> DeviceAdapter:
@@ -31,16 +38,13 @@ def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None)
     except ValueError as err:
         raise InvalidRequest(str(err), field="adapter") from None
     if kind == "sim":
-        from mrlab.devices.sim_adapter import SimAdapter
 
         return SimAdapter(tubing_length_m=request.tubing_length_m, seed=request.seed,
                           setup=dict(proto.setup) if proto is not None and proto.setup else None,
                           setup_changes=reference.setup_changes if reference is not None else ())  # fmt: skip
     if kind == "serial":
-        from mrlab.devices.serial_link import SerialAdapter
 
         return SerialAdapter(where, baudrate=num) if num else SerialAdapter(where)
-    from mrlab.devices.udp_link import UdpAdapter
 
     assert num is not None  # parse_adapter gives 'udp:HOST:PORT' its port
     return UdpAdapter(where, num)
@@ -48,7 +52,6 @@ def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None)
 
 def make_pose_input(spec: str) -> SensorInput:
     """'HOST:PORT[/DEVICE]' -> an OpenIGTLink needle pose input."""
-    from mrlab.devices.igtl import IgtlPoseInput
 
     try:
         host, port, device = parse_igtl(spec)
@@ -67,7 +70,6 @@ def check_rate(adapter: DeviceAdapter, rate_hz: float) -> None:
 
 def _kinematics():
     """The kinematics the C3 compensation needs (forward angles and Jacobian): the FK table."""
-    from mrlab.sim.fktable import fk_table
 
     return fk_table()
 
@@ -139,7 +141,6 @@ class SessionManager:
                           {"id": sid, "request": request.model_dump(mode="json"), "metadata": meta,
                            "status": "running"})  # fmt: skip
             if request.rerun_url:
-                from mrlab.session.live import rerun_sink
 
                 try:
                     session.recorder.sinks.append(rerun_sink(request.rerun_url, sid, session.signals, kind=meta["kind"],
@@ -278,7 +279,6 @@ class SessionManager:
 
 
 def _kind_of(request: SessionRequest) -> str:
-    from mrlab.kinds import KINDS
 
     if request.protocol and request.protocol in KINDS:
         return request.protocol

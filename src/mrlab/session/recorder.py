@@ -99,7 +99,9 @@ class Recorder:
 
     def __init__(self, path: Path, ring: SampleRing, events: list, metadata: dict[str, str], *,
                  flush_s: float = 0.5, topics: set[str] | None = None) -> None:  # fmt: skip
-        from mrlab.store.mcap.writer import RunMcapWriter
+        from mrlab.store.mcap.writer import (
+            RunMcapWriter,  # deferred: start-up time (issue 19), loads mcap only when used
+        )
 
         if not 0 < flush_s <= 1.0:
             raise ValueError(f"flush_s must be in (0, 1] (recoverable up to the last second), got {flush_s}")
@@ -263,7 +265,7 @@ def recover_orphans(sessions_dir: Path, active: Set[str] = frozenset()) -> list[
     not in `active`, not locked by a live recorder of any process), restore each with
     `mrlab.store.mcap.recover.recover` to `<id>.mcap`, remove the partial, and return what
     was recovered (the caller catalogues them)."""
-    from mrlab.store.mcap.recover import recover
+    from mrlab.store.mcap.recover import recover  # deferred: start-up time (issue 19), loads mcap only when used
 
     sessions_dir = Path(sessions_dir)
     out: list[RecoveredSession] = []

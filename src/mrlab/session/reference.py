@@ -9,6 +9,7 @@ import dataclasses
 from mrlab.devices import safety
 from mrlab.devices.modes import Reference, natural_settings, reference_from_protocol
 from mrlab.errors import InvalidRequest
+from mrlab.protocols import get_protocol
 from mrlab.session.messages import Collaborative, ModeSpec, SessionRequest
 
 __all__ = ["MAX_REFERENCE_SAMPLES", "build_reference", "natural_mode", "reference_from_protocol"]
@@ -24,7 +25,6 @@ def build_reference(request: SessionRequest, limits: safety.Limits) -> tuple[Ref
     CommandRefused if its reference leaves the limits."""
     if request.protocol is None:
         return Reference(n=0), None
-    from mrlab.protocols import get_protocol
 
     try:
         proto = get_protocol(request.protocol)

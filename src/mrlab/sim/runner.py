@@ -8,6 +8,7 @@ supervisor, one set of control laws, with their real filtering and latency.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from typing import Any
 
@@ -136,7 +137,7 @@ def _supervised(proto: Protocol) -> bool:
 def _run_supervised(proto: Protocol, ref: Reference, tubing_length_m: float | tuple[float, float, float], seed: int,
                     params: SimParameters, rate_hz: float, events: list[dict[str, Any]]) -> RunSignals:
     """C2/C3 through the session controller on the simulator adapter (one supervisor)."""
-    from mrlab.sim.supervised import (
+    from mrlab.sim.supervised import (  # deferred: import cycle sim.runner -> sim -> sim.runner
         run_supervised,  # lazy: it builds on the device adapter, which builds on this package
     )
 
@@ -169,6 +170,5 @@ def _assemble(proto: Protocol, t_s: NDArray[np.float64], cols: dict[str, NDArray
 
 
 def _json(d: Mapping[str, Any]) -> str:
-    import json
 
     return json.dumps({k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}, sort_keys=True)

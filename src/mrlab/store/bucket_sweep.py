@@ -18,6 +18,7 @@ over several passes."""
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -25,6 +26,8 @@ from pathlib import Path
 
 from mrlab.ingest.pipeline import SUFFIXES, run_id_for
 from mrlab.store.catalog import Catalog
+from mrlab.store.catalog.runs import has_run
+from mrlab.store.catalog.uploads import upload_named
 from mrlab.store.files import LocalStore
 from mrlab.store.runfile import verdicts_sidecar
 from mrlab.store.s3 import S3Store
@@ -64,8 +67,6 @@ def sweep_bucket(catalog: Catalog, store: S3Store, *, min_age_s: float, stamp: s
                  max_keys: int = MAX_KEYS) -> BucketSweep:
     """One pass over the bucket of `store` (an S3Store) as the module docstring says.
     `held_shas`: upload checksums a request of this process is working on (never swept)."""
-    from mrlab.store.catalog.runs import has_run
-    from mrlab.store.catalog.uploads import upload_named
 
     out = BucketSweep()
     known = named_keys(catalog)
@@ -108,7 +109,6 @@ def sweep_bucket(catalog: Catalog, store: S3Store, *, min_age_s: float, stamp: s
 def stale_temp_files(store: LocalStore, *, min_age_s: float) -> list[Path]:
     """Files in the data folder's tmp/ not written for `min_age_s` (a request that died
     or failed left them; a live one writes to its file as it goes)."""
-    import time
 
     if not store.tmp_dir.is_dir():
         return []

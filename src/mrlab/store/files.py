@@ -28,7 +28,8 @@ from typing import BinaryIO
 if sys.platform != "win32":  # flock: POSIX only
     import fcntl
 
-from mrlab.store.cache import CACHE_MAX_BYTES
+from mrlab.errors import StoreUnavailable
+from mrlab.store.cache import CACHE_MAX_BYTES, trim
 
 DIR_MODE = 0o700
 FILE_MODE = 0o600
@@ -144,14 +145,12 @@ class LocalStore:
     def check(self) -> None:
         """Raise StoreUnavailable unless the store answers (for /health)."""
         if not self.runs_dir.is_dir():
-            from mrlab.errors import StoreUnavailable
 
             raise StoreUnavailable(f"the data folder {self.data_dir} has no runs/ folder")
 
     def trim_cache(self, keep: Path | None = None) -> list[Path]:
         """Evict least recently used exports under cache/ until they fit `cache_max_bytes`
         (the run and upload files of a local store are the data, never evicted)."""
-        from mrlab.store.cache import trim
 
         return trim([self.data_dir / "cache"], self.cache_max_bytes, keep=keep)
 
@@ -235,7 +234,7 @@ def open_store(data_dir: Path, store_url: str | None, *, cache_max_bytes: int = 
     if not store_url or store_url.startswith("file://"):
         return LocalStore(Path(store_url[len("file://"):]) if store_url else data_dir, cache_max_bytes=cache_max_bytes)
     if store_url.startswith("s3://"):
-        from mrlab.store.s3 import S3Store
+        from mrlab.store.s3 import S3Store  # deferred: import cycle store.files -> store.s3 -> store.files
 
         return S3Store(data_dir, store_url, cache_max_bytes=cache_max_bytes)
     raise ValueError(f"MRLAB_STORE_URL must be file://... or s3://bucket/prefix, got {store_url!r}")

@@ -25,7 +25,11 @@ def _chain(exc: BaseException) -> Iterator[BaseException]:
 
 def catalog_outage(exc: BaseException) -> CatalogUnavailable | None:
     """A CatalogUnavailable for a database connection/availability error, else None."""
-    from sqlalchemy.exc import DBAPIError, InterfaceError, OperationalError
+    from sqlalchemy.exc import (  # deferred: start-up time (issue 19), loads sqlalchemy only when used
+        DBAPIError,
+        InterfaceError,
+        OperationalError,
+    )
 
     for e in _chain(exc):
         if isinstance(e, (OperationalError, InterfaceError)) or (isinstance(e, DBAPIError) and e.connection_invalidated):
@@ -37,8 +41,8 @@ def catalog_outage(exc: BaseException) -> CatalogUnavailable | None:
 def store_outage(exc: BaseException) -> StoreUnavailable | None:
     """A StoreUnavailable for an S3 transport error or a retryable S3 service error, else None."""
     try:
-        from boto3.exceptions import S3TransferFailedError, S3UploadFailedError
-        from botocore.exceptions import BotoCoreError, ClientError
+        from boto3.exceptions import S3TransferFailedError, S3UploadFailedError  # deferred: optional extra s3 (boto3)
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
     except ImportError:  # pragma: no cover - boto3 is a dependency of the S3 store only
         return None
     for e in _chain(exc):

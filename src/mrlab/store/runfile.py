@@ -11,8 +11,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, overload
 
 from mrlab import topic_names
+from mrlab.schemas import registry
 from mrlab.signals import RunSignals
+from mrlab.store.mcap.foxglove import log_bytes
 from mrlab.store.mcap.reader import iter_blocks, read_run
+from mrlab.store.mcap.writer import RunMcapWriter
 
 if TYPE_CHECKING:
     from mrlab.store.mcap.writer import RunMcapWriter
@@ -63,8 +66,6 @@ EVENT_MESSAGES = {topic_names.EVENTS: "foxglove.Log", topic_names.VALIDATION_VER
 def event_bytes(topic: str, ev: dict) -> bytes:
     """An event dict as the message of its topic: foxglove.Log on /events, mrlab.Verdict
     on /validation/verdicts."""
-    from mrlab.schemas import registry
-    from mrlab.store.mcap.foxglove import log_bytes
 
     if topic == topic_names.EVENTS:
         return log_bytes(int(ev["t_ns"]), ev)
@@ -87,7 +88,6 @@ def write_run(run: RunSignals, fileobj, *, metadata: dict[str, str] | None = Non
     """Write a run's sample topics, its events (/events, /validation/verdicts, each in the
     chunk of its time) and the `mrlab.run` metadata (with the fields present per topic);
     returns the finished `RunMcapWriter` (its `summary()` is the file's)."""
-    from mrlab.store.mcap.writer import RunMcapWriter
 
     writer = RunMcapWriter(fileobj, threads=threads, compression=compression, compression_level=compression_level)
     for topic in run.topics:

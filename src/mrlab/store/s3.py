@@ -24,9 +24,11 @@ from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
 from mrlab.errors import NotFound, StoreUnavailable, clip
-from mrlab.store.cache import CACHE_MAX_BYTES, touch
+from mrlab.extras import require
+from mrlab.store.cache import CACHE_MAX_BYTES, touch, trim
 from mrlab.store.files import LocalStore, PublishConflict, atomic_publish, sha256_file
 from mrlab.store.outage import store_outage
+from mrlab.store.s3range import RangeFile
 
 PART_BYTES = 16 * 1024**2  # multipart part size above which a put goes in parts
 SHA_META = "sha256"
@@ -43,10 +45,9 @@ class S3Store(LocalStore):
 
     def __init__(self, data_dir: Path, url: str, *, cache_max_bytes: int = CACHE_MAX_BYTES) -> None:
         super().__init__(data_dir, cache_max_bytes=cache_max_bytes)
-        from mrlab.extras import require
 
         boto3 = require("s3", "boto3")
-        from botocore.config import Config
+        from botocore.config import Config  # deferred: optional extra s3 (botocore)
 
         u = urlparse(url)
         if not u.netloc:
@@ -78,7 +79,7 @@ class S3Store(LocalStore):
         return StoreUnavailable(clip(f"{what} in s3://{self.bucket}/{self.prefix}: {reason}"))
 
     def ensure_bucket(self) -> None:
-        from botocore.exceptions import ClientError
+        from botocore.exceptions import ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             self.client.head_bucket(Bucket=self.bucket)
@@ -87,7 +88,7 @@ class S3Store(LocalStore):
 
     def check(self) -> None:
         """Raise StoreUnavailable unless the bucket answers (for /health)."""
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             self.client.head_bucket(Bucket=self.bucket)
@@ -98,7 +99,7 @@ class S3Store(LocalStore):
 
     def _put_if_absent(self, tmp: Path, key: str, sha: str) -> bool:
         """Create `key` from `tmp` unless it exists; True if this call created it."""
-        from botocore.exceptions import ClientError
+        from botocore.exceptions import ClientError  # deferred: optional extra s3 (botocore)
 
         size = tmp.stat().st_size
         meta = {SHA_META: sha}
@@ -138,7 +139,7 @@ class S3Store(LocalStore):
 
     def stored_sha256(self, key: str | Path) -> tuple[str | None, int] | None:
         """(SHA-256 recorded with the object or None, its size) of `key`, None if absent."""
-        from botocore.exceptions import ClientError
+        from botocore.exceptions import ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             head = self.client.head_object(Bucket=self.bucket, Key=self._key(key))
@@ -155,8 +156,8 @@ class S3Store(LocalStore):
         (and size) is kept (the same bytes, from another host or a retry); one with other
         bytes raises PublishConflict and `tmp` is left to the caller. StoreUnavailable
         when the bucket cannot be reached; nothing is acknowledged then."""
-        from boto3.exceptions import S3UploadFailedError
-        from botocore.exceptions import BotoCoreError, ClientError
+        from boto3.exceptions import S3UploadFailedError  # deferred: optional extra s3 (boto3)
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         tmp, final = Path(tmp), Path(final)
         key = self._key(final)
@@ -198,9 +199,8 @@ class S3Store(LocalStore):
         """Set an upload object's LastModified to now (a copy onto itself, same bytes and
         checksum) when it is older than `older_than_s`: the orphan sweep counts its age from
         its last use, so an old object accepted again is not swept before its row is written."""
-        from datetime import datetime
 
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             head = self.client.head_object(Bucket=self.bucket, Key=key)
@@ -216,7 +216,9 @@ class S3Store(LocalStore):
     @staticmethod
     def mutable(key: str) -> bool:
         """Keys replaced in place (reports, verdict sidecars): cached copies are revalidated."""
-        from mrlab.store.runfile import verdicts_sidecar
+        from mrlab.store.runfile import (
+            verdicts_sidecar,  # deferred: start-up time (issue 19), loads mcap only when used
+        )
 
         sidecar = str(verdicts_sidecar("x.mcap")).removeprefix("x")
         return key.startswith("reports/") or key.endswith(sidecar) or not key.startswith(("runs/", "uploads/"))
@@ -224,7 +226,7 @@ class S3Store(LocalStore):
     def local(self, key: str | Path) -> Path:
         """The cached copy of `key`, fetched from the bucket on a miss (and, for a
         mutable key, when the bucket's object changed since it was cached)."""
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         key = self.key_of(key) if isinstance(key, Path) and key.is_absolute() else Path(key).as_posix()
         path = self.data_dir / key
@@ -271,7 +273,6 @@ class S3Store(LocalStore):
     def open_range(self, key: str | Path):
         """A read-only, seekable file of `key` reading byte ranges from the bucket, or the
         path of its cached copy when there is one."""
-        from mrlab.store.s3range import RangeFile
 
         path = self.data_dir / Path(key)
         if path.exists():
@@ -281,7 +282,7 @@ class S3Store(LocalStore):
 
     def object_stat(self, key: str | Path) -> tuple[int, float, str]:
         """(size, LastModified as a POSIX time, ETag) of `key`'s object (NotFound, StoreUnavailable)."""
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             head = self.client.head_object(Bucket=self.bucket, Key=self._key(key))
@@ -297,7 +298,7 @@ class S3Store(LocalStore):
         """A streaming body of `key`'s object from byte `start` on (`read(n)`, `close()`):
         one GET with a Range, read as the caller goes, never whole into memory; If-Match
         `etag`, so a replaced object fails rather than mixing versions."""
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             r = self.client.get_object(Bucket=self.bucket, Key=self._key(key), Range=f"bytes={start}-", IfMatch=etag)
@@ -306,7 +307,7 @@ class S3Store(LocalStore):
         return _CountingBody(self, r["Body"], Path(key).name)
 
     def exists(self, key: str | Path) -> bool:
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             self.client.head_object(Bucket=self.bucket, Key=self._key(key))
@@ -319,7 +320,7 @@ class S3Store(LocalStore):
             raise self._unavailable(f"cannot look up {key}", exc) from exc
 
     def remove(self, key: str | Path) -> None:
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             self.client.delete_object(Bucket=self.bucket, Key=self._key(key))
@@ -330,7 +331,7 @@ class S3Store(LocalStore):
     def quarantine(self, key: str, stamp: str) -> str:
         """Move the object of `key` to quarantine/<stamp>/<key> in the bucket (copy, then
         delete); the local copy, if any, is dropped. Its new key."""
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         new = f"quarantine/{stamp}/{key}"
         try:
@@ -371,7 +372,7 @@ class S3Store(LocalStore):
 
     def head(self, key: str) -> dict | None:
         """The object's HEAD answer, None if it is absent."""
-        from botocore.exceptions import ClientError
+        from botocore.exceptions import ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             return self.client.head_object(Bucket=self.bucket, Key=self._key(key))
@@ -398,7 +399,6 @@ class S3Store(LocalStore):
     def trim_cache(self, keep: Path | None = None) -> list[Path]:
         """Evict least recently used cached files (runs, uploads, exports) until the
         cache fits its budget; every one is in the bucket (or re-made from it)."""
-        from mrlab.store.cache import trim
 
         return trim([self.runs_dir, self.uploads_dir, self.data_dir / "cache"], self.cache_max_bytes, keep=keep)
 
@@ -411,7 +411,7 @@ class _CountingBody:
         self.store, self.body, self.name = store, body, name
 
     def read(self, n: int) -> bytes:
-        from botocore.exceptions import BotoCoreError
+        from botocore.exceptions import BotoCoreError  # deferred: optional extra s3 (botocore)
 
         try:
             data = self.body.read(n)

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import io
 
+from mrlab.errors import NotFound
+
 BLOCK_BYTES = 64 * 1024
 
 
@@ -14,9 +16,8 @@ class RangeFile(io.RawIOBase):
     this version of the object for caches keyed by file identity."""
 
     def __init__(self, store, key: str, *, name: str, block_bytes: int = BLOCK_BYTES) -> None:
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
-        from mrlab.errors import NotFound
 
         super().__init__()
         self.store, self.key, self.name, self.block_bytes = store, key, name, block_bytes
@@ -52,7 +53,7 @@ class RangeFile(io.RawIOBase):
 
     def _fetch(self, start: int, end: int) -> bytes:
         """Bytes [start, end) of this version of the object (If-Match: a replaced object fails)."""
-        from botocore.exceptions import BotoCoreError, ClientError
+        from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         try:
             r = self.store.client.get_object(Bucket=self.store.bucket, Key=self.key, Range=f"bytes={start}-{end - 1}",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import sys
+from datetime import UTC, datetime
 from pathlib import Path
 
 from mrlab.ingest.pipeline import run_id_for
@@ -71,7 +72,6 @@ def bucket_orphans(catalog, store, *, min_age_s: float = 600.0) -> list[str]:
     """Run objects of an S3 store's bucket that no catalog row names, older than
     `min_age_s` and not being written (no host holds their run's catalog lock): left by a
     writer that died between its publish and its catalog commit."""
-    from datetime import UTC, datetime
 
     if not hasattr(store, "bucket_keys"):
         return []

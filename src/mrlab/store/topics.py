@@ -13,7 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from mrlab import progress
-from mrlab.store.mcap.reader import read_topic
+from mrlab.errors import CorruptMcap
+from mrlab.store.decimate import lttb, minmax
+from mrlab.store.mcap.reader import McapFile, read_topic
+from mrlab.store.runfile import FIELDS_KEY
 
 
 @dataclass
@@ -28,13 +31,13 @@ class TopicWindow:
         return int(self.t_s.shape[0])
 
     def to_csv(self, header: bool = True) -> str:
-        import pandas as pd
+        import pandas as pd  # deferred: start-up time (issue 19), loads pandas only when used
 
         df = pd.DataFrame({"t_s": self.t_s, **self.columns})
         return df.to_csv(index=False, header=header, float_format="%.9g")
 
     def to_arrow(self) -> bytes:
-        import pyarrow as pa
+        import pyarrow as pa  # deferred: start-up time (issue 19), loads pyarrow only when used
 
         table = pa.table({"t_s": self.t_s, **self.columns})
         sink = io.BytesIO()
@@ -46,9 +49,6 @@ class TopicWindow:
 def _recorded_fields(path: Path, topic: str) -> set[str] | None:
     """The fields of `topic` the source had (the run's `fields:<topic>` metadata), None if
     not recorded: run files older than the `optional` fields carry absent ones as zeros."""
-    from mrlab.errors import CorruptMcap
-    from mrlab.store.mcap.reader import McapFile
-    from mrlab.store.runfile import FIELDS_KEY
 
     try:  # metadata only: no per-channel first/last times (a read per chunk, remote on S3)
         with McapFile(path, channel_times=False) as mf:
@@ -84,7 +84,6 @@ def read_window(
         return TopicWindow(t_s[idx], {k: v[idx] for k, v in numeric.items()}, total, "stride")
     # one index set for all columns: the union of each column's picks, capped to max_points
     picks = []
-    from mrlab.store.decimate import lttb, minmax
 
     fn = minmax if method == "minmax" else lttb
     # each decimator needs a few points per column (minmax 4, lttb 3); the union is capped below

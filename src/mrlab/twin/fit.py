@@ -352,7 +352,7 @@ def _offset_estimate(signal: str, value: float, prob: _Problem, cov: np.ndarray 
 
 def _imu_bias(run: RunSignals) -> list[Estimate]:
     """IMU mounting offset and angle bias (`twin.imu`), as offsets."""
-    from mrlab.twin.imu import fit_imu
+    from mrlab.twin.imu import fit_imu  # deferred: import cycle twin.fit -> twin -> twin.fit
 
     return [Estimate(e["name"], "rad", 0.0, e["value"], e["lo"], e["hi"], e["se"], e["identifiable"], e["reason"],
                      kind="offset") for e in fit_imu(run)]

@@ -11,6 +11,7 @@ import numpy as np
 
 from mrlab import topic_names
 from mrlab.signals import RunSignals, TopicFrame
+from mrlab.sim.sensors import imu_reading, mount_quaternion, needle_pose
 from mrlab.twin import forward as M
 from mrlab.twin.fit import FitResult
 from mrlab.twin.params import LINE_AXES
@@ -21,7 +22,6 @@ TWIN_TAG = "twin"
 def twin_signals(real: RunSignals, fit: FitResult) -> RunSignals:
     """The real run's inputs through the fitted parameters: masters as recorded, slaves,
     line pressures and the IMU as the twin predicts them (noise-free, offsets added)."""
-    from mrlab.sim.sensors import needle_pose
 
     inputs = M.run_inputs(real, fit.params)
     pred = M.predict(inputs, fit.params)
@@ -48,7 +48,6 @@ def twin_signals(real: RunSignals, fit: FitResult) -> RunSignals:
     twin = RunSignals.from_flat(inputs.t_s + inputs.t_start_s, cols, t0_ns=real.t0_ns, metadata=meta)
     imu_t = inputs.t_s[:: max(1, int(round(0.01 / inputs.dt_s)))]  # the IMU at 100 Hz
     pose = needle_pose(np.interp(imu_t, inputs.t_s, cols["slave_q1"]), np.interp(imu_t, inputs.t_s, cols["slave_q2"]))
-    from mrlab.sim.sensors import imu_reading, mount_quaternion
 
     got = {e.name: e.value for e in fit.estimates if e.kind == "offset" and e.value is not None}
     mount = mount_quaternion(got.get("sensors_imu_mount_x_rad", fit.params.sensors_imu_mount_x_rad),

@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from mrlab.kinds import KINDS
+from mrlab.schemas import registry
 from mrlab.signals import RunSignals
 from mrlab.validate.checks import CHECKS, Context
 from mrlab.validate.detect import detect_kind
@@ -76,7 +77,6 @@ def whole_series_topics(spec: Spec, kind: str) -> frozenset[str] | None:
     signals, less those they read through `Context.digest()` only): what a streamed
     validation keeps of a run; None (keep every topic) when a group declares a need that
     names no signal. A check reading an undeclared signal raises `stream.NotKept`."""
-    from mrlab.schemas import registry
 
     signals = registry().signals
     out = set()

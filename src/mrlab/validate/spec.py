@@ -230,7 +230,9 @@ def parse_spec(text: str, *, source: str = "<spec>", known_groups: dict[str, fro
         raise SpecError(f"{source}: not valid TOML: {exc}", file=source) from exc
     required: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {}
     if known_groups is None:
-        from mrlab.validate.checks import CHECKS
+        from mrlab.validate.checks import (
+            CHECKS,  # deferred: import cycle validate.spec -> validate.checks -> validate.checks.base -> validate.spec
+        )
 
         known_groups = {name: c.verdicts for name, c in CHECKS.items()}
         required = {name: (c.params, c.constants) for name, c in CHECKS.items()}

@@ -12,6 +12,7 @@ from fastapi.responses import JSONResponse
 
 from mrlab.api import tickets
 from mrlab.api.deps import BearerHeader, ReadToken, ServicesDep, get_token
+from mrlab.errors import InvalidRequest
 from mrlab.kinds import KINDS
 from mrlab.store.catalog.runs import get_run
 from mrlab.store.catalog.tables import Token
@@ -71,8 +72,9 @@ def layout(run_id: str, services: ServicesDep, _: ReadToken,
            kind: Annotated[str | None, Query(description="Layout of this kind (default: the run's kind)")] = None) -> JSONResponse:
     """The Foxglove layout of the run's kind (the plots of its dashboard, the 3D robot, the
     event and verdict logs), to import in Foxglove beside the run's MCAP."""
-    from mrlab.errors import InvalidRequest
-    from mrlab.replay.foxglove_layout import layout_for
+    from mrlab.replay.foxglove_layout import (
+        layout_for,  # deferred: start-up time (issue 19), loads pyarrow, rerun, scipy only when used
+    )
 
     with services.catalog.session() as s:
         run_kind = get_run(s, run_id).kind

@@ -22,18 +22,22 @@ from mrlab.api.bodies import (
 )
 from mrlab.api.deps import AdminToken, ReadToken, ServicesDep, UploadToken
 from mrlab.api.negotiation import negotiate
-from mrlab.api.objectfile import LocalFileResponse
+from mrlab.api.objectfile import LocalFileResponse, ObjectResponse
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.api.routes.foxglove import McapToken
 from mrlab.api.routes.jobs import job_response
 from mrlab.api.upload import FormLimits, ReceivedFile, receive_multipart
 from mrlab.errors import BadUpload, InvalidRequest, NotFound
+from mrlab.ingest.bundle import bundle_parts
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
 from mrlab.runmeta import INPUTS, MetaFieldError, parse_meta
 from mrlab.services import Services
+from mrlab.services.deletion import delete_run as delete
 from mrlab.services.mending import mend_run, reupload_warnings
 from mrlab.store.catalog.runs import SORT_KEYS, RunFilter, get_run, list_runs, run_audit
+from mrlab.store.mcap.foxview import cached_view
+from mrlab.store.runfile import verdicts_sidecar
 from mrlab.store.topics import TopicWindow, iter_csv, read_window
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
@@ -138,7 +142,6 @@ async def _upload(request: Request, services: Services) -> Response:
 def _bundle(services, parts: list[ReceivedFile]) -> ReceivedFile:
     """Several `file` parts (one DICOM series) as one stored zip; it joins `parts`, so
     the form's cleanup removes it unless it was accepted."""
-    from mrlab.ingest.bundle import bundle_parts
 
     for p in parts:
         if p.size_bytes == 0:
@@ -234,7 +237,6 @@ async def delete_run(run_id: str, services: ServicesDep, token: AdminToken) -> R
     """Delete the run (admin scope): its catalog row, its MCAP and verdicts files, its
     upload (unless another run came from it) and its cached exports. Recorded in the run's
     audit trail, which stays readable at `.../audit`. A second DELETE answers 404."""
-    from mrlab.services.deletion import delete_run as delete
 
     await run_in_threadpool(delete, services.catalog, services.store, run_id, who=token.name, token_id=token.id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -260,13 +262,10 @@ def download(run_id: str, services: ServicesDep, _: McapToken,
         run = get_run(s, run_id)
     store = services.store
     if not (verdicts or robot) and hasattr(store, "open_stream") and not (store.data_dir / run.mcap_path).exists():
-        from mrlab.api.objectfile import ObjectResponse  # S3, not cached here: streamed, not copied first
 
         return ObjectResponse(store, run.mcap_path, media_type="application/x-mcap", filename=f"{run_id}.mcap")
     path = store.local(run.mcap_path)
     if verdicts or robot:
-        from mrlab.store.mcap.foxview import cached_view
-        from mrlab.store.runfile import verdicts_sidecar
 
         key = verdicts_sidecar(run.mcap_path)
         sidecar = services.store.local(key) if services.store.exists(key) else None

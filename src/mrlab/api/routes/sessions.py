@@ -13,7 +13,7 @@ from starlette.concurrency import run_in_threadpool
 
 from mrlab.api.deps import DriveToken, ServicesDep, WatchToken
 from mrlab.api.problem_types import status_of
-from mrlab.errors import MrlabError
+from mrlab.errors import MrlabError, NotFound
 from mrlab.session.messages import Command, ModeSpec, SessionInfo, SessionRequest
 from mrlab.store.catalog.tokens import authenticate, live_token, require_any
 
@@ -69,7 +69,6 @@ async def estop(session_id: str, services: ServicesDep, _: DriveToken) -> Sessio
 
 @router.get("/{session_id}/run", responses={200: {"description": "The run the finished session became"}})
 def session_run(session_id: str, services: ServicesDep, _: WatchToken) -> dict:
-    from mrlab.errors import NotFound
 
     run_id = services.run_of_session(session_id)
     if run_id is None:

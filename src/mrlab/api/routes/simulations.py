@@ -12,6 +12,7 @@ from mrlab.api.deps import ServicesDep
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
 from mrlab.constants import DEFAULT_RATE_HZ
 from mrlab.errors import InvalidRequest
+from mrlab.protocols import PROTOCOLS
 from mrlab.store.catalog.runs import get_run
 from mrlab.units import FT_M
 
@@ -37,7 +38,6 @@ class SimulationIn(BaseModel):
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=IngestOut, responses=TOO_MANY)
 async def simulate(body: SimulationIn, services: ServicesDep, _: UploadSlot) -> JSONResponse:
-    from mrlab.protocols import PROTOCOLS
 
     names = [p.name for p in PROTOCOLS]
     if body.protocol not in names:

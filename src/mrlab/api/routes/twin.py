@@ -14,6 +14,7 @@ from pydantic import BaseModel, Field
 from mrlab.api.bodies import JobOut
 from mrlab.api.deps import ReadToken, ServicesDep
 from mrlab.api.ratelimit import TOO_MANY, UploadSlot
+from mrlab.errors import NotFound
 from mrlab.services import reproductions as rjobs
 from mrlab.store.catalog.runs import get_run
 
@@ -74,7 +75,6 @@ def start_fit(run_id: str, services: ServicesDep, _: UploadSlot) -> JSONResponse
 def get_fit(run_id: str, job_id: str, services: ServicesDep, _: ReadToken) -> JobResult:
     job, path = rjobs.result(services, job_id, "fit")
     if job.run_id != run_id:
-        from mrlab.errors import NotFound
 
         raise NotFound(f"job {job_id!r} is not a fit of run {run_id!r}")
     return JobResult(job=JobOut.of(job), result=json.loads(path.read_text()) if path is not None else None)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -40,7 +41,6 @@ _POOL: list[ThreadPoolExecutor] = []
 def _pool() -> ThreadPoolExecutor:
     """A small shared thread pool for the per-slice OpenCV work (created on first use)."""
     if not _POOL:
-        from concurrent.futures import ThreadPoolExecutor
 
         _POOL.append(ThreadPoolExecutor(max_workers=3, thread_name_prefix="mrlab-acr"))
     return _POOL[0]
@@ -132,7 +132,10 @@ def looks_like_acr(res: AcrAnalysis, tolerance_pct: float = 10.0) -> tuple[bool,
 
 def order_slices(images: Sequence[ScanImage], dx_mm: float) -> tuple[list[ScanImage], bool, str]:
     """hazen's order_phantom_slices: reverse when only the last slice shows slice 1's ring."""
-    from mrlab.scan.hazen_centre import HAVE_CV2, has_small_circle
+    from mrlab.scan.hazen_centre import (  # deferred: import cycle scan.acr.analysis -> scan -> scan.series -> scan.acr.analysis
+        HAVE_CV2,
+        has_small_circle,
+    )
 
     ims = list(images)
     if not HAVE_CV2:

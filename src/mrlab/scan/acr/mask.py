@@ -152,7 +152,11 @@ def find_acr_phantom(image: np.ndarray, pixel_spacing_mm: tuple[float, float],
     fitted to the mask boundary; `notes` say which, and when hazen would have switched to
     local thresholding (strong intensity variation inside the phantom), which is not done.
     """
-    from mrlab.scan.hazen_centre import HAVE_CV2, NO_CV2_NOTE, acr_centre
+    from mrlab.scan.hazen_centre import (  # deferred: import cycle scan.acr.mask -> scan -> scan.series -> scan.acr.mask
+        HAVE_CV2,
+        NO_CV2_NOTE,
+        acr_centre,
+    )
 
     dx, dy = check_spacing(pixel_spacing_mm)
     mask = acr_mask(image, mag_threshold)

@@ -33,10 +33,12 @@ class SagittalLength:
 def rectangle_centre(pixels: np.ndarray) -> tuple[int, int]:
     """hazen ACRObject.find_phantom_center(axial=False): centre of the largest rectangle's
     bounding box, (x, y) rounded half to even."""
-    from mrlab.scan.hazen_centre import _require_cv2
+    from mrlab.scan.hazen_centre import (
+        _require_cv2,  # deferred: import cycle scan.acr.sagittal -> scan -> scan.series -> scan.acr.sagittal
+    )
 
     _require_cv2()
-    import cv2  # optional: present once _require_cv2 passed
+    import cv2  # deferred: optional extra cv2; optional: present once _require_cv2 passed
     img = np.ascontiguousarray(pixels)
     if img.dtype not in (np.uint8, np.uint16, np.int16, np.float32, np.float64):
         img = img.astype(np.float64)

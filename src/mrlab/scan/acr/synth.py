@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import i0e, i1e
 
 from mrlab.scan.acquisition import Acquisition
 from mrlab.scan.dicom import orientation_name
@@ -69,7 +70,6 @@ def acr_series(*, n: int = 256, spacing_mm: float = SPACING_MM, diameter_mm: tup
 
 def rice_mean(nu: float, sigma: float) -> float:
     """Mean of |nu + complex Gaussian noise of SD sigma per channel| (Rice distribution)."""
-    from scipy.special import i0e, i1e
 
     x = nu * nu / (4 * sigma * sigma)
     mean: float = sigma * math.sqrt(math.pi / 2) * ((1 + 2 * x) * i0e(x) + 2 * x * i1e(x))  # scipy is untyped

@@ -17,6 +17,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+from mrlab.errors import NotFound
 from mrlab.store.catalog.heads import head_revisions
 
 ID_FILE = "catalog-id"  # the data folder's half of the catalog identity (store.identity)
@@ -52,7 +53,6 @@ def baseline_id(scalar: Scalar, run: Any, tags: set[str], meta: dict[str, str]) 
     named = meta.get("baseline_run")
     if named:
         if scalar("SELECT id FROM runs WHERE id = :id", {"id": named}) is None:
-            from mrlab.errors import NotFound
 
             raise NotFound(f"baseline run {named!r} of {run.id!r} does not exist")
         return named

@@ -14,7 +14,7 @@ from typing import Any
 from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session, selectinload
 
-from mrlab.errors import NotFound
+from mrlab.errors import InvalidRequest, NotFound
 from mrlab.runmeta import BY_KEY, STORED, from_text
 from mrlab.store.catalog.tables import Channel, Run, RunAudit, RunTag, Upload, utcnow
 from mrlab.store.mcap.reader import read_summary
@@ -87,7 +87,6 @@ def _order(sort: str):
     cols = {"start": Run.start_ns, "duration": Run.end_ns - Run.start_ns, "rig": Run.rig, "kind": Run.kind,
             "catalogued": Run.created_at, "id": Run.id}
     if key not in cols or sort.count("-") > 1:
-        from mrlab.errors import InvalidRequest
 
         raise InvalidRequest(f"unknown sort key {sort!r}; one of {', '.join(SORT_KEYS)}, '-' first for descending",
                              field="sort")

@@ -103,7 +103,9 @@ class _Decoders:
         if spec is not None:
             cls = registry().message_class(spec.message)
         elif info.message_encoding == "protobuf" and info.schema_encoding == "protobuf":
-            from mcap_protobuf.decoder import DecoderFactory
+            from mcap_protobuf.decoder import (
+                DecoderFactory,  # deferred: start-up time (issue 19), loads mcap_protobuf only when used
+            )
 
             schema = self.mf.summary.schemas[self.mf._raw_channels[info.id].schema_id]
             decode = DecoderFactory().decoder_for("protobuf", schema)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from mrlab import topic_names as T
+from mrlab.store.mcap.foxglove import frame_transforms, scene_updates
 
 VIEW_VERSION = "1"
 POSE_RATE_HZ = 25.0  # poses per second for Foxglove's 3D panel (each SceneUpdate ~1.5 kB)
@@ -49,10 +50,15 @@ def cached_view(run_id: str, mcap: Path, cache_dir: Path, *, verdicts_path: Path
 def _poses(mcap: Path, rate_hz: float):
     """(t_ns, RobotPoses) of the slave at `rate_hz`, read one block at a time; None
     when the run has no slave q1 and q2."""
-    from mrlab.replay.robot3d import robot_poses
-    from mrlab.replay.series import decimate_index, resample
-    from mrlab.store.mcap.reader import read_summary
-    from mrlab.store.runfile import iter_run_blocks
+    from mrlab.replay.robot3d import (
+        robot_poses,  # deferred: start-up time (issue 19), loads mcap, pyarrow, rerun, scipy only when used
+    )
+    from mrlab.replay.series import (  # deferred: start-up time (issue 19), loads mcap, pyarrow, rerun, scipy only when used
+        decimate_index,
+        resample,
+    )
+    from mrlab.store.mcap.reader import read_summary  # deferred: start-up time (issue 19), loads mcap only when used
+    from mrlab.store.runfile import iter_run_blocks  # deferred: start-up time (issue 19), loads mcap only when used
 
     if T.SLAVE_ACTUATORS not in read_summary(mcap).topics:
         return None
@@ -80,10 +86,12 @@ def _poses(mcap: Path, rate_hz: float):
 
 def write_view(mcap: Path, out: Path, *, verdicts_path: Path | None, robot: bool) -> dict[str, int]:
     """Write the derived file to `out`; the messages added per topic."""
-    from mrlab.store.mcap.foxglove import frame_transforms, scene_updates
-    from mrlab.store.mcap.reader import read_raw_messages, read_summary
-    from mrlab.store.mcap.transfer import transfer
-    from mrlab.store.mcap.writer import RunMcapWriter
+    from mrlab.store.mcap.reader import (  # deferred: start-up time (issue 19), loads mcap only when used
+        read_raw_messages,
+        read_summary,
+    )
+    from mrlab.store.mcap.transfer import transfer  # deferred: start-up time (issue 19), loads mcap only when used
+    from mrlab.store.mcap.writer import RunMcapWriter  # deferred: start-up time (issue 19), loads mcap only when used
 
     added: dict[str, int] = {}
     with open(out, "wb") as fh:
@@ -95,7 +103,9 @@ def write_view(mcap: Path, out: Path, *, verdicts_path: Path | None, robot: bool
                 added[T.VALIDATION_VERDICTS] = added.get(T.VALIDATION_VERDICTS, 0) + 1
         posed = _poses(Path(mcap), POSE_RATE_HZ) if robot else None
         if posed is not None:
-            from mrlab.replay.robot3d import arch_points
+            from mrlab.replay.robot3d import (
+                arch_points,  # deferred: start-up time (issue 19), loads mcap, pyarrow, rerun, scipy only when used
+            )
 
             t_ns, p = posed
             direction = p.tip - p.needle[:, 0]

@@ -52,14 +52,14 @@ def decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
     if compression == "":
         out = bytes(data)
     elif compression == "zstd":
-        import zstandard
+        import zstandard  # deferred: start-up time (issue 19), loads zstandard only when used
 
         try:
             out = zstandard.ZstdDecompressor().decompress(data, max_output_size=max(size, 1))
         except (zstandard.ZstdError, OverflowError) as exc:  # a garbled size past ssize_t overflows
             raise ValueError(f"zstd: {exc}") from None
     elif compression == "lz4":
-        import lz4.frame
+        import lz4.frame  # deferred: start-up time (issue 19), loads lz4 only when used
 
         try:
             out = lz4.frame.decompress(bytes(data))

@@ -109,11 +109,11 @@ class RunMcapWriter:
 
     def _make_compressor(self):
         if self.compression == "zstd":
-            import zstandard
+            import zstandard  # deferred: start-up time (issue 19), loads zstandard only when used
 
             return zstandard.ZstdCompressor(level=self._level).compress
         if self.compression == "lz4":
-            import lz4.frame
+            import lz4.frame  # deferred: start-up time (issue 19), loads lz4 only when used
 
             return lz4.frame.compress
         return bytes

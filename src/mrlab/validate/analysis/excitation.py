@@ -58,7 +58,9 @@ def excitation(x: np.ndarray, rate_hz: float, *, fraction: float = 0.95, still_w
     n = v.size
     u = np.arange(n) - (n - 1) / 2
     d = v - v.mean() - u * (u @ v) / (u @ u)
-    from scipy import fft as sp_fft  # lazy (start-up time)
+    from scipy import (
+        fft as sp_fft,  # deferred: start-up time (issue 19), loads scipy only when used; lazy (start-up time)
+    )
     nf = sp_fft.next_fast_len(n, real=True)  # zero-padded to a fast length: same energy split
     p = np.abs(sp_fft.rfft(d, nf)) ** 2
     f = np.fft.rfftfreq(nf, 1 / rate_hz)
@@ -73,7 +75,7 @@ def excitation(x: np.ndarray, rate_hz: float, *, fraction: float = 0.95, still_w
     lo = float(f[np.searchsorted(c, tail)])
     hi = float(f[min(int(np.searchsorted(c, 1 - tail)), f.size - 1)])
     w = max(2, int(round(still_window_s * rate_hz)))
-    from scipy import ndimage  # lazy (start-up time)
+    from scipy import ndimage  # deferred: start-up time (issue 19), loads scipy only when used; lazy (start-up time)
 
     span = ndimage.maximum_filter1d(v, w) - ndimage.minimum_filter1d(v, w)
     still = float(np.mean(span <= still_rel * rng)) if rng > 0 else 1.0
@@ -88,7 +90,7 @@ def active_span(x: np.ndarray, rate_hz: float, *, window_s: float = 1.0, rel: fl
     when x never moves."""
     v = _as_1d("x", x, finite=True)
     w = max(2, int(round(window_s * rate_hz)))
-    from scipy import ndimage  # lazy (start-up time)
+    from scipy import ndimage  # deferred: start-up time (issue 19), loads scipy only when used; lazy (start-up time)
 
     span = ndimage.maximum_filter1d(v, w) - ndimage.minimum_filter1d(v, w)
     top = float(span.max()) if span.size else 0.0

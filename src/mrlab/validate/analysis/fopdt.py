@@ -93,7 +93,9 @@ def lag(u: NDArray[np.float64], pole_hz: float, rate_hz: float) -> NDArray[np.fl
     e = em + 1.0
     b0, b1 = (ah + em) / ah, (-em - ah * e) / ah
     zi = (1.0 - b0) * u[..., :1]  # steady state at u[0]: y = u[0]
-    from scipy import signal as sps  # lazy (start-up time)
+    from scipy import (
+        signal as sps,  # deferred: start-up time (issue 19), loads scipy only when used; lazy (start-up time)
+    )
     y: NDArray[np.float64] = sps.lfilter([b0, b1], [1.0, -e], u, axis=-1, zi=zi)[0]
     return y
 

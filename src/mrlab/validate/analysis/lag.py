@@ -48,7 +48,9 @@ def xcorr_lag(x: np.ndarray, y: np.ndarray, rate_hz: float, *, max_lag_s: float)
         return Lag(float("nan"), float("nan"))
     m = int(min(round(max_lag_s * rate_hz), n - 2))
     lags = np.arange(-m, m + 1)
-    from scipy import signal as sps  # lazy: scipy.signal alone is ~2 s of a cold start
+    from scipy import (
+        signal as sps,  # deferred: start-up time (issue 19), loads scipy only when used; lazy: scipy.signal alone is ~2 s of a cold start
+    )
     full = sps.correlate(yv, xv, mode="full", method="fft")  # full[j]: sum_n y[n + k] x[n], k = j - (n - 1)
     sxy = full[lags + n - 1]
     cx, cy = np.r_[0.0, np.cumsum(xv)], np.r_[0.0, np.cumsum(yv)]

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
 from mrlab.validate.analysis.timebase import _as_1d
@@ -66,8 +67,9 @@ def _welch_spectra(
 ) -> tuple[NDArray[np.floating], NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
     """Welch auto and cross spectra (one-sided densities, scipy's conventions: Hann
     window, linear detrend per segment), computing each segment's FFT once for all three."""
-    from numpy.lib.stride_tricks import sliding_window_view
-    from scipy import signal as sps  # lazy (start-up time)
+    from scipy import (
+        signal as sps,  # deferred: start-up time (issue 19), loads scipy only when used; lazy (start-up time)
+    )
     win = sps.get_window("hann", nperseg)
     u = np.arange(nperseg) - (nperseg - 1) / 2.0
     uu = float(u @ u)
@@ -146,7 +148,7 @@ def fit_fopdt(freq_hz: np.ndarray, h: np.ndarray, *, weights: np.ndarray | None 
     lo = np.log([1e-6, 1e-4, 1e-7])  # gain, pole (Hz), delay (s): bounded so exp never overflows
     hi = np.log([1e6, 1e4, 10.0])
     p0 = np.clip(np.log([best[1], best[2], best[3]]), lo + 1e-9, hi - 1e-9)
-    from scipy import optimize  # lazy (start-up time)
+    from scipy import optimize  # deferred: start-up time (issue 19), loads scipy only when used; lazy (start-up time)
     sol = optimize.least_squares(resid, p0, method="trf", bounds=(lo, hi), x_scale=1.0)
     g, pole, delay = np.exp(sol.x)
     err = fopdt_response(f, g, pole, delay) - hv

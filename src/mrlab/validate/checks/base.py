@@ -18,6 +18,7 @@ import numpy as np
 from mrlab.schemas import registry
 from mrlab.signals import RunSignals
 from mrlab.validate.spec import Group, Rule, Spec
+from mrlab.validate.stream import NotKept, summarize
 from mrlab.validate.verdict import Verdict
 
 if TYPE_CHECKING:
@@ -51,7 +52,6 @@ class Context:
             return self.summary
         got = self.cache.get("summary")
         if got is None:
-            from mrlab.validate.stream import summarize
 
             got = self.cache["summary"] = summarize(self.run)
         return got
@@ -78,7 +78,6 @@ class Context:
         frame = self.run.topics.get(hit[0].topic) if hit else None
         if hit is None or frame is None or hit[1].name not in frame.columns:
             if self.summary is not None and self._has(name):
-                from mrlab.validate.stream import NotKept
 
                 raise NotKept(f"check {self.group.name} read {name}, whose topic the streamed validation did not keep")
             return self.run.signal(name)  # raises the KeyError that names what is missing

@@ -27,7 +27,7 @@ def _rule_max(ctx: Context, name: str) -> float | None:
 
 def _checked_scan(value: object, whose: str) -> CheckedScan:
     """The attached `scan_analysis`, as the scan checks read it (TypeError for anything else)."""
-    from mrlab.scan.checks import CheckedScan
+    from mrlab.scan.checks import CheckedScan  # deferred: start-up time (issue 19), loads scipy only when used
 
     if not isinstance(value, CheckedScan):
         raise TypeError(f"{whose} scan_analysis attachment is a {type(value).__name__}, not a ScanAnalysis or ScanEvidence")
@@ -36,8 +36,16 @@ def _checked_scan(value: object, whose: str) -> CheckedScan:
 
 def check_mr_image_quality(ctx: Context) -> None:
     # mrlab.scan loads scipy.ndimage: only DICOM scan runs pay for it (not every validation)
-    from mrlab.scan import AcquisitionSpec, ImageQualityThresholds, acquisition_checks, scan_checks
-    from mrlab.scan.checks import not_applicable, protocol_mismatch
+    from mrlab.scan import (  # deferred: start-up time (issue 19), loads scipy only when used
+        AcquisitionSpec,
+        ImageQualityThresholds,
+        acquisition_checks,
+        scan_checks,
+    )
+    from mrlab.scan.checks import (  # deferred: start-up time (issue 19), loads scipy only when used
+        not_applicable,
+        protocol_mismatch,
+    )
 
     attached = ctx.run.attachments.get("scan_analysis")
     if attached is None:

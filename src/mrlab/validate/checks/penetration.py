@@ -91,7 +91,7 @@ def find_punctures(
     the raw load then stays below (1 - MIN_PUNCTURE_DROP) of the peak it reached (see
     `_event`); contact is the last time before the peak that the load was below
     `contact_frac` of it, after the previous puncture."""
-    from scipy.ndimage import maximum_filter1d
+    from scipy.ndimage import maximum_filter1d  # deferred: start-up time (issue 19), loads scipy only when used
 
     fs = uniform_rate_hz(t_s)
     raw = np.asarray(force_n, dtype=np.float64)
