@@ -7,6 +7,9 @@ SQLAlchemy's query constructs or executes a statement fails too."""
 from __future__ import annotations
 
 import ast
+import io
+import re
+import tokenize
 from pathlib import Path
 
 import pytest
@@ -193,3 +196,52 @@ def test_sql_in_the_catalog_and_session_types_elsewhere_pass(tmp_path):
     (fake / "services").mkdir()
     (fake / "services" / "ok.py").write_text("from sqlalchemy.orm import Session\nfrom sqlalchemy.exc import DBAPIError\n")
     assert sql_outside_catalog(fake) == []
+
+
+# an import inside a function says why it is not at the top (docs/architecture.md, "Imports")
+DEFERRED = re.compile(r"#\s*deferred:\s*(\S.*)$")
+
+
+def undeclared_deferred_imports(src: Path = SRC) -> list[str]:
+    """Every import inside a function (any module under src/) without a trailing
+    `# deferred: <reason>` comment on one of its lines."""
+    found = []
+    for path in sorted(src.rglob("*.py")):
+        text = path.read_text()
+        comments = {tok.start[0]: tok.string for tok in tokenize.generate_tokens(io.StringIO(text).readline)
+                    if tok.type == tokenize.COMMENT}
+        where = path.relative_to(src.parent)
+        seen: set[int] = set()
+        for fn in ast.walk(ast.parse(text, str(path))):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(fn):
+                if isinstance(node, (ast.Import, ast.ImportFrom)) and id(node) not in seen:
+                    seen.add(id(node))
+                    span = range(node.lineno, (node.end_lineno or node.lineno) + 1)
+                    if not any(DEFERRED.search(comments.get(i, "")) for i in span):
+                        found.append(f"{where}:{node.lineno}: import inside {fn.name}() without `# deferred: <reason>`")
+    return found
+
+
+def test_every_import_inside_a_function_says_why():
+    assert undeclared_deferred_imports() == []
+
+
+@pytest.mark.parametrize("source, bad", [
+    ("def f():\n    import json\n", True),
+    ("def f():\n    import json  # lazy\n", True),
+    ("def f():\n    import json  # deferred:\n", True),  # a reason is required
+    ("async def f():\n    if True:\n        from mrlab.scan import x\n", True),
+    ("class C:\n    def m(self):\n        from os import path\n", True),
+    ("def f():\n    import boto3  # deferred: optional extra s3\n", False),
+    ("def f():\n    from mrlab.services import (\n        Services,  # deferred: start-up of mrlab runs\n    )\n", False),
+    ("import json\n\n\ndef f():\n    return json\n", False),
+])
+def test_an_undeclared_deferred_import_is_found(tmp_path, source, bad):
+    fake = tmp_path / "mrlab"
+    (fake / "store").mkdir(parents=True)
+    (fake / "store" / "m.py").write_text(source)
+    found = undeclared_deferred_imports(fake)
+    assert bool(found) == bad, found
+    assert all("store/m.py:" in f and "deferred" in f for f in found)
