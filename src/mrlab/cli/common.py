@@ -3,6 +3,7 @@ metadata options derived from `mrlab.runmeta` (one definition, never retyped).""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
@@ -36,7 +37,6 @@ ONE_SHOT_GC_THRESHOLDS = (100_000, 50, 1_000)
 
 def one_shot_gc() -> None:
     """Collect rarely in a command that exits when done (not in `serve`/`session`)."""
-    import gc
 
     gc.set_threshold(*ONE_SHOT_GC_THRESHOLDS)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import getpass
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -18,8 +19,8 @@ CLEARABLE = [f.key for f in EDITABLE if not f.required and f.alias_of is None]
 
 
 def _services():
-    from mrlab.services import Services
-    from mrlab.settings import get_settings
+    from mrlab.services import Services  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab runs (issue 19)
 
     return Services(get_settings())
 
@@ -35,14 +36,14 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     """Ingest FILE (a log file, a DICOM file or zip) or a folder (one DICOM upload of its
     DICOM files, recursively) into a run; the same bytes again give the same run."""
     one_shot_gc()
-    from mrlab.errors import BadUpload
-    from mrlab.ingest.columns import Profile
-    from mrlab.ingest.meta import RunMeta
-    from mrlab.runmeta import MetaFieldError, parse_meta
-    from mrlab.services.mending import reupload_warnings
+    from mrlab.errors import BadUpload  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.ingest.columns import Profile  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.ingest.meta import RunMeta  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.runmeta import MetaFieldError, parse_meta  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.services.mending import reupload_warnings  # deferred: start-up of mrlab runs (issue 19)
 
     if not file.is_file() and not file.is_dir():
-        from mrlab.errors import NotFound
+        from mrlab.errors import NotFound  # deferred: start-up of mrlab runs (issue 19)
 
         raise NotFound(f"{file}: no such file or folder")
     try:
@@ -50,8 +51,8 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     except MetaFieldError as exc:
         raise BadUpload(exc.reason, field=exc.field) from None
     prof = Profile.load(profile) if profile else None
-    from mrlab.store.catalog.records import run_json
-    from mrlab.store.catalog.runs import get_run
+    from mrlab.store.catalog.records import run_json  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.store.catalog.runs import get_run  # deferred: start-up of mrlab runs (issue 19)
 
     svc = _services()
     notes: list[str] = []
@@ -71,7 +72,7 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
         warnings += reupload_warnings(result.run_id, run_meta.sent(), run["metadata"])
 
     def text():
-        from mrlab.cli.tables import run_lines
+        from mrlab.cli.tables import run_lines  # deferred: start-up of mrlab runs (issue 19)
 
         return run_lines(run, created=result.created, warnings=warnings)
 
@@ -81,7 +82,7 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
 
 def _accept_folder(svc, folder: Path):
     """A folder of DICOM files as one zip upload; the files left out are named."""
-    from mrlab.ingest.bundle import bundle_folder
+    from mrlab.ingest.bundle import bundle_folder  # deferred: start-up of mrlab runs (issue 19)
 
     b = bundle_folder(folder, svc.store.temp_path(".zip.part"))
     up = svc.ingestor.accept(b.path, filename=b.filename, content_type="application/zip", sha256=b.sha256)
@@ -106,14 +107,14 @@ def runs() -> None:
 @json_option
 def runs_ls(rig, kind, tag, verdict, source, sort, limit, offset, as_json) -> int:
     """List runs, newest first (one line each; --json: the REST page's items)."""
-    from mrlab.services.quick import runs_page
+    from mrlab.services.quick import runs_page  # deferred: start-up of mrlab runs (issue 19)
 
     page = runs_page(rig=rig, kind=kind, tag=tag, verdict=verdict, source=source, limit=limit, offset=offset, sort=sort)
     if page is not None:  # a SQLite catalog at head: read without SQLAlchemy
         items, total = page
     else:
-        from mrlab.api.bodies import RunOut
-        from mrlab.store.catalog.runs import RunFilter, list_runs
+        from mrlab.api.bodies import RunOut  # deferred: start-up of mrlab runs (issue 19)
+        from mrlab.store.catalog.runs import RunFilter, list_runs  # deferred: start-up of mrlab runs (issue 19)
 
         svc = _services()
         try:
@@ -141,12 +142,12 @@ def runs_ls(rig, kind, tag, verdict, source, sort, limit, offset, as_json) -> in
 @json_option
 def runs_show(run_id: str, as_json: bool) -> int:
     """Show one run: its metadata, topics, verdict and scan results."""
-    from mrlab.services.quick import run_record
+    from mrlab.services.quick import run_record  # deferred: start-up of mrlab runs (issue 19)
 
     out = run_record(run_id)  # a SQLite catalog at head: read without SQLAlchemy
     if out is None:
-        from mrlab.api.bodies import RunOut
-        from mrlab.store.catalog.runs import get_run
+        from mrlab.api.bodies import RunOut  # deferred: start-up of mrlab runs (issue 19)
+        from mrlab.store.catalog.runs import get_run  # deferred: start-up of mrlab runs (issue 19)
 
         svc = _services()
         try:
@@ -156,7 +157,7 @@ def runs_show(run_id: str, as_json: bool) -> int:
             svc.shutdown()
 
     def text():
-        from mrlab.cli.tables import run_lines
+        from mrlab.cli.tables import run_lines  # deferred: start-up of mrlab runs (issue 19)
 
         return run_lines(out)
 
@@ -175,9 +176,9 @@ def runs_show(run_id: str, as_json: bool) -> int:
 @json_option
 def runs_edit(run_id: str, add_tags, remove_tags, clear, who, as_json: bool, **meta: Any) -> int:
     """Mend a run's metadata (audited; re-validates when verdicts depend on it)."""
-    from mrlab.errors import InvalidRequest
-    from mrlab.runmeta import MetaFieldError
-    from mrlab.services.mending import mend_run
+    from mrlab.errors import InvalidRequest  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.runmeta import MetaFieldError  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.services.mending import mend_run  # deferred: start-up of mrlab runs (issue 19)
 
     body: dict = {**meta_values(meta, EDITABLE), **{key: None for key in clear}}
     if add_tags:
@@ -219,7 +220,7 @@ def runs_edit(run_id: str, add_tags, remove_tags, clear, who, as_json: bool, **m
 @json_option
 def runs_audit(run_id: str, as_json: bool) -> int:
     """Who changed which metadata field of a run, when."""
-    from mrlab.store.catalog.runs import run_audit
+    from mrlab.store.catalog.runs import run_audit  # deferred: start-up of mrlab runs (issue 19)
 
     svc = _services()
     try:
@@ -246,9 +247,8 @@ def runs_audit(run_id: str, as_json: bool) -> int:
 def runs_rm(run_id: str, yes: bool, who: str | None, as_json: bool) -> int:
     """Delete a run: its catalog row, MCAP, verdicts, upload and cached exports (audited;
     refused while a job on it runs). The audit trail stays: `mrlab runs audit RUN`."""
-    import sys
 
-    from mrlab.services.deletion import delete_run
+    from mrlab.services.deletion import delete_run  # deferred: start-up of mrlab runs (issue 19)
 
     if not yes:
         if not sys.stdin.isatty():
@@ -282,8 +282,8 @@ def runs_rm(run_id: str, yes: bool, who: str | None, as_json: bool) -> int:
 @json_option
 def runs_export(run_id: str, out: Path, topic: str | None, start, end, as_json: bool) -> int:
     """Export a run's MCAP, or one topic as CSV over [start, end)."""
-    from mrlab.store.catalog.runs import get_run
-    from mrlab.store.topics import write_csv
+    from mrlab.store.catalog.runs import get_run  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.store.topics import write_csv  # deferred: start-up of mrlab runs (issue 19)
 
     svc = _services()
     try:
@@ -309,7 +309,7 @@ def runs_export(run_id: str, out: Path, topic: str | None, start, end, as_json: 
 
 def _copy(src: Path, dst: Path, chunk: int = 8 << 20) -> None:
     """Copy a file in chunks, telling `mrlab.progress` how far it got; atomic at `dst`."""
-    from mrlab import progress
+    from mrlab import progress  # deferred: start-up of mrlab runs (issue 19)
 
     total = src.stat().st_size
     tmp = dst.with_name(f".{dst.name}.part")

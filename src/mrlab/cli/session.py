@@ -99,7 +99,13 @@ def run_cmd(args) -> int:
     from mrlab.session.helpers_rt import helpers_fifo, normal  # deferred: start-up of mrlab session (issue 19)
 
     settings = get_settings(data_dir=args.data_dir) if args.data_dir is not None else get_settings()
-    from mrlab.session.realtime import RtOptions, affinity, keep_off, loop_cpu, set_affinity
+    from mrlab.session.realtime import (  # deferred: start-up of mrlab session (issue 19)
+        RtOptions,
+        affinity,
+        keep_off,
+        loop_cpu,
+        set_affinity,
+    )
 
     args.helpers_rt = helpers_fifo(request.realtime_priority)  # before any thread of the session starts
     mask = affinity()

@@ -153,10 +153,12 @@ def write_mcap(up: AcceptedUpload, meta: RunMeta, tmp: Path, *, store: LocalStor
     rewritten with the run's metadata; a ROS 2 bag mapped to the robot's topics by the rig
     profile (`ingest.ros2`)."""
     # MCAP's checker, copier and the ROS 2 mapping load for MCAP uploads only (not on a CSV's start)
-    from mrlab.ingest.ros2 import is_ros2, read_bag
-    from mrlab.store.mcap.copy import rewrite
-    from mrlab.store.mcap.recover import check
-    from mrlab.store.mcap.recover import recover as recover_file
+    from mrlab.ingest.ros2 import is_ros2, read_bag  # deferred: start-up time (issue 19), MCAP uploads only
+    from mrlab.store.mcap.copy import rewrite  # deferred: start-up time (issue 19), MCAP uploads only
+    from mrlab.store.mcap.recover import check  # deferred: start-up time (issue 19), MCAP uploads only
+    from mrlab.store.mcap.recover import (
+        recover as recover_file,  # deferred: start-up time (issue 19), MCAP uploads only
+    )
 
     source = up.path
     warnings: list[str] = []

@@ -16,11 +16,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from mrlab import progress
 from mrlab.constants import DEFAULT_RATE_HZ
-from mrlab.errors import BadUpload, MrlabError, NotFound, WorkerLost, clip
+from mrlab.errors import BadUpload, MrlabError, NotFound, Unavailable, WorkerLost, clip
 from mrlab.faults import fault
 from mrlab.ingest.columns import Profile
 from mrlab.ingest.meta import RunMeta
@@ -41,6 +42,8 @@ from mrlab.store.catalog.tokens import create_token, list_tokens
 from mrlab.store.catalog.uploads import forget_upload, upload_by_id
 from mrlab.store.files import open_store, quarantine_stamp
 from mrlab.store.identity import ensure_identity
+from mrlab.store.outage import outage
+from mrlab.store.private import make_private
 
 if TYPE_CHECKING:  # the session manager and the streamed validation load on first use
     from mrlab.services.ingest_workers import IngestProcesses
@@ -61,7 +64,6 @@ class Services:
     """Everything a request or a command needs, created once per process."""
 
     def __init__(self, settings: Settings) -> None:
-        from mrlab.store.private import make_private
 
         self.settings = settings
         make_private(settings.data_dir)  # 0700/0600 for what exists and (umask 0077) all it creates
@@ -92,7 +94,9 @@ class Services:
                                       queue=settings.ingest_queue)
         self.ingest_procs: IngestProcesses | None = None  # worker processes (`mrlab serve`), else this process's threads
         if settings.ingest_processes:
-            from mrlab.services.ingest_workers import IngestProcesses
+            from mrlab.services.ingest_workers import (
+                IngestProcesses,  # deferred: start-up time (issue 19), loaded when the service first needs it
+            )
 
             self.ingest_procs = IngestProcesses(settings.model_copy(update={"ingest_processes": False}),
                                                 settings.ingest_workers, settings.ingest_nice)
@@ -100,7 +104,9 @@ class Services:
         self.validator = Validator(self.catalog, self.store)
         self.rrd_ahead: RrdAhead | None = None  # a new upload's .rrd exported after its validation (`mrlab serve`)
         if settings.rrd_ahead:
-            from mrlab.services.rrd_ahead import RrdAhead
+            from mrlab.services.rrd_ahead import (
+                RrdAhead,  # deferred: start-up time (issue 19), loaded when the service first needs it
+            )
 
             # at normal priority: the work a GET's miss would do in its request thread, one at a
             # time and only while no other upload is in flight (niced, a loaded machine made it slower
@@ -154,11 +160,13 @@ class Services:
         requests removed, run objects of dead writers quarantined, abandoned multipart
         uploads aborted, each recorded; None for a store with no bucket, or when the store or
         the catalog is down (the next pass sweeps)."""
-        from mrlab.store.s3 import S3Store  # the bucket's code loads when a service starts or sweeps, not per command
+        from mrlab.store.s3 import S3Store  # deferred: start-up time (issue 19), loaded when the service first needs it
 
         if not isinstance(self.store, S3Store):
             return None
-        from mrlab.store.bucket_sweep import sweep_bucket
+        from mrlab.store.bucket_sweep import (
+            sweep_bucket,  # deferred: start-up time (issue 19), loaded when the service first needs it
+        )
 
         try:
             done = sweep_bucket(self.catalog, self.store, min_age_s=self.bucket_orphan_age_s,
@@ -184,7 +192,9 @@ class Services:
     def sweep_temp(self) -> list[str]:
         """Remove temp files not written for the orphan grace period (a failed or dead
         request's), recorded; live requests write to theirs as they go."""
-        from mrlab.store.bucket_sweep import stale_temp_files
+        from mrlab.store.bucket_sweep import (
+            stale_temp_files,  # deferred: start-up time (issue 19), loaded when the service first needs it
+        )
 
         gone = []
         for p in stale_temp_files(self.store, min_age_s=self.bucket_orphan_age_s):
@@ -232,7 +242,10 @@ class Services:
     def _orphans(self) -> list[str]:
         """Local run and upload files that no catalog row names, except those a live
         ingest of another process is writing (it holds their run's lock)."""
-        from mrlab.store.sweep import in_use, unnamed_files
+        from mrlab.store.sweep import (  # deferred: start-up time (issue 19), loaded when the service first needs it
+            in_use,
+            unnamed_files,
+        )
 
         return [k for k in unnamed_files(self.catalog, self.store) if not in_use(self.store, k)]
 
@@ -240,8 +253,12 @@ class Services:
     def sessions(self) -> SessionManager:
         """The live-session manager (one robot at a time), created on first use."""
         if self._sessions is None:
-            from mrlab.session.manager import SessionManager
-            from mrlab.session.realtime import RtOptions
+            from mrlab.session.manager import (
+                SessionManager,  # deferred: start-up time (issue 19), loaded when the service first needs it
+            )
+            from mrlab.session.realtime import (
+                RtOptions,  # deferred: start-up time (issue 19), loaded when the service first needs it
+            )
 
             self._sessions = SessionManager(self.store.runs_dir, on_finished=self.catalogue_session,
                                             heartbeat_timeout_s=self.settings.session_heartbeat_timeout_s,
@@ -442,7 +459,9 @@ class Services:
                 jobs.finish(self.catalog, job_id, "done")
             return warnings
         if job.kind in ("reproduce", "fit"):
-            from mrlab.services import reproductions as rjobs
+            from mrlab.services import (
+                reproductions as rjobs,  # deferred: start-up time (issue 19), loaded when the service first needs it
+            )
 
             rjobs.run(self, job)
             return []
@@ -512,7 +531,6 @@ class Services:
         """The upload row (if new) and a queued ingest job, in one transaction. Another host
         accepting the same bytes at the same moment may insert the row first: the unique
         checksum refuses ours, and the second try finds theirs."""
-        from sqlalchemy.exc import IntegrityError
 
         for attempt in range(2):
             try:
@@ -552,8 +570,6 @@ class Services:
                 if not result.created:
                     self.resume_post_ingest(run_id)
         except Exception as exc:  # a job must end with a status, whatever happened, unless a component is down
-            from mrlab.errors import Unavailable
-            from mrlab.store.outage import outage
 
             down = exc if isinstance(exc, Unavailable) else outage(exc)
             if down is not None:  # accepted work is not failed for an outage: not finished, its lease runs
@@ -579,7 +595,9 @@ class Services:
         """A simulated run of `protocol` (through its bench line unless `tubing_length_m`
         says otherwise), catalogued and (if configured) validated; its post-ingest
         warnings (a failed validation) in the result."""
-        from mrlab.services.simulated_runs import simulate_run  # the simulator loads on first use
+        from mrlab.services.simulated_runs import (
+            simulate_run,  # deferred: start-up time (issue 19), loaded when the service first needs it
+        )
 
         run = simulate_run(self.catalog, self.store, protocol, tubing_length_m=tubing_length_m, seed=seed,
                            rate_hz=rate_hz, rig=rig, tags=tags, post_ingest=self.post_ingest)

@@ -18,9 +18,13 @@ import signal
 import threading
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from mrlab.services.replays import rrd_path
+from mrlab.store.catalog.runs import find_run
 
 if TYPE_CHECKING:
     from mrlab.services.container import Services
@@ -63,8 +67,6 @@ def _init(settings: Settings, nice: int) -> None:
 def export_ahead(services: Services, run_id: str) -> Exported:
     """Export the run's `.rrd` into the cache (nothing if it is there); a run deleted while
     it was exported leaves no file behind."""
-    from mrlab.services.replays import rrd_path
-    from mrlab.store.catalog.runs import find_run
 
     t0, c0 = time.perf_counter(), time.process_time()
     out: Path | None = rrd_path(services, run_id)
@@ -146,7 +148,6 @@ class RrdAhead:
         try:
             got = fut.result()
         except BaseException as exc:  # the run's GET exports on demand instead; the pool is renewed if broken
-            from concurrent.futures.process import BrokenProcessPool
 
             self.failed += 1
             log.warning(".rrd export ahead of %s failed: %s: %s", run_id, type(exc).__name__, exc)

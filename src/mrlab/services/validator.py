@@ -29,10 +29,7 @@ from mrlab.store.catalog.validations import cached_validation, save_validation
 from mrlab.store.files import LocalStore
 from mrlab.store.mcap.writer import RunMcapWriter
 from mrlab.store.runfile import iter_run_blocks, load_run, verdicts_sidecar
-from mrlab.validate import load_spec, specs_dir, validate_run
-from mrlab.validate.engine import whole_series_topics
 from mrlab.validate.spec_files import file_digest
-from mrlab.validate.stream import NotKept, RunDigest
 
 if TYPE_CHECKING:  # the spec and the verdicts load only when a validation runs
     from mrlab.validate.spec import Spec
@@ -107,6 +104,12 @@ class Validator:
 
         if kind not in KINDS:
             return None
+        from mrlab.validate.engine import (
+            whole_series_topics,  # deferred: start-up time (issue 19), the validate stack (kinematics, analysis, checks) loads on a command's first validation
+        )
+        from mrlab.validate.stream import (
+            RunDigest,  # deferred: start-up time (issue 19), the validate stack (kinematics, analysis, checks) loads on a command's first validation
+        )
 
         spec, digest = self.spec(spec_version)
         keep = whole_series_topics(spec, kind)
@@ -177,12 +180,18 @@ class Validator:
 
     def spec(self, version: str | None) -> tuple[Spec, str]:
         """(spec, digest) of `version` (latest if None), parsed once per file change."""
+        from mrlab.validate import (
+            specs_dir,  # deferred: start-up time (issue 19), the validate stack (kinematics, analysis, checks) loads on a command's first validation
+        )
 
         d = specs_dir()
         stamp = tuple((p.name, p.stat().st_mtime_ns) for p in sorted(d.glob("v*.toml")))
         key = (version, stamp)
         hit = self._specs.get(key)
         if hit is None:
+            from mrlab.validate import (
+                load_spec,  # deferred: start-up time (issue 19), the validate stack (kinematics, analysis, checks) loads on a command's first validation
+            )
 
             spec = load_spec(version)
             hit = self._specs[key] = (spec, spec_digest(spec))
@@ -213,6 +222,12 @@ class Validator:
         signals, summary = streamed if streamed is not None else (self._load(*source), None)
         _mend(signals, meta, mended)
         baseline = self._signals(baseline_id) if baseline_id is not None else None
+        from mrlab.validate import (
+            validate_run,  # deferred: start-up time (issue 19), the validate stack (kinematics, analysis, checks) loads on a command's first validation
+        )
+        from mrlab.validate.stream import (
+            NotKept,  # deferred: start-up time (issue 19), the validate stack (kinematics, analysis, checks) loads on a command's first validation
+        )
 
         try:
             result = validate_run(signals, spec, kind=kind, baseline=baseline, summary=summary)
@@ -252,7 +267,7 @@ class Validator:
         signals = load_run(path)
         if scan is not None:
             from mrlab.ingest.scan import (
-                analysis_of_run,  # deferred: start-up time (issue 19), loads pydantic, scipy only when used
+                analysis_of_run,  # deferred: start-up time (issue 19), the DICOM stack (pydicom) for scan runs only
             )
 
             key, filename = scan

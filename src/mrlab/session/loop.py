@@ -22,6 +22,7 @@ from mrlab.devices import safety
 from mrlab.devices.modes import ModeController, Reference
 from mrlab.devices.port import DeviceAdapter, DeviceCommand, SensorInput
 from mrlab.errors import CommandRefused, Conflict, DeviceFault
+from mrlab.schemas import registry
 from mrlab.session import realtime
 from mrlab.session.helpers_rt import helpers_fifo, normal
 from mrlab.session.messages import (
@@ -94,7 +95,6 @@ class Session:
         self.mcap_path = self.sessions_dir / f"{sid}.mcap"
         self.metadata = dict(metadata)
         sensors = set(adapter.capabilities.sensors) | (set(pose_input.signals) if pose_input else set())
-        from mrlab.schemas import registry
 
         reg = registry()
         topics = {reg.signals[s][0].topic for s in sensors} | {topic_names.COMMANDS_SETPOINTS, topic_names.CONTROLLER_STATE}

@@ -3,8 +3,12 @@ Rerun's web viewer served by the service itself (no CDN) that opens the run."""
 
 from __future__ import annotations
 
+import gzip
+import os
+import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
@@ -75,7 +79,10 @@ def rrd(run_id: str, services: ServicesDep, _: RecordingToken, kind: KindQuery =
             responses={200: {"content": {"application/octet-stream": {}}}})
 def blueprint(run_id: str, services: ServicesDep, _: ReadToken, kind: KindQuery = None) -> FileResponse:
     """The dashboard blueprint (.rbl) of the run's kind, to load beside an .rrd or MCAP."""
-    from mrlab.replay.blueprints import BLUEPRINT_VERSION, blueprint_rbl
+    from mrlab.replay.blueprints import (  # deferred: start-up time (issue 19), loads rerun only when a viewer or blueprint is asked
+        BLUEPRINT_VERSION,
+        blueprint_rbl,
+    )
 
     run_kind = run_files(services, run_id)[2]
     kind = kind or run_kind
@@ -100,9 +107,10 @@ def viewer(run_id: str, services: ServicesDep, auth: PageToken, kind: KindQuery 
 
 
 def _viewer_page(run_id: str, services: Services, token: Token, kind: str | None, compare: str | None) -> HTMLResponse:
-    from urllib.parse import urlencode
 
-    from mrlab.replay.viewer import viewer_page
+    from mrlab.replay.viewer import (
+        viewer_page,  # deferred: start-up time (issue 19), loads rerun only when a viewer or blueprint is asked
+    )
 
     with services.catalog.session() as s:
         get_run(s, run_id)
@@ -121,7 +129,10 @@ def viewer_asset(name: str, request: Request, services: ServicesDep, _: ReadToke
     """The web viewer's files, extracted once from the installed rerun-sdk; gzip-encoded
     (compressed once, kept beside them) for a client that accepts it: the 43 MB wasm
     goes out as ~11 MB."""
-    from mrlab.replay.viewer import ASSET_FILES, viewer_assets_dir
+    from mrlab.replay.viewer import (  # deferred: start-up time (issue 19), loads rerun only when a viewer or blueprint is asked
+        ASSET_FILES,
+        viewer_assets_dir,
+    )
 
     if name not in ASSET_FILES:
         raise NotFound(f"no viewer asset {name!r}; assets: {', '.join(ASSET_FILES)}")
@@ -148,9 +159,6 @@ def accepts_gzip(accept_encoding: str) -> bool:
 
 def await_gzip(path: Path) -> Path:
     """`path.gz` beside `path`, written once (atomically) and rewritten when `path` changes."""
-    import gzip
-    import os
-    import shutil
 
     gz = path.with_name(path.name + ".gz")
     if gz.is_file() and gz.stat().st_mtime >= path.stat().st_mtime:

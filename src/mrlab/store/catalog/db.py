@@ -13,9 +13,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from sqlalchemy import create_engine, event, inspect, text
-from sqlalchemy.engine import Engine
+from sqlalchemy.engine import URL, Engine, make_url
 from sqlalchemy.orm import Session, sessionmaker
 
+from mrlab.extras import require
 from mrlab.store.catalog.heads import MIGRATIONS, head_revisions
 
 # pg_advisory_xact_lock key of schema migrations ("mrlabmig" as 8 bytes): one host migrates
@@ -42,8 +43,6 @@ def make_engine(url: str) -> Engine:
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
     if url.startswith("postgresql+psycopg:"):
-        from mrlab.extras import require
-
         require("postgres", "psycopg")
     return create_engine(url, pool_pre_ping=True)
 
@@ -70,12 +69,18 @@ def migrate(engine: Engine, revision: str = "head", *, snapshot: bool = True) ->
     if revision == "head" and at_head(engine):
         return
     if revision == "head" and snapshot and _empty_sqlite_file(engine):
-        from mrlab.store.catalog.snapshot import create_from_snapshot
+        from mrlab.store.catalog.snapshot import (
+            create_from_snapshot,  # deferred: start-up time (issue 19), alembic and the snapshot only for a catalog not at head
+        )
 
         if create_from_snapshot(str(engine.url.database)):
             return
-    from alembic import command
-    from alembic.config import Config
+    from alembic import (
+        command,  # deferred: start-up time (issue 19), alembic and the snapshot only for a catalog not at head
+    )
+    from alembic.config import (
+        Config,  # deferred: start-up time (issue 19), alembic and the snapshot only for a catalog not at head
+    )
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS))
@@ -97,7 +102,6 @@ def _empty_sqlite_file(engine: Engine) -> bool:
 
 def url_without_password(url: str) -> str:
     """`url` with no password in it (what may travel to a worker or appear in a message)."""
-    from sqlalchemy.engine import URL, make_url
 
     if url.startswith("sqlite"):
         return url
@@ -120,7 +124,6 @@ class Catalog:
 
     def describe(self) -> str:
         """The catalog's URL without its password (safe for logs and messages)."""
-        from sqlalchemy.engine import make_url
 
         return make_url(self.url).render_as_string(hide_password=True)
 

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import tempfile
 from pathlib import Path
 from typing import Any
 
+from mrlab.store.catalog.db import make_engine, migrate
 from mrlab.store.catalog.heads import MIGRATIONS, head_revisions
 
 SNAPSHOT = MIGRATIONS / "schema_snapshot.json"
@@ -76,7 +78,6 @@ def create_from_snapshot(path: str) -> bool:
 
 def take(path: Path) -> dict[str, Any]:
     """Migrate a new SQLite file at `path` with alembic and return its snapshot."""
-    from mrlab.store.catalog.db import make_engine, migrate
 
     engine = make_engine(f"sqlite:///{path}")
     migrate(engine, snapshot=False)
@@ -89,7 +90,6 @@ def take(path: Path) -> dict[str, Any]:
 
 
 def main() -> None:
-    import tempfile
 
     with tempfile.TemporaryDirectory() as d:
         snap = take(Path(d) / "c.sqlite")
