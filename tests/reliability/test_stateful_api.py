@@ -19,16 +19,29 @@ from tests.fuzz_target import fuzz_target
 _services, _bearer, schema = fuzz_target("mrlab-stateful-")
 _answered: list[tuple[str, int]] = []  # (operation, status) of every call made
 _server_errors: list[str] = []  # every 5xx, with its request and body
+_unauthorized: list[str] = []  # every 401, with the header sent (the token never expires or is revoked here)
 
 
 class Workflow(schema.as_state_machine()):  # type: ignore[misc]
     """Every call carries the admin token; a 5xx anywhere in a sequence fails it."""
+
+    def before_call(self, case):
+        # on the case itself as well as in the call's keyword arguments: one fresh-clone run saw
+        # every call answered 401 "missing bearer token" (not reproduced since); whichever way
+        # schemathesis merges the two, the header reaches the app
+        case.headers = {**(case.headers or {}), "Authorization": f"Bearer {_bearer}"}
+        if case.method == "DELETE" and case.path.startswith("/api/v1/tokens/") and \
+                (case.path_parameters or {}).get("token_id") in (_bearer.split("_")[1], "fuzz"):
+            case.path_parameters = {"token_id": "tok_not_ours"}  # revoking the caller's own token ends the run
 
     def get_call_kwargs(self, case):
         return {"headers": {"Authorization": f"Bearer {_bearer}"}}
 
     def validate_response(self, response, case, **kwargs):
         _answered.append((f"{case.method} {case.path}", response.status_code))
+        if response.status_code == 401:
+            sent = response.request.headers.get("Authorization", "")
+            _unauthorized.append(f"{case.method} {case.formatted_path}: sent {sent[:14]!r}..., {response.text[:200]}")
         if response.status_code >= 500:
             _server_errors.append(f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:500]}")
 
@@ -50,5 +63,6 @@ def test_no_call_sequence_answers_5xx():
     except FlakyStrategyDefinition:
         pass  # the sequences ran; replaying one met the service in another state (see above)
     assert not _server_errors, "\n".join(_server_errors)
+    assert not _unauthorized, "\n".join(_unauthorized[:10])  # the admin token reached every call
     chained = {op for op, status in _answered if "{" in op and status < 400}
     assert len(_answered) >= 30 and chained, _answered  # sequences ran, ids flowed into paths
