@@ -19,7 +19,10 @@ from tests.fuzz_target import fuzz_target
 _services, _bearer, schema = fuzz_target("mrlab-stateful-")
 _answered: list[tuple[str, int]] = []  # (operation, status) of every call made
 _server_errors: list[str] = []  # every 5xx, with its request and body
-_unauthorized: list[str] = []  # every 401, with the header sent (the token never expires or is revoked here)
+_unauthorized: list[str] = []  # every 401 refusing the admin bearer, with the header sent (it is never revoked here)
+# what a 401 about the Authorization header says (store/catalog/tokens.authenticate); a viewer
+# ticket's 401 ("malformed ticket") is an answer to the fuzzed ticket, not to the bearer
+_BEARER_REFUSED = ("missing bearer token", "malformed Authorization header", "malformed token", "unknown or revoked token")
 
 
 class Workflow(schema.as_state_machine()):  # type: ignore[misc]
@@ -39,7 +42,7 @@ class Workflow(schema.as_state_machine()):  # type: ignore[misc]
 
     def validate_response(self, response, case, **kwargs):
         _answered.append((f"{case.method} {case.path}", response.status_code))
-        if response.status_code == 401:
+        if response.status_code == 401 and any(w in response.text for w in _BEARER_REFUSED):
             sent = response.request.headers.get("Authorization", "")
             _unauthorized.append(f"{case.method} {case.formatted_path}: sent {sent[:14]!r}..., {response.text[:200]}")
         if response.status_code >= 500:
@@ -63,6 +66,6 @@ def test_no_call_sequence_answers_5xx():
     except FlakyStrategyDefinition:
         pass  # the sequences ran; replaying one met the service in another state (see above)
     assert not _server_errors, "\n".join(_server_errors)
-    assert not _unauthorized, "\n".join(_unauthorized[:10])  # the admin token reached every call
+    assert not _unauthorized, "\n".join(_unauthorized[:10])  # the admin bearer reached every call and was accepted
     chained = {op for op, status in _answered if "{" in op and status < 400}
     assert len(_answered) >= 30 and chained, _answered  # sequences ran, ids flowed into paths

@@ -114,9 +114,7 @@ def test_a_run_deleted_during_its_export_leaves_no_file(ahead, monkeypatch):
     assert svc.rrd_ahead.wait(60)
     out = svc.rrd_ahead.done[run_id].path
     os.unlink(out)
-    from mrlab.store.catalog import runs as run_rows
-
-    monkeypatch.setattr(run_rows, "find_run", lambda s, rid: None)  # deleted while it was exported
+    monkeypatch.setattr(mod, "find_run", lambda s, rid: None)  # deleted while it was exported
     got = mod.export_ahead(svc, run_id)
     assert got.path is None and not os.path.exists(out)
 

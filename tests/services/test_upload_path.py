@@ -8,6 +8,7 @@ from __future__ import annotations
 import pytest
 from sqlalchemy import event
 
+import mrlab.validate
 from mrlab.ingest.meta import RunMeta
 from mrlab.services import Services, validator
 from mrlab.settings import Settings
@@ -57,8 +58,8 @@ def test_an_upload_to_its_first_verdict_takes_two_write_transactions(svc, tmp_pa
 
 def test_the_spec_is_loaded_and_hashed_once_per_version(svc, tmp_path, monkeypatch):
     loads, hashes = [], []
-    real_load, real_digest = validator.load_spec, validator.spec_digest
-    monkeypatch.setattr(validator, "load_spec", lambda v=None: loads.append(v) or real_load(v))
+    real_load, real_digest = mrlab.validate.load_spec, validator.spec_digest
+    monkeypatch.setattr(mrlab.validate, "load_spec", lambda v=None: loads.append(v) or real_load(v))
     monkeypatch.setattr(validator, "spec_digest", lambda spec: hashes.append(spec.version) or real_digest(spec))
     for i in range(3):
         csv = tmp_path / f"r{i}.csv"
