@@ -21,7 +21,7 @@ _answered: list[tuple[str, int]] = []  # (operation, status) of every call made
 _server_errors: list[str] = []  # every 5xx, with its request and body
 _unauthorized: list[str] = []  # every 401 refusing the admin bearer, with the header sent (it is never revoked here)
 # what a 401 about the Authorization header says (store/catalog/tokens.authenticate); a viewer
-# ticket's 401 ("malformed ticket") is an answer to the fuzzed ticket, not to the bearer
+# ticket's 401, or a page's refusing a fuzzed `?token=`, is an answer to that, not to the bearer
 _BEARER_REFUSED = ("missing bearer token", "malformed Authorization header", "malformed token", "unknown or revoked token")
 
 
@@ -42,7 +42,8 @@ class Workflow(schema.as_state_machine()):  # type: ignore[misc]
 
     def validate_response(self, response, case, **kwargs):
         _answered.append((f"{case.method} {case.path}", response.status_code))
-        if response.status_code == 401 and any(w in response.text for w in _BEARER_REFUSED):
+        own_credential = {"token", "ticket"} & set(case.query or {})  # a page's ?token=, a viewer's ?ticket=
+        if response.status_code == 401 and not own_credential and any(w in response.text for w in _BEARER_REFUSED):
             sent = response.request.headers.get("Authorization", "")
             _unauthorized.append(f"{case.method} {case.formatted_path}: sent {sent[:14]!r}..., {response.text[:200]}")
         if response.status_code >= 500:

@@ -82,7 +82,7 @@ def export_ahead(services: Services, run_id: str) -> Exported:
 def _warm() -> None:
     """Load the export's stack in the worker (rerun, the exporter: ~3 s of CPU on a busy
     2-core machine), so the first export ahead does not pay for it."""
-    import mrlab.replay.cache  # noqa: F401  (imported for its side effect: the modules loaded)
+    import mrlab.replay.cache  # noqa: F401  # deferred: loads rerun in the worker process only (imported for its side effect)
 
 
 def _export(run_id: str) -> Exported:
