@@ -33,7 +33,7 @@ def test_the_cookie_is_a_signed_expiring_session_not_the_token(client, tokens, s
     r = login(client, tok)
     cookie = r.headers["set-cookie"]
     value = re.search(rf"{SESSION_COOKIE}=([^;]+)", cookie).group(1)
-    assert tok not in cookie and tok.split("_")[2] not in cookie  # no bearer secret in the browser
+    assert tok not in cookie and tok.split("_", 2)[2] not in cookie  # no bearer secret (it may hold "_") in the browser
     attrs = {a.strip().split("=")[0].lower() for a in cookie.split(";")[1:]}
     assert {"httponly", "max-age", "path", "samesite"} <= attrs and "secure" not in attrs  # plain http here
     assert re.search(r"(?i)samesite=strict", cookie)
