@@ -47,18 +47,24 @@ def _exit_with_parent(parent_pid: int) -> None:
             os._exit(0)
 
 
-def _init(settings: Settings, nice: int) -> None:
-    """Worker start: normal SIGINT ignored (the service stops its workers), exit with the
-    service, the process niced, its Services built once, and a keeper renewing its jobs'
-    leases (it claims none)."""
-    global _worker
+def worker_process_start(watch_name: str, nice: int) -> None:
+    """What every worker process of the service does first (ingest and .rrd pools): ignore
+    SIGINT (the service stops it), exit when the service dies, lower its priority by `nice`."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name="mrlab-ingest-watch", daemon=True).start()
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name=watch_name, daemon=True).start()
     if nice > 0:
         try:
             os.nice(nice)
         except OSError:  # not permitted: normal priority
             pass
+
+
+def _init(settings: Settings, nice: int) -> None:
+    """Worker start: normal SIGINT ignored (the service stops its workers), exit with the
+    service, the process niced, its Services built once, and a keeper renewing its jobs'
+    leases (it claims none)."""
+    global _worker
+    worker_process_start("mrlab-ingest-watch", nice)
     from mrlab.services.container import (
         Services,  # deferred: start-up time (issue 19), loads mcap, pydantic, pydantic_settings, sqlalchemy only when used
     )

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
-import os
-import signal
 import threading
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
@@ -50,15 +48,9 @@ def _init(settings: Settings, nice: int) -> None:
     """Worker start: SIGINT ignored (the service stops it), exit with the service, niced,
     its Services built once."""
     global _worker
-    from mrlab.services.ingest_workers import _exit_with_parent  # deferred: one watchdog rule for both pools
+    from mrlab.services.ingest_workers import worker_process_start  # deferred: one start rule for both pools
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name="mrlab-rrd-watch", daemon=True).start()
-    if nice > 0:
-        try:
-            os.nice(nice)
-        except OSError:  # not permitted: normal priority
-            pass
+    worker_process_start("mrlab-rrd-watch", nice)
     from mrlab.services.container import Services  # deferred: built in the worker, not at import
 
     _worker = Services(settings)
