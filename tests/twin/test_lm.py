@@ -54,3 +54,20 @@ def test_box_bounds_hold():
     res = levenberg_marquardt(lambda x: x - 5.0, np.array([0.0]), step=np.array([1e-6]),
                               lower=np.array([-1.0]), upper=np.array([1.0]))
     assert res.x[0] == pytest.approx(1.0)
+
+
+
+def test_block_sandwich_marks_a_parameter_without_effect_unknown_not_nan():
+    """A zero Jacobian column (a parameter a run does not excite; a nightly twin fit met one:
+    pinv's diagonal came out -8e-29 and the variance NaN) gets an infinite variance, the other
+    parameters the same variances as without that column."""
+    rng = np.random.default_rng(3)
+    n = 400
+    jac = rng.standard_normal((n, 3))
+    r = rng.standard_normal(n)
+    ref = block_sandwich(jac, r, block=20)
+    with np.errstate(invalid="raise"):
+        cov = block_sandwich(np.column_stack([jac[:, 0], np.zeros(n), jac[:, 1:]]), r, block=20)
+    v = np.diag(cov)
+    assert np.isinf(v[1]) and np.allclose(v[[0, 2, 3]], np.diag(ref), rtol=1e-9)
+    assert np.allclose(cov[np.ix_([0, 2, 3], [0, 2, 3])], ref, rtol=1e-9)

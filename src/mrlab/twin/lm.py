@@ -118,27 +118,37 @@ def levenberg_marquardt(
 
 def block_sandwich(jac: np.ndarray, r: np.ndarray, block: int) -> np.ndarray:
     """Cluster-robust covariance A^-1 B A^-1 with A = J'J and B = sum over blocks of
-    consecutive rows of (J_b' r_b)(J_b' r_b)', small-sample corrected by nb / (nb - p), its
-    variances raised to at least the model-based s^2 (J'J)^-1 ones (correlations kept).
+    consecutive rows of (J_b' r_b)(J_b' r_b)', small-sample corrected by nb / (nb - k) (k: parameters identified), its
+    variances raised to at least the model-based s^2 (J'J)^-1 ones (correlations kept); a
+    parameter the residuals do not depend on (zero column) gets an infinite variance, as in
+    `fisher_se`, never NaN.
     `jac`, `r` must be ordered in time within each signal (rows of a block belong together)."""
     n, p = jac.shape
     nb = max(1, n // max(1, block))
     scale = np.linalg.norm(jac, axis=0)
-    scale = np.where(scale > 0, scale, 1.0)
+    unreached = scale == 0  # the residuals do not depend on it: not identified by this run
+    scale = np.where(unreached, 1.0, scale)
     js = jac / scale  # columns of unit norm: parameters of any unit side by side
     a_inv = np.linalg.pinv(js.T @ js)
     meat = np.zeros((p, p))
     for rows in np.array_split(np.arange(n), nb):
         g = js[rows].T @ r[rows]
         meat += np.outer(g, g)
-    corr = nb / max(nb - p, 1)
+    k = p - int(unreached.sum())  # parameters the run identifies (degrees of freedom)
+    corr = nb / max(nb - k, 1)
     cov = a_inv @ meat @ a_inv * corr
     # never more confident than the information with the residuals' variance: with few
     # blocks carrying a parameter's information the block sandwich is biased low
-    s2 = float(r @ r) / max(n - p, 1)
+    s2 = float(r @ r) / max(n - k, 1)
     model = np.diag(a_inv) * s2
-    d = np.sqrt(np.maximum(np.diag(cov), model) / np.maximum(np.diag(cov), 1e-300))
+    have = np.diag(cov)
+    want = np.maximum(np.maximum(have, model), 0.0)  # rounding can leave either a hair below 0
+    ok = have > 0
+    d = np.sqrt(want / np.where(ok, have, 1.0), where=ok, out=np.ones(p))
     cov = cov * np.outer(d, d)
+    for i in np.flatnonzero(~ok | unreached):  # no sandwich variance: the model-based one, no correlation known
+        cov[i, :] = cov[:, i] = 0.0
+        cov[i, i] = np.inf if unreached[i] else want[i]
     return cov / np.outer(scale, scale)
 
 
