@@ -69,7 +69,7 @@ def scalar_ik(theta: float, phi: float, g, lo: float, hi: float) -> tuple[float,
         return sl * ny - nz * s * inv - (rho1 * cv + rho2 * sv) * c - (rho1 * sv - rho2 * cv) * s + half
 
     psi = optimize.brentq(e, lo, hi, xtol=1e-14)
-    _, q1, q2 = _residual_psi(nx, ny, nz, psi, g)
+    _, q1, q2, _right = _residual_psi(nx, ny, nz, psi, g)
     return float(q1), float(q2)
 
 
