@@ -24,7 +24,8 @@ from mrlab.store.catalog.heads import MIGRATIONS, head_revisions
 MIGRATION_LOCK_KEY = int.from_bytes(b"mrlabmig", "big") & 0x7FFF_FFFF_FFFF_FFFF
 
 
-def _sqlite_pragmas(dbapi_conn, _record) -> None:
+def sqlite_pragmas(dbapi_conn, _record=None) -> None:
+    """The catalog's SQLite settings, on every connection (the engine's and the snapshot's)."""
     cur = dbapi_conn.cursor()
     cur.execute("PRAGMA journal_mode=WAL")
     cur.execute("PRAGMA synchronous=FULL")  # a commit is on disk when it returns
@@ -40,7 +41,7 @@ def make_engine(url: str) -> Engine:
         if path and path != ":memory:":
             Path(path).parent.mkdir(parents=True, exist_ok=True)
         engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
-        event.listen(engine, "connect", _sqlite_pragmas)
+        event.listen(engine, "connect", sqlite_pragmas)
         return engine
     if url.startswith("postgresql+psycopg:"):
         require("postgres", "psycopg")

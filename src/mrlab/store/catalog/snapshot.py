@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from mrlab.store.catalog.db import make_engine, migrate
+from mrlab.store.catalog.db import make_engine, migrate, sqlite_pragmas
 from mrlab.store.catalog.heads import MIGRATIONS, head_revisions
 
 SNAPSHOT = MIGRATIONS / "schema_snapshot.json"
@@ -54,8 +54,7 @@ def create_from_snapshot(path: str) -> bool:
         return False
     conn = sqlite3.connect(path, timeout=30, isolation_level=None)
     try:
-        conn.execute("PRAGMA journal_mode=WAL")
-        conn.execute("PRAGMA synchronous=FULL")
+        sqlite_pragmas(conn)
         conn.execute("BEGIN IMMEDIATE")
         try:
             if conn.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]:
