@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ def manager(tmp_path):
     done = Finished()
     m = SessionManager(tmp_path / "runs", on_finished=done, heartbeat_timeout_s=None)  # no operator in these tests
     m.finished = done
+    m.runs_seen = []  # (info, events) of every run_to_end: shown when a test fails
     yield m
     m.shutdown()
 
@@ -30,7 +32,27 @@ def run_to_end(manager, request, timeout_s: float = 30.0):
     info = manager.start(request)
     info = manager.wait(info.id, timeout_s)
     assert info.status in ("stopped", "estopped", "failed"), info
-    return info, read_run(info.mcap_path)
+    run = read_run(info.mcap_path)
+    if hasattr(manager, "runs_seen"):
+        manager.runs_seen.append((info, run.events))
+    return info, run
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed session test says how its loop ran (lateness, overruns, skipped deadlines,
+    the realtime events) and the machine's load: a closed-loop figure that misses under
+    load is then told apart from one that is wrong."""
+    outcome = yield
+    report = outcome.get_result()
+    manager = item.funcargs.get("manager") if hasattr(item, "funcargs") else None
+    if report.when != "call" or not report.failed or not getattr(manager, "runs_seen", None):
+        return
+    lines = [f"load average {os.getloadavg()}"]
+    for info, events in manager.runs_seen:
+        lines.append(f"{info.id}: {info.status} ({info.stop_reason}), loop {info.loop}")
+        lines += [f"  event {e.get('kind')}: {e.get('text')}" for e in events if e.get("kind") != "protocol"]
+    report.sections.append(("session loop", "\n".join(lines)))
 
 
 def sig(run, name: str) -> tuple[np.ndarray, np.ndarray]:
