@@ -18,11 +18,11 @@ from mrlab.runmeta import EDITABLE, INPUTS
 CLEARABLE = [f.key for f in EDITABLE if not f.required and f.alias_of is None]
 
 
-def _services():
+def _services(settings=None):
     from mrlab.services import Services  # deferred: start-up of mrlab runs (issue 19)
     from mrlab.settings import get_settings  # deferred: start-up of mrlab runs (issue 19)
 
-    return Services(get_settings())
+    return Services(settings if settings is not None else get_settings())
 
 
 @click.command("ingest")
@@ -36,33 +36,67 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     """Ingest FILE (a log file, a DICOM file or zip) or a folder (one DICOM upload of its
     DICOM files, recursively) into a run; the same bytes again give the same run."""
     one_shot_gc()
-    from mrlab.errors import BadUpload  # deferred: start-up of mrlab runs (issue 19)
-    from mrlab.ingest.columns import Profile  # deferred: start-up of mrlab runs (issue 19)
-    from mrlab.ingest.meta import RunMeta  # deferred: start-up of mrlab runs (issue 19)
-    from mrlab.runmeta import MetaFieldError, parse_meta  # deferred: start-up of mrlab runs (issue 19)
-    from mrlab.services.mending import reupload_warnings  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.settings import get_settings  # deferred: start-up of mrlab runs (issue 19)
 
     if not file.is_file() and not file.is_dir():
         from mrlab.errors import NotFound  # deferred: start-up of mrlab runs (issue 19)
 
         raise NotFound(f"{file}: no such file or folder")
-    try:
-        run_meta = RunMeta(**parse_meta(meta_values(meta, INPUTS)))
+    from mrlab.errors import BadUpload  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.runmeta import MetaFieldError, parse_meta  # deferred: start-up of mrlab runs (issue 19)
+
+    try:  # refused before any copying
+        meta = parse_meta(meta_values(meta, INPUTS))
     except MetaFieldError as exc:
         raise BadUpload(exc.reason, field=exc.field) from None
+    settings = get_settings()
+    with bars(file.name):
+        # the copy (hashed on the way) and a tabular file's parse start now, in a worker
+        # thread, while this one loads the service (`ingest.early`)
+        early = _early(file, settings, profile) if file.is_file() else None
+        try:
+            return _ingest(file, settings, early, as_json, profile, recover, meta)
+        finally:
+            if early is not None:
+                early.close()
+
+
+def _early(file: Path, settings, profile: Path | None):
+    """The early copy and parse of a file into the local store's temp folder (None for a
+    bucket store: its temp folder is the service's to choose)."""
+    if settings.store_url and not settings.store_url.startswith("file://"):
+        return None
+    from mrlab.ingest.early import EarlyIngest  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.store.files import open_store  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.store.private import make_private  # deferred: start-up of mrlab runs (issue 19)
+
+    make_private(settings.data_dir)  # as `Services` does first: the copy is born private
+    store = open_store(settings.data_dir, settings.store_url, cache_max_bytes=settings.cache_max_bytes)
+    return EarlyIngest(file, store, settings.ingest_limits(), profile).start()
+
+
+def _ingest(file: Path, settings, early, as_json: bool, profile: Path | None, recover: bool,
+            meta: dict[str, Any]) -> int:
+    from mrlab.ingest.columns import Profile  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.ingest.meta import RunMeta  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.services.mending import reupload_warnings  # deferred: start-up of mrlab runs (issue 19)
+
+    run_meta = RunMeta(**meta)  # the canonical values `parse_meta` gave
     prof = Profile.load(profile) if profile else None
     from mrlab.store.catalog.records import run_json  # deferred: start-up of mrlab runs (issue 19)
     from mrlab.store.catalog.runs import get_run  # deferred: start-up of mrlab runs (issue 19)
 
-    svc = _services()
+    svc = _services(settings)
     notes: list[str] = []
     try:
-        with bars(file.name):
-            if file.is_dir():
-                up, notes = _accept_folder(svc, file)
-            else:
-                up = svc.ingestor.accept_path(file)
-            result = svc.ingest_now(up, run_meta, prof, recover=recover)
+        if file.is_dir():
+            up, notes = _accept_folder(svc, file)
+        elif early is not None and early.tmp.parent == svc.store.tmp_dir:
+            tmp, sha = early.copied()
+            up = svc.ingestor.accept(tmp, filename=file.name, content_type=None, sha256=sha)
+        else:
+            up = svc.ingestor.accept_path(file)
+        result = svc.ingest_now(up, run_meta, prof, recover=recover)
         with svc.catalog.session() as s:
             run = run_json(get_run(s, result.run_id))  # RunOut's JSON without building the pydantic models
     finally:

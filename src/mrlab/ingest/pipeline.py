@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO, cast
 
 from mrlab.errors import BadUpload, CorruptMcap
+from mrlab.ingest import early
 from mrlab.ingest.columns import Profile, map_columns
 from mrlab.ingest.limits import DEFAULT as DEFAULT_LIMITS
 from mrlab.ingest.limits import Limits
@@ -124,7 +125,10 @@ def write_tabular(up: AcceptedUpload, meta: RunMeta, profile: Profile | None, tm
                   limits: Limits = DEFAULT_LIMITS, digest: RunDigest | None = None) -> Written:
     """CSV, Parquet, JSONL, MAT: parsed in blocks, columns mapped to topics, SI, written;
     each block fed to `digest` if given (its `metadata` set to the file's)."""
-    source = open_source(up.path, up.fmt, up.filename, limits)
+    # `mrlab ingest` may have parsed these very bytes ahead while the service started (`ingest.early`)
+    source = early.take(up.sha256, up.fmt, up.filename, limits, profile)
+    if source is None:
+        source = open_source(up.path, up.fmt, up.filename, limits)
     maps = map_columns(source.names, file=up.filename, profile=profile)
     tb = TimeBase(meta.clock_epoch_ns, default_epoch_ns=default_epoch_ns)
     fields: dict[str, set[str]] = {}

@@ -38,7 +38,7 @@ def iter_frames(
 ) -> Iterator[dict[str, TopicFrame]]:
     """Blocks of {topic: TopicFrame} in file order, every sample checked."""
     tmap = next(m for m in maps if m.signal == "time")
-    types = {m.source: ("i8" if (m.signal == "time" and m.unit.lower() == "ns") else "f8") for m in maps}
+    types = block_types(maps)
     prev_t: int | None = None
     for block in source.blocks(types):
         n = len(block)
@@ -68,6 +68,11 @@ def iter_frames(
         yield frames
     if prev_t is None:
         raise BadUpload("no data rows", file=file)
+
+
+def block_types(maps: list[ColumnMap]) -> dict[str, str]:
+    """The parse's type of each mapped source column: "i8" for a time in ns, else "f8"."""
+    return {m.source: ("i8" if (m.signal == "time" and m.unit.lower() == "ns") else "f8") for m in maps}
 
 
 def _time_ns(raw: np.ndarray, tmap: ColumnMap, first_row: int, file: str, tb: TimeBase) -> np.ndarray:
