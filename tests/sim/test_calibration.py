@@ -175,11 +175,12 @@ def test_c2_virtual_fixture():
 
 def test_c3_c4_angle_compensation():
     """Errors of the IMU against the digital reference the compensation tracks (logged
-    with the IMU, as the validators read it), split at 57 s. The operator lags 0.2 s,
-    moves 5 % short and drifts 1 mm (protocol estimates, not fitted): simulated theta
-    OL/CL rms 5.4/3.4 deg (paper 3.81/2.95), phi 0.9/0.6 deg (paper 2.19/1.17). Known gap:
-    phi errors ~0.4 of the paper's, theta's ~1.4x (the paper's reference path is not
-    published: its common/differential split sets the theta/phi ratio)."""
+    with the IMU, as the validators read it), split at 57 s. The simulated operator
+    (`mrlab.sim.operator`, [operator] estimates, not fitted: C4 is held out) follows 0.2 s
+    late, 5 % short, drifting 1 mm (phase from the seed): theta OL/CL rms 5.3/3.4 deg
+    (paper 3.81/2.95), phi 0.9/0.6 deg (paper 2.19/1.17). Known gap: phi errors ~0.4-0.5 of
+    the paper's, theta's ~1.2-1.4x (docs/simulator.md: the error's direction in actuator
+    space, not its size, sets the theta/phi ratio)."""
     run = simulate("angle_compensation", tubing_length_m=40 * FT, seed=1)
     imu = run.topics["/needle/imu"]
     t = imu.t_ns * 1e-9

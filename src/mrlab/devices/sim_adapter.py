@@ -5,7 +5,14 @@ last written command and returns the sensors at `now`; `write` stores the next c
 Per cycle the adapter calls the kernel directly with preallocated arrays and reads the
 sensors with the simulator's own sensor model (`SensorModel.measure_one`: the same
 formulas, IMU error sources and FK table as batch runs), drawing its noise in blocks.
-`tests/devices/test_sim_adapter.py` checks it against `Robot.step`."""
+`tests/devices/test_sim_adapter.py` checks it against `Robot.step`.
+
+With `operator=True` the human command is what a simulated operator intends while
+following a displayed reference (C3): the adapter turns it into handle set-points through
+`mrlab.sim.operator.ReferenceFollower`, and the operator's hand ([operator] in
+parameters.toml) holds the handles of `hand_lines` (the insertion handle, as in batch
+protocol runs; the joystick's lines only on request: docs/simulator.md, C3/C4). Offline
+supervised runs and live sessions choose it by the same rule, `operator_follows`."""
 
 from __future__ import annotations
 
@@ -19,6 +26,7 @@ from mrlab.devices.port import MEASURED_SIGNALS, Capabilities, CommandMode, Devi
 from mrlab.errors import DeviceFault
 from mrlab.sim import kernel as K
 from mrlab.sim.fktable import fk_table
+from mrlab.sim.operator import ReferenceFollower, Tracking
 from mrlab.sim.parameters import SimParameters, coerce
 from mrlab.sim.robot import Robot, Setup
 from mrlab.sim.sensors import SensorModel
@@ -27,18 +35,30 @@ _NOISE_BLOCK = 1024
 _MAX_STEP_S = 0.01
 
 
+def operator_follows(reference: Any) -> bool:
+    """Whether a session's human column is an operator following a displayed reference
+    (a protocol with digital reference angles, C3) rather than the master's position."""
+    return reference is not None and getattr(reference, "angles", None) is not None
+
+
 class SimAdapter(DeviceAdapter):
     """`tubing_length_m`: one length for all lines, or per line (G4); `setup`: the bench
     loads (`mrlab.sim.robot.Setup`); `params`: SimParameters, or a mapping of parameter names to values
-    (changes to the nominal file)."""
+    (changes to the nominal file); `operator`: the human command is an operator's intent
+    following a displayed reference (module docstring), not the human master's position;
+    `hand_lines`: the lines whose handle the operator's hand then holds."""
 
     name = "sim"
 
     def __init__(self, *, tubing_length_m: float | tuple[float, float, float] = 6.1, seed: int = 0,
                  params: SimParameters | Mapping[str, Any] | None = None,
                  setup: Setup | Mapping[str, Any] | None = None,
-                 setup_changes: Iterable[tuple[float, str, float]] = ()) -> None:  # fmt: skip
+                 setup_changes: Iterable[tuple[float, str, float]] = (), operator: bool = False,
+                 hand_lines: tuple[int, ...] = (2,)) -> None:  # fmt: skip
         super().__init__()
+        self.operator = bool(operator)
+        self.hand_lines = tuple(hand_lines)
+        self.follower: ReferenceFollower | None = None
         self.setup_changes = sorted(setup_changes)  # (t_s, what, value): bench events of a protocol
         self.tubing_length_m = tubing_length_m
         self.seed = seed
@@ -52,11 +72,15 @@ class SimAdapter(DeviceAdapter):
         )
 
     def _on_configure(self) -> None:
-        # The human command of a live session is the human master's position (an operator's
-        # hand, or a protocol standing in for it, already in it), so the operator's hand model
-        # of offline protocol runs (`operator_hand_mass_kg`, N2) is off here, as in the twin.
-        params = coerce(self.params).replace(operator_hand_mass_kg=0.0)
-        self.robot = Robot(params, tubing_length_m=self.tubing_length_m, seed=self.seed, setup=self.setup)
+        # Without `operator` the human command is the human master's position (an input
+        # device's, or a protocol's standing in for it, the hand already in it), so the
+        # hand model of offline protocol runs (`operator_hand_mass_kg`, N2) is off, as in
+        # the twin. With it, the operator's hand holds the handles of `hand_lines`.
+        params = coerce(self.params)
+        if not self.operator:
+            params = params.replace(operator_hand_mass_kg=0.0)
+        self.robot = Robot(params, tubing_length_m=self.tubing_length_m, seed=self.seed, setup=self.setup,
+                           hand_lines=self.hand_lines)
 
     def _configured(self) -> Robot:
         """The kernel `configure` built; the lifecycle (`DeviceAdapter`) orders configure first."""
@@ -77,6 +101,7 @@ class SimAdapter(DeviceAdapter):
         self._ploop = np.zeros((1, 3))
         self._out = np.zeros((1, 3, K.NO))
         self._human_last = [0.0, 0.0, 0.0]
+        self.follower = ReferenceFollower(Tracking.from_params(r.params), self.seed) if self.operator else None
         self._estopped = False
         self._next_change = 0
         for _, what, _v in self.setup_changes:
@@ -118,7 +143,10 @@ class SimAdapter(DeviceAdapter):
             return
         h = self._hum[0]
         hl = self._human_last
-        for i, v in enumerate((command.human_q1_m, command.human_q2_m, command.human_z_m)):
+        human = (command.human_q1_m, command.human_q2_m, command.human_z_m)
+        if self.follower is not None:  # the operator's handle set-points for what they intend
+            human = self.follower.step(now_s, human)
+        for i, v in enumerate(human):
             if v == v:  # not NaN: the simulated operator moves the human master there
                 hl[i] = v
             h[i] = hl[i]

@@ -178,30 +178,26 @@ def _virtual_fixture(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
 # --- C3 angle compensation --------------------------------------------------------------
 def _angle_compensation(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     """Digital reference angles from a smooth actuator-space path (the controller's and
-    the validator's reference, `angle_ref_rad`); the human master follows it as an
-    operator does: late (`human_lag_s`, 0.2 s: a human's effective delay in pursuit
-    tracking), with a gain error (`human_gain`, 5 % short) and a slow common-mode drift
-    (`human_drift_m`, 1 mm at `drift_hz`). Estimates, not fitted to C4."""
+    the validator's reference, `angle_ref_rad`, standing in for the digital joystick's);
+    the human column is the handle path an operator following it intends (the same path).
+    How a simulated operator follows it (late, short, drifting) and holds the handles is
+    the simulator's operator model (`mrlab.sim.operator`, [operator] in parameters.toml)."""
     ref = Reference.zeros(t)
     rng = np.random.default_rng(int(p["seed"]))
     freqs = np.array(p["freqs_hz"])
 
-    def path(tt: NDArray[np.float64], amp: float, ph: NDArray[np.float64]) -> NDArray[np.float64]:
-        y: NDArray[np.float64] = sum(np.sin(2 * np.pi * f * tt + a) for f, a in zip(freqs, ph))  # freqs non-empty
-        return amp * y / len(freqs) * smoothstep(tt / 3.0)
+    def path(amp: float, ph: NDArray[np.float64]) -> NDArray[np.float64]:
+        y: NDArray[np.float64] = sum(np.sin(2 * np.pi * f * t + a) for f, a in zip(freqs, ph))  # freqs non-empty
+        return amp * y / len(freqs) * smoothstep(t / 3.0)
 
     ph1, ph2 = rng.uniform(0, 2 * np.pi, (2, freqs.size))
-    common = path(t, p["common_m"], ph1)
-    diff = path(t, p["differential_m"], ph2)
+    common = path(p["common_m"], ph1)
+    diff = path(p["differential_m"], ph2)
     q1r, q2r = common + diff, common - diff
     fk = forward_from_mid(q1r, q2r)
     ref.angle_ref_rad = np.stack([fk.theta_rad, fk.phi_rad], axis=1)
-    lag = p["human_lag_s"]
-    tl = np.maximum(t - lag, 0.0)
-    g = p["human_gain"]
-    drift = p["human_drift_m"] * np.sin(2 * np.pi * p["drift_hz"] * t)
-    ref.human[:, 0] = g * (path(tl, p["common_m"], ph1) + path(tl, p["differential_m"], ph2)) + drift
-    ref.human[:, 1] = g * (path(tl, p["common_m"], ph1) - path(tl, p["differential_m"], ph2)) + drift
+    ref.human[:, 0] = q1r
+    ref.human[:, 1] = q2r
     on = p["feedback_on_s"]
     ref.markers += [Marker(0.0, "open loop: human master only", on), Marker(on, "angle feedback on", t[-1] - on)]
     return ref
@@ -273,8 +269,7 @@ PROTOCOLS: list[Protocol] = [
     _p("angle_compensation", "angle_compensation",
        "Human master follows a digital angle reference; IMU angle feedback through T^-1 switched on at 57 s (C3, C4).",
        ("C3", "C4"), _angle_compensation,
-       dict(seed=7, freqs_hz=(0.031, 0.053, 0.087, 0.13), common_m=0.012, differential_m=0.006, human_lag_s=0.2,
-            human_gain=0.95, human_drift_m=0.001, drift_hz=0.011, feedback_on_s=57.0),
+       dict(seed=7, freqs_hz=(0.031, 0.053, 0.087, 0.13), common_m=0.012, differential_m=0.006, feedback_on_s=57.0),
        114.0,
        supervision={"angle_feedback": 1.0, "kp_theta": 0.25, "ki_theta": 0.5, "kp_phi": 0.25, "ki_phi": 0.5,
                     "limit_rad": 0.2}, line_m=ANGULATION_LINE_M),

@@ -130,6 +130,10 @@ class SimParameters:
     operator_hand_stiffness_n_m: float
     operator_correction_bandwidth_hz: float
     operator_perception_m: float
+    operator_visual_delay_s: float
+    operator_tracking_gain: float
+    operator_drift_m: float
+    operator_drift_hz: float
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

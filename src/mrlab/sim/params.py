@@ -76,8 +76,12 @@ def line_vectors(
     params: SimParameters,
     tubing_length_m: float | tuple[float, float, float],
     rng: np.random.Generator,
+    hand_lines: tuple[int, ...] = (2,),
 ) -> np.ndarray:
-    """(3, NP) kernel parameters for lines 1-3; friction ripple phases drawn from `rng`."""
+    """(3, NP) kernel parameters for lines 1-3; friction ripple phases drawn from `rng`.
+    `hand_lines`: the lines whose human master is held by the operator's hand in position
+    input ([operator]; the insertion handle by default; the joystick's lines 0, 1 only on
+    request, docs/simulator.md C3/C4)."""
     if isinstance(tubing_length_m, (int, float, np.integer, np.floating)):
         lengths: tuple[float, ...] = (float(tubing_length_m),) * 3
     else:
@@ -109,7 +113,7 @@ def line_vectors(
         p[P_LEAKP], p[P_LEAKN] = ax["leak_push_m3_pa_s"], ax["leak_pull_m3_pa_s"]
         p[P_HFC], p[P_HB] = ax["human_coulomb_n"], ax["human_viscous_n_s_m"]
         p[P_HD] = params.operator_hand_damping_n_s_m
-        if section == "insertion":  # the hand on the backdrivable insertion handle (parameters.toml [operator])
+        if i in hand_lines:  # the operator's hand on the backdrivable handle (parameters.toml [operator])
             p[P_HM], p[P_HK] = params.operator_hand_mass_kg, params.operator_hand_stiffness_n_m
             p[P_HV] = 2 * math.pi * params.operator_correction_bandwidth_hz
             p[P_HDB] = params.operator_perception_m

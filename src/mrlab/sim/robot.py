@@ -157,6 +157,8 @@ class Robot:
 
     `tubing_length_m`: one length for all lines or (line1, line2, line3). `seed` fixes the
     friction irregularities along the strokes, the sensor noise and the IMU bias.
+    `hand_lines`: the lines whose human master the operator's hand holds ([operator];
+    `params.line_vectors`).
     """
 
     def __init__(
@@ -166,8 +168,10 @@ class Robot:
         tubing_length_m: float | tuple[float, float, float],
         seed: int = 0,
         setup: Setup | Mapping[str, Any] | None = None,
+        hand_lines: tuple[int, ...] = (2,),
     ) -> None:
         self.params = coerce(params)
+        self.hand_lines = tuple(hand_lines)
         self.tubing_length_m = tubing_length_m
         self.seed = int(seed)
         self.setup = setup if isinstance(setup, Setup) else Setup.from_mapping(setup)
@@ -178,7 +182,7 @@ class Robot:
     def reset(self) -> None:
         """Back to rest at t = 0: zero displacements and gauge pressures, fresh tissue."""
         rng = np.random.default_rng(self.seed)
-        self.p = line_vectors(self.params, self.tubing_length_m, rng)
+        self.p = line_vectors(self.params, self.tubing_length_m, rng, self.hand_lines)
         for i, (kind, k, x0) in enumerate(zip(self.setup.load, self.setup.stiffness_n_m, self.setup.x0_m)):
             if kind not in _LOAD_CODES:
                 raise ValueError(f"setup.load[{i}]: unknown load {kind!r}; known: {', '.join(_LOAD_CODES)}")

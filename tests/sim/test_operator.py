@@ -1,0 +1,138 @@
+"""The simulated operator following a displayed reference (C3, `mrlab.sim.operator`):
+delay, gain and drift as stated, independent of the cycle length, refusing bad input; and
+on the simulator adapter the operator's hand holds the angulation handles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mrlab.devices.port import DeviceCommand
+from mrlab.devices.sim_adapter import SimAdapter, operator_follows
+from mrlab.protocols import get_protocol
+from mrlab.sim.operator import DRIFT_RAMP_S, ReferenceFollower, Tracking
+from mrlab.sim.parameters import load_parameters
+
+
+def follow(tr: Tracking, t: np.ndarray, x: np.ndarray, seed: int = 0) -> np.ndarray:
+    f = ReferenceFollower(tr, seed)
+    return np.array([f.step(float(tk), (float(v), -float(v), 0.5))[:2] for tk, v in zip(t, x)])
+
+
+def test_delay_and_gain_are_exact_on_any_cycle_length():
+    tr = Tracking(delay_s=0.2, gain=0.9, drift_m=0.0, drift_hz=0.01)
+    ramp = lambda t: 0.01 * np.sin(0.7 * t) + 0.002 * t  # noqa: E731
+    for dt in (1e-3, 2.5e-3, 7e-3):
+        t = np.arange(1, int(3.0 / dt)) * dt
+        y = follow(tr, t, ramp(t))
+        late = t > 0.2 + dt
+        # linear interpolation between cycles: exact to the path's curvature x dt^2
+        np.testing.assert_allclose(y[late, 0], 0.9 * ramp(t[late] - 0.2), atol=2e-8 + 0.01 * 0.49 * dt**2)
+        np.testing.assert_allclose(y[late, 1], -0.9 * ramp(t[late] - 0.2), atol=2e-8 + 0.01 * 0.49 * dt**2)
+        early = t < 0.2
+        np.testing.assert_allclose(y[early, 0], 0.9 * ramp(t[0]))  # before the delay: where the operator started
+
+
+def test_irregular_cycles_give_the_same_path():
+    tr = Tracking(delay_s=0.15, gain=1.0, drift_m=0.0, drift_hz=0.01)
+    rng = np.random.default_rng(1)
+    t = np.cumsum(rng.uniform(0.5e-3, 3e-3, 2000))
+    y = follow(tr, t, np.cos(t))
+    late = t > 0.2
+    np.testing.assert_allclose(y[late, 0], np.cos(t[late] - 0.15), atol=2e-6)
+
+
+def test_drift_is_common_mode_bounded_grows_in_and_its_phase_follows_the_seed():
+    tr = Tracking(delay_s=0.0, gain=1.0, drift_m=1e-3, drift_hz=0.05)
+    t = np.arange(1, 60001) * 1e-3
+    a = follow(tr, t, np.zeros_like(t), seed=1)
+    b = follow(tr, t, np.zeros_like(t), seed=2)
+    assert np.allclose(a[:, 0], a[:, 1])  # the same on both handles
+    assert np.max(np.abs(a)) <= 1e-3 + 1e-12 and np.max(np.abs(a)) > 0.9e-3
+    assert abs(a[0, 0]) < 1e-6  # starts on the reference
+    ramp_end = int(DRIFT_RAMP_S / 1e-3)
+    assert np.all(np.abs(a[:ramp_end, 0]) <= 1e-3 * t[:ramp_end] / DRIFT_RAMP_S + 1e-12)
+    assert not np.allclose(a, b)  # another run, another phase
+    np.testing.assert_array_equal(a, follow(tr, t, np.zeros_like(t), seed=1))  # reproducible
+
+
+def test_axes_the_operator_does_not_move_pass_through():
+    f = ReferenceFollower(Tracking(0.1, 0.9, 1e-3, 0.01))
+    out = f.step(0.001, (math.nan, 0.004, 0.003))
+    assert math.isnan(out[0]) and out[2] == 0.003
+    assert out[1] == pytest.approx(0.9 * 0.004, abs=1e-6)
+
+
+def test_refuses_bad_tracking_and_time_going_back():
+    for bad in (dict(delay_s=-0.1), dict(gain=math.nan), dict(drift_m=math.inf)):
+        kw = dict(delay_s=0.2, gain=0.95, drift_m=1e-3, drift_hz=0.01) | bad
+        with pytest.raises(ValueError, match="operator tracking"):
+            Tracking(**kw)
+    f = ReferenceFollower(Tracking(0.2, 0.95, 0.0, 0.01))
+    f.step(1.0, (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="time went back"):
+        f.step(0.5, (0.0, 0.0, 0.0))
+
+
+def test_parameters_come_from_the_operator_section():
+    p = load_parameters()
+    tr = Tracking.from_params(p)
+    assert (tr.delay_s, tr.gain, tr.drift_m, tr.drift_hz) == (p.operator_visual_delay_s, p.operator_tracking_gain,
+                                                              p.operator_drift_m, p.operator_drift_hz)
+
+
+def _drive(ad: SimAdapter, q: np.ndarray, dt: float = 1e-3) -> np.ndarray:
+    """Hold the human command at q (m, on q1 and q2) for len(q) cycles; master_q1 read back."""
+    ad.configure()
+    ad.activate(0.0)
+    cmd = DeviceCommand()
+    out = np.empty(len(q))
+    for k, v in enumerate(q):
+        s = ad.read(k * dt, dt)
+        out[k] = s["master_q1"]
+        cmd.human_q1_m = cmd.human_q2_m = float(v)
+        cmd.human_z_m = 0.0
+        ad.write(k * dt, dt, cmd)
+    ad.deactivate()
+    ad.shutdown()
+    return out
+
+
+def test_on_the_adapter_the_operator_lags_and_the_hand_gives_way():
+    """A 10 mm ramp on both angulation handles at 20 mm/s, 15 ft: without the operator the
+    human master is the command; with it, the master follows 0.2 s late and 5 % short
+    (the joystick rigid, the default); with the hand on the joystick's lines too, while it pushes the line through the slave's seal friction it yields against the
+    hand's 3500 N/m (lag of order (8 N stiction + 2 N master friction + viscous) / k_h,
+    measured 3.3 mm); when the slave's friction gives way it overshoots (measured 3.2 mm,
+    the operator's correction has wound up), then settles within the 0.1 mm the operator
+    does not perceive (measured 0.11 mm at 4 s)."""
+    n = 4000
+    t = np.arange(n) * 1e-3
+    q = np.clip(0.02 * (t - 0.1), 0.0, 0.01)
+    quiet = dict(sensors_encoder_resolution_m=1e-9, operator_drift_m=0.0)
+    rigid = _drive(SimAdapter(tubing_length_m=4.572, params=quiet), q)
+    held = _drive(SimAdapter(tubing_length_m=4.572, params=quiet, operator=True, hand_lines=(0, 1, 2)), q)
+    followed = _drive(SimAdapter(tubing_length_m=4.572, params=quiet, operator=True), q)  # the joystick rigid
+    np.testing.assert_allclose(rigid[1:], q[:-1], atol=1e-6)
+    p = load_parameters()
+    late = p.operator_tracking_gain * np.interp(t - p.operator_visual_delay_s - 1e-3, t, q, left=0.0)  # read: last cycle's
+    np.testing.assert_allclose(followed, late, atol=1e-6)
+    intent = p.operator_tracking_gain * np.interp(t - p.operator_visual_delay_s + 1e-3, t, q, left=0.0)
+    np.testing.assert_array_equal(held[t < p.operator_visual_delay_s + 0.1], 0.0)  # not before the delay
+    moving = (t > 0.35) & (t < 0.8)
+    lag = intent[moving] - held[moving]
+    push_n = p.angulation_stiction_n + p.angulation_human_coulomb_n + p.angulation_viscous_n_s_m * 0.02
+    assert np.all(lag > 0) and lag.max() < push_n / p.operator_hand_stiffness_n_m  # yields against the line
+    assert 1e-3 < np.max(held - intent) < 4e-3  # overshoot once the slave breaks away
+    assert abs(held[-1] - intent[-1]) < 1.5 * p.operator_perception_m  # corrected at rest
+
+
+def test_the_operator_rule_is_the_protocols_displayed_reference():
+    from mrlab.devices import safety
+    from mrlab.devices.modes import reference_from_protocol
+
+    assert operator_follows(reference_from_protocol(get_protocol("angle_compensation"), 100.0, safety.Limits()))
+    assert not operator_follows(reference_from_protocol(get_protocol("staircase"), 100.0, safety.Limits()))
+    assert not operator_follows(None)
