@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mrlab.errors import Unreachable
-from mrlab.kinematics.fk import axis_from_angles, azimuth_elevation, forward
+from mrlab.kinematics.fk import azimuth_elevation, forward
 from mrlab.kinematics.geometry import Geometry, load_geometry
 
 _STROKE_TOL_M = 1e-12
@@ -335,19 +335,27 @@ def inverse_axis(axis: ArrayLike, *, geometry: Geometry | None = None, on_unreac
     norm = np.linalg.norm(flat, axis=1)
     if not (np.abs(norm - 1.0) < 1e-6).all():
         raise ValueError("axis must be unit vectors")
-    nx, ny, nz = flat[:, 0], flat[:, 1], flat[:, 2]
-    q1 = np.full(nx.shape, np.nan)
-    q2 = np.full(nx.shape, np.nan)
+    return _inverse_unit(flat[:, 0], flat[:, 1], flat[:, 2], g, on_unreachable, label, shape, workers)
+
+
+def _inverse_unit(nx: _Array, ny: _Array, nz: _Array, g: Geometry, on_unreachable: str, label: str,
+                  shape: tuple[int, ...], workers: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """`inverse_axis` on checked, finite unit axes given as components (1-D, any strides)."""
     up = nz > 1e-3  # a needle at or above horizontal cannot be reached
-    q1[up], q2[up], reach_up = _solve_blocks(nx[up], ny[up], nz[up], g, workers)
-    reachable = np.zeros(nx.shape, dtype=bool)
-    reachable[up] = reach_up
+    if up.all():  # the usual batch: no masked copies in and out
+        q1, q2, reachable = _solve_blocks(nx, ny, nz, g, workers)
+    else:
+        q1 = np.full(nx.shape, np.nan)
+        q2 = np.full(nx.shape, np.nan)
+        q1[up], q2[up], reach_up = _solve_blocks(nx[up], ny[up], nz[up], g, workers)
+        reachable = np.zeros(nx.shape, dtype=bool)
+        reachable[up] = reach_up
     if not reachable.all():
         if on_unreachable == "raise":
-            raise _unreachable(flat, ~reachable, g, label, shape)
+            raise _unreachable(np.stack([nx, ny, nz], axis=-1), ~reachable, g, label, shape)
         if on_unreachable == "clip":
             bad = ~reachable
-            q1[bad], q2[bad] = nearest_reachable(flat[bad], g)
+            q1[bad], q2[bad] = nearest_reachable(np.stack([nx[bad], ny[bad], nz[bad]], axis=-1), g)
         else:
             q1[~reachable] = np.nan
             q2[~reachable] = np.nan
@@ -363,8 +371,15 @@ def inverse(theta_rad: ArrayLike, phi_rad: ArrayLike, *, geometry: Geometry | No
     theta, phi = np.broadcast_arrays(np.asarray(theta_rad, dtype=float), np.asarray(phi_rad, dtype=float))
     if not (np.isfinite(theta).all() and np.isfinite(phi).all()):
         raise ValueError("theta_rad and phi_rad must be finite")
-    return inverse_axis(axis_from_angles(theta, phi), geometry=geometry, on_unreachable=on_unreachable,
-                        label="theta_rad/phi_rad", workers=workers)
+    if on_unreachable not in ("raise", "nan", "clip"):
+        raise ValueError(f"on_unreachable must be 'raise', 'nan' or 'clip', got {on_unreachable!r}")
+    # the axis components of `axis_from_angles`, each its own contiguous array: unit by
+    # construction, so no norm check, no (n, 3) stack and no strided reads in the solver
+    shape = theta.shape
+    theta, phi = theta.ravel(), phi.ravel()
+    sp = np.sin(phi)
+    nx, ny, nz = np.sin(theta) * sp, -np.cos(theta) * sp, np.cos(phi)
+    return _inverse_unit(nx, ny, nz, geometry or load_geometry(), on_unreachable, "theta_rad/phi_rad", shape, workers)
 
 
 def inverse_euler(alpha_rad: ArrayLike, beta_rad: ArrayLike, *, geometry: Geometry | None = None,
