@@ -8,6 +8,11 @@ alternating against two baselines run as whole processes in the same run:
           protobuf message per sample per topic, all rows, CSV read with read_csv too):
           target ingest >= 10x faster.
 
+Every process of the pairs runs with a bytecode cache (compiled once, before the pairs), as an
+installed mrlab and its libraries run: where PYTHONDONTWRITEBYTECODE=1 is set (this machine's
+sandbox) Python would recompile mrlab's own modules at every start (~0.15 CPU s), a cost no
+user's install pays. One row reports the ingest without the cache too, for comparison.
+
 Also the peak RSS of the ingest process (wait4), and with `--hour` (default unless
 MRLAB_BENCH_QUICK=1) a 1-hour run's ingest: peak RSS < 1 GB, time per minute vs 10 min.
 Each ingest gets a fresh data folder; every temp folder is removed.
@@ -18,6 +23,7 @@ Each ingest gets a fresh data folder; every temp folder is removed.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 from pathlib import Path
@@ -115,6 +121,15 @@ def ingest_once(csv: Path, work: Path, i: int, env: dict[str, str] | None = None
 
 _ROWS: dict[Path, int] = {}  # rows of each CSV made
 
+
+def bytecode_cache(work: Path) -> dict[str, str]:
+    """Let every child process keep compiled bytecode (in a folder of `work`, removed with
+    it) and return the environment that had it off, for the comparison row."""
+    off = {"PYTHONDONTWRITEBYTECODE": os.environ.pop("PYTHONDONTWRITEBYTECODE", "1"),
+           "PYTHONPYCACHEPREFIX": ""}  # empty: unset for Python (the libraries' own __pycache__ is read)
+    os.environ["PYTHONPYCACHEPREFIX"] = str(work / "pycache")
+    return off
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=10.0)
@@ -145,7 +160,12 @@ def main() -> int:
             print(f"  CSV {minutes:g} min: {rows} rows x {len(COLUMNS) + 1} columns, {path.stat().st_size / 1e6:.1f} MB")
             return path
 
+        no_cache = bytecode_cache(work)
         csv = csv_of(a.minutes)
+        warm = csv_of(0.05)  # one ingest, parse and loop compile what the pairs import
+        ingest_once(warm, work, -1)
+        h.run_process(h.python(__file__, "--stage", "parse", str(warm)))
+        h.run_process(h.python(__file__, "--stage", "loop", str(warm), str(work / "warm.mcap")))
         rss: list[float] = []
         cpu: dict[str, list[float]] = {"ingest": [], "parse": [], "ingest2": [], "loop": []}
 
@@ -173,6 +193,11 @@ def main() -> int:
                     measured=f"wall {statistics.median(p.target_s):.2f} s vs {statistics.median(p.baseline_s):.2f} s; "
                              + cpu_text("ingest", "parse"))
         h.emit(f"`mrlab ingest` {a.minutes:g}-min peak RSS", "(reported)", f"{statistics.median(rss):.0f} MB median", "-")
+        cold = [ingest_once(csv, work, 200 + i, env=no_cache) for i in range(3)]
+        h.emit(f"`mrlab ingest` {a.minutes:g}-min without a bytecode cache (PYTHONDONTWRITEBYTECODE=1, 3 runs)",
+               "(reported)", f"wall {statistics.median(p.seconds for p in cold):.2f} s, "
+               f"CPU {statistics.median(p.cpu_s for p in cold):.2f} s (with the cache: "
+               f"{statistics.median(cpu['ingest']):.2f} s)", "-")
 
         lcsv = csv if loop_minutes == a.minutes else csv_of(loop_minutes)
         out = work / "loop.mcap"
