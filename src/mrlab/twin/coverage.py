@@ -31,6 +31,10 @@ TRUTHS = {
                               "insertion_coulomb_n": 0.045, "insertion_slave_air_m3": 0.14e-6},
     "high_friction_less_air": {"angulation_coulomb_n": 7.5, "angulation_stiction_n": 8.8, "angulation_slave_air_m3": 0.8e-6,
                                "angulation_viscous_n_s_m": 520.0, "tubing_wall_modulus_pa": 2.4e7},
+    # the insertion seal worn sticky, the line stiffer (less air, stiffer wall)
+    "sticky_insertion_stiff_line": {"insertion_coulomb_n": 0.08, "insertion_stiction_n": 0.11,
+                                    "insertion_slave_air_m3": 0.07e-6, "tubing_wall_modulus_pa": 3.6e7,
+                                    "tubing_friction_factor": 3.0},
 }
 
 
@@ -41,20 +45,24 @@ class Case:
     truth: str
     seed: int
     ripple: bool = True  # the truth's friction varies along the stroke (the twin fits its average)
+    hand: bool = True    # the operator's hand holds the insertion handle (as on every bench run)
 
     @property
     def label(self) -> str:
-        return f"{self.protocol} {self.length_ft:g} ft {self.truth} seed {self.seed}{'' if self.ripple else ' no-ripple'}"
+        return (f"{self.protocol} {self.length_ft:g} ft {self.truth} seed {self.seed}{'' if self.ripple else ' no-ripple'}"
+                f"{'' if self.hand else ' hand-off'}")
 
 
 def run_case(case: Case, workers: int = 1) -> tuple[dict[str, float], FitResult, float]:
     """(true values, fit, seconds) of one case."""
     base = load_parameters()
-    # The simulated bench's operator holds the insertion handle rigidly (hand model off):
-    # with the hand on, the held master's positions leave the 1 um encoder grid and the
-    # +-0.5 um replay error, amplified by the slave's stick-slip after each 10 mm step,
-    # drives the fitted insertion stiction to its bound (docs/simulator.md, "The twin").
-    truth = with_values(base, TRUTHS[case.truth]).replace(operator_hand_mass_kg=0.0)
+    # The simulated bench's operator holds the insertion handle with the hand model of
+    # parameters.toml [operator] (a compliant grip with friction that pushes only as hard as
+    # the slave's breakaway takes: docs/simulator.md, "The twin and the operator's hand");
+    # `hand=False` makes the master a position source, as the twin replays it.
+    truth = with_values(base, TRUTHS[case.truth])
+    if not case.hand:
+        truth = truth.replace(operator_hand_mass_kg=0.0)
     if not case.ripple:
         truth = truth.replace(angulation_ripple=0.0, insertion_ripple=0.0)
     proto = get_protocol(case.protocol)

@@ -24,18 +24,17 @@ from mrlab.sim.parameters import SimParameters, load_parameters
 from mrlab.sim.params import line_geometry
 from mrlab.twin import forward as M
 from mrlab.twin.lm import block_sandwich, fd_jacobian, fisher_se, levenberg_marquardt
-from mrlab.twin.params import BY_NAME, LINE_AXES, PHYSICAL, nominal, with_values
+from mrlab.twin.params import BREAKAWAY, BY_NAME, LINE_AXES, PHYSICAL, nominal, with_values
+from mrlab.twin.problem import FIT_RATE_HZ, MIN_TRAVEL_M, Problem, eval_worker, init_worker, mapper, signal_name
+from mrlab.twin.profile import profile_scan
 
 Z95 = 1.959964
 MAX_CI_FACTOR = 2.0          # a 95 % interval wider than x/2 .. x*2 is not an estimate
-MIN_TRAVEL_M = 20e-6         # an axis whose master moved less than this is not excited
-FIT_RATE_HZ = 100.0          # residuals are taken at about this rate
 BLOCK_S = 2.0                # sandwich blocks (shorter on short runs, never below MIN_BLOCK_S)
 MIN_BLOCK_S = 0.25
 BLOCKS_PER_PARAMETER = 4     # the sandwich needs many more blocks than parameters
 LOG_STEP = 0.03              # finite-difference step in log space (3 %: friction is non-smooth)
 LOG_BOUND = math.log(20.0)   # estimates stay within x/20 .. x*20 of nominal
-NOISE_FLOOR = {"slave": 1e-6, "line": 20.0}
 # The twin's resolution: it replays sampled, quantised master positions and models the
 # stroke-average friction, so no 95 % interval of a physical parameter is narrower than
 # +-2 % (docs/accuracy-twin.md measures the coverage this gives).
@@ -87,80 +86,6 @@ class FitResult:
                 "protocol": self.protocol, "details": self.details}
 
 
-def _noise_sigma(x: np.ndarray, floor: float) -> float:
-    d = np.diff(x[np.isfinite(x)])
-    if d.size < 10:
-        return floor
-    return max(floor, 1.4826 * float(np.median(np.abs(d - np.median(d)))) / math.sqrt(2.0))
-
-
-class _Problem:
-    """Residuals of one run for log physical parameters (offsets profiled out); `names`
-    says which parameters a vector holds (the others stay at the base values)."""
-
-    def __init__(self, inputs: M.RunInputs, base: SimParameters) -> None:
-        self.inputs, self.base = inputs, base
-        stride = max(1, int(round(1.0 / (FIT_RATE_HZ * inputs.dt_s))))
-        self.idx = np.arange(stride, inputs.t_s.shape[0], stride)
-        self.signals: list[tuple[str, int]] = []  # (slave|line, axis index)
-        for i in range(3):
-            for kind, arr in (("slave", inputs.slave_m), ("line", inputs.line_pa)):
-                if np.all(np.isfinite(arr[self.idx, i])):
-                    self.signals.append((kind, i))
-        self.lines = tuple(sorted({i for _, i in self.signals if inputs.moved_m[i] >= MIN_TRAVEL_M}))
-        self.sigma = np.array([_noise_sigma(self._meas(k)[:, i], NOISE_FLOOR[k]) for k, i in self.signals])
-        self.meas = np.concatenate([self._meas(k)[self.idx, i] for k, i in self.signals])
-        self.n = self.idx.size
-        self.names: tuple[str, ...] = ()
-
-    def _meas(self, kind: str) -> np.ndarray:
-        return self.inputs.slave_m if kind == "slave" else self.inputs.line_pa
-
-    def values(self, u: np.ndarray, names: tuple[str, ...] | None = None) -> dict[str, float]:
-        return {n: float(math.exp(v)) for n, v in zip(self.names if names is None else names, u)}
-
-    def raw(self, u: np.ndarray, names: tuple[str, ...] | None = None) -> np.ndarray:
-        """Weighted (prediction - measurement) before offsets, signal after signal."""
-        pred = M.predict(self.inputs, with_values(self.base, self.values(u, names)), self.lines)
-        sim = np.concatenate([pred[k][self.idx, i] for k, i in self.signals])
-        return (sim - self.meas) * np.repeat(1.0 / self.sigma, self.n)
-
-    def profile(self, raw: np.ndarray) -> np.ndarray:
-        """Remove each signal's mean: the least-squares sensor offsets."""
-        r = raw.reshape(len(self.signals), self.n)
-        return (r - r.mean(axis=1, keepdims=True)).ravel()
-
-    def __call__(self, u: np.ndarray) -> np.ndarray:
-        return self.profile(self.raw(u))
-
-    def offsets(self, raw: np.ndarray) -> dict[str, float]:
-        r = raw.reshape(len(self.signals), self.n).mean(axis=1) * self.sigma
-        return {_signal_name(k, i): -float(v) for (k, i), v in zip(self.signals, r)}
-
-    def offset_jacobian(self) -> np.ndarray:
-        j = np.zeros((self.n * len(self.signals), len(self.signals)))
-        for s in range(len(self.signals)):
-            j[s * self.n:(s + 1) * self.n, s] = 1.0 / self.sigma[s]
-        return j
-
-
-def _signal_name(kind: str, i: int) -> str:
-    return f"slave_{LINE_AXES[i]}" if kind == "slave" else f"line{i + 1}"
-
-
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker(problem: _Problem) -> None:
-    _WORKER["p"] = problem
-
-
-def _eval_worker(task: tuple[tuple[str, ...], np.ndarray]) -> np.ndarray:
-    names, u = task
-    prob = _WORKER["p"]
-    return prob.profile(prob.raw(u, names))
-
-
 def _excited(inputs: M.RunInputs, names: tuple[str, ...]) -> tuple[list[str], dict[str, str]]:
     moved = inputs.moved_m
     keep, refused = [], {}
@@ -199,14 +124,20 @@ def fit_run(
         raise ValueError(f"unknown twin parameters {unknown}; known: {', '.join(BY_NAME)}")
     keep, refused = _excited(inputs, names)
     nom = nominal(base, names)
-    prob = _Problem(inputs, base)
+    prob = Problem(inputs, base)
     pool = None
     if workers > 1 and keep:
         # forked workers inherit the problem (the run's arrays) without pickling it
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
-                                   initializer=_init_worker, initargs=(prob,))
+                                   initializer=init_worker, initargs=(prob,))
+    smooth = tuple(n for n in keep if n not in BREAKAWAY)
+    breakaway = tuple(n for n in keep if n in BREAKAWAY)
     try:
-        est, fitted, raw, r, lm = _fit(prob, tuple(keep), refused, nom, pool, max_iter)
+        est, fitted, raw, r, lm = _fit(prob, smooth, refused, nom, pool, max_iter)
+        n_lm = len(est)  # the covariance's physical rows (the offsets follow them)
+        if breakaway:
+            est, fitted, raw, r, lm, n_lm = _fit_breakaways(prob, smooth, breakaway, refused, nom, pool, max_iter,
+                                                            est, fitted, raw, r, lm)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
@@ -214,41 +145,119 @@ def fit_run(
     estimates += [Estimate(n, BY_NAME[n].unit, nom[n], identifiable=False, reason=refused[n])
                   for n in names if n in refused]
     offsets = prob.offsets(raw)
-    estimates += [_offset_estimate(s, v, prob, lm.get("cov"), len(est)) for s, v in offsets.items()]
+    estimates += [_offset_estimate(s, v, prob, lm.get("cov"), n_lm) for s, v in offsets.items()]
     estimates += _imu_bias(run)
     estimates += _derived(fitted, est, inputs)
     lm.pop("cov", None)
     return FitResult(estimates, fitted, offsets, _rms(prob, r), lm["iterations"], lm["evaluations"], lm["converged"],
                      lm["message"], time.perf_counter() - t0, prob.n * len(prob.signals), inputs.protocol,
-                     {"workers": workers, "signals": [_signal_name(k, i) for k, i in prob.signals],
-                      "sigma": {_signal_name(k, i): float(s) for (k, i), s in zip(prob.signals, prob.sigma)},
+                     {"workers": workers, "signals": [signal_name(k, i) for k, i in prob.signals],
+                      "sigma": {signal_name(k, i): float(s) for (k, i), s in zip(prob.signals, prob.sigma)},
                       "fit_rate_hz": FIT_RATE_HZ, "block_s": BLOCK_S, "duration_s": float(inputs.t_s[-1])})
 
 
-def _mapper(pool, names: tuple[str, ...]):
-    if pool is None:
-        return map
+def _fit_breakaways(prob: Problem, smooth, breakaway, refused, nom, pool, max_iter, est, fitted, raw, r, lm):
+    """Each breakaway force by a profile scan (`twin.profile`) with the others held at their
+    fit; where it moves off the value the LM fit held, the LM fit is redone with it (warm)
+    and the scan repeated. Returns _fit's tuple and the count of LM-fitted parameters."""
+    floor_h = Z95 * MODEL_FLOOR_SE_LOG
+    scans: dict[str, Any] = {}
+    for _ in range(2):
+        moved = False
+        for n in breakaway:
+            lm_names = tuple(est)
+            u_lm = np.array([math.log(float(est[k].value)) for k in lm_names])
+            lower = float(getattr(fitted, BREAKAWAY[n]))
+            upper = nom[n] * math.exp(LOG_BOUND)
+            if not upper > lower:
+                refused[n] = f"not identifiable: its sliding friction ({lower:.3g}) is above the scan's upper end; held at its nominal value"
+                continue
+            rows = _rows_of(prob, BY_NAME[n].axes)
+            block = max(1, int(round((_block_s(prob, len(lm_names) + 1) or MIN_BLOCK_S) * FIT_RATE_HZ)))
+            fixed = {k: v for k, v in prob.fixed.items() if k != n}
+            names_n = lm_names + (n,)
 
-    def m(fun, points):  # the pool's workers evaluate the problem they were forked with
-        return pool.map(_eval_worker, [(names, u) for u in points])
-    return m
+            def evaluate(values, names_n=names_n, u_lm=u_lm, fixed=fixed):
+                pts = [np.append(u_lm, math.log(v)) for v in values]
+                if pool is None:
+                    return [prob.profile(prob.raw(u, names_n, fixed)) for u in pts]
+                return list(pool.map(eval_worker, [(names_n, u, fixed) for u in pts]))
+
+            res = profile_scan(evaluate, lower, upper, block * (rows.size // prob.n), keep=rows)  # rows per time block
+            scans[n] = res
+            lm["evaluations"] += res.evaluations
+            held = prob.fixed.get(n, nom[n])
+            if abs(math.log(res.value / held)) > floor_h:
+                moved = True
+            prob.fixed[n] = res.value
+        if not moved:
+            break
+        fresh: dict[str, str] = {}
+        start = {k: float(e.value) for k, e in est.items() if e.value is not None}
+        ev = lm["evaluations"]
+        est, fitted, raw, r, lm = _fit(prob, smooth, fresh, nom, pool, max_iter, start=start)
+        lm["evaluations"] += ev
+        for k in smooth:
+            refused.pop(k, None)
+        refused.update(fresh)
+    n_lm = len(est)
+    prob.names = tuple(est)
+    u = np.array([math.log(float(e.value)) for e in est.values()])
+    for n, res in scans.items():
+        e = _breakaway_estimate(n, res, nom[n], floor_h)
+        if e.identifiable:
+            est[n] = e
+        else:
+            refused[n] = e.reason
+            prob.fixed[n] = nom[n]
+    raw = prob.raw(u)
+    lm["evaluations"] += 1
+    return est, with_values(prob.base, {**prob.fixed, **prob.values(u)}), raw, prob.profile(raw), lm, n_lm
 
 
-def _fit(prob: _Problem, names: tuple[str, ...], refused: dict[str, str], nom: dict[str, float], pool, max_iter: int):
-    """Screen at the nominal point, fit, then drop (and refit without) any parameter whose
+def _rows_of(prob: Problem, axes: tuple[str, ...]) -> np.ndarray:
+    """Residual rows of the signals on `axes`, time-major (rows of one instant together)."""
+    sig = [s for s, (_, i) in enumerate(prob.signals) if LINE_AXES[i] in axes]
+    return (np.array(sig)[None, :] * prob.n + np.arange(prob.n)[:, None]).ravel()
+
+
+def _breakaway_estimate(n: str, res, nominal_value: float, floor_h: float) -> Estimate:
+    """The profile's value and interval, widened by the model floor (in quadrature, log space);
+    refused when the data do not bound it from above or the interval spans > MAX_CI_FACTOR."""
+    unit = BY_NAME[n].unit
+    lv = math.log(res.value)
+    h_lo = math.hypot(lv - math.log(res.lo), floor_h)
+    h_hi = math.hypot(math.log(res.hi) - lv, floor_h)
+    lo = res.lo if res.lo_at_bound else math.exp(lv - h_lo)  # its sliding friction is a hard lower bound
+    hi = math.exp(lv + h_hi)
+    if res.hi_at_bound:
+        return Estimate(n, unit, nominal_value, identifiable=False,
+                        reason=(f"not identifiable from this run (profile): no breakaway it shows bounds it from above "
+                                f"(compatible up to {res.hi:.3g} {unit}, the scan's end); held at its nominal value"))
+    if hi / lo > MAX_CI_FACTOR ** 2:
+        return Estimate(n, unit, nominal_value, identifiable=False,
+                        reason=(f"not identifiable from this run (profile): its 95 % interval would span "
+                                f"{lo:.3g} .. {hi:.3g} {unit}, wider than a factor {MAX_CI_FACTOR:g} either way; "
+                                "held at its nominal value"))
+    return Estimate(n, unit, nominal_value, res.value, lo, hi, (math.log(hi) - math.log(lo)) / (2 * Z95))
+
+
+def _fit(prob: Problem, names: tuple[str, ...], refused: dict[str, str], nom: dict[str, float], pool, max_iter: int,
+         start: dict[str, float] | None = None):
+    """Screen at the nominal point (or `start`), fit, then drop (and refit without) any parameter whose
     sandwich interval is too wide. Returns (estimates, params, raw, residual, lm info)."""
     thr = math.log(MAX_CI_FACTOR) / Z95
     u_nom = {n: math.log(nom[n]) for n in names}
     evals = 0
     if not names:
         raw = prob.raw(np.zeros(0), ())
-        return {}, prob.base, raw, prob.profile(raw), {"iterations": 0, "evaluations": 1, "converged": True,
+        return {}, with_values(prob.base, prob.fixed), raw, prob.profile(raw), {"iterations": 0, "evaluations": 1, "converged": True,
                                                          "message": "no physical parameter to fit"}
-    u = np.array([u_nom[n] for n in names])
+    u = np.array([math.log(start[n]) if start and n in start else u_nom[n] for n in names])
     prob.names = names
     step = np.full(len(names), LOG_STEP)
     r = prob(u)
-    jac = fd_jacobian(prob, u, r, step, _mapper(pool, names))
+    jac = fd_jacobian(prob, u, r, step, mapper(pool, names, prob.fixed))
     evals += 1 + len(names)
     # screen at the nominal point: directions the run's information cannot reach at all
     noise = max(1.0, float(np.sqrt(np.mean(r ** 2))))
@@ -267,16 +276,16 @@ def _fit(prob: _Problem, names: tuple[str, ...], refused: dict[str, str], nom: d
         prob.names = names
         if not names:
             raw = prob.raw(np.zeros(0), ())
-            return {}, prob.base, raw, prob.profile(raw), {"iterations": iterations, "evaluations": evals + 1,
+            return {}, with_values(prob.base, prob.fixed), raw, prob.profile(raw), {"iterations": iterations, "evaluations": evals + 1,
                                                              "converged": True, "message": "no identifiable parameter"}
         lo = np.array([u_nom[n] for n in names]) - LOG_BOUND
         hi = lo + 2 * LOG_BOUND
         res = levenberg_marquardt(prob, u, step=np.full(len(names), LOG_STEP), lower=lo, upper=hi,
-                                  max_iter=max_iter, mapper=_mapper(pool, names), r0=r, jac0=jac)
+                                  max_iter=max_iter, mapper=mapper(pool, names, prob.fixed), r0=r, jac0=jac)
         evals += res.evaluations
         iterations += res.iterations
         u, r = res.x, res.residual
-        jac = fd_jacobian(prob, u, r, np.full(len(names), LOG_STEP), _mapper(pool, names))  # fresh, for the covariance
+        jac = fd_jacobian(prob, u, r, np.full(len(names), LOG_STEP), mapper(pool, names, prob.fixed))  # fresh, for the covariance
         evals += len(names)
         full = np.hstack([jac, prob.offset_jacobian()])
         block_s = _block_s(prob, full.shape[1])
@@ -308,10 +317,10 @@ def _fit(prob: _Problem, names: tuple[str, ...], refused: dict[str, str], nom: d
     evals += 1
     lm = {"iterations": iterations, "evaluations": evals, "converged": res.converged, "message": res.message,
           "cov": cov}
-    return est, with_values(prob.base, prob.values(u)), raw, prob.profile(raw), lm
+    return est, with_values(prob.base, {**prob.fixed, **prob.values(u)}), raw, prob.profile(raw), lm
 
 
-def _block_s(prob: _Problem, p: int) -> float | None:
+def _block_s(prob: Problem, p: int) -> float | None:
     """Sandwich block length: BLOCK_S, shortened so there are BLOCKS_PER_PARAMETER blocks
     per fitted quantity; None when even MIN_BLOCK_S blocks are too few."""
     duration = prob.n / FIT_RATE_HZ
@@ -319,7 +328,7 @@ def _block_s(prob: _Problem, p: int) -> float | None:
     return b if b >= MIN_BLOCK_S else None
 
 
-def _signal_blocked_sandwich(jac, r, prob: _Problem, block: int) -> np.ndarray:
+def _signal_blocked_sandwich(jac, r, prob: Problem, block: int) -> np.ndarray:
     """Blocks are cut per signal and time window together: rows of all signals in one time
     window form a block (their errors are correlated through the shared physics)."""
     n, ns = prob.n, len(prob.signals)
@@ -327,9 +336,9 @@ def _signal_blocked_sandwich(jac, r, prob: _Problem, block: int) -> np.ndarray:
     return block_sandwich(jac[order], r[order], block * ns)
 
 
-def _rms(prob: _Problem, r: np.ndarray) -> dict[str, float]:
+def _rms(prob: Problem, r: np.ndarray) -> dict[str, float]:
     rr = r.reshape(len(prob.signals), prob.n)
-    return {_signal_name(k, i): float(np.sqrt(np.mean(rr[s] ** 2)) * prob.sigma[s])
+    return {signal_name(k, i): float(np.sqrt(np.mean(rr[s] ** 2)) * prob.sigma[s])
             for s, (k, i) in enumerate(prob.signals)}
 
 
@@ -340,8 +349,8 @@ def _unident_reason(se_log: float, when: str) -> str:
             f"wider than a factor {MAX_CI_FACTOR:g}; held at its nominal value")
 
 
-def _offset_estimate(signal: str, value: float, prob: _Problem, cov: np.ndarray | None, p: int) -> Estimate:
-    s = [_signal_name(k, i) for k, i in prob.signals].index(signal)
+def _offset_estimate(signal: str, value: float, prob: Problem, cov: np.ndarray | None, p: int) -> Estimate:
+    s = [signal_name(k, i) for k, i in prob.signals].index(signal)
     if cov is not None:
         se = math.sqrt(max(cov[p + s, p + s], 0.0))  # the offset columns are 1/sigma: parameters in SI
     else:  # nothing physical fitted: the mean's block standard error

@@ -48,6 +48,13 @@ PHYSICAL: tuple[PhysicalParameter, ...] = tuple(
     ]
 )
 BY_NAME = {p.name: p for p in PHYSICAL}
+# Breakaway forces fitted by a profile scan (`twin.profile`), each bounded below by its
+# section's sliding friction: the data depend on them through discrete slip events, and
+# on the insertion axis the operator's compliant hand pushes only as hard as the breakaway
+# takes (a cliff in the residual just above the truth). The angulation breakaway stays in
+# the gradient fit: its drive is the stiff joystick, and the profile, which holds the
+# other parameters, lands 11 % off on a staircase where the joint fit covers the truth.
+BREAKAWAY = {"insertion_stiction_n": "insertion_coulomb_n"}
 
 
 def with_values(params: SimParameters, values: dict[str, float]) -> SimParameters:
