@@ -18,6 +18,25 @@ def test_motion_ratio_and_small_steps_pass(spec):
     assert g["bandwidth"].status == "not_applicable" and "cmd_z" in g["bandwidth"].reason
 
 
+def test_small_step_loss_reports_the_lost_motion_at_the_reversal(spec):
+    # a slave with 0.3 mm of play (a dead zone: it follows only once the master has taken it
+    # up) loses the first 0.2 mm step after the reversal and half the next, nothing else
+    run = runs.insertion_steps_run(ratio=1.0)
+    m = run.signal("master_z")[1]
+    play = 0.3e-3
+    s = np.empty_like(m)
+    s[0] = m[0]
+    for i in range(1, m.size):
+        s[i] = min(max(s[i - 1], m[i] - play / 2), m[i] + play / 2)
+    t = run.signal("master_z")[0]
+    g = verdicts_of(validate_run(RunSignals.from_flat(t, {"master_z": m, "slave_z": s}, metadata=run.metadata), spec),
+                    "insertion_motion")
+    d = g["small_step_loss"].details
+    assert d["n_reversals"] == 1 and d["n_steps"] == 40
+    assert d["lost_motion_m"] == pytest.approx(play, abs=0.02e-3)
+    assert g["small_step_loss"].value == pytest.approx(1.5 / 40, abs=0.005)  # 1 + 0.5 steps of 40 lost
+
+
 def test_lossy_insertion_fails(spec):
     g = verdicts_of(validate_run(runs.insertion_steps_run(ratio=0.9), spec), "insertion_motion")
     assert g["small_step_loss"].value == pytest.approx(0.10, abs=1e-3)

@@ -68,9 +68,13 @@ def check_insertion_motion(ctx: Context) -> None:
         ds = np.array([slev[k.after] - slev[k.before] for k in small])
         loss = 1.0 - ds / dm
         w = (st.plateaus[small[0].before].t_start_s, st.plateaus[small[-1].after].t_end_s)
+        # where the loss is: a reversal costs the seal's dead zone (friction x line compliance,
+        # docs/simulator.md "N4 on long lines"), steps in one direction next to nothing
+        reversals = int(np.sum(np.sign(dm[1:]) != np.sign(dm[:-1])))
         ctx.judge("small_step_loss", float(np.mean(loss)), w,
                   details={"n_steps": len(small), "n_slave_moving": len(sized) - len(small), "median_loss": float(np.median(loss)), "max_loss": float(loss.max()),
-                           "mean_master_step_m": float(np.mean(np.abs(dm)))})
+                           "mean_master_step_m": float(np.mean(np.abs(dm))), "n_reversals": reversals,
+                           "lost_motion_m": float(np.sum(np.abs(dm) - ds * np.sign(dm)))})
     _bandwidth(ctx)
 
 
