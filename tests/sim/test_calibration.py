@@ -194,3 +194,27 @@ def test_c3_c4_angle_compensation():
     assert rms(e[cl, 0]) < 0.8 * rms(e[ol, 0]) and rms(e[cl, 1]) < 0.8 * rms(e[ol, 1])  # feedback helps both
     assert 0.3 * 2.19 < rms(e[ol, 1]) < 2.19  # phi open loop: below the paper's (known gap)
     assert abs(e[cl, 0].mean()) < 0.5 and abs(e[cl, 1].mean()) < 0.2  # C4: closed-loop means near 0
+
+
+def test_c4_theta_phi_ratio_is_set_by_the_error_direction():
+    """docs/simulator.md (C3/C4, why phi misses): over the C3 path's poses, an error on the
+    lines gives theta rms / phi rms of 5.7 when both lines err alike and independently,
+    2.5 for q1 alone and 22 for q2 alone, never the paper's open-loop 3.81 / 2.19 = 1.74;
+    only errors near the direction that leaves theta still (dq2 ~ 0.44 dq1) do. So no
+    mechanism that scales the simulator's (per-line) errors reproduces both C4 angles."""
+    from mrlab.protocols import get_protocol
+    from mrlab.sim.fktable import fk_table
+
+    kin = fk_table()
+    q = get_protocol("angle_compensation").reference(20.0).human[:, :2]
+    jac = np.array([np.asarray(kin.angles_and_jacobian(a, b)[1], float) for a, b in q])  # rad/m
+    rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
+    ind = np.sqrt(np.mean(jac[:, 0, 0]**2 + jac[:, 0, 1]**2) / np.mean(jac[:, 1, 0]**2 + jac[:, 1, 1]**2))
+    q1_only = rms(jac[:, 0, 0]) / rms(jac[:, 1, 0])
+    q2_only = rms(jac[:, 0, 1]) / rms(jac[:, 1, 1])
+    paper = 3.81 / 2.19
+    assert 5.0 < ind < 6.5 and 2.2 < q1_only < 2.8 and q2_only > 15  # the documented ratios
+    assert min(ind, q1_only, q2_only) > 1.3 * paper
+    # the theta-null direction: dq2 = r dq1 with J_theta . (1, r) = 0
+    r = -jac[:, 0, 0] / jac[:, 0, 1]
+    assert 0.35 < float(np.median(r)) < 0.55
