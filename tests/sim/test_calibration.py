@@ -194,6 +194,22 @@ def test_c3_c4_angle_compensation():
     assert rms(e[cl, 0]) < 0.8 * rms(e[ol, 0]) and rms(e[cl, 1]) < 0.8 * rms(e[ol, 1])  # feedback helps both
     assert 0.3 * 2.19 < rms(e[ol, 1]) < 2.19  # phi open loop: below the paper's (known gap)
     assert abs(e[cl, 0].mean()) < 0.5 and abs(e[cl, 1].mean()) < 0.2  # C4: closed-loop means near 0
+    # what the controller and the validator compare with is the protocol's digital reference
+    from mrlab.protocols import get_protocol
+
+    proto = get_protocol("angle_compensation")
+    r = proto.reference(1000.0)
+    k = np.round(t * 1000.0).astype(int) - 1  # the reference on t = (k + 1) / rate
+    np.testing.assert_allclose(np.stack([rt, rp], axis=1), r.angle_ref_rad[k], atol=1e-12)
+    # ...and the human master follows the intended path as the operator model says: in the
+    # open loop, late by the visuomotor delay (best shift within a cycle or two of it) and short
+    p = load_parameters()
+    tm, m1 = run.signal("master_q1")
+    w = (tm > 5.0) & (tm < 55.0)
+    shifts = np.arange(150, 251)
+    resid = [rms(m1[w] - p.operator_tracking_gain * r.human[np.flatnonzero(w) - d, 0]) for d in shifts]
+    assert abs(shifts[int(np.argmin(resid))] * 1e-3 - p.operator_visual_delay_s) <= 3e-3
+    assert min(resid) < 1.5 * p.operator_drift_m  # what is left is the drift (and the encoder)
 
 
 def test_c4_theta_phi_ratio_is_set_by_the_error_direction():
