@@ -137,7 +137,9 @@ def markdown(rows: dict[tuple[str, bool], Score], times: list[float], cases: lis
         "`mrlab.twin.coverage.SHORT`) x line lengths "
         f"{sorted({c.length_ft for c in cases})} ft x true parameter sets {sorted({c.truth for c in cases})} "
         "(`TRUTHS`) x seeds, with and without the friction ripple along the stroke (the twin models the "
-        "stroke-average friction, so with ripple the data carry model error the intervals must absorb).",
+        "stroke-average friction, so with ripple the data carry model error the intervals must absorb). Every",
+        "simulated bench has the operator's hand on the insertion handle (`[operator]` in parameters.toml), as a",
+        "real run has; the twin replays the recorded master positions.",
         f"Fit time per case: median {np.median(times):.1f} s, max {np.max(times):.1f} s (one process, shared machine).",
         "",
         "| parameter | truth ripple | cases | identified | coverage of 95 % CI | median abs rel. error | median abs error |",
@@ -158,6 +160,9 @@ def markdown(rows: dict[tuple[str, bool], Score], times: list[float], cases: lis
         "sandwich (2 s blocks, raised to at least the model-based variance) with a floor of +-2 % on physical",
         "parameters (`mrlab.twin.fit.MODEL_FLOOR_SE_LOG`). A parameter whose interval would span more than a",
         "factor 2 is refused (\"not identifiable\"), as is one whose axis the run does not move (\"not excited\").",
+        "`insertion_stiction_n` is fitted by a profile scan (`mrlab.twin.profile`: likelihood-ratio interval with",
+        "a blocked dispersion, same floor), not by the gradient fit: with the hand its residual has a cliff just",
+        "above the truth (docs/simulator.md, \"The twin and the operator's hand\").",
         "",
         "## Refusals (reported unidentifiable, no number)",
         "",

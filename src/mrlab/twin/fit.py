@@ -194,9 +194,10 @@ def _fit_breakaways(prob: Problem, smooth, breakaway, refused, nom, pool, max_it
             break
         fresh: dict[str, str] = {}
         start = {k: float(e.value) for k, e in est.items() if e.value is not None}
-        ev = lm["evaluations"]
+        ev, it = lm["evaluations"], lm["iterations"]
         est, fitted, raw, r, lm = _fit(prob, smooth, fresh, nom, pool, max_iter, start=start)
         lm["evaluations"] += ev
+        lm["iterations"] += it
         for k in smooth:
             refused.pop(k, None)
         refused.update(fresh)
