@@ -89,7 +89,7 @@ def test_insertion_grid_with_the_hand_recovers_within_intervals():
     """insertion_steps (short form) with the operator's hand, 15/30/45 ft x the four truths
     (friction, air and wall compliance off nominal), seed 1: model-correct runs (no ripple)
     are covered every time; with the stroke's friction ripple (model error) >= 85 %.
-    ~5 min; the table is docs/accuracy-twin.md."""
+    ~4 CPU min (9 min wall at load 5); the table is docs/accuracy-twin.md."""
     from mrlab.twin.coverage import TRUTHS
 
     tally = {True: [0, 0], False: [0, 0]}
