@@ -6,14 +6,15 @@ workspace map, against baselines measured in the same run:
        loop of the same call (timed on a subsample, scaled linearly; stated below).
   IK:  mrlab.kinematics.ik on the 1 M (theta, phi) of those strokes vs a per-sample
        scipy.optimize loop (brentq on the same closure residual, written with `math`
-       scalars, bracketed as LIBRARY-NOTES advises; subsample, scaled linearly), and
+       scalars, bracketed as LIBRARY-NOTES advises; a new subsample each pair, scaled
+       linearly), in alternating pairs (--repeats, median and range of the ratio), and
        the paper's Algorithm 1 per sample for reference.
   Map: the K1 map at 1 mm (3 arch angles, 0.4 mm stroke grid) and K2 coverage at 1 mm.
 
 Targets: FK >= 5 M samples/s; batched IK >= 100x the per-sample loop; 1 mm map < 30 s
 on 2 cores. Exit status 1 if a target is missed. Prints peak RSS.
 
-    .venv/bin/python benchmarks/bench_kinematics.py [--samples 1000000] [--subsample 2000]
+    .venv/bin/python benchmarks/bench_kinematics.py [--samples 1000000] [--subsample 2000] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import argparse
 import math
 import os
 import resource
+import statistics
 import sys
 import time
 
@@ -81,6 +83,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--subsample", type=int, default=2000, help="per-sample loop size (scaled)")
+    ap.add_argument("--repeats", type=int, default=5, help="alternating batch/loop pairs for the IK ratio")
     ap.add_argument("--skip-map", action="store_true")
     args = ap.parse_args()
     g = load_geometry()
@@ -113,35 +116,52 @@ def main() -> int:
     fk = forward(q1, q2)
     theta, phi = fk.theta_rad, fk.phi_rad
     _start(g)  # the start table is built once per geometry; not part of the timing
-    t_ik = best_of(lambda: inverse(theta, phi), repeat=2)
-    c_ik = cpu_of(lambda: inverse(theta, phi, workers=1))
+    inverse(theta[:1000], phi[:1000])  # warm: the thread pool's first start is not the kernel
     r1, r2 = inverse(theta, phi)
     err = max(np.abs(r1 - q1).max(), np.abs(r2 - q2).max())
     st = _start(g)
-    t0, c0 = time.perf_counter(), time.process_time()
     worst = 0.0
-    for i in range(m):
-        a, b = scalar_ik(float(theta[i]), float(phi[i]), g, st.psi_lo, st.psi_hi)
-        worst = max(worst, abs(a - q1[i]), abs(b - q2[i]))
-    t_loop = (time.perf_counter() - t0) / m * n
-    c_loop = (time.process_time() - c0) / m * n
+    batch_cpu: list[float] = []
+    loop_cpu: list[float] = []
+
+    def batch(_: int) -> float:
+        t0, c0 = time.perf_counter(), time.process_time()
+        inverse(theta, phi)  # as a user calls it (default 2 threads)
+        batch_cpu.append(time.process_time() - c0)
+        return time.perf_counter() - t0
+
+    def loop(i: int) -> float:
+        nonlocal worst
+        sl = np.arange(i * m, (i + 1) * m) % n  # a different subsample each pair
+        t0, c0 = time.perf_counter(), time.process_time()
+        for j in sl:
+            a, b = scalar_ik(float(theta[j]), float(phi[j]), g, st.psi_lo, st.psi_hi)
+            worst = max(worst, abs(a - q1[j]), abs(b - q2[j]))
+        loop_cpu.append((time.process_time() - c0) / m * n)
+        return (time.perf_counter() - t0) / m * n  # scaled to n samples
+
+    pairs = h.paired(loop, batch, repeats=args.repeats)  # ratio = loop / batch: the speed-up
+    cpu_ratios = [lc / bc for lc, bc in zip(loop_cpu, batch_cpu)]
     k = max(50, m // 20)
     t0 = time.perf_counter()
     for i in range(k):
         inverse_paper(theta[i], phi[i])
     t_alg1 = (time.perf_counter() - t0) / k * n
-    ratio = t_loop / t_ik
-    print(f"IK   {n:,} samples batched: {t_ik:.2f} s ({n / t_ik / 1e6:.2f} M/s), max |IK(FK(q)) - q| = {err:.1e} m; "
-          f"CPU time 1 thread {c_ik:.2f} s")
-    print(f"     per-sample scipy.optimize.brentq loop: {m:,} samples timed, scaled to {n:,}: {t_loop:.0f} s "
-          f"({m / (t_loop * m / n):,.0f} samples/s, max error {worst:.1e} m)")
+    ratio = pairs.median
+    t_ik = statistics.median(pairs.baseline_s)
+    print(f"IK   {n:,} samples batched: median {t_ik:.3f} s ({n / t_ik / 1e6:.2f} M/s) over {args.repeats} pairs, "
+          f"max |IK(FK(q)) - q| = {err:.1e} m; CPU time {statistics.median(batch_cpu):.3f} s (all threads)")
+    print(f"     per-sample scipy.optimize.brentq loop: {m:,} samples a pair, scaled to {n:,}: "
+          f"median {statistics.median(pairs.target_s):.1f} s (max error {worst:.1e} m)")
     print(f"     Algorithm 1 (BFGS + Wolfe) per sample: {k:,} timed, scaled to {n:,}: {t_alg1:.0f} s")
     hit = ratio >= 100
     ok &= hit
-    print(f"     target batched >= 100x the per-sample loop: {'met' if hit else 'MISSED'} ({ratio:.0f}x wall; "
-          f"{c_loop / c_ik:.0f}x in CPU time, 1 thread each)")
-    h.emit(f"batched IK vs per-sample brentq loop, {n:,} samples", ">= 100x", f"{ratio:.0f}x wall, {c_loop / c_ik:.0f}x CPU (1 thread each); max error {err:.1e} m",
-           h.verdict(ratio, ">=", 100), level="kernel")
+    cpu_span = f"{statistics.median(cpu_ratios):.0f}x ({min(cpu_ratios):.0f}-{max(cpu_ratios):.0f})"
+    print(f"     target batched >= 100x the per-sample loop: {'met' if hit else 'MISSED'} (median of {args.repeats} "
+          f"alternating pairs {ratio:.0f}x wall, {min(pairs.ratios):.0f}-{max(pairs.ratios):.0f}; CPU {cpu_span})")
+    h.emit(f"batched IK vs per-sample brentq loop, {n:,} samples, {args.repeats} pairs", ">= 100x",
+           f"{ratio:.0f}x wall ({min(pairs.ratios):.0f}-{max(pairs.ratios):.0f}), CPU {cpu_span}; max error {err:.1e} m",
+           h.verdict(ratio, ">=", 100), level="kernel", ratios=pairs.ratios)
 
     if not args.skip_map:
         t0 = time.perf_counter()
