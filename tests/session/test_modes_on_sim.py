@@ -127,7 +127,11 @@ def test_penetration_protocol_runs_live_to_completion(manager):
     power = np.abs(np.exp(-2j * np.pi * f[:, None] * t[osc][None, :]) @ (cmd_z[osc] - cmd_z[osc].mean()))
     assert f[np.argmax(power)] == pytest.approx(20.0, abs=0.26)
     _, motor_z = sig(run, "motor_z")
-    assert 0.8e-3 < np.max(np.abs(motor_z[osc])) < 2.0e-3  # what the 4 Hz servo makes of it
+    # what the 4 Hz servo makes of it, away from a stalled machine's skipped deadlines (a
+    # 63 ms stall in one fresh-clone run jumped the setpoint 1.2 mm: the servo overshot to 2.5)
+    calm = osc & steady(t, settle_s=0.25)
+    assert np.count_nonzero(calm) >= 200, "the loop stalled all through the oscillation (see 'session loop')"
+    assert 0.8e-3 < np.max(np.abs(motor_z[calm])) < 2.0e-3
     _, human_z = sig(run, "master_z")
     ok = steady(t)
     ref = proto_human("penetration", t, 2, proto.duration_s, lag=1)
