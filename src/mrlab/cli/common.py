@@ -35,10 +35,20 @@ def emit(obj: Any, as_json: bool, text: Callable[[], Iterable[str]] | None = Non
 ONE_SHOT_GC_THRESHOLDS = (100_000, 50, 1_000)
 
 
-def one_shot_gc() -> None:
-    """Collect rarely in a command that exits when done (not in `serve`/`session`)."""
-
+def one_shot_gc(*, starting: bool = False) -> None:
+    """Collect rarely in a command that exits when done (not in `serve`/`session`).
+    `starting`: no collection at all until `one_shot_started()` (the imports and the
+    service's set-up make objects that live to the exit: 23 collections, ~0.06 s of a
+    10-min `mrlab ingest`, found nothing to free)."""
     gc.set_threshold(*ONE_SHOT_GC_THRESHOLDS)
+    if starting:
+        gc.disable()
+
+
+def one_shot_started() -> None:
+    """The start-up's objects kept out of every later collection (frozen); collection on."""
+    gc.freeze()
+    gc.enable()
 
 
 def note(message: str) -> None:

@@ -12,7 +12,7 @@ from typing import Any
 
 import click
 
-from mrlab.cli.common import bars, emit, json_option, meta_options, meta_values, one_shot_gc
+from mrlab.cli.common import bars, emit, json_option, meta_options, meta_values, one_shot_gc, one_shot_started
 from mrlab.runmeta import EDITABLE, INPUTS
 
 CLEARABLE = [f.key for f in EDITABLE if not f.required and f.alias_of is None]
@@ -35,7 +35,7 @@ def _services(settings=None):
 def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **meta: Any) -> int:
     """Ingest FILE (a log file, a DICOM file or zip) or a folder (one DICOM upload of its
     DICOM files, recursively) into a run; the same bytes again give the same run."""
-    one_shot_gc()
+    one_shot_gc(starting=True)  # on again once the service is up (`_ingest`)
     from mrlab.settings import get_settings  # deferred: start-up of mrlab runs (issue 19)
 
     if not file.is_file() and not file.is_dir():
@@ -87,6 +87,7 @@ def _ingest(file: Path, settings, early, as_json: bool, profile: Path | None, re
     from mrlab.store.catalog.runs import get_run  # deferred: start-up of mrlab runs (issue 19)
 
     svc = _services(settings)
+    one_shot_started()
     notes: list[str] = []
     try:
         if file.is_dir():
