@@ -134,6 +134,7 @@ class BoundedLines(io.RawIOBase):
         self._line_bytes, self._header_bytes = line_bytes, header_bytes
         self._lines = 0  # newlines seen
         self._run = 0  # bytes since the last newline
+        self._eq = np.empty(0, dtype=bool)  # reused for each chunk's newline test: no fresh pages per block
 
     def readable(self) -> bool:
         return True
@@ -154,7 +155,11 @@ class BoundedLines(io.RawIOBase):
         return self._header_bytes if lineno == 1 else self._line_bytes
 
     def _scan(self, chunk: np.ndarray) -> None:
-        nl = np.flatnonzero(chunk == 10)
+        if self._eq.size < chunk.size:
+            self._eq = np.empty(chunk.size, dtype=bool)
+        eq = self._eq[: chunk.size]
+        np.equal(chunk, 10, out=eq)
+        nl = np.flatnonzero(eq)
         if nl.size == 0:
             self._run += chunk.size
             if self._run > self._limit(self._lines + 1):
