@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from mrlab.ingest.sources import Block, TabularSource
     from mrlab.store.files import LocalStore
 
-AHEAD_BYTES = 96 << 20  # parsed columns held ahead of the converter at most (a 10-min 1 kHz CSV is 62 MB)
+AHEAD_BYTES = 64 << 20  # parsed columns held ahead of the converter at most (a 10-min 1 kHz, 13-column CSV is 62 MB)
 
 _offered: dict[str, EarlyIngest] = {}  # sha256 -> the early parse of those bytes (this process)
 _offered_lock = threading.Lock()
