@@ -163,3 +163,23 @@ def test_closed_before_it_is_accepted_leaves_no_temp(tmp_path):
     e2.copied()
     e2.close()  # handed over: accepting it owns the copy
     assert e2.tmp.exists()
+
+
+def test_the_early_copy_and_everything_after_are_private(tmp_path, capsys, monkeypatch):
+    """Started with an open umask, the CLI ingest's folders are 0700 and its files 0600
+    (the early copy is made before `Services` tightens the folder)."""
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        csv = tmp_path / "run.csv"
+        csv.write_bytes(bench_csv(3000))
+        monkeypatch.setenv("MRLAB_DATA_DIR", str(tmp_path / "new" / "data"))
+        assert main(["ingest", str(csv), "--rig", "rig-e", "--kind", "free", "--json"]) == 0
+        capsys.readouterr()
+    finally:
+        os.umask(old)
+    for p in [tmp_path / "new", *(tmp_path / "new").rglob("*")]:
+        mode = stat.S_IMODE(p.lstat().st_mode)
+        assert mode & 0o077 == 0, (p, oct(mode))

@@ -66,11 +66,15 @@ def _early(file: Path, settings, profile: Path | None):
     bucket store: its temp folder is the service's to choose)."""
     if settings.store_url and not settings.store_url.startswith("file://"):
         return None
+    import os
+
     from mrlab.ingest.early import EarlyIngest  # deferred: start-up of mrlab runs (issue 19)
     from mrlab.store.files import open_store  # deferred: start-up of mrlab runs (issue 19)
-    from mrlab.store.private import make_private  # deferred: start-up of mrlab runs (issue 19)
+    from mrlab.store.private import UMASK  # deferred: start-up of mrlab runs (issue 19)
 
-    make_private(settings.data_dir)  # as `Services` does first: the copy is born private
+    # the umask `Services` sets first (its `make_private` then walks the folder, once): the
+    # folders made here are born private, and the copy is created 0600
+    os.umask(UMASK)
     store = open_store(settings.data_dir, settings.store_url, cache_max_bytes=settings.cache_max_bytes)
     return EarlyIngest(file, store, settings.ingest_limits(), profile).start()
 
