@@ -373,29 +373,46 @@ class RunMcapWriter:
     def _cut(self, final: bool) -> None:
         if not self._pend_buf:
             return
+        # the pending records are the pieces before the last (a remainder under chunk_size,
+        # usually) and the last, read as one buffer without joining them: only a chunk that
+        # straddles the two is copied together (joining all cost a copy of every block)
+        head, last = self._pend_buf[:-1], self._pend_buf[-1]
+        joined = head[0] if len(head) == 1 else (np.concatenate(head) if head else last[:0])
+        r = joined.size
         if len(self._pend_buf) == 1:
-            buf, offs, ch, t = self._pend_buf[0], self._pend_off[0], self._pend_ch[0], self._pend_t[0]
+            offs, ch, t = self._pend_off[0], self._pend_ch[0], self._pend_t[0]
         else:
             shifts = np.cumsum([0] + [b.size for b in self._pend_buf[:-1]])
-            buf = np.concatenate(self._pend_buf)
             offs = np.concatenate([o + s for o, s in zip(self._pend_off, shifts)])
             ch = np.concatenate(self._pend_ch)
             t = np.concatenate(self._pend_t)
         self._pend_buf, self._pend_off, self._pend_ch, self._pend_t = [], [], [], []
         self._pend_bytes = 0
-        ends = np.append(offs[1:], buf.size)
+        total = r + last.size
+
+        def piece(a: int, b: int) -> np.ndarray:
+            """Bytes [a, b) of the pending records."""
+            if a >= r:
+                return last[a - r : b - r]
+            if b <= r:
+                return joined[a:b]
+            return np.concatenate((joined[a:], last[: b - r]))
+
+        ends = np.empty_like(offs)
+        ends[:-1] = offs[1:]
+        ends[-1:] = total
         i, n = 0, offs.size
         while i < n:
             start = int(offs[i])
-            if not final and buf.size - start < self.chunk_size:
+            if not final and total - start < self.chunk_size:
                 break
             k = max(int(np.searchsorted(ends, start + self.chunk_size, "right")), i + 1)
             end = int(ends[k - 1])
-            self._emit_chunk(buf[start:end], offs[i:k] - start, ch[i:k], t[i:k])
+            self._emit_chunk(piece(start, end), offs[i:k] - start, ch[i:k], t[i:k])
             i = k
         if i < n:
             start = int(offs[i])
-            rest = buf[start:].copy()
+            rest = piece(start, total).copy()
             self._pend_buf, self._pend_off = [rest], [offs[i:] - start]
             self._pend_ch, self._pend_t = [ch[i:].copy()], [t[i:].copy()]
             self._pend_bytes = rest.size
