@@ -85,7 +85,11 @@ def run_case(case: Case, workers: int = 1) -> tuple[dict[str, float], FitResult,
 
 def grid(protocols=("staircase", "chirp", "insertion_steps"), lengths_ft=(15.0, 30.0, 45.0),
          truths=tuple(TRUTHS), seeds=(1,), ripple=(True, False)) -> list[Case]:
-    return [Case(p, L, t, s, r) for p, L, t, s, r in itertools.product(protocols, lengths_ft, truths, seeds, ripple)]
+    """Every combination; each (length, truth) pair gets its own seeds (seed + 100 k), so
+    the noise differs between them and a coverage count is not one draw counted again."""
+    pairs = list(itertools.product(lengths_ft, truths))
+    return [Case(p, L, t, s + 100 * pairs.index((L, t)), r)
+            for p, (L, t), s, r in itertools.product(protocols, pairs, seeds, ripple)]
 
 
 @dataclass

@@ -357,7 +357,21 @@ def _offset_estimate(signal: str, value: float, prob: Problem, cov: np.ndarray |
     else:  # nothing physical fitted: the mean's block standard error
         se = float(prob.sigma[s]) / math.sqrt(max(prob.n / (BLOCK_S * FIT_RATE_HZ), 1.0))
     unit = "m" if signal.startswith("slave") else "Pa"
+    if unit == "m":
+        se = math.hypot(se, _encoder_se(prob, prob.signals[s][1]))
     return Estimate(f"sensor_{signal}_offset_{unit.lower()}", unit, 0.0, value, value - Z95 * se, value + Z95 * se, se, kind="offset")
+
+
+def _encoder_se(prob: Problem, i: int) -> float:
+    """The master encoder's rounding as a slave position (0 for an axis not replayed): the
+    replayed master is off by the rounding of each reading less that of the first (uniform
+    +-q/2 each, sd q/sqrt(6)), which a held master keeps for a whole hold and a slave offset
+    cannot be told from; as slave travel through the area ratio."""
+    if i not in prob.lines:
+        return 0.0
+    sec = prob.base["angulation" if i < 2 else "insertion"]
+    q = float(prob.base.sensors_encoder_resolution_m)
+    return q / math.sqrt(6.0) * sec["human_area_m2"] / sec["slave_area_m2"]
 
 
 def _imu_bias(run: RunSignals) -> list[Estimate]:
