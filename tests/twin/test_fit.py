@@ -32,6 +32,14 @@ def test_recovers_known_parameters(case):
     e = est[f"{other}_coulomb_n"]
     assert not e.identifiable and e.value is None and e.lo is None and "not excited" in e.reason
     assert fit.converged and fit.elapsed_s > 0 and math.isfinite(fit.rms[fit.details["signals"][0]])
+    if case.protocol == "insertion_steps":  # the breakaway's profile scan, as the fit's details say
+        scan = fit.details["breakaway"]["insertion_stiction_n"]
+        assert scan["evaluations"] >= 20 and scan["reaches_scan_end"] == [False, False]
+        # from the sliding friction (as fitted before the last scan) up
+        assert scan["scanned_n"][0] == pytest.approx(est["insertion_coulomb_n"].value, rel=0.05)
+        assert scan["scanned_n"][0] <= est["insertion_stiction_n"].value <= scan["scanned_n"][1]
+    else:
+        assert fit.details["breakaway"] == {}
 
 
 def test_insertion_run_without_a_breakaway_refuses_the_breakaway_force():

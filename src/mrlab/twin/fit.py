@@ -149,11 +149,13 @@ def fit_run(
     estimates += _imu_bias(run)
     estimates += _derived(fitted, est, inputs)
     lm.pop("cov", None)
+    breakaway_info = lm.pop("breakaway", {})
     return FitResult(estimates, fitted, offsets, _rms(prob, r), lm["iterations"], lm["evaluations"], lm["converged"],
                      lm["message"], time.perf_counter() - t0, prob.n * len(prob.signals), inputs.protocol,
                      {"workers": workers, "signals": [signal_name(k, i) for k, i in prob.signals],
                       "sigma": {signal_name(k, i): float(s) for (k, i), s in zip(prob.signals, prob.sigma)},
-                      "fit_rate_hz": FIT_RATE_HZ, "block_s": BLOCK_S, "duration_s": float(inputs.t_s[-1])})
+                      "fit_rate_hz": FIT_RATE_HZ, "block_s": BLOCK_S, "duration_s": float(inputs.t_s[-1]),
+                      "breakaway": breakaway_info})
 
 
 def _fit_breakaways(prob: Problem, smooth, breakaway, refused, nom, pool, max_iter, est, fitted, raw, r, lm):
@@ -213,6 +215,9 @@ def _fit_breakaways(prob: Problem, smooth, breakaway, refused, nom, pool, max_it
             prob.fixed[n] = nom[n]
     raw = prob.raw(u)
     lm["evaluations"] += 1
+    lm["breakaway"] = {n: {"method": "profile scan (twin.profile)", "scanned_n": [min(res.costs), max(res.costs)],
+                           "evaluations": res.evaluations, "minimum": res.value, "interval_before_floor": [res.lo, res.hi],
+                           "reaches_scan_end": [res.lo_at_bound, res.hi_at_bound]} for n, res in scans.items()}
     return est, with_values(prob.base, {**prob.fixed, **prob.values(u)}), raw, prob.profile(raw), lm, n_lm
 
 
