@@ -183,3 +183,18 @@ def test_the_early_copy_and_everything_after_are_private(tmp_path, capsys, monke
     for p in [tmp_path / "new", *(tmp_path / "new").rglob("*")]:
         mode = stat.S_IMODE(p.lstat().st_mode)
         assert mode & 0o077 == 0, (p, oct(mode))
+
+
+def test_the_collector_is_back_on_after_an_ingest_refused_at_start(tmp_path, capsys, monkeypatch):
+    """The start-up runs without garbage collection; an in-process caller gets it back
+    whether the ingest ran or was refused before the service was up."""
+    import gc
+
+    csv = tmp_path / "run.csv"
+    csv.write_bytes(bench_csv(500))
+    monkeypatch.setenv("MRLAB_DATA_DIR", str(tmp_path / "d"))
+    assert main(["ingest", str(csv), "--rig", "r", "--kind", "nosuchkind"]) != 0
+    assert gc.isenabled()
+    assert main(["ingest", str(csv), "--rig", "r", "--kind", "free"]) == 0
+    assert gc.isenabled()
+    capsys.readouterr()

@@ -45,9 +45,11 @@ def one_shot_gc(*, starting: bool = False) -> None:
         gc.disable()
 
 
-def one_shot_started() -> None:
-    """The start-up's objects kept out of every later collection (frozen); collection on."""
-    gc.freeze()
+def one_shot_started(*, freeze: bool = True) -> None:
+    """Collection on again; `freeze`: the start-up's objects first kept out of every later
+    collection."""
+    if freeze and not gc.isenabled():
+        gc.freeze()
     gc.enable()
 
 

@@ -36,6 +36,13 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     """Ingest FILE (a log file, a DICOM file or zip) or a folder (one DICOM upload of its
     DICOM files, recursively) into a run; the same bytes again give the same run."""
     one_shot_gc(starting=True)  # on again once the service is up (`_ingest`)
+    try:
+        return _command(file, as_json, profile, recover, meta)
+    finally:
+        one_shot_started(freeze=False)  # collection on, also when refused early (an in-process caller keeps it)
+
+
+def _command(file: Path, as_json: bool, profile: Path | None, recover: bool, meta: dict[str, Any]) -> int:
     from mrlab.settings import get_settings  # deferred: start-up of mrlab runs (issue 19)
 
     if not file.is_file() and not file.is_dir():
