@@ -5,6 +5,7 @@ reply's content. The metadata options derive from `mrlab.runmeta`."""
 from __future__ import annotations
 
 import getpass
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -73,8 +74,6 @@ def _early(file: Path, settings, profile: Path | None):
     bucket store: its temp folder is the service's to choose)."""
     if settings.store_url and not settings.store_url.startswith("file://"):
         return None
-    import os
-
     from mrlab.ingest.early import EarlyIngest  # deferred: start-up of mrlab runs (issue 19)
     from mrlab.store.files import open_store  # deferred: start-up of mrlab runs (issue 19)
     from mrlab.store.private import UMASK  # deferred: start-up of mrlab runs (issue 19)
