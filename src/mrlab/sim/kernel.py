@@ -94,6 +94,11 @@ NO = 10
 # Input modes.
 HUMAN_POSITION, HUMAN_FORCE = 0.0, 1.0
 
+# Seal friction along the stroke: 1 + ripple (w1 sin(k x + a) + w2 sin(K2 k x + b)); its sd
+# over a stroke is ripple * sqrt((w1^2 + w2^2) / 2) (the twin's model-error budget for it)
+RIPPLE_W1, RIPPLE_W2, RIPPLE_K2 = 0.7, 0.3, 2.3
+RIPPLE_SD_PER_AMPLITUDE = math.sqrt((RIPPLE_W1 ** 2 + RIPPLE_W2 ** 2) / 2.0)
+
 
 def new_state(n_segments: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Zeroed state (3, NS), line node pressures (3, n+1) and section flows (3, n)."""
@@ -258,8 +263,8 @@ def run_block_py(state: _Array, lp: _Array, lq: _Array, p: _Array, dt: float, su
                         f_tis = p[i, P_FCUT] + p[i, P_MU] * d
                 # seal friction with variability along the stroke
                 rip = 1.0 + p[i, P_RIP] * (
-                    0.7 * math.sin(p[i, P_RIPK] * xs + p[i, P_RIPPH1])
-                    + 0.3 * math.sin(2.3 * p[i, P_RIPK] * xs + p[i, P_RIPPH2])
+                    RIPPLE_W1 * math.sin(p[i, P_RIPK] * xs + p[i, P_RIPPH1])
+                    + RIPPLE_W2 * math.sin(RIPPLE_K2 * p[i, P_RIPK] * xs + p[i, P_RIPPH2])
                 )
                 fc = p[i, P_FC] * rip + f_tis
                 fs = p[i, P_FS] * rip + f_tis

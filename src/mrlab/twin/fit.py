@@ -20,11 +20,12 @@ from typing import Any
 import numpy as np
 
 from mrlab.signals import RunSignals
+from mrlab.sim import kernel as K
 from mrlab.sim.parameters import SimParameters, load_parameters
 from mrlab.sim.params import line_geometry
 from mrlab.twin import forward as M
 from mrlab.twin.lm import block_sandwich, fd_jacobian, fisher_se, levenberg_marquardt
-from mrlab.twin.params import BREAKAWAY, BY_NAME, LINE_AXES, PHYSICAL, nominal, with_values
+from mrlab.twin.params import AXIS_SECTION, BREAKAWAY, BY_NAME, LINE_AXES, PHYSICAL, nominal, with_values
 from mrlab.twin.problem import FIT_RATE_HZ, MIN_TRAVEL_M, Problem, eval_worker, init_worker, mapper, signal_name
 from mrlab.twin.profile import profile_scan
 
@@ -207,7 +208,10 @@ def _fit_breakaways(prob: Problem, smooth, breakaway, refused, nom, pool, max_it
     prob.names = tuple(est)
     u = np.array([math.log(float(e.value)) for e in est.values()])
     for n, res in scans.items():
-        e = _breakaway_estimate(n, res, nom[n], floor_h)
+        # the twin fits the stroke-average friction; a breakaway found from a few slip events
+        # at stroke positions it does not know carries the seal's variation along the stroke
+        ripple_sd = float(prob.base[AXIS_SECTION[BY_NAME[n].axes[0]]]["ripple"]) * K.RIPPLE_SD_PER_AMPLITUDE
+        e = _breakaway_estimate(n, res, nom[n], Z95 * math.hypot(MODEL_FLOOR_SE_LOG, ripple_sd))
         if e.identifiable:
             est[n] = e
         else:
