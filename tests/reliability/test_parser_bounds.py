@@ -90,6 +90,9 @@ def test_a_long_line_after_good_rows_names_its_row(tmp_path):
 def test_a_32_mb_header_is_refused_reading_64_kib(tmp_path):
     p = tmp_path / "head.csv"
     p.write_bytes(b"x" * (32 * MiB) + b"\n0,1\n")
+    warm = tmp_path / "warm.csv"  # the same refusal on a small file first: a first call's imports are not the parser's memory
+    warm.write_bytes(b"x" * (128 * 1024) + b"\n0,1\n")
+    refused(warm)
     with Peak() as m:
         err = refused(p)
     assert err.context["row"] == 0 and "MRLAB_MAX_HEADER_BYTES" in err.reason
