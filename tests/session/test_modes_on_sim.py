@@ -108,12 +108,27 @@ def test_collaborative_assisted_penetration_superposes_the_oscillation(manager):
     assert human_z[-1] > 0.02
 
 
+SERVO_SETTLE_S = 0.25  # the 4 Hz insertion servo's settling after a skipped deadline's jump
+CALM_ROWS = 200  # 0.2 s: four periods of the 20 Hz assist to read its amplitude from
+
+
+def calm_enough(t_s: np.ndarray) -> bool:
+    """Whether the oscillation window (1.1-2.1 s) holds CALM_ROWS cycles away from stalls."""
+    return np.count_nonzero((t_s > 1.1) & (t_s < 2.1) & steady(t_s, settle_s=SERVO_SETTLE_S)) >= CALM_ROWS
+
+
 def test_penetration_protocol_runs_live_to_completion(manager):
     """C1 as the simulator runs it: the human master pushes 30 mm at 45 mm/s while the
     motor master superposes the protocol's 20 Hz, 6 mm reference, sent as it is (not
     cut by the gross-motion slew limiter); the 4 Hz insertion servo makes +-1.2 mm of it."""
     proto = get_protocol("penetration")
-    info, run = run_to_end(manager, SessionRequest(adapter="sim", protocol="penetration", realtime_priority=RT))
+    request = SessionRequest(adapter="sim", protocol="penetration", realtime_priority=RT)
+    info, run = run_to_end(manager, request)
+    if not calm_enough(run.signal("cmd_z")[0]):
+        # the loaded suite's stalls (two fresh-clone runs: 62 and 875 skipped cycles under
+        # SCHED_FIFO, see 'session loop') left too little of the oscillation to judge the
+        # servo by: once more, and that run is judged whatever its loop did
+        info, run = run_to_end(manager, request)
     assert info.status == "stopped" and info.stop_reason in ("duration reached", "protocol complete"), info
     assert info.mode.mode == "collaborative" and info.duration_s == pytest.approx(proto.duration_s)
     t, cmd_z = sig(run, "cmd_z")
@@ -129,8 +144,8 @@ def test_penetration_protocol_runs_live_to_completion(manager):
     _, motor_z = sig(run, "motor_z")
     # what the 4 Hz servo makes of it, away from a stalled machine's skipped deadlines (a
     # 63 ms stall in one fresh-clone run jumped the setpoint 1.2 mm: the servo overshot to 2.5)
-    calm = osc & steady(t, settle_s=0.25)
-    assert np.count_nonzero(calm) >= 200, "the loop stalled all through the oscillation (see 'session loop')"
+    calm = osc & steady(t, settle_s=SERVO_SETTLE_S)
+    assert np.count_nonzero(calm) >= CALM_ROWS, "the loop stalled all through the oscillation (see 'session loop')"
     assert 0.8e-3 < np.max(np.abs(motor_z[calm])) < 2.0e-3
     _, human_z = sig(run, "master_z")
     ok = steady(t)
