@@ -92,6 +92,72 @@ def grid(protocols=("staircase", "chirp", "insertion_steps"), lengths_ft=(15.0, 
             for p, (L, t), s, r in itertools.product(protocols, pairs, seeds, ripple)]
 
 
+IMU_NAMES = ("sensors_imu_mount_x_rad", "sensors_imu_mount_y_rad", "sensor_imu_theta_bias_rad", "sensor_imu_phi_bias_rad")
+
+
+@dataclass
+class ImuScore:
+    """The IMU offsets' tally over a calibration grid: cases, refusals, covered by the 95 %
+    interval per offset, the mean squared standardised error (1 when the intervals are
+    honest) and the cases where all four missed together (one shared error direction)."""
+
+    n: int = 0
+    refused: int = 0
+    covered: dict[str, int] = field(default_factory=lambda: dict.fromkeys(IMU_NAMES, 0))
+    z2: dict[str, float] = field(default_factory=lambda: dict.fromkeys(IMU_NAMES, 0.0))
+    all_missed: int = 0
+    reasons: list[str] = field(default_factory=list)
+
+
+def imu_calibration(protocols=("staircase", "chirp"), lengths_ft=(15.0, 30.0, 45.0), truths=tuple(TRUTHS),
+                    seeds: int = 8) -> ImuScore:
+    """Coverage of `twin.imu`'s intervals on model-correct simulator runs (no ripple) with
+    known offsets: simulation plus the IMU fit only (no full twin fit), so a grid of a few
+    hundred runs costs about a minute. Seeds 30000 + 1000 k + s, distinct from `grid`'s."""
+    from mrlab.twin.imu import fit_imu  # deferred: import cycle twin.coverage -> twin.fit -> twin.imu
+
+    base = load_parameters()
+    sc = ImuScore()
+    for protocol in protocols:
+        proto = get_protocol(protocol).with_params(**SHORT[protocol])
+        for k, (length, tr) in enumerate(itertools.product(lengths_ft, truths)):
+            truth = with_values(base, TRUTHS[tr]).replace(angulation_ripple=0.0, insertion_ripple=0.0)
+            for s in range(seeds):
+                seed = 30000 + 1000 * k + s
+                run = simulate(proto, tubing_length_m=length * FT_M, seed=seed, params=truth)
+                bias = Robot(truth, tubing_length_m=length * FT_M, seed=seed).sensors.imu_bias_rad
+                true = dict(zip(IMU_NAMES, (truth.sensors_imu_mount_x_rad, truth.sensors_imu_mount_y_rad, *bias)))
+                est = fit_imu(run)
+                sc.n += 1
+                if not all(e["identifiable"] for e in est):
+                    sc.refused += 1
+                    sc.reasons.append(f"{protocol} {length:g} ft {tr} seed {seed}: {est[0]['reason']}")
+                    continue
+                hit = [e["lo"] <= true[e["name"]] <= e["hi"] for e in est]
+                for e, h in zip(est, hit):
+                    sc.covered[e["name"]] += int(h)
+                    sc.z2[e["name"]] += ((e["value"] - true[e["name"]]) / e["se"]) ** 2
+                sc.all_missed += int(not any(hit))
+    return sc
+
+
+def imu_markdown(sc: ImuScore) -> list[str]:
+    """The IMU calibration grid's section of the accuracy page."""
+    m = sc.n - sc.refused
+    lines = ["## IMU offsets on a calibration grid (`imu_calibration`)", "",
+             f"{sc.n} model-correct runs (staircase and chirp short forms x line lengths x `TRUTHS` x seeds, no",
+             "ripple), IMU fit only (no twin fit, so many seeds are cheap). The table above has one seed per (protocol,",
+             "length, truth), and in a chirp the four estimates share one weakly identified direction (mount against",
+             "bias): one unlucky seed is a miss of all four, so its IMU rows are a few draws counted four times. Here",
+             f"the intervals are measured on {m} identified runs ({sc.refused} refused).",
+             f"Runs where all four missed together: {sc.all_missed}.", "",
+             "| offset | identified | coverage of 95 % CI | mean squared standardised error (1 if honest) |", "|---|---|---|---|"]
+    for name in IMU_NAMES:
+        c = sc.covered[name]
+        lines.append(f"| `{name}` | {m} | {c}/{m} ({100 * c / max(m, 1):.1f} %) | {sc.z2[name] / max(m, 1):.2f} |")
+    return lines
+
+
 @dataclass
 class Score:
     """One parameter's tally over the grid cases of one ripple setting."""
@@ -131,7 +197,7 @@ def score(cases: list[Case], workers: int = 1) -> tuple[dict[tuple[str, bool], S
     return rows, times
 
 
-def markdown(rows: dict[tuple[str, bool], Score], times: list[float], cases: list[Case]) -> str:
+def markdown(rows: dict[tuple[str, bool], Score], times: list[float], cases: list[Case], imu: ImuScore) -> str:
     lines = [
         "# Accuracy of the digital twin fit (`mrlab fit`)",
         "",
@@ -168,9 +234,9 @@ def markdown(rows: dict[tuple[str, bool], Score], times: list[float], cases: lis
         "a blocked dispersion, same floor), not by the gradient fit: with the hand its residual has a cliff just",
         "above the truth (docs/simulator.md, \"The twin and the operator's hand\").",
         "",
-        "## Refusals (reported unidentifiable, no number)",
-        "",
     ]
+    lines += imu_markdown(imu)
+    lines += ["", "## Refusals (reported unidentifiable, no number)", ""]
     for (name, rip), r in sorted(rows.items()):
         for why in r.refused[:3]:
             lines.append(f"- `{name}` ({'ripple' if rip else 'no ripple'}): {why}")
@@ -187,7 +253,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     cases = grid(lengths_ft=(30.0,), truths=("low_friction_more_air",)) if a.quick else grid()
     rows, times = score(cases, a.workers)
-    text = markdown(rows, times, cases)
+    imu = imu_calibration(lengths_ft=(30.0,), truths=("low_friction_more_air",)) if a.quick else imu_calibration()
+    text = markdown(rows, times, cases, imu)
     if a.out:
         with open(a.out, "w") as fh:
             fh.write(text)

@@ -2,7 +2,12 @@
 phi), fitted jointly by least squares of the IMU's angles against the simulator's IMU
 model (`sim.sensors.imu_reading`) applied to the forward kinematics of the measured slave
 positions. No simulation needed: cheap. When the needle's orientation barely varies the
-mount and the bias cannot be told apart: the mount is then reported unidentifiable."""
+mount and the bias cannot be told apart: the mount is then reported unidentifiable.
+
+Intervals: block sandwich over 2 s blocks, raised to at least the white-noise variance
+(`lm.block_sandwich`). On model-correct runs the residual is the IMU's white noise plus a
+little slave-position noise through the kinematics (lag-1..50 autocorrelation < 0.05), so
+1.96 se is honest: `twin.coverage.imu_calibration` measures it (docs/accuracy-twin.md)."""
 
 from __future__ import annotations
 
