@@ -110,10 +110,10 @@ class ImuScore:
 
 
 def imu_calibration(protocols=("staircase", "chirp"), lengths_ft=(15.0, 30.0, 45.0), truths=tuple(TRUTHS),
-                    seeds: int = 8) -> ImuScore:
+                    seeds: int = 8, seed0: int = 30000) -> ImuScore:
     """Coverage of `twin.imu`'s intervals on model-correct simulator runs (no ripple) with
     known offsets: simulation plus the IMU fit only (no full twin fit), so a grid of a few
-    hundred runs costs about a minute. Seeds 30000 + 1000 k + s, distinct from `grid`'s."""
+    hundred runs costs about a minute. Seeds seed0 + 1000 k + s (k: the (length, truth) pair), distinct from `grid`'s."""
     from mrlab.twin.imu import fit_imu  # deferred: import cycle twin.coverage -> twin.fit -> twin.imu
 
     base = load_parameters()
@@ -123,7 +123,7 @@ def imu_calibration(protocols=("staircase", "chirp"), lengths_ft=(15.0, 30.0, 45
         for k, (length, tr) in enumerate(itertools.product(lengths_ft, truths)):
             truth = with_values(base, TRUTHS[tr]).replace(angulation_ripple=0.0, insertion_ripple=0.0)
             for s in range(seeds):
-                seed = 30000 + 1000 * k + s
+                seed = seed0 + 1000 * k + s
                 run = simulate(proto, tubing_length_m=length * FT_M, seed=seed, params=truth)
                 bias = Robot(truth, tubing_length_m=length * FT_M, seed=seed).sensors.imu_bias_rad
                 true = dict(zip(IMU_NAMES, (truth.sensors_imu_mount_x_rad, truth.sensors_imu_mount_y_rad, *bias)))
@@ -143,14 +143,19 @@ def imu_calibration(protocols=("staircase", "chirp"), lengths_ft=(15.0, 30.0, 45
 
 def imu_markdown(sc: ImuScore) -> list[str]:
     """The IMU calibration grid's section of the accuracy page."""
+    from scipy.stats import binom, chi2  # deferred: only the accuracy page needs the reference bands
+
     m = sc.n - sc.refused
+    lo_c, hi_c = int(binom.ppf(0.025, m, 0.95)), int(binom.isf(0.025, m, 0.95))
+    lo_z, hi_z = chi2.ppf(0.025, max(m, 1)) / max(m, 1), chi2.isf(0.025, max(m, 1)) / max(m, 1)
     lines = ["## IMU offsets on a calibration grid (`imu_calibration`)", "",
              f"{sc.n} model-correct runs (staircase and chirp short forms x line lengths x `TRUTHS` x seeds, no",
              "ripple), IMU fit only (no twin fit, so many seeds are cheap). The table above has one seed per (protocol,",
              "length, truth), and in a chirp the four estimates share one weakly identified direction (mount against",
              "bias): one unlucky seed is a miss of all four, so its IMU rows are a few draws counted four times. Here",
-             f"the intervals are measured on {m} identified runs ({sc.refused} refused).",
-             f"Runs where all four missed together: {sc.all_missed}.", "",
+             f"the intervals are measured on {m} identified runs ({sc.refused} refused): honest 95 % intervals cover",
+             f"{lo_c}-{hi_c} of them 95 % of the time (binomial), and their mean squared standardised error lies in",
+             f"{lo_z:.2f}-{hi_z:.2f} (chi-square). Runs where all four missed together: {sc.all_missed}.", "",
              "| offset | identified | coverage of 95 % CI | mean squared standardised error (1 if honest) |", "|---|---|---|---|"]
     for name in IMU_NAMES:
         c = sc.covered[name]
