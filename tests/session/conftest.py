@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -29,12 +30,13 @@ def manager(tmp_path):
 
 def run_to_end(manager, request, timeout_s: float = 30.0):
     """Start, wait for the end, return (info, RunSignals of the file)."""
+    others = sorted(t.name for t in threading.enumerate())  # who else may hold the interpreter lock
     info = manager.start(request)
     info = manager.wait(info.id, timeout_s)
     assert info.status in ("stopped", "estopped", "failed"), info
     run = read_run(info.mcap_path)
     if hasattr(manager, "runs_seen"):
-        manager.runs_seen.append((info, run.events))
+        manager.runs_seen.append((info, run.events, others))
     return info, run
 
 
@@ -49,8 +51,9 @@ def pytest_runtest_makereport(item, call):
     if report.when != "call" or not report.failed or not getattr(manager, "runs_seen", None):
         return
     lines = [f"load average {os.getloadavg()}"]
-    for info, events in manager.runs_seen:
+    for info, events, others in manager.runs_seen:
         lines.append(f"{info.id}: {info.status} ({info.stop_reason}), loop {info.loop}")
+        lines.append(f"  threads of this process before it started: {len(others)}: {', '.join(others)}")
         lines += [f"  event {e.get('kind')}: {e.get('text')}" for e in events if e.get("kind") != "protocol"]
     report.sections.append(("session loop", "\n".join(lines)))
 
