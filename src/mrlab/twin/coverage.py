@@ -16,6 +16,8 @@ from mrlab.protocols import get_protocol
 from mrlab.sim import load_parameters, simulate
 from mrlab.sim.robot import Robot
 from mrlab.twin.fit import FitResult, fit_run
+from mrlab.twin.imu import NAMES as IMU_NAMES
+from mrlab.twin.imu import fit_imu
 from mrlab.twin.params import with_values
 from mrlab.units import FT_M
 
@@ -92,7 +94,6 @@ def grid(protocols=("staircase", "chirp", "insertion_steps"), lengths_ft=(15.0, 
             for p, (L, t), s, r in itertools.product(protocols, pairs, seeds, ripple)]
 
 
-IMU_NAMES = ("sensors_imu_mount_x_rad", "sensors_imu_mount_y_rad", "sensor_imu_theta_bias_rad", "sensor_imu_phi_bias_rad")
 
 
 @dataclass
@@ -114,8 +115,6 @@ def imu_calibration(protocols=("staircase", "chirp"), lengths_ft=(15.0, 30.0, 45
     """Coverage of `twin.imu`'s intervals on model-correct simulator runs (no ripple) with
     known offsets: simulation plus the IMU fit only (no full twin fit), so a grid of a few
     hundred runs costs about a minute. Seeds seed0 + 1000 k + s (k: the (length, truth) pair), distinct from `grid`'s."""
-    from mrlab.twin.imu import fit_imu  # deferred: import cycle twin.coverage -> twin.fit -> twin.imu
-
     base = load_parameters()
     sc = ImuScore()
     for protocol in protocols:

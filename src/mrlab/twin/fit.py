@@ -24,12 +24,11 @@ from mrlab.sim import kernel as K
 from mrlab.sim.parameters import SimParameters, load_parameters
 from mrlab.sim.params import line_geometry
 from mrlab.twin import forward as M
-from mrlab.twin.lm import block_sandwich, fd_jacobian, fisher_se, levenberg_marquardt
+from mrlab.twin.lm import Z95, block_sandwich, fd_jacobian, fisher_se, levenberg_marquardt
 from mrlab.twin.params import AXIS_SECTION, BREAKAWAY, BY_NAME, LINE_AXES, PHYSICAL, nominal, with_values
 from mrlab.twin.problem import FIT_RATE_HZ, MIN_TRAVEL_M, Problem, eval_worker, init_worker, mapper, signal_name
 from mrlab.twin.profile import profile_scan
 
-Z95 = 1.959964
 MAX_CI_FACTOR = 2.0          # a 95 % interval wider than x/2 .. x*2 is not an estimate
 BLOCK_S = 2.0                # sandwich blocks (shorter on short runs, never below MIN_BLOCK_S)
 MIN_BLOCK_S = 0.25
@@ -39,7 +38,7 @@ LOG_BOUND = math.log(20.0)   # estimates stay within x/20 .. x*20 of nominal
 # The twin's resolution: it replays sampled, quantised master positions and models the
 # stroke-average friction, so no 95 % interval of a physical parameter is narrower than
 # +-2 % (docs/accuracy-twin.md measures the coverage this gives).
-MODEL_FLOOR_SE_LOG = math.log(1.02) / 1.959964
+MODEL_FLOOR_SE_LOG = math.log(1.02) / Z95
 
 
 @dataclass

@@ -18,9 +18,8 @@ import numpy as np
 from mrlab.signals import RunSignals
 from mrlab.sim.parameters import parameter_info
 from mrlab.sim.sensors import imu_reading, mount_quaternion, needle_pose
-from mrlab.twin.lm import block_sandwich, fd_jacobian, levenberg_marquardt
+from mrlab.twin.lm import Z95, block_sandwich, fd_jacobian, levenberg_marquardt
 
-Z95 = 1.959964
 NAMES = ("sensors_imu_mount_x_rad", "sensors_imu_mount_y_rad", "sensor_imu_theta_bias_rad", "sensor_imu_phi_bias_rad")
 BLOCK_S = 2.0
 

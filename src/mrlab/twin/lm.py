@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+Z95 = 1.959964  # the standard normal's two-sided 95 % quantile: every interval of the twin
+
 Residual = Callable[[np.ndarray], np.ndarray]
 MapFn = Callable[[Callable[[np.ndarray], np.ndarray], Iterable[np.ndarray]], Iterable[np.ndarray]]
 

@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-Z95 = 1.959964
+from mrlab.twin.lm import Z95
+
 COARSE_POINTS = 14   # log grid from the lower bound to the upper one
 FINE_POINTS = 7      # per refinement, across one grid step either side of the best point
 REFINEMENTS = 2
