@@ -90,7 +90,6 @@ def install(app: FastAPI) -> None:
 
 
 def unavailable_headers(exc: Unavailable) -> dict[str, str]:
-
     return {"Retry-After": retry_after_header(exc.retry_after_s)}
 
 

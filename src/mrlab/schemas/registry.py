@@ -253,7 +253,6 @@ class Registry:
     def _add_foxglove(self, topics_toml: str, add_file) -> None:
         """The `foxglove.*` messages topics.toml names, from the official package
         (foxglove-schemas-protobuf), with the files they import, into this pool."""
-
         wanted = {e["message"] for e in tomllib.loads(topics_toml)["topic"] if e["message"].startswith("foxglove.")}
         for name in sorted(wanted):
             mod = importlib.import_module(f"foxglove_schemas_protobuf.{name.split('.', 1)[1]}_pb2")

@@ -64,7 +64,6 @@ class Services:
     """Everything a request or a command needs, created once per process."""
 
     def __init__(self, settings: Settings) -> None:
-
         self.settings = settings
         make_private(settings.data_dir)  # 0700/0600 for what exists and (umask 0077) all it creates
         self.store = open_store(settings.data_dir, settings.store_url, cache_max_bytes=settings.cache_max_bytes)
@@ -531,7 +530,6 @@ class Services:
         """The upload row (if new) and a queued ingest job, in one transaction. Another host
         accepting the same bytes at the same moment may insert the row first: the unique
         checksum refuses ours, and the second try finds theirs."""
-
         for attempt in range(2):
             try:
                 with self.store.locked(run_id_for(up.sha256)), self.catalog.session() as s:

@@ -101,7 +101,6 @@ class Validator:
         """A digest for an ingest to feed: per-topic figures for the every-kind checks and
         the whole series of the topics the kind's checks read (`engine.whole_series_topics`);
         None when the kind is unknown (recognising it reads every signal)."""
-
         if kind not in KINDS:
             return None
         from mrlab.validate.engine import (
@@ -286,7 +285,6 @@ class Validator:
 
     def _write_sidecar(self, run_id: str, t0_ns: int, result: ValidationResult) -> Path:
         """Verdicts as /validation/verdicts messages at their windows' start times."""
-
         reg = registry()
         cls = reg.message_class("mrlab.Verdict")
         final = verdicts_sidecar(self.store.run_path(run_id))

@@ -63,7 +63,6 @@ class ProcessSink:
     the block is dropped (counted). A child that died is reported through `__call__`."""
 
     def __init__(self, target, args: tuple, maxsize: int = 64) -> None:
-
         ctx = mp.get_context("spawn")
         self._q = ctx.Queue(maxsize)
         self._ready = ctx.Event()

@@ -280,7 +280,6 @@ class SessionManager:
 
 
 def _kind_of(request: SessionRequest) -> str:
-
     if request.protocol and request.protocol in KINDS:
         return request.protocol
     mode = request.resolved_mode()

@@ -170,5 +170,4 @@ def _assemble(proto: Protocol, t_s: NDArray[np.float64], cols: dict[str, NDArray
 
 
 def _json(d: Mapping[str, Any]) -> str:
-
     return json.dumps({k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}, sort_keys=True)

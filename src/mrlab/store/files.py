@@ -151,7 +151,6 @@ class LocalStore:
     def trim_cache(self, keep: Path | None = None) -> list[Path]:
         """Evict least recently used exports under cache/ until they fit `cache_max_bytes`
         (the run and upload files of a local store are the data, never evicted)."""
-
         return trim([self.data_dir / "cache"], self.cache_max_bytes, keep=keep)
 
     def evict(self, key: str | Path) -> None:

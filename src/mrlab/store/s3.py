@@ -199,7 +199,6 @@ class S3Store(LocalStore):
         """Set an upload object's LastModified to now (a copy onto itself, same bytes and
         checksum) when it is older than `older_than_s`: the orphan sweep counts its age from
         its last use, so an old object accepted again is not swept before its row is written."""
-
         from botocore.exceptions import BotoCoreError, ClientError  # deferred: optional extra s3 (botocore)
 
         try:
@@ -273,7 +272,6 @@ class S3Store(LocalStore):
     def open_range(self, key: str | Path):
         """A read-only, seekable file of `key` reading byte ranges from the bucket, or the
         path of its cached copy when there is one."""
-
         path = self.data_dir / Path(key)
         if path.exists():
             touch(path)
@@ -399,7 +397,6 @@ class S3Store(LocalStore):
     def trim_cache(self, keep: Path | None = None) -> list[Path]:
         """Evict least recently used cached files (runs, uploads, exports) until the
         cache fits its budget; every one is in the bucket (or re-made from it)."""
-
         return trim([self.runs_dir, self.uploads_dir, self.data_dir / "cache"], self.cache_max_bytes, keep=keep)
 
 

@@ -107,7 +107,6 @@ def viewer(run_id: str, services: ServicesDep, auth: PageToken, kind: KindQuery 
 
 
 def _viewer_page(run_id: str, services: Services, token: Token, kind: str | None, compare: str | None) -> HTMLResponse:
-
     from mrlab.replay.viewer import (
         viewer_page,  # deferred: start-up time (issue 19), loads rerun only when a viewer or blueprint is asked
     )

@@ -69,7 +69,6 @@ async def estop(session_id: str, services: ServicesDep, _: DriveToken) -> Sessio
 
 @router.get("/{session_id}/run", responses={200: {"description": "The run the finished session became"}})
 def session_run(session_id: str, services: ServicesDep, _: WatchToken) -> dict:
-
     run_id = services.run_of_session(session_id)
     if run_id is None:
         raise NotFound(f"session {session_id!r} has not become a run (yet)")

@@ -125,7 +125,6 @@ class Catalog:
 
     def describe(self) -> str:
         """The catalog's URL without its password (safe for logs and messages)."""
-
         return make_url(self.url).render_as_string(hide_password=True)
 
     def ping(self) -> None:

@@ -89,7 +89,6 @@ def take(path: Path) -> dict[str, Any]:
 
 
 def main() -> None:
-
     with tempfile.TemporaryDirectory() as d:
         snap = take(Path(d) / "c.sqlite")
     SNAPSHOT.write_text(json.dumps(snap, indent=1) + "\n")
