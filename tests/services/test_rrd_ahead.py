@@ -132,3 +132,21 @@ def test_off_outside_the_service(tmp_path):
         assert svc.rrd_ahead is None
     finally:
         svc.shutdown()
+
+
+def test_wait_returns_once_the_export_is_recorded(ahead, monkeypatch):
+    """A future's waiters wake before its done-callbacks run: `wait` must not return until
+    the callback has put the run in `done` (a fresh clone once found it missing)."""
+    client, svc, headers = ahead
+    from mrlab.services.rrd_ahead import RrdAhead
+
+    real = RrdAhead._record
+
+    def slow_record(self, run_id, fut):
+        threading.Event().wait(0.3)  # the callback thread descheduled after the future completed
+        real(self, run_id, fut)
+
+    monkeypatch.setattr(RrdAhead, "_record", slow_record)
+    run_id = _upload(client, headers, 1500, seed=7)
+    assert svc.rrd_ahead.wait(60)
+    assert run_id in svc.rrd_ahead.done

@@ -92,6 +92,11 @@ class RrdAhead:
         self._stopped = False
         self._pool: Executor | None = None
         self._running: Future[Exported] | None = None
+        # set once the running export's outcome is recorded (`_finished`): a future's waiters
+        # wake before its done-callbacks run, so waiting on the future alone could return
+        # before `done` holds the run
+        self._idle = threading.Event()
+        self._idle.set()
         self._lock = threading.Lock()
         self.offered = self.started = self.skipped = self.failed = 0
         self.done: dict[str, Exported] = {}  # run id -> its last export ahead (this process's service)
@@ -132,15 +137,21 @@ class RrdAhead:
                 self.skipped += 1
                 return False
             self._running = fut
+            self._idle.clear()
             self.started += 1
         fut.add_done_callback(lambda f: self._finished(run_id, f))
         return True
 
     def _finished(self, run_id: str, fut: Future[Exported]) -> None:
         try:
+            self._record(run_id, fut)
+        finally:
+            self._idle.set()
+
+    def _record(self, run_id: str, fut: Future[Exported]) -> None:
+        try:
             got = fut.result()
         except BaseException as exc:  # the run's GET exports on demand instead; the pool is renewed if broken
-
             self.failed += 1
             log.warning(".rrd export ahead of %s failed: %s: %s", run_id, type(exc).__name__, exc)
             if isinstance(exc, BrokenProcessPool):
@@ -153,16 +164,9 @@ class RrdAhead:
         log.info(".rrd of %s exported ahead in %.2f s (%.2f s CPU)", run_id, got.wall_s, got.cpu_s)
 
     def wait(self, timeout_s: float | None = None) -> bool:
-        """Block until the running export (if any) has ended; True if none is left."""
-        with self._lock:
-            fut = self._running
-        if fut is None:
-            return True
-        try:
-            fut.exception(timeout_s)
-        except TimeoutError:
-            return False
-        return True
+        """Block until the running export (if any) has ended and its outcome is recorded
+        (`done`, `failed`); True if none is left."""
+        return self._idle.wait(timeout_s)
 
     def shutdown(self) -> None:
         """Stop taking offers; a running export finishes in its worker (its file appears
