@@ -1,5 +1,8 @@
 """One Settings object: `MRLAB_*` environment variables, then an optional TOML file, then
-defaults. Built by `get_settings()` and handed in through dependencies, never at import."""
+defaults. Built by `get_settings()` and handed in through dependencies, never at import.
+A plain pydantic model fed by `settings_env` (the sources pydantic-settings would read, the
+same way: keyword arguments over the environment over the TOML file; its import cost
+~0.15 CPU s on every `mrlab` command, issue 19)."""
 
 from __future__ import annotations
 
@@ -7,12 +10,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, ValidationInfo, field_validator
-from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from mrlab.ingest.limits import DEFAULT as LIMITS
 from mrlab.ingest.limits import Limits
-from mrlab.settings_env import default_catalog_url, toml_values
+from mrlab.settings_env import default_catalog_url, env_values, toml_values
 from mrlab.store.cache import CACHE_MAX_BYTES
 
 # job leases (mrlab.services.jobs): a running job's owner renews its lease every heartbeat; a
@@ -24,11 +26,16 @@ ORPHAN_GRACE_S = 3600.0  # an uncatalogued run or upload object this old may be 
 SWEEP_INTERVAL_S = 3600.0  # how often a host sweeps the bucket and its temp files (0: at start-up only)
 
 
-class Settings(BaseSettings):
+class Settings(BaseModel):
     """Service configuration. Embedded defaults: SQLite catalog and run files in
     `./data`, simulator adapter, bound to 127.0.0.1."""
 
-    model_config = SettingsConfigDict(env_prefix="MRLAB_", extra="ignore")
+    # as pydantic-settings' BaseSettings had it: defaults validated too, unknown names ignored
+    model_config = ConfigDict(extra="ignore", validate_default=True, arbitrary_types_allowed=True)
+
+    def __init__(self, **values: Any) -> None:
+        """Keyword arguments first, then `MRLAB_<name>` (case-insensitive), then the TOML file."""
+        super().__init__(**{**toml_values(), **env_values(type(self).model_fields), **values})
 
     data_dir: Path = Field(default=Path("data"), description="Local data folder (runs, catalog, uploads).")
     database_url: str | None = Field(default=None, description="SQLAlchemy URL; default sqlite in data_dir.")
@@ -159,31 +166,6 @@ class Settings(BaseSettings):
     @property
     def tmp_dir(self) -> Path:
         return self.data_dir / "tmp"
-
-    @classmethod
-    def settings_customise_sources(
-        cls,
-        settings_cls: type[BaseSettings],
-        init_settings: PydanticBaseSettingsSource,
-        env_settings: PydanticBaseSettingsSource,
-        dotenv_settings: PydanticBaseSettingsSource,
-        file_secret_settings: PydanticBaseSettingsSource,
-    ) -> tuple[PydanticBaseSettingsSource, ...]:
-        return (init_settings, env_settings, _TomlSource(settings_cls, env_settings))
-
-
-class _TomlSource(PydanticBaseSettingsSource):
-    """Values from the TOML file named by MRLAB_CONFIG_FILE (lowest precedence but defaults)."""
-
-    def __init__(self, settings_cls: type[BaseSettings], env: PydanticBaseSettingsSource) -> None:
-        super().__init__(settings_cls)
-        self._env = env
-
-    def get_field_value(self, field: Any, field_name: str) -> tuple[Any, str, bool]:
-        return None, field_name, False
-
-    def __call__(self) -> dict[str, Any]:
-        return toml_values()
 
 
 def get_settings(**overrides: Any) -> Settings:

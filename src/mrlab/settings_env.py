@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import tomllib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -21,13 +22,18 @@ def toml_values() -> dict[str, Any]:
     return tomllib.loads(Path(path).read_text()).get("mrlab", {})
 
 
+def env_values(names: Iterable[str]) -> dict[str, str]:
+    """The settings of `names` given as `MRLAB_<name>` variables, the name matched
+    case-insensitively (of two spellings, the later in the environment wins), the value
+    the variable's text (the model validates it)."""
+    env = {key.lower(): value for key, value in os.environ.items()}
+    return {name: env[want] for name in names if (want := (PREFIX + name).lower()) in env}
+
+
 def raw(name: str) -> Any:
     """The value of setting `name` (e.g. 'data_dir') before defaults: env first, then TOML."""
-    want = (PREFIX + name).lower()
-    for key, value in os.environ.items():
-        if key.lower() == want:
-            return value
-    return toml_values().get(name)
+    value = env_values([name]).get(name)
+    return value if value is not None else toml_values().get(name)
 
 
 def data_dir() -> Path:
