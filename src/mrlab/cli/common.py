@@ -53,6 +53,15 @@ def one_shot_started(*, freeze: bool = True) -> None:
     gc.enable()
 
 
+def blas_one_thread() -> None:
+    """A one-shot command's BLAS on one thread unless OPENBLAS_NUM_THREADS says otherwise:
+    numpy's OpenBLAS starts a worker per further core at import, and each spins ~0.1 CPU s
+    waiting for work the command's small fits never give it (on 2 cores, taken from the
+    parse of a `mrlab ingest`). Only before numpy is loaded (it reads the variable then)."""
+    if "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def note(message: str) -> None:
     """A line for the person at the terminal (stderr), never mixed into the output."""
     click.echo(message, err=True)

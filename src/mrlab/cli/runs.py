@@ -13,7 +13,16 @@ from typing import Any
 
 import click
 
-from mrlab.cli.common import bars, emit, json_option, meta_options, meta_values, one_shot_gc, one_shot_started
+from mrlab.cli.common import (
+    bars,
+    blas_one_thread,
+    emit,
+    json_option,
+    meta_options,
+    meta_values,
+    one_shot_gc,
+    one_shot_started,
+)
 from mrlab.runmeta import EDITABLE, INPUTS
 
 CLEARABLE = [f.key for f in EDITABLE if not f.required and f.alias_of is None]
@@ -37,6 +46,7 @@ def ingest(file: Path, as_json: bool, profile: Path | None, recover: bool, **met
     """Ingest FILE (a log file, a DICOM file or zip) or a folder (one DICOM upload of its
     DICOM files, recursively) into a run; the same bytes again give the same run."""
     one_shot_gc(starting=True)  # on again once the service is up (`_ingest`)
+    blas_one_thread()
     try:
         return _command(file, as_json, profile, recover, meta)
     finally:

@@ -8,7 +8,6 @@ nothing happens."""
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import sys
 from collections.abc import Callable
 from typing import IO, Any
@@ -21,9 +20,11 @@ def _load() -> Any:
     if not sys.platform.startswith("linux"):
         return None
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        # the C library already loaded into the process (dlopen of the program itself):
+        # `ctypes.util.find_library` would run `ldconfig -p` in a subprocess to name it
+        libc = ctypes.CDLL(None, use_errno=True)
         fn = libc.sync_file_range
-    except (OSError, AttributeError):
+    except (OSError, AttributeError, TypeError):
         return None
     fn.argtypes = [ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint]
     fn.restype = ctypes.c_int
