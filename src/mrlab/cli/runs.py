@@ -113,6 +113,7 @@ def _ingest(file: Path, settings, early, as_json: bool, profile: Path | None, re
         if file.is_dir():
             up, notes = _accept_folder(svc, file)
         elif early is not None and early.tmp.parent == svc.store.tmp_dir:
+            svc.prepare_ingest(run_meta)  # while the early parse makes its first block (`copied` waits for it)
             tmp, sha = early.copied()
             up = svc.ingestor.accept(tmp, filename=file.name, content_type=None, sha256=sha)
         else:

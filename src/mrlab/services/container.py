@@ -379,6 +379,11 @@ class Services:
             return [f"automatic validation failed: {exc.detail}"]
         return []
 
+    def prepare_ingest(self, meta: RunMeta) -> None:
+        """Load ahead what an ingest of `meta` will load first (its automatic validation's
+        spec and stack, `_digest_for`): `mrlab ingest` does it while its early copy parses."""
+        self._digest_for(meta)
+
     def _digest_for(self, meta: RunMeta) -> RunDigest | None:
         """What an ingest's blocks feed for its automatic validation (no re-read of the file)."""
         if "validate" not in self.post_ingest:

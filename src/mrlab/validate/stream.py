@@ -172,11 +172,13 @@ class TopicSummary:
     max_gap_window: tuple[float, float]
     columns: dict[str, ColumnDigest]
 
-    def clock(self, gap_factor: float) -> ClockStats:
-        """`clock_stats` of the topic's time column (ValueError as it raises)."""
+    def clock(self, gap_factor: float, intervals: np.ndarray | None = None) -> ClockStats:
+        """`clock_stats` of the topic's time column (ValueError as it raises); `intervals`:
+        those of `self.intervals()` if the caller has them already."""
         if self.n < 3:
             raise ValueError(f"t_s needs at least 3 samples, got {self.n}")
-        return clock_from_intervals(self.intervals(), self.start_s, self.end_s, gap_factor=gap_factor)
+        dt = self.intervals() if intervals is None else intervals
+        return clock_from_intervals(dt, self.start_s, self.end_s, gap_factor=gap_factor)
 
 
 @dataclass

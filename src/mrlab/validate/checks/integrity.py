@@ -9,10 +9,26 @@ from __future__ import annotations
 import numpy as np
 
 from mrlab import topic_names
+from mrlab.validate.analysis.timebase import ClockStats
 from mrlab.validate.checks.base import CheckDef, Context
+from mrlab.validate.stream import TopicSummary
 
 NO_SATURATION_TOPICS = frozenset({topic_names.CONTROLLER_STATE})  # bit masks, not sensors
 MIN_INTERVALS = 10  # an interval spread from fewer is no jitter figure
+_Clock = tuple[float, float, np.ndarray, ClockStats]  # a topic's window, intervals and their figures
+
+
+def _clock(ts: TopicSummary, gap_factor: float, last: list[_Clock]) -> ClockStats:
+    """`ts.clock(gap_factor)`, or the previous topic's figures when its intervals and window
+    are the very same (the topics of one table share its time column: ~25 ms of median and
+    percentiles each on a 10-min run). `last` holds one topic's intervals at most, so a run
+    read from its file keeps its bound."""
+    dt = ts.intervals()
+    if last and last[0][:2] == (ts.start_s, ts.end_s) and np.array_equal(last[0][2], dt):
+        return last[0][3]
+    cs = ts.clock(gap_factor, intervals=dt)
+    last[:] = [(ts.start_s, ts.end_s, dt, cs)]
+    return cs
 
 
 def check_integrity(ctx: Context) -> None:
@@ -26,6 +42,7 @@ def check_integrity(ctx: Context) -> None:
         ctx.not_applicable_all(["any sample topic"])
         return
     on_change = set(ctx.param("on_change_topics"))
+    clocks: list[_Clock] = []  # the previous topic's clock: topics sharing one (a table's) are measured once
     for topic, ts in summ.topics.items():  # sorted by topic
         sfx = f"@{topic}"
         win = (ts.start_s, ts.end_s) if ts.n else (float("nan"), float("nan"))
@@ -43,7 +60,7 @@ def check_integrity(ctx: Context) -> None:
                 ctx.inconclusive(n, f"{topic} has {ts.n} samples", win, suffix=sfx)
             continue
         try:
-            cs = ts.clock(gap_factor)
+            cs = _clock(ts, gap_factor, clocks)
         except ValueError as exc:
             ctx.emit("monotonic", "fail", float(ts.n), win, f"{topic}: {exc}", suffix=sfx)
             continue
