@@ -58,6 +58,27 @@ def test_drift_is_common_mode_bounded_grows_in_and_its_phase_follows_the_seed():
     np.testing.assert_array_equal(a, follow(tr, t, np.zeros_like(t), seed=1))  # reproducible
 
 
+def test_the_gain_error_shortens_excursions_about_the_centre_not_the_pose():
+    """A path about a held pose (C3's `pose_q1_m`, `pose_q2_m`): the operator lands on the
+    pose and undershoots the excursions from it; the default centre is mid-stroke."""
+    tr = Tracking(delay_s=0.0, gain=0.9, drift_m=0.0, drift_hz=0.01)
+    f = ReferenceFollower(tr, centre_m=(0.03, -0.02))
+    assert f.step(0.001, (0.03, -0.02, 0.0))[:2] == pytest.approx((0.03, -0.02), abs=1e-15)
+    assert f.step(0.002, (0.04, -0.03, 0.0))[:2] == pytest.approx((0.03 + 0.9 * 0.01, -0.02 - 0.9 * 0.01), abs=1e-15)
+    assert ReferenceFollower(tr).step(0.001, (0.04, 0.0, 0.0))[0] == pytest.approx(0.9 * 0.04)
+    with pytest.raises(ValueError, match="centre_m"):
+        ReferenceFollower(tr, centre_m=(math.nan, 0.0))
+
+
+def test_the_protocols_pose_is_the_operators_centre():
+    from mrlab.devices.sim_adapter import operator_centre
+
+    proto = get_protocol("angle_compensation")
+    assert operator_centre(proto) == (proto.params["pose_q1_m"], proto.params["pose_q2_m"])
+    assert operator_centre(proto.with_params(pose_q1_m=0.035, pose_q2_m=0.02)) == (0.035, 0.02)
+    assert operator_centre(get_protocol("staircase")) == (0.0, 0.0) and operator_centre(None) == (0.0, 0.0)
+
+
 def test_axes_the_operator_does_not_move_pass_through():
     f = ReferenceFollower(Tracking(0.1, 0.9, 1e-3, 0.01))
     out = f.step(0.001, (math.nan, 0.004, 0.003))

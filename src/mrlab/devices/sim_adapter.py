@@ -41,11 +41,19 @@ def operator_follows(reference: Any) -> bool:
     return reference is not None and getattr(reference, "angles", None) is not None
 
 
+def operator_centre(proto: Any) -> tuple[float, float]:
+    """The pose (q1, q2 from mid-stroke, m) a followed reference path moves about: the
+    protocol's `pose_q1_m`, `pose_q2_m` (C3), else mid-stroke."""
+    params = getattr(proto, "params", None) or {}
+    return float(params.get("pose_q1_m", 0.0)), float(params.get("pose_q2_m", 0.0))
+
+
 class SimAdapter(DeviceAdapter):
     """`tubing_length_m`: one length for all lines, or per line (G4); `setup`: the bench
     loads (`mrlab.sim.robot.Setup`); `params`: SimParameters, or a mapping of parameter names to values
     (changes to the nominal file); `operator`: the human command is an operator's intent
     following a displayed reference (module docstring), not the human master's position;
+    `operator_centre_m`: the pose that reference moves about (`operator_centre`);
     `hand_lines`: the lines whose handle the operator's hand then holds."""
 
     name = "sim"
@@ -54,9 +62,10 @@ class SimAdapter(DeviceAdapter):
                  params: SimParameters | Mapping[str, Any] | None = None,
                  setup: Setup | Mapping[str, Any] | None = None,
                  setup_changes: Iterable[tuple[float, str, float]] = (), operator: bool = False,
-                 hand_lines: tuple[int, ...] = (2,)) -> None:  # fmt: skip
+                 operator_centre_m: tuple[float, float] = (0.0, 0.0), hand_lines: tuple[int, ...] = (2,)) -> None:  # fmt: skip
         super().__init__()
         self.operator = bool(operator)
+        self.operator_centre_m = operator_centre_m
         self.hand_lines = tuple(hand_lines)
         self.follower: ReferenceFollower | None = None
         self.setup_changes = sorted(setup_changes)  # (t_s, what, value): bench events of a protocol
@@ -101,7 +110,8 @@ class SimAdapter(DeviceAdapter):
         self._ploop = np.zeros((1, 3))
         self._out = np.zeros((1, 3, K.NO))
         self._human_last = [0.0, 0.0, 0.0]
-        self.follower = ReferenceFollower(Tracking.from_params(r.params), self.seed) if self.operator else None
+        self.follower = (ReferenceFollower(Tracking.from_params(r.params), self.seed, self.operator_centre_m)
+                         if self.operator else None)
         self._estopped = False
         self._next_change = 0
         for _, what, _v in self.setup_changes:

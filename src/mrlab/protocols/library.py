@@ -178,22 +178,27 @@ def _virtual_fixture(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
 # --- C3 angle compensation --------------------------------------------------------------
 def _angle_compensation(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     """Digital reference angles from a smooth actuator-space path (the controller's and
-    the validator's reference, `angle_ref_rad`, standing in for the digital joystick's);
-    the human column is the handle path an operator following it intends (the same path).
+    the validator's reference, `angle_ref_rad`, standing in for the digital joystick's)
+    about the pose (`pose_q1_m`, `pose_q2_m` from mid-stroke; unpublished, docs/simulator.md
+    C3/C4 for a sweep), both reached over the first 3 s from rest at mid-stroke; the human
+    column is the handle path an operator following it intends (the same path).
     How a simulated operator follows it (late, short, drifting) and holds the handles is
     the simulator's operator model (`mrlab.sim.operator`, [operator] in parameters.toml)."""
     ref = Reference.zeros(t)
     rng = np.random.default_rng(int(p["seed"]))
     freqs = np.array(p["freqs_hz"])
 
+    lead = smoothstep(t / 3.0)
+
     def path(amp: float, ph: NDArray[np.float64]) -> NDArray[np.float64]:
         y: NDArray[np.float64] = sum(np.sin(2 * np.pi * f * t + a) for f, a in zip(freqs, ph))  # freqs non-empty
-        return amp * y / len(freqs) * smoothstep(t / 3.0)
+        return amp * y / len(freqs) * lead
 
     ph1, ph2 = rng.uniform(0, 2 * np.pi, (2, freqs.size))
     common = path(p["common_m"], ph1)
     diff = path(p["differential_m"], ph2)
-    q1r, q2r = common + diff, common - diff
+    q1r = p["pose_q1_m"] * lead + common + diff
+    q2r = p["pose_q2_m"] * lead + common - diff
     fk = forward_from_mid(q1r, q2r)
     ref.angle_ref_rad = np.stack([fk.theta_rad, fk.phi_rad], axis=1)
     ref.human[:, 0] = q1r
@@ -269,7 +274,8 @@ PROTOCOLS: list[Protocol] = [
     _p("angle_compensation", "angle_compensation",
        "Human master follows a digital angle reference; IMU angle feedback through T^-1 switched on at 57 s (C3, C4).",
        ("C3", "C4"), _angle_compensation,
-       dict(seed=7, freqs_hz=(0.031, 0.053, 0.087, 0.13), common_m=0.012, differential_m=0.006, feedback_on_s=57.0),
+       dict(seed=7, freqs_hz=(0.031, 0.053, 0.087, 0.13), common_m=0.012, differential_m=0.006, feedback_on_s=57.0,
+            pose_q1_m=0.0, pose_q2_m=0.0),
        114.0,
        supervision={"angle_feedback": 1.0, "kp_theta": 0.25, "ki_theta": 0.5, "kp_phi": 0.25, "ki_phi": 0.5,
                     "limit_rad": 0.2}, line_m=ANGULATION_LINE_M),

@@ -21,7 +21,8 @@ DRIFT_RAMP_S = 3.0  # the drift grows in over this long from rest (the operator 
 
 @dataclass(frozen=True)
 class Tracking:
-    """How the operator follows: `delay_s` late, `gain` times the intended excursion, plus
+    """How the operator follows: `delay_s` late, `gain` times the intended excursion (from
+    the follower's centre), plus
     a common-mode drift of amplitude `drift_m` at `drift_hz` (phase drawn per run)."""
 
     delay_s: float
@@ -44,10 +45,16 @@ class ReferenceFollower:
     """Per cycle: the intended handle positions (q1, q2, z; NaN = not moved by the operator)
     in, the handle set-points the operator makes out. Intended positions are remembered
     with their times; the delayed one is interpolated linearly (held at the first before
-    the delay has passed), so any cycle length gives the same path."""
+    the delay has passed), so any cycle length gives the same path. `centre_m` (q1, q2):
+    the pose the path moves about (the protocol's `operator_centre`); the gain error
+    shortens the excursions from it, not the pose itself (a held pose is seen and kept:
+    C4's phi open-loop mean is 0.04 deg)."""
 
-    def __init__(self, tracking: Tracking, seed: int = 0) -> None:
+    def __init__(self, tracking: Tracking, seed: int = 0, centre_m: tuple[float, float] = (0.0, 0.0)) -> None:
         self.tracking = tracking
+        self.centre_m = (float(centre_m[0]), float(centre_m[1]))
+        if not all(math.isfinite(c) for c in self.centre_m):
+            raise ValueError(f"operator: centre_m must be finite, got {centre_m!r}")
         # own stream: the robot's friction ripple and sensor noise draws are not disturbed
         self.drift_phase = float(np.random.default_rng([int(seed), 0x0E7A]).uniform(0.0, 2.0 * math.pi))
         self._hist: deque[tuple[float, float, float]] = deque()
@@ -78,6 +85,7 @@ class ReferenceFollower:
             w = min(w, 1.0)
             d1, d2 = a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2])
         dr = self.drift(t_s)
-        out1 = tr.gain * d1 + dr if d1 == d1 else q1
-        out2 = tr.gain * d2 + dr if d2 == d2 else q2
+        c1, c2 = self.centre_m
+        out1 = c1 + tr.gain * (d1 - c1) + dr if d1 == d1 else q1
+        out2 = c2 + tr.gain * (d2 - c2) + dr if d2 == d2 else q2
         return out1, out2, intended[2]
