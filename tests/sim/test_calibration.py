@@ -179,8 +179,8 @@ def test_c3_c4_angle_compensation():
     (`mrlab.sim.operator`, [operator] estimates, not fitted: C4 is held out) follows 0.2 s
     late, 5 % short, drifting 1 mm (phase from the seed): theta OL/CL rms 5.3/3.4 deg
     (paper 3.81/2.95), phi 0.9/0.6 deg (paper 2.19/1.17). Known gap: phi errors ~0.4-0.5 of
-    the paper's, theta's ~1.2-1.4x (docs/simulator.md: the error's direction in actuator
-    space, not its size, sets the theta/phi ratio)."""
+    the paper's, theta's ~1.2-1.4x (docs/simulator.md: at this stand-in pose the error's
+    direction in actuator space, not its size, sets the theta/phi ratio; the pose sweep)."""
     run = simulate("angle_compensation", tubing_length_m=40 * FT, seed=1)
     imu = run.topics["/needle/imu"]
     t = imu.t_ns * 1e-9
@@ -217,7 +217,8 @@ def test_c4_theta_phi_ratio_is_set_by_the_error_direction():
     lines gives theta rms / phi rms of 5.7 when both lines err alike and independently,
     2.5 for q1 alone and 22 for q2 alone, never the paper's open-loop 3.81 / 2.19 = 1.74;
     only errors near the direction that leaves theta still (dq2 ~ 0.44 dq1) do. So no
-    mechanism that scales the simulator's (per-line) errors reproduces both C4 angles."""
+    mechanism that scales the simulator's (per-line) errors reproduces both C4 angles at
+    these poses; another pose sets the ratio but not the size (tests/sim/test_c3_pose.py)."""
     from mrlab.protocols import get_protocol
     from mrlab.sim.fktable import fk_table
 
