@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrlab.reproduce.figures import calibration_ids, held_out, load_figures
+from mrlab.reproduce.figures import calibrated_figures, calibration_ids, held_out, held_out_leaks, load_figures
 from mrlab.reproduce.montecarlo import distribution
 from mrlab.reproduce.sampling import draw, sampled_names
 from mrlab.sim.parameters import load_parameters, parameter_info
@@ -19,9 +19,35 @@ from mrlab.validate import load_spec
 
 def test_held_out_figures_are_cited_by_no_parameter():
     cited = calibration_ids()
-    leaked = {sid: cited[sid] for sid in held_out() if sid in cited}
-    assert not leaked, f"parameters calibrated on held-out figures: {leaked}"
+    assert not held_out_leaks(), f"parameters calibrated on held-out figures: {held_out_leaks()}"
     assert {"A6", "A1", "C1", "N2"} <= set(cited)  # the calibration targets the parameter file names
+    # C4 is held out figure by figure: its open loop calibrates the C3 path (protocol inputs),
+    # its closed loop is predicted
+    figs = calibrated_figures()
+    assert set(figs["angle_compensation.theta_rms_open"]) == {"angle_compensation.pose_q1_m",
+                                                              "angle_compensation.pose_q2_m", "angle_compensation.path_speed"}
+    assert not any(c.startswith("angle_compensation.") and "closed" in c or c.endswith("_improvement") for c in figs)
+
+
+def test_a_source_citing_a_held_out_figure_is_caught(tmp_path):
+    """A parameter source naming a held-out figure (or its whole ID, when the ID is held
+    out) is a leak; naming only other figures of the same ID is not."""
+    from mrlab.sim.parameters import PARAMETERS_FILE
+
+    base = PARAMETERS_FILE.read_text()
+    old = 'source = "estimated: the operator reproduces'
+    cases = {"calibrated (C4 closed loop: angle_compensation.phi_rms_closed) ": {"angle_compensation.phi_rms_closed"},
+             "calibrated (C4 open loop: angle_compensation.phi_rms_open) ": set(),
+             "calibrated (N3 transparency) ": {"insertion_force.transparency_push", "insertion_force.transparency_pull",
+                                                "insertion_force.transparency_push_long_line",
+                                                "insertion_force.transparency_pull_long_line"},
+             "calibrated (C4 rms) ": {"angle_compensation.theta_improvement", "angle_compensation.phi_improvement",
+                                      "angle_compensation.theta_rms_closed", "angle_compensation.phi_rms_closed"}}
+    for k, (cite, leaks) in enumerate(cases.items()):
+        alt = tmp_path / f"p{k}.toml"
+        assert old in base
+        alt.write_text(base.replace(old, 'source = "' + cite + old.removeprefix('source = "')))
+        assert set(held_out_leaks(alt)) == leaks, cite
 
 
 def test_figures_against_the_spec():
@@ -35,9 +61,13 @@ def test_figures_against_the_spec():
             assert f.lo is None and f.hi is None, f
             continue
         assert f.paper is not None and f.lo is not None and f.lo <= f.paper <= f.hi, f
-        assert f.role == ("prediction" if f.spec_id in held_out() else f.role)
-    role = {f.spec_id: f.role for f in figs}
-    assert role["A6"] == "calibration" and role["A2"] == "prediction" and role["C4"] == "prediction"
+        if f.spec_id in held_out() or f.check_id in held_out():
+            assert f.role == "prediction", f
+    role = {f.check_id: f.role for f in figs}
+    assert role["frequency_response.bandwidth"] == "calibration" and role["motion_transmission.dead_zone"] == "prediction"
+    assert role["angle_compensation.theta_rms_open"] == role["angle_compensation.phi_rms_open"] == "calibration"
+    assert {role[f"angle_compensation.{x}"] for x in ("theta_improvement", "phi_improvement", "theta_rms_closed",
+                                                      "phi_rms_closed")} == {"prediction"}
 
 
 def test_agreement_classes():

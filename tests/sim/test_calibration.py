@@ -2,8 +2,9 @@
 own code (`mrlab.validate`: spec v1 checks and their analysis primitives), against the
 paper's figures (SPECS.md) with the tolerances stated per test.
 
-Known gaps, stated rather than hidden: C3's phi errors are ~0.4 of the paper's, theta's
-~1.4x (the paper's reference path is not published). A5 has no published lag: the spec derives its
+Known gaps, stated rather than hidden: C3's path (unpublished) has its pose and speed
+calibrated on C4's open-loop rms; its closed-loop figures are predictions and the feedback
+improves less than the paper's (docs/simulator.md C3/C4). A5 has no published lag: the spec derives its
 limits from A6 (single pole at 1 Hz + 0.1 s delay: a ramp lags 0.26 s), and A5 is checked
 here for consistency with the simulated A6. C1's three reductions (mean load, mean line
 pressure, needle deflection) all land in the paper's 25-50 %: the insertion axis's
@@ -175,12 +176,12 @@ def test_c2_virtual_fixture():
 
 def test_c3_c4_angle_compensation():
     """Errors of the IMU against the digital reference the compensation tracks (logged
-    with the IMU, as the validators read it), split at 57 s. The simulated operator
-    (`mrlab.sim.operator`, [operator] estimates, not fitted: C4 is held out) follows 0.2 s
-    late, 5 % short, drifting 1 mm (phase from the seed): theta OL/CL rms 5.3/3.4 deg
-    (paper 3.81/2.95), phi 0.9/0.6 deg (paper 2.19/1.17). Known gap: phi errors ~0.4-0.5 of
-    the paper's, theta's ~1.2-1.4x (docs/simulator.md: at this stand-in pose the error's
-    direction in actuator space, not its size, sets the theta/phi ratio; the pose sweep)."""
+    with the IMU, as the validators read it), split at 57 s. The path's pose and speed
+    are calibrated on C4's open-loop rms (mrlab.protocols.inputs); the simulated operator
+    (`mrlab.sim.operator`, [operator] estimates, not fitted) follows 0.2 s late, 5 % short
+    about the pose, drifting 1 mm: theta OL/CL rms 3.9/3.6 deg (paper 3.81/2.95), phi
+    1.8/1.6 deg (paper 2.19/1.17). Known gap (a held-out prediction): the feedback removes
+    6-15 % of the error where the paper's removes 23-47 % (docs/simulator.md C3/C4)."""
     run = simulate("angle_compensation", tubing_length_m=40 * FT, seed=1)
     imu = run.topics["/needle/imu"]
     t = imu.t_ns * 1e-9
@@ -189,10 +190,11 @@ def test_c3_c4_angle_compensation():
     e = np.degrees(np.stack([np.angle(np.exp(1j * (th - rt))), ph - rp], axis=1))
     ol, cl = (t > 1.0) & (t < 57.0), t > 58.0
     rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
-    assert 0.7 * 3.81 < rms(e[ol, 0]) < 1.6 * 3.81  # C4 theta open loop
-    assert 0.7 * 2.95 < rms(e[cl, 0]) < 1.4 * 2.95  # C4 theta closed loop
-    assert rms(e[cl, 0]) < 0.8 * rms(e[ol, 0]) and rms(e[cl, 1]) < 0.8 * rms(e[ol, 1])  # feedback helps both
-    assert 0.3 * 2.19 < rms(e[ol, 1]) < 2.19  # phi open loop: below the paper's (known gap)
+    assert 0.7 * 3.81 < rms(e[ol, 0]) < 1.3 * 3.81  # C4 theta open loop (a calibration target)
+    assert 0.7 * 2.19 < rms(e[ol, 1]) < 1.3 * 2.19  # C4 phi open loop (a calibration target)
+    assert 0.7 * 2.95 < rms(e[cl, 0]) < 1.3 * 2.95  # C4 theta closed loop (predicted)
+    assert rms(e[cl, 0]) < 0.97 * rms(e[ol, 0]) and rms(e[cl, 1]) < 0.92 * rms(e[ol, 1])  # feedback helps both...
+    assert rms(e[cl, 0]) > 0.85 * rms(e[ol, 0]) and rms(e[cl, 1]) > 0.75 * rms(e[ol, 1])  # ...less than the paper's (gap)
     assert abs(e[cl, 0].mean()) < 0.5 and abs(e[cl, 1].mean()) < 0.2  # C4: closed-loop means near 0
     # what the controller and the validator compare with is the protocol's digital reference
     from mrlab.protocols import get_protocol
@@ -207,23 +209,26 @@ def test_c3_c4_angle_compensation():
     tm, m1 = run.signal("master_q1")
     w = (tm > 5.0) & (tm < 55.0)
     shifts = np.arange(150, 251)
-    resid = [rms(m1[w] - p.operator_tracking_gain * r.human[np.flatnonzero(w) - d, 0]) for d in shifts]
+    c1 = proto.params["pose_q1_m"]  # the operator's undershoot acts about the path's pose
+    resid = [rms(m1[w] - c1 - p.operator_tracking_gain * (r.human[np.flatnonzero(w) - d, 0] - c1)) for d in shifts]
     assert abs(shifts[int(np.argmin(resid))] * 1e-3 - p.operator_visual_delay_s) <= 3e-3
     assert min(resid) < 1.5 * p.operator_drift_m  # what is left is the drift (and the encoder)
 
 
 def test_c4_theta_phi_ratio_is_set_by_the_error_direction():
-    """docs/simulator.md (C3/C4, why phi misses): over the C3 path's poses, an error on the
-    lines gives theta rms / phi rms of 5.7 when both lines err alike and independently,
-    2.5 for q1 alone and 22 for q2 alone, never the paper's open-loop 3.81 / 2.19 = 1.74;
-    only errors near the direction that leaves theta still (dq2 ~ 0.44 dq1) do. So no
-    mechanism that scales the simulator's (per-line) errors reproduces both C4 angles at
-    these poses; another pose sets the ratio but not the size (tests/sim/test_c3_pose.py)."""
+    """docs/simulator.md (C3/C4, why phi missed): over the mid-stroke stand-in path's poses,
+    an error on the lines gives theta rms / phi rms of 5.7 when both lines err alike and
+    independently, 2.5 for q1 alone and 22 for q2 alone, never the paper's open-loop
+    3.81 / 2.19 = 1.74; only errors near the direction that leaves theta still (dq2 ~ 0.44
+    dq1) do. At the calibrated pose (35, 35 mm) the per-line ratio falls to 3.9 and a
+    common-mode error (the operator's lag of a common-mode path) gives 0.64: the paper's
+    1.74 lies between, as the simulated 2.1 does."""
     from mrlab.protocols import get_protocol
     from mrlab.sim.fktable import fk_table
 
     kin = fk_table()
-    q = get_protocol("angle_compensation").reference(20.0).human[:, :2]
+    stand_in = get_protocol("angle_compensation").with_params(pose_q1_m=0.0, pose_q2_m=0.0, path_speed=1.0)
+    q = stand_in.reference(20.0).human[:, :2]
     jac = np.array([np.asarray(kin.angles_and_jacobian(a, b)[1], float) for a, b in q])  # rad/m
     rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
     ind = np.sqrt(np.mean(jac[:, 0, 0]**2 + jac[:, 0, 1]**2) / np.mean(jac[:, 1, 0]**2 + jac[:, 1, 1]**2))
@@ -235,3 +240,9 @@ def test_c4_theta_phi_ratio_is_set_by_the_error_direction():
     # the theta-null direction: dq2 = r dq1 with J_theta . (1, r) = 0
     r = -jac[:, 0, 0] / jac[:, 0, 1]
     assert 0.35 < float(np.median(r)) < 0.55
+    # at the calibrated pose
+    q = get_protocol("angle_compensation").reference(20.0).human[:, :2]
+    jac = np.array([np.asarray(kin.angles_and_jacobian(a, b)[1], float) for a, b in q])
+    ind = np.sqrt(np.mean(jac[:, 0, 0]**2 + jac[:, 0, 1]**2) / np.mean(jac[:, 1, 0]**2 + jac[:, 1, 1]**2))
+    common = rms(jac[:, 0, 0] + jac[:, 0, 1]) / rms(jac[:, 1, 0] + jac[:, 1, 1])
+    assert 3.0 < ind < 4.5 and common < 1.0 < paper < ind

@@ -70,8 +70,25 @@ def test_the_gain_error_shortens_excursions_about_the_centre_not_the_pose():
         ReferenceFollower(tr, centre_m=(math.nan, 0.0))
 
 
+def test_the_centre_is_reached_with_the_paths_lead_in():
+    """The operator starts at rest where the path does (mid-stroke): with the centre
+    reached over the lead-in, the first set-point is the intended one (without it a 35 mm
+    pose made a 5 % x 35 mm = 1.75 mm step at t = 0, a 140 psi spike on the lines); after the
+    lead-in the undershoot acts about the full pose."""
+    tr = Tracking(delay_s=0.0, gain=0.95, drift_m=0.0, drift_hz=0.01)
+    f = ReferenceFollower(tr, centre_m=(0.035, 0.035), centre_lead_s=3.0)
+    assert f.step(0.0, (0.0, 0.0, 0.0))[:2] == pytest.approx((0.0, 0.0), abs=1e-15)
+    assert f.step(1.5, (0.0175, 0.0175, 0.0))[0] == pytest.approx(0.0175, abs=1e-12)  # on the ramp: no undershoot
+    assert f.step(4.0, (0.045, 0.035, 0.0))[:2] == pytest.approx((0.035 + 0.95 * 0.01, 0.035), abs=1e-12)
+    with pytest.raises(ValueError, match="centre_lead_s"):
+        ReferenceFollower(tr, centre_lead_s=-1.0)
+
+
 def test_the_protocols_pose_is_the_operators_centre():
-    from mrlab.devices.sim_adapter import operator_centre
+    from mrlab.devices.sim_adapter import operator_centre, operator_lead
+
+    assert operator_lead(get_protocol("angle_compensation")) == get_protocol("angle_compensation").params["lead_s"]
+    assert operator_lead(get_protocol("staircase")) == 0.0 and operator_lead(None) == 0.0
 
     proto = get_protocol("angle_compensation")
     assert operator_centre(proto) == (proto.params["pose_q1_m"], proto.params["pose_q2_m"])

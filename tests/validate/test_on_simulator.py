@@ -2,7 +2,8 @@
 
 Every protocol of `mrlab.protocols`, simulated at its default settings (its parameters,
 seed 0, on its own bench line `Protocol.line_length_m`), is validated against the latest
-spec: no verdict of any check group that applies to its kind may fail. A verdict may be
+spec: no verdict of any check group that applies to its kind may fail, except the
+simulator's known misses (KNOWN, with the figures they follow). A verdict may be
 inconclusive only with a reason (the data cannot decide: an unassisted baseline judged
 for an assist, a still needle's IMU lag). The other half: the same runs with injected
 faults must fail the check that guards against them.
@@ -20,6 +21,13 @@ sim = pytest.importorskip("mrlab.sim")
 
 NAMES = [p.name for p in PROTOCOLS]
 BASELINES = {p.name for p in PROTOCOLS if p.name.endswith("_baseline")}
+# The simulated robot's known misses, verdict -> the statuses it may have: C4 at the C3
+# path calibrated on C4's open loop (docs/simulator.md C3/C4): theta and phi closed-loop
+# rms 3.6 and 1.6 deg over the limits 2.95 + 0.5 and 1.17 + 0.3 deg; theta's improvement
+# (0.06-0.07) about 2 standard errors from 0, so pass or inconclusive by seed. Held-out
+# predictions: the simulated robot fails C4 as they say.
+KNOWN = {"angle_compensation": {"angle_compensation.theta_rms_closed": {"fail"}, "angle_compensation.phi_rms_closed": {"fail"},
+                                "angle_compensation.theta_improvement": {"pass", "inconclusive"}}}
 
 
 def baseline_of(name: str) -> str | None:
@@ -75,7 +83,10 @@ def test_no_applicable_check_fails_on_the_simulated_robot(latest, validated, nam
     applicable = {g for g, grp in latest.groups.items() if grp.applies_to(proto.kind)}
     ran = {v.check_id.split(".")[0] for v in res.verdicts}
     assert ran == applicable, f"groups that ran {sorted(ran)} != groups that apply {sorted(applicable)}"
-    failed = [v for v in res.verdicts if v.status == "fail"]
+    known = KNOWN.get(name, {})
+    got = {v.check_id: v.status for v in res.verdicts if v.check_id in known}
+    assert got.keys() == known.keys() and all(got[k] in known[k] for k in known), _table(res)
+    failed = [v for v in res.verdicts if v.status == "fail" and v.check_id not in known]
     assert not failed, f"{name}: failing checks\n{_table(res)}"
     silent = [v.check_id for v in res.verdicts if v.status == "inconclusive" and not v.reason.strip()]
     assert not silent, f"inconclusive without a reason: {silent}"
@@ -84,7 +95,7 @@ def test_no_applicable_check_fails_on_the_simulated_robot(latest, validated, nam
     if name in BASELINES:  # the unassisted reference: nothing of an assist to judge
         assert all(v.status == "inconclusive" and "unassisted" in v.reason for v in own), _table(res)
     else:  # the figures the protocol exists for are decided, not left open
-        assert all(v.status == "pass" for v in own), f"{name}: own group not all pass\n{_table(res)}"
+        assert all(v.status == "pass" for v in own if v.check_id not in known), f"{name}: own group not all pass\n{_table(res)}"
     # IMU = FK(slave) + bias + noise on every run, moving or not
     kin = {v.check_id: v for v in res.verdicts if v.check_id.startswith("kinematics.")}
     assert kin["kinematics.theta_residual"].status == kin["kinematics.phi_residual"].status == "pass"

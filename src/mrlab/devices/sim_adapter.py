@@ -48,12 +48,20 @@ def operator_centre(proto: Any) -> tuple[float, float]:
     return float(params.get("pose_q1_m", 0.0)), float(params.get("pose_q2_m", 0.0))
 
 
+def operator_lead(proto: Any) -> float:
+    """The time over which a followed path reaches that pose from mid-stroke (the
+    protocol's `lead_s`; 0 = from the start)."""
+    params = getattr(proto, "params", None) or {}
+    return float(params.get("lead_s", 0.0)) if "pose_q1_m" in params else 0.0
+
+
 class SimAdapter(DeviceAdapter):
     """`tubing_length_m`: one length for all lines, or per line (G4); `setup`: the bench
     loads (`mrlab.sim.robot.Setup`); `params`: SimParameters, or a mapping of parameter names to values
     (changes to the nominal file); `operator`: the human command is an operator's intent
     following a displayed reference (module docstring), not the human master's position;
-    `operator_centre_m`: the pose that reference moves about (`operator_centre`);
+    `operator_centre_m`: the pose that reference moves about (`operator_centre`), reached
+    over `operator_lead_s` (`operator_lead`);
     `hand_lines`: the lines whose handle the operator's hand then holds."""
 
     name = "sim"
@@ -62,10 +70,12 @@ class SimAdapter(DeviceAdapter):
                  params: SimParameters | Mapping[str, Any] | None = None,
                  setup: Setup | Mapping[str, Any] | None = None,
                  setup_changes: Iterable[tuple[float, str, float]] = (), operator: bool = False,
-                 operator_centre_m: tuple[float, float] = (0.0, 0.0), hand_lines: tuple[int, ...] = (2,)) -> None:  # fmt: skip
+                 operator_centre_m: tuple[float, float] = (0.0, 0.0), operator_lead_s: float = 0.0,
+                 hand_lines: tuple[int, ...] = (2,)) -> None:  # fmt: skip
         super().__init__()
         self.operator = bool(operator)
         self.operator_centre_m = operator_centre_m
+        self.operator_lead_s = operator_lead_s
         self.hand_lines = tuple(hand_lines)
         self.follower: ReferenceFollower | None = None
         self.setup_changes = sorted(setup_changes)  # (t_s, what, value): bench events of a protocol
@@ -110,7 +120,8 @@ class SimAdapter(DeviceAdapter):
         self._ploop = np.zeros((1, 3))
         self._out = np.zeros((1, 3, K.NO))
         self._human_last = [0.0, 0.0, 0.0]
-        self.follower = (ReferenceFollower(Tracking.from_params(r.params), self.seed, self.operator_centre_m)
+        self.follower = (ReferenceFollower(Tracking.from_params(r.params), self.seed, self.operator_centre_m,
+                                           self.operator_lead_s)
                          if self.operator else None)
         self._estopped = False
         self._next_change = 0

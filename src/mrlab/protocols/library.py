@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from mrlab.constants import FAULT_SIGMA_PA
 from mrlab.kinematics import forward_from_mid
+from mrlab.protocols import inputs
 from mrlab.protocols.base import Builder, Marker, Protocol, Reference, SetupChange
 from mrlab.protocols.waveforms import log_chirp, ramp_hold, smoothstep, staircase, trapezoid
 from mrlab.units import FT_M
@@ -179,16 +180,18 @@ def _virtual_fixture(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
 def _angle_compensation(t: NDArray[np.float64], p: Mapping[str, Any]) -> Reference:
     """Digital reference angles from a smooth actuator-space path (the controller's and
     the validator's reference, `angle_ref_rad`, standing in for the digital joystick's)
-    about the pose (`pose_q1_m`, `pose_q2_m` from mid-stroke; unpublished, docs/simulator.md
-    C3/C4 for a sweep), both reached over the first 3 s from rest at mid-stroke; the human
+    about the pose (`pose_q1_m`, `pose_q2_m` from mid-stroke), both reached over the first
+    `lead_s` from rest at mid-stroke, at the speed `path_speed` (a factor on the sines'
+    frequencies `freqs_hz`); pose and speed are unpublished, calibrated on C4's open loop
+    (`mrlab.protocols.inputs`, docs/simulator.md C3/C4); the human
     column is the handle path an operator following it intends (the same path).
     How a simulated operator follows it (late, short, drifting) and holds the handles is
     the simulator's operator model (`mrlab.sim.operator`, [operator] in parameters.toml)."""
     ref = Reference.zeros(t)
     rng = np.random.default_rng(int(p["seed"]))
-    freqs = np.array(p["freqs_hz"])
+    freqs = np.array(p["freqs_hz"]) * float(p.get("path_speed", 1.0))
 
-    lead = smoothstep(t / 3.0)
+    lead = smoothstep(t / p["lead_s"])
 
     def path(amp: float, ph: NDArray[np.float64]) -> NDArray[np.float64]:
         y: NDArray[np.float64] = sum(np.sin(2 * np.pi * f * t + a) for f, a in zip(freqs, ph))  # freqs non-empty
@@ -274,8 +277,8 @@ PROTOCOLS: list[Protocol] = [
     _p("angle_compensation", "angle_compensation",
        "Human master follows a digital angle reference; IMU angle feedback through T^-1 switched on at 57 s (C3, C4).",
        ("C3", "C4"), _angle_compensation,
-       dict(seed=7, freqs_hz=(0.031, 0.053, 0.087, 0.13), common_m=0.012, differential_m=0.006, feedback_on_s=57.0,
-            pose_q1_m=0.0, pose_q2_m=0.0),
+       dict(seed=7, freqs_hz=(0.031, 0.053, 0.087, 0.13), common_m=0.012, differential_m=0.006, feedback_on_s=57.0, lead_s=3.0,
+            **inputs.defaults("angle_compensation")),
        114.0,
        supervision={"angle_feedback": 1.0, "kp_theta": 0.25, "ki_theta": 0.5, "kp_phi": 0.25, "ki_phi": 0.5,
                     "limit_rad": 0.2}, line_m=ANGULATION_LINE_M),

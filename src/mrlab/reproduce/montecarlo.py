@@ -12,9 +12,11 @@ import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
+from mrlab.reproduce.figures import Figure, load_figures
 from mrlab.sim import simulate
 from mrlab.sim.parameters import SimParameters
 from mrlab.units import FT_M
@@ -74,6 +76,11 @@ def distribution(values: Iterable[float], statuses: Iterable[str] = ()) -> Distr
     return Distribution(int(ok.size), float(med), float(p5), float(p95), int(v.size - ok.size), st)
 
 
+@lru_cache(maxsize=1)
+def _detail_figures() -> tuple[Figure, ...]:
+    return tuple(f for f in load_figures(load_spec()) if f.detail)
+
+
 def run_task(task: Task) -> Observation:
     """Simulate and validate one task (in a worker: no shared state)."""
     t0, c0 = time.perf_counter(), time.process_time()
@@ -86,6 +93,12 @@ def run_task(task: Task) -> Observation:
             baseline = simulate(BASELINES[task.protocol], tubing_length_m=length_m, seed=task.seed, params=params)
         res = validate_run(run, load_spec(), baseline=baseline)
         values: dict[str, tuple[float, str]] = {v.check_id: (v.value if v.status in ("pass", "fail") else math.nan, v.status) for v in res.verdicts}
+        by_id = {v.check_id: v for v in res.verdicts}
+        for f in _detail_figures():  # figures a verdict reports in its details (C4's open loop)
+            v = by_id.get(f.verdict)
+            if v is not None:
+                x = v.details.get(f.detail)  # measured even when the verdict itself is inconclusive
+                values[f.check_id] = (float(x) if isinstance(x, (int, float)) else math.nan, v.status)
         return Observation(task.protocol, task.length_ft, task.draw, values, time.perf_counter() - t0,
                            cpu_s=time.process_time() - c0)
     except (ValueError, ArithmeticError) as exc:

@@ -17,7 +17,7 @@ from mrlab.devices import safety
 from mrlab.devices.igtl import IgtlPoseInput
 from mrlab.devices.port import DeviceAdapter, SensorInput
 from mrlab.devices.serial_link import SerialAdapter
-from mrlab.devices.sim_adapter import SimAdapter, operator_centre, operator_follows
+from mrlab.devices.sim_adapter import SimAdapter, operator_centre, operator_follows, operator_lead
 from mrlab.devices.udp_link import UdpAdapter
 from mrlab.errors import CommandRefused, Conflict, DeviceFault, InvalidRequest, MrlabError, NotFound
 from mrlab.kinds import KINDS
@@ -42,7 +42,8 @@ def make_adapter(spec: str, request: SessionRequest, proto=None, reference=None)
         return SimAdapter(tubing_length_m=request.tubing_length_m, seed=request.seed,
                           setup=dict(proto.setup) if proto is not None and proto.setup else None,
                           setup_changes=reference.setup_changes if reference is not None else (),
-                          operator=operator_follows(reference), operator_centre_m=operator_centre(proto))  # fmt: skip
+                          operator=operator_follows(reference), operator_centre_m=operator_centre(proto),
+                          operator_lead_s=operator_lead(proto))  # fmt: skip
     if kind == "serial":
 
         return SerialAdapter(where, baudrate=num) if num else SerialAdapter(where)

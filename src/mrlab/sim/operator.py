@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mrlab.protocols.waveforms import smoothstep
 from mrlab.sim.parameters import SimParameters
 
 FOLLOWED_AXES = (0, 1)  # q1, q2: the angulation handles; the displayed reference is a needle angle
@@ -46,12 +47,17 @@ class ReferenceFollower:
     in, the handle set-points the operator makes out. Intended positions are remembered
     with their times; the delayed one is interpolated linearly (held at the first before
     the delay has passed), so any cycle length gives the same path. `centre_m` (q1, q2):
-    the pose the path moves about (the protocol's `operator_centre`); the gain error
-    shortens the excursions from it, not the pose itself (a held pose is seen and kept:
-    C4's phi open-loop mean is 0.04 deg)."""
+    the pose the path moves about (the protocol's `operator_centre`), reached from
+    mid-stroke over `centre_lead_s` as the path's lead-in does; the gain error shortens the
+    excursions from it, not the pose itself (a held pose is seen and kept: C4's phi
+    open-loop mean is 0.04 deg), and the operator starts at rest where the path starts."""
 
-    def __init__(self, tracking: Tracking, seed: int = 0, centre_m: tuple[float, float] = (0.0, 0.0)) -> None:
+    def __init__(self, tracking: Tracking, seed: int = 0, centre_m: tuple[float, float] = (0.0, 0.0),
+                 centre_lead_s: float = 0.0) -> None:
         self.tracking = tracking
+        self.centre_lead_s = float(centre_lead_s)
+        if not (math.isfinite(self.centre_lead_s) and self.centre_lead_s >= 0):
+            raise ValueError(f"operator: centre_lead_s must be >= 0, got {centre_lead_s!r}")
         self.centre_m = (float(centre_m[0]), float(centre_m[1]))
         if not all(math.isfinite(c) for c in self.centre_m):
             raise ValueError(f"operator: centre_m must be finite, got {centre_m!r}")
@@ -86,6 +92,9 @@ class ReferenceFollower:
             d1, d2 = a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2])
         dr = self.drift(t_s)
         c1, c2 = self.centre_m
+        if self.centre_lead_s > 0 and td < self.centre_lead_s:  # the pose is being reached: its share so far
+            w = float(smoothstep(np.array(max(td, 0.0) / self.centre_lead_s)))
+            c1, c2 = w * c1, w * c2
         out1 = c1 + tr.gain * (d1 - c1) + dr if d1 == d1 else q1
         out2 = c2 + tr.gain * (d2 - c2) + dr if d2 == d2 else q2
         return out1, out2, intended[2]

@@ -15,7 +15,7 @@ from mrlab import progress
 from mrlab.devices import safety
 from mrlab.devices.modes import ModeController, natural_settings, reference_from_protocol
 from mrlab.devices.port import MEASURED_SIGNALS, DeviceCommand
-from mrlab.devices.sim_adapter import SimAdapter, operator_centre, operator_follows
+from mrlab.devices.sim_adapter import SimAdapter, operator_centre, operator_follows, operator_lead
 from mrlab.protocols import Protocol
 from mrlab.sim.fktable import fk_table
 from mrlab.sim.parameters import SimParameters
@@ -51,7 +51,8 @@ def run_supervised(proto: Protocol, *, tubing_length_m: float | tuple[float, flo
     ctrl = ModeController(natural_settings(proto), limits, ref, rate_hz=rate_hz, emit=emit, kinematics=fk_table())
     ad = SimAdapter(tubing_length_m=tubing_length_m, seed=seed, params=params,
                     setup=dict(proto.setup) if proto.setup else None, setup_changes=ref.setup_changes,
-                    operator=operator_follows(ref), operator_centre_m=operator_centre(proto))  # fmt: skip
+                    operator=operator_follows(ref), operator_centre_m=operator_centre(proto),
+                    operator_lead_s=operator_lead(proto))  # fmt: skip
     ad.configure()
     ad.activate(0.0)
     n = ref.n
