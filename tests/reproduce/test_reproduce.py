@@ -23,3 +23,24 @@ def test_bounded_reproduction():
     assert "A2" in rep["held_out"] and rep["timing"]["wall_s"] > 0
     page = render_html(rep)
     assert page.count("<tr") == len(rep["figures"]) + 1 and "frequency_response.delay" in page
+
+
+def test_a_figure_from_a_verdicts_details_is_measured():
+    """C4's open-loop rms are details of the improvement verdicts: the task reports them
+    under their own check_id, equal to what the validator measured, whatever the
+    improvement's status (one 40 ft C3 run, ~4 CPU s)."""
+    import math
+
+    from mrlab.reproduce.montecarlo import Task, run_task
+    from mrlab.sim import load_parameters, simulate
+    from mrlab.validate import load_spec, validate_run
+
+    obs = run_task(Task("angle_compensation", 40.0, 0, 1, load_parameters().to_json()))
+    assert obs.error is None
+    run = simulate("angle_compensation", tubing_length_m=40.0 * 0.3048, seed=1)
+    v = {x.check_id: x for x in validate_run(run, load_spec()).verdicts}
+    for ax in ("theta", "phi"):
+        want = v[f"angle_compensation.{ax}_improvement"].details["open_rms_rad"]
+        got, status = obs.values[f"angle_compensation.{ax}_rms_open"]
+        assert got == want and status == v[f"angle_compensation.{ax}_improvement"].status
+        assert 0.7 * math.radians({"theta": 3.81, "phi": 2.19}[ax]) < got < 1.3 * math.radians({"theta": 3.81, "phi": 2.19}[ax])

@@ -181,7 +181,7 @@ def test_c3_c4_angle_compensation():
     (`mrlab.sim.operator`, [operator] estimates, not fitted) follows 0.2 s late, 5 % short
     about the pose, drifting 1 mm: theta OL/CL rms 3.9/3.6 deg (paper 3.81/2.95), phi
     1.8/1.6 deg (paper 2.19/1.17). Known gap (a held-out prediction): the feedback removes
-    6-15 % of the error where the paper's removes 23-47 % (docs/simulator.md C3/C4)."""
+    7-16 % of the error where the paper's removes 23-47 % (docs/simulator.md C3/C4)."""
     run = simulate("angle_compensation", tubing_length_m=40 * FT, seed=1)
     imu = run.topics["/needle/imu"]
     t = imu.t_ns * 1e-9

@@ -24,7 +24,7 @@ BASELINES = {p.name for p in PROTOCOLS if p.name.endswith("_baseline")}
 # The simulated robot's known misses, verdict -> the statuses it may have: C4 at the C3
 # path calibrated on C4's open loop (docs/simulator.md C3/C4): theta and phi closed-loop
 # rms 3.6 and 1.6 deg over the limits 2.95 + 0.5 and 1.17 + 0.3 deg; theta's improvement
-# (0.06-0.07) about 2 standard errors from 0, so pass or inconclusive by seed. Held-out
+# (0.07-0.08) about 2 standard errors from 0, so pass or inconclusive by seed. Held-out
 # predictions: the simulated robot fails C4 as they say.
 KNOWN = {"angle_compensation": {"angle_compensation.theta_rms_closed": {"fail"}, "angle_compensation.phi_rms_closed": {"fail"},
                                 "angle_compensation.theta_improvement": {"pass", "inconclusive"}}}

@@ -11,7 +11,7 @@ from collections import defaultdict
 from typing import Any
 
 from mrlab.protocols import PROTOCOLS
-from mrlab.reproduce.figures import Figure, calibration_ids, held_out, load_figures
+from mrlab.reproduce.figures import Figure, calibrated_figures, calibration_ids, held_out, load_figures
 from mrlab.reproduce.montecarlo import PAPER_LENGTHS_FT, Observation, distribution, run_tasks, tasks
 from mrlab.reproduce.sampling import draw, sampled_names
 from mrlab.validate import load_spec
@@ -65,6 +65,7 @@ def reproduce(*, n_draws: int = 3, lengths_ft=PAPER_LENGTHS_FT, protocols=None, 
         "n_runs": len(todo) + sum(1 for t in todo if t.protocol == "penetration"),
         "sampled_parameters": list(sampled_names()),
         "calibration_targets": {k: v for k, v in sorted(cited.items())},
+        "calibrated_figures": {k: v for k, v in sorted(calibrated_figures().items())},
         "held_out": list(held_out()),
         "figures": rows,
         "errors": [{"protocol": o.protocol, "length_ft": o.length_ft, "draw": o.draw, "error": o.error}
