@@ -1,6 +1,6 @@
 """C3's unpublished path (docs/simulator.md C3/C4, "The pose x speed calibration"): every
 posed and sped-up path stays inside the stroke limits and G9 (fast); the calibration
-(`-m slow`, 48 runs, ~4 min at 2 processes) sweeps the pose along the common-mode diagonal
+(`-m slow`, 48 runs, ~2-3 min at 2 processes: 135 s, 213 CPU s at load 1-3) sweeps the pose along the common-mode diagonal
 and the path's speed at 40 ft, seeds 0-2, fits C4's two open-loop rms (least squares in log
 space of the seed means, speed <= SPEED_MAX) and checks the fit is the protocol's declared
 inputs (mrlab.protocols.inputs), with both figures inside their +-30 % bands."""
