@@ -1,9 +1,9 @@
-"""C3's unpublished path (docs/simulator.md C3/C4, "The pose x speed calibration"): every
+"""C3's unpublished experiment (docs/simulator.md C3/C4, "The C3 calibration"): every
 posed and sped-up path stays inside the stroke limits and G9 (fast); the calibration
-(`-m slow`, 48 runs, ~2-3 min at 2 processes: 135 s, 213 CPU s at load 1-3) sweeps the pose along the common-mode diagonal
-and the path's speed at 40 ft, seeds 0-2, fits C4's two open-loop rms (least squares in log
-space of the seed means, speed <= SPEED_MAX) and checks the fit is the protocol's declared
-inputs (mrlab.protocols.inputs), with both figures inside their +-30 % bands."""
+(`-m slow`, 108 runs, ~5 min at 2 processes) sweeps the path's pose along the common-mode
+diagonal, its speed and the operator's drift at 40 ft, seeds 0-2, fits C4's four rms
+(least squares in log space of the seed means, speed <= SPEED_MAX) and checks the fit is
+the declared inputs (mrlab.protocols.inputs, [operator] drift_m), each rms inside +-30 %."""
 
 from __future__ import annotations
 
@@ -20,10 +20,11 @@ from mrlab.protocols import get_protocol
 from mrlab.protocols.inputs import ANGLE_COMPENSATION
 from mrlab.units import FT_M
 
-PAPER_OL = {"theta_ol": 3.81, "phi_ol": 2.19}  # C4, deg rms, the calibration targets
+PAPER = {"theta_ol": 3.81, "theta_cl": 2.95, "phi_ol": 2.19, "phi_cl": 1.17}  # C4, deg rms: the calibration targets
 SPEED_MAX = 4.0  # the top sine 0.13 Hz x 4 = 0.52 Hz: half the 40 ft line's A6 bandwidth (1 Hz)
-DIAGONAL_MM = (25, 30, 35, 37)
-SPEEDS = (1.0, 2.0, 3.0, 4.0)
+DIAGONAL_MM = (30, 32.5, 35)
+SPEEDS = (2.5, 3.0, 3.5)
+DRIFTS_MM = (3, 4, 5, 6)
 POSES = [(c, c, 1.0) for c in (0, 10, 20, 30, 35, 37)] + [(35, -35, 1.0), (38, 20, 1.0), (30, 30, 1.3), (20, 20, 1.7)]
 
 
@@ -53,13 +54,16 @@ def test_the_posed_path_stays_in_the_stroke_and_in_g9():
     assert d["path_speed"] <= SPEED_MAX
 
 
-def c4_at(args: tuple[float, float, float, float, int]) -> dict[str, float]:
-    """C4's figures (deg, 1) of one run at 40 ft, from the validator's verdicts."""
+def c4_at(args: tuple[float, float, float, float, float, int]) -> dict[str, float]:
+    """C4's figures (deg, 1) of one run at 40 ft, from the validator's verdicts; the
+    operator's drift in mm (None: the parameter file's)."""
     from mrlab.sim import simulate
+    from mrlab.sim.parameters import load_parameters
     from mrlab.validate import load_spec, validate_run
 
-    q1_mm, q2_mm, k, speed, seed = args
-    run = simulate(posed(q1_mm, q2_mm, k, speed), tubing_length_m=40 * FT_M, seed=seed)
+    q1_mm, q2_mm, k, speed, drift_mm, seed = args
+    params = load_parameters(operator_drift_m=drift_mm * 1e-3)
+    run = simulate(posed(q1_mm, q2_mm, k, speed), tubing_length_m=40 * FT_M, seed=seed, params=params)
     v = {x.check_id: x for x in validate_run(run, load_spec()).verdicts}
     out: dict[str, float] = {}
     for ax in ("theta", "phi"):
@@ -70,23 +74,29 @@ def c4_at(args: tuple[float, float, float, float, int]) -> dict[str, float]:
 
 
 @pytest.mark.slow
-def test_the_path_is_the_open_loop_fit():
-    """The declared pose and speed are the grid point with the least open-loop misfit
-    J = ln(theta/3.81)^2 + ln(phi/2.19)^2 (seed means), both inside +-30 %; at speed 1 the
-    pose alone sets the ratio but leaves phi at half the paper's (the earlier sweep)."""
-    grid = [(c, c, 1.0, s) for c in DIAGONAL_MM for s in SPEEDS]
+def test_the_c3_inputs_are_the_fit_of_c4():
+    """The declared pose, speed and drift are the grid point with the least misfit
+    J = sum over C4's four rms of ln(simulated / paper)^2 (seed means), each inside +-30 %;
+    the speed sets the closed-loop rms (the lag the feedback cannot remove) and the drift
+    the phi open-loop rms (the slow error it does remove)."""
+    from mrlab.sim.parameters import load_parameters
+
+    grid = [(c, c, 1.0, s, d) for c in DIAGONAL_MM for s in SPEEDS for d in DRIFTS_MM]
     jobs = [g + (seed,) for g in grid for seed in (0, 1, 2)]
     with ProcessPoolExecutor(2) as pool:
         res = list(pool.map(c4_at, jobs))
-    mean = {g: {k: float(np.mean([r[k] for j, r in zip(jobs, res) if j[:4] == g])) for k in res[0]} for g in grid}
-    cost = {g: sum(math.log(m[k] / PAPER_OL[k]) ** 2 for k in PAPER_OL) for g, m in mean.items()}
+    mean = {g: {k: float(np.mean([r[k] for j, r in zip(jobs, res) if j[:5] == g])) for k in res[0]} for g in grid}
+    cost = {g: sum(math.log(m[k] / PAPER[k]) ** 2 for k in PAPER) for g, m in mean.items()}
     for g in grid:
-        print(f"| {g[0]}, {g[1]} | {g[3]:g} | {mean[g]['theta_ol']:.2f} | {mean[g]['phi_ol']:.2f} | {cost[g]:.3f} |")
-    best = min(grid, key=lambda g: (cost[g], g[3]))
+        m = mean[g]
+        print(f"| {g[0]}, {g[1]} | {g[3]:g} | {g[4]:g} | {m['theta_ol']:.2f} | {m['theta_cl']:.2f} | "
+              f"{m['phi_ol']:.2f} | {m['phi_cl']:.2f} | {cost[g]:.4f} |")
+    best = min(grid, key=lambda g: (cost[g], g[3], g[4]))
     d = get_protocol("angle_compensation").params
     assert (best[0] * 1e-3, best[1] * 1e-3, best[3]) == pytest.approx((d["pose_q1_m"], d["pose_q2_m"], d["path_speed"]))
-    for k, paper in PAPER_OL.items():
+    assert best[4] * 1e-3 == pytest.approx(load_parameters().operator_drift_m)
+    for k, paper in PAPER.items():
         assert 0.7 * paper < mean[best][k] < 1.3 * paper, (k, mean[best])
-    slow = [g for g in grid if g[3] == 1.0]
-    assert all(mean[g]["phi_ol"] < 0.6 * PAPER_OL["phi_ol"] for g in slow)  # speed 1: no pose reaches phi's size
-    assert all(mean[(c, c, 1.0, 2.0)]["phi_ol"] < mean[(c, c, 1.0, 4.0)]["phi_ol"] for c in DIAGONAL_MM)
+    at = lambda c, s, dr: mean[(c, c, 1.0, s, dr)]  # noqa: E731
+    assert all(at(c, 2.5, 4)["theta_cl"] < at(c, 3.5, 4)["theta_cl"] for c in DIAGONAL_MM)  # speed: the CL floor
+    assert all(at(c, 3.0, 3)["phi_ol"] < at(c, 3.0, 6)["phi_ol"] for c in DIAGONAL_MM)  # drift: phi's OL

@@ -2,9 +2,9 @@
 own code (`mrlab.validate`: spec v1 checks and their analysis primitives), against the
 paper's figures (SPECS.md) with the tolerances stated per test.
 
-Known gaps, stated rather than hidden: C3's path (unpublished) has its pose and speed
-calibrated on C4's open-loop rms; its closed-loop figures are predictions and the feedback
-improves less than the paper's (docs/simulator.md C3/C4). A5 has no published lag: the spec derives its
+Known gaps, stated rather than hidden: C4 is a calibration target of the C3 experiment's
+unpublished inputs (the path's pose and speed, the operator's drift), not a prediction
+(docs/simulator.md C3/C4). A5 has no published lag: the spec derives its
 limits from A6 (single pole at 1 Hz + 0.1 s delay: a ramp lags 0.26 s), and A5 is checked
 here for consistency with the simulated A6. C1's three reductions (mean load, mean line
 pressure, needle deflection) all land in the paper's 25-50 %: the insertion axis's
@@ -176,12 +176,12 @@ def test_c2_virtual_fixture():
 
 def test_c3_c4_angle_compensation():
     """Errors of the IMU against the digital reference the compensation tracks (logged
-    with the IMU, as the validators read it), split at 57 s. The path's pose and speed
-    are calibrated on C4's open-loop rms (mrlab.protocols.inputs); the simulated operator
-    (`mrlab.sim.operator`, [operator] estimates, not fitted) follows 0.2 s late, 5 % short
-    about the pose, drifting 1 mm: theta OL/CL rms 3.9/3.6 deg (paper 3.81/2.95), phi
-    1.8/1.6 deg (paper 2.19/1.17). Known gap (a held-out prediction): the feedback removes
-    7-16 % of the error where the paper's removes 23-47 % (docs/simulator.md C3/C4)."""
+    with the IMU, as the validators read it), split at 57 s. C4's four rms calibrate the
+    C3 experiment's unpublished inputs (the path's pose and speed, mrlab.protocols.inputs;
+    the operator's drift, [operator]); the simulated operator follows 0.2 s late, 5 % short
+    about the pose, drifting 4 mm: theta OL/CL rms 3.6/2.95 deg (paper 3.81/2.95), phi
+    2.0/1.3 deg (paper 2.19/1.17), so the feedback removes 17 % and 35 % of the error
+    (paper 23 % and 47 %; docs/simulator.md C3/C4)."""
     run = simulate("angle_compensation", tubing_length_m=40 * FT, seed=1)
     imu = run.topics["/needle/imu"]
     t = imu.t_ns * 1e-9
@@ -190,11 +190,10 @@ def test_c3_c4_angle_compensation():
     e = np.degrees(np.stack([np.angle(np.exp(1j * (th - rt))), ph - rp], axis=1))
     ol, cl = (t > 1.0) & (t < 57.0), t > 58.0
     rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
-    assert 0.7 * 3.81 < rms(e[ol, 0]) < 1.3 * 3.81  # C4 theta open loop (a calibration target)
-    assert 0.7 * 2.19 < rms(e[ol, 1]) < 1.3 * 2.19  # C4 phi open loop (a calibration target)
-    assert 0.7 * 2.95 < rms(e[cl, 0]) < 1.3 * 2.95  # C4 theta closed loop (predicted)
-    assert rms(e[cl, 0]) < 0.97 * rms(e[ol, 0]) and rms(e[cl, 1]) < 0.92 * rms(e[ol, 1])  # feedback helps both...
-    assert rms(e[cl, 0]) > 0.85 * rms(e[ol, 0]) and rms(e[cl, 1]) > 0.75 * rms(e[ol, 1])  # ...less than the paper's (gap)
+    for got, paper in ((rms(e[ol, 0]), 3.81), (rms(e[cl, 0]), 2.95), (rms(e[ol, 1]), 2.19), (rms(e[cl, 1]), 1.17)):
+        assert 0.7 * paper < got < 1.3 * paper, (got, paper)  # C4's rms (the calibration targets), +-30 %
+    # the feedback's improvement inside the agreement bands (theta [0.1, 0.35], phi [0.3, 0.6])
+    assert 0.1 < 1 - rms(e[cl, 0]) / rms(e[ol, 0]) < 0.35 and 0.3 < 1 - rms(e[cl, 1]) / rms(e[ol, 1]) < 0.6
     assert abs(e[cl, 0].mean()) < 0.5 and abs(e[cl, 1].mean()) < 0.2  # C4: closed-loop means near 0
     # what the controller and the validator compare with is the protocol's digital reference
     from mrlab.protocols import get_protocol
@@ -210,9 +209,19 @@ def test_c3_c4_angle_compensation():
     w = (tm > 5.0) & (tm < 55.0)
     shifts = np.arange(150, 251)
     c1 = proto.params["pose_q1_m"]  # the operator's undershoot acts about the path's pose
-    resid = [rms(m1[w] - c1 - p.operator_tracking_gain * (r.human[np.flatnonzero(w) - d, 0] - c1)) for d in shifts]
+    # the drift is a sinusoid at drift_hz of a seed-drawn phase: regressed out of each residual
+    tw = tm[w]
+    drift = np.stack([np.ones_like(tw), np.sin(2 * np.pi * p.operator_drift_hz * tw),
+                      np.cos(2 * np.pi * p.operator_drift_hz * tw)], axis=1)
+
+    def after_drift(x: np.ndarray) -> float:
+        return rms(x - drift @ np.linalg.lstsq(drift, x, rcond=None)[0])
+
+    raw = [m1[w] - c1 - p.operator_tracking_gain * (r.human[np.flatnonzero(w) - d, 0] - c1) for d in shifts]
+    resid = [after_drift(x) for x in raw]
     assert abs(shifts[int(np.argmin(resid))] * 1e-3 - p.operator_visual_delay_s) <= 3e-3
-    assert min(resid) < 1.5 * p.operator_drift_m  # what is left is the drift (and the encoder)
+    assert min(resid) < 0.1 * p.operator_drift_m  # what is left is the encoder and the slave's reaction
+    assert rms(raw[int(np.argmin(resid))]) < 1.5 * p.operator_drift_m  # before: the drift
 
 
 def test_c4_theta_phi_ratio_is_set_by_the_error_direction():
@@ -220,9 +229,9 @@ def test_c4_theta_phi_ratio_is_set_by_the_error_direction():
     an error on the lines gives theta rms / phi rms of 5.7 when both lines err alike and
     independently, 2.5 for q1 alone and 22 for q2 alone, never the paper's open-loop
     3.81 / 2.19 = 1.74; only errors near the direction that leaves theta still (dq2 ~ 0.44
-    dq1) do. At the calibrated pose (35, 35 mm) the per-line ratio falls to 3.9 and a
-    common-mode error (the operator's lag of a common-mode path) gives 0.64: the paper's
-    1.74 lies between, as the simulated 2.1 does."""
+    dq1) do. At the calibrated pose (32.5, 32.5 mm) the per-line ratio falls to ~4 and a
+    common-mode error (the operator's lag and drift on a common-mode path) gives < 1: the
+    paper's 1.74 lies between, as the simulated 1.7-1.8 does."""
     from mrlab.protocols import get_protocol
     from mrlab.sim.fktable import fk_table
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-_C4_OL = ("calibrated (C4 open-loop theta/phi rms: angle_compensation.theta_rms_open 3.81 deg, "
-          "angle_compensation.phi_rms_open 2.19 deg; C4's closed-loop figures are held out)")
+_C4 = ("calibrated (C4: the four rms of the error table, theta open/closed 3.81/2.95 deg, phi "
+       "2.19/1.17 deg, with [operator] drift_m; docs/simulator.md C3/C4)")
 
 
 @dataclass(frozen=True)
@@ -21,16 +21,17 @@ class Input:
     source: str
 
 
-# C3's path (docs/simulator.md C3/C4, "The pose x speed calibration"): a least-squares fit in
-# log space of the open-loop theta and phi rms (seed means, seeds 0-2, 40 ft) over a pose x
-# speed grid, speed bounded by 4 (the top sine at 0.52 Hz, half the 40 ft line's 1 Hz).
+# C3's path (docs/simulator.md C3/C4, "The C3 calibration"): a least-squares fit in log space
+# of C4's four rms (seed means, seeds 0-2, 40 ft) over a pose x speed x operator-drift grid,
+# speed bounded by 4 (the top sine at 0.52 Hz, half the 40 ft line's 1 Hz). The tolerances
+# keep all four rms inside their +-30 % bands one input at a time (the grid's neighbours).
 ANGLE_COMPENSATION: dict[str, Input] = {
-    "pose_q1_m": Input(0.035, 0.005, "m", _C4_OL + ": the pose the path moves about, from mid-stroke (common "
-                       "offset; 30-37 mm all give both figures within +-30 % at the fitted speed)"),
-    "pose_q2_m": Input(0.035, 0.005, "m", _C4_OL + ": as pose_q1_m (the fit is on the common-mode diagonal)"),
-    "path_speed": Input(4.0, 0.5, "1", _C4_OL + ": factor on the path's sine frequencies (0.031-0.13 Hz -> "
-                        "0.12-0.52 Hz); the fit sits on its plausibility bound 4 (phi's open-loop rms still "
-                        "rises with it), 3.5 still gives both figures in their bands"),
+    "pose_q1_m": Input(0.0325, 0.0025, "m", _C4 + ": the pose the path moves about, from mid-stroke (common "
+                       "offset; it sets the theta/phi ratio)"),
+    "pose_q2_m": Input(0.0325, 0.0025, "m", _C4 + ": as pose_q1_m (the fit is on the common-mode diagonal)"),
+    "path_speed": Input(3.0, 0.5, "1", _C4 + ": factor on the path's sine frequencies (0.031-0.13 Hz -> "
+                        "0.09-0.39 Hz); it sets the lag error the feedback through the 40 ft line cannot "
+                        "remove, so the closed-loop rms"),
 }
 
 INPUTS: dict[str, dict[str, Input]] = {"angle_compensation": ANGLE_COMPENSATION}

@@ -124,7 +124,8 @@ else an estimate no wider than keeps the nominal's calibrated figures in their b
 <p>Calibration targets (SPECS IDs a parameter of src/mrlab/sim/parameters.toml was set from): {e(cal)}.
 Held out of calibration on purpose: {e(', '.join(rep['held_out']))}. Every figure at a line length other than the
 one it was published for is a prediction of the length trend. A held-out figure outside its band is a prediction that
-misses; the note column says why (e.g. C4: the paper's reference path is unpublished).</p>
+misses; the note column says why (e.g. C4 is a calibration target: the C3 experiment's path and operator
+drift are unpublished).</p>
 <table>{head}{''.join(body)}</table>
 <h2>Errors</h2><ul>{errs}</ul></body></html>
 """
