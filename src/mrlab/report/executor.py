@@ -95,7 +95,7 @@ def worker_catalog_url(public: str) -> str:
     if not own:
         try:
             from mrlab.settings import (
-                get_settings,  # deferred: start-up time (issue 19), loads pydantic, pydantic_settings only when used
+                get_settings,  # deferred: start-up time (issue 19), loads pydantic only when used
             )
 
             own = get_settings().database_url

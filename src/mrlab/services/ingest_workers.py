@@ -66,7 +66,7 @@ def _init(settings: Settings, nice: int) -> None:
     global _worker
     worker_process_start("mrlab-ingest-watch", nice)
     from mrlab.services.container import (
-        Services,  # deferred: start-up time (issue 19), loads mcap, pydantic, pydantic_settings, sqlalchemy only when used
+        Services,  # deferred: start-up time (issue 19), loads mcap, pydantic, sqlalchemy only when used
     )
 
     svc = Services(settings)

@@ -44,7 +44,7 @@ def fit_and_store(catalog: Catalog, store: LocalStore, run_id: str, *, workers: 
     """Fit the twin of catalogued run `run_id`, store its twin run linked to it.
     NotFound for an unknown run, Unfittable (a ValueError) for one the twin cannot replay."""
     from mrlab.services.simulated_runs import (
-        publish_simulated,  # deferred: start-up time (issue 19), loads mcap, pydantic, pydantic_settings only when used
+        publish_simulated,  # deferred: start-up time (issue 19), loads mcap, pydantic only when used
     )
     from mrlab.store.catalog.runs import get_run  # deferred: start-up time (issue 19), loads mcap only when used
     from mrlab.store.runfile import load_run  # deferred: start-up time (issue 19), loads mcap only when used
