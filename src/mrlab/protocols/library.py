@@ -182,8 +182,8 @@ def _angle_compensation(t: NDArray[np.float64], p: Mapping[str, Any]) -> Referen
     the validator's reference, `angle_ref_rad`, standing in for the digital joystick's)
     about the pose (`pose_q1_m`, `pose_q2_m` from mid-stroke), both reached over the first
     `lead_s` from rest at mid-stroke, at the speed `path_speed` (a factor on the sines'
-    frequencies `freqs_hz`); pose and speed are unpublished, calibrated on C4's open loop
-    (`mrlab.protocols.inputs`, docs/simulator.md C3/C4); the human
+    frequencies `freqs_hz`); pose and speed are unpublished, calibrated with the operator's
+    drift on C4's four rms (`mrlab.protocols.inputs`, docs/simulator.md C3/C4); the human
     column is the handle path an operator following it intends (the same path).
     How a simulated operator follows it (late, short, drifting) and holds the handles is
     the simulator's operator model (`mrlab.sim.operator`, [operator] in parameters.toml)."""
