@@ -94,8 +94,6 @@ def grid(protocols=("staircase", "chirp", "insertion_steps"), lengths_ft=(15.0, 
             for p, (L, t), s, r in itertools.product(protocols, pairs, seeds, ripple)]
 
 
-
-
 @dataclass
 class ImuScore:
     """The IMU offsets' tally over a calibration grid: cases, refusals, covered by the 95 %

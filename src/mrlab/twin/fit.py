@@ -377,7 +377,7 @@ def _encoder_se(prob: Problem, i: int) -> float:
     cannot be told from; as slave travel through the area ratio."""
     if i not in prob.lines:
         return 0.0
-    sec = prob.base["angulation" if i < 2 else "insertion"]
+    sec = prob.base[AXIS_SECTION[LINE_AXES[i]]]
     q = float(prob.base.sensors_encoder_resolution_m)
     return q / math.sqrt(6.0) * sec["human_area_m2"] / sec["slave_area_m2"]
 

@@ -14,7 +14,7 @@ from mrlab.signals import RunSignals
 from mrlab.sim import kernel as K
 from mrlab.sim.parameters import SimParameters
 from mrlab.sim.robot import Robot
-from mrlab.twin.params import LINE_AXES
+from mrlab.twin.params import AXIS_SECTION, LINE_AXES
 
 MIN_SAMPLES = 200
 MAX_RATE_JITTER = 0.01  # relative spread of sample intervals accepted as a uniform time base
@@ -101,7 +101,7 @@ def run_inputs(run: RunSignals, params: SimParameters) -> RunInputs:
     slave = np.full((n, 3), np.nan)
     line = np.full((n, 3), np.nan)
     for i, ax in enumerate(LINE_AXES):
-        sec = params["angulation" if i < 2 else "insertion"]
+        sec = params[AXIS_SECTION[ax]]
         for name, scale in ((f"master_{ax}", 1.0), (f"motor_{ax}", sec["motor_area_m2"] / sec["human_area_m2"])):
             v = _column(run, name, t_s)
             if v is not None:
